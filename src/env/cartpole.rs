@@ -1,0 +1,118 @@
+//! CartPole (Gymnasium `CartPole-v1` dynamics, Euler integrator).
+
+use super::{BoxSpace, Env, StateEnv, Step, cast_obs, reseed};
+use crate::rng::Rng;
+
+const GRAVITY: f64 = 9.8;
+const MASSPOLE: f64 = 0.1;
+const TOTAL_MASS: f64 = 1.0 + MASSPOLE;
+const LENGTH: f64 = 0.5;
+const POLEMASS_LENGTH: f64 = MASSPOLE * LENGTH;
+const FORCE_MAG: f64 = 10.0;
+const TAU: f64 = 0.02;
+const X_THRESHOLD: f64 = 2.4;
+
+/// 12 degrees in radians, computed as Gymnasium does (`12 * 2 * pi / 360`).
+fn theta_threshold() -> f64 {
+    12.0 * 2.0 * std::f64::consts::PI / 360.0
+}
+
+/// The cart-pole balancing task; no time limit of its own (wrap in `TimeLimit`).
+#[derive(Debug, Clone)]
+pub struct CartPole {
+    state: [f64; 4],
+    obs: [f32; 4],
+    rng: Rng,
+    theta_threshold: f64,
+    steps_beyond_terminated: Option<u32>,
+}
+
+impl CartPole {
+    /// A CartPole whose resets draw from a generator seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        CartPole {
+            state: [0.0; 4],
+            obs: [0.0; 4],
+            rng: Rng::new(seed),
+            theta_threshold: theta_threshold(),
+            steps_beyond_terminated: None,
+        }
+    }
+
+    /// One dynamics step without the `Env` bookkeeping; returns `terminated`.
+    #[inline]
+    pub fn step_state(&mut self, action: usize) -> bool {
+        let [x, x_dot, theta, theta_dot] = self.state;
+        let force = if action == 1 { FORCE_MAG } else { -FORCE_MAG };
+        let costheta = theta.cos();
+        let sintheta = theta.sin();
+        let temp = (force + POLEMASS_LENGTH * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS;
+        let thetaacc = (GRAVITY * sintheta - costheta * temp)
+            / (LENGTH * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS));
+        let xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS;
+        let x = x + TAU * x_dot;
+        let x_dot = x_dot + TAU * xacc;
+        let theta = theta + TAU * theta_dot;
+        let theta_dot = theta_dot + TAU * thetaacc;
+        self.state = [x, x_dot, theta, theta_dot];
+        x < -X_THRESHOLD || x > X_THRESHOLD || theta < -self.theta_threshold || theta > self.theta_threshold
+    }
+}
+
+impl Env for CartPole {
+    fn observation_space(&self) -> BoxSpace {
+        let t = self.theta_threshold;
+        BoxSpace {
+            low: vec![-(X_THRESHOLD * 2.0) as f32, f32::MIN, -(t * 2.0) as f32, f32::MIN],
+            high: vec![(X_THRESHOLD * 2.0) as f32, f32::MAX, (t * 2.0) as f32, f32::MAX],
+        }
+    }
+    fn action_count(&self) -> usize {
+        2
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        reseed(&mut self.rng, seed);
+        for s in &mut self.state {
+            *s = self.rng.uniform_range(-0.05, 0.05);
+        }
+        self.steps_beyond_terminated = None;
+        cast_obs(&self.state, &mut self.obs);
+        &self.obs
+    }
+    #[inline]
+    fn step(&mut self, action: usize) -> Step<'_> {
+        let terminated = self.step_state(action);
+        cast_obs(&self.state, &mut self.obs);
+        // Gymnasium gives 1.0 on every step up to and including the terminating one,
+        // and 0.0 for steps after termination (which it warns about).
+        let reward = if !terminated {
+            1.0
+        } else {
+            match self.steps_beyond_terminated {
+                None => {
+                    self.steps_beyond_terminated = Some(0);
+                    1.0
+                }
+                Some(n) => {
+                    self.steps_beyond_terminated = Some(n + 1);
+                    0.0
+                }
+            }
+        };
+        Step { obs: &self.obs, reward, terminated, truncated: false }
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+}
+
+impl StateEnv for CartPole {
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+    fn set_state(&mut self, state: &[f64]) {
+        self.state.copy_from_slice(state);
+        self.steps_beyond_terminated = None;
+        cast_obs(&self.state, &mut self.obs);
+    }
+}

@@ -1,0 +1,72 @@
+//! MountainCar (Gymnasium `MountainCar-v0` dynamics).
+
+use super::{BoxSpace, Env, StateEnv, Step, cast_obs, reseed};
+use crate::rng::Rng;
+
+const MIN_POSITION: f64 = -1.2;
+const MAX_POSITION: f64 = 0.6;
+const MAX_SPEED: f64 = 0.07;
+const GOAL_POSITION: f64 = 0.5;
+const GOAL_VELOCITY: f64 = 0.0;
+const FORCE: f64 = 0.001;
+const GRAVITY: f64 = 0.0025;
+
+/// The under-powered car in a valley; actions 0 (left), 1 (none), 2 (right).
+#[derive(Debug, Clone)]
+pub struct MountainCar {
+    state: [f64; 2],
+    obs: [f32; 2],
+    rng: Rng,
+}
+
+impl MountainCar {
+    /// A MountainCar whose resets draw from a generator seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        MountainCar { state: [0.0; 2], obs: [0.0; 2], rng: Rng::new(seed) }
+    }
+}
+
+impl Env for MountainCar {
+    fn observation_space(&self) -> BoxSpace {
+        BoxSpace {
+            low: vec![MIN_POSITION as f32, -MAX_SPEED as f32],
+            high: vec![MAX_POSITION as f32, MAX_SPEED as f32],
+        }
+    }
+    fn action_count(&self) -> usize {
+        3
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        reseed(&mut self.rng, seed);
+        self.state = [self.rng.uniform_range(-0.6, -0.4), 0.0];
+        cast_obs(&self.state, &mut self.obs);
+        &self.obs
+    }
+    fn step(&mut self, action: usize) -> Step<'_> {
+        let [mut position, mut velocity] = self.state;
+        velocity += (action as f64 - 1.0) * FORCE + (3.0 * position).cos() * (-GRAVITY);
+        velocity = velocity.clamp(-MAX_SPEED, MAX_SPEED);
+        position += velocity;
+        position = position.clamp(MIN_POSITION, MAX_POSITION);
+        if position == MIN_POSITION && velocity < 0.0 {
+            velocity = 0.0;
+        }
+        let terminated = position >= GOAL_POSITION && velocity >= GOAL_VELOCITY;
+        self.state = [position, velocity];
+        cast_obs(&self.state, &mut self.obs);
+        Step { obs: &self.obs, reward: -1.0, terminated, truncated: false }
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+}
+
+impl StateEnv for MountainCar {
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+    fn set_state(&mut self, state: &[f64]) {
+        self.state.copy_from_slice(state);
+        cast_obs(&self.state, &mut self.obs);
+    }
+}

@@ -1,0 +1,10 @@
+//! maces: multi-agent deep reinforcement learning with cooperative experience sharing (MACES).
+//!
+//! Layers, lowest first: [`rng`], [`env`], [`nn`], [`replay`] know nothing of agents;
+//! [`agent`] builds a Double DQN learner on them; [`experiment`] runs seeded trials of
+//! agents from a config file and writes results; [`bench`] measures speed.
+
+pub mod rng;
+pub mod env;
+pub mod nn;
+pub mod replay;

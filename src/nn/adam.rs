@@ -1,0 +1,45 @@
+//! Adam optimiser with PyTorch's update formula (no AMSGrad, no weight decay).
+
+use super::Real;
+
+/// Adam state for one flat parameter vector.
+#[derive(Debug, Clone)]
+pub struct Adam<T> {
+    lr: T,
+    beta1: T,
+    beta2: T,
+    eps: T,
+    m: Vec<T>,
+    v: Vec<T>,
+    t: i32,
+}
+
+impl<T: Real> Adam<T> {
+    /// Adam for `n` parameters with learning rate `lr`, betas (0.9, 0.999), ε = 1e-8.
+    pub fn new(n: usize, lr: f64) -> Self {
+        let c = |x: f64| T::from(x).unwrap_or_else(T::zero);
+        Adam { lr: c(lr), beta1: c(0.9), beta2: c(0.999), eps: c(1e-8), m: vec![T::zero(); n], v: vec![T::zero(); n], t: 0 }
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> i32 {
+        self.t
+    }
+
+    /// One update of `params` with gradient `grad`, as `torch.optim.Adam.step`.
+    pub fn step(&mut self, params: &mut [T], grad: &[T]) {
+        self.t += 1;
+        let one = T::one();
+        let bc1 = one - self.beta1.powi(self.t);
+        let bc2 = one - self.beta2.powi(self.t);
+        let step_size = self.lr / bc1;
+        let bc2_sqrt = bc2.sqrt();
+        let (b1, b2) = (self.beta1, self.beta2);
+        for (((p, g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
+            *m = *m + (*g - *m) * (one - b1);
+            *v = *v * b2 + (one - b2) * *g * *g;
+            let denom = v.sqrt() / bc2_sqrt + self.eps;
+            *p = *p - step_size * (*m / denom);
+        }
+    }
+}

@@ -1,0 +1,374 @@
+//! Small dense networks with explicit backward, PyTorch-default init, losses and Adam.
+//!
+//! Invariant: parameters live in one flat vector per network (PyTorch layout: for each
+//! layer `W[out][in]` then `b[out]`), and batched activations are stored feature-major
+//! (`[feature][batch_stride]`, the batch padded to a multiple of [`LANES`]) so that every
+//! inner loop runs over contiguous batch lanes in a fixed order: results are bit-identical
+//! from run to run and vectorise without a gemm call (measured faster than a gemm call per
+//! layer at these sizes, see DESIGN.md).
+
+mod adam;
+
+pub use adam::Adam;
+
+use crate::rng::Rng;
+use std::fmt::Debug;
+
+/// Batch lanes per chunk; batches are padded to a multiple of this.
+pub const LANES: usize = 8;
+
+/// Floating-point element type of a network (f32 for training, f64 for conformance tests).
+pub trait Real: num_traits::Float + Default + Debug + Send + Sync + std::iter::Sum + 'static {}
+impl Real for f32 {}
+impl Real for f64 {}
+
+/// Rounds a batch size up to the padded stride.
+pub fn padded(batch: usize) -> usize {
+    batch.div_ceil(LANES) * LANES
+}
+
+/// Errors of the network module.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum NnError {
+    /// Fewer than two layer sizes, or a zero size.
+    #[error("network sizes {0:?} must have at least an input and an output, all > 0")]
+    BadSizes(Vec<usize>),
+}
+
+/// A multilayer perceptron with ReLU after every layer but the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    /// Offset of each layer's weights in the flat vector; biases follow the weights.
+    offsets: Vec<usize>,
+    n_params: usize,
+}
+
+/// Per-layer outputs of a batched forward pass, kept for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct Activations<T> {
+    stride: usize,
+    outs: Vec<Vec<T>>,
+    /// Scratch for the gradient flowing backward.
+    delta: Vec<T>,
+    delta_next: Vec<T>,
+}
+
+impl<T: Real> Activations<T> {
+    /// The output of the last layer (`[out][stride]`).
+    pub fn output(&self) -> &[T] {
+        self.outs.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+    /// The batch stride these activations were computed with.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+}
+
+impl Mlp {
+    /// An MLP with the given layer sizes (input, hidden…, output).
+    pub fn new(sizes: &[usize]) -> Result<Self, NnError> {
+        if sizes.len() < 2 || sizes.contains(&0) {
+            return Err(NnError::BadSizes(sizes.to_vec()));
+        }
+        let mut offsets = Vec::new();
+        let mut n = 0;
+        for w in sizes.windows(2) {
+            offsets.push(n);
+            n += w[0] * w[1] + w[1];
+        }
+        Ok(Mlp { sizes: sizes.to_vec(), offsets, n_params: n })
+    }
+
+    /// Layer sizes.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+    /// Total number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.n_params
+    }
+    /// Number of layers (weight matrices).
+    pub fn n_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+    /// (weight offset, bias offset, fan_in, fan_out) of layer `l`.
+    pub fn layer(&self, l: usize) -> (usize, usize, usize, usize) {
+        let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+        (self.offsets[l], self.offsets[l] + i * o, i, o)
+    }
+
+    /// PyTorch-default initial parameters: weights and biases U(±1/√fan_in).
+    pub fn init<T: Real>(&self, rng: &mut Rng) -> Vec<T> {
+        let mut p = vec![T::zero(); self.n_params];
+        for l in 0..self.n_layers() {
+            let (w, b, i, o) = self.layer(l);
+            let bound = 1.0 / (i as f64).sqrt();
+            for x in &mut p[w..b + o] {
+                *x = T::from(rng.uniform_range(-bound, bound)).unwrap_or_else(T::zero);
+            }
+        }
+        p
+    }
+
+    /// Batched forward pass on `x` (`[in][stride]`); fills `acts` and returns the output.
+    pub fn forward<'a, T: Real>(&self, params: &[T], x: &[T], stride: usize, acts: &'a mut Activations<T>) -> &'a [T] {
+        debug_assert_eq!(stride % LANES, 0);
+        debug_assert_eq!(x.len(), self.input_dim() * stride);
+        acts.stride = stride;
+        acts.outs.resize_with(self.n_layers(), Vec::new);
+        for l in 0..self.n_layers() {
+            let (wo, bo, ni, no) = self.layer(l);
+            let (before, rest) = acts.outs.split_at_mut(l);
+            let input: &[T] = if l == 0 { x } else { &before[l - 1] };
+            let out = &mut rest[0];
+            out.resize(no * stride, T::zero());
+            let relu = l + 1 < self.n_layers();
+            for o in 0..no {
+                let row = &params[wo + o * ni..wo + (o + 1) * ni];
+                let y = &mut out[o * stride..(o + 1) * stride];
+                y.fill(params[bo + o]);
+                for (i, &w) in row.iter().enumerate() {
+                    let xi = &input[i * stride..(i + 1) * stride];
+                    for (yb, &xb) in y.iter_mut().zip(xi) {
+                        *yb = *yb + w * xb;
+                    }
+                }
+                if relu {
+                    for yb in y.iter_mut() {
+                        *yb = yb.max(T::zero());
+                    }
+                }
+            }
+        }
+        acts.output()
+    }
+
+    /// Forward pass for one input vector; `scratch` is reused between calls.
+    pub fn forward_one<'a, T: Real>(&self, params: &[T], x: &[T], scratch: &'a mut [Vec<T>; 2]) -> &'a [T] {
+        let [a, b] = scratch;
+        a.clear();
+        a.extend_from_slice(x);
+        for l in 0..self.n_layers() {
+            let (wo, bo, ni, no) = self.layer(l);
+            b.clear();
+            for o in 0..no {
+                let row = &params[wo + o * ni..wo + (o + 1) * ni];
+                let mut s = params[bo + o];
+                for (w, xi) in row.iter().zip(a.iter()) {
+                    s = s + *w * *xi;
+                }
+                if l + 1 < self.n_layers() {
+                    s = s.max(T::zero());
+                }
+                b.push(s);
+            }
+            std::mem::swap(a, b);
+        }
+        a
+    }
+
+    /// Backward pass: given dL/d(output) in `dy` (`[out][stride]`, zero in padding lanes),
+    /// writes dL/d(params) into `grad` (overwritten). `x` is the input of the forward pass.
+    pub fn backward<T: Real>(&self, params: &[T], x: &[T], acts: &mut Activations<T>, dy: &[T], grad: &mut [T]) {
+        let stride = acts.stride;
+        let nl = self.n_layers();
+        acts.delta.clear();
+        acts.delta.extend_from_slice(dy);
+        for l in (0..nl).rev() {
+            let (wo, bo, ni, no) = self.layer(l);
+            let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
+            let delta = &acts.delta;
+            for o in 0..no {
+                let d = &delta[o * stride..(o + 1) * stride];
+                grad[bo + o] = lane_sum(d);
+                for i in 0..ni {
+                    grad[wo + o * ni + i] = lane_dot(d, &input[i * stride..(i + 1) * stride]);
+                }
+            }
+            if l == 0 {
+                break;
+            }
+            // delta_prev[i][b] = relu'(input[i][b]) * Σ_o W[o][i] delta[o][b]
+            let next = &mut acts.delta_next;
+            next.clear();
+            next.resize(ni * stride, T::zero());
+            for o in 0..no {
+                let d = &delta[o * stride..(o + 1) * stride];
+                for i in 0..ni {
+                    let w = params[wo + o * ni + i];
+                    let p = &mut next[i * stride..(i + 1) * stride];
+                    for (pb, &db) in p.iter_mut().zip(d) {
+                        *pb = *pb + w * db;
+                    }
+                }
+            }
+            for (pb, &ab) in next.iter_mut().zip(input) {
+                if ab <= T::zero() {
+                    *pb = T::zero();
+                }
+            }
+            std::mem::swap(&mut acts.delta, &mut acts.delta_next);
+        }
+    }
+}
+
+/// Sum of a lane-padded slice with [`LANES`] partial sums, combined in a fixed order.
+#[inline]
+fn lane_sum<T: Real>(a: &[T]) -> T {
+    let mut acc = [T::zero(); LANES];
+    for c in a.chunks_exact(LANES) {
+        for k in 0..LANES {
+            acc[k] = acc[k] + c[k];
+        }
+    }
+    fold_lanes(acc)
+}
+
+/// Dot product of two lane-padded slices, in the same fixed order as [`lane_sum`].
+#[inline]
+fn lane_dot<T: Real>(a: &[T], b: &[T]) -> T {
+    let mut acc = [T::zero(); LANES];
+    for (ca, cb) in a.chunks_exact(LANES).zip(b.chunks_exact(LANES)) {
+        for k in 0..LANES {
+            acc[k] = acc[k] + ca[k] * cb[k];
+        }
+    }
+    fold_lanes(acc)
+}
+
+#[inline]
+fn fold_lanes<T: Real>(acc: [T; LANES]) -> T {
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+/// Mean squared error over the first `n` lanes of `pred` against `target`, optionally
+/// importance-weighted; writes dL/dpred into `dpred` (zero elsewhere) and returns the loss.
+pub fn mse<T: Real>(pred: &[T], target: &[T], weights: Option<&[T]>, n: usize, dpred: &mut [T]) -> T {
+    let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
+    let two = T::one() + T::one();
+    dpred.fill(T::zero());
+    let mut loss = T::zero();
+    for b in 0..n {
+        let e = pred[b] - target[b];
+        let w = weights.map_or(T::one(), |w| w[b]);
+        loss = loss + w * e * e;
+        dpred[b] = two * w * e * inv_n;
+    }
+    loss * inv_n
+}
+
+/// Scales `grad` so its L2 norm is at most `max_norm` (PyTorch `clip_grad_norm_`); returns the norm before.
+pub fn clip_grad_norm<T: Real>(grad: &mut [T], max_norm: T) -> T {
+    let norm = grad.iter().map(|g| *g * *g).sum::<T>().sqrt();
+    let coef = max_norm / (norm + T::from(1e-6).unwrap_or_else(T::zero));
+    if coef < T::one() {
+        for g in grad.iter_mut() {
+            *g = *g * coef;
+        }
+    }
+    norm
+}
+
+/// Soft target update `target ← target + τ (online − target)`.
+pub fn soft_update<T: Real>(target: &mut [T], online: &[T], tau: T) {
+    for (t, o) in target.iter_mut().zip(online) {
+        *t = *t + tau * (*o - *t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn loss_of(net: &Mlp, p: &[f64], x: &[f64], stride: usize, n: usize, a: &[usize], y: &[f64]) -> f64 {
+        let mut acts = Activations::default();
+        let out = net.forward(p, x, stride, &mut acts);
+        (0..n).map(|b| (out[a[b] * stride + b] - y[b]).powi(2)).sum::<f64>() / n as f64
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let net = Mlp::new(&[4, 16, 8, 2]).unwrap();
+        let mut rng = Rng::new(11);
+        let p: Vec<f64> = net.init(&mut rng);
+        let n = 13;
+        let stride = padded(n);
+        let mut x = vec![0.0; 4 * stride];
+        for i in 0..4 {
+            for b in 0..n {
+                x[i * stride + b] = rng.uniform_range(-2.0, 2.0);
+            }
+        }
+        let a: Vec<usize> = (0..n).map(|b| b % 2).collect();
+        let y: Vec<f64> = (0..n).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+        let mut acts = Activations::default();
+        let out = net.forward(&p, &x, stride, &mut acts).to_vec();
+        let mut dy = vec![0.0; 2 * stride];
+        for b in 0..n {
+            dy[a[b] * stride + b] = 2.0 * (out[a[b] * stride + b] - y[b]) / n as f64;
+        }
+        let mut g = vec![0.0; net.n_params()];
+        net.backward(&p, &x, &mut acts, &dy, &mut g);
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        for k in 0..net.n_params() {
+            let mut pp = p.clone();
+            pp[k] += h;
+            let lp = loss_of(&net, &pp, &x, stride, n, &a, &y);
+            pp[k] -= 2.0 * h;
+            let lm = loss_of(&net, &pp, &x, stride, n, &a, &y);
+            let fd = (lp - lm) / (2.0 * h);
+            worst = worst.max((fd - g[k]).abs() / (1e-6 + fd.abs().max(g[k].abs())));
+        }
+        assert!(worst < 1e-5, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn forward_one_matches_batched_forward() {
+        let net = Mlp::new(&[3, 5, 2]).unwrap();
+        let p: Vec<f32> = net.init(&mut Rng::new(2));
+        let x1 = [0.3f32, -1.0, 2.0];
+        let mut x = vec![0.0f32; 3 * LANES];
+        for i in 0..3 {
+            x[i * LANES] = x1[i];
+        }
+        let mut acts = Activations::default();
+        let batched = net.forward(&p, &x, LANES, &mut acts);
+        let mut scratch = [Vec::new(), Vec::new()];
+        let one = net.forward_one(&p, &x1, &mut scratch);
+        assert_eq!(one[0], batched[0]);
+        assert_eq!(one[1], batched[LANES]);
+    }
+
+    #[test]
+    fn init_within_pytorch_bounds() {
+        let net = Mlp::new(&[4, 16]).unwrap();
+        let p: Vec<f64> = net.init(&mut Rng::new(5));
+        assert!(p.iter().all(|v| v.abs() <= 0.5));
+        assert!(p.iter().any(|v| v.abs() > 0.4));
+    }
+
+    #[test]
+    fn bad_sizes_are_rejected() {
+        assert!(Mlp::new(&[4]).is_err());
+        assert!(Mlp::new(&[4, 0, 2]).is_err());
+    }
+
+    #[test]
+    fn clipping_bounds_the_norm() {
+        let mut g = vec![3.0f64, 4.0];
+        let before = clip_grad_norm(&mut g, 1.0);
+        assert_eq!(before, 5.0);
+        let after = (g[0] * g[0] + g[1] * g[1]).sqrt();
+        assert!((after - 1.0).abs() < 1e-6);
+    }
+}

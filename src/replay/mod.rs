@@ -1,0 +1,450 @@
+//! Experience replay: a ring buffer of transitions stored as structure of arrays, with
+//! uniform sampling without replacement, or prioritized sampling on a sum tree.
+//!
+//! Invariant: pushing a transition never allocates; the slot written is `pos`, and when
+//! the buffer is full it evicts the oldest transition (FIFO), as the original deque did.
+
+mod sum_tree;
+
+pub use sum_tree::{ExtremumTree, SumTree};
+
+use crate::nn::padded;
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+/// One transition, borrowed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition<'a> {
+    /// State before the action.
+    pub s: &'a [f32],
+    /// Action taken.
+    pub a: u32,
+    /// Reward received.
+    pub r: f32,
+    /// The next state is terminal for bootstrapping (no γ·Q(s′) term).
+    pub terminal: bool,
+    /// State after the action.
+    pub s2: &'a [f32],
+}
+
+/// FIFO ring of transitions, structure of arrays.
+#[derive(Debug, Clone)]
+pub struct RingBuffer {
+    dim: usize,
+    capacity: usize,
+    len: usize,
+    pos: usize,
+    s: Vec<f32>,
+    s2: Vec<f32>,
+    a: Vec<u32>,
+    r: Vec<f32>,
+    terminal: Vec<u8>,
+}
+
+impl RingBuffer {
+    /// An empty buffer of `capacity` transitions with states of `dim` floats.
+    pub fn new(capacity: usize, dim: usize) -> Self {
+        RingBuffer {
+            dim,
+            capacity,
+            len: 0,
+            pos: 0,
+            s: vec![0.0; capacity * dim],
+            s2: vec![0.0; capacity * dim],
+            a: vec![0; capacity],
+            r: vec![0.0; capacity],
+            terminal: vec![0; capacity],
+        }
+    }
+    /// Number of stored transitions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// True when nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// Maximum number of transitions.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+    /// State width.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// The slot the next push writes.
+    pub fn next_slot(&self) -> usize {
+        self.pos
+    }
+    /// Appends `t`, evicting the oldest when full; returns the slot written.
+    #[inline]
+    pub fn push(&mut self, t: &Transition) -> usize {
+        let p = self.pos;
+        let d = self.dim;
+        self.s[p * d..(p + 1) * d].copy_from_slice(t.s);
+        self.s2[p * d..(p + 1) * d].copy_from_slice(t.s2);
+        self.a[p] = t.a;
+        self.r[p] = t.r;
+        self.terminal[p] = u8::from(t.terminal);
+        self.pos = (p + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        p
+    }
+    /// The transition in slot `i`.
+    pub fn get(&self, i: usize) -> Transition<'_> {
+        let d = self.dim;
+        Transition {
+            s: &self.s[i * d..(i + 1) * d],
+            a: self.a[i],
+            r: self.r[i],
+            terminal: self.terminal[i] != 0,
+            s2: &self.s2[i * d..(i + 1) * d],
+        }
+    }
+    /// Copies the slots `batch.idx` into the batch's feature-major arrays.
+    pub fn gather(&self, batch: &mut Batch) {
+        let n = batch.idx.len();
+        let stride = padded(n);
+        let d = self.dim;
+        batch.n = n;
+        batch.stride = stride;
+        batch.s.clear();
+        batch.s.resize(d * stride, 0.0);
+        batch.s2.clear();
+        batch.s2.resize(d * stride, 0.0);
+        batch.a.clear();
+        batch.r.clear();
+        batch.terminal.clear();
+        for (b, &i) in batch.idx.iter().enumerate() {
+            for k in 0..d {
+                batch.s[k * stride + b] = self.s[i * d + k];
+                batch.s2[k * stride + b] = self.s2[i * d + k];
+            }
+            batch.a.push(self.a[i] as usize);
+            batch.r.push(self.r[i]);
+            batch.terminal.push(f32::from(self.terminal[i]));
+        }
+    }
+    /// Bytes of heap memory held.
+    pub fn memory_bytes(&self) -> usize {
+        (self.s.len() + self.s2.len() + self.r.len()) * 4 + self.a.len() * 4 + self.terminal.len()
+    }
+}
+
+/// A sampled mini-batch, feature-major (`s[k * stride + b]`), padded to `stride` lanes.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    /// Number of samples.
+    pub n: usize,
+    /// Padded lane count.
+    pub stride: usize,
+    /// Buffer slots sampled.
+    pub idx: Vec<usize>,
+    /// States, `[dim][stride]`.
+    pub s: Vec<f32>,
+    /// Actions.
+    pub a: Vec<usize>,
+    /// Rewards.
+    pub r: Vec<f32>,
+    /// 1.0 where the next state is terminal.
+    pub terminal: Vec<f32>,
+    /// Next states, `[dim][stride]`.
+    pub s2: Vec<f32>,
+    /// Importance-sampling weights (prioritized replay only; empty otherwise).
+    pub w: Vec<f32>,
+}
+
+/// How a prioritized buffer turns TD errors into priorities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PriorityRule {
+    /// Standard PER: |δ| + ε.
+    AbsTd,
+    /// fasterRL: w·δ² + 1e-5 (importance-weighted squared TD error).
+    WeightedSquaredTd,
+}
+
+/// How importance weights are normalised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightNorm {
+    /// Divide by the largest weight in the batch (fasterRL, Lapan).
+    BatchMax,
+    /// Divide by the largest possible weight, (N·min P)^−β (OpenAI baselines).
+    GlobalMin,
+}
+
+/// Settings of prioritized experience replay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerConfig {
+    /// Priority exponent α.
+    pub alpha: f64,
+    /// Initial importance exponent β₀.
+    pub beta_start: f64,
+    /// Env steps over which β grows by 1 − β₀.
+    pub beta_frames: u64,
+    /// ε added to |δ| under `AbsTd`.
+    pub eps: f64,
+    /// Priority rule.
+    pub priority: PriorityRule,
+    /// Cap β at 1 (standard); fasterRL lets it grow without bound.
+    pub beta_cap: bool,
+    /// Weight normalisation.
+    pub weight_norm: WeightNorm,
+}
+
+impl PerConfig {
+    /// β after `frames` env steps.
+    pub fn beta_at(&self, frames: u64) -> f64 {
+        let b = self.beta_start + frames as f64 * (1.0 - self.beta_start) / self.beta_frames as f64;
+        if self.beta_cap { b.min(1.0) } else { b }
+    }
+}
+
+/// Priorities of the slots of a ring buffer.
+#[derive(Debug, Clone)]
+pub struct Priorities {
+    cfg: PerConfig,
+    /// Raw priorities p_i (before α).
+    raw: Vec<f32>,
+    /// p_i^α for sampling.
+    sum: SumTree,
+    min: ExtremumTree,
+    max: ExtremumTree,
+}
+
+impl Priorities {
+    /// Zero priorities for `capacity` slots.
+    pub fn new(capacity: usize, cfg: PerConfig) -> Self {
+        Priorities {
+            cfg,
+            raw: vec![0.0; capacity],
+            sum: SumTree::new(capacity),
+            min: ExtremumTree::new(capacity, false),
+            max: ExtremumTree::new(capacity, true),
+        }
+    }
+    /// The config.
+    pub fn config(&self) -> &PerConfig {
+        &self.cfg
+    }
+    /// Raw priority of slot `i`.
+    pub fn get(&self, i: usize) -> f32 {
+        self.raw[i]
+    }
+    /// Sets the raw priority of slot `i`.
+    pub fn set(&mut self, i: usize, p: f32) {
+        self.raw[i] = p;
+        let pa = (p as f64).powf(self.cfg.alpha);
+        self.sum.set(i, pa);
+        self.min.set(i, pa as f32);
+        self.max.set(i, p);
+    }
+    /// Priority for a new transition: the largest stored priority, or 1 when empty.
+    pub fn insert_priority(&self) -> f32 {
+        let m = self.max.root();
+        if m > 0.0 { m } else { 1.0 }
+    }
+    /// Probability mass p_i^α of slot `i` over the total.
+    pub fn probability(&self, i: usize) -> f64 {
+        self.sum.get(i) / self.sum.total()
+    }
+    /// Draws `n` slots with replacement, P(i) ∝ p_i^α, among the first `len` slots.
+    pub fn sample(&self, rng: &mut Rng, len: usize, n: usize, out: &mut Vec<usize>) {
+        out.clear();
+        let total = self.sum.total();
+        for _ in 0..n {
+            out.push(self.sum.find(rng.uniform() * total, len));
+        }
+    }
+    /// Normalised importance weights (n·P(i))^−β for the slots in `idx`.
+    pub fn weights(&self, idx: &[usize], len: usize, beta: f64, out: &mut Vec<f32>) {
+        out.clear();
+        let total = self.sum.total();
+        let n = len as f64;
+        for &i in idx {
+            out.push((n * self.sum.get(i) / total).powf(-beta) as f32);
+        }
+        let norm = match self.cfg.weight_norm {
+            WeightNorm::BatchMax => out.iter().copied().fold(0.0f32, f32::max),
+            WeightNorm::GlobalMin => (n * self.min.root() as f64 / total).powf(-beta) as f32,
+        };
+        if norm > 0.0 && norm.is_finite() {
+            for w in out.iter_mut() {
+                *w /= norm;
+            }
+        }
+    }
+    /// Writes new priorities from TD errors `td` (and weights `w`) for the slots `idx`, in order.
+    pub fn update(&mut self, idx: &[usize], td: &[f32], w: &[f32]) {
+        for (k, &i) in idx.iter().enumerate() {
+            let p = match self.cfg.priority {
+                PriorityRule::AbsTd => td[k].abs() + self.cfg.eps as f32,
+                PriorityRule::WeightedSquaredTd => w[k] * td[k] * td[k] + 1e-5,
+            };
+            self.set(i, p);
+        }
+    }
+    /// Bytes of heap memory held.
+    pub fn memory_bytes(&self) -> usize {
+        self.raw.len() * 4 + self.sum.memory_bytes() + self.min.memory_bytes() + self.max.memory_bytes()
+    }
+}
+
+/// A replay buffer: the ring, with priorities when prioritized replay is on.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// The transitions.
+    pub ring: RingBuffer,
+    /// Priorities, for prioritized replay.
+    pub prio: Option<Priorities>,
+}
+
+impl Replay {
+    /// A uniform buffer, or a prioritized one when `per` is given.
+    pub fn new(capacity: usize, dim: usize, per: Option<PerConfig>) -> Self {
+        Replay { ring: RingBuffer::new(capacity, dim), prio: per.map(|c| Priorities::new(capacity, c)) }
+    }
+    /// Number of stored transitions.
+    pub fn len(&self) -> usize {
+        self.ring.len()
+    }
+    /// True when nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.ring.is_empty()
+    }
+    /// Stores `t` (at the current maximum priority when prioritized); returns its slot.
+    #[inline]
+    pub fn push(&mut self, t: &Transition) -> usize {
+        let p = self.prio.as_ref().map(|pr| pr.insert_priority());
+        let slot = self.ring.push(t);
+        if let (Some(pr), Some(p)) = (self.prio.as_mut(), p) {
+            pr.set(slot, p);
+        }
+        slot
+    }
+    /// Samples `n` transitions into `batch`: distinct uniform slots, or prioritized draws
+    /// with replacement plus importance weights for exponent `beta`.
+    pub fn sample(&self, rng: &mut Rng, n: usize, beta: f64, batch: &mut Batch) {
+        let len = self.ring.len();
+        match &self.prio {
+            None => {
+                batch.idx.clear();
+                batch.idx.resize(n, 0);
+                rng.distinct_below(len, &mut batch.idx);
+                batch.w.clear();
+            }
+            Some(pr) => {
+                pr.sample(rng, len, n, &mut batch.idx);
+                pr.weights(&batch.idx, len, beta, &mut batch.w);
+            }
+        }
+        self.ring.gather(batch);
+    }
+    /// Bytes of heap memory held.
+    pub fn memory_bytes(&self) -> usize {
+        self.ring.memory_bytes() + self.prio.as_ref().map_or(0, |p| p.memory_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(x: f32) -> ([f32; 2], [f32; 2]) {
+        ([x, -x], [x + 1.0, x])
+    }
+
+    #[test]
+    fn ring_evicts_oldest() {
+        let mut r = RingBuffer::new(3, 2);
+        for k in 0..5 {
+            let (s, s2) = t(k as f32);
+            r.push(&Transition { s: &s, a: k, r: k as f32, terminal: k % 2 == 0, s2: &s2 });
+        }
+        assert_eq!(r.len(), 3);
+        let rewards: Vec<f32> = (0..3).map(|i| r.get(i).r).collect();
+        assert_eq!(rewards, vec![3.0, 4.0, 2.0]);
+        assert_eq!(r.get(1).s, &[4.0, -4.0]);
+        assert!(r.get(1).terminal);
+    }
+
+    #[test]
+    fn gather_is_feature_major_and_padded() {
+        let mut r = RingBuffer::new(10, 2);
+        for k in 0..10 {
+            let (s, s2) = t(k as f32);
+            r.push(&Transition { s: &s, a: k % 2, r: 1.0, terminal: false, s2: &s2 });
+        }
+        let mut b = Batch { idx: vec![7, 2, 9], ..Default::default() };
+        r.gather(&mut b);
+        assert_eq!(b.stride, 8);
+        assert_eq!(b.s[0..3], [7.0, 2.0, 9.0]);
+        assert_eq!(b.s[8..11], [-7.0, -2.0, -9.0]);
+        assert_eq!(b.s2[0..3], [8.0, 3.0, 10.0]);
+        assert_eq!(b.a, vec![1, 0, 1]);
+    }
+
+    #[test]
+    fn cartpole_buffer_fits_in_two_megabytes() {
+        let per = PerConfig {
+            alpha: 0.6,
+            beta_start: 0.4,
+            beta_frames: 10_000,
+            eps: 1e-6,
+            priority: PriorityRule::AbsTd,
+            beta_cap: true,
+            weight_norm: WeightNorm::GlobalMin,
+        };
+        let uniform = Replay::new(20_000, 4, None);
+        let prioritized = Replay::new(20_000, 4, Some(per));
+        assert!(uniform.memory_bytes() <= 2_000_000, "{}", uniform.memory_bytes());
+        assert!(prioritized.memory_bytes() <= 2_000_000, "{}", prioritized.memory_bytes());
+    }
+
+    #[test]
+    fn beta_schedule_caps_only_when_asked() {
+        let mut c = PerConfig {
+            alpha: 0.6,
+            beta_start: 0.4,
+            beta_frames: 10_000,
+            eps: 1e-6,
+            priority: PriorityRule::WeightedSquaredTd,
+            beta_cap: false,
+            weight_norm: WeightNorm::BatchMax,
+        };
+        assert!((c.beta_at(30_000) - 2.2).abs() < 1e-12);
+        c.beta_cap = true;
+        assert_eq!(c.beta_at(30_000), 1.0);
+        assert!((c.beta_at(5_000) - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn prioritized_insert_and_update() {
+        let cfg = PerConfig {
+            alpha: 1.0,
+            beta_start: 1.0,
+            beta_frames: 1,
+            eps: 0.0,
+            priority: PriorityRule::AbsTd,
+            beta_cap: true,
+            weight_norm: WeightNorm::BatchMax,
+        };
+        let mut r = Replay::new(4, 2, Some(cfg));
+        let (s, s2) = t(0.0);
+        for _ in 0..4 {
+            r.push(&Transition { s: &s, a: 0, r: 0.0, terminal: false, s2: &s2 });
+        }
+        let pr = r.prio.as_mut().unwrap();
+        assert_eq!(pr.get(3), 1.0);
+        pr.update(&[0, 1, 0], &[2.0, -3.0, 0.5], &[1.0, 1.0, 1.0]);
+        assert_eq!((pr.get(0), pr.get(1)), (0.5, 3.0), "last write wins");
+        assert_eq!(pr.insert_priority(), 3.0);
+        let mut w = Vec::new();
+        pr.weights(&[1, 2], 4, 1.0, &mut w);
+        // P = [0.5, 3, 1, 1] / 5.5; weights (4P)^-1, normalised by the batch max.
+        let w1 = 1.0 / (4.0 * 3.0 / 5.5);
+        let w2 = 1.0 / (4.0 * 1.0 / 5.5);
+        assert!((w[0] - (w1 / w2) as f32).abs() < 1e-6 && (w[1] - 1.0).abs() < 1e-6);
+    }
+}

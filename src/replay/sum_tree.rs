@@ -1,0 +1,151 @@
+//! Segment trees over the replay slots: sums (for proportional sampling) and min/max.
+
+/// A complete binary tree over `leaves` slots (a power of two) holding sums of priorities.
+#[derive(Debug, Clone)]
+pub struct SumTree {
+    leaves: usize,
+    nodes: Vec<f64>,
+}
+
+impl SumTree {
+    /// A tree with room for `capacity` slots, all zero.
+    pub fn new(capacity: usize) -> Self {
+        let leaves = capacity.max(1).next_power_of_two();
+        SumTree { leaves, nodes: vec![0.0; 2 * leaves] }
+    }
+    /// Sum over all slots.
+    pub fn total(&self) -> f64 {
+        self.nodes[1]
+    }
+    /// Value of slot `i`.
+    pub fn get(&self, i: usize) -> f64 {
+        self.nodes[self.leaves + i]
+    }
+    /// Sets slot `i` to `value` and updates the sums above it.
+    pub fn set(&mut self, i: usize, value: f64) {
+        let mut n = self.leaves + i;
+        self.nodes[n] = value;
+        while n > 1 {
+            n /= 2;
+            self.nodes[n] = self.nodes[2 * n] + self.nodes[2 * n + 1];
+        }
+    }
+    /// The slot whose prefix-sum interval contains `mass` (0 ≤ mass < total), never a
+    /// zero-valued slot when `len` valid slots have positive values.
+    pub fn find(&self, mut mass: f64, len: usize) -> usize {
+        let mut n = 1;
+        while n < self.leaves {
+            let left = self.nodes[2 * n];
+            if mass < left || self.nodes[2 * n + 1] <= 0.0 {
+                n *= 2;
+            } else {
+                mass -= left;
+                n = 2 * n + 1;
+            }
+        }
+        let mut i = n - self.leaves;
+        // Rounding can land past the last valid slot or on a zero slot; step back.
+        if i >= len {
+            i = len - 1;
+        }
+        while i > 0 && self.get(i) <= 0.0 {
+            i -= 1;
+        }
+        i
+    }
+    /// Bytes of heap memory held.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<f64>()
+    }
+}
+
+/// A tree of minima or maxima (f32) over the replay slots.
+#[derive(Debug, Clone)]
+pub struct ExtremumTree {
+    leaves: usize,
+    nodes: Vec<f32>,
+    is_max: bool,
+}
+
+impl ExtremumTree {
+    /// A min tree (`is_max` false, empty slots +∞) or max tree (empty slots 0).
+    pub fn new(capacity: usize, is_max: bool) -> Self {
+        let leaves = capacity.max(1).next_power_of_two();
+        let empty = if is_max { 0.0 } else { f32::INFINITY };
+        ExtremumTree { leaves, nodes: vec![empty; 2 * leaves], is_max }
+    }
+    /// Extremum over all slots.
+    pub fn root(&self) -> f32 {
+        self.nodes[1]
+    }
+    /// Sets slot `i`.
+    pub fn set(&mut self, i: usize, value: f32) {
+        let mut n = self.leaves + i;
+        self.nodes[n] = value;
+        while n > 1 {
+            n /= 2;
+            let (a, b) = (self.nodes[2 * n], self.nodes[2 * n + 1]);
+            self.nodes[n] = if self.is_max { a.max(b) } else { a.min(b) };
+        }
+    }
+    /// Bytes of heap memory held.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<f32>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn sampling_follows_priorities() {
+        // Chi-square goodness of fit of 200k draws against p_i / Σp, fixed seed.
+        let pri = [1.0, 0.0, 3.0, 0.5, 2.0, 7.5, 0.25, 1.75, 4.0];
+        let mut t = SumTree::new(pri.len());
+        for (i, p) in pri.iter().enumerate() {
+            t.set(i, *p);
+        }
+        let total: f64 = pri.iter().sum();
+        assert!((t.total() - total).abs() < 1e-12);
+        let mut rng = Rng::new(42);
+        let n = 200_000;
+        let mut counts = vec![0usize; pri.len()];
+        for _ in 0..n {
+            counts[t.find(rng.uniform() * t.total(), pri.len())] += 1;
+        }
+        assert_eq!(counts[1], 0, "a zero-priority slot was drawn");
+        let mut chi2 = 0.0;
+        for (c, p) in counts.iter().zip(pri) {
+            if p > 0.0 {
+                let e = n as f64 * p / total;
+                chi2 += (*c as f64 - e).powi(2) / e;
+            }
+        }
+        // 7 degrees of freedom: the 99.9 % quantile is 24.3.
+        assert!(chi2 < 24.3, "chi2 = {chi2}, counts {counts:?}");
+    }
+
+    #[test]
+    fn min_and_max_track_updates() {
+        let mut mn = ExtremumTree::new(5, false);
+        let mut mx = ExtremumTree::new(5, true);
+        for (i, v) in [3.0, 1.0, 4.0, 1.5, 9.0].iter().enumerate() {
+            mn.set(i, *v);
+            mx.set(i, *v);
+        }
+        assert_eq!((mn.root(), mx.root()), (1.0, 9.0));
+        mn.set(1, 5.0);
+        mx.set(4, 2.0);
+        assert_eq!((mn.root(), mx.root()), (1.5, 4.0));
+    }
+
+    #[test]
+    fn find_clamps_to_valid_slots() {
+        let mut t = SumTree::new(3);
+        t.set(0, 1.0);
+        t.set(1, 1.0);
+        assert_eq!(t.find(t.total() * (1.0 + 1e-12), 2), 1);
+    }
+}

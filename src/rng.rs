@@ -1,0 +1,165 @@
+//! Seeded random numbers: one portable generator type and the seed-derivation hash.
+//!
+//! Invariant: every random draw in maces goes through [`Rng`], created from a seed that
+//! [`derive_seed`] computes from the experiment seed and the (variant, trial, agent, purpose)
+//! tuple, so a run is reproduced bit for bit from its config and seed.
+
+use rand_core::{Rng as _, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+/// What a derived seed is used for; part of the seed-derivation tuple.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u64)]
+pub enum Purpose {
+    /// Initial weights of the Q-network.
+    NetworkInit = 1,
+    /// Environment resets.
+    Environment = 2,
+    /// ε-greedy exploration.
+    Exploration = 3,
+    /// Replay-buffer sampling for learning.
+    ReplaySampling = 4,
+    /// Sampling of experiences to share.
+    Sharing = 5,
+}
+
+/// SplitMix64 finaliser: a bijective 64-bit mixer.
+pub fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Seed for one (variant, trial, agent, purpose): SplitMix64 chained over the tuple.
+///
+/// `h = splitmix64(seed); for x in [variant, trial, agent, purpose]: h = splitmix64(h ^ x)`.
+/// `variant` is the variant's index in the file's order; this formula is version 1 and is
+/// recorded in every result line as `seed_scheme`.
+pub fn derive_seed(experiment_seed: u64, variant: u64, trial: u64, agent: u64, purpose: Purpose) -> u64 {
+    let mut h = splitmix64(experiment_seed);
+    for x in [variant, trial, agent, purpose as u64] {
+        h = splitmix64(h ^ x);
+    }
+    h
+}
+
+/// Name of the seed-derivation scheme, stored with results.
+pub const SEED_SCHEME: &str = "splitmix64-chain-v1";
+
+/// Portable seeded generator (PCG-64 MCG) with the few draws maces needs.
+#[derive(Debug, Clone)]
+pub struct Rng(Pcg64Mcg);
+
+impl Rng {
+    /// Generator seeded from a 64-bit seed.
+    pub fn new(seed: u64) -> Self {
+        Rng(Pcg64Mcg::seed_from_u64(seed))
+    }
+
+    /// Next raw 64-bit output.
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        self.0.next_u64()
+    }
+
+    /// Uniform f64 in [0, 1) with 53 random bits.
+    #[inline]
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform f64 in [low, high).
+    #[inline]
+    pub fn uniform_range(&mut self, low: f64, high: f64) -> f64 {
+        low + (high - low) * self.uniform()
+    }
+
+    /// Unbiased uniform integer in [0, n) (Lemire's method); `n` must be > 0.
+    #[inline]
+    pub fn below(&mut self, n: u64) -> u64 {
+        debug_assert!(n > 0);
+        let mut m = (self.next_u64() as u128) * (n as u128);
+        if (m as u64) < n {
+            let threshold = n.wrapping_neg() % n;
+            while (m as u64) < threshold {
+                m = (self.next_u64() as u128) * (n as u128);
+            }
+        }
+        (m >> 64) as u64
+    }
+
+    /// Fills `out` with `out.len()` distinct indices uniform in [0, n), in draw order.
+    ///
+    /// Rejection sampling: fast when `out.len()` is small against `n`; for dense draws
+    /// (more than a quarter of `n`) a partial Fisher–Yates shuffle is used instead.
+    pub fn distinct_below(&mut self, n: usize, out: &mut [usize]) {
+        let k = out.len();
+        assert!(k <= n, "cannot draw {k} distinct values below {n}");
+        if k * 4 <= n {
+            let mut i = 0;
+            while i < k {
+                let c = self.below(n as u64) as usize;
+                if !out[..i].contains(&c) {
+                    out[i] = c;
+                    i += 1;
+                }
+            }
+        } else {
+            let mut all: Vec<usize> = (0..n).collect();
+            for (i, slot) in out.iter_mut().enumerate() {
+                let j = i + self.below((n - i) as u64) as usize;
+                all.swap(i, j);
+                *slot = all[i];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derived_seeds_differ_per_component() {
+        let base = derive_seed(7, 0, 0, 0, Purpose::Environment);
+        assert_ne!(base, derive_seed(7, 1, 0, 0, Purpose::Environment));
+        assert_ne!(base, derive_seed(7, 0, 1, 0, Purpose::Environment));
+        assert_ne!(base, derive_seed(7, 0, 0, 1, Purpose::Environment));
+        assert_ne!(base, derive_seed(7, 0, 0, 0, Purpose::Exploration));
+        assert_ne!(base, derive_seed(8, 0, 0, 0, Purpose::Environment));
+        assert_eq!(base, derive_seed(7, 0, 0, 0, Purpose::Environment));
+    }
+
+    #[test]
+    fn splitmix_known_value() {
+        // Reference value of SplitMix64 from state 0 (first output of Vigna's generator).
+        assert_eq!(splitmix64(0), 0xE220_A839_7B1D_CDAF);
+    }
+
+    #[test]
+    fn below_is_in_range_and_roughly_uniform() {
+        let mut r = Rng::new(1);
+        let mut counts = [0u32; 6];
+        for _ in 0..60_000 {
+            counts[r.below(6) as usize] += 1;
+        }
+        for c in counts {
+            assert!((9_500..10_500).contains(&c), "{counts:?}");
+        }
+    }
+
+    #[test]
+    fn distinct_draws_are_distinct() {
+        let mut r = Rng::new(3);
+        for &(n, k) in &[(20_000usize, 32usize), (40, 32), (32, 32), (5, 0)] {
+            let mut out = vec![0; k];
+            r.distinct_below(n, &mut out);
+            let mut s = out.clone();
+            s.sort_unstable();
+            s.dedup();
+            assert_eq!(s.len(), k);
+            assert!(out.iter().all(|&x| x < n));
+        }
+    }
+}

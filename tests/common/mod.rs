@@ -1,0 +1,30 @@
+//! Shared helpers for integration tests: locating and loading fixtures.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The fixtures folder: `$MACES_FIXTURES`, or `../shared/fixtures` beside the crate.
+pub fn fixtures_dir() -> PathBuf {
+    match std::env::var_os("MACES_FIXTURES") {
+        Some(p) => PathBuf::from(p),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"),
+    }
+}
+
+/// Parses one fixture file as JSON, with a message naming the path when it fails.
+pub fn load_fixture(name: &str) -> serde_json::Value {
+    let path = fixtures_dir().join(name);
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("cannot read fixture {} (set MACES_FIXTURES): {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {} is not JSON: {e}", path.display()))
+}
+
+/// A JSON array of numbers as f64.
+pub fn f64s(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+}
+
+/// Relative difference, safe at zero.
+pub fn rel_err(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300).max(a.abs()).max(1e-12)
+}
