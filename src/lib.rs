@@ -8,3 +8,4 @@ pub mod rng;
 pub mod env;
 pub mod nn;
 pub mod replay;
+pub mod agent;

@@ -1,0 +1,166 @@
+//! The Double-DQN learning update on an MLP Q-network: targets, loss, backward, Adam.
+
+use crate::nn::{Activations, Adam, Mlp, Real, clip_grad_norm, mse, soft_update};
+
+/// A mini-batch as the learner reads it: states feature-major `[dim][stride]`.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchView<'a, T> {
+    /// Number of samples.
+    pub n: usize,
+    /// Padded lane count (multiple of `nn::LANES`).
+    pub stride: usize,
+    /// States.
+    pub s: &'a [T],
+    /// Actions.
+    pub a: &'a [usize],
+    /// Rewards.
+    pub r: &'a [T],
+    /// 1 where s′ is terminal (no bootstrap), else 0.
+    pub terminal: &'a [T],
+    /// Next states.
+    pub s2: &'a [T],
+    /// Importance weights (prioritized replay), or `None` for plain MSE.
+    pub w: Option<&'a [T]>,
+}
+
+/// Online and target Q-networks with their optimiser and reusable workspaces.
+#[derive(Debug, Clone)]
+pub struct QLearner<T> {
+    /// Network shape.
+    pub net: Mlp,
+    /// Online parameters θ.
+    pub online: Vec<T>,
+    /// Target parameters θ⁻.
+    pub target: Vec<T>,
+    /// Optimiser of θ.
+    pub adam: Adam<T>,
+    /// Discount γ.
+    pub gamma: T,
+    /// Double DQN (online net picks a*, target evaluates) or plain DQN (max of target).
+    pub double: bool,
+    /// Gradient-norm clip, if any.
+    pub grad_clip: Option<T>,
+    acts_s: Activations<T>,
+    acts_s2: Activations<T>,
+    acts_t: Activations<T>,
+    dq: Vec<T>,
+    /// Gradient of the last update.
+    pub grad: Vec<T>,
+    /// TD targets y of the last update.
+    pub y: Vec<T>,
+    /// Q(s, a) of the last update, before the step.
+    pub q_taken: Vec<T>,
+    /// TD errors Q(s, a) − y of the last update.
+    pub td: Vec<T>,
+    /// Greedy next actions a* of the last update.
+    pub a_star: Vec<usize>,
+    scratch: [Vec<T>; 2],
+}
+
+impl<T: Real> QLearner<T> {
+    /// A learner with the given online and target parameters.
+    pub fn new(net: Mlp, online: Vec<T>, target: Vec<T>, lr: f64, gamma: f64, double: bool, grad_clip: Option<f64>) -> Self {
+        let n = net.n_params();
+        let c = |x: f64| T::from(x).unwrap_or_else(T::zero);
+        QLearner {
+            adam: Adam::new(n, lr),
+            net,
+            online,
+            target,
+            gamma: c(gamma),
+            double,
+            grad_clip: grad_clip.map(c),
+            acts_s: Activations::default(),
+            acts_s2: Activations::default(),
+            acts_t: Activations::default(),
+            dq: Vec::new(),
+            grad: vec![T::zero(); n],
+            y: Vec::new(),
+            q_taken: Vec::new(),
+            td: Vec::new(),
+            a_star: Vec::new(),
+            scratch: [Vec::new(), Vec::new()],
+        }
+    }
+
+    /// Greedy action for one observation (first index on ties).
+    pub fn greedy(&mut self, obs: &[T]) -> usize {
+        let q = self.net.forward_one(&self.online, obs, &mut self.scratch);
+        argmax(q)
+    }
+
+    /// One gradient step on `b`; returns the loss before the step.
+    pub fn update(&mut self, b: &BatchView<T>) -> T {
+        let (n, stride) = (b.n, b.stride);
+        let na = self.net.output_dim();
+        let qt = self.net.forward(&self.target, b.s2, stride, &mut self.acts_t);
+        self.a_star.clear();
+        if self.double {
+            let qo = self.net.forward(&self.online, b.s2, stride, &mut self.acts_s2);
+            for k in 0..n {
+                self.a_star.push(argmax_strided(qo, k, stride, na));
+            }
+        } else {
+            for k in 0..n {
+                self.a_star.push(argmax_strided(qt, k, stride, na));
+            }
+        }
+        self.y.clear();
+        for k in 0..n {
+            let next = qt[self.a_star[k] * stride + k];
+            self.y.push(b.r[k] + self.gamma * (T::one() - b.terminal[k]) * next);
+        }
+        let q = self.net.forward(&self.online, b.s, stride, &mut self.acts_s);
+        self.q_taken.clear();
+        self.td.clear();
+        for k in 0..n {
+            let v = q[b.a[k] * stride + k];
+            self.q_taken.push(v);
+            self.td.push(v - self.y[k]);
+        }
+        let mut dtaken = vec![T::zero(); n];
+        let loss = mse(&self.q_taken, &self.y, b.w, n, &mut dtaken);
+        self.dq.clear();
+        self.dq.resize(na * stride, T::zero());
+        for k in 0..n {
+            self.dq[b.a[k] * stride + k] = dtaken[k];
+        }
+        self.net.backward(&self.online, b.s, &mut self.acts_s, &self.dq, &mut self.grad);
+        if let Some(c) = self.grad_clip {
+            clip_grad_norm(&mut self.grad, c);
+        }
+        self.adam.step(&mut self.online, &self.grad);
+        loss
+    }
+
+    /// Soft target update θ⁻ ← θ⁻ + τ(θ − θ⁻).
+    pub fn soft_update(&mut self, tau: T) {
+        soft_update(&mut self.target, &self.online, tau);
+    }
+
+    /// Hard target update θ⁻ ← θ.
+    pub fn sync_target(&mut self) {
+        self.target.copy_from_slice(&self.online);
+    }
+}
+
+/// Index of the largest value, first on ties.
+pub fn argmax<T: Real>(q: &[T]) -> usize {
+    let mut best = 0;
+    for (i, v) in q.iter().enumerate().skip(1) {
+        if *v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize {
+    let mut best = 0;
+    for a in 1..na {
+        if q[a * stride + k] > q[best * stride + k] {
+            best = a;
+        }
+    }
+    best
+}

@@ -1,0 +1,340 @@
+//! Double DQN agent: owns its environment, networks, replay buffer and generators, and
+//! plays with the per-step order of the original (spec §6).
+//!
+//! Invariant, per env step: act (ε-greedy) → env step → store → learn if |D| > B → target
+//! update (soft every step, or hard every `sync_every` steps) → ε and β advance.
+
+mod learner;
+
+pub use learner::{BatchView, QLearner, argmax};
+
+use crate::env::Env;
+use crate::nn::Mlp;
+use crate::replay::{Batch, PerConfig, Replay, Transition};
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+/// How the target network follows the online network.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetUpdate {
+    /// θ⁻ ← τθ + (1−τ)θ⁻ after every env step.
+    Soft {
+        /// τ.
+        tau: f64,
+    },
+    /// θ⁻ ← θ every `every` env steps.
+    Hard {
+        /// Period in env steps.
+        every: u64,
+    },
+}
+
+/// Everything that defines a DQN learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DqnConfig {
+    /// Hidden layer sizes of the Q-network.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Mini-batch size B; learning starts when |D| > B.
+    pub batch_size: usize,
+    /// Replay capacity.
+    pub buffer_size: usize,
+    /// ε at step 0.
+    pub eps_start: f64,
+    /// Final ε.
+    pub eps_final: f64,
+    /// Steps over which ε falls linearly to its final value.
+    pub eps_decay_frames: u64,
+    /// Target-network update rule.
+    pub target_update: TargetUpdate,
+    /// Double DQN targets (else plain DQN).
+    pub double: bool,
+    /// Gradient-norm clip.
+    pub grad_clip: Option<f64>,
+    /// Store time-limit truncations as terminal (fasterRL) instead of bootstrapping.
+    pub timeout_is_terminal: bool,
+    /// Prioritized replay settings, or `None` for uniform replay.
+    pub per: Option<PerConfig>,
+}
+
+impl DqnConfig {
+    /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
+    pub fn epsilon_at(&self, t: u64) -> f64 {
+        let e = self.eps_start - t as f64 * (self.eps_start - self.eps_final) / self.eps_decay_frames as f64;
+        e.max(self.eps_final)
+    }
+}
+
+/// Seeds of one agent's random streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AgentSeeds {
+    /// Network initialisation.
+    pub network_init: u64,
+    /// Environment resets.
+    pub environment: u64,
+    /// ε-greedy exploration.
+    pub exploration: u64,
+    /// Replay sampling.
+    pub replay_sampling: u64,
+}
+
+/// Outcome of one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// Sum of rewards.
+    pub reward: f64,
+    /// Steps played.
+    pub steps: u64,
+}
+
+/// A Double DQN agent playing one environment.
+pub struct DqnAgent {
+    cfg: DqnConfig,
+    env: Box<dyn Env>,
+    learner: QLearner<f32>,
+    replay: Replay,
+    batch: Batch,
+    explore: Rng,
+    sampling: Rng,
+    env_seed: Option<u64>,
+    obs: Vec<f32>,
+    frame: u64,
+    updates: u64,
+    last_loss: f32,
+}
+
+impl DqnAgent {
+    /// An agent on `env` with seeded streams; both networks start equal.
+    pub fn new(cfg: DqnConfig, env: Box<dyn Env>, seeds: AgentSeeds) -> Self {
+        let dim = env.observation_space().dim();
+        let mut sizes = vec![dim];
+        sizes.extend(&cfg.hidden);
+        sizes.push(env.action_count());
+        // Sizes come from a validated config and a real env, so they are all > 0.
+        let net = Mlp::new(&sizes).unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
+        let online: Vec<f32> = net.init(&mut Rng::new(seeds.network_init));
+        let target = online.clone();
+        let learner = QLearner::new(net, online, target, cfg.lr, cfg.gamma, cfg.double, cfg.grad_clip);
+        let replay = Replay::new(cfg.buffer_size, dim, cfg.per.clone());
+        DqnAgent {
+            env,
+            learner,
+            replay,
+            batch: Batch::default(),
+            explore: Rng::new(seeds.exploration),
+            sampling: Rng::new(seeds.replay_sampling),
+            env_seed: Some(seeds.environment),
+            obs: vec![0.0; dim],
+            frame: 0,
+            updates: 0,
+            last_loss: 0.0,
+            cfg,
+        }
+    }
+
+    /// Env steps taken so far.
+    pub fn frames(&self) -> u64 {
+        self.frame
+    }
+    /// Gradient updates made so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    /// Current ε.
+    pub fn epsilon(&self) -> f64 {
+        self.cfg.epsilon_at(self.frame)
+    }
+    /// Loss of the most recent update.
+    pub fn last_loss(&self) -> f32 {
+        self.last_loss
+    }
+    /// The replay buffer.
+    pub fn replay(&self) -> &Replay {
+        &self.replay
+    }
+    /// The replay buffer, mutably (for received experiences).
+    pub fn replay_mut(&mut self) -> &mut Replay {
+        &mut self.replay
+    }
+    /// The learner (networks and optimiser).
+    pub fn learner(&self) -> &QLearner<f32> {
+        &self.learner
+    }
+
+    /// Starts an episode (the first reset seeds the env).
+    pub fn begin_episode(&mut self) {
+        let o = self.env.reset(self.env_seed.take());
+        self.obs.copy_from_slice(o);
+    }
+
+    /// One env step with learning; returns (reward, episode over).
+    #[inline]
+    pub fn play_step(&mut self) -> (f64, bool) {
+        let eps = self.cfg.epsilon_at(self.frame);
+        let action = if self.explore.uniform() < eps {
+            self.explore.below(self.env.action_count() as u64) as usize
+        } else {
+            self.learner.greedy(&self.obs)
+        };
+        let step = self.env.step(action);
+        let (reward, done) = (step.reward, step.done());
+        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+        self.replay.push(&Transition { s: &self.obs, a: action as u32, r: reward as f32, terminal, s2: step.obs });
+        self.obs.copy_from_slice(step.obs);
+        if self.replay.len() > self.cfg.batch_size {
+            self.learn();
+        }
+        match self.cfg.target_update {
+            TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),
+            TargetUpdate::Hard { every } => {
+                if every > 0 && self.frame % every == 0 {
+                    self.learner.sync_target();
+                }
+            }
+        }
+        self.frame += 1;
+        (reward, done)
+    }
+
+    fn learn(&mut self) {
+        let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
+        self.replay.sample(&mut self.sampling, self.cfg.batch_size, beta, &mut self.batch);
+        let b = &self.batch;
+        let view = BatchView {
+            n: b.n,
+            stride: b.stride,
+            s: &b.s,
+            a: &b.a,
+            r: &b.r,
+            terminal: &b.terminal,
+            s2: &b.s2,
+            w: if b.w.is_empty() { None } else { Some(&b.w) },
+        };
+        self.last_loss = self.learner.update(&view);
+        if let Some(pr) = self.replay.prio.as_mut() {
+            pr.update(&self.batch.idx, &self.learner.td, &self.batch.w);
+        }
+        self.updates += 1;
+    }
+
+    /// Plays a whole episode, learning on every step.
+    pub fn play_episode(&mut self) -> Episode {
+        self.begin_episode();
+        let mut ep = Episode { reward: 0.0, steps: 0 };
+        loop {
+            let (r, done) = self.play_step();
+            ep.reward += r;
+            ep.steps += 1;
+            if done {
+                return ep;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::EnvId;
+
+    fn cfg() -> DqnConfig {
+        DqnConfig {
+            hidden: vec![16, 8],
+            lr: 1e-3,
+            gamma: 0.99,
+            batch_size: 32,
+            buffer_size: 20_000,
+            eps_start: 1.0,
+            eps_final: 0.0,
+            eps_decay_frames: 4000,
+            target_update: TargetUpdate::Soft { tau: 0.005 },
+            double: true,
+            grad_clip: None,
+            timeout_is_terminal: false,
+            per: None,
+        }
+    }
+
+    fn seeds() -> AgentSeeds {
+        AgentSeeds { network_init: 1, environment: 2, exploration: 3, replay_sampling: 4 }
+    }
+
+    #[test]
+    fn epsilon_schedule_is_linear_then_flat() {
+        let c = cfg();
+        assert_eq!(c.epsilon_at(0), 1.0);
+        assert_eq!(c.epsilon_at(2000), 0.5);
+        assert_eq!(c.epsilon_at(4000), 0.0);
+        assert_eq!(c.epsilon_at(9000), 0.0);
+    }
+
+    #[test]
+    fn learning_starts_strictly_after_batch_size() {
+        let mut a = DqnAgent::new(cfg(), EnvId::CartPoleV0.make(None, 0), seeds());
+        a.begin_episode();
+        let mut n = 0;
+        while n < 32 {
+            if a.play_step().1 {
+                a.begin_episode();
+            }
+            n += 1;
+        }
+        assert_eq!((a.replay().len(), a.updates()), (32, 0));
+        if a.play_step().1 {
+            a.begin_episode();
+        }
+        assert_eq!((a.replay().len(), a.updates()), (33, 1));
+    }
+
+    /// Plays until the first time-limit truncation and returns the stored terminal flag
+    /// of that last transition.
+    fn terminal_flag_at_timeout(timeout_is_terminal: bool) -> bool {
+        let mut c = cfg();
+        c.timeout_is_terminal = timeout_is_terminal;
+        c.batch_size = 1_000_000; // never learn: only storage matters here
+        let mut a = DqnAgent::new(c, EnvId::MountainCarV0.make(Some(7), 0), seeds());
+        a.begin_episode();
+        let mut steps = 0;
+        while !a.play_step().1 {
+            steps += 1;
+        }
+        assert_eq!(steps + 1, 7, "MountainCar cannot reach the goal in 7 steps");
+        let ring = &a.replay().ring;
+        let last = (ring.next_slot() + ring.capacity() - 1) % ring.capacity();
+        assert_eq!(ring.len(), 7);
+        (0..6).for_each(|i| assert!(!ring.get(i).terminal));
+        ring.get(last).terminal
+    }
+
+    #[test]
+    fn truncation_bootstraps_by_default_and_is_terminal_in_compat() {
+        assert!(!terminal_flag_at_timeout(false));
+        assert!(terminal_flag_at_timeout(true));
+    }
+
+    #[test]
+    fn real_termination_is_always_terminal() {
+        let mut c = cfg();
+        c.batch_size = 1_000_000;
+        let mut a = DqnAgent::new(c, EnvId::CartPoleV0.make(None, 0), seeds());
+        let ep = a.play_episode();
+        assert!(ep.steps < 200, "random play should fall before the limit");
+        let ring = &a.replay().ring;
+        assert!(ring.get(ring.len() - 1).terminal);
+        assert!((0..ring.len() - 1).all(|i| !ring.get(i).terminal));
+    }
+
+    #[test]
+    fn same_seeds_same_trajectory() {
+        let run = || {
+            let mut a = DqnAgent::new(cfg(), EnvId::CartPoleV0.make(None, 0), seeds());
+            let eps: Vec<u64> = (0..20).map(|_| a.play_episode().steps).collect();
+            (eps, a.learner().online.clone())
+        };
+        assert_eq!(run(), run());
+    }
+}
