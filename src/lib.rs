@@ -9,3 +9,6 @@ pub mod env;
 pub mod nn;
 pub mod replay;
 pub mod agent;
+pub mod stats;
+pub mod experiment;
+pub mod bench;

@@ -1,0 +1,214 @@
+//! Trial results on disk: one JSON line per (trial, agent) in `<variant>.jsonl`, plus
+//! `manifest.json`.
+//!
+//! Invariant: a line is written whole and flushed before the next trial's line; a partial
+//! last line (a crash mid-write) is cut off when the file is reopened for `--resume`.
+
+use super::config::Experiment;
+use crate::agent::AgentSeeds;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+/// The outcome of one agent in one trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialResult {
+    /// Variant name.
+    pub variant: String,
+    /// Trial index within the variant.
+    pub trial: usize,
+    /// Agent index within the trial.
+    pub agent: usize,
+    /// Experiment seed.
+    pub experiment_seed: u64,
+    /// Seed-derivation scheme.
+    pub seed_scheme: String,
+    /// The seeds this agent used.
+    pub seeds: AgentSeeds,
+    /// Whether the goal was reached.
+    pub solved: bool,
+    /// Episodes to complete: the 1-based episode at which the goal first held, or
+    /// `max_episodes` when unsolved (see `solved`).
+    pub etc: usize,
+    /// Episodes played.
+    pub episodes: usize,
+    /// Env steps played.
+    pub steps: u64,
+    /// Gradient updates.
+    pub updates: u64,
+    /// Reward of every episode.
+    pub episode_rewards: Vec<f64>,
+    /// Experiences this agent sent to others.
+    pub experiences_sent: u64,
+    /// Experiences this agent received.
+    pub experiences_received: u64,
+    /// Wall time of this trial in seconds.
+    pub wall_s: f64,
+}
+
+impl TrialResult {
+    /// Mean episode length.
+    pub fn mean_steps(&self) -> f64 {
+        self.steps as f64 / self.episodes.max(1) as f64
+    }
+    /// The same result with the wall time zeroed (for comparing runs).
+    pub fn without_timing(&self) -> Self {
+        TrialResult { wall_s: 0.0, ..self.clone() }
+    }
+}
+
+/// Errors reading or writing results.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    /// File-system failure.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path involved.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Results already exist and would be mixed with a different config.
+    #[error("{0}")]
+    Conflict(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ResultsError + '_ {
+    move |source| ResultsError::Io { path: path.display().to_string(), source }
+}
+
+/// What `manifest.json` records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Manifest {
+    /// maces version.
+    pub maces_version: String,
+    /// Git revision the binary was built from.
+    pub git_revision: String,
+    /// The resolved experiment.
+    pub experiment: Experiment,
+}
+
+/// The results folder of one experiment.
+#[derive(Debug)]
+pub struct ResultsDir {
+    dir: PathBuf,
+}
+
+/// Lines read back from one variant file.
+#[derive(Debug, Default)]
+pub struct Loaded {
+    /// Results that parsed.
+    pub results: Vec<TrialResult>,
+    /// Human-readable notes on what was skipped.
+    pub skipped: Vec<String>,
+}
+
+impl ResultsDir {
+    /// Opens (creating) `dir`; checks or writes its manifest. With `resume` false the folder
+    /// must hold no results yet; with `resume` true the manifest must match `exp`.
+    pub fn open(dir: &Path, exp: &Experiment, resume: bool) -> Result<Self, ResultsError> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let mpath = dir.join("manifest.json");
+        let has_results = std::fs::read_dir(dir)
+            .map_err(io(dir))?
+            .filter_map(Result::ok)
+            .any(|e| e.path().extension().is_some_and(|x| x == "jsonl") && e.metadata().is_ok_and(|m| m.len() > 0));
+        if mpath.exists() && resume {
+            let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
+            let old: Manifest = serde_json::from_str(&text).map_err(|e| {
+                ResultsError::Conflict(format!("{} is not a maces manifest ({e}); use another --out", mpath.display()))
+            })?;
+            if old.experiment != *exp {
+                return Err(ResultsError::Conflict(format!(
+                    "{} was made with a different config (or --trials/--seed); resuming would mix results. \
+                     Use the same config, or another --out",
+                    dir.display()
+                )));
+            }
+        } else if has_results && !resume {
+            return Err(ResultsError::Conflict(format!(
+                "{} already holds results; pass --resume to continue them, or choose another --out",
+                dir.display()
+            )));
+        }
+        let m = Manifest {
+            maces_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_revision: option_env!("MACES_GIT_REV").unwrap_or("unknown").to_string(),
+            experiment: exp.clone(),
+        };
+        let text = serde_json::to_string_pretty(&m).map_err(|e| ResultsError::Conflict(e.to_string()))?;
+        write_atomic(&mpath, text.as_bytes())?;
+        Ok(ResultsDir { dir: dir.to_path_buf() })
+    }
+
+    /// Path of a variant's results file.
+    pub fn variant_path(&self, variant: &str) -> PathBuf {
+        self.dir.join(format!("{variant}.jsonl"))
+    }
+
+    /// Reads a variant's finished results, cutting off a partial last line.
+    pub fn load_and_repair(&self, variant: &str) -> Result<Loaded, ResultsError> {
+        let path = self.variant_path(variant);
+        if !path.exists() {
+            return Ok(Loaded::default());
+        }
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        let complete = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
+        if complete < bytes.len() {
+            let f = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
+            f.set_len(complete as u64).map_err(io(&path))?;
+        }
+        Ok(parse_lines(&bytes[..complete], &path))
+    }
+
+    /// Opens a variant's file for appending.
+    pub fn appender(&self, variant: &str) -> Result<File, ResultsError> {
+        let path = self.variant_path(variant);
+        OpenOptions::new().create(true).append(true).open(&path).map_err(io(&path))
+    }
+}
+
+/// Parses JSON lines; unparsable lines are reported in `skipped`.
+pub fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
+    let mut out = Loaded::default();
+    for (i, line) in BufReader::new(bytes).lines().enumerate() {
+        match line {
+            Ok(l) if l.trim().is_empty() => {}
+            Ok(l) => match serde_json::from_str::<TrialResult>(&l) {
+                Ok(r) => out.results.push(r),
+                Err(e) => out.skipped.push(format!("{}:{}: not a trial result ({e})", path.display(), i + 1)),
+            },
+            Err(e) => out.skipped.push(format!("{}:{}: unreadable ({e})", path.display(), i + 1)),
+        }
+    }
+    out
+}
+
+/// Appends one result line and flushes it to the OS.
+pub fn append_line(file: &mut File, r: &TrialResult) -> std::io::Result<()> {
+    let mut line = serde_json::to_string(r).map_err(std::io::Error::other)?;
+    line.push('\n');
+    file.write_all(line.as_bytes())?;
+    file.flush()?;
+    file.sync_data()
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ResultsError> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// Groups results by variant name, each sorted by (trial, agent).
+pub fn by_variant(results: &[TrialResult]) -> BTreeMap<String, Vec<TrialResult>> {
+    let mut m: BTreeMap<String, Vec<TrialResult>> = BTreeMap::new();
+    for r in results {
+        m.entry(r.variant.clone()).or_default().push(r.clone());
+    }
+    for v in m.values_mut() {
+        v.sort_by_key(|r| (r.trial, r.agent));
+    }
+    m
+}

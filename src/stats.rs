@@ -1,0 +1,107 @@
+//! Summary statistics of episodes-to-complete samples (numpy conventions).
+//!
+//! Invariant: quantiles use numpy's default linear interpolation and std is the population
+//! std (ddof = 0) unless a function says otherwise, as in the thesis notebooks.
+
+/// Arithmetic mean (NaN for an empty sample).
+pub fn mean(x: &[f64]) -> f64 {
+    x.iter().sum::<f64>() / x.len() as f64
+}
+
+/// Population standard deviation (ddof = 0).
+pub fn std_pop(x: &[f64]) -> f64 {
+    let m = mean(x);
+    (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// Sample standard deviation (ddof = 1).
+pub fn std_sample(x: &[f64]) -> f64 {
+    let m = mean(x);
+    (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (x.len() as f64 - 1.0)).sqrt()
+}
+
+/// Quantile `q` in [0, 1] with numpy's default (linear) method; NaN for an empty sample.
+pub fn quantile(x: &[f64], q: f64) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = x.to_vec();
+    s.sort_by(f64::total_cmp);
+    quantile_sorted(&s, q)
+}
+
+/// [`quantile`] on an already sorted sample.
+pub fn quantile_sorted(s: &[f64], q: f64) -> f64 {
+    let pos = q * (s.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = (lo + 1).min(s.len() - 1);
+    let frac = pos - lo as f64;
+    // numpy's _lerp: a + (b - a) * t, with the symmetric form for t >= 0.5.
+    let (a, b) = (s[lo], s[hi]);
+    if frac >= 0.5 { b - (b - a) * (1.0 - frac) } else { a + (b - a) * frac }
+}
+
+/// Improvement of `x` over `base` in percent: 100·(base − x)/base (lower ETC is better).
+pub fn improvement_pct(base: f64, x: f64) -> f64 {
+    100.0 * (base - x) / base
+}
+
+/// The usual row of the thesis tables.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Number of samples.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Population std.
+    pub std: f64,
+    /// Median.
+    pub median: f64,
+    /// First quartile.
+    pub q1: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Summary {
+    /// Summary of a sample.
+    pub fn of(x: &[f64]) -> Self {
+        let mut s = x.to_vec();
+        s.sort_by(f64::total_cmp);
+        let (min, max) = if s.is_empty() { (f64::NAN, f64::NAN) } else { (s[0], s[s.len() - 1]) };
+        let q = |p| if s.is_empty() { f64::NAN } else { quantile_sorted(&s, p) };
+        Summary { n: x.len(), mean: mean(x), std: std_pop(x), median: q(0.5), q1: q(0.25), q3: q(0.75), min, max }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_follow_numpy_linear() {
+        // numpy.quantile([1, 2, 3, 4], [0.25, 0.5, 0.75]) = [1.75, 2.5, 3.25]
+        let x = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(quantile(&x, 0.25), 1.75);
+        assert_eq!(quantile(&x, 0.5), 2.5);
+        assert_eq!(quantile(&x, 0.75), 3.25);
+        assert_eq!(quantile(&[7.0], 0.3), 7.0);
+    }
+
+    #[test]
+    fn std_population_and_sample() {
+        let x = [2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0];
+        assert_eq!(std_pop(&x), 2.0);
+        assert!((std_sample(&x) - 2.138089935299395).abs() < 1e-12);
+    }
+
+    #[test]
+    fn improvement_sign() {
+        assert_eq!(improvement_pct(200.0, 150.0), 25.0);
+        assert_eq!(improvement_pct(200.0, 250.0), -25.0);
+    }
+}
