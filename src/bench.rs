@@ -48,7 +48,7 @@ pub fn thesis_dqn(per: bool) -> DqnConfig {
         double: true,
         grad_clip: None,
         timeout_is_terminal: false,
-        per: per.then(|| PerConfig {
+        per: per.then_some(PerConfig {
             alpha: 0.6,
             beta_start: 0.4,
             beta_frames: 10_000,
@@ -69,7 +69,9 @@ pub fn bench_cartpole(steps: u64, blocks: usize) -> f64 {
     for _ in 0..blocks {
         let t = Instant::now();
         for _ in 0..steps {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let s = env.step((x >> 63) as usize);
             if black_box(s.done()) {
                 env.reset(None);
@@ -82,7 +84,12 @@ pub fn bench_cartpole(steps: u64, blocks: usize) -> f64 {
 
 /// µs per env step of a learning agent: warm-up, then the median over blocks.
 pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
-    let seeds = AgentSeeds { network_init: 1, environment: 2, exploration: 3, replay_sampling: 4 };
+    let seeds = AgentSeeds {
+        network_init: 1,
+        environment: 2,
+        exploration: 3,
+        replay_sampling: 4,
+    };
     let mut agent = DqnAgent::new(thesis_dqn(per), EnvId::CartPoleV0.make(None, 2), seeds);
     agent.begin_episode();
     let step = |agent: &mut DqnAgent| {
@@ -111,13 +118,19 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
         .unwrap_or_else(|| PathBuf::from("../shared/anchors"));
     let script = anchors.join("dqn_cartpole.py");
     if !script.exists() {
-        return Err(format!("{} not found (set MACES_ANCHORS)", script.display()));
+        return Err(format!(
+            "{} not found (set MACES_ANCHORS)",
+            script.display()
+        ));
     }
     let python = std::env::var_os("MACES_PEER_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(".venv-peers/bin/python"));
     if !python.exists() {
-        return Err(format!("{} not found (set MACES_PEER_PYTHON to a Python with torch and gymnasium)", python.display()));
+        return Err(format!(
+            "{} not found (set MACES_PEER_PYTHON to a Python with torch and gymnasium)",
+            python.display()
+        ));
     }
     let out = std::process::Command::new(&python)
         .arg(&script)
@@ -126,7 +139,13 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
         .output()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
     if !out.status.success() {
-        return Err(format!("peer failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")));
+        return Err(format!(
+            "peer failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ));
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let v: serde_json::Value = text
@@ -134,13 +153,18 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
         .last()
         .and_then(|l| serde_json::from_str(l).ok())
         .ok_or_else(|| format!("peer printed no JSON: {text}"))?;
-    v["us_per_step"].as_f64().ok_or_else(|| "peer JSON has no us_per_step".to_string())
+    v["us_per_step"]
+        .as_f64()
+        .ok_or_else(|| "peer JSON has no us_per_step".to_string())
 }
 
 /// Runs every benchmark; `quick` shortens them (for smoke tests), `peer` runs PyTorch too.
 pub fn run(quick: bool, peer: bool) -> BenchReport {
-    let (cp_steps, cp_blocks, warm, block, blocks, peer_steps) =
-        if quick { (200_000, 3, 500, 500, 3, 2000) } else { (10_000_000, 7, 5_000, 2_000, 25, 20_000) };
+    let (cp_steps, cp_blocks, warm, block, blocks, peer_steps) = if quick {
+        (200_000, 3, 500, 500, 3, 2000)
+    } else {
+        (10_000_000, 7, 5_000, 2_000, 25, 20_000)
+    };
     let cartpole_steps_per_s = bench_cartpole(cp_steps, cp_blocks);
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
@@ -173,15 +197,43 @@ impl BenchReport {
         let mut row = |name: &str, value: String, goal: &str| {
             s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
         };
-        row("CartPole env steps/s (1 thread)", format!("{:.1} M", self.cartpole_steps_per_s / 1e6), "goal ≥ 20 M");
-        row("DQN µs per env step with learning", format!("{:.2}", self.dqn_us_per_step), "goal ≤ 10");
-        row("DQN + PER µs per env step with learning", format!("{:.2}", self.dqn_per_us_per_step), "goal ≤ 15");
-        row("20000-transition buffer, uniform", format!("{:.2} MB", self.buffer_bytes_uniform as f64 / 1e6), "goal ≤ 2 MB");
-        row("20000-transition buffer, prioritized", format!("{:.2} MB", self.buffer_bytes_prioritized as f64 / 1e6), "");
+        row(
+            "CartPole env steps/s (1 thread)",
+            format!("{:.1} M", self.cartpole_steps_per_s / 1e6),
+            "goal ≥ 20 M",
+        );
+        row(
+            "DQN µs per env step with learning",
+            format!("{:.2}", self.dqn_us_per_step),
+            "goal ≤ 10",
+        );
+        row(
+            "DQN + PER µs per env step with learning",
+            format!("{:.2}", self.dqn_per_us_per_step),
+            "goal ≤ 15",
+        );
+        row(
+            "20000-transition buffer, uniform",
+            format!("{:.2} MB", self.buffer_bytes_uniform as f64 / 1e6),
+            "goal ≤ 2 MB",
+        );
+        row(
+            "20000-transition buffer, prioritized",
+            format!("{:.2} MB", self.buffer_bytes_prioritized as f64 / 1e6),
+            "",
+        );
         match (self.peer_pytorch_us_per_step, &self.peer_note) {
             (Some(p), _) => {
-                row("PyTorch reference µs per env step", format!("{p:.1}"), "same run");
-                row("speed-up over PyTorch", format!("{:.0}×", p / self.dqn_us_per_step), "");
+                row(
+                    "PyTorch reference µs per env step",
+                    format!("{p:.1}"),
+                    "same run",
+                );
+                row(
+                    "speed-up over PyTorch",
+                    format!("{:.0}×", p / self.dqn_us_per_step),
+                    "",
+                );
             }
             (None, Some(n)) => s.push_str(&format!("PyTorch reference: {n}\n")),
             (None, None) => {}

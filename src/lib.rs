@@ -4,11 +4,11 @@
 //! [`agent`] builds a Double DQN learner on them; [`experiment`] runs seeded trials of
 //! agents from a config file and writes results; [`bench`] measures speed.
 
-pub mod rng;
+pub mod agent;
+pub mod bench;
 pub mod env;
+pub mod experiment;
 pub mod nn;
 pub mod replay;
-pub mod agent;
+pub mod rng;
 pub mod stats;
-pub mod experiment;
-pub mod bench;

@@ -64,13 +64,25 @@ enum Command {
         /// Do not run the PyTorch peer.
         #[arg(long)]
         no_peer: bool,
+        /// Run one part only: cartpole, dqn or dqn-per (for profiling); prints µs or steps/s.
+        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per"])]
+        only: Option<String>,
     },
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { file, trials, seed, threads, out, resume, variants, quiet } => {
+        Command::Run {
+            file,
+            trials,
+            seed,
+            threads,
+            out,
+            resume,
+            variants,
+            quiet,
+        } => {
             let mut exp = load(&file)?;
             if let Some(t) = trials {
                 if t == 0 {
@@ -81,8 +93,18 @@ fn main() -> Result<()> {
             if let Some(s) = seed {
                 exp.seed = s;
             }
-            let opts = RunOptions { threads, out: out.clone(), resume, variants, progress: !quiet };
-            let n_threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+            let opts = RunOptions {
+                threads,
+                out: out.clone(),
+                resume,
+                variants,
+                progress: !quiet,
+            };
+            let n_threads = if threads == 0 {
+                std::thread::available_parallelism().map_or(1, |n| n.get())
+            } else {
+                threads
+            };
             eprintln!(
                 "maces: {} — {} variant(s), {} trials, {} thread(s), results in {}",
                 exp.name,
@@ -94,13 +116,46 @@ fn main() -> Result<()> {
             let t = Instant::now();
             let results = run_experiment(&exp, &opts)?;
             print!("{}", table(&results));
-            println!("wall time {:.1} s on {} thread(s)", t.elapsed().as_secs_f64(), n_threads);
+            println!(
+                "wall time {:.1} s on {} thread(s)",
+                t.elapsed().as_secs_f64(),
+                n_threads
+            );
         }
         Command::Check { file } => {
             let exp = load(&file)?;
-            println!("{}", toml::to_string_pretty(&exp).context("cannot print the resolved config")?);
+            println!(
+                "{}",
+                toml::to_string_pretty(&exp).context("cannot print the resolved config")?
+            );
         }
-        Command::Bench { json, quick, no_peer } => {
+        Command::Bench {
+            only: Some(part),
+            quick,
+            ..
+        } => {
+            let scale = if quick { 1 } else { 10 };
+            match part.as_str() {
+                "cartpole" => println!(
+                    "{:.0} steps/s",
+                    maces::bench::bench_cartpole(1_000_000 * scale, 7)
+                ),
+                "dqn" => println!(
+                    "{:.3} µs/step",
+                    maces::bench::bench_dqn(false, 5_000, 2_000 * scale, 25)
+                ),
+                _ => println!(
+                    "{:.3} µs/step",
+                    maces::bench::bench_dqn(true, 5_000, 2_000 * scale, 25)
+                ),
+            }
+        }
+        Command::Bench {
+            json,
+            quick,
+            no_peer,
+            only: None,
+        } => {
             let r = maces::bench::run(quick, !no_peer);
             if json {
                 println!("{}", serde_json::to_string(&r)?);
@@ -112,7 +167,7 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-fn load(file: &PathBuf) -> Result<Experiment> {
+fn load(file: &std::path::Path) -> Result<Experiment> {
     Experiment::load(file).with_context(|| format!("invalid experiment file {}", file.display()))
 }
 

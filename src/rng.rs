@@ -36,7 +36,13 @@ pub fn splitmix64(mut z: u64) -> u64 {
 /// `h = splitmix64(seed); for x in [variant, trial, agent, purpose]: h = splitmix64(h ^ x)`.
 /// `variant` is the variant's index in the file's order; this formula is version 1 and is
 /// recorded in every result line as `seed_scheme`.
-pub fn derive_seed(experiment_seed: u64, variant: u64, trial: u64, agent: u64, purpose: Purpose) -> u64 {
+pub fn derive_seed(
+    experiment_seed: u64,
+    variant: u64,
+    trial: u64,
+    agent: u64,
+    purpose: Purpose,
+) -> u64 {
     let mut h = splitmix64(experiment_seed);
     for x in [variant, trial, agent, purpose as u64] {
         h = splitmix64(h ^ x);

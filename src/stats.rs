@@ -38,7 +38,11 @@ pub fn quantile_sorted(s: &[f64], q: f64) -> f64 {
     let frac = pos - lo as f64;
     // numpy's _lerp: a + (b - a) * t, with the symmetric form for t >= 0.5.
     let (a, b) = (s[lo], s[hi]);
-    if frac >= 0.5 { b - (b - a) * (1.0 - frac) } else { a + (b - a) * frac }
+    if frac >= 0.5 {
+        b - (b - a) * (1.0 - frac)
+    } else {
+        a + (b - a) * frac
+    }
 }
 
 /// Improvement of `x` over `base` in percent: 100·(base − x)/base (lower ETC is better).
@@ -72,9 +76,28 @@ impl Summary {
     pub fn of(x: &[f64]) -> Self {
         let mut s = x.to_vec();
         s.sort_by(f64::total_cmp);
-        let (min, max) = if s.is_empty() { (f64::NAN, f64::NAN) } else { (s[0], s[s.len() - 1]) };
-        let q = |p| if s.is_empty() { f64::NAN } else { quantile_sorted(&s, p) };
-        Summary { n: x.len(), mean: mean(x), std: std_pop(x), median: q(0.5), q1: q(0.25), q3: q(0.75), min, max }
+        let (min, max) = if s.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            (s[0], s[s.len() - 1])
+        };
+        let q = |p| {
+            if s.is_empty() {
+                f64::NAN
+            } else {
+                quantile_sorted(&s, p)
+            }
+        };
+        Summary {
+            n: x.len(),
+            mean: mean(x),
+            std: std_pop(x),
+            median: q(0.5),
+            q1: q(0.25),
+            q3: q(0.75),
+            min,
+            max,
+        }
     }
 }
 

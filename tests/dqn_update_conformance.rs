@@ -43,7 +43,10 @@ fn close<T: Real>(what: &str, got: &[T], want: &[f64], tol: f64, floor: f64) {
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let g = g.to_f64().expect("f64");
         let err = (g - w).abs() / w.abs().max(floor);
-        assert!(err <= tol, "{what}[{i}]: got {g:e}, want {w:e}, rel err {err:e} > {tol:e}");
+        assert!(
+            err <= tol,
+            "{what}[{i}]: got {g:e}, want {w:e}, rel err {err:e} > {tol:e}"
+        );
     }
 }
 
@@ -66,30 +69,96 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
         let stride = padded(n);
         let s: Vec<T> = feature_major(&b["s"], stride);
         let s2: Vec<T> = feature_major(&b["s2"], stride);
-        let a: Vec<usize> = b["a"].as_array().expect("a").iter().map(|v| v.as_u64().expect("a") as usize).collect();
+        let a: Vec<usize> = b["a"]
+            .as_array()
+            .expect("a")
+            .iter()
+            .map(|v| v.as_u64().expect("a") as usize)
+            .collect();
         let r: Vec<T> = cast(&f64s(&b["r"]));
         let term: Vec<T> = cast(&f64s(&b["terminated"]));
 
         // Q values before the update, from the same forward code the learner uses.
         let mut acts = Activations::default();
         let q_s = net.forward(&learner.online, &s, stride, &mut acts).to_vec();
-        let want_q: Vec<Vec<f64>> = up["q_s"].as_array().expect("q_s").iter().map(f64s).collect();
+        let want_q: Vec<Vec<f64>> = up["q_s"]
+            .as_array()
+            .expect("q_s")
+            .iter()
+            .map(f64s)
+            .collect();
         for (bi, row) in want_q.iter().enumerate() {
             let got: Vec<T> = (0..2).map(|o| q_s[o * stride + bi]).collect();
-            close(&format!("{key} update {k} q_s row {bi}"), &got, row, tol, floor);
+            close(
+                &format!("{key} update {k} q_s row {bi}"),
+                &got,
+                row,
+                tol,
+                floor,
+            );
         }
 
-        let view = BatchView { n, stride, s: &s, a: &a, r: &r, terminal: &term, s2: &s2, w: None };
+        let view = BatchView {
+            n,
+            stride,
+            s: &s,
+            a: &a,
+            r: &r,
+            terminal: &term,
+            s2: &s2,
+            w: None,
+        };
         let loss = learner.update(&view);
-        let want_a: Vec<usize> = up["a_star"].as_array().expect("a*").iter().map(|v| v.as_u64().expect("a*") as usize).collect();
+        let want_a: Vec<usize> = up["a_star"]
+            .as_array()
+            .expect("a*")
+            .iter()
+            .map(|v| v.as_u64().expect("a*") as usize)
+            .collect();
         assert_eq!(learner.a_star, want_a, "{key} update {k} a*");
-        close(&format!("{key} update {k} td_target"), &learner.y, &f64s(&up["td_target"]), tol, floor);
-        close(&format!("{key} update {k} q_taken"), &learner.q_taken, &f64s(&up["q_taken"]), tol, floor);
-        close(&format!("{key} update {k} loss"), &[loss], &[up["loss"].as_f64().expect("loss")], tol, floor);
-        close(&format!("{key} update {k} grads"), &learner.grad, &flat(&up["grads"]), tol, floor);
-        close(&format!("{key} update {k} online"), &learner.online, &flat(&up["online_after_adam"]), tol, floor);
+        close(
+            &format!("{key} update {k} td_target"),
+            &learner.y,
+            &f64s(&up["td_target"]),
+            tol,
+            floor,
+        );
+        close(
+            &format!("{key} update {k} q_taken"),
+            &learner.q_taken,
+            &f64s(&up["q_taken"]),
+            tol,
+            floor,
+        );
+        close(
+            &format!("{key} update {k} loss"),
+            &[loss],
+            &[up["loss"].as_f64().expect("loss")],
+            tol,
+            floor,
+        );
+        close(
+            &format!("{key} update {k} grads"),
+            &learner.grad,
+            &flat(&up["grads"]),
+            tol,
+            floor,
+        );
+        close(
+            &format!("{key} update {k} online"),
+            &learner.online,
+            &flat(&up["online_after_adam"]),
+            tol,
+            floor,
+        );
         learner.soft_update(tau);
-        close(&format!("{key} update {k} target"), &learner.target, &flat(&up["target_after_soft_update"]), tol, floor);
+        close(
+            &format!("{key} update {k} target"),
+            &learner.target,
+            &flat(&up["target_after_soft_update"]),
+            tol,
+            floor,
+        );
     }
 }
 

@@ -7,7 +7,9 @@ use maces::env::{Acrobot, CartPole, Env, MountainCar, StateEnv, TimeLimit};
 /// Replays all episodes of a fixture; `tol` = 0 means bit-exact.
 fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
     let fx = load_fixture(file);
-    let max_steps = fx["header"]["max_episode_steps"].as_u64().expect("max_episode_steps") as usize;
+    let max_steps = fx["header"]["max_episode_steps"]
+        .as_u64()
+        .expect("max_episode_steps") as usize;
     let episodes = fx["episodes"].as_array().expect("episodes");
     assert!(!episodes.is_empty());
     let mut checked = 0;
@@ -26,21 +28,45 @@ fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
             let want = f64s(&st["state"]);
             let got = env.inner().state();
             for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-                let ok = if tol == 0.0 { g.to_bits() == w.to_bits() } else { (g - w).abs() <= tol * w.abs().max(1.0) };
-                assert!(ok, "{file} episode {ei} step {si} state[{k}]: got {g:e}, want {w:e}");
+                let ok = if tol == 0.0 {
+                    g.to_bits() == w.to_bits()
+                } else {
+                    (g - w).abs() <= tol * w.abs().max(1.0)
+                };
+                assert!(
+                    ok,
+                    "{file} episode {ei} step {si} state[{k}]: got {g:e}, want {w:e}"
+                );
             }
             if let Some(obs) = st.get("obs") {
                 for (g, w) in env.obs().iter().zip(f64s(obs)) {
-                    assert!((*g as f64 - w).abs() <= 1e-6, "{file} episode {ei} step {si} obs");
+                    assert!(
+                        (*g as f64 - w).abs() <= 1e-6,
+                        "{file} episode {ei} step {si} obs"
+                    );
                 }
             }
-            assert_eq!(reward, st["reward"].as_f64().expect("reward"), "{file} ep {ei} step {si} reward");
-            assert_eq!(terminated, st["terminated"].as_bool().expect("t"), "{file} ep {ei} step {si} terminated");
-            assert_eq!(truncated, st["truncated"].as_bool().expect("t"), "{file} ep {ei} step {si} truncated");
+            assert_eq!(
+                reward,
+                st["reward"].as_f64().expect("reward"),
+                "{file} ep {ei} step {si} reward"
+            );
+            assert_eq!(
+                terminated,
+                st["terminated"].as_bool().expect("t"),
+                "{file} ep {ei} step {si} terminated"
+            );
+            assert_eq!(
+                truncated,
+                st["truncated"].as_bool().expect("t"),
+                "{file} ep {ei} step {si} truncated"
+            );
             checked += 1;
         }
     }
-    let total = fx["header"]["n_steps_total"].as_u64().expect("n_steps_total") as usize;
+    let total = fx["header"]["n_steps_total"]
+        .as_u64()
+        .expect("n_steps_total") as usize;
     assert_eq!(checked, total);
     checked
 }
@@ -68,9 +94,16 @@ fn lcg_check_values_from_header() {
     let mut x: u64 = chk["lcg_seed"].as_u64().expect("seed");
     let mut actions = Vec::new();
     for _ in 0..16 {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         actions.push((x >> 33) % 2);
     }
-    let want: Vec<u64> = chk["first_16_actions_n2"].as_array().expect("a").iter().map(|v| v.as_u64().expect("u")).collect();
+    let want: Vec<u64> = chk["first_16_actions_n2"]
+        .as_array()
+        .expect("a")
+        .iter()
+        .map(|v| v.as_u64().expect("u"))
+        .collect();
     assert_eq!(actions, want);
 }

@@ -44,6 +44,7 @@ pub struct QLearner<T> {
     acts_s2: Activations<T>,
     acts_t: Activations<T>,
     dq: Vec<T>,
+    dtaken: Vec<T>,
     /// Gradient of the last update.
     pub grad: Vec<T>,
     /// TD targets y of the last update.
@@ -59,7 +60,15 @@ pub struct QLearner<T> {
 
 impl<T: Real> QLearner<T> {
     /// A learner with the given online and target parameters.
-    pub fn new(net: Mlp, online: Vec<T>, target: Vec<T>, lr: f64, gamma: f64, double: bool, grad_clip: Option<f64>) -> Self {
+    pub fn new(
+        net: Mlp,
+        online: Vec<T>,
+        target: Vec<T>,
+        lr: f64,
+        gamma: f64,
+        double: bool,
+        grad_clip: Option<f64>,
+    ) -> Self {
         let n = net.n_params();
         let c = |x: f64| T::from(x).unwrap_or_else(T::zero);
         QLearner {
@@ -74,6 +83,7 @@ impl<T: Real> QLearner<T> {
             acts_s2: Activations::default(),
             acts_t: Activations::default(),
             dq: Vec::new(),
+            dtaken: Vec::new(),
             grad: vec![T::zero(); n],
             y: Vec::new(),
             q_taken: Vec::new(),
@@ -93,10 +103,14 @@ impl<T: Real> QLearner<T> {
     pub fn update(&mut self, b: &BatchView<T>) -> T {
         let (n, stride) = (b.n, b.stride);
         let na = self.net.output_dim();
-        let qt = self.net.forward(&self.target, b.s2, stride, &mut self.acts_t);
+        let qt = self
+            .net
+            .forward(&self.target, b.s2, stride, &mut self.acts_t);
         self.a_star.clear();
         if self.double {
-            let qo = self.net.forward(&self.online, b.s2, stride, &mut self.acts_s2);
+            let qo = self
+                .net
+                .forward(&self.online, b.s2, stride, &mut self.acts_s2);
             for k in 0..n {
                 self.a_star.push(argmax_strided(qo, k, stride, na));
             }
@@ -108,9 +122,12 @@ impl<T: Real> QLearner<T> {
         self.y.clear();
         for k in 0..n {
             let next = qt[self.a_star[k] * stride + k];
-            self.y.push(b.r[k] + self.gamma * (T::one() - b.terminal[k]) * next);
+            self.y
+                .push(b.r[k] + self.gamma * (T::one() - b.terminal[k]) * next);
         }
-        let q = self.net.forward(&self.online, b.s, stride, &mut self.acts_s);
+        let q = self
+            .net
+            .forward(&self.online, b.s, stride, &mut self.acts_s);
         self.q_taken.clear();
         self.td.clear();
         for k in 0..n {
@@ -118,14 +135,20 @@ impl<T: Real> QLearner<T> {
             self.q_taken.push(v);
             self.td.push(v - self.y[k]);
         }
-        let mut dtaken = vec![T::zero(); n];
-        let loss = mse(&self.q_taken, &self.y, b.w, n, &mut dtaken);
+        self.dtaken.resize(n, T::zero());
+        let loss = mse(&self.q_taken, &self.y, b.w, n, &mut self.dtaken);
         self.dq.clear();
         self.dq.resize(na * stride, T::zero());
-        for k in 0..n {
-            self.dq[b.a[k] * stride + k] = dtaken[k];
+        for (k, (&a, &d)) in b.a[..n].iter().zip(&self.dtaken).enumerate() {
+            self.dq[a * stride + k] = d;
         }
-        self.net.backward(&self.online, b.s, &mut self.acts_s, &self.dq, &mut self.grad);
+        self.net.backward(
+            &self.online,
+            b.s,
+            &mut self.acts_s,
+            &self.dq,
+            &mut self.grad,
+        );
         if let Some(c) = self.grad_clip {
             clip_grad_norm(&mut self.grad, c);
         }

@@ -64,7 +64,8 @@ pub struct DqnConfig {
 impl DqnConfig {
     /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
     pub fn epsilon_at(&self, t: u64) -> f64 {
-        let e = self.eps_start - t as f64 * (self.eps_start - self.eps_final) / self.eps_decay_frames as f64;
+        let e = self.eps_start
+            - t as f64 * (self.eps_start - self.eps_final) / self.eps_decay_frames as f64;
         e.max(self.eps_final)
     }
 }
@@ -115,10 +116,19 @@ impl DqnAgent {
         sizes.extend(&cfg.hidden);
         sizes.push(env.action_count());
         // Sizes come from a validated config and a real env, so they are all > 0.
-        let net = Mlp::new(&sizes).unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
+        let net = Mlp::new(&sizes)
+            .unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
         let online: Vec<f32> = net.init(&mut Rng::new(seeds.network_init));
         let target = online.clone();
-        let learner = QLearner::new(net, online, target, cfg.lr, cfg.gamma, cfg.double, cfg.grad_clip);
+        let learner = QLearner::new(
+            net,
+            online,
+            target,
+            cfg.lr,
+            cfg.gamma,
+            cfg.double,
+            cfg.grad_clip,
+        );
         let replay = Replay::new(cfg.buffer_size, dim, cfg.per.clone());
         DqnAgent {
             env,
@@ -183,7 +193,13 @@ impl DqnAgent {
         let step = self.env.step(action);
         let (reward, done) = (step.reward, step.done());
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
-        self.replay.push(&Transition { s: &self.obs, a: action as u32, r: reward as f32, terminal, s2: step.obs });
+        self.replay.push(&Transition {
+            s: &self.obs,
+            a: action as u32,
+            r: reward as f32,
+            terminal,
+            s2: step.obs,
+        });
         self.obs.copy_from_slice(step.obs);
         if self.replay.len() > self.cfg.batch_size {
             self.learn();
@@ -191,7 +207,7 @@ impl DqnAgent {
         match self.cfg.target_update {
             TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),
             TargetUpdate::Hard { every } => {
-                if every > 0 && self.frame % every == 0 {
+                if every > 0 && self.frame.is_multiple_of(every) {
                     self.learner.sync_target();
                 }
             }
@@ -202,7 +218,12 @@ impl DqnAgent {
 
     fn learn(&mut self) {
         let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
-        self.replay.sample(&mut self.sampling, self.cfg.batch_size, beta, &mut self.batch);
+        self.replay.sample(
+            &mut self.sampling,
+            self.cfg.batch_size,
+            beta,
+            &mut self.batch,
+        );
         let b = &self.batch;
         let view = BatchView {
             n: b.n,
@@ -224,7 +245,10 @@ impl DqnAgent {
     /// Plays a whole episode, learning on every step.
     pub fn play_episode(&mut self) -> Episode {
         self.begin_episode();
-        let mut ep = Episode { reward: 0.0, steps: 0 };
+        let mut ep = Episode {
+            reward: 0.0,
+            steps: 0,
+        };
         loop {
             let (r, done) = self.play_step();
             ep.reward += r;
@@ -260,7 +284,12 @@ mod tests {
     }
 
     fn seeds() -> AgentSeeds {
-        AgentSeeds { network_init: 1, environment: 2, exploration: 3, replay_sampling: 4 }
+        AgentSeeds {
+            network_init: 1,
+            environment: 2,
+            exploration: 3,
+            replay_sampling: 4,
+        }
     }
 
     #[test]

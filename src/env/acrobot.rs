@@ -30,7 +30,8 @@ type Aug = [f64; 5];
 fn dsdt(s: &Aug) -> Aug {
     let a = s[4];
     let (theta1, theta2, dtheta1, dtheta2) = (s[0], s[1], s[2], s[3]);
-    let d1 = M1 * (LC1 * LC1) + M2 * ((L1 * L1) + (LC2 * LC2) + 2.0 * L1 * LC2 * theta2.cos()) + I1 + I2;
+    let d1 =
+        M1 * (LC1 * LC1) + M2 * ((L1 * L1) + (LC2 * LC2) + 2.0 * L1 * LC2 * theta2.cos()) + I1 + I2;
     let d2 = M2 * ((LC2 * LC2) + L1 * LC2 * theta2.cos()) + I2;
     let phi2 = M2 * LC2 * G * (theta1 + theta2 - PI / 2.0).cos();
     let phi1 = -M2 * L1 * LC2 * (dtheta2 * dtheta2) * theta2.sin()
@@ -61,7 +62,11 @@ fn wrap(mut x: f64, m: f64, big_m: f64) -> f64 {
 impl Acrobot {
     /// An Acrobot whose resets draw from a generator seeded with `seed`.
     pub fn new(seed: u64) -> Self {
-        Acrobot { state: [0.0; 4], obs: [0.0; 6], rng: Rng::new(seed) }
+        Acrobot {
+            state: [0.0; 4],
+            obs: [0.0; 6],
+            rng: Rng::new(seed),
+        }
     }
 
     fn update_obs(&mut self) {
@@ -80,7 +85,10 @@ impl Acrobot {
 impl Env for Acrobot {
     fn observation_space(&self) -> BoxSpace {
         let high = vec![1.0, 1.0, 1.0, 1.0, MAX_VEL_1 as f32, MAX_VEL_2 as f32];
-        BoxSpace { low: high.iter().map(|h| -h).collect(), high }
+        BoxSpace {
+            low: high.iter().map(|h| -h).collect(),
+            high,
+        }
     }
     fn action_count(&self) -> usize {
         3
@@ -102,7 +110,9 @@ impl Env for Acrobot {
         let k2 = dsdt(&axpy(&y0, dt2, &k1));
         let k3 = dsdt(&axpy(&y0, dt2, &k2));
         let k4 = dsdt(&axpy(&y0, DT, &k3));
-        let ns: [f64; 4] = std::array::from_fn(|i| y0[i] + DT / 6.0 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]));
+        let ns: [f64; 4] = std::array::from_fn(|i| {
+            y0[i] + DT / 6.0 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
+        });
         self.state = [
             wrap(ns[0], -PI, PI),
             wrap(ns[1], -PI, PI),
@@ -112,7 +122,12 @@ impl Env for Acrobot {
         let s = &self.state;
         let terminated = -s[0].cos() - (s[1] + s[0]).cos() > 1.0;
         self.update_obs();
-        Step { obs: &self.obs, reward: if terminated { 0.0 } else { -1.0 }, terminated, truncated: false }
+        Step {
+            obs: &self.obs,
+            reward: if terminated { 0.0 } else { -1.0 },
+            terminated,
+            truncated: false,
+        }
     }
     fn obs(&self) -> &[f32] {
         &self.obs

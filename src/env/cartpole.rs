@@ -41,6 +41,7 @@ impl CartPole {
 
     /// One dynamics step without the `Env` bookkeeping; returns `terminated`.
     #[inline]
+    #[allow(clippy::manual_range_contains)] // Gymnasium's exact comparisons (NaN included)
     pub fn step_state(&mut self, action: usize) -> bool {
         let [x, x_dot, theta, theta_dot] = self.state;
         let force = if action == 1 { FORCE_MAG } else { -FORCE_MAG };
@@ -55,7 +56,10 @@ impl CartPole {
         let theta = theta + TAU * theta_dot;
         let theta_dot = theta_dot + TAU * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
-        x < -X_THRESHOLD || x > X_THRESHOLD || theta < -self.theta_threshold || theta > self.theta_threshold
+        x < -X_THRESHOLD
+            || x > X_THRESHOLD
+            || theta < -self.theta_threshold
+            || theta > self.theta_threshold
     }
 }
 
@@ -63,8 +67,18 @@ impl Env for CartPole {
     fn observation_space(&self) -> BoxSpace {
         let t = self.theta_threshold;
         BoxSpace {
-            low: vec![-(X_THRESHOLD * 2.0) as f32, f32::MIN, -(t * 2.0) as f32, f32::MIN],
-            high: vec![(X_THRESHOLD * 2.0) as f32, f32::MAX, (t * 2.0) as f32, f32::MAX],
+            low: vec![
+                -(X_THRESHOLD * 2.0) as f32,
+                f32::MIN,
+                -(t * 2.0) as f32,
+                f32::MIN,
+            ],
+            high: vec![
+                (X_THRESHOLD * 2.0) as f32,
+                f32::MAX,
+                (t * 2.0) as f32,
+                f32::MAX,
+            ],
         }
     }
     fn action_count(&self) -> usize {
@@ -99,7 +113,12 @@ impl Env for CartPole {
                 }
             }
         };
-        Step { obs: &self.obs, reward, terminated, truncated: false }
+        Step {
+            obs: &self.obs,
+            reward,
+            terminated,
+            truncated: false,
+        }
     }
     fn obs(&self) -> &[f32] {
         &self.obs

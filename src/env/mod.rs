@@ -84,7 +84,11 @@ pub struct TimeLimit<E> {
 impl<E: Env> TimeLimit<E> {
     /// Wraps `inner` with a limit of `max_steps` steps per episode.
     pub fn new(inner: E, max_steps: usize) -> Self {
-        TimeLimit { inner, max_steps, elapsed: 0 }
+        TimeLimit {
+            inner,
+            max_steps,
+            elapsed: 0,
+        }
     }
     /// The wrapped environment.
     pub fn inner(&self) -> &E {
@@ -157,7 +161,9 @@ impl EnvId {
     pub fn make(self, max_steps: Option<usize>, seed: u64) -> Box<dyn Env> {
         let limit = max_steps.unwrap_or(self.default_max_steps());
         match self {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => Box::new(TimeLimit::new(CartPole::new(seed), limit)),
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => {
+                Box::new(TimeLimit::new(CartPole::new(seed), limit))
+            }
             EnvId::AcrobotV1 => Box::new(TimeLimit::new(Acrobot::new(seed), limit)),
             EnvId::MountainCarV0 => Box::new(TimeLimit::new(MountainCar::new(seed), limit)),
         }

@@ -22,7 +22,11 @@ pub struct MountainCar {
 impl MountainCar {
     /// A MountainCar whose resets draw from a generator seeded with `seed`.
     pub fn new(seed: u64) -> Self {
-        MountainCar { state: [0.0; 2], obs: [0.0; 2], rng: Rng::new(seed) }
+        MountainCar {
+            state: [0.0; 2],
+            obs: [0.0; 2],
+            rng: Rng::new(seed),
+        }
     }
 }
 
@@ -54,7 +58,12 @@ impl Env for MountainCar {
         let terminated = position >= GOAL_POSITION && velocity >= GOAL_VELOCITY;
         self.state = [position, velocity];
         cast_obs(&self.state, &mut self.obs);
-        Step { obs: &self.obs, reward: -1.0, terminated, truncated: false }
+        Step {
+            obs: &self.obs,
+            reward: -1.0,
+            terminated,
+            truncated: false,
+        }
     }
     fn obs(&self) -> &[f32] {
         &self.obs

@@ -218,12 +218,25 @@ impl Experiment {
     /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
-        let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
         let table: toml::Table = if is_json {
-            serde_json::from_str(&text).map_err(|e| ConfigError::Syntax { path: p, format: "JSON", message: e.to_string() })?
+            serde_json::from_str(&text).map_err(|e| ConfigError::Syntax {
+                path: p,
+                format: "JSON",
+                message: e.to_string(),
+            })?
         } else {
-            toml::from_str(&text).map_err(|e| ConfigError::Syntax { path: p, format: "TOML", message: e.to_string() })?
+            toml::from_str(&text).map_err(|e| ConfigError::Syntax {
+                path: p,
+                format: "TOML",
+                message: e.to_string(),
+            })?
         };
         Self::from_table(table)
     }
@@ -247,7 +260,10 @@ impl Experiment {
                 .enumerate()
                 .map(|(i, v)| match v {
                     toml::Value::Table(t) => Ok(t),
-                    other => Err(ConfigError::File(format!("variants[{i}] must be a table, found {}", other.type_str()))),
+                    other => Err(ConfigError::File(format!(
+                        "variants[{i}] must be a table, found {}",
+                        other.type_str()
+                    ))),
                 })
                 .collect::<Result<_, _>>()?,
             Some(other) => {
@@ -264,19 +280,33 @@ impl Experiment {
                     "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not empty"
                 )));
             }
-            None => return Err(ConfigError::File("missing key `name` (the experiment's name)".into())),
+            None => {
+                return Err(ConfigError::File(
+                    "missing key `name` (the experiment's name)".into(),
+                ));
+            }
         };
         let seed = match table.get("seed") {
             Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
-            Some(v) => return Err(ConfigError::File(format!("`seed` = {v} is not allowed: an integer ≥ 0"))),
-            None => return Err(ConfigError::File("missing key `seed` (the experiment seed)".into())),
+            Some(v) => {
+                return Err(ConfigError::File(format!(
+                    "`seed` = {v} is not allowed: an integer ≥ 0"
+                )));
+            }
+            None => {
+                return Err(ConfigError::File(
+                    "missing key `seed` (the experiment seed)".into(),
+                ));
+            }
         };
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         for (index, vt) in variants.into_iter().enumerate() {
             for k in TOP_ONLY {
                 if vt.contains_key(k) && k != "name" {
-                    return Err(ConfigError::File(format!("variants[{index}]: `{k}` can only be set at the top of the file")));
+                    return Err(ConfigError::File(format!(
+                        "variants[{index}]: `{k}` can only be set at the top of the file"
+                    )));
                 }
             }
             let vname = match vt.get("name") {
@@ -287,22 +317,37 @@ impl Experiment {
                     )));
                 }
                 None if index == 0 && !table.contains_key("variants") => "default".to_string(),
-                None => return Err(ConfigError::File(format!("variants[{index}] has no `name`"))),
+                None => {
+                    return Err(ConfigError::File(format!(
+                        "variants[{index}] has no `name`"
+                    )));
+                }
             };
             if !seen.insert(vname.clone()) {
-                return Err(ConfigError::File(format!("variant name `{vname}` is used twice")));
+                return Err(ConfigError::File(format!(
+                    "variant name `{vname}` is used twice"
+                )));
             }
             let mut merged = table.clone();
             merge(&mut merged, &vt);
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
-            let raw: RawVariant = serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| {
-                let key = e.path().to_string();
-                ConfigError::Key { variant: vname.clone(), key, message: e.into_inner().message().to_string() }
-            })?;
+            let raw: RawVariant = serde_path_to_error::deserialize(toml::Value::Table(merged))
+                .map_err(|e| {
+                    let key = e.path().to_string();
+                    ConfigError::Key {
+                        variant: vname.clone(),
+                        key,
+                        message: e.into_inner().message().to_string(),
+                    }
+                })?;
             out.push(resolve(raw, index)?);
         }
-        Ok(Experiment { name, seed, variants: out })
+        Ok(Experiment {
+            name,
+            seed,
+            variants: out,
+        })
     }
 
     /// Total number of trials over all variants.
@@ -312,7 +357,11 @@ impl Experiment {
 }
 
 fn valid_name(s: &str) -> bool {
-    !s.is_empty() && s != "." && s != ".." && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    !s.is_empty()
+        && s != "."
+        && s != ".."
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
 }
 
 struct Check<'a> {
@@ -320,7 +369,13 @@ struct Check<'a> {
 }
 
 impl Check<'_> {
-    fn ensure(&self, ok: bool, key: &str, value: impl std::fmt::Display, allowed: &str) -> Result<(), ConfigError> {
+    fn ensure(
+        &self,
+        ok: bool,
+        key: &str,
+        value: impl std::fmt::Display,
+        allowed: &str,
+    ) -> Result<(), ConfigError> {
         if ok {
             Ok(())
         } else {
@@ -339,48 +394,146 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
     let fr = raw.compat == Compat::Fasterrl;
     let a = &raw.agent;
     c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
-    c.ensure(raw.trials <= 1_000_000, "trials", raw.trials, "at most 1000000")?;
+    c.ensure(
+        raw.trials <= 1_000_000,
+        "trials",
+        raw.trials,
+        "at most 1000000",
+    )?;
     let g = &raw.goal;
     c.ensure(g.window >= 1, "goal.window", g.window, "an integer ≥ 1")?;
-    c.ensure(g.max_episodes >= 1, "goal.max_episodes", g.max_episodes, "an integer ≥ 1")?;
-    c.ensure(g.window <= g.max_episodes, "goal.window", g.window, &format!("at most goal.max_episodes ({})", g.max_episodes))?;
-    c.ensure(g.bound.is_finite(), "goal.bound", g.bound, "a finite number")?;
-    let max_steps = raw.env.max_episode_steps.unwrap_or(raw.env.id.default_max_steps() as u64);
-    c.ensure(max_steps >= 1, "env.max_episode_steps", max_steps, "an integer ≥ 1")?;
-    c.ensure(!a.hidden.is_empty(), "agent.hidden", "[]", "one or more layer sizes, e.g. [16, 8]")?;
+    c.ensure(
+        g.max_episodes >= 1,
+        "goal.max_episodes",
+        g.max_episodes,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        g.window <= g.max_episodes,
+        "goal.window",
+        g.window,
+        &format!("at most goal.max_episodes ({})", g.max_episodes),
+    )?;
+    c.ensure(
+        g.bound.is_finite(),
+        "goal.bound",
+        g.bound,
+        "a finite number",
+    )?;
+    let max_steps = raw
+        .env
+        .max_episode_steps
+        .unwrap_or(raw.env.id.default_max_steps() as u64);
+    c.ensure(
+        max_steps >= 1,
+        "env.max_episode_steps",
+        max_steps,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        !a.hidden.is_empty(),
+        "agent.hidden",
+        "[]",
+        "one or more layer sizes, e.g. [16, 8]",
+    )?;
     for (i, h) in a.hidden.iter().enumerate() {
-        c.ensure((1..=4096).contains(h), &format!("agent.hidden[{i}]"), h, "an integer in 1..=4096")?;
+        c.ensure(
+            (1..=4096).contains(h),
+            &format!("agent.hidden[{i}]"),
+            h,
+            "an integer in 1..=4096",
+        )?;
     }
-    c.ensure(a.lr > 0.0 && a.lr.is_finite(), "agent.lr", a.lr, "a number > 0")?;
-    c.ensure((0.0..=1.0).contains(&a.gamma), "agent.gamma", a.gamma, "a number in [0, 1]")?;
-    c.ensure(a.batch_size >= 1, "agent.batch_size", a.batch_size, "an integer ≥ 1")?;
+    c.ensure(
+        a.lr > 0.0 && a.lr.is_finite(),
+        "agent.lr",
+        a.lr,
+        "a number > 0",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.gamma),
+        "agent.gamma",
+        a.gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        a.batch_size >= 1,
+        "agent.batch_size",
+        a.batch_size,
+        "an integer ≥ 1",
+    )?;
     c.ensure(
         a.buffer_size >= a.batch_size,
         "agent.buffer_size",
         a.buffer_size,
         &format!("at least agent.batch_size ({})", a.batch_size),
     )?;
-    c.ensure(a.buffer_size <= 100_000_000, "agent.buffer_size", a.buffer_size, "at most 100000000")?;
-    c.ensure((0.0..=1.0).contains(&a.eps_start), "agent.eps_start", a.eps_start, "a number in [0, 1]")?;
-    c.ensure((0.0..=1.0).contains(&a.eps_final), "agent.eps_final", a.eps_final, "a number in [0, 1]")?;
-    c.ensure(a.eps_final <= a.eps_start, "agent.eps_final", a.eps_final, &format!("at most agent.eps_start ({})", a.eps_start))?;
-    c.ensure(a.eps_decay_frames >= 1, "agent.eps_decay_frames", a.eps_decay_frames, "an integer ≥ 1")?;
+    c.ensure(
+        a.buffer_size <= 100_000_000,
+        "agent.buffer_size",
+        a.buffer_size,
+        "at most 100000000",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_start),
+        "agent.eps_start",
+        a.eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_final),
+        "agent.eps_final",
+        a.eps_final,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        a.eps_final <= a.eps_start,
+        "agent.eps_final",
+        a.eps_final,
+        &format!("at most agent.eps_start ({})", a.eps_start),
+    )?;
+    c.ensure(
+        a.eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        a.eps_decay_frames,
+        "an integer ≥ 1",
+    )?;
     let target_update = match a.target_update {
         RawTarget::Soft => {
-            c.ensure(a.sync_every.is_none(), "agent.sync_every", a.sync_every.unwrap_or(0), "only with target_update = \"hard\"")?;
+            c.ensure(
+                a.sync_every.is_none(),
+                "agent.sync_every",
+                a.sync_every.unwrap_or(0),
+                "only with target_update = \"hard\"",
+            )?;
             let tau = a.tau.unwrap_or(0.005);
-            c.ensure(tau > 0.0 && tau <= 1.0, "agent.tau", tau, "a number in (0, 1]")?;
+            c.ensure(
+                tau > 0.0 && tau <= 1.0,
+                "agent.tau",
+                tau,
+                "a number in (0, 1]",
+            )?;
             TargetUpdate::Soft { tau }
         }
         RawTarget::Hard => {
-            c.ensure(a.tau.is_none(), "agent.tau", a.tau.unwrap_or(0.0), "only with target_update = \"soft\"")?;
+            c.ensure(
+                a.tau.is_none(),
+                "agent.tau",
+                a.tau.unwrap_or(0.0),
+                "only with target_update = \"soft\"",
+            )?;
             let every = a.sync_every.unwrap_or(2000);
             c.ensure(every >= 1, "agent.sync_every", every, "an integer ≥ 1")?;
             TargetUpdate::Hard { every }
         }
     };
     if let Some(gc) = a.grad_clip {
-        c.ensure(gc > 0.0 && gc.is_finite(), "agent.grad_clip", gc, "a number > 0 (omit the key for no clipping)")?;
+        c.ensure(
+            gc > 0.0 && gc.is_finite(),
+            "agent.grad_clip",
+            gc,
+            "a number > 0 (omit the key for no clipping)",
+        )?;
     }
     let per = if a.prioritized {
         let p = a.per.clone().unwrap_or(RawPer {
@@ -397,17 +550,50 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
             beta_start: p.beta_start.unwrap_or(0.4),
             beta_frames: p.beta_frames.unwrap_or(10_000),
             eps: p.eps.unwrap_or(1e-6),
-            priority: p.priority.unwrap_or(if fr { PriorityRule::WeightedSquaredTd } else { PriorityRule::AbsTd }),
+            priority: p.priority.unwrap_or(if fr {
+                PriorityRule::WeightedSquaredTd
+            } else {
+                PriorityRule::AbsTd
+            }),
             beta_cap: p.beta_cap.unwrap_or(!fr),
-            weight_norm: p.weight_norm.unwrap_or(if fr { WeightNorm::BatchMax } else { WeightNorm::GlobalMin }),
+            weight_norm: p.weight_norm.unwrap_or(if fr {
+                WeightNorm::BatchMax
+            } else {
+                WeightNorm::GlobalMin
+            }),
         };
-        c.ensure(cfg.alpha >= 0.0 && cfg.alpha <= 1.0, "agent.per.alpha", cfg.alpha, "a number in [0, 1]")?;
-        c.ensure((0.0..=1.0).contains(&cfg.beta_start), "agent.per.beta_start", cfg.beta_start, "a number in [0, 1]")?;
-        c.ensure(cfg.beta_frames >= 1, "agent.per.beta_frames", cfg.beta_frames, "an integer ≥ 1")?;
-        c.ensure(cfg.eps > 0.0 && cfg.eps.is_finite(), "agent.per.eps", cfg.eps, "a number > 0")?;
+        c.ensure(
+            cfg.alpha >= 0.0 && cfg.alpha <= 1.0,
+            "agent.per.alpha",
+            cfg.alpha,
+            "a number in [0, 1]",
+        )?;
+        c.ensure(
+            (0.0..=1.0).contains(&cfg.beta_start),
+            "agent.per.beta_start",
+            cfg.beta_start,
+            "a number in [0, 1]",
+        )?;
+        c.ensure(
+            cfg.beta_frames >= 1,
+            "agent.per.beta_frames",
+            cfg.beta_frames,
+            "an integer ≥ 1",
+        )?;
+        c.ensure(
+            cfg.eps > 0.0 && cfg.eps.is_finite(),
+            "agent.per.eps",
+            cfg.eps,
+            "a number > 0",
+        )?;
         Some(cfg)
     } else {
-        c.ensure(a.per.is_none(), "agent.per", "{…}", "only with agent.prioritized = true")?;
+        c.ensure(
+            a.per.is_none(),
+            "agent.per",
+            "{…}",
+            "only with agent.prioritized = true",
+        )?;
         None
     };
     let agent = DqnConfig {
@@ -431,8 +617,15 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         description: raw.description.clone(),
         trials: raw.trials as usize,
         compat: raw.compat,
-        env: EnvConfig { id: raw.env.id, max_episode_steps: max_steps as usize },
-        goal: Goal { window: g.window as usize, bound: g.bound, max_episodes: g.max_episodes as usize },
+        env: EnvConfig {
+            id: raw.env.id,
+            max_episode_steps: max_steps as usize,
+        },
+        goal: Goal {
+            window: g.window as usize,
+            bound: g.bound,
+            max_episodes: g.max_episodes as usize,
+        },
         same_init_weights: a.same_init_weights.unwrap_or(fr),
         agent,
     })

@@ -55,7 +55,10 @@ impl TrialResult {
     }
     /// The same result with the wall time zeroed (for comparing runs).
     pub fn without_timing(&self) -> Self {
-        TrialResult { wall_s: 0.0, ..self.clone() }
+        TrialResult {
+            wall_s: 0.0,
+            ..self.clone()
+        }
     }
 }
 
@@ -76,7 +79,10 @@ pub enum ResultsError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ResultsError + '_ {
-    move |source| ResultsError::Io { path: path.display().to_string(), source }
+    move |source| ResultsError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// What `manifest.json` records.
@@ -114,11 +120,17 @@ impl ResultsDir {
         let has_results = std::fs::read_dir(dir)
             .map_err(io(dir))?
             .filter_map(Result::ok)
-            .any(|e| e.path().extension().is_some_and(|x| x == "jsonl") && e.metadata().is_ok_and(|m| m.len() > 0));
+            .any(|e| {
+                e.path().extension().is_some_and(|x| x == "jsonl")
+                    && e.metadata().is_ok_and(|m| m.len() > 0)
+            });
         if mpath.exists() && resume {
             let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
             let old: Manifest = serde_json::from_str(&text).map_err(|e| {
-                ResultsError::Conflict(format!("{} is not a maces manifest ({e}); use another --out", mpath.display()))
+                ResultsError::Conflict(format!(
+                    "{} is not a maces manifest ({e}); use another --out",
+                    mpath.display()
+                ))
             })?;
             if old.experiment != *exp {
                 return Err(ResultsError::Conflict(format!(
@@ -135,12 +147,17 @@ impl ResultsDir {
         }
         let m = Manifest {
             maces_version: env!("CARGO_PKG_VERSION").to_string(),
-            git_revision: option_env!("MACES_GIT_REV").unwrap_or("unknown").to_string(),
+            git_revision: option_env!("MACES_GIT_REV")
+                .unwrap_or("unknown")
+                .to_string(),
             experiment: exp.clone(),
         };
-        let text = serde_json::to_string_pretty(&m).map_err(|e| ResultsError::Conflict(e.to_string()))?;
+        let text =
+            serde_json::to_string_pretty(&m).map_err(|e| ResultsError::Conflict(e.to_string()))?;
         write_atomic(&mpath, text.as_bytes())?;
-        Ok(ResultsDir { dir: dir.to_path_buf() })
+        Ok(ResultsDir {
+            dir: dir.to_path_buf(),
+        })
     }
 
     /// Path of a variant's results file.
@@ -157,7 +174,10 @@ impl ResultsDir {
         let bytes = std::fs::read(&path).map_err(io(&path))?;
         let complete = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
         if complete < bytes.len() {
-            let f = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
+            let f = OpenOptions::new()
+                .write(true)
+                .open(&path)
+                .map_err(io(&path))?;
             f.set_len(complete as u64).map_err(io(&path))?;
         }
         Ok(parse_lines(&bytes[..complete], &path))
@@ -166,7 +186,11 @@ impl ResultsDir {
     /// Opens a variant's file for appending.
     pub fn appender(&self, variant: &str) -> Result<File, ResultsError> {
         let path = self.variant_path(variant);
-        OpenOptions::new().create(true).append(true).open(&path).map_err(io(&path))
+        OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(io(&path))
     }
 }
 
@@ -178,9 +202,15 @@ pub fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
             Ok(l) if l.trim().is_empty() => {}
             Ok(l) => match serde_json::from_str::<TrialResult>(&l) {
                 Ok(r) => out.results.push(r),
-                Err(e) => out.skipped.push(format!("{}:{}: not a trial result ({e})", path.display(), i + 1)),
+                Err(e) => out.skipped.push(format!(
+                    "{}:{}: not a trial result ({e})",
+                    path.display(),
+                    i + 1
+                )),
             },
-            Err(e) => out.skipped.push(format!("{}:{}: unreadable ({e})", path.display(), i + 1)),
+            Err(e) => out
+                .skipped
+                .push(format!("{}:{}: unreadable ({e})", path.display(), i + 1)),
         }
     }
     out

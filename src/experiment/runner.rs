@@ -61,14 +61,18 @@ pub fn agent_seeds(exp_seed: u64, v: &Variant, trial: usize, agent: usize) -> Ag
 
 /// True when the mean of the last `window` rewards is ≥ `bound`.
 pub fn goal_reached(rewards: &[f64], window: usize, bound: f64) -> bool {
-    rewards.len() >= window && rewards[rewards.len() - window..].iter().sum::<f64>() / window as f64 >= bound
+    rewards.len() >= window
+        && rewards[rewards.len() - window..].iter().sum::<f64>() / window as f64 >= bound
 }
 
 /// Runs one single-agent trial until the goal holds or `max_episodes` are played.
 pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> TrialResult {
     let start = Instant::now();
     let seeds = agent_seeds(exp_seed, v, trial, 0);
-    let env = v.env.id.make(Some(v.env.max_episode_steps), seeds.environment);
+    let env = v
+        .env
+        .id
+        .make(Some(v.env.max_episode_steps), seeds.environment);
     let mut agent = DqnAgent::new(v.agent.clone(), env, seeds);
     let g = &v.goal;
     let mut rewards = Vec::new();
@@ -88,7 +92,11 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> TrialResult {
         seed_scheme: SEED_SCHEME.to_string(),
         seeds,
         solved,
-        etc: if solved { rewards.len() } else { g.max_episodes },
+        etc: if solved {
+            rewards.len()
+        } else {
+            g.max_episodes
+        },
         episodes: rewards.len(),
         steps,
         updates: agent.updates(),
@@ -126,18 +134,34 @@ pub fn run_experiment(exp: &Experiment, opts: &RunOptions) -> Result<Vec<TrialRe
         for s in &loaded.skipped {
             eprintln!("warning: skipped {s}");
         }
-        let done: BTreeSet<usize> = loaded.results.iter().filter(|r| r.variant == v.name).map(|r| r.trial).collect();
+        let done: BTreeSet<usize> = loaded
+            .results
+            .iter()
+            .filter(|r| r.variant == v.name)
+            .map(|r| r.trial)
+            .collect();
         all.extend(loaded.results.into_iter().filter(|r| r.trial < v.trials));
-        tasks.extend((0..v.trials).filter(|t| !done.contains(t)).map(|t| (files.len(), *v, t)));
+        tasks.extend(
+            (0..v.trials)
+                .filter(|t| !done.contains(t))
+                .map(|t| (files.len(), *v, t)),
+        );
         files.push(Mutex::new(dir.appender(&v.name)?));
     }
     let total: usize = selected.iter().map(|v| v.trials).sum();
     let bar = progress_bar(opts.progress, total as u64, (total - tasks.len()) as u64);
-    let threads = if opts.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { opts.threads };
+    let threads = if opts.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        opts.threads
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| RunError::Threads { threads, message: e.to_string() })?;
+        .map_err(|e| RunError::Threads {
+            threads,
+            message: e.to_string(),
+        })?;
     let new: Result<Vec<TrialResult>, ResultsError> = pool.install(|| {
         tasks
             .par_iter()
@@ -166,8 +190,10 @@ fn progress_bar(show: bool, total: u64, done: u64) -> indicatif::ProgressBar {
         return indicatif::ProgressBar::hidden();
     }
     let bar = indicatif::ProgressBar::new(total);
-    let style = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials  {elapsed} (ETA {eta})  {msg}")
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    let style = indicatif::ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} trials  {elapsed} (ETA {eta})  {msg}",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
     bar.set_style(style);
     bar.set_position(done);
     bar
@@ -183,7 +209,10 @@ mod tests {
         assert!(goal_reached(&[200.0; 10], 10, 199.0));
         let mut r = vec![200.0; 9];
         r.push(190.0);
-        assert!(goal_reached(&r, 10, 199.0), "nine 200s and one 190 make 1990");
+        assert!(
+            goal_reached(&r, 10, 199.0),
+            "nine 200s and one 190 make 1990"
+        );
         r[9] = 189.0;
         assert!(!goal_reached(&r, 10, 199.0));
     }

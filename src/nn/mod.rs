@@ -18,7 +18,10 @@ use std::fmt::Debug;
 pub const LANES: usize = 8;
 
 /// Floating-point element type of a network (f32 for training, f64 for conformance tests).
-pub trait Real: num_traits::Float + Default + Debug + Send + Sync + std::iter::Sum + 'static {}
+pub trait Real:
+    num_traits::Float + Default + Debug + Send + Sync + std::iter::Sum + 'static
+{
+}
 impl Real for f32 {}
 impl Real for f64 {}
 
@@ -77,7 +80,11 @@ impl Mlp {
             offsets.push(n);
             n += w[0] * w[1] + w[1];
         }
-        Ok(Mlp { sizes: sizes.to_vec(), offsets, n_params: n })
+        Ok(Mlp {
+            sizes: sizes.to_vec(),
+            offsets,
+            n_params: n,
+        })
     }
 
     /// Layer sizes.
@@ -120,7 +127,13 @@ impl Mlp {
     }
 
     /// Batched forward pass on `x` (`[in][stride]`); fills `acts` and returns the output.
-    pub fn forward<'a, T: Real>(&self, params: &[T], x: &[T], stride: usize, acts: &'a mut Activations<T>) -> &'a [T] {
+    pub fn forward<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        stride: usize,
+        acts: &'a mut Activations<T>,
+    ) -> &'a [T] {
         debug_assert_eq!(stride % LANES, 0);
         debug_assert_eq!(x.len(), self.input_dim() * stride);
         acts.stride = stride;
@@ -132,20 +145,27 @@ impl Mlp {
             let out = &mut rest[0];
             out.resize(no * stride, T::zero());
             let relu = l + 1 < self.n_layers();
-            for o in 0..no {
-                let row = &params[wo + o * ni..wo + (o + 1) * ni];
-                let y = &mut out[o * stride..(o + 1) * stride];
-                y.fill(params[bo + o]);
-                for (i, &w) in row.iter().enumerate() {
-                    let xi = &input[i * stride..(i + 1) * stride];
-                    for (yb, &xb) in y.iter_mut().zip(xi) {
-                        *yb = *yb + w * xb;
+            let w = &params[wo..wo + ni * no];
+            let bias = &params[bo..bo + no];
+            // Chunk-major: for each group of LANES samples, every output accumulates in
+            // registers over the inputs; the summation order is fixed (bias, then i = 0, 1, …).
+            for c in 0..stride / LANES {
+                let lane0 = c * LANES;
+                for o in 0..no {
+                    let mut acc = [bias[o]; LANES];
+                    let row = &w[o * ni..(o + 1) * ni];
+                    for (i, &wi) in row.iter().enumerate() {
+                        let xc: &[T; LANES] = lanes(input, i * stride + lane0);
+                        for k in 0..LANES {
+                            acc[k] = acc[k] + wi * xc[k];
+                        }
                     }
-                }
-                if relu {
-                    for yb in y.iter_mut() {
-                        *yb = yb.max(T::zero());
+                    if relu {
+                        for a in &mut acc {
+                            *a = a.max(T::zero());
+                        }
                     }
+                    out[o * stride + lane0..o * stride + lane0 + LANES].copy_from_slice(&acc);
                 }
             }
         }
@@ -153,7 +173,12 @@ impl Mlp {
     }
 
     /// Forward pass for one input vector; `scratch` is reused between calls.
-    pub fn forward_one<'a, T: Real>(&self, params: &[T], x: &[T], scratch: &'a mut [Vec<T>; 2]) -> &'a [T] {
+    pub fn forward_one<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        scratch: &'a mut [Vec<T>; 2],
+    ) -> &'a [T] {
         let [a, b] = scratch;
         a.clear();
         a.extend_from_slice(x);
@@ -178,7 +203,14 @@ impl Mlp {
 
     /// Backward pass: given dL/d(output) in `dy` (`[out][stride]`, zero in padding lanes),
     /// writes dL/d(params) into `grad` (overwritten). `x` is the input of the forward pass.
-    pub fn backward<T: Real>(&self, params: &[T], x: &[T], acts: &mut Activations<T>, dy: &[T], grad: &mut [T]) {
+    pub fn backward<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        grad: &mut [T],
+    ) {
         let stride = acts.stride;
         let nl = self.n_layers();
         acts.delta.clear();
@@ -221,6 +253,15 @@ impl Mlp {
     }
 }
 
+/// The LANES values of `v` starting at `at`, as a fixed-size array (one bounds check).
+#[inline(always)]
+fn lanes<T>(v: &[T], at: usize) -> &[T; LANES] {
+    match v[at..at + LANES].try_into() {
+        Ok(a) => a,
+        Err(_) => unreachable!("a slice of LANES elements converts to an array"),
+    }
+}
+
 /// Sum of a lane-padded slice with [`LANES`] partial sums, combined in a fixed order.
 #[inline]
 fn lane_sum<T: Real>(a: &[T]) -> T {
@@ -252,7 +293,13 @@ fn fold_lanes<T: Real>(acc: [T; LANES]) -> T {
 
 /// Mean squared error over the first `n` lanes of `pred` against `target`, optionally
 /// importance-weighted; writes dL/dpred into `dpred` (zero elsewhere) and returns the loss.
-pub fn mse<T: Real>(pred: &[T], target: &[T], weights: Option<&[T]>, n: usize, dpred: &mut [T]) -> T {
+pub fn mse<T: Real>(
+    pred: &[T],
+    target: &[T],
+    weights: Option<&[T]>,
+    n: usize,
+    dpred: &mut [T],
+) -> T {
     let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
     let two = T::one() + T::one();
     dpred.fill(T::zero());
@@ -289,10 +336,21 @@ pub fn soft_update<T: Real>(target: &mut [T], online: &[T], tau: T) {
 mod tests {
     use super::*;
 
-    fn loss_of(net: &Mlp, p: &[f64], x: &[f64], stride: usize, n: usize, a: &[usize], y: &[f64]) -> f64 {
+    fn loss_of(
+        net: &Mlp,
+        p: &[f64],
+        x: &[f64],
+        stride: usize,
+        n: usize,
+        a: &[usize],
+        y: &[f64],
+    ) -> f64 {
         let mut acts = Activations::default();
         let out = net.forward(p, x, stride, &mut acts);
-        (0..n).map(|b| (out[a[b] * stride + b] - y[b]).powi(2)).sum::<f64>() / n as f64
+        (0..n)
+            .map(|b| (out[a[b] * stride + b] - y[b]).powi(2))
+            .sum::<f64>()
+            / n as f64
     }
 
     #[test]

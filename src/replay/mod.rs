@@ -287,7 +287,10 @@ impl Priorities {
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
-        self.raw.len() * 4 + self.sum.memory_bytes() + self.min.memory_bytes() + self.max.memory_bytes()
+        self.raw.len() * 4
+            + self.sum.memory_bytes()
+            + self.min.memory_bytes()
+            + self.max.memory_bytes()
     }
 }
 
@@ -303,7 +306,10 @@ pub struct Replay {
 impl Replay {
     /// A uniform buffer, or a prioritized one when `per` is given.
     pub fn new(capacity: usize, dim: usize, per: Option<PerConfig>) -> Self {
-        Replay { ring: RingBuffer::new(capacity, dim), prio: per.map(|c| Priorities::new(capacity, c)) }
+        Replay {
+            ring: RingBuffer::new(capacity, dim),
+            prio: per.map(|c| Priorities::new(capacity, c)),
+        }
     }
     /// Number of stored transitions.
     pub fn len(&self) -> usize {
@@ -360,7 +366,13 @@ mod tests {
         let mut r = RingBuffer::new(3, 2);
         for k in 0..5 {
             let (s, s2) = t(k as f32);
-            r.push(&Transition { s: &s, a: k, r: k as f32, terminal: k % 2 == 0, s2: &s2 });
+            r.push(&Transition {
+                s: &s,
+                a: k,
+                r: k as f32,
+                terminal: k % 2 == 0,
+                s2: &s2,
+            });
         }
         assert_eq!(r.len(), 3);
         let rewards: Vec<f32> = (0..3).map(|i| r.get(i).r).collect();
@@ -374,9 +386,18 @@ mod tests {
         let mut r = RingBuffer::new(10, 2);
         for k in 0..10 {
             let (s, s2) = t(k as f32);
-            r.push(&Transition { s: &s, a: k % 2, r: 1.0, terminal: false, s2: &s2 });
+            r.push(&Transition {
+                s: &s,
+                a: k % 2,
+                r: 1.0,
+                terminal: false,
+                s2: &s2,
+            });
         }
-        let mut b = Batch { idx: vec![7, 2, 9], ..Default::default() };
+        let mut b = Batch {
+            idx: vec![7, 2, 9],
+            ..Default::default()
+        };
         r.gather(&mut b);
         assert_eq!(b.stride, 8);
         assert_eq!(b.s[0..3], [7.0, 2.0, 9.0]);
@@ -398,8 +419,16 @@ mod tests {
         };
         let uniform = Replay::new(20_000, 4, None);
         let prioritized = Replay::new(20_000, 4, Some(per));
-        assert!(uniform.memory_bytes() <= 2_000_000, "{}", uniform.memory_bytes());
-        assert!(prioritized.memory_bytes() <= 2_000_000, "{}", prioritized.memory_bytes());
+        assert!(
+            uniform.memory_bytes() <= 2_000_000,
+            "{}",
+            uniform.memory_bytes()
+        );
+        assert!(
+            prioritized.memory_bytes() <= 2_000_000,
+            "{}",
+            prioritized.memory_bytes()
+        );
     }
 
     #[test]
@@ -433,7 +462,13 @@ mod tests {
         let mut r = Replay::new(4, 2, Some(cfg));
         let (s, s2) = t(0.0);
         for _ in 0..4 {
-            r.push(&Transition { s: &s, a: 0, r: 0.0, terminal: false, s2: &s2 });
+            r.push(&Transition {
+                s: &s,
+                a: 0,
+                r: 0.0,
+                terminal: false,
+                s2: &s2,
+            });
         }
         let pr = r.prio.as_mut().unwrap();
         assert_eq!(pr.get(3), 1.0);

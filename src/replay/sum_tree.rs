@@ -11,7 +11,10 @@ impl SumTree {
     /// A tree with room for `capacity` slots, all zero.
     pub fn new(capacity: usize) -> Self {
         let leaves = capacity.max(1).next_power_of_two();
-        SumTree { leaves, nodes: vec![0.0; 2 * leaves] }
+        SumTree {
+            leaves,
+            nodes: vec![0.0; 2 * leaves],
+        }
     }
     /// Sum over all slots.
     pub fn total(&self) -> f64 {
@@ -34,14 +37,12 @@ impl SumTree {
     /// zero-valued slot when `len` valid slots have positive values.
     pub fn find(&self, mut mass: f64, len: usize) -> usize {
         let mut n = 1;
+        // Branch-free descent (a data-dependent branch per level mispredicts half the time).
         while n < self.leaves {
             let left = self.nodes[2 * n];
-            if mass < left || self.nodes[2 * n + 1] <= 0.0 {
-                n *= 2;
-            } else {
-                mass -= left;
-                n = 2 * n + 1;
-            }
+            let right = mass >= left;
+            mass -= if right { left } else { 0.0 };
+            n = 2 * n + usize::from(right);
         }
         let mut i = n - self.leaves;
         // Rounding can land past the last valid slot or on a zero slot; step back.
@@ -72,7 +73,11 @@ impl ExtremumTree {
     pub fn new(capacity: usize, is_max: bool) -> Self {
         let leaves = capacity.max(1).next_power_of_two();
         let empty = if is_max { 0.0 } else { f32::INFINITY };
-        ExtremumTree { leaves, nodes: vec![empty; 2 * leaves], is_max }
+        ExtremumTree {
+            leaves,
+            nodes: vec![empty; 2 * leaves],
+            is_max,
+        }
     }
     /// Extremum over all slots.
     pub fn root(&self) -> f32 {
@@ -85,7 +90,11 @@ impl ExtremumTree {
         while n > 1 {
             n /= 2;
             let (a, b) = (self.nodes[2 * n], self.nodes[2 * n + 1]);
-            self.nodes[n] = if self.is_max { a.max(b) } else { a.min(b) };
+            let e = if self.is_max { a.max(b) } else { a.min(b) };
+            if self.nodes[n] == e {
+                break; // unchanged here, so unchanged above
+            }
+            self.nodes[n] = e;
         }
     }
     /// Bytes of heap memory held.

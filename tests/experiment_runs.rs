@@ -1,0 +1,264 @@
+//! Whole-run properties: thread-count independence, kill-and-resume, bad-input messages,
+//! and that the shipped DQN learns CartPole.
+
+use maces::experiment::{Experiment, RunOptions, TrialResult, run_experiment};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const SMALL: &str = r#"
+name = "small"
+seed = 99
+trials = 6
+[env]
+id = "CartPole-v0"
+[goal]
+window = 5
+bound = 60.0
+max_episodes = 120
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[[variants]]
+name = "uniform"
+[[variants]]
+name = "per-fasterrl"
+compat = "fasterrl"
+agent.prioritized = true
+"#;
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("maces-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+fn strip(rs: &[TrialResult]) -> Vec<TrialResult> {
+    rs.iter().map(TrialResult::without_timing).collect()
+}
+
+fn opts(out: &Path, threads: usize) -> RunOptions {
+    RunOptions {
+        threads,
+        out: out.to_path_buf(),
+        resume: false,
+        variants: vec![],
+        progress: false,
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_thread_count() {
+    let exp = Experiment::parse(SMALL).expect("config");
+    let d1 = tmp("t1");
+    let d2 = tmp("t2");
+    let one = run_experiment(&exp, &opts(&d1, 1)).expect("run 1 thread");
+    let two = run_experiment(&exp, &opts(&d2, 2)).expect("run 2 threads");
+    assert_eq!(one.len(), 12);
+    assert_eq!(strip(&one), strip(&two));
+    // Different trials really differ (seeds are per trial).
+    assert!(
+        one.iter()
+            .any(|r| r.episode_rewards != one[0].episode_rewards)
+    );
+    std::fs::remove_dir_all(&d1).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
+#[test]
+fn existing_results_are_not_overwritten_without_resume() {
+    let exp = Experiment::parse(SMALL).expect("config");
+    let d = tmp("exists");
+    let mut o = opts(&d, 2);
+    o.variants = vec!["uniform".into()];
+    run_experiment(&exp, &o).expect("first run");
+    let e = run_experiment(&exp, &o).expect_err("second run must refuse");
+    assert!(e.to_string().contains("--resume"), "{e}");
+    // Resuming a complete run does nothing and returns the same results.
+    o.resume = true;
+    let again = run_experiment(&exp, &o).expect("resume");
+    assert_eq!(again.len(), 6);
+    // A different config cannot resume into the same folder.
+    let mut other = exp.clone();
+    other.seed = 5;
+    let e = run_experiment(&other, &o).expect_err("mixed configs");
+    assert!(e.to_string().contains("different config"), "{e}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_maces")
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .map(|s| s.lines().count())
+        .unwrap_or(0)
+}
+
+fn read_sorted(dir: &Path) -> Vec<TrialResult> {
+    let mut out = Vec::new();
+    for v in ["uniform", "per-fasterrl"] {
+        let text = std::fs::read_to_string(dir.join(format!("{v}.jsonl"))).expect("results file");
+        out.extend(
+            text.lines()
+                .map(|l| serde_json::from_str::<TrialResult>(l).expect("line")),
+        );
+    }
+    out.sort_by(|a, b| (&a.variant, a.trial).cmp(&(&b.variant, b.trial)));
+    strip(&out)
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_results() {
+    let d = tmp("kill");
+    let cfg = d.join("small.toml");
+    std::fs::write(&cfg, SMALL.replace("trials = 6", "trials = 10")).expect("write config");
+    let run = |out: &Path, resume: bool| {
+        let mut c = Command::new(bin());
+        c.arg("run")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(out)
+            .args(["--threads", "2", "--quiet"]);
+        if resume {
+            c.arg("--resume");
+        }
+        c.stdout(Stdio::null()).stderr(Stdio::null());
+        c
+    };
+    // Uninterrupted reference.
+    let full = d.join("full");
+    assert!(run(&full, false).status().expect("run").success());
+    // Interrupted: kill once a few trials are on disk.
+    let part = d.join("part");
+    let mut child = run(&part, false).spawn().expect("spawn");
+    let f = part.join("small").join("uniform.jsonl");
+    let t = Instant::now();
+    while lines(&f) < 3 && t.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("kill");
+    child.wait().expect("wait");
+    let before = lines(&f) + lines(&part.join("small").join("per-fasterrl.jsonl"));
+    assert!((3..20).contains(&before), "killed after {before} trials");
+    assert!(run(&part, true).status().expect("resume").success());
+    let a = read_sorted(&full.join("small"));
+    let b = read_sorted(&part.join("small"));
+    assert_eq!(a.len(), 20);
+    assert_eq!(a, b, "resumed run differs from the uninterrupted one");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn partial_last_line_is_repaired_on_resume() {
+    let d = tmp("partial");
+    let exp = Experiment::parse(SMALL).expect("config");
+    let mut o = opts(&d, 2);
+    o.variants = vec!["uniform".into()];
+    let full = run_experiment(&exp, &o).expect("run");
+    let f = d.join("small").join("uniform.jsonl");
+    let text = std::fs::read_to_string(&f).expect("read");
+    // Drop the last two lines and leave half of one, as a crash mid-write would.
+    let ls: Vec<&str> = text.lines().collect();
+    let mut cut = ls[..ls.len() - 2].join("\n");
+    cut.push('\n');
+    cut.push_str(&ls[ls.len() - 2][..40]);
+    std::fs::write(&f, cut).expect("write");
+    o.resume = true;
+    let resumed = run_experiment(&exp, &o).expect("resume");
+    assert_eq!(strip(&resumed), strip(&full));
+    assert_eq!(lines(&f), 6);
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn bad_config_gets_a_clear_message_not_a_panic() {
+    let d = tmp("bad");
+    let cfg = d.join("bad.toml");
+    std::fs::write(&cfg, SMALL.replace("lr = 1e-3", "lr = -0.5")).expect("write");
+    let out = Command::new(bin())
+        .arg("run")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&d)
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("agent.lr") && err.contains("-0.5") && err.contains("> 0"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let out = Command::new(bin())
+        .arg("run")
+        .arg(d.join("missing.toml"))
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read"));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn shipped_configs_parse() {
+    for f in ["cartpole-dqn.toml", "cartpole-dqn-per.toml"] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("experiments")
+            .join(f);
+        let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
+        for v in &e.variants {
+            assert_eq!(v.trials, 100, "{f}");
+            assert_eq!(
+                (v.goal.window, v.goal.bound, v.goal.max_episodes),
+                (10, 199.0, 1000)
+            );
+            assert_eq!(
+                (
+                    v.agent.lr,
+                    v.agent.gamma,
+                    v.agent.batch_size,
+                    v.agent.buffer_size
+                ),
+                (1e-3, 0.99, 32, 20_000)
+            );
+            assert_eq!(v.agent.eps_decay_frames, 4000);
+            assert_eq!(v.env.max_episode_steps, 200);
+        }
+    }
+}
+
+#[test]
+fn dqn_learns_cartpole() {
+    // Statistical check of learning with fixed seeds: 12 trials of the thesis config.
+    // PyTorch's reference reaches ETC 254 ± 134 with no failures; demand every trial
+    // solves and the mean is well below a random-policy's impossible 1000.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("experiments")
+        .join("cartpole-dqn.toml");
+    let mut exp = Experiment::load(&p).expect("config");
+    exp.variants.truncate(1);
+    exp.variants[0].trials = 12;
+    let d = tmp("learn");
+    let rs = run_experiment(&exp, &opts(&d, 2)).expect("run");
+    assert!(
+        rs.iter().all(|r| r.solved),
+        "{:?}",
+        rs.iter().map(|r| r.etc).collect::<Vec<_>>()
+    );
+    let mean = rs.iter().map(|r| r.etc as f64).sum::<f64>() / rs.len() as f64;
+    assert!((60.0..500.0).contains(&mean), "mean ETC {mean}");
+    for r in &rs {
+        let last: f64 = r.episode_rewards[r.episodes - 10..].iter().sum::<f64>() / 10.0;
+        assert!(last >= 199.0);
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
