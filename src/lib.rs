@@ -6,9 +6,11 @@
 
 pub mod agent;
 pub mod bench;
+pub mod discretize;
 pub mod env;
 pub mod experiment;
 pub mod nn;
 pub mod replay;
 pub mod rng;
+pub mod sharing;
 pub mod stats;

@@ -12,7 +12,9 @@ use crate::env::Env;
 use crate::nn::Mlp;
 use crate::replay::{Batch, PerConfig, Replay, Transition};
 use crate::rng::Rng;
+use crate::sharing::{OccupancyGrid, SharedBatch};
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
 
 /// How the target network follows the online network.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -103,15 +105,31 @@ pub struct DqnAgent {
     sampling: Rng,
     env_seed: Option<u64>,
     obs: Vec<f32>,
+    next_obs: Vec<f32>,
     frame: u64,
     updates: u64,
     last_loss: f32,
+    id: u8,
+    own_seq: u32,
+    grid: Option<OccupancyGrid>,
+    /// (origin, seq) → copies held, when duplicate skipping is on.
+    held: Option<HashMap<u64, u32>>,
+}
+
+fn provenance_key(origin: u8, seq: u32) -> u64 {
+    (u64::from(origin) << 32) | u64::from(seq)
 }
 
 impl DqnAgent {
     /// An agent on `env` with seeded streams; both networks start equal.
+    ///
+    /// Panics if the env has more than 256 actions (actions are stored as bytes).
     pub fn new(cfg: DqnConfig, env: Box<dyn Env>, seeds: AgentSeeds) -> Self {
         let dim = env.observation_space().dim();
+        assert!(
+            env.action_count() <= 256,
+            "maces stores actions as bytes: at most 256 actions"
+        );
         let mut sizes = vec![dim];
         sizes.extend(&cfg.hidden);
         sizes.push(env.action_count());
@@ -139,11 +157,112 @@ impl DqnAgent {
             sampling: Rng::new(seeds.replay_sampling),
             env_seed: Some(seeds.environment),
             obs: vec![0.0; dim],
+            next_obs: vec![0.0; dim],
             frame: 0,
             updates: 0,
             last_loss: 0.0,
+            id: 0,
+            own_seq: 0,
+            grid: None,
+            held: None,
             cfg,
         }
+    }
+
+    /// Sets this agent's index (the origin stamped on its own experiences).
+    pub fn with_id(mut self, id: u8) -> Self {
+        self.id = id;
+        self
+    }
+    /// Keeps an occupancy grid in step with the replay buffer.
+    pub fn with_grid(mut self, grid: OccupancyGrid) -> Self {
+        self.grid = Some(grid);
+        self
+    }
+    /// Tracks which (origin, sequence) experiences the buffer holds, so received
+    /// duplicates can be skipped.
+    pub fn with_provenance_index(mut self) -> Self {
+        self.held = Some(HashMap::new());
+        self
+    }
+    /// The occupancy grid, if kept.
+    pub fn grid(&self) -> Option<&OccupancyGrid> {
+        self.grid.as_ref()
+    }
+    /// This agent's index.
+    pub fn id(&self) -> u8 {
+        self.id
+    }
+    /// Replay buffer and grid together (a teacher reads both; the replay mutably for
+    /// distinct prioritized draws, which leave it unchanged).
+    pub fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
+        (&mut self.replay, self.grid.as_ref())
+    }
+
+    /// Stores one transition in the buffer (at `priority`, or the maximum when `None`),
+    /// keeping the grid and provenance index in step.
+    pub fn store(&mut self, t: &Transition, priority: Option<f32>) {
+        if self.replay.ring.is_full() {
+            let slot = self.replay.ring.next_slot();
+            let old = self.replay.ring.get(slot);
+            if let Some(g) = self.grid.as_mut() {
+                g.evict(slot as u32, old.s, old.a as usize);
+            }
+            if let Some(h) = self.held.as_mut() {
+                let k = provenance_key(old.origin, old.seq);
+                if let Some(c) = h.get_mut(&k) {
+                    *c -= 1;
+                    if *c == 0 {
+                        h.remove(&k);
+                    }
+                }
+            }
+        }
+        let slot = self.replay.push_with_priority(t, priority);
+        if let Some(g) = self.grid.as_mut() {
+            g.insert(slot as u32, t.s, t.a as usize);
+        }
+        if let Some(h) = self.held.as_mut() {
+            *h.entry(provenance_key(t.origin, t.seq)).or_insert(0) += 1;
+        }
+    }
+
+    /// True when the buffer holds experience (origin, seq) (needs the provenance index).
+    pub fn holds(&self, origin: u8, seq: u32) -> bool {
+        self.held
+            .as_ref()
+            .is_some_and(|h| h.contains_key(&provenance_key(origin, seq)))
+    }
+
+    /// Adds a received batch to the buffer, in order. With `teacher_priority` the teacher's
+    /// priorities are kept (else received data enters at the maximum priority); with
+    /// `skip_known` experiences this agent produced or already holds are dropped.
+    /// Returns how many were stored.
+    pub fn receive(&mut self, b: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
+        let d = b.dim;
+        let mut stored = 0;
+        for k in 0..b.len() {
+            if skip_known && (b.origin[k] == self.id || self.holds(b.origin[k], b.seq[k])) {
+                continue;
+            }
+            let t = Transition {
+                s: &b.s[k * d..(k + 1) * d],
+                a: b.a[k],
+                r: b.r[k],
+                terminal: b.terminal[k],
+                s2: &b.s2[k * d..(k + 1) * d],
+                origin: b.origin[k],
+                seq: b.seq[k],
+            };
+            let p = if teacher_priority {
+                b.priority.get(k).copied()
+            } else {
+                None
+            };
+            self.store(&t, p);
+            stored += 1;
+        }
+        stored
     }
 
     /// Env steps taken so far.
@@ -193,14 +312,21 @@ impl DqnAgent {
         let step = self.env.step(action);
         let (reward, done) = (step.reward, step.done());
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
-        self.replay.push(&Transition {
-            s: &self.obs,
-            a: action as u32,
+        self.next_obs.copy_from_slice(step.obs);
+        let obs = std::mem::take(&mut self.obs);
+        let next = std::mem::take(&mut self.next_obs);
+        let t = Transition {
+            s: &obs,
+            a: action as u8,
             r: reward as f32,
             terminal,
-            s2: step.obs,
-        });
-        self.obs.copy_from_slice(step.obs);
+            s2: &next,
+            origin: self.id,
+            seq: self.own_seq,
+        };
+        self.store(&t, None);
+        self.own_seq = self.own_seq.wrapping_add(1);
+        (self.obs, self.next_obs) = (next, obs);
         if self.replay.len() > self.cfg.batch_size {
             self.learn();
         }

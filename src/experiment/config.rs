@@ -4,8 +4,10 @@
 //! and preset applied) and valid; every rejection names the key, the value and what is allowed.
 
 use crate::agent::{DqnConfig, TargetUpdate};
+use crate::discretize::thesis_tile_offsets;
 use crate::env::EnvId;
 use crate::replay::{PerConfig, PriorityRule, WeightNorm};
+use crate::sharing::ShareMethod;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -76,9 +78,37 @@ struct RawVariant {
     trials: u64,
     #[serde(default)]
     compat: Compat,
+    agents: Option<u64>,
+    baseline: Option<String>,
     env: RawEnv,
     goal: RawGoal,
     agent: RawAgent,
+    sharing: Option<RawSharing>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSharing {
+    method: ShareMethod,
+    kappa: Option<u64>,
+    zeta: Option<u64>,
+    bins: Option<BinsSpec>,
+    bounds: Option<Vec<(f32, f32)>>,
+    tilings: Option<u64>,
+    tile_offsets: Option<Vec<f64>>,
+    dedup_tiles: Option<bool>,
+    fasterrl_draws: Option<bool>,
+    received_priority: Option<ReceivedPriority>,
+    completion_lag: Option<bool>,
+    finished_teach: Option<bool>,
+    skip_known: Option<bool>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+enum BinsSpec {
+    All(u64),
+    Each(Vec<u64>),
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -122,7 +152,7 @@ struct RawAgent {
     double: bool,
     grad_clip: Option<f64>,
     timeout_is_terminal: Option<bool>,
-    same_init_weights: Option<bool>,
+    init_weights: Option<InitWeights>,
     #[serde(default)]
     prioritized: bool,
     per: Option<RawPer>,
@@ -145,6 +175,77 @@ fn default_target() -> RawTarget {
 }
 fn default_true() -> bool {
     true
+}
+
+/// Which agents start from the same initial network weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitWeights {
+    /// Every agent of every trial draws its own.
+    Independent,
+    /// The agents of one trial start equal; trials differ.
+    SameInTrial,
+    /// One draw for every trial and agent of the experiment (fasterRL's fixed torch seed).
+    SameEverywhere,
+}
+
+/// At what priority received experiences enter a prioritized buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReceivedPriority {
+    /// The receiver's current maximum, like its own new data (fasterRL).
+    Max,
+    /// The priority the teacher had for it.
+    Teacher,
+}
+
+/// Resolved sharing settings of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SharingConfig {
+    /// Method.
+    pub method: ShareMethod,
+    /// κ: experiences per batch.
+    pub kappa: usize,
+    /// ζ: a cell is unexplored for a requester when its count is ≤ ζ.
+    pub zeta: usize,
+    /// Bins per observation variable.
+    pub bins: Vec<usize>,
+    /// Bounds per variable; `None`: the observation space's, clipped to ±10.
+    pub bounds: Option<Vec<(f32, f32)>>,
+    /// Tile offsets (fractions of each variable's range); `[0]` is plain aggregation.
+    pub tile_offsets: Vec<f64>,
+    /// List each experience once per request even if several tilings mark it unexplored.
+    pub dedup_tiles: bool,
+    /// fasterRL's draws: prioritized ES with replacement; prioritized focused exactly κ.
+    pub fasterrl_draws: bool,
+    /// Priority of received experiences.
+    pub received_priority: ReceivedPriority,
+    /// fasterRL's completion lag: an agent that solves still gets that round's batches.
+    pub completion_lag: bool,
+    /// Finished agents keep answering requests from their frozen buffers.
+    pub finished_teach: bool,
+    /// Skip experiences the requester produced or already holds.
+    pub skip_known: bool,
+}
+
+impl SharingConfig {
+    /// No sharing.
+    pub fn none() -> Self {
+        SharingConfig {
+            method: ShareMethod::None,
+            kappa: 128,
+            zeta: 10,
+            bins: vec![],
+            bounds: None,
+            tile_offsets: vec![0.0],
+            dedup_tiles: false,
+            fasterrl_draws: false,
+            received_priority: ReceivedPriority::Teacher,
+            completion_lag: false,
+            finished_teach: true,
+            skip_known: false,
+        }
+    }
 }
 
 /// The "until win" goal of a trial.
@@ -184,10 +285,16 @@ pub struct Variant {
     pub env: EnvConfig,
     /// Goal.
     pub goal: Goal,
+    /// Agents per trial; each agent's ETC is one sample.
+    pub agents: usize,
+    /// Variant this one is compared against (improvement, K-S test).
+    pub baseline: Option<String>,
     /// Learner.
     pub agent: DqnConfig,
-    /// All trials and agents start from the same initial weights (fasterRL).
-    pub same_init_weights: bool,
+    /// Which agents share initial weights.
+    pub init_weights: InitWeights,
+    /// Experience sharing.
+    pub sharing: SharingConfig,
 }
 
 /// A parsed experiment: a name, a seed and one or more variants.
@@ -342,6 +449,18 @@ impl Experiment {
                     }
                 })?;
             out.push(resolve(raw, index)?);
+        }
+        for v in &out {
+            if let Some(b) = &v.baseline
+                && !out.iter().any(|x| &x.name == b)
+            {
+                return Err(ConfigError::Range {
+                    variant: v.name.clone(),
+                    key: "baseline".into(),
+                    value: format!("\"{b}\""),
+                    allowed: "the name of a variant of this file".into(),
+                });
+            }
         }
         Ok(Experiment {
             name,
@@ -611,8 +730,23 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         timeout_is_terminal: a.timeout_is_terminal.unwrap_or(fr),
         per,
     };
+    let agents = raw.agents.unwrap_or(1);
+    c.ensure(
+        (1..=64).contains(&agents),
+        "agents",
+        agents,
+        "an integer in 1..=64",
+    )?;
+    let dim = raw.env.id.make(None, 0).observation_space().dim();
+    let sharing = match &raw.sharing {
+        None => SharingConfig::none(),
+        Some(sh) => resolve_sharing(&c, sh, fr, dim, agent.per.is_some())?,
+    };
     Ok(Variant {
         name: raw.name.clone(),
+        agents: agents as usize,
+        baseline: raw.baseline.clone(),
+        sharing,
         index,
         description: raw.description.clone(),
         trials: raw.trials as usize,
@@ -626,8 +760,140 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
             bound: g.bound,
             max_episodes: g.max_episodes as usize,
         },
-        same_init_weights: a.same_init_weights.unwrap_or(fr),
+        init_weights: a.init_weights.unwrap_or(if fr {
+            InitWeights::SameEverywhere
+        } else {
+            InitWeights::Independent
+        }),
         agent,
+    })
+}
+
+fn resolve_sharing(
+    c: &Check,
+    sh: &RawSharing,
+    fr: bool,
+    dim: usize,
+    prioritized: bool,
+) -> Result<SharingConfig, ConfigError> {
+    let kappa = sh.kappa.unwrap_or(128);
+    c.ensure(
+        (1..=1_000_000).contains(&kappa),
+        "sharing.kappa",
+        kappa,
+        "an integer in 1..=1000000",
+    )?;
+    let zeta = sh.zeta.unwrap_or(10);
+    let bins: Vec<usize> = match &sh.bins {
+        None => vec![10; dim],
+        Some(BinsSpec::All(b)) => vec![*b as usize; dim],
+        Some(BinsSpec::Each(v)) => {
+            c.ensure(
+                v.len() == dim,
+                "sharing.bins",
+                format!("{v:?}"),
+                &format!("one count per observation variable ({dim})"),
+            )?;
+            v.iter().map(|b| *b as usize).collect()
+        }
+    };
+    for (i, b) in bins.iter().enumerate() {
+        c.ensure(
+            (1..=1000).contains(b),
+            &format!("sharing.bins[{i}]"),
+            b,
+            "an integer in 1..=1000",
+        )?;
+    }
+    let cells: f64 = bins.iter().map(|b| *b as f64).product();
+    c.ensure(
+        cells < 1e15,
+        "sharing.bins",
+        format!("{bins:?}"),
+        "fewer than 1e15 joint cells",
+    )?;
+    if let Some(bounds) = &sh.bounds {
+        c.ensure(
+            bounds.len() == dim,
+            "sharing.bounds",
+            format!("{bounds:?}"),
+            &format!("one [low, high] per observation variable ({dim})"),
+        )?;
+        for (i, (lo, hi)) in bounds.iter().enumerate() {
+            c.ensure(
+                lo < hi && lo.is_finite() && hi.is_finite(),
+                &format!("sharing.bounds[{i}]"),
+                format!("[{lo}, {hi}]"),
+                "finite low < high",
+            )?;
+        }
+    }
+    let tile_offsets = match (&sh.tile_offsets, sh.tilings) {
+        (Some(_), Some(_)) => {
+            return Err(ConfigError::Range {
+                variant: c.variant.to_string(),
+                key: "sharing.tilings".into(),
+                value: "(with sharing.tile_offsets)".into(),
+                allowed: "give either tilings or tile_offsets, not both".into(),
+            });
+        }
+        (Some(o), None) => {
+            c.ensure(
+                !o.is_empty() && o.len() <= 256,
+                "sharing.tile_offsets",
+                format!("{o:?}"),
+                "1 to 256 offsets",
+            )?;
+            for (i, x) in o.iter().enumerate() {
+                c.ensure(
+                    x.abs() <= 1.0,
+                    &format!("sharing.tile_offsets[{i}]"),
+                    x,
+                    "a fraction of the range in [-1, 1]",
+                )?;
+            }
+            o.clone()
+        }
+        (None, t) => {
+            let t = t.unwrap_or(1);
+            match thesis_tile_offsets(t as usize) {
+                Some(o) => o,
+                None => {
+                    return Err(ConfigError::Range {
+                        variant: c.variant.to_string(),
+                        key: "sharing.tilings".into(),
+                        value: t.to_string(),
+                        allowed: "1, 5, 11, 21 or 41 (the thesis's offset sets), or give sharing.tile_offsets".into(),
+                    });
+                }
+            }
+        }
+    };
+    if sh.method.is_prioritized() {
+        c.ensure(
+            prioritized,
+            "sharing.method",
+            format!("{:?}", sh.method),
+            "prioritized methods need agent.prioritized = true",
+        )?;
+    }
+    Ok(SharingConfig {
+        method: sh.method,
+        kappa: kappa as usize,
+        zeta: zeta as usize,
+        bins,
+        bounds: sh.bounds.clone(),
+        tile_offsets,
+        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
+        fasterrl_draws: sh.fasterrl_draws.unwrap_or(fr),
+        received_priority: sh.received_priority.unwrap_or(if fr {
+            ReceivedPriority::Max
+        } else {
+            ReceivedPriority::Teacher
+        }),
+        completion_lag: sh.completion_lag.unwrap_or(fr),
+        finished_teach: sh.finished_teach.unwrap_or(true),
+        skip_known: sh.skip_known.unwrap_or(false),
     })
 }
 
@@ -693,7 +959,12 @@ eps_decay_frames = 4000
         assert_eq!(v.name, "default");
         assert_eq!(v.env.max_episode_steps, 200);
         assert_eq!(v.agent.target_update, TargetUpdate::Soft { tau: 0.005 });
-        assert!(!v.agent.timeout_is_terminal && !v.same_init_weights && v.agent.double);
+        assert!(
+            !v.agent.timeout_is_terminal
+                && v.init_weights == InitWeights::Independent
+                && v.agent.double
+        );
+        assert_eq!((v.agents, v.sharing.method), (1, ShareMethod::None));
     }
 
     #[test]
@@ -704,7 +975,7 @@ eps_decay_frames = 4000
         ))
         .unwrap();
         let a = &e.variants[0];
-        assert!(a.agent.timeout_is_terminal && a.same_init_weights);
+        assert!(a.agent.timeout_is_terminal && a.init_weights == InitWeights::SameEverywhere);
         let per = a.agent.per.as_ref().unwrap();
         assert_eq!(per.priority, PriorityRule::WeightedSquaredTd);
         assert!(!per.beta_cap);
@@ -749,6 +1020,43 @@ eps_decay_frames = 4000
         }
         let m = with("trials = 0", "");
         assert!(m.contains("trials") && m.contains('0'), "{m}");
+    }
+
+    #[test]
+    fn sharing_section_resolves_and_validates() {
+        let e = Experiment::parse(&format!(
+            "{BASE}\n[[variants]]\nname = \"f\"\nagents = 2\ncompat = \"fasterrl\"\nbaseline = \"f\"\n\
+             sharing.method = \"focused\"\nsharing.tilings = 5\n"
+        ))
+        .unwrap();
+        let s = &e.variants[0].sharing;
+        assert_eq!(
+            (s.method, s.kappa, s.zeta, s.tile_offsets.len()),
+            (ShareMethod::Focused, 128, 10, 5)
+        );
+        assert_eq!(s.bins, vec![10; 4]);
+        assert!(
+            s.completion_lag && s.fasterrl_draws && s.received_priority == ReceivedPriority::Max
+        );
+        let m = err("\n[[variants]]\nname = \"p\"\nsharing.method = \"prioritized\"\n");
+        assert!(
+            m.contains("sharing.method") && m.contains("agent.prioritized"),
+            "{m}"
+        );
+        let m = err(
+            "\n[[variants]]\nname = \"p\"\nsharing.method = \"focused\"\nsharing.tilings = 7\n",
+        );
+        assert!(m.contains("sharing.tilings") && m.contains('7'), "{m}");
+        let m = err(
+            "\n[[variants]]\nname = \"p\"\nsharing.method = \"focused\"\nsharing.bins = [3, 3]\n",
+        );
+        assert!(m.contains("sharing.bins"), "{m}");
+        let m = err("\n[[variants]]\nname = \"p\"\nagents = 65\n");
+        assert!(m.contains("agents") && m.contains("65"), "{m}");
+        let m = err("\n[[variants]]\nname = \"p\"\nbaseline = \"nope\"\n");
+        assert!(m.contains("baseline") && m.contains("nope"), "{m}");
+        let m = err("\n[[variants]]\nname = \"p\"\nsharing.method = \"telepathy\"\n");
+        assert!(m.contains("sharing.method"), "{m}");
     }
 
     #[test]

@@ -7,6 +7,8 @@ pub mod config;
 pub mod results;
 mod runner;
 
-pub use config::{Compat, ConfigError, Experiment, Goal, Variant};
+pub use config::{
+    Compat, ConfigError, Experiment, Goal, InitWeights, ReceivedPriority, SharingConfig, Variant,
+};
 pub use results::{ResultsDir, ResultsError, TrialResult};
 pub use runner::{RunError, RunOptions, agent_seeds, run_experiment, run_trial};

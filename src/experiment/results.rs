@@ -42,8 +42,14 @@ pub struct TrialResult {
     pub episode_rewards: Vec<f64>,
     /// Experiences this agent sent to others.
     pub experiences_sent: u64,
-    /// Experiences this agent received.
+    /// Experiences this agent received (and stored).
     pub experiences_received: u64,
+    /// Payload bytes this agent sent.
+    #[serde(default)]
+    pub bytes_sent: u64,
+    /// Payload bytes addressed to this agent.
+    #[serde(default)]
+    pub bytes_received: u64,
     /// Wall time of this trial in seconds.
     pub wall_s: f64,
 }
@@ -165,22 +171,41 @@ impl ResultsDir {
         self.dir.join(format!("{variant}.jsonl"))
     }
 
-    /// Reads a variant's finished results, cutting off a partial last line.
-    pub fn load_and_repair(&self, variant: &str) -> Result<Loaded, ResultsError> {
+    /// Reads a variant's finished results: cuts off a partial last line and drops trials
+    /// with fewer than `agents` lines (a crash between the lines of one trial), rewriting
+    /// the file when something was dropped.
+    pub fn load_and_repair(&self, variant: &str, agents: usize) -> Result<Loaded, ResultsError> {
         let path = self.variant_path(variant);
         if !path.exists() {
             return Ok(Loaded::default());
         }
         let bytes = std::fs::read(&path).map_err(io(&path))?;
         let complete = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
-        if complete < bytes.len() {
-            let f = OpenOptions::new()
-                .write(true)
-                .open(&path)
-                .map_err(io(&path))?;
-            f.set_len(complete as u64).map_err(io(&path))?;
+        let mut loaded = parse_lines(&bytes[..complete], &path);
+        let mut per_trial: BTreeMap<usize, usize> = BTreeMap::new();
+        for r in &loaded.results {
+            *per_trial.entry(r.trial).or_default() += 1;
         }
-        Ok(parse_lines(&bytes[..complete], &path))
+        let before = loaded.results.len();
+        loaded.results.retain(|r| per_trial[&r.trial] == agents);
+        let dropped = before - loaded.results.len();
+        if dropped > 0 || complete < bytes.len() || !loaded.skipped.is_empty() {
+            if dropped > 0 {
+                loaded.skipped.push(format!(
+                    "{}: {dropped} line(s) of unfinished trials dropped",
+                    path.display()
+                ));
+            }
+            let mut text = String::new();
+            for r in &loaded.results {
+                text.push_str(
+                    &serde_json::to_string(r).map_err(|e| ResultsError::Conflict(e.to_string()))?,
+                );
+                text.push('\n');
+            }
+            write_atomic(&path, text.as_bytes())?;
+        }
+        Ok(loaded)
     }
 
     /// Opens a variant's file for appending.
@@ -216,17 +241,20 @@ pub fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
     out
 }
 
-/// Appends one result line and flushes it to the OS.
-pub fn append_line(file: &mut File, r: &TrialResult) -> std::io::Result<()> {
-    let mut line = serde_json::to_string(r).map_err(std::io::Error::other)?;
-    line.push('\n');
+/// Appends the lines of one trial in a single write and flushes them to disk.
+pub fn append_lines(file: &mut File, rs: &[TrialResult]) -> std::io::Result<()> {
+    let mut line = String::new();
+    for r in rs {
+        line.push_str(&serde_json::to_string(r).map_err(std::io::Error::other)?);
+        line.push('\n');
+    }
     file.write_all(line.as_bytes())?;
     file.flush()?;
     file.sync_data()
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ResultsError> {
-    let tmp = path.with_extension("json.tmp");
+    let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io(path))
 }

@@ -1,9 +1,14 @@
 //! Running trials: the "until win" loop of one trial, and many trials in parallel.
 
-use super::config::{Experiment, Variant};
-use super::results::{ResultsDir, ResultsError, TrialResult, append_line};
+use super::config::{Experiment, InitWeights, ReceivedPriority, Variant};
+use super::results::{ResultsDir, ResultsError, TrialResult, append_lines};
 use crate::agent::{AgentSeeds, DqnAgent};
-use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
+use crate::discretize::{Discretizer, default_bounds};
+use crate::rng::{Purpose, Rng, SEED_SCHEME, derive_seed};
+use crate::sharing::{
+    Board, DrawRules, InProcessBoard, OccupancyGrid, Request, ShareMethod, batch_from_slots,
+    select_broadcast, select_focused,
+};
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -48,10 +53,16 @@ pub struct RunOptions {
 pub fn agent_seeds(exp_seed: u64, v: &Variant, trial: usize, agent: usize) -> AgentSeeds {
     let d = |p| derive_seed(exp_seed, v.index as u64, trial as u64, agent as u64, p);
     AgentSeeds {
-        network_init: if v.same_init_weights {
-            derive_seed(exp_seed, 0, 0, 0, Purpose::NetworkInit)
-        } else {
-            d(Purpose::NetworkInit)
+        network_init: match v.init_weights {
+            InitWeights::Independent => d(Purpose::NetworkInit),
+            InitWeights::SameInTrial => derive_seed(
+                exp_seed,
+                v.index as u64,
+                trial as u64,
+                0,
+                Purpose::NetworkInit,
+            ),
+            InitWeights::SameEverywhere => derive_seed(exp_seed, 0, 0, 0, Purpose::NetworkInit),
         },
         environment: d(Purpose::Environment),
         exploration: d(Purpose::Exploration),
@@ -65,45 +76,236 @@ pub fn goal_reached(rewards: &[f64], window: usize, bound: f64) -> bool {
         && rewards[rewards.len() - window..].iter().sum::<f64>() / window as f64 >= bound
 }
 
-/// Runs one single-agent trial until the goal holds or `max_episodes` are played.
-pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> TrialResult {
-    let start = Instant::now();
-    let seeds = agent_seeds(exp_seed, v, trial, 0);
+/// One agent of a trial with its bookkeeping.
+struct Member {
+    agent: DqnAgent,
+    seeds: AgentSeeds,
+    share_rng: Rng,
+    rewards: Vec<f64>,
+    steps: u64,
+    done: bool,
+    sent: u64,
+    received: u64,
+    bytes_sent: u64,
+    bytes_received: u64,
+}
+
+impl Member {
+    fn finished(&self, v: &Variant) -> bool {
+        goal_reached(&self.rewards, v.goal.window, v.goal.bound)
+            || self.rewards.len() >= v.goal.max_episodes
+    }
+}
+
+fn make_member(exp_seed: u64, v: &Variant, trial: usize, i: usize) -> Member {
+    let seeds = agent_seeds(exp_seed, v, trial, i);
     let env = v
         .env
         .id
         .make(Some(v.env.max_episode_steps), seeds.environment);
-    let mut agent = DqnAgent::new(v.agent.clone(), env, seeds);
-    let g = &v.goal;
-    let mut rewards = Vec::new();
-    let mut steps = 0;
-    // As fasterRL: the goal is checked before each episode.
-    while !goal_reached(&rewards, g.window, g.bound) && rewards.len() < g.max_episodes {
-        let ep = agent.play_episode();
-        rewards.push(ep.reward);
-        steps += ep.steps;
+    let space = env.observation_space();
+    let n_actions = env.action_count();
+    let mut agent = DqnAgent::new(v.agent.clone(), env, seeds).with_id(i as u8);
+    let sh = &v.sharing;
+    if sh.method.is_focused() {
+        let bounds = sh.bounds.clone().unwrap_or_else(|| default_bounds(&space));
+        // Bins, bounds and offsets were validated with the config.
+        let disc = Discretizer::new(&bounds, &sh.bins, &sh.tile_offsets)
+            .unwrap_or_else(|e| panic!("discretizer of a validated config: {e}"));
+        agent = agent.with_grid(OccupancyGrid::new(disc, n_actions));
     }
-    let solved = goal_reached(&rewards, g.window, g.bound);
-    TrialResult {
-        variant: v.name.clone(),
-        trial,
-        agent: 0,
-        experiment_seed: exp_seed,
-        seed_scheme: SEED_SCHEME.to_string(),
+    if sh.skip_known {
+        agent = agent.with_provenance_index();
+    }
+    Member {
+        agent,
         seeds,
-        solved,
-        etc: if solved {
-            rewards.len()
+        share_rng: Rng::new(derive_seed(
+            exp_seed,
+            v.index as u64,
+            trial as u64,
+            i as u64,
+            Purpose::Sharing,
+        )),
+        rewards: Vec::new(),
+        steps: 0,
+        done: false,
+        sent: 0,
+        received: 0,
+        bytes_sent: 0,
+        bytes_received: 0,
+    }
+}
+
+/// Runs one trial of `v.agents` agents in synchronous rounds until every agent has reached
+/// the goal or `max_episodes`; returns one result per agent, in agent order.
+///
+/// A round: every unfinished agent plays one episode (in parallel; nothing is exchanged
+/// inside an episode), then, when sharing, every agent posts a request, every teacher
+/// answers, and each requester adds its inbox to its buffer in teacher-index order.
+pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
+    let start = Instant::now();
+    let mut members: Vec<Member> = (0..v.agents)
+        .map(|i| make_member(exp_seed, v, trial, i))
+        .collect();
+    let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+    let mut board = InProcessBoard::default();
+    let mut round = 0u64;
+    loop {
+        // As fasterRL: the goal is checked before each episode (the top of a round).
+        for m in members.iter_mut() {
+            m.done |= m.finished(v);
+        }
+        if members.iter().all(|m| m.done) {
+            break;
+        }
+        let play = |m: &mut Member| {
+            if !m.done {
+                let ep = m.agent.play_episode();
+                m.rewards.push(ep.reward);
+                m.steps += ep.steps;
+            }
+        };
+        if members.len() == 1 {
+            members.iter_mut().for_each(play);
         } else {
-            g.max_episodes
-        },
-        episodes: rewards.len(),
-        steps,
-        updates: agent.updates(),
-        episode_rewards: rewards,
-        experiences_sent: 0,
-        experiences_received: 0,
-        wall_s: start.elapsed().as_secs_f64(),
+            members.par_iter_mut().for_each(play);
+        }
+        if sharing {
+            if !v.sharing.completion_lag {
+                for m in members.iter_mut() {
+                    m.done |= m.finished(v);
+                }
+            }
+            share_round(v, &mut members, &mut board, round);
+        }
+        round += 1;
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    members
+        .into_iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let solved = goal_reached(&m.rewards, v.goal.window, v.goal.bound);
+            TrialResult {
+                variant: v.name.clone(),
+                trial,
+                agent: i,
+                experiment_seed: exp_seed,
+                seed_scheme: SEED_SCHEME.to_string(),
+                seeds: m.seeds,
+                solved,
+                etc: if solved {
+                    m.rewards.len()
+                } else {
+                    v.goal.max_episodes
+                },
+                episodes: m.rewards.len(),
+                steps: m.steps,
+                updates: m.agent.updates(),
+                episode_rewards: m.rewards,
+                experiences_sent: m.sent,
+                experiences_received: m.received,
+                bytes_sent: m.bytes_sent,
+                bytes_received: m.bytes_received,
+                wall_s,
+            }
+        })
+        .collect()
+}
+
+/// The sharing stage of one round, through `board`.
+fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round: u64) {
+    let sh = &v.sharing;
+    let method = sh.method;
+    let rules = DrawRules {
+        kappa: sh.kappa,
+        fasterrl_draws: sh.fasterrl_draws,
+        dedup_tiles: sh.dedup_tiles,
+    };
+    // The in-process board cannot fail; a networked one reports through BoardError.
+    let ok = |r: Result<(), crate::sharing::BoardError>| {
+        r.unwrap_or_else(|e| panic!("in-process board: {e}"))
+    };
+    for (i, m) in members.iter().enumerate() {
+        let explored = method.is_focused().then(|| {
+            m.agent
+                .grid()
+                .map_or_else(Vec::new, |g| g.explored(sh.zeta))
+        });
+        ok(board.post(Request {
+            agent: i as u8,
+            round,
+            open: !m.done,
+            explored,
+        }));
+    }
+    let requests = board
+        .requests(round)
+        .unwrap_or_else(|e| panic!("in-process board: {e}"));
+    let with_priority = method.is_prioritized();
+    for j in 0..members.len() {
+        if members[j].done && !sh.finished_teach {
+            continue;
+        }
+        let open: Vec<&Request> = requests
+            .iter()
+            .filter(|r| r.open && r.agent as usize != j)
+            .collect();
+        if open.is_empty() {
+            continue;
+        }
+        let teacher = &mut members[j];
+        let (replay, grid) = teacher.agent.teacher_view();
+        if method.is_broadcast() {
+            let slots = select_broadcast(method, &rules, replay, &mut teacher.share_rng);
+            for r in &open {
+                let mine: Vec<usize> = if sh.skip_known {
+                    slots
+                        .iter()
+                        .copied()
+                        .filter(|&s| replay.ring.get(s).origin != r.agent)
+                        .collect()
+                } else {
+                    slots.clone()
+                };
+                let b = batch_from_slots(replay, &mine, j as u8, r.agent, round, with_priority);
+                teacher.sent += b.len() as u64;
+                teacher.bytes_sent += b.payload_bytes();
+                ok(board.deliver(b));
+            }
+        } else if let Some(grid) = grid {
+            for r in &open {
+                let explored = r.explored.as_deref().unwrap_or(&[]);
+                let exclude = sh.skip_known.then_some(r.agent);
+                let slots = select_focused(
+                    method,
+                    &rules,
+                    replay,
+                    grid,
+                    explored,
+                    exclude,
+                    &mut teacher.share_rng,
+                );
+                let b = batch_from_slots(replay, &slots, j as u8, r.agent, round, with_priority);
+                teacher.sent += b.len() as u64;
+                teacher.bytes_sent += b.payload_bytes();
+                ok(board.deliver(b));
+            }
+        }
+    }
+    let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
+    for (i, m) in members.iter_mut().enumerate() {
+        let inbox = board
+            .inbox(round, i as u8)
+            .unwrap_or_else(|e| panic!("in-process board: {e}"));
+        if m.done {
+            continue;
+        }
+        for b in &inbox {
+            m.bytes_received += b.payload_bytes();
+            m.received += m.agent.receive(b, teacher_priority, sh.skip_known);
+        }
     }
 }
 
@@ -130,7 +332,7 @@ pub fn run_experiment(exp: &Experiment, opts: &RunOptions) -> Result<Vec<TrialRe
     let mut tasks = Vec::new();
     let mut files = Vec::new();
     for v in &selected {
-        let loaded = dir.load_and_repair(&v.name)?;
+        let loaded = dir.load_and_repair(&v.name, v.agents)?;
         for s in &loaded.skipped {
             eprintln!("warning: skipped {s}");
         }
@@ -162,25 +364,26 @@ pub fn run_experiment(exp: &Experiment, opts: &RunOptions) -> Result<Vec<TrialRe
             threads,
             message: e.to_string(),
         })?;
-    let new: Result<Vec<TrialResult>, ResultsError> = pool.install(|| {
+    let new: Result<Vec<Vec<TrialResult>>, ResultsError> = pool.install(|| {
         tasks
             .par_iter()
             .map(|&(fi, v, t)| {
                 let r = run_trial(exp.seed, v, t);
                 let mut f = files[fi].lock().unwrap_or_else(|p| p.into_inner());
-                append_line(&mut f, &r).map_err(|source| ResultsError::Io {
+                append_lines(&mut f, &r).map_err(|source| ResultsError::Io {
                     path: dir.variant_path(&v.name).display().to_string(),
                     source,
                 })?;
                 drop(f);
                 bar.inc(1);
-                bar.set_message(format!("{} #{t}: ETC {}", v.name, r.etc));
+                let etcs: Vec<String> = r.iter().map(|x| x.etc.to_string()).collect();
+                bar.set_message(format!("{} #{t}: ETC {}", v.name, etcs.join("/")));
                 Ok(r)
             })
             .collect()
     });
     bar.finish_and_clear();
-    all.extend(new?);
+    all.extend(new?.into_iter().flatten());
     all.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
     Ok(all)
 }

@@ -17,14 +17,18 @@ use serde::{Deserialize, Serialize};
 pub struct Transition<'a> {
     /// State before the action.
     pub s: &'a [f32],
-    /// Action taken.
-    pub a: u32,
+    /// Action taken (maces supports at most 256 actions).
+    pub a: u8,
     /// Reward received.
     pub r: f32,
     /// The next state is terminal for bootstrapping (no γ·Q(s′) term).
     pub terminal: bool,
     /// State after the action.
     pub s2: &'a [f32],
+    /// Index of the agent that produced this experience.
+    pub origin: u8,
+    /// Sequence number of this experience among its origin's experiences.
+    pub seq: u32,
 }
 
 /// FIFO ring of transitions, structure of arrays.
@@ -36,9 +40,11 @@ pub struct RingBuffer {
     pos: usize,
     s: Vec<f32>,
     s2: Vec<f32>,
-    a: Vec<u32>,
+    a: Vec<u8>,
     r: Vec<f32>,
     terminal: Vec<u8>,
+    origin: Vec<u8>,
+    seq: Vec<u32>,
 }
 
 impl RingBuffer {
@@ -54,6 +60,8 @@ impl RingBuffer {
             a: vec![0; capacity],
             r: vec![0.0; capacity],
             terminal: vec![0; capacity],
+            origin: vec![0; capacity],
+            seq: vec![0; capacity],
         }
     }
     /// Number of stored transitions.
@@ -86,6 +94,8 @@ impl RingBuffer {
         self.a[p] = t.a;
         self.r[p] = t.r;
         self.terminal[p] = u8::from(t.terminal);
+        self.origin[p] = t.origin;
+        self.seq[p] = t.seq;
         self.pos = (p + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         p
@@ -99,7 +109,13 @@ impl RingBuffer {
             r: self.r[i],
             terminal: self.terminal[i] != 0,
             s2: &self.s2[i * d..(i + 1) * d],
+            origin: self.origin[i],
+            seq: self.seq[i],
         }
+    }
+    /// True when the next push evicts the transition in `next_slot()`.
+    pub fn is_full(&self) -> bool {
+        self.len == self.capacity
     }
     /// Copies the slots `batch.idx` into the batch's feature-major arrays.
     pub fn gather(&self, batch: &mut Batch) {
@@ -127,7 +143,10 @@ impl RingBuffer {
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
-        (self.s.len() + self.s2.len() + self.r.len()) * 4 + self.a.len() * 4 + self.terminal.len()
+        (self.s.len() + self.s2.len() + self.r.len() + self.seq.len()) * 4
+            + self.a.len()
+            + self.terminal.len()
+            + self.origin.len()
     }
 }
 
@@ -205,11 +224,10 @@ impl PerConfig {
 #[derive(Debug, Clone)]
 pub struct Priorities {
     cfg: PerConfig,
-    /// Raw priorities p_i (before α).
-    raw: Vec<f32>,
     /// p_i^α for sampling.
     sum: SumTree,
     min: ExtremumTree,
+    /// Raw priorities p_i at the leaves, their maximum at the root.
     max: ExtremumTree,
 }
 
@@ -218,7 +236,6 @@ impl Priorities {
     pub fn new(capacity: usize, cfg: PerConfig) -> Self {
         Priorities {
             cfg,
-            raw: vec![0.0; capacity],
             sum: SumTree::new(capacity),
             min: ExtremumTree::new(capacity, false),
             max: ExtremumTree::new(capacity, true),
@@ -230,11 +247,10 @@ impl Priorities {
     }
     /// Raw priority of slot `i`.
     pub fn get(&self, i: usize) -> f32 {
-        self.raw[i]
+        self.max.get(i)
     }
     /// Sets the raw priority of slot `i`.
     pub fn set(&mut self, i: usize, p: f32) {
-        self.raw[i] = p;
         let pa = (p as f64).powf(self.cfg.alpha);
         self.sum.set(i, pa);
         self.min.set(i, pa as f32);
@@ -256,6 +272,14 @@ impl Priorities {
         for _ in 0..n {
             out.push(self.sum.find(rng.uniform() * total, len));
         }
+    }
+    /// Draws up to `n` distinct slots, P ∝ p^α among those not yet drawn.
+    pub fn sample_distinct(&mut self, rng: &mut Rng, len: usize, n: usize, out: &mut Vec<usize>) {
+        self.sum.draw_distinct(rng, len, n, out);
+    }
+    /// p_i^α of slot `i` (its sampling weight).
+    pub fn weight(&self, i: usize) -> f64 {
+        self.sum.get(i)
     }
     /// Normalised importance weights (n·P(i))^−β for the slots in `idx`.
     pub fn weights(&self, idx: &[usize], len: usize, beta: f64, out: &mut Vec<f32>) {
@@ -287,10 +311,7 @@ impl Priorities {
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
-        self.raw.len() * 4
-            + self.sum.memory_bytes()
-            + self.min.memory_bytes()
-            + self.max.memory_bytes()
+        self.sum.memory_bytes() + self.min.memory_bytes() + self.max.memory_bytes()
     }
 }
 
@@ -322,7 +343,15 @@ impl Replay {
     /// Stores `t` (at the current maximum priority when prioritized); returns its slot.
     #[inline]
     pub fn push(&mut self, t: &Transition) -> usize {
-        let p = self.prio.as_ref().map(|pr| pr.insert_priority());
+        self.push_with_priority(t, None)
+    }
+    /// Stores `t` at priority `p` (the current maximum when `None`); returns its slot.
+    #[inline]
+    pub fn push_with_priority(&mut self, t: &Transition, priority: Option<f32>) -> usize {
+        let p = self
+            .prio
+            .as_ref()
+            .map(|pr| priority.unwrap_or_else(|| pr.insert_priority()));
         let slot = self.ring.push(t);
         if let (Some(pr), Some(p)) = (self.prio.as_mut(), p) {
             pr.set(slot, p);
@@ -368,10 +397,12 @@ mod tests {
             let (s, s2) = t(k as f32);
             r.push(&Transition {
                 s: &s,
-                a: k,
+                a: k as u8,
                 r: k as f32,
                 terminal: k % 2 == 0,
                 s2: &s2,
+                origin: 0,
+                seq: 0,
             });
         }
         assert_eq!(r.len(), 3);
@@ -388,10 +419,12 @@ mod tests {
             let (s, s2) = t(k as f32);
             r.push(&Transition {
                 s: &s,
-                a: k % 2,
+                a: (k % 2) as u8,
                 r: 1.0,
                 terminal: false,
                 s2: &s2,
+                origin: 0,
+                seq: 0,
             });
         }
         let mut b = Batch {
@@ -468,6 +501,8 @@ mod tests {
                 r: 0.0,
                 terminal: false,
                 s2: &s2,
+                origin: 0,
+                seq: 0,
             });
         }
         let pr = r.prio.as_mut().unwrap();

@@ -16,6 +16,39 @@ impl SumTree {
             nodes: vec![0.0; 2 * leaves],
         }
     }
+    /// A tree holding `values` (built bottom-up in O(n)).
+    pub fn from_values(values: &[f64]) -> Self {
+        let mut t = SumTree::new(values.len());
+        t.nodes[t.leaves..t.leaves + values.len()].copy_from_slice(values);
+        for n in (1..t.leaves).rev() {
+            t.nodes[n] = t.nodes[2 * n] + t.nodes[2 * n + 1];
+        }
+        t
+    }
+    /// Draws up to `k` distinct slots among the first `len`, each with probability
+    /// proportional to its value among those not yet drawn; the tree is left unchanged.
+    pub fn draw_distinct(
+        &mut self,
+        rng: &mut crate::rng::Rng,
+        len: usize,
+        k: usize,
+        out: &mut Vec<usize>,
+    ) {
+        out.clear();
+        let mut saved = Vec::with_capacity(k);
+        while out.len() < k && self.total() > 0.0 {
+            let i = self.find(rng.uniform() * self.total(), len);
+            if self.get(i) <= 0.0 {
+                break; // only rounding-level mass is left
+            }
+            saved.push((i, self.get(i)));
+            out.push(i);
+            self.set(i, 0.0);
+        }
+        for (i, v) in saved.into_iter().rev() {
+            self.set(i, v);
+        }
+    }
     /// Sum over all slots.
     pub fn total(&self) -> f64 {
         self.nodes[1]
@@ -44,13 +77,15 @@ impl SumTree {
             mass -= if right { left } else { 0.0 };
             n = 2 * n + usize::from(right);
         }
-        let mut i = n - self.leaves;
-        // Rounding can land past the last valid slot or on a zero slot; step back.
-        if i >= len {
-            i = len - 1;
-        }
-        while i > 0 && self.get(i) <= 0.0 {
-            i -= 1;
+        let mut i = (n - self.leaves).min(len - 1);
+        // Rounding can land past the last valid slot or on a zero slot: take the nearest
+        // positive slot, searching left first, then right.
+        if self.get(i) <= 0.0 {
+            if let Some(j) = (0..i).rev().find(|&j| self.get(j) > 0.0) {
+                i = j;
+            } else if let Some(j) = (i + 1..len).find(|&j| self.get(j) > 0.0) {
+                i = j;
+            }
         }
         i
     }
@@ -82,6 +117,10 @@ impl ExtremumTree {
     /// Extremum over all slots.
     pub fn root(&self) -> f32 {
         self.nodes[1]
+    }
+    /// Value of slot `i`.
+    pub fn get(&self, i: usize) -> f32 {
+        self.nodes[self.leaves + i]
     }
     /// Sets slot `i`.
     pub fn set(&mut self, i: usize, value: f32) {
@@ -148,6 +187,34 @@ mod tests {
         mn.set(1, 5.0);
         mx.set(4, 2.0);
         assert_eq!((mn.root(), mx.root()), (1.5, 4.0));
+    }
+
+    #[test]
+    fn distinct_draws_follow_weights_and_restore_the_tree() {
+        let w = [5.0, 1.0, 0.0, 1.0, 1.0];
+        let mut t = SumTree::from_values(&w);
+        let before = t.nodes.clone();
+        let mut rng = Rng::new(9);
+        let mut out = Vec::new();
+        let mut first = [0usize; 5];
+        for _ in 0..20_000 {
+            t.draw_distinct(&mut rng, 5, 3, &mut out);
+            assert_eq!(out.len(), 3);
+            let mut s = out.clone();
+            s.sort_unstable();
+            s.dedup();
+            assert_eq!(s.len(), 3);
+            assert!(!out.contains(&2));
+            first[out[0]] += 1;
+        }
+        assert_eq!(t.nodes, before);
+        // P(first = 0) = 5/8.
+        assert!(
+            (first[0] as f64 / 20_000.0 - 0.625).abs() < 0.015,
+            "{first:?}"
+        );
+        t.draw_distinct(&mut rng, 5, 10, &mut out);
+        assert_eq!(out.len(), 4, "only the positive slots can be drawn");
     }
 
     #[test]

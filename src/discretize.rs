@@ -1,0 +1,269 @@
+//! State discretisation for the occupancy grid: state aggregation, tile coding, and
+//! block-mean pooling of image stacks (fasterrl-spec §5).
+//!
+//! Invariant: bin edges are float32 and bins are right-open (a value on an edge goes to the
+//! upper bin; values outside the bounds fall into the end bins), exactly as the original's
+//! `searchsorted(edges, x, side="right")` over float32 edges.
+
+use crate::env::BoxSpace;
+
+/// Errors building a discretiser.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DiscretizeError {
+    /// Bin counts do not match the observation.
+    #[error("{given} bin counts given for a {dim}-dimensional observation")]
+    BinCount {
+        /// Counts given.
+        given: usize,
+        /// Observation width.
+        dim: usize,
+    },
+    /// A variable has fewer than one bin, or bounds that are not increasing.
+    #[error("variable {var}: {message}")]
+    Variable {
+        /// Variable index.
+        var: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// No tilings.
+    #[error("at least one tiling offset is needed")]
+    NoTilings,
+}
+
+/// Bounds used for a variable: the observation space's, clipped to ±10 (as the original).
+pub fn default_bounds(space: &BoxSpace) -> Vec<(f32, f32)> {
+    space
+        .low
+        .iter()
+        .zip(&space.high)
+        .map(|(l, h)| (l.max(-10.0), h.min(10.0)))
+        .collect()
+}
+
+/// The tile offsets (fractions of each variable's range) of the thesis's tilings:
+/// 1 → {0}; 5 → −0.10…0.10 step 0.05; 11 → step 0.02; 21 → step 0.01; 41 → −0.20…0.20 step 0.01.
+pub fn thesis_tile_offsets(tilings: usize) -> Option<Vec<f64>> {
+    let (start, step, n) = match tilings {
+        1 => return Some(vec![0.0]),
+        5 => (-0.1, 0.05, 5),
+        11 => (-0.1, 0.02, 11),
+        21 => (-0.1, 0.01, 21),
+        41 => (-0.2, 0.01, 41),
+        _ => return None,
+    };
+    // np.arange: start + k * step (float noise of ~1e-17 included, as in the original).
+    Some((0..n).map(|k| start + k as f64 * step).collect())
+}
+
+/// Maps a continuous state to one joint cell per tiling.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discretizer {
+    bins: Vec<usize>,
+    /// Inner edges per tiling, per variable (float32).
+    edges: Vec<Vec<Vec<f32>>>,
+    cells_per_tiling: u64,
+}
+
+impl Discretizer {
+    /// State aggregation with `bins[v]` bins per variable between `bounds[v]`, shifted by
+    /// each tile offset (a fraction of the variable's range); `offsets = [0.0]` is plain
+    /// aggregation.
+    pub fn new(
+        bounds: &[(f32, f32)],
+        bins: &[usize],
+        offsets: &[f64],
+    ) -> Result<Self, DiscretizeError> {
+        if bins.len() != bounds.len() {
+            return Err(DiscretizeError::BinCount {
+                given: bins.len(),
+                dim: bounds.len(),
+            });
+        }
+        if offsets.is_empty() {
+            return Err(DiscretizeError::NoTilings);
+        }
+        let mut cells: u64 = 1;
+        for (v, (&b, &(lo, hi))) in bins.iter().zip(bounds).enumerate() {
+            if b == 0 {
+                return Err(DiscretizeError::Variable {
+                    var: v,
+                    message: "needs at least 1 bin".into(),
+                });
+            }
+            if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
+                return Err(DiscretizeError::Variable {
+                    var: v,
+                    message: format!("bounds [{lo}, {hi}] are not increasing"),
+                });
+            }
+            cells = cells.saturating_mul(b as u64);
+        }
+        let edges = offsets
+            .iter()
+            .map(|&o| {
+                bins.iter()
+                    .zip(bounds)
+                    .map(|(&b, &(lo, hi))| {
+                        // As numpy on float32 bounds: the shift is float32(o) · (hi − lo) in float32.
+                        let shift = o as f32 * (hi - lo);
+                        let (lo, hi) = (lo as f64, hi as f64);
+                        let step = (hi - lo) / b as f64;
+                        // linspace(lo, hi, b + 1) cast to float32; keep the inner edges.
+                        (1..b)
+                            .map(|k| (k as f64 * step + lo) as f32 + shift)
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Discretizer {
+            bins: bins.to_vec(),
+            edges,
+            cells_per_tiling: cells,
+        })
+    }
+
+    /// Number of tilings.
+    pub fn tilings(&self) -> usize {
+        self.edges.len()
+    }
+    /// Bins per variable.
+    pub fn bins(&self) -> &[usize] {
+        &self.bins
+    }
+    /// Joint state cells per tiling.
+    pub fn cells_per_tiling(&self) -> u64 {
+        self.cells_per_tiling
+    }
+
+    /// Bin of `x` for variable `v` in tiling `t`: the number of inner edges ≤ x.
+    #[inline]
+    pub fn bin(&self, t: usize, v: usize, x: f32) -> usize {
+        self.edges[t][v].partition_point(|e| *e <= x)
+    }
+
+    /// Row-major joint state index of `state` in tiling `t` (without tiling or action).
+    #[inline]
+    pub fn state_index(&self, t: usize, state: &[f32]) -> u64 {
+        let mut idx = 0u64;
+        for (v, &x) in state.iter().enumerate() {
+            idx = idx * self.bins[v] as u64 + self.bin(t, v, x) as u64;
+        }
+        idx
+    }
+
+    /// Flat cell index, row-major over (tiling, bins…, action).
+    #[inline]
+    pub fn cell(&self, t: usize, state: &[f32], action: usize, n_actions: usize) -> u64 {
+        ((t as u64 * self.cells_per_tiling) + self.state_index(t, state)) * n_actions as u64
+            + action as u64
+    }
+}
+
+/// Mean of each `(bc, bh, bw)` block of a `(c, h, w)` tensor (skimage `block_reduce` with
+/// `np.mean`, dimensions divisible by the block), flattened row-major.
+pub fn block_mean(
+    x: &[f32],
+    (c, h, w): (usize, usize, usize),
+    (bc, bh, bw): (usize, usize, usize),
+) -> Vec<f32> {
+    let (nc, nh, nw) = (c / bc, h / bh, w / bw);
+    let mut out = vec![0.0f32; nc * nh * nw];
+    let inv = 1.0 / (bc * bh * bw) as f64;
+    for oc in 0..nc {
+        for oh in 0..nh {
+            for ow in 0..nw {
+                let mut s = 0.0f64;
+                for ic in oc * bc..(oc + 1) * bc {
+                    for ih in oh * bh..(oh + 1) * bh {
+                        let row =
+                            &x[(ic * h + ih) * w + ow * bw..(ic * h + ih) * w + (ow + 1) * bw];
+                        s += row.iter().map(|v| *v as f64).sum::<f64>();
+                    }
+                }
+                out[(oc * nh + oh) * nw + ow] = (s * inv) as f32;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{CartPole, Env};
+
+    fn cartpole() -> Discretizer {
+        let space = CartPole::new(0).observation_space();
+        Discretizer::new(&default_bounds(&space), &[10; 4], &[0.0]).unwrap()
+    }
+
+    #[test]
+    fn cartpole_edges_match_the_spec_table() {
+        let d = cartpole();
+        let e = &d.edges[0];
+        assert!((e[0][0] - -3.84).abs() < 1e-6 && (e[0][8] - 3.84).abs() < 1e-6);
+        assert_eq!(e[1][0], -8.0);
+        assert_eq!(e[1][8], 8.0);
+        assert!((e[2][8] - 0.3351).abs() < 1e-4);
+        assert_eq!(e[3].len(), 9);
+    }
+
+    #[test]
+    fn bins_are_right_open_and_clip_implicitly() {
+        let d = cartpole();
+        assert_eq!(d.bin(0, 1, 0.0), 5, "exactly 0 falls in bin 5");
+        assert_eq!(d.bin(0, 1, -0.0001), 4);
+        assert_eq!(d.bin(0, 1, 2.0), 6, "a value on an edge goes up");
+        assert_eq!(d.bin(0, 1, 1.999), 5);
+        assert_eq!(d.bin(0, 1, -1e9), 0);
+        assert_eq!(d.bin(0, 1, 1e9), 9);
+    }
+
+    #[test]
+    fn cell_index_is_row_major_with_action_last() {
+        let d = cartpole();
+        // bins (5, 5, 5, 5), action 1 → ((((5*10+5)*10+5)*10+5)*2 + 1)
+        assert_eq!(d.cell(0, &[0.0; 4], 1, 2), 5555 * 2 + 1);
+        assert_eq!(d.cells_per_tiling(), 10_000);
+    }
+
+    #[test]
+    fn tile_offsets_shift_edges_by_a_fraction_of_the_range() {
+        let space = CartPole::new(0).observation_space();
+        let offs = thesis_tile_offsets(5).unwrap();
+        assert_eq!(offs.len(), 5);
+        let d = Discretizer::new(&default_bounds(&space), &[10; 4], &offs).unwrap();
+        // Offset 0.05 on velocity (range 20) shifts edges by 1.0, half a bin.
+        assert_eq!(d.edges[3][1][0], -7.0);
+        assert_eq!(d.bin(3, 1, 0.5), 4);
+        assert_eq!(d.bin(2, 1, 0.5), 5);
+        assert_eq!(thesis_tile_offsets(41).unwrap().len(), 41);
+        assert_eq!(thesis_tile_offsets(11).unwrap().len(), 11);
+        assert!(thesis_tile_offsets(7).is_none());
+    }
+
+    #[test]
+    fn bad_discretizers_are_rejected() {
+        assert!(Discretizer::new(&[(0.0, 1.0)], &[2, 2], &[0.0]).is_err());
+        assert!(Discretizer::new(&[(1.0, 1.0)], &[2], &[0.0]).is_err());
+        assert!(Discretizer::new(&[(0.0, 1.0)], &[0], &[0.0]).is_err());
+        assert!(Discretizer::new(&[(0.0, 1.0)], &[2], &[]).is_err());
+    }
+
+    #[test]
+    fn block_mean_of_image_stack() {
+        // (4, 84, 84) → 4×28×28 blocks → (1, 3, 3): 9 features.
+        let mut x = vec![0.0f32; 4 * 84 * 84];
+        for c in 0..4 {
+            for h in 0..84 {
+                for w in 0..84 {
+                    x[(c * 84 + h) * 84 + w] = if w >= 56 { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        let m = block_mean(&x, (4, 84, 84), (4, 28, 28));
+        assert_eq!(m, vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0]);
+    }
+}

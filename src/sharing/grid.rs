@@ -1,0 +1,112 @@
+//! The occupancy grid: how many experiences of a buffer fall in each joint
+//! (tiling, state bins…, action) cell, and which ring slots they are.
+
+use crate::discretize::Discretizer;
+use std::collections::{BTreeMap, VecDeque};
+
+/// Sparse counts of a replay buffer's experiences per joint state–action cell.
+///
+/// Kept in step with the ring: [`OccupancyGrid::insert`] after each push and
+/// [`OccupancyGrid::evict`] before a push overwrites a slot. Only non-empty cells are
+/// stored (a `BTreeMap`, so iteration is in cell order and deterministic).
+#[derive(Debug, Clone)]
+pub struct OccupancyGrid {
+    disc: Discretizer,
+    n_actions: usize,
+    cells: BTreeMap<u64, VecDeque<u32>>,
+}
+
+impl OccupancyGrid {
+    /// An empty grid over `disc` × `n_actions`.
+    pub fn new(disc: Discretizer, n_actions: usize) -> Self {
+        OccupancyGrid {
+            disc,
+            n_actions,
+            cells: BTreeMap::new(),
+        }
+    }
+    /// The discretiser.
+    pub fn discretizer(&self) -> &Discretizer {
+        &self.disc
+    }
+    /// Adds ring slot `slot` holding (s, a) to its cell in every tiling.
+    pub fn insert(&mut self, slot: u32, s: &[f32], a: usize) {
+        for t in 0..self.disc.tilings() {
+            let c = self.disc.cell(t, s, a, self.n_actions);
+            self.cells.entry(c).or_default().push_back(slot);
+        }
+    }
+    /// Removes ring slot `slot` holding (s, a): the oldest entry of each of its cells.
+    pub fn evict(&mut self, slot: u32, s: &[f32], a: usize) {
+        for t in 0..self.disc.tilings() {
+            let c = self.disc.cell(t, s, a, self.n_actions);
+            if let Some(list) = self.cells.get_mut(&c) {
+                let front = list.pop_front();
+                debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
+                if list.is_empty() {
+                    self.cells.remove(&c);
+                }
+            }
+        }
+    }
+    /// Experiences counted in cell `c`.
+    pub fn count(&self, c: u64) -> usize {
+        self.cells.get(&c).map_or(0, |l| l.len())
+    }
+    /// Number of non-empty cells.
+    pub fn non_empty(&self) -> usize {
+        self.cells.len()
+    }
+    /// Total entries (experiences × tilings).
+    pub fn entries(&self) -> usize {
+        self.cells.values().map(|l| l.len()).sum()
+    }
+    /// The cells with count > ζ, sorted: the complement of a request's mask (count ≤ ζ,
+    /// zero included), which is what a request carries.
+    pub fn explored(&self, zeta: usize) -> Vec<u64> {
+        self.cells
+            .iter()
+            .filter(|(_, l)| l.len() > zeta)
+            .map(|(c, _)| *c)
+            .collect()
+    }
+    /// Non-empty cells and their ring slots (oldest first), in cell order.
+    pub fn iter(&self) -> impl Iterator<Item = (u64, &VecDeque<u32>)> {
+        self.cells.iter().map(|(c, l)| (*c, l))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(offsets: &[f64]) -> OccupancyGrid {
+        OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[4], offsets).unwrap(), 2)
+    }
+
+    #[test]
+    fn counts_follow_insert_and_evict() {
+        let mut g = grid(&[0.0]);
+        g.insert(0, &[0.1], 0);
+        g.insert(1, &[0.1], 0);
+        g.insert(2, &[0.9], 1);
+        assert_eq!(g.count(0), 2);
+        assert_eq!(g.count(3 * 2 + 1), 1);
+        assert_eq!(g.explored(1), vec![0]);
+        g.evict(0, &[0.1], 0);
+        assert_eq!(g.count(0), 1);
+        g.evict(1, &[0.1], 0);
+        assert_eq!(g.non_empty(), 1);
+    }
+
+    #[test]
+    fn tilings_count_each_experience_once_per_tiling() {
+        let mut g = grid(&[0.0, 0.1]);
+        g.insert(0, &[0.2], 1);
+        assert_eq!(g.entries(), 2);
+        assert_eq!(g.non_empty(), 2);
+        // Tiling 1 shifts edges up by 0.1 (range 1): 0.2 is in bin 0 there, bin 0 in tiling 0.
+        assert_eq!(g.count(1), 1);
+        assert_eq!(g.count((4 + 0) * 2 + 1), 1);
+    }
+}

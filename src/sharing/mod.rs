@@ -1,0 +1,14 @@
+//! MACES experience sharing: requests board and inboxes, the occupancy grid, and the
+//! teacher's side of the four methods (Naive, Focused, Prioritized, Prioritized Focused).
+//!
+//! Invariant: a teacher's answer depends only on its own buffer, grid and sharing RNG and
+//! on the request, and inbox batches are applied in teacher-index order, so multi-agent
+//! results do not depend on thread scheduling.
+
+pub mod board;
+pub mod grid;
+pub mod methods;
+
+pub use board::{Board, BoardError, InProcessBoard, Request, SharedBatch};
+pub use grid::OccupancyGrid;
+pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
