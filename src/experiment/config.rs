@@ -707,12 +707,8 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         )?;
         Some(cfg)
     } else {
-        c.ensure(
-            a.per.is_none(),
-            "agent.per",
-            "{…}",
-            "only with agent.prioritized = true",
-        )?;
+        // `agent.per` may sit in the shared keys of a file whose variants differ in
+        // `agent.prioritized`; it is used only by the prioritized ones.
         None
     };
     let agent = DqnConfig {

@@ -215,6 +215,7 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
 }
 
 /// The sharing stage of one round, through `board`.
+#[allow(clippy::needless_range_loop)] // teacher j borrows members[j] mutably inside
 fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round: u64) {
     let sh = &v.sharing;
     let method = sh.method;

@@ -107,6 +107,6 @@ mod tests {
         assert_eq!(g.non_empty(), 2);
         // Tiling 1 shifts edges up by 0.1 (range 1): 0.2 is in bin 0 there, bin 0 in tiling 0.
         assert_eq!(g.count(1), 1);
-        assert_eq!(g.count((4 + 0) * 2 + 1), 1);
+        assert_eq!(g.count(4 * 2 + 1), 1, "tiling 1, bin 0, action 1");
     }
 }

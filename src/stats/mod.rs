@@ -3,6 +3,12 @@
 //! Invariant: quantiles use numpy's default linear interpolation and std is the population
 //! std (ddof = 0) unless a function says otherwise, as in the thesis notebooks.
 
+mod ks;
+mod kstwo;
+
+pub use ks::{Alternative, KsError, KsResult, Method, ks_2samp};
+pub use kstwo::{kstwo_sf, smirnov_sf};
+
 /// Arithmetic mean (NaN for an empty sample).
 pub fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
