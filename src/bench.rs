@@ -25,6 +25,12 @@ pub struct BenchReport {
     pub buffer_bytes_uniform: usize,
     /// Bytes of a 20000-transition CartPole prioritized buffer.
     pub buffer_bytes_prioritized: usize,
+    /// µs for one Focused ES round between two agents with full 20000-transition buffers, κ = 128.
+    pub focused_round_us: f64,
+    /// The same when the requester's buffer is empty (every teacher experience a candidate).
+    pub focused_round_cold_us: f64,
+    /// Share of a two-agent Focused ES trial's wall time spent in sharing stages.
+    pub sharing_share_of_trial: f64,
     /// The PyTorch reference's µs per step, when it could be run.
     pub peer_pytorch_us_per_step: Option<f64>,
     /// Why the peer did not run, if it did not.
@@ -111,6 +117,94 @@ pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
     quantile(&us, 0.5)
 }
 
+const FOCUSED: &str = r#"
+name = "bench"
+seed = 1
+trials = 4
+agents = 2
+[env]
+id = "CartPole-v0"
+[goal]
+window = 10
+bound = 199.0
+max_episodes = 1000
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 20000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 4000
+[sharing]
+method = "focused"
+kappa = 128
+zeta = 10
+"#;
+
+fn focused_variant() -> crate::experiment::Variant {
+    match crate::experiment::Experiment::parse(FOCUSED) {
+        Ok(e) => e.variants[0].clone(),
+        Err(e) => unreachable!("the embedded bench config is valid: {e}"),
+    }
+}
+
+/// Median µs of a Focused ES round between two agents whose 20000-transition buffers are
+/// full (filled by learning agents, so the grids hold realistic coverage), κ = 128:
+/// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
+/// so every experience of the first is a candidate (the worst case for a teacher).
+pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
+    use crate::experiment::{Peer, agent_seeds, make_agent, share_round};
+    let v = focused_variant();
+    let mut peers: Vec<Peer> = (0..2)
+        .map(|i| {
+            let mut a = make_agent(&v, agent_seeds(1, &v, 0, i), i);
+            let fill = !(cold && i == 1);
+            while fill && a.replay().len() < v.agent.buffer_size {
+                a.play_episode();
+            }
+            Peer::new(a, 100 + i as u64)
+        })
+        .collect();
+    let mut board = crate::sharing::InProcessBoard::default();
+    let mut us = Vec::new();
+    for r in 0..rounds {
+        if cold {
+            // Keep the requester cold: answer against an empty explored set every round.
+            peers[1] = Peer::new(make_agent(&v, agent_seeds(1, &v, 0, 1), 1), 101);
+        }
+        let mut refs: Vec<&mut Peer> = peers.iter_mut().collect();
+        let t = Instant::now();
+        if let Err(e) = share_round(&v.sharing, &mut refs, &mut board, r as u64) {
+            unreachable!("in-process board failed: {e}");
+        }
+        us.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    if std::env::var_os("MACES_BENCH_DEBUG").is_some() {
+        for (i, p) in peers.iter().enumerate() {
+            let g = p.agent.grid().map_or(0, |g| g.non_empty());
+            eprintln!(
+                "peer {i}: sent {} over {rounds} rounds, {g} non-empty cells",
+                p.sent
+            );
+        }
+    }
+    quantile(&us, 0.5)
+}
+
+/// Fraction of wall time that two-agent Focused ES trials spend sharing.
+pub fn bench_sharing_share(trials: usize) -> f64 {
+    let v = focused_variant();
+    let (mut share, mut wall) = (0.0, 0.0);
+    for t in 0..trials {
+        let rs = crate::experiment::run_trial(1, &v, t);
+        share += rs[0].sharing_wall_s;
+        wall += rs[0].wall_s;
+    }
+    share / wall
+}
+
 /// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found.
 pub fn bench_peer(steps: u64) -> Result<f64, String> {
     let anchors = std::env::var_os("MACES_ANCHORS")
@@ -168,6 +262,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let cartpole_steps_per_s = bench_cartpole(cp_steps, cp_blocks);
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
+    let focused_round_us = bench_focused_round(20, false);
+    let focused_round_cold_us = bench_focused_round(20, true);
+    let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized = Replay::new(20_000, 4, thesis_dqn(true).per).memory_bytes();
     let (peer_pytorch_us_per_step, peer_note) = if peer {
@@ -184,6 +281,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         dqn_per_us_per_step,
         buffer_bytes_uniform,
         buffer_bytes_prioritized,
+        focused_round_us,
+        focused_round_cold_us,
+        sharing_share_of_trial,
         speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
         peer_pytorch_us_per_step,
         peer_note,
@@ -221,6 +321,21 @@ impl BenchReport {
             "20000-transition buffer, prioritized",
             format!("{:.2} MB", self.buffer_bytes_prioritized as f64 / 1e6),
             "",
+        );
+        row(
+            "Focused ES round, 2 full buffers, κ=128, µs",
+            format!("{:.1}", self.focused_round_us),
+            "goal ≤ 100",
+        );
+        row(
+            "  same, requester's buffer empty, µs",
+            format!("{:.1}", self.focused_round_cold_us),
+            "",
+        );
+        row(
+            "share of a Focused ES trial spent sharing",
+            format!("{:.1} %", 100.0 * self.sharing_share_of_trial),
+            "goal ≤ 5 %",
         );
         match (self.peer_pytorch_us_per_step, &self.peer_note) {
             (Some(p), _) => {

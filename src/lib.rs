@@ -11,6 +11,7 @@ pub mod env;
 pub mod experiment;
 pub mod nn;
 pub mod replay;
+pub mod report;
 pub mod rng;
 pub mod sharing;
 pub mod stats;

@@ -2,8 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use maces::experiment::{Experiment, RunOptions, TrialResult, results::by_variant, run_experiment};
-use maces::stats::Summary;
+use maces::experiment::{Experiment, RunOptions, run_experiment};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -47,6 +46,14 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Print the summary table of a results folder and write its report.md.
+    ///
+    /// Reads OUT/<experiment>/manifest.json and the variant files; invalid lines, missing
+    /// variants and results of other configs are skipped and listed.
+    Report {
+        /// Results folder of one experiment (the one holding manifest.json).
+        dir: PathBuf,
+    },
     /// Parse and validate an experiment file, and print it fully resolved.
     Check {
         /// Experiment file.
@@ -64,8 +71,8 @@ enum Command {
         /// Do not run the PyTorch peer.
         #[arg(long)]
         no_peer: bool,
-        /// Run one part only: cartpole, dqn or dqn-per (for profiling); prints µs or steps/s.
-        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per"])]
+        /// Run one part only (for profiling); prints its figure.
+        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per", "focused-round"])]
         only: Option<String>,
     },
 }
@@ -115,12 +122,34 @@ fn main() -> Result<()> {
             );
             let t = Instant::now();
             let results = run_experiment(&exp, &opts)?;
-            print!("{}", table(&results));
+            print!(
+                "{}",
+                maces::report::terminal_table(&maces::report::rows(&exp, &results))
+            );
             println!(
                 "wall time {:.1} s on {} thread(s)",
                 t.elapsed().as_secs_f64(),
                 n_threads
             );
+        }
+        Command::Report { dir } => {
+            let loaded = maces::report::load_dir(&dir)?;
+            for s in &loaded.skipped {
+                eprintln!("skipped: {s}");
+            }
+            let rows = maces::report::rows(&loaded.experiment, &loaded.results);
+            print!("{}", maces::report::terminal_table(&rows));
+            let md = dir.join("report.md");
+            let mut text = format!("# {}\n\n", loaded.experiment.name);
+            text.push_str(&maces::report::markdown_table(&rows));
+            if !loaded.skipped.is_empty() {
+                text.push_str("\n## Skipped\n\n");
+                for s in &loaded.skipped {
+                    text.push_str(&format!("- {s}\n"));
+                }
+            }
+            std::fs::write(&md, text).with_context(|| format!("cannot write {}", md.display()))?;
+            eprintln!("wrote {}", md.display());
         }
         Command::Check { file } => {
             let exp = load(&file)?;
@@ -143,6 +172,10 @@ fn main() -> Result<()> {
                 "dqn" => println!(
                     "{:.3} µs/step",
                     maces::bench::bench_dqn(false, 5_000, 2_000 * scale, 25)
+                ),
+                "focused-round" => println!(
+                    "{:.1} µs/round",
+                    maces::bench::bench_focused_round(20 * scale as usize, false)
                 ),
                 _ => println!(
                     "{:.3} µs/step",
@@ -169,24 +202,4 @@ fn main() -> Result<()> {
 
 fn load(file: &std::path::Path) -> Result<Experiment> {
     Experiment::load(file).with_context(|| format!("invalid experiment file {}", file.display()))
-}
-
-/// The thesis-style summary table, one row per variant.
-fn table(results: &[TrialResult]) -> String {
-    let mut s = format!(
-        "{:<28} {:>5} {:>5} {:>9} {:>9} {:>8} {:>7} {:>7} {:>10} {:>11}\n",
-        "variant", "n", "fail", "ETC mean", "std", "median", "q1", "q3", "steps/ep", "s/trial"
-    );
-    for (name, rs) in by_variant(results) {
-        let etc: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-        let sm = Summary::of(&etc);
-        let fails = rs.iter().filter(|r| !r.solved).count();
-        let steps = rs.iter().map(|r| r.mean_steps()).sum::<f64>() / rs.len() as f64;
-        let wall = rs.iter().map(|r| r.wall_s).sum::<f64>() / rs.len() as f64;
-        s.push_str(&format!(
-            "{:<28} {:>5} {:>5} {:>9.2} {:>9.2} {:>8.1} {:>7.1} {:>7.1} {:>10.1} {:>11.3}\n",
-            name, sm.n, fails, sm.mean, sm.std, sm.median, sm.q1, sm.q3, steps, wall
-        ));
-    }
-    s
 }

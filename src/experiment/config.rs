@@ -80,6 +80,7 @@ struct RawVariant {
     compat: Compat,
     agents: Option<u64>,
     baseline: Option<String>,
+    thesis: Option<ThesisRow>,
     env: RawEnv,
     goal: RawGoal,
     agent: RawAgent,
@@ -175,6 +176,26 @@ fn default_target() -> RawTarget {
 }
 fn default_true() -> bool {
     true
+}
+
+/// The thesis's published figures for a variant, printed beside ours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThesisRow {
+    /// Where the figures come from, e.g. "Table 6.1".
+    pub source: String,
+    /// ETC mean.
+    pub mean: Option<f64>,
+    /// ETC population std.
+    pub std: Option<f64>,
+    /// Failed trials.
+    pub failures: Option<u64>,
+    /// First quartile.
+    pub q1: Option<f64>,
+    /// Median.
+    pub median: Option<f64>,
+    /// Third quartile.
+    pub q3: Option<f64>,
 }
 
 /// Which agents start from the same initial network weights.
@@ -289,6 +310,8 @@ pub struct Variant {
     pub agents: usize,
     /// Variant this one is compared against (improvement, K-S test).
     pub baseline: Option<String>,
+    /// The thesis's figures for this variant.
+    pub thesis: Option<ThesisRow>,
     /// Learner.
     pub agent: DqnConfig,
     /// Which agents share initial weights.
@@ -742,6 +765,7 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         name: raw.name.clone(),
         agents: agents as usize,
         baseline: raw.baseline.clone(),
+        thesis: raw.thesis.clone(),
         sharing,
         index,
         description: raw.description.clone(),

@@ -8,7 +8,10 @@ pub mod results;
 mod runner;
 
 pub use config::{
-    Compat, ConfigError, Experiment, Goal, InitWeights, ReceivedPriority, SharingConfig, Variant,
+    Compat, ConfigError, Experiment, Goal, InitWeights, ReceivedPriority, SharingConfig, ThesisRow,
+    Variant,
 };
 pub use results::{ResultsDir, ResultsError, TrialResult};
-pub use runner::{RunError, RunOptions, agent_seeds, run_experiment, run_trial};
+pub use runner::{
+    Peer, RunError, RunOptions, agent_seeds, make_agent, run_experiment, run_trial, share_round,
+};

@@ -52,6 +52,9 @@ pub struct TrialResult {
     pub bytes_received: u64,
     /// Wall time of this trial in seconds.
     pub wall_s: f64,
+    /// Seconds of that spent in sharing stages (requests, answers, inboxes).
+    #[serde(default)]
+    pub sharing_wall_s: f64,
 }
 
 impl TrialResult {

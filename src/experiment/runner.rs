@@ -1,13 +1,13 @@
 //! Running trials: the "until win" loop of one trial, and many trials in parallel.
 
-use super::config::{Experiment, InitWeights, ReceivedPriority, Variant};
+use super::config::{Experiment, InitWeights, ReceivedPriority, SharingConfig, Variant};
 use super::results::{ResultsDir, ResultsError, TrialResult, append_lines};
 use crate::agent::{AgentSeeds, DqnAgent};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::rng::{Purpose, Rng, SEED_SCHEME, derive_seed};
 use crate::sharing::{
-    Board, DrawRules, InProcessBoard, OccupancyGrid, Request, ShareMethod, batch_from_slots,
-    select_broadcast, select_focused,
+    Board, BoardError, DrawRules, InProcessBoard, OccupancyGrid, Request, ShareMethod,
+    batch_from_slots, select_broadcast, select_focused,
 };
 use rayon::prelude::*;
 use std::collections::BTreeSet;
@@ -76,18 +76,45 @@ pub fn goal_reached(rewards: &[f64], window: usize, bound: f64) -> bool {
         && rewards[rewards.len() - window..].iter().sum::<f64>() / window as f64 >= bound
 }
 
+/// An agent as seen by the sharing stage: its learner, its sharing RNG, and its counters.
+pub struct Peer {
+    /// The learner (buffer and grid included).
+    pub agent: DqnAgent,
+    /// Generator for the teacher's draws.
+    pub share_rng: Rng,
+    /// Finished: takes no more data (and teaches only with `finished_teach`).
+    pub done: bool,
+    /// Experiences sent.
+    pub sent: u64,
+    /// Experiences received and stored.
+    pub received: u64,
+    /// Payload bytes sent.
+    pub bytes_sent: u64,
+    /// Payload bytes addressed to this agent.
+    pub bytes_received: u64,
+}
+
+impl Peer {
+    /// A peer around `agent`.
+    pub fn new(agent: DqnAgent, share_seed: u64) -> Self {
+        Peer {
+            agent,
+            share_rng: Rng::new(share_seed),
+            done: false,
+            sent: 0,
+            received: 0,
+            bytes_sent: 0,
+            bytes_received: 0,
+        }
+    }
+}
+
 /// One agent of a trial with its bookkeeping.
 struct Member {
-    agent: DqnAgent,
+    peer: Peer,
     seeds: AgentSeeds,
-    share_rng: Rng,
     rewards: Vec<f64>,
     steps: u64,
-    done: bool,
-    sent: u64,
-    received: u64,
-    bytes_sent: u64,
-    bytes_received: u64,
 }
 
 impl Member {
@@ -97,8 +124,9 @@ impl Member {
     }
 }
 
-fn make_member(exp_seed: u64, v: &Variant, trial: usize, i: usize) -> Member {
-    let seeds = agent_seeds(exp_seed, v, trial, i);
+/// A learner for agent `i` of a trial of `v`, with the grid and provenance index its
+/// sharing method needs.
+pub fn make_agent(v: &Variant, seeds: AgentSeeds, i: usize) -> DqnAgent {
     let env = v
         .env
         .id
@@ -117,23 +145,23 @@ fn make_member(exp_seed: u64, v: &Variant, trial: usize, i: usize) -> Member {
     if sh.skip_known {
         agent = agent.with_provenance_index();
     }
+    agent
+}
+
+fn make_member(exp_seed: u64, v: &Variant, trial: usize, i: usize) -> Member {
+    let seeds = agent_seeds(exp_seed, v, trial, i);
+    let share_seed = derive_seed(
+        exp_seed,
+        v.index as u64,
+        trial as u64,
+        i as u64,
+        Purpose::Sharing,
+    );
     Member {
-        agent,
+        peer: Peer::new(make_agent(v, seeds, i), share_seed),
         seeds,
-        share_rng: Rng::new(derive_seed(
-            exp_seed,
-            v.index as u64,
-            trial as u64,
-            i as u64,
-            Purpose::Sharing,
-        )),
         rewards: Vec::new(),
         steps: 0,
-        done: false,
-        sent: 0,
-        received: 0,
-        bytes_sent: 0,
-        bytes_received: 0,
     }
 }
 
@@ -151,17 +179,18 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
     let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
     let mut board = InProcessBoard::default();
     let mut round = 0u64;
+    let mut sharing_s = 0.0;
     loop {
         // As fasterRL: the goal is checked before each episode (the top of a round).
         for m in members.iter_mut() {
-            m.done |= m.finished(v);
+            m.peer.done |= m.finished(v);
         }
-        if members.iter().all(|m| m.done) {
+        if members.iter().all(|m| m.peer.done) {
             break;
         }
         let play = |m: &mut Member| {
-            if !m.done {
-                let ep = m.agent.play_episode();
+            if !m.peer.done {
+                let ep = m.peer.agent.play_episode();
                 m.rewards.push(ep.reward);
                 m.steps += ep.steps;
             }
@@ -174,10 +203,16 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
         if sharing {
             if !v.sharing.completion_lag {
                 for m in members.iter_mut() {
-                    m.done |= m.finished(v);
+                    m.peer.done |= m.finished(v);
                 }
             }
-            share_round(v, &mut members, &mut board, round);
+            let t = Instant::now();
+            let mut peers: Vec<&mut Peer> = members.iter_mut().map(|m| &mut m.peer).collect();
+            // The in-process board keeps everything in memory and cannot fail.
+            if let Err(e) = share_round(&v.sharing, &mut peers, &mut board, round) {
+                unreachable!("in-process board failed: {e}");
+            }
+            sharing_s += t.elapsed().as_secs_f64();
         }
         round += 1;
     }
@@ -202,31 +237,33 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
                 },
                 episodes: m.rewards.len(),
                 steps: m.steps,
-                updates: m.agent.updates(),
+                updates: m.peer.agent.updates(),
                 episode_rewards: m.rewards,
-                experiences_sent: m.sent,
-                experiences_received: m.received,
-                bytes_sent: m.bytes_sent,
-                bytes_received: m.bytes_received,
+                experiences_sent: m.peer.sent,
+                experiences_received: m.peer.received,
+                bytes_sent: m.peer.bytes_sent,
+                bytes_received: m.peer.bytes_received,
                 wall_s,
+                sharing_wall_s: sharing_s,
             }
         })
         .collect()
 }
 
-/// The sharing stage of one round, through `board`.
+/// The sharing stage of one round through `board`: every peer posts a request, every
+/// teacher answers the open ones, every unfinished peer adds its inbox in teacher order.
 #[allow(clippy::needless_range_loop)] // teacher j borrows members[j] mutably inside
-fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round: u64) {
-    let sh = &v.sharing;
+pub fn share_round(
+    sh: &SharingConfig,
+    members: &mut [&mut Peer],
+    board: &mut dyn Board,
+    round: u64,
+) -> Result<(), BoardError> {
     let method = sh.method;
     let rules = DrawRules {
         kappa: sh.kappa,
         fasterrl_draws: sh.fasterrl_draws,
         dedup_tiles: sh.dedup_tiles,
-    };
-    // The in-process board cannot fail; a networked one reports through BoardError.
-    let ok = |r: Result<(), crate::sharing::BoardError>| {
-        r.unwrap_or_else(|e| panic!("in-process board: {e}"))
     };
     for (i, m) in members.iter().enumerate() {
         let explored = method.is_focused().then(|| {
@@ -234,16 +271,14 @@ fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round
                 .grid()
                 .map_or_else(Vec::new, |g| g.explored(sh.zeta))
         });
-        ok(board.post(Request {
+        board.post(Request {
             agent: i as u8,
             round,
             open: !m.done,
             explored,
-        }));
+        })?;
     }
-    let requests = board
-        .requests(round)
-        .unwrap_or_else(|e| panic!("in-process board: {e}"));
+    let requests = board.requests(round)?;
     let with_priority = method.is_prioritized();
     for j in 0..members.len() {
         if members[j].done && !sh.finished_teach {
@@ -273,7 +308,7 @@ fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round
                 let b = batch_from_slots(replay, &mine, j as u8, r.agent, round, with_priority);
                 teacher.sent += b.len() as u64;
                 teacher.bytes_sent += b.payload_bytes();
-                ok(board.deliver(b));
+                board.deliver(b)?;
             }
         } else if let Some(grid) = grid {
             for r in &open {
@@ -291,15 +326,13 @@ fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round
                 let b = batch_from_slots(replay, &slots, j as u8, r.agent, round, with_priority);
                 teacher.sent += b.len() as u64;
                 teacher.bytes_sent += b.payload_bytes();
-                ok(board.deliver(b));
+                board.deliver(b)?;
             }
         }
     }
     let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
     for (i, m) in members.iter_mut().enumerate() {
-        let inbox = board
-            .inbox(round, i as u8)
-            .unwrap_or_else(|e| panic!("in-process board: {e}"));
+        let inbox = board.inbox(round, i as u8)?;
         if m.done {
             continue;
         }
@@ -308,6 +341,7 @@ fn share_round(v: &Variant, members: &mut [Member], board: &mut dyn Board, round
             m.received += m.agent.receive(b, teacher_priority, sh.skip_known);
         }
     }
+    Ok(())
 }
 
 /// Runs every (variant, trial) not yet on disk, in parallel, appending each result as it

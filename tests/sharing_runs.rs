@@ -1,0 +1,158 @@
+//! Multi-agent trials: determinism across thread counts, the completion-lag semantics,
+//! and that Focused ES really moves experiences between agents.
+
+use maces::experiment::{Experiment, RunOptions, TrialResult, run_experiment, run_trial};
+use std::path::PathBuf;
+
+const BASE: &str = r#"
+name = "share"
+seed = 5
+trials = 4
+[env]
+id = "CartPole-v0"
+[goal]
+window = 5
+bound = 60.0
+max_episodes = 60
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[agent.per]
+alpha = 0.6
+beta_start = 0.4
+beta_frames = 10000
+"#;
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("maces-share-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn strip(rs: &[TrialResult]) -> Vec<TrialResult> {
+    rs.iter().map(TrialResult::without_timing).collect()
+}
+
+#[test]
+fn multi_agent_results_do_not_depend_on_thread_count() {
+    let text = format!(
+        "{BASE}
+[[variants]]
+name = \"focused\"
+agents = 3
+sharing.method = \"focused\"
+sharing.tilings = 5
+[[variants]]
+name = \"naive\"
+agents = 2
+sharing.method = \"naive\"
+[[variants]]
+name = \"pf-fasterrl\"
+compat = \"fasterrl\"
+agents = 2
+agent.prioritized = true
+sharing.method = \"prioritized_focused\"
+[[variants]]
+name = \"prioritized\"
+agents = 2
+agent.prioritized = true
+sharing.method = \"prioritized\"
+sharing.skip_known = true
+"
+    );
+    let exp = Experiment::parse(&text).expect("config");
+    let run = |threads| {
+        let d = tmp(&format!("threads{threads}"));
+        let o = RunOptions {
+            threads,
+            out: d.clone(),
+            resume: false,
+            variants: vec![],
+            progress: false,
+        };
+        let r = run_experiment(&exp, &o).expect("run");
+        std::fs::remove_dir_all(&d).ok();
+        r
+    };
+    let one = run(1);
+    let two = run(2);
+    assert_eq!(one.len(), 4 * 3 + 4 * 2 * 3);
+    assert_eq!(strip(&one), strip(&two));
+    for r in &one {
+        assert!(
+            r.experiences_received > 0,
+            "{} trial {} agent {} received nothing",
+            r.variant,
+            r.trial,
+            r.agent
+        );
+        assert!(
+            r.bytes_received >= r.experiences_received * 32,
+            "payload counted"
+        );
+    }
+    let sent: u64 = one.iter().map(|r| r.experiences_sent).sum();
+    let recv: u64 = one.iter().map(|r| r.experiences_received).sum();
+    assert!(
+        recv <= sent,
+        "an agent cannot store more than was sent to it"
+    );
+}
+
+fn quick_solver(lag: bool) -> Vec<TrialResult> {
+    // A goal met by the first episode: mean reward ≥ 1 over a window of 1.
+    let text = format!(
+        "{BASE}
+[[variants]]
+name = \"v\"
+agents = 2
+goal.window = 1
+goal.bound = 1.0
+sharing.method = \"naive\"
+sharing.completion_lag = {lag}
+"
+    );
+    let exp = Experiment::parse(&text).expect("config");
+    run_trial(exp.seed, &exp.variants[0], 0)
+}
+
+#[test]
+fn completion_lag_gives_finished_agents_one_more_batch() {
+    let lagged = quick_solver(true);
+    let prompt = quick_solver(false);
+    for (a, b) in lagged.iter().zip(&prompt) {
+        assert_eq!((a.etc, b.etc), (1, 1));
+        assert!(a.solved && b.solved);
+        // fasterRL: the round in which an agent solves still delivers a batch to it.
+        assert!(a.experiences_received > 0);
+        // Corrected: a finished agent takes nothing.
+        assert_eq!(b.experiences_received, 0);
+    }
+}
+
+#[test]
+fn single_agent_with_a_grid_learns_like_plain_dqn() {
+    // Table 6.2's n = 1: a DQN with a grid buffer and nothing to share is a plain DQN.
+    let text = format!(
+        "{BASE}
+[[variants]]
+name = \"plain\"
+[[variants]]
+name = \"grid\"
+sharing.method = \"focused\"
+"
+    );
+    let exp = Experiment::parse(&text).expect("config");
+    let mut grid_variant = exp.variants[1].clone();
+    grid_variant.index = 0; // same seeds as the plain variant
+    grid_variant.name = "plain".into();
+    let a = run_trial(exp.seed, &exp.variants[0], 1);
+    let b = run_trial(exp.seed, &grid_variant, 1);
+    assert_eq!(strip(&a), strip(&b));
+}
