@@ -62,7 +62,7 @@ fn results_do_not_depend_on_thread_count() {
     let one = run_experiment(&exp, &opts(&d1, 1)).expect("run 1 thread");
     let two = run_experiment(&exp, &opts(&d2, 2)).expect("run 2 threads");
     assert_eq!(one.len(), 12);
-    assert_eq!(strip(&one), strip(&two));
+    assert!(strip(&one) == strip(&two), "results differ between 1 and 2 threads");
     // Different trials really differ (seeds are per trial).
     assert!(
         one.iter()
@@ -153,7 +153,7 @@ fn killed_run_resumes_to_the_same_results() {
     let a = read_sorted(&full.join("small"));
     let b = read_sorted(&part.join("small"));
     assert_eq!(a.len(), 20);
-    assert_eq!(a, b, "resumed run differs from the uninterrupted one");
+    assert!(a == b, "resumed run differs from the uninterrupted one");
     std::fs::remove_dir_all(&d).ok();
 }
 
@@ -174,7 +174,7 @@ fn partial_last_line_is_repaired_on_resume() {
     std::fs::write(&f, cut).expect("write");
     o.resume = true;
     let resumed = run_experiment(&exp, &o).expect("resume");
-    assert_eq!(strip(&resumed), strip(&full));
+    assert!(strip(&resumed) == strip(&full), "repaired resume differs");
     assert_eq!(lines(&f), 6);
     std::fs::remove_dir_all(&d).ok();
 }

@@ -83,7 +83,7 @@ sharing.skip_known = true
     let one = run(1);
     let two = run(2);
     assert_eq!(one.len(), 4 * 3 + 4 * 2 * 3);
-    assert_eq!(strip(&one), strip(&two));
+    assert!(strip(&one) == strip(&two), "results differ between 1 and 2 threads");
     for r in &one {
         assert!(
             r.experiences_received > 0,
@@ -154,5 +154,5 @@ sharing.method = \"focused\"
     grid_variant.name = "plain".into();
     let a = run_trial(exp.seed, &exp.variants[0], 1);
     let b = run_trial(exp.seed, &grid_variant, 1);
-    assert_eq!(strip(&a), strip(&b));
+    assert!(strip(&a) == strip(&b), "a grid without sharing changed the learning");
 }

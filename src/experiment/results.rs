@@ -66,6 +66,7 @@ impl TrialResult {
     pub fn without_timing(&self) -> Self {
         TrialResult {
             wall_s: 0.0,
+            sharing_wall_s: 0.0,
             ..self.clone()
         }
     }
