@@ -210,30 +210,30 @@ fn bad_config_gets_a_clear_message_not_a_panic() {
 
 #[test]
 fn shipped_configs_parse() {
-    for f in ["cartpole-dqn.toml", "cartpole-dqn-per.toml"] {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("experiments")
-            .join(f);
-        let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).expect("experiments folder") {
+        let p = entry.expect("entry").path();
+        if p.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         for v in &e.variants {
-            assert_eq!(v.trials, 100, "{f}");
-            assert_eq!(
-                (v.goal.window, v.goal.bound, v.goal.max_episodes),
-                (10, 199.0, 1000)
-            );
-            assert_eq!(
-                (
-                    v.agent.lr,
-                    v.agent.gamma,
-                    v.agent.batch_size,
-                    v.agent.buffer_size
-                ),
-                (1e-3, 0.99, 32, 20_000)
-            );
+            // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
+            assert_eq!((v.goal.window, v.goal.bound, v.goal.max_episodes), (10, 199.0, 1000));
+            assert_eq!((v.agent.lr, v.agent.gamma, v.agent.batch_size, v.agent.buffer_size), (1e-3, 0.99, 32, 20_000));
             assert_eq!(v.agent.eps_decay_frames, 4000);
             assert_eq!(v.env.max_episode_steps, 200);
+            // About 100 samples per variant, as the thesis design.
+            let samples = v.trials * v.agents;
+            assert!((100..=110).contains(&samples), "{}: {} has {samples} samples", p.display(), v.name);
+            if v.sharing.method.is_focused() {
+                assert_eq!((v.sharing.kappa, v.sharing.bins.len()), (128, 4));
+            }
         }
+        n += 1;
     }
+    assert!(n >= 7, "only {n} shipped configs found");
 }
 
 #[test]
