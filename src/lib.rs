@@ -15,3 +15,4 @@ pub mod report;
 pub mod rng;
 pub mod sharing;
 pub mod stats;
+pub mod tensorboard;

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use maces::experiment::{Experiment, RunOptions, run_experiment};
+use maces::experiment::{Experiment, RunOptions, TensorboardOptions, run_experiment};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -45,6 +45,38 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write TensorBoard event files under DIR/<variant>/trial<k>-agent<i>/ (per episode:
+        /// reward, steps, ε, loss, experiences received).
+        #[arg(long, value_name = "DIR")]
+        tensorboard: Option<PathBuf>,
+        /// With --tensorboard, also log every env step (reward, ε, loss).
+        #[arg(long, requires = "tensorboard")]
+        tensorboard_steps: bool,
+    },
+    /// Run one of the thesis's shipped experiments (resuming if interrupted) and write its
+    /// report: table-6.1, table-6.2, table-6.3 or thresholds.
+    ///
+    /// Results and report go to OUT/<name>/ (report.md, report.html, plots/).
+    Reproduce {
+        /// Which experiment.
+        #[arg(value_parser = ["table-6.1", "table-6.2", "table-6.3", "thresholds"])]
+        name: String,
+        /// Results root folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Compare two results folders side by side (same variant names are paired).
+    Compare {
+        /// First results folder.
+        a: PathBuf,
+        /// Second results folder.
+        b: PathBuf,
     },
     /// Print the summary table of a results folder and write its report.md.
     ///
@@ -89,6 +121,8 @@ fn main() -> Result<()> {
             resume,
             variants,
             quiet,
+            tensorboard,
+            tensorboard_steps,
         } => {
             let mut exp = load(&file)?;
             if let Some(t) = trials {
@@ -106,6 +140,10 @@ fn main() -> Result<()> {
                 resume,
                 variants,
                 progress: !quiet,
+                tensorboard: tensorboard.map(|dir| TensorboardOptions {
+                    dir,
+                    per_step: tensorboard_steps,
+                }),
             };
             let n_threads = if threads == 0 {
                 std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -132,6 +170,50 @@ fn main() -> Result<()> {
                 n_threads
             );
         }
+        Command::Reproduce {
+            name,
+            out,
+            threads,
+            quiet,
+        } => {
+            let text = match name.as_str() {
+                "table-6.1" => include_str!("../experiments/table-6.1.toml"),
+                "table-6.2" => include_str!("../experiments/table-6.2.toml"),
+                "table-6.3" => include_str!("../experiments/table-6.3.toml"),
+                _ => include_str!("../experiments/thresholds.toml"),
+            };
+            let exp = Experiment::parse(text).with_context(|| format!("embedded config {name}"))?;
+            let dir = out.join(&exp.name);
+            let resume = dir.join("manifest.json").exists();
+            if resume {
+                eprintln!("maces: resuming {} in {}", exp.name, dir.display());
+            }
+            let opts = RunOptions {
+                threads,
+                out,
+                resume,
+                variants: vec![],
+                progress: !quiet,
+                tensorboard: None,
+            };
+            let t = Instant::now();
+            run_experiment(&exp, &opts)?;
+            let loaded = maces::report::load_dir(&dir)?;
+            let rows = maces::report::rows(&loaded.experiment, &loaded.results);
+            print!("{}", maces::report::terminal_table(&rows));
+            let files = maces::report::write_report(&dir, &loaded)?;
+            println!(
+                "wall time {:.1} s; report: {} and {}",
+                t.elapsed().as_secs_f64(),
+                files.markdown.display(),
+                files.html.display()
+            );
+        }
+        Command::Compare { a, b } => {
+            let la = maces::report::load_dir(&a)?;
+            let lb = maces::report::load_dir(&b)?;
+            print!("{}", maces::report::compare_table(&la, &lb));
+        }
         Command::Report { dir } => {
             let loaded = maces::report::load_dir(&dir)?;
             for s in &loaded.skipped {
@@ -139,17 +221,15 @@ fn main() -> Result<()> {
             }
             let rows = maces::report::rows(&loaded.experiment, &loaded.results);
             print!("{}", maces::report::terminal_table(&rows));
-            let md = dir.join("report.md");
-            let mut text = format!("# {}\n\n", loaded.experiment.name);
-            text.push_str(&maces::report::markdown_table(&rows));
-            if !loaded.skipped.is_empty() {
-                text.push_str("\n## Skipped\n\n");
-                for s in &loaded.skipped {
-                    text.push_str(&format!("- {s}\n"));
-                }
-            }
-            std::fs::write(&md, text).with_context(|| format!("cannot write {}", md.display()))?;
-            eprintln!("wrote {}", md.display());
+            let t = Instant::now();
+            let files = maces::report::write_report(&dir, &loaded)?;
+            eprintln!(
+                "wrote {} and {} ({} plot files) in {:.2} s",
+                files.markdown.display(),
+                files.html.display(),
+                files.plots.len(),
+                t.elapsed().as_secs_f64()
+            );
         }
         Command::Check { file } => {
             let exp = load(&file)?;

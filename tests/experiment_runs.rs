@@ -51,6 +51,7 @@ fn opts(out: &Path, threads: usize) -> RunOptions {
         resume: false,
         variants: vec![],
         progress: false,
+        tensorboard: None,
     }
 }
 
@@ -62,7 +63,10 @@ fn results_do_not_depend_on_thread_count() {
     let one = run_experiment(&exp, &opts(&d1, 1)).expect("run 1 thread");
     let two = run_experiment(&exp, &opts(&d2, 2)).expect("run 2 threads");
     assert_eq!(one.len(), 12);
-    assert!(strip(&one) == strip(&two), "results differ between 1 and 2 threads");
+    assert!(
+        strip(&one) == strip(&two),
+        "results differ between 1 and 2 threads"
+    );
     // Different trials really differ (seeds are per trial).
     assert!(
         one.iter()
@@ -220,13 +224,29 @@ fn shipped_configs_parse() {
         let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         for v in &e.variants {
             // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
-            assert_eq!((v.goal.window, v.goal.bound, v.goal.max_episodes), (10, 199.0, 1000));
-            assert_eq!((v.agent.lr, v.agent.gamma, v.agent.batch_size, v.agent.buffer_size), (1e-3, 0.99, 32, 20_000));
+            assert_eq!(
+                (v.goal.window, v.goal.bound, v.goal.max_episodes),
+                (10, 199.0, 1000)
+            );
+            assert_eq!(
+                (
+                    v.agent.lr,
+                    v.agent.gamma,
+                    v.agent.batch_size,
+                    v.agent.buffer_size
+                ),
+                (1e-3, 0.99, 32, 20_000)
+            );
             assert_eq!(v.agent.eps_decay_frames, 4000);
             assert_eq!(v.env.max_episode_steps, 200);
             // About 100 samples per variant, as the thesis design.
             let samples = v.trials * v.agents;
-            assert!((100..=110).contains(&samples), "{}: {} has {samples} samples", p.display(), v.name);
+            assert!(
+                (100..=110).contains(&samples),
+                "{}: {} has {samples} samples",
+                p.display(),
+                v.name
+            );
             if v.sharing.method.is_focused() {
                 assert_eq!((v.sharing.kappa, v.sharing.bins.len()), (128, 4));
             }
@@ -259,6 +279,76 @@ fn dqn_learns_cartpole() {
     for r in &rs {
         let last: f64 = r.episode_rewards[r.episodes - 10..].iter().sum::<f64>() / 10.0;
         assert!(last >= 199.0);
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn tensorboard_event_files_are_valid() {
+    use maces::experiment::TensorboardOptions;
+    let exp = Experiment::parse(SMALL).expect("config");
+    let d = tmp("tb");
+    let mut o = opts(&d, 2);
+    o.variants = vec!["uniform".into()];
+    o.tensorboard = Some(TensorboardOptions {
+        dir: d.join("tb"),
+        per_step: true,
+    });
+    let rs = run_experiment(&exp, &o).expect("run");
+    let run_dir = d.join("tb").join("uniform").join("trial0-agent0");
+    let file = std::fs::read_dir(&run_dir)
+        .expect("event dir")
+        .next()
+        .expect("one file")
+        .expect("entry")
+        .path();
+    let bytes = std::fs::read(&file).expect("read");
+    let records = maces::tensorboard::read_records(&bytes).expect("every record's CRCs check out");
+    let steps = rs
+        .iter()
+        .find(|r| r.trial == 0)
+        .map(|r| (r.episodes, r.steps))
+        .expect("trial 0");
+    // Version header + one event per episode + one per env step.
+    assert_eq!(records.len() as u64, 1 + steps.0 as u64 + steps.1);
+    assert!(records[0].windows(13).any(|w| w == b"brain.Event:2"));
+    assert!(
+        records
+            .iter()
+            .any(|r| r.windows(14).any(|w| w == b"reward/episode"))
+    );
+    // Read back with TensorBoard itself when a Python with it is around.
+    let python =
+        std::env::var("MACES_PEER_PYTHON").unwrap_or_else(|_| ".venv-peers/bin/python".into());
+    let probe = Command::new(&python)
+        .args(["-c", "import tensorboard"])
+        .output();
+    if probe.is_ok_and(|o| o.status.success()) {
+        let script = "import sys\n\
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator\n\
+ea = EventAccumulator(sys.argv[1]); ea.Reload()\n\
+ev = ea.Scalars('reward/episode')\n\
+print(len(ev), ev[0].step, ev[0].value)";
+        let out = Command::new(&python)
+            .args(["-c", script])
+            .arg(&run_dir)
+            .output()
+            .expect("python");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let fields: Vec<&str> = text.split_whitespace().collect();
+        let first = rs
+            .iter()
+            .find(|r| r.trial == 0)
+            .expect("trial 0")
+            .episode_rewards[0];
+        assert_eq!(fields[0].parse::<usize>().expect("count"), steps.0);
+        assert_eq!(fields[1], "1");
+        assert_eq!(fields[2].parse::<f64>().expect("value"), first);
     }
     std::fs::remove_dir_all(&d).ok();
 }

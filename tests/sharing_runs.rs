@@ -75,6 +75,7 @@ sharing.skip_known = true
             resume: false,
             variants: vec![],
             progress: false,
+            tensorboard: None,
         };
         let r = run_experiment(&exp, &o).expect("run");
         std::fs::remove_dir_all(&d).ok();
@@ -83,7 +84,10 @@ sharing.skip_known = true
     let one = run(1);
     let two = run(2);
     assert_eq!(one.len(), 4 * 3 + 4 * 2 * 3);
-    assert!(strip(&one) == strip(&two), "results differ between 1 and 2 threads");
+    assert!(
+        strip(&one) == strip(&two),
+        "results differ between 1 and 2 threads"
+    );
     for r in &one {
         assert!(
             r.experiences_received > 0,
@@ -154,5 +158,8 @@ sharing.method = \"focused\"
     grid_variant.name = "plain".into();
     let a = run_trial(exp.seed, &exp.variants[0], 1);
     let b = run_trial(exp.seed, &grid_variant, 1);
-    assert!(strip(&a) == strip(&b), "a grid without sharing changed the learning");
+    assert!(
+        strip(&a) == strip(&b),
+        "a grid without sharing changed the learning"
+    );
 }

@@ -114,6 +114,21 @@ pub struct DqnAgent {
     grid: Option<OccupancyGrid>,
     /// (origin, seq) → copies held, when duplicate skipping is on.
     held: Option<HashMap<u64, u32>>,
+    /// Per-step records, when tracing is on.
+    trace: Option<Vec<StepTrace>>,
+}
+
+/// What one env step looked like, for per-step logging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTrace {
+    /// Global step index (0-based).
+    pub frame: u64,
+    /// Reward of the step.
+    pub reward: f32,
+    /// ε used for the action.
+    pub epsilon: f32,
+    /// Loss of the update made at this step (0 before learning starts).
+    pub loss: f32,
 }
 
 fn provenance_key(origin: u8, seq: u32) -> u64 {
@@ -165,6 +180,7 @@ impl DqnAgent {
             own_seq: 0,
             grid: None,
             held: None,
+            trace: None,
             cfg,
         }
     }
@@ -184,6 +200,14 @@ impl DqnAgent {
     pub fn with_provenance_index(mut self) -> Self {
         self.held = Some(HashMap::new());
         self
+    }
+    /// Records a [`StepTrace`] for every step from now on (drain with [`DqnAgent::take_trace`]).
+    pub fn enable_trace(&mut self) {
+        self.trace.get_or_insert_with(Vec::new);
+    }
+    /// The step records since the last call.
+    pub fn take_trace(&mut self) -> Vec<StepTrace> {
+        self.trace.as_mut().map(std::mem::take).unwrap_or_default()
     }
     /// The occupancy grid, if kept.
     pub fn grid(&self) -> Option<&OccupancyGrid> {
@@ -327,8 +351,18 @@ impl DqnAgent {
         self.store(&t, None);
         self.own_seq = self.own_seq.wrapping_add(1);
         (self.obs, self.next_obs) = (next, obs);
-        if self.replay.len() > self.cfg.batch_size {
+        let learned = self.replay.len() > self.cfg.batch_size;
+        if learned {
             self.learn();
+        }
+        if let Some(t) = self.trace.as_mut() {
+            let loss = if learned { self.last_loss } else { 0.0 };
+            t.push(StepTrace {
+                frame: self.frame,
+                reward: reward as f32,
+                epsilon: eps as f32,
+                loss,
+            });
         }
         match self.cfg.target_update {
             TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),

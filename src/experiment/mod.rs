@@ -13,5 +13,6 @@ pub use config::{
 };
 pub use results::{ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    Peer, RunError, RunOptions, agent_seeds, make_agent, run_experiment, run_trial, share_round,
+    Peer, RunError, RunOptions, TensorboardOptions, agent_seeds, make_agent, run_experiment,
+    run_trial, run_trial_logged, share_round,
 };

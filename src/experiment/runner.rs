@@ -9,6 +9,7 @@ use crate::sharing::{
     Board, BoardError, DrawRules, InProcessBoard, OccupancyGrid, Request, ShareMethod,
     batch_from_slots, select_broadcast, select_focused,
 };
+use crate::tensorboard::EventWriter;
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -47,6 +48,17 @@ pub struct RunOptions {
     pub variants: Vec<String>,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Write TensorBoard event files.
+    pub tensorboard: Option<TensorboardOptions>,
+}
+
+/// Where and how much to log for TensorBoard.
+#[derive(Debug, Clone)]
+pub struct TensorboardOptions {
+    /// Root folder; each agent writes `<dir>/<variant>/trial<k>-agent<i>/`.
+    pub dir: PathBuf,
+    /// Also log every env step (reward, ε, loss), not only every episode.
+    pub per_step: bool,
 }
 
 /// Seeds of one agent of one trial.
@@ -172,10 +184,35 @@ fn make_member(exp_seed: u64, v: &Variant, trial: usize, i: usize) -> Member {
 /// inside an episode), then, when sharing, every agent posts a request, every teacher
 /// answers, and each requester adds its inbox to its buffer in teacher-index order.
 pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
+    // Without TensorBoard logging nothing can fail.
+    match run_trial_logged(exp_seed, v, trial, None) {
+        Ok(r) => r,
+        Err(e) => unreachable!("a trial without logging has no I/O: {e}"),
+    }
+}
+
+/// [`run_trial`] writing TensorBoard event files per agent when `tb` is given.
+pub fn run_trial_logged(
+    exp_seed: u64,
+    v: &Variant,
+    trial: usize,
+    tb: Option<&TensorboardOptions>,
+) -> std::io::Result<Vec<TrialResult>> {
     let start = Instant::now();
     let mut members: Vec<Member> = (0..v.agents)
         .map(|i| make_member(exp_seed, v, trial, i))
         .collect();
+    let mut writers = Vec::new();
+    if let Some(tb) = tb {
+        for (i, m) in members.iter_mut().enumerate() {
+            writers.push(EventWriter::create(
+                &tb.dir.join(&v.name).join(format!("trial{trial}-agent{i}")),
+            )?);
+            if tb.per_step {
+                m.peer.agent.enable_trace();
+            }
+        }
+    }
     let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
     let mut board = InProcessBoard::default();
     let mut round = 0u64;
@@ -200,6 +237,9 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
         } else {
             members.par_iter_mut().for_each(play);
         }
+        for (m, w) in members.iter_mut().zip(writers.iter_mut()) {
+            log_episode(m, w)?;
+        }
         if sharing {
             if !v.sharing.completion_lag {
                 for m in members.iter_mut() {
@@ -216,8 +256,11 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
         }
         round += 1;
     }
+    for w in writers.iter_mut() {
+        w.flush()?;
+    }
     let wall_s = start.elapsed().as_secs_f64();
-    members
+    Ok(members
         .into_iter()
         .enumerate()
         .map(|(i, m)| {
@@ -247,7 +290,36 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Vec<TrialResult> {
                 sharing_wall_s: sharing_s,
             }
         })
-        .collect()
+        .collect())
+}
+
+/// Logs the episode just played (and its steps, when traced).
+fn log_episode(m: &mut Member, w: &mut EventWriter) -> std::io::Result<()> {
+    for t in m.peer.agent.take_trace() {
+        w.scalars(
+            t.frame as i64,
+            &[
+                ("reward/step", t.reward),
+                ("epsilon/step", t.epsilon),
+                ("loss/step", t.loss),
+            ],
+        )?;
+    }
+    if let Some(r) = m.rewards.last() {
+        let ep = m.rewards.len() as i64;
+        let a = &m.peer.agent;
+        w.scalars(
+            ep,
+            &[
+                ("reward/episode", *r as f32),
+                ("steps", m.steps as f32),
+                ("epsilon", a.epsilon() as f32),
+                ("loss", a.last_loss()),
+                ("received", m.peer.received as f32),
+            ],
+        )?;
+    }
+    w.flush()
 }
 
 /// The sharing stage of one round through `board`: every peer posts a request, every
@@ -403,7 +475,15 @@ pub fn run_experiment(exp: &Experiment, opts: &RunOptions) -> Result<Vec<TrialRe
         tasks
             .par_iter()
             .map(|&(fi, v, t)| {
-                let r = run_trial(exp.seed, v, t);
+                let r = run_trial_logged(exp.seed, v, t, opts.tensorboard.as_ref()).map_err(
+                    |source| ResultsError::Io {
+                        path: opts
+                            .tensorboard
+                            .as_ref()
+                            .map_or_else(String::new, |tb| tb.dir.display().to_string()),
+                        source,
+                    },
+                )?;
                 let mut f = files[fi].lock().unwrap_or_else(|p| p.into_inner());
                 append_lines(&mut f, &r).map_err(|source| ResultsError::Io {
                     path: dir.variant_path(&v.name).display().to_string(),

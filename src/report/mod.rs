@@ -4,6 +4,8 @@
 //! Invariant: a report is computed from result lines alone (plus the config naming
 //! baselines), so `maces report` on a folder gives what `maces run` printed.
 
+pub mod plots;
+
 use crate::experiment::{Experiment, ThesisRow, TrialResult};
 use crate::stats::{Alternative, Method, Summary, improvement_pct, ks_2samp};
 
@@ -255,10 +257,7 @@ pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
         };
         let loaded = crate::experiment::results::parse_lines(&bytes, &path);
         skipped.extend(loaded.skipped);
-        let mut per_trial = std::collections::BTreeMap::<usize, usize>::new();
-        for r in &loaded.results {
-            *per_trial.entry(r.trial).or_default() += 1;
-        }
+        let mut own = Vec::new();
         for r in loaded.results {
             if r.variant != v.name || r.experiment_seed != exp.seed {
                 skipped.push(format!(
@@ -271,9 +270,18 @@ pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
                     v.name,
                     exp.seed
                 ));
-            } else if per_trial[&r.trial] != v.agents {
+            } else {
+                own.push(r);
+            }
+        }
+        let mut per_trial = std::collections::BTreeMap::<usize, usize>::new();
+        for r in &own {
+            *per_trial.entry(r.trial).or_default() += 1;
+        }
+        for r in own {
+            if per_trial[&r.trial] != v.agents {
                 skipped.push(format!(
-                    "{}: trial {} has {} of {} agent lines (unfinished)",
+                    "{}: trial {} has {} lines for {} agents (unfinished or duplicated)",
                     path.display(),
                     r.trial,
                     per_trial[&r.trial],
@@ -291,4 +299,318 @@ pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
         results,
         skipped,
     })
+}
+
+/// Files written by [`write_report`].
+#[derive(Debug, Clone)]
+pub struct ReportFiles {
+    /// The Markdown report.
+    pub markdown: std::path::PathBuf,
+    /// The self-contained HTML report.
+    pub html: std::path::PathBuf,
+    /// Plot files (PNG and SVG).
+    pub plots: Vec<std::path::PathBuf>,
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Episodes shown in reward curves (as the thesis's figures).
+pub const CURVE_HORIZON: usize = 500;
+
+/// Writes `report.md`, `report.html` (plots embedded as SVG) and `plots/*.{png,svg}` into `dir`.
+pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportFiles, ReportError> {
+    let fail = |path: &std::path::Path, message: String| ReportError::Folder {
+        path: path.display().to_string(),
+        message,
+    };
+    let plots_dir = dir.join("plots");
+    std::fs::create_dir_all(&plots_dir).map_err(|e| fail(&plots_dir, e.to_string()))?;
+    let exp = &loaded.experiment;
+    let rows = rows(exp, &loaded.results);
+    let etc_of = |name: &str| -> Vec<f64> {
+        loaded
+            .results
+            .iter()
+            .filter(|r| r.variant == name)
+            .map(|r| r.etc as f64)
+            .collect()
+    };
+    let mut figures: Vec<(String, String, String)> = Vec::new(); // (stem, caption, svg)
+    let mut plots = Vec::new();
+    let mut add =
+        |stem: String, caption: String, svg: Result<String, String>| -> Result<(), ReportError> {
+            let svg = svg.map_err(|m| fail(&plots_dir.join(&stem), m))?;
+            plots.push(plots_dir.join(format!("{stem}.png")));
+            plots.push(plots_dir.join(format!("{stem}.svg")));
+            figures.push((stem, caption, svg));
+            Ok(())
+        };
+    for r in &rows {
+        if let Some(b) = &r.baseline {
+            let series = vec![
+                (b.clone(), etc_of(b)),
+                (r.variant.clone(), etc_of(&r.variant)),
+            ];
+            let stem = format!("compare-{}", r.variant);
+            let title = format!("ETC: {} vs {}", r.variant, b);
+            let svg = plots::densities(
+                &plots_dir.join(&stem),
+                &title,
+                "episodes to complete",
+                &series,
+                true,
+            );
+            add(
+                stem,
+                format!(
+                    "Normalised histogram and kernel density of ETC, {} against its baseline {}.",
+                    r.variant, b
+                ),
+                svg,
+            )?;
+        }
+    }
+    let mut groups: Vec<(String, Vec<String>)> = Vec::new();
+    for r in &rows {
+        let key = r.baseline.clone().unwrap_or_else(|| r.variant.clone());
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push(r.variant.clone()),
+            None => groups.push((key, vec![r.variant.clone()])),
+        }
+    }
+    for (key, members) in &groups {
+        if members.len() < 2 {
+            continue;
+        }
+        let series: Vec<(String, Vec<Vec<f64>>)> = members
+            .iter()
+            .map(|m| {
+                let runs = loaded
+                    .results
+                    .iter()
+                    .filter(|r| &r.variant == m)
+                    .map(|r| r.episode_rewards.clone())
+                    .collect();
+                (m.clone(), runs)
+            })
+            .collect();
+        let stem = format!("rewards-{key}");
+        let svg = plots::reward_curves(
+            &plots_dir.join(&stem),
+            &format!("Episode reward: {key} and its comparisons"),
+            &series,
+            CURVE_HORIZON,
+        );
+        add(
+            stem,
+            format!(
+                "Mean episode reward per episode (±1 std), first {CURVE_HORIZON} episodes, every run of each variant; \
+                 runs that finished earlier are padded with their last episode's reward."
+            ),
+            svg,
+        )?;
+    }
+    if rows.len() > 1 {
+        let series: Vec<(String, Vec<f64>)> = rows
+            .iter()
+            .map(|r| (r.variant.clone(), etc_of(&r.variant)))
+            .collect();
+        let svg = plots::box_plots(&plots_dir.join("etc-box"), "ETC by variant", &series);
+        add(
+            "etc-box".into(),
+            "Box plots of ETC per variant (whiskers 1.5 IQR).".into(),
+            svg,
+        )?;
+        let svg = plots::densities(
+            &plots_dir.join("etc-densities"),
+            "ETC densities",
+            "episodes to complete",
+            &series,
+            false,
+        );
+        add(
+            "etc-densities".into(),
+            "Kernel densities of ETC, all variants.".into(),
+            svg,
+        )?;
+    }
+    // Markdown.
+    let mut md = format!("# {}\n\n", exp.name);
+    md.push_str(&format!(
+        "{} result lines, seed {}. ETC = episodes to complete; std is the population std; K-S p is the \
+         two-sided two-sample Kolmogorov–Smirnov p-value against the baseline (scipy's `auto` method).\n\n",
+        loaded.results.len(),
+        exp.seed
+    ));
+    md.push_str(&markdown_table(&rows));
+    md.push('\n');
+    for (stem, caption, _) in &figures {
+        md.push_str(&format!("![{stem}](plots/{stem}.png)\n\n{caption}\n\n"));
+    }
+    if !loaded.skipped.is_empty() {
+        md.push_str("## Skipped\n\n");
+        for s in &loaded.skipped {
+            md.push_str(&format!("- {s}\n"));
+        }
+    }
+    let md_path = dir.join("report.md");
+    std::fs::write(&md_path, md).map_err(|e| fail(&md_path, e.to_string()))?;
+    // HTML.
+    let mut h = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n");
+    h.push_str(&format!(
+        "<title>maces report: {}</title>\n",
+        html_escape(&exp.name)
+    ));
+    h.push_str(
+        "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<style>\n\
+         body{font-family:'DejaVu Sans',Verdana,sans-serif;margin:1.5em auto;max-width:1100px;padding:0 1em;color:#222}\n\
+         table{border-collapse:collapse;font-size:13px;margin:1em 0;display:block;overflow-x:auto}\n\
+         th,td{border:1px solid #bbb;padding:3px 7px;text-align:right}th{background:#eee}\n\
+         td:first-child,th:first-child{text-align:left}tr.thesis td{color:#666;font-style:italic}\n\
+         figure{margin:1.5em 0}figure svg{max-width:100%;height:auto;border:1px solid #ddd}\n\
+         figcaption{font-size:13px;color:#444}\n</style></head><body>\n",
+    );
+    h.push_str(&format!("<h1>{}</h1>\n", html_escape(&exp.name)));
+    h.push_str(&format!(
+        "<p>{} result lines, experiment seed {}. ETC = episodes to complete; std is the population std; K-S p is \
+         the two-sided two-sample Kolmogorov–Smirnov p-value against the baseline. Rows in italics are the \
+         thesis's published figures.</p>\n",
+        loaded.results.len(),
+        exp.seed
+    ));
+    h.push_str(
+        "<table><tr><th>variant</th><th>agents</th><th>n</th><th>failures</th><th>ETC mean</th><th>std</th>\
+         <th>median</th><th>q1</th><th>q3</th><th>improvement</th><th>K-S p</th><th>received / agent</th></tr>\n",
+    );
+    for r in &rows {
+        let e = &r.etc;
+        h.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{:.2}</td><td>{:.1}</td><td>{:.1}</td>\
+             <td>{:.1}</td><td>{}</td><td>{}</td><td>{:.0}</td></tr>\n",
+            html_escape(&r.variant),
+            r.agents,
+            e.n,
+            r.failures,
+            e.mean,
+            e.std,
+            e.median,
+            e.q1,
+            e.q3,
+            pct(r.improvement),
+            pval(r.ks_p),
+            r.received
+        ));
+        if let Some(t) = &r.thesis {
+            h.push_str(&format!(
+                "<tr class=\"thesis\"><td>thesis ({})</td><td></td><td></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+                 <td>{}</td><td>{}</td><td></td><td></td><td></td></tr>\n",
+                html_escape(&t.source),
+                t.failures.map_or("–".into(), |f| f.to_string()),
+                opt(t.mean, 2),
+                opt(t.std, 2),
+                opt(t.median, 0),
+                opt(t.q1, 0),
+                opt(t.q3, 0)
+            ));
+        }
+    }
+    h.push_str("</table>\n");
+    for (stem, caption, svg) in &figures {
+        let body = svg.find("<svg").map_or(svg.as_str(), |i| &svg[i..]);
+        h.push_str(&format!(
+            "<figure id=\"{stem}\">\n{body}\n<figcaption>{}</figcaption></figure>\n",
+            html_escape(caption)
+        ));
+    }
+    if !loaded.skipped.is_empty() {
+        h.push_str("<h2>Skipped</h2><ul>\n");
+        for s in &loaded.skipped {
+            h.push_str(&format!("<li>{}</li>\n", html_escape(s)));
+        }
+        h.push_str("</ul>\n");
+    }
+    h.push_str("</body></html>\n");
+    let html_path = dir.join("report.html");
+    std::fs::write(&html_path, h).map_err(|e| fail(&html_path, e.to_string()))?;
+    Ok(ReportFiles {
+        markdown: md_path,
+        html: html_path,
+        plots,
+    })
+}
+
+/// Two result sets side by side: for each variant name present in both, both summaries
+/// and the K-S p-value between them.
+pub fn compare_table(a: &LoadedDir, b: &LoadedDir) -> String {
+    let ra = rows(&a.experiment, &a.results);
+    let rb = rows(&b.experiment, &b.results);
+    let w = ra.iter().map(|r| r.variant.len()).max().unwrap_or(7).max(7);
+    let mut s = format!(
+        "A = {} (seed {}), B = {} (seed {})\n{:<w$} {:>5} {:>9} {:>8} {:>5}   {:>5} {:>9} {:>8} {:>5}   {:>8} {:>9}\n",
+        a.experiment.name,
+        a.experiment.seed,
+        b.experiment.name,
+        b.experiment.seed,
+        "variant",
+        "A n",
+        "A mean",
+        "A std",
+        "fail",
+        "B n",
+        "B mean",
+        "B std",
+        "fail",
+        "B vs A",
+        "K-S p"
+    );
+    let mut unmatched = Vec::new();
+    for x in &ra {
+        let Some(y) = rb.iter().find(|y| y.variant == x.variant) else {
+            unmatched.push(format!("{} (only in A)", x.variant));
+            continue;
+        };
+        let ex: Vec<f64> = a
+            .results
+            .iter()
+            .filter(|r| r.variant == x.variant)
+            .map(|r| r.etc as f64)
+            .collect();
+        let ey: Vec<f64> = b
+            .results
+            .iter()
+            .filter(|r| r.variant == y.variant)
+            .map(|r| r.etc as f64)
+            .collect();
+        let p = ks_2samp(&ex, &ey, Alternative::TwoSided, Method::Auto)
+            .map(|r| r.pvalue)
+            .ok();
+        s.push_str(&format!(
+            "{:<w$} {:>5} {:>9.2} {:>8.2} {:>5}   {:>5} {:>9.2} {:>8.2} {:>5}   {:>8} {:>9}\n",
+            x.variant,
+            x.etc.n,
+            x.etc.mean,
+            x.etc.std,
+            x.failures,
+            y.etc.n,
+            y.etc.mean,
+            y.etc.std,
+            y.failures,
+            pct(Some(improvement_pct(x.etc.mean, y.etc.mean))),
+            pval(p)
+        ));
+    }
+    unmatched.extend(
+        rb.iter()
+            .filter(|y| !ra.iter().any(|x| x.variant == y.variant))
+            .map(|y| format!("{} (only in B)", y.variant)),
+    );
+    if !unmatched.is_empty() {
+        s.push_str(&format!("not paired: {}\n", unmatched.join(", ")));
+    }
+    s
 }

@@ -1,0 +1,192 @@
+//! The report: built from a results folder (bad lines skipped and listed), rendered by
+//! headless Chromium with no console errors, a screenshot kept in target/test-output.
+
+use maces::experiment::{Experiment, RunOptions, run_experiment};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const CFG: &str = r#"
+name = "rep"
+seed = 3
+trials = 6
+[env]
+id = "CartPole-v0"
+[goal]
+window = 5
+bound = 60.0
+max_episodes = 60
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[[variants]]
+name = "dqn"
+thesis = { source = "Table 6.1", mean = 317.65, std = 176.64, failures = 0 }
+[[variants]]
+name = "focused"
+baseline = "dqn"
+agents = 2
+trials = 3
+sharing.method = "focused"
+[[variants]]
+name = "never-run"
+"#;
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("maces-report-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn make_results(out: &Path) -> PathBuf {
+    let exp = Experiment::parse(CFG).expect("config");
+    let o = RunOptions {
+        threads: 2,
+        out: out.to_path_buf(),
+        resume: false,
+        variants: vec!["dqn".into(), "focused".into()],
+        progress: false,
+        tensorboard: None,
+    };
+    run_experiment(&exp, &o).expect("run");
+    out.join("rep")
+}
+
+#[test]
+fn report_skips_bad_input_and_says_so() {
+    let out = tmp("bad");
+    let dir = make_results(&out);
+    // A truncated last line, a line from another experiment, and a missing variant file.
+    let f = dir.join("dqn.jsonl");
+    let mut text = std::fs::read_to_string(&f).expect("read");
+    let first = text.lines().next().expect("a line").to_string();
+    text.push_str(&first.replace("\"experiment_seed\":3", "\"experiment_seed\":4"));
+    text.push('\n');
+    text.push_str(&first[..first.len() / 2]);
+    std::fs::write(&f, text).expect("write");
+    let loaded = maces::report::load_dir(&dir).expect("load");
+    assert_eq!(loaded.results.len(), 6 + 6, "the valid lines are kept");
+    let notes = loaded.skipped.join("\n");
+    assert!(
+        notes.contains("never-run") && notes.contains("no results file"),
+        "{notes}"
+    );
+    assert!(notes.contains("seed 4"), "{notes}");
+    assert!(notes.contains("not a trial result"), "{notes}");
+    let files = maces::report::write_report(&dir, &loaded).expect("report");
+    let md = std::fs::read_to_string(&files.markdown).expect("md");
+    assert!(md.contains("## Skipped") && md.contains("never-run"));
+    // Not a results folder: a clear error.
+    let e = maces::report::load_dir(&out).expect_err("no manifest");
+    assert!(e.to_string().contains("manifest"), "{e}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+fn chromium() -> String {
+    let found = |c: &str| {
+        Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !found("chromium") {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/ensure-chromium.sh");
+        let st = Command::new("bash")
+            .arg(&script)
+            .status()
+            .expect("run ensure-chromium.sh");
+        assert!(
+            st.success(),
+            "could not install chromium with {}",
+            script.display()
+        );
+    }
+    "chromium".to_string()
+}
+
+#[test]
+fn html_report_renders_in_headless_chromium() {
+    let out = tmp("html");
+    let dir = make_results(&out);
+    let loaded = maces::report::load_dir(&dir).expect("load");
+    let files = maces::report::write_report(&dir, &loaded).expect("report");
+    let html = std::fs::read_to_string(&files.html).expect("html");
+    assert!(
+        html.contains("<svg") && html.contains("<table") && html.contains("thesis (Table 6.1)")
+    );
+    assert!(
+        !html.contains("src=\"http"),
+        "the page must be self-contained"
+    );
+    for p in &files.plots {
+        assert!(
+            std::fs::metadata(p).expect("plot file").len() > 1000,
+            "{}",
+            p.display()
+        );
+    }
+    let chrome = chromium();
+    let profile = out.join("profile");
+    let shot_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-output");
+    std::fs::create_dir_all(&shot_dir).expect("output dir");
+    let shot = shot_dir.join("report-screenshot.png");
+    let _ = std::fs::remove_file(&shot);
+    let url = format!("file://{}", files.html.display());
+    let base = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--no-first-run",
+        "--enable-logging=stderr",
+        "--v=0",
+    ];
+    let run = Command::new(&chrome)
+        .args(base)
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg("--window-size=800,3000")
+        .arg(&url)
+        .output()
+        .expect("start chromium");
+    let log = String::from_utf8_lossy(&run.stderr).to_string();
+    assert!(run.status.success(), "chromium failed: {log}");
+    let meta = std::fs::metadata(&shot).expect("screenshot written");
+    assert!(
+        meta.len() > 20_000,
+        "screenshot too small: {} bytes",
+        meta.len()
+    );
+    let console_errors: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("CONSOLE") || l.contains("Uncaught") || l.contains("Refused to"))
+        .collect();
+    assert!(
+        console_errors.is_empty(),
+        "console errors: {console_errors:?}"
+    );
+    // The DOM Chromium built holds the table and every figure.
+    let dom = Command::new(&chrome)
+        .args(base)
+        .arg(format!(
+            "--user-data-dir={}",
+            out.join("profile2").display()
+        ))
+        .arg("--dump-dom")
+        .arg(&url)
+        .output()
+        .expect("dump dom");
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    assert!(dom.contains("<table"), "no table in the rendered DOM");
+    assert!(
+        dom.matches("<figure").count() >= 3,
+        "figures missing from the rendered DOM"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
