@@ -32,9 +32,16 @@ pub struct Row {
     pub improvement: Option<f64>,
     /// Two-sided two-sample K-S p-value against the baseline (scipy's `auto` method).
     pub ks_p: Option<f64>,
+    /// 95 % bootstrap interval of the mean ETC (10 000 resamples, seeded).
+    pub ci_mean: (f64, f64),
+    /// 95 % bootstrap interval of the median ETC.
+    pub ci_median: (f64, f64),
     /// The thesis's figures.
     pub thesis: Option<ThesisRow>,
 }
+
+/// Bootstrap resamples for the confidence intervals.
+pub const BOOTSTRAP: usize = 10_000;
 
 fn etcs(rs: &[&TrialResult]) -> Vec<f64> {
     rs.iter().map(|r| r.etc as f64).collect()
@@ -53,6 +60,26 @@ pub fn rows(exp: &Experiment, results: &[TrialResult]) -> Vec<Row> {
         }
         let x = etcs(&rs);
         let etc = Summary::of(&x);
+        // One fixed seed per variant name, so a report is the same every time it is built.
+        let seed = v
+            .name
+            .bytes()
+            .fold(0xB007u64, |h, b| crate::rng::splitmix64(h ^ u64::from(b)));
+        let ci_mean = crate::stats::bootstrap_ci(
+            &x,
+            crate::stats::mean,
+            0.95,
+            BOOTSTRAP,
+            &mut crate::rng::Rng::new(seed),
+        );
+        let median = |v: &[f64]| crate::stats::quantile(v, 0.5);
+        let ci_median = crate::stats::bootstrap_ci(
+            &x,
+            median,
+            0.95,
+            BOOTSTRAP,
+            &mut crate::rng::Rng::new(seed ^ 1),
+        );
         let (improvement, ks_p) = match v.baseline.as_deref().map(of) {
             Some(b) if !b.is_empty() => {
                 let y = etcs(&b);
@@ -86,6 +113,8 @@ pub fn rows(exp: &Experiment, results: &[TrialResult]) -> Vec<Row> {
             improvement,
             ks_p,
             thesis: v.thesis.clone(),
+            ci_mean,
+            ci_median,
             etc,
         });
     }
@@ -177,23 +206,28 @@ pub fn terminal_table(rows: &[Row]) -> String {
 /// The same table in Markdown.
 pub fn markdown_table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| variant | agents | n | failures | ETC mean | std | median | q1 | q3 | improvement | K-S p | thesis mean | thesis std | thesis failures |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| variant | agents | n | failures | ETC mean | 95 % CI | std | median | 95 % CI | q1 | q3 | IQM | improvement | K-S p | thesis mean | thesis std | thesis failures |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         let e = &r.etc;
         let t = r.thesis.as_ref();
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {:.2} | {:.1}–{:.1} | {:.2} | {:.1} | {:.1}–{:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {} |\n",
             r.variant,
             r.agents,
             e.n,
             r.failures,
             e.mean,
+            r.ci_mean.0,
+            r.ci_mean.1,
             e.std,
             e.median,
+            r.ci_median.0,
+            r.ci_median.1,
             e.q1,
             e.q3,
+            e.iqm,
             pct(r.improvement),
             pval(r.ks_p),
             opt(t.and_then(|t| t.mean), 2),
@@ -484,31 +518,34 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
         exp.seed
     ));
     h.push_str(
-        "<table><tr><th>variant</th><th>agents</th><th>n</th><th>failures</th><th>ETC mean</th><th>std</th>\
-         <th>median</th><th>q1</th><th>q3</th><th>improvement</th><th>K-S p</th><th>received / agent</th></tr>\n",
+        "<table><tr><th>variant</th><th>agents</th><th>n</th><th>failures</th><th>ETC mean</th><th>95 % CI</th><th>std</th>\
+         <th>median</th><th>q1</th><th>q3</th><th>IQM</th><th>improvement</th><th>K-S p</th><th>received / agent</th></tr>\n",
     );
     for r in &rows {
         let e = &r.etc;
         h.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{:.2}</td><td>{:.1}</td><td>{:.1}</td>\
-             <td>{:.1}</td><td>{}</td><td>{}</td><td>{:.0}</td></tr>\n",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{:.1}–{:.1}</td><td>{:.2}</td><td>{:.1}</td>\
+             <td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{:.0}</td></tr>\n",
             html_escape(&r.variant),
             r.agents,
             e.n,
             r.failures,
             e.mean,
+            r.ci_mean.0,
+            r.ci_mean.1,
             e.std,
             e.median,
             e.q1,
             e.q3,
+            e.iqm,
             pct(r.improvement),
             pval(r.ks_p),
             r.received
         ));
         if let Some(t) = &r.thesis {
             h.push_str(&format!(
-                "<tr class=\"thesis\"><td>thesis ({})</td><td></td><td></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
-                 <td>{}</td><td>{}</td><td></td><td></td><td></td></tr>\n",
+                "<tr class=\"thesis\"><td>thesis ({})</td><td></td><td></td><td>{}</td><td>{}</td><td></td><td>{}</td><td>{}</td>\
+                 <td>{}</td><td>{}</td><td></td><td></td><td></td><td></td></tr>\n",
                 html_escape(&t.source),
                 t.failures.map_or("–".into(), |f| f.to_string()),
                 opt(t.mean, 2),

@@ -56,6 +56,44 @@ pub fn improvement_pct(base: f64, x: f64) -> f64 {
     100.0 * (base - x) / base
 }
 
+/// Interquartile mean: the mean after cutting ⌊n/4⌋ values from each end
+/// (`scipy.stats.trim_mean(x, 0.25)`, as rliable recommends).
+pub fn iqm(x: &[f64]) -> f64 {
+    let mut s = x.to_vec();
+    s.sort_by(f64::total_cmp);
+    let cut = s.len() / 4;
+    mean(&s[cut..s.len() - cut])
+}
+
+/// Percentile bootstrap confidence interval of `stat` at level `level` (e.g. 0.95) from
+/// `resamples` resamples drawn with `rng`.
+pub fn bootstrap_ci(
+    x: &[f64],
+    stat: impl Fn(&[f64]) -> f64,
+    level: f64,
+    resamples: usize,
+    rng: &mut crate::rng::Rng,
+) -> (f64, f64) {
+    if x.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut buf = vec![0.0; x.len()];
+    let mut values: Vec<f64> = (0..resamples)
+        .map(|_| {
+            for b in buf.iter_mut() {
+                *b = x[rng.below(x.len() as u64) as usize];
+            }
+            stat(&buf)
+        })
+        .collect();
+    values.sort_by(f64::total_cmp);
+    let a = (1.0 - level) / 2.0;
+    (
+        quantile_sorted(&values, a),
+        quantile_sorted(&values, 1.0 - a),
+    )
+}
+
 /// The usual row of the thesis tables.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Summary {
@@ -75,6 +113,10 @@ pub struct Summary {
     pub min: f64,
     /// Maximum.
     pub max: f64,
+    /// Sample std (ddof = 1).
+    pub std_sample: f64,
+    /// Interquartile mean.
+    pub iqm: f64,
 }
 
 impl Summary {
@@ -103,6 +145,8 @@ impl Summary {
             q3: q(0.75),
             min,
             max,
+            std_sample: if x.len() > 1 { std_sample(x) } else { f64::NAN },
+            iqm: if x.is_empty() { f64::NAN } else { iqm(x) },
         }
     }
 }
@@ -126,6 +170,30 @@ mod tests {
         let x = [2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0];
         assert_eq!(std_pop(&x), 2.0);
         assert!((std_sample(&x) - 2.138089935299395).abs() < 1e-12);
+    }
+
+    #[test]
+    fn iqm_cuts_a_quarter_each_side() {
+        // scipy.stats.trim_mean([1..8], 0.25) = mean(3..6) = 4.5; n = 10 cuts 2 each side.
+        let x: Vec<f64> = (1..=8).map(f64::from).collect();
+        assert_eq!(iqm(&x), 4.5);
+        let y: Vec<f64> = (1..=10).map(f64::from).chain([1000.0]).collect();
+        assert_eq!(iqm(&y), mean(&[3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]));
+    }
+
+    #[test]
+    fn bootstrap_interval_covers_and_reproduces() {
+        let mut rng = crate::rng::Rng::new(1);
+        let x: Vec<f64> = (0..200).map(|_| rng.uniform() * 10.0).collect();
+        let m = mean(&x);
+        let ci = bootstrap_ci(&x, mean, 0.95, 2000, &mut crate::rng::Rng::new(7));
+        assert!(ci.0 < m && m < ci.1, "{ci:?} around {m}");
+        // Standard error of the mean of U(0, 10) with n = 200 is 0.204: width ≈ 0.8.
+        assert!((0.6..1.0).contains(&(ci.1 - ci.0)), "{ci:?}");
+        assert_eq!(
+            ci,
+            bootstrap_ci(&x, mean, 0.95, 2000, &mut crate::rng::Rng::new(7))
+        );
     }
 
     #[test]
