@@ -187,3 +187,74 @@ fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize
     }
     best
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::padded;
+    use crate::rng::Rng;
+
+    /// Targets computed by hand from separate forward passes.
+    fn targets(double: bool) -> (Vec<f64>, Vec<f64>) {
+        let net = Mlp::new(&[3, 6, 2]).unwrap();
+        let mut rng = Rng::new(4);
+        let online: Vec<f64> = net.init(&mut rng);
+        let target: Vec<f64> = net.init(&mut rng);
+        let n = 5;
+        let stride = padded(n);
+        let mut s = vec![0.0; 3 * stride];
+        let mut s2 = vec![0.0; 3 * stride];
+        for v in s.iter_mut().chain(s2.iter_mut()) {
+            *v = rng.uniform_range(-1.0, 1.0);
+        }
+        let a = vec![0, 1, 1, 0, 1];
+        let r = vec![1.0, 0.5, -1.0, 0.0, 2.0];
+        let term = vec![0.0, 1.0, 0.0, 0.0, 1.0];
+        let mut l = QLearner::new(
+            net.clone(),
+            online.clone(),
+            target.clone(),
+            1e-3,
+            0.9,
+            double,
+            None,
+        );
+        let view = BatchView {
+            n,
+            stride,
+            s: &s,
+            a: &a,
+            r: &r,
+            terminal: &term,
+            s2: &s2,
+            w: None,
+        };
+        l.update(&view);
+        let mut acts = Activations::default();
+        let qo = net.forward(&online, &s2, stride, &mut acts).to_vec();
+        let qt = net.forward(&target, &s2, stride, &mut acts).to_vec();
+        let want: Vec<f64> = (0..n)
+            .map(|k| {
+                let pick = |q: &[f64]| if q[stride + k] > q[k] { 1 } else { 0 };
+                let next = if double {
+                    qt[pick(&qo) * stride + k]
+                } else {
+                    qt[k].max(qt[stride + k])
+                };
+                r[k] + 0.9 * (1.0 - term[k]) * next
+            })
+            .collect();
+        (l.y.clone(), want)
+    }
+
+    #[test]
+    fn double_and_plain_dqn_targets() {
+        let (got, want) = targets(true);
+        assert_eq!(got, want);
+        let (got, want) = targets(false);
+        assert_eq!(got, want);
+        // Terminal transitions do not bootstrap.
+        assert_eq!(got[1], 0.5);
+        assert_eq!(got[4], 2.0);
+    }
+}

@@ -518,6 +518,28 @@ mod tests {
     }
 
     #[test]
+    fn hard_target_sync_copies_every_period() {
+        let mut c = cfg();
+        c.target_update = TargetUpdate::Hard { every: 50 };
+        let mut a = DqnAgent::new(c, EnvId::CartPoleV0.make(None, 0), seeds());
+        a.begin_episode();
+        let mut step = |a: &mut DqnAgent| {
+            if a.play_step().1 {
+                a.begin_episode();
+            }
+        };
+        for _ in 0..50 {
+            step(&mut a);
+        }
+        // Learning started at step 33: the online net moved, the target has not yet.
+        assert_ne!(a.learner().online, a.learner().target);
+        step(&mut a); // frame 50: copy after this step's update
+        assert_eq!(a.learner().online, a.learner().target);
+        step(&mut a);
+        assert_ne!(a.learner().online, a.learner().target);
+    }
+
+    #[test]
     fn same_seeds_same_trajectory() {
         let run = || {
             let mut a = DqnAgent::new(cfg(), EnvId::CartPoleV0.make(None, 0), seeds());
