@@ -523,7 +523,7 @@ mod tests {
         c.target_update = TargetUpdate::Hard { every: 50 };
         let mut a = DqnAgent::new(c, EnvId::CartPoleV0.make(None, 0), seeds());
         a.begin_episode();
-        let mut step = |a: &mut DqnAgent| {
+        let step = |a: &mut DqnAgent| {
             if a.play_step().1 {
                 a.begin_episode();
             }
