@@ -3,9 +3,9 @@
 //! Invariant: every figure is a median over repeated blocks measured in this process, and
 //! the peer (if found) runs in the same invocation, so ratios compare like with like.
 
-use crate::agent::{AgentSeeds, DqnAgent, DqnConfig, TargetUpdate};
+use crate::agent::{AgentSeeds, DqnAgent, DqnConfig};
 use crate::env::{CartPole, Env, EnvId, TimeLimit};
-use crate::replay::{PerConfig, PriorityRule, Replay, WeightNorm};
+use crate::replay::Replay;
 use crate::stats::quantile;
 use serde::Serialize;
 use std::hint::black_box;
@@ -41,29 +41,7 @@ pub struct BenchReport {
 
 /// The thesis DQN config for CartPole (spec §8).
 pub fn thesis_dqn(per: bool) -> DqnConfig {
-    DqnConfig {
-        hidden: vec![16, 8],
-        lr: 1e-3,
-        gamma: 0.99,
-        batch_size: 32,
-        buffer_size: 20_000,
-        eps_start: 1.0,
-        eps_final: 0.0,
-        eps_decay_frames: 4000,
-        target_update: TargetUpdate::Soft { tau: 0.005 },
-        double: true,
-        grad_clip: None,
-        timeout_is_terminal: false,
-        per: per.then_some(PerConfig {
-            alpha: 0.6,
-            beta_start: 0.4,
-            beta_frames: 10_000,
-            eps: 1e-6,
-            priority: PriorityRule::AbsTd,
-            beta_cap: true,
-            weight_norm: WeightNorm::GlobalMin,
-        }),
-    }
+    DqnConfig::thesis_cartpole(per)
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.

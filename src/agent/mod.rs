@@ -64,6 +64,26 @@ pub struct DqnConfig {
 }
 
 impl DqnConfig {
+    /// The thesis's CartPole learner (spec §8): 4-16-8-2, lr 1e-3, γ 0.99, B 32, 20 000
+    /// transitions, ε 1 → 0 over 4000 frames, soft τ 0.005, Double DQN; standard PER if `per`.
+    pub fn thesis_cartpole(per: bool) -> Self {
+        DqnConfig {
+            hidden: vec![16, 8],
+            lr: 1e-3,
+            gamma: 0.99,
+            batch_size: 32,
+            buffer_size: 20_000,
+            eps_start: 1.0,
+            eps_final: 0.0,
+            eps_decay_frames: 4000,
+            target_update: TargetUpdate::Soft { tau: 0.005 },
+            double: true,
+            grad_clip: None,
+            timeout_is_terminal: false,
+            per: per.then(PerConfig::standard),
+        }
+    }
+
     /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
     pub fn epsilon_at(&self, t: u64) -> f64 {
         let e = self.eps_start
@@ -426,21 +446,7 @@ mod tests {
     use crate::env::EnvId;
 
     fn cfg() -> DqnConfig {
-        DqnConfig {
-            hidden: vec![16, 8],
-            lr: 1e-3,
-            gamma: 0.99,
-            batch_size: 32,
-            buffer_size: 20_000,
-            eps_start: 1.0,
-            eps_final: 0.0,
-            eps_decay_frames: 4000,
-            target_update: TargetUpdate::Soft { tau: 0.005 },
-            double: true,
-            grad_clip: None,
-            timeout_is_terminal: false,
-            per: None,
-        }
+        DqnConfig::thesis_cartpole(false)
     }
 
     fn seeds() -> AgentSeeds {

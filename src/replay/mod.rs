@@ -213,6 +213,20 @@ pub struct PerConfig {
 }
 
 impl PerConfig {
+    /// Standard PER with the thesis's α 0.6, β₀ 0.4 over 10 000 frames: |δ| + 1e-6, β capped
+    /// at 1, weights normalised by (N·min P)^−β.
+    pub fn standard() -> Self {
+        PerConfig {
+            alpha: 0.6,
+            beta_start: 0.4,
+            beta_frames: 10_000,
+            eps: 1e-6,
+            priority: PriorityRule::AbsTd,
+            beta_cap: true,
+            weight_norm: WeightNorm::GlobalMin,
+        }
+    }
+
     /// β after `frames` env steps.
     pub fn beta_at(&self, frames: u64) -> f64 {
         let b = self.beta_start + frames as f64 * (1.0 - self.beta_start) / self.beta_frames as f64;
@@ -441,15 +455,7 @@ mod tests {
 
     #[test]
     fn cartpole_buffer_fits_in_two_megabytes() {
-        let per = PerConfig {
-            alpha: 0.6,
-            beta_start: 0.4,
-            beta_frames: 10_000,
-            eps: 1e-6,
-            priority: PriorityRule::AbsTd,
-            beta_cap: true,
-            weight_norm: WeightNorm::GlobalMin,
-        };
+        let per = PerConfig::standard();
         let uniform = Replay::new(20_000, 4, None);
         let prioritized = Replay::new(20_000, 4, Some(per));
         assert!(
