@@ -9,6 +9,7 @@ pub mod bench;
 pub mod discretize;
 pub mod env;
 pub mod experiment;
+pub mod frames;
 pub mod nn;
 pub mod replay;
 pub mod report;

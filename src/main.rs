@@ -78,6 +78,25 @@ enum Command {
         /// Second results folder.
         b: PathBuf,
     },
+    /// Play one episode of an environment and write what the agent sees as PNG frames
+    /// (frame_000.png, …, scaled up) plus a contact sheet (sheet.png).
+    Render {
+        /// Environment (only find-the-goal has pictures).
+        #[arg(long, value_parser = ["find-the-goal"], default_value = "find-the-goal")]
+        env: String,
+        /// Reset seed (start, heading and goal).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Who acts: uniform random actions, or the shortest path to the goal.
+        #[arg(long, value_parser = ["random", "oracle"], default_value = "random")]
+        policy: String,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Pixel scale of the frame files.
+        #[arg(long, default_value_t = 4)]
+        scale: usize,
+    },
     /// Print the summary table of a results folder and write its report.md.
     ///
     /// Reads OUT/<experiment>/manifest.json and the variant files; invalid lines, missing
@@ -213,6 +232,57 @@ fn main() -> Result<()> {
             let la = maces::report::load_dir(&a)?;
             let lb = maces::report::load_dir(&b)?;
             print!("{}", maces::report::compare_table(&la, &lb));
+        }
+        Command::Render {
+            env: _,
+            seed,
+            policy,
+            out,
+            scale,
+        } => {
+            use maces::env::{Env, FindTheGoal, FindTheGoalConfig, find_the_goal_consts::SIDE};
+            if scale == 0 || scale > 16 {
+                bail!("--scale {scale} is not allowed: 1 to 16");
+            }
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("cannot create {}", out.display()))?;
+            let mut env = FindTheGoal::new(seed, FindTheGoalConfig::default());
+            env.reset(Some(seed));
+            let mut rng = maces::rng::Rng::new(seed ^ 0x5EED);
+            let mut frames = vec![env.frame().to_vec()];
+            let (mut ret, mut done) = (0.0, false);
+            while !done {
+                let a = if policy == "oracle" {
+                    env.oracle_plan()
+                        .and_then(|p| p.first().copied())
+                        .unwrap_or(0)
+                } else {
+                    rng.below(4) as usize
+                };
+                let s = env.step(a);
+                ret += s.reward;
+                done = s.done();
+                frames.push(env.frame().to_vec());
+            }
+            for (i, f) in frames.iter().enumerate() {
+                maces::frames::write_gray_png(
+                    &out.join(format!("frame_{i:03}.png")),
+                    SIDE,
+                    SIDE,
+                    f,
+                    scale,
+                )?;
+            }
+            let shown: Vec<Vec<f32>> = frames.iter().take(48).cloned().collect();
+            let (w, h, sheet) = maces::frames::contact_sheet(&shown, SIDE, 8);
+            maces::frames::write_gray_png(&out.join("sheet.png"), w, h, &sheet, 2)?;
+            println!(
+                "{} frames ({} actions, return {ret:.2}) written to {}; contact sheet {}",
+                frames.len(),
+                frames.len() - 1,
+                out.display(),
+                out.join("sheet.png").display()
+            );
         }
         Command::Report { dir } => {
             let loaded = maces::report::load_dir(&dir)?;

@@ -1,6 +1,6 @@
 //! The Double-DQN learning update on an MLP Q-network: targets, loss, backward, Adam.
 
-use crate::nn::{Activations, Adam, Mlp, Real, clip_grad_norm, mse, soft_update};
+use crate::nn::{Adam, Mlp, QNet, Real, clip_grad_norm, mse, soft_update};
 
 /// A mini-batch as the learner reads it: states feature-major `[dim][stride]`.
 #[derive(Debug, Clone, Copy)]
@@ -25,9 +25,9 @@ pub struct BatchView<'a, T> {
 
 /// Online and target Q-networks with their optimiser and reusable workspaces.
 #[derive(Debug, Clone)]
-pub struct QLearner<T> {
+pub struct QLearner<T: Real, N: QNet<T> = Mlp> {
     /// Network shape.
-    pub net: Mlp,
+    pub net: N,
     /// Online parameters θ.
     pub online: Vec<T>,
     /// Target parameters θ⁻.
@@ -40,9 +40,9 @@ pub struct QLearner<T> {
     pub double: bool,
     /// Gradient-norm clip, if any.
     pub grad_clip: Option<T>,
-    acts_s: Activations<T>,
-    acts_s2: Activations<T>,
-    acts_t: Activations<T>,
+    acts_s: N::Work,
+    acts_s2: N::Work,
+    acts_t: N::Work,
     dq: Vec<T>,
     dtaken: Vec<T>,
     /// Gradient of the last update.
@@ -55,13 +55,13 @@ pub struct QLearner<T> {
     pub td: Vec<T>,
     /// Greedy next actions a* of the last update.
     pub a_star: Vec<usize>,
-    scratch: [Vec<T>; 2],
+    one: N::Work,
 }
 
-impl<T: Real> QLearner<T> {
+impl<T: Real, N: QNet<T>> QLearner<T, N> {
     /// A learner with the given online and target parameters.
     pub fn new(
-        net: Mlp,
+        net: N,
         online: Vec<T>,
         target: Vec<T>,
         lr: f64,
@@ -79,9 +79,9 @@ impl<T: Real> QLearner<T> {
             gamma: c(gamma),
             double,
             grad_clip: grad_clip.map(c),
-            acts_s: Activations::default(),
-            acts_s2: Activations::default(),
-            acts_t: Activations::default(),
+            acts_s: N::Work::default(),
+            acts_s2: N::Work::default(),
+            acts_t: N::Work::default(),
             dq: Vec::new(),
             dtaken: Vec::new(),
             grad: vec![T::zero(); n],
@@ -89,14 +89,13 @@ impl<T: Real> QLearner<T> {
             q_taken: Vec::new(),
             td: Vec::new(),
             a_star: Vec::new(),
-            scratch: [Vec::new(), Vec::new()],
+            one: N::Work::default(),
         }
     }
 
     /// Greedy action for one observation (first index on ties).
     pub fn greedy(&mut self, obs: &[T]) -> usize {
-        let q = self.net.forward_one(&self.online, obs, &mut self.scratch);
-        argmax(q)
+        self.net.greedy(&self.online, obs, &mut self.one)
     }
 
     /// One gradient step on `b`; returns the loss before the step.
@@ -105,12 +104,12 @@ impl<T: Real> QLearner<T> {
         let na = self.net.output_dim();
         let qt = self
             .net
-            .forward(&self.target, b.s2, stride, &mut self.acts_t);
+            .forward(&self.target, b.s2, n, stride, &mut self.acts_t);
         self.a_star.clear();
         if self.double {
             let qo = self
                 .net
-                .forward(&self.online, b.s2, stride, &mut self.acts_s2);
+                .forward(&self.online, b.s2, n, stride, &mut self.acts_s2);
             for k in 0..n {
                 self.a_star.push(argmax_strided(qo, k, stride, na));
             }
@@ -127,7 +126,7 @@ impl<T: Real> QLearner<T> {
         }
         let q = self
             .net
-            .forward(&self.online, b.s, stride, &mut self.acts_s);
+            .forward(&self.online, b.s, n, stride, &mut self.acts_s);
         self.q_taken.clear();
         self.td.clear();
         for k in 0..n {
@@ -147,6 +146,7 @@ impl<T: Real> QLearner<T> {
             b.s,
             &mut self.acts_s,
             &self.dq,
+            stride,
             &mut self.grad,
         );
         if let Some(c) = self.grad_clip {
@@ -191,7 +191,7 @@ fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::padded;
+    use crate::nn::{Activations, padded};
     use crate::rng::Rng;
 
     /// Targets computed by hand from separate forward passes.

@@ -7,10 +7,16 @@
 
 mod acrobot;
 mod cartpole;
+mod find_the_goal;
 mod mountaincar;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack};
+/// Constants of the Find the Goal room.
+pub mod find_the_goal_consts {
+    pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
+}
 pub use mountaincar::MountainCar;
 
 use crate::rng::Rng;

@@ -8,8 +8,10 @@
 //! layer at these sizes, see DESIGN.md).
 
 mod adam;
+mod cnn;
 
 pub use adam::Adam;
+pub use cnn::{Cnn, CnnWork, ConvSpec};
 
 use crate::rng::Rng;
 use std::fmt::Debug;
@@ -24,6 +26,144 @@ pub trait Real:
 }
 impl Real for f32 {}
 impl Real for f64 {}
+
+/// A Q-network the Double-DQN learner can drive: batched forward with a feature-major
+/// output `[action][stride]`, and the matching backward pass.
+pub trait QNet<T: Real>: Clone + Send + Sync {
+    /// Reusable workspace of a batched pass.
+    type Work: Default + Clone + Send;
+    /// Number of parameters.
+    fn n_params(&self) -> usize;
+    /// Outputs (actions) per sample.
+    fn output_dim(&self) -> usize;
+    /// Whether batched inputs are feature-major `[dim][stride]` (else sample-major `[sample][dim]`).
+    fn feature_major_input(&self) -> bool;
+    /// Batched forward over `batch` samples padded to `stride` lanes.
+    fn forward<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut Self::Work,
+    ) -> &'a [T];
+    /// Backward of the last forward through `ws`: gradient written to `grad`.
+    fn backward(
+        &self,
+        params: &[T],
+        x: &[T],
+        ws: &mut Self::Work,
+        dy: &[T],
+        stride: usize,
+        grad: &mut [T],
+    );
+    /// Greedy action for one observation (first index on ties).
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> usize {
+        let na = self.output_dim();
+        let (x, stride) = if self.feature_major_input() {
+            let mut x = vec![T::zero(); obs.len() * LANES];
+            for (i, v) in obs.iter().enumerate() {
+                x[i * LANES] = *v;
+            }
+            (x, LANES)
+        } else {
+            (obs.to_vec(), LANES)
+        };
+        let q = self.forward(params, &x, 1, stride, ws);
+        let mut best = 0;
+        for a in 1..na {
+            if q[a * stride] > q[best * stride] {
+                best = a;
+            }
+        }
+        best
+    }
+}
+
+/// Workspace of an MLP: batched activations plus the single-sample scratch.
+#[derive(Debug, Clone, Default)]
+pub struct MlpWork<T> {
+    acts: Activations<T>,
+    one: [Vec<T>; 2],
+}
+
+impl<T: Real> QNet<T> for Mlp {
+    type Work = MlpWork<T>;
+    fn n_params(&self) -> usize {
+        self.n_params
+    }
+    fn output_dim(&self) -> usize {
+        Mlp::output_dim(self)
+    }
+    fn feature_major_input(&self) -> bool {
+        true
+    }
+    fn forward<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        _batch: usize,
+        stride: usize,
+        ws: &'a mut MlpWork<T>,
+    ) -> &'a [T] {
+        Mlp::forward(self, params, x, stride, &mut ws.acts)
+    }
+    fn backward(
+        &self,
+        params: &[T],
+        x: &[T],
+        ws: &mut MlpWork<T>,
+        dy: &[T],
+        _stride: usize,
+        grad: &mut [T],
+    ) {
+        Mlp::backward(self, params, x, &mut ws.acts, dy, grad);
+    }
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut MlpWork<T>) -> usize {
+        let q = self.forward_one(params, obs, &mut ws.one);
+        let mut best = 0;
+        for (i, v) in q.iter().enumerate().skip(1) {
+            if *v > q[best] {
+                best = i;
+            }
+        }
+        best
+    }
+}
+
+impl<T: Real> QNet<T> for Cnn {
+    type Work = CnnWork<T>;
+    fn n_params(&self) -> usize {
+        Cnn::n_params(self)
+    }
+    fn output_dim(&self) -> usize {
+        Cnn::output_dim(self)
+    }
+    fn feature_major_input(&self) -> bool {
+        false
+    }
+    fn forward<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut CnnWork<T>,
+    ) -> &'a [T] {
+        Cnn::forward(self, params, x, batch, stride, ws)
+    }
+    fn backward(
+        &self,
+        params: &[T],
+        x: &[T],
+        ws: &mut CnnWork<T>,
+        dy: &[T],
+        stride: usize,
+        grad: &mut [T],
+    ) {
+        Cnn::backward(self, params, x, ws, dy, stride, grad);
+    }
+}
 
 /// Rounds a batch size up to the padded stride.
 pub fn padded(batch: usize) -> usize {
