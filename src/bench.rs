@@ -31,6 +31,12 @@ pub struct BenchReport {
     pub focused_round_cold_us: f64,
     /// Share of a two-agent Focused ES trial's wall time spent in sharing stages.
     pub sharing_share_of_trial: f64,
+    /// Find the Goal frames rendered per second, one thread.
+    pub render_fps: f64,
+    /// ms per Double-DQN update of the Nature CNN at batch 128, one thread.
+    pub cnn_nature_ms: f64,
+    /// PyTorch CPU's ms for the same update (scripts/peer_cnn_update.py), when it could be run.
+    pub peer_cnn_nature_ms: Option<f64>,
     /// The PyTorch reference's µs per step, when it could be run.
     pub peer_pytorch_us_per_step: Option<f64>,
     /// Why the peer did not run, if it did not.
@@ -183,6 +189,98 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
     share / wall
 }
 
+/// Find the Goal frames rendered per second, one thread (median of blocks).
+pub fn bench_render(frames: usize, blocks: usize) -> f64 {
+    use crate::env::{Env, FindTheGoal, FindTheGoalConfig};
+    let mut env = FindTheGoal::new(1, FindTheGoalConfig::default());
+    env.reset(Some(1));
+    let mut rng = crate::rng::Rng::new(2);
+    let mut rates = Vec::new();
+    for _ in 0..blocks {
+        let t = Instant::now();
+        for _ in 0..frames {
+            if env.step(rng.below(4) as usize).done() {
+                env.reset(None);
+            }
+        }
+        rates.push(frames as f64 / t.elapsed().as_secs_f64());
+    }
+    quantile(&rates, 0.5)
+}
+
+/// Milliseconds of one Double-DQN update of a CNN on (4, 84, 84) inputs at `batch`, one
+/// thread: (median over `reps`). `nature` picks the Nature network, else the small one.
+pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
+    use crate::agent::{BatchView, QLearner};
+    use crate::nn::{Cnn, padded};
+    let net = if nature {
+        Cnn::nature((4, 84, 84), 4)
+    } else {
+        Cnn::small((4, 84, 84), 4)
+    };
+    let net = match net {
+        Ok(n) => n,
+        Err(e) => unreachable!("fixed bench network shapes are valid: {e}"),
+    };
+    let mut rng = crate::rng::Rng::new(3);
+    let online: Vec<f32> = net.init(&mut rng);
+    let mut learner = QLearner::new(net.clone(), online.clone(), online, 2e-4, 0.97, true, None);
+    let d = net.input_dim();
+    let s: Vec<f32> = (0..batch * d)
+        .map(|_| (rng.below(256) as f32) / 255.0)
+        .collect();
+    let s2: Vec<f32> = (0..batch * d)
+        .map(|_| (rng.below(256) as f32) / 255.0)
+        .collect();
+    let a: Vec<usize> = (0..batch).map(|_| rng.below(4) as usize).collect();
+    let r = vec![-0.01f32; batch];
+    let term = vec![0.0f32; batch];
+    let view = BatchView {
+        n: batch,
+        stride: padded(batch),
+        s: &s,
+        a: &a,
+        r: &r,
+        terminal: &term,
+        s2: &s2,
+        w: None,
+    };
+    let mut ms = Vec::new();
+    learner.update(&view); // warm-up: workspace allocation
+    for _ in 0..reps {
+        let t = Instant::now();
+        black_box(learner.update(&view));
+        learner.soft_update(0.005);
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    quantile(&ms, 0.5)
+}
+
+/// Runs `scripts/peer_cnn_update.py --net nature` (PyTorch CPU, one thread) if possible.
+pub fn bench_peer_cnn() -> Result<f64, String> {
+    let python = std::env::var_os("MACES_PEER_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(".venv-peers/bin/python"));
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_cnn_update.py");
+    if !python.exists() {
+        return Err(format!("{} not found", python.display()));
+    }
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .args(["--net", "nature", "--batch", "128", "--reps", "3"])
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = text
+        .lines()
+        .last()
+        .and_then(|l| serde_json::from_str(l).ok())
+        .ok_or_else(|| format!("peer printed no JSON: {text}"))?;
+    v["ms_per_update"]
+        .as_f64()
+        .ok_or_else(|| "peer JSON has no ms_per_update".to_string())
+}
+
 /// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found.
 pub fn bench_peer(steps: u64) -> Result<f64, String> {
     let anchors = std::env::var_os("MACES_ANCHORS")
@@ -243,6 +341,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let focused_round_us = bench_focused_round(20, false);
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
+    let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
+    let cnn_nature_ms = bench_cnn_update(true, 128, if quick { 1 } else { 3 });
+    let peer_cnn_nature_ms = if peer { bench_peer_cnn().ok() } else { None };
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized = Replay::new(20_000, 4, thesis_dqn(true).per).memory_bytes();
     let (peer_pytorch_us_per_step, peer_note) = if peer {
@@ -261,6 +362,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         buffer_bytes_prioritized,
         focused_round_us,
         focused_round_cold_us,
+        render_fps,
+        cnn_nature_ms,
+        peer_cnn_nature_ms,
         sharing_share_of_trial,
         speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
         peer_pytorch_us_per_step,
@@ -315,6 +419,23 @@ impl BenchReport {
             format!("{:.1} %", 100.0 * self.sharing_share_of_trial),
             "goal ≤ 5 %",
         );
+        row(
+            "Find the Goal frames rendered per second",
+            format!("{:.0}", self.render_fps),
+            "goal ≥ 20000",
+        );
+        row(
+            "Nature CNN DDQN update, batch 128, ms",
+            format!("{:.1}", self.cnn_nature_ms),
+            "goal ≤ PyTorch",
+        );
+        if let Some(p) = self.peer_cnn_nature_ms {
+            row(
+                "  PyTorch CPU, same network, 1 thread, ms",
+                format!("{p:.1}"),
+                &format!("ratio {:.2}", self.cnn_nature_ms / p),
+            );
+        }
         match (self.peer_pytorch_us_per_step, &self.peer_note) {
             (Some(p), _) => {
                 row(

@@ -123,7 +123,7 @@ enum Command {
         #[arg(long)]
         no_peer: bool,
         /// Run one part only (for profiling); prints its figure.
-        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per", "focused-round"])]
+        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per", "focused-round", "render", "cnn-small", "cnn-nature"])]
         only: Option<String>,
     },
 }
@@ -322,6 +322,18 @@ fn main() -> Result<()> {
                 "dqn" => println!(
                     "{:.3} µs/step",
                     maces::bench::bench_dqn(false, 5_000, 2_000 * scale, 25)
+                ),
+                "render" => println!(
+                    "{:.0} frames/s",
+                    maces::bench::bench_render(20_000 * scale as usize, 5)
+                ),
+                "cnn-small" => println!(
+                    "{:.2} ms/update (batch 128)",
+                    maces::bench::bench_cnn_update(false, 128, 5)
+                ),
+                "cnn-nature" => println!(
+                    "{:.2} ms/update (batch 128)",
+                    maces::bench::bench_cnn_update(true, 128, 3)
                 ),
                 "focused-round" => println!(
                     "{:.1} µs/round",
