@@ -248,9 +248,9 @@ impl DqnAgent {
     pub fn store(&mut self, t: &Transition, priority: Option<f32>) {
         if self.replay.ring.is_full() {
             let slot = self.replay.ring.next_slot();
-            let old = self.replay.ring.get(slot);
+            let old = self.replay.ring.meta(slot);
             if let Some(g) = self.grid.as_mut() {
-                g.evict(slot as u32, old.s, old.a as usize);
+                g.evict(slot as u32);
             }
             if let Some(h) = self.held.as_mut() {
                 let k = provenance_key(old.origin, old.seq);
@@ -398,11 +398,13 @@ impl DqnAgent {
 
     fn learn(&mut self) {
         let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
+        let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
         self.replay.sample(
             &mut self.sampling,
             self.cfg.batch_size,
             beta,
             &mut self.batch,
+            feature_major,
         );
         let b = &self.batch;
         let view = BatchView {
@@ -501,8 +503,8 @@ mod tests {
         let ring = &a.replay().ring;
         let last = (ring.next_slot() + ring.capacity() - 1) % ring.capacity();
         assert_eq!(ring.len(), 7);
-        (0..6).for_each(|i| assert!(!ring.get(i).terminal));
-        ring.get(last).terminal
+        (0..6).for_each(|i| assert!(!ring.meta(i).terminal));
+        ring.meta(last).terminal
     }
 
     #[test]
@@ -519,8 +521,8 @@ mod tests {
         let ep = a.play_episode();
         assert!(ep.steps < 200, "random play should fall before the limit");
         let ring = &a.replay().ring;
-        assert!(ring.get(ring.len() - 1).terminal);
-        assert!((0..ring.len() - 1).all(|i| !ring.get(i).terminal));
+        assert!(ring.meta(ring.len() - 1).terminal);
+        assert!((0..ring.len() - 1).all(|i| !ring.meta(i).terminal));
     }
 
     #[test]

@@ -372,7 +372,7 @@ pub fn share_round(
                     slots
                         .iter()
                         .copied()
-                        .filter(|&s| replay.ring.get(s).origin != r.agent)
+                        .filter(|&s| replay.ring.meta(s).origin != r.agent)
                         .collect()
                 } else {
                     slots.clone()

@@ -4,8 +4,10 @@
 //! Invariant: pushing a transition never allocates; the slot written is `pos`, and when
 //! the buffer is full it evicts the oldest transition (FIFO), as the original deque did.
 
+mod frames;
 mod sum_tree;
 
+pub use frames::FrameStore;
 pub use sum_tree::{ExtremumTree, SumTree};
 
 use crate::nn::padded;
@@ -31,6 +33,35 @@ pub struct Transition<'a> {
     pub seq: u32,
 }
 
+/// How the states of a ring are stored.
+#[derive(Debug, Clone)]
+enum States {
+    /// Two f32 arrays, `[slot][dim]`.
+    Dense { s: Vec<f32>, s2: Vec<f32> },
+    /// Stacks of `k` frames by id into a deduplicated `u8` frame store.
+    Frames {
+        store: FrameStore,
+        k: usize,
+        s_ids: Vec<u32>,
+        s2_ids: Vec<u32>,
+    },
+}
+
+/// The scalar fields of a stored transition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Meta {
+    /// Action.
+    pub a: u8,
+    /// Reward.
+    pub r: f32,
+    /// The next state is terminal for bootstrapping.
+    pub terminal: bool,
+    /// Origin agent.
+    pub origin: u8,
+    /// Sequence number at the origin.
+    pub seq: u32,
+}
+
 /// FIFO ring of transitions, structure of arrays.
 #[derive(Debug, Clone)]
 pub struct RingBuffer {
@@ -38,8 +69,7 @@ pub struct RingBuffer {
     capacity: usize,
     len: usize,
     pos: usize,
-    s: Vec<f32>,
-    s2: Vec<f32>,
+    states: States,
     a: Vec<u8>,
     r: Vec<f32>,
     terminal: Vec<u8>,
@@ -48,21 +78,41 @@ pub struct RingBuffer {
 }
 
 impl RingBuffer {
-    /// An empty buffer of `capacity` transitions with states of `dim` floats.
-    pub fn new(capacity: usize, dim: usize) -> Self {
+    fn with_states(capacity: usize, dim: usize, states: States) -> Self {
         RingBuffer {
             dim,
             capacity,
             len: 0,
             pos: 0,
-            s: vec![0.0; capacity * dim],
-            s2: vec![0.0; capacity * dim],
+            states,
             a: vec![0; capacity],
             r: vec![0.0; capacity],
             terminal: vec![0; capacity],
             origin: vec![0; capacity],
             seq: vec![0; capacity],
         }
+    }
+    /// An empty buffer of `capacity` transitions with states of `dim` floats.
+    pub fn new(capacity: usize, dim: usize) -> Self {
+        Self::with_states(
+            capacity,
+            dim,
+            States::Dense {
+                s: vec![0.0; capacity * dim],
+                s2: vec![0.0; capacity * dim],
+            },
+        )
+    }
+    /// An empty buffer whose states are stacks of `k` frames of `frame_len` values each,
+    /// stored once per distinct frame as `u8`.
+    pub fn with_frames(capacity: usize, frame_len: usize, k: usize) -> Self {
+        let states = States::Frames {
+            store: FrameStore::new(frame_len),
+            k,
+            s_ids: vec![0; capacity * k],
+            s2_ids: vec![0; capacity * k],
+        };
+        Self::with_states(capacity, frame_len * k, states)
     }
     /// Number of stored transitions.
     pub fn len(&self) -> usize {
@@ -84,13 +134,43 @@ impl RingBuffer {
     pub fn next_slot(&self) -> usize {
         self.pos
     }
+    /// True when the next push evicts the transition in `next_slot()`.
+    pub fn is_full(&self) -> bool {
+        self.len == self.capacity
+    }
     /// Appends `t`, evicting the oldest when full; returns the slot written.
     #[inline]
     pub fn push(&mut self, t: &Transition) -> usize {
         let p = self.pos;
         let d = self.dim;
-        self.s[p * d..(p + 1) * d].copy_from_slice(t.s);
-        self.s2[p * d..(p + 1) * d].copy_from_slice(t.s2);
+        let evicting = self.len == self.capacity;
+        match &mut self.states {
+            States::Dense { s, s2 } => {
+                s[p * d..(p + 1) * d].copy_from_slice(t.s);
+                s2[p * d..(p + 1) * d].copy_from_slice(t.s2);
+            }
+            States::Frames {
+                store,
+                k,
+                s_ids,
+                s2_ids,
+            } => {
+                let k = *k;
+                let f = store.frame_len();
+                // Intern the new frames before releasing the old ones, so that frames the
+                // two share keep their slot.
+                for j in 0..k {
+                    let a = store.intern(&t.s[j * f..(j + 1) * f]);
+                    let b = store.intern(&t.s2[j * f..(j + 1) * f]);
+                    if evicting {
+                        store.release(s_ids[p * k + j]);
+                        store.release(s2_ids[p * k + j]);
+                    }
+                    s_ids[p * k + j] = a;
+                    s2_ids[p * k + j] = b;
+                }
+            }
+        }
         self.a[p] = t.a;
         self.r[p] = t.r;
         self.terminal[p] = u8::from(t.terminal);
@@ -100,25 +180,41 @@ impl RingBuffer {
         self.len = (self.len + 1).min(self.capacity);
         p
     }
-    /// The transition in slot `i`.
-    pub fn get(&self, i: usize) -> Transition<'_> {
-        let d = self.dim;
-        Transition {
-            s: &self.s[i * d..(i + 1) * d],
+    /// The scalar fields of slot `i`.
+    pub fn meta(&self, i: usize) -> Meta {
+        Meta {
             a: self.a[i],
             r: self.r[i],
             terminal: self.terminal[i] != 0,
-            s2: &self.s2[i * d..(i + 1) * d],
             origin: self.origin[i],
             seq: self.seq[i],
         }
     }
-    /// True when the next push evicts the transition in `next_slot()`.
-    pub fn is_full(&self) -> bool {
-        self.len == self.capacity
+    /// Writes the state and next state of slot `i` into `s` and `s2` (each `dim` long).
+    pub fn states_into(&self, i: usize, s: &mut [f32], s2: &mut [f32]) {
+        let d = self.dim;
+        match &self.states {
+            States::Dense { s: ss, s2: ss2 } => {
+                s.copy_from_slice(&ss[i * d..(i + 1) * d]);
+                s2.copy_from_slice(&ss2[i * d..(i + 1) * d]);
+            }
+            States::Frames {
+                store,
+                k,
+                s_ids,
+                s2_ids,
+            } => {
+                let f = store.frame_len();
+                for j in 0..*k {
+                    store.read(s_ids[i * k + j], &mut s[j * f..(j + 1) * f]);
+                    store.read(s2_ids[i * k + j], &mut s2[j * f..(j + 1) * f]);
+                }
+            }
+        }
     }
-    /// Copies the slots `batch.idx` into the batch's feature-major arrays.
-    pub fn gather(&self, batch: &mut Batch) {
+    /// Copies the slots `batch.idx` into the batch: states feature-major (`[dim][stride]`)
+    /// when `feature_major`, else sample-major (`[sample][dim]`).
+    pub fn gather(&self, batch: &mut Batch, feature_major: bool) {
         let n = batch.idx.len();
         let stride = padded(n);
         let d = self.dim;
@@ -131,11 +227,35 @@ impl RingBuffer {
         batch.a.clear();
         batch.r.clear();
         batch.terminal.clear();
-        for (b, &i) in batch.idx.iter().enumerate() {
-            for k in 0..d {
-                batch.s[k * stride + b] = self.s[i * d + k];
-                batch.s2[k * stride + b] = self.s2[i * d + k];
+        match (&self.states, feature_major) {
+            (States::Dense { s, s2 }, true) => {
+                for (b, &i) in batch.idx.iter().enumerate() {
+                    for k in 0..d {
+                        batch.s[k * stride + b] = s[i * d + k];
+                        batch.s2[k * stride + b] = s2[i * d + k];
+                    }
+                }
             }
+            _ => {
+                let mut tmp = (vec![0.0; d], vec![0.0; d]);
+                for (b, &i) in batch.idx.iter().enumerate() {
+                    if feature_major {
+                        self.states_into(i, &mut tmp.0, &mut tmp.1);
+                        for k in 0..d {
+                            batch.s[k * stride + b] = tmp.0[k];
+                            batch.s2[k * stride + b] = tmp.1[k];
+                        }
+                    } else {
+                        let (sb, s2b) = (
+                            &mut batch.s[b * d..(b + 1) * d],
+                            &mut batch.s2[b * d..(b + 1) * d],
+                        );
+                        self.states_into(i, sb, s2b);
+                    }
+                }
+            }
+        }
+        for &i in &batch.idx {
             batch.a.push(self.a[i] as usize);
             batch.r.push(self.r[i]);
             batch.terminal.push(f32::from(self.terminal[i]));
@@ -143,7 +263,17 @@ impl RingBuffer {
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
-        (self.s.len() + self.s2.len() + self.r.len() + self.seq.len()) * 4
+        let states = match &self.states {
+            States::Dense { s, s2 } => (s.len() + s2.len()) * 4,
+            States::Frames {
+                store,
+                s_ids,
+                s2_ids,
+                ..
+            } => store.memory_bytes() + (s_ids.len() + s2_ids.len()) * 4,
+        };
+        states
+            + (self.r.len() + self.seq.len()) * 4
             + self.a.len()
             + self.terminal.len()
             + self.origin.len()
@@ -374,7 +504,14 @@ impl Replay {
     }
     /// Samples `n` transitions into `batch`: distinct uniform slots, or prioritized draws
     /// with replacement plus importance weights for exponent `beta`.
-    pub fn sample(&self, rng: &mut Rng, n: usize, beta: f64, batch: &mut Batch) {
+    pub fn sample(
+        &self,
+        rng: &mut Rng,
+        n: usize,
+        beta: f64,
+        batch: &mut Batch,
+        feature_major: bool,
+    ) {
         let len = self.ring.len();
         match &self.prio {
             None => {
@@ -388,7 +525,7 @@ impl Replay {
                 pr.weights(&batch.idx, len, beta, &mut batch.w);
             }
         }
-        self.ring.gather(batch);
+        self.ring.gather(batch, feature_major);
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
@@ -420,10 +557,12 @@ mod tests {
             });
         }
         assert_eq!(r.len(), 3);
-        let rewards: Vec<f32> = (0..3).map(|i| r.get(i).r).collect();
+        let rewards: Vec<f32> = (0..3).map(|i| r.meta(i).r).collect();
         assert_eq!(rewards, vec![3.0, 4.0, 2.0]);
-        assert_eq!(r.get(1).s, &[4.0, -4.0]);
-        assert!(r.get(1).terminal);
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        r.states_into(1, &mut a, &mut b);
+        assert_eq!(a, [4.0, -4.0]);
+        assert!(r.meta(1).terminal);
     }
 
     #[test]
@@ -445,7 +584,7 @@ mod tests {
             idx: vec![7, 2, 9],
             ..Default::default()
         };
-        r.gather(&mut b);
+        r.gather(&mut b, true);
         assert_eq!(b.stride, 8);
         assert_eq!(b.s[0..3], [7.0, 2.0, 9.0]);
         assert_eq!(b.s[8..11], [-7.0, -2.0, -9.0]);
@@ -468,6 +607,43 @@ mod tests {
             "{}",
             prioritized.memory_bytes()
         );
+    }
+
+    #[test]
+    fn frame_buffer_dedups_stacks_and_fits_ten_thousand_image_transitions() {
+        use crate::env::{Env, FindTheGoal, FindTheGoalConfig, FrameStack};
+        let mut env = FrameStack::new(FindTheGoal::new(1, FindTheGoalConfig::default()), 4);
+        let frame = 84 * 84;
+        let mut r = RingBuffer::with_frames(10_000, frame, 4);
+        let mut rng = Rng::new(8);
+        let mut s = env.reset(Some(1)).to_vec();
+        let mut kept: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
+        for k in 0..12_000u32 {
+            let a = rng.below(4) as usize;
+            let st = env.step(a);
+            let (s2, done) = (st.obs.to_vec(), st.done());
+            r.push(&Transition {
+                s: &s,
+                a: a as u8,
+                r: 0.0,
+                terminal: done,
+                s2: &s2,
+                origin: 0,
+                seq: k,
+            });
+            if k >= 11_990 {
+                kept.push((s.clone(), s2.clone()));
+            }
+            s = if done { env.reset(None).to_vec() } else { s2 };
+        }
+        eprintln!("10 000 image transitions: {} bytes", r.memory_bytes());
+        assert!(r.memory_bytes() <= 80_000_000, "{} bytes", r.memory_bytes());
+        // The last ten transitions come back exactly (frames are multiples of 1/255).
+        let (mut a, mut b) = (vec![0.0; 4 * frame], vec![0.0; 4 * frame]);
+        for (j, (s, s2)) in kept.iter().enumerate() {
+            r.states_into((11_990 + j) % 10_000, &mut a, &mut b);
+            assert!(&a == s && &b == s2, "transition {j} changed in storage");
+        }
     }
 
     #[test]

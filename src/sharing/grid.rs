@@ -1,7 +1,7 @@
 //! The occupancy grid: how many experiences of a buffer fall in each joint
 //! (tiling, state bins…, action) cell, and which ring slots they are.
 
-use crate::discretize::Discretizer;
+use crate::discretize::{Discretizer, block_mean};
 use std::collections::{BTreeMap, VecDeque};
 
 /// Sparse counts of a replay buffer's experiences per joint state–action cell.
@@ -14,6 +14,20 @@ pub struct OccupancyGrid {
     disc: Discretizer,
     n_actions: usize,
     cells: BTreeMap<u64, VecDeque<u32>>,
+    /// The cells of each ring slot (one per tiling), so eviction needs no state.
+    slot_cells: Vec<u64>,
+    /// Block-mean pooling applied to states before discretising (image stacks).
+    pooling: Option<Pooling>,
+    features: Vec<f32>,
+}
+
+/// Block-mean pooling of a `(c, h, w)` state into `(c/bc, h/bh, w/bw)` features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pooling {
+    /// State shape.
+    pub shape: (usize, usize, usize),
+    /// Block shape.
+    pub block: (usize, usize, usize),
 }
 
 impl OccupancyGrid {
@@ -23,7 +37,15 @@ impl OccupancyGrid {
             disc,
             n_actions,
             cells: BTreeMap::new(),
+            slot_cells: Vec::new(),
+            pooling: None,
+            features: Vec::new(),
         }
+    }
+    /// The same grid over block means of the state (the image grid of spec §5).
+    pub fn with_pooling(mut self, pooling: Pooling) -> Self {
+        self.pooling = Some(pooling);
+        self
     }
     /// The discretiser.
     pub fn discretizer(&self) -> &Discretizer {
@@ -31,15 +53,30 @@ impl OccupancyGrid {
     }
     /// Adds ring slot `slot` holding (s, a) to its cell in every tiling.
     pub fn insert(&mut self, slot: u32, s: &[f32], a: usize) {
-        for t in 0..self.disc.tilings() {
-            let c = self.disc.cell(t, s, a, self.n_actions);
+        let t_n = self.disc.tilings();
+        let at = slot as usize * t_n;
+        if self.slot_cells.len() < at + t_n {
+            self.slot_cells.resize(at + t_n, 0);
+        }
+        let state: &[f32] = match self.pooling {
+            Some(p) => {
+                self.features = block_mean(s, p.shape, p.block);
+                &self.features
+            }
+            None => s,
+        };
+        for t in 0..t_n {
+            let c = self.disc.cell(t, state, a, self.n_actions);
+            self.slot_cells[at + t] = c;
             self.cells.entry(c).or_default().push_back(slot);
         }
     }
-    /// Removes ring slot `slot` holding (s, a): the oldest entry of each of its cells.
-    pub fn evict(&mut self, slot: u32, s: &[f32], a: usize) {
-        for t in 0..self.disc.tilings() {
-            let c = self.disc.cell(t, s, a, self.n_actions);
+    /// Removes ring slot `slot` (about to be overwritten): the oldest entry of each of its cells.
+    pub fn evict(&mut self, slot: u32) {
+        let t_n = self.disc.tilings();
+        let at = slot as usize * t_n;
+        for t in 0..t_n {
+            let c = self.slot_cells[at + t];
             if let Some(list) = self.cells.get_mut(&c) {
                 let front = list.pop_front();
                 debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
@@ -93,9 +130,9 @@ mod tests {
         assert_eq!(g.count(0), 2);
         assert_eq!(g.count(3 * 2 + 1), 1);
         assert_eq!(g.explored(1), vec![0]);
-        g.evict(0, &[0.1], 0);
+        g.evict(0);
         assert_eq!(g.count(0), 1);
-        g.evict(1, &[0.1], 0);
+        g.evict(1);
         assert_eq!(g.non_empty(), 1);
     }
 

@@ -131,7 +131,7 @@ pub fn select_focused(
         .flat_map(|c| c.iter().map(|s| *s as usize))
         .collect();
     if let Some(o) = exclude_origin {
-        cand.retain(|&s| replay.ring.get(s).origin != o);
+        cand.retain(|&s| replay.ring.meta(s).origin != o);
     }
     if rules.dedup_tiles {
         cand.sort_unstable();
@@ -183,10 +183,15 @@ pub fn batch_from_slots(
         dim,
         ..Default::default()
     };
-    for &i in slots {
-        let t = replay.ring.get(i);
-        b.s.extend_from_slice(t.s);
-        b.s2.extend_from_slice(t.s2);
+    b.s.resize(slots.len() * dim, 0.0);
+    b.s2.resize(slots.len() * dim, 0.0);
+    for (k, &i) in slots.iter().enumerate() {
+        replay.ring.states_into(
+            i,
+            &mut b.s[k * dim..(k + 1) * dim],
+            &mut b.s2[k * dim..(k + 1) * dim],
+        );
+        let t = replay.ring.meta(i);
         b.a.push(t.a);
         b.r.push(t.r);
         b.terminal.push(t.terminal);
@@ -299,7 +304,7 @@ mod tests {
             &mut rng,
         );
         assert_eq!(slots.len(), 50);
-        assert!(slots.iter().all(|&i| r.ring.get(i).origin == 0));
+        assert!(slots.iter().all(|&i| r.ring.meta(i).origin == 0));
     }
 
     #[test]
