@@ -163,3 +163,62 @@ sharing.method = \"focused\"
         "a grid without sharing changed the learning"
     );
 }
+
+#[test]
+fn image_agents_with_a_cnn_share_through_the_pooled_grid() {
+    // A smoke run of the Find the Goal path: small CNN, u8 frame replay, Focused ES on
+    // 9 block means with 5 bins; tiny sizes so it takes seconds.
+    let text = r#"
+name = "img"
+seed = 1
+trials = 1
+agents = 2
+[env]
+id = "FindTheGoal"
+max_episode_steps = 30
+[goal]
+window = 2
+bound = 0.40
+max_episodes = 3
+[agent]
+network = "small_cnn"
+hidden = [8]
+lr = 2e-4
+gamma = 0.97
+batch_size = 4
+buffer_size = 200
+eps_start = 1.0
+eps_final = 0.01
+eps_decay_frames = 600
+[sharing]
+method = "focused"
+kappa = 16
+zeta = 5
+"#;
+    let exp = Experiment::parse(text).expect("config");
+    let v = &exp.variants[0];
+    assert_eq!(
+        (v.sharing.bins.len(), v.sharing.bins[0]),
+        (9, 5),
+        "9 pooled features, 5 bins"
+    );
+    let a = run_trial(exp.seed, v, 0);
+    let b = run_trial(exp.seed, v, 0);
+    assert!(strip(&a) == strip(&b), "image trials reproduce");
+    assert_eq!(a.len(), 2);
+    for r in &a {
+        assert!(r.updates > 0 && r.episodes >= 2);
+        assert!(
+            r.experiences_received > 0,
+            "agent {} received nothing",
+            r.agent
+        );
+        assert!(r.bytes_received >= r.experiences_received * 8 * 4 * 84 * 84);
+    }
+    // A CNN on a vector env is refused with the key named.
+    let bad = text
+        .replace("FindTheGoal", "CartPole-v0")
+        .replace("max_episode_steps = 30\n", "");
+    let e = Experiment::parse(&bad).expect_err("cnn on cartpole");
+    assert!(e.to_string().contains("agent.network"), "{e}");
+}

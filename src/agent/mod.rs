@@ -9,7 +9,7 @@ mod learner;
 pub use learner::{BatchView, QLearner, argmax};
 
 use crate::env::Env;
-use crate::nn::Mlp;
+use crate::nn::{AnyNet, Cnn, Mlp, Network};
 use crate::replay::{Batch, PerConfig, Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::{OccupancyGrid, SharedBatch};
@@ -61,6 +61,9 @@ pub struct DqnConfig {
     pub timeout_is_terminal: bool,
     /// Prioritized replay settings, or `None` for uniform replay.
     pub per: Option<PerConfig>,
+    /// Q-network kind (`hidden` applies to the MLP).
+    #[serde(default)]
+    pub network: Network,
 }
 
 impl DqnConfig {
@@ -81,6 +84,7 @@ impl DqnConfig {
             grad_clip: None,
             timeout_is_terminal: false,
             per: per.then(PerConfig::standard),
+            network: Network::Mlp,
         }
     }
 
@@ -118,7 +122,7 @@ pub struct Episode {
 pub struct DqnAgent {
     cfg: DqnConfig,
     env: Box<dyn Env>,
-    learner: QLearner<f32>,
+    learner: QLearner<f32, AnyNet>,
     replay: Replay,
     batch: Batch,
     explore: Rng,
@@ -165,12 +169,23 @@ impl DqnAgent {
             env.action_count() <= 256,
             "maces stores actions as bytes: at most 256 actions"
         );
-        let mut sizes = vec![dim];
-        sizes.extend(&cfg.hidden);
-        sizes.push(env.action_count());
+        let shape = env.obs_shape();
+        let na = env.action_count();
         // Sizes come from a validated config and a real env, so they are all > 0.
-        let net = Mlp::new(&sizes)
-            .unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
+        let built = match (cfg.network, shape.as_slice()) {
+            (Network::Mlp, _) => {
+                let mut sizes = vec![dim];
+                sizes.extend(&cfg.hidden);
+                sizes.push(na);
+                Mlp::new(&sizes).map(AnyNet::Mlp)
+            }
+            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), na).map(AnyNet::Cnn),
+            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), na).map(AnyNet::Cnn),
+            (_, other) => panic!(
+                "a CNN needs (c, h, w) observations, not {other:?} (checked with the config)"
+            ),
+        };
+        let net = built.unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
         let online: Vec<f32> = net.init(&mut Rng::new(seeds.network_init));
         let target = online.clone();
         let learner = QLearner::new(
@@ -182,7 +197,10 @@ impl DqnAgent {
             cfg.double,
             cfg.grad_clip,
         );
-        let replay = Replay::new(cfg.buffer_size, dim, cfg.per.clone());
+        let replay = match *shape.as_slice() {
+            [k, h, w] => Replay::with_frames(cfg.buffer_size, h * w, k, cfg.per.clone()),
+            _ => Replay::new(cfg.buffer_size, dim, cfg.per.clone()),
+        };
         DqnAgent {
             env,
             learner,
@@ -334,7 +352,7 @@ impl DqnAgent {
         &mut self.replay
     }
     /// The learner (networks and optimiser).
-    pub fn learner(&self) -> &QLearner<f32> {
+    pub fn learner(&self) -> &QLearner<f32, AnyNet> {
         &self.learner
     }
 

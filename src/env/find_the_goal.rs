@@ -322,6 +322,9 @@ impl Env for FindTheGoal {
     fn obs(&self) -> &[f32] {
         &self.frame
     }
+    fn obs_shape(&self) -> Vec<usize> {
+        vec![SIDE, SIDE]
+    }
 }
 
 /// Stacks the last `k` frames of an env, newest last, zero-filled at reset.
@@ -387,6 +390,14 @@ impl<E: Env> Env for FrameStack<E> {
     fn obs(&self) -> &[f32] {
         &self.stack
     }
+    fn obs_shape(&self) -> Vec<usize> {
+        let inner = self.inner.obs_shape();
+        if inner.len() == 2 {
+            vec![self.k, inner[0], inner[1]]
+        } else {
+            vec![self.k * self.frame]
+        }
+    }
 }
 
 #[cfg(test)]
@@ -414,6 +425,7 @@ mod tests {
             total += plan.len();
         }
         let mean = total as f64 / 100.0;
+        eprintln!("oracle: {mean:.2} actions on average over 100 seeds");
         assert!(mean <= 10.0, "oracle mean {mean}");
     }
 
@@ -433,6 +445,7 @@ mod tests {
             }
         }
         let mean = total / 100.0;
+        eprintln!("random policy: mean return {mean:.3} over 100 episodes");
         assert!(mean < 0.0, "random mean return {mean} (bound 0.40)");
     }
 

@@ -69,6 +69,10 @@ pub trait Env: Send {
     fn step(&mut self, action: usize) -> Step<'_>;
     /// Current observation.
     fn obs(&self) -> &[f32];
+    /// Shape of an observation: `[dim]` for vectors, `[c, h, w]` for image stacks.
+    fn obs_shape(&self) -> Vec<usize> {
+        vec![self.observation_space().dim()]
+    }
 }
 
 /// Classic-control environments whose internal f64 state can be read and set directly.
@@ -132,6 +136,9 @@ impl<E: Env> Env for TimeLimit<E> {
     fn obs(&self) -> &[f32] {
         self.inner.obs()
     }
+    fn obs_shape(&self) -> Vec<usize> {
+        self.inner.obs_shape()
+    }
 }
 
 /// The environments maces knows by name.
@@ -149,16 +156,21 @@ pub enum EnvId {
     /// MountainCar with a 200-step limit.
     #[serde(rename = "MountainCar-v0")]
     MountainCarV0,
+    /// The Find the Goal room seen as a stack of four 84×84 frames; 100 actions.
+    #[serde(rename = "FindTheGoal")]
+    FindTheGoal,
 }
 
 impl EnvId {
     /// All names accepted in configs.
-    pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0";
+    pub const NAMES: &'static str =
+        "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal";
 
     /// Gymnasium's default episode limit for this id.
     pub fn default_max_steps(self) -> usize {
         match self {
             EnvId::CartPoleV0 | EnvId::MountainCarV0 => 200,
+            EnvId::FindTheGoal => 100,
             EnvId::CartPoleV1 | EnvId::AcrobotV1 => 500,
         }
     }
@@ -172,6 +184,14 @@ impl EnvId {
             }
             EnvId::AcrobotV1 => Box::new(TimeLimit::new(Acrobot::new(seed), limit)),
             EnvId::MountainCarV0 => Box::new(TimeLimit::new(MountainCar::new(seed), limit)),
+            EnvId::FindTheGoal => {
+                // The room ends its own episodes at the limit, with Marlo's −0.1 penalty.
+                let cfg = FindTheGoalConfig {
+                    max_steps: limit,
+                    ..FindTheGoalConfig::default()
+                };
+                Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4))
+            }
         }
     }
 }

@@ -6,6 +6,7 @@
 use crate::agent::{DqnConfig, TargetUpdate};
 use crate::discretize::thesis_tile_offsets;
 use crate::env::EnvId;
+use crate::nn::Network;
 use crate::replay::{PerConfig, PriorityRule, WeightNorm};
 use crate::sharing::ShareMethod;
 use serde::{Deserialize, Serialize};
@@ -154,6 +155,8 @@ struct RawAgent {
     grad_clip: Option<f64>,
     timeout_is_terminal: Option<bool>,
     init_weights: Option<InitWeights>,
+    #[serde(default)]
+    network: Network,
     #[serde(default)]
     prioritized: bool,
     per: Option<RawPer>,
@@ -748,6 +751,7 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         grad_clip: a.grad_clip,
         timeout_is_terminal: a.timeout_is_terminal.unwrap_or(fr),
         per,
+        network: a.network,
     };
     let agents = raw.agents.unwrap_or(1);
     c.ensure(
@@ -756,10 +760,23 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         agents,
         "an integer in 1..=64",
     )?;
-    let dim = raw.env.id.make(None, 0).observation_space().dim();
+    let probe = raw.env.id.make(None, 0);
+    let image = probe.obs_shape().len() == 3;
+    // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.
+    let dim = if image {
+        9
+    } else {
+        probe.observation_space().dim()
+    };
+    c.ensure(
+        image || agent.network == Network::Mlp,
+        "agent.network",
+        format!("{:?}", agent.network),
+        "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
+    )?;
     let sharing = match &raw.sharing {
         None => SharingConfig::none(),
-        Some(sh) => resolve_sharing(&c, sh, fr, dim, agent.per.is_some())?,
+        Some(sh) => resolve_sharing(&c, sh, fr, dim, image, agent.per.is_some())?,
     };
     Ok(Variant {
         name: raw.name.clone(),
@@ -794,6 +811,7 @@ fn resolve_sharing(
     sh: &RawSharing,
     fr: bool,
     dim: usize,
+    image: bool,
     prioritized: bool,
 ) -> Result<SharingConfig, ConfigError> {
     let kappa = sh.kappa.unwrap_or(128);
@@ -805,7 +823,7 @@ fn resolve_sharing(
     )?;
     let zeta = sh.zeta.unwrap_or(10);
     let bins: Vec<usize> = match &sh.bins {
-        None => vec![10; dim],
+        None => vec![if image { 5 } else { 10 }; dim],
         Some(BinsSpec::All(b)) => vec![*b as usize; dim],
         Some(BinsSpec::Each(v)) => {
             c.ensure(

@@ -7,7 +7,7 @@ use crate::discretize::{Discretizer, default_bounds};
 use crate::rng::{Purpose, Rng, SEED_SCHEME, derive_seed};
 use crate::sharing::{
     Board, BoardError, DrawRules, InProcessBoard, OccupancyGrid, Request, ShareMethod,
-    batch_from_slots, select_broadcast, select_focused,
+    batch_from_slots, grid::Pooling, select_broadcast, select_focused,
 };
 use crate::tensorboard::EventWriter;
 use rayon::prelude::*;
@@ -144,15 +144,31 @@ pub fn make_agent(v: &Variant, seeds: AgentSeeds, i: usize) -> DqnAgent {
         .id
         .make(Some(v.env.max_episode_steps), seeds.environment);
     let space = env.observation_space();
+    let shape = env.obs_shape();
     let n_actions = env.action_count();
     let mut agent = DqnAgent::new(v.agent.clone(), env, seeds).with_id(i as u8);
     let sh = &v.sharing;
     if sh.method.is_focused() {
-        let bounds = sh.bounds.clone().unwrap_or_else(|| default_bounds(&space));
+        // Image stacks are pooled into 4×28×28 block means (9 features in [0, 1], spec §5).
+        let pooling = match *shape.as_slice() {
+            [c, h, w] => Some(Pooling {
+                shape: (c, h, w),
+                block: (c, h / 3, w / 3),
+            }),
+            _ => None,
+        };
+        let bounds = sh.bounds.clone().unwrap_or_else(|| match pooling {
+            Some(_) => vec![(0.0, 1.0); 9],
+            None => default_bounds(&space),
+        });
         // Bins, bounds and offsets were validated with the config.
         let disc = Discretizer::new(&bounds, &sh.bins, &sh.tile_offsets)
             .unwrap_or_else(|e| panic!("discretizer of a validated config: {e}"));
-        agent = agent.with_grid(OccupancyGrid::new(disc, n_actions));
+        let grid = OccupancyGrid::new(disc, n_actions);
+        agent = agent.with_grid(match pooling {
+            Some(p) => grid.with_pooling(p),
+            None => grid,
+        });
     }
     if sh.skip_known {
         agent = agent.with_provenance_index();

@@ -165,6 +165,97 @@ impl<T: Real> QNet<T> for Cnn {
     }
 }
 
+/// Which Q-network a learner uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Network {
+    /// An MLP with the configured hidden sizes (vector observations).
+    #[default]
+    Mlp,
+    /// The Nature DQN CNN (image stacks).
+    NatureCnn,
+    /// The small CNN: conv 8×8/4 → 16, 4×4/2 → 32, FC 128 (image stacks).
+    SmallCnn,
+}
+
+/// Either network, behind one type.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyNet {
+    /// An MLP.
+    Mlp(Mlp),
+    /// A CNN.
+    Cnn(Cnn),
+}
+
+/// Workspace of [`AnyNet`] (only the matching half is used).
+#[derive(Debug, Clone, Default)]
+pub struct AnyWork<T> {
+    mlp: MlpWork<T>,
+    cnn: CnnWork<T>,
+}
+
+impl<T: Real> QNet<T> for AnyNet {
+    type Work = AnyWork<T>;
+    fn n_params(&self) -> usize {
+        match self {
+            AnyNet::Mlp(n) => QNet::<T>::n_params(n),
+            AnyNet::Cnn(n) => QNet::<T>::n_params(n),
+        }
+    }
+    fn output_dim(&self) -> usize {
+        match self {
+            AnyNet::Mlp(n) => Mlp::output_dim(n),
+            AnyNet::Cnn(n) => Cnn::output_dim(n),
+        }
+    }
+    fn feature_major_input(&self) -> bool {
+        matches!(self, AnyNet::Mlp(_))
+    }
+    fn forward<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut AnyWork<T>,
+    ) -> &'a [T] {
+        match self {
+            AnyNet::Mlp(n) => QNet::forward(n, params, x, batch, stride, &mut ws.mlp),
+            AnyNet::Cnn(n) => QNet::forward(n, params, x, batch, stride, &mut ws.cnn),
+        }
+    }
+    fn backward(
+        &self,
+        params: &[T],
+        x: &[T],
+        ws: &mut AnyWork<T>,
+        dy: &[T],
+        stride: usize,
+        grad: &mut [T],
+    ) {
+        match self {
+            AnyNet::Mlp(n) => QNet::backward(n, params, x, &mut ws.mlp, dy, stride, grad),
+            AnyNet::Cnn(n) => QNet::backward(n, params, x, &mut ws.cnn, dy, stride, grad),
+        }
+    }
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut AnyWork<T>) -> usize {
+        match self {
+            AnyNet::Mlp(n) => QNet::greedy(n, params, obs, &mut ws.mlp),
+            AnyNet::Cnn(n) => QNet::greedy(n, params, obs, &mut ws.cnn),
+        }
+    }
+}
+
+impl AnyNet {
+    /// PyTorch-default initial parameters.
+    pub fn init<T: Real>(&self, rng: &mut Rng) -> Vec<T> {
+        match self {
+            AnyNet::Mlp(n) => n.init(rng),
+            AnyNet::Cnn(n) => n.init(rng),
+        }
+    }
+}
+
 /// Rounds a batch size up to the padded stride.
 pub fn padded(batch: usize) -> usize {
     batch.div_ceil(LANES) * LANES

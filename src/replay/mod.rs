@@ -476,6 +476,18 @@ impl Replay {
             prio: per.map(|c| Priorities::new(capacity, c)),
         }
     }
+    /// A buffer of stacked `u8` frames (see [`RingBuffer::with_frames`]).
+    pub fn with_frames(
+        capacity: usize,
+        frame_len: usize,
+        k: usize,
+        per: Option<PerConfig>,
+    ) -> Self {
+        Replay {
+            ring: RingBuffer::with_frames(capacity, frame_len, k),
+            prio: per.map(|c| Priorities::new(capacity, c)),
+        }
+    }
     /// Number of stored transitions.
     pub fn len(&self) -> usize {
         self.ring.len()
