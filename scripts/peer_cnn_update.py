@@ -3,7 +3,7 @@
 given batch, one thread, median milliseconds over repetitions. Prints one JSON line.
 
 Networks: "nature" (conv 8x8/4 -> 32, 4x4/2 -> 64, 3x3/1 -> 64, FC 512, 4 actions) and
-"small" (conv 8x8/4 -> 16, 4x4/2 -> 32, FC 128, 4 actions), the same as maces's.
+"small" (conv 8x8/4 -> 8, 4x4/2 -> 16, FC 64, 4 actions), the same as maces's.
 """
 import argparse, json, statistics, time
 import torch
@@ -17,8 +17,8 @@ def make(kind):
         return nn.Sequential(nn.Conv2d(4, 32, 8, 4), nn.ReLU(), nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
                              nn.Conv2d(64, 64, 3, 1), nn.ReLU(), nn.Flatten(), nn.Linear(3136, 512), nn.ReLU(),
                              nn.Linear(512, 4))
-    return nn.Sequential(nn.Conv2d(4, 16, 8, 4), nn.ReLU(), nn.Conv2d(16, 32, 4, 2), nn.ReLU(), nn.Flatten(),
-                         nn.Linear(2592, 128), nn.ReLU(), nn.Linear(128, 4))
+    return nn.Sequential(nn.Conv2d(4, 8, 8, 4), nn.ReLU(), nn.Conv2d(8, 16, 4, 2), nn.ReLU(), nn.Flatten(),
+                         nn.Linear(1296, 64), nn.ReLU(), nn.Linear(64, 4))
 
 
 def main():

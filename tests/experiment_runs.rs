@@ -225,9 +225,23 @@ fn shipped_configs_parse() {
         for v in &e.variants {
             if v.env.id == maces::env::EnvId::FindTheGoal {
                 // Table 6.4's code values (spec §8).
-                assert_eq!((v.goal.window, v.goal.bound, v.goal.max_episodes), (5, 0.40, 100));
-                assert_eq!((v.agent.lr, v.agent.gamma, v.agent.buffer_size, v.agent.eps_decay_frames), (2e-4, 0.97, 10_000, 600));
-                assert_eq!((v.sharing.kappa, v.sharing.zeta, v.sharing.bins.clone()), (128, 5, vec![5; 9]));
+                assert_eq!(
+                    (v.goal.window, v.goal.bound, v.goal.max_episodes),
+                    (5, 0.40, 100)
+                );
+                assert_eq!(
+                    (
+                        v.agent.lr,
+                        v.agent.gamma,
+                        v.agent.buffer_size,
+                        v.agent.eps_decay_frames
+                    ),
+                    (2e-4, 0.97, 10_000, 600)
+                );
+                assert_eq!(
+                    (v.sharing.kappa, v.sharing.zeta, v.sharing.bins.clone()),
+                    (128, 5, vec![5; 9])
+                );
                 assert_eq!(v.trials * v.agents, 20);
                 continue;
             }

@@ -64,6 +64,13 @@ pub struct DqnConfig {
     /// Q-network kind (`hidden` applies to the MLP).
     #[serde(default)]
     pub network: Network,
+    /// One gradient step every this many env steps (1 = every step, as the original).
+    #[serde(default = "one")]
+    pub learn_every: u64,
+}
+
+fn one() -> u64 {
+    1
 }
 
 impl DqnConfig {
@@ -85,6 +92,7 @@ impl DqnConfig {
             timeout_is_terminal: false,
             per: per.then(PerConfig::standard),
             network: Network::Mlp,
+            learn_every: 1,
         }
     }
 
@@ -389,7 +397,8 @@ impl DqnAgent {
         self.store(&t, None);
         self.own_seq = self.own_seq.wrapping_add(1);
         (self.obs, self.next_obs) = (next, obs);
-        let learned = self.replay.len() > self.cfg.batch_size;
+        let learned = self.replay.len() > self.cfg.batch_size
+            && self.frame.is_multiple_of(self.cfg.learn_every);
         if learned {
             self.learn();
         }

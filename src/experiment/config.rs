@@ -157,6 +157,7 @@ struct RawAgent {
     init_weights: Option<InitWeights>,
     #[serde(default)]
     network: Network,
+    learn_every: Option<u64>,
     #[serde(default)]
     prioritized: bool,
     per: Option<RawPer>,
@@ -752,6 +753,7 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         timeout_is_terminal: a.timeout_is_terminal.unwrap_or(fr),
         per,
         network: a.network,
+        learn_every: a.learn_every.unwrap_or(1),
     };
     let agents = raw.agents.unwrap_or(1);
     c.ensure(
@@ -760,6 +762,14 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         agents,
         "an integer in 1..=64",
     )?;
+    if let Some(le) = a.learn_every {
+        c.ensure(
+            (1..=1000).contains(&le),
+            "agent.learn_every",
+            le,
+            "an integer in 1..=1000",
+        )?;
+    }
     let probe = raw.env.id.make(None, 0);
     let image = probe.obs_shape().len() == 3;
     // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.

@@ -162,14 +162,14 @@ impl Cnn {
         )
     }
 
-    /// The small network of `table-6.4-small`: conv 8×8/4 → 16, 4×4/2 → 32, FC 128, out.
+    /// The small network of `table-6.4-small`: conv 8×8/4 → 8, 4×4/2 → 16, FC 64, out.
     pub fn small(input: (usize, usize, usize), outputs: usize) -> Result<Self, NnError> {
         let c = |out, kernel, stride| ConvSpec {
             out,
             kernel,
             stride,
         };
-        Cnn::new(input, &[c(16, 8, 4), c(32, 4, 2)], &[128], outputs)
+        Cnn::new(input, &[c(8, 8, 4), c(16, 4, 2)], &[64], outputs)
     }
 
     /// Total parameters.

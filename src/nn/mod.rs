@@ -174,7 +174,7 @@ pub enum Network {
     Mlp,
     /// The Nature DQN CNN (image stacks).
     NatureCnn,
-    /// The small CNN: conv 8×8/4 → 16, 4×4/2 → 32, FC 128 (image stacks).
+    /// The small CNN: conv 8×8/4 → 8, 4×4/2 → 16, FC 64 (image stacks).
     SmallCnn,
 }
 
