@@ -54,12 +54,12 @@ enum Command {
         tensorboard_steps: bool,
     },
     /// Run one of the thesis's shipped experiments (resuming if interrupted) and write its
-    /// report: table-6.1, table-6.2, table-6.3 or thresholds.
+    /// report: table-6.1, table-6.2, table-6.3, thresholds, table-6.4 or table-6.4-small.
     ///
     /// Results and report go to OUT/<name>/ (report.md, report.html, plots/).
     Reproduce {
         /// Which experiment.
-        #[arg(value_parser = ["table-6.1", "table-6.2", "table-6.3", "thresholds"])]
+        #[arg(value_parser = ["table-6.1", "table-6.2", "table-6.3", "thresholds", "table-6.4", "table-6.4-small"])]
         name: String,
         /// Results root folder.
         #[arg(long, default_value = "results")]
@@ -97,7 +97,8 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         scale: usize,
     },
-    /// Print the summary table of a results folder and write its report.md.
+    /// Print the summary table of a results folder and write its report (report.md, report.html
+    /// with embedded plots, plots/*.png and *.svg).
     ///
     /// Reads OUT/<experiment>/manifest.json and the variant files; invalid lines, missing
     /// variants and results of other configs are skipped and listed.
@@ -199,6 +200,8 @@ fn main() -> Result<()> {
                 "table-6.1" => include_str!("../experiments/table-6.1.toml"),
                 "table-6.2" => include_str!("../experiments/table-6.2.toml"),
                 "table-6.3" => include_str!("../experiments/table-6.3.toml"),
+                "table-6.4" => include_str!("../experiments/table-6.4.toml"),
+                "table-6.4-small" => include_str!("../experiments/table-6.4-small.toml"),
                 _ => include_str!("../experiments/thresholds.toml"),
             };
             let exp = Experiment::parse(text).with_context(|| format!("embedded config {name}"))?;
