@@ -256,55 +256,30 @@ pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
     quantile(&ms, 0.5)
 }
 
-/// Runs `scripts/peer_cnn_update.py --net nature` (PyTorch CPU, one thread) if possible.
-pub fn bench_peer_cnn() -> Result<f64, String> {
+/// The Python that runs the peers: `$MACES_PEER_PYTHON`, or `.venv-peers/bin/python`.
+fn peer_python() -> Result<PathBuf, String> {
     let python = std::env::var_os("MACES_PEER_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(".venv-peers/bin/python"));
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_cnn_update.py");
-    if !python.exists() {
-        return Err(format!("{} not found", python.display()));
-    }
-    let out = std::process::Command::new(&python)
-        .arg(&script)
-        .args(["--net", "nature", "--batch", "128", "--reps", "3"])
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value = text
-        .lines()
-        .last()
-        .and_then(|l| serde_json::from_str(l).ok())
-        .ok_or_else(|| format!("peer printed no JSON: {text}"))?;
-    v["ms_per_update"]
-        .as_f64()
-        .ok_or_else(|| "peer JSON has no ms_per_update".to_string())
-}
-
-/// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found.
-pub fn bench_peer(steps: u64) -> Result<f64, String> {
-    let anchors = std::env::var_os("MACES_ANCHORS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("../shared/anchors"));
-    let script = anchors.join("dqn_cartpole.py");
-    if !script.exists() {
-        return Err(format!(
-            "{} not found (set MACES_ANCHORS)",
-            script.display()
-        ));
-    }
-    let python = std::env::var_os("MACES_PEER_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(".venv-peers/bin/python"));
-    if !python.exists() {
-        return Err(format!(
+    if python.exists() {
+        Ok(python)
+    } else {
+        Err(format!(
             "{} not found (set MACES_PEER_PYTHON to a Python with torch and gymnasium)",
             python.display()
-        ));
+        ))
     }
+}
+
+/// Runs a peer script on one thread and returns the number `key` of the JSON line it prints last.
+fn run_peer(script: &std::path::Path, args: &[&str], key: &str) -> Result<f64, String> {
+    if !script.exists() {
+        return Err(format!("{} not found", script.display()));
+    }
+    let python = peer_python()?;
     let out = std::process::Command::new(&python)
-        .arg(&script)
-        .args(["speed", "--steps", &steps.to_string()])
+        .arg(script)
+        .args(args)
         .env("OMP_NUM_THREADS", "1")
         .output()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
@@ -323,9 +298,32 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
         .last()
         .and_then(|l| serde_json::from_str(l).ok())
         .ok_or_else(|| format!("peer printed no JSON: {text}"))?;
-    v["us_per_step"]
+    v[key]
         .as_f64()
-        .ok_or_else(|| "peer JSON has no us_per_step".to_string())
+        .ok_or_else(|| format!("peer JSON has no {key}"))
+}
+
+/// Runs `scripts/peer_cnn_update.py --net nature` (PyTorch CPU, one thread) if possible.
+pub fn bench_peer_cnn() -> Result<f64, String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_cnn_update.py");
+    run_peer(
+        &script,
+        &["--net", "nature", "--batch", "128", "--reps", "3"],
+        "ms_per_update",
+    )
+}
+
+/// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found
+/// (the anchors folder is `$MACES_ANCHORS`, default `../shared/anchors`).
+pub fn bench_peer(steps: u64) -> Result<f64, String> {
+    let anchors = std::env::var_os("MACES_ANCHORS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("../shared/anchors"));
+    run_peer(
+        &anchors.join("dqn_cartpole.py"),
+        &["speed", "--steps", &steps.to_string()],
+        "us_per_step",
+    )
 }
 
 /// Runs every benchmark; `quick` shortens them (for smoke tests), `peer` runs PyTorch too.
