@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! maces: multi-agent deep reinforcement learning with cooperative experience sharing (MACES).
 //!
 //! Layers, lowest first: [`rng`], [`env`], [`nn`], [`replay`] know nothing of agents;
