@@ -45,11 +45,6 @@ pub struct BenchReport {
     pub speedup_vs_pytorch: Option<f64>,
 }
 
-/// The thesis DQN config for CartPole (spec §8).
-pub fn thesis_dqn(per: bool) -> DqnConfig {
-    DqnConfig::thesis_cartpole(per)
-}
-
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
 pub fn bench_cartpole(steps: u64, blocks: usize) -> f64 {
     let mut env = TimeLimit::new(CartPole::new(1), 500);
@@ -80,7 +75,11 @@ pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
         exploration: 3,
         replay_sampling: 4,
     };
-    let mut agent = DqnAgent::new(thesis_dqn(per), EnvId::CartPoleV0.make(None, 2), seeds);
+    let mut agent = DqnAgent::new(
+        DqnConfig::thesis_cartpole(per),
+        EnvId::CartPoleV0.make(None, 2),
+        seeds,
+    );
     agent.begin_episode();
     let step = |agent: &mut DqnAgent| {
         if agent.play_step().1 {
@@ -164,15 +163,6 @@ pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
             unreachable!("in-process board failed: {e}");
         }
         us.push(t.elapsed().as_secs_f64() * 1e6);
-    }
-    if std::env::var_os("MACES_BENCH_DEBUG").is_some() {
-        for (i, p) in peers.iter().enumerate() {
-            let g = p.agent.grid().map_or(0, |g| g.non_empty());
-            eprintln!(
-                "peer {i}: sent {} over {rounds} rounds, {g} non-empty cells",
-                p.sent
-            );
-        }
     }
     quantile(&us, 0.5)
 }
@@ -343,7 +333,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let cnn_nature_ms = bench_cnn_update(true, 128, if quick { 1 } else { 3 });
     let peer_cnn_nature_ms = if peer { bench_peer_cnn().ok() } else { None };
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
-    let buffer_bytes_prioritized = Replay::new(20_000, 4, thesis_dqn(true).per).memory_bytes();
+    let buffer_bytes_prioritized =
+        Replay::new(20_000, 4, DqnConfig::thesis_cartpole(true).per).memory_bytes();
     let (peer_pytorch_us_per_step, peer_note) = if peer {
         match bench_peer(peer_steps) {
             Ok(us) => (Some(us), None),

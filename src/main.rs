@@ -219,17 +219,15 @@ fn main() -> Result<()> {
                 tensorboard: None,
             };
             let t = Instant::now();
-            run_experiment(&exp, &opts)?;
-            let loaded = maces::report::load_dir(&dir)?;
-            let rows = maces::report::rows(&loaded.experiment, &loaded.results);
-            print!("{}", maces::report::terminal_table(&rows));
-            let files = maces::report::write_report(&dir, &loaded)?;
-            println!(
-                "wall time {:.1} s; report: {} and {}",
-                t.elapsed().as_secs_f64(),
-                files.markdown.display(),
-                files.html.display()
-            );
+            let results = run_experiment(&exp, &opts)?;
+            // The run returns every result of the folder (old and new): no need to re-read it.
+            let loaded = maces::report::LoadedDir {
+                experiment: exp,
+                results,
+                skipped: vec![],
+            };
+            print_and_write_report(&dir, &loaded)?;
+            println!("wall time {:.1} s", t.elapsed().as_secs_f64());
         }
         Command::Compare { a, b } => {
             let la = maces::report::load_dir(&a)?;
@@ -292,17 +290,7 @@ fn main() -> Result<()> {
             for s in &loaded.skipped {
                 eprintln!("skipped: {s}");
             }
-            let rows = maces::report::rows(&loaded.experiment, &loaded.results);
-            print!("{}", maces::report::terminal_table(&rows));
-            let t = Instant::now();
-            let files = maces::report::write_report(&dir, &loaded)?;
-            eprintln!(
-                "wrote {} and {} ({} plot files) in {:.2} s",
-                files.markdown.display(),
-                files.html.display(),
-                files.plots.len(),
-                t.elapsed().as_secs_f64()
-            );
+            print_and_write_report(&dir, &loaded)?;
         }
         Command::Check { file } => {
             let exp = load(&file)?;
@@ -362,6 +350,22 @@ fn main() -> Result<()> {
             }
         }
     }
+    Ok(())
+}
+
+/// Prints the summary table of `loaded` and writes its report files into `dir`.
+fn print_and_write_report(dir: &std::path::Path, loaded: &maces::report::LoadedDir) -> Result<()> {
+    let t = Instant::now();
+    let rows = maces::report::rows(&loaded.experiment, &loaded.results);
+    print!("{}", maces::report::terminal_table(&rows));
+    let files = maces::report::write_report(dir, loaded, &rows)?;
+    eprintln!(
+        "wrote {} and {} ({} plot files) in {:.2} s",
+        files.markdown.display(),
+        files.html.display(),
+        files.plots.len(),
+        t.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 

@@ -78,7 +78,12 @@ fn report_skips_bad_input_and_says_so() {
     );
     assert!(notes.contains("seed 4"), "{notes}");
     assert!(notes.contains("not a trial result"), "{notes}");
-    let files = maces::report::write_report(&dir, &loaded).expect("report");
+    let files = maces::report::write_report(
+        &dir,
+        &loaded,
+        &maces::report::rows(&loaded.experiment, &loaded.results),
+    )
+    .expect("report");
     let md = std::fs::read_to_string(&files.markdown).expect("md");
     assert!(md.contains("## Skipped") && md.contains("never-run"));
     // Not a results folder: a clear error.
@@ -114,7 +119,12 @@ fn html_report_renders_in_headless_chromium() {
     let out = tmp("html");
     let dir = make_results(&out);
     let loaded = maces::report::load_dir(&dir).expect("load");
-    let files = maces::report::write_report(&dir, &loaded).expect("report");
+    let files = maces::report::write_report(
+        &dir,
+        &loaded,
+        &maces::report::rows(&loaded.experiment, &loaded.results),
+    )
+    .expect("report");
     let html = std::fs::read_to_string(&files.html).expect("html");
     assert!(
         html.contains("<svg") && html.contains("<table") && html.contains("thesis (Table 6.1)")

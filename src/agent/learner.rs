@@ -1,6 +1,6 @@
 //! The Double-DQN learning update on an MLP Q-network: targets, loss, backward, Adam.
 
-use crate::nn::{Adam, Mlp, QNet, Real, clip_grad_norm, mse, soft_update};
+use crate::nn::{Adam, Mlp, QNet, Real, argmax_strided, clip_grad_norm, mse, soft_update};
 
 /// A mini-batch as the learner reads it: states feature-major `[dim][stride]`.
 #[derive(Debug, Clone, Copy)]
@@ -165,27 +165,6 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
     pub fn sync_target(&mut self) {
         self.target.copy_from_slice(&self.online);
     }
-}
-
-/// Index of the largest value, first on ties.
-pub fn argmax<T: Real>(q: &[T]) -> usize {
-    let mut best = 0;
-    for (i, v) in q.iter().enumerate().skip(1) {
-        if *v > q[best] {
-            best = i;
-        }
-    }
-    best
-}
-
-fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize {
-    let mut best = 0;
-    for a in 1..na {
-        if q[a * stride + k] > q[best * stride + k] {
-            best = a;
-        }
-    }
-    best
 }
 
 #[cfg(test)]

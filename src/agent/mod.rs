@@ -6,7 +6,7 @@
 
 mod learner;
 
-pub use learner::{BatchView, QLearner, argmax};
+pub use learner::{BatchView, QLearner};
 
 use crate::env::Env;
 use crate::nn::{AnyNet, Cnn, Mlp, Network};

@@ -186,13 +186,9 @@ impl ResultsDir {
         let bytes = std::fs::read(&path).map_err(io(&path))?;
         let complete = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
         let mut loaded = parse_lines(&bytes[..complete], &path);
-        let mut per_trial: BTreeMap<usize, usize> = BTreeMap::new();
-        for r in &loaded.results {
-            *per_trial.entry(r.trial).or_default() += 1;
-        }
-        let before = loaded.results.len();
-        loaded.results.retain(|r| per_trial[&r.trial] == agents);
-        let dropped = before - loaded.results.len();
+        let (kept, unfinished) = keep_complete_trials(std::mem::take(&mut loaded.results), agents);
+        loaded.results = kept;
+        let dropped: usize = unfinished.iter().map(|(_, n)| n).sum();
         if dropped > 0 || complete < bytes.len() || !loaded.skipped.is_empty() {
             if dropped > 0 {
                 loaded.skipped.push(format!(
@@ -221,6 +217,28 @@ impl ResultsDir {
             .open(&path)
             .map_err(io(&path))
     }
+}
+
+/// Splits results into the lines of trials that have exactly `agents` lines (kept, in
+/// order) and the trials that do not, as (trial, lines found).
+pub fn keep_complete_trials(
+    results: Vec<TrialResult>,
+    agents: usize,
+) -> (Vec<TrialResult>, Vec<(usize, usize)>) {
+    let mut per_trial: BTreeMap<usize, usize> = BTreeMap::new();
+    for r in &results {
+        *per_trial.entry(r.trial).or_default() += 1;
+    }
+    let bad: Vec<(usize, usize)> = per_trial
+        .iter()
+        .filter(|(_, n)| **n != agents)
+        .map(|(t, n)| (*t, *n))
+        .collect();
+    let kept = results
+        .into_iter()
+        .filter(|r| per_trial[&r.trial] == agents)
+        .collect();
+    (kept, bad)
 }
 
 /// Parses JSON lines; unparsable lines are reported in `skipped`.
@@ -261,16 +279,4 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ResultsError> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io(path))
-}
-
-/// Groups results by variant name, each sorted by (trial, agent).
-pub fn by_variant(results: &[TrialResult]) -> BTreeMap<String, Vec<TrialResult>> {
-    let mut m: BTreeMap<String, Vec<TrialResult>> = BTreeMap::new();
-    for r in results {
-        m.entry(r.variant.clone()).or_default().push(r.clone());
-    }
-    for v in m.values_mut() {
-        v.sort_by_key(|r| (r.trial, r.agent));
-    }
-    m
 }

@@ -69,14 +69,7 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
         } else {
             (obs.to_vec(), LANES)
         };
-        let q = self.forward(params, &x, 1, stride, ws);
-        let mut best = 0;
-        for a in 1..na {
-            if q[a * stride] > q[best * stride] {
-                best = a;
-            }
-        }
-        best
+        argmax_strided(self.forward(params, &x, 1, stride, ws), 0, stride, na)
     }
 }
 
@@ -120,14 +113,7 @@ impl<T: Real> QNet<T> for Mlp {
         Mlp::backward(self, params, x, &mut ws.acts, dy, grad);
     }
     fn greedy(&self, params: &[T], obs: &[T], ws: &mut MlpWork<T>) -> usize {
-        let q = self.forward_one(params, obs, &mut ws.one);
-        let mut best = 0;
-        for (i, v) in q.iter().enumerate().skip(1) {
-            if *v > q[best] {
-                best = i;
-            }
-        }
-        best
+        argmax(self.forward_one(params, obs, &mut ws.one))
     }
 }
 
@@ -254,6 +240,28 @@ impl AnyNet {
             AnyNet::Cnn(n) => n.init(rng),
         }
     }
+}
+
+/// Index of the largest value, first on ties.
+pub fn argmax<T: Real>(q: &[T]) -> usize {
+    let mut best = 0;
+    for (i, v) in q.iter().enumerate().skip(1) {
+        if *v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// [`argmax`] over the `na` outputs of sample `k` of a feature-major `[out][stride]` block.
+pub fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize {
+    let mut best = 0;
+    for a in 1..na {
+        if q[a * stride + k] > q[best * stride + k] {
+            best = a;
+        }
+    }
+    best
 }
 
 /// Rounds a batch size up to the padded stride.

@@ -308,23 +308,15 @@ pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
                 own.push(r);
             }
         }
-        let mut per_trial = std::collections::BTreeMap::<usize, usize>::new();
-        for r in &own {
-            *per_trial.entry(r.trial).or_default() += 1;
+        let (kept, unfinished) = crate::experiment::results::keep_complete_trials(own, v.agents);
+        for (trial, n) in unfinished {
+            skipped.push(format!(
+                "{}: trial {trial} has {n} lines for {} agents (unfinished or duplicated)",
+                path.display(),
+                v.agents
+            ));
         }
-        for r in own {
-            if per_trial[&r.trial] != v.agents {
-                skipped.push(format!(
-                    "{}: trial {} has {} lines for {} agents (unfinished or duplicated)",
-                    path.display(),
-                    r.trial,
-                    per_trial[&r.trial],
-                    v.agents
-                ));
-            } else {
-                results.push(r);
-            }
-        }
+        results.extend(kept);
     }
     skipped.dedup();
     results.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
@@ -357,7 +349,12 @@ fn html_escape(s: &str) -> String {
 pub const CURVE_HORIZON: usize = 500;
 
 /// Writes `report.md`, `report.html` (plots embedded as SVG) and `plots/*.{png,svg}` into `dir`.
-pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportFiles, ReportError> {
+/// `rows` are `rows(&loaded.experiment, &loaded.results)`, computed once by the caller.
+pub fn write_report(
+    dir: &std::path::Path,
+    loaded: &LoadedDir,
+    rows: &[Row],
+) -> Result<ReportFiles, ReportError> {
     let fail = |path: &std::path::Path, message: String| ReportError::Folder {
         path: path.display().to_string(),
         message,
@@ -365,7 +362,6 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
     let plots_dir = dir.join("plots");
     std::fs::create_dir_all(&plots_dir).map_err(|e| fail(&plots_dir, e.to_string()))?;
     let exp = &loaded.experiment;
-    let rows = rows(exp, &loaded.results);
     let etc_of = |name: &str| -> Vec<f64> {
         loaded
             .results
@@ -384,7 +380,7 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
             figures.push((stem, caption, svg));
             Ok(())
         };
-    for r in &rows {
+    for r in rows {
         if let Some(b) = &r.baseline {
             let series = vec![
                 (b.clone(), etc_of(b)),
@@ -410,7 +406,7 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
         }
     }
     let mut groups: Vec<(String, Vec<String>)> = Vec::new();
-    for r in &rows {
+    for r in rows {
         let key = r.baseline.clone().unwrap_or_else(|| r.variant.clone());
         match groups.iter_mut().find(|(k, _)| *k == key) {
             Some((_, v)) => v.push(r.variant.clone()),
@@ -481,7 +477,7 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
         loaded.results.len(),
         exp.seed
     ));
-    md.push_str(&markdown_table(&rows));
+    md.push_str(&markdown_table(rows));
     md.push('\n');
     for (stem, caption, _) in &figures {
         md.push_str(&format!("![{stem}](plots/{stem}.png)\n\n{caption}\n\n"));
@@ -521,7 +517,7 @@ pub fn write_report(dir: &std::path::Path, loaded: &LoadedDir) -> Result<ReportF
         "<table><tr><th>variant</th><th>agents</th><th>n</th><th>failures</th><th>ETC mean</th><th>95 % CI</th><th>std</th>\
          <th>median</th><th>q1</th><th>q3</th><th>IQM</th><th>improvement</th><th>K-S p</th><th>received / agent</th></tr>\n",
     );
-    for r in &rows {
+    for r in rows {
         let e = &r.etc;
         h.push_str(&format!(
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{:.1}–{:.1}</td><td>{:.2}</td><td>{:.1}</td>\

@@ -69,6 +69,45 @@ fn render(stem: &Path, fig: &impl Figure) -> Result<String, String> {
     Ok(svg)
 }
 
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A captioned chart over `x` × `y` with the report's margins.
+fn chart<'a, DB: DrawingBackend + 'a>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    y_area: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<Chart<'a, DB>, String> {
+    ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(x, y)
+        .map_err(e)
+}
+
+/// The mesh of a chart with numeric axes: integer x labels, axis titles.
+fn numeric_mesh<'a, DB: DrawingBackend + 'a>(
+    c: &mut Chart<'a, DB>,
+    xdesc: &str,
+    ydesc: &str,
+) -> DrawResult {
+    c.configure_mesh()
+        .x_desc(xdesc)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_desc(ydesc)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(e)
+}
+
 /// Gaussian kernel density estimate with Scott's bandwidth (scipy's `gaussian_kde` default).
 pub fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
     let n = x.len() as f64;
@@ -116,22 +155,8 @@ fn legend_box<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
 
 impl Figure for Densities<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0.0..self.hi, 0.0..self.ymax)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(self.xlabel)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("density")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()
-            .map_err(e)?;
+        let mut chart = chart(root, self.title, 80, 0.0..self.hi, 0.0..self.ymax)?;
+        numeric_mesh(&mut chart, self.xlabel, "density")?;
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
             if let Some(h) = &self.hists {
@@ -221,22 +246,8 @@ struct Curves<'a> {
 impl Figure for Curves<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         let len = self.mean.iter().map(|m| m.len()).max().unwrap_or(1);
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(1.0..len as f64, self.lo..self.hi)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc("episode")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("mean episode reward")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()
-            .map_err(e)?;
+        let mut chart = chart(root, self.title, 70, 1.0..len as f64, self.lo..self.hi)?;
+        numeric_mesh(&mut chart, "episode", "mean episode reward")?;
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
             let (m, s) = (&self.mean[i], &self.std[i]);
@@ -371,13 +382,13 @@ impl Figure for Boxes<'_> {
             * 8
             + 20;
         let names = self.names.clone();
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(label_w.min(360))
-            .build_cartesian_2d(0.0..self.hi, -0.5..(n as f64 - 0.5))
-            .map_err(e)?;
+        let mut chart = chart(
+            root,
+            self.title,
+            label_w.min(360),
+            0.0..self.hi,
+            -0.5..(n as f64 - 0.5),
+        )?;
         chart
             .configure_mesh()
             .disable_y_mesh()
