@@ -1,15 +1,25 @@
 //! Convolutional Q-networks: strided Conv2d + ReLU layers, flatten (C-major), dense layers.
 //!
-//! Convolution is im2col + one gemm per sample and layer (ndarray's `general_mat_mul`,
-//! backed by `matrixmultiply`). Invariant: parameters are one flat vector in PyTorch order
-//! (per conv layer `W[out][in][kh][kw]` then `b`, then per dense layer `W[out][in]` then
-//! `b`), activations are sample-major (NCHW), and the output is written feature-major
-//! (`[action][stride]`) like the MLP's, so the same learner drives both.
+//! Convolution is a shifted-window gemm (implicit im2col). Each layer keeps its input in
+//! space-to-depth form: a `k×k/s` convolution on `(c, h, w)` is the same as a `kb×kb/1`
+//! convolution (`kb = ⌈k/s⌉`, kernel zero-padded to `kb·s`) on `(c·s², hb, wb)`. A stride-1
+//! convolution on a row-major image, computed at every column of the full width `wb`, needs
+//! for kernel offset `(by, bx)` exactly the image shifted by `by·wb + bx`: a strided matrix
+//! view, no copy. So a layer is `kb²` gemms of `[cout][c·s²] × [c·s²][hout·wb]` per sample
+//! straight on its input, the `kb - 1` extra columns per row are computed and dropped, and
+//! bias + ReLU are applied while the output is scattered into the next layer's
+//! space-to-depth input (or the flatten). The backward pass runs the same views transposed.
+//! Measured (`maces bench --only cnn-nature`, batch 128, one thread): the copy-based im2col
+//! it replaced spent a quarter of the update in im2col alone.
+//!
+//! Invariant: parameters are one flat vector in PyTorch order (per conv layer
+//! `W[out][in][kh][kw]` then `b`, then per dense layer `W[out][in]` then `b`); the input is
+//! sample-major NCHW; the output is feature-major (`[action][stride]`) like the MLP's, so the
+//! same learner drives both.
 
+use super::matmul::{Mat, MatMut, matmul};
 use super::{NnError, Real};
 use crate::rng::Rng;
-use ndarray::linalg::general_mat_mul;
-use ndarray::{ArrayView2, ArrayViewMut2};
 
 /// One convolution: output channels, square kernel, stride (no padding).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -28,12 +38,77 @@ struct Conv {
     cout: usize,
     k: usize,
     s: usize,
-    hin: usize,
-    win: usize,
     hout: usize,
     wout: usize,
+    /// Space-to-depth kernel side ⌈k/s⌉, channels c·s², grid rows and columns.
+    kb: usize,
+    cb: usize,
+    hb: usize,
+    wb: usize,
+    /// Per-sample length of the space-to-depth input: the grid plus `kb - 1` so that every
+    /// shifted view stays inside.
+    s_len: usize,
     w: usize,
     b: usize,
+    /// For each PyTorch weight index, its place in the repacked `[kb²][cout][cb]` weights.
+    wmap: Vec<u32>,
+}
+
+impl Conv {
+    fn geometry(cin: usize, h: usize, w: usize, cs: &ConvSpec, at: usize) -> Conv {
+        let (k, s) = (cs.kernel, cs.stride);
+        let (hout, wout) = ((h - k) / s + 1, (w - k) / s + 1);
+        let kb = k.div_ceil(s);
+        let (hb, wb) = (hout + kb - 1, wout + kb - 1);
+        let cb = cin * s * s;
+        Conv {
+            cin,
+            cout: cs.out,
+            k,
+            s,
+            hout,
+            wout,
+            kb,
+            cb,
+            hb,
+            wb,
+            s_len: cb * hb * wb + kb - 1,
+            w: at,
+            b: at + cs.out * cin * k * k,
+            wmap: Vec::new(),
+        }
+    }
+    /// Output channels, rows and (valid) columns.
+    fn out_shape(&self) -> (usize, usize, usize) {
+        (self.cout, self.hout, self.wout)
+    }
+    /// Output positions computed per channel (full width).
+    fn positions(&self) -> usize {
+        self.hout * self.wb
+    }
+    /// Elements per space-to-depth channel.
+    fn plane(&self) -> usize {
+        self.hb * self.wb
+    }
+    /// Shift of kernel offset `o = by·kb + bx` in the space-to-depth grid.
+    fn shift(&self, o: usize) -> usize {
+        (o / self.kb) * self.wb + o % self.kb
+    }
+    fn fill_wmap(&mut self) {
+        let (k, s, kb) = (self.k, self.s, self.kb);
+        self.wmap = Vec::with_capacity(self.cout * self.cin * k * k);
+        for co in 0..self.cout {
+            for ci in 0..self.cin {
+                for ky in 0..k {
+                    for kx in 0..k {
+                        let o = (ky / s) * kb + kx / s;
+                        let ch = (ci * s + ky % s) * s + kx % s;
+                        self.wmap.push(((o * self.cout + co) * self.cb + ch) as u32);
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -57,32 +132,21 @@ pub struct Cnn {
 #[derive(Debug, Clone, Default)]
 pub struct CnnWork<T> {
     batch: usize,
-    /// Per layer (conv then dense) outputs after ReLU, sample-major.
+    /// Per conv layer its input in space-to-depth form, `[sample][s_len]`. Places no
+    /// activation maps to are never written, so they stay zero.
+    s2d: Vec<Vec<T>>,
+    /// Per conv layer its repacked weights `[kb²][cout][cb]`.
+    wk: Vec<Vec<T>>,
+    /// The flattened output of the last conv (the first dense layer's input).
+    flat: Vec<T>,
+    /// Per dense layer its output (after ReLU but the last), sample-major.
     outs: Vec<Vec<T>>,
-    /// im2col columns per conv layer, `[sample][K][HW]`.
-    cols: Vec<Vec<T>>,
+    /// One sample's full-width conv output or its gradient, `[cout][hout·wb]`.
+    y: Vec<T>,
+    dwk: Vec<T>,
     delta: Vec<T>,
     delta_prev: Vec<T>,
-    dcols: Vec<T>,
     out_fm: Vec<T>,
-}
-
-fn gemm<T: Real>(a: ArrayView2<T>, b: ArrayView2<T>, beta: T, c: &mut ArrayViewMut2<T>) {
-    general_mat_mul(T::one(), &a, &b, beta, c);
-}
-
-fn view<T>(s: &[T], r: usize, c: usize) -> ArrayView2<'_, T> {
-    match ArrayView2::from_shape((r, c), s) {
-        Ok(v) => v,
-        Err(e) => unreachable!("layer shapes are checked at construction: {e}"),
-    }
-}
-
-fn view_mut<T>(s: &mut [T], r: usize, c: usize) -> ArrayViewMut2<'_, T> {
-    match ArrayViewMut2::from_shape((r, c), s) {
-        Ok(v) => v,
-        Err(e) => unreachable!("layer shapes are checked at construction: {e}"),
-    }
 }
 
 impl Cnn {
@@ -99,30 +163,21 @@ impl Cnn {
             return Err(bad());
         }
         let mut n = 0;
-        let mut layers = Vec::new();
+        let mut layers: Vec<Conv> = Vec::new();
         for cs in convs {
             if cs.kernel == 0 || cs.stride == 0 || cs.out == 0 || cs.kernel > h || cs.kernel > w {
                 return Err(bad());
             }
-            let (ho, wo) = (
-                (h - cs.kernel) / cs.stride + 1,
-                (w - cs.kernel) / cs.stride + 1,
-            );
-            let wsz = cs.out * c * cs.kernel * cs.kernel;
-            layers.push(Conv {
-                cin: c,
-                cout: cs.out,
-                k: cs.kernel,
-                s: cs.stride,
-                hin: h,
-                win: w,
-                hout: ho,
-                wout: wo,
-                w: n,
-                b: n + wsz,
-            });
-            n += wsz + cs.out;
-            (c, h, w) = (cs.out, ho, wo);
+            let conv = Conv::geometry(c, h, w, cs, n);
+            if conv.s_len.max(conv.kb * conv.kb * conv.cout * conv.cb) > u32::MAX as usize {
+                return Err(bad());
+            }
+            n = conv.b + conv.cout;
+            (c, h, w) = (conv.cout, conv.hout, conv.wout);
+            layers.push(conv);
+        }
+        for l in &mut layers {
+            l.fill_wmap();
         }
         let mut nin = c * h * w;
         let mut dense = Vec::new();
@@ -203,6 +258,13 @@ impl Cnn {
         p
     }
 
+    /// Length of one sample's input to the layer after conv `l`.
+    fn next_len(&self, l: usize) -> usize {
+        self.convs
+            .get(l + 1)
+            .map_or_else(|| self.dense[0].nin, |n| n.s_len)
+    }
+
     /// Batched forward on `x` (`[batch][c][h][w]`, `batch ≤ stride`); returns the output
     /// feature-major `[out][stride]` (padding lanes zero).
     pub fn forward<'a, T: Real>(
@@ -214,59 +276,88 @@ impl Cnn {
         ws: &'a mut CnnWork<T>,
     ) -> &'a [T] {
         ws.batch = batch;
-        let nl = self.convs.len() + self.dense.len();
-        ws.outs.resize_with(nl, Vec::new);
-        ws.cols.resize_with(self.convs.len(), Vec::new);
-        for (l, c) in self.convs.iter().enumerate() {
-            let (kk, hw) = (c.cin * c.k * c.k, c.hout * c.wout);
-            let (before, rest) = ws.outs.split_at_mut(l);
-            let input: &[T] = if l == 0 { x } else { &before[l - 1] };
-            let out = &mut rest[0];
-            out.resize(batch * c.cout * hw, T::zero());
-            let cols = &mut ws.cols[l];
-            cols.resize(batch * kk * hw, T::zero());
-            let wv = view(&params[c.w..c.b], c.cout, kk);
-            for n in 0..batch {
-                let xin = &input[n * c.cin * c.hin * c.win..(n + 1) * c.cin * c.hin * c.win];
-                let col = &mut cols[n * kk * hw..(n + 1) * kk * hw];
-                im2col(c, xin, col);
-                let o = &mut out[n * c.cout * hw..(n + 1) * c.cout * hw];
-                for (oc, row) in o.chunks_exact_mut(hw).enumerate() {
-                    row.fill(params[c.b + oc]);
-                }
-                gemm(
-                    wv,
-                    view(col, kk, hw),
-                    T::one(),
-                    &mut view_mut(o, c.cout, hw),
-                );
-                relu(o);
+        let nc = self.convs.len();
+        ws.s2d.resize_with(nc, Vec::new);
+        ws.wk.resize_with(nc, Vec::new);
+        ws.outs.resize_with(self.dense.len(), Vec::new);
+        if let Some(c0) = self.convs.first() {
+            let d = self.input_dim();
+            let s0 = &mut ws.s2d[0];
+            s0.resize(batch * c0.s_len, T::zero());
+            let (ci, h, w) = self.input;
+            for (xs, dst) in x[..batch * d]
+                .chunks_exact(d)
+                .zip(s0.chunks_exact_mut(c0.s_len))
+            {
+                runs(Some(c0), (ci, h, w), (h * w, w), |r| r.copy(xs, dst, |v| v));
             }
         }
-        let nc = self.convs.len();
+        for (l, c) in self.convs.iter().enumerate() {
+            let wk = &mut ws.wk[l];
+            wk.clear();
+            wk.resize(c.kb * c.kb * c.cout * c.cb, T::zero());
+            for (v, &m) in params[c.w..c.b].iter().zip(&c.wmap) {
+                wk[m as usize] = *v;
+            }
+            let next_len = self.next_len(l);
+            let (cur, rest) = ws.s2d.split_at_mut(l + 1);
+            let next = match rest.first_mut() {
+                Some(s) => s,
+                None => &mut ws.flat,
+            };
+            next.resize(batch * next_len, T::zero());
+            let p = c.positions();
+            ws.y.resize(c.cout * p, T::zero());
+            let bias = &params[c.b..c.b + c.cout];
+            for (xin, dst) in cur[l]
+                .chunks_exact(c.s_len)
+                .zip(next.chunks_exact_mut(next_len))
+                .take(batch)
+            {
+                for o in 0..c.kb * c.kb {
+                    matmul(
+                        MatMut::rows(&mut ws.y, c.cout, p),
+                        o > 0,
+                        Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
+                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                    );
+                }
+                let y = &ws.y;
+                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb), |r| {
+                    let b = bias[r.ch];
+                    r.copy(y, dst, |v| (v + b).max(T::zero()));
+                });
+            }
+        }
+        let nd = self.dense.len();
         for (j, d) in self.dense.iter().enumerate() {
-            let l = nc + j;
-            let (before, rest) = ws.outs.split_at_mut(l);
-            let input: &[T] = if l == 0 { x } else { &before[l - 1] };
+            let (before, rest) = ws.outs.split_at_mut(j);
+            let input: &[T] = match before.last() {
+                Some(o) => o,
+                None if nc > 0 => &ws.flat,
+                None => x,
+            };
             let out = &mut rest[0];
             out.resize(batch * d.nout, T::zero());
-            for row in out.chunks_exact_mut(d.nout) {
-                row.copy_from_slice(&params[d.b..d.b + d.nout]);
-            }
             // y = x Wᵀ + b: [batch][in] × [in][out].
-            let wt = view(&params[d.w..d.b], d.nout, d.nin).reversed_axes();
-            gemm(
-                view(&input[..batch * d.nin], batch, d.nin),
-                wt,
-                T::one(),
-                &mut view_mut(out, batch, d.nout),
+            matmul(
+                MatMut::rows(out, batch, d.nout),
+                false,
+                Mat::rows(input, batch, d.nin),
+                Mat::rows(&params[d.w..d.b], d.nout, d.nin).t(),
             );
-            if j + 1 < self.dense.len() {
-                relu(out);
+            let bias = &params[d.b..d.b + d.nout];
+            for row in out.chunks_exact_mut(d.nout) {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    *v = *v + *b;
+                    if j + 1 < nd {
+                        *v = v.max(T::zero());
+                    }
+                }
             }
         }
         let na = self.output_dim();
-        let last = &ws.outs[nl - 1];
+        let last = &ws.outs[nd - 1];
         ws.out_fm.clear();
         ws.out_fm.resize(na * stride, T::zero());
         for n in 0..batch {
@@ -302,17 +393,20 @@ impl Cnn {
         }
         for j in (0..self.dense.len()).rev() {
             let d = &self.dense[j];
-            let l = nc + j;
-            let input: &[T] = if l == 0 { x } else { &ws.outs[l - 1] };
+            let input: &[T] = match j.checked_sub(1) {
+                Some(i) => &ws.outs[i],
+                None if nc > 0 => &ws.flat,
+                None => x,
+            };
             let input = &input[..batch * d.nin];
             // dW = deltaᵀ x: [out][batch] × [batch][in]; db = Σ_n delta.
             {
                 let (gw, gb) = grad[d.w..d.b + d.nout].split_at_mut(d.nout * d.nin);
-                gemm(
-                    view(&ws.delta, batch, d.nout).reversed_axes(),
-                    view(input, batch, d.nin),
-                    T::zero(),
-                    &mut view_mut(gw, d.nout, d.nin),
+                matmul(
+                    MatMut::rows(gw, d.nout, d.nin),
+                    false,
+                    Mat::rows(&ws.delta, batch, d.nout).t(),
+                    Mat::rows(input, batch, d.nin),
                 );
                 for row in ws.delta.chunks_exact(d.nout) {
                     for (g, v) in gb.iter_mut().zip(row) {
@@ -320,70 +414,147 @@ impl Cnn {
                     }
                 }
             }
-            if l == 0 {
+            if j == 0 && nc == 0 {
                 return;
             }
             // dx = delta W: [batch][out] × [out][in], then ReLU' of the input.
             ws.delta_prev.clear();
             ws.delta_prev.resize(batch * d.nin, T::zero());
-            gemm(
-                view(&ws.delta, batch, d.nout),
-                view(&params[d.w..d.b], d.nout, d.nin),
-                T::zero(),
-                &mut view_mut(&mut ws.delta_prev, batch, d.nin),
+            matmul(
+                MatMut::rows(&mut ws.delta_prev, batch, d.nin),
+                false,
+                Mat::rows(&ws.delta, batch, d.nout),
+                Mat::rows(&params[d.w..d.b], d.nout, d.nin),
             );
             relu_grad(&mut ws.delta_prev, input);
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
+        // Now delta is dL/d(next layer's input) of the last conv, masked by its ReLU.
         for l in (0..nc).rev() {
             let c = &self.convs[l];
-            let (kk, hw) = (c.cin * c.k * c.k, c.hout * c.wout);
-            let insz = c.cin * c.hin * c.win;
-            {
-                let (gw, gb) = grad[c.w..c.b + c.cout].split_at_mut(c.cout * kk);
-                for n in 0..batch {
-                    let dl = &ws.delta[n * c.cout * hw..(n + 1) * c.cout * hw];
-                    let col = &ws.cols[l][n * kk * hw..(n + 1) * kk * hw];
-                    // dW += dOut colsᵀ: [cout][hw] × [hw][kk].
-                    gemm(
-                        view(dl, c.cout, hw),
-                        view(col, kk, hw).reversed_axes(),
-                        T::one(),
-                        &mut view_mut(gw, c.cout, kk),
+            let (p, next_len, nk) = (c.positions(), self.next_len(l), c.kb * c.kb);
+            ws.dwk.clear();
+            ws.dwk.resize(nk * c.cout * c.cb, T::zero());
+            ws.y.resize(c.cout * p, T::zero());
+            if l > 0 {
+                ws.delta_prev.clear();
+                ws.delta_prev.resize(batch * c.s_len, T::zero());
+            }
+            let wk = &ws.wk[l];
+            for n in 0..batch {
+                let dn = &ws.delta[n * next_len..(n + 1) * next_len];
+                let dyn_ = &mut ws.y;
+                dyn_.fill(T::zero());
+                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb), |r| {
+                    r.gather_back(dn, dyn_)
+                });
+                for (co, row) in ws.y.chunks_exact(p).enumerate() {
+                    grad[c.b + co] = grad[c.b + co] + row.iter().copied().sum::<T>();
+                }
+                let xin = &ws.s2d[l][n * c.s_len..(n + 1) * c.s_len];
+                for o in 0..nk {
+                    // dW'[o] += dY · X_oᵀ: [cout][p] × [p][cb].
+                    matmul(
+                        MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cout, c.cb, c.cb),
+                        true,
+                        Mat::rows(&ws.y, c.cout, p),
+                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1).t(),
                     );
-                    for (oc, row) in dl.chunks_exact(hw).enumerate() {
-                        gb[oc] = gb[oc] + row.iter().copied().fold(T::zero(), |a, b| a + b);
+                }
+                if l > 0 {
+                    let dx = &mut ws.delta_prev[n * c.s_len..(n + 1) * c.s_len];
+                    for o in 0..nk {
+                        // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
+                        matmul(
+                            MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
+                            true,
+                            Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
+                            Mat::rows(&ws.y, c.cout, p),
+                        );
                     }
                 }
+            }
+            for (g, &m) in grad[c.w..c.b].iter_mut().zip(&c.wmap) {
+                *g = ws.dwk[m as usize];
             }
             if l == 0 {
                 return;
             }
-            let input = &ws.outs[l - 1];
-            ws.delta_prev.clear();
-            ws.delta_prev.resize(batch * insz, T::zero());
-            ws.dcols.resize(kk * hw, T::zero());
-            let wv = view(&params[c.w..c.b], c.cout, kk);
-            for n in 0..batch {
-                let dl = &ws.delta[n * c.cout * hw..(n + 1) * c.cout * hw];
-                // dcols = Wᵀ dOut: [kk][cout] × [cout][hw]; then col2im.
-                gemm(
-                    wv.reversed_axes(),
-                    view(dl, c.cout, hw),
-                    T::zero(),
-                    &mut view_mut(&mut ws.dcols, kk, hw),
-                );
-                col2im(c, &ws.dcols, &mut ws.delta_prev[n * insz..(n + 1) * insz]);
-            }
-            relu_grad(&mut ws.delta_prev, &input[..batch * insz]);
+            relu_grad(&mut ws.delta_prev, &ws.s2d[l][..batch * c.s_len]);
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
     }
 }
 
-fn relu<T: Real>(v: &mut [T]) {
-    for x in v {
-        *x = x.max(T::zero());
+/// A run of elements of one activation channel that the next layer reads: `len` elements
+/// from `src` in steps of `step` in the map, to `to..to + len` in the next layer's input.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    ch: usize,
+    src: usize,
+    step: usize,
+    to: usize,
+    len: usize,
+}
+
+impl Run {
+    /// `dst[to + i] = f(src[src + i·step])` over the run.
+    fn copy<T: Copy>(self, src: &[T], dst: &mut [T], f: impl Fn(T) -> T) {
+        let from = src[self.src..].iter().step_by(self.step);
+        for (d, v) in dst[self.to..self.to + self.len].iter_mut().zip(from) {
+            *d = f(*v);
+        }
+    }
+    /// The adjoint of [`Run::copy`] without `f`: `map[src + i·step] = next[to + i]`.
+    fn gather_back<T: Copy>(self, next: &[T], map: &mut [T]) {
+        let to = map[self.src..].iter_mut().step_by(self.step);
+        for (m, v) in to.zip(&next[self.to..self.to + self.len]) {
+            *m = *v;
+        }
+    }
+}
+
+/// The runs of a `(chans, h, w)` activation map (channel and row pitch `pitch`, unit column
+/// step) that the next layer reads, as they land in its per-sample input: the
+/// space-to-depth input of `next`, or the C-major flatten when `next` is `None`.
+fn runs(
+    next: Option<&Conv>,
+    (chans, h, w): (usize, usize, usize),
+    (cp, rp): (usize, usize),
+    mut f: impl FnMut(Run),
+) {
+    match next {
+        None => {
+            for ch in 0..chans {
+                for y in 0..h {
+                    f(Run {
+                        ch,
+                        src: ch * cp + y * rp,
+                        step: 1,
+                        to: (ch * h + y) * w,
+                        len: w,
+                    });
+                }
+            }
+        }
+        Some(c) => {
+            let (s, plane) = (c.s, c.plane());
+            let (hmax, wmax) = (h.min(c.hb * s), w.min(c.wb * s));
+            for ch in 0..chans {
+                for y in 0..hmax {
+                    let (by, dy) = (y / s, y % s);
+                    for dx in 0..s.min(wmax) {
+                        f(Run {
+                            ch,
+                            src: ch * cp + y * rp + dx,
+                            step: s,
+                            to: ((ch * s + dy) * s + dx) * plane + by * c.wb,
+                            len: (wmax - dx).div_ceil(s),
+                        });
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -391,44 +562,6 @@ fn relu_grad<T: Real>(d: &mut [T], activation: &[T]) {
     for (g, a) in d.iter_mut().zip(activation) {
         if *a <= T::zero() {
             *g = T::zero();
-        }
-    }
-}
-
-/// `x` (`[cin][hin][win]`) to columns `[cin·k·k][hout·wout]`.
-fn im2col<T: Real>(c: &Conv, x: &[T], col: &mut [T]) {
-    let hw = c.hout * c.wout;
-    for ci in 0..c.cin {
-        for ky in 0..c.k {
-            for kx in 0..c.k {
-                let row = ((ci * c.k + ky) * c.k + kx) * hw;
-                for oy in 0..c.hout {
-                    let src = (ci * c.hin + oy * c.s + ky) * c.win + kx;
-                    let dst = row + oy * c.wout;
-                    for ox in 0..c.wout {
-                        col[dst + ox] = x[src + ox * c.s];
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Adds columns back onto the input gradient (the adjoint of [`im2col`]).
-fn col2im<T: Real>(c: &Conv, col: &[T], dx: &mut [T]) {
-    let hw = c.hout * c.wout;
-    for ci in 0..c.cin {
-        for ky in 0..c.k {
-            for kx in 0..c.k {
-                let row = ((ci * c.k + ky) * c.k + kx) * hw;
-                for oy in 0..c.hout {
-                    let dst = (ci * c.hin + oy * c.s + ky) * c.win + kx;
-                    let src = row + oy * c.wout;
-                    for ox in 0..c.wout {
-                        dx[dst + ox * c.s] = dx[dst + ox * c.s] + col[src + ox];
-                    }
-                }
-            }
         }
     }
 }

@@ -9,6 +9,7 @@
 
 mod adam;
 mod cnn;
+mod matmul;
 
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
