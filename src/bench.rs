@@ -293,14 +293,41 @@ fn run_peer(script: &std::path::Path, args: &[&str], key: &str) -> Result<f64, S
         .ok_or_else(|| format!("peer JSON has no {key}"))
 }
 
-/// Runs `scripts/peer_cnn_update.py --net nature` (PyTorch CPU, one thread) if possible.
-pub fn bench_peer_cnn() -> Result<f64, String> {
+/// Runs `scripts/peer_cnn_update.py` (PyTorch CPU, one thread) on the Nature (`nature`) or
+/// the small network at batch 128, if possible.
+pub fn bench_peer_cnn(nature: bool) -> Result<f64, String> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_cnn_update.py");
+    let net = if nature { "nature" } else { "small" };
     run_peer(
         &script,
-        &["--net", "nature", "--batch", "128", "--reps", "3"],
+        &["--net", net, "--batch", "128", "--reps", "3"],
         "ms_per_update",
     )
+}
+
+/// maces vs PyTorch CPU on one CNN update, measured in `rounds` alternating rounds so that
+/// both see the same machine load: the medians of (maces ms, peer ms) and each round's ratio.
+pub fn compare_cnn_update(nature: bool, rounds: usize) -> (f64, Result<f64, String>, Vec<f64>) {
+    let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let mut failure = None;
+    for _ in 0..rounds.max(1) {
+        let m = bench_cnn_update(nature, 128, 3);
+        ours.push(m);
+        if failure.is_none() {
+            match bench_peer_cnn(nature) {
+                Ok(p) => {
+                    theirs.push(p);
+                    ratios.push(m / p);
+                }
+                Err(e) => failure = Some(e),
+            }
+        }
+    }
+    let peer = match failure {
+        Some(e) => Err(e),
+        None => Ok(quantile(&theirs, 0.5)),
+    };
+    (quantile(&ours, 0.5), peer, ratios)
 }
 
 /// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found
@@ -331,7 +358,11 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
     let cnn_nature_ms = bench_cnn_update(true, 128, if quick { 1 } else { 3 });
-    let peer_cnn_nature_ms = if peer { bench_peer_cnn().ok() } else { None };
+    let peer_cnn_nature_ms = if peer {
+        bench_peer_cnn(true).ok()
+    } else {
+        None
+    };
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized =
         Replay::new(20_000, 4, DqnConfig::thesis_cartpole(true).per).memory_bytes();

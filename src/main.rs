@@ -302,6 +302,7 @@ fn main() -> Result<()> {
         Command::Bench {
             only: Some(part),
             quick,
+            no_peer,
             ..
         } => {
             let scale = if quick { 1 } else { 10 };
@@ -318,14 +319,30 @@ fn main() -> Result<()> {
                     "{:.0} frames/s",
                     maces::bench::bench_render(20_000 * scale as usize, 5)
                 ),
-                "cnn-small" => println!(
-                    "{:.2} ms/update (batch 128)",
-                    maces::bench::bench_cnn_update(false, 128, 5)
-                ),
-                "cnn-nature" => println!(
-                    "{:.2} ms/update (batch 128)",
-                    maces::bench::bench_cnn_update(true, 128, 3)
-                ),
+                "cnn-small" | "cnn-nature" => {
+                    let nature = part == "cnn-nature";
+                    if no_peer {
+                        println!(
+                            "{:.2} ms/update (batch 128)",
+                            maces::bench::bench_cnn_update(nature, 128, 5)
+                        );
+                    } else {
+                        let rounds = if quick { 1 } else { 5 };
+                        let (ours, peer, ratios) = maces::bench::compare_cnn_update(nature, rounds);
+                        print!("{ours:.2} ms/update (batch 128, median of {rounds} rounds)");
+                        match peer {
+                            Ok(p) => {
+                                let r: Vec<String> =
+                                    ratios.iter().map(|r| format!("{r:.2}")).collect();
+                                println!(
+                                    "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
+                                    r.join(" ")
+                                );
+                            }
+                            Err(e) => println!("; PyTorch peer not run: {e}"),
+                        }
+                    }
+                }
                 "focused-round" => println!(
                     "{:.1} µs/round",
                     maces::bench::bench_focused_round(20 * scale as usize, false)

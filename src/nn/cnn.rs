@@ -5,12 +5,21 @@
 //! convolution (`kb = ⌈k/s⌉`, kernel zero-padded to `kb·s`) on `(c·s², hb, wb)`. A stride-1
 //! convolution on a row-major image, computed at every column of the full width `wb`, needs
 //! for kernel offset `(by, bx)` exactly the image shifted by `by·wb + bx`: a strided matrix
-//! view, no copy. So a layer is `kb²` gemms of `[cout][c·s²] × [c·s²][hout·wb]` per sample
-//! straight on its input, the `kb - 1` extra columns per row are computed and dropped, and
-//! bias + ReLU are applied while the output is scattered into the next layer's
-//! space-to-depth input (or the flatten). The backward pass runs the same views transposed.
-//! Measured (`maces bench --only cnn-nature`, batch 128, one thread): the copy-based im2col
-//! it replaced spent a quarter of the update in im2col alone.
+//! view, no copy. So a layer is `kb²` gemms `[cout][c·s²] × [c·s²][positions]` per sample
+//! straight on its input (the `kb - 1` extra columns per row, and a few positions that
+//! round the count up to whole 16-lane vectors, are computed and dropped), and bias + ReLU
+//! are applied while the output is scattered into the next layer's space-to-depth input (or
+//! the flatten). The backward pass runs the same views transposed.
+//!
+//! Why not the textbook im2col: copying every window (`k²/s²` times the input: 4× for the
+//! Nature net's first two layers, 9× for the third) into a column matrix that gemm then
+//! packs again cost a quarter of the update. Measured with `maces bench --only cnn-nature`
+//! (batch 128, one thread, same machine): 265 ms per update with per-sample im2col +
+//! `matrixmultiply`, about 150 ms with this scheme (see README for the figure against
+//! PyTorch). Rounding the positions up to a multiple of 16 lets gemm skip packing the input
+//! view when there are at most 48 output channels (small net: 42 → 36 ms). A
+//! position-major output (`[position][channel]`) was tried: no gain on the Nature net,
+//! 1.3× slower on the small one, so it was dropped.
 //!
 //! Invariant: parameters are one flat vector in PyTorch order (per conv layer
 //! `W[out][in][kh][kw]` then `b`, then per dense layer `W[out][in]` then `b`); the input is
@@ -45,8 +54,10 @@ struct Conv {
     cb: usize,
     hb: usize,
     wb: usize,
-    /// Per-sample length of the space-to-depth input: the grid plus `kb - 1` so that every
-    /// shifted view stays inside.
+    /// Output positions computed per channel (≥ `hout·wb`; the extra ones are dropped).
+    p: usize,
+    /// Per-sample length of the space-to-depth input: the grid plus room for every shifted
+    /// view of `p` positions.
     s_len: usize,
     w: usize,
     b: usize,
@@ -61,6 +72,12 @@ impl Conv {
         let kb = k.div_ceil(s);
         let (hb, wb) = (hout + kb - 1, wout + kb - 1);
         let cb = cin * s * s;
+        // Positions computed per channel: the full width, rounded up to whole 16-lane vectors
+        // where the grid leaves room, so gemm can read the input view unpacked.
+        let p = match (hout * wb).next_multiple_of(16) {
+            r if r <= hb * wb => r,
+            _ => hout * wb,
+        };
         Conv {
             cin,
             cout: cs.out,
@@ -72,7 +89,8 @@ impl Conv {
             cb,
             hb,
             wb,
-            s_len: cb * hb * wb + kb - 1,
+            p,
+            s_len: cb * hb * wb + kb - 1 + (p - hout * wb),
             w: at,
             b: at + cs.out * cin * k * k,
             wmap: Vec::new(),
@@ -84,7 +102,7 @@ impl Conv {
     }
     /// Output positions computed per channel (full width).
     fn positions(&self) -> usize {
-        self.hout * self.wb
+        self.p
     }
     /// Elements per space-to-depth channel.
     fn plane(&self) -> usize {
@@ -280,18 +298,6 @@ impl Cnn {
         ws.s2d.resize_with(nc, Vec::new);
         ws.wk.resize_with(nc, Vec::new);
         ws.outs.resize_with(self.dense.len(), Vec::new);
-        if let Some(c0) = self.convs.first() {
-            let d = self.input_dim();
-            let s0 = &mut ws.s2d[0];
-            s0.resize(batch * c0.s_len, T::zero());
-            let (ci, h, w) = self.input;
-            for (xs, dst) in x[..batch * d]
-                .chunks_exact(d)
-                .zip(s0.chunks_exact_mut(c0.s_len))
-            {
-                runs(Some(c0), (ci, h, w), (h * w, w), |r| r.copy(xs, dst, |v| v));
-            }
-        }
         for (l, c) in self.convs.iter().enumerate() {
             let wk = &mut ws.wk[l];
             wk.clear();
@@ -299,30 +305,40 @@ impl Cnn {
             for (v, &m) in params[c.w..c.b].iter().zip(&c.wmap) {
                 wk[m as usize] = *v;
             }
-            let next_len = self.next_len(l);
-            let (cur, rest) = ws.s2d.split_at_mut(l + 1);
-            let next = match rest.first_mut() {
-                Some(s) => s,
-                None => &mut ws.flat,
-            };
-            next.resize(batch * next_len, T::zero());
-            let p = c.positions();
-            ws.y.resize(c.cout * p, T::zero());
-            let bias = &params[c.b..c.b + c.cout];
-            for (xin, dst) in cur[l]
-                .chunks_exact(c.s_len)
-                .zip(next.chunks_exact_mut(next_len))
-                .take(batch)
-            {
+            ws.s2d[l].resize(batch * c.s_len, T::zero());
+        }
+        if nc > 0 {
+            ws.flat.resize(batch * self.dense[0].nin, T::zero());
+        }
+        // Sample by sample through all conv layers, so that each layer reads the input the
+        // previous one has just written while it is still in cache.
+        let (ci, h, w) = self.input;
+        let d = self.input_dim();
+        for n in 0..batch {
+            for (l, c) in self.convs.iter().enumerate() {
+                let next_len = self.next_len(l);
+                let (cur, rest) = ws.s2d.split_at_mut(l + 1);
+                let xin = &mut cur[l][n * c.s_len..(n + 1) * c.s_len];
+                if l == 0 {
+                    let xs = &x[n * d..(n + 1) * d];
+                    runs(Some(c), (ci, h, w), (h * w, w), |r| r.copy(xs, xin, |v| v));
+                }
+                let next = match rest.first_mut() {
+                    Some(s) => s,
+                    None => &mut ws.flat,
+                };
+                let dst = &mut next[n * next_len..(n + 1) * next_len];
+                let p = c.positions();
+                ws.y.resize(c.cout * p, T::zero());
                 for o in 0..c.kb * c.kb {
                     matmul(
                         MatMut::rows(&mut ws.y, c.cout, p),
                         o > 0,
-                        Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
+                        Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
                         Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
                     );
                 }
-                let y = &ws.y;
+                let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
                 runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb), |r| {
                     let b = bias[r.ch];
                     r.copy(y, dst, |v| (v + b).max(T::zero()));
