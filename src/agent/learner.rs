@@ -104,12 +104,12 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
         let na = self.net.output_dim();
         let qt = self
             .net
-            .forward(&self.target, b.s2, n, stride, &mut self.acts_t);
+            .forward_no_grad(&self.target, b.s2, n, stride, &mut self.acts_t);
         self.a_star.clear();
         if self.double {
             let qo = self
                 .net
-                .forward(&self.online, b.s2, n, stride, &mut self.acts_s2);
+                .forward_no_grad(&self.online, b.s2, n, stride, &mut self.acts_s2);
             for k in 0..n {
                 self.a_star.push(argmax_strided(qo, k, stride, na));
             }

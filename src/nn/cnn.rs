@@ -150,6 +150,8 @@ pub struct Cnn {
 #[derive(Debug, Clone, Default)]
 pub struct CnnWork<T> {
     batch: usize,
+    /// Whether the last forward kept every sample's conv inputs (needed by backward).
+    kept: bool,
     /// Per conv layer its input in space-to-depth form, `[sample][s_len]`. Places no
     /// activation maps to are never written, so they stay zero.
     s2d: Vec<Vec<T>>,
@@ -293,7 +295,34 @@ impl Cnn {
         stride: usize,
         ws: &'a mut CnnWork<T>,
     ) -> &'a [T] {
+        self.forward_inner(params, x, batch, stride, ws, true)
+    }
+
+    /// [`Cnn::forward`] that keeps only one sample's conv inputs (no backward may follow):
+    /// the workspace stays in cache.
+    pub fn forward_no_grad<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut CnnWork<T>,
+    ) -> &'a [T] {
+        self.forward_inner(params, x, batch, stride, ws, false)
+    }
+
+    fn forward_inner<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut CnnWork<T>,
+        keep: bool,
+    ) -> &'a [T] {
         ws.batch = batch;
+        ws.kept = keep;
+        let slots = if keep { batch } else { 1 };
         let nc = self.convs.len();
         ws.s2d.resize_with(nc, Vec::new);
         ws.wk.resize_with(nc, Vec::new);
@@ -305,7 +334,7 @@ impl Cnn {
             for (v, &m) in params[c.w..c.b].iter().zip(&c.wmap) {
                 wk[m as usize] = *v;
             }
-            ws.s2d[l].resize(batch * c.s_len, T::zero());
+            ws.s2d[l].resize(slots * c.s_len, T::zero());
         }
         if nc > 0 {
             ws.flat.resize(batch * self.dense[0].nin, T::zero());
@@ -318,16 +347,18 @@ impl Cnn {
             for (l, c) in self.convs.iter().enumerate() {
                 let next_len = self.next_len(l);
                 let (cur, rest) = ws.s2d.split_at_mut(l + 1);
-                let xin = &mut cur[l][n * c.s_len..(n + 1) * c.s_len];
+                let slot = if keep { n } else { 0 };
+                let xin = &mut cur[l][slot * c.s_len..(slot + 1) * c.s_len];
                 if l == 0 {
                     let xs = &x[n * d..(n + 1) * d];
-                    runs(Some(c), (ci, h, w), (h * w, w), |r| r.copy(xs, xin, |v| v));
+                    runs(Some(c), (ci, h, w), (h * w, w, 1), |r| {
+                        r.copy(xs, xin, |v| v)
+                    });
                 }
-                let next = match rest.first_mut() {
-                    Some(s) => s,
-                    None => &mut ws.flat,
+                let dst = match rest.first_mut() {
+                    Some(s) => &mut s[slot * next_len..(slot + 1) * next_len],
+                    None => &mut ws.flat[n * next_len..(n + 1) * next_len],
                 };
-                let dst = &mut next[n * next_len..(n + 1) * next_len];
                 let p = c.positions();
                 ws.y.resize(c.cout * p, T::zero());
                 for o in 0..c.kb * c.kb {
@@ -339,7 +370,7 @@ impl Cnn {
                     );
                 }
                 let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
-                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb), |r| {
+                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb, 1), |r| {
                     let b = bias[r.ch];
                     r.copy(y, dst, |v| (v + b).max(T::zero()));
                 });
@@ -395,6 +426,10 @@ impl Cnn {
         stride: usize,
         grad: &mut [T],
     ) {
+        assert!(
+            ws.kept,
+            "Cnn::backward needs a forward pass that kept its inputs"
+        );
         let batch = ws.batch;
         let nc = self.convs.len();
         let na = self.output_dim();
@@ -458,23 +493,27 @@ impl Cnn {
             }
             let wk = &ws.wk[l];
             for n in 0..batch {
+                // dY position-major `[p][cout]`: then gemm packs neither X_o nor dY below.
                 let dn = &ws.delta[n * next_len..(n + 1) * next_len];
                 let dyn_ = &mut ws.y;
                 dyn_.fill(T::zero());
-                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb), |r| {
+                let pitch = (1, c.wb * c.cout, c.cout);
+                runs(self.convs.get(l + 1), c.out_shape(), pitch, |r| {
                     r.gather_back(dn, dyn_)
                 });
-                for (co, row) in ws.y.chunks_exact(p).enumerate() {
-                    grad[c.b + co] = grad[c.b + co] + row.iter().copied().sum::<T>();
+                for row in ws.y.chunks_exact(c.cout) {
+                    for (g, v) in grad[c.b..c.b + c.cout].iter_mut().zip(row) {
+                        *g = *g + *v;
+                    }
                 }
                 let xin = &ws.s2d[l][n * c.s_len..(n + 1) * c.s_len];
                 for o in 0..nk {
-                    // dW'[o] += dY · X_oᵀ: [cout][p] × [p][cb].
+                    // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
                     matmul(
-                        MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cout, c.cb, c.cb),
+                        MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
                         true,
-                        Mat::rows(&ws.y, c.cout, p),
-                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1).t(),
+                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                        Mat::rows(&ws.y, p, c.cout),
                     );
                 }
                 if l > 0 {
@@ -485,13 +524,17 @@ impl Cnn {
                             MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
                             true,
                             Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
-                            Mat::rows(&ws.y, c.cout, p),
+                            Mat::rows(&ws.y, p, c.cout).t(),
                         );
                     }
                 }
             }
+            // dwk holds each offset's dW'ᵀ, `[kb²][cb][cout]`; wmap indexes `[kb²][cout][cb]`.
+            let (co_n, cb_n) = (c.cout, c.cb);
             for (g, &m) in grad[c.w..c.b].iter_mut().zip(&c.wmap) {
-                *g = ws.dwk[m as usize];
+                let m = m as usize;
+                let (o, co, ch) = (m / (co_n * cb_n), m / cb_n % co_n, m % cb_n);
+                *g = ws.dwk[(o * cb_n + ch) * co_n + co];
             }
             if l == 0 {
                 return;
@@ -515,10 +558,23 @@ struct Run {
 
 impl Run {
     /// `dst[to + i] = f(src[src + i·step])` over the run.
+    #[inline(always)]
     fn copy<T: Copy>(self, src: &[T], dst: &mut [T], f: impl Fn(T) -> T) {
-        let from = src[self.src..].iter().step_by(self.step);
-        for (d, v) in dst[self.to..self.to + self.len].iter_mut().zip(from) {
-            *d = f(*v);
+        if self.len == 0 {
+            return;
+        }
+        let from = &src[self.src..self.src + (self.len - 1) * self.step + 1];
+        let to = &mut dst[self.to..self.to + self.len];
+        // Constant steps (the strides in use) let the compiler unroll and vectorize.
+        match self.step {
+            1 => strided::<T, 1>(from, to, f),
+            2 => strided::<T, 2>(from, to, f),
+            4 => strided::<T, 4>(from, to, f),
+            _ => {
+                for (d, v) in to.iter_mut().zip(from.iter().step_by(self.step)) {
+                    *d = f(*v);
+                }
+            }
         }
     }
     /// The adjoint of [`Run::copy`] without `f`: `map[src + i·step] = next[to + i]`.
@@ -530,13 +586,25 @@ impl Run {
     }
 }
 
-/// The runs of a `(chans, h, w)` activation map (channel and row pitch `pitch`, unit column
-/// step) that the next layer reads, as they land in its per-sample input: the
+/// `to[i] = f(from[i·S])`; `from` holds exactly `(to.len() - 1)·S + 1` elements.
+#[inline(always)]
+fn strided<T: Copy, const S: usize>(from: &[T], to: &mut [T], f: impl Fn(T) -> T) {
+    let n = to.len();
+    let (head, last) = to.split_at_mut(n - 1);
+    for (d, chunk) in head.iter_mut().zip(from.chunks_exact(S)) {
+        *d = f(chunk[0]);
+    }
+    last[0] = f(from[(n - 1) * S]);
+}
+
+/// The runs of a `(chans, h, w)` activation map (channel, row and column pitch `pitch`) that
+/// the next layer reads, as they land in its per-sample input: the
 /// space-to-depth input of `next`, or the C-major flatten when `next` is `None`.
+#[inline(always)]
 fn runs(
     next: Option<&Conv>,
     (chans, h, w): (usize, usize, usize),
-    (cp, rp): (usize, usize),
+    (cp, rp, xp): (usize, usize, usize),
     mut f: impl FnMut(Run),
 ) {
     match next {
@@ -546,7 +614,7 @@ fn runs(
                     f(Run {
                         ch,
                         src: ch * cp + y * rp,
-                        step: 1,
+                        step: xp,
                         to: (ch * h + y) * w,
                         len: w,
                     });
@@ -562,8 +630,8 @@ fn runs(
                     for dx in 0..s.min(wmax) {
                         f(Run {
                             ch,
-                            src: ch * cp + y * rp + dx,
-                            step: s,
+                            src: ch * cp + y * rp + dx * xp,
+                            step: s * xp,
                             to: ((ch * s + dy) * s + dx) * plane + by * c.wb,
                             len: (wmax - dx).div_ceil(s),
                         });

@@ -48,6 +48,17 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
         stride: usize,
         ws: &'a mut Self::Work,
     ) -> &'a [T];
+    /// Batched forward after which no backward pass follows (the workspace may keep less).
+    fn forward_no_grad<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut Self::Work,
+    ) -> &'a [T] {
+        self.forward(params, x, batch, stride, ws)
+    }
     /// Backward of the last forward through `ws`: gradient written to `grad`.
     fn backward(
         &self,
@@ -70,7 +81,12 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
         } else {
             (obs.to_vec(), LANES)
         };
-        argmax_strided(self.forward(params, &x, 1, stride, ws), 0, stride, na)
+        argmax_strided(
+            self.forward_no_grad(params, &x, 1, stride, ws),
+            0,
+            stride,
+            na,
+        )
     }
 }
 
@@ -138,6 +154,16 @@ impl<T: Real> QNet<T> for Cnn {
         ws: &'a mut CnnWork<T>,
     ) -> &'a [T] {
         Cnn::forward(self, params, x, batch, stride, ws)
+    }
+    fn forward_no_grad<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut CnnWork<T>,
+    ) -> &'a [T] {
+        Cnn::forward_no_grad(self, params, x, batch, stride, ws)
     }
     fn backward(
         &self,
@@ -209,6 +235,19 @@ impl<T: Real> QNet<T> for AnyNet {
         match self {
             AnyNet::Mlp(n) => QNet::forward(n, params, x, batch, stride, &mut ws.mlp),
             AnyNet::Cnn(n) => QNet::forward(n, params, x, batch, stride, &mut ws.cnn),
+        }
+    }
+    fn forward_no_grad<'a>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut AnyWork<T>,
+    ) -> &'a [T] {
+        match self {
+            AnyNet::Mlp(n) => QNet::forward_no_grad(n, params, x, batch, stride, &mut ws.mlp),
+            AnyNet::Cnn(n) => QNet::forward_no_grad(n, params, x, batch, stride, &mut ws.cnn),
         }
     }
     fn backward(
