@@ -334,6 +334,8 @@ impl Cnn {
             for (v, &m) in params[c.w..c.b].iter().zip(&c.wmap) {
                 wk[m as usize] = *v;
             }
+            // The first layer's input is rebuilt from `x` by the backward pass.
+            let slots = if l > 0 { slots } else { 1 };
             ws.s2d[l].resize(slots * c.s_len, T::zero());
         }
         if nc > 0 {
@@ -347,7 +349,11 @@ impl Cnn {
             for (l, c) in self.convs.iter().enumerate() {
                 let next_len = self.next_len(l);
                 let (cur, rest) = ws.s2d.split_at_mut(l + 1);
-                let slot = if keep { n } else { 0 };
+                let (slot, next_slot) = match keep {
+                    true if l > 0 => (n, n),
+                    true => (0, n),
+                    false => (0, 0),
+                };
                 let xin = &mut cur[l][slot * c.s_len..(slot + 1) * c.s_len];
                 if l == 0 {
                     let xs = &x[n * d..(n + 1) * d];
@@ -356,7 +362,7 @@ impl Cnn {
                     });
                 }
                 let dst = match rest.first_mut() {
-                    Some(s) => &mut s[slot * next_len..(slot + 1) * next_len],
+                    Some(s) => &mut s[next_slot * next_len..(next_slot + 1) * next_len],
                     None => &mut ws.flat[n * next_len..(n + 1) * next_len],
                 };
                 let p = c.positions();
@@ -506,7 +512,18 @@ impl Cnn {
                         *g = *g + *v;
                     }
                 }
-                let xin = &ws.s2d[l][n * c.s_len..(n + 1) * c.s_len];
+                let slot = if l == 0 {
+                    let (ci, h, w) = self.input;
+                    let d = self.input_dim();
+                    let (xs, buf) = (&x[n * d..(n + 1) * d], &mut ws.s2d[0][..c.s_len]);
+                    runs(Some(c), (ci, h, w), (h * w, w, 1), |r| {
+                        r.copy(xs, buf, |v| v)
+                    });
+                    0
+                } else {
+                    n
+                };
+                let xin = &ws.s2d[l][slot * c.s_len..(slot + 1) * c.s_len];
                 for o in 0..nk {
                     // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
                     matmul(
@@ -518,6 +535,7 @@ impl Cnn {
                 }
                 if l > 0 {
                     let dx = &mut ws.delta_prev[n * c.s_len..(n + 1) * c.s_len];
+                    let xin = &ws.s2d[l][n * c.s_len..(n + 1) * c.s_len];
                     for o in 0..nk {
                         // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
                         matmul(
@@ -527,6 +545,8 @@ impl Cnn {
                             Mat::rows(&ws.y, p, c.cout).t(),
                         );
                     }
+                    // ReLU' of this layer's input, while the sample is in cache.
+                    relu_grad(dx, xin);
                 }
             }
             // dwk holds each offset's dW'ᵀ, `[kb²][cb][cout]`; wmap indexes `[kb²][cout][cb]`.
@@ -539,7 +559,6 @@ impl Cnn {
             if l == 0 {
                 return;
             }
-            relu_grad(&mut ws.delta_prev, &ws.s2d[l][..batch * c.s_len]);
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
     }
