@@ -138,6 +138,7 @@ enum RawTarget {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawAgent {
+    #[serde(default)]
     hidden: Vec<u64>,
     lr: f64,
     gamma: f64,
@@ -576,12 +577,21 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         max_steps,
         "an integer ≥ 1",
     )?;
-    c.ensure(
-        !a.hidden.is_empty(),
-        "agent.hidden",
-        "[]",
-        "one or more layer sizes, e.g. [16, 8]",
-    )?;
+    if a.network == Network::Mlp {
+        c.ensure(
+            !a.hidden.is_empty(),
+            "agent.hidden",
+            format!("{:?}", a.hidden),
+            "one or more layer sizes, e.g. [16, 8] (required by network = \"mlp\")",
+        )?;
+    } else {
+        c.ensure(
+            a.hidden.is_empty(),
+            "agent.hidden",
+            format!("{:?}", a.hidden),
+            "absent: the CNNs have fixed layers (it applies to network = \"mlp\" only)",
+        )?;
+    }
     for (i, h) in a.hidden.iter().enumerate() {
         c.ensure(
             (1..=4096).contains(h),
@@ -1068,6 +1078,25 @@ eps_decay_frames = 4000
         }
         let m = with("trials = 0", "");
         assert!(m.contains("trials") && m.contains('0'), "{m}");
+    }
+
+    #[test]
+    fn hidden_sizes_belong_to_the_mlp_only() {
+        let cnn = BASE
+            .replace("CartPole-v0", "FindTheGoal")
+            .replace("hidden = [16, 8]", "network = \"small_cnn\"");
+        let e = Experiment::parse(&cnn).unwrap();
+        assert_eq!(e.variants[0].agent.network, Network::SmallCnn);
+        let m = match Experiment::parse(&cnn.replace("[agent]", "[agent]\nhidden = [512]")) {
+            Ok(_) => panic!("hidden sizes accepted for a CNN"),
+            Err(e) => e.to_string(),
+        };
+        assert!(m.contains("agent.hidden") && m.contains("mlp"), "{m}");
+        let m = match Experiment::parse(&BASE.replace("hidden = [16, 8]\n", "")) {
+            Ok(_) => panic!("an MLP without hidden sizes accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(m.contains("agent.hidden"), "{m}");
     }
 
     #[test]
