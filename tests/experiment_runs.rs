@@ -1,37 +1,32 @@
 //! Whole-run properties: thread-count independence, kill-and-resume, bad-input messages,
 //! and that the shipped DQN learns CartPole.
 
+mod common;
+
 use maces::experiment::{Experiment, RunOptions, TrialResult, run_experiment};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SMALL: &str = r#"
+const SMALL: &str = concat!(
+    r#"
 name = "small"
 seed = 99
 trials = 6
-[env]
-id = "CartPole-v0"
 [goal]
 window = 5
 bound = 60.0
 max_episodes = 120
-[agent]
-hidden = [16, 8]
-lr = 1e-3
-gamma = 0.99
-batch_size = 32
-buffer_size = 5000
-eps_start = 1.0
-eps_final = 0.0
-eps_decay_frames = 2000
-[[variants]]
+"#,
+    cartpole_env_and_agent!(),
+    r#"[[variants]]
 name = "uniform"
 [[variants]]
 name = "per-fasterrl"
 compat = "fasterrl"
 agent.prioritized = true
-"#;
+"#
+);
 
 fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("maces-test-{tag}-{}", std::process::id()));

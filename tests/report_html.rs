@@ -1,30 +1,24 @@
 //! The report: built from a results folder (bad lines skipped and listed), rendered by
 //! headless Chromium with no console errors, a screenshot kept in target/test-output.
 
+mod common;
+
 use maces::experiment::{Experiment, RunOptions, run_experiment};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const CFG: &str = r#"
+const CFG: &str = concat!(
+    r#"
 name = "rep"
 seed = 3
 trials = 6
-[env]
-id = "CartPole-v0"
 [goal]
 window = 5
 bound = 60.0
 max_episodes = 60
-[agent]
-hidden = [16, 8]
-lr = 1e-3
-gamma = 0.99
-batch_size = 32
-buffer_size = 5000
-eps_start = 1.0
-eps_final = 0.0
-eps_decay_frames = 2000
-[[variants]]
+"#,
+    cartpole_env_and_agent!(),
+    r#"[[variants]]
 name = "dqn"
 thesis = { source = "Table 6.1", mean = 317.65, std = 176.64, failures = 0 }
 [[variants]]
@@ -35,7 +29,8 @@ trials = 3
 sharing.method = "focused"
 [[variants]]
 name = "never-run"
-"#;
+"#
+);
 
 fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("maces-report-{tag}-{}", std::process::id()));

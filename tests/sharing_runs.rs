@@ -1,33 +1,28 @@
 //! Multi-agent trials: determinism across thread counts, the completion-lag semantics,
 //! and that Focused ES really moves experiences between agents.
 
+mod common;
+
 use maces::experiment::{Experiment, RunOptions, TrialResult, run_experiment, run_trial};
 use std::path::PathBuf;
 
-const BASE: &str = r#"
+const BASE: &str = concat!(
+    r#"
 name = "share"
 seed = 5
 trials = 4
-[env]
-id = "CartPole-v0"
 [goal]
 window = 5
 bound = 60.0
 max_episodes = 60
-[agent]
-hidden = [16, 8]
-lr = 1e-3
-gamma = 0.99
-batch_size = 32
-buffer_size = 5000
-eps_start = 1.0
-eps_final = 0.0
-eps_decay_frames = 2000
-[agent.per]
+"#,
+    cartpole_env_and_agent!(),
+    r#"[agent.per]
 alpha = 0.6
 beta_start = 0.4
 beta_frames = 10000
-"#;
+"#
+);
 
 fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("maces-share-{tag}-{}", std::process::id()));
@@ -182,7 +177,6 @@ bound = 0.40
 max_episodes = 3
 [agent]
 network = "small_cnn"
-hidden = [8]
 lr = 2e-4
 gamma = 0.97
 batch_size = 4

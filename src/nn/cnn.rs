@@ -701,7 +701,13 @@ mod tests {
             kernel,
             stride,
         };
-        let net = Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap();
+        // 3×3/2: kernel padded to 4 and an input row of zeros added; 2×2/1: positions
+        // rounded up to 16. 4×4/2 on 11×11: the last input row and column are never read.
+        finite_difference_check(Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap());
+        finite_difference_check(Cnn::new((3, 11, 11), &[c(2, 4, 2), c(3, 3, 1)], &[], 2).unwrap());
+    }
+
+    fn finite_difference_check(net: Cnn) {
         let mut rng = Rng::new(3);
         let p: Vec<f64> = net.init(&mut rng);
         let batch = 3;
@@ -709,7 +715,8 @@ mod tests {
         let x: Vec<f64> = (0..batch * net.input_dim())
             .map(|_| rng.uniform_range(0.0, 1.0))
             .collect();
-        let a = [0usize, 2, 1];
+        let na = net.output_dim();
+        let a = [0usize, 2 % na, 1];
         let y = [0.3, -0.2, 0.5];
         let loss = |p: &[f64]| {
             let mut ws = CnnWork::default();
@@ -721,7 +728,7 @@ mod tests {
         };
         let mut ws = CnnWork::default();
         let q = net.forward(&p, &x, batch, stride, &mut ws).to_vec();
-        let mut dy = vec![0.0; 3 * stride];
+        let mut dy = vec![0.0; na * stride];
         for n in 0..batch {
             dy[a[n] * stride + n] = 2.0 * (q[a[n] * stride + n] - y[n]) / batch as f64;
         }

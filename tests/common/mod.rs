@@ -1,5 +1,26 @@
-//! Shared helpers for integration tests: locating and loading fixtures.
+//! Shared helpers for integration tests: locating and loading fixtures, and the small
+//! CartPole learner the run tests share.
 #![allow(dead_code)]
+
+/// The `[env]` and `[agent]` sections of the small CartPole-v0 DQN (16-8 MLP, 5000-transition
+/// buffer, ε to 0 over 2000 frames) the run tests share, as a literal for `concat!`.
+#[macro_export]
+macro_rules! cartpole_env_and_agent {
+    () => {
+        r#"[env]
+id = "CartPole-v0"
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+"#
+    };
+}
 
 use std::path::PathBuf;
 
