@@ -19,7 +19,9 @@
 //! PyTorch). Rounding the positions up to a multiple of 16 lets gemm skip packing the input
 //! view when there are at most 48 output channels (small net: 42 → 36 ms). A
 //! position-major output (`[position][channel]`) was tried: no gain on the Nature net,
-//! 1.3× slower on the small one, so it was dropped.
+//! 1.3× slower on the small one, so it was dropped. Double DQN's two next-state passes
+//! (target and online) run as one paired pass that makes the input's space-to-depth copy
+//! once per sample (small net 32 → 28 ms; bit-identical to two passes).
 //!
 //! Invariant: parameters are one flat vector in PyTorch order (per conv layer
 //! `W[out][in][kh][kw]` then `b`, then per dense layer `W[out][in]` then `b`); the input is
@@ -320,6 +322,50 @@ impl Cnn {
         ws: &'a mut CnnWork<T>,
         keep: bool,
     ) -> &'a [T] {
+        self.prepare(params, batch, ws, keep);
+        if let Some(c0) = self.convs.first() {
+            // Sample by sample through all conv layers, so that each layer reads the input
+            // the previous one has just written while it is still in cache.
+            let mut x0 = std::mem::take(&mut ws.s2d[0]);
+            for n in 0..batch {
+                self.first_input(c0, x, n, &mut x0);
+                self.conv_sample(params, n, &x0, ws);
+            }
+            ws.s2d[0] = x0;
+        }
+        self.dense_forward(params, x, batch, stride, ws)
+    }
+
+    /// [`Cnn::forward_no_grad`] with two parameter vectors on the same input: the input's
+    /// space-to-depth copy is made once per sample and read by both (the target and online
+    /// next-state passes of Double DQN). Outputs as the two separate calls, bit for bit.
+    pub fn forward_no_grad_pair<'a, 'b, T: Real>(
+        &self,
+        (params_a, params_b): (&[T], &[T]),
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        (ws_a, ws_b): (&'a mut CnnWork<T>, &'b mut CnnWork<T>),
+    ) -> (&'a [T], &'b [T]) {
+        self.prepare(params_a, batch, ws_a, false);
+        self.prepare(params_b, batch, ws_b, false);
+        if let Some(c0) = self.convs.first() {
+            let mut x0 = std::mem::take(&mut ws_a.s2d[0]);
+            for n in 0..batch {
+                self.first_input(c0, x, n, &mut x0);
+                self.conv_sample(params_a, n, &x0, ws_a);
+                self.conv_sample(params_b, n, &x0, ws_b);
+            }
+            ws_a.s2d[0] = x0;
+        }
+        (
+            self.dense_forward(params_a, x, batch, stride, ws_a),
+            self.dense_forward(params_b, x, batch, stride, ws_b),
+        )
+    }
+
+    /// Sizes the workspace for a pass and repacks the conv weights.
+    fn prepare<T: Real>(&self, params: &[T], batch: usize, ws: &mut CnnWork<T>, keep: bool) {
         ws.batch = batch;
         ws.kept = keep;
         let slots = if keep { batch } else { 1 };
@@ -341,48 +387,62 @@ impl Cnn {
         if nc > 0 {
             ws.flat.resize(batch * self.dense[0].nin, T::zero());
         }
-        // Sample by sample through all conv layers, so that each layer reads the input the
-        // previous one has just written while it is still in cache.
+    }
+
+    /// Sample `n` of `x` in the first conv's space-to-depth form, into `x0`.
+    fn first_input<T: Real>(&self, c0: &Conv, x: &[T], n: usize, x0: &mut [T]) {
         let (ci, h, w) = self.input;
         let d = self.input_dim();
-        for n in 0..batch {
-            for (l, c) in self.convs.iter().enumerate() {
-                let next_len = self.next_len(l);
-                let (cur, rest) = ws.s2d.split_at_mut(l + 1);
-                let (slot, next_slot) = match keep {
-                    true if l > 0 => (n, n),
-                    true => (0, n),
-                    false => (0, 0),
-                };
-                let xin = &mut cur[l][slot * c.s_len..(slot + 1) * c.s_len];
-                if l == 0 {
-                    let xs = &x[n * d..(n + 1) * d];
-                    runs(Some(c), (ci, h, w), (h * w, w, 1), |r| {
-                        r.copy(xs, xin, |v| v)
-                    });
-                }
-                let dst = match rest.first_mut() {
-                    Some(s) => &mut s[next_slot * next_len..(next_slot + 1) * next_len],
-                    None => &mut ws.flat[n * next_len..(n + 1) * next_len],
-                };
-                let p = c.positions();
-                ws.y.resize(c.cout * p, T::zero());
-                for o in 0..c.kb * c.kb {
-                    matmul(
-                        MatMut::rows(&mut ws.y, c.cout, p),
-                        o > 0,
-                        Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
-                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
-                    );
-                }
-                let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
-                runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb, 1), |r| {
-                    let b = bias[r.ch];
-                    r.copy(y, dst, |v| (v + b).max(T::zero()));
-                });
+        let xs = &x[n * d..(n + 1) * d];
+        runs(Some(c0), (ci, h, w), (h * w, w, 1), |r| {
+            r.copy(xs, x0, |v| v)
+        });
+    }
+
+    /// Sample `n` through every conv layer; the first reads `x0`, each writes the next
+    /// layer's input (kept per sample when the pass keeps, else in one slot) or the flatten.
+    fn conv_sample<T: Real>(&self, params: &[T], n: usize, x0: &[T], ws: &mut CnnWork<T>) {
+        for (l, c) in self.convs.iter().enumerate() {
+            let next_len = self.next_len(l);
+            let slot = if ws.kept { n } else { 0 };
+            let (cur, rest) = ws.s2d.split_at_mut(l + 1);
+            let xin: &[T] = if l == 0 {
+                x0
+            } else {
+                &cur[l][slot * c.s_len..(slot + 1) * c.s_len]
+            };
+            let dst = match rest.first_mut() {
+                Some(s) => &mut s[slot * next_len..(slot + 1) * next_len],
+                None => &mut ws.flat[n * next_len..(n + 1) * next_len],
+            };
+            let p = c.positions();
+            ws.y.resize(c.cout * p, T::zero());
+            for o in 0..c.kb * c.kb {
+                matmul(
+                    MatMut::rows(&mut ws.y, c.cout, p),
+                    o > 0,
+                    Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
+                    Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                );
             }
+            let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
+            runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb, 1), |r| {
+                let b = bias[r.ch];
+                r.copy(y, dst, |v| (v + b).max(T::zero()));
+            });
         }
-        let nd = self.dense.len();
+    }
+
+    /// The dense layers on the flatten (or on `x` without convs); the output feature-major.
+    fn dense_forward<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: &'a mut CnnWork<T>,
+    ) -> &'a [T] {
+        let (nc, nd) = (self.convs.len(), self.dense.len());
         for (j, d) in self.dense.iter().enumerate() {
             let (before, rest) = ws.outs.split_at_mut(j);
             let input: &[T] = match before.last() {
@@ -705,6 +765,23 @@ mod tests {
         // rounded up to 16. 4×4/2 on 11×11: the last input row and column are never read.
         finite_difference_check(Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap());
         finite_difference_check(Cnn::new((3, 11, 11), &[c(2, 4, 2), c(3, 3, 1)], &[], 2).unwrap());
+    }
+
+    #[test]
+    fn paired_no_grad_forward_equals_two_separate_passes() {
+        let net = Cnn::small((4, 36, 36), 4).unwrap();
+        let mut rng = Rng::new(5);
+        let (pa, pb): (Vec<f32>, Vec<f32>) = (net.init(&mut rng), net.init(&mut rng));
+        let x: Vec<f32> = (0..3 * net.input_dim())
+            .map(|_| rng.below(256) as f32 / 255.0)
+            .collect();
+        let mut ws = CnnWork::default();
+        let qa = net.forward(&pa, &x, 3, 8, &mut ws).to_vec();
+        let qb = net.forward(&pb, &x, 3, 8, &mut ws).to_vec();
+        let (mut wa, mut wb) = (CnnWork::default(), CnnWork::default());
+        let (ra, rb) = net.forward_no_grad_pair((&pa, &pb), &x, 3, 8, (&mut wa, &mut wb));
+        assert_eq!((ra, rb), (&qa[..], &qb[..]));
+        assert_ne!(qa, qb);
     }
 
     fn finite_difference_check(net: Cnn) {

@@ -59,6 +59,21 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
     ) -> &'a [T] {
         self.forward(params, x, batch, stride, ws)
     }
+    /// Two no-grad forwards on the same input, `params.0` into `ws.0` and `params.1` into
+    /// `ws.1`; the same outputs as two [`QNet::forward_no_grad`] calls.
+    fn forward_no_grad_pair<'a, 'b>(
+        &self,
+        params: (&[T], &[T]),
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: (&'a mut Self::Work, &'b mut Self::Work),
+    ) -> (&'a [T], &'b [T]) {
+        (
+            self.forward_no_grad(params.0, x, batch, stride, ws.0),
+            self.forward_no_grad(params.1, x, batch, stride, ws.1),
+        )
+    }
     /// Backward of the last forward through `ws`: gradient written to `grad`.
     fn backward(
         &self,
@@ -165,6 +180,16 @@ impl<T: Real> QNet<T> for Cnn {
     ) -> &'a [T] {
         Cnn::forward_no_grad(self, params, x, batch, stride, ws)
     }
+    fn forward_no_grad_pair<'a, 'b>(
+        &self,
+        params: (&[T], &[T]),
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: (&'a mut CnnWork<T>, &'b mut CnnWork<T>),
+    ) -> (&'a [T], &'b [T]) {
+        Cnn::forward_no_grad_pair(self, params, x, batch, stride, ws)
+    }
     fn backward(
         &self,
         params: &[T],
@@ -248,6 +273,33 @@ impl<T: Real> QNet<T> for AnyNet {
         match self {
             AnyNet::Mlp(n) => QNet::forward_no_grad(n, params, x, batch, stride, &mut ws.mlp),
             AnyNet::Cnn(n) => QNet::forward_no_grad(n, params, x, batch, stride, &mut ws.cnn),
+        }
+    }
+    fn forward_no_grad_pair<'a, 'b>(
+        &self,
+        params: (&[T], &[T]),
+        x: &[T],
+        batch: usize,
+        stride: usize,
+        ws: (&'a mut AnyWork<T>, &'b mut AnyWork<T>),
+    ) -> (&'a [T], &'b [T]) {
+        match self {
+            AnyNet::Mlp(n) => QNet::forward_no_grad_pair(
+                n,
+                params,
+                x,
+                batch,
+                stride,
+                (&mut ws.0.mlp, &mut ws.1.mlp),
+            ),
+            AnyNet::Cnn(n) => QNet::forward_no_grad_pair(
+                n,
+                params,
+                x,
+                batch,
+                stride,
+                (&mut ws.0.cnn, &mut ws.1.cnn),
+            ),
         }
     }
     fn backward(
