@@ -345,7 +345,8 @@ fn html_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// Episodes shown in reward curves (as the thesis's figures).
+/// Episodes shown in reward curves at most (as the thesis's figures); fewer when no variant
+/// runs that long.
 pub const CURVE_HORIZON: usize = 500;
 
 /// Writes `report.md`, `report.html` (plots embedded as SVG) and `plots/*.{png,svg}` into `dir`.
@@ -413,6 +414,13 @@ pub fn write_report(
             None => groups.push((key, vec![r.variant.clone()])),
         }
     }
+    let horizon = loaded
+        .experiment
+        .variants
+        .iter()
+        .map(|v| v.goal.max_episodes)
+        .max()
+        .map_or(CURVE_HORIZON, |m| m.min(CURVE_HORIZON));
     for (key, members) in &groups {
         if members.len() < 2 {
             continue;
@@ -434,12 +442,12 @@ pub fn write_report(
             &plots_dir.join(&stem),
             &format!("Episode reward: {key} and its comparisons"),
             &series,
-            CURVE_HORIZON,
+            horizon,
         );
         add(
             stem,
             format!(
-                "Mean episode reward per episode (±1 std), first {CURVE_HORIZON} episodes, every run of each variant; \
+                "Mean episode reward per episode (±1 std), first {horizon} episodes, every run of each variant; \
                  runs that finished earlier are padded with their last episode's reward."
             ),
             svg,
