@@ -306,12 +306,17 @@ pub fn bench_peer_cnn(nature: bool) -> Result<f64, String> {
 }
 
 /// maces vs PyTorch CPU on one CNN update, measured in `rounds` alternating rounds so that
-/// both see the same machine load: the medians of (maces ms, peer ms) and each round's ratio.
-pub fn compare_cnn_update(nature: bool, rounds: usize) -> (f64, Result<f64, String>, Vec<f64>) {
+/// both see the same machine load (maces's figure per round the median of `reps` updates):
+/// the medians of (maces ms, peer ms) and each round's ratio.
+pub fn compare_cnn_update(
+    nature: bool,
+    rounds: usize,
+    reps: usize,
+) -> (f64, Result<f64, String>, Vec<f64>) {
     let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut failure = None;
     for _ in 0..rounds.max(1) {
-        let m = bench_cnn_update(nature, 128, 3);
+        let m = bench_cnn_update(nature, 128, reps);
         ours.push(m);
         if failure.is_none() {
             match bench_peer_cnn(nature) {
@@ -357,11 +362,12 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
-    let cnn_nature_ms = bench_cnn_update(true, 128, if quick { 1 } else { 3 });
-    let peer_cnn_nature_ms = if peer {
-        bench_peer_cnn(true).ok()
+    let cnn_reps = if quick { 1 } else { 3 };
+    let (cnn_nature_ms, peer_cnn_nature_ms) = if peer {
+        let (ours, theirs, _) = compare_cnn_update(true, 1, cnn_reps);
+        (ours, theirs.ok())
     } else {
-        None
+        (bench_cnn_update(true, 128, cnn_reps), None)
     };
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized =

@@ -328,7 +328,8 @@ fn main() -> Result<()> {
                         );
                     } else {
                         let rounds = if quick { 1 } else { 5 };
-                        let (ours, peer, ratios) = maces::bench::compare_cnn_update(nature, rounds);
+                        let (ours, peer, ratios) =
+                            maces::bench::compare_cnn_update(nature, rounds, 3);
                         print!("{ours:.2} ms/update (batch 128, median of {rounds} rounds)");
                         match peer {
                             Ok(p) => {

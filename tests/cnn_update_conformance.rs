@@ -42,11 +42,7 @@ fn close<T: Real>(what: &str, got: &[T], want: &[f64], tol: f64, floor: f64) {
 
 fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     let fx = load_fixture("cnn_update_torch.json");
-    let c = |out, kernel, stride| ConvSpec {
-        out,
-        kernel,
-        stride,
-    };
+    let c = ConvSpec::new;
     let net = Cnn::new(
         (4, 36, 36),
         &[c(8, 8, 4), c(16, 4, 2), c(16, 3, 1)],

@@ -102,29 +102,26 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
     pub fn update(&mut self, b: &BatchView<T>) -> T {
         let (n, stride) = (b.n, b.stride);
         let na = self.net.output_dim();
-        self.a_star.clear();
-        let qt = if self.double {
-            // Double DQN: the online net picks a* on s2, the target net values it.
-            let (qt, qo) = self.net.forward_no_grad_pair(
+        // Double DQN: the online net picks a* on s2 and the target net values it; plain DQN:
+        // the target net does both.
+        let (qt, q_pick) = if self.double {
+            self.net.forward_no_grad_pair(
                 (&self.target, &self.online),
                 b.s2,
                 n,
                 stride,
                 (&mut self.acts_t, &mut self.acts_s2),
-            );
-            for k in 0..n {
-                self.a_star.push(argmax_strided(qo, k, stride, na));
-            }
-            qt
+            )
         } else {
             let qt = self
                 .net
                 .forward_no_grad(&self.target, b.s2, n, stride, &mut self.acts_t);
-            for k in 0..n {
-                self.a_star.push(argmax_strided(qt, k, stride, na));
-            }
-            qt
+            (qt, qt)
         };
+        self.a_star.clear();
+        for k in 0..n {
+            self.a_star.push(argmax_strided(q_pick, k, stride, na));
+        }
         self.y.clear();
         for k in 0..n {
             let next = qt[self.a_star[k] * stride + k];

@@ -43,6 +43,17 @@ pub struct ConvSpec {
     pub stride: usize,
 }
 
+impl ConvSpec {
+    /// `out` channels, a `kernel × kernel` window, `stride`.
+    pub const fn new(out: usize, kernel: usize, stride: usize) -> Self {
+        ConvSpec {
+            out,
+            kernel,
+            stride,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct Conv {
     cin: usize,
@@ -226,11 +237,7 @@ impl Cnn {
 
     /// The Nature DQN network: conv 8×8/4 → 32, 4×4/2 → 64, 3×3/1 → 64, FC 512, out.
     pub fn nature(input: (usize, usize, usize), outputs: usize) -> Result<Self, NnError> {
-        let c = |out, kernel, stride| ConvSpec {
-            out,
-            kernel,
-            stride,
-        };
+        let c = ConvSpec::new;
         Cnn::new(
             input,
             &[c(32, 8, 4), c(64, 4, 2), c(64, 3, 1)],
@@ -241,11 +248,7 @@ impl Cnn {
 
     /// The small network of `table-6.4-small`: conv 8×8/4 → 8, 4×4/2 → 16, FC 64, out.
     pub fn small(input: (usize, usize, usize), outputs: usize) -> Result<Self, NnError> {
-        let c = |out, kernel, stride| ConvSpec {
-            out,
-            kernel,
-            stride,
-        };
+        let c = ConvSpec::new;
         Cnn::new(input, &[c(8, 8, 4), c(16, 4, 2)], &[64], outputs)
     }
 
@@ -573,12 +576,7 @@ impl Cnn {
                     }
                 }
                 let slot = if l == 0 {
-                    let (ci, h, w) = self.input;
-                    let d = self.input_dim();
-                    let (xs, buf) = (&x[n * d..(n + 1) * d], &mut ws.s2d[0][..c.s_len]);
-                    runs(Some(c), (ci, h, w), (h * w, w, 1), |r| {
-                        r.copy(xs, buf, |v| v)
-                    });
+                    self.first_input(c, x, n, &mut ws.s2d[0][..c.s_len]);
                     0
                 } else {
                     n
@@ -637,7 +635,6 @@ struct Run {
 
 impl Run {
     /// `dst[to + i] = f(src[src + i·step])` over the run.
-    #[inline(always)]
     fn copy<T: Copy>(self, src: &[T], dst: &mut [T], f: impl Fn(T) -> T) {
         if self.len == 0 {
             return;
@@ -679,7 +676,6 @@ fn strided<T: Copy, const S: usize>(from: &[T], to: &mut [T], f: impl Fn(T) -> T
 /// The runs of a `(chans, h, w)` activation map (channel, row and column pitch `pitch`) that
 /// the next layer reads, as they land in its per-sample input: the
 /// space-to-depth input of `next`, or the C-major flatten when `next` is `None`.
-#[inline(always)]
 fn runs(
     next: Option<&Conv>,
     (chans, h, w): (usize, usize, usize),
@@ -739,28 +735,12 @@ mod tests {
         let c = &n.convs;
         assert_eq!((c[0].hout, c[1].hout, c[2].hout), (20, 9, 7));
         assert_eq!(n.dense[0].nin, 3136);
-        assert!(
-            Cnn::new(
-                (1, 4, 4),
-                &[ConvSpec {
-                    out: 1,
-                    kernel: 5,
-                    stride: 1
-                }],
-                &[],
-                2
-            )
-            .is_err()
-        );
+        assert!(Cnn::new((1, 4, 4), &[ConvSpec::new(1, 5, 1)], &[], 2).is_err());
     }
 
     #[test]
     fn gradient_matches_finite_differences() {
-        let c = |out, kernel, stride| ConvSpec {
-            out,
-            kernel,
-            stride,
-        };
+        let c = ConvSpec::new;
         // 3×3/2: kernel padded to 4 and an input row of zeros added; 2×2/1: positions
         // rounded up to 16. 4×4/2 on 11×11: the last input row and column are never read.
         finite_difference_check(Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap());
