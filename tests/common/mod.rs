@@ -24,11 +24,11 @@ eps_decay_frames = 2000
 
 use std::path::PathBuf;
 
-/// The fixtures folder: `$MACES_FIXTURES`, or `../shared/fixtures` beside the crate.
+/// The fixtures folder: `$MACES_FIXTURES`, or the repository's own `tests/fixtures`.
 pub fn fixtures_dir() -> PathBuf {
     match std::env::var_os("MACES_FIXTURES") {
         Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures"),
     }
 }
 

@@ -1,0 +1,69 @@
+//! Golden results: result lines recorded before the library seam was cut (maces 0.1.0 at
+//! commit 8cc02b9, `maces run … --trials N`) must come out bit-identical, timing aside.
+
+use maces::experiment::{Experiment, TrialResult};
+use std::path::PathBuf;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn golden(name: &str) -> Vec<TrialResult> {
+    let text = std::fs::read_to_string(root().join("tests/golden").join(format!("{name}.jsonl")))
+        .expect("golden file");
+    let mut v: Vec<TrialResult> = text
+        .lines()
+        .map(|l| serde_json::from_str::<TrialResult>(l).expect("golden line"))
+        .map(|r| r.without_timing())
+        .collect();
+    v.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
+    v
+}
+
+/// Runs `variants` (all when empty) of a shipped config with `trials` trials, in memory.
+fn run(name: &str, trials: usize, variants: &[&str]) -> Vec<TrialResult> {
+    let text = std::fs::read_to_string(root().join("experiments").join(format!("{name}.toml")))
+        .expect("shipped config");
+    let mut exp = Experiment::parse(&text).expect("config");
+    exp.variants.iter_mut().for_each(|v| v.trials = trials);
+    let names: Vec<String> = variants.iter().map(|s| s.to_string()).collect();
+    let out = maces::experiment::Runner::new(&exp)
+        .variants(&names)
+        .threads(2)
+        .run()
+        .expect("run");
+    let mut v: Vec<TrialResult> = out.iter().map(TrialResult::without_timing).collect();
+    v.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
+    v
+}
+
+fn assert_same(name: &str, got: Vec<TrialResult>) {
+    let want = golden(name);
+    assert_eq!(got.len(), want.len(), "{name}: number of result lines");
+    for (g, w) in got.iter().zip(&want) {
+        assert!(
+            g == w,
+            "{name}: {} trial {} agent {} differs from the recorded line",
+            w.variant,
+            w.trial,
+            w.agent
+        );
+    }
+}
+
+#[test]
+fn table_6_1_two_trials_per_variant_is_unchanged() {
+    assert_same("table-6.1", run("table-6.1", 2, &[]));
+}
+
+#[test]
+fn table_6_2_one_to_three_agents_is_unchanged() {
+    let v = ["focused-1-agents", "focused-2-agents", "focused-3-agents"];
+    assert_same("table-6.2", run("table-6.2", 2, &v));
+}
+
+#[test]
+fn table_6_4_small_one_trial_is_unchanged() {
+    let v = ["dqn", "dqn-pr-prioritized-focused-es"];
+    assert_same("table-6.4-small", run("table-6.4-small", 1, &v));
+}
