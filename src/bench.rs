@@ -3,8 +3,8 @@
 //! Invariant: every figure is a median over repeated blocks measured in this process, and
 //! the peer (if found) runs in the same invocation, so ratios compare like with like.
 
-use crate::agent::{AgentSeeds, DqnAgent, DqnConfig};
-use crate::env::{CartPole, Env, EnvId, TimeLimit};
+use crate::agent::{AgentSeeds, DqnAgent, DqnConfig, Learner};
+use crate::env::{Action, CartPole, Env, TimeLimit};
 use crate::replay::Replay;
 use crate::stats::quantile;
 use serde::Serialize;
@@ -57,7 +57,7 @@ pub fn bench_cartpole(steps: u64, blocks: usize) -> f64 {
             x = x
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
-            let s = env.step((x >> 63) as usize);
+            let s = env.step(Action::Discrete((x >> 63) as usize));
             if black_box(s.done()) {
                 env.reset(None);
             }
@@ -75,15 +75,25 @@ pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
         exploration: 3,
         replay_sampling: 4,
     };
-    let mut agent = DqnAgent::new(
+    let mut env = TimeLimit::new(CartPole::new(2), 200);
+    let agent = DqnAgent::new(
         DqnConfig::thesis_cartpole(per),
-        EnvId::CartPoleV0.make(None, 2),
+        &env.observation_space(),
+        &env.action_space(),
         seeds,
     );
-    agent.begin_episode();
-    let step = |agent: &mut DqnAgent| {
-        if agent.play_step().1 {
-            agent.begin_episode();
+    let Ok(mut agent) = agent else {
+        unreachable!("the thesis learner fits CartPole");
+    };
+    let mut obs = env.reset(Some(seeds.environment)).to_vec();
+    // The trial loop's step: act, env step, observe, reset at the end of an episode.
+    let mut step = |agent: &mut DqnAgent| {
+        let s = env.step(agent.act(&obs));
+        agent.observe(&obs, &s);
+        let done = s.done();
+        obs.copy_from_slice(s.obs);
+        if done {
+            obs.copy_from_slice(env.reset(None));
         }
     };
     for _ in 0..warmup {
@@ -138,26 +148,41 @@ fn focused_variant() -> crate::experiment::Variant {
 /// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
 /// so every experience of the first is a candidate (the worst case for a teacher).
 pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
-    use crate::experiment::{Peer, agent_seeds, make_agent, share_round};
+    use crate::agent::{Learner, play_episode};
+    use crate::experiment::{agent_seeds, sharing_grid};
+    use crate::sharing::{PeerState, Sharer, share_round};
     let v = focused_variant();
-    let mut peers: Vec<Peer> = (0..2)
-        .map(|i| {
-            let mut a = make_agent(&v, agent_seeds(1, &v, 0, i), i);
-            let fill = !(cold && i == 1);
-            while fill && a.replay().len() < v.agent.buffer_size {
-                a.play_episode();
-            }
-            Peer::new(a, 100 + i as u64)
-        })
-        .collect();
+    let make = |i: usize, fill: bool| {
+        let seeds = agent_seeds(1, &v, 0, i);
+        let mut env = TimeLimit::new(CartPole::new(seeds.environment), 200);
+        let space = env.observation_space();
+        let (Ok(mut a), Ok(grid)) = (
+            DqnAgent::new(v.agent.clone(), &space, &env.action_space(), seeds),
+            sharing_grid(&v.sharing, &space, 2),
+        ) else {
+            unreachable!("the embedded bench config fits CartPole");
+        };
+        a.set_id(i as u8);
+        a.keep_grid(grid);
+        let mut seed = Some(seeds.environment);
+        while fill && a.replay().len() < v.agent.buffer_size {
+            play_episode(&mut env, &mut a, seed.take(), None);
+        }
+        (PeerState::new(i as u8, 100 + i as u64), a)
+    };
+    let mut peers: Vec<(PeerState, DqnAgent)> =
+        (0..2).map(|i| make(i, !(cold && i == 1))).collect();
     let mut board = crate::sharing::InProcessBoard::default();
     let mut us = Vec::new();
     for r in 0..rounds {
         if cold {
             // Keep the requester cold: answer against an empty explored set every round.
-            peers[1] = Peer::new(make_agent(&v, agent_seeds(1, &v, 0, 1), 1), 101);
+            peers[1] = make(1, false);
         }
-        let mut refs: Vec<&mut Peer> = peers.iter_mut().collect();
+        let mut refs: Vec<(&mut PeerState, &mut dyn Sharer)> = peers
+            .iter_mut()
+            .map(|(p, a)| (p, a as &mut dyn Sharer))
+            .collect();
         let t = Instant::now();
         if let Err(e) = share_round(&v.sharing, &mut refs, &mut board, r as u64) {
             unreachable!("in-process board failed: {e}");
@@ -172,7 +197,9 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
     let v = focused_variant();
     let (mut share, mut wall) = (0.0, 0.0);
     for t in 0..trials {
-        let rs = crate::experiment::run_trial(1, &v, t);
+        let Ok(rs) = crate::experiment::run_trial(1, &v, t) else {
+            unreachable!("the embedded bench config runs in memory");
+        };
         share += rs[0].sharing_wall_s;
         wall += rs[0].wall_s;
     }
@@ -189,7 +216,7 @@ pub fn bench_render(frames: usize, blocks: usize) -> f64 {
     for _ in 0..blocks {
         let t = Instant::now();
         for _ in 0..frames {
-            if env.step(rng.below(4) as usize).done() {
+            if env.step(Action::Discrete(rng.below(4) as usize)).done() {
                 env.reset(None);
             }
         }

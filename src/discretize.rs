@@ -5,7 +5,7 @@
 //! upper bin; values outside the bounds fall into the end bins), exactly as the original's
 //! `searchsorted(edges, x, side="right")` over float32 edges.
 
-use crate::env::BoxSpace;
+use crate::env::Space;
 
 /// Errors building a discretiser.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -32,11 +32,10 @@ pub enum DiscretizeError {
 }
 
 /// Bounds used for a variable: the observation space's, clipped to ±10 (as the original).
-pub fn default_bounds(space: &BoxSpace) -> Vec<(f32, f32)> {
+pub fn default_bounds(space: &Space) -> Vec<(f32, f32)> {
     space
-        .low
-        .iter()
-        .zip(&space.high)
+        .bounds()
+        .into_iter()
         .map(|(l, h)| (l.max(-10.0), h.min(10.0)))
         .collect()
 }

@@ -2,7 +2,11 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use maces::experiment::{Experiment, RunOptions, TensorboardOptions, run_experiment};
+use maces::experiment::{Experiment, RunOptions, TensorboardOptions, run_into_dir};
+
+mod cli {
+    pub mod progress;
+}
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -159,7 +163,6 @@ fn main() -> Result<()> {
                 out: out.clone(),
                 resume,
                 variants,
-                progress: !quiet,
                 tensorboard: tensorboard.map(|dir| TensorboardOptions {
                     dir,
                     per_step: tensorboard_steps,
@@ -179,7 +182,8 @@ fn main() -> Result<()> {
                 out.join(&exp.name).display()
             );
             let t = Instant::now();
-            let results = run_experiment(&exp, &opts)?;
+            let progress = cli::progress::Progress::new(!quiet);
+            let results = run_into_dir(&exp, &opts, &[&progress])?;
             print!(
                 "{}",
                 maces::report::terminal_table(&maces::report::rows(&exp, &results))
@@ -215,11 +219,11 @@ fn main() -> Result<()> {
                 out,
                 resume,
                 variants: vec![],
-                progress: !quiet,
                 tensorboard: None,
             };
             let t = Instant::now();
-            let results = run_experiment(&exp, &opts)?;
+            let progress = cli::progress::Progress::new(!quiet);
+            let results = run_into_dir(&exp, &opts, &[&progress])?;
             // The run returns every result of the folder (old and new): no need to re-read it.
             let loaded = maces::report::LoadedDir {
                 experiment: exp,
@@ -260,7 +264,7 @@ fn main() -> Result<()> {
                 } else {
                     rng.below(4) as usize
                 };
-                let s = env.step(a);
+                let s = env.step(maces::env::Action::Discrete(a));
                 ret += s.reward;
                 done = s.done();
                 frames.push(env.frame().to_vec());

@@ -2,7 +2,7 @@
 
 mod common;
 use common::{f64s, load_fixture};
-use maces::env::{Acrobot, CartPole, Env, MountainCar, StateEnv, TimeLimit};
+use maces::env::{Acrobot, Action, CartPole, Env, MountainCar, StateEnv, TimeLimit};
 
 /// Replays all episodes of a fixture; `tol` = 0 means bit-exact.
 fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
@@ -22,7 +22,7 @@ fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
         for (si, st) in steps.iter().enumerate() {
             let action = st["action"].as_u64().expect("action") as usize;
             let (reward, terminated, truncated) = {
-                let s = env.step(action);
+                let s = env.step(Action::Discrete(action));
                 (s.reward, s.terminated, s.truncated)
             };
             let want = f64s(&st["state"]);

@@ -45,7 +45,6 @@ fn opts(out: &Path, threads: usize) -> RunOptions {
         out: out.to_path_buf(),
         resume: false,
         variants: vec![],
-        progress: false,
         tensorboard: None,
     }
 }
@@ -255,7 +254,7 @@ fn shipped_configs_parse() {
                 (1e-3, 0.99, 32, 20_000)
             );
             assert_eq!(v.agent.eps_decay_frames, 4000);
-            assert_eq!(v.env.max_episode_steps, 200);
+            assert_eq!(v.env.max_episode_steps, Some(200));
             // About 100 samples per variant, as the thesis design.
             let samples = v.trials * v.agents;
             assert!(

@@ -45,7 +45,6 @@ fn make_results(out: &Path) -> PathBuf {
         out: out.to_path_buf(),
         resume: false,
         variants: vec!["dqn".into(), "focused".into()],
-        progress: false,
         tensorboard: None,
     };
     run_experiment(&exp, &o).expect("run");

@@ -69,7 +69,6 @@ sharing.skip_known = true
             out: d.clone(),
             resume: false,
             variants: vec![],
-            progress: false,
             tensorboard: None,
         };
         let r = run_experiment(&exp, &o).expect("run");
@@ -118,7 +117,7 @@ sharing.completion_lag = {lag}
 "
     );
     let exp = Experiment::parse(&text).expect("config");
-    run_trial(exp.seed, &exp.variants[0], 0)
+    run_trial(exp.seed, &exp.variants[0], 0).expect("trial")
 }
 
 #[test]
@@ -151,8 +150,8 @@ sharing.method = \"focused\"
     let mut grid_variant = exp.variants[1].clone();
     grid_variant.index = 0; // same seeds as the plain variant
     grid_variant.name = "plain".into();
-    let a = run_trial(exp.seed, &exp.variants[0], 1);
-    let b = run_trial(exp.seed, &grid_variant, 1);
+    let a = run_trial(exp.seed, &exp.variants[0], 1).expect("trial");
+    let b = run_trial(exp.seed, &grid_variant, 1).expect("trial");
     assert!(
         strip(&a) == strip(&b),
         "a grid without sharing changed the learning"
@@ -196,8 +195,8 @@ zeta = 5
         (9, 5),
         "9 pooled features, 5 bins"
     );
-    let a = run_trial(exp.seed, v, 0);
-    let b = run_trial(exp.seed, v, 0);
+    let a = run_trial(exp.seed, v, 0).expect("trial");
+    let b = run_trial(exp.seed, v, 0).expect("trial");
     assert!(strip(&a) == strip(&b), "image trials reproduce");
     assert_eq!(a.len(), 2);
     for r in &a {

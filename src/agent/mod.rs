@@ -5,14 +5,16 @@
 //! update (soft every step, or hard every `sync_every` steps) → ε and β advance.
 
 mod learner;
+mod traits;
 
 pub use learner::{BatchView, QLearner};
+pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 
-use crate::env::Env;
+use crate::env::{Action, Space, Step};
 use crate::nn::{AnyNet, Cnn, Mlp, Network};
 use crate::replay::{Batch, PerConfig, Replay, Transition};
 use crate::rng::Rng;
-use crate::sharing::{OccupancyGrid, SharedBatch};
+use crate::sharing::{OccupancyGrid, SharedBatch, Sharer};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -117,27 +119,51 @@ pub struct AgentSeeds {
     pub replay_sampling: u64,
 }
 
-/// Outcome of one episode.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Episode {
-    /// Sum of rewards.
-    pub reward: f64,
-    /// Steps played.
-    pub steps: u64,
+/// Why a DQN learner cannot be built for an environment.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// DQN needs a discrete action space of at most 256 actions.
+    #[error(
+        "DQN needs a discrete action space of 1 to 256 actions (actions are stored as bytes), not {0:?}"
+    )]
+    ActionSpace(Space),
+    /// The network does not fit the observation space.
+    #[error("network {network:?} does not fit observations of shape {shape:?}: {message}")]
+    Network {
+        /// Network kind.
+        network: Network,
+        /// Observation shape.
+        shape: Vec<usize>,
+        /// What is wrong.
+        message: String,
+    },
 }
 
-/// A Double DQN agent playing one environment.
+/// A Double DQN learner: Q-networks, replay buffer and its generators.
+///
+/// ```
+/// use maces::agent::{AgentSeeds, DqnAgent, DqnConfig, play_episode};
+/// use maces::env::{Env, EnvId};
+/// let mut env = EnvId::CartPoleV0.make(None, 1).unwrap();
+/// let seeds = AgentSeeds { network_init: 1, environment: 1, exploration: 2, replay_sampling: 3 };
+/// let mut agent = DqnAgent::new(
+///     DqnConfig::thesis_cartpole(false),
+///     &env.observation_space(),
+///     &env.action_space(),
+///     seeds,
+/// ).unwrap();
+/// let ep = play_episode(&mut env, &mut agent, Some(seeds.environment), None);
+/// assert!(ep.steps >= 1 && ep.reward == ep.steps as f64);
+/// ```
 pub struct DqnAgent {
     cfg: DqnConfig,
-    env: Box<dyn Env>,
     learner: QLearner<f32, AnyNet>,
     replay: Replay,
     batch: Batch,
     explore: Rng,
     sampling: Rng,
-    env_seed: Option<u64>,
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
+    n_actions: usize,
+    action: usize,
     frame: u64,
     updates: u64,
     last_loss: f32,
@@ -146,21 +172,6 @@ pub struct DqnAgent {
     grid: Option<OccupancyGrid>,
     /// (origin, seq) → copies held, when duplicate skipping is on.
     held: Option<HashMap<u64, u32>>,
-    /// Per-step records, when tracing is on.
-    trace: Option<Vec<StepTrace>>,
-}
-
-/// What one env step looked like, for per-step logging.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepTrace {
-    /// Global step index (0-based).
-    pub frame: u64,
-    /// Reward of the step.
-    pub reward: f32,
-    /// ε used for the action.
-    pub epsilon: f32,
-    /// Loss of the update made at this step (0 before learning starts).
-    pub loss: f32,
 }
 
 fn provenance_key(origin: u8, seq: u32) -> u64 {
@@ -168,32 +179,39 @@ fn provenance_key(origin: u8, seq: u32) -> u64 {
 }
 
 impl DqnAgent {
-    /// An agent on `env` with seeded streams; both networks start equal.
-    ///
-    /// Panics if the env has more than 256 actions (actions are stored as bytes).
-    pub fn new(cfg: DqnConfig, env: Box<dyn Env>, seeds: AgentSeeds) -> Self {
-        let dim = env.observation_space().dim();
-        assert!(
-            env.action_count() <= 256,
-            "maces stores actions as bytes: at most 256 actions"
-        );
-        let shape = env.obs_shape();
-        let na = env.action_count();
-        // Sizes come from a validated config and a real env, so they are all > 0.
-        let built = match (cfg.network, shape.as_slice()) {
+    /// A learner for these spaces with seeded streams; both networks start equal.
+    pub fn new(
+        cfg: DqnConfig,
+        observation: &Space,
+        actions: &Space,
+        seeds: AgentSeeds,
+    ) -> Result<Self, AgentError> {
+        let na = match actions.n() {
+            Some(n @ 1..=256) => n,
+            _ => return Err(AgentError::ActionSpace(actions.clone())),
+        };
+        let shape = observation.shape();
+        let dim = observation.flat_dim();
+        let built: Result<AnyNet, String> = match (cfg.network, shape.as_slice()) {
             (Network::Mlp, _) => {
                 let mut sizes = vec![dim];
                 sizes.extend(&cfg.hidden);
                 sizes.push(na);
-                Mlp::new(&sizes).map(AnyNet::Mlp)
+                Mlp::new(&sizes).map(AnyNet::Mlp).map_err(|e| e.to_string())
             }
-            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), na).map(AnyNet::Cnn),
-            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), na).map(AnyNet::Cnn),
-            (_, other) => panic!(
-                "a CNN needs (c, h, w) observations, not {other:?} (checked with the config)"
-            ),
+            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), na)
+                .map(AnyNet::Cnn)
+                .map_err(|e| e.to_string()),
+            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), na)
+                .map(AnyNet::Cnn)
+                .map_err(|e| e.to_string()),
+            (_, _) => Err("a CNN needs (c, h, w) observations".into()),
         };
-        let net = built.unwrap_or_else(|e| panic!("invalid network for a validated config: {e}"));
+        let net = built.map_err(|message| AgentError::Network {
+            network: cfg.network,
+            shape: shape.clone(),
+            message,
+        })?;
         let online: Vec<f32> = net.init(&mut Rng::new(seeds.network_init));
         let target = online.clone();
         let learner = QLearner::new(
@@ -209,16 +227,14 @@ impl DqnAgent {
             [k, h, w] => Replay::with_frames(cfg.buffer_size, h * w, k, cfg.per.clone()),
             _ => Replay::new(cfg.buffer_size, dim, cfg.per.clone()),
         };
-        DqnAgent {
-            env,
+        Ok(DqnAgent {
             learner,
             replay,
             batch: Batch::default(),
             explore: Rng::new(seeds.exploration),
             sampling: Rng::new(seeds.replay_sampling),
-            env_seed: Some(seeds.environment),
-            obs: vec![0.0; dim],
-            next_obs: vec![0.0; dim],
+            n_actions: na,
+            action: 0,
             frame: 0,
             updates: 0,
             last_loss: 0.0,
@@ -226,9 +242,8 @@ impl DqnAgent {
             own_seq: 0,
             grid: None,
             held: None,
-            trace: None,
             cfg,
-        }
+        })
     }
 
     /// Sets this agent's index (the origin stamped on its own experiences).
@@ -236,37 +251,9 @@ impl DqnAgent {
         self.id = id;
         self
     }
-    /// Keeps an occupancy grid in step with the replay buffer.
-    pub fn with_grid(mut self, grid: OccupancyGrid) -> Self {
-        self.grid = Some(grid);
-        self
-    }
-    /// Tracks which (origin, sequence) experiences the buffer holds, so received
-    /// duplicates can be skipped.
-    pub fn with_provenance_index(mut self) -> Self {
-        self.held = Some(HashMap::new());
-        self
-    }
-    /// Records a [`StepTrace`] for every step from now on (drain with [`DqnAgent::take_trace`]).
-    pub fn enable_trace(&mut self) {
-        self.trace.get_or_insert_with(Vec::new);
-    }
-    /// The step records since the last call.
-    pub fn take_trace(&mut self) -> Vec<StepTrace> {
-        self.trace.as_mut().map(std::mem::take).unwrap_or_default()
-    }
-    /// The occupancy grid, if kept.
-    pub fn grid(&self) -> Option<&OccupancyGrid> {
-        self.grid.as_ref()
-    }
     /// This agent's index.
     pub fn id(&self) -> u8 {
         self.id
-    }
-    /// Replay buffer and grid together (a teacher reads both; the replay mutably for
-    /// distinct prioritized draws, which leave it unchanged).
-    pub fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
-        (&mut self.replay, self.grid.as_ref())
     }
 
     /// Stores one transition in the buffer (at `priority`, or the maximum when `None`),
@@ -364,52 +351,26 @@ impl DqnAgent {
         &self.learner
     }
 
-    /// Starts an episode (the first reset seeds the env).
-    pub fn begin_episode(&mut self) {
-        let o = self.env.reset(self.env_seed.take());
-        self.obs.copy_from_slice(o);
-    }
-
-    /// One env step with learning; returns (reward, episode over).
+    /// Stores the step that followed the last action, learns when due, and moves the
+    /// target network and the schedules on.
     #[inline]
-    pub fn play_step(&mut self) -> (f64, bool) {
-        let eps = self.cfg.epsilon_at(self.frame);
-        let action = if self.explore.uniform() < eps {
-            self.explore.below(self.env.action_count() as u64) as usize
-        } else {
-            self.learner.greedy(&self.obs)
-        };
-        let step = self.env.step(action);
-        let (reward, done) = (step.reward, step.done());
+    fn observe_step(&mut self, obs: &[f32], step: &Step<'_>) {
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
-        self.next_obs.copy_from_slice(step.obs);
-        let obs = std::mem::take(&mut self.obs);
-        let next = std::mem::take(&mut self.next_obs);
         let t = Transition {
-            s: &obs,
-            a: action as u8,
-            r: reward as f32,
+            s: obs,
+            a: self.action as u8,
+            r: step.reward as f32,
             terminal,
-            s2: &next,
+            s2: step.obs,
             origin: self.id,
             seq: self.own_seq,
         };
         self.store(&t, None);
         self.own_seq = self.own_seq.wrapping_add(1);
-        (self.obs, self.next_obs) = (next, obs);
-        let learned = self.replay.len() > self.cfg.batch_size
-            && self.frame.is_multiple_of(self.cfg.learn_every);
-        if learned {
+        if self.replay.len() > self.cfg.batch_size
+            && self.frame.is_multiple_of(self.cfg.learn_every)
+        {
             self.learn();
-        }
-        if let Some(t) = self.trace.as_mut() {
-            let loss = if learned { self.last_loss } else { 0.0 };
-            t.push(StepTrace {
-                frame: self.frame,
-                reward: reward as f32,
-                epsilon: eps as f32,
-                loss,
-            });
         }
         match self.cfg.target_update {
             TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),
@@ -420,7 +381,6 @@ impl DqnAgent {
             }
         }
         self.frame += 1;
-        (reward, done)
     }
 
     fn learn(&mut self) {
@@ -450,22 +410,58 @@ impl DqnAgent {
         }
         self.updates += 1;
     }
+}
 
-    /// Plays a whole episode, learning on every step.
-    pub fn play_episode(&mut self) -> Episode {
-        self.begin_episode();
-        let mut ep = Episode {
-            reward: 0.0,
-            steps: 0,
+impl Learner for DqnAgent {
+    #[inline]
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        let eps = self.cfg.epsilon_at(self.frame);
+        self.action = if self.explore.uniform() < eps {
+            self.explore.below(self.n_actions as u64) as usize
+        } else {
+            self.learner.greedy(obs)
         };
-        loop {
-            let (r, done) = self.play_step();
-            ep.reward += r;
-            ep.steps += 1;
-            if done {
-                return ep;
-            }
+        Action::Discrete(self.action)
+    }
+    #[inline]
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        self.observe_step(obs, step);
+    }
+    fn counters(&self) -> Counters {
+        Counters {
+            steps: self.frame,
+            updates: self.updates,
         }
+    }
+    fn scalars(&self) -> Scalars {
+        Scalars {
+            epsilon: Some(self.epsilon()),
+            loss: Some(self.last_loss),
+        }
+    }
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        Some(self)
+    }
+    fn set_id(&mut self, id: u8) {
+        self.id = id;
+    }
+}
+
+impl Sharer for DqnAgent {
+    fn grid(&self) -> Option<&OccupancyGrid> {
+        self.grid.as_ref()
+    }
+    fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
+        (&mut self.replay, self.grid.as_ref())
+    }
+    fn receive(&mut self, batch: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
+        DqnAgent::receive(self, batch, teacher_priority, skip_known)
+    }
+    fn keep_grid(&mut self, grid: OccupancyGrid) {
+        self.grid = Some(grid);
+    }
+    fn keep_provenance(&mut self) {
+        self.held.get_or_insert_with(HashMap::new);
     }
 }
 
@@ -476,6 +472,41 @@ mod tests {
 
     fn cfg() -> DqnConfig {
         DqnConfig::thesis_cartpole(false)
+    }
+
+    /// A DQN agent with its environment, driven step by step as the trial loop does.
+    struct Driven {
+        env: Box<dyn crate::env::Env>,
+        a: DqnAgent,
+        obs: Vec<f32>,
+        seed: Option<u64>,
+    }
+
+    impl Driven {
+        fn new(c: DqnConfig, env: Option<Box<dyn crate::env::Env>>) -> Self {
+            let env = env.expect("built-in env");
+            let a = DqnAgent::new(c, &env.observation_space(), &env.action_space(), seeds())
+                .expect("agent fits env");
+            Driven {
+                env,
+                a,
+                obs: vec![],
+                seed: Some(seeds().environment),
+            }
+        }
+        fn begin(&mut self) {
+            self.obs = self.env.reset(self.seed.take()).to_vec();
+        }
+        /// One step; true when the episode ended.
+        fn step(&mut self) -> bool {
+            let s = self.env.step(self.a.act(&self.obs));
+            self.a.observe(&self.obs, &s);
+            self.obs.copy_from_slice(s.obs);
+            s.done()
+        }
+        fn episode(&mut self) -> Episode {
+            play_episode(&mut self.env, &mut self.a, self.seed.take(), None)
+        }
     }
 
     fn seeds() -> AgentSeeds {
@@ -498,20 +529,20 @@ mod tests {
 
     #[test]
     fn learning_starts_strictly_after_batch_size() {
-        let mut a = DqnAgent::new(cfg(), EnvId::CartPoleV0.make(None, 0), seeds());
-        a.begin_episode();
+        let mut a = Driven::new(cfg(), EnvId::CartPoleV0.make(None, 0));
+        a.begin();
         let mut n = 0;
         while n < 32 {
-            if a.play_step().1 {
-                a.begin_episode();
+            if a.step() {
+                a.begin();
             }
             n += 1;
         }
-        assert_eq!((a.replay().len(), a.updates()), (32, 0));
-        if a.play_step().1 {
-            a.begin_episode();
+        assert_eq!((a.a.replay().len(), a.a.updates()), (32, 0));
+        if a.step() {
+            a.begin();
         }
-        assert_eq!((a.replay().len(), a.updates()), (33, 1));
+        assert_eq!((a.a.replay().len(), a.a.updates()), (33, 1));
     }
 
     /// Plays until the first time-limit truncation and returns the stored terminal flag
@@ -520,14 +551,14 @@ mod tests {
         let mut c = cfg();
         c.timeout_is_terminal = timeout_is_terminal;
         c.batch_size = 1_000_000; // never learn: only storage matters here
-        let mut a = DqnAgent::new(c, EnvId::MountainCarV0.make(Some(7), 0), seeds());
-        a.begin_episode();
+        let mut a = Driven::new(c, EnvId::MountainCarV0.make(Some(7), 0));
+        a.begin();
         let mut steps = 0;
-        while !a.play_step().1 {
+        while !a.step() {
             steps += 1;
         }
         assert_eq!(steps + 1, 7, "MountainCar cannot reach the goal in 7 steps");
-        let ring = &a.replay().ring;
+        let ring = &a.a.replay().ring;
         let last = (ring.next_slot() + ring.capacity() - 1) % ring.capacity();
         assert_eq!(ring.len(), 7);
         (0..6).for_each(|i| assert!(!ring.meta(i).terminal));
@@ -544,10 +575,10 @@ mod tests {
     fn real_termination_is_always_terminal() {
         let mut c = cfg();
         c.batch_size = 1_000_000;
-        let mut a = DqnAgent::new(c, EnvId::CartPoleV0.make(None, 0), seeds());
-        let ep = a.play_episode();
+        let mut a = Driven::new(c, EnvId::CartPoleV0.make(None, 0));
+        let ep = a.episode();
         assert!(ep.steps < 200, "random play should fall before the limit");
-        let ring = &a.replay().ring;
+        let ring = &a.a.replay().ring;
         assert!(ring.meta(ring.len() - 1).terminal);
         assert!((0..ring.len() - 1).all(|i| !ring.meta(i).terminal));
     }
@@ -556,30 +587,30 @@ mod tests {
     fn hard_target_sync_copies_every_period() {
         let mut c = cfg();
         c.target_update = TargetUpdate::Hard { every: 50 };
-        let mut a = DqnAgent::new(c, EnvId::CartPoleV0.make(None, 0), seeds());
-        a.begin_episode();
-        let step = |a: &mut DqnAgent| {
-            if a.play_step().1 {
-                a.begin_episode();
+        let mut a = Driven::new(c, EnvId::CartPoleV0.make(None, 0));
+        a.begin();
+        let step = |a: &mut Driven| {
+            if a.step() {
+                a.begin();
             }
         };
         for _ in 0..50 {
             step(&mut a);
         }
         // Learning started at step 33: the online net moved, the target has not yet.
-        assert_ne!(a.learner().online, a.learner().target);
+        assert_ne!(a.a.learner().online, a.a.learner().target);
         step(&mut a); // frame 50: copy after this step's update
-        assert_eq!(a.learner().online, a.learner().target);
+        assert_eq!(a.a.learner().online, a.a.learner().target);
         step(&mut a);
-        assert_ne!(a.learner().online, a.learner().target);
+        assert_ne!(a.a.learner().online, a.a.learner().target);
     }
 
     #[test]
     fn same_seeds_same_trajectory() {
         let run = || {
-            let mut a = DqnAgent::new(cfg(), EnvId::CartPoleV0.make(None, 0), seeds());
-            let eps: Vec<u64> = (0..20).map(|_| a.play_episode().steps).collect();
-            (eps, a.learner().online.clone())
+            let mut a = Driven::new(cfg(), EnvId::CartPoleV0.make(None, 0));
+            let eps: Vec<u64> = (0..20).map(|_| a.episode().steps).collect();
+            (eps, a.a.learner().online.clone())
         };
         assert_eq!(run(), run());
     }

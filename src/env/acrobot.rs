@@ -1,6 +1,6 @@
 //! Acrobot (Gymnasium `Acrobot-v1`, "book" dynamics, one RK4 step of dt = 0.2).
 
-use super::{BoxSpace, Env, StateEnv, Step, reseed};
+use super::{Action, Env, Space, StateEnv, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
 
@@ -83,15 +83,16 @@ impl Acrobot {
 }
 
 impl Env for Acrobot {
-    fn observation_space(&self) -> BoxSpace {
+    fn observation_space(&self) -> Space {
         let high = vec![1.0, 1.0, 1.0, 1.0, MAX_VEL_1 as f32, MAX_VEL_2 as f32];
-        BoxSpace {
+        Space::Box {
+            shape: vec![6],
             low: high.iter().map(|h| -h).collect(),
             high,
         }
     }
-    fn action_count(&self) -> usize {
-        3
+    fn action_space(&self) -> Space {
+        Space::Discrete(3)
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
@@ -102,7 +103,8 @@ impl Env for Acrobot {
         self.update_obs();
         &self.obs
     }
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let action = action.index();
         let s = self.state;
         let y0: Aug = [s[0], s[1], s[2], s[3], TORQUES[action]];
         let dt2 = DT / 2.0;

@@ -1,6 +1,6 @@
 //! CartPole (Gymnasium `CartPole-v1` dynamics, Euler integrator).
 
-use super::{BoxSpace, Env, StateEnv, Step, cast_obs, reseed};
+use super::{Action, Env, Space, StateEnv, Step, cast_obs, reseed};
 use crate::rng::Rng;
 
 const GRAVITY: f64 = 9.8;
@@ -64,9 +64,10 @@ impl CartPole {
 }
 
 impl Env for CartPole {
-    fn observation_space(&self) -> BoxSpace {
+    fn observation_space(&self) -> Space {
         let t = self.theta_threshold;
-        BoxSpace {
+        Space::Box {
+            shape: vec![4],
             low: vec![
                 -(X_THRESHOLD * 2.0) as f32,
                 f32::MIN,
@@ -81,8 +82,8 @@ impl Env for CartPole {
             ],
         }
     }
-    fn action_count(&self) -> usize {
-        2
+    fn action_space(&self) -> Space {
+        Space::Discrete(2)
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
@@ -94,7 +95,8 @@ impl Env for CartPole {
         &self.obs
     }
     #[inline]
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let action = action.index();
         let terminated = self.step_state(action);
         cast_obs(&self.state, &mut self.obs);
         // Gymnasium gives 1.0 on every step up to and including the terminating one,

@@ -6,7 +6,7 @@
 //! multiples of 1/255, so the same seed gives the same frames byte for byte and a frame can
 //! be stored as `u8` without loss.
 
-use super::{BoxSpace, Env, Step, reseed};
+use super::{Action, Env, Space, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
 
@@ -268,14 +268,15 @@ fn quantise(v: f32) -> f32 {
 }
 
 impl Env for FindTheGoal {
-    fn observation_space(&self) -> BoxSpace {
-        BoxSpace {
+    fn observation_space(&self) -> Space {
+        Space::Box {
             low: vec![0.0; SIDE * SIDE],
             high: vec![1.0; SIDE * SIDE],
+            shape: vec![SIDE, SIDE],
         }
     }
-    fn action_count(&self) -> usize {
-        ACTIONS
+    fn action_space(&self) -> Space {
+        Space::Discrete(ACTIONS)
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
@@ -293,7 +294,8 @@ impl Env for FindTheGoal {
         self.render();
         &self.frame
     }
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let action = action.index();
         self.steps += 1;
         let mut reward = -0.01;
         let mut terminated = false;
@@ -322,9 +324,6 @@ impl Env for FindTheGoal {
     fn obs(&self) -> &[f32] {
         &self.frame
     }
-    fn obs_shape(&self) -> Vec<usize> {
-        vec![SIDE, SIDE]
-    }
 }
 
 /// Stacks the last `k` frames of an env, newest last, zero-filled at reset.
@@ -339,12 +338,20 @@ pub struct FrameStack<E> {
 impl<E: Env> FrameStack<E> {
     /// Wraps `inner`, whose observation is one frame.
     pub fn new(inner: E, k: usize) -> Self {
-        let frame = inner.observation_space().dim();
+        let frame = inner.observation_space().flat_dim();
         FrameStack {
             inner,
             k,
             frame,
             stack: vec![0.0; k * frame],
+        }
+    }
+    /// The space of a stack of `k` frames of `h × w` values in [0, 1]: shape `[k, h, w]`.
+    pub fn space_of(h: usize, w: usize, k: usize) -> Space {
+        Space::Box {
+            low: vec![0.0; k * h * w],
+            high: vec![1.0; k * h * w],
+            shape: vec![k, h, w],
         }
     }
     /// The wrapped env.
@@ -360,15 +367,21 @@ impl<E: Env> FrameStack<E> {
 }
 
 impl<E: Env> Env for FrameStack<E> {
-    fn observation_space(&self) -> BoxSpace {
-        let s = self.inner.observation_space();
-        BoxSpace {
-            low: s.low.repeat(self.k),
-            high: s.high.repeat(self.k),
+    fn observation_space(&self) -> Space {
+        match self.inner.observation_space() {
+            Space::Box { low, high, shape } => Space::Box {
+                low: low.repeat(self.k),
+                high: high.repeat(self.k),
+                shape: match *shape.as_slice() {
+                    [h, w] => vec![self.k, h, w],
+                    _ => vec![self.k * self.frame],
+                },
+            },
+            d @ Space::Discrete(_) => d,
         }
     }
-    fn action_count(&self) -> usize {
-        self.inner.action_count()
+    fn action_space(&self) -> Space {
+        self.inner.action_space()
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         self.inner.reset(seed);
@@ -376,7 +389,7 @@ impl<E: Env> Env for FrameStack<E> {
         self.push();
         &self.stack
     }
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
         let s = self.inner.step(action);
         let (reward, terminated, truncated) = (s.reward, s.terminated, s.truncated);
         self.push();
@@ -389,14 +402,6 @@ impl<E: Env> Env for FrameStack<E> {
     }
     fn obs(&self) -> &[f32] {
         &self.stack
-    }
-    fn obs_shape(&self) -> Vec<usize> {
-        let inner = self.inner.obs_shape();
-        if inner.len() == 2 {
-            vec![self.k, inner[0], inner[1]]
-        } else {
-            vec![self.k * self.frame]
-        }
     }
 }
 
@@ -414,7 +419,7 @@ mod tests {
             // Executing the plan really reaches the goal.
             let mut ret = 0.0;
             for (k, a) in plan.iter().enumerate() {
-                let s = e.step(*a);
+                let s = e.step(Action::Discrete(*a));
                 ret += s.reward;
                 assert_eq!(s.terminated, k + 1 == plan.len(), "seed {seed}");
             }
@@ -437,7 +442,7 @@ mod tests {
         for ep in 0..100 {
             e.reset(Some(ep));
             loop {
-                let s = e.step(rng.below(4) as usize);
+                let s = e.step(Action::Discrete(rng.below(4) as usize));
                 total += s.reward;
                 if s.done() {
                     break;
@@ -456,8 +461,8 @@ mod tests {
         a.reset(Some(3));
         b.reset(Some(3));
         for act in [2, 0, 2, 3, 1, 2] {
-            a.step(act);
-            b.step(act);
+            a.step(Action::Discrete(act));
+            b.step(Action::Discrete(act));
             assert_eq!(a.frame(), b.frame());
         }
         assert!(a.frame().iter().all(|v| (v * 255.0).round() / 255.0 == *v));
@@ -501,7 +506,7 @@ mod tests {
         let o = e.reset(Some(2)).to_vec();
         assert!(o[..3 * n].iter().all(|v| *v == 0.0));
         let first = o[3 * n..].to_vec();
-        let o2 = e.step(0).obs.to_vec();
+        let o2 = e.step(Action::Discrete(0)).obs.to_vec();
         assert_eq!(&o2[2 * n..3 * n], &first[..]);
         assert_eq!(o2.len(), 4 * n);
     }
@@ -514,11 +519,11 @@ mod tests {
         };
         let mut e = FindTheGoal::new(0, cfg);
         e.set_state((7, 4), 0.0, (1, 1));
-        let s = e.step(2);
+        let s = e.step(Action::Discrete(2));
         assert!(!s.done());
         assert_eq!(e.cell(), (7, 4));
-        e.step(0);
-        let s = e.step(0);
+        e.step(Action::Discrete(0));
+        let s = e.step(Action::Discrete(0));
         assert!(s.truncated && !s.terminated);
         assert!((s.reward - (-0.11)).abs() < 1e-12);
     }

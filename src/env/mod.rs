@@ -21,19 +21,91 @@ pub use mountaincar::MountainCar;
 
 use crate::rng::Rng;
 
-/// A box observation space: per-dimension lower and upper bounds (float32, as Gymnasium).
+/// An observation or action space, as Gymnasium's `Discrete` and `Box`.
+///
+/// Observations are always f32 slices: a `Discrete(n)` observation is one value, its index
+/// (`[3.0]` for state 3); wrap the env in [`OneHot`] where a network needs a one-hot
+/// vector. A `Box` observation is its values in row-major order of `shape`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct BoxSpace {
-    /// Lower bounds.
-    pub low: Vec<f32>,
-    /// Upper bounds.
-    pub high: Vec<f32>,
+pub enum Space {
+    /// The integers `0..n`.
+    Discrete(usize),
+    /// Real vectors or tensors with per-element bounds (float32, as Gymnasium).
+    Box {
+        /// Lower bounds, one per element.
+        low: Vec<f32>,
+        /// Upper bounds, one per element.
+        high: Vec<f32>,
+        /// Shape: `[dim]` for vectors, `[c, h, w]` for image stacks.
+        shape: Vec<usize>,
+    },
 }
 
-impl BoxSpace {
-    /// Number of dimensions.
-    pub fn dim(&self) -> usize {
-        self.low.len()
+impl Space {
+    /// A vector box with these bounds (shape `[low.len()]`).
+    pub fn vector(low: Vec<f32>, high: Vec<f32>) -> Self {
+        let shape = vec![low.len()];
+        Space::Box { low, high, shape }
+    }
+    /// The number of values, `n`, of a discrete space.
+    pub fn n(&self) -> Option<usize> {
+        match self {
+            Space::Discrete(n) => Some(*n),
+            Space::Box { .. } => None,
+        }
+    }
+    /// Length of the f32 slice that carries one element: 1 for `Discrete`, the product of
+    /// the shape for `Box`.
+    pub fn flat_dim(&self) -> usize {
+        match self {
+            Space::Discrete(_) => 1,
+            Space::Box { shape, .. } => shape.iter().product(),
+        }
+    }
+    /// The shape: `[1]` for `Discrete`, the box's shape otherwise.
+    pub fn shape(&self) -> Vec<usize> {
+        match self {
+            Space::Discrete(_) => vec![1],
+            Space::Box { shape, .. } => shape.clone(),
+        }
+    }
+    /// Per-element (low, high) bounds: `[(0, n − 1)]` for `Discrete`.
+    pub fn bounds(&self) -> Vec<(f32, f32)> {
+        match self {
+            Space::Discrete(n) => vec![(0.0, n.saturating_sub(1) as f32)],
+            Space::Box { low, high, .. } => low.iter().copied().zip(high.iter().copied()).collect(),
+        }
+    }
+}
+
+/// An action: an index into a `Discrete` action space, or a vector of a `Box` one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action<'a> {
+    /// Index `0..n`.
+    Discrete(usize),
+    /// Continuous values, one per element of the action box.
+    Continuous(&'a [f32]),
+}
+
+impl Action<'_> {
+    /// The index of a discrete action.
+    ///
+    /// Panics on a continuous action: an env with a `Discrete` action space was given a
+    /// vector (a programming error, as Gymnasium's assertion).
+    #[inline]
+    pub fn index(self) -> usize {
+        match self {
+            Action::Discrete(a) => a,
+            Action::Continuous(v) => {
+                panic!("a discrete-action environment was given a continuous action {v:?}")
+            }
+        }
+    }
+}
+
+impl From<usize> for Action<'static> {
+    fn from(a: usize) -> Self {
+        Action::Discrete(a)
     }
 }
 
@@ -57,21 +129,96 @@ impl Step<'_> {
     }
 }
 
-/// A discrete-action environment with Gymnasium semantics.
+/// An environment with Gymnasium semantics.
+///
+/// ```
+/// use maces::env::{Action, CartPole, Env, Space};
+/// let mut env = CartPole::new(7);
+/// assert_eq!(env.action_space(), Space::Discrete(2));
+/// let obs = env.reset(Some(7)).to_vec();
+/// let step = env.step(Action::Discrete(1));
+/// assert_eq!(step.obs.len(), obs.len());
+/// assert_eq!(step.reward, 1.0);
+/// ```
 pub trait Env: Send {
     /// The observation space.
-    fn observation_space(&self) -> BoxSpace;
-    /// Number of discrete actions.
-    fn action_count(&self) -> usize;
+    fn observation_space(&self) -> Space;
+    /// The action space.
+    fn action_space(&self) -> Space;
     /// Starts an episode; `Some(seed)` reseeds the env's generator first. Returns the observation.
     fn reset(&mut self, seed: Option<u64>) -> &[f32];
-    /// Applies `action` (must be < `action_count()`).
-    fn step(&mut self, action: usize) -> Step<'_>;
+    /// Applies `action`, which must lie in the action space.
+    fn step(&mut self, action: Action<'_>) -> Step<'_>;
     /// Current observation.
     fn obs(&self) -> &[f32];
-    /// Shape of an observation: `[dim]` for vectors, `[c, h, w]` for image stacks.
-    fn obs_shape(&self) -> Vec<usize> {
-        vec![self.observation_space().dim()]
+}
+
+/// Turns a `Discrete(n)` observation (its index) into a one-hot vector of length `n`, for
+/// networks; other spaces pass through unchanged.
+pub struct OneHot<E> {
+    inner: E,
+    n: usize,
+    obs: Vec<f32>,
+}
+
+impl<E: Env> OneHot<E> {
+    /// Wraps `inner`.
+    pub fn new(inner: E) -> Self {
+        let n = inner.observation_space().n().unwrap_or(0);
+        OneHot {
+            inner,
+            n,
+            obs: vec![0.0; n],
+        }
+    }
+    fn encode(&mut self, o: &[f32]) {
+        self.obs.fill(0.0);
+        if let Some(&i) = o.first() {
+            // A discrete observation is its index, exactly representable in f32.
+            self.obs[(i as usize).min(self.n - 1)] = 1.0;
+        }
+    }
+}
+
+impl<E: Env> Env for OneHot<E> {
+    fn observation_space(&self) -> Space {
+        match self.n {
+            0 => self.inner.observation_space(),
+            n => Space::vector(vec![0.0; n], vec![1.0; n]),
+        }
+    }
+    fn action_space(&self) -> Space {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        if self.n == 0 {
+            return self.inner.reset(seed);
+        }
+        let o = self.inner.reset(seed).to_vec();
+        self.encode(&o);
+        &self.obs
+    }
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        if self.n == 0 {
+            return self.inner.step(action);
+        }
+        let s = self.inner.step(action);
+        let (reward, terminated, truncated) = (s.reward, s.terminated, s.truncated);
+        let o = s.obs.first().copied();
+        self.encode(o.as_slice());
+        Step {
+            obs: &self.obs,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
+    fn obs(&self) -> &[f32] {
+        if self.n == 0 {
+            self.inner.obs()
+        } else {
+            &self.obs
+        }
     }
 }
 
@@ -115,18 +262,18 @@ impl<E: Env> TimeLimit<E> {
 }
 
 impl<E: Env> Env for TimeLimit<E> {
-    fn observation_space(&self) -> BoxSpace {
+    fn observation_space(&self) -> Space {
         self.inner.observation_space()
     }
-    fn action_count(&self) -> usize {
-        self.inner.action_count()
+    fn action_space(&self) -> Space {
+        self.inner.action_space()
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         self.elapsed = 0;
         self.inner.reset(seed)
     }
     #[inline]
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
         self.elapsed += 1;
         let limit_hit = self.elapsed >= self.max_steps;
         let mut s = self.inner.step(action);
@@ -136,8 +283,24 @@ impl<E: Env> Env for TimeLimit<E> {
     fn obs(&self) -> &[f32] {
         self.inner.obs()
     }
-    fn obs_shape(&self) -> Vec<usize> {
-        self.inner.obs_shape()
+}
+
+impl<E: Env + ?Sized> Env for Box<E> {
+    fn observation_space(&self) -> Space {
+        (**self).observation_space()
+    }
+    fn action_space(&self) -> Space {
+        (**self).action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        (**self).reset(seed)
+    }
+    #[inline]
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        (**self).step(action)
+    }
+    fn obs(&self) -> &[f32] {
+        (**self).obs()
     }
 }
 
@@ -159,26 +322,58 @@ pub enum EnvId {
     /// The Find the Goal room seen as a stack of four 84×84 frames; 100 actions.
     #[serde(rename = "FindTheGoal")]
     FindTheGoal,
+    /// An environment the program supplies (`Runner::env_factory`); not buildable by id.
+    #[serde(rename = "custom")]
+    Custom,
 }
 
 impl EnvId {
     /// All names accepted in configs.
     pub const NAMES: &'static str =
-        "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal";
+        "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal, custom";
 
-    /// Gymnasium's default episode limit for this id.
-    pub fn default_max_steps(self) -> usize {
+    /// Gymnasium's default episode limit for this id (`None` for `custom`: the program's
+    /// environment ends its own episodes).
+    pub fn default_max_steps(self) -> Option<usize> {
         match self {
-            EnvId::CartPoleV0 | EnvId::MountainCarV0 => 200,
-            EnvId::FindTheGoal => 100,
-            EnvId::CartPoleV1 | EnvId::AcrobotV1 => 500,
+            EnvId::CartPoleV0 | EnvId::MountainCarV0 => Some(200),
+            EnvId::FindTheGoal => Some(100),
+            EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
+            EnvId::Custom => None,
         }
     }
 
-    /// Builds the environment wrapped in its time limit, with a seeded generator.
-    pub fn make(self, max_steps: Option<usize>, seed: u64) -> Box<dyn Env> {
-        let limit = max_steps.unwrap_or(self.default_max_steps());
-        match self {
+    /// The observation space of this id's environment, without building one (`None` for
+    /// `custom`).
+    pub fn observation_space(self) -> Option<Space> {
+        Some(match self {
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => CartPole::new(0).observation_space(),
+            EnvId::AcrobotV1 => Acrobot::new(0).observation_space(),
+            EnvId::MountainCarV0 => MountainCar::new(0).observation_space(),
+            EnvId::FindTheGoal => FrameStack::<FindTheGoal>::space_of(
+                find_the_goal_consts::SIDE,
+                find_the_goal_consts::SIDE,
+                4,
+            ),
+            EnvId::Custom => return None,
+        })
+    }
+
+    /// The action space of this id's environment (`None` for `custom`).
+    pub fn action_space(self) -> Option<Space> {
+        Some(Space::Discrete(match self {
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => 2,
+            EnvId::AcrobotV1 | EnvId::MountainCarV0 => 3,
+            EnvId::FindTheGoal => find_the_goal_consts::ACTIONS,
+            EnvId::Custom => return None,
+        }))
+    }
+
+    /// Builds the environment wrapped in its time limit, with a seeded generator (`None`
+    /// for `custom`, which only the program can build).
+    pub fn make(self, max_steps: Option<usize>, seed: u64) -> Option<Box<dyn Env>> {
+        let limit = max_steps.or(self.default_max_steps())?;
+        Some(match self {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => {
                 Box::new(TimeLimit::new(CartPole::new(seed), limit))
             }
@@ -192,7 +387,8 @@ impl EnvId {
                 };
                 Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4))
             }
-        }
+            EnvId::Custom => return None,
+        })
     }
 }
 
@@ -220,16 +416,16 @@ mod tests {
         let mut env = TimeLimit::new(MountainCar::new(0), 5);
         env.reset(Some(1));
         for i in 1..=5 {
-            let s = env.step(1);
+            let s = env.step(Action::Discrete(1));
             assert_eq!(s.truncated, i == 5, "step {i}");
         }
         env.reset(None);
-        assert!(!env.step(1).truncated);
+        assert!(!env.step(Action::Discrete(1)).truncated);
     }
 
     #[test]
     fn make_gives_default_limits() {
-        let mut e = EnvId::CartPoleV0.make(None, 3);
+        let mut e = EnvId::CartPoleV0.make(None, 3).expect("built-in");
         e.reset(Some(3));
         let mut n = 0;
         loop {
@@ -237,7 +433,7 @@ mod tests {
             // A balancing policy: push toward the pole's lean.
             let o = e.obs().to_vec();
             let a = usize::from(o[2] + 0.5 * o[3] > 0.0);
-            let s = e.step(a);
+            let s = e.step(Action::Discrete(a));
             if s.done() {
                 assert!(s.truncated && !s.terminated);
                 break;

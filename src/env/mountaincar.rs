@@ -1,6 +1,6 @@
 //! MountainCar (Gymnasium `MountainCar-v0` dynamics).
 
-use super::{BoxSpace, Env, StateEnv, Step, cast_obs, reseed};
+use super::{Action, Env, Space, StateEnv, Step, cast_obs, reseed};
 use crate::rng::Rng;
 
 const MIN_POSITION: f64 = -1.2;
@@ -31,14 +31,15 @@ impl MountainCar {
 }
 
 impl Env for MountainCar {
-    fn observation_space(&self) -> BoxSpace {
-        BoxSpace {
+    fn observation_space(&self) -> Space {
+        Space::Box {
+            shape: vec![2],
             low: vec![MIN_POSITION as f32, -MAX_SPEED as f32],
             high: vec![MAX_POSITION as f32, MAX_SPEED as f32],
         }
     }
-    fn action_count(&self) -> usize {
-        3
+    fn action_space(&self) -> Space {
+        Space::Discrete(3)
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
@@ -46,7 +47,8 @@ impl Env for MountainCar {
         cast_obs(&self.state, &mut self.obs);
         &self.obs
     }
-    fn step(&mut self, action: usize) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let action = action.index();
         let [mut position, mut velocity] = self.state;
         velocity += (action as f64 - 1.0) * FORCE + (3.0 * position).cos() * (-GRAVITY);
         velocity = velocity.clamp(-MAX_SPEED, MAX_SPEED);

@@ -8,7 +8,7 @@ use crate::discretize::thesis_tile_offsets;
 use crate::env::EnvId;
 use crate::nn::Network;
 use crate::replay::{PerConfig, PriorityRule, WeightNorm};
-use crate::sharing::ShareMethod;
+use crate::sharing::{ReceivedPriority, ShareMethod, SharingConfig};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -215,65 +215,6 @@ pub enum InitWeights {
     SameEverywhere,
 }
 
-/// At what priority received experiences enter a prioritized buffer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ReceivedPriority {
-    /// The receiver's current maximum, like its own new data (fasterRL).
-    Max,
-    /// The priority the teacher had for it.
-    Teacher,
-}
-
-/// Resolved sharing settings of a variant.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SharingConfig {
-    /// Method.
-    pub method: ShareMethod,
-    /// κ: experiences per batch.
-    pub kappa: usize,
-    /// ζ: a cell is unexplored for a requester when its count is ≤ ζ.
-    pub zeta: usize,
-    /// Bins per observation variable.
-    pub bins: Vec<usize>,
-    /// Bounds per variable; `None`: the observation space's, clipped to ±10.
-    pub bounds: Option<Vec<(f32, f32)>>,
-    /// Tile offsets (fractions of each variable's range); `[0]` is plain aggregation.
-    pub tile_offsets: Vec<f64>,
-    /// List each experience once per request even if several tilings mark it unexplored.
-    pub dedup_tiles: bool,
-    /// fasterRL's draws: prioritized ES with replacement; prioritized focused exactly κ.
-    pub fasterrl_draws: bool,
-    /// Priority of received experiences.
-    pub received_priority: ReceivedPriority,
-    /// fasterRL's completion lag: an agent that solves still gets that round's batches.
-    pub completion_lag: bool,
-    /// Finished agents keep answering requests from their frozen buffers.
-    pub finished_teach: bool,
-    /// Skip experiences the requester produced or already holds.
-    pub skip_known: bool,
-}
-
-impl SharingConfig {
-    /// No sharing.
-    pub fn none() -> Self {
-        SharingConfig {
-            method: ShareMethod::None,
-            kappa: 128,
-            zeta: 10,
-            bins: vec![],
-            bounds: None,
-            tile_offsets: vec![0.0],
-            dedup_tiles: false,
-            fasterrl_draws: false,
-            received_priority: ReceivedPriority::Teacher,
-            completion_lag: false,
-            finished_teach: true,
-            skip_known: false,
-        }
-    }
-}
-
 /// The "until win" goal of a trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Goal {
@@ -290,8 +231,9 @@ pub struct Goal {
 pub struct EnvConfig {
     /// Which environment.
     pub id: EnvId,
-    /// Episode step limit (Gymnasium's default when absent).
-    pub max_episode_steps: usize,
+    /// Episode step limit (Gymnasium's default when absent; `None` only for `custom`,
+    /// whose environment ends its own episodes).
+    pub max_episode_steps: Option<usize>,
 }
 
 /// One fully resolved variant of an experiment.
@@ -570,13 +512,10 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
     let max_steps = raw
         .env
         .max_episode_steps
-        .unwrap_or(raw.env.id.default_max_steps() as u64);
-    c.ensure(
-        max_steps >= 1,
-        "env.max_episode_steps",
-        max_steps,
-        "an integer ≥ 1",
-    )?;
+        .or(raw.env.id.default_max_steps().map(|m| m as u64));
+    if let Some(m) = max_steps {
+        c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
+    }
     if a.network == Network::Mlp {
         c.ensure(
             !a.hidden.is_empty(),
@@ -780,16 +719,18 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
             "an integer in 1..=1000",
         )?;
     }
-    let probe = raw.env.id.make(None, 0);
-    let image = probe.obs_shape().len() == 3;
+    // A custom environment's shapes are known only when the program builds it: the runner
+    // checks them then.
+    let shape = raw.env.id.observation_space().map(|s| s.shape());
+    let image = shape.as_ref().is_some_and(|s| s.len() == 3);
     // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.
-    let dim = if image {
-        9
-    } else {
-        probe.observation_space().dim()
+    let dim = match &shape {
+        _ if image => Some(9),
+        Some(s) => Some(s.iter().product()),
+        None => None,
     };
     c.ensure(
-        image || agent.network == Network::Mlp,
+        image || shape.is_none() || agent.network == Network::Mlp,
         "agent.network",
         format!("{:?}", agent.network),
         "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
@@ -810,7 +751,7 @@ fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
         compat: raw.compat,
         env: EnvConfig {
             id: raw.env.id,
-            max_episode_steps: max_steps as usize,
+            max_episode_steps: max_steps.map(|m| m as usize),
         },
         goal: Goal {
             window: g.window as usize,
@@ -830,7 +771,7 @@ fn resolve_sharing(
     c: &Check,
     sh: &RawSharing,
     fr: bool,
-    dim: usize,
+    dim: Option<usize>,
     image: bool,
     prioritized: bool,
 ) -> Result<SharingConfig, ConfigError> {
@@ -843,14 +784,14 @@ fn resolve_sharing(
     )?;
     let zeta = sh.zeta.unwrap_or(10);
     let bins: Vec<usize> = match &sh.bins {
-        None => vec![if image { 5 } else { 10 }; dim],
-        Some(BinsSpec::All(b)) => vec![*b as usize; dim],
+        None => vec![if image { 5 } else { 10 }; dim.unwrap_or(1)],
+        Some(BinsSpec::All(b)) => vec![*b as usize; dim.unwrap_or(1)],
         Some(BinsSpec::Each(v)) => {
             c.ensure(
-                v.len() == dim,
+                dim.is_none_or(|d| v.len() == d),
                 "sharing.bins",
                 format!("{v:?}"),
-                &format!("one count per observation variable ({dim})"),
+                &format!("one count per observation variable ({})", dim.unwrap_or(0)),
             )?;
             v.iter().map(|b| *b as usize).collect()
         }
@@ -872,10 +813,13 @@ fn resolve_sharing(
     )?;
     if let Some(bounds) = &sh.bounds {
         c.ensure(
-            bounds.len() == dim,
+            dim.is_none_or(|d| bounds.len() == d),
             "sharing.bounds",
             format!("{bounds:?}"),
-            &format!("one [low, high] per observation variable ({dim})"),
+            &format!(
+                "one [low, high] per observation variable ({})",
+                dim.unwrap_or(0)
+            ),
         )?;
         for (i, (lo, hi)) in bounds.iter().enumerate() {
             c.ensure(
@@ -1015,7 +959,7 @@ eps_decay_frames = 4000
         assert_eq!(e.variants.len(), 1);
         let v = &e.variants[0];
         assert_eq!(v.name, "default");
-        assert_eq!(v.env.max_episode_steps, 200);
+        assert_eq!(v.env.max_episode_steps, Some(200));
         assert_eq!(v.agent.target_update, TargetUpdate::Soft { tau: 0.005 });
         assert!(
             !v.agent.timeout_is_terminal

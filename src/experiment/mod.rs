@@ -1,18 +1,24 @@
-//! Experiments: config files, seeds, trial loops, parallel runs, results on disk.
+//! Experiments: config files, seeds, trial loops, parallel runs, observers, JSONL results.
 //!
 //! Invariant: a trial's result depends only on (experiment seed, variant index, trial
 //! index, config), never on the thread that ran it or the order trials finished in.
 
 pub mod config;
+mod observe;
 pub mod results;
 mod runner;
+mod trial;
 
+pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::{
-    Compat, ConfigError, Experiment, Goal, InitWeights, ReceivedPriority, SharingConfig, ThesisRow,
-    Variant,
+    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, ThesisRow, Variant,
+};
+pub use observe::{
+    EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };
 pub use results::{ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    Peer, RunError, RunOptions, TensorboardOptions, agent_seeds, make_agent, run_experiment,
-    run_trial, run_trial_logged, share_round,
+    EnvFactory, LearnerContext, LearnerFactory, RunError, RunOptions, Runner, TensorboardOptions,
+    builtin_envs, dqn_learners, run_experiment, run_into_dir,
 };
+pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

@@ -632,7 +632,7 @@ mod tests {
         let mut kept: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
         for k in 0..12_000u32 {
             let a = rng.below(4) as usize;
-            let st = env.step(a);
+            let st = env.step(crate::env::Action::Discrete(a));
             let (s2, done) = (st.obs.to_vec(), st.done());
             r.push(&Transition {
                 s: &s,

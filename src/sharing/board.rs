@@ -63,58 +63,110 @@ impl SharedBatch {
     }
 }
 
-/// Errors of a board.
-#[derive(Debug, thiserror::Error)]
-pub enum BoardError {
-    /// A transport failure (networked boards).
-    #[error("board transport: {0}")]
-    Transport(String),
-}
-
 /// Where agents post requests and teachers deliver batches, round by round.
 ///
 /// Everything crossing it is a plain serialisable value, so an implementation may live in
-/// another process or machine.
+/// another process or machine: reading requests does not drain them, and `requests` and
+/// `inbox` say how many agents they wait for, so a networked board can block until the
+/// round is complete. The round's order is: every agent [`post`](Board::post)s; every
+/// teacher reads [`requests`](Board::requests), [`deliver`](Board::deliver)s its batches
+/// and marks itself [`answered`](Board::answered); every agent takes its
+/// [`inbox`](Board::inbox); then [`end_round`](Board::end_round).
 pub trait Board: Send {
+    /// What can go wrong (a transport failure, a timeout); `Infallible` in memory.
+    type Error: std::error::Error + Send + Sync + 'static;
     /// Posts `req` for its round.
-    fn post(&mut self, req: Request) -> Result<(), BoardError>;
-    /// All requests of `round`, sorted by agent.
-    fn requests(&mut self, round: u64) -> Result<Vec<Request>, BoardError>;
+    fn post(&mut self, req: Request) -> Result<(), Self::Error>;
+    /// All requests of `round` once `expected` agents have posted, sorted by agent.
+    fn requests(&mut self, round: u64, expected: usize) -> Result<Vec<Request>, Self::Error>;
     /// Delivers `batch` to its requester's inbox.
-    fn deliver(&mut self, batch: SharedBatch) -> Result<(), BoardError>;
-    /// Drains `agent`'s inbox for `round`, batches sorted by teacher index.
-    fn inbox(&mut self, round: u64, agent: u8) -> Result<Vec<SharedBatch>, BoardError>;
+    fn deliver(&mut self, batch: SharedBatch) -> Result<(), Self::Error>;
+    /// Marks `teacher` as done answering `round`.
+    fn answered(&mut self, round: u64, teacher: u8) -> Result<(), Self::Error>;
+    /// Drains `agent`'s inbox for `round` once `teachers` teachers have answered, batches
+    /// sorted by teacher index.
+    fn inbox(
+        &mut self,
+        round: u64,
+        agent: u8,
+        teachers: usize,
+    ) -> Result<Vec<SharedBatch>, Self::Error>;
+    /// Forgets what is left of `round` (its requests and answer marks).
+    fn end_round(&mut self, round: u64) -> Result<(), Self::Error>;
 }
 
-/// A board in the memory of one process.
+/// A board in the memory of one process, for agents that run their halves in order.
 #[derive(Debug, Default)]
 pub struct InProcessBoard {
     requests: BTreeMap<(u64, u8), Request>,
     inboxes: BTreeMap<(u64, u8, u8), SharedBatch>,
+    answered: BTreeMap<u64, usize>,
+}
+
+/// What can go wrong on an in-process board: a round read before it was complete, which
+/// only a caller that breaks the round's order can cause.
+#[derive(Debug, thiserror::Error)]
+pub enum InProcessError {
+    /// Fewer agents posted, or fewer teachers answered, than the caller waits for.
+    #[error("round {round}: {what}: {got} of {expected} expected")]
+    Incomplete {
+        /// Round.
+        round: u64,
+        /// What was counted.
+        what: &'static str,
+        /// How many there were.
+        got: usize,
+        /// How many the caller waited for.
+        expected: usize,
+    },
 }
 
 impl Board for InProcessBoard {
-    fn post(&mut self, req: Request) -> Result<(), BoardError> {
+    type Error = InProcessError;
+    fn post(&mut self, req: Request) -> Result<(), InProcessError> {
         self.requests.insert((req.round, req.agent), req);
         Ok(())
     }
-    fn requests(&mut self, round: u64) -> Result<Vec<Request>, BoardError> {
-        let keys: Vec<_> = self
+    fn requests(&mut self, round: u64, expected: usize) -> Result<Vec<Request>, InProcessError> {
+        let got: Vec<Request> = self
             .requests
             .range((round, 0)..=(round, u8::MAX))
-            .map(|(k, _)| *k)
+            .map(|(_, r)| r.clone())
             .collect();
-        Ok(keys
-            .into_iter()
-            .filter_map(|k| self.requests.remove(&k))
-            .collect())
+        if got.len() < expected {
+            return Err(InProcessError::Incomplete {
+                round,
+                what: "requests posted",
+                got: got.len(),
+                expected,
+            });
+        }
+        Ok(got)
     }
-    fn deliver(&mut self, batch: SharedBatch) -> Result<(), BoardError> {
+    fn deliver(&mut self, batch: SharedBatch) -> Result<(), InProcessError> {
         self.inboxes
             .insert((batch.round, batch.to, batch.from), batch);
         Ok(())
     }
-    fn inbox(&mut self, round: u64, agent: u8) -> Result<Vec<SharedBatch>, BoardError> {
+    fn answered(&mut self, round: u64, _teacher: u8) -> Result<(), InProcessError> {
+        *self.answered.entry(round).or_insert(0) += 1;
+        Ok(())
+    }
+    fn inbox(
+        &mut self,
+        round: u64,
+        agent: u8,
+        teachers: usize,
+    ) -> Result<Vec<SharedBatch>, InProcessError> {
+        let got = self.answered.get(&round).copied().unwrap_or(0);
+        if got < teachers {
+            return Err(InProcessError::Incomplete {
+                round,
+                what: "teachers answered",
+                got,
+                expected: teachers,
+            });
+        }
         let keys: Vec<_> = self
             .inboxes
             .range((round, agent, 0)..=(round, agent, u8::MAX))
@@ -124,6 +176,12 @@ impl Board for InProcessBoard {
             .into_iter()
             .filter_map(|k| self.inboxes.remove(&k))
             .collect())
+    }
+    fn end_round(&mut self, round: u64) -> Result<(), InProcessError> {
+        self.requests.retain(|k, _| k.0 != round);
+        self.inboxes.retain(|k, _| k.0 != round);
+        self.answered.remove(&round);
+        Ok(())
     }
 }
 
@@ -150,10 +208,16 @@ mod tests {
             ..Default::default()
         })
         .unwrap();
-        let got: Vec<u8> = b.inbox(7, 3).unwrap().iter().map(|x| x.from).collect();
+        assert!(b.inbox(7, 3, 1).is_err(), "no teacher has answered yet");
+        for t in 0..3 {
+            b.answered(7, t).unwrap();
+        }
+        let got: Vec<u8> = b.inbox(7, 3, 3).unwrap().iter().map(|x| x.from).collect();
         assert_eq!(got, vec![0, 1, 2]);
-        assert!(b.inbox(7, 3).unwrap().is_empty());
-        assert_eq!(b.inbox(7, 4).unwrap().len(), 1);
+        assert!(b.inbox(7, 3, 3).unwrap().is_empty());
+        assert_eq!(b.inbox(7, 4, 3).unwrap().len(), 1);
+        b.end_round(7).unwrap();
+        assert!(b.inbox(7, 4, 1).is_err(), "the round is forgotten");
     }
 
     #[test]
@@ -173,7 +237,9 @@ mod tests {
         })
         .unwrap();
         b.post(r.clone()).unwrap();
-        let got = b.requests(3).unwrap();
+        assert!(b.requests(3, 3).is_err(), "two of three posted");
+        let got = b.requests(3, 2).unwrap();
         assert_eq!(got.iter().map(|x| x.agent).collect::<Vec<_>>(), vec![1, 2]);
+        assert_eq!(b.requests(3, 2).unwrap(), got, "reading does not drain");
     }
 }

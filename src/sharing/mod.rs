@@ -6,9 +6,13 @@
 //! results do not depend on thread scheduling.
 
 pub mod board;
+mod config;
 pub mod grid;
 pub mod methods;
+mod round;
 
-pub use board::{Board, BoardError, InProcessBoard, Request, SharedBatch};
+pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
+pub use config::{ReceivedPriority, SharingConfig};
 pub use grid::OccupancyGrid;
 pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
+pub use round::{PeerState, Sharer, answer_requests, post_request, receive_inbox, share_round};

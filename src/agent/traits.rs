@@ -1,0 +1,141 @@
+//! What the trial loop needs from any learner, and the loop of one episode.
+//!
+//! Invariant: the loop owns the environment and calls, per step, `act` → `env.step` →
+//! `observe`, so every learner sees steps in the same order whatever drives it.
+
+use crate::env::{Action, Env, Step};
+use crate::sharing::Sharer;
+
+/// Counters a learner reports for results.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Env steps observed.
+    pub steps: u64,
+    /// Gradient (or table) updates made.
+    pub updates: u64,
+}
+
+/// Scalars a learner exposes for logging; `None` where it has no such thing.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Scalars {
+    /// Exploration rate for the next action.
+    pub epsilon: Option<f64>,
+    /// Loss of the most recent update.
+    pub loss: Option<f32>,
+}
+
+/// A learning agent as the trial loop drives it.
+///
+/// A learner that keeps a replay buffer returns its [`Sharer`] face from
+/// [`Learner::sharer`] and so takes part in MACES sharing; others share nothing.
+pub trait Learner: Send {
+    /// Chooses the action for `obs`; the learner remembers it for [`Learner::observe`].
+    fn act(&mut self, obs: &[f32]) -> Action<'_>;
+    /// Learns from the step that followed the last action taken on `obs`.
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>);
+    /// Called after the last step of every episode.
+    fn end_episode(&mut self) {}
+    /// Steps and updates so far.
+    fn counters(&self) -> Counters;
+    /// Scalars for logging.
+    fn scalars(&self) -> Scalars {
+        Scalars::default()
+    }
+    /// The sharing face of a replay-based learner.
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        None
+    }
+    /// Sets this agent's index within its trial (stamped on the experiences it makes).
+    fn set_id(&mut self, _id: u8) {}
+}
+
+impl<L: Learner + ?Sized> Learner for Box<L> {
+    #[inline]
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        (**self).act(obs)
+    }
+    #[inline]
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        (**self).observe(obs, step)
+    }
+    fn end_episode(&mut self) {
+        (**self).end_episode()
+    }
+    fn counters(&self) -> Counters {
+        (**self).counters()
+    }
+    fn scalars(&self) -> Scalars {
+        (**self).scalars()
+    }
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        (**self).sharer()
+    }
+    fn set_id(&mut self, id: u8) {
+        (**self).set_id(id)
+    }
+}
+
+/// Outcome of one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// Sum of rewards.
+    pub reward: f64,
+    /// Steps played.
+    pub steps: u64,
+}
+
+/// What one env step looked like, for per-step logging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTrace {
+    /// Step index over the learner's life (0-based).
+    pub frame: u64,
+    /// Reward of the step.
+    pub reward: f32,
+    /// ε used for the action (0 for learners without one).
+    pub epsilon: f32,
+    /// Loss of the update made at this step (0 when none was made).
+    pub loss: f32,
+}
+
+/// Plays one episode of `env` with `learner`, which learns as it goes; `seed` reseeds the
+/// env at reset (the first episode of a trial). With `trace`, records every step.
+pub fn play_episode<E: Env + ?Sized, L: Learner + ?Sized>(
+    env: &mut E,
+    learner: &mut L,
+    seed: Option<u64>,
+    mut trace: Option<&mut Vec<StepTrace>>,
+) -> Episode {
+    let mut obs = env.reset(seed).to_vec();
+    let mut ep = Episode {
+        reward: 0.0,
+        steps: 0,
+    };
+    loop {
+        let before = trace
+            .as_ref()
+            .map(|_| (learner.scalars(), learner.counters()));
+        let step = env.step(learner.act(&obs));
+        learner.observe(&obs, &step);
+        let (reward, done) = (step.reward, step.done());
+        obs.copy_from_slice(step.obs);
+        if let (Some(t), Some((s, c))) = (trace.as_mut(), before) {
+            let learned = learner.counters().updates > c.updates;
+            t.push(StepTrace {
+                frame: c.steps,
+                reward: reward as f32,
+                epsilon: s.epsilon.unwrap_or(0.0) as f32,
+                loss: if learned {
+                    learner.scalars().loss.unwrap_or(0.0)
+                } else {
+                    0.0
+                },
+            });
+        }
+        ep.reward += reward;
+        ep.steps += 1;
+        if done {
+            learner.end_episode();
+            return ep;
+        }
+    }
+}

@@ -1,0 +1,358 @@
+//! One trial: N agents, each with its own environment and learner, play in synchronous
+//! rounds "until win", sharing through a board between episodes.
+//!
+//! Invariant: a round is (every unfinished agent plays one episode, in parallel) → (when
+//! sharing: every agent posts, every teacher answers in index order, every agent receives
+//! in teacher order); so results depend only on the seeds, never on thread scheduling.
+
+use super::config::{InitWeights, Variant};
+use super::observe::{EpisodeEvent, Event, Observer};
+use super::results::TrialResult;
+use super::runner::{EnvFactory, LearnerContext, LearnerFactory, RunError};
+use crate::agent::{AgentSeeds, Learner, StepTrace, play_episode};
+use crate::discretize::{Discretizer, default_bounds};
+use crate::env::{Env, Space};
+use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
+use crate::sharing::{
+    Board, InProcessBoard, OccupancyGrid, PeerState, ShareMethod, Sharer, SharingConfig,
+    grid::Pooling, share_round,
+};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Seeds of one agent of one trial.
+pub fn agent_seeds(exp_seed: u64, v: &Variant, trial: usize, agent: usize) -> AgentSeeds {
+    let d = |p| derive_seed(exp_seed, v.index as u64, trial as u64, agent as u64, p);
+    AgentSeeds {
+        network_init: match v.init_weights {
+            InitWeights::Independent => d(Purpose::NetworkInit),
+            InitWeights::SameInTrial => derive_seed(
+                exp_seed,
+                v.index as u64,
+                trial as u64,
+                0,
+                Purpose::NetworkInit,
+            ),
+            InitWeights::SameEverywhere => derive_seed(exp_seed, 0, 0, 0, Purpose::NetworkInit),
+        },
+        environment: d(Purpose::Environment),
+        exploration: d(Purpose::Exploration),
+        replay_sampling: d(Purpose::ReplaySampling),
+    }
+}
+
+/// True when the mean of the last `window` rewards is ≥ `bound`.
+pub fn goal_reached(rewards: &[f64], window: usize, bound: f64) -> bool {
+    rewards.len() >= window
+        && rewards[rewards.len() - window..].iter().sum::<f64>() / window as f64 >= bound
+}
+
+/// The occupancy grid a focused variant keeps for observations of `space`: the state
+/// aggregation of its bins, bounds and tilings; image stacks pooled into 4×28×28 block means.
+pub fn sharing_grid(
+    sh: &SharingConfig,
+    space: &Space,
+    n_actions: usize,
+) -> Result<OccupancyGrid, String> {
+    let shape = space.shape();
+    let pooling = match *shape.as_slice() {
+        [c, h, w] => Some(Pooling {
+            shape: (c, h, w),
+            block: (c, h / 3, w / 3),
+        }),
+        _ => None,
+    };
+    let bounds = sh.bounds.clone().unwrap_or_else(|| match pooling {
+        Some(_) => vec![(0.0, 1.0); 9],
+        None => default_bounds(space),
+    });
+    // A custom env's variables are known only now: one bins count stands for all of them.
+    let bins = match sh.bins.as_slice() {
+        [b] if bounds.len() > 1 => vec![*b; bounds.len()],
+        other => other.to_vec(),
+    };
+    let disc = Discretizer::new(&bounds, &bins, &sh.tile_offsets).map_err(|e| e.to_string())?;
+    let grid = OccupancyGrid::new(disc, n_actions);
+    Ok(match pooling {
+        Some(p) => grid.with_pooling(p),
+        None => grid,
+    })
+}
+
+/// One agent of a trial with its bookkeeping.
+struct Member {
+    env: Box<dyn Env>,
+    learner: Box<dyn Learner>,
+    peer: PeerState,
+    seeds: AgentSeeds,
+    /// The environment seed, taken by the first reset.
+    env_seed: Option<u64>,
+    rewards: Vec<f64>,
+    steps: u64,
+    trace: Option<Vec<StepTrace>>,
+}
+
+impl Member {
+    fn finished(&self, v: &Variant) -> bool {
+        goal_reached(&self.rewards, v.goal.window, v.goal.bound)
+            || self.rewards.len() >= v.goal.max_episodes
+    }
+
+    fn play(&mut self) {
+        if self.peer.done {
+            return;
+        }
+        if let Some(t) = self.trace.as_mut() {
+            t.clear();
+        }
+        let trace = self.trace.as_mut();
+        let ep = play_episode(
+            &mut self.env,
+            &mut self.learner,
+            self.env_seed.take(),
+            trace,
+        );
+        self.rewards.push(ep.reward);
+        self.steps += ep.steps;
+    }
+
+    fn result(self, v: &Variant, exp_seed: u64, trial: usize, agent: usize) -> TrialResult {
+        let solved = goal_reached(&self.rewards, v.goal.window, v.goal.bound);
+        let c = self.learner.counters();
+        TrialResult {
+            variant: v.name.clone(),
+            trial,
+            agent,
+            experiment_seed: exp_seed,
+            seed_scheme: SEED_SCHEME.to_string(),
+            seeds: self.seeds,
+            solved,
+            etc: if solved {
+                self.rewards.len()
+            } else {
+                v.goal.max_episodes
+            },
+            episodes: self.rewards.len(),
+            steps: self.steps,
+            updates: c.updates,
+            episode_rewards: self.rewards,
+            experiences_sent: self.peer.sent,
+            experiences_received: self.peer.received,
+            bytes_sent: self.peer.bytes_sent,
+            bytes_received: self.peer.bytes_received,
+            wall_s: 0.0,
+            sharing_wall_s: 0.0,
+        }
+    }
+}
+
+/// What a trial needs from its runner.
+pub(crate) struct TrialSetup<'a> {
+    pub exp_seed: u64,
+    pub envs: &'a EnvFactory,
+    pub learners: &'a LearnerFactory,
+    pub observers: &'a [&'a dyn Observer],
+}
+
+impl TrialSetup<'_> {
+    fn member(&self, v: &Variant, trial: usize, i: usize) -> Result<Member, RunError> {
+        let seeds = agent_seeds(self.exp_seed, v, trial, i);
+        let env = (self.envs)(v, seeds.environment)?;
+        let observation = env.observation_space();
+        let actions = env.action_space();
+        let ctx = LearnerContext {
+            variant: v,
+            observation: &observation,
+            actions: &actions,
+            seeds,
+            agent: i,
+        };
+        let mut learner = (self.learners)(&ctx)?;
+        learner.set_id(i as u8);
+        let sh = &v.sharing;
+        if sh.method != ShareMethod::None {
+            let unfit = |message: String| RunError::Unfit {
+                variant: v.name.clone(),
+                message,
+            };
+            let sharer = learner.sharer().ok_or_else(|| {
+                unfit(format!(
+                    "sharing.method = {:?} needs a learner with a replay buffer",
+                    sh.method
+                ))
+            })?;
+            if sh.method.is_focused() {
+                let n = actions.n().unwrap_or(1);
+                sharer.keep_grid(sharing_grid(sh, &observation, n).map_err(unfit)?);
+            }
+            if sh.skip_known {
+                sharer.keep_provenance();
+            }
+        }
+        let share_seed = derive_seed(
+            self.exp_seed,
+            v.index as u64,
+            trial as u64,
+            i as u64,
+            Purpose::Sharing,
+        );
+        let wants_steps = self.observers.iter().any(|o| o.wants_steps());
+        Ok(Member {
+            env,
+            learner,
+            peer: PeerState::new(i as u8, share_seed),
+            seeds,
+            env_seed: Some(seeds.environment),
+            rewards: Vec::new(),
+            steps: 0,
+            trace: wants_steps.then(Vec::new),
+        })
+    }
+
+    fn emit(&self, e: &Event<'_>) -> Result<(), RunError> {
+        for o in self.observers {
+            o.on_event(e).map_err(RunError::Observer)?;
+        }
+        Ok(())
+    }
+
+    fn episode_events(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &[Member],
+    ) -> Result<(), RunError> {
+        if self.observers.is_empty() {
+            return Ok(());
+        }
+        for (i, m) in members.iter().enumerate() {
+            let Some(&reward) = m.rewards.last() else {
+                continue;
+            };
+            if m.peer.done {
+                continue;
+            }
+            self.emit(&Event::Episode(&EpisodeEvent {
+                variant: &v.name,
+                trial,
+                agent: i,
+                episode: m.rewards.len(),
+                reward,
+                steps: m.steps,
+                scalars: m.learner.scalars(),
+                received: m.peer.received,
+                trace: m.trace.as_deref().unwrap_or(&[]),
+            }))?;
+        }
+        Ok(())
+    }
+
+    /// Runs trial `trial` of `v` on `board`; returns one result per agent, in agent order.
+    pub fn run<B: Board>(
+        &self,
+        v: &Variant,
+        trial: usize,
+        board: &mut B,
+    ) -> Result<Vec<TrialResult>, RunError> {
+        let start = Instant::now();
+        let mut members = (0..v.agents)
+            .map(|i| self.member(v, trial, i))
+            .collect::<Result<Vec<_>, _>>()?;
+        let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+        let mut round = 0u64;
+        let mut sharing_s = 0.0;
+        loop {
+            // As fasterRL: the goal is checked before each episode (the top of a round).
+            for m in members.iter_mut() {
+                m.peer.done |= m.finished(v);
+            }
+            if members.iter().all(|m| m.peer.done) {
+                break;
+            }
+            if members.len() == 1 {
+                members.iter_mut().for_each(Member::play);
+            } else {
+                members.par_iter_mut().for_each(Member::play);
+            }
+            self.episode_events(v, trial, &members)?;
+            if sharing {
+                if !v.sharing.completion_lag {
+                    for m in members.iter_mut() {
+                        m.peer.done |= m.finished(v);
+                    }
+                }
+                let t = Instant::now();
+                share(v, &mut members, board, round)?;
+                sharing_s += t.elapsed().as_secs_f64();
+            }
+            round += 1;
+        }
+        let wall_s = start.elapsed().as_secs_f64();
+        Ok(members
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| TrialResult {
+                wall_s,
+                sharing_wall_s: sharing_s,
+                ..m.result(v, self.exp_seed, trial, i)
+            })
+            .collect())
+    }
+}
+
+/// The sharing stage of one round for the members of a trial.
+fn share<B: Board>(
+    v: &Variant,
+    members: &mut [Member],
+    board: &mut B,
+    round: u64,
+) -> Result<(), RunError> {
+    let mut peers: Vec<(&mut PeerState, &mut dyn Sharer)> = Vec::with_capacity(members.len());
+    for m in members.iter_mut() {
+        // Every member of a sharing variant was checked to have a sharer when it was made.
+        let Some(s) = m.learner.sharer() else {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: "a learner stopped offering its replay buffer for sharing".into(),
+            });
+        };
+        peers.push((&mut m.peer, s));
+    }
+    share_round(&v.sharing, &mut peers, board, round).map_err(|e| RunError::Board(Box::new(e)))
+}
+
+/// Runs one trial of `v` with the built-in environments and DQN learners, in memory.
+///
+/// A round: every unfinished agent plays one episode (in parallel; nothing is exchanged
+/// inside an episode), then, when sharing, every agent posts a request, every teacher
+/// answers, and each requester adds its inbox to its buffer in teacher-index order.
+pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialResult>, RunError> {
+    let envs = super::runner::builtin_envs();
+    let learners = super::runner::dqn_learners();
+    TrialSetup {
+        exp_seed,
+        envs: &envs,
+        learners: &learners,
+        observers: &[],
+    }
+    .run(v, trial, &mut InProcessBoard::default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn goal_window_semantics() {
+        assert!(!goal_reached(&[200.0; 9], 10, 199.0));
+        assert!(goal_reached(&[200.0; 10], 10, 199.0));
+        let mut r = vec![200.0; 9];
+        r.push(190.0);
+        assert!(
+            goal_reached(&r, 10, 199.0),
+            "nine 200s and one 190 make 1990"
+        );
+        r[9] = 189.0;
+        assert!(!goal_reached(&r, 10, 199.0));
+    }
+}

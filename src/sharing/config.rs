@@ -1,0 +1,63 @@
+//! A variant's resolved sharing settings.
+
+use super::methods::ShareMethod;
+use serde::{Deserialize, Serialize};
+
+/// At what priority received experiences enter a prioritized buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReceivedPriority {
+    /// The receiver's current maximum, like its own new data (fasterRL).
+    Max,
+    /// The priority the teacher had for it.
+    Teacher,
+}
+
+/// Resolved sharing settings of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SharingConfig {
+    /// Method.
+    pub method: ShareMethod,
+    /// κ: experiences per batch.
+    pub kappa: usize,
+    /// ζ: a cell is unexplored for a requester when its count is ≤ ζ.
+    pub zeta: usize,
+    /// Bins per observation variable.
+    pub bins: Vec<usize>,
+    /// Bounds per variable; `None`: the observation space's, clipped to ±10.
+    pub bounds: Option<Vec<(f32, f32)>>,
+    /// Tile offsets (fractions of each variable's range); `[0]` is plain aggregation.
+    pub tile_offsets: Vec<f64>,
+    /// List each experience once per request even if several tilings mark it unexplored.
+    pub dedup_tiles: bool,
+    /// fasterRL's draws: prioritized ES with replacement; prioritized focused exactly κ.
+    pub fasterrl_draws: bool,
+    /// Priority of received experiences.
+    pub received_priority: ReceivedPriority,
+    /// fasterRL's completion lag: an agent that solves still gets that round's batches.
+    pub completion_lag: bool,
+    /// Finished agents keep answering requests from their frozen buffers.
+    pub finished_teach: bool,
+    /// Skip experiences the requester produced or already holds.
+    pub skip_known: bool,
+}
+
+impl SharingConfig {
+    /// No sharing.
+    pub fn none() -> Self {
+        SharingConfig {
+            method: ShareMethod::None,
+            kappa: 128,
+            zeta: 10,
+            bins: vec![],
+            bounds: None,
+            tile_offsets: vec![0.0],
+            dedup_tiles: false,
+            fasterrl_draws: false,
+            received_priority: ReceivedPriority::Teacher,
+            completion_lag: false,
+            finished_teach: true,
+            skip_known: false,
+        }
+    }
+}

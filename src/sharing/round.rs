@@ -1,0 +1,217 @@
+//! One sharing round split into each agent's halves: post a request, answer the open
+//! requests as a teacher, receive the inbox. A process that holds one agent calls its
+//! three halves; [`share_round`] calls all of them in order for agents held together.
+//!
+//! Invariant: every half of agent `i` reads only agent `i`'s own learner and the board, so
+//! in-process and networked boards give the same results for the same seeds.
+
+use super::SharedBatch;
+use super::board::{Board, Request};
+use super::config::{ReceivedPriority, SharingConfig};
+use super::grid::OccupancyGrid;
+use super::methods::{DrawRules, batch_from_slots, select_broadcast, select_focused};
+use crate::replay::Replay;
+use crate::rng::Rng;
+
+/// What a learner that keeps a replay buffer offers to sharing.
+pub trait Sharer {
+    /// The occupancy grid kept in step with the buffer, if any.
+    fn grid(&self) -> Option<&OccupancyGrid>;
+    /// Buffer and grid together (a teacher reads both; the buffer mutably for distinct
+    /// prioritized draws, which leave it unchanged).
+    fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>);
+    /// Stores a received batch in order; returns how many experiences were kept.
+    fn receive(&mut self, batch: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64;
+    /// Keeps `grid` in step with the buffer from now on (call before any experience).
+    fn keep_grid(&mut self, grid: OccupancyGrid);
+    /// Tracks which (origin, sequence) experiences the buffer holds, for `skip_known`.
+    fn keep_provenance(&mut self);
+}
+
+/// One agent's sharing state: its teacher RNG, whether it is finished, and its counters.
+#[derive(Debug, Clone)]
+pub struct PeerState {
+    /// Agent index (the board's address).
+    pub id: u8,
+    /// Generator for the teacher's draws.
+    pub share_rng: Rng,
+    /// Finished: takes no more data (and teaches only with `finished_teach`).
+    pub done: bool,
+    /// Experiences sent.
+    pub sent: u64,
+    /// Experiences received and stored.
+    pub received: u64,
+    /// Payload bytes sent.
+    pub bytes_sent: u64,
+    /// Payload bytes addressed to this agent.
+    pub bytes_received: u64,
+}
+
+impl PeerState {
+    /// A fresh state for agent `id`.
+    pub fn new(id: u8, share_seed: u64) -> Self {
+        PeerState {
+            id,
+            share_rng: Rng::new(share_seed),
+            done: false,
+            sent: 0,
+            received: 0,
+            bytes_sent: 0,
+            bytes_received: 0,
+        }
+    }
+}
+
+/// First half: `me` posts its request for `round` (its explored cells when focused).
+pub fn post_request<B: Board + ?Sized>(
+    sh: &SharingConfig,
+    me: &PeerState,
+    learner: &dyn Sharer,
+    round: u64,
+    board: &mut B,
+) -> Result<(), B::Error> {
+    let explored = sh.method.is_focused().then(|| {
+        learner
+            .grid()
+            .map_or_else(Vec::new, |g| g.explored(sh.zeta))
+    });
+    board.post(Request {
+        agent: me.id,
+        round,
+        open: !me.done,
+        explored,
+    })
+}
+
+/// Second half: `me`, as a teacher, answers every open request of others in `requests`
+/// (all requests of the round, sorted by agent), then tells the board it is done.
+pub fn answer_requests<B: Board + ?Sized>(
+    sh: &SharingConfig,
+    me: &mut PeerState,
+    learner: &mut dyn Sharer,
+    requests: &[Request],
+    round: u64,
+    board: &mut B,
+) -> Result<(), B::Error> {
+    let teaches = !me.done || sh.finished_teach;
+    let open: Vec<&Request> = requests
+        .iter()
+        .filter(|r| teaches && r.open && r.agent != me.id)
+        .collect();
+    if !open.is_empty() {
+        for b in teacher_batches(sh, me, learner, &open, round) {
+            me.sent += b.len() as u64;
+            me.bytes_sent += b.payload_bytes();
+            board.deliver(b)?;
+        }
+    }
+    board.answered(round, me.id)
+}
+
+/// The batches a teacher sends for the open requests, in request order.
+fn teacher_batches(
+    sh: &SharingConfig,
+    me: &mut PeerState,
+    learner: &mut dyn Sharer,
+    open: &[&Request],
+    round: u64,
+) -> Vec<SharedBatch> {
+    let method = sh.method;
+    let rules = DrawRules {
+        kappa: sh.kappa,
+        fasterrl_draws: sh.fasterrl_draws,
+        dedup_tiles: sh.dedup_tiles,
+    };
+    let with_priority = method.is_prioritized();
+    let (replay, grid) = learner.teacher_view();
+    let mut out = Vec::with_capacity(open.len());
+    if method.is_broadcast() {
+        let slots = select_broadcast(method, &rules, replay, &mut me.share_rng);
+        for r in open {
+            let mine: Vec<usize> = if sh.skip_known {
+                slots
+                    .iter()
+                    .copied()
+                    .filter(|&s| replay.ring.meta(s).origin != r.agent)
+                    .collect()
+            } else {
+                slots.clone()
+            };
+            out.push(batch_from_slots(
+                replay,
+                &mine,
+                me.id,
+                r.agent,
+                round,
+                with_priority,
+            ));
+        }
+    } else if let Some(grid) = grid {
+        for r in open {
+            let explored = r.explored.as_deref().unwrap_or(&[]);
+            let exclude = sh.skip_known.then_some(r.agent);
+            let slots = select_focused(
+                method,
+                &rules,
+                replay,
+                grid,
+                explored,
+                exclude,
+                &mut me.share_rng,
+            );
+            out.push(batch_from_slots(
+                replay,
+                &slots,
+                me.id,
+                r.agent,
+                round,
+                with_priority,
+            ));
+        }
+    }
+    out
+}
+
+/// Third half: `me` takes its inbox once `teachers` teachers have answered, and stores it
+/// in teacher-index order unless it is finished.
+pub fn receive_inbox<B: Board + ?Sized>(
+    sh: &SharingConfig,
+    me: &mut PeerState,
+    learner: &mut dyn Sharer,
+    round: u64,
+    teachers: usize,
+    board: &mut B,
+) -> Result<(), B::Error> {
+    let inbox = board.inbox(round, me.id, teachers)?;
+    if me.done {
+        return Ok(());
+    }
+    let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
+    for b in &inbox {
+        me.bytes_received += b.payload_bytes();
+        me.received += learner.receive(b, teacher_priority, sh.skip_known);
+    }
+    Ok(())
+}
+
+/// A whole round for agents held together: every agent posts, every teacher answers in
+/// index order, every agent receives, then the board forgets the round.
+pub fn share_round<B: Board + ?Sized>(
+    sh: &SharingConfig,
+    peers: &mut [(&mut PeerState, &mut dyn Sharer)],
+    board: &mut B,
+    round: u64,
+) -> Result<(), B::Error> {
+    for (me, learner) in peers.iter() {
+        post_request(sh, me, &**learner, round, board)?;
+    }
+    let requests = board.requests(round, peers.len())?;
+    for (me, learner) in peers.iter_mut() {
+        answer_requests(sh, me, &mut **learner, &requests, round, board)?;
+    }
+    let n = peers.len();
+    for (me, learner) in peers.iter_mut() {
+        receive_inbox(sh, me, &mut **learner, round, n, board)?;
+    }
+    board.end_round(round)
+}
