@@ -3,10 +3,9 @@
 //!
 //! Layers, lowest first: [`rng`], [`env`], [`nn`], [`replay`] know nothing of agents;
 //! [`agent`] builds a Double DQN learner on them; [`experiment`] runs seeded trials of
-//! agents from a config file and writes results; [`bench`] measures speed.
+//! agents from a config file and reports to observers.
 
 pub mod agent;
-pub mod bench;
 pub mod discretize;
 pub mod env;
 pub mod experiment;

@@ -1,14 +1,16 @@
 //! The `maces` command line: thin wrappers over the library.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use maces::experiment::{Experiment, RunOptions, TensorboardOptions, run_into_dir};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 mod cli {
+    pub mod bench;
     pub mod progress;
+    pub mod render;
 }
-use std::path::PathBuf;
-use std::time::Instant;
 
 /// Multi-agent deep RL with cooperative experience sharing (MACES).
 #[derive(Parser)]
@@ -16,6 +18,76 @@ use std::time::Instant;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// The thesis's shipped experiments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Shipped {
+    /// Table 6.1: DQN and DQN-PR with the four sharing methods, CartPole-v0.
+    #[value(name = "table-6.1")]
+    Table61,
+    /// Table 6.2: Focused ES with 1 to 10 agents.
+    #[value(name = "table-6.2")]
+    Table62,
+    /// Table 6.3: tile coding with 1 to 41 tilings.
+    #[value(name = "table-6.3")]
+    Table63,
+    /// The threshold sweep over ζ.
+    Thresholds,
+    /// Table 6.4: Find the Goal with the Nature CNN (the code's values; hours).
+    #[value(name = "table-6.4")]
+    Table64,
+    /// Table 6.4 with the small CNN (about 25 minutes on 2 cores).
+    #[value(name = "table-6.4-small")]
+    Table64Small,
+}
+
+impl Shipped {
+    fn config(self) -> &'static str {
+        match self {
+            Shipped::Table61 => include_str!("../experiments/table-6.1.toml"),
+            Shipped::Table62 => include_str!("../experiments/table-6.2.toml"),
+            Shipped::Table63 => include_str!("../experiments/table-6.3.toml"),
+            Shipped::Thresholds => include_str!("../experiments/thresholds.toml"),
+            Shipped::Table64 => include_str!("../experiments/table-6.4.toml"),
+            Shipped::Table64Small => include_str!("../experiments/table-6.4-small.toml"),
+        }
+    }
+}
+
+/// Environments `maces render` can draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum RenderEnv {
+    /// The Find the Goal room.
+    FindTheGoal,
+}
+
+/// Who acts in `maces render`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Policy {
+    /// Uniform random actions.
+    Random,
+    /// The shortest path to the goal.
+    Oracle,
+}
+
+/// One part of `maces bench`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BenchPart {
+    /// CartPole env steps per second.
+    Cartpole,
+    /// µs per DQN env step with learning.
+    Dqn,
+    /// µs per DQN + PER env step.
+    DqnPer,
+    /// µs per Focused ES round of two agents.
+    FocusedRound,
+    /// Find the Goal frames per second.
+    Render,
+    /// Small CNN update, with the PyTorch peer.
+    CnnSmall,
+    /// Nature CNN update, with the PyTorch peer.
+    CnnNature,
 }
 
 #[derive(Subcommand)]
@@ -58,13 +130,12 @@ enum Command {
         tensorboard_steps: bool,
     },
     /// Run one of the thesis's shipped experiments (resuming if interrupted) and write its
-    /// report: table-6.1, table-6.2, table-6.3, thresholds, table-6.4 or table-6.4-small.
+    /// report.
     ///
     /// Results and report go to OUT/<name>/ (report.md, report.html, plots/).
     Reproduce {
         /// Which experiment.
-        #[arg(value_parser = ["table-6.1", "table-6.2", "table-6.3", "thresholds", "table-6.4", "table-6.4-small"])]
-        name: String,
+        name: Shipped,
         /// Results root folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
@@ -86,18 +157,18 @@ enum Command {
     /// (frame_000.png, …, scaled up) plus a contact sheet (sheet.png).
     Render {
         /// Environment (only find-the-goal has pictures).
-        #[arg(long, value_parser = ["find-the-goal"], default_value = "find-the-goal")]
-        env: String,
+        #[arg(long, value_enum, default_value_t = RenderEnv::FindTheGoal)]
+        env: RenderEnv,
         /// Reset seed (start, heading and goal).
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Who acts: uniform random actions, or the shortest path to the goal.
-        #[arg(long, value_parser = ["random", "oracle"], default_value = "random")]
-        policy: String,
+        /// Who acts.
+        #[arg(long, value_enum, default_value_t = Policy::Random)]
+        policy: Policy,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// Pixel scale of the frame files.
+        /// Pixel scale of the frame files (1 to 16).
         #[arg(long, default_value_t = 4)]
         scale: usize,
     },
@@ -110,7 +181,8 @@ enum Command {
         /// Results folder of one experiment (the one holding manifest.json).
         dir: PathBuf,
     },
-    /// Parse and validate an experiment file, and print it fully resolved.
+    /// Parse and validate an experiment file, and print it fully resolved (every default
+    /// and preset written out); the output is itself a valid experiment file.
     Check {
         /// Experiment file.
         file: PathBuf,
@@ -128,14 +200,13 @@ enum Command {
         #[arg(long)]
         no_peer: bool,
         /// Run one part only (for profiling); prints its figure.
-        #[arg(long, value_parser = ["cartpole", "dqn", "dqn-per", "focused-round", "render", "cnn-small", "cnn-nature"])]
-        only: Option<String>,
+        #[arg(long, value_enum)]
+        only: Option<BenchPart>,
     },
 }
 
 fn main() -> Result<()> {
-    let cli = Cli::parse();
-    match cli.command {
+    match Cli::parse().command {
         Command::Run {
             file,
             trials,
@@ -160,7 +231,7 @@ fn main() -> Result<()> {
             }
             let opts = RunOptions {
                 threads,
-                out: out.clone(),
+                out,
                 resume,
                 variants,
                 tensorboard: tensorboard.map(|dir| TensorboardOptions {
@@ -168,140 +239,41 @@ fn main() -> Result<()> {
                     per_step: tensorboard_steps,
                 }),
             };
-            let n_threads = if threads == 0 {
-                std::thread::available_parallelism().map_or(1, |n| n.get())
-            } else {
-                threads
-            };
-            eprintln!(
-                "maces: {} — {} variant(s), {} trials, {} thread(s), results in {}",
-                exp.name,
-                exp.variants.len(),
-                exp.total_trials(),
-                n_threads,
-                out.join(&exp.name).display()
-            );
-            let t = Instant::now();
-            let progress = cli::progress::Progress::new(!quiet);
-            let results = run_into_dir(&exp, &opts, &[&progress])?;
-            print!(
-                "{}",
-                maces::report::terminal_table(&maces::report::rows(&exp, &results))
-            );
-            println!(
-                "wall time {:.1} s on {} thread(s)",
-                t.elapsed().as_secs_f64(),
-                n_threads
-            );
+            run(&exp, &opts, quiet)
         }
         Command::Reproduce {
             name,
             out,
             threads,
             quiet,
-        } => {
-            let text = match name.as_str() {
-                "table-6.1" => include_str!("../experiments/table-6.1.toml"),
-                "table-6.2" => include_str!("../experiments/table-6.2.toml"),
-                "table-6.3" => include_str!("../experiments/table-6.3.toml"),
-                "table-6.4" => include_str!("../experiments/table-6.4.toml"),
-                "table-6.4-small" => include_str!("../experiments/table-6.4-small.toml"),
-                _ => include_str!("../experiments/thresholds.toml"),
-            };
-            let exp = Experiment::parse(text).with_context(|| format!("embedded config {name}"))?;
-            let dir = out.join(&exp.name);
-            let resume = dir.join("manifest.json").exists();
-            if resume {
-                eprintln!("maces: resuming {} in {}", exp.name, dir.display());
-            }
-            let opts = RunOptions {
-                threads,
-                out,
-                resume,
-                variants: vec![],
-                tensorboard: None,
-            };
-            let t = Instant::now();
-            let progress = cli::progress::Progress::new(!quiet);
-            let results = run_into_dir(&exp, &opts, &[&progress])?;
-            // The run returns every result of the folder (old and new): no need to re-read it.
-            let loaded = maces::report::LoadedDir {
-                experiment: exp,
-                results,
-                skipped: vec![],
-            };
-            print_and_write_report(&dir, &loaded)?;
-            println!("wall time {:.1} s", t.elapsed().as_secs_f64());
-        }
+        } => reproduce(name, out, threads, quiet),
         Command::Compare { a, b } => {
             let la = maces::report::load_dir(&a)?;
             let lb = maces::report::load_dir(&b)?;
             print!("{}", maces::report::compare_table(&la, &lb));
+            Ok(())
         }
         Command::Render {
-            env: _,
+            env: RenderEnv::FindTheGoal,
             seed,
             policy,
             out,
             scale,
-        } => {
-            use maces::env::{Env, FindTheGoal, FindTheGoalConfig, find_the_goal_consts::SIDE};
-            if scale == 0 || scale > 16 {
-                bail!("--scale {scale} is not allowed: 1 to 16");
-            }
-            std::fs::create_dir_all(&out)
-                .with_context(|| format!("cannot create {}", out.display()))?;
-            let mut env = FindTheGoal::new(seed, FindTheGoalConfig::default());
-            env.reset(Some(seed));
-            let mut rng = maces::rng::Rng::new(seed ^ 0x5EED);
-            let mut frames = vec![env.frame().to_vec()];
-            let (mut ret, mut done) = (0.0, false);
-            while !done {
-                let a = if policy == "oracle" {
-                    env.oracle_plan()
-                        .and_then(|p| p.first().copied())
-                        .unwrap_or(0)
-                } else {
-                    rng.below(4) as usize
-                };
-                let s = env.step(maces::env::Action::Discrete(a));
-                ret += s.reward;
-                done = s.done();
-                frames.push(env.frame().to_vec());
-            }
-            for (i, f) in frames.iter().enumerate() {
-                maces::frames::write_gray_png(
-                    &out.join(format!("frame_{i:03}.png")),
-                    SIDE,
-                    SIDE,
-                    f,
-                    scale,
-                )?;
-            }
-            let shown: Vec<Vec<f32>> = frames.iter().take(48).cloned().collect();
-            let (w, h, sheet) = maces::frames::contact_sheet(&shown, SIDE, 8);
-            maces::frames::write_gray_png(&out.join("sheet.png"), w, h, &sheet, 2)?;
-            println!(
-                "{} frames ({} actions, return {ret:.2}) written to {}; contact sheet {}",
-                frames.len(),
-                frames.len() - 1,
-                out.display(),
-                out.join("sheet.png").display()
-            );
-        }
+        } => cli::render::render(seed, policy, &out, scale),
         Command::Report { dir } => {
             let loaded = maces::report::load_dir(&dir)?;
             for s in &loaded.skipped {
                 eprintln!("skipped: {s}");
             }
-            print_and_write_report(&dir, &loaded)?;
+            print_and_write_report(&dir, &loaded)
         }
         Command::Check { file } => {
             let exp = load(&file)?;
-            println!(
+            print!(
                 "{}",
-                toml::to_string_pretty(&exp).context("cannot print the resolved config")?
+                exp.to_toml().context("cannot print the resolved config")?
             );
+            Ok(())
         }
         Command::Bench {
             only: Some(part),
@@ -309,54 +281,8 @@ fn main() -> Result<()> {
             no_peer,
             ..
         } => {
-            let scale = if quick { 1 } else { 10 };
-            match part.as_str() {
-                "cartpole" => println!(
-                    "{:.0} steps/s",
-                    maces::bench::bench_cartpole(1_000_000 * scale, 7)
-                ),
-                "dqn" => println!(
-                    "{:.3} µs/step",
-                    maces::bench::bench_dqn(false, 5_000, 2_000 * scale, 25)
-                ),
-                "render" => println!(
-                    "{:.0} frames/s",
-                    maces::bench::bench_render(20_000 * scale as usize, 5)
-                ),
-                "cnn-small" | "cnn-nature" => {
-                    let nature = part == "cnn-nature";
-                    if no_peer {
-                        println!(
-                            "{:.2} ms/update (batch 128)",
-                            maces::bench::bench_cnn_update(nature, 128, 5)
-                        );
-                    } else {
-                        let rounds = if quick { 1 } else { 5 };
-                        let (ours, peer, ratios) =
-                            maces::bench::compare_cnn_update(nature, rounds, 3);
-                        print!("{ours:.2} ms/update (batch 128, median of {rounds} rounds)");
-                        match peer {
-                            Ok(p) => {
-                                let r: Vec<String> =
-                                    ratios.iter().map(|r| format!("{r:.2}")).collect();
-                                println!(
-                                    "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
-                                    r.join(" ")
-                                );
-                            }
-                            Err(e) => println!("; PyTorch peer not run: {e}"),
-                        }
-                    }
-                }
-                "focused-round" => println!(
-                    "{:.1} µs/round",
-                    maces::bench::bench_focused_round(20 * scale as usize, false)
-                ),
-                _ => println!(
-                    "{:.3} µs/step",
-                    maces::bench::bench_dqn(true, 5_000, 2_000 * scale, 25)
-                ),
-            }
+            bench_part(part, quick, no_peer);
+            Ok(())
         }
         Command::Bench {
             json,
@@ -364,19 +290,128 @@ fn main() -> Result<()> {
             no_peer,
             only: None,
         } => {
-            let r = maces::bench::run(quick, !no_peer);
+            let r = cli::bench::run(quick, !no_peer);
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
                 print!("{}", r.table());
             }
+            Ok(())
         }
     }
+}
+
+/// Number of worker threads `threads` stands for (0: all cores).
+fn thread_count(threads: usize) -> usize {
+    match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+}
+
+/// `maces run`: runs into the results folder with a progress bar, prints the table.
+fn run(exp: &Experiment, opts: &RunOptions, quiet: bool) -> Result<()> {
+    let n_threads = thread_count(opts.threads);
+    eprintln!(
+        "maces: {} — {} variant(s), {} trials, {} thread(s), results in {}",
+        exp.name,
+        exp.variants.len(),
+        exp.total_trials(),
+        n_threads,
+        opts.out.join(&exp.name).display()
+    );
+    let t = Instant::now();
+    let progress = cli::progress::Progress::new(!quiet);
+    let results = run_into_dir(exp, opts, &[&progress])?;
+    print!(
+        "{}",
+        maces::report::terminal_table(&maces::report::rows(exp, &results))
+    );
+    println!(
+        "wall time {:.1} s on {} thread(s)",
+        t.elapsed().as_secs_f64(),
+        n_threads
+    );
     Ok(())
 }
 
+/// `maces reproduce`: runs (or resumes) a shipped experiment and writes its report.
+fn reproduce(name: Shipped, out: PathBuf, threads: usize, quiet: bool) -> Result<()> {
+    let exp =
+        Experiment::parse(name.config()).with_context(|| format!("embedded config {name:?}"))?;
+    let dir = out.join(&exp.name);
+    let resume = dir.join("manifest.json").exists();
+    if resume {
+        eprintln!("maces: resuming {} in {}", exp.name, dir.display());
+    }
+    let opts = RunOptions {
+        threads,
+        out,
+        resume,
+        ..RunOptions::default()
+    };
+    let t = Instant::now();
+    let progress = cli::progress::Progress::new(!quiet);
+    let results = run_into_dir(&exp, &opts, &[&progress])?;
+    // The run returns every result of the folder (old and new): no need to re-read it.
+    let loaded = maces::report::LoadedDir {
+        experiment: exp,
+        results,
+        skipped: vec![],
+    };
+    print_and_write_report(&dir, &loaded)?;
+    println!("wall time {:.1} s", t.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// `maces bench --only PART`: one figure.
+fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
+    use cli::bench;
+    let scale = if quick { 1 } else { 10 };
+    match part {
+        BenchPart::Cartpole => {
+            println!("{:.0} steps/s", bench::bench_cartpole(1_000_000 * scale, 7))
+        }
+        BenchPart::Dqn | BenchPart::DqnPer => println!(
+            "{:.3} µs/step",
+            bench::bench_dqn(part == BenchPart::DqnPer, 5_000, 2_000 * scale, 25)
+        ),
+        BenchPart::Render => println!(
+            "{:.0} frames/s",
+            bench::bench_render(20_000 * scale as usize, 5)
+        ),
+        BenchPart::FocusedRound => println!(
+            "{:.1} µs/round",
+            bench::bench_focused_round(20 * scale as usize, false)
+        ),
+        BenchPart::CnnSmall | BenchPart::CnnNature => {
+            let nature = part == BenchPart::CnnNature;
+            if no_peer {
+                println!(
+                    "{:.2} ms/update (batch 128)",
+                    bench::bench_cnn_update(nature, 128, 5)
+                );
+                return;
+            }
+            let rounds = if quick { 1 } else { 5 };
+            let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
+            print!("{ours:.2} ms/update (batch 128, median of {rounds} rounds)");
+            match peer {
+                Ok(p) => {
+                    let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+                    println!(
+                        "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
+                        r.join(" ")
+                    );
+                }
+                Err(e) => println!("; PyTorch peer not run: {e}"),
+            }
+        }
+    }
+}
+
 /// Prints the summary table of `loaded` and writes its report files into `dir`.
-fn print_and_write_report(dir: &std::path::Path, loaded: &maces::report::LoadedDir) -> Result<()> {
+fn print_and_write_report(dir: &Path, loaded: &maces::report::LoadedDir) -> Result<()> {
     let t = Instant::now();
     let rows = maces::report::rows(&loaded.experiment, &loaded.results);
     print!("{}", maces::report::terminal_table(&rows));
@@ -391,6 +426,6 @@ fn print_and_write_report(dir: &std::path::Path, loaded: &maces::report::LoadedD
     Ok(())
 }
 
-fn load(file: &std::path::Path) -> Result<Experiment> {
+fn load(file: &Path) -> Result<Experiment> {
     Experiment::load(file).with_context(|| format!("invalid experiment file {}", file.display()))
 }

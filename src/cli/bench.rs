@@ -3,10 +3,10 @@
 //! Invariant: every figure is a median over repeated blocks measured in this process, and
 //! the peer (if found) runs in the same invocation, so ratios compare like with like.
 
-use crate::agent::{AgentSeeds, DqnAgent, DqnConfig, Learner};
-use crate::env::{Action, CartPole, Env, TimeLimit};
-use crate::replay::Replay;
-use crate::stats::quantile;
+use maces::agent::{AgentSeeds, DqnAgent, DqnConfig, Learner};
+use maces::env::{Action, CartPole, Env, TimeLimit};
+use maces::replay::Replay;
+use maces::stats::quantile;
 use serde::Serialize;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -136,8 +136,8 @@ kappa = 128
 zeta = 10
 "#;
 
-fn focused_variant() -> crate::experiment::Variant {
-    match crate::experiment::Experiment::parse(FOCUSED) {
+fn focused_variant() -> maces::experiment::Variant {
+    match maces::experiment::Experiment::parse(FOCUSED) {
         Ok(e) => e.variants[0].clone(),
         Err(e) => unreachable!("the embedded bench config is valid: {e}"),
     }
@@ -148,9 +148,9 @@ fn focused_variant() -> crate::experiment::Variant {
 /// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
 /// so every experience of the first is a candidate (the worst case for a teacher).
 pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
-    use crate::agent::{Learner, play_episode};
-    use crate::experiment::{agent_seeds, sharing_grid};
-    use crate::sharing::{PeerState, Sharer, share_round};
+    use maces::agent::{Learner, play_episode};
+    use maces::experiment::{agent_seeds, sharing_grid};
+    use maces::sharing::{PeerState, Sharer, share_round};
     let v = focused_variant();
     let make = |i: usize, fill: bool| {
         let seeds = agent_seeds(1, &v, 0, i);
@@ -172,7 +172,7 @@ pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
     };
     let mut peers: Vec<(PeerState, DqnAgent)> =
         (0..2).map(|i| make(i, !(cold && i == 1))).collect();
-    let mut board = crate::sharing::InProcessBoard::default();
+    let mut board = maces::sharing::InProcessBoard::default();
     let mut us = Vec::new();
     for r in 0..rounds {
         if cold {
@@ -197,7 +197,7 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
     let v = focused_variant();
     let (mut share, mut wall) = (0.0, 0.0);
     for t in 0..trials {
-        let Ok(rs) = crate::experiment::run_trial(1, &v, t) else {
+        let Ok(rs) = maces::experiment::run_trial(1, &v, t) else {
             unreachable!("the embedded bench config runs in memory");
         };
         share += rs[0].sharing_wall_s;
@@ -208,10 +208,10 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
 
 /// Find the Goal frames rendered per second, one thread (median of blocks).
 pub fn bench_render(frames: usize, blocks: usize) -> f64 {
-    use crate::env::{Env, FindTheGoal, FindTheGoalConfig};
+    use maces::env::{Env, FindTheGoal, FindTheGoalConfig};
     let mut env = FindTheGoal::new(1, FindTheGoalConfig::default());
     env.reset(Some(1));
-    let mut rng = crate::rng::Rng::new(2);
+    let mut rng = maces::rng::Rng::new(2);
     let mut rates = Vec::new();
     for _ in 0..blocks {
         let t = Instant::now();
@@ -228,8 +228,8 @@ pub fn bench_render(frames: usize, blocks: usize) -> f64 {
 /// Milliseconds of one Double-DQN update of a CNN on (4, 84, 84) inputs at `batch`, one
 /// thread: (median over `reps`). `nature` picks the Nature network, else the small one.
 pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
-    use crate::agent::{BatchView, QLearner};
-    use crate::nn::{Cnn, padded};
+    use maces::agent::{BatchView, QLearner};
+    use maces::nn::{Cnn, padded};
     let net = if nature {
         Cnn::nature((4, 84, 84), 4)
     } else {
@@ -239,7 +239,7 @@ pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
         Ok(n) => n,
         Err(e) => unreachable!("fixed bench network shapes are valid: {e}"),
     };
-    let mut rng = crate::rng::Rng::new(3);
+    let mut rng = maces::rng::Rng::new(3);
     let online: Vec<f32> = net.init(&mut rng);
     let mut learner = QLearner::new(net.clone(), online.clone(), online, 2e-4, 0.97, true, None);
     let d = net.input_dim();
@@ -363,13 +363,14 @@ pub fn compare_cnn_update(
 }
 
 /// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found
-/// (the anchors folder is `$MACES_ANCHORS`, default `../shared/anchors`).
+/// (`scripts/peer_dqn_cartpole.py` of this repository, or `$MACES_ANCHORS/dqn_cartpole.py`).
 pub fn bench_peer(steps: u64) -> Result<f64, String> {
-    let anchors = std::env::var_os("MACES_ANCHORS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("../shared/anchors"));
+    let script = match std::env::var_os("MACES_ANCHORS") {
+        Some(dir) => PathBuf::from(dir).join("dqn_cartpole.py"),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_dqn_cartpole.py"),
+    };
     run_peer(
-        &anchors.join("dqn_cartpole.py"),
+        &script,
         &["speed", "--steps", &steps.to_string()],
         "us_per_step",
     )

@@ -1,0 +1,53 @@
+//! `maces render`: one episode of the Find the Goal room as PNG frames and a contact sheet.
+
+use crate::Policy;
+use anyhow::{Context, Result, bail};
+use maces::env::{Action, Env, FindTheGoal, FindTheGoalConfig, find_the_goal_consts::SIDE};
+use std::path::Path;
+
+/// Plays one episode from reset seed `seed` and writes its frames (scaled ×`scale`) and
+/// a contact sheet of the first 48 into `out`.
+pub fn render(seed: u64, policy: Policy, out: &Path, scale: usize) -> Result<()> {
+    if scale == 0 || scale > 16 {
+        bail!("--scale {scale} is not allowed: 1 to 16");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut env = FindTheGoal::new(seed, FindTheGoalConfig::default());
+    env.reset(Some(seed));
+    let mut rng = maces::rng::Rng::new(seed ^ 0x5EED);
+    let mut frames = vec![env.frame().to_vec()];
+    let (mut ret, mut done) = (0.0, false);
+    while !done {
+        let a = match policy {
+            Policy::Oracle => env
+                .oracle_plan()
+                .and_then(|p| p.first().copied())
+                .unwrap_or(0),
+            Policy::Random => rng.below(4) as usize,
+        };
+        let s = env.step(Action::Discrete(a));
+        ret += s.reward;
+        done = s.done();
+        frames.push(env.frame().to_vec());
+    }
+    for (i, f) in frames.iter().enumerate() {
+        maces::frames::write_gray_png(
+            &out.join(format!("frame_{i:03}.png")),
+            SIDE,
+            SIDE,
+            f,
+            scale,
+        )?;
+    }
+    let shown: Vec<Vec<f32>> = frames.iter().take(48).cloned().collect();
+    let (w, h, sheet) = maces::frames::contact_sheet(&shown, SIDE, 8);
+    maces::frames::write_gray_png(&out.join("sheet.png"), w, h, &sheet, 2)?;
+    println!(
+        "{} frames ({} actions, return {ret:.2}) written to {}; contact sheet {}",
+        frames.len(),
+        frames.len() - 1,
+        out.display(),
+        out.join("sheet.png").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,349 @@
+//! Experiment files (TOML, or JSON): parsing, variant merging, compat presets, validation.
+//!
+//! Invariant: a config that passes [`Experiment::parse`] is fully resolved (every default
+//! and preset applied) and valid; every rejection names the key, the value and what is allowed.
+
+use crate::agent::DqnConfig;
+use crate::env::EnvId;
+use crate::sharing::SharingConfig;
+use raw::RawVariant;
+use resolve::resolve;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Errors in an experiment file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML / JSON.
+    #[error("{path} is not valid {format}: {message}")]
+    Syntax {
+        /// File path.
+        path: String,
+        /// "TOML" or "JSON".
+        format: &'static str,
+        /// Parser message.
+        message: String,
+    },
+    /// A key is unknown or has the wrong type.
+    #[error("variant `{variant}`: key `{key}`: {message}")]
+    Key {
+        /// Variant name.
+        variant: String,
+        /// Dotted key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("variant `{variant}`: `{key}` = {value} is not allowed: {allowed}")]
+    Range {
+        /// Variant name.
+        variant: String,
+        /// Dotted key path.
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// Something about the file as a whole.
+    #[error("{0}")]
+    File(String),
+}
+
+/// Which quirks of the original code are reproduced by default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Compat {
+    /// Corrected, standard behaviour.
+    #[default]
+    None,
+    /// Every quirk of fasterRL that shaped the thesis numbers (spec §10).
+    Fasterrl,
+}
+
+/// The thesis's published figures for a variant, printed beside ours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThesisRow {
+    /// Where the figures come from, e.g. "Table 6.1".
+    pub source: String,
+    /// ETC mean.
+    pub mean: Option<f64>,
+    /// ETC population std.
+    pub std: Option<f64>,
+    /// Failed trials.
+    pub failures: Option<u64>,
+    /// First quartile.
+    pub q1: Option<f64>,
+    /// Median.
+    pub median: Option<f64>,
+    /// Third quartile.
+    pub q3: Option<f64>,
+}
+
+/// Which agents start from the same initial network weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitWeights {
+    /// Every agent of every trial draws its own.
+    Independent,
+    /// The agents of one trial start equal; trials differ.
+    SameInTrial,
+    /// One draw for every trial and agent of the experiment (fasterRL's fixed torch seed).
+    SameEverywhere,
+}
+
+/// The "until win" goal of a trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    /// Episodes in the moving window.
+    pub window: usize,
+    /// Solved when the window's mean reward is ≥ this.
+    pub bound: f64,
+    /// Trials stop unsolved after this many episodes.
+    pub max_episodes: usize,
+}
+
+/// The environment of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvConfig {
+    /// Which environment.
+    pub id: EnvId,
+    /// Episode step limit (Gymnasium's default when absent; `None` only for `custom`,
+    /// whose environment ends its own episodes).
+    pub max_episode_steps: Option<usize>,
+}
+
+/// One fully resolved variant of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Variant {
+    /// Name (the results file is `<name>.jsonl`).
+    pub name: String,
+    /// Position in the file; part of every seed of this variant.
+    pub index: usize,
+    /// Free text.
+    pub description: Option<String>,
+    /// Number of trials.
+    pub trials: usize,
+    /// Compat preset in force.
+    pub compat: Compat,
+    /// Environment.
+    pub env: EnvConfig,
+    /// Goal.
+    pub goal: Goal,
+    /// Agents per trial; each agent's ETC is one sample.
+    pub agents: usize,
+    /// Variant this one is compared against (improvement, K-S test).
+    pub baseline: Option<String>,
+    /// The thesis's figures for this variant.
+    pub thesis: Option<ThesisRow>,
+    /// Learner.
+    pub agent: DqnConfig,
+    /// Which agents share initial weights.
+    pub init_weights: InitWeights,
+    /// Experience sharing.
+    pub sharing: SharingConfig,
+}
+
+/// A parsed experiment: a name, a seed and one or more variants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Experiment {
+    /// Experiment name (the results folder).
+    pub name: String,
+    /// Experiment seed from which every other seed derives.
+    pub seed: u64,
+    /// Variants in file order.
+    pub variants: Vec<Variant>,
+}
+
+const TOP_ONLY: [&str; 2] = ["name", "seed"];
+
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+impl Experiment {
+    /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let table: toml::Table = if is_json {
+            serde_json::from_str(&text).map_err(|e| ConfigError::Syntax {
+                path: p,
+                format: "JSON",
+                message: e.to_string(),
+            })?
+        } else {
+            toml::from_str(&text).map_err(|e| ConfigError::Syntax {
+                path: p,
+                format: "TOML",
+                message: e.to_string(),
+            })?
+        };
+        Self::from_table(table)
+    }
+
+    /// Parses TOML text.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            path: "<text>".into(),
+            format: "TOML",
+            message: e.to_string(),
+        })?;
+        Self::from_table(table)
+    }
+
+    /// Resolves a parsed table: merges each `[[variants]]` entry over the shared keys.
+    pub fn from_table(mut table: toml::Table) -> Result<Self, ConfigError> {
+        let variants = match table.remove("variants") {
+            None => vec![toml::Table::new()],
+            Some(toml::Value::Array(a)) if !a.is_empty() => a
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| match v {
+                    toml::Value::Table(t) => Ok(t),
+                    other => Err(ConfigError::File(format!(
+                        "variants[{i}] must be a table, found {}",
+                        other.type_str()
+                    ))),
+                })
+                .collect::<Result<_, _>>()?,
+            Some(other) => {
+                return Err(ConfigError::File(format!(
+                    "`variants` must be a non-empty array of tables ([[variants]]), found {}",
+                    other.type_str()
+                )));
+            }
+        };
+        let name = match table.get("name") {
+            Some(toml::Value::String(s)) if valid_name(s) => s.clone(),
+            Some(v) => {
+                return Err(ConfigError::File(format!(
+                    "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not empty"
+                )));
+            }
+            None => {
+                return Err(ConfigError::File(
+                    "missing key `name` (the experiment's name)".into(),
+                ));
+            }
+        };
+        let seed = match table.get("seed") {
+            Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
+            Some(v) => {
+                return Err(ConfigError::File(format!(
+                    "`seed` = {v} is not allowed: an integer ≥ 0"
+                )));
+            }
+            None => {
+                return Err(ConfigError::File(
+                    "missing key `seed` (the experiment seed)".into(),
+                ));
+            }
+        };
+        let mut out = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        for (index, vt) in variants.into_iter().enumerate() {
+            for k in TOP_ONLY {
+                if vt.contains_key(k) && k != "name" {
+                    return Err(ConfigError::File(format!(
+                        "variants[{index}]: `{k}` can only be set at the top of the file"
+                    )));
+                }
+            }
+            let vname = match vt.get("name") {
+                Some(toml::Value::String(s)) if valid_name(s) => s.clone(),
+                Some(v) => {
+                    return Err(ConfigError::File(format!(
+                        "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only"
+                    )));
+                }
+                None if index == 0 && !table.contains_key("variants") => "default".to_string(),
+                None => {
+                    return Err(ConfigError::File(format!(
+                        "variants[{index}] has no `name`"
+                    )));
+                }
+            };
+            if !seen.insert(vname.clone()) {
+                return Err(ConfigError::File(format!(
+                    "variant name `{vname}` is used twice"
+                )));
+            }
+            let mut merged = table.clone();
+            merge(&mut merged, &vt);
+            layer::apply_preset(&mut merged);
+            merged.insert("name".into(), toml::Value::String(vname.clone()));
+            merged.remove("seed");
+            let raw: RawVariant = serde_path_to_error::deserialize(toml::Value::Table(merged))
+                .map_err(|e| {
+                    let key = e.path().to_string();
+                    ConfigError::Key {
+                        variant: vname.clone(),
+                        key,
+                        message: e.into_inner().message().to_string(),
+                    }
+                })?;
+            out.push(resolve(raw, index)?);
+        }
+        for v in &out {
+            if let Some(b) = &v.baseline
+                && !out.iter().any(|x| &x.name == b)
+            {
+                return Err(ConfigError::Range {
+                    variant: v.name.clone(),
+                    key: "baseline".into(),
+                    value: format!("\"{b}\""),
+                    allowed: "the name of a variant of this file".into(),
+                });
+            }
+        }
+        Ok(Experiment {
+            name,
+            seed,
+            variants: out,
+        })
+    }
+
+    /// Total number of trials over all variants.
+    pub fn total_trials(&self) -> usize {
+        self.variants.iter().map(|v| v.trials).sum()
+    }
+}
+
+fn valid_name(s: &str) -> bool {
+    !s.is_empty()
+        && s != "."
+        && s != ".."
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+mod layer;
+mod raw;
+mod resolve;
+#[cfg(test)]
+mod tests;
+mod write;

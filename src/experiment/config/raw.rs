@@ -1,0 +1,121 @@
+//! The file's shape before resolution: every key as written, optional where a default or
+//! a preset may fill it.
+
+use super::{Compat, InitWeights, ThesisRow};
+use crate::env::EnvId;
+use crate::nn::Network;
+use crate::replay::{PriorityRule, WeightNorm};
+use crate::sharing::{ReceivedPriority, ShareMethod};
+use serde::Deserialize;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawVariant {
+    pub(super) name: String,
+    pub(super) description: Option<String>,
+    pub(super) trials: u64,
+    #[serde(default)]
+    pub(super) compat: Compat,
+    pub(super) agents: Option<u64>,
+    pub(super) baseline: Option<String>,
+    pub(super) thesis: Option<ThesisRow>,
+    pub(super) env: RawEnv,
+    pub(super) goal: RawGoal,
+    pub(super) agent: RawAgent,
+    pub(super) sharing: Option<RawSharing>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSharing {
+    pub(super) method: ShareMethod,
+    pub(super) kappa: Option<u64>,
+    pub(super) zeta: Option<u64>,
+    pub(super) bins: Option<BinsSpec>,
+    pub(super) bounds: Option<Vec<(f32, f32)>>,
+    pub(super) tilings: Option<u64>,
+    pub(super) tile_offsets: Option<Vec<f64>>,
+    pub(super) dedup_tiles: Option<bool>,
+    pub(super) fasterrl_draws: Option<bool>,
+    pub(super) received_priority: Option<ReceivedPriority>,
+    pub(super) completion_lag: Option<bool>,
+    pub(super) finished_teach: Option<bool>,
+    pub(super) skip_known: Option<bool>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub(super) enum BinsSpec {
+    All(u64),
+    Each(Vec<u64>),
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEnv {
+    pub(super) id: EnvId,
+    pub(super) max_episode_steps: Option<u64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawGoal {
+    pub(super) window: u64,
+    pub(super) bound: f64,
+    pub(super) max_episodes: u64,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum RawTarget {
+    Soft,
+    Hard,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawAgent {
+    #[serde(default)]
+    pub(super) hidden: Vec<u64>,
+    pub(super) lr: f64,
+    pub(super) gamma: f64,
+    pub(super) batch_size: u64,
+    pub(super) buffer_size: u64,
+    pub(super) eps_start: f64,
+    pub(super) eps_final: f64,
+    pub(super) eps_decay_frames: u64,
+    #[serde(default = "default_target")]
+    pub(super) target_update: RawTarget,
+    pub(super) tau: Option<f64>,
+    pub(super) sync_every: Option<u64>,
+    #[serde(default = "default_true")]
+    pub(super) double: bool,
+    pub(super) grad_clip: Option<f64>,
+    pub(super) timeout_is_terminal: Option<bool>,
+    pub(super) init_weights: Option<InitWeights>,
+    #[serde(default)]
+    pub(super) network: Network,
+    pub(super) learn_every: Option<u64>,
+    #[serde(default)]
+    pub(super) prioritized: bool,
+    pub(super) per: Option<RawPer>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPer {
+    pub(super) alpha: Option<f64>,
+    pub(super) beta_start: Option<f64>,
+    pub(super) beta_frames: Option<u64>,
+    pub(super) eps: Option<f64>,
+    pub(super) priority: Option<PriorityRule>,
+    pub(super) beta_cap: Option<bool>,
+    pub(super) weight_norm: Option<WeightNorm>,
+}
+
+pub(super) fn default_target() -> RawTarget {
+    RawTarget::Soft
+}
+pub(super) fn default_true() -> bool {
+    true
+}

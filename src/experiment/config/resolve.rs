@@ -1,0 +1,437 @@
+//! Resolution and validation of one variant, section by section.
+
+use super::raw::*;
+use super::{ConfigError, EnvConfig, Goal, InitWeights, Variant};
+use crate::agent::{DqnConfig, TargetUpdate};
+use crate::discretize::thesis_tile_offsets;
+use crate::nn::Network;
+use crate::replay::{PerConfig, PriorityRule, WeightNorm};
+use crate::sharing::{ReceivedPriority, SharingConfig};
+
+struct Check<'a> {
+    variant: &'a str,
+}
+
+impl Check<'_> {
+    fn ensure(
+        &self,
+        ok: bool,
+        key: &str,
+        value: impl std::fmt::Display,
+        allowed: &str,
+    ) -> Result<(), ConfigError> {
+        if ok {
+            Ok(())
+        } else {
+            Err(ConfigError::Range {
+                variant: self.variant.to_string(),
+                key: key.to_string(),
+                value: value.to_string(),
+                allowed: allowed.to_string(),
+            })
+        }
+    }
+}
+
+pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
+    let c = Check { variant: &raw.name };
+    let a = &raw.agent;
+    c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
+    c.ensure(
+        raw.trials <= 1_000_000,
+        "trials",
+        raw.trials,
+        "at most 1000000",
+    )?;
+    let g = &raw.goal;
+    c.ensure(g.window >= 1, "goal.window", g.window, "an integer ≥ 1")?;
+    c.ensure(
+        g.max_episodes >= 1,
+        "goal.max_episodes",
+        g.max_episodes,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        g.window <= g.max_episodes,
+        "goal.window",
+        g.window,
+        &format!("at most goal.max_episodes ({})", g.max_episodes),
+    )?;
+    c.ensure(
+        g.bound.is_finite(),
+        "goal.bound",
+        g.bound,
+        "a finite number",
+    )?;
+    let max_steps = raw
+        .env
+        .max_episode_steps
+        .or(raw.env.id.default_max_steps().map(|m| m as u64));
+    if let Some(m) = max_steps {
+        c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
+    }
+    if a.network == Network::Mlp {
+        c.ensure(
+            !a.hidden.is_empty(),
+            "agent.hidden",
+            format!("{:?}", a.hidden),
+            "one or more layer sizes, e.g. [16, 8] (required by network = \"mlp\")",
+        )?;
+    } else {
+        c.ensure(
+            a.hidden.is_empty(),
+            "agent.hidden",
+            format!("{:?}", a.hidden),
+            "absent: the CNNs have fixed layers (it applies to network = \"mlp\" only)",
+        )?;
+    }
+    for (i, h) in a.hidden.iter().enumerate() {
+        c.ensure(
+            (1..=4096).contains(h),
+            &format!("agent.hidden[{i}]"),
+            h,
+            "an integer in 1..=4096",
+        )?;
+    }
+    c.ensure(
+        a.lr > 0.0 && a.lr.is_finite(),
+        "agent.lr",
+        a.lr,
+        "a number > 0",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.gamma),
+        "agent.gamma",
+        a.gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        a.batch_size >= 1,
+        "agent.batch_size",
+        a.batch_size,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        a.buffer_size >= a.batch_size,
+        "agent.buffer_size",
+        a.buffer_size,
+        &format!("at least agent.batch_size ({})", a.batch_size),
+    )?;
+    c.ensure(
+        a.buffer_size <= 100_000_000,
+        "agent.buffer_size",
+        a.buffer_size,
+        "at most 100000000",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_start),
+        "agent.eps_start",
+        a.eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_final),
+        "agent.eps_final",
+        a.eps_final,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        a.eps_final <= a.eps_start,
+        "agent.eps_final",
+        a.eps_final,
+        &format!("at most agent.eps_start ({})", a.eps_start),
+    )?;
+    c.ensure(
+        a.eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        a.eps_decay_frames,
+        "an integer ≥ 1",
+    )?;
+    let target_update = match a.target_update {
+        RawTarget::Soft => {
+            c.ensure(
+                a.sync_every.is_none(),
+                "agent.sync_every",
+                a.sync_every.unwrap_or(0),
+                "only with target_update = \"hard\"",
+            )?;
+            let tau = a.tau.unwrap_or(0.005);
+            c.ensure(
+                tau > 0.0 && tau <= 1.0,
+                "agent.tau",
+                tau,
+                "a number in (0, 1]",
+            )?;
+            TargetUpdate::Soft { tau }
+        }
+        RawTarget::Hard => {
+            c.ensure(
+                a.tau.is_none(),
+                "agent.tau",
+                a.tau.unwrap_or(0.0),
+                "only with target_update = \"soft\"",
+            )?;
+            let every = a.sync_every.unwrap_or(2000);
+            c.ensure(every >= 1, "agent.sync_every", every, "an integer ≥ 1")?;
+            TargetUpdate::Hard { every }
+        }
+    };
+    if let Some(gc) = a.grad_clip {
+        c.ensure(
+            gc > 0.0 && gc.is_finite(),
+            "agent.grad_clip",
+            gc,
+            "a number > 0 (omit the key for no clipping)",
+        )?;
+    }
+    let per = if a.prioritized {
+        let p = a.per.clone().unwrap_or(RawPer {
+            alpha: None,
+            beta_start: None,
+            beta_frames: None,
+            eps: None,
+            priority: None,
+            beta_cap: None,
+            weight_norm: None,
+        });
+        let cfg = PerConfig {
+            alpha: p.alpha.unwrap_or(0.6),
+            beta_start: p.beta_start.unwrap_or(0.4),
+            beta_frames: p.beta_frames.unwrap_or(10_000),
+            eps: p.eps.unwrap_or(1e-6),
+            priority: p.priority.unwrap_or(PriorityRule::AbsTd),
+            beta_cap: p.beta_cap.unwrap_or(true),
+            weight_norm: p.weight_norm.unwrap_or(WeightNorm::GlobalMin),
+        };
+        c.ensure(
+            cfg.alpha >= 0.0 && cfg.alpha <= 1.0,
+            "agent.per.alpha",
+            cfg.alpha,
+            "a number in [0, 1]",
+        )?;
+        c.ensure(
+            (0.0..=1.0).contains(&cfg.beta_start),
+            "agent.per.beta_start",
+            cfg.beta_start,
+            "a number in [0, 1]",
+        )?;
+        c.ensure(
+            cfg.beta_frames >= 1,
+            "agent.per.beta_frames",
+            cfg.beta_frames,
+            "an integer ≥ 1",
+        )?;
+        c.ensure(
+            cfg.eps > 0.0 && cfg.eps.is_finite(),
+            "agent.per.eps",
+            cfg.eps,
+            "a number > 0",
+        )?;
+        Some(cfg)
+    } else {
+        // `agent.per` may sit in the shared keys of a file whose variants differ in
+        // `agent.prioritized`; it is used only by the prioritized ones.
+        None
+    };
+    let agent = DqnConfig {
+        hidden: a.hidden.iter().map(|h| *h as usize).collect(),
+        lr: a.lr,
+        gamma: a.gamma,
+        batch_size: a.batch_size as usize,
+        buffer_size: a.buffer_size as usize,
+        eps_start: a.eps_start,
+        eps_final: a.eps_final,
+        eps_decay_frames: a.eps_decay_frames,
+        target_update,
+        double: a.double,
+        grad_clip: a.grad_clip,
+        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
+        per,
+        network: a.network,
+        learn_every: a.learn_every.unwrap_or(1),
+    };
+    let agents = raw.agents.unwrap_or(1);
+    c.ensure(
+        (1..=64).contains(&agents),
+        "agents",
+        agents,
+        "an integer in 1..=64",
+    )?;
+    if let Some(le) = a.learn_every {
+        c.ensure(
+            (1..=1000).contains(&le),
+            "agent.learn_every",
+            le,
+            "an integer in 1..=1000",
+        )?;
+    }
+    // A custom environment's shapes are known only when the program builds it: the runner
+    // checks them then.
+    let shape = raw.env.id.observation_space().map(|s| s.shape());
+    let image = shape.as_ref().is_some_and(|s| s.len() == 3);
+    // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.
+    let dim = match &shape {
+        _ if image => Some(9),
+        Some(s) => Some(s.iter().product()),
+        None => None,
+    };
+    c.ensure(
+        image || shape.is_none() || agent.network == Network::Mlp,
+        "agent.network",
+        format!("{:?}", agent.network),
+        "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
+    )?;
+    let sharing = match &raw.sharing {
+        None => SharingConfig::none(),
+        Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
+    };
+    Ok(Variant {
+        name: raw.name.clone(),
+        agents: agents as usize,
+        baseline: raw.baseline.clone(),
+        thesis: raw.thesis.clone(),
+        sharing,
+        index,
+        description: raw.description.clone(),
+        trials: raw.trials as usize,
+        compat: raw.compat,
+        env: EnvConfig {
+            id: raw.env.id,
+            max_episode_steps: max_steps.map(|m| m as usize),
+        },
+        goal: Goal {
+            window: g.window as usize,
+            bound: g.bound,
+            max_episodes: g.max_episodes as usize,
+        },
+        init_weights: a.init_weights.unwrap_or(InitWeights::Independent),
+        agent,
+    })
+}
+
+fn resolve_sharing(
+    c: &Check,
+    sh: &RawSharing,
+    dim: Option<usize>,
+    image: bool,
+    prioritized: bool,
+) -> Result<SharingConfig, ConfigError> {
+    let kappa = sh.kappa.unwrap_or(128);
+    c.ensure(
+        (1..=1_000_000).contains(&kappa),
+        "sharing.kappa",
+        kappa,
+        "an integer in 1..=1000000",
+    )?;
+    let zeta = sh.zeta.unwrap_or(10);
+    let bins: Vec<usize> = match &sh.bins {
+        None => vec![if image { 5 } else { 10 }; dim.unwrap_or(1)],
+        Some(BinsSpec::All(b)) => vec![*b as usize; dim.unwrap_or(1)],
+        Some(BinsSpec::Each(v)) => {
+            c.ensure(
+                dim.is_none_or(|d| v.len() == d),
+                "sharing.bins",
+                format!("{v:?}"),
+                &format!("one count per observation variable ({})", dim.unwrap_or(0)),
+            )?;
+            v.iter().map(|b| *b as usize).collect()
+        }
+    };
+    for (i, b) in bins.iter().enumerate() {
+        c.ensure(
+            (1..=1000).contains(b),
+            &format!("sharing.bins[{i}]"),
+            b,
+            "an integer in 1..=1000",
+        )?;
+    }
+    let cells: f64 = bins.iter().map(|b| *b as f64).product();
+    c.ensure(
+        cells < 1e15,
+        "sharing.bins",
+        format!("{bins:?}"),
+        "fewer than 1e15 joint cells",
+    )?;
+    if let Some(bounds) = &sh.bounds {
+        c.ensure(
+            dim.is_none_or(|d| bounds.len() == d),
+            "sharing.bounds",
+            format!("{bounds:?}"),
+            &format!(
+                "one [low, high] per observation variable ({})",
+                dim.unwrap_or(0)
+            ),
+        )?;
+        for (i, (lo, hi)) in bounds.iter().enumerate() {
+            c.ensure(
+                lo < hi && lo.is_finite() && hi.is_finite(),
+                &format!("sharing.bounds[{i}]"),
+                format!("[{lo}, {hi}]"),
+                "finite low < high",
+            )?;
+        }
+    }
+    let tile_offsets = match (&sh.tile_offsets, sh.tilings) {
+        (Some(_), Some(_)) => {
+            return Err(ConfigError::Range {
+                variant: c.variant.to_string(),
+                key: "sharing.tilings".into(),
+                value: "(with sharing.tile_offsets)".into(),
+                allowed: "give either tilings or tile_offsets, not both".into(),
+            });
+        }
+        (Some(o), None) => {
+            c.ensure(
+                !o.is_empty() && o.len() <= 256,
+                "sharing.tile_offsets",
+                format!("{o:?}"),
+                "1 to 256 offsets",
+            )?;
+            for (i, x) in o.iter().enumerate() {
+                c.ensure(
+                    x.abs() <= 1.0,
+                    &format!("sharing.tile_offsets[{i}]"),
+                    x,
+                    "a fraction of the range in [-1, 1]",
+                )?;
+            }
+            o.clone()
+        }
+        (None, t) => {
+            let t = t.unwrap_or(1);
+            match thesis_tile_offsets(t as usize) {
+                Some(o) => o,
+                None => {
+                    return Err(ConfigError::Range {
+                        variant: c.variant.to_string(),
+                        key: "sharing.tilings".into(),
+                        value: t.to_string(),
+                        allowed: "1, 5, 11, 21 or 41 (the thesis's offset sets), or give sharing.tile_offsets".into(),
+                    });
+                }
+            }
+        }
+    };
+    if sh.method.is_prioritized() {
+        c.ensure(
+            prioritized,
+            "sharing.method",
+            format!("{:?}", sh.method),
+            "prioritized methods need agent.prioritized = true",
+        )?;
+    }
+    Ok(SharingConfig {
+        method: sh.method,
+        kappa: kappa as usize,
+        zeta: zeta as usize,
+        bins,
+        bounds: sh.bounds.clone(),
+        tile_offsets,
+        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
+        fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
+        received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
+        completion_lag: sh.completion_lag.unwrap_or(false),
+        finished_teach: sh.finished_teach.unwrap_or(true),
+        skip_known: sh.skip_known.unwrap_or(false),
+    })
+}

@@ -1,0 +1,153 @@
+//! The resolved experiment written back as a config file, every key explicit.
+//!
+//! Invariant: `Experiment::parse(&exp.to_toml()?)` gives `exp` back.
+
+use super::{Experiment, Variant};
+use crate::agent::TargetUpdate;
+use crate::nn::Network;
+use crate::sharing::SharingConfig;
+use serde::Serialize;
+use toml::{Table, Value};
+
+fn val<T: Serialize + ?Sized>(x: &T) -> Result<Value, toml::ser::Error> {
+    Value::try_from(x)
+}
+
+fn int(x: impl TryInto<i64>) -> Value {
+    Value::Integer(x.try_into().unwrap_or(i64::MAX))
+}
+
+impl Experiment {
+    /// The experiment as a TOML config file with every default and preset written out;
+    /// `maces check` prints it, and parsing it gives this experiment back.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        let mut top = Table::new();
+        top.insert("name".into(), Value::String(self.name.clone()));
+        top.insert("seed".into(), int(self.seed));
+        let variants = self
+            .variants
+            .iter()
+            .map(|v| variant_table(v).map(Value::Table))
+            .collect::<Result<Vec<_>, _>>()?;
+        top.insert("variants".into(), Value::Array(variants));
+        toml::to_string_pretty(&top)
+    }
+}
+
+fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
+    let mut t = Table::new();
+    t.insert("name".into(), Value::String(v.name.clone()));
+    if let Some(d) = &v.description {
+        t.insert("description".into(), Value::String(d.clone()));
+    }
+    t.insert("trials".into(), int(v.trials));
+    t.insert("compat".into(), val(&v.compat)?);
+    t.insert("agents".into(), int(v.agents));
+    if let Some(b) = &v.baseline {
+        t.insert("baseline".into(), Value::String(b.clone()));
+    }
+    if let Some(th) = &v.thesis {
+        t.insert("thesis".into(), val(th)?);
+    }
+    let mut env = Table::new();
+    env.insert("id".into(), val(&v.env.id)?);
+    if let Some(m) = v.env.max_episode_steps {
+        env.insert("max_episode_steps".into(), int(m));
+    }
+    t.insert("env".into(), Value::Table(env));
+    let mut goal = Table::new();
+    goal.insert("window".into(), int(v.goal.window));
+    goal.insert("bound".into(), Value::Float(v.goal.bound));
+    goal.insert("max_episodes".into(), int(v.goal.max_episodes));
+    t.insert("goal".into(), Value::Table(goal));
+    t.insert("agent".into(), Value::Table(agent_table(v)?));
+    if v.sharing != SharingConfig::none() {
+        t.insert("sharing".into(), Value::Table(sharing_table(&v.sharing)?));
+    }
+    Ok(t)
+}
+
+fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
+    let a = &v.agent;
+    let mut t = Table::new();
+    t.insert("network".into(), val(&a.network)?);
+    if a.network == Network::Mlp {
+        t.insert(
+            "hidden".into(),
+            Value::Array(a.hidden.iter().map(|h| int(*h)).collect()),
+        );
+    }
+    t.insert("lr".into(), Value::Float(a.lr));
+    t.insert("gamma".into(), Value::Float(a.gamma));
+    t.insert("batch_size".into(), int(a.batch_size));
+    t.insert("buffer_size".into(), int(a.buffer_size));
+    t.insert("eps_start".into(), Value::Float(a.eps_start));
+    t.insert("eps_final".into(), Value::Float(a.eps_final));
+    t.insert("eps_decay_frames".into(), int(a.eps_decay_frames));
+    match a.target_update {
+        TargetUpdate::Soft { tau } => {
+            t.insert("target_update".into(), Value::String("soft".into()));
+            t.insert("tau".into(), Value::Float(tau));
+        }
+        TargetUpdate::Hard { every } => {
+            t.insert("target_update".into(), Value::String("hard".into()));
+            t.insert("sync_every".into(), int(every));
+        }
+    }
+    t.insert("double".into(), Value::Boolean(a.double));
+    if let Some(g) = a.grad_clip {
+        t.insert("grad_clip".into(), Value::Float(g));
+    }
+    t.insert(
+        "timeout_is_terminal".into(),
+        Value::Boolean(a.timeout_is_terminal),
+    );
+    t.insert("init_weights".into(), val(&v.init_weights)?);
+    t.insert("learn_every".into(), int(a.learn_every));
+    t.insert("prioritized".into(), Value::Boolean(a.per.is_some()));
+    if let Some(p) = &a.per {
+        let mut per = Table::new();
+        per.insert("alpha".into(), Value::Float(p.alpha));
+        per.insert("beta_start".into(), Value::Float(p.beta_start));
+        per.insert("beta_frames".into(), int(p.beta_frames));
+        per.insert("eps".into(), Value::Float(p.eps));
+        per.insert("priority".into(), val(&p.priority)?);
+        per.insert("beta_cap".into(), Value::Boolean(p.beta_cap));
+        per.insert("weight_norm".into(), val(&p.weight_norm)?);
+        t.insert("per".into(), Value::Table(per));
+    }
+    Ok(t)
+}
+
+fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = Table::new();
+    t.insert("method".into(), val(&s.method)?);
+    t.insert("kappa".into(), int(s.kappa));
+    t.insert("zeta".into(), int(s.zeta));
+    t.insert(
+        "bins".into(),
+        Value::Array(s.bins.iter().map(|b| int(*b)).collect()),
+    );
+    if let Some(b) = &s.bounds {
+        let pairs = b
+            .iter()
+            .map(|(lo, hi)| Value::Array(vec![Value::Float(*lo as f64), Value::Float(*hi as f64)]))
+            .collect();
+        t.insert("bounds".into(), Value::Array(pairs));
+    }
+    t.insert(
+        "tile_offsets".into(),
+        Value::Array(s.tile_offsets.iter().map(|o| Value::Float(*o)).collect()),
+    );
+    for (k, b) in [
+        ("dedup_tiles", s.dedup_tiles),
+        ("fasterrl_draws", s.fasterrl_draws),
+        ("completion_lag", s.completion_lag),
+        ("finished_teach", s.finished_teach),
+        ("skip_known", s.skip_known),
+    ] {
+        t.insert(k.into(), Value::Boolean(b));
+    }
+    t.insert("received_priority".into(), val(&s.received_priority)?);
+    Ok(t)
+}
