@@ -90,6 +90,41 @@ enum BenchPart {
     CnnNature,
 }
 
+/// Arguments of `maces run`.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Experiment file (TOML; .json files are read as JSON).
+    file: PathBuf,
+    /// Override the number of trials of every variant.
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Override the experiment seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Results root folder.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// Continue an earlier run of the same config, skipping finished trials.
+    #[arg(long)]
+    resume: bool,
+    /// Run only this variant (repeatable).
+    #[arg(long = "variant", value_name = "NAME")]
+    variants: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Write TensorBoard event files under DIR/<variant>/trial<k>-agent<i>/ (per episode:
+    /// reward, steps, ε, loss, experiences received).
+    #[arg(long, value_name = "DIR")]
+    tensorboard: Option<PathBuf>,
+    /// With --tensorboard, also log every env step (reward, ε, loss).
+    #[arg(long, requires = "tensorboard")]
+    tensorboard_steps: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run every variant × trial of an experiment file in parallel and print the table.
@@ -97,38 +132,7 @@ enum Command {
     /// Results go to OUT/<experiment name>/<variant>.jsonl (one line per finished trial,
     /// flushed at once) with a manifest.json. An interrupted run loses no finished trial:
     /// run again with --resume to do only what is missing.
-    Run {
-        /// Experiment file (TOML; .json files are read as JSON).
-        file: PathBuf,
-        /// Override the number of trials of every variant.
-        #[arg(long)]
-        trials: Option<usize>,
-        /// Override the experiment seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Worker threads (default: all cores). Results do not depend on it.
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Results root folder.
-        #[arg(long, default_value = "results")]
-        out: PathBuf,
-        /// Continue an earlier run of the same config, skipping finished trials.
-        #[arg(long)]
-        resume: bool,
-        /// Run only this variant (repeatable).
-        #[arg(long = "variant", value_name = "NAME")]
-        variants: Vec<String>,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Write TensorBoard event files under DIR/<variant>/trial<k>-agent<i>/ (per episode:
-        /// reward, steps, ε, loss, experiences received).
-        #[arg(long, value_name = "DIR")]
-        tensorboard: Option<PathBuf>,
-        /// With --tensorboard, also log every env step (reward, ε, loss).
-        #[arg(long, requires = "tensorboard")]
-        tensorboard_steps: bool,
-    },
+    Run(RunArgs),
     /// Run one of the thesis's shipped experiments (resuming if interrupted) and write its
     /// report.
     ///
@@ -207,40 +211,7 @@ enum Command {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Command::Run {
-            file,
-            trials,
-            seed,
-            threads,
-            out,
-            resume,
-            variants,
-            quiet,
-            tensorboard,
-            tensorboard_steps,
-        } => {
-            let mut exp = load(&file)?;
-            if let Some(t) = trials {
-                if t == 0 {
-                    bail!("--trials 0 is not allowed: at least 1");
-                }
-                exp.variants.iter_mut().for_each(|v| v.trials = t);
-            }
-            if let Some(s) = seed {
-                exp.seed = s;
-            }
-            let opts = RunOptions {
-                threads,
-                out,
-                resume,
-                variants,
-                tensorboard: tensorboard.map(|dir| TensorboardOptions {
-                    dir,
-                    per_step: tensorboard_steps,
-                }),
-            };
-            run(&exp, &opts, quiet)
-        }
+        Command::Run(args) => run_command(args),
         Command::Reproduce {
             name,
             out,
@@ -309,7 +280,32 @@ fn thread_count(threads: usize) -> usize {
     }
 }
 
-/// `maces run`: runs into the results folder with a progress bar, prints the table.
+/// `maces run`: the file with the command line's overrides.
+fn run_command(args: RunArgs) -> Result<()> {
+    let mut exp = load(&args.file)?;
+    if let Some(t) = args.trials {
+        if t == 0 {
+            bail!("--trials 0 is not allowed: at least 1");
+        }
+        exp.variants.iter_mut().for_each(|v| v.trials = t);
+    }
+    if let Some(s) = args.seed {
+        exp.seed = s;
+    }
+    let opts = RunOptions {
+        threads: args.threads,
+        out: args.out,
+        resume: args.resume,
+        variants: args.variants,
+        tensorboard: args.tensorboard.map(|dir| TensorboardOptions {
+            dir,
+            per_step: args.tensorboard_steps,
+        }),
+    };
+    run(&exp, &opts, args.quiet)
+}
+
+/// Runs into the results folder with a progress bar, prints the table.
 fn run(exp: &Experiment, opts: &RunOptions, quiet: bool) -> Result<()> {
     let n_threads = thread_count(opts.threads);
     eprintln!(

@@ -165,7 +165,84 @@ pub struct Experiment {
     pub variants: Vec<Variant>,
 }
 
-const TOP_ONLY: [&str; 2] = ["name", "seed"];
+/// The `[[variants]]` tables (one empty table when the file has none).
+fn variant_tables(v: Option<toml::Value>) -> Result<Vec<toml::Table>, ConfigError> {
+    match v {
+        None => Ok(vec![toml::Table::new()]),
+        Some(toml::Value::Array(a)) if !a.is_empty() => a
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| match v {
+                toml::Value::Table(t) => Ok(t),
+                other => Err(ConfigError::File(format!(
+                    "variants[{i}] must be a table, found {}",
+                    other.type_str()
+                ))),
+            })
+            .collect(),
+        Some(other) => Err(ConfigError::File(format!(
+            "`variants` must be a non-empty array of tables ([[variants]]), found {}",
+            other.type_str()
+        ))),
+    }
+}
+
+/// The top-level `name`.
+fn top_name(table: &toml::Table) -> Result<String, ConfigError> {
+    match table.get("name") {
+        Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
+        Some(v) => Err(ConfigError::File(format!(
+            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not empty"
+        ))),
+        None => Err(ConfigError::File(
+            "missing key `name` (the experiment's name)".into(),
+        )),
+    }
+}
+
+/// The top-level `seed`.
+fn top_seed(table: &toml::Table) -> Result<u64, ConfigError> {
+    match table.get("seed") {
+        Some(toml::Value::Integer(s)) if *s >= 0 => Ok(*s as u64),
+        Some(v) => Err(ConfigError::File(format!(
+            "`seed` = {v} is not allowed: an integer ≥ 0"
+        ))),
+        None => Err(ConfigError::File(
+            "missing key `seed` (the experiment seed)".into(),
+        )),
+    }
+}
+
+/// The name of variant `index` (`default` for the one variant of a file without any).
+fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<String, ConfigError> {
+    match vt.get("name") {
+        Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
+        Some(v) => Err(ConfigError::File(format!(
+            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only"
+        ))),
+        None if index == 0 && !has_variants => Ok("default".to_string()),
+        None => Err(ConfigError::File(format!(
+            "variants[{index}] has no `name`"
+        ))),
+    }
+}
+
+/// Every `baseline` names a variant of the file.
+fn check_baselines(out: &[Variant]) -> Result<(), ConfigError> {
+    for v in out {
+        if let Some(b) = &v.baseline
+            && !out.iter().any(|x| &x.name == b)
+        {
+            return Err(ConfigError::Range {
+                variant: v.name.clone(),
+                key: "baseline".into(),
+                value: format!("\"{b}\""),
+                allowed: "the name of a variant of this file".into(),
+            });
+        }
+    }
+    Ok(())
+}
 
 fn merge(base: &mut toml::Table, over: &toml::Table) {
     for (k, v) in over {
@@ -215,78 +292,22 @@ impl Experiment {
         Self::from_table(table)
     }
 
-    /// Resolves a parsed table: merges each `[[variants]]` entry over the shared keys.
+    /// Resolves a parsed table: merges each `[[variants]]` entry over the shared keys,
+    /// then the compat preset under them.
     pub fn from_table(mut table: toml::Table) -> Result<Self, ConfigError> {
-        let variants = match table.remove("variants") {
-            None => vec![toml::Table::new()],
-            Some(toml::Value::Array(a)) if !a.is_empty() => a
-                .into_iter()
-                .enumerate()
-                .map(|(i, v)| match v {
-                    toml::Value::Table(t) => Ok(t),
-                    other => Err(ConfigError::File(format!(
-                        "variants[{i}] must be a table, found {}",
-                        other.type_str()
-                    ))),
-                })
-                .collect::<Result<_, _>>()?,
-            Some(other) => {
-                return Err(ConfigError::File(format!(
-                    "`variants` must be a non-empty array of tables ([[variants]]), found {}",
-                    other.type_str()
-                )));
-            }
-        };
-        let name = match table.get("name") {
-            Some(toml::Value::String(s)) if valid_name(s) => s.clone(),
-            Some(v) => {
-                return Err(ConfigError::File(format!(
-                    "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not empty"
-                )));
-            }
-            None => {
-                return Err(ConfigError::File(
-                    "missing key `name` (the experiment's name)".into(),
-                ));
-            }
-        };
-        let seed = match table.get("seed") {
-            Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
-            Some(v) => {
-                return Err(ConfigError::File(format!(
-                    "`seed` = {v} is not allowed: an integer ≥ 0"
-                )));
-            }
-            None => {
-                return Err(ConfigError::File(
-                    "missing key `seed` (the experiment seed)".into(),
-                ));
-            }
-        };
+        let has_variants = table.contains_key("variants");
+        let variants = variant_tables(table.remove("variants"))?;
+        let name = top_name(&table)?;
+        let seed = top_seed(&table)?;
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         for (index, vt) in variants.into_iter().enumerate() {
-            for k in TOP_ONLY {
-                if vt.contains_key(k) && k != "name" {
-                    return Err(ConfigError::File(format!(
-                        "variants[{index}]: `{k}` can only be set at the top of the file"
-                    )));
-                }
+            if vt.contains_key("seed") {
+                return Err(ConfigError::File(format!(
+                    "variants[{index}]: `seed` can only be set at the top of the file"
+                )));
             }
-            let vname = match vt.get("name") {
-                Some(toml::Value::String(s)) if valid_name(s) => s.clone(),
-                Some(v) => {
-                    return Err(ConfigError::File(format!(
-                        "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only"
-                    )));
-                }
-                None if index == 0 && !table.contains_key("variants") => "default".to_string(),
-                None => {
-                    return Err(ConfigError::File(format!(
-                        "variants[{index}] has no `name`"
-                    )));
-                }
-            };
+            let vname = variant_name(&vt, index, has_variants)?;
             if !seen.insert(vname.clone()) {
                 return Err(ConfigError::File(format!(
                     "variant name `{vname}` is used twice"
@@ -298,28 +319,14 @@ impl Experiment {
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
             let raw: RawVariant = serde_path_to_error::deserialize(toml::Value::Table(merged))
-                .map_err(|e| {
-                    let key = e.path().to_string();
-                    ConfigError::Key {
-                        variant: vname.clone(),
-                        key,
-                        message: e.into_inner().message().to_string(),
-                    }
+                .map_err(|e| ConfigError::Key {
+                    variant: vname.clone(),
+                    key: e.path().to_string(),
+                    message: e.into_inner().message().to_string(),
                 })?;
             out.push(resolve(raw, index)?);
         }
-        for v in &out {
-            if let Some(b) = &v.baseline
-                && !out.iter().any(|x| &x.name == b)
-            {
-                return Err(ConfigError::Range {
-                    variant: v.name.clone(),
-                    key: "baseline".into(),
-                    value: format!("\"{b}\""),
-                    allowed: "the name of a variant of this file".into(),
-                });
-            }
-        }
+        check_baselines(&out)?;
         Ok(Experiment {
             name,
             seed,

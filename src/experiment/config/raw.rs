@@ -101,7 +101,7 @@ pub(super) struct RawAgent {
     pub(super) per: Option<RawPer>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawPer {
     pub(super) alpha: Option<f64>,

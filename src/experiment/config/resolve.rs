@@ -35,7 +35,34 @@ impl Check<'_> {
 
 pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
     let c = Check { variant: &raw.name };
-    let a = &raw.agent;
+    let (trials, agents) = resolve_counts(&c, &raw)?;
+    let goal = resolve_goal(&c, &raw.goal)?;
+    let env = resolve_env(&c, &raw.env)?;
+    let agent = resolve_agent(&c, &raw.agent)?;
+    let (dim, image) = grid_shape(&c, raw.env.id, &agent)?;
+    let sharing = match &raw.sharing {
+        None => SharingConfig::none(),
+        Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
+    };
+    Ok(Variant {
+        name: raw.name.clone(),
+        agents,
+        baseline: raw.baseline.clone(),
+        thesis: raw.thesis.clone(),
+        sharing,
+        index,
+        description: raw.description.clone(),
+        trials,
+        compat: raw.compat,
+        env,
+        goal,
+        init_weights: raw.agent.init_weights.unwrap_or(InitWeights::Independent),
+        agent,
+    })
+}
+
+/// `trials` and `agents`.
+fn resolve_counts(c: &Check, raw: &RawVariant) -> Result<(usize, usize), ConfigError> {
     c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
     c.ensure(
         raw.trials <= 1_000_000,
@@ -43,7 +70,18 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         raw.trials,
         "at most 1000000",
     )?;
-    let g = &raw.goal;
+    let agents = raw.agents.unwrap_or(1);
+    c.ensure(
+        (1..=64).contains(&agents),
+        "agents",
+        agents,
+        "an integer in 1..=64",
+    )?;
+    Ok((raw.trials as usize, agents as usize))
+}
+
+/// The `[goal]` section.
+fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
     c.ensure(g.window >= 1, "goal.window", g.window, "an integer ≥ 1")?;
     c.ensure(
         g.max_episodes >= 1,
@@ -63,13 +101,75 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         g.bound,
         "a finite number",
     )?;
-    let max_steps = raw
-        .env
+    Ok(Goal {
+        window: g.window as usize,
+        bound: g.bound,
+        max_episodes: g.max_episodes as usize,
+    })
+}
+
+/// The `[env]` section.
+fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigError> {
+    let max_steps = e
         .max_episode_steps
-        .or(raw.env.id.default_max_steps().map(|m| m as u64));
+        .or(e.id.default_max_steps().map(|m| m as u64));
     if let Some(m) = max_steps {
         c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
     }
+    Ok(EnvConfig {
+        id: e.id,
+        max_episode_steps: max_steps.map(|m| m as usize),
+    })
+}
+
+/// The `[agent]` section.
+fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
+    check_agent_numbers(c, a)?;
+    let target_update = resolve_target(c, a)?;
+    if let Some(gc) = a.grad_clip {
+        c.ensure(
+            gc > 0.0 && gc.is_finite(),
+            "agent.grad_clip",
+            gc,
+            "a number > 0 (omit the key for no clipping)",
+        )?;
+    }
+    if let Some(le) = a.learn_every {
+        c.ensure(
+            (1..=1000).contains(&le),
+            "agent.learn_every",
+            le,
+            "an integer in 1..=1000",
+        )?;
+    }
+    let per = if a.prioritized {
+        Some(resolve_per(c, a.per.as_ref())?)
+    } else {
+        // `agent.per` may sit in the shared keys of a file whose variants differ in
+        // `agent.prioritized`; it is used only by the prioritized ones.
+        None
+    };
+    Ok(DqnConfig {
+        hidden: a.hidden.iter().map(|h| *h as usize).collect(),
+        lr: a.lr,
+        gamma: a.gamma,
+        batch_size: a.batch_size as usize,
+        buffer_size: a.buffer_size as usize,
+        eps_start: a.eps_start,
+        eps_final: a.eps_final,
+        eps_decay_frames: a.eps_decay_frames,
+        target_update,
+        double: a.double,
+        grad_clip: a.grad_clip,
+        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
+        per,
+        network: a.network,
+        learn_every: a.learn_every.unwrap_or(1),
+    })
+}
+
+/// Layer sizes, learning rate, discount, batch and buffer sizes, ε schedule.
+fn check_agent_numbers(c: &Check, a: &RawAgent) -> Result<(), ConfigError> {
     if a.network == Network::Mlp {
         c.ensure(
             !a.hidden.is_empty(),
@@ -147,7 +247,12 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         a.eps_decay_frames,
         "an integer ≥ 1",
     )?;
-    let target_update = match a.target_update {
+    Ok(())
+}
+
+/// `agent.target_update` with `tau` or `sync_every`.
+fn resolve_target(c: &Check, a: &RawAgent) -> Result<TargetUpdate, ConfigError> {
+    Ok(match a.target_update {
         RawTarget::Soft => {
             c.ensure(
                 a.sync_every.is_none(),
@@ -175,99 +280,58 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
             c.ensure(every >= 1, "agent.sync_every", every, "an integer ≥ 1")?;
             TargetUpdate::Hard { every }
         }
+    })
+}
+
+/// `[agent.per]` of a prioritized agent.
+fn resolve_per(c: &Check, p: Option<&RawPer>) -> Result<PerConfig, ConfigError> {
+    let p = p.cloned().unwrap_or_default();
+    let cfg = PerConfig {
+        alpha: p.alpha.unwrap_or(0.6),
+        beta_start: p.beta_start.unwrap_or(0.4),
+        beta_frames: p.beta_frames.unwrap_or(10_000),
+        eps: p.eps.unwrap_or(1e-6),
+        priority: p.priority.unwrap_or(PriorityRule::AbsTd),
+        beta_cap: p.beta_cap.unwrap_or(true),
+        weight_norm: p.weight_norm.unwrap_or(WeightNorm::GlobalMin),
     };
-    if let Some(gc) = a.grad_clip {
-        c.ensure(
-            gc > 0.0 && gc.is_finite(),
-            "agent.grad_clip",
-            gc,
-            "a number > 0 (omit the key for no clipping)",
-        )?;
-    }
-    let per = if a.prioritized {
-        let p = a.per.clone().unwrap_or(RawPer {
-            alpha: None,
-            beta_start: None,
-            beta_frames: None,
-            eps: None,
-            priority: None,
-            beta_cap: None,
-            weight_norm: None,
-        });
-        let cfg = PerConfig {
-            alpha: p.alpha.unwrap_or(0.6),
-            beta_start: p.beta_start.unwrap_or(0.4),
-            beta_frames: p.beta_frames.unwrap_or(10_000),
-            eps: p.eps.unwrap_or(1e-6),
-            priority: p.priority.unwrap_or(PriorityRule::AbsTd),
-            beta_cap: p.beta_cap.unwrap_or(true),
-            weight_norm: p.weight_norm.unwrap_or(WeightNorm::GlobalMin),
-        };
-        c.ensure(
-            cfg.alpha >= 0.0 && cfg.alpha <= 1.0,
-            "agent.per.alpha",
-            cfg.alpha,
-            "a number in [0, 1]",
-        )?;
-        c.ensure(
-            (0.0..=1.0).contains(&cfg.beta_start),
-            "agent.per.beta_start",
-            cfg.beta_start,
-            "a number in [0, 1]",
-        )?;
-        c.ensure(
-            cfg.beta_frames >= 1,
-            "agent.per.beta_frames",
-            cfg.beta_frames,
-            "an integer ≥ 1",
-        )?;
-        c.ensure(
-            cfg.eps > 0.0 && cfg.eps.is_finite(),
-            "agent.per.eps",
-            cfg.eps,
-            "a number > 0",
-        )?;
-        Some(cfg)
-    } else {
-        // `agent.per` may sit in the shared keys of a file whose variants differ in
-        // `agent.prioritized`; it is used only by the prioritized ones.
-        None
-    };
-    let agent = DqnConfig {
-        hidden: a.hidden.iter().map(|h| *h as usize).collect(),
-        lr: a.lr,
-        gamma: a.gamma,
-        batch_size: a.batch_size as usize,
-        buffer_size: a.buffer_size as usize,
-        eps_start: a.eps_start,
-        eps_final: a.eps_final,
-        eps_decay_frames: a.eps_decay_frames,
-        target_update,
-        double: a.double,
-        grad_clip: a.grad_clip,
-        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
-        per,
-        network: a.network,
-        learn_every: a.learn_every.unwrap_or(1),
-    };
-    let agents = raw.agents.unwrap_or(1);
     c.ensure(
-        (1..=64).contains(&agents),
-        "agents",
-        agents,
-        "an integer in 1..=64",
+        cfg.alpha >= 0.0 && cfg.alpha <= 1.0,
+        "agent.per.alpha",
+        cfg.alpha,
+        "a number in [0, 1]",
     )?;
-    if let Some(le) = a.learn_every {
-        c.ensure(
-            (1..=1000).contains(&le),
-            "agent.learn_every",
-            le,
-            "an integer in 1..=1000",
-        )?;
-    }
+    c.ensure(
+        (0.0..=1.0).contains(&cfg.beta_start),
+        "agent.per.beta_start",
+        cfg.beta_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        cfg.beta_frames >= 1,
+        "agent.per.beta_frames",
+        cfg.beta_frames,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        cfg.eps > 0.0 && cfg.eps.is_finite(),
+        "agent.per.eps",
+        cfg.eps,
+        "a number > 0",
+    )?;
+    Ok(cfg)
+}
+
+/// The variables the occupancy grid aggregates (`None` for a custom env, checked by the
+/// runner) and whether observations are image stacks; CNNs need image stacks.
+fn grid_shape(
+    c: &Check,
+    id: crate::env::EnvId,
+    agent: &DqnConfig,
+) -> Result<(Option<usize>, bool), ConfigError> {
     // A custom environment's shapes are known only when the program builds it: the runner
     // checks them then.
-    let shape = raw.env.id.observation_space().map(|s| s.shape());
+    let shape = id.observation_space().map(|s| s.shape());
     let image = shape.as_ref().is_some_and(|s| s.len() == 3);
     // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.
     let dim = match &shape {
@@ -281,32 +345,7 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         format!("{:?}", agent.network),
         "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
     )?;
-    let sharing = match &raw.sharing {
-        None => SharingConfig::none(),
-        Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
-    };
-    Ok(Variant {
-        name: raw.name.clone(),
-        agents: agents as usize,
-        baseline: raw.baseline.clone(),
-        thesis: raw.thesis.clone(),
-        sharing,
-        index,
-        description: raw.description.clone(),
-        trials: raw.trials as usize,
-        compat: raw.compat,
-        env: EnvConfig {
-            id: raw.env.id,
-            max_episode_steps: max_steps.map(|m| m as usize),
-        },
-        goal: Goal {
-            window: g.window as usize,
-            bound: g.bound,
-            max_episodes: g.max_episodes as usize,
-        },
-        init_weights: a.init_weights.unwrap_or(InitWeights::Independent),
-        agent,
-    })
+    Ok((dim, image))
 }
 
 fn resolve_sharing(
@@ -324,6 +363,40 @@ fn resolve_sharing(
         "an integer in 1..=1000000",
     )?;
     let zeta = sh.zeta.unwrap_or(10);
+    let bins = sharing_bins(c, sh, dim, image)?;
+    check_bounds(c, sh, dim)?;
+    let tile_offsets = tile_offsets(c, sh)?;
+    if sh.method.is_prioritized() {
+        c.ensure(
+            prioritized,
+            "sharing.method",
+            format!("{:?}", sh.method),
+            "prioritized methods need agent.prioritized = true",
+        )?;
+    }
+    Ok(SharingConfig {
+        method: sh.method,
+        kappa: kappa as usize,
+        zeta: zeta as usize,
+        bins,
+        bounds: sh.bounds.clone(),
+        tile_offsets,
+        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
+        fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
+        received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
+        completion_lag: sh.completion_lag.unwrap_or(false),
+        finished_teach: sh.finished_teach.unwrap_or(true),
+        skip_known: sh.skip_known.unwrap_or(false),
+    })
+}
+
+/// `sharing.bins`: one count per variable (one for all of a custom env's).
+fn sharing_bins(
+    c: &Check,
+    sh: &RawSharing,
+    dim: Option<usize>,
+    image: bool,
+) -> Result<Vec<usize>, ConfigError> {
     let bins: Vec<usize> = match &sh.bins {
         None => vec![if image { 5 } else { 10 }; dim.unwrap_or(1)],
         Some(BinsSpec::All(b)) => vec![*b as usize; dim.unwrap_or(1)],
@@ -352,6 +425,11 @@ fn resolve_sharing(
         format!("{bins:?}"),
         "fewer than 1e15 joint cells",
     )?;
+    Ok(bins)
+}
+
+/// `sharing.bounds`: one finite [low, high] per variable.
+fn check_bounds(c: &Check, sh: &RawSharing, dim: Option<usize>) -> Result<(), ConfigError> {
     if let Some(bounds) = &sh.bounds {
         c.ensure(
             dim.is_none_or(|d| bounds.len() == d),
@@ -371,7 +449,12 @@ fn resolve_sharing(
             )?;
         }
     }
-    let tile_offsets = match (&sh.tile_offsets, sh.tilings) {
+    Ok(())
+}
+
+/// `sharing.tilings` (the thesis's sets) or explicit `sharing.tile_offsets`.
+fn tile_offsets(c: &Check, sh: &RawSharing) -> Result<Vec<f64>, ConfigError> {
+    Ok(match (&sh.tile_offsets, sh.tilings) {
         (Some(_), Some(_)) => {
             return Err(ConfigError::Range {
                 variant: c.variant.to_string(),
@@ -411,27 +494,5 @@ fn resolve_sharing(
                 }
             }
         }
-    };
-    if sh.method.is_prioritized() {
-        c.ensure(
-            prioritized,
-            "sharing.method",
-            format!("{:?}", sh.method),
-            "prioritized methods need agent.prioritized = true",
-        )?;
-    }
-    Ok(SharingConfig {
-        method: sh.method,
-        kappa: kappa as usize,
-        zeta: zeta as usize,
-        bins,
-        bounds: sh.bounds.clone(),
-        tile_offsets,
-        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
-        fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
-        received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
-        completion_lag: sh.completion_lag.unwrap_or(false),
-        finished_teach: sh.finished_teach.unwrap_or(true),
-        skip_known: sh.skip_known.unwrap_or(false),
     })
 }

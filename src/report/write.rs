@@ -1,0 +1,266 @@
+//! Report files: `report.md`, a self-contained `report.html` (plots inline as SVG) and
+//! `plots/*.{png,svg}`.
+//!
+//! Invariant: every user string (experiment, variant and file names, captions) reaches the
+//! HTML escaped, and the page loads nothing from outside itself.
+
+use super::table::{self, html_escape};
+use super::{LoadedDir, ReportError, Row, plots};
+use std::path::{Path, PathBuf};
+
+/// Files written by [`write_report`].
+#[derive(Debug, Clone)]
+pub struct ReportFiles {
+    /// The Markdown report.
+    pub markdown: PathBuf,
+    /// The self-contained HTML report.
+    pub html: PathBuf,
+    /// Plot files (PNG and SVG).
+    pub plots: Vec<PathBuf>,
+}
+
+/// Episodes shown in reward curves at most (as the thesis's figures); fewer when no variant
+/// runs that long.
+pub const CURVE_HORIZON: usize = 500;
+
+fn fail(path: &Path, message: String) -> ReportError {
+    ReportError::Folder {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+/// A plot written to disk: its file stem, caption and SVG text.
+struct Figure {
+    stem: String,
+    caption: String,
+    svg: String,
+}
+
+/// The plots of a report, as they are written.
+struct Figures<'a> {
+    dir: PathBuf,
+    loaded: &'a LoadedDir,
+    figures: Vec<Figure>,
+    files: Vec<PathBuf>,
+}
+
+impl Figures<'_> {
+    fn add(
+        &mut self,
+        stem: String,
+        caption: String,
+        svg: Result<String, String>,
+    ) -> Result<(), ReportError> {
+        let svg = svg.map_err(|m| fail(&self.dir.join(&stem), m))?;
+        self.files.push(self.dir.join(format!("{stem}.png")));
+        self.files.push(self.dir.join(format!("{stem}.svg")));
+        self.figures.push(Figure { stem, caption, svg });
+        Ok(())
+    }
+
+    fn etc_of(&self, name: &str) -> Vec<f64> {
+        self.loaded
+            .results
+            .iter()
+            .filter(|r| r.variant == name)
+            .map(|r| r.etc as f64)
+            .collect()
+    }
+
+    /// ETC histograms and densities of each variant against its baseline.
+    fn comparisons(&mut self, rows: &[Row]) -> Result<(), ReportError> {
+        for r in rows {
+            let Some(b) = &r.baseline else { continue };
+            let series = vec![
+                (b.clone(), self.etc_of(b)),
+                (r.variant.clone(), self.etc_of(&r.variant)),
+            ];
+            let stem = format!("compare-{}", r.variant);
+            let title = format!("ETC: {} vs {}", r.variant, b);
+            let svg = plots::densities(
+                &self.dir.join(&stem),
+                &title,
+                "episodes to complete",
+                &series,
+                true,
+            );
+            let caption = format!(
+                "Normalised histogram and kernel density of ETC, {} against its baseline {}.",
+                r.variant, b
+            );
+            self.add(stem, caption, svg)?;
+        }
+        Ok(())
+    }
+
+    /// Reward curves of each baseline with the variants compared against it.
+    fn reward_curves(&mut self, rows: &[Row]) -> Result<(), ReportError> {
+        let mut groups: Vec<(String, Vec<String>)> = Vec::new();
+        for r in rows {
+            let key = r.baseline.clone().unwrap_or_else(|| r.variant.clone());
+            match groups.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push(r.variant.clone()),
+                None => groups.push((key, vec![r.variant.clone()])),
+            }
+        }
+        let loaded = self.loaded;
+        let horizon = loaded
+            .experiment
+            .variants
+            .iter()
+            .map(|v| v.goal.max_episodes)
+            .max()
+            .map_or(CURVE_HORIZON, |m| m.min(CURVE_HORIZON));
+        for (key, members) in groups.iter().filter(|(_, m)| m.len() >= 2) {
+            let series: Vec<(String, Vec<Vec<f64>>)> = members
+                .iter()
+                .map(|m| {
+                    let runs = loaded
+                        .results
+                        .iter()
+                        .filter(|r| &r.variant == m)
+                        .map(|r| r.episode_rewards.clone())
+                        .collect();
+                    (m.clone(), runs)
+                })
+                .collect();
+            let stem = format!("rewards-{key}");
+            let title = format!("Episode reward: {key} and its comparisons");
+            let svg = plots::reward_curves(&self.dir.join(&stem), &title, &series, horizon);
+            let caption = format!(
+                "Mean episode reward per episode (±1 std), first {horizon} episodes, every run of each variant; \
+                 runs that finished earlier are padded with their last episode's reward."
+            );
+            self.add(stem, caption, svg)?;
+        }
+        Ok(())
+    }
+
+    /// Box plots and densities of every variant.
+    fn overview(&mut self, rows: &[Row]) -> Result<(), ReportError> {
+        if rows.len() < 2 {
+            return Ok(());
+        }
+        let series: Vec<(String, Vec<f64>)> = rows
+            .iter()
+            .map(|r| (r.variant.clone(), self.etc_of(&r.variant)))
+            .collect();
+        let svg = plots::box_plots(&self.dir.join("etc-box"), "ETC by variant", &series);
+        self.add(
+            "etc-box".into(),
+            "Box plots of ETC per variant (whiskers 1.5 IQR).".into(),
+            svg,
+        )?;
+        let svg = plots::densities(
+            &self.dir.join("etc-densities"),
+            "ETC densities",
+            "episodes to complete",
+            &series,
+            false,
+        );
+        self.add(
+            "etc-densities".into(),
+            "Kernel densities of ETC, all variants.".into(),
+            svg,
+        )
+    }
+}
+
+fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
+    let exp = &loaded.experiment;
+    let mut md = format!("# {}\n\n", exp.name);
+    md.push_str(&format!(
+        "{} result lines, seed {}. ETC = episodes to complete; std is the population std; K-S p is the \
+         two-sided two-sample Kolmogorov–Smirnov p-value against the baseline (scipy's `auto` method).\n\n",
+        loaded.results.len(),
+        exp.seed
+    ));
+    md.push_str(&table::summary(rows).markdown());
+    md.push('\n');
+    for f in figures {
+        md.push_str(&format!(
+            "![{}](plots/{}.png)\n\n{}\n\n",
+            f.stem, f.stem, f.caption
+        ));
+    }
+    if !loaded.skipped.is_empty() {
+        md.push_str("## Skipped\n\n");
+        for s in &loaded.skipped {
+            md.push_str(&format!("- {s}\n"));
+        }
+    }
+    md
+}
+
+const STYLE: &str = "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<style>\n\
+     body{font-family:'DejaVu Sans',Verdana,sans-serif;margin:1.5em auto;max-width:1100px;padding:0 1em;color:#222}\n\
+     table{border-collapse:collapse;font-size:13px;margin:1em 0;display:block;overflow-x:auto}\n\
+     th,td{border:1px solid #bbb;padding:3px 7px;text-align:right;white-space:nowrap}th{background:#eee}\n\
+     td:first-child,th:first-child{text-align:left}tr.thesis td{color:#666;font-style:italic}\n\
+     figure{margin:1.5em 0}figure svg{max-width:100%;height:auto;border:1px solid #ddd}\n\
+     figcaption{font-size:13px;color:#444}\n</style></head><body>\n";
+
+fn html(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
+    let exp = &loaded.experiment;
+    let name = html_escape(&exp.name);
+    let mut h = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>maces report: {name}</title>\n{STYLE}"
+    );
+    h.push_str(&format!("<h1>{name}</h1>\n"));
+    h.push_str(&format!(
+        "<p>{} result lines, experiment seed {}. ETC = episodes to complete; std is the population std; K-S p is \
+         the two-sided two-sample Kolmogorov–Smirnov p-value against the baseline. Rows in italics are the \
+         thesis's published figures.</p>\n",
+        loaded.results.len(),
+        exp.seed
+    ));
+    h.push_str(&table::summary(rows).html());
+    for (i, f) in figures.iter().enumerate() {
+        let body = f.svg.find("<svg").map_or(f.svg.as_str(), |i| &f.svg[i..]);
+        h.push_str(&format!(
+            "<figure id=\"figure-{i}\">\n{body}\n<figcaption>{}</figcaption></figure>\n",
+            html_escape(&f.caption)
+        ));
+    }
+    if !loaded.skipped.is_empty() {
+        h.push_str("<h2>Skipped</h2><ul>\n");
+        for s in &loaded.skipped {
+            h.push_str(&format!("<li>{}</li>\n", html_escape(s)));
+        }
+        h.push_str("</ul>\n");
+    }
+    h.push_str("</body></html>\n");
+    h
+}
+
+/// Writes `report.md`, `report.html` (plots embedded as SVG) and `plots/*.{png,svg}` into `dir`.
+/// `rows` are `rows(&loaded.experiment, &loaded.results)`, computed once by the caller.
+pub fn write_report(
+    dir: &Path,
+    loaded: &LoadedDir,
+    rows: &[Row],
+) -> Result<ReportFiles, ReportError> {
+    let plots_dir = dir.join("plots");
+    std::fs::create_dir_all(&plots_dir).map_err(|e| fail(&plots_dir, e.to_string()))?;
+    let mut figs = Figures {
+        dir: plots_dir,
+        loaded,
+        figures: Vec::new(),
+        files: Vec::new(),
+    };
+    figs.comparisons(rows)?;
+    figs.reward_curves(rows)?;
+    figs.overview(rows)?;
+    let md_path = dir.join("report.md");
+    std::fs::write(&md_path, markdown(loaded, rows, &figs.figures))
+        .map_err(|e| fail(&md_path, e.to_string()))?;
+    let html_path = dir.join("report.html");
+    std::fs::write(&html_path, html(loaded, rows, &figs.figures))
+        .map_err(|e| fail(&html_path, e.to_string()))?;
+    Ok(ReportFiles {
+        markdown: md_path,
+        html: html_path,
+        plots: figs.files,
+    })
+}
