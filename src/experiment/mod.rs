@@ -3,9 +3,9 @@
 //! Invariant: a trial's result depends only on (experiment seed, variant index, trial
 //! index, config), never on the thread that ran it or the order trials finished in.
 
-pub mod config;
+mod config;
 mod observe;
-pub mod results;
+pub(crate) mod results;
 mod runner;
 mod trial;
 
@@ -16,7 +16,7 @@ pub use config::{
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };
-pub use results::{ResultsDir, ResultsError, TrialResult};
+pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
     EnvFactory, LearnerContext, LearnerFactory, RunError, RunOptions, Runner, TensorboardOptions,
     builtin_envs, dqn_learners, run_experiment, run_into_dir,

@@ -76,11 +76,12 @@ impl TrialResult {
 #[derive(Debug, thiserror::Error)]
 pub enum ResultsError {
     /// File-system failure.
-    #[error("{path}: {source}")]
+    #[error("cannot read or write {}", path.display())]
     Io {
         /// Path involved.
-        path: String,
+        path: PathBuf,
         /// Cause.
+        #[source]
         source: std::io::Error,
     },
     /// Results already exist and would be mixed with a different config.
@@ -90,7 +91,7 @@ pub enum ResultsError {
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ResultsError + '_ {
     move |source| ResultsError::Io {
-        path: path.display().to_string(),
+        path: path.to_path_buf(),
         source,
     }
 }

@@ -20,9 +20,17 @@ use std::fmt::Debug;
 /// Batch lanes per chunk; batches are padded to a multiple of this.
 pub const LANES: usize = 8;
 
-/// Floating-point element type of a network (f32 for training, f64 for conformance tests).
+mod sealed {
+    /// Only f32 and f64 are network element types.
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
+/// Floating-point element type of a network (f32 for training, f64 for conformance tests);
+/// sealed: implemented for exactly these two.
 pub trait Real:
-    num_traits::Float + Default + Debug + Send + Sync + std::iter::Sum + 'static
+    sealed::Sealed + num_traits::Float + Default + Debug + Send + Sync + std::iter::Sum + 'static
 {
 }
 impl Real for f32 {}

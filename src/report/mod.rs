@@ -4,7 +4,7 @@
 //! Invariant: a report is computed from result lines alone (plus the config naming
 //! baselines), so `maces report` on a folder gives what `maces run` printed.
 
-pub mod plots;
+pub(crate) mod plots;
 pub mod table;
 mod write;
 
@@ -138,11 +138,11 @@ pub fn markdown_table(rows: &[Row]) -> String {
 /// Errors loading a results folder.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    /// The folder or its manifest cannot be read.
-    #[error("{path}: {message}")]
+    /// The folder, its manifest or a report file cannot be read or written.
+    #[error("{}: {message}", path.display())]
     Folder {
         /// Path.
-        path: String,
+        path: std::path::PathBuf,
         /// What is wrong.
         message: String,
     },
@@ -163,7 +163,7 @@ pub struct LoadedDir {
 pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
     let mpath = dir.join("manifest.json");
     let folder = |message: String| ReportError::Folder {
-        path: mpath.display().to_string(),
+        path: mpath.clone(),
         message,
     };
     let text = std::fs::read_to_string(&mpath).map_err(|e| {

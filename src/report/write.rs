@@ -25,7 +25,7 @@ pub const CURVE_HORIZON: usize = 500;
 
 fn fail(path: &Path, message: String) -> ReportError {
     ReportError::Folder {
-        path: path.display().to_string(),
+        path: path.to_path_buf(),
         message,
     }
 }

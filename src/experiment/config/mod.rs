@@ -9,28 +9,30 @@ use crate::sharing::SharingConfig;
 use raw::RawVariant;
 use resolve::resolve;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Errors in an experiment file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {}", path.display())]
     Read {
         /// File path.
-        path: String,
+        path: PathBuf,
         /// Cause.
+        #[source]
         source: std::io::Error,
     },
     /// Not valid TOML / JSON.
-    #[error("{path} is not valid {format}: {message}")]
+    #[error("{} is not valid {format}", path.display())]
     Syntax {
-        /// File path.
-        path: String,
+        /// File path (`<text>` for parsed text).
+        path: PathBuf,
         /// "TOML" or "JSON".
         format: &'static str,
-        /// Parser message.
-        message: String,
+        /// The parser's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A key is unknown or has the wrong type.
     #[error("variant `{variant}`: key `{key}`: {message}")]
@@ -258,7 +260,7 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
 impl Experiment {
     /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let p = path.display().to_string();
+        let p = path.to_path_buf();
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             path: p.clone(),
             source,
@@ -270,13 +272,13 @@ impl Experiment {
             serde_json::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
                 format: "JSON",
-                message: e.to_string(),
+                source: Box::new(e),
             })?
         } else {
             toml::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
                 format: "TOML",
-                message: e.to_string(),
+                source: Box::new(e),
             })?
         };
         Self::from_table(table)
@@ -287,7 +289,7 @@ impl Experiment {
         let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
             path: "<text>".into(),
             format: "TOML",
-            message: e.to_string(),
+            source: Box::new(e),
         })?;
         Self::from_table(table)
     }
