@@ -1,8 +1,8 @@
 //! The `maces` command line: thin wrappers over the library.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use maces::experiment::{Experiment, RunOptions, TensorboardOptions, run_into_dir};
+use maces::experiment::{Experiment, MemoryBound, RunOptions, TensorboardOptions, run_into_dir};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -97,7 +97,7 @@ struct RunArgs {
     file: PathBuf,
     /// Override the number of trials of every variant.
     #[arg(long)]
-    trials: Option<usize>,
+    trials: Option<u64>,
     /// Override the experiment seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -123,6 +123,29 @@ struct RunArgs {
     /// With --tensorboard, also log every env step (reward, ε, loss).
     #[arg(long, requires = "tensorboard")]
     tensorboard_steps: bool,
+    /// Refuse to start when the run's estimated memory exceeds SIZE (e.g. 8G, 512M, or
+    /// bytes; default: the memory the machine has available).
+    #[arg(long, value_name = "SIZE", value_parser = parse_size)]
+    max_memory: Option<u64>,
+}
+
+/// Parses `8G`, `512M`, `64K` or a number of bytes.
+fn parse_size(s: &str) -> std::result::Result<u64, String> {
+    let t = s.trim();
+    let (num, mult) = match t.char_indices().last() {
+        Some((i, 'G' | 'g')) => (&t[..i], 1u64 << 30),
+        Some((i, 'M' | 'm')) => (&t[..i], 1 << 20),
+        Some((i, 'K' | 'k')) => (&t[..i], 1 << 10),
+        _ => (t, 1),
+    };
+    let n: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a size: a number with an optional K, M or G"))?;
+    if !(n.is_finite() && n > 0.0) {
+        return Err(format!("`{s}` is not a size: it must be > 0"));
+    }
+    Ok((n * mult as f64) as u64)
 }
 
 #[derive(Subcommand)]
@@ -209,8 +232,20 @@ enum Command {
     },
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().command {
+/// Runs the command; an error is printed as one line with its causes, whatever
+/// `RUST_BACKTRACE` says, and the exit status is 1.
+fn main() -> std::process::ExitCode {
+    match dispatch(Cli::parse().command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(command: Command) -> Result<()> {
+    match command {
         Command::Run(args) => run_command(args),
         Command::Reproduce {
             name,
@@ -284,10 +319,7 @@ fn thread_count(threads: usize) -> usize {
 fn run_command(args: RunArgs) -> Result<()> {
     let mut exp = load(&args.file)?;
     if let Some(t) = args.trials {
-        if t == 0 {
-            bail!("--trials 0 is not allowed: at least 1");
-        }
-        exp.variants.iter_mut().for_each(|v| v.trials = t);
+        exp.set_trials(t).context("--trials")?;
     }
     if let Some(s) = args.seed {
         exp.seed = s;
@@ -301,6 +333,9 @@ fn run_command(args: RunArgs) -> Result<()> {
             dir,
             per_step: args.tensorboard_steps,
         }),
+        max_memory: args
+            .max_memory
+            .map_or(MemoryBound::Available, MemoryBound::Bytes),
     };
     run(&exp, &opts, args.quiet)
 }

@@ -46,6 +46,7 @@ fn opts(out: &Path, threads: usize) -> RunOptions {
         resume: false,
         variants: vec![],
         tensorboard: None,
+        ..RunOptions::default()
     }
 }
 

@@ -46,6 +46,7 @@ fn make_results(out: &Path) -> PathBuf {
         resume: false,
         variants: vec!["dqn".into(), "focused".into()],
         tensorboard: None,
+        ..RunOptions::default()
     };
     run_experiment(&exp, &o).expect("run");
     out.join("rep")

@@ -16,12 +16,7 @@ window = 5
 bound = 60.0
 max_episodes = 60
 "#,
-    cartpole_env_and_agent!(),
-    r#"[agent.per]
-alpha = 0.6
-beta_start = 0.4
-beta_frames = 10000
-"#
+    cartpole_env_and_agent!()
 );
 
 fn tmp(tag: &str) -> PathBuf {
@@ -70,6 +65,7 @@ sharing.skip_known = true
             resume: false,
             variants: vec![],
             tensorboard: None,
+            ..RunOptions::default()
         };
         let r = run_experiment(&exp, &o).expect("run");
         std::fs::remove_dir_all(&d).ok();

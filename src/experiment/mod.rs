@@ -4,6 +4,7 @@
 //! index, config), never on the thread that ran it or the order trials finished in.
 
 mod config;
+pub mod memory;
 mod observe;
 pub(crate) mod results;
 mod runner;
@@ -11,14 +12,15 @@ mod trial;
 
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::{
-    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, ThesisRow, Variant,
+    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
+    ThesisRow, Variant, valid_name,
 };
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    EnvFactory, LearnerContext, LearnerFactory, RunError, RunOptions, Runner, TensorboardOptions,
-    builtin_envs, dqn_learners, run_experiment, run_into_dir,
+    EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
+    TensorboardOptions, builtin_envs, dqn_learners, run_experiment, run_into_dir,
 };
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

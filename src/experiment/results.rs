@@ -107,10 +107,63 @@ pub struct Manifest {
     pub experiment: Experiment,
 }
 
-/// The results folder of one experiment.
+/// The results folder of one experiment, locked for this process while the value lives.
 #[derive(Debug)]
 pub struct ResultsDir {
     dir: PathBuf,
+    /// `.lock`, holding an exclusive advisory lock and this process's PID.
+    _lock: File,
+}
+
+/// Name of the lock file in a results folder.
+pub const LOCK_FILE: &str = ".lock";
+
+/// Takes the folder's exclusive lock, or says which process holds it.
+fn lock(dir: &Path) -> Result<File, ResultsError> {
+    let path = dir.join(LOCK_FILE);
+    let mut f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(io(&path))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let holder = std::fs::read_to_string(&path).unwrap_or_default();
+            let holder = holder.trim();
+            let who = if holder.is_empty() {
+                "another process".to_string()
+            } else {
+                format!("process {holder}")
+            };
+            return Err(ResultsError::Conflict(format!(
+                "{} is in use by another maces run ({who}); wait for it to finish, or use another --out",
+                dir.display()
+            )));
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(&path)(e)),
+    }
+    f.set_len(0).map_err(io(&path))?;
+    f.write_all(std::process::id().to_string().as_bytes())
+        .and_then(|()| f.flush())
+        .map_err(io(&path))?;
+    Ok(f)
+}
+
+/// Removes `*.tmp` files left by a write that a crash interrupted (the lock is held).
+fn remove_leftovers(dir: &Path) -> Result<(), ResultsError> {
+    for e in std::fs::read_dir(dir)
+        .map_err(io(dir))?
+        .filter_map(Result::ok)
+    {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "tmp") && p.is_file() {
+            std::fs::remove_file(&p).map_err(io(&p))?;
+        }
+    }
+    Ok(())
 }
 
 /// Lines read back from one variant file.
@@ -127,6 +180,8 @@ impl ResultsDir {
     /// must hold no results yet; with `resume` true the manifest must match `exp`.
     pub fn open(dir: &Path, exp: &Experiment, resume: bool) -> Result<Self, ResultsError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let lock = lock(dir)?;
+        remove_leftovers(dir)?;
         let mpath = dir.join("manifest.json");
         let has_results = std::fs::read_dir(dir)
             .map_err(io(dir))?
@@ -150,6 +205,12 @@ impl ResultsDir {
                     dir.display()
                 )));
             }
+        } else if has_results && resume {
+            return Err(ResultsError::Conflict(format!(
+                "{} holds results but no manifest.json, so nothing says which config made them; \
+                 refusing to resume: use another --out",
+                dir.display()
+            )));
         } else if has_results && !resume {
             return Err(ResultsError::Conflict(format!(
                 "{} already holds results; pass --resume to continue them, or choose another --out",
@@ -168,6 +229,7 @@ impl ResultsDir {
         write_atomic(&mpath, text.as_bytes())?;
         Ok(ResultsDir {
             dir: dir.to_path_buf(),
+            _lock: lock,
         })
     }
 
@@ -181,6 +243,12 @@ impl ResultsDir {
     /// the file when something was dropped.
     pub fn load_and_repair(&self, variant: &str, agents: usize) -> Result<Loaded, ResultsError> {
         let path = self.variant_path(variant);
+        if path.is_dir() {
+            return Err(ResultsError::Conflict(format!(
+                "{} is a folder, not a results file; move it away or use another --out",
+                path.display()
+            )));
+        }
         if !path.exists() {
             return Ok(Loaded::default());
         }
@@ -276,8 +344,16 @@ pub fn append_lines(file: &mut File, rs: &[TrialResult]) -> std::io::Result<()> 
     file.sync_data()
 }
 
+/// Writes `bytes` to `path` through a temporary file and a rename, so a crash or a full
+/// disk leaves either the old file or the new one, never half of one.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ResultsError> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    let written = File::create(&tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
+        .map_err(io(&tmp));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
     std::fs::rename(&tmp, path).map_err(io(path))
 }

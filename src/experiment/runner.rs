@@ -6,11 +6,13 @@
 //! the thread count, the observers, or the order in which trials finish.
 
 use super::config::{Experiment, Variant};
+use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
 use super::results::{ResultsDir, ResultsError, TrialResult};
-use super::trial::TrialSetup;
+use super::trial::{TrialSetup, agent_seeds};
 use crate::agent::{AgentSeeds, DqnAgent, Learner};
 use crate::env::{Env, EnvId, Space, TimeLimit};
+use crate::rng::SEED_SCHEME;
 use crate::sharing::InProcessBoard;
 use rayon::prelude::*;
 use std::collections::BTreeSet;
@@ -35,6 +37,45 @@ pub enum RunError {
     /// `--variant` named no variant of the file.
     #[error("no variant named `{0}` in this experiment (it has: {1})")]
     NoSuchVariant(String, String),
+    /// More worker threads than make sense on this machine.
+    #[error(
+        "--threads {asked} is not allowed: at most {max} (4 × the {cores} cores); more threads only add overhead"
+    )]
+    TooManyThreads {
+        /// Threads asked for.
+        asked: usize,
+        /// Cores of this machine.
+        cores: usize,
+        /// The cap.
+        max: usize,
+    },
+    /// The run would need more memory than the bound.
+    #[error(
+        "this run needs about {estimate} of memory, more than the {bound} allowed ({source_of_bound}); {drivers}. \
+         Lower those keys, use fewer --threads, or raise the bound with --max-memory"
+    )]
+    Memory {
+        /// The estimate, for people.
+        estimate: String,
+        /// The bound, for people.
+        bound: String,
+        /// Where the bound comes from.
+        source_of_bound: &'static str,
+        /// The keys that drive the estimate.
+        drivers: String,
+    },
+    /// Lines in the results folder were made with other seeds than this config's.
+    #[error("{}: trial {trial} agent {agent} was run with other seeds than this config ({what}); resuming would mix results: use another --out", path.display())]
+    ForeignLines {
+        /// The variant file.
+        path: PathBuf,
+        /// Trial index of the line.
+        trial: usize,
+        /// Agent index of the line.
+        agent: usize,
+        /// What differs.
+        what: String,
+    },
     /// A variant names `env.id = "custom"` but the runner was given no environment factory.
     #[error("variant `{0}` has env.id = \"custom\": give the runner an env_factory")]
     NoEnvFactory(String),
@@ -132,6 +173,17 @@ pub struct Runner<'a> {
     envs: EnvFactory,
     learners: LearnerFactory,
     observers: Vec<&'a dyn Observer>,
+    max_memory: MemoryBound,
+}
+
+/// The memory a run may take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MemoryBound {
+    /// What the system reports as available when the run starts (not checked where it
+    /// reports nothing).
+    Available,
+    /// At most these bytes.
+    Bytes(u64),
 }
 
 impl<'a> Runner<'a> {
@@ -145,7 +197,13 @@ impl<'a> Runner<'a> {
             envs: builtin_envs(),
             learners: dqn_learners(),
             observers: Vec::new(),
+            max_memory: MemoryBound::Available,
         }
+    }
+    /// The memory bound the run's estimate is checked against before it starts.
+    pub fn max_memory(mut self, bound: MemoryBound) -> Self {
+        self.max_memory = bound;
+        self
     }
     /// Worker threads (0 = all cores); results do not depend on it.
     pub fn threads(mut self, n: usize) -> Self {
@@ -212,6 +270,39 @@ impl<'a> Runner<'a> {
             .collect()
     }
 
+    fn thread_count(&self) -> Result<usize, RunError> {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        match self.threads {
+            0 => Ok(cores),
+            n if n > 4 * cores => Err(RunError::TooManyThreads {
+                asked: n,
+                cores,
+                max: 4 * cores,
+            }),
+            n => Ok(n),
+        }
+    }
+
+    fn check_memory(&self, selected: &[&Variant], concurrent: usize) -> Result<(), RunError> {
+        let (bound, source_of_bound) = match self.max_memory {
+            MemoryBound::Bytes(b) => (b, "--max-memory"),
+            MemoryBound::Available => match available_memory() {
+                Some(b) => (b, "the memory this machine has available"),
+                None => return Ok(()),
+            },
+        };
+        let e = estimate(selected, concurrent.max(1));
+        if e.bytes > bound {
+            return Err(RunError::Memory {
+                estimate: human_bytes(e.bytes),
+                bound: human_bytes(bound),
+                source_of_bound,
+                drivers: e.drivers,
+            });
+        }
+        Ok(())
+    }
+
     fn emit(&self, e: &Event<'_>) -> Result<(), RunError> {
         for o in &self.observers {
             o.on_event(e).map_err(RunError::Observer)?;
@@ -242,6 +333,8 @@ impl<'a> Runner<'a> {
             tasks.extend((0..v.trials).filter(|t| !done.contains(t)).map(|t| (*v, t)));
         }
         let total: usize = selected.iter().map(|v| v.trials).sum();
+        let threads = self.thread_count()?;
+        self.check_memory(&selected, threads.min(tasks.len()))?;
         self.emit(&Event::Started {
             total,
             done: total - tasks.len(),
@@ -251,10 +344,6 @@ impl<'a> Runner<'a> {
             envs: &self.envs,
             learners: &self.learners,
             observers: &self.observers,
-        };
-        let threads = match self.threads {
-            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-            n => n,
         };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -304,6 +393,8 @@ pub struct RunOptions {
     pub variants: Vec<String>,
     /// Write TensorBoard event files.
     pub tensorboard: Option<TensorboardOptions>,
+    /// The memory bound checked before the run starts.
+    pub max_memory: MemoryBound,
 }
 
 impl Default for RunOptions {
@@ -314,6 +405,7 @@ impl Default for RunOptions {
             resume: false,
             variants: Vec::new(),
             tensorboard: None,
+            max_memory: MemoryBound::Available,
         }
     }
 }
@@ -333,6 +425,39 @@ pub fn run_experiment(exp: &Experiment, opts: &RunOptions) -> Result<Vec<TrialRe
     run_into_dir(exp, opts, &[])
 }
 
+/// Every line on disk must carry this config's seeds: the experiment seed, the seed
+/// scheme, and the seeds of its (variant, trial, agent).
+fn check_seeds(
+    exp_seed: u64,
+    v: &Variant,
+    results: &[TrialResult],
+    path: &std::path::Path,
+) -> Result<(), RunError> {
+    for r in results {
+        let what = if r.experiment_seed != exp_seed {
+            format!(
+                "experiment seed {} instead of {exp_seed}",
+                r.experiment_seed
+            )
+        } else if r.seed_scheme != SEED_SCHEME {
+            format!("seed scheme {} instead of {SEED_SCHEME}", r.seed_scheme)
+        } else if r.agent >= v.agents {
+            format!("agent {} of a trial of {} agents", r.agent, v.agents)
+        } else if r.seeds != agent_seeds(exp_seed, v, r.trial, r.agent) {
+            "its agent seeds differ".to_string()
+        } else {
+            continue;
+        };
+        return Err(RunError::ForeignLines {
+            path: path.to_path_buf(),
+            trial: r.trial,
+            agent: r.agent,
+            what,
+        });
+    }
+    Ok(())
+}
+
 /// [`run_experiment`] with more observers (e.g. a progress bar).
 pub fn run_into_dir(
     exp: &Experiment,
@@ -341,7 +466,8 @@ pub fn run_into_dir(
 ) -> Result<Vec<TrialResult>, RunError> {
     let mut runner = Runner::new(exp)
         .threads(opts.threads)
-        .variants(&opts.variants);
+        .variants(&opts.variants)
+        .max_memory(opts.max_memory);
     let selected = runner.selected()?;
     let dir = ResultsDir::open(&opts.out.join(&exp.name), exp, opts.resume)?;
     let mut completed = Vec::new();
@@ -349,6 +475,7 @@ pub fn run_into_dir(
     let mut files = Vec::new();
     for v in &selected {
         let loaded = dir.load_and_repair(&v.name, v.agents)?;
+        check_seeds(exp.seed, v, &loaded.results, &dir.variant_path(&v.name))?;
         skipped.extend(loaded.skipped);
         completed.extend(loaded.results);
         files.push((

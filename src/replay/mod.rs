@@ -543,6 +543,23 @@ impl Replay {
     pub fn memory_bytes(&self) -> usize {
         self.ring.memory_bytes() + self.prio.as_ref().map_or(0, |p| p.memory_bytes())
     }
+    /// Bytes a full buffer of `capacity` transitions with observations of `shape` will
+    /// hold (`[k, h, w]`: deduplicated frames), without allocating it: what
+    /// [`Replay::memory_bytes`] reports once it is full, or a little more.
+    pub fn estimate_bytes(capacity: usize, shape: &[usize], prioritized: bool) -> usize {
+        let per_slot = 4 + 4 + 1 + 1 + 1; // reward, sequence, action, terminal, origin
+        let states = match *shape {
+            [k, h, w] => 2 * capacity * k * 4 + (capacity + 2 * k) * (h * w + 60),
+            _ => 2 * capacity * shape.iter().product::<usize>() * 4,
+        };
+        let leaves = capacity.max(1).next_power_of_two();
+        let prio = if prioritized {
+            2 * leaves * (8 + 4 + 4)
+        } else {
+            0
+        };
+        capacity * per_slot + states + prio
+    }
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@ mod write;
 
 use table::{pct, pval};
 
-use crate::experiment::{Experiment, ThesisRow, TrialResult};
+use crate::experiment::{Experiment, ThesisRow, TrialResult, valid_name};
 use crate::stats::{Alternative, Method, Summary, improvement_pct, ks_2samp};
 
 /// One row of the summary table.
@@ -173,9 +173,32 @@ pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
     })?;
     let manifest: crate::experiment::results::Manifest =
         serde_json::from_str(&text).map_err(|e| folder(format!("not a maces manifest: {e}")))?;
-    let exp = manifest.experiment;
-    let mut results = Vec::new();
+    let mut exp = manifest.experiment;
+    if !valid_name(&exp.name) {
+        return Err(folder(format!(
+            "the manifest names the experiment {:?}, which is not a valid name (letters, digits, '-', '_', '.')",
+            exp.name
+        )));
+    }
     let mut skipped = Vec::new();
+    // Names become file names: a manifest edited by hand must not lead outside the folder.
+    exp.variants.retain(|v| {
+        let ok = valid_name(&v.name);
+        if !ok {
+            skipped.push(format!(
+                "variant {:?} of the manifest: not a valid name, left out",
+                v.name
+            ));
+        }
+        ok
+    });
+    let names: Vec<String> = exp.variants.iter().map(|v| v.name.clone()).collect();
+    for v in &mut exp.variants {
+        if v.baseline.as_ref().is_some_and(|b| !names.contains(b)) {
+            v.baseline = None;
+        }
+    }
+    let mut results = Vec::new();
     for v in &exp.variants {
         let path = dir.join(format!("{}.jsonl", v.name));
         let Ok(bytes) = std::fs::read(&path) else {

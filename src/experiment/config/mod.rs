@@ -194,7 +194,7 @@ fn top_name(table: &toml::Table) -> Result<String, ConfigError> {
     match table.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not empty"
+            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, 1 to 200 characters"
         ))),
         None => Err(ConfigError::File(
             "missing key `name` (the experiment's name)".into(),
@@ -220,7 +220,7 @@ fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<St
     match vt.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only"
+            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, 1 to 200 characters"
         ))),
         None if index == 0 && !has_variants => Ok("default".to_string()),
         None => Err(ConfigError::File(format!(
@@ -229,9 +229,17 @@ fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<St
     }
 }
 
-/// Every `baseline` names a variant of the file.
+/// Every `baseline` names another variant of the file.
 fn check_baselines(out: &[Variant]) -> Result<(), ConfigError> {
     for v in out {
+        if v.baseline.as_ref() == Some(&v.name) {
+            return Err(ConfigError::Range {
+                variant: v.name.clone(),
+                key: "baseline".into(),
+                value: format!("\"{}\"", v.name),
+                allowed: "another variant: a variant is not compared with itself".into(),
+            });
+        }
         if let Some(b) = &v.baseline
             && !out.iter().any(|x| &x.name == b)
         {
@@ -303,6 +311,7 @@ impl Experiment {
         let seed = top_seed(&table)?;
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
+        let mut per_unused = None;
         for (index, vt) in variants.into_iter().enumerate() {
             if vt.contains_key("seed") {
                 return Err(ConfigError::File(format!(
@@ -326,9 +335,22 @@ impl Experiment {
                     key: e.path().to_string(),
                     message: e.into_inner().message().to_string(),
                 })?;
+            if raw.agent.per.is_some() && !raw.agent.prioritized {
+                per_unused.get_or_insert(vname.clone());
+            }
             out.push(resolve(raw, index)?);
         }
         check_baselines(&out)?;
+        if let Some(v) = per_unused
+            && out.iter().all(|x| x.agent.per.is_none())
+        {
+            return Err(ConfigError::Range {
+                variant: v,
+                key: "agent.per".into(),
+                value: "(a table)".into(),
+                allowed: "only with agent.prioritized = true in some variant: no variant of this file uses it".into(),
+            });
+        }
         Ok(Experiment {
             name,
             seed,
@@ -342,12 +364,40 @@ impl Experiment {
     }
 }
 
-fn valid_name(s: &str) -> bool {
+/// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the
+/// 255 bytes most file systems allow for a file name.
+pub const MAX_NAME_LEN: usize = 200;
+
+/// Most trials per variant.
+pub const MAX_TRIALS: u64 = 1_000_000;
+
+/// True when `s` can be an experiment or variant name: it becomes a file or folder name,
+/// so letters, digits, '-', '_' and '.' only, not `.` or `..`, at most [`MAX_NAME_LEN`].
+pub fn valid_name(s: &str) -> bool {
     !s.is_empty()
+        && s.len() <= MAX_NAME_LEN
         && s != "."
         && s != ".."
         && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+impl Experiment {
+    /// Sets the trials of every variant (e.g. from the command line), with the config's rule.
+    pub fn set_trials(&mut self, trials: u64) -> Result<(), ConfigError> {
+        if !(1..=MAX_TRIALS).contains(&trials) {
+            return Err(ConfigError::Range {
+                variant: "(all)".into(),
+                key: "trials".into(),
+                value: trials.to_string(),
+                allowed: format!("an integer in 1..={MAX_TRIALS}"),
+            });
+        }
+        self.variants
+            .iter_mut()
+            .for_each(|v| v.trials = trials as usize);
+        Ok(())
+    }
 }
 
 mod layer;

@@ -1,7 +1,7 @@
 //! Resolution and validation of one variant, section by section.
 
 use super::raw::*;
-use super::{ConfigError, EnvConfig, Goal, InitWeights, Variant};
+use super::{ConfigError, EnvConfig, Goal, InitWeights, ThesisRow, Variant};
 use crate::agent::{DqnConfig, TargetUpdate};
 use crate::discretize::thesis_tile_offsets;
 use crate::nn::Network;
@@ -33,9 +33,38 @@ impl Check<'_> {
     }
 }
 
+/// A value as the config file spells it (`"nature_cnn"`, not `NatureCnn`).
+fn spelled<T: serde::Serialize>(x: &T) -> String {
+    match toml::Value::try_from(x) {
+        Ok(toml::Value::String(s)) => format!("\"{s}\""),
+        Ok(v) => v.to_string(),
+        Err(_) => "(unprintable)".into(),
+    }
+}
+
+/// The thesis's figures must be finite and ≥ 0 (they are counts and episode numbers).
+fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> {
+    let figures = [
+        ("thesis.mean", t.mean),
+        ("thesis.std", t.std),
+        ("thesis.q1", t.q1),
+        ("thesis.median", t.median),
+        ("thesis.q3", t.q3),
+    ];
+    for (key, v) in figures {
+        if let Some(x) = v {
+            c.ensure(x.is_finite() && x >= 0.0, key, x, "a finite number ≥ 0")?;
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
     let c = Check { variant: &raw.name };
     let (trials, agents) = resolve_counts(&c, &raw)?;
+    if let Some(t) = &raw.thesis {
+        check_thesis(&c, t)?;
+    }
     let goal = resolve_goal(&c, &raw.goal)?;
     let env = resolve_env(&c, &raw.env)?;
     let agent = resolve_agent(&c, &raw.agent)?;
@@ -65,7 +94,7 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
 fn resolve_counts(c: &Check, raw: &RawVariant) -> Result<(usize, usize), ConfigError> {
     c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
     c.ensure(
-        raw.trials <= 1_000_000,
+        raw.trials <= super::MAX_TRIALS,
         "trials",
         raw.trials,
         "at most 1000000",
@@ -342,7 +371,7 @@ fn grid_shape(
     c.ensure(
         image || shape.is_none() || agent.network == Network::Mlp,
         "agent.network",
-        format!("{:?}", agent.network),
+        spelled(&agent.network),
         "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
     )?;
     Ok((dim, image))
@@ -370,7 +399,7 @@ fn resolve_sharing(
         c.ensure(
             prioritized,
             "sharing.method",
-            format!("{:?}", sh.method),
+            spelled(&sh.method),
             "prioritized methods need agent.prioritized = true",
         )?;
     }

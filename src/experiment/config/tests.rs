@@ -147,7 +147,7 @@ fn hidden_sizes_belong_to_the_mlp_only() {
 #[test]
 fn sharing_section_resolves_and_validates() {
     let e = Experiment::parse(&format!(
-        "{BASE}\n[[variants]]\nname = \"f\"\nagents = 2\ncompat = \"fasterrl\"\nbaseline = \"f\"\n\
+        "{BASE}\n[[variants]]\nname = \"f\"\nagents = 2\ncompat = \"fasterrl\"\n\
          sharing.method = \"focused\"\nsharing.tilings = 5\n"
     ))
     .unwrap();
