@@ -256,6 +256,14 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Compare { a, b } => {
             let la = maces::report::load_dir(&a)?;
             let lb = maces::report::load_dir(&b)?;
+            for (tag, l) in [("A", &la), ("B", &lb)] {
+                for s in &l.skipped {
+                    eprintln!("skipped in {tag}: {s}");
+                }
+            }
+            for d in maces::report::config_differences(&la.experiment, &lb.experiment) {
+                eprintln!("warning: the configs differ: {d}");
+            }
             print!("{}", maces::report::compare_table(&la, &lb));
             Ok(())
         }
@@ -458,5 +466,10 @@ fn print_and_write_report(dir: &Path, loaded: &maces::report::LoadedDir) -> Resu
 }
 
 fn load(file: &Path) -> Result<Experiment> {
-    Experiment::load(file).with_context(|| format!("invalid experiment file {}", file.display()))
+    match Experiment::load(file) {
+        Ok(e) => Ok(e),
+        // The read error names the file already.
+        Err(e @ maces::experiment::ConfigError::Read { .. }) => Err(e.into()),
+        Err(e) => Err(e).with_context(|| format!("invalid experiment file {}", file.display())),
+    }
 }

@@ -319,3 +319,104 @@ pub fn compare_table(a: &LoadedDir, b: &LoadedDir) -> String {
     }
     s
 }
+
+/// Flattens a TOML table into dotted keys and values.
+fn flatten(prefix: &str, t: &toml::Table, out: &mut std::collections::BTreeMap<String, String>) {
+    for (k, v) in t {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(sub) => flatten(&key, sub, out),
+            other => {
+                out.insert(key, other.to_string());
+            }
+        }
+    }
+}
+
+/// Each variant's keys as `maces check` writes them, by variant name.
+fn variant_keys(
+    exp: &Experiment,
+) -> std::collections::BTreeMap<String, std::collections::BTreeMap<String, String>> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(text) = exp.to_toml() else {
+        return out;
+    };
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return out;
+    };
+    let Some(toml::Value::Array(vs)) = table.get("variants") else {
+        return out;
+    };
+    for v in vs {
+        if let toml::Value::Table(t) = v {
+            let mut keys = std::collections::BTreeMap::new();
+            flatten("", t, &mut keys);
+            let name = keys.get("name").cloned().unwrap_or_default();
+            keys.remove("name");
+            out.insert(name.trim_matches('"').to_string(), keys);
+        }
+    }
+    out
+}
+
+/// How the configs of two experiments differ, one line per variant present in both whose
+/// keys differ (trial counts aside), plus a line when the experiment seeds differ.
+pub fn config_differences(a: &Experiment, b: &Experiment) -> Vec<String> {
+    let mut out = Vec::new();
+    if a.seed != b.seed {
+        out.push(format!(
+            "experiment seeds differ: A {}, B {}",
+            a.seed, b.seed
+        ));
+    }
+    let (ka, kb) = (variant_keys(a), variant_keys(b));
+    for (name, x) in &ka {
+        let Some(y) = kb.get(name) else { continue };
+        let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+        let diffs: Vec<String> = keys
+            .into_iter()
+            .filter(|k| k.as_str() != "trials" && x.get(*k) != y.get(*k))
+            .map(|k| {
+                let show = |m: &std::collections::BTreeMap<String, String>| {
+                    m.get(k).cloned().unwrap_or_else(|| "(unset)".into())
+                };
+                format!("{k} = {} vs {}", show(x), show(y))
+            })
+            .collect();
+        if !diffs.is_empty() {
+            out.push(format!("variant `{name}` differs: {}", diffs.join(", ")));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_differences_name_the_keys() {
+        let text = "name = \"c\"\nseed = 1\ntrials = 3\nenv.id = \"CartPole-v0\"\n\
+                    goal = { window = 2, bound = 10.0, max_episodes = 5 }\n\
+                    agent = { hidden = [8], lr = 1e-3, gamma = 0.99, batch_size = 8, buffer_size = 100, \
+                    eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 100 }\n";
+        let a = Experiment::parse(text).expect("a");
+        let b = Experiment::parse(
+            &text
+                .replace("lr = 1e-3", "lr = 5e-4")
+                .replace("trials = 3", "trials = 9"),
+        )
+        .expect("b");
+        assert!(config_differences(&a, &a).is_empty());
+        let d = config_differences(&a, &b);
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert!(
+            d[0].contains("agent.lr = 0.001 vs 0.0005") && !d[0].contains("trials"),
+            "{d:?}"
+        );
+    }
+}

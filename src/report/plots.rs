@@ -12,7 +12,8 @@ static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 const W: u32 = 800;
 const H: u32 = 480;
 
-const PALETTE: [RGBColor; 10] = [
+/// Sixteen distinct colours: Tableau 10, then six darker hues unlike any of them.
+const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -23,6 +24,12 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 0, 0),
+    RGBColor(0, 100, 0),
+    RGBColor(75, 0, 130),
+    RGBColor(184, 134, 11),
+    RGBColor(0, 0, 0),
 ];
 
 fn color(i: usize) -> RGBColor {
@@ -108,8 +115,10 @@ fn numeric_mesh<'a, DB: DrawingBackend + 'a>(
         .map_err(e)
 }
 
-/// Gaussian kernel density estimate with Scott's bandwidth (scipy's `gaussian_kde` default).
-pub fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
+/// Gaussian kernel density estimate with Scott's bandwidth (scipy's `gaussian_kde` default),
+/// unbounded: the reference the bounded estimate is tested against.
+#[cfg(test)]
+fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
     let n = x.len() as f64;
     let sd = if x.len() > 1 {
         crate::stats::std_sample(x)
@@ -128,27 +137,96 @@ pub fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// A Gaussian KDE on a bounded support: mass that would fall below `lo` or above `hi` is
+/// reflected back in (the boundary-corrected estimate), and the density is 0 outside.
+pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
+    let mut mirrored: Vec<f64> = x.to_vec();
+    mirrored.extend(x.iter().map(|v| 2.0 * lo - v));
+    mirrored.extend(x.iter().map(|v| 2.0 * hi - v));
+    // The bandwidth is the sample's own, not the mirrored set's.
+    let n = x.len().max(1) as f64;
+    let sd = if x.len() > 1 {
+        crate::stats::std_sample(x)
+    } else {
+        1.0
+    };
+    let bw = (sd * n.powf(-0.2)).max(1e-9);
+    let norm = 1.0 / (n * bw * (2.0 * std::f64::consts::PI).sqrt());
+    at.iter()
+        .map(|t| {
+            if *t < lo || *t > hi {
+                return 0.0;
+            }
+            mirrored
+                .iter()
+                .map(|v| (-0.5 * ((t - v) / bw).powi(2)).exp())
+                .sum::<f64>()
+                * norm
+        })
+        .collect()
+}
+
+/// The ETC sample of one variant: the episodes of the solved runs and the count of runs
+/// that failed (stopped at the cap).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EtcSample {
+    /// Legend name.
+    pub name: String,
+    /// ETC of every solved run.
+    pub solved: Vec<f64>,
+    /// Runs that never reached the goal.
+    pub failed: usize,
+}
+
+impl EtcSample {
+    fn n(&self) -> usize {
+        self.solved.len() + self.failed
+    }
+    fn label(&self) -> String {
+        match self.failed {
+            0 => format!("{} (n = {})", self.name, self.n()),
+            f => format!("{} (n = {}, {f} failed)", self.name, self.n()),
+        }
+    }
+}
+
+/// How a variant's density is drawn.
+enum Curve {
+    /// A kernel density over the solved runs, scaled by the solved fraction.
+    Smooth(Vec<f64>),
+    /// Every solved run has the same ETC: a point mass there.
+    Point(f64),
+    /// No solved run.
+    Empty,
+}
+
 struct Densities<'a> {
     title: &'a str,
     xlabel: &'a str,
     names: Vec<String>,
     hi: f64,
+    cap: f64,
     ymax: f64,
     bw: f64,
     grid: Vec<f64>,
-    curves: Vec<Vec<f64>>,
+    curves: Vec<Curve>,
     hists: Option<Vec<Vec<f64>>>,
+    /// Failed fraction per variant, drawn as a bar at the cap (area = fraction).
+    failed: Vec<f64>,
+    /// Failed runs per variant, written over a bar cut at the top of the chart.
+    failed_n: Vec<usize>,
 }
 
 fn legend_box<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
 ) -> DrawResult {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .draw()
         .map_err(e)
 }
@@ -157,10 +235,11 @@ impl Figure for Densities<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         let mut chart = chart(root, self.title, 80, 0.0..self.hi, 0.0..self.ymax)?;
         numeric_mesh(&mut chart, self.xlabel, "density")?;
+        let k = self.names.len().max(1) as f64;
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
+            let bw = self.bw;
             if let Some(h) = &self.hists {
-                let bw = self.bw;
                 chart
                     .draw_series(h[i].iter().enumerate().map(|(b, y)| {
                         Rectangle::new(
@@ -170,66 +249,124 @@ impl Figure for Densities<'_> {
                     }))
                     .map_err(e)?;
             }
+            if self.failed[i] > 0.0 {
+                // Failures: a solid bar of its own just right of the cap, one slot per variant.
+                let slot = 2.6 * bw / k;
+                let x0 = self.cap + 0.3 * bw + slot * i as f64;
+                let full = self.failed[i] / bw;
+                let top = full.min(self.ymax * 0.75);
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x0, 0.0), (x0 + 0.8 * slot, top)],
+                        c.filled(),
+                    )))
+                    .map_err(e)?;
+                if top < full {
+                    // Cut to keep the densities readable: say how many it stands for.
+                    let label = format!("{}", self.failed_n[i]);
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            label,
+                            (x0, top + self.ymax * 0.03),
+                            ("sans-serif", 12).into_font().color(&c),
+                        )))
+                        .map_err(e)?;
+                }
+            }
+            let line: Vec<(f64, f64)> = match &self.curves[i] {
+                Curve::Smooth(d) => self.grid.iter().copied().zip(d.iter().copied()).collect(),
+                Curve::Point(x) => vec![(*x, 0.0), (*x, self.ymax * 0.9)],
+                Curve::Empty => vec![],
+            };
             chart
-                .draw_series(LineSeries::new(
-                    self.grid
-                        .iter()
-                        .copied()
-                        .zip(self.curves[i].iter().copied()),
-                    c.stroke_width(2),
-                ))
+                .draw_series(LineSeries::new(line, c.stroke_width(2)))
                 .map_err(e)?
                 .label(name.as_str())
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
         }
-        legend_box(&mut chart)
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(self.cap, 0.0), (self.cap, self.ymax)],
+                BLACK.mix(0.4).stroke_width(1),
+            )))
+            .map_err(e)?;
+        legend_box(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
 
-/// Normalised histograms (optional) plus kernel densities of several samples
-/// (thesis Figs 6.2–6.4 and 6.8); returns the SVG.
+/// Normalised histograms (optional) plus kernel densities of several ETC samples (thesis
+/// Figs 6.2–6.4 and 6.8) on the support `[lo, cap]` (the fewest episodes that can solve, the
+/// cap): densities are boundary-corrected, a variant whose solved runs all agree is a point
+/// mass, and failed runs are a solid bar beyond the cap. Areas are fractions of all runs.
+/// Returns the SVG.
 pub fn densities(
     stem: &Path,
     title: &str,
     xlabel: &str,
-    series: &[(String, Vec<f64>)],
+    series: &[EtcSample],
+    support: (f64, f64),
     hist: bool,
 ) -> Result<String, String> {
-    let all: Vec<f64> = series.iter().flat_map(|(_, v)| v.iter().copied()).collect();
-    let hi = all.iter().copied().fold(1.0f64, f64::max) * 1.05;
+    let (lo, cap) = (support.0, support.1.max(support.0 + 1.0));
     let bins = 30usize;
-    let bw = hi / bins as f64;
-    let grid: Vec<f64> = (0..=200).map(|i| hi * i as f64 / 200.0).collect();
-    let curves: Vec<Vec<f64>> = series.iter().map(|(_, v)| kde(v, &grid)).collect();
-    let hists: Vec<Vec<f64>> = series
+    let bw = cap / bins as f64;
+    let hi = cap + 3.0 * bw;
+    let grid: Vec<f64> = (0..=300).map(|i| hi * i as f64 / 300.0).collect();
+    let curves: Vec<Curve> = series
         .iter()
-        .map(|(_, v)| {
-            let mut h = vec![0.0; bins];
-            for x in v {
-                h[((x / bw) as usize).min(bins - 1)] += 1.0;
+        .map(|s| {
+            let frac = s.solved.len() as f64 / s.n().max(1) as f64;
+            match s.solved.as_slice() {
+                [] => Curve::Empty,
+                [first, rest @ ..] if rest.iter().all(|x| x == first) => Curve::Point(*first),
+                v => Curve::Smooth(
+                    kde_bounded(v, &grid, lo, cap)
+                        .iter()
+                        .map(|d| d * frac)
+                        .collect(),
+                ),
             }
-            h.iter().map(|c| c / (v.len().max(1) as f64 * bw)).collect()
         })
         .collect();
-    let mut ymax = curves.iter().flatten().copied().fold(1e-9, f64::max);
+    let hists: Vec<Vec<f64>> = series
+        .iter()
+        .map(|s| {
+            let mut h = vec![0.0; bins];
+            for x in &s.solved {
+                h[((x / bw) as usize).min(bins - 1)] += 1.0;
+            }
+            h.iter().map(|c| c / (s.n().max(1) as f64 * bw)).collect()
+        })
+        .collect();
+    let failed: Vec<f64> = series
+        .iter()
+        .map(|s| s.failed as f64 / s.n().max(1) as f64)
+        .collect();
+    let mut ymax = 1e-9f64;
+    for c in &curves {
+        if let Curve::Smooth(d) = c {
+            ymax = d.iter().copied().fold(ymax, f64::max);
+        }
+    }
     if hist {
         ymax = hists.iter().flatten().copied().fold(ymax, f64::max);
     }
     let fig = Densities {
         title,
         xlabel,
-        names: series
-            .iter()
-            .map(|(n, v)| format!("{n} (n = {})", v.len()))
-            .collect(),
+        names: series.iter().map(EtcSample::label).collect(),
         hi,
-        ymax: ymax * 1.1,
+        cap,
+        // Head room so the legend in the upper right covers no curve.
+        ymax: ymax * 1.45,
         bw,
         grid,
         curves,
         hists: hist.then_some(hists),
+        failed,
+        failed_n: series.iter().map(|s| s.failed).collect(),
     };
     render(stem, &fig)
 }
@@ -241,6 +378,8 @@ struct Curves<'a> {
     std: Vec<Vec<f64>>,
     lo: f64,
     hi: f64,
+    /// Smallest and largest episode reward of any run.
+    range: (f64, f64),
 }
 
 impl Figure for Curves<'_> {
@@ -251,17 +390,19 @@ impl Figure for Curves<'_> {
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
             let (m, s) = (&self.mean[i], &self.std[i]);
+            // The band is clipped to the rewards that occurred: a reward cannot exceed them.
+            let (rlo, rhi) = self.range;
             let upper: Vec<(f64, f64)> = m
                 .iter()
                 .zip(s)
                 .enumerate()
-                .map(|(k, (a, b))| ((k + 1) as f64, a + b))
+                .map(|(k, (a, b))| ((k + 1) as f64, (a + b).min(rhi)))
                 .collect();
             let lower: Vec<(f64, f64)> = m
                 .iter()
                 .zip(s)
                 .enumerate()
-                .map(|(k, (a, b))| ((k + 1) as f64, a - b))
+                .map(|(k, (a, b))| ((k + 1) as f64, (a - b).max(rlo)))
                 .rev()
                 .collect();
             let band: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
@@ -279,7 +420,8 @@ impl Figure for Curves<'_> {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
         }
-        legend_box(&mut chart)
+        // Rewards rise to the right: the lower right is where the curves are not.
+        legend_box(&mut chart, SeriesLabelPosition::LowerRight)
     }
 }
 
@@ -293,6 +435,10 @@ pub fn reward_curves(
 ) -> Result<String, String> {
     let mut mean = Vec::new();
     let mut std = Vec::new();
+    let rewards = series.iter().flat_map(|(_, r)| r.iter().flatten().copied());
+    let range = rewards.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (_, runs) in series {
         let len = runs
@@ -311,8 +457,8 @@ pub fn reward_curves(
                 .collect();
             let mu = crate::stats::mean(&col);
             let sd = crate::stats::std_pop(&col);
-            lo = lo.min(mu - sd);
-            hi = hi.max(mu + sd);
+            lo = lo.min((mu - sd).max(range.0));
+            hi = hi.max((mu + sd).min(range.1));
             m.push(mu);
             s.push(sd);
         }
@@ -333,6 +479,7 @@ pub fn reward_curves(
         std,
         lo: lo - pad,
         hi: hi + pad,
+        range,
     };
     render(stem, &fig)
 }
@@ -342,6 +489,8 @@ struct Boxes<'a> {
     names: Vec<String>,
     /// Per series: (low whisker, q1, median, q3, high whisker).
     stats: Vec<[f64; 5]>,
+    /// Per series: the values beyond the whiskers.
+    outliers: Vec<Vec<f64>>,
     hi: f64,
 }
 
@@ -436,6 +585,13 @@ impl Figure for Boxes<'_> {
                     .draw_series(std::iter::once(PathElement::new(l, c.stroke_width(2))))
                     .map_err(e)?;
             }
+            chart
+                .draw_series(
+                    self.outliers[i]
+                        .iter()
+                        .map(|x| Circle::new((*x, y), 3, c.stroke_width(1))),
+                )
+                .map_err(e)?;
         }
         Ok(())
     }
@@ -459,6 +615,13 @@ pub fn box_plots(
             .map(|(n, v)| format!("{n} (n = {})", v.len()))
             .collect(),
         stats: series.iter().map(|(_, v)| tukey(v)).collect(),
+        outliers: series
+            .iter()
+            .map(|(_, v)| {
+                let [lo, _, _, _, hi] = tukey(v);
+                v.iter().copied().filter(|x| *x < lo || *x > hi).collect()
+            })
+            .collect(),
         hi,
     };
     render(stem, &fig)
@@ -486,6 +649,33 @@ mod tests {
     }
 
     #[test]
+    fn bounded_kde_puts_no_mass_outside_the_support_and_keeps_all_inside() {
+        // ETCs near the lowest possible value (the window, 10) and the cap (100).
+        let x = [10.0, 11.0, 12.0, 14.0, 20.0, 95.0, 99.0, 100.0];
+        let grid: Vec<f64> = (0..=2400).map(|i| i as f64 * 0.05 - 5.0).collect(); // -5 ..= 115
+        let d = kde_bounded(&x, &grid, 10.0, 100.0);
+        for (t, v) in grid.iter().zip(&d) {
+            if *t < 10.0 || *t > 100.0 {
+                assert_eq!(*v, 0.0, "mass at {t}");
+            }
+        }
+        let area: f64 = d.iter().sum::<f64>() * 0.05;
+        assert!(
+            (area - 1.0).abs() < 5e-3,
+            "all the mass stays inside: {area}"
+        );
+        // The plain estimate leaks below the window.
+        let plain = kde(&x, &grid);
+        let leak: f64 = grid
+            .iter()
+            .zip(&plain)
+            .filter(|(t, _)| **t < 10.0)
+            .map(|(_, v)| v * 0.05)
+            .sum();
+        assert!(leak > 0.01, "{leak}");
+    }
+
+    #[test]
     fn figures_render_to_png_and_svg() {
         let dir = std::env::temp_dir().join(format!("maces-plots-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -495,9 +685,29 @@ mod tests {
             ("dqn".to_string(), a.clone()),
             ("focused".to_string(), b.clone()),
         ];
-        let svg = densities(&dir.join("d"), "ETC", "episodes to complete", &s, true).unwrap();
+        let etc = |name: &str, v: &[f64], failed| EtcSample {
+            name: name.into(),
+            solved: v.to_vec(),
+            failed,
+        };
+        let samples = vec![
+            etc("dqn", &a, 0),
+            etc("focused", &b, 3),
+            etc("flat", &[120.0; 9], 0),
+        ];
+        let svg = densities(
+            &dir.join("d"),
+            "ETC",
+            "episodes to complete",
+            &samples,
+            (10.0, 400.0),
+            true,
+        )
+        .unwrap();
         assert!(
-            svg.contains("<svg") && svg.contains("focused (n = 50)") && svg.contains("density")
+            svg.contains("<svg")
+                && svg.contains("focused (n = 53, 3 failed)")
+                && svg.contains("density")
         );
         let runs = vec![(
             "dqn".to_string(),

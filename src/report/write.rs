@@ -68,14 +68,40 @@ impl Figures<'_> {
             .collect()
     }
 
+    /// The solved runs' ETCs and the failures of a variant.
+    fn sample(&self, name: &str) -> plots::EtcSample {
+        let rs = self.loaded.results.iter().filter(|r| r.variant == name);
+        let (solved, failed): (Vec<_>, Vec<_>) = rs.partition(|r| r.solved);
+        plots::EtcSample {
+            name: name.to_string(),
+            solved: solved.iter().map(|r| r.etc as f64).collect(),
+            failed: failed.len(),
+        }
+    }
+
+    /// The support of the ETCs of `names`: the smallest goal window (no run solves in
+    /// fewer episodes) to the largest cap.
+    fn support(&self, names: &[&str]) -> (f64, f64) {
+        let vs = self
+            .loaded
+            .experiment
+            .variants
+            .iter()
+            .filter(|v| names.contains(&v.name.as_str()));
+        vs.fold((f64::INFINITY, 1.0f64), |(lo, hi), v| {
+            (
+                lo.min(v.goal.window as f64),
+                hi.max(v.goal.max_episodes as f64),
+            )
+        })
+    }
+
     /// ETC histograms and densities of each variant against its baseline.
     fn comparisons(&mut self, rows: &[Row]) -> Result<(), ReportError> {
         for r in rows {
             let Some(b) = &r.baseline else { continue };
-            let series = vec![
-                (b.clone(), self.etc_of(b)),
-                (r.variant.clone(), self.etc_of(&r.variant)),
-            ];
+            let series = vec![self.sample(b), self.sample(&r.variant)];
+            let support = self.support(&[b.as_str(), r.variant.as_str()]);
             let stem = format!("compare-{}", r.variant);
             let title = format!("ETC: {} vs {}", r.variant, b);
             let svg = plots::densities(
@@ -83,10 +109,12 @@ impl Figures<'_> {
                 &title,
                 "episodes to complete",
                 &series,
+                support,
                 true,
             );
             let caption = format!(
-                "Normalised histogram and kernel density of ETC, {} against its baseline {}.",
+                "Normalised histogram and boundary-corrected kernel density of the solved runs' ETC, {} against its \
+                 baseline {}; runs that failed are the solid bars right of the cap (grey line). Areas are fractions of all runs.",
                 r.variant, b
             );
             self.add(stem, caption, svg)?;
@@ -149,19 +177,24 @@ impl Figures<'_> {
         let svg = plots::box_plots(&self.dir.join("etc-box"), "ETC by variant", &series);
         self.add(
             "etc-box".into(),
-            "Box plots of ETC per variant (whiskers 1.5 IQR).".into(),
+            "Box plots of ETC per variant (whiskers 1.5 IQR, outliers as circles).".into(),
             svg,
         )?;
+        let samples: Vec<plots::EtcSample> = rows.iter().map(|r| self.sample(&r.variant)).collect();
+        let names: Vec<&str> = rows.iter().map(|r| r.variant.as_str()).collect();
         let svg = plots::densities(
             &self.dir.join("etc-densities"),
             "ETC densities",
             "episodes to complete",
-            &series,
+            &samples,
+            self.support(&names),
             false,
         );
         self.add(
             "etc-densities".into(),
-            "Kernel densities of ETC, all variants.".into(),
+            "Boundary-corrected kernel densities of the solved runs' ETC, all variants; failed runs as solid bars \
+             right of the cap."
+                .into(),
             svg,
         )
     }
