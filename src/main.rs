@@ -393,11 +393,7 @@ fn reproduce(name: Shipped, out: PathBuf, threads: usize, quiet: bool) -> Result
     let progress = cli::progress::Progress::new(!quiet);
     let results = run_into_dir(&exp, &opts, &[&progress])?;
     // The run returns every result of the folder (old and new): no need to re-read it.
-    let loaded = maces::report::LoadedDir {
-        experiment: exp,
-        results,
-        skipped: vec![],
-    };
+    let loaded = maces::report::LoadedDir::from_results(exp, &results);
     print_and_write_report(&dir, &loaded)?;
     println!("wall time {:.1} s", t.elapsed().as_secs_f64());
     Ok(())

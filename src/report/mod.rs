@@ -4,13 +4,14 @@
 //! Invariant: a report is computed from result lines alone (plus the config naming
 //! baselines), so `maces report` on a folder gives what `maces run` printed.
 
+mod load;
 pub(crate) mod plots;
 pub mod table;
 mod write;
 
 use table::{pct, pval};
 
-use crate::experiment::{Experiment, ThesisRow, TrialResult, valid_name};
+use crate::experiment::{Experiment, ThesisRow, TrialResult};
 use crate::stats::{Alternative, Method, Summary, improvement_pct, ks_2samp};
 
 /// One row of the summary table.
@@ -47,14 +48,34 @@ pub struct Row {
 /// Bootstrap resamples for the confidence intervals.
 pub const BOOTSTRAP: usize = 10_000;
 
-fn etcs(rs: &[&TrialResult]) -> Vec<f64> {
+/// What the summary table reads of a result line: a full [`TrialResult`] or a
+/// [`ResultSummary`] read back from disk.
+pub trait ResultLine {
+    /// The summary fields.
+    fn summary(&self) -> ResultSummary;
+}
+
+impl ResultLine for TrialResult {
+    fn summary(&self) -> ResultSummary {
+        ResultSummary::from(self)
+    }
+}
+
+impl ResultLine for ResultSummary {
+    fn summary(&self) -> ResultSummary {
+        self.clone()
+    }
+}
+
+fn etcs(rs: &[ResultSummary]) -> Vec<f64> {
     rs.iter().map(|r| r.etc as f64).collect()
 }
 
 /// Summary rows in the experiment's variant order (variants without results are left out).
-pub fn rows(exp: &Experiment, results: &[TrialResult]) -> Vec<Row> {
-    let of = |name: &str| -> Vec<&TrialResult> {
-        results.iter().filter(|r| r.variant == name).collect()
+pub fn rows<R: ResultLine>(exp: &Experiment, results: &[R]) -> Vec<Row> {
+    let all: Vec<ResultSummary> = results.iter().map(ResultLine::summary).collect();
+    let of = |name: &str| -> Vec<ResultSummary> {
+        all.iter().filter(|r| r.variant == name).cloned().collect()
     };
     let mut out = Vec::new();
     for v in &exp.variants {
@@ -105,7 +126,11 @@ pub fn rows(exp: &Experiment, results: &[TrialResult]) -> Vec<Row> {
             variant: v.name.clone(),
             agents: v.agents,
             failures: rs.iter().filter(|r| !r.solved).count(),
-            mean_steps: rs.iter().map(|r| r.mean_steps()).sum::<f64>() / rs.len() as f64,
+            mean_steps: rs
+                .iter()
+                .map(|r| r.steps as f64 / r.episodes.max(1) as f64)
+                .sum::<f64>()
+                / rs.len() as f64,
             wall_per_trial: rs.iter().map(|r| r.wall_s / v.agents as f64).sum::<f64>()
                 / trials as f64,
             received: rs
@@ -148,105 +173,7 @@ pub enum ReportError {
     },
 }
 
-/// A results folder read back: its experiment, the valid results, and what was skipped.
-#[derive(Debug)]
-pub struct LoadedDir {
-    /// The experiment from `manifest.json`.
-    pub experiment: Experiment,
-    /// Valid result lines of the experiment's variants, sorted.
-    pub results: Vec<TrialResult>,
-    /// One line per thing skipped (bad lines, missing variants, foreign results).
-    pub skipped: Vec<String>,
-}
-
-/// Reads `dir/manifest.json` and every `dir/<variant>.jsonl`, without modifying anything.
-pub fn load_dir(dir: &std::path::Path) -> Result<LoadedDir, ReportError> {
-    let mpath = dir.join("manifest.json");
-    let folder = |message: String| ReportError::Folder {
-        path: mpath.clone(),
-        message,
-    };
-    let text = std::fs::read_to_string(&mpath).map_err(|e| {
-        folder(format!(
-            "cannot read the manifest ({e}); is this a maces results folder?"
-        ))
-    })?;
-    let manifest: crate::experiment::results::Manifest =
-        serde_json::from_str(&text).map_err(|e| folder(format!("not a maces manifest: {e}")))?;
-    let mut exp = manifest.experiment;
-    if !valid_name(&exp.name) {
-        return Err(folder(format!(
-            "the manifest names the experiment {:?}, which is not a valid name (letters, digits, '-', '_', '.')",
-            exp.name
-        )));
-    }
-    let mut skipped = Vec::new();
-    // Names become file names: a manifest edited by hand must not lead outside the folder.
-    exp.variants.retain(|v| {
-        let ok = valid_name(&v.name);
-        if !ok {
-            skipped.push(format!(
-                "variant {:?} of the manifest: not a valid name, left out",
-                v.name
-            ));
-        }
-        ok
-    });
-    let names: Vec<String> = exp.variants.iter().map(|v| v.name.clone()).collect();
-    for v in &mut exp.variants {
-        if v.baseline.as_ref().is_some_and(|b| !names.contains(b)) {
-            v.baseline = None;
-        }
-    }
-    let mut results = Vec::new();
-    for v in &exp.variants {
-        let path = dir.join(format!("{}.jsonl", v.name));
-        let Ok(bytes) = std::fs::read(&path) else {
-            skipped.push(format!(
-                "variant `{}`: no results file {}",
-                v.name,
-                path.display()
-            ));
-            continue;
-        };
-        let loaded = crate::experiment::results::parse_lines(&bytes, &path);
-        skipped.extend(loaded.skipped);
-        let mut own = Vec::new();
-        for r in loaded.results {
-            if r.variant != v.name || r.experiment_seed != exp.seed {
-                skipped.push(format!(
-                    "{}: trial {} agent {} belongs to variant `{}` seed {}, not this experiment (`{}`, seed {})",
-                    path.display(),
-                    r.trial,
-                    r.agent,
-                    r.variant,
-                    r.experiment_seed,
-                    v.name,
-                    exp.seed
-                ));
-            } else {
-                own.push(r);
-            }
-        }
-        let (kept, unfinished) = crate::experiment::results::keep_complete_trials(own, v.agents);
-        for (trial, n) in unfinished {
-            skipped.push(format!(
-                "{}: trial {trial} has {n} lines for {} agents (unfinished or duplicated)",
-                path.display(),
-                v.agents
-            ));
-        }
-        results.extend(kept);
-    }
-    skipped.dedup();
-    results.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
-    Ok(LoadedDir {
-        experiment: exp,
-        results,
-        skipped,
-    })
-}
-
+pub use load::{LoadedDir, ResultSummary, RewardCurve, load_dir};
 pub use write::{CURVE_HORIZON, ReportFiles, write_report};
 
 /// Two result sets side by side: for each variant name present in both, both summaries

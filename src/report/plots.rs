@@ -425,47 +425,31 @@ impl Figure for Curves<'_> {
     }
 }
 
-/// Mean episode reward per episode with a ±1 std band (thesis Figs 6.5–6.6). Each trial's
-/// rewards are padded with its last reward up to `horizon` episodes.
+/// Mean episode reward per episode with a ±1 std band (thesis Figs 6.5–6.6), from each
+/// variant's [`RewardCurve`] (runs padded with their last reward up to the horizon).
 pub fn reward_curves(
     stem: &Path,
     title: &str,
-    series: &[(String, Vec<Vec<f64>>)],
-    horizon: usize,
+    series: &[(String, &super::RewardCurve)],
 ) -> Result<String, String> {
     let mut mean = Vec::new();
     let mut std = Vec::new();
-    let rewards = series.iter().flat_map(|(_, r)| r.iter().flatten().copied());
-    let range = rewards.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
+    let range = series
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, c)| {
+            (a.min(c.range.0), b.max(c.range.1))
+        });
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, runs) in series {
-        let len = runs
-            .iter()
-            .map(|r| r.len())
-            .max()
-            .unwrap_or(1)
-            .min(horizon)
-            .max(1);
-        let mut m = Vec::with_capacity(len);
-        let mut s = Vec::with_capacity(len);
-        for k in 0..len {
-            let col: Vec<f64> = runs
-                .iter()
-                .filter_map(|r| r.get(k).or(r.last()).copied())
-                .collect();
-            let mu = crate::stats::mean(&col);
-            let sd = crate::stats::std_pop(&col);
+    for (_, c) in series {
+        let (m, s) = c.mean_std();
+        for (mu, sd) in m.iter().zip(&s) {
             lo = lo.min((mu - sd).max(range.0));
             hi = hi.max((mu + sd).min(range.1));
-            m.push(mu);
-            s.push(sd);
         }
         mean.push(m);
         std.push(s);
     }
-    if !lo.is_finite() {
+    if !lo.is_finite() || !hi.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
     let pad = (hi - lo).max(1e-9) * 0.05;
@@ -473,7 +457,7 @@ pub fn reward_curves(
         title,
         names: series
             .iter()
-            .map(|(n, r)| format!("{n} ({} runs)", r.len()))
+            .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
             .collect(),
         mean,
         std,
@@ -709,11 +693,10 @@ mod tests {
                 && svg.contains("focused (n = 53, 3 failed)")
                 && svg.contains("density")
         );
-        let runs = vec![(
-            "dqn".to_string(),
-            vec![vec![10.0, 50.0, 200.0], vec![20.0, 200.0]],
-        )];
-        let svg = reward_curves(&dir.join("r"), "rewards", &runs, 500).unwrap();
+        let mut curve = super::super::RewardCurve::new(500);
+        curve.add(&[10.0, 50.0, 200.0]);
+        curve.add(&[20.0, 200.0]);
+        let svg = reward_curves(&dir.join("r"), "rewards", &[("dqn".to_string(), &curve)]).unwrap();
         assert!(svg.contains("dqn (2 runs)"));
         let svg = box_plots(&dir.join("b"), "ETC by agents", &s).unwrap();
         assert!(svg.contains("focused (n = 50)"));

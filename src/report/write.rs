@@ -5,7 +5,7 @@
 //! HTML escaped, and the page loads nothing from outside itself.
 
 use super::table::{self, html_escape};
-use super::{LoadedDir, ReportError, Row, plots};
+use super::{LoadedDir, ReportError, RewardCurve, Row, plots};
 use std::path::{Path, PathBuf};
 
 /// Files written by [`write_report`].
@@ -141,21 +141,13 @@ impl Figures<'_> {
             .max()
             .map_or(CURVE_HORIZON, |m| m.min(CURVE_HORIZON));
         for (key, members) in groups.iter().filter(|(_, m)| m.len() >= 2) {
-            let series: Vec<(String, Vec<Vec<f64>>)> = members
+            let series: Vec<(String, &RewardCurve)> = members
                 .iter()
-                .map(|m| {
-                    let runs = loaded
-                        .results
-                        .iter()
-                        .filter(|r| &r.variant == m)
-                        .map(|r| r.episode_rewards.clone())
-                        .collect();
-                    (m.clone(), runs)
-                })
+                .filter_map(|m| loaded.curves.get(m).map(|c| (m.clone(), c)))
                 .collect();
             let stem = format!("rewards-{key}");
             let title = format!("Episode reward: {key} and its comparisons");
-            let svg = plots::reward_curves(&self.dir.join(&stem), &title, &series, horizon);
+            let svg = plots::reward_curves(&self.dir.join(&stem), &title, &series);
             let caption = format!(
                 "Mean episode reward per episode (±1 std), first {horizon} episodes, every run of each variant; \
                  runs that finished earlier are padded with their last episode's reward."

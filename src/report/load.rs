@@ -1,0 +1,317 @@
+//! Results folders read back for reports, streamed: each line is parsed once for its
+//! summary (no per-episode rewards kept) and once more, for the trials that are complete,
+//! into per-episode reward sums.
+//!
+//! Invariant: memory grows with the number of result lines (one small summary each) and
+//! the curve horizon, never with the length of the lines; the folder is never modified.
+
+use super::{CURVE_HORIZON, ReportError};
+use crate::experiment::{Experiment, Manifest, TrialResult, valid_name};
+use serde::Deserialize;
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+
+/// What a report needs of one result line: all but the per-episode rewards.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ResultSummary {
+    /// Variant name.
+    pub variant: String,
+    /// Trial index.
+    pub trial: usize,
+    /// Agent index.
+    pub agent: usize,
+    /// Experiment seed.
+    pub experiment_seed: u64,
+    /// Whether the goal was reached.
+    pub solved: bool,
+    /// Episodes to complete (the cap when unsolved).
+    pub etc: usize,
+    /// Episodes played.
+    pub episodes: usize,
+    /// Env steps played.
+    pub steps: u64,
+    /// Experiences received and stored.
+    pub experiences_received: u64,
+    /// Wall seconds of the trial.
+    pub wall_s: f64,
+}
+
+impl From<&TrialResult> for ResultSummary {
+    fn from(r: &TrialResult) -> Self {
+        ResultSummary {
+            variant: r.variant.clone(),
+            trial: r.trial,
+            agent: r.agent,
+            experiment_seed: r.experiment_seed,
+            solved: r.solved,
+            etc: r.etc,
+            episodes: r.episodes,
+            steps: r.steps,
+            experiences_received: r.experiences_received,
+            wall_s: r.wall_s,
+        }
+    }
+}
+
+/// The per-episode reward of every run of a variant, as sums: each run is padded with its
+/// last reward up to the horizon.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RewardCurve {
+    sum: Vec<f64>,
+    sumsq: Vec<f64>,
+    runs: usize,
+    longest: usize,
+    /// Smallest and largest episode reward seen.
+    pub range: (f64, f64),
+}
+
+impl RewardCurve {
+    /// An empty curve of `horizon` episodes.
+    pub fn new(horizon: usize) -> Self {
+        RewardCurve {
+            sum: vec![0.0; horizon],
+            sumsq: vec![0.0; horizon],
+            runs: 0,
+            longest: 0,
+            range: (f64::INFINITY, f64::NEG_INFINITY),
+        }
+    }
+    /// Adds one run's episode rewards.
+    pub fn add(&mut self, rewards: &[f64]) {
+        let Some(&last) = rewards.last() else {
+            return;
+        };
+        for (k, (s, q)) in self.sum.iter_mut().zip(&mut self.sumsq).enumerate() {
+            let r = rewards.get(k).copied().unwrap_or(last);
+            *s += r;
+            *q += r * r;
+        }
+        for r in rewards {
+            self.range = (self.range.0.min(*r), self.range.1.max(*r));
+        }
+        self.runs += 1;
+        self.longest = self.longest.max(rewards.len().min(self.sum.len()));
+    }
+    /// Runs added.
+    pub fn runs(&self) -> usize {
+        self.runs
+    }
+    /// Mean and population std per episode, up to the longest run (at most the horizon).
+    pub fn mean_std(&self) -> (Vec<f64>, Vec<f64>) {
+        let n = self.runs.max(1) as f64;
+        let len = self.longest.max(1).min(self.sum.len());
+        (0..len)
+            .map(|k| {
+                let m = self.sum[k] / n;
+                (m, (self.sumsq[k] / n - m * m).max(0.0).sqrt())
+            })
+            .unzip()
+    }
+}
+
+/// A results folder read back: its experiment, the valid results, and what was skipped.
+#[derive(Debug)]
+pub struct LoadedDir {
+    /// The experiment from `manifest.json`.
+    pub experiment: Experiment,
+    /// Valid result lines of the experiment's variants, sorted.
+    pub results: Vec<ResultSummary>,
+    /// Reward curves per variant name.
+    pub curves: BTreeMap<String, RewardCurve>,
+    /// One line per thing skipped (bad lines, missing variants, foreign results).
+    pub skipped: Vec<String>,
+}
+
+/// Episodes the reward curves of `exp` span: its longest cap, at most [`CURVE_HORIZON`].
+fn horizon(exp: &Experiment) -> usize {
+    exp.variants
+        .iter()
+        .map(|v| v.goal.max_episodes)
+        .max()
+        .map_or(CURVE_HORIZON, |m| m.min(CURVE_HORIZON))
+}
+
+impl LoadedDir {
+    /// A folder's worth of results already in memory (e.g. those a run just returned).
+    pub fn from_results(experiment: Experiment, results: &[TrialResult]) -> Self {
+        let h = horizon(&experiment);
+        let mut curves: BTreeMap<String, RewardCurve> = BTreeMap::new();
+        for r in results {
+            curves
+                .entry(r.variant.clone())
+                .or_insert_with(|| RewardCurve::new(h))
+                .add(&r.episode_rewards);
+        }
+        LoadedDir {
+            experiment,
+            results: results.iter().map(ResultSummary::from).collect(),
+            curves,
+            skipped: Vec::new(),
+        }
+    }
+}
+
+/// Calls `each(line number, line)` for every non-empty line of `path`, one at a time.
+fn for_lines(path: &Path, mut each: impl FnMut(usize, &str)) -> Result<(), std::io::Error> {
+    let f = std::fs::File::open(path)?;
+    for (i, line) in BufReader::new(f).lines().enumerate() {
+        let line = line?;
+        if !line.trim().is_empty() {
+            each(i + 1, &line);
+        }
+    }
+    Ok(())
+}
+
+#[derive(Deserialize)]
+struct RewardLine {
+    trial: usize,
+    episode_rewards: Vec<f64>,
+}
+
+/// The manifest's experiment, with names checked before they become paths.
+fn read_manifest(dir: &Path, skipped: &mut Vec<String>) -> Result<Experiment, ReportError> {
+    let mpath = dir.join("manifest.json");
+    let folder = |message: String| ReportError::Folder {
+        path: mpath.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(&mpath).map_err(|e| {
+        folder(format!(
+            "cannot read the manifest ({e}); is this a maces results folder?"
+        ))
+    })?;
+    let manifest: Manifest =
+        serde_json::from_str(&text).map_err(|e| folder(format!("not a maces manifest: {e}")))?;
+    let mut exp = manifest.experiment;
+    if !valid_name(&exp.name) {
+        return Err(folder(format!(
+            "the manifest names the experiment {:?}, which is not a valid name (letters, digits, '-', '_', '.')",
+            exp.name
+        )));
+    }
+    // Names become file names: a manifest edited by hand must not lead outside the folder.
+    exp.variants.retain(|v| {
+        let ok = valid_name(&v.name);
+        if !ok {
+            skipped.push(format!(
+                "variant {:?} of the manifest: not a valid name, left out",
+                v.name
+            ));
+        }
+        ok
+    });
+    let names: Vec<String> = exp.variants.iter().map(|v| v.name.clone()).collect();
+    for v in &mut exp.variants {
+        if v.baseline.as_ref().is_some_and(|b| !names.contains(b)) {
+            v.baseline = None;
+        }
+    }
+    Ok(exp)
+}
+
+/// Reads `dir/manifest.json` and every `dir/<variant>.jsonl`, streaming the lines and
+/// without modifying anything.
+pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
+    let mut skipped = Vec::new();
+    let exp = read_manifest(dir, &mut skipped)?;
+    let h = horizon(&exp);
+    let mut results = Vec::new();
+    let mut curves = BTreeMap::new();
+    for v in &exp.variants {
+        let path = dir.join(format!("{}.jsonl", v.name));
+        if !path.is_file() {
+            skipped.push(format!(
+                "variant `{}`: no results file {}",
+                v.name,
+                path.display()
+            ));
+            continue;
+        }
+        let read_err = |e: std::io::Error| ReportError::Folder {
+            path: path.clone(),
+            message: format!("cannot read: {e}"),
+        };
+        let mut own = Vec::new();
+        for_lines(&path, |n, line| match serde_json::from_str::<ResultSummary>(line) {
+            Err(e) => skipped.push(format!("{}:{n}: not a trial result ({e})", path.display())),
+            Ok(r) if r.variant != v.name || r.experiment_seed != exp.seed => skipped.push(format!(
+                "{}: trial {} agent {} belongs to variant `{}` seed {}, not this experiment (`{}`, seed {})",
+                path.display(),
+                r.trial,
+                r.agent,
+                r.variant,
+                r.experiment_seed,
+                v.name,
+                exp.seed
+            )),
+            Ok(r) => own.push(r),
+        })
+        .map_err(read_err)?;
+        let complete = complete_trials(&own, v.agents, &path, &mut skipped);
+        own.retain(|r| complete.contains(&r.trial));
+        let mut curve = RewardCurve::new(h);
+        for_lines(&path, |_, line| {
+            if let Ok(r) = serde_json::from_str::<RewardLine>(line)
+                && complete.contains(&r.trial)
+            {
+                curve.add(&r.episode_rewards);
+            }
+        })
+        .map_err(read_err)?;
+        curves.insert(v.name.clone(), curve);
+        results.extend(own);
+    }
+    skipped.dedup();
+    results.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
+    Ok(LoadedDir {
+        experiment: exp,
+        results,
+        curves,
+        skipped,
+    })
+}
+
+/// The trials with exactly `agents` lines; notes the others.
+fn complete_trials(
+    rs: &[ResultSummary],
+    agents: usize,
+    path: &Path,
+    skipped: &mut Vec<String>,
+) -> BTreeSet<usize> {
+    let mut per: BTreeMap<usize, usize> = BTreeMap::new();
+    for r in rs {
+        *per.entry(r.trial).or_default() += 1;
+    }
+    let mut ok = BTreeSet::new();
+    for (trial, n) in per {
+        if n == agents {
+            ok.insert(trial);
+        } else {
+            skipped.push(format!(
+                "{}: trial {trial} has {n} lines for {agents} agents (unfinished or duplicated)",
+                path.display()
+            ));
+        }
+    }
+    ok
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reward_curve_pads_with_the_last_reward_and_matches_two_pass_statistics() {
+        let mut c = RewardCurve::new(500);
+        c.add(&[10.0, 50.0, 200.0]);
+        c.add(&[20.0, 200.0]);
+        let (m, s) = c.mean_std();
+        assert_eq!(m.len(), 3);
+        assert_eq!(m, vec![15.0, 125.0, 200.0]);
+        assert_eq!(s, vec![5.0, 75.0, 0.0]);
+        assert_eq!(c.range, (10.0, 200.0));
+        assert_eq!(c.runs(), 2);
+    }
+}
