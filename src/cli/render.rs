@@ -5,6 +5,12 @@ use anyhow::{Context, Result, bail};
 use maces::env::{Action, Env, FindTheGoal, FindTheGoalConfig, find_the_goal_consts::SIDE};
 use std::path::Path;
 
+/// Frames shown on the contact sheet at most.
+const SHEET_FRAMES: usize = 48;
+
+/// Short names of the room's actions, in index order (turns add or subtract the turn angle).
+const ACTION_NAMES: [&str; 4] = ["turn+", "turn-", "fwd", "back"];
+
 /// Plays one episode from reset seed `seed` and writes its frames (scaled ×`scale`) and
 /// a contact sheet of the first 48 into `out`.
 pub fn render(seed: u64, policy: Policy, out: &Path, scale: usize) -> Result<()> {
@@ -16,6 +22,7 @@ pub fn render(seed: u64, policy: Policy, out: &Path, scale: usize) -> Result<()>
     env.reset(Some(seed));
     let mut rng = maces::rng::Rng::new(seed ^ 0x5EED);
     let mut frames = vec![env.frame().to_vec()];
+    let mut captions = vec!["0: start".to_string()];
     let (mut ret, mut done) = (0.0, false);
     while !done {
         let a = match policy {
@@ -28,6 +35,12 @@ pub fn render(seed: u64, policy: Policy, out: &Path, scale: usize) -> Result<()>
         let s = env.step(Action::Discrete(a));
         ret += s.reward;
         done = s.done();
+        captions.push(format!(
+            "{}: {} r {:+.2}",
+            frames.len(),
+            ACTION_NAMES[a],
+            s.reward
+        ));
         frames.push(env.frame().to_vec());
     }
     for (i, f) in frames.iter().enumerate() {
@@ -39,9 +52,23 @@ pub fn render(seed: u64, policy: Policy, out: &Path, scale: usize) -> Result<()>
             scale,
         )?;
     }
-    let shown: Vec<Vec<f32>> = frames.iter().take(48).cloned().collect();
-    let (w, h, sheet) = maces::frames::contact_sheet(&shown, SIDE, 8);
-    maces::frames::write_gray_png(&out.join("sheet.png"), w, h, &sheet, 2)?;
+    let shown: Vec<Vec<f32>> = frames.iter().take(SHEET_FRAMES).cloned().collect();
+    let note = (frames.len() > SHEET_FRAMES).then(|| {
+        format!(
+            "frames {}–{} of {} are left out of this sheet (all are in frame_*.png)",
+            SHEET_FRAMES,
+            frames.len() - 1,
+            frames.len()
+        )
+    });
+    maces::frames::write_captioned_sheet(
+        &out.join("sheet.png"),
+        &shown,
+        SIDE,
+        8,
+        &captions,
+        note.as_deref(),
+    )?;
     println!(
         "{} frames ({} actions, return {ret:.2}) written to {}; contact sheet {}",
         frames.len(),
