@@ -273,11 +273,12 @@ pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
     quantile(&ms, 0.5)
 }
 
-/// The Python that runs the peers: `$MACES_PEER_PYTHON`, or `.venv-peers/bin/python`.
+/// The Python that runs the peers: `$MACES_PEER_PYTHON`, or this repository's
+/// `.venv-peers/bin/python` (found from any working folder).
 fn peer_python() -> Result<PathBuf, String> {
     let python = std::env::var_os("MACES_PEER_PYTHON")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(".venv-peers/bin/python"));
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-peers/bin/python"));
     if python.exists() {
         Ok(python)
     } else {
