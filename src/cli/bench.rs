@@ -278,7 +278,9 @@ pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
 fn peer_python() -> Result<PathBuf, String> {
     let python = std::env::var_os("MACES_PEER_PYTHON")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-peers/bin/python"));
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-peers/bin/python")
+        });
     if python.exists() {
         Ok(python)
     } else {
