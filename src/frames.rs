@@ -5,11 +5,11 @@ use std::path::Path;
 /// Errors writing frames.
 #[derive(Debug, thiserror::Error)]
 pub enum FramesError {
-    /// File-system failure.
-    #[error("{path}: {message}")]
+    /// File-system or encoding failure.
+    #[error("{}: {message}", path.display())]
     Io {
         /// Path.
-        path: String,
+        path: std::path::PathBuf,
         /// Cause.
         message: String,
     },
@@ -24,7 +24,7 @@ pub fn write_gray_png(
     scale: usize,
 ) -> Result<(), FramesError> {
     let err = |m: String| FramesError::Io {
-        path: path.display().to_string(),
+        path: path.to_path_buf(),
         message: m,
     };
     let (sw, sh) = (w * scale, h * scale);
@@ -73,10 +73,10 @@ pub fn write_captioned_sheet(
 ) -> Result<(), FramesError> {
     use plotters::prelude::*;
     let err = |m: String| FramesError::Io {
-        path: path.display().to_string(),
+        path: path.to_path_buf(),
         message: m,
     };
-    crate::report::plots::register_font();
+    crate::font::register();
     let (scale, gap, caption_h) = (2usize, 6usize, 18usize);
     let tile = side * scale;
     let cols = cols.max(1).min(frames.len().max(1));

@@ -9,6 +9,7 @@ pub mod agent;
 pub mod discretize;
 pub mod env;
 pub mod experiment;
+mod font;
 pub mod frames;
 pub mod nn;
 pub mod replay;

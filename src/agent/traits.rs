@@ -28,6 +28,26 @@ pub struct Scalars {
 ///
 /// A learner that keeps a replay buffer returns its [`Sharer`] face from
 /// [`Learner::sharer`] and so takes part in MACES sharing; others share nothing.
+///
+/// ```
+/// use maces::agent::{Counters, Learner, play_episode};
+/// use maces::env::{Action, CartPole, Step};
+///
+/// /// Pushes left whatever it sees, and learns nothing.
+/// struct AlwaysLeft { steps: u64 }
+///
+/// impl Learner for AlwaysLeft {
+///     fn act(&mut self, _obs: &[f32]) -> Action<'_> { Action::Discrete(0) }
+///     fn observe(&mut self, _obs: &[f32], _step: &Step<'_>) { self.steps += 1; }
+///     fn counters(&self) -> Counters { Counters { steps: self.steps, updates: 0 } }
+/// }
+///
+/// let mut env = CartPole::new(1);
+/// let mut learner = AlwaysLeft { steps: 0 };
+/// let ep = play_episode(&mut env, &mut learner, Some(1), None);
+/// assert_eq!(ep.steps, learner.counters().steps);
+/// assert!(ep.steps < 30, "the pole falls soon");
+/// ```
 pub trait Learner: Send {
     /// Chooses the action for `obs`; the learner remembers it for [`Learner::observe`].
     fn act(&mut self, obs: &[f32]) -> Action<'_>;

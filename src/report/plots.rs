@@ -8,7 +8,6 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 const W: u32 = 800;
 const H: u32 = 480;
 
@@ -36,14 +35,6 @@ fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
-pub(crate) fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // The bundled TTF is valid; a failure would show as missing text in the report tests.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
-
 type DrawResult = Result<(), String>;
 
 fn e<T: std::fmt::Debug>(x: T) -> String {
@@ -57,7 +48,7 @@ trait Figure {
 
 /// Renders `fig` to `<stem>.png` and `<stem>.svg`; returns the SVG text.
 fn render(stem: &Path, fig: &impl Figure) -> Result<String, String> {
-    register_font();
+    crate::font::register();
     let png = stem.with_extension("png");
     {
         let root = BitMapBackend::new(&png, (W, H)).into_drawing_area();

@@ -72,6 +72,20 @@ impl SharedBatch {
 /// teacher reads [`requests`](Board::requests), [`deliver`](Board::deliver)s its batches
 /// and marks itself [`answered`](Board::answered); every agent takes its
 /// [`inbox`](Board::inbox); then [`end_round`](Board::end_round).
+///
+/// ```
+/// use maces::sharing::{Board, InProcessBoard, Request, SharedBatch};
+/// let mut board = InProcessBoard::default();
+/// for agent in 0..2 {
+///     board.post(Request { agent, round: 0, open: true, explored: None }).unwrap();
+/// }
+/// assert_eq!(board.requests(0, 2).unwrap().len(), 2);
+/// board.deliver(SharedBatch { from: 0, to: 1, round: 0, ..Default::default() }).unwrap();
+/// board.answered(0, 0).unwrap();
+/// board.answered(0, 1).unwrap();
+/// assert_eq!(board.inbox(0, 1, 2).unwrap().len(), 1);
+/// board.end_round(0).unwrap();
+/// ```
 pub trait Board: Send {
     /// What can go wrong (a transport failure, a timeout); `Infallible` in memory.
     type Error: std::error::Error + Send + Sync + 'static;
