@@ -354,3 +354,19 @@ fn user_strings_are_escaped_in_the_html_report() {
         );
     }
 }
+
+#[test]
+fn binary_garbage_in_a_results_file_is_skipped_line_by_line() {
+    let folder = hostile_folder("garbage", |_| {});
+    let file = folder.join("base.jsonl");
+    let mut bytes = std::fs::read(&file).expect("lines");
+    bytes.extend([0xff, 0xfe, b'\n', b'{', 0x80, b'\n', b'x', b'\n']);
+    std::fs::write(&file, bytes).expect("write");
+    let loaded = maces::report::load_dir(&folder).expect("load");
+    assert_eq!(loaded.results.len(), 8, "every valid line is kept");
+    let notes = loaded.skipped.join("\n");
+    assert!(
+        notes.contains("unreadable") && notes.contains("not a trial result"),
+        "{notes}"
+    );
+}

@@ -152,13 +152,23 @@ impl LoadedDir {
     }
 }
 
-/// Calls `each(line number, line)` for every non-empty line of `path`, one at a time.
-fn for_lines(path: &Path, mut each: impl FnMut(usize, &str)) -> Result<(), std::io::Error> {
-    let f = std::fs::File::open(path)?;
-    for (i, line) in BufReader::new(f).lines().enumerate() {
-        let line = line?;
-        if !line.trim().is_empty() {
-            each(i + 1, &line);
+/// Calls `each(line number, line)` for every non-empty line of `path`, one at a time; a
+/// line that is not UTF-8 comes as `Err`.
+fn for_lines(
+    path: &Path,
+    mut each: impl FnMut(usize, Result<&str, std::str::Utf8Error>),
+) -> Result<(), std::io::Error> {
+    let mut r = BufReader::new(std::fs::File::open(path)?);
+    let mut buf = Vec::new();
+    for n in 1.. {
+        buf.clear();
+        if r.read_until(b'\n', &mut buf)? == 0 {
+            break;
+        }
+        match std::str::from_utf8(&buf) {
+            Ok(line) if line.trim().is_empty() => {}
+            Ok(line) => each(n, Ok(line)),
+            Err(e) => each(n, Err(e)),
         }
     }
     Ok(())
@@ -234,9 +244,10 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
             message: format!("cannot read: {e}"),
         };
         let mut own = Vec::new();
-        for_lines(&path, |n, line| match serde_json::from_str::<ResultSummary>(line) {
-            Err(e) => skipped.push(format!("{}:{n}: not a trial result ({e})", path.display())),
-            Ok(r) if r.variant != v.name || r.experiment_seed != exp.seed => skipped.push(format!(
+        for_lines(&path, |n, line| match line.map(serde_json::from_str::<ResultSummary>) {
+            Err(e) => skipped.push(format!("{}:{n}: unreadable ({e})", path.display())),
+            Ok(Err(e)) => skipped.push(format!("{}:{n}: not a trial result ({e})", path.display())),
+            Ok(Ok(r)) if r.variant != v.name || r.experiment_seed != exp.seed => skipped.push(format!(
                 "{}: trial {} agent {} belongs to variant `{}` seed {}, not this experiment (`{}`, seed {})",
                 path.display(),
                 r.trial,
@@ -246,14 +257,14 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
                 v.name,
                 exp.seed
             )),
-            Ok(r) => own.push(r),
+            Ok(Ok(r)) => own.push(r),
         })
         .map_err(read_err)?;
         let complete = complete_trials(&own, v.agents, &path, &mut skipped);
         own.retain(|r| complete.contains(&r.trial));
         let mut curve = RewardCurve::new(h);
         for_lines(&path, |_, line| {
-            if let Ok(r) = serde_json::from_str::<RewardLine>(line)
+            if let Ok(Ok(r)) = line.map(serde_json::from_str::<RewardLine>)
                 && complete.contains(&r.trial)
             {
                 curve.add(&r.episode_rewards);
