@@ -9,6 +9,7 @@ mod acrobot;
 mod cartpole;
 mod find_the_goal;
 mod mountaincar;
+mod toytext;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
@@ -18,6 +19,7 @@ pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
 }
 pub use mountaincar::MountainCar;
+pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 
 use crate::rng::Rng;
 
@@ -322,24 +324,75 @@ pub enum EnvId {
     /// The Find the Goal room seen as a stack of four 84×84 frames; 100 actions.
     #[serde(rename = "FindTheGoal")]
     FindTheGoal,
+    /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
+    #[serde(rename = "FrozenLake-v1")]
+    FrozenLakeV1,
+    /// FrozenLake 8×8, slippery unless told otherwise; 200 steps.
+    #[serde(rename = "FrozenLake8x8-v1")]
+    FrozenLake8x8V1,
+    /// Taxi (500 states, 6 actions); 200 steps.
+    #[serde(rename = "Taxi-v4")]
+    TaxiV4,
+    /// CliffWalking (4×12); no time limit.
+    #[serde(rename = "CliffWalking-v1")]
+    CliffWalkingV1,
     /// An environment the program supplies (`Runner::env_factory`); not buildable by id.
     #[serde(rename = "custom")]
     Custom,
 }
 
+/// Options of the environments that take them (FrozenLake's slipperiness and map).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EnvOptions {
+    /// FrozenLake: slippery ice (Gymnasium's default, true).
+    pub is_slippery: Option<bool>,
+    /// FrozenLake: the map as rows of `S`, `F`, `H`, `G` (default: the id's standard map).
+    pub map: Option<Vec<String>>,
+}
+
 impl EnvId {
     /// All names accepted in configs.
-    pub const NAMES: &'static str =
-        "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal, custom";
+    pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal, \
+         FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, custom";
+
+    /// True for FrozenLake, which takes `is_slippery` and `map`.
+    pub fn is_frozen_lake(self) -> bool {
+        matches!(self, EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1)
+    }
+
+    /// Builds a toy-text environment of this id with `opts`.
+    fn toy_text(self, opts: &EnvOptions, seed: u64) -> Result<ToyText, ToyTextError> {
+        let slippery = opts.is_slippery.unwrap_or(true);
+        match (self, &opts.map) {
+            (EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1, Some(m)) => {
+                ToyText::frozen_lake(m, slippery, seed)
+            }
+            (EnvId::FrozenLake8x8V1, None) => {
+                ToyText::frozen_lake(&FROZEN_LAKE_8X8, slippery, seed)
+            }
+            (EnvId::TaxiV4, _) => Ok(ToyText::taxi(seed)),
+            (EnvId::CliffWalkingV1, _) => Ok(ToyText::cliff_walking(seed)),
+            _ => ToyText::frozen_lake(&FROZEN_LAKE_4X4, slippery, seed),
+        }
+    }
+
+    /// Checks `opts` for this id: FrozenLake's map must be a valid map.
+    pub fn check_options(self, opts: &EnvOptions) -> Result<(), ToyTextError> {
+        if self.is_frozen_lake() {
+            self.toy_text(opts, 0)?;
+        }
+        Ok(())
+    }
 
     /// Gymnasium's default episode limit for this id (`None` for `custom`: the program's
     /// environment ends its own episodes).
     pub fn default_max_steps(self) -> Option<usize> {
         match self {
             EnvId::CartPoleV0 | EnvId::MountainCarV0 => Some(200),
-            EnvId::FindTheGoal => Some(100),
+            EnvId::FindTheGoal | EnvId::FrozenLakeV1 => Some(100),
             EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
-            EnvId::Custom => None,
+            EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 => Some(200),
+            EnvId::CliffWalkingV1 | EnvId::Custom => None,
         }
     }
 
@@ -355,8 +408,21 @@ impl EnvId {
                 find_the_goal_consts::SIDE,
                 4,
             ),
+            EnvId::FrozenLakeV1 => Space::Discrete(16),
+            EnvId::FrozenLake8x8V1 => Space::Discrete(64),
+            EnvId::TaxiV4 => Space::Discrete(500),
+            EnvId::CliffWalkingV1 => Space::Discrete(48),
             EnvId::Custom => return None,
         })
+    }
+
+    /// The observation space of this id's environment with `opts` (a custom FrozenLake map
+    /// has its own number of states).
+    pub fn observation_space_with(self, opts: &EnvOptions) -> Option<Space> {
+        match (self.is_frozen_lake(), &opts.map) {
+            (true, Some(m)) => Some(Space::Discrete(m.iter().map(|r| r.len()).sum())),
+            _ => self.observation_space(),
+        }
     }
 
     /// The action space of this id's environment (`None` for `custom`).
@@ -365,6 +431,8 @@ impl EnvId {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => 2,
             EnvId::AcrobotV1 | EnvId::MountainCarV0 => 3,
             EnvId::FindTheGoal => find_the_goal_consts::ACTIONS,
+            EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1 | EnvId::CliffWalkingV1 => 4,
+            EnvId::TaxiV4 => 6,
             EnvId::Custom => return None,
         }))
     }
@@ -372,8 +440,33 @@ impl EnvId {
     /// Builds the environment wrapped in its time limit, with a seeded generator (`None`
     /// for `custom`, which only the program can build).
     pub fn make(self, max_steps: Option<usize>, seed: u64) -> Option<Box<dyn Env>> {
-        let limit = max_steps.or(self.default_max_steps())?;
-        Some(match self {
+        self.make_with(&EnvOptions::default(), max_steps, seed)
+            .ok()
+            .flatten()
+    }
+
+    /// [`EnvId::make`] with options; an invalid FrozenLake map is an error.
+    pub fn make_with(
+        self,
+        opts: &EnvOptions,
+        max_steps: Option<usize>,
+        seed: u64,
+    ) -> Result<Option<Box<dyn Env>>, ToyTextError> {
+        let limit = max_steps.or(self.default_max_steps());
+        if matches!(
+            self,
+            EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 | EnvId::CliffWalkingV1
+        ) {
+            let env = self.toy_text(opts, seed)?;
+            return Ok(Some(match limit {
+                Some(l) => Box::new(TimeLimit::new(env, l)),
+                None => Box::new(env),
+            }));
+        }
+        let Some(limit) = limit else {
+            return Ok(None);
+        };
+        Ok(Some(match self {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => {
                 Box::new(TimeLimit::new(CartPole::new(seed), limit))
             }
@@ -387,8 +480,8 @@ impl EnvId {
                 };
                 Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4))
             }
-            EnvId::Custom => return None,
-        })
+            _ => return Ok(None),
+        }))
     }
 }
 
