@@ -104,11 +104,11 @@ impl ToyText {
         let success = 1.0 / 3.0;
         let fail = (1.0 - success) / 2.0;
         let mut p = Vec::with_capacity(nrow * ncol);
-        for r in 0..nrow {
-            for c in 0..ncol {
+        for (r, row) in rows.iter().enumerate() {
+            for (c, &letter) in row.iter().enumerate() {
                 let s = to_s(r, c);
                 let per_action = (0..4)
-                    .map(|a| match rows[r][c] {
+                    .map(|a| match letter {
                         b'G' | b'H' => vec![Outcome {
                             prob: 1.0,
                             next: s,
