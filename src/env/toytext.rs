@@ -134,6 +134,9 @@ impl ToyText {
 
     /// Taxi-v4 (deterministic): 500 states (taxi row, column, passenger location or in the
     /// taxi, destination), 6 actions (south, north, east, west, pickup, dropoff).
+    // Passenger index 4 means "in the taxi", so the loops run past LOCS and index it only
+    // when below 4, as Gymnasium's code does.
+    #[allow(clippy::needless_range_loop)]
     pub fn taxi(seed: u64) -> Self {
         // Walls: `:` between cells lets the taxi pass, `|` does not (Gymnasium's MAP).
         const MAP: [&[u8]; 7] = [
