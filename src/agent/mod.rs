@@ -5,9 +5,11 @@
 //! update (soft every step, or hard every `sync_every` steps) → ε and β advance.
 
 mod learner;
+mod tabular;
 mod traits;
 
 pub use learner::{BatchView, QLearner};
+pub use tabular::{StepSize, TabularAgent, TabularConfig, TdRule};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 
 use crate::env::{Action, Space, Step};
@@ -100,10 +102,15 @@ impl DqnConfig {
 
     /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
     pub fn epsilon_at(&self, t: u64) -> f64 {
-        let e = self.eps_start
-            - t as f64 * (self.eps_start - self.eps_final) / self.eps_decay_frames as f64;
-        e.max(self.eps_final)
+        linear_epsilon(self.eps_start, self.eps_final, self.eps_decay_frames, t)
     }
+}
+
+/// The linear ε schedule every ε-greedy learner shares: ε at step `t` (0-based) is
+/// max(ε_final, ε_start − t·(ε_start − ε_final)/frames).
+pub fn linear_epsilon(start: f64, end: f64, frames: u64, t: u64) -> f64 {
+    let e = start - t as f64 * (start - end) / frames.max(1) as f64;
+    e.max(end)
 }
 
 /// Seeds of one agent's random streams.
@@ -127,6 +134,9 @@ pub enum AgentError {
         "DQN needs a discrete action space of 1 to 256 actions (actions are stored as bytes), not {0:?}"
     )]
     ActionSpace(Space),
+    /// A tabular learner cannot be built for these spaces.
+    #[error("{0}")]
+    Tabular(String),
     /// The network does not fit the observation space.
     #[error("network {network:?} does not fit observations of shape {shape:?}: {message}")]
     Network {

@@ -274,6 +274,57 @@ impl ToyText {
         self.obs = [self.s as f32];
     }
 
+    /// Q* by value iteration with discount `gamma` (< 1), to a sup-norm change below `tol`;
+    /// `[state][action]` flattened. Terminal outcomes are not bootstrapped.
+    pub fn optimal_q(&self, gamma: f64, tol: f64) -> Vec<f64> {
+        let na = self.n_actions;
+        let mut v = vec![0.0; self.p.len()];
+        let mut q = vec![0.0; self.p.len() * na];
+        loop {
+            let mut change: f64 = 0.0;
+            for (s, actions) in self.p.iter().enumerate() {
+                for (a, outcomes) in actions.iter().enumerate() {
+                    q[s * na + a] = self.backup(outcomes, &v, gamma);
+                }
+                let best = q[s * na..(s + 1) * na]
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                change = change.max((best - v[s]).abs());
+                v[s] = best;
+            }
+            if change < tol {
+                return q;
+            }
+        }
+    }
+
+    /// V^π of the deterministic policy `policy` (one action per state) by iterative policy
+    /// evaluation with discount `gamma` (< 1), to a sup-norm change below `tol`.
+    pub fn evaluate_policy(&self, policy: &[usize], gamma: f64, tol: f64) -> Vec<f64> {
+        let mut v = vec![0.0; self.p.len()];
+        loop {
+            let mut change: f64 = 0.0;
+            for (s, actions) in self.p.iter().enumerate() {
+                let a = policy.get(s).copied().unwrap_or(0).min(self.n_actions - 1);
+                let new = self.backup(&actions[a], &v, gamma);
+                change = change.max((new - v[s]).abs());
+                v[s] = new;
+            }
+            if change < tol {
+                return v;
+            }
+        }
+    }
+
+    /// E[r + γ·v(s′)] over `outcomes`, with v(s′) = 0 after a terminal outcome.
+    fn backup(&self, outcomes: &[Outcome], v: &[f64], gamma: f64) -> f64 {
+        outcomes
+            .iter()
+            .map(|o| o.prob * (o.reward + if o.terminated { 0.0 } else { gamma * v[o.next] }))
+            .sum()
+    }
+
     /// Draws an index from `probs` as Gymnasium's `categorical_sample`: the first index
     /// whose cumulative probability exceeds a uniform draw.
     fn sample(rng: &mut Rng, probs: impl Iterator<Item = f64>) -> usize {

@@ -1,0 +1,331 @@
+//! Tabular temporal-difference control: Q-learning, Sarsa and Expected Sarsa on a Q table
+//! stored as one flat array, with ε-greedy behaviour (ties broken at random).
+//!
+//! Invariant (Sutton & Barto §6.4–6.6): after the step (s, a, r, s′) the learner moves
+//! Q(s, a) toward r (when s′ is terminal) or r + γ·v(s′), where v(s′) is max Q(s′, ·)
+//! (Q-learning), Q(s′, a′) for the a′ it will really take next from s′ (Sarsa), or the
+//! ε-greedy expectation of Q(s′, ·) (Expected Sarsa).
+
+use super::traits::{Counters, Learner, Scalars};
+use super::{AgentError, linear_epsilon};
+use crate::env::{Action, Space, Step};
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which one-step TD target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TdRule {
+    /// r + γ max_a Q(s′, a).
+    QLearning,
+    /// r + γ Q(s′, a′), a′ the next action taken.
+    Sarsa,
+    /// r + γ Σ_a π(a|s′) Q(s′, a) under the ε-greedy policy.
+    ExpectedSarsa,
+}
+
+/// How the step size α is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepSize {
+    /// α every time.
+    Constant,
+    /// 1 / N(s, a), N the visits of (s, a) so far (the sample average).
+    InverseCount,
+}
+
+/// Everything that defines a tabular TD learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TabularConfig {
+    /// The TD target.
+    pub rule: TdRule,
+    /// Step size (with `StepSize::Constant`).
+    pub alpha: f64,
+    /// Step-size schedule.
+    pub step_size: StepSize,
+    /// Discount γ.
+    pub gamma: f64,
+    /// ε at step 0.
+    pub eps_start: f64,
+    /// Final ε.
+    pub eps_final: f64,
+    /// Steps of the linear ε decay.
+    pub eps_decay_frames: u64,
+    /// Initial value of every Q entry (optimistic when above the returns).
+    pub initial_q: f64,
+    /// Treat time-limit truncation as terminal (no bootstrap).
+    pub timeout_is_terminal: bool,
+}
+
+/// A tabular TD learner over `Discrete` observations and actions.
+#[derive(Debug, Clone)]
+pub struct TabularAgent {
+    cfg: TabularConfig,
+    n_actions: usize,
+    q: Vec<f64>,
+    visits: Vec<u32>,
+    explore: Rng,
+    frame: u64,
+    updates: u64,
+    action: usize,
+    /// Sarsa: the action already chosen for the next state.
+    pending: Option<usize>,
+    last_td: f64,
+}
+
+impl TabularAgent {
+    /// A learner for these spaces (both must be `Discrete`), exploring with `seed`.
+    pub fn new(
+        cfg: TabularConfig,
+        observation: &Space,
+        actions: &Space,
+        seed: u64,
+    ) -> Result<Self, AgentError> {
+        let (Some(ns), Some(na)) = (observation.n(), actions.n()) else {
+            return Err(AgentError::Tabular(format!(
+                "tabular learners need Discrete observations and actions, not {observation:?} and {actions:?}"
+            )));
+        };
+        if ns == 0 || na == 0 || ns.saturating_mul(na) > 100_000_000 {
+            return Err(AgentError::Tabular(format!(
+                "a Q table of {ns} states × {na} actions is out of range (1 to 1e8 entries)"
+            )));
+        }
+        Ok(TabularAgent {
+            q: vec![cfg.initial_q; ns * na],
+            visits: vec![0; ns * na],
+            cfg,
+            n_actions: na,
+            explore: Rng::new(seed),
+            frame: 0,
+            updates: 0,
+            action: 0,
+            pending: None,
+            last_td: 0.0,
+        })
+    }
+
+    /// The Q table, `[state][action]` flattened.
+    pub fn q_table(&self) -> &[f64] {
+        &self.q
+    }
+    /// The greedy action of every state (the first of tied maxima).
+    pub fn greedy_policy(&self) -> Vec<usize> {
+        self.q
+            .chunks(self.n_actions)
+            .map(|row| {
+                let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                row.iter().position(|x| *x == m).unwrap_or(0)
+            })
+            .collect()
+    }
+    /// ε for the step at global index `t`.
+    fn epsilon_at(&self, t: u64) -> f64 {
+        let c = &self.cfg;
+        linear_epsilon(c.eps_start, c.eps_final, c.eps_decay_frames, t)
+    }
+    fn row(&self, s: usize) -> &[f64] {
+        &self.q[s * self.n_actions..(s + 1) * self.n_actions]
+    }
+    /// A greedy action in `s`, ties broken uniformly at random.
+    fn greedy(&mut self, s: usize) -> usize {
+        let row = &self.q[s * self.n_actions..(s + 1) * self.n_actions];
+        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let ties = row.iter().filter(|x| **x == m).count();
+        let pick = if ties > 1 {
+            self.explore.below(ties as u64) as usize
+        } else {
+            0
+        };
+        row.iter()
+            .enumerate()
+            .filter(|(_, x)| **x == m)
+            .nth(pick)
+            .map_or(0, |(a, _)| a)
+    }
+    /// An ε-greedy action in `s` for step `t`.
+    fn behave(&mut self, s: usize, t: u64) -> usize {
+        if self.explore.uniform() < self.epsilon_at(t) {
+            self.explore.below(self.n_actions as u64) as usize
+        } else {
+            self.greedy(s)
+        }
+    }
+    /// v(s′) of the configured rule, choosing Sarsa's next action when it is needed.
+    fn next_value(&mut self, s2: usize, episode_goes_on: bool) -> f64 {
+        let t = self.frame + 1;
+        match self.cfg.rule {
+            TdRule::QLearning => self
+                .row(s2)
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max),
+            TdRule::Sarsa => {
+                let a2 = self.behave(s2, t);
+                if episode_goes_on {
+                    self.pending = Some(a2);
+                }
+                self.row(s2)[a2]
+            }
+            TdRule::ExpectedSarsa => {
+                let eps = self.epsilon_at(t);
+                let row = self.row(s2);
+                let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let ties = row.iter().filter(|x| **x == m).count() as f64;
+                let n = row.len() as f64;
+                row.iter()
+                    .map(|q| {
+                        let greedy = if *q == m { (1.0 - eps) / ties } else { 0.0 };
+                        (eps / n + greedy) * q
+                    })
+                    .sum()
+            }
+        }
+    }
+}
+
+/// The state index a discrete observation carries.
+fn state_of(obs: &[f32]) -> usize {
+    obs.first().map_or(0, |x| *x as usize)
+}
+
+impl Learner for TabularAgent {
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        let s = state_of(obs);
+        self.action = match self.pending.take() {
+            Some(a) => a,
+            None => self.behave(s, self.frame),
+        };
+        Action::Discrete(self.action)
+    }
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        let (s, a, s2) = (state_of(obs), self.action, state_of(step.obs));
+        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+        let target = if terminal {
+            step.reward
+        } else {
+            step.reward + self.cfg.gamma * self.next_value(s2, !step.done())
+        };
+        let i = s * self.n_actions + a;
+        self.visits[i] = self.visits[i].saturating_add(1);
+        let alpha = match self.cfg.step_size {
+            StepSize::Constant => self.cfg.alpha,
+            StepSize::InverseCount => 1.0 / f64::from(self.visits[i]),
+        };
+        self.last_td = target - self.q[i];
+        self.q[i] += alpha * self.last_td;
+        self.updates += 1;
+        self.frame += 1;
+    }
+    fn end_episode(&mut self) {
+        self.pending = None;
+    }
+    fn counters(&self) -> Counters {
+        Counters {
+            steps: self.frame,
+            updates: self.updates,
+        }
+    }
+    fn scalars(&self) -> Scalars {
+        Scalars {
+            epsilon: Some(self.epsilon_at(self.frame)),
+            loss: Some((self.last_td * self.last_td) as f32),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(step_size: StepSize) -> TabularConfig {
+        TabularConfig {
+            rule: TdRule::QLearning,
+            alpha: 0.5,
+            step_size,
+            gamma: 0.9,
+            eps_start: 0.0,
+            eps_final: 0.0,
+            eps_decay_frames: 1,
+            initial_q: 0.0,
+            timeout_is_terminal: false,
+        }
+    }
+
+    fn step(obs: &[f32], reward: f64, terminated: bool) -> Step<'_> {
+        Step {
+            obs,
+            reward,
+            terminated,
+            truncated: false,
+        }
+    }
+
+    #[test]
+    fn inverse_count_step_size_is_the_sample_average() {
+        let mut a = TabularAgent::new(
+            cfg(StepSize::InverseCount),
+            &Space::Discrete(2),
+            &Space::Discrete(1),
+            0,
+        )
+        .expect("spaces");
+        for r in [1.0, 2.0, 6.0] {
+            a.act(&[0.0]);
+            a.observe(&[0.0], &step(&[1.0], r, true));
+        }
+        assert_eq!(a.q_table()[0], 3.0, "(1 + 2 + 6) / 3");
+    }
+
+    #[test]
+    fn targets_bootstrap_except_at_terminal_states() {
+        let mut a = TabularAgent::new(
+            cfg(StepSize::Constant),
+            &Space::Discrete(3),
+            &Space::Discrete(1),
+            0,
+        )
+        .expect("spaces");
+        a.q[2] = 10.0;
+        a.act(&[0.0]);
+        a.observe(&[0.0], &step(&[2.0], 1.0, false));
+        assert_eq!(a.q_table()[0], 0.5 * (1.0 + 0.9 * 10.0));
+        a.act(&[1.0]);
+        a.observe(&[1.0], &step(&[2.0], 1.0, true));
+        assert_eq!(a.q_table()[1], 0.5, "a terminal step does not bootstrap");
+    }
+
+    #[test]
+    fn sarsa_takes_the_next_action_it_bootstrapped_on() {
+        let mut c = cfg(StepSize::Constant);
+        c.rule = TdRule::Sarsa;
+        c.eps_start = 1.0;
+        c.eps_final = 1.0;
+        let mut a =
+            TabularAgent::new(c, &Space::Discrete(2), &Space::Discrete(4), 7).expect("spaces");
+        a.q[4..8].copy_from_slice(&[1.0, 2.0, 3.0, 4.0]);
+        a.act(&[0.0]);
+        a.observe(&[0.0], &step(&[1.0], 0.0, false));
+        let bootstrapped = a.pending.expect("a′ chosen");
+        let expected = 0.5 * 0.9 * a.q[4 + bootstrapped];
+        assert_eq!(a.q_table()[a.action], expected);
+        let Action::Discrete(next) = a.act(&[1.0]) else {
+            panic!("discrete")
+        };
+        assert_eq!(
+            next, bootstrapped,
+            "the action taken is the one bootstrapped on"
+        );
+        assert_eq!(
+            TabularAgent::new(
+                cfg(StepSize::Constant),
+                &Space::Discrete(2),
+                &Space::vector(vec![0.0], vec![1.0]),
+                0
+            )
+            .err()
+            .map(|e| e.to_string().contains("Discrete")),
+            Some(true)
+        );
+    }
+}

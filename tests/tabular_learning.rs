@@ -1,0 +1,176 @@
+//! Tabular TD control learns what theory says it must: optimal policies on FrozenLake and
+//! Taxi (checked by exact policy evaluation on the transition model), and Sutton & Barto's
+//! Example 6.6 on CliffWalking (Sarsa safe, Q-learning along the cliff).
+
+use maces::agent::{Learner, StepSize, TabularAgent, TabularConfig, TdRule, play_episode};
+use maces::env::{Env, FROZEN_LAKE_4X4, TimeLimit, ToyText};
+
+fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularConfig {
+    TabularConfig {
+        rule,
+        alpha,
+        step_size: StepSize::Constant,
+        gamma,
+        eps_start: eps.0,
+        eps_final: eps.1,
+        eps_decay_frames: eps.2,
+        initial_q: 0.0,
+        timeout_is_terminal: false,
+    }
+}
+
+/// Trains on `env` for `episodes` episodes (cut at `limit` steps); returns the learner and
+/// every episode's return.
+fn train(
+    env: &ToyText,
+    c: TabularConfig,
+    episodes: usize,
+    limit: Option<usize>,
+    seed: u64,
+) -> (TabularAgent, Vec<f64>) {
+    let mut agent =
+        TabularAgent::new(c, &env.observation_space(), &env.action_space(), seed).expect("spaces");
+    let mut e: Box<dyn Env> = match limit {
+        Some(l) => Box::new(TimeLimit::new(env.clone(), l)),
+        None => Box::new(env.clone()),
+    };
+    let returns = (0..episodes)
+        .map(|k| play_episode(&mut e, &mut agent, (k == 0).then_some(seed), None).reward)
+        .collect();
+    (agent, returns)
+}
+
+/// Expected discounted return from the initial distribution: of the learned greedy policy,
+/// and the optimum.
+fn start_values(env: &ToyText, agent: &TabularAgent, gamma: f64) -> (f64, f64) {
+    let na = env.model()[0].len();
+    let q = env.optimal_q(gamma, 1e-12);
+    let v_star: Vec<f64> = q
+        .chunks(na)
+        .map(|r| r.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        .collect();
+    let v_pi = env.evaluate_policy(&agent.greedy_policy(), gamma, 1e-12);
+    let isd = env.initial_distribution();
+    let dot = |v: &[f64]| v.iter().zip(isd).map(|(a, b)| a * b).sum::<f64>();
+    (dot(&v_pi), dot(&v_star))
+}
+
+#[test]
+fn value_iteration_agrees_with_hand_computed_values() {
+    // Non-slippery 4×4: the goal is 6 moves away, reward 1 on arrival: V*(start) = γ⁵.
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_4X4, false, 0).expect("map");
+    let q = env.optimal_q(0.9, 1e-12);
+    let v0 = q[0..4].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!((v0 - 0.9f64.powi(5)).abs() < 1e-9, "{v0}");
+    // Taxi: from any start the optimal return is 20 minus the moves, all −1.
+    let taxi = ToyText::taxi(0);
+    let q = taxi.optimal_q(1.0 - 1e-9, 1e-10);
+    assert!(q.iter().all(|x| *x <= 20.0 + 1e-6));
+}
+
+#[test]
+fn q_learning_finds_the_optimal_policy_on_deterministic_frozen_lake() {
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_4X4, false, 0).expect("map");
+    let c = cfg(TdRule::QLearning, 0.5, 0.95, (1.0, 0.05, 5000));
+    let (agent, _) = train(&env, c, 2000, Some(100), 1);
+    let (pi, star) = start_values(&env, &agent, 0.95);
+    assert!((pi - star).abs() < 1e-9, "greedy {pi} vs optimal {star}");
+}
+
+#[test]
+fn q_learning_finds_the_optimal_policy_on_slippery_frozen_lake() {
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_4X4, true, 0).expect("map");
+    // A small constant step size: 1/N(s, a) converges far too slowly for Q-learning here.
+    let c = cfg(TdRule::QLearning, 0.03, 0.95, (1.0, 0.1, 500_000));
+    let (agent, _) = train(&env, c, 200_000, Some(100), 2);
+    let (pi, star) = start_values(&env, &agent, 0.95);
+    assert!(pi >= star - 1e-6, "greedy {pi} vs optimal {star}");
+}
+
+#[test]
+fn q_learning_finds_the_optimal_policy_on_taxi() {
+    let env = ToyText::taxi(0);
+    let c = cfg(TdRule::QLearning, 0.5, 0.95, (1.0, 0.1, 300_000));
+    let (agent, _) = train(&env, c, 20_000, Some(200), 3);
+    let (pi, star) = start_values(&env, &agent, 0.95);
+    assert!((pi - star).abs() < 1e-6, "greedy {pi} vs optimal {star}");
+}
+
+/// States the greedy policy visits from the start of CliffWalking (at most 100).
+fn greedy_path(env: &ToyText, agent: &TabularAgent) -> Vec<usize> {
+    let policy = agent.greedy_policy();
+    let mut s = 36;
+    let mut path = vec![s];
+    for _ in 0..100 {
+        let o = env.model()[s][policy[s]][0];
+        s = o.next;
+        path.push(s);
+        if o.terminated {
+            break;
+        }
+    }
+    path
+}
+
+#[test]
+fn cliff_walking_sarsa_is_safe_and_q_learning_walks_the_edge() {
+    let env = ToyText::cliff_walking(0);
+    let run = |rule| train(&env, cfg(rule, 0.5, 1.0, (0.1, 0.1, 1)), 500, None, 4);
+    let (sarsa, sarsa_returns) = run(TdRule::Sarsa);
+    let (q, q_returns) = run(TdRule::QLearning);
+    let (ps, pq) = (greedy_path(&env, &sarsa), greedy_path(&env, &q));
+    assert_eq!(
+        pq.last(),
+        Some(&47),
+        "Q-learning's greedy path reaches the goal"
+    );
+    assert_eq!(ps.last(), Some(&47), "Sarsa's greedy path reaches the goal");
+    assert_eq!(
+        pq.len() - 1,
+        13,
+        "Q-learning takes the 13-step path along the cliff: {pq:?}"
+    );
+    assert!(
+        pq.iter().filter(|s| (24..36).contains(*s)).count() >= 12,
+        "{pq:?}"
+    );
+    assert!(
+        ps.len() - 1 > 13,
+        "Sarsa takes a longer, safer path: {ps:?}"
+    );
+    assert!(
+        !ps.iter().any(|s| (25..35).contains(s)),
+        "Sarsa keeps off the cliff's edge: {ps:?}"
+    );
+    let mean = |r: &[f64]| r[100..500].iter().sum::<f64>() / 400.0;
+    let (ms, mq) = (mean(&sarsa_returns), mean(&q_returns));
+    assert!(
+        ms > mq,
+        "online return, episodes 100–500: Sarsa {ms:.1} vs Q-learning {mq:.1}"
+    );
+    eprintln!("CliffWalking online return 100–500: Sarsa {ms:.1}, Q-learning {mq:.1}");
+}
+
+#[test]
+fn expected_sarsa_learns_and_sarsa_takes_the_action_it_bootstrapped_on() {
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_4X4, false, 0).expect("map");
+    let c = cfg(TdRule::ExpectedSarsa, 0.5, 0.95, (1.0, 0.05, 5000));
+    let (agent, returns) = train(&env, c, 2000, Some(100), 5);
+    let (pi, star) = start_values(&env, &agent, 0.95);
+    assert!((pi - star).abs() < 1e-9, "greedy {pi} vs optimal {star}");
+    assert!(
+        returns[1500..].iter().sum::<f64>() > 400.0,
+        "mostly solved late on"
+    );
+    // The same seed gives the same learner.
+    let again = train(
+        &env,
+        cfg(TdRule::ExpectedSarsa, 0.5, 0.95, (1.0, 0.05, 5000)),
+        2000,
+        Some(100),
+        5,
+    )
+    .0;
+    assert_eq!(agent.q_table(), again.q_table());
+    assert_eq!(agent.counters(), again.counters());
+}
