@@ -226,10 +226,10 @@ fn shipped_configs_parse() {
                 );
                 assert_eq!(
                     (
-                        v.agent.lr,
-                        v.agent.gamma,
-                        v.agent.buffer_size,
-                        v.agent.eps_decay_frames
+                        v.dqn().expect("dqn").lr,
+                        v.dqn().expect("dqn").gamma,
+                        v.dqn().expect("dqn").buffer_size,
+                        v.dqn().expect("dqn").eps_decay_frames
                     ),
                     (2e-4, 0.97, 10_000, 600)
                 );
@@ -240,6 +240,10 @@ fn shipped_configs_parse() {
                 assert_eq!(v.trials * v.agents, 20);
                 continue;
             }
+            if v.dqn().is_none() {
+                // The tabular configs (Listing 5.1 and the toy-text set) are not thesis tables.
+                continue;
+            }
             // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
             assert_eq!(
                 (v.goal.window, v.goal.bound, v.goal.max_episodes),
@@ -247,14 +251,14 @@ fn shipped_configs_parse() {
             );
             assert_eq!(
                 (
-                    v.agent.lr,
-                    v.agent.gamma,
-                    v.agent.batch_size,
-                    v.agent.buffer_size
+                    v.dqn().expect("dqn").lr,
+                    v.dqn().expect("dqn").gamma,
+                    v.dqn().expect("dqn").batch_size,
+                    v.dqn().expect("dqn").buffer_size
                 ),
                 (1e-3, 0.99, 32, 20_000)
             );
-            assert_eq!(v.agent.eps_decay_frames, 4000);
+            assert_eq!(v.dqn().expect("dqn").eps_decay_frames, 4000);
             assert_eq!(v.env.max_episode_steps, Some(200));
             // About 100 samples per variant, as the thesis design.
             let samples = v.trials * v.agents;

@@ -174,3 +174,76 @@ fn expected_sarsa_learns_and_sarsa_takes_the_action_it_bootstrapped_on() {
     assert_eq!(agent.q_table(), again.q_table());
     assert_eq!(agent.counters(), again.counters());
 }
+
+const TABULAR: &str = r#"
+name = "tab"
+seed = 3
+trials = 4
+algorithm = "q_learning"
+env.id = "FrozenLake-v1"
+env.is_slippery = false
+goal = { window = 10, bound = 0.9, max_episodes = 2000 }
+agent = { alpha = 0.5, gamma = 0.95, eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 3000 }
+"#;
+
+#[test]
+fn tabular_variants_run_through_the_runner_whatever_the_threads() {
+    use maces::experiment::{Experiment, Runner, TrialResult};
+    let exp = Experiment::parse(TABULAR).expect("config");
+    let strip = |r: Vec<TrialResult>| {
+        r.iter()
+            .map(TrialResult::without_timing)
+            .collect::<Vec<_>>()
+    };
+    let one = strip(Runner::new(&exp).threads(1).run().expect("run"));
+    let two = strip(Runner::new(&exp).threads(2).run().expect("run"));
+    assert!(one == two, "thread-count independent");
+    assert!(
+        one.iter().all(|r| r.solved && r.updates == r.steps),
+        "{one:?}"
+    );
+    // The resolved config writes back and parses to itself.
+    let again = Experiment::parse(&exp.to_toml().expect("toml")).expect("parses");
+    assert!(again == exp);
+}
+
+#[test]
+fn tabular_keys_are_checked_like_the_rest() {
+    use maces::experiment::Experiment;
+    let refuse = |text: String, want: &str| {
+        let e = Experiment::parse(&text).expect_err(want);
+        assert!(e.to_string().contains(want), "{want}: {e}");
+    };
+    refuse(TABULAR.replace("alpha = 0.5", "lr = 0.5"), "lr");
+    refuse(TABULAR.replace("alpha = 0.5, ", ""), "agent.alpha");
+    refuse(
+        TABULAR.replace("alpha = 0.5", "alpha = 0.5, step_size = \"inverse_count\""),
+        "agent.alpha",
+    );
+    refuse(TABULAR.replace("alpha = 0.5", "alpha = 1.5"), "agent.alpha");
+    refuse(
+        TABULAR.replace("\"q_learning\"", "\"monte_carlo_tree\""),
+        "algorithm",
+    );
+    refuse(
+        TABULAR
+            .replace("FrozenLake-v1", "CartPole-v0")
+            .replace("env.is_slippery = false\n", ""),
+        "Discrete",
+    );
+    refuse(
+        TABULAR.replace("FrozenLake-v1", "Taxi-v4"),
+        "env.is_slippery",
+    );
+    refuse(
+        TABULAR.replace("env.is_slippery = false", "env.map = [\"SFX\", \"FFG\"]"),
+        "env.map",
+    );
+    refuse(
+        format!("{TABULAR}sharing = {{ method = \"focused\" }}\n"),
+        "sharing.method",
+    );
+    // A custom map is accepted and sized by its cells.
+    let m = TABULAR.replace("env.is_slippery = false", "env.map = [\"SFF\", \"FHG\"]");
+    assert!(Experiment::parse(&m).is_ok());
+}

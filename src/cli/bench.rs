@@ -152,12 +152,15 @@ pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
     use maces::experiment::{agent_seeds, sharing_grid};
     use maces::sharing::{PeerState, Sharer, share_round};
     let v = focused_variant();
+    let Some(dqn) = v.dqn() else {
+        unreachable!("the embedded bench config is a DQN one");
+    };
     let make = |i: usize, fill: bool| {
         let seeds = agent_seeds(1, &v, 0, i);
         let mut env = TimeLimit::new(CartPole::new(seeds.environment), 200);
         let space = env.observation_space();
         let (Ok(mut a), Ok(grid)) = (
-            DqnAgent::new(v.agent.clone(), &space, &env.action_space(), seeds),
+            DqnAgent::new(dqn.clone(), &space, &env.action_space(), seeds),
             sharing_grid(&v.sharing, &space, 2),
         ) else {
             unreachable!("the embedded bench config fits CartPole");
@@ -165,7 +168,7 @@ pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
         a.set_id(i as u8);
         a.keep_grid(grid);
         let mut seed = Some(seeds.environment);
-        while fill && a.replay().len() < v.agent.buffer_size {
+        while fill && a.replay().len() < dqn.buffer_size {
             play_episode(&mut env, &mut a, seed.take(), None);
         }
         (PeerState::new(i as u8, 100 + i as u64), a)

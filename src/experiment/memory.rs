@@ -5,7 +5,7 @@
 //! and the results kept in memory (every episode at the cap), so a run it admits does not
 //! run out for those reasons.
 
-use super::config::Variant;
+use super::config::{AgentConfig, Variant};
 use crate::nn::{Cnn, Network};
 use crate::replay::Replay;
 
@@ -27,7 +27,21 @@ pub struct MemoryEstimate {
 /// Bytes of one agent of `v`: replay at capacity, the occupancy grid, networks and Adam
 /// state (online, target, two moments, gradient), and the batch workspaces.
 fn agent_bytes(v: &Variant) -> u64 {
-    let a = &v.agent;
+    let a = match &v.agent {
+        AgentConfig::Dqn(a) => a,
+        AgentConfig::Tabular(_) => {
+            // A Q table of f64 and a visit count of u32 per (state, action).
+            let opts = v.env.options();
+            let ns = v
+                .env
+                .id
+                .observation_space_with(&opts)
+                .and_then(|s| s.n())
+                .unwrap_or(1);
+            let na = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(1);
+            return (ns * na * 12) as u64;
+        }
+    };
     let shape = v
         .env
         .id
@@ -79,17 +93,20 @@ pub fn estimate(variants: &[&Variant], threads: usize) -> MemoryEstimate {
         .iter()
         .max_by_key(|v| agent_bytes(v))
         .map_or_else(String::new, |v| {
+            let keys = match &v.agent {
+                AgentConfig::Dqn(a) => format!(
+                    "agent.buffer_size = {}, agent.batch_size = {}, network {}, prioritized {}",
+                    a.buffer_size,
+                    a.batch_size,
+                    serde_json::to_string(&a.network).unwrap_or_default(),
+                    a.per.is_some()
+                ),
+                AgentConfig::Tabular(_) => "a Q table".to_string(),
+            };
             format!(
-                "largest agent: variant `{}` (agent.buffer_size = {}, agent.batch_size = {}, network {}, \
-                 prioritized {}); {} trial(s) at once × {} agent(s); {} trials × goal.max_episodes kept as results",
-                v.name,
-                v.agent.buffer_size,
-                v.agent.batch_size,
-                serde_json::to_string(&v.agent.network).unwrap_or_default(),
-                v.agent.per.is_some(),
-                concurrent_trials,
-                agents,
-                trials
+                "largest agent: variant `{}` ({keys}); {} trial(s) at once × {} agent(s); {} trials × \
+                 goal.max_episodes kept as results",
+                v.name, concurrent_trials, agents, trials
             )
         });
     MemoryEstimate {

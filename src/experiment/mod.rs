@@ -12,8 +12,8 @@ mod trial;
 
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::{
-    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
-    ThesisRow, Variant, valid_name,
+    AgentConfig, Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN,
+    MAX_TRIALS, ThesisRow, Variant, valid_name,
 };
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
@@ -21,6 +21,6 @@ pub use observe::{
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
     EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
-    TensorboardOptions, builtin_envs, dqn_learners, run_experiment, run_into_dir,
+    TensorboardOptions, builtin_envs, builtin_learners, run_experiment, run_into_dir,
 };
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

@@ -5,12 +5,12 @@
 //! Invariant: results depend only on (experiment seed, variant, trial, config), never on
 //! the thread count, the observers, or the order in which trials finish.
 
-use super::config::{Experiment, Variant};
+use super::config::{AgentConfig, Experiment, Variant};
 use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
 use super::results::{ResultsDir, ResultsError, TrialResult};
 use super::trial::{TrialSetup, agent_seeds};
-use crate::agent::{AgentSeeds, DqnAgent, Learner};
+use crate::agent::{AgentSeeds, DqnAgent, Learner, TabularAgent};
 use crate::env::{Env, EnvId, Space, TimeLimit};
 use crate::rng::SEED_SCHEME;
 use crate::sharing::InProcessBoard;
@@ -128,23 +128,39 @@ pub type LearnerFactory =
 /// The built-in environments, by `env.id`, in their time limits.
 pub fn builtin_envs() -> EnvFactory {
     Arc::new(|v: &Variant, seed: u64| {
-        v.env
+        let made = v
+            .env
             .id
-            .make(v.env.max_episode_steps, seed)
-            .ok_or_else(|| RunError::NoEnvFactory(v.name.clone()))
+            .make_with(&v.env.options(), v.env.max_episode_steps, seed);
+        match made {
+            Ok(Some(env)) => Ok(env),
+            Ok(None) => Err(RunError::NoEnvFactory(v.name.clone())),
+            Err(e) => Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: e.to_string(),
+            }),
+        }
     })
 }
 
-/// Double DQN learners from each variant's `agent` section.
-pub fn dqn_learners() -> LearnerFactory {
+/// The learners of each variant's `algorithm` and `agent` section: Double DQN or tabular
+/// TD control.
+pub fn builtin_learners() -> LearnerFactory {
     Arc::new(|c: &LearnerContext<'_>| {
-        let a = DqnAgent::new(c.variant.agent.clone(), c.observation, c.actions, c.seeds).map_err(
-            |e| RunError::Learner {
-                variant: c.variant.name.clone(),
-                source: Box::new(e),
-            },
-        )?;
-        Ok(Box::new(a) as Box<dyn Learner>)
+        let fail = |e: crate::agent::AgentError| RunError::Learner {
+            variant: c.variant.name.clone(),
+            source: Box::new(e),
+        };
+        Ok(match &c.variant.agent {
+            AgentConfig::Dqn(d) => {
+                Box::new(DqnAgent::new(d.clone(), c.observation, c.actions, c.seeds).map_err(fail)?)
+                    as Box<dyn Learner>
+            }
+            AgentConfig::Tabular(t) => Box::new(
+                TabularAgent::new(t.clone(), c.observation, c.actions, c.seeds.exploration)
+                    .map_err(fail)?,
+            ),
+        })
     })
 }
 
@@ -195,7 +211,7 @@ impl<'a> Runner<'a> {
             variants: Vec::new(),
             completed: Vec::new(),
             envs: builtin_envs(),
-            learners: dqn_learners(),
+            learners: builtin_learners(),
             observers: Vec::new(),
             max_memory: MemoryBound::Available,
         }
@@ -239,7 +255,7 @@ impl<'a> Runner<'a> {
         });
         self
     }
-    /// Learners other than the DQN of the `agent` section.
+    /// Learners other than the built-in ones of the `agent` section.
     pub fn learner_factory(mut self, make: LearnerFactory) -> Self {
         self.learners = make;
         self

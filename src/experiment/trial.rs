@@ -328,7 +328,7 @@ fn share<B: Board>(
 /// answers, and each requester adds its inbox to its buffer in teacher-index order.
 pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialResult>, RunError> {
     let envs = super::runner::builtin_envs();
-    let learners = super::runner::dqn_learners();
+    let learners = super::runner::builtin_learners();
     TrialSetup {
         exp_seed,
         envs: &envs,

@@ -27,9 +27,18 @@ pub(super) fn apply_preset(table: &mut toml::Table) {
     if !fasterrl {
         return;
     }
-    let Ok(layer) = FASTERRL.parse::<toml::Table>() else {
+    let Ok(mut layer) = FASTERRL.parse::<toml::Table>() else {
         unreachable!("the embedded preset is valid TOML");
     };
+    // A tabular learner has no networks and no prioritized replay: of the agent quirks only
+    // the terminal time limit applies to it.
+    let dqn = table
+        .get("algorithm")
+        .and_then(|a| a.as_str())
+        .is_none_or(|a| a == "dqn");
+    if !dqn && let Some(toml::Value::Table(agent)) = layer.get_mut("agent") {
+        agent.retain(|k, _| k == "timeout_is_terminal");
+    }
     if let Some(toml::Value::Table(agent)) = table.get_mut("agent")
         && agent.get("prioritized") == Some(&toml::Value::Boolean(true))
         && !agent.contains_key("per")

@@ -6,10 +6,11 @@
 use crate::agent::DqnConfig;
 use crate::env::EnvId;
 use crate::sharing::SharingConfig;
-use raw::RawVariant;
+use raw::{RawTabular, RawVariant};
 use resolve::resolve;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use tabular::resolve_tabular;
 
 /// Errors in an experiment file.
 #[derive(Debug, thiserror::Error)]
@@ -120,9 +121,15 @@ pub struct Goal {
 pub struct EnvConfig {
     /// Which environment.
     pub id: EnvId,
-    /// Episode step limit (Gymnasium's default when absent; `None` only for `custom`,
-    /// whose environment ends its own episodes).
+    /// Episode step limit (Gymnasium's default when absent; `None` for `custom`, whose
+    /// environment ends its own episodes, and for CliffWalking, which has none).
     pub max_episode_steps: Option<usize>,
+    /// FrozenLake: slippery ice (default true).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub is_slippery: Option<bool>,
+    /// FrozenLake: a map of `S`, `F`, `H`, `G` rows instead of the id's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<Vec<String>>,
 }
 
 /// One fully resolved variant of an experiment.
@@ -148,12 +155,42 @@ pub struct Variant {
     pub baseline: Option<String>,
     /// The thesis's figures for this variant.
     pub thesis: Option<ThesisRow>,
-    /// Learner.
-    pub agent: DqnConfig,
+    /// Learner: Double DQN, or a tabular TD learner.
+    pub agent: AgentConfig,
     /// Which agents share initial weights.
     pub init_weights: InitWeights,
     /// Experience sharing.
     pub sharing: SharingConfig,
+}
+
+/// The learner of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum AgentConfig {
+    /// Double DQN (`algorithm = "dqn"`, the default).
+    Dqn(DqnConfig),
+    /// Tabular TD control (`algorithm = "q_learning"`, `"sarsa"` or `"expected_sarsa"`).
+    Tabular(crate::agent::TabularConfig),
+}
+
+impl Variant {
+    /// The DQN settings, for a DQN variant.
+    pub fn dqn(&self) -> Option<&DqnConfig> {
+        match &self.agent {
+            AgentConfig::Dqn(d) => Some(d),
+            AgentConfig::Tabular(_) => None,
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The options of the environment (FrozenLake's).
+    pub fn options(&self) -> crate::env::EnvOptions {
+        crate::env::EnvOptions {
+            is_slippery: self.is_slippery,
+            map: self.map.clone(),
+        }
+    }
 }
 
 /// A parsed experiment: a name, a seed and one or more variants.
@@ -329,12 +366,33 @@ impl Experiment {
             layer::apply_preset(&mut merged);
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
-            let raw: RawVariant = serde_path_to_error::deserialize(toml::Value::Table(merged))
-                .map_err(|e| ConfigError::Key {
+            let key_error = |e: serde_path_to_error::Error<toml::de::Error>| ConfigError::Key {
+                variant: vname.clone(),
+                key: e.path().to_string(),
+                message: e.into_inner().message().to_string(),
+            };
+            // The algorithm decides which keys `[agent]` may hold.
+            let algorithm = merged.get("algorithm").and_then(|a| a.as_str());
+            if let Some(a) = algorithm
+                && !ALGORITHMS.contains(&a)
+            {
+                return Err(ConfigError::Range {
                     variant: vname.clone(),
-                    key: e.path().to_string(),
-                    message: e.into_inner().message().to_string(),
-                })?;
+                    key: "algorithm".into(),
+                    value: format!("\"{a}\""),
+                    allowed: format!("one of {}", ALGORITHMS.join(", ")),
+                });
+            }
+            let tabular = algorithm.is_some_and(|a| a != "dqn");
+            if tabular {
+                let raw: RawVariant<RawTabular> =
+                    serde_path_to_error::deserialize(toml::Value::Table(merged))
+                        .map_err(key_error)?;
+                out.push(resolve_tabular(raw, index)?);
+                continue;
+            }
+            let raw: RawVariant =
+                serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(key_error)?;
             if raw.agent.per.is_some() && !raw.agent.prioritized {
                 per_unused.get_or_insert(vname.clone());
             }
@@ -342,7 +400,7 @@ impl Experiment {
         }
         check_baselines(&out)?;
         if let Some(v) = per_unused
-            && out.iter().all(|x| x.agent.per.is_none())
+            && out.iter().all(|x| x.dqn().is_none_or(|d| d.per.is_none()))
         {
             return Err(ConfigError::Range {
                 variant: v,
@@ -363,6 +421,9 @@ impl Experiment {
         self.variants.iter().map(|v| v.trials).sum()
     }
 }
+
+/// The `algorithm` names.
+pub const ALGORITHMS: [&str; 4] = ["dqn", "q_learning", "sarsa", "expected_sarsa"];
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the
 /// 255 bytes most file systems allow for a file name.
@@ -403,6 +464,7 @@ impl Experiment {
 mod layer;
 mod raw;
 mod resolve;
+mod tabular;
 #[cfg(test)]
 mod tests;
 mod write;

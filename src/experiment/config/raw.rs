@@ -8,9 +8,21 @@ use crate::replay::{PriorityRule, WeightNorm};
 use crate::sharing::{ReceivedPriority, ShareMethod};
 use serde::Deserialize;
 
+/// The learner a variant uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum Algorithm {
+    #[default]
+    Dqn,
+    QLearning,
+    Sarsa,
+    ExpectedSarsa,
+}
+
+/// A variant whose `[agent]` section is `A` (DQN's or a tabular learner's keys).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(super) struct RawVariant {
+pub(super) struct RawVariant<A = RawAgent> {
     pub(super) name: String,
     pub(super) description: Option<String>,
     pub(super) trials: u64,
@@ -21,8 +33,24 @@ pub(super) struct RawVariant {
     pub(super) thesis: Option<ThesisRow>,
     pub(super) env: RawEnv,
     pub(super) goal: RawGoal,
-    pub(super) agent: RawAgent,
+    #[serde(default)]
+    pub(super) algorithm: Algorithm,
+    pub(super) agent: A,
     pub(super) sharing: Option<RawSharing>,
+}
+
+/// The `[agent]` keys of a tabular TD learner.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTabular {
+    pub(super) alpha: Option<f64>,
+    pub(super) step_size: Option<crate::agent::StepSize>,
+    pub(super) gamma: f64,
+    pub(super) eps_start: f64,
+    pub(super) eps_final: f64,
+    pub(super) eps_decay_frames: u64,
+    pub(super) initial_q: Option<f64>,
+    pub(super) timeout_is_terminal: Option<bool>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -55,6 +83,8 @@ pub(super) enum BinsSpec {
 pub(super) struct RawEnv {
     pub(super) id: EnvId,
     pub(super) max_episode_steps: Option<u64>,
+    pub(super) is_slippery: Option<bool>,
+    pub(super) map: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -1,19 +1,19 @@
 //! Resolution and validation of one variant, section by section.
 
 use super::raw::*;
-use super::{ConfigError, EnvConfig, Goal, InitWeights, ThesisRow, Variant};
+use super::{AgentConfig, ConfigError, EnvConfig, Goal, InitWeights, ThesisRow, Variant};
 use crate::agent::{DqnConfig, TargetUpdate};
 use crate::discretize::thesis_tile_offsets;
 use crate::nn::Network;
 use crate::replay::{PerConfig, PriorityRule, WeightNorm};
 use crate::sharing::{ReceivedPriority, SharingConfig};
 
-struct Check<'a> {
-    variant: &'a str,
+pub(super) struct Check<'a> {
+    pub(super) variant: &'a str,
 }
 
 impl Check<'_> {
-    fn ensure(
+    pub(super) fn ensure(
         &self,
         ok: bool,
         key: &str,
@@ -34,7 +34,7 @@ impl Check<'_> {
 }
 
 /// A value as the config file spells it (`"nature_cnn"`, not `NatureCnn`).
-fn spelled<T: serde::Serialize>(x: &T) -> String {
+pub(super) fn spelled<T: serde::Serialize>(x: &T) -> String {
     match toml::Value::try_from(x) {
         Ok(toml::Value::String(s)) => format!("\"{s}\""),
         Ok(v) => v.to_string(),
@@ -43,7 +43,7 @@ fn spelled<T: serde::Serialize>(x: &T) -> String {
 }
 
 /// The thesis's figures must be finite and ≥ 0 (they are counts and episode numbers).
-fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> {
+pub(super) fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> {
     let figures = [
         ("thesis.mean", t.mean),
         ("thesis.std", t.std),
@@ -68,6 +68,12 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
     let goal = resolve_goal(&c, &raw.goal)?;
     let env = resolve_env(&c, &raw.env)?;
     let agent = resolve_agent(&c, &raw.agent)?;
+    c.ensure(
+        raw.algorithm == Algorithm::Dqn,
+        "algorithm",
+        "(not dqn)",
+        "dqn with these agent keys",
+    )?;
     let (dim, image) = grid_shape(&c, raw.env.id, &agent)?;
     let sharing = match &raw.sharing {
         None => SharingConfig::none(),
@@ -86,12 +92,15 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         env,
         goal,
         init_weights: raw.agent.init_weights.unwrap_or(InitWeights::Independent),
-        agent,
+        agent: AgentConfig::Dqn(agent),
     })
 }
 
 /// `trials` and `agents`.
-fn resolve_counts(c: &Check, raw: &RawVariant) -> Result<(usize, usize), ConfigError> {
+pub(super) fn resolve_counts<A>(
+    c: &Check,
+    raw: &RawVariant<A>,
+) -> Result<(usize, usize), ConfigError> {
     c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
     c.ensure(
         raw.trials <= super::MAX_TRIALS,
@@ -110,7 +119,7 @@ fn resolve_counts(c: &Check, raw: &RawVariant) -> Result<(usize, usize), ConfigE
 }
 
 /// The `[goal]` section.
-fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
+pub(super) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
     c.ensure(g.window >= 1, "goal.window", g.window, "an integer ≥ 1")?;
     c.ensure(
         g.max_episodes >= 1,
@@ -138,16 +147,39 @@ fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
 }
 
 /// The `[env]` section.
-fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigError> {
+pub(super) fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigError> {
     let max_steps = e
         .max_episode_steps
         .or(e.id.default_max_steps().map(|m| m as u64));
     if let Some(m) = max_steps {
         c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
     }
+    if !e.id.is_frozen_lake() {
+        c.ensure(
+            e.is_slippery.is_none(),
+            "env.is_slippery",
+            "(given)",
+            "only for FrozenLake",
+        )?;
+        c.ensure(e.map.is_none(), "env.map", "(given)", "only for FrozenLake")?;
+    }
+    let opts = crate::env::EnvOptions {
+        is_slippery: e.is_slippery,
+        map: e.map.clone(),
+    };
+    if let Err(err) = e.id.check_options(&opts) {
+        c.ensure(
+            false,
+            "env.map",
+            format!("{:?}", e.map.as_deref().unwrap_or(&[])),
+            &err.to_string(),
+        )?;
+    }
     Ok(EnvConfig {
         id: e.id,
         max_episode_steps: max_steps.map(|m| m as usize),
+        is_slippery: e.is_slippery,
+        map: e.map.clone(),
     })
 }
 

@@ -61,11 +61,14 @@ fn base_resolves_with_defaults() {
     let v = &e.variants[0];
     assert_eq!(v.name, "default");
     assert_eq!(v.env.max_episode_steps, Some(200));
-    assert_eq!(v.agent.target_update, TargetUpdate::Soft { tau: 0.005 });
+    assert_eq!(
+        v.dqn().expect("dqn").target_update,
+        TargetUpdate::Soft { tau: 0.005 }
+    );
     assert!(
-        !v.agent.timeout_is_terminal
+        !v.dqn().expect("dqn").timeout_is_terminal
             && v.init_weights == InitWeights::Independent
-            && v.agent.double
+            && v.dqn().expect("dqn").double
     );
     assert_eq!((v.agents, v.sharing.method), (1, ShareMethod::None));
 }
@@ -78,12 +81,14 @@ fn compat_preset_sets_quirks_and_explicit_keys_win() {
     ))
     .unwrap();
     let a = &e.variants[0];
-    assert!(a.agent.timeout_is_terminal && a.init_weights == InitWeights::SameEverywhere);
-    let per = a.agent.per.as_ref().unwrap();
+    assert!(
+        a.dqn().expect("dqn").timeout_is_terminal && a.init_weights == InitWeights::SameEverywhere
+    );
+    let per = a.dqn().expect("dqn").per.as_ref().unwrap();
     assert_eq!(per.priority, PriorityRule::WeightedSquaredTd);
     assert!(!per.beta_cap);
     assert_eq!(per.weight_norm, WeightNorm::BatchMax);
-    assert!(!e.variants[1].agent.timeout_is_terminal);
+    assert!(!e.variants[1].dqn().expect("dqn").timeout_is_terminal);
     assert_eq!(e.variants[1].index, 1);
 }
 
@@ -131,7 +136,7 @@ fn hidden_sizes_belong_to_the_mlp_only() {
         .replace("CartPole-v0", "FindTheGoal")
         .replace("hidden = [16, 8]", "network = \"small_cnn\"");
     let e = Experiment::parse(&cnn).unwrap();
-    assert_eq!(e.variants[0].agent.network, Network::SmallCnn);
+    assert_eq!(e.variants[0].dqn().expect("dqn").network, Network::SmallCnn);
     let m = match Experiment::parse(&cnn.replace("[agent]", "[agent]\nhidden = [512]")) {
         Ok(_) => panic!("hidden sizes accepted for a CNN"),
         Err(e) => e.to_string(),

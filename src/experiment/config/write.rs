@@ -2,8 +2,9 @@
 //!
 //! Invariant: `Experiment::parse(&exp.to_toml()?)` gives `exp` back.
 
-use super::{Experiment, Variant};
+use super::{AgentConfig, Experiment, Variant};
 use crate::agent::TargetUpdate;
+use crate::agent::{StepSize, TabularConfig};
 use crate::nn::Network;
 use crate::sharing::SharingConfig;
 use serde::Serialize;
@@ -54,12 +55,24 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     if let Some(m) = v.env.max_episode_steps {
         env.insert("max_episode_steps".into(), int(m));
     }
+    if let Some(s) = v.env.is_slippery {
+        env.insert("is_slippery".into(), Value::Boolean(s));
+    }
+    if let Some(m) = &v.env.map {
+        env.insert(
+            "map".into(),
+            Value::Array(m.iter().map(|r| Value::String(r.clone())).collect()),
+        );
+    }
     t.insert("env".into(), Value::Table(env));
     let mut goal = Table::new();
     goal.insert("window".into(), int(v.goal.window));
     goal.insert("bound".into(), Value::Float(v.goal.bound));
     goal.insert("max_episodes".into(), int(v.goal.max_episodes));
     t.insert("goal".into(), Value::Table(goal));
+    if let AgentConfig::Tabular(c) = &v.agent {
+        t.insert("algorithm".into(), val(&c.rule)?);
+    }
     t.insert("agent".into(), Value::Table(agent_table(v)?));
     if v.sharing != SharingConfig::none() {
         t.insert("sharing".into(), Value::Table(sharing_table(&v.sharing)?));
@@ -68,7 +81,10 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
 }
 
 fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
-    let a = &v.agent;
+    let a = match &v.agent {
+        AgentConfig::Dqn(a) => a,
+        AgentConfig::Tabular(c) => return tabular_table(c),
+    };
     let mut t = Table::new();
     t.insert("network".into(), val(&a.network)?);
     if a.network == Network::Mlp {
@@ -116,6 +132,24 @@ fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         per.insert("weight_norm".into(), val(&p.weight_norm)?);
         t.insert("per".into(), Value::Table(per));
     }
+    Ok(t)
+}
+
+fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = Table::new();
+    t.insert("step_size".into(), val(&c.step_size)?);
+    if c.step_size == StepSize::Constant {
+        t.insert("alpha".into(), Value::Float(c.alpha));
+    }
+    t.insert("gamma".into(), Value::Float(c.gamma));
+    t.insert("eps_start".into(), Value::Float(c.eps_start));
+    t.insert("eps_final".into(), Value::Float(c.eps_final));
+    t.insert("eps_decay_frames".into(), int(c.eps_decay_frames));
+    t.insert("initial_q".into(), Value::Float(c.initial_q));
+    t.insert(
+        "timeout_is_terminal".into(),
+        Value::Boolean(c.timeout_is_terminal),
+    );
     Ok(t)
 }
 

@@ -1,0 +1,142 @@
+//! Resolution and validation of a variant with a tabular TD learner.
+
+use super::raw::{Algorithm, RawTabular, RawVariant};
+use super::resolve::{Check, check_thesis, resolve_counts, resolve_env, resolve_goal, spelled};
+use super::{AgentConfig, ConfigError, InitWeights, Variant};
+use crate::agent::{StepSize, TabularConfig, TdRule};
+use crate::sharing::SharingConfig;
+
+/// A variant with a tabular TD learner.
+pub(super) fn resolve_tabular(
+    raw: RawVariant<RawTabular>,
+    index: usize,
+) -> Result<Variant, ConfigError> {
+    let c = Check { variant: &raw.name };
+    let (trials, agents) = resolve_counts(&c, &raw)?;
+    if let Some(t) = &raw.thesis {
+        check_thesis(&c, t)?;
+    }
+    let goal = resolve_goal(&c, &raw.goal)?;
+    let env = resolve_env(&c, &raw.env)?;
+    let rule = match raw.algorithm {
+        Algorithm::QLearning => TdRule::QLearning,
+        Algorithm::Sarsa => TdRule::Sarsa,
+        _ => TdRule::ExpectedSarsa,
+    };
+    let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
+    for space in [
+        env.id.observation_space_with(&env.options()),
+        env.id.action_space(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        c.ensure(
+            space.n().is_some(),
+            "env.id",
+            spelled(&env.id),
+            "an environment with Discrete observations and actions for a tabular learner \
+             (FrozenLake, Taxi, CliffWalking, or custom)",
+        )?;
+    }
+    // MACES sharing needs a replay buffer; the tabular learners have none yet.
+    c.ensure(
+        raw.sharing
+            .as_ref()
+            .is_none_or(|s| s.method == crate::sharing::ShareMethod::None),
+        "sharing.method",
+        raw.sharing
+            .as_ref()
+            .map_or(String::new(), |s| spelled(&s.method)),
+        "\"none\" for tabular learners (sharing works with DQN)",
+    )?;
+    Ok(Variant {
+        name: raw.name.clone(),
+        agents,
+        baseline: raw.baseline.clone(),
+        thesis: raw.thesis.clone(),
+        sharing: SharingConfig::none(),
+        index,
+        description: raw.description.clone(),
+        trials,
+        compat: raw.compat,
+        env,
+        goal,
+        init_weights: InitWeights::Independent,
+        agent: AgentConfig::Tabular(agent),
+    })
+}
+
+/// The `[agent]` section of a tabular learner.
+fn resolve_tabular_agent(
+    c: &Check,
+    a: &RawTabular,
+    rule: TdRule,
+) -> Result<TabularConfig, ConfigError> {
+    let step_size = a.step_size.unwrap_or(StepSize::Constant);
+    let alpha = match (step_size, a.alpha) {
+        (StepSize::Constant, Some(x)) => {
+            c.ensure(x > 0.0 && x <= 1.0, "agent.alpha", x, "a number in (0, 1]")?;
+            x
+        }
+        (StepSize::Constant, None) => {
+            return Err(ConfigError::Key {
+                variant: c.variant.to_string(),
+                key: "agent.alpha".into(),
+                message: "missing: the step size, required with step_size = \"constant\"".into(),
+            });
+        }
+        (StepSize::InverseCount, Some(x)) => {
+            c.ensure(
+                false,
+                "agent.alpha",
+                x,
+                "absent with step_size = \"inverse_count\" (α is 1/N)",
+            )?;
+            x
+        }
+        (StepSize::InverseCount, None) => 0.0,
+    };
+    c.ensure(
+        (0.0..=1.0).contains(&a.gamma),
+        "agent.gamma",
+        a.gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_start),
+        "agent.eps_start",
+        a.eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=a.eps_start).contains(&a.eps_final),
+        "agent.eps_final",
+        a.eps_final,
+        &format!("a number in [0, agent.eps_start ({})]", a.eps_start),
+    )?;
+    c.ensure(
+        a.eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        a.eps_decay_frames,
+        "an integer ≥ 1",
+    )?;
+    let initial_q = a.initial_q.unwrap_or(0.0);
+    c.ensure(
+        initial_q.is_finite(),
+        "agent.initial_q",
+        initial_q,
+        "a finite number",
+    )?;
+    Ok(TabularConfig {
+        rule,
+        alpha,
+        step_size,
+        gamma: a.gamma,
+        eps_start: a.eps_start,
+        eps_final: a.eps_final,
+        eps_decay_frames: a.eps_decay_frames,
+        initial_q,
+        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
+    })
+}
