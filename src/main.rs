@@ -84,6 +84,8 @@ enum BenchPart {
     FocusedRound,
     /// Find the Goal frames per second.
     Render,
+    /// Tabular Q-learning agent steps per second on FrozenLake 8×8.
+    Tabular,
     /// Small CNN update, with the PyTorch peer.
     CnnSmall,
     /// Nature CNN update, with the PyTorch peer.
@@ -411,6 +413,18 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             "{:.3} µs/step",
             bench::bench_dqn(part == BenchPart::DqnPer, 5_000, 2_000 * scale, 25)
         ),
+        BenchPart::Tabular => {
+            let ours = bench::bench_tabular(1_000_000 * scale, 5);
+            print!("{ours:.0} agent steps/s");
+            match (no_peer, bench::bench_peer_tabular(20_000 * scale)) {
+                (true, _) => println!(),
+                (false, Ok(p)) => println!(
+                    "; Python + Gymnasium {p:.0} steps/s; ratio {:.0}×",
+                    ours / p
+                ),
+                (false, Err(e)) => println!("; Python peer not run: {e}"),
+            }
+        }
         BenchPart::Render => println!(
             "{:.0} frames/s",
             bench::bench_render(20_000 * scale as usize, 5)

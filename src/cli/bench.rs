@@ -31,6 +31,10 @@ pub struct BenchReport {
     pub focused_round_cold_us: f64,
     /// Share of a two-agent Focused ES trial's wall time spent in sharing stages.
     pub sharing_share_of_trial: f64,
+    /// Tabular Q-learning agent steps per second on FrozenLake 8×8 (one thread).
+    pub tabular_steps_per_s: f64,
+    /// The same loop in Python with Gymnasium, when it could be run.
+    pub peer_tabular_steps_per_s: Option<f64>,
     /// Find the Goal frames rendered per second, one thread.
     pub render_fps: f64,
     /// ms per Double-DQN update of the Nature CNN at batch 128, one thread.
@@ -209,6 +213,54 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
     share / wall
 }
 
+/// Agent steps per second of tabular Q-learning on slippery FrozenLake 8×8 with its
+/// 200-step limit, one thread, learning every step (median of blocks after a warm-up).
+pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
+    use maces::agent::{StepSize, TabularAgent, TabularConfig, TdRule};
+    use maces::env::{FROZEN_LAKE_8X8, ToyText};
+    let Ok(lake) = ToyText::frozen_lake(&FROZEN_LAKE_8X8, true, 1) else {
+        unreachable!("the 8×8 map is valid");
+    };
+    let mut env = TimeLimit::new(lake, 200);
+    let cfg = TabularConfig {
+        rule: TdRule::QLearning,
+        alpha: 0.1,
+        step_size: StepSize::Constant,
+        gamma: 0.99,
+        eps_start: 1.0,
+        eps_final: 0.05,
+        eps_decay_frames: 100_000,
+        initial_q: 0.0,
+        timeout_is_terminal: false,
+    };
+    let Ok(mut agent) = TabularAgent::new(cfg, &env.observation_space(), &env.action_space(), 2)
+    else {
+        unreachable!("FrozenLake is discrete");
+    };
+    let mut obs = [0.0f32];
+    obs.copy_from_slice(env.reset(Some(1)));
+    let mut run = |n: u64| {
+        for _ in 0..n {
+            let s = env.step(agent.act(&obs));
+            agent.observe(&obs, &s);
+            let done = s.done();
+            obs.copy_from_slice(s.obs);
+            if black_box(done) {
+                agent.end_episode();
+                obs.copy_from_slice(env.reset(None));
+            }
+        }
+    };
+    run(steps / 10);
+    let mut rates = Vec::new();
+    for _ in 0..blocks {
+        let t = Instant::now();
+        run(steps);
+        rates.push(steps as f64 / t.elapsed().as_secs_f64());
+    }
+    quantile(&rates, 0.5)
+}
+
 /// Find the Goal frames rendered per second, one thread (median of blocks).
 pub fn bench_render(frames: usize, blocks: usize) -> f64 {
     use maces::env::{Env, FindTheGoal, FindTheGoalConfig};
@@ -382,6 +434,14 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
     )
 }
 
+/// Runs `scripts/peer_tabular_qlearning.py` (Python + Gymnasium Q-learning on FrozenLake
+/// 8×8), if a Python with gymnasium is found: its agent steps per second.
+pub fn bench_peer_tabular(steps: u64) -> Result<f64, String> {
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_tabular_qlearning.py");
+    run_peer(&script, &["--steps", &steps.to_string()], "steps_per_s")
+}
+
 /// Runs every benchmark; `quick` shortens them (for smoke tests), `peer` runs PyTorch too.
 pub fn run(quick: bool, peer: bool) -> BenchReport {
     let (cp_steps, cp_blocks, warm, block, blocks, peer_steps) = if quick {
@@ -396,6 +456,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
+    let tabular_steps_per_s = bench_tabular(if quick { 200_000 } else { 5_000_000 }, 5);
+    let peer_tabular_steps_per_s = peer
+        .then(|| bench_peer_tabular(if quick { 20_000 } else { 200_000 }).ok())
+        .flatten();
     let cnn_reps = if quick { 1 } else { 3 };
     let (cnn_nature_ms, peer_cnn_nature_ms) = if peer {
         let (ours, theirs, _) = compare_cnn_update(true, 1, cnn_reps);
@@ -423,6 +487,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         focused_round_us,
         focused_round_cold_us,
         render_fps,
+        tabular_steps_per_s,
+        peer_tabular_steps_per_s,
         cnn_nature_ms,
         peer_cnn_nature_ms,
         sharing_share_of_trial,
@@ -484,6 +550,18 @@ impl BenchReport {
             format!("{:.0}", self.render_fps),
             "goal ≥ 20000",
         );
+        row(
+            "tabular Q-learning steps/s, FrozenLake 8×8",
+            format!("{:.1} M", self.tabular_steps_per_s / 1e6),
+            "goal ≥ 20 M",
+        );
+        if let Some(p) = self.peer_tabular_steps_per_s {
+            row(
+                "  Python + Gymnasium, same loop, steps/s",
+                format!("{:.0}", p),
+                &format!("ratio {:.0}×", self.tabular_steps_per_s / p),
+            );
+        }
         row(
             "Nature CNN DDQN update, batch 128, ms",
             format!("{:.1}", self.cnn_nature_ms),
