@@ -16,6 +16,7 @@ fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularCon
         eps_decay_frames: eps.2,
         initial_q: 0.0,
         timeout_is_terminal: false,
+        n: 1,
     }
 }
 
@@ -243,7 +244,81 @@ fn tabular_keys_are_checked_like_the_rest() {
         format!("{TABULAR}sharing = {{ method = \"focused\" }}\n"),
         "sharing.method",
     );
+    refuse(
+        TABULAR.replace("alpha = 0.5", "alpha = 0.5, n = 3"),
+        "agent.n",
+    );
+    let tree = TABULAR.replace("\"q_learning\"", "\"tree_backup\"");
+    refuse(tree.clone(), "agent.n");
+    refuse(tree.replace("alpha = 0.5", "alpha = 0.5, n = 0"), "agent.n");
+    assert!(Experiment::parse(&tree.replace("alpha = 0.5", "alpha = 0.5, n = 3")).is_ok());
     // A custom map is accepted and sized by its cells.
     let m = TABULAR.replace("env.is_slippery = false", "env.map = [\"SFF\", \"FHG\"]");
     assert!(Experiment::parse(&m).is_ok());
+}
+
+#[test]
+fn one_step_n_step_rules_equal_their_one_step_learners_bit_for_bit() {
+    let env = ToyText::frozen_lake(&maces::env::FROZEN_LAKE_8X8, true, 0).expect("map");
+    for (n_step, one_step) in [
+        (TdRule::NStepSarsa, TdRule::Sarsa),
+        (TdRule::TreeBackup, TdRule::QLearning),
+    ] {
+        let c = |rule| cfg(rule, 0.2, 0.97, (1.0, 0.05, 20_000));
+        let (a, ra) = train(&env, c(n_step), 400, Some(200), 6);
+        let (b, rb) = train(&env, c(one_step), 400, Some(200), 6);
+        assert_eq!(
+            ra, rb,
+            "{n_step:?} n = 1: the same episodes as {one_step:?}"
+        );
+        assert_eq!(
+            a.q_table(),
+            b.q_table(),
+            "{n_step:?} n = 1: the same Q table"
+        );
+        assert_eq!(a.counters(), b.counters());
+    }
+}
+
+#[test]
+fn n_step_targets_are_gamma_n_discounted_sums_on_a_chain() {
+    use maces::env::{Action, Space, Step};
+    // A chain 0 → 1 → 2 → 3 → 4 (terminal) with rewards 1, 2, 3, 4, one action, every Q
+    // starting at 10, α = 1 (Q becomes the target), γ = 0.5, n = 2.
+    for rule in [TdRule::NStepSarsa, TdRule::TreeBackup] {
+        let mut c = cfg(rule, 1.0, 0.5, (0.0, 0.0, 1));
+        c.initial_q = 10.0;
+        c.n = 2;
+        let mut a =
+            TabularAgent::new(c, &Space::Discrete(5), &Space::Discrete(1), 0).expect("spaces");
+        let mut after = Vec::new();
+        for s in 0..4usize {
+            let obs = [s as f32];
+            assert_eq!(a.act(&obs), Action::Discrete(0));
+            let next = [(s + 1) as f32];
+            a.observe(
+                &obs,
+                &Step {
+                    obs: &next,
+                    reward: (s + 1) as f64,
+                    terminated: s == 3,
+                    truncated: false,
+                },
+            );
+            after.push(a.q_table()[..4].to_vec());
+        }
+        // t = 0: nothing yet (the window holds one step of two).
+        assert_eq!(after[0], vec![10.0; 4], "{rule:?}");
+        // t = 1: Q(0) = r1 + γ r2 + γ² Q(2) = 1 + 0.5·2 + 0.25·10.
+        assert_eq!(after[1][0], 1.0 + 0.5 * 2.0 + 0.25 * 10.0, "{rule:?}");
+        // t = 2: Q(1) = r2 + γ r3 + γ² Q(3) = 2 + 0.5·3 + 0.25·10.
+        assert_eq!(after[2][1], 2.0 + 0.5 * 3.0 + 0.25 * 10.0, "{rule:?}");
+        // t = 3, terminal: Q(2) = r3 + γ r4 and Q(3) = r4, nothing bootstrapped.
+        assert_eq!(
+            (after[3][2], after[3][3]),
+            (3.0 + 0.5 * 4.0, 4.0),
+            "{rule:?}"
+        );
+        assert_eq!(a.counters().updates, 4);
+    }
 }

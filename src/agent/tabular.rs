@@ -22,6 +22,11 @@ pub enum TdRule {
     Sarsa,
     /// r + γ Σ_a π(a|s′) Q(s′, a) under the ε-greedy policy.
     ExpectedSarsa,
+    /// n-step Sarsa (§7.2): Σ_{i<n} γ^i r_{t+i+1} + γⁿ Q(s_{t+n}, a_{t+n}); n = 1 is Sarsa.
+    NStepSarsa,
+    /// n-step tree backup (§7.5) toward the greedy policy, off-policy without importance
+    /// sampling; n = 1 is Q-learning.
+    TreeBackup,
 }
 
 /// How the step size α is chosen.
@@ -55,6 +60,13 @@ pub struct TabularConfig {
     pub initial_q: f64,
     /// Treat time-limit truncation as terminal (no bootstrap).
     pub timeout_is_terminal: bool,
+    /// Steps of the n-step rules (1 for the one-step ones).
+    #[serde(default = "one")]
+    pub n: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// A tabular TD learner over `Discrete` observations and actions.
@@ -70,6 +82,8 @@ pub struct TabularAgent {
     action: usize,
     /// Sarsa: the action already chosen for the next state.
     pending: Option<usize>,
+    /// n-step rules: the last (state, action, reward) not yet updated, oldest first.
+    window: std::collections::VecDeque<(usize, usize, f64)>,
     last_td: f64,
 }
 
@@ -101,6 +115,7 @@ impl TabularAgent {
             updates: 0,
             action: 0,
             pending: None,
+            window: std::collections::VecDeque::new(),
             last_td: 0.0,
         })
     }
@@ -151,6 +166,96 @@ impl TabularAgent {
             self.greedy(s)
         }
     }
+    /// The first greedy action of `s` (the deterministic target policy of tree backup).
+    fn first_greedy(&self, s: usize) -> usize {
+        let row = self.row(s);
+        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        row.iter().position(|x| *x == m).unwrap_or(0)
+    }
+
+    /// Moves Q(s, a) toward `target`, with the configured step size.
+    fn update(&mut self, s: usize, a: usize, target: f64) {
+        let i = s * self.n_actions + a;
+        self.visits[i] = self.visits[i].saturating_add(1);
+        let alpha = match self.cfg.step_size {
+            StepSize::Constant => self.cfg.alpha,
+            StepSize::InverseCount => 1.0 / f64::from(self.visits[i]),
+        };
+        self.last_td = target - self.q[i];
+        self.q[i] += alpha * self.last_td;
+        self.updates += 1;
+    }
+
+    /// The n-step return of the oldest step in the window, bootstrapping on `boot` (the
+    /// value at the state after the window's last step, `None` when it is terminal).
+    fn window_return(&self, boot: Option<f64>) -> f64 {
+        let gamma = self.cfg.gamma;
+        match self.cfg.rule {
+            TdRule::TreeBackup => {
+                let last = self.window.len() - 1;
+                let mut g = match boot {
+                    Some(b) => self.window[last].2 + gamma * b,
+                    None => self.window[last].2,
+                };
+                for j in (1..=last).rev() {
+                    let (sk, ak, _) = self.window[j];
+                    let rk = self.window[j - 1].2;
+                    // π is greedy: the trace follows a_k only where it is the greedy action.
+                    g = if ak == self.first_greedy(sk) {
+                        rk + gamma * g
+                    } else {
+                        rk + gamma
+                            * self
+                                .row(sk)
+                                .iter()
+                                .copied()
+                                .fold(f64::NEG_INFINITY, f64::max)
+                    };
+                }
+                g
+            }
+            _ => {
+                let (mut g, mut power) = (0.0, 1.0);
+                for (_, _, r) in &self.window {
+                    g += power * r;
+                    power *= gamma;
+                }
+                match boot {
+                    Some(b) => g + power * b,
+                    None => g,
+                }
+            }
+        }
+    }
+
+    /// One step of the n-step rules: update the oldest step once the window is full, and
+    /// every step left at the end of an episode.
+    fn observe_n_step(&mut self, s: usize, s2: usize, step: &Step<'_>) {
+        self.window.push_back((s, self.action, step.reward));
+        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+        let boot = (!terminal).then(|| match self.cfg.rule {
+            TdRule::TreeBackup => self
+                .row(s2)
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max),
+            _ => {
+                let a2 = self.behave(s2, self.frame + 1);
+                if !step.done() {
+                    self.pending = Some(a2);
+                }
+                self.row(s2)[a2]
+            }
+        });
+        while self.window.len() >= self.cfg.n.max(1) || (step.done() && !self.window.is_empty()) {
+            let g = self.window_return(boot);
+            if let Some((s0, a0, _)) = self.window.pop_front() {
+                self.update(s0, a0, g);
+            }
+        }
+        self.frame += 1;
+    }
+
     /// v(s′) of the configured rule, choosing Sarsa's next action when it is needed.
     fn next_value(&mut self, s2: usize, episode_goes_on: bool) -> f64 {
         let t = self.frame + 1;
@@ -167,7 +272,7 @@ impl TabularAgent {
                 }
                 self.row(s2)[a2]
             }
-            TdRule::ExpectedSarsa => {
+            TdRule::ExpectedSarsa | TdRule::NStepSarsa | TdRule::TreeBackup => {
                 let eps = self.epsilon_at(t);
                 let row = self.row(s2);
                 let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -200,25 +305,22 @@ impl Learner for TabularAgent {
     }
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
         let (s, a, s2) = (state_of(obs), self.action, state_of(step.obs));
+        if matches!(self.cfg.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
+            self.observe_n_step(s, s2, step);
+            return;
+        }
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
         let target = if terminal {
             step.reward
         } else {
             step.reward + self.cfg.gamma * self.next_value(s2, !step.done())
         };
-        let i = s * self.n_actions + a;
-        self.visits[i] = self.visits[i].saturating_add(1);
-        let alpha = match self.cfg.step_size {
-            StepSize::Constant => self.cfg.alpha,
-            StepSize::InverseCount => 1.0 / f64::from(self.visits[i]),
-        };
-        self.last_td = target - self.q[i];
-        self.q[i] += alpha * self.last_td;
-        self.updates += 1;
+        self.update(s, a, target);
         self.frame += 1;
     }
     fn end_episode(&mut self) {
         self.pending = None;
+        self.window.clear();
     }
     fn counters(&self) -> Counters {
         Counters {
@@ -249,6 +351,7 @@ mod tests {
             eps_decay_frames: 1,
             initial_q: 0.0,
             timeout_is_terminal: false,
+            n: 1,
         }
     }
 
@@ -327,5 +430,36 @@ mod tests {
             .map(|e| e.to_string().contains("Discrete")),
             Some(true)
         );
+    }
+
+    #[test]
+    fn tree_backup_cuts_the_trace_at_a_non_greedy_action() {
+        let mut c = cfg(StepSize::Constant);
+        c.rule = TdRule::TreeBackup;
+        c.alpha = 1.0;
+        c.gamma = 0.5;
+        c.n = 2;
+        let mut a =
+            TabularAgent::new(c, &Space::Discrete(3), &Space::Discrete(2), 0).expect("spaces");
+        a.q[2..4].copy_from_slice(&[5.0, 1.0]); // Q(1, ·): action 0 is greedy
+        a.q[4..6].copy_from_slice(&[7.0, 7.0]);
+        a.action = 0;
+        a.observe(&[0.0], &step(&[1.0], 1.0, false));
+        a.action = 1; // not the greedy action of state 1
+        a.observe(&[1.0], &step(&[2.0], 2.0, false));
+        assert_eq!(
+            a.q_table()[0],
+            1.0 + 0.5 * 5.0,
+            "the trace stops at the non-greedy action"
+        );
+        let mut b = TabularAgent::new(a.cfg.clone(), &Space::Discrete(3), &Space::Discrete(2), 0)
+            .expect("spaces");
+        b.q[2..4].copy_from_slice(&[5.0, 1.0]);
+        b.q[4..6].copy_from_slice(&[7.0, 7.0]);
+        b.action = 0;
+        b.observe(&[0.0], &step(&[1.0], 1.0, false));
+        b.action = 0; // the greedy one: the trace goes on
+        b.observe(&[1.0], &step(&[2.0], 2.0, false));
+        assert_eq!(b.q_table()[0], 1.0 + 0.5 * (2.0 + 0.5 * 7.0));
     }
 }

@@ -232,6 +232,7 @@ pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
         eps_decay_frames: 100_000,
         initial_q: 0.0,
         timeout_is_terminal: false,
+        n: 1,
     };
     let Ok(mut agent) = TabularAgent::new(cfg, &env.observation_space(), &env.action_space(), 2)
     else {

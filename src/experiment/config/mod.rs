@@ -423,7 +423,14 @@ impl Experiment {
 }
 
 /// The `algorithm` names.
-pub const ALGORITHMS: [&str; 4] = ["dqn", "q_learning", "sarsa", "expected_sarsa"];
+pub const ALGORITHMS: [&str; 6] = [
+    "dqn",
+    "q_learning",
+    "sarsa",
+    "expected_sarsa",
+    "n_step_sarsa",
+    "tree_backup",
+];
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the
 /// 255 bytes most file systems allow for a file name.

@@ -17,6 +17,8 @@ pub(super) enum Algorithm {
     QLearning,
     Sarsa,
     ExpectedSarsa,
+    NStepSarsa,
+    TreeBackup,
 }
 
 /// A variant whose `[agent]` section is `A` (DQN's or a tabular learner's keys).
@@ -51,6 +53,7 @@ pub(super) struct RawTabular {
     pub(super) eps_decay_frames: u64,
     pub(super) initial_q: Option<f64>,
     pub(super) timeout_is_terminal: Option<bool>,
+    pub(super) n: Option<u64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

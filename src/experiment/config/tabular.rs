@@ -21,6 +21,8 @@ pub(super) fn resolve_tabular(
     let rule = match raw.algorithm {
         Algorithm::QLearning => TdRule::QLearning,
         Algorithm::Sarsa => TdRule::Sarsa,
+        Algorithm::NStepSarsa => TdRule::NStepSarsa,
+        Algorithm::TreeBackup => TdRule::TreeBackup,
         _ => TdRule::ExpectedSarsa,
     };
     let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
@@ -128,7 +130,37 @@ fn resolve_tabular_agent(
         initial_q,
         "a finite number",
     )?;
+    let n_step = matches!(rule, TdRule::NStepSarsa | TdRule::TreeBackup);
+    let n = match (n_step, a.n) {
+        (true, Some(n)) => {
+            c.ensure(
+                (1..=1000).contains(&n),
+                "agent.n",
+                n,
+                "an integer in 1..=1000",
+            )?;
+            n as usize
+        }
+        (true, None) => {
+            return Err(ConfigError::Key {
+                variant: c.variant.to_string(),
+                key: "agent.n".into(),
+                message: "missing: the number of steps of n_step_sarsa and tree_backup".into(),
+            });
+        }
+        (false, Some(n)) => {
+            c.ensure(
+                false,
+                "agent.n",
+                n,
+                "only with algorithm = \"n_step_sarsa\" or \"tree_backup\"",
+            )?;
+            1
+        }
+        (false, None) => 1,
+    };
     Ok(TabularConfig {
+        n,
         rule,
         alpha,
         step_size,

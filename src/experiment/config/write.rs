@@ -4,7 +4,7 @@
 
 use super::{AgentConfig, Experiment, Variant};
 use crate::agent::TargetUpdate;
-use crate::agent::{StepSize, TabularConfig};
+use crate::agent::{StepSize, TabularConfig, TdRule};
 use crate::nn::Network;
 use crate::sharing::SharingConfig;
 use serde::Serialize;
@@ -150,6 +150,9 @@ fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
         "timeout_is_terminal".into(),
         Value::Boolean(c.timeout_is_terminal),
     );
+    if matches!(c.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
+        t.insert("n".into(), int(c.n));
+    }
     Ok(t)
 }
 
