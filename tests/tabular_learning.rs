@@ -2,7 +2,9 @@
 //! Taxi (checked by exact policy evaluation on the transition model), and Sutton & Barto's
 //! Example 6.6 on CliffWalking (Sarsa safe, Q-learning along the cliff).
 
-use maces::agent::{Learner, StepSize, TabularAgent, TabularConfig, TdRule, play_episode};
+use maces::agent::{
+    Importance, Learner, StepSize, TabularAgent, TabularConfig, TdRule, play_episode,
+};
 use maces::env::{Env, FROZEN_LAKE_4X4, TimeLimit, ToyText};
 
 fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularConfig {
@@ -17,6 +19,8 @@ fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularCon
         initial_q: 0.0,
         timeout_is_terminal: false,
         n: 1,
+        first_visit: false,
+        importance: Importance::None,
     }
 }
 
@@ -252,6 +256,22 @@ fn tabular_keys_are_checked_like_the_rest() {
     refuse(tree.clone(), "agent.n");
     refuse(tree.replace("alpha = 0.5", "alpha = 0.5, n = 0"), "agent.n");
     assert!(Experiment::parse(&tree.replace("alpha = 0.5", "alpha = 0.5, n = 3")).is_ok());
+    let mc = TABULAR.replace("\"q_learning\"", "\"monte_carlo\"");
+    assert!(Experiment::parse(&mc).is_ok());
+    refuse(
+        TABULAR.replace("alpha = 0.5", "alpha = 0.5, first_visit = true"),
+        "agent.first_visit",
+    );
+    refuse(
+        mc.replace("alpha = 0.5", "alpha = 0.5, importance = \"weighted\""),
+        "agent.alpha",
+    );
+    let weighted = mc.replace("alpha = 0.5", "importance = \"weighted\"");
+    assert!(Experiment::parse(&weighted).is_ok());
+    refuse(
+        weighted.replace("importance", "first_visit = true, importance"),
+        "agent.first_visit",
+    );
     // A custom map is accepted and sized by its cells.
     let m = TABULAR.replace("env.is_slippery = false", "env.map = [\"SFF\", \"FHG\"]");
     assert!(Experiment::parse(&m).is_ok());
@@ -320,5 +340,25 @@ fn n_step_targets_are_gamma_n_discounted_sums_on_a_chain() {
             "{rule:?}"
         );
         assert_eq!(a.counters().updates, 4);
+    }
+}
+
+#[test]
+fn monte_carlo_control_finds_the_optimal_policy_on_deterministic_frozen_lake() {
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_4X4, false, 0).expect("map");
+    for (first_visit, importance) in [
+        (false, Importance::None),
+        (true, Importance::None),
+        (false, Importance::Weighted),
+    ] {
+        let mut c = cfg(TdRule::MonteCarlo, 0.1, 0.95, (1.0, 0.1, 20_000));
+        c.first_visit = first_visit;
+        c.importance = importance;
+        let (agent, _) = train(&env, c, 5000, Some(100), 7);
+        let (pi, star) = start_values(&env, &agent, 0.95);
+        assert!(
+            (pi - star).abs() < 1e-9,
+            "first visit {first_visit}, {importance:?}: greedy {pi} vs optimal {star}"
+        );
     }
 }

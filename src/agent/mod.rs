@@ -9,7 +9,7 @@ mod tabular;
 mod traits;
 
 pub use learner::{BatchView, QLearner};
-pub use tabular::{StepSize, TabularAgent, TabularConfig, TdRule};
+pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 
 use crate::env::{Action, Space, Step};

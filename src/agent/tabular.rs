@@ -27,6 +27,22 @@ pub enum TdRule {
     /// n-step tree backup (§7.5) toward the greedy policy, off-policy without importance
     /// sampling; n = 1 is Q-learning.
     TreeBackup,
+    /// Monte Carlo control (§5.3–5.7): at the end of each episode every (first-visit or
+    /// every-visit) step moves toward its return; off-policy with importance sampling.
+    MonteCarlo,
+}
+
+/// Importance sampling of off-policy Monte Carlo control (target: the greedy policy).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Importance {
+    /// On-policy: the ε-greedy behaviour is the policy learned about.
+    #[default]
+    None,
+    /// Off-policy, ordinary importance sampling: Q ← Q + (W·G − Q)/N.
+    Ordinary,
+    /// Off-policy, weighted importance sampling: C += W, Q ← Q + (W/C)(G − Q) (§5.6).
+    Weighted,
 }
 
 /// How the step size α is chosen.
@@ -63,6 +79,12 @@ pub struct TabularConfig {
     /// Steps of the n-step rules (1 for the one-step ones).
     #[serde(default = "one")]
     pub n: usize,
+    /// Monte Carlo: update only the first visit of each (state, action) in an episode.
+    #[serde(default)]
+    pub first_visit: bool,
+    /// Monte Carlo: on-policy, or off-policy with ordinary or weighted importance sampling.
+    #[serde(default)]
+    pub importance: Importance,
 }
 
 fn one() -> usize {
@@ -82,8 +104,15 @@ pub struct TabularAgent {
     action: usize,
     /// Sarsa: the action already chosen for the next state.
     pending: Option<usize>,
-    /// n-step rules: the last (state, action, reward) not yet updated, oldest first.
+    /// n-step rules: the last (state, action, reward) not yet updated, oldest first; Monte
+    /// Carlo: the whole episode so far.
     window: std::collections::VecDeque<(usize, usize, f64)>,
+    /// Monte Carlo: the behaviour probability of each action of the episode.
+    behaviour: Vec<f64>,
+    /// Weighted importance sampling: the cumulative weights C(s, a).
+    weights: Vec<f64>,
+    /// The behaviour probability of the last action chosen.
+    last_b: f64,
     last_td: f64,
 }
 
@@ -116,6 +145,9 @@ impl TabularAgent {
             action: 0,
             pending: None,
             window: std::collections::VecDeque::new(),
+            behaviour: Vec::new(),
+            weights: Vec::new(),
+            last_b: 1.0,
             last_td: 0.0,
         })
     }
@@ -228,6 +260,58 @@ impl TabularAgent {
         }
     }
 
+    /// b(a|s) of the ε-greedy behaviour at step `t`, ties of the maximum sharing its mass.
+    fn behaviour_prob(&self, s: usize, a: usize, t: u64) -> f64 {
+        let eps = self.epsilon_at(t);
+        let row = self.row(s);
+        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let ties = row.iter().filter(|x| **x == m).count() as f64;
+        let greedy = if row[a] == m { (1.0 - eps) / ties } else { 0.0 };
+        eps / row.len() as f64 + greedy
+    }
+
+    /// Monte Carlo at the end of an episode: returns computed backward, each visited
+    /// (state, action) moved toward its return (importance-weighted off-policy).
+    fn monte_carlo_episode(&mut self) {
+        let steps: Vec<(usize, usize, f64)> = self.window.drain(..).collect();
+        let probs = std::mem::take(&mut self.behaviour);
+        let first_index = |k: usize| {
+            steps
+                .iter()
+                .position(|(s, a, _)| (*s, *a) == (steps[k].0, steps[k].1))
+        };
+        let (mut g, mut w) = (0.0, 1.0);
+        for k in (0..steps.len()).rev() {
+            let (s, a, r) = steps[k];
+            g = self.cfg.gamma * g + r;
+            match self.cfg.importance {
+                Importance::None => {
+                    if !self.cfg.first_visit || first_index(k) == Some(k) {
+                        self.update(s, a, g);
+                    }
+                }
+                Importance::Ordinary => self.update(s, a, w * g),
+                Importance::Weighted => {
+                    let i = s * self.n_actions + a;
+                    if self.weights.is_empty() {
+                        self.weights = vec![0.0; self.q.len()];
+                    }
+                    self.weights[i] += w;
+                    self.last_td = g - self.q[i];
+                    self.q[i] += (w / self.weights[i]) * self.last_td;
+                    self.updates += 1;
+                }
+            }
+            if self.cfg.importance != Importance::None {
+                // The target policy is greedy: past a non-greedy action its weight is 0.
+                if a != self.first_greedy(s) {
+                    break;
+                }
+                w /= probs.get(k).copied().unwrap_or(1.0).max(1e-12);
+            }
+        }
+    }
+
     /// One step of the n-step rules: update the oldest step once the window is full, and
     /// every step left at the end of an episode.
     fn observe_n_step(&mut self, s: usize, s2: usize, step: &Step<'_>) {
@@ -272,7 +356,10 @@ impl TabularAgent {
                 }
                 self.row(s2)[a2]
             }
-            TdRule::ExpectedSarsa | TdRule::NStepSarsa | TdRule::TreeBackup => {
+            TdRule::ExpectedSarsa
+            | TdRule::NStepSarsa
+            | TdRule::TreeBackup
+            | TdRule::MonteCarlo => {
                 let eps = self.epsilon_at(t);
                 let row = self.row(s2);
                 let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -301,12 +388,25 @@ impl Learner for TabularAgent {
             Some(a) => a,
             None => self.behave(s, self.frame),
         };
+        if self.cfg.rule == TdRule::MonteCarlo && self.cfg.importance != Importance::None {
+            self.last_b = self.behaviour_prob(s, self.action, self.frame);
+        }
         Action::Discrete(self.action)
     }
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
         let (s, a, s2) = (state_of(obs), self.action, state_of(step.obs));
         if matches!(self.cfg.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
             self.observe_n_step(s, s2, step);
+            return;
+        }
+        if self.cfg.rule == TdRule::MonteCarlo {
+            // Monte Carlo learns from whole episodes: a time limit ends one like a terminal.
+            self.window.push_back((s, a, step.reward));
+            self.behaviour.push(self.last_b);
+            if step.done() {
+                self.monte_carlo_episode();
+            }
+            self.frame += 1;
             return;
         }
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
@@ -321,6 +421,7 @@ impl Learner for TabularAgent {
     fn end_episode(&mut self) {
         self.pending = None;
         self.window.clear();
+        self.behaviour.clear();
     }
     fn counters(&self) -> Counters {
         Counters {
@@ -352,6 +453,8 @@ mod tests {
             initial_q: 0.0,
             timeout_is_terminal: false,
             n: 1,
+            first_visit: false,
+            importance: Importance::None,
         }
     }
 
@@ -461,5 +564,71 @@ mod tests {
         b.action = 0; // the greedy one: the trace goes on
         b.observe(&[1.0], &step(&[2.0], 2.0, false));
         assert_eq!(b.q_table()[0], 1.0 + 0.5 * (2.0 + 0.5 * 7.0));
+    }
+
+    /// Plays `steps` (state, action, reward) through the learner, the last one terminal.
+    fn episode(a: &mut TabularAgent, steps: &[(usize, usize, f64)]) {
+        for (k, &(s, act, r)) in steps.iter().enumerate() {
+            let last = k + 1 == steps.len();
+            let next = [if last { 9.0 } else { steps[k + 1].0 as f32 }];
+            a.act(&[s as f32]);
+            a.action = act;
+            a.last_b = a.behaviour_prob(s, act, a.frame);
+            a.observe(&[s as f32], &step(&next, r, last));
+        }
+    }
+
+    fn monte_carlo(first_visit: bool, importance: Importance, step_size: StepSize) -> TabularAgent {
+        let mut c = cfg(step_size);
+        c.rule = TdRule::MonteCarlo;
+        c.gamma = 1.0;
+        c.eps_start = 1.0;
+        c.eps_final = 1.0;
+        c.first_visit = first_visit;
+        c.importance = importance;
+        TabularAgent::new(c, &Space::Discrete(10), &Space::Discrete(2), 0).expect("spaces")
+    }
+
+    #[test]
+    fn monte_carlo_first_and_every_visit_returns_by_hand() {
+        // 0 →(1) 0 →(2) 1 →(3) end, γ = 1: returns 6 and 5 for (0, 0), 3 for (1, 0).
+        let steps = [(0, 0, 1.0), (0, 0, 2.0), (1, 0, 3.0)];
+        let mut every = monte_carlo(false, Importance::None, StepSize::InverseCount);
+        episode(&mut every, &steps);
+        assert_eq!(
+            (every.q_table()[0], every.q_table()[2]),
+            (5.5, 3.0),
+            "mean of 5 and 6"
+        );
+        let mut first = monte_carlo(true, Importance::None, StepSize::InverseCount);
+        episode(&mut first, &steps);
+        assert_eq!(
+            (first.q_table()[0], first.q_table()[2]),
+            (6.0, 3.0),
+            "the first visit only"
+        );
+    }
+
+    #[test]
+    fn off_policy_monte_carlo_importance_weights_by_hand() {
+        // ε = 1: the behaviour picks each of 2 actions with probability 1/2. Q(1, ·) = (0, 5)
+        // makes action 1 greedy in state 1. Episode 0 →a0,(1) 1 →a1,(2) end, γ = 1.
+        let steps = [(0, 0, 1.0), (1, 1, 2.0)];
+        let mut w = monte_carlo(false, Importance::Weighted, StepSize::Constant);
+        w.q[3] = 5.0;
+        episode(&mut w, &steps);
+        // Backward: C(1,1) = 1, Q(1,1) = 2; a1 greedy so W = 1/0.5 = 2;
+        // C(0,0) = 2, Q(0,0) = 0 + (2/2)(3 − 0) = 3.
+        assert_eq!((w.q_table()[3], w.q_table()[0]), (2.0, 3.0));
+        let mut o = monte_carlo(false, Importance::Ordinary, StepSize::InverseCount);
+        o.q[3] = 5.0;
+        episode(&mut o, &steps);
+        // Ordinary: Q(1,1) = 1·2; then W = 2 and Q(0,0) = W·G = 2·3.
+        assert_eq!((o.q_table()[3], o.q_table()[0]), (2.0, 6.0));
+        // A non-greedy last action stops the backward pass: nothing before it moves.
+        let mut cut = monte_carlo(false, Importance::Weighted, StepSize::Constant);
+        cut.q[2] = 5.0; // action 0 greedy in state 1, the episode takes action 1
+        episode(&mut cut, &steps);
+        assert_eq!((cut.q_table()[3], cut.q_table()[0]), (2.0, 0.0));
     }
 }

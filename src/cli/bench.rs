@@ -216,7 +216,7 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
 /// Agent steps per second of tabular Q-learning on slippery FrozenLake 8×8 with its
 /// 200-step limit, one thread, learning every step (median of blocks after a warm-up).
 pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
-    use maces::agent::{StepSize, TabularAgent, TabularConfig, TdRule};
+    use maces::agent::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
     use maces::env::{FROZEN_LAKE_8X8, ToyText};
     let Ok(lake) = ToyText::frozen_lake(&FROZEN_LAKE_8X8, true, 1) else {
         unreachable!("the 8×8 map is valid");
@@ -233,6 +233,8 @@ pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
         initial_q: 0.0,
         timeout_is_terminal: false,
         n: 1,
+        first_visit: false,
+        importance: Importance::None,
     };
     let Ok(mut agent) = TabularAgent::new(cfg, &env.observation_space(), &env.action_space(), 2)
     else {
@@ -556,6 +558,16 @@ impl BenchReport {
             format!("{:.1} M", self.tabular_steps_per_s / 1e6),
             "goal ≥ 20 M",
         );
+        s.push_str(&self.peer_rows());
+        s
+    }
+
+    /// The rows of the tabular and CNN peers and the PyTorch reference.
+    fn peer_rows(&self) -> String {
+        let mut s = String::new();
+        let mut row = |name: &str, value: String, goal: &str| {
+            s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
+        };
         if let Some(p) = self.peer_tabular_steps_per_s {
             row(
                 "  Python + Gymnasium, same loop, steps/s",

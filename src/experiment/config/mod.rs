@@ -423,13 +423,14 @@ impl Experiment {
 }
 
 /// The `algorithm` names.
-pub const ALGORITHMS: [&str; 6] = [
+pub const ALGORITHMS: [&str; 7] = [
     "dqn",
     "q_learning",
     "sarsa",
     "expected_sarsa",
     "n_step_sarsa",
     "tree_backup",
+    "monte_carlo",
 ];
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the

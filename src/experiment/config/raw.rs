@@ -19,6 +19,7 @@ pub(super) enum Algorithm {
     ExpectedSarsa,
     NStepSarsa,
     TreeBackup,
+    MonteCarlo,
 }
 
 /// A variant whose `[agent]` section is `A` (DQN's or a tabular learner's keys).
@@ -54,6 +55,8 @@ pub(super) struct RawTabular {
     pub(super) initial_q: Option<f64>,
     pub(super) timeout_is_terminal: Option<bool>,
     pub(super) n: Option<u64>,
+    pub(super) first_visit: Option<bool>,
+    pub(super) importance: Option<crate::agent::Importance>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

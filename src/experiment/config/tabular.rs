@@ -3,7 +3,7 @@
 use super::raw::{Algorithm, RawTabular, RawVariant};
 use super::resolve::{Check, check_thesis, resolve_counts, resolve_env, resolve_goal, spelled};
 use super::{AgentConfig, ConfigError, InitWeights, Variant};
-use crate::agent::{StepSize, TabularConfig, TdRule};
+use crate::agent::{Importance, StepSize, TabularConfig, TdRule};
 use crate::sharing::SharingConfig;
 
 /// A variant with a tabular TD learner.
@@ -23,6 +23,7 @@ pub(super) fn resolve_tabular(
         Algorithm::Sarsa => TdRule::Sarsa,
         Algorithm::NStepSarsa => TdRule::NStepSarsa,
         Algorithm::TreeBackup => TdRule::TreeBackup,
+        Algorithm::MonteCarlo => TdRule::MonteCarlo,
         _ => TdRule::ExpectedSarsa,
     };
     let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
@@ -75,6 +76,73 @@ fn resolve_tabular_agent(
     a: &RawTabular,
     rule: TdRule,
 ) -> Result<TabularConfig, ConfigError> {
+    let (first_visit, importance) = monte_carlo_keys(c, a, rule)?;
+    let (step_size, alpha) = step_size(c, a, importance)?;
+    check_numbers(c, a)?;
+    Ok(TabularConfig {
+        n: steps(c, a, rule)?,
+        rule,
+        alpha,
+        step_size,
+        gamma: a.gamma,
+        eps_start: a.eps_start,
+        eps_final: a.eps_final,
+        eps_decay_frames: a.eps_decay_frames,
+        initial_q: a.initial_q.unwrap_or(0.0),
+        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
+        first_visit,
+        importance,
+    })
+}
+
+fn missing(c: &Check, key: &str, what: &str) -> ConfigError {
+    ConfigError::Key {
+        variant: c.variant.to_string(),
+        key: key.into(),
+        message: format!("missing: {what}"),
+    }
+}
+
+/// `agent.first_visit` and `agent.importance`, for Monte Carlo only.
+fn monte_carlo_keys(
+    c: &Check,
+    a: &RawTabular,
+    rule: TdRule,
+) -> Result<(bool, Importance), ConfigError> {
+    if rule != TdRule::MonteCarlo {
+        let only = "only with algorithm = \"monte_carlo\"";
+        c.ensure(
+            a.first_visit.is_none(),
+            "agent.first_visit",
+            "(given)",
+            only,
+        )?;
+        c.ensure(a.importance.is_none(), "agent.importance", "(given)", only)?;
+        return Ok((false, Importance::None));
+    }
+    let importance = a.importance.unwrap_or(Importance::None);
+    let first_visit = a.first_visit.unwrap_or(false);
+    c.ensure(
+        !first_visit || importance == Importance::None,
+        "agent.first_visit",
+        first_visit,
+        "true only on-policy (importance = \"none\"): off-policy updates run backward until the first non-greedy action",
+    )?;
+    Ok((first_visit, importance))
+}
+
+/// `agent.step_size` and `agent.alpha` (weighted importance sampling has its own).
+fn step_size(
+    c: &Check,
+    a: &RawTabular,
+    importance: Importance,
+) -> Result<(StepSize, f64), ConfigError> {
+    if importance == Importance::Weighted {
+        let own = "absent: weighted importance sampling steps by W/C";
+        c.ensure(a.alpha.is_none(), "agent.alpha", "(given)", own)?;
+        c.ensure(a.step_size.is_none(), "agent.step_size", "(given)", own)?;
+        return Ok((StepSize::Constant, 0.0));
+    }
     let step_size = a.step_size.unwrap_or(StepSize::Constant);
     let alpha = match (step_size, a.alpha) {
         (StepSize::Constant, Some(x)) => {
@@ -82,11 +150,11 @@ fn resolve_tabular_agent(
             x
         }
         (StepSize::Constant, None) => {
-            return Err(ConfigError::Key {
-                variant: c.variant.to_string(),
-                key: "agent.alpha".into(),
-                message: "missing: the step size, required with step_size = \"constant\"".into(),
-            });
+            return Err(missing(
+                c,
+                "agent.alpha",
+                "the step size, required with step_size = \"constant\"",
+            ));
         }
         (StepSize::InverseCount, Some(x)) => {
             c.ensure(
@@ -99,6 +167,11 @@ fn resolve_tabular_agent(
         }
         (StepSize::InverseCount, None) => 0.0,
     };
+    Ok((step_size, alpha))
+}
+
+/// γ, the ε schedule and the initial Q value.
+fn check_numbers(c: &Check, a: &RawTabular) -> Result<(), ConfigError> {
     c.ensure(
         (0.0..=1.0).contains(&a.gamma),
         "agent.gamma",
@@ -123,15 +196,14 @@ fn resolve_tabular_agent(
         a.eps_decay_frames,
         "an integer ≥ 1",
     )?;
-    let initial_q = a.initial_q.unwrap_or(0.0);
-    c.ensure(
-        initial_q.is_finite(),
-        "agent.initial_q",
-        initial_q,
-        "a finite number",
-    )?;
+    let q0 = a.initial_q.unwrap_or(0.0);
+    c.ensure(q0.is_finite(), "agent.initial_q", q0, "a finite number")
+}
+
+/// `agent.n`, for the n-step rules only.
+fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> {
     let n_step = matches!(rule, TdRule::NStepSarsa | TdRule::TreeBackup);
-    let n = match (n_step, a.n) {
+    match (n_step, a.n) {
         (true, Some(n)) => {
             c.ensure(
                 (1..=1000).contains(&n),
@@ -139,15 +211,13 @@ fn resolve_tabular_agent(
                 n,
                 "an integer in 1..=1000",
             )?;
-            n as usize
+            Ok(n as usize)
         }
-        (true, None) => {
-            return Err(ConfigError::Key {
-                variant: c.variant.to_string(),
-                key: "agent.n".into(),
-                message: "missing: the number of steps of n_step_sarsa and tree_backup".into(),
-            });
-        }
+        (true, None) => Err(missing(
+            c,
+            "agent.n",
+            "the number of steps of n_step_sarsa and tree_backup",
+        )),
         (false, Some(n)) => {
             c.ensure(
                 false,
@@ -155,20 +225,8 @@ fn resolve_tabular_agent(
                 n,
                 "only with algorithm = \"n_step_sarsa\" or \"tree_backup\"",
             )?;
-            1
+            Ok(1)
         }
-        (false, None) => 1,
-    };
-    Ok(TabularConfig {
-        n,
-        rule,
-        alpha,
-        step_size,
-        gamma: a.gamma,
-        eps_start: a.eps_start,
-        eps_final: a.eps_final,
-        eps_decay_frames: a.eps_decay_frames,
-        initial_q,
-        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
-    })
+        (false, None) => Ok(1),
+    }
 }

@@ -4,7 +4,7 @@
 
 use super::{AgentConfig, Experiment, Variant};
 use crate::agent::TargetUpdate;
-use crate::agent::{StepSize, TabularConfig, TdRule};
+use crate::agent::{Importance, StepSize, TabularConfig, TdRule};
 use crate::nn::Network;
 use crate::sharing::SharingConfig;
 use serde::Serialize;
@@ -152,6 +152,14 @@ fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
     );
     if matches!(c.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
         t.insert("n".into(), int(c.n));
+    }
+    if c.rule == TdRule::MonteCarlo {
+        t.insert("first_visit".into(), Value::Boolean(c.first_visit));
+        t.insert("importance".into(), val(&c.importance)?);
+        if c.importance == Importance::Weighted {
+            t.remove("step_size");
+            t.remove("alpha");
+        }
     }
     Ok(t)
 }
