@@ -21,6 +21,7 @@ fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularCon
         n: 1,
         first_visit: false,
         importance: Importance::None,
+        buffer_size: 0,
     }
 }
 
@@ -246,7 +247,7 @@ fn tabular_keys_are_checked_like_the_rest() {
     );
     refuse(
         format!("{TABULAR}sharing = {{ method = \"focused\" }}\n"),
-        "sharing.method",
+        "agent.buffer_size",
     );
     refuse(
         TABULAR.replace("alpha = 0.5", "alpha = 0.5, n = 3"),
@@ -361,4 +362,51 @@ fn monte_carlo_control_finds_the_optimal_policy_on_deterministic_frozen_lake() {
             "first visit {first_visit}, {importance:?}: greedy {pi} vs optimal {star}"
         );
     }
+}
+
+#[test]
+fn tabular_learners_share_through_the_same_rounds_and_learn_from_received_experiences() {
+    use maces::experiment::{Experiment, Runner, TrialResult};
+    let text = TABULAR
+        .replace("env.is_slippery = false\n", "agents = 2\n")
+        .replace("FrozenLake-v1", "FrozenLake8x8-v1")
+        .replace("bound = 0.9", "bound = 0.3")
+        .replace(
+            "eps_decay_frames = 3000",
+            "eps_decay_frames = 20000, buffer_size = 5000",
+        )
+        + "sharing = { method = \"focused\", kappa = 64, zeta = 5 }\n";
+    let exp = Experiment::parse(&text).expect("config");
+    let strip = |r: Vec<TrialResult>| {
+        r.iter()
+            .map(TrialResult::without_timing)
+            .collect::<Vec<_>>()
+    };
+    let one = strip(Runner::new(&exp).threads(1).run().expect("run"));
+    let two = strip(Runner::new(&exp).threads(2).run().expect("run"));
+    assert!(one == two, "thread-count independent");
+    assert!(
+        one.iter()
+            .all(|r| r.experiences_received > 0 && r.experiences_sent > 0)
+    );
+    // Each received experience is one more update than the agent's own steps.
+    assert!(
+        one.iter()
+            .all(|r| r.updates == r.steps + r.experiences_received),
+        "{one:?}"
+    );
+    let refuse = |t: String, want: &str| {
+        let e = Experiment::parse(&t).expect_err(want);
+        assert!(e.to_string().contains(want), "{want}: {e}");
+    };
+    refuse(text.replace("\"q_learning\"", "\"sarsa\""), "off-policy");
+    refuse(
+        text.replace(", buffer_size = 5000", ""),
+        "agent.buffer_size",
+    );
+    refuse(text.replace("\"focused\"", "\"prioritized\""), "naive");
+    refuse(
+        TABULAR.replace("alpha = 0.5", "alpha = 0.5, buffer_size = 10"),
+        "only with sharing",
+    );
 }

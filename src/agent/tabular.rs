@@ -9,7 +9,9 @@
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, linear_epsilon};
 use crate::env::{Action, Space, Step};
+use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
+use crate::sharing::{OccupancyGrid, SharedBatch, Sharer};
 use serde::{Deserialize, Serialize};
 
 /// Which one-step TD target.
@@ -85,6 +87,34 @@ pub struct TabularConfig {
     /// Monte Carlo: on-policy, or off-policy with ordinary or weighted importance sampling.
     #[serde(default)]
     pub importance: Importance,
+    /// Transitions kept for MACES sharing (0: none kept, no sharing).
+    #[serde(default)]
+    pub buffer_size: usize,
+}
+
+/// What a sharing tabular learner keeps: its recent transitions (own and received), the
+/// occupancy grid over them, and the provenance stamps of its own.
+#[derive(Debug, Clone)]
+struct Shared {
+    replay: Replay,
+    grid: Option<OccupancyGrid>,
+    id: u8,
+    seq: u32,
+}
+
+impl Shared {
+    /// Stores `t`, keeping the grid in step with the ring.
+    fn store(&mut self, t: &Transition) {
+        if self.replay.ring.is_full()
+            && let Some(g) = self.grid.as_mut()
+        {
+            g.evict(self.replay.ring.next_slot() as u32);
+        }
+        let slot = self.replay.push(t);
+        if let Some(g) = self.grid.as_mut() {
+            g.insert(slot as u32, t.s, t.a as usize);
+        }
+    }
 }
 
 fn one() -> usize {
@@ -113,6 +143,8 @@ pub struct TabularAgent {
     weights: Vec<f64>,
     /// The behaviour probability of the last action chosen.
     last_b: f64,
+    /// Sharing: the transitions kept to teach from.
+    shared: Option<Shared>,
     last_td: f64,
 }
 
@@ -134,6 +166,7 @@ impl TabularAgent {
                 "a Q table of {ns} states × {na} actions is out of range (1 to 1e8 entries)"
             )));
         }
+        let keep = cfg.buffer_size;
         Ok(TabularAgent {
             q: vec![cfg.initial_q; ns * na],
             visits: vec![0; ns * na],
@@ -148,6 +181,12 @@ impl TabularAgent {
             behaviour: Vec::new(),
             weights: Vec::new(),
             last_b: 1.0,
+            shared: (keep > 0).then(|| Shared {
+                replay: Replay::new(keep, 1, None),
+                grid: None,
+                id: 0,
+                seq: 0,
+            }),
             last_td: 0.0,
         })
     }
@@ -395,6 +434,19 @@ impl Learner for TabularAgent {
     }
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
         let (s, a, s2) = (state_of(obs), self.action, state_of(step.obs));
+        if let Some(sh) = self.shared.as_mut() {
+            let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+            sh.store(&Transition {
+                s: obs,
+                a: a as u8,
+                r: step.reward as f32,
+                terminal,
+                s2: step.obs,
+                origin: sh.id,
+                seq: sh.seq,
+            });
+            sh.seq = sh.seq.wrapping_add(1);
+        }
         if matches!(self.cfg.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
             self.observe_n_step(s, s2, step);
             return;
@@ -423,6 +475,17 @@ impl Learner for TabularAgent {
         self.window.clear();
         self.behaviour.clear();
     }
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        match self.shared {
+            Some(_) => Some(self),
+            None => None,
+        }
+    }
+    fn set_id(&mut self, id: u8) {
+        if let Some(sh) = self.shared.as_mut() {
+            sh.id = id;
+        }
+    }
     fn counters(&self) -> Counters {
         Counters {
             steps: self.frame,
@@ -435,6 +498,73 @@ impl Learner for TabularAgent {
             loss: Some((self.last_td * self.last_td) as f32),
         }
     }
+}
+
+/// A sharing tabular learner teaches from its kept transitions and learns from received
+/// ones by one off-policy update each (Q-learning's target, or Expected Sarsa's; tree
+/// backup uses Q-learning's, its one-step case).
+impl Sharer for TabularAgent {
+    fn grid(&self) -> Option<&OccupancyGrid> {
+        self.shared.as_ref().and_then(|s| s.grid.as_ref())
+    }
+    fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
+        // `sharer()` offers this face only with a buffer; without one an empty buffer
+        // would teach nothing.
+        let sh = self.shared.get_or_insert_with(|| Shared {
+            replay: Replay::new(1, 1, None),
+            grid: None,
+            id: 0,
+            seq: 0,
+        });
+        (&mut sh.replay, sh.grid.as_ref())
+    }
+    fn receive(&mut self, b: &SharedBatch, _teacher_priority: bool, _skip_known: bool) -> u64 {
+        let mut stored = 0;
+        for k in 0..b.len() {
+            let (s, s2) = (
+                &b.s[k * b.dim..(k + 1) * b.dim],
+                &b.s2[k * b.dim..(k + 1) * b.dim],
+            );
+            let (si, ai, s2i) = (state_of(s), b.a[k] as usize, state_of(s2));
+            if si * self.n_actions + ai >= self.q.len() || s2i * self.n_actions >= self.q.len() {
+                continue;
+            }
+            let r = f64::from(b.r[k]);
+            let target = if b.terminal[k] {
+                r
+            } else {
+                let v = match self.cfg.rule {
+                    TdRule::ExpectedSarsa => self.next_value(s2i, false),
+                    _ => self
+                        .row(s2i)
+                        .iter()
+                        .copied()
+                        .fold(f64::NEG_INFINITY, f64::max),
+                };
+                r + self.cfg.gamma * v
+            };
+            self.update(si, ai, target);
+            if let Some(sh) = self.shared.as_mut() {
+                sh.store(&Transition {
+                    s,
+                    a: b.a[k],
+                    r: b.r[k],
+                    terminal: b.terminal[k],
+                    s2,
+                    origin: b.origin[k],
+                    seq: b.seq[k],
+                });
+            }
+            stored += 1;
+        }
+        stored
+    }
+    fn keep_grid(&mut self, grid: OccupancyGrid) {
+        if let Some(sh) = self.shared.as_mut() {
+            sh.grid = Some(grid);
+        }
+    }
+    fn keep_provenance(&mut self) {}
 }
 
 #[cfg(test)]
@@ -455,6 +585,7 @@ mod tests {
             n: 1,
             first_visit: false,
             importance: Importance::None,
+            buffer_size: 0,
         }
     }
 

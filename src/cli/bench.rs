@@ -235,6 +235,7 @@ pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
         n: 1,
         first_visit: false,
         importance: Importance::None,
+        buffer_size: 0,
     };
     let Ok(mut agent) = TabularAgent::new(cfg, &env.observation_space(), &env.action_space(), 2)
     else {

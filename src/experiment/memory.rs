@@ -29,8 +29,9 @@ pub struct MemoryEstimate {
 fn agent_bytes(v: &Variant) -> u64 {
     let a = match &v.agent {
         AgentConfig::Dqn(a) => a,
-        AgentConfig::Tabular(_) => {
-            // A Q table of f64 and a visit count of u32 per (state, action).
+        AgentConfig::Tabular(t) => {
+            // A Q table of f64, a visit count of u32 and a weight of f64 per (state, action),
+            // and the transitions kept for sharing.
             let opts = v.env.options();
             let ns = v
                 .env
@@ -39,7 +40,8 @@ fn agent_bytes(v: &Variant) -> u64 {
                 .and_then(|s| s.n())
                 .unwrap_or(1);
             let na = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(1);
-            return (ns * na * 12) as u64;
+            let kept = Replay::estimate_bytes(t.buffer_size, &[1], false);
+            return (ns * na * 20 + kept) as u64;
         }
     };
     let shape = v

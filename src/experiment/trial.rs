@@ -54,6 +54,12 @@ pub fn sharing_grid(
     space: &Space,
     n_actions: usize,
 ) -> Result<OccupancyGrid, String> {
+    if let Some(n) = space.n() {
+        // A discrete observation is its state index: one cell per state.
+        let disc =
+            Discretizer::new(&[(-0.5, n as f32 - 0.5)], &[n], &[0.0]).map_err(|e| e.to_string())?;
+        return Ok(OccupancyGrid::new(disc, n_actions));
+    }
     let shape = space.shape();
     let pooling = match *shape.as_slice() {
         [c, h, w] => Some(Pooling {

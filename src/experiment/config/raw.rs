@@ -57,6 +57,7 @@ pub(super) struct RawTabular {
     pub(super) n: Option<u64>,
     pub(super) first_visit: Option<bool>,
     pub(super) importance: Option<crate::agent::Importance>,
+    pub(super) buffer_size: Option<u64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

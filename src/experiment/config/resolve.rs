@@ -409,7 +409,7 @@ fn grid_shape(
     Ok((dim, image))
 }
 
-fn resolve_sharing(
+pub(super) fn resolve_sharing(
     c: &Check,
     sh: &RawSharing,
     dim: Option<usize>,

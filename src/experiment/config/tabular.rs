@@ -1,10 +1,12 @@
 //! Resolution and validation of a variant with a tabular TD learner.
 
 use super::raw::{Algorithm, RawTabular, RawVariant};
-use super::resolve::{Check, check_thesis, resolve_counts, resolve_env, resolve_goal, spelled};
+use super::resolve::{
+    Check, check_thesis, resolve_counts, resolve_env, resolve_goal, resolve_sharing, spelled,
+};
 use super::{AgentConfig, ConfigError, InitWeights, Variant};
 use crate::agent::{Importance, StepSize, TabularConfig, TdRule};
-use crate::sharing::SharingConfig;
+use crate::sharing::{ShareMethod, SharingConfig};
 
 /// A variant with a tabular TD learner.
 pub(super) fn resolve_tabular(
@@ -42,23 +44,13 @@ pub(super) fn resolve_tabular(
              (FrozenLake, Taxi, CliffWalking, or custom)",
         )?;
     }
-    // MACES sharing needs a replay buffer; the tabular learners have none yet.
-    c.ensure(
-        raw.sharing
-            .as_ref()
-            .is_none_or(|s| s.method == crate::sharing::ShareMethod::None),
-        "sharing.method",
-        raw.sharing
-            .as_ref()
-            .map_or(String::new(), |s| spelled(&s.method)),
-        "\"none\" for tabular learners (sharing works with DQN)",
-    )?;
+    let sharing = tabular_sharing(&c, &raw, rule, agent.buffer_size)?;
     Ok(Variant {
         name: raw.name.clone(),
         agents,
         baseline: raw.baseline.clone(),
         thesis: raw.thesis.clone(),
-        sharing: SharingConfig::none(),
+        sharing,
         index,
         description: raw.description.clone(),
         trials,
@@ -68,6 +60,60 @@ pub(super) fn resolve_tabular(
         init_weights: InitWeights::Independent,
         agent: AgentConfig::Tabular(agent),
     })
+}
+
+/// The `[sharing]` section of a tabular variant: Naive or Focused ES for the off-policy
+/// rules, whose received experiences are replayed as updates; Focused ES aggregates the
+/// discrete states one cell each.
+fn tabular_sharing(
+    c: &Check,
+    raw: &RawVariant<RawTabular>,
+    rule: TdRule,
+    buffer_size: usize,
+) -> Result<SharingConfig, ConfigError> {
+    let Some(sh) = raw
+        .sharing
+        .as_ref()
+        .filter(|s| s.method != ShareMethod::None)
+    else {
+        c.ensure(
+            buffer_size == 0,
+            "agent.buffer_size",
+            buffer_size,
+            "only with sharing (it keeps transitions to teach from)",
+        )?;
+        return Ok(SharingConfig::none());
+    };
+    c.ensure(
+        matches!(
+            rule,
+            TdRule::QLearning | TdRule::ExpectedSarsa | TdRule::TreeBackup
+        ),
+        "sharing.method",
+        spelled(&sh.method),
+        "\"none\" for on-policy tabular learners: sharing replays others' experiences, which \
+         only the off-policy q_learning, expected_sarsa and tree_backup can learn from",
+    )?;
+    c.ensure(
+        matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
+        "sharing.method",
+        spelled(&sh.method),
+        "\"naive\" or \"focused\" for tabular learners (the prioritized ones need prioritized replay)",
+    )?;
+    c.ensure(
+        sh.skip_known != Some(true),
+        "sharing.skip_known",
+        true,
+        "false for tabular learners",
+    )?;
+    if buffer_size == 0 {
+        return Err(missing(
+            c,
+            "agent.buffer_size",
+            "the transitions a sharing tabular learner keeps to teach from",
+        ));
+    }
+    resolve_sharing(c, sh, Some(1), false, false)
 }
 
 /// The `[agent]` section of a tabular learner.
@@ -92,6 +138,18 @@ fn resolve_tabular_agent(
         timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
         first_visit,
         importance,
+        buffer_size: match a.buffer_size {
+            Some(b) => {
+                c.ensure(
+                    (1..=100_000_000).contains(&b),
+                    "agent.buffer_size",
+                    b,
+                    "an integer in 1..=100000000",
+                )?;
+                b as usize
+            }
+            None => 0,
+        },
     })
 }
 

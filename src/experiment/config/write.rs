@@ -153,6 +153,9 @@ fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
     if matches!(c.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
         t.insert("n".into(), int(c.n));
     }
+    if c.buffer_size > 0 {
+        t.insert("buffer_size".into(), int(c.buffer_size));
+    }
     if c.rule == TdRule::MonteCarlo {
         t.insert("first_visit".into(), Value::Boolean(c.first_visit));
         t.insert("importance".into(), val(&c.importance)?);
