@@ -410,3 +410,59 @@ fn tabular_learners_share_through_the_same_rounds_and_learn_from_received_experi
         "only with sharing",
     );
 }
+
+#[test]
+fn tile_coded_sarsa_learns_mountain_car() {
+    use maces::agent::{LinearAgent, LinearConfig};
+    use maces::env::EnvId;
+    // Sutton & Barto Example 10.1: 8 tilings of 8×8, α = 0.5/8, γ = 1, ε = 0 with q = 0
+    // (optimistic under rewards of −1); here with Gymnasium's 200-step limit.
+    let mut env = EnvId::MountainCarV0.make(None, 8).expect("built in");
+    let cfg = LinearConfig {
+        rule: TdRule::Sarsa,
+        alpha: 0.5 / 8.0,
+        gamma: 1.0,
+        eps_start: 0.0,
+        eps_final: 0.0,
+        eps_decay_frames: 1,
+        tilings: 8,
+        bins: vec![8, 8],
+        bounds: Some(vec![(-1.2, 0.6), (-0.07, 0.07)]),
+        initial_w: 0.0,
+    };
+    let mut agent =
+        LinearAgent::new(cfg, &env.observation_space(), &env.action_space(), 9).expect("spaces");
+    let steps: Vec<u64> = (0..500)
+        .map(|k| play_episode(&mut env, &mut agent, (k == 0).then_some(8), None).steps)
+        .collect();
+    let reached = steps[100..].iter().filter(|s| **s < 200).count();
+    eprintln!("tile-coded Sarsa on MountainCar-v0: goal reached in {reached} of episodes 101–500");
+    assert!(
+        reached > 200,
+        "most episodes after the first 100 reach the goal: {reached} of 400"
+    );
+}
+
+#[test]
+fn tile_coded_configs_are_checked() {
+    use maces::experiment::Experiment;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/mountaincar-tile-sarsa.toml"
+    ))
+    .expect("shipped config");
+    assert!(Experiment::parse(&text).is_ok());
+    for (from, to, want) in [
+        ("bins = [8, 8]", "bins = [8]", "agent.bins"),
+        ("tilings = 8", "tilings = 0", "agent.tilings"),
+        ("alpha = 0.0625", "lr = 0.0625", "lr"),
+        (
+            "id = \"MountainCar-v0\"",
+            "id = \"Taxi-v4\"",
+            "vector observations",
+        ),
+    ] {
+        let e = Experiment::parse(&text.replace(from, to)).expect_err(want);
+        assert!(e.to_string().contains(want), "{want}: {e}");
+    }
+}

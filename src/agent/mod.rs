@@ -5,10 +5,12 @@
 //! update (soft every step, or hard every `sync_every` steps) → ε and β advance.
 
 mod learner;
+mod linear;
 mod tabular;
 mod traits;
 
 pub use learner::{BatchView, QLearner};
+pub use linear::{LinearAgent, LinearConfig};
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 

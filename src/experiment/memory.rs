@@ -43,6 +43,11 @@ fn agent_bytes(v: &Variant) -> u64 {
             let kept = Replay::estimate_bytes(t.buffer_size, &[1], false);
             return (ns * na * 20 + kept) as u64;
         }
+        AgentConfig::Linear(l) => {
+            let na = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(1);
+            let tiles: usize = l.bins.iter().product();
+            return (tiles * l.tilings * na * 8) as u64;
+        }
     };
     let shape = v
         .env
@@ -104,6 +109,7 @@ pub fn estimate(variants: &[&Variant], threads: usize) -> MemoryEstimate {
                     a.per.is_some()
                 ),
                 AgentConfig::Tabular(_) => "a Q table".to_string(),
+                AgentConfig::Linear(_) => "tile weights".to_string(),
             };
             format!(
                 "largest agent: variant `{}` ({keys}); {} trial(s) at once × {} agent(s); {} trials × \

@@ -10,7 +10,7 @@ use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
 use super::results::{ResultsDir, ResultsError, TrialResult};
 use super::trial::{TrialSetup, agent_seeds};
-use crate::agent::{AgentSeeds, DqnAgent, Learner, TabularAgent};
+use crate::agent::{AgentSeeds, DqnAgent, Learner, LinearAgent, TabularAgent};
 use crate::env::{Env, EnvId, Space, TimeLimit};
 use crate::rng::SEED_SCHEME;
 use crate::sharing::InProcessBoard;
@@ -158,6 +158,10 @@ pub fn builtin_learners() -> LearnerFactory {
             }
             AgentConfig::Tabular(t) => Box::new(
                 TabularAgent::new(t.clone(), c.observation, c.actions, c.seeds.exploration)
+                    .map_err(fail)?,
+            ),
+            AgentConfig::Linear(l) => Box::new(
+                LinearAgent::new(l.clone(), c.observation, c.actions, c.seeds.exploration)
                     .map_err(fail)?,
             ),
         })

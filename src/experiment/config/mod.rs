@@ -6,11 +6,11 @@
 use crate::agent::DqnConfig;
 use crate::env::EnvId;
 use crate::sharing::SharingConfig;
-use raw::{RawTabular, RawVariant};
+use raw::{RawLinear, RawTabular, RawVariant};
 use resolve::resolve;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use tabular::resolve_tabular;
+use tabular::{resolve_linear, resolve_tabular};
 
 /// Errors in an experiment file.
 #[derive(Debug, thiserror::Error)]
@@ -169,8 +169,11 @@ pub struct Variant {
 pub enum AgentConfig {
     /// Double DQN (`algorithm = "dqn"`, the default).
     Dqn(DqnConfig),
-    /// Tabular TD control (`algorithm = "q_learning"`, `"sarsa"` or `"expected_sarsa"`).
+    /// Tabular control (`q_learning`, `sarsa`, `expected_sarsa`, `n_step_sarsa`,
+    /// `tree_backup`, `monte_carlo`).
     Tabular(crate::agent::TabularConfig),
+    /// Tile-coded linear control (`linear_sarsa`, `linear_q_learning`).
+    Linear(crate::agent::LinearConfig),
 }
 
 impl Variant {
@@ -178,7 +181,7 @@ impl Variant {
     pub fn dqn(&self) -> Option<&DqnConfig> {
         match &self.agent {
             AgentConfig::Dqn(d) => Some(d),
-            AgentConfig::Tabular(_) => None,
+            AgentConfig::Tabular(_) | AgentConfig::Linear(_) => None,
         }
     }
 }
@@ -202,6 +205,52 @@ pub struct Experiment {
     pub seed: u64,
     /// Variants in file order.
     pub variants: Vec<Variant>,
+}
+
+/// Resolves one merged variant table with the keys its `algorithm` allows; also says
+/// whether it gave `agent.per` without `agent.prioritized`.
+fn resolve_merged(
+    merged: toml::Table,
+    vname: &str,
+    index: usize,
+) -> Result<(Variant, bool), ConfigError> {
+    let key_error = |e: serde_path_to_error::Error<toml::de::Error>| ConfigError::Key {
+        variant: vname.to_string(),
+        key: e.path().to_string(),
+        message: e.into_inner().message().to_string(),
+    };
+    let algorithm = merged
+        .get("algorithm")
+        .and_then(|a| a.as_str())
+        .map(str::to_string);
+    if let Some(a) = algorithm.as_deref()
+        && !ALGORITHMS.contains(&a)
+    {
+        return Err(ConfigError::Range {
+            variant: vname.to_string(),
+            key: "algorithm".into(),
+            value: format!("\"{a}\""),
+            allowed: format!("one of {}", ALGORITHMS.join(", ")),
+        });
+    }
+    let table = toml::Value::Table(merged);
+    match algorithm.as_deref() {
+        Some(a) if a.starts_with("linear_") => {
+            let raw: RawVariant<RawLinear> =
+                serde_path_to_error::deserialize(table).map_err(key_error)?;
+            Ok((resolve_linear(raw, index)?, false))
+        }
+        Some(a) if a != "dqn" => {
+            let raw: RawVariant<RawTabular> =
+                serde_path_to_error::deserialize(table).map_err(key_error)?;
+            Ok((resolve_tabular(raw, index)?, false))
+        }
+        _ => {
+            let raw: RawVariant = serde_path_to_error::deserialize(table).map_err(key_error)?;
+            let per_given = raw.agent.per.is_some() && !raw.agent.prioritized;
+            Ok((resolve(raw, index)?, per_given))
+        }
+    }
 }
 
 /// The `[[variants]]` tables (one empty table when the file has none).
@@ -366,37 +415,11 @@ impl Experiment {
             layer::apply_preset(&mut merged);
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
-            let key_error = |e: serde_path_to_error::Error<toml::de::Error>| ConfigError::Key {
-                variant: vname.clone(),
-                key: e.path().to_string(),
-                message: e.into_inner().message().to_string(),
-            };
-            // The algorithm decides which keys `[agent]` may hold.
-            let algorithm = merged.get("algorithm").and_then(|a| a.as_str());
-            if let Some(a) = algorithm
-                && !ALGORITHMS.contains(&a)
-            {
-                return Err(ConfigError::Range {
-                    variant: vname.clone(),
-                    key: "algorithm".into(),
-                    value: format!("\"{a}\""),
-                    allowed: format!("one of {}", ALGORITHMS.join(", ")),
-                });
-            }
-            let tabular = algorithm.is_some_and(|a| a != "dqn");
-            if tabular {
-                let raw: RawVariant<RawTabular> =
-                    serde_path_to_error::deserialize(toml::Value::Table(merged))
-                        .map_err(key_error)?;
-                out.push(resolve_tabular(raw, index)?);
-                continue;
-            }
-            let raw: RawVariant =
-                serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(key_error)?;
-            if raw.agent.per.is_some() && !raw.agent.prioritized {
+            let (variant, per_given) = resolve_merged(merged, &vname, index)?;
+            if per_given {
                 per_unused.get_or_insert(vname.clone());
             }
-            out.push(resolve(raw, index)?);
+            out.push(variant);
         }
         check_baselines(&out)?;
         if let Some(v) = per_unused
@@ -423,7 +446,7 @@ impl Experiment {
 }
 
 /// The `algorithm` names.
-pub const ALGORITHMS: [&str; 7] = [
+pub const ALGORITHMS: [&str; 9] = [
     "dqn",
     "q_learning",
     "sarsa",
@@ -431,6 +454,8 @@ pub const ALGORITHMS: [&str; 7] = [
     "n_step_sarsa",
     "tree_backup",
     "monte_carlo",
+    "linear_sarsa",
+    "linear_q_learning",
 ];
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the

@@ -20,6 +20,23 @@ pub(super) enum Algorithm {
     NStepSarsa,
     TreeBackup,
     MonteCarlo,
+    LinearSarsa,
+    LinearQLearning,
+}
+
+/// The `[agent]` keys of a tile-coded linear learner.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLinear {
+    pub(super) alpha: f64,
+    pub(super) gamma: f64,
+    pub(super) eps_start: f64,
+    pub(super) eps_final: f64,
+    pub(super) eps_decay_frames: u64,
+    pub(super) tilings: u64,
+    pub(super) bins: Vec<u64>,
+    pub(super) bounds: Option<Vec<(f32, f32)>>,
+    pub(super) initial_w: Option<f64>,
 }
 
 /// A variant whose `[agent]` section is `A` (DQN's or a tabular learner's keys).

@@ -1,11 +1,11 @@
 //! Resolution and validation of a variant with a tabular TD learner.
 
-use super::raw::{Algorithm, RawTabular, RawVariant};
+use super::raw::{Algorithm, RawLinear, RawTabular, RawVariant};
 use super::resolve::{
     Check, check_thesis, resolve_counts, resolve_env, resolve_goal, resolve_sharing, spelled,
 };
 use super::{AgentConfig, ConfigError, InitWeights, Variant};
-use crate::agent::{Importance, StepSize, TabularConfig, TdRule};
+use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
 use crate::sharing::{ShareMethod, SharingConfig};
 
 /// A variant with a tabular TD learner.
@@ -287,4 +287,145 @@ fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> 
         }
         (false, None) => Ok(1),
     }
+}
+
+/// A variant with a tile-coded linear learner (vector observations, discrete actions).
+pub(super) fn resolve_linear(
+    raw: RawVariant<RawLinear>,
+    index: usize,
+) -> Result<Variant, ConfigError> {
+    let c = Check { variant: &raw.name };
+    let (trials, agents) = resolve_counts(&c, &raw)?;
+    if let Some(t) = &raw.thesis {
+        check_thesis(&c, t)?;
+    }
+    let goal = resolve_goal(&c, &raw.goal)?;
+    let env = resolve_env(&c, &raw.env)?;
+    let rule = match raw.algorithm {
+        Algorithm::LinearQLearning => TdRule::QLearning,
+        _ => TdRule::Sarsa,
+    };
+    let agent = linear_agent(&c, &raw.agent, &env, rule)?;
+    c.ensure(
+        raw.sharing
+            .as_ref()
+            .is_none_or(|s| s.method == ShareMethod::None),
+        "sharing.method",
+        raw.sharing
+            .as_ref()
+            .map_or(String::new(), |s| spelled(&s.method)),
+        "\"none\" for tile-coded learners",
+    )?;
+    Ok(Variant {
+        name: raw.name.clone(),
+        agents,
+        baseline: raw.baseline.clone(),
+        thesis: raw.thesis.clone(),
+        sharing: SharingConfig::none(),
+        index,
+        description: raw.description.clone(),
+        trials,
+        compat: raw.compat,
+        env,
+        goal,
+        init_weights: InitWeights::Independent,
+        agent: AgentConfig::Linear(agent),
+    })
+}
+
+/// The `[agent]` section of a tile-coded learner.
+fn linear_agent(
+    c: &Check,
+    a: &RawLinear,
+    env: &super::EnvConfig,
+    rule: TdRule,
+) -> Result<LinearConfig, ConfigError> {
+    c.ensure(
+        a.alpha > 0.0 && a.alpha <= 1.0,
+        "agent.alpha",
+        a.alpha,
+        "a number in (0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.gamma),
+        "agent.gamma",
+        a.gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&a.eps_start),
+        "agent.eps_start",
+        a.eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=a.eps_start).contains(&a.eps_final),
+        "agent.eps_final",
+        a.eps_final,
+        "a number in [0, agent.eps_start]",
+    )?;
+    c.ensure(
+        a.eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        a.eps_decay_frames,
+        "an integer ≥ 1",
+    )?;
+    c.ensure(
+        (1..=64).contains(&a.tilings),
+        "agent.tilings",
+        a.tilings,
+        "an integer in 1..=64",
+    )?;
+    check_tiles(c, a, env)?;
+    let initial_w = a.initial_w.unwrap_or(0.0);
+    c.ensure(
+        initial_w.is_finite(),
+        "agent.initial_w",
+        initial_w,
+        "a finite number",
+    )?;
+    Ok(LinearConfig {
+        rule,
+        alpha: a.alpha,
+        gamma: a.gamma,
+        eps_start: a.eps_start,
+        eps_final: a.eps_final,
+        eps_decay_frames: a.eps_decay_frames,
+        tilings: a.tilings as usize,
+        bins: a.bins.iter().map(|b| *b as usize).collect(),
+        bounds: a.bounds.clone(),
+        initial_w,
+    })
+}
+
+/// `agent.bins` and `agent.bounds` against the observation variables.
+fn check_tiles(c: &Check, a: &RawLinear, env: &super::EnvConfig) -> Result<(), ConfigError> {
+    let dim = env
+        .id
+        .observation_space_with(&env.options())
+        .filter(|s| s.n().is_none())
+        .map(|s| s.flat_dim());
+    c.ensure(
+        env.id == crate::env::EnvId::Custom || dim.is_some(),
+        "env.id",
+        spelled(&env.id),
+        "an environment with vector observations for a tile-coded learner",
+    )?;
+    c.ensure(
+        dim.is_none_or(|d| a.bins.len() == d) && a.bins.iter().all(|b| (1..=1000).contains(b)),
+        "agent.bins",
+        format!("{:?}", a.bins),
+        "1 to 1000 tiles per observation variable, one count per variable",
+    )?;
+    if let Some(b) = &a.bounds {
+        c.ensure(
+            b.len() == a.bins.len()
+                && b.iter()
+                    .all(|(lo, hi)| lo < hi && lo.is_finite() && hi.is_finite()),
+            "agent.bounds",
+            format!("{b:?}"),
+            "one finite [low, high] per variable, low < high",
+        )?;
+    }
+    Ok(())
 }

@@ -4,7 +4,7 @@
 
 use super::{AgentConfig, Experiment, Variant};
 use crate::agent::TargetUpdate;
-use crate::agent::{Importance, StepSize, TabularConfig, TdRule};
+use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
 use crate::nn::Network;
 use crate::sharing::SharingConfig;
 use serde::Serialize;
@@ -70,8 +70,18 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     goal.insert("bound".into(), Value::Float(v.goal.bound));
     goal.insert("max_episodes".into(), int(v.goal.max_episodes));
     t.insert("goal".into(), Value::Table(goal));
-    if let AgentConfig::Tabular(c) = &v.agent {
-        t.insert("algorithm".into(), val(&c.rule)?);
+    match &v.agent {
+        AgentConfig::Tabular(c) => {
+            t.insert("algorithm".into(), val(&c.rule)?);
+        }
+        AgentConfig::Linear(l) => {
+            let name = match l.rule {
+                TdRule::QLearning => "linear_q_learning",
+                _ => "linear_sarsa",
+            };
+            t.insert("algorithm".into(), Value::String(name.into()));
+        }
+        AgentConfig::Dqn(_) => {}
     }
     t.insert("agent".into(), Value::Table(agent_table(v)?));
     if v.sharing != SharingConfig::none() {
@@ -84,6 +94,7 @@ fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     let a = match &v.agent {
         AgentConfig::Dqn(a) => a,
         AgentConfig::Tabular(c) => return tabular_table(c),
+        AgentConfig::Linear(l) => return linear_table(l),
     };
     let mut t = Table::new();
     t.insert("network".into(), val(&a.network)?);
@@ -132,6 +143,29 @@ fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         per.insert("weight_norm".into(), val(&p.weight_norm)?);
         t.insert("per".into(), Value::Table(per));
     }
+    Ok(t)
+}
+
+fn linear_table(l: &LinearConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = Table::new();
+    t.insert("alpha".into(), Value::Float(l.alpha));
+    t.insert("gamma".into(), Value::Float(l.gamma));
+    t.insert("eps_start".into(), Value::Float(l.eps_start));
+    t.insert("eps_final".into(), Value::Float(l.eps_final));
+    t.insert("eps_decay_frames".into(), int(l.eps_decay_frames));
+    t.insert("tilings".into(), int(l.tilings));
+    t.insert(
+        "bins".into(),
+        Value::Array(l.bins.iter().map(|b| int(*b)).collect()),
+    );
+    if let Some(b) = &l.bounds {
+        let pairs = b
+            .iter()
+            .map(|(lo, hi)| Value::Array(vec![Value::Float(*lo as f64), Value::Float(*hi as f64)]))
+            .collect();
+        t.insert("bounds".into(), Value::Array(pairs));
+    }
+    t.insert("initial_w".into(), Value::Float(l.initial_w));
     Ok(t)
 }
 
