@@ -7,12 +7,14 @@
 
 mod acrobot;
 mod cartpole;
+mod discrete_actions;
 mod find_the_goal;
 mod mountaincar;
 mod toytext;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use discrete_actions::{DiscreteActions, DiscretizeActionsError};
 pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack};
 /// Constants of the Find the Goal room.
 pub mod find_the_goal_consts {
