@@ -466,3 +466,67 @@ fn tile_coded_configs_are_checked() {
         assert!(e.to_string().contains(want), "{want}: {e}");
     }
 }
+
+/// Off-policy Monte Carlo prediction of the optimal policy of a 2×2 lake from uniformly
+/// random behaviour (ε = 1): the estimate of q_π(start, π(start)) after `episodes`, and
+/// its exact value.
+fn is_estimate(slippery: bool, importance: Importance, episodes: usize, seed: u64) -> (f64, f64) {
+    let env = ToyText::frozen_lake(&["SF", "FG"], slippery, 0).expect("map");
+    let gamma = 0.9;
+    let q = env.optimal_q(gamma, 1e-12);
+    let pi: Vec<usize> = q
+        .chunks(4)
+        .map(|r| {
+            let m = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            r.iter().position(|x| *x == m).unwrap_or(0)
+        })
+        .collect();
+    let exact = env.evaluate_policy(&pi, gamma, 1e-14)[0];
+    let mut c = cfg(TdRule::MonteCarlo, 0.0, gamma, (1.0, 1.0, 1));
+    c.importance = importance;
+    c.step_size = StepSize::InverseCount;
+    let mut agent = TabularAgent::new(c, &env.observation_space(), &env.action_space(), seed)
+        .expect("spaces")
+        .with_target_policy(pi.clone());
+    let mut e = TimeLimit::new(env.clone(), 50);
+    for k in 0..episodes {
+        play_episode(&mut e, &mut agent, (k == 0).then_some(seed), None);
+    }
+    (agent.q_table()[pi[0]], exact)
+}
+
+#[test]
+fn weighted_importance_sampling_estimates_the_target_policys_value() {
+    // Deterministic lake: every π-consistent tail from (start, π(start)) returns γ = 0.9.
+    let (est, exact) = is_estimate(false, Importance::Weighted, 20_000, 11);
+    assert!(
+        (exact - 0.9).abs() < 1e-12 && (est - exact).abs() < 1e-3,
+        "weighted IS {est} vs exact {exact}"
+    );
+    // On the slippery lake weighted IS converges slowly from above (rare long π-consistent
+    // tails carry weights 4^L): 0.7775 after 200 000 episodes against the exact 0.7143, as an
+    // independent Python + Gymnasium version of the same estimator (0.765 after 50 000).
+    let (est, exact) = is_estimate(true, Importance::Weighted, 20_000, 11);
+    assert!(
+        est > exact && est < exact * 1.2,
+        "weighted IS {est} vs exact {exact}"
+    );
+}
+
+#[test]
+fn ordinary_importance_sampling_is_unbiased_across_seeds() {
+    // Each seed's estimate is noisy (ordinary IS has a large variance); their mean is not
+    // biased: within three standard errors of the exact value.
+    let runs: Vec<f64> = (0..40)
+        .map(|s| is_estimate(true, Importance::Ordinary, 2_000, 100 + s).0)
+        .collect();
+    let exact = is_estimate(true, Importance::Ordinary, 1, 0).1;
+    let n = runs.len() as f64;
+    let mean = runs.iter().sum::<f64>() / n;
+    let se = (runs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt();
+    eprintln!("ordinary IS: mean {mean:.4} ± {se:.4} (s.e.) vs exact {exact:.4}");
+    assert!(
+        (mean - exact).abs() < 3.0 * se + 1e-3,
+        "mean {mean} ± {se} vs exact {exact}"
+    );
+}

@@ -145,6 +145,8 @@ pub struct TabularAgent {
     last_b: f64,
     /// Sharing: the transitions kept to teach from.
     shared: Option<Shared>,
+    /// Off-policy Monte Carlo: a fixed target policy to evaluate (else the greedy one).
+    target: Option<Vec<usize>>,
     last_td: f64,
 }
 
@@ -187,8 +189,24 @@ impl TabularAgent {
                 id: 0,
                 seq: 0,
             }),
+            target: None,
             last_td: 0.0,
         })
+    }
+
+    /// Off-policy Monte Carlo evaluates this deterministic policy (one action per state)
+    /// instead of improving the greedy one: Q estimates q_π (prediction, §5.5–5.6).
+    pub fn with_target_policy(mut self, policy: Vec<usize>) -> Self {
+        self.target = Some(policy);
+        self
+    }
+
+    /// The target policy's action in `s`: the fixed one, or the first greedy action.
+    fn target_action(&self, s: usize) -> usize {
+        match &self.target {
+            Some(p) => p.get(s).copied().unwrap_or(0),
+            None => self.first_greedy(s),
+        }
     }
 
     /// The Q table, `[state][action]` flattened.
@@ -342,11 +360,17 @@ impl TabularAgent {
                 }
             }
             if self.cfg.importance != Importance::None {
-                // The target policy is greedy: past a non-greedy action its weight is 0.
-                if a != self.first_greedy(s) {
-                    break;
+                // The target policy is deterministic: before any other action the weight is
+                // 0. Weighted: zero weights change nothing, so stop. Ordinary: the earlier
+                // visits still count, each with W·G = 0.
+                if a != self.target_action(s) {
+                    if self.cfg.importance == Importance::Weighted {
+                        break;
+                    }
+                    w = 0.0;
+                } else {
+                    w /= probs.get(k).copied().unwrap_or(1.0).max(1e-12);
                 }
-                w /= probs.get(k).copied().unwrap_or(1.0).max(1e-12);
             }
         }
     }
