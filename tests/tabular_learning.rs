@@ -284,6 +284,7 @@ fn one_step_n_step_rules_equal_their_one_step_learners_bit_for_bit() {
     for (n_step, one_step) in [
         (TdRule::NStepSarsa, TdRule::Sarsa),
         (TdRule::TreeBackup, TdRule::QLearning),
+        (TdRule::NStepQ, TdRule::QLearning),
     ] {
         let c = |rule| cfg(rule, 0.2, 0.97, (1.0, 0.05, 20_000));
         let (a, ra) = train(&env, c(n_step), 400, Some(200), 6);
@@ -306,7 +307,7 @@ fn n_step_targets_are_gamma_n_discounted_sums_on_a_chain() {
     use maces::env::{Action, Space, Step};
     // A chain 0 → 1 → 2 → 3 → 4 (terminal) with rewards 1, 2, 3, 4, one action, every Q
     // starting at 10, α = 1 (Q becomes the target), γ = 0.5, n = 2.
-    for rule in [TdRule::NStepSarsa, TdRule::TreeBackup] {
+    for rule in [TdRule::NStepSarsa, TdRule::TreeBackup, TdRule::NStepQ] {
         let mut c = cfg(rule, 1.0, 0.5, (0.0, 0.0, 1));
         c.initial_q = 10.0;
         c.n = 2;

@@ -29,6 +29,9 @@ pub enum TdRule {
     /// n-step tree backup (§7.5) toward the greedy policy, off-policy without importance
     /// sampling; n = 1 is Q-learning.
     TreeBackup,
+    /// n-step Q-learning off-policy by per-decision importance sampling with control
+    /// variates (§7.4, eq. 7.14) toward the greedy policy; n = 1 is Q-learning.
+    NStepQ,
     /// Monte Carlo control (§5.3–5.7): at the end of each episode every (first-visit or
     /// every-visit) step moves toward its return; off-policy with importance sampling.
     MonteCarlo,
@@ -139,6 +142,8 @@ pub struct TabularAgent {
     window: std::collections::VecDeque<(usize, usize, f64)>,
     /// Monte Carlo: the behaviour probability of each action of the episode.
     behaviour: Vec<f64>,
+    /// n-step Q: the behaviour probability of each action in the window.
+    window_b: std::collections::VecDeque<f64>,
     /// Weighted importance sampling: the cumulative weights C(s, a).
     weights: Vec<f64>,
     /// The behaviour probability of the last action chosen.
@@ -181,6 +186,7 @@ impl TabularAgent {
             pending: None,
             window: std::collections::VecDeque::new(),
             behaviour: Vec::new(),
+            window_b: std::collections::VecDeque::new(),
             weights: Vec::new(),
             last_b: 1.0,
             shared: (keep > 0).then(|| Shared {
@@ -303,6 +309,28 @@ impl TabularAgent {
                 }
                 g
             }
+            TdRule::NStepQ => {
+                let last = self.window.len() - 1;
+                let mut g = match boot {
+                    Some(b) => self.window[last].2 + gamma * b,
+                    None => self.window[last].2,
+                };
+                for j in (1..=last).rev() {
+                    let (sk, ak, _) = self.window[j];
+                    let rk = self.window[j - 1].2;
+                    let row = self.row(sk);
+                    let v_bar = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    // ρ = π(a|s)/b(a|s) for the greedy π; the control variate keeps the
+                    // expectation when ρ is 0.
+                    let rho = if ak == self.first_greedy(sk) {
+                        1.0 / self.window_b[j].max(1e-12)
+                    } else {
+                        0.0
+                    };
+                    g = rk + gamma * (rho * (g - row[ak]) + v_bar);
+                }
+                g
+            }
             _ => {
                 let (mut g, mut power) = (0.0, 1.0);
                 for (_, _, r) in &self.window {
@@ -379,9 +407,10 @@ impl TabularAgent {
     /// every step left at the end of an episode.
     fn observe_n_step(&mut self, s: usize, s2: usize, step: &Step<'_>) {
         self.window.push_back((s, self.action, step.reward));
+        self.window_b.push_back(self.last_b);
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
         let boot = (!terminal).then(|| match self.cfg.rule {
-            TdRule::TreeBackup => self
+            TdRule::TreeBackup | TdRule::NStepQ => self
                 .row(s2)
                 .iter()
                 .copied()
@@ -396,6 +425,7 @@ impl TabularAgent {
         });
         while self.window.len() >= self.cfg.n.max(1) || (step.done() && !self.window.is_empty()) {
             let g = self.window_return(boot);
+            self.window_b.pop_front();
             if let Some((s0, a0, _)) = self.window.pop_front() {
                 self.update(s0, a0, g);
             }
@@ -422,6 +452,7 @@ impl TabularAgent {
             TdRule::ExpectedSarsa
             | TdRule::NStepSarsa
             | TdRule::TreeBackup
+            | TdRule::NStepQ
             | TdRule::MonteCarlo => {
                 let eps = self.epsilon_at(t);
                 let row = self.row(s2);
@@ -451,7 +482,9 @@ impl Learner for TabularAgent {
             Some(a) => a,
             None => self.behave(s, self.frame),
         };
-        if self.cfg.rule == TdRule::MonteCarlo && self.cfg.importance != Importance::None {
+        let weighted = self.cfg.rule == TdRule::NStepQ
+            || (self.cfg.rule == TdRule::MonteCarlo && self.cfg.importance != Importance::None);
+        if weighted {
             self.last_b = self.behaviour_prob(s, self.action, self.frame);
         }
         Action::Discrete(self.action)
@@ -471,7 +504,10 @@ impl Learner for TabularAgent {
             });
             sh.seq = sh.seq.wrapping_add(1);
         }
-        if matches!(self.cfg.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
+        if matches!(
+            self.cfg.rule,
+            TdRule::NStepSarsa | TdRule::TreeBackup | TdRule::NStepQ
+        ) {
             self.observe_n_step(s, s2, step);
             return;
         }
@@ -497,6 +533,7 @@ impl Learner for TabularAgent {
     fn end_episode(&mut self) {
         self.pending = None;
         self.window.clear();
+        self.window_b.clear();
         self.behaviour.clear();
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {

@@ -446,13 +446,14 @@ impl Experiment {
 }
 
 /// The `algorithm` names.
-pub const ALGORITHMS: [&str; 9] = [
+pub const ALGORITHMS: [&str; 10] = [
     "dqn",
     "q_learning",
     "sarsa",
     "expected_sarsa",
     "n_step_sarsa",
     "tree_backup",
+    "n_step_q",
     "monte_carlo",
     "linear_sarsa",
     "linear_q_learning",

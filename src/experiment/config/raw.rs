@@ -19,6 +19,7 @@ pub(super) enum Algorithm {
     ExpectedSarsa,
     NStepSarsa,
     TreeBackup,
+    NStepQ,
     MonteCarlo,
     LinearSarsa,
     LinearQLearning,

@@ -25,6 +25,7 @@ pub(super) fn resolve_tabular(
         Algorithm::Sarsa => TdRule::Sarsa,
         Algorithm::NStepSarsa => TdRule::NStepSarsa,
         Algorithm::TreeBackup => TdRule::TreeBackup,
+        Algorithm::NStepQ => TdRule::NStepQ,
         Algorithm::MonteCarlo => TdRule::MonteCarlo,
         _ => TdRule::ExpectedSarsa,
     };
@@ -87,12 +88,12 @@ fn tabular_sharing(
     c.ensure(
         matches!(
             rule,
-            TdRule::QLearning | TdRule::ExpectedSarsa | TdRule::TreeBackup
+            TdRule::QLearning | TdRule::ExpectedSarsa | TdRule::TreeBackup | TdRule::NStepQ
         ),
         "sharing.method",
         spelled(&sh.method),
         "\"none\" for on-policy tabular learners: sharing replays others' experiences, which \
-         only the off-policy q_learning, expected_sarsa and tree_backup can learn from",
+         only the off-policy q_learning, expected_sarsa, tree_backup and n_step_q can learn from",
     )?;
     c.ensure(
         matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
@@ -260,7 +261,10 @@ fn check_numbers(c: &Check, a: &RawTabular) -> Result<(), ConfigError> {
 
 /// `agent.n`, for the n-step rules only.
 fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> {
-    let n_step = matches!(rule, TdRule::NStepSarsa | TdRule::TreeBackup);
+    let n_step = matches!(
+        rule,
+        TdRule::NStepSarsa | TdRule::TreeBackup | TdRule::NStepQ
+    );
     match (n_step, a.n) {
         (true, Some(n)) => {
             c.ensure(
@@ -274,14 +278,14 @@ fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> 
         (true, None) => Err(missing(
             c,
             "agent.n",
-            "the number of steps of n_step_sarsa and tree_backup",
+            "the number of steps of n_step_sarsa, tree_backup and n_step_q",
         )),
         (false, Some(n)) => {
             c.ensure(
                 false,
                 "agent.n",
                 n,
-                "only with algorithm = \"n_step_sarsa\" or \"tree_backup\"",
+                "only with algorithm = \"n_step_sarsa\", \"tree_backup\" or \"n_step_q\"",
             )?;
             Ok(1)
         }

@@ -184,7 +184,10 @@ fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
         "timeout_is_terminal".into(),
         Value::Boolean(c.timeout_is_terminal),
     );
-    if matches!(c.rule, TdRule::NStepSarsa | TdRule::TreeBackup) {
+    if matches!(
+        c.rule,
+        TdRule::NStepSarsa | TdRule::TreeBackup | TdRule::NStepQ
+    ) {
         t.insert("n".into(), int(c.n));
     }
     if c.buffer_size > 0 {
