@@ -61,12 +61,7 @@ pub(super) fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> 
 
 pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
     let c = Check { variant: &raw.name };
-    let (trials, agents) = resolve_counts(&c, &raw)?;
-    if let Some(t) = &raw.thesis {
-        check_thesis(&c, t)?;
-    }
-    let goal = resolve_goal(&c, &raw.goal)?;
-    let env = resolve_env(&c, &raw.env)?;
+    let common = resolve_common(&c, &raw)?;
     let agent = resolve_agent(&c, &raw.agent)?;
     c.ensure(
         raw.algorithm == Algorithm::Dqn,
@@ -79,21 +74,63 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         None => SharingConfig::none(),
         Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
     };
-    Ok(Variant {
-        name: raw.name.clone(),
+    let init_weights = raw.agent.init_weights.unwrap_or(InitWeights::Independent);
+    Ok(assemble(
+        &raw,
+        index,
+        common,
+        sharing,
+        init_weights,
+        AgentConfig::Dqn(agent),
+    ))
+}
+
+/// What every variant has, whatever its learner: counts, goal and environment.
+pub(super) struct Common {
+    trials: usize,
+    agents: usize,
+    pub(super) env: EnvConfig,
+    goal: Goal,
+}
+
+/// `trials`, `agents`, `thesis`, `[goal]` and `[env]`.
+pub(super) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common, ConfigError> {
+    let (trials, agents) = resolve_counts(c, raw)?;
+    if let Some(t) = &raw.thesis {
+        check_thesis(c, t)?;
+    }
+    Ok(Common {
+        trials,
         agents,
+        goal: resolve_goal(c, &raw.goal)?,
+        env: resolve_env(c, &raw.env)?,
+    })
+}
+
+/// The variant from its resolved parts.
+pub(super) fn assemble<A>(
+    raw: &RawVariant<A>,
+    index: usize,
+    common: Common,
+    sharing: SharingConfig,
+    init_weights: InitWeights,
+    agent: AgentConfig,
+) -> Variant {
+    Variant {
+        name: raw.name.clone(),
+        agents: common.agents,
         baseline: raw.baseline.clone(),
         thesis: raw.thesis.clone(),
         sharing,
         index,
         description: raw.description.clone(),
-        trials,
+        trials: common.trials,
         compat: raw.compat,
-        env,
-        goal,
-        init_weights: raw.agent.init_weights.unwrap_or(InitWeights::Independent),
-        agent: AgentConfig::Dqn(agent),
-    })
+        env: common.env,
+        goal: common.goal,
+        init_weights,
+        agent,
+    }
 }
 
 /// `trials` and `agents`.

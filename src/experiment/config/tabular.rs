@@ -1,9 +1,7 @@
 //! Resolution and validation of a variant with a tabular TD learner.
 
 use super::raw::{Algorithm, RawLinear, RawTabular, RawVariant};
-use super::resolve::{
-    Check, check_thesis, resolve_counts, resolve_env, resolve_goal, resolve_sharing, spelled,
-};
+use super::resolve::{Check, assemble, resolve_common, resolve_sharing, spelled};
 use super::{AgentConfig, ConfigError, InitWeights, Variant};
 use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
 use crate::sharing::{ShareMethod, SharingConfig};
@@ -14,12 +12,8 @@ pub(super) fn resolve_tabular(
     index: usize,
 ) -> Result<Variant, ConfigError> {
     let c = Check { variant: &raw.name };
-    let (trials, agents) = resolve_counts(&c, &raw)?;
-    if let Some(t) = &raw.thesis {
-        check_thesis(&c, t)?;
-    }
-    let goal = resolve_goal(&c, &raw.goal)?;
-    let env = resolve_env(&c, &raw.env)?;
+    let common = resolve_common(&c, &raw)?;
+    let env = &common.env;
     let rule = match raw.algorithm {
         Algorithm::QLearning => TdRule::QLearning,
         Algorithm::Sarsa => TdRule::Sarsa,
@@ -46,21 +40,14 @@ pub(super) fn resolve_tabular(
         )?;
     }
     let sharing = tabular_sharing(&c, &raw, rule, agent.buffer_size)?;
-    Ok(Variant {
-        name: raw.name.clone(),
-        agents,
-        baseline: raw.baseline.clone(),
-        thesis: raw.thesis.clone(),
-        sharing,
+    Ok(assemble(
+        &raw,
         index,
-        description: raw.description.clone(),
-        trials,
-        compat: raw.compat,
-        env,
-        goal,
-        init_weights: InitWeights::Independent,
-        agent: AgentConfig::Tabular(agent),
-    })
+        common,
+        sharing,
+        InitWeights::Independent,
+        AgentConfig::Tabular(agent),
+    ))
 }
 
 /// The `[sharing]` section of a tabular variant: Naive or Focused ES for the off-policy
@@ -231,32 +218,43 @@ fn step_size(
 
 /// γ, the ε schedule and the initial Q value.
 fn check_numbers(c: &Check, a: &RawTabular) -> Result<(), ConfigError> {
-    c.ensure(
-        (0.0..=1.0).contains(&a.gamma),
-        "agent.gamma",
-        a.gamma,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.eps_start),
-        "agent.eps_start",
-        a.eps_start,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=a.eps_start).contains(&a.eps_final),
-        "agent.eps_final",
-        a.eps_final,
-        &format!("a number in [0, agent.eps_start ({})]", a.eps_start),
-    )?;
-    c.ensure(
-        a.eps_decay_frames >= 1,
-        "agent.eps_decay_frames",
-        a.eps_decay_frames,
-        "an integer ≥ 1",
-    )?;
+    check_schedule(c, a.gamma, a.eps_start, a.eps_final, a.eps_decay_frames)?;
     let q0 = a.initial_q.unwrap_or(0.0);
     c.ensure(q0.is_finite(), "agent.initial_q", q0, "a finite number")
+}
+
+/// γ and the ε schedule, shared by the tabular and tile-coded learners.
+fn check_schedule(
+    c: &Check,
+    gamma: f64,
+    eps_start: f64,
+    eps_final: f64,
+    eps_decay_frames: u64,
+) -> Result<(), ConfigError> {
+    c.ensure(
+        (0.0..=1.0).contains(&gamma),
+        "agent.gamma",
+        gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&eps_start),
+        "agent.eps_start",
+        eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=eps_start).contains(&eps_final),
+        "agent.eps_final",
+        eps_final,
+        &format!("a number in [0, agent.eps_start ({eps_start})]"),
+    )?;
+    c.ensure(
+        eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        eps_decay_frames,
+        "an integer ≥ 1",
+    )
 }
 
 /// `agent.n`, for the n-step rules only.
@@ -299,17 +297,12 @@ pub(super) fn resolve_linear(
     index: usize,
 ) -> Result<Variant, ConfigError> {
     let c = Check { variant: &raw.name };
-    let (trials, agents) = resolve_counts(&c, &raw)?;
-    if let Some(t) = &raw.thesis {
-        check_thesis(&c, t)?;
-    }
-    let goal = resolve_goal(&c, &raw.goal)?;
-    let env = resolve_env(&c, &raw.env)?;
+    let common = resolve_common(&c, &raw)?;
     let rule = match raw.algorithm {
         Algorithm::LinearQLearning => TdRule::QLearning,
         _ => TdRule::Sarsa,
     };
-    let agent = linear_agent(&c, &raw.agent, &env, rule)?;
+    let agent = linear_agent(&c, &raw.agent, &common.env, rule)?;
     c.ensure(
         raw.sharing
             .as_ref()
@@ -320,21 +313,14 @@ pub(super) fn resolve_linear(
             .map_or(String::new(), |s| spelled(&s.method)),
         "\"none\" for tile-coded learners",
     )?;
-    Ok(Variant {
-        name: raw.name.clone(),
-        agents,
-        baseline: raw.baseline.clone(),
-        thesis: raw.thesis.clone(),
-        sharing: SharingConfig::none(),
+    Ok(assemble(
+        &raw,
         index,
-        description: raw.description.clone(),
-        trials,
-        compat: raw.compat,
-        env,
-        goal,
-        init_weights: InitWeights::Independent,
-        agent: AgentConfig::Linear(agent),
-    })
+        common,
+        SharingConfig::none(),
+        InitWeights::Independent,
+        AgentConfig::Linear(agent),
+    ))
 }
 
 /// The `[agent]` section of a tile-coded learner.
@@ -350,30 +336,7 @@ fn linear_agent(
         a.alpha,
         "a number in (0, 1]",
     )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.gamma),
-        "agent.gamma",
-        a.gamma,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.eps_start),
-        "agent.eps_start",
-        a.eps_start,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=a.eps_start).contains(&a.eps_final),
-        "agent.eps_final",
-        a.eps_final,
-        "a number in [0, agent.eps_start]",
-    )?;
-    c.ensure(
-        a.eps_decay_frames >= 1,
-        "agent.eps_decay_frames",
-        a.eps_decay_frames,
-        "an integer ≥ 1",
-    )?;
+    check_schedule(c, a.gamma, a.eps_start, a.eps_final, a.eps_decay_frames)?;
     c.ensure(
         (1..=64).contains(&a.tilings),
         "agent.tilings",
