@@ -338,6 +338,9 @@ pub enum EnvId {
     /// CliffWalking (4×12); no time limit.
     #[serde(rename = "CliffWalking-v1")]
     CliffWalkingV1,
+    /// CliffWalking with slippery moves (intended or perpendicular, 1/3 each); no time limit.
+    #[serde(rename = "CliffWalkingSlippery-v1")]
+    CliffWalkingSlipperyV1,
     /// An environment the program supplies (`Runner::env_factory`); not buildable by id.
     #[serde(rename = "custom")]
     Custom,
@@ -355,7 +358,7 @@ pub struct EnvOptions {
 impl EnvId {
     /// All names accepted in configs.
     pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal, \
-         FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, custom";
+         FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, CliffWalkingSlippery-v1, custom";
 
     /// True for FrozenLake, which takes `is_slippery` and `map`.
     pub fn is_frozen_lake(self) -> bool {
@@ -374,6 +377,7 @@ impl EnvId {
             }
             (EnvId::TaxiV4, _) => Ok(ToyText::taxi(seed)),
             (EnvId::CliffWalkingV1, _) => Ok(ToyText::cliff_walking(seed)),
+            (EnvId::CliffWalkingSlipperyV1, _) => Ok(ToyText::cliff_walking_slippery(seed)),
             _ => ToyText::frozen_lake(&FROZEN_LAKE_4X4, slippery, seed),
         }
     }
@@ -394,7 +398,7 @@ impl EnvId {
             EnvId::FindTheGoal | EnvId::FrozenLakeV1 => Some(100),
             EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
             EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 => Some(200),
-            EnvId::CliffWalkingV1 | EnvId::Custom => None,
+            EnvId::CliffWalkingV1 | EnvId::CliffWalkingSlipperyV1 | EnvId::Custom => None,
         }
     }
 
@@ -413,7 +417,7 @@ impl EnvId {
             EnvId::FrozenLakeV1 => Space::Discrete(16),
             EnvId::FrozenLake8x8V1 => Space::Discrete(64),
             EnvId::TaxiV4 => Space::Discrete(500),
-            EnvId::CliffWalkingV1 => Space::Discrete(48),
+            EnvId::CliffWalkingV1 | EnvId::CliffWalkingSlipperyV1 => Space::Discrete(48),
             EnvId::Custom => return None,
         })
     }
@@ -433,7 +437,10 @@ impl EnvId {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => 2,
             EnvId::AcrobotV1 | EnvId::MountainCarV0 => 3,
             EnvId::FindTheGoal => find_the_goal_consts::ACTIONS,
-            EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1 | EnvId::CliffWalkingV1 => 4,
+            EnvId::FrozenLakeV1
+            | EnvId::FrozenLake8x8V1
+            | EnvId::CliffWalkingV1
+            | EnvId::CliffWalkingSlipperyV1 => 4,
             EnvId::TaxiV4 => 6,
             EnvId::Custom => return None,
         }))
@@ -457,7 +464,11 @@ impl EnvId {
         let limit = max_steps.or(self.default_max_steps());
         if matches!(
             self,
-            EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 | EnvId::CliffWalkingV1
+            EnvId::FrozenLakeV1
+                | EnvId::FrozenLake8x8V1
+                | EnvId::TaxiV4
+                | EnvId::CliffWalkingV1
+                | EnvId::CliffWalkingSlipperyV1
         ) {
             let env = self.toy_text(opts, seed)?;
             return Ok(Some(match limit {

@@ -215,6 +215,16 @@ impl ToyText {
     /// CliffWalking-v1 (deterministic): a 4×12 grid, start at the bottom left (36), goal at
     /// the bottom right (47); −1 a step, −100 and back to the start for the cliff between.
     pub fn cliff_walking(seed: u64) -> Self {
+        Self::cliff(false, seed)
+    }
+
+    /// CliffWalkingSlippery-v1: as CliffWalking, but each move goes in the intended
+    /// direction or either perpendicular one with probability 1/3 each.
+    pub fn cliff_walking_slippery(seed: u64) -> Self {
+        Self::cliff(true, seed)
+    }
+
+    fn cliff(slippery: bool, seed: u64) -> Self {
         let (rows, cols) = (4usize, 12usize);
         let start = 3 * cols;
         let cliff = |r: usize, c: usize| r == 3 && (1..cols - 1).contains(&c);
@@ -228,27 +238,33 @@ impl ToyText {
                 ((r + 1).min(rows - 1), c),
                 (r, c.saturating_sub(1)),
             ];
+            let outcome = |(nr, nc): (usize, usize), prob: f64| {
+                if cliff(nr, nc) {
+                    Outcome {
+                        prob,
+                        next: start,
+                        reward: -100.0,
+                        terminated: false,
+                    }
+                } else {
+                    Outcome {
+                        prob,
+                        next: nr * cols + nc,
+                        reward: -1.0,
+                        terminated: (nr, nc) == (rows - 1, cols - 1),
+                    }
+                }
+            };
             p.push(
-                moves
-                    .iter()
-                    .map(|&(nr, nc)| {
-                        vec![if cliff(nr, nc) {
-                            Outcome {
-                                prob: 1.0,
-                                next: start,
-                                reward: -100.0,
-                                terminated: false,
-                            }
-                        } else {
-                            Outcome {
-                                prob: 1.0,
-                                next: nr * cols + nc,
-                                reward: -1.0,
-                                terminated: (nr, nc) == (rows - 1, cols - 1),
-                            }
-                        }]
+                (0..4)
+                    .map(|a| match slippery {
+                        true => [(a + 3) % 4, a, (a + 1) % 4]
+                            .iter()
+                            .map(|&b| outcome(moves[b], 1.0 / 3.0))
+                            .collect(),
+                        false => vec![outcome(moves[a], 1.0)],
                     })
-                    .collect(),
+                    .collect::<Vec<Vec<Outcome>>>(),
             );
         }
         let mut isd = vec![0.0; rows * cols];
