@@ -43,23 +43,6 @@ pub fn write_gray_png(
     writer.write_image_data(&px).map_err(|e| err(e.to_string()))
 }
 
-/// Lays `frames` (each `side × side`) out in a grid of `cols` columns with a 2-pixel gap.
-pub fn contact_sheet(frames: &[Vec<f32>], side: usize, cols: usize) -> (usize, usize, Vec<f32>) {
-    let cols = cols.max(1).min(frames.len().max(1));
-    let rows = frames.len().div_ceil(cols).max(1);
-    let gap = 2;
-    let (w, h) = (cols * (side + gap) - gap, rows * (side + gap) - gap);
-    let mut out = vec![1.0f32; w * h];
-    for (i, f) in frames.iter().enumerate() {
-        let (ox, oy) = ((i % cols) * (side + gap), (i / cols) * (side + gap));
-        for y in 0..side {
-            out[(oy + y) * w + ox..(oy + y) * w + ox + side]
-                .copy_from_slice(&f[y * side..(y + 1) * side]);
-        }
-    }
-    (w, h, out)
-}
-
 /// Writes a contact sheet of `frames` (each `side × side`, luminance in [0, 1]) to `path`:
 /// `cols` columns, each tile scaled ×2 with its caption under it, and `note` (e.g. that
 /// frames were left out) as a last line.

@@ -258,11 +258,6 @@ impl DqnAgent {
         })
     }
 
-    /// Sets this agent's index (the origin stamped on its own experiences).
-    pub fn with_id(mut self, id: u8) -> Self {
-        self.id = id;
-        self
-    }
     /// This agent's index.
     pub fn id(&self) -> u8 {
         self.id

@@ -9,6 +9,7 @@
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, linear_epsilon};
 use crate::env::{Action, Space, Step};
+use crate::nn::argmax;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::{OccupancyGrid, SharedBatch, Sharer};
@@ -221,13 +222,7 @@ impl TabularAgent {
     }
     /// The greedy action of every state (the first of tied maxima).
     pub fn greedy_policy(&self) -> Vec<usize> {
-        self.q
-            .chunks(self.n_actions)
-            .map(|row| {
-                let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                row.iter().position(|x| *x == m).unwrap_or(0)
-            })
-            .collect()
+        self.q.chunks(self.n_actions).map(argmax).collect()
     }
     /// ε for the step at global index `t`.
     fn epsilon_at(&self, t: u64) -> f64 {
@@ -240,7 +235,7 @@ impl TabularAgent {
     /// A greedy action in `s`, ties broken uniformly at random.
     fn greedy(&mut self, s: usize) -> usize {
         let row = &self.q[s * self.n_actions..(s + 1) * self.n_actions];
-        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let m = max_of(row);
         let ties = row.iter().filter(|x| **x == m).count();
         let pick = if ties > 1 {
             self.explore.below(ties as u64) as usize
@@ -263,9 +258,7 @@ impl TabularAgent {
     }
     /// The first greedy action of `s` (the deterministic target policy of tree backup).
     fn first_greedy(&self, s: usize) -> usize {
-        let row = self.row(s);
-        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        row.iter().position(|x| *x == m).unwrap_or(0)
+        argmax(self.row(s))
     }
 
     /// Moves Q(s, a) toward `target`, with the configured step size.
@@ -286,30 +279,7 @@ impl TabularAgent {
     fn window_return(&self, boot: Option<f64>) -> f64 {
         let gamma = self.cfg.gamma;
         match self.cfg.rule {
-            TdRule::TreeBackup => {
-                let last = self.window.len() - 1;
-                let mut g = match boot {
-                    Some(b) => self.window[last].2 + gamma * b,
-                    None => self.window[last].2,
-                };
-                for j in (1..=last).rev() {
-                    let (sk, ak, _) = self.window[j];
-                    let rk = self.window[j - 1].2;
-                    // π is greedy: the trace follows a_k only where it is the greedy action.
-                    g = if ak == self.first_greedy(sk) {
-                        rk + gamma * g
-                    } else {
-                        rk + gamma
-                            * self
-                                .row(sk)
-                                .iter()
-                                .copied()
-                                .fold(f64::NEG_INFINITY, f64::max)
-                    };
-                }
-                g
-            }
-            TdRule::NStepQ => {
+            TdRule::TreeBackup | TdRule::NStepQ => {
                 let last = self.window.len() - 1;
                 let mut g = match boot {
                     Some(b) => self.window[last].2 + gamma * b,
@@ -319,15 +289,20 @@ impl TabularAgent {
                     let (sk, ak, _) = self.window[j];
                     let rk = self.window[j - 1].2;
                     let row = self.row(sk);
-                    let v_bar = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    // ρ = π(a|s)/b(a|s) for the greedy π; the control variate keeps the
-                    // expectation when ρ is 0.
-                    let rho = if ak == self.first_greedy(sk) {
-                        1.0 / self.window_b[j].max(1e-12)
-                    } else {
-                        0.0
+                    let v_bar = max_of(row);
+                    let greedy = ak == self.first_greedy(sk);
+                    let tail = match (self.cfg.rule, greedy) {
+                        // Tree backup toward the greedy π: follow a_k where it is greedy.
+                        (TdRule::TreeBackup, true) => g,
+                        // Per-decision IS with a control variate: ρ(G − Q(s, a)) + V̄ with
+                        // ρ = π/b = 1/b for the greedy action.
+                        (TdRule::NStepQ, true) => {
+                            (1.0 / self.window_b[j].max(1e-12)) * (g - row[ak]) + v_bar
+                        }
+                        // ρ = 0: only the expected value under π remains.
+                        _ => v_bar,
                     };
-                    g = rk + gamma * (rho * (g - row[ak]) + v_bar);
+                    g = rk + gamma * tail;
                 }
                 g
             }
@@ -345,14 +320,23 @@ impl TabularAgent {
         }
     }
 
-    /// b(a|s) of the ε-greedy behaviour at step `t`, ties of the maximum sharing its mass.
-    fn behaviour_prob(&self, s: usize, a: usize, t: u64) -> f64 {
+    /// The ε-greedy policy of state `s` at step `t`, ties of the maximum sharing its mass:
+    /// π(a|s) for every action.
+    fn egreedy_probs(&self, s: usize, t: u64) -> impl Iterator<Item = f64> + '_ {
         let eps = self.epsilon_at(t);
         let row = self.row(s);
-        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let m = max_of(row);
         let ties = row.iter().filter(|x| **x == m).count() as f64;
-        let greedy = if row[a] == m { (1.0 - eps) / ties } else { 0.0 };
-        eps / row.len() as f64 + greedy
+        let n = row.len() as f64;
+        row.iter().map(move |q| {
+            let greedy = if *q == m { (1.0 - eps) / ties } else { 0.0 };
+            eps / n + greedy
+        })
+    }
+
+    /// b(a|s) of the ε-greedy behaviour at step `t`.
+    fn behaviour_prob(&self, s: usize, a: usize, t: u64) -> f64 {
+        self.egreedy_probs(s, t).nth(a).unwrap_or(0.0)
     }
 
     /// Monte Carlo at the end of an episode: returns computed backward, each visited
@@ -410,11 +394,7 @@ impl TabularAgent {
         self.window_b.push_back(self.last_b);
         let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
         let boot = (!terminal).then(|| match self.cfg.rule {
-            TdRule::TreeBackup | TdRule::NStepQ => self
-                .row(s2)
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max),
+            TdRule::TreeBackup | TdRule::NStepQ => max_of(self.row(s2)),
             _ => {
                 let a2 = self.behave(s2, self.frame + 1);
                 if !step.done() {
@@ -437,11 +417,7 @@ impl TabularAgent {
     fn next_value(&mut self, s2: usize, episode_goes_on: bool) -> f64 {
         let t = self.frame + 1;
         match self.cfg.rule {
-            TdRule::QLearning => self
-                .row(s2)
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max),
+            TdRule::QLearning => max_of(self.row(s2)),
             TdRule::Sarsa => {
                 let a2 = self.behave(s2, t);
                 if episode_goes_on {
@@ -453,21 +429,18 @@ impl TabularAgent {
             | TdRule::NStepSarsa
             | TdRule::TreeBackup
             | TdRule::NStepQ
-            | TdRule::MonteCarlo => {
-                let eps = self.epsilon_at(t);
-                let row = self.row(s2);
-                let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let ties = row.iter().filter(|x| **x == m).count() as f64;
-                let n = row.len() as f64;
-                row.iter()
-                    .map(|q| {
-                        let greedy = if *q == m { (1.0 - eps) / ties } else { 0.0 };
-                        (eps / n + greedy) * q
-                    })
-                    .sum()
-            }
+            | TdRule::MonteCarlo => self
+                .egreedy_probs(s2, t)
+                .zip(self.row(s2))
+                .map(|(p, q)| p * q)
+                .sum(),
         }
     }
+}
+
+/// The largest value of a row of Q.
+fn max_of(row: &[f64]) -> f64 {
+    row.iter().copied().fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// The state index a discrete observation carries.
@@ -596,11 +569,7 @@ impl Sharer for TabularAgent {
             } else {
                 let v = match self.cfg.rule {
                     TdRule::ExpectedSarsa => self.next_value(s2i, false),
-                    _ => self
-                        .row(s2i)
-                        .iter()
-                        .copied()
-                        .fold(f64::NEG_INFINITY, f64::max),
+                    _ => max_of(self.row(s2i)),
                 };
                 r + self.cfg.gamma * v
             };

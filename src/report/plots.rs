@@ -106,35 +106,10 @@ fn numeric_mesh<'a, DB: DrawingBackend + 'a>(
         .map_err(e)
 }
 
-/// Gaussian kernel density estimate with Scott's bandwidth (scipy's `gaussian_kde` default),
-/// unbounded: the reference the bounded estimate is tested against.
-#[cfg(test)]
-fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
-    let n = x.len() as f64;
-    let sd = if x.len() > 1 {
-        crate::stats::std_sample(x)
-    } else {
-        1.0
-    };
-    let bw = (sd * n.powf(-0.2)).max(1e-9);
-    let norm = 1.0 / (n * bw * (2.0 * std::f64::consts::PI).sqrt());
-    at.iter()
-        .map(|t| {
-            x.iter()
-                .map(|v| (-0.5 * ((t - v) / bw).powi(2)).exp())
-                .sum::<f64>()
-                * norm
-        })
-        .collect()
-}
-
-/// A Gaussian KDE on a bounded support: mass that would fall below `lo` or above `hi` is
-/// reflected back in (the boundary-corrected estimate), and the density is 0 outside.
-pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
-    let mut mirrored: Vec<f64> = x.to_vec();
-    mirrored.extend(x.iter().map(|v| 2.0 * lo - v));
-    mirrored.extend(x.iter().map(|v| 2.0 * hi - v));
-    // The bandwidth is the sample's own, not the mirrored set's.
+/// Sums Gaussian kernels centred on `centres` at each point of `at`, with Scott's bandwidth
+/// of the sample `x` (scipy's `gaussian_kde` default), normalised by `x`'s size; points
+/// outside `support` get 0.
+fn kernel_sum(x: &[f64], centres: &[f64], at: &[f64], support: (f64, f64)) -> Vec<f64> {
     let n = x.len().max(1) as f64;
     let sd = if x.len() > 1 {
         crate::stats::std_sample(x)
@@ -145,16 +120,33 @@ pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
     let norm = 1.0 / (n * bw * (2.0 * std::f64::consts::PI).sqrt());
     at.iter()
         .map(|t| {
-            if *t < lo || *t > hi {
+            if *t < support.0 || *t > support.1 {
                 return 0.0;
             }
-            mirrored
+            centres
                 .iter()
                 .map(|v| (-0.5 * ((t - v) / bw).powi(2)).exp())
                 .sum::<f64>()
                 * norm
         })
         .collect()
+}
+
+/// Gaussian kernel density estimate, unbounded: the reference the bounded estimate is
+/// tested against.
+#[cfg(test)]
+fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
+    kernel_sum(x, x, at, (f64::NEG_INFINITY, f64::INFINITY))
+}
+
+/// A Gaussian KDE on a bounded support: mass that would fall below `lo` or above `hi` is
+/// reflected back in (the boundary-corrected estimate), and the density is 0 outside.
+pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
+    let mut mirrored: Vec<f64> = x.to_vec();
+    mirrored.extend(x.iter().map(|v| 2.0 * lo - v));
+    mirrored.extend(x.iter().map(|v| 2.0 * hi - v));
+    // The bandwidth and normalisation are the sample's own, not the mirrored set's.
+    kernel_sum(x, &mirrored, at, (lo, hi))
 }
 
 /// The ETC sample of one variant: the episodes of the solved runs and the count of runs
