@@ -2,7 +2,10 @@
 
 mod common;
 use common::{f64s, load_fixture};
-use maces::env::{Acrobot, Action, CartPole, Env, MountainCar, StateEnv, TimeLimit};
+use maces::env::{
+    Acrobot, Action, CartPole, Env, MountainCar, MountainCarContinuous, Pendulum, StateEnv,
+    TimeLimit,
+};
 
 /// Replays all episodes of a fixture; `tol` = 0 means bit-exact.
 fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
@@ -106,4 +109,68 @@ fn lcg_check_values_from_header() {
         .map(|v| v.as_u64().expect("u"))
         .collect();
     assert_eq!(actions, want);
+}
+
+/// Replays the continuous-action trajectories of `continuous_gymnasium.json` bit for bit:
+/// float32 actions from the file, f64 state, reward and flags after every step.
+fn replay_continuous<E: StateEnv>(env_id: &str, make: impl Fn() -> E) -> usize {
+    let fx = load_fixture("continuous_gymnasium.json");
+    let spec = fx["envs"]
+        .as_array()
+        .expect("envs")
+        .iter()
+        .find(|e| e["env_id"] == env_id)
+        .expect("env in fixture");
+    let max_steps = spec["max_episode_steps"].as_u64().expect("limit") as usize;
+    let mut checked = 0;
+    for (ei, ep) in spec["episodes"]
+        .as_array()
+        .expect("episodes")
+        .iter()
+        .enumerate()
+    {
+        let mut env = TimeLimit::new(make(), max_steps);
+        env.reset(Some(0));
+        env.inner_mut().set_state(&f64s(&ep["initial_state"]));
+        for (si, st) in ep["steps"].as_array().expect("steps").iter().enumerate() {
+            // Actions are float32 values, exactly representable in the file's f64.
+            let action: Vec<f32> = f64s(&st["action"]).iter().map(|a| *a as f32).collect();
+            let (reward, terminated, truncated) = {
+                let s = env.step(Action::Continuous(&action));
+                (s.reward, s.terminated, s.truncated)
+            };
+            let want = f64s(&st["state"]);
+            for (k, (g, w)) in env.inner().state().iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "{env_id} episode {ei} step {si} state[{k}]: got {g:e}, want {w:e}"
+                );
+            }
+            let r = st["reward"].as_f64().expect("reward");
+            assert_eq!(
+                reward.to_bits(),
+                r.to_bits(),
+                "{env_id} ep {ei} step {si} reward"
+            );
+            assert_eq!(terminated, st["terminated"].as_bool().expect("t"));
+            assert_eq!(truncated, st["truncated"].as_bool().expect("t"));
+            checked += 1;
+        }
+    }
+    checked
+}
+
+#[test]
+fn pendulum_matches_gymnasium_bit_exact() {
+    assert_eq!(
+        replay_continuous("Pendulum-v1", || Pendulum::new(0)),
+        8 * 200
+    );
+}
+
+#[test]
+fn mountaincar_continuous_matches_gymnasium_bit_exact() {
+    let n = replay_continuous("MountainCarContinuous-v0", || MountainCarContinuous::new(0));
+    assert_eq!(n, 6 * 999 + 2 * 106);
 }

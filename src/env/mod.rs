@@ -7,6 +7,7 @@
 
 mod acrobot;
 mod cartpole;
+mod continuous;
 mod discrete_actions;
 mod find_the_goal;
 mod mountaincar;
@@ -14,6 +15,7 @@ mod toytext;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use continuous::{MountainCarContinuous, Pendulum, angle_normalize};
 pub use discrete_actions::{DiscreteActions, DiscretizeActionsError};
 pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack};
 /// Constants of the Find the Goal room.
@@ -323,6 +325,12 @@ pub enum EnvId {
     /// MountainCar with a 200-step limit.
     #[serde(rename = "MountainCar-v0")]
     MountainCarV0,
+    /// Pendulum swing-up (continuous torque) with a 200-step limit.
+    #[serde(rename = "Pendulum-v1")]
+    PendulumV1,
+    /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
+    #[serde(rename = "MountainCarContinuous-v0")]
+    MountainCarContinuousV0,
     /// The Find the Goal room seen as a stack of four 84×84 frames; 100 actions.
     #[serde(rename = "FindTheGoal")]
     FindTheGoal,
@@ -357,7 +365,8 @@ pub struct EnvOptions {
 
 impl EnvId {
     /// All names accepted in configs.
-    pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, FindTheGoal, \
+    pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, Pendulum-v1, \
+         MountainCarContinuous-v0, FindTheGoal, \
          FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, CliffWalkingSlippery-v1, custom";
 
     /// True for FrozenLake, which takes `is_slippery` and `map`.
@@ -394,7 +403,8 @@ impl EnvId {
     /// environment ends its own episodes).
     pub fn default_max_steps(self) -> Option<usize> {
         match self {
-            EnvId::CartPoleV0 | EnvId::MountainCarV0 => Some(200),
+            EnvId::CartPoleV0 | EnvId::MountainCarV0 | EnvId::PendulumV1 => Some(200),
+            EnvId::MountainCarContinuousV0 => Some(999),
             EnvId::FindTheGoal | EnvId::FrozenLakeV1 => Some(100),
             EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
             EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 => Some(200),
@@ -409,6 +419,8 @@ impl EnvId {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => CartPole::new(0).observation_space(),
             EnvId::AcrobotV1 => Acrobot::new(0).observation_space(),
             EnvId::MountainCarV0 => MountainCar::new(0).observation_space(),
+            EnvId::PendulumV1 => Pendulum::new(0).observation_space(),
+            EnvId::MountainCarContinuousV0 => MountainCarContinuous::new(0).observation_space(),
             EnvId::FindTheGoal => FrameStack::<FindTheGoal>::space_of(
                 find_the_goal_consts::SIDE,
                 find_the_goal_consts::SIDE,
@@ -434,6 +446,10 @@ impl EnvId {
     /// The action space of this id's environment (`None` for `custom`).
     pub fn action_space(self) -> Option<Space> {
         Some(Space::Discrete(match self {
+            EnvId::PendulumV1 => return Some(Pendulum::new(0).action_space()),
+            EnvId::MountainCarContinuousV0 => {
+                return Some(MountainCarContinuous::new(0).action_space());
+            }
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => 2,
             EnvId::AcrobotV1 | EnvId::MountainCarV0 => 3,
             EnvId::FindTheGoal => find_the_goal_consts::ACTIONS,
@@ -485,6 +501,10 @@ impl EnvId {
             }
             EnvId::AcrobotV1 => Box::new(TimeLimit::new(Acrobot::new(seed), limit)),
             EnvId::MountainCarV0 => Box::new(TimeLimit::new(MountainCar::new(seed), limit)),
+            EnvId::PendulumV1 => Box::new(TimeLimit::new(Pendulum::new(seed), limit)),
+            EnvId::MountainCarContinuousV0 => {
+                Box::new(TimeLimit::new(MountainCarContinuous::new(seed), limit))
+            }
             EnvId::FindTheGoal => {
                 // The room ends its own episodes at the limit, with Marlo's −0.1 penalty.
                 let cfg = FindTheGoalConfig {
