@@ -81,6 +81,15 @@ impl Rng {
         low + (high - low) * self.uniform()
     }
 
+    /// Standard normal draw (Box–Muller from two uniforms; one draw per call, the sine
+    /// half discarded, so the sequence depends only on the number of calls).
+    #[inline]
+    pub fn normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform(); // in (0, 1]: the log is finite
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
     /// Unbiased uniform integer in [0, n) (Lemire's method); `n` must be > 0.
     #[inline]
     pub fn below(&mut self, n: u64) -> u64 {

@@ -9,6 +9,7 @@
 
 mod adam;
 mod cnn;
+pub mod dist;
 mod matmul;
 
 pub use adam::Adam;
@@ -550,6 +551,20 @@ impl Mlp {
         dy: &[T],
         grad: &mut [T],
     ) {
+        self.backward_with_input(params, x, acts, dy, grad, None);
+    }
+
+    /// [`Mlp::backward`] that also writes dL/dx (`[in][stride]`) into `dx` when given,
+    /// for a loss through a network's input (DDPG's actor through its critic).
+    pub fn backward_with_input<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        grad: &mut [T],
+        mut dx: Option<&mut Vec<T>>,
+    ) {
         let stride = acts.stride;
         let nl = self.n_layers();
         acts.delta.clear();
@@ -565,11 +580,14 @@ impl Mlp {
                     grad[wo + o * ni + i] = lane_dot(d, &input[i * stride..(i + 1) * stride]);
                 }
             }
-            if l == 0 {
+            if l == 0 && dx.is_none() {
                 break;
             }
             // delta_prev[i][b] = relu'(input[i][b]) * Σ_o W[o][i] delta[o][b]
-            let next = &mut acts.delta_next;
+            let next = match (l, dx.as_mut()) {
+                (0, Some(d)) => &mut **d,
+                _ => &mut acts.delta_next,
+            };
             next.clear();
             next.resize(ni * stride, T::zero());
             for o in 0..no {
@@ -581,6 +599,9 @@ impl Mlp {
                         *pb = *pb + w * db;
                     }
                 }
+            }
+            if l == 0 {
+                break; // the input has no activation: dx is the sum itself
             }
             for (pb, &ab) in next.iter_mut().zip(input) {
                 if ab <= T::zero() {
@@ -727,6 +748,41 @@ mod tests {
             worst = worst.max((fd - g[k]).abs() / (1e-6 + fd.abs().max(g[k].abs())));
         }
         assert!(worst < 1e-5, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn input_gradient_matches_finite_differences() {
+        let net = Mlp::new(&[3, 6, 5, 1]).unwrap();
+        let mut rng = Rng::new(5);
+        let p: Vec<f64> = net.init(&mut rng);
+        let (n, stride) = (5, padded(5));
+        let mut x = vec![0.0; 3 * stride];
+        for b in 0..n {
+            for i in 0..3 {
+                x[i * stride + b] = rng.uniform_range(-2.0, 2.0);
+            }
+        }
+        // L = Σ_b out_b²/2, so dL/dout = out.
+        let loss = |x: &[f64]| {
+            let mut acts = Activations::default();
+            let out = net.forward(&p, x, stride, &mut acts);
+            (0..n).map(|b| 0.5 * out[b] * out[b]).sum::<f64>()
+        };
+        let mut acts = Activations::default();
+        let mut dy = net.forward(&p, &x, stride, &mut acts).to_vec();
+        dy[n..].fill(0.0);
+        let (mut g, mut dx) = (vec![0.0; net.n_params()], Vec::new());
+        net.backward_with_input(&p, &x, &mut acts, &dy, &mut g, Some(&mut dx));
+        for b in 0..n {
+            for i in 0..3 {
+                let k = i * stride + b;
+                let (mut a, mut c) = (x.clone(), x.clone());
+                a[k] += 1e-6;
+                c[k] -= 1e-6;
+                let fd = (loss(&a) - loss(&c)) / 2e-6;
+                assert!((fd - dx[k]).abs() < 1e-6, "dx[{i}][{b}]: {} vs {fd}", dx[k]);
+            }
+        }
     }
 
     #[test]
