@@ -6,21 +6,28 @@
 
 mod learner;
 mod linear;
+mod pg;
+mod pg_update;
 mod tabular;
+mod tracked;
 mod traits;
 
 pub use learner::{BatchView, QLearner};
 pub use linear::{LinearAgent, LinearConfig};
+pub use pg::{PgAgent, PgAlgorithm, PgConfig, percentile};
+pub use pg_update::{
+    Head, PgActions, PgBatch, PgCoefs, PgLosses, PgWork, PolicyNets, ValueNet, pg_gradient,
+};
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
+pub use tracked::TrackedReplay;
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 
 use crate::env::{Action, Space, Step};
 use crate::nn::{AnyNet, Cnn, Mlp, Network};
 use crate::replay::{Batch, PerConfig, Replay, Transition};
 use crate::rng::Rng;
-use crate::sharing::{OccupancyGrid, SharedBatch, Sharer};
+use crate::sharing::{SharedBatch, Sharer};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 
 /// How the target network follows the online network.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -139,6 +146,9 @@ pub enum AgentError {
     /// A tabular learner cannot be built for these spaces.
     #[error("{0}")]
     Tabular(String),
+    /// A policy or DDPG learner cannot be built for these spaces or settings.
+    #[error("{0}")]
+    Unfit(String),
     /// The network does not fit the observation space.
     #[error("network {network:?} does not fit observations of shape {shape:?}: {message}")]
     Network {
@@ -170,7 +180,7 @@ pub enum AgentError {
 pub struct DqnAgent {
     cfg: DqnConfig,
     learner: QLearner<f32, AnyNet>,
-    replay: Replay,
+    replay: TrackedReplay,
     batch: Batch,
     explore: Rng,
     sampling: Rng,
@@ -181,13 +191,6 @@ pub struct DqnAgent {
     last_loss: f32,
     id: u8,
     own_seq: u32,
-    grid: Option<OccupancyGrid>,
-    /// (origin, seq) → copies held, when duplicate skipping is on.
-    held: Option<HashMap<u64, u32>>,
-}
-
-fn provenance_key(origin: u8, seq: u32) -> u64 {
-    (u64::from(origin) << 32) | u64::from(seq)
 }
 
 impl DqnAgent {
@@ -241,7 +244,7 @@ impl DqnAgent {
         };
         Ok(DqnAgent {
             learner,
-            replay,
+            replay: TrackedReplay::new(replay),
             batch: Batch::default(),
             explore: Rng::new(seeds.exploration),
             sampling: Rng::new(seeds.replay_sampling),
@@ -252,8 +255,6 @@ impl DqnAgent {
             last_loss: 0.0,
             id: 0,
             own_seq: 0,
-            grid: None,
-            held: None,
             cfg,
         })
     }
@@ -266,36 +267,12 @@ impl DqnAgent {
     /// Stores one transition in the buffer (at `priority`, or the maximum when `None`),
     /// keeping the grid and provenance index in step.
     pub fn store(&mut self, t: &Transition, priority: Option<f32>) {
-        if self.replay.ring.is_full() {
-            let slot = self.replay.ring.next_slot();
-            let old = self.replay.ring.meta(slot);
-            if let Some(g) = self.grid.as_mut() {
-                g.evict(slot as u32);
-            }
-            if let Some(h) = self.held.as_mut() {
-                let k = provenance_key(old.origin, old.seq);
-                if let Some(c) = h.get_mut(&k) {
-                    *c -= 1;
-                    if *c == 0 {
-                        h.remove(&k);
-                    }
-                }
-            }
-        }
-        let slot = self.replay.push_with_priority(t, priority);
-        if let Some(g) = self.grid.as_mut() {
-            g.insert(slot as u32, t.s, t.a as usize);
-        }
-        if let Some(h) = self.held.as_mut() {
-            *h.entry(provenance_key(t.origin, t.seq)).or_insert(0) += 1;
-        }
+        self.replay.store(t, priority);
     }
 
     /// True when the buffer holds experience (origin, seq) (needs the provenance index).
     pub fn holds(&self, origin: u8, seq: u32) -> bool {
-        self.held
-            .as_ref()
-            .is_some_and(|h| h.contains_key(&provenance_key(origin, seq)))
+        self.replay.holds(origin, seq)
     }
 
     /// Adds a received batch to the buffer, in order. With `teacher_priority` the teacher's
@@ -303,30 +280,8 @@ impl DqnAgent {
     /// `skip_known` experiences this agent produced or already holds are dropped.
     /// Returns how many were stored.
     pub fn receive(&mut self, b: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
-        let d = b.dim;
-        let mut stored = 0;
-        for k in 0..b.len() {
-            if skip_known && (b.origin[k] == self.id || self.holds(b.origin[k], b.seq[k])) {
-                continue;
-            }
-            let t = Transition {
-                s: &b.s[k * d..(k + 1) * d],
-                a: b.a[k],
-                r: b.r[k],
-                terminal: b.terminal[k],
-                s2: &b.s2[k * d..(k + 1) * d],
-                origin: b.origin[k],
-                seq: b.seq[k],
-            };
-            let p = if teacher_priority {
-                b.priority.get(k).copied()
-            } else {
-                None
-            };
-            self.store(&t, p);
-            stored += 1;
-        }
-        stored
+        self.replay
+            .receive(b, self.id, teacher_priority, skip_known)
     }
 
     /// Env steps taken so far.
@@ -347,11 +302,11 @@ impl DqnAgent {
     }
     /// The replay buffer.
     pub fn replay(&self) -> &Replay {
-        &self.replay
+        &self.replay.replay
     }
     /// The replay buffer, mutably (for received experiences).
     pub fn replay_mut(&mut self) -> &mut Replay {
-        &mut self.replay
+        &mut self.replay.replay
     }
     /// The learner (networks and optimiser).
     pub fn learner(&self) -> &QLearner<f32, AnyNet> {
@@ -374,7 +329,7 @@ impl DqnAgent {
         };
         self.store(&t, None);
         self.own_seq = self.own_seq.wrapping_add(1);
-        if self.replay.len() > self.cfg.batch_size
+        if self.replay.replay.len() > self.cfg.batch_size
             && self.frame.is_multiple_of(self.cfg.learn_every)
         {
             self.learn();
@@ -393,7 +348,7 @@ impl DqnAgent {
     fn learn(&mut self) {
         let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
         let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
-        self.replay.sample(
+        self.replay.replay.sample(
             &mut self.sampling,
             self.cfg.batch_size,
             beta,
@@ -412,7 +367,7 @@ impl DqnAgent {
             w: if b.w.is_empty() { None } else { Some(&b.w) },
         };
         self.last_loss = self.learner.update(&view);
-        if let Some(pr) = self.replay.prio.as_mut() {
+        if let Some(pr) = self.replay.replay.prio.as_mut() {
             pr.update(&self.batch.idx, &self.learner.td, &self.batch.w);
         }
         self.updates += 1;
@@ -454,21 +409,15 @@ impl Learner for DqnAgent {
     }
 }
 
-impl Sharer for DqnAgent {
-    fn grid(&self) -> Option<&OccupancyGrid> {
-        self.grid.as_ref()
+impl tracked::HasTrackedReplay for DqnAgent {
+    fn tracked(&self) -> &TrackedReplay {
+        &self.replay
     }
-    fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
-        (&mut self.replay, self.grid.as_ref())
+    fn tracked_mut(&mut self) -> &mut TrackedReplay {
+        &mut self.replay
     }
-    fn receive(&mut self, batch: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
-        DqnAgent::receive(self, batch, teacher_priority, skip_known)
-    }
-    fn keep_grid(&mut self, grid: OccupancyGrid) {
-        self.grid = Some(grid);
-    }
-    fn keep_provenance(&mut self) {
-        self.held.get_or_insert_with(HashMap::new);
+    fn own_id(&self) -> u8 {
+        self.id
     }
 }
 

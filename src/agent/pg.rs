@@ -1,0 +1,579 @@
+//! Policy learners: the cross-entropy method, REINFORCE, one-step actor-critic and A2C,
+//! with a categorical (discrete actions) or diagonal-Gaussian (continuous) policy.
+//!
+//! Invariant: the policy's parameters change only between the steps the learner decides
+//! (a batch of episodes for CEM and REINFORCE, `n_steps` for actor-critic and A2C), so
+//! every action of a rollout comes from one policy; all draws come from the learner's
+//! exploration generator, so a seed gives one trajectory.
+//!
+//! A2C steps `n_envs − 1` extra environments of its own beside the trial's one, in
+//! lock-step with it; their steps count in `Counters::steps`, their episodes do not count
+//! towards the goal (only the trial's environment's do).
+
+use super::pg_update::{
+    Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet, pg_gradient,
+};
+use super::{AgentError, Counters, Learner, Scalars};
+use crate::env::{Action, Env, Space, Step};
+use crate::nn::dist::sample_categorical;
+use crate::nn::{Adam, clip_grad_norm, padded};
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which policy learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PgAlgorithm {
+    /// Cross-entropy method: maximum likelihood on the elite episodes of each batch.
+    Cem,
+    /// Monte-Carlo policy gradient, optionally with a learned baseline.
+    Reinforce,
+    /// One-step actor-critic (TD advantage), updated every step.
+    ActorCritic,
+    /// Advantage actor-critic: n-step returns over `n_envs` synchronous environments.
+    A2c,
+}
+
+/// Everything that defines a policy learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PgConfig {
+    /// The learner.
+    pub algorithm: PgAlgorithm,
+    /// Hidden layer sizes (ReLU) of the policy and value networks.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Episodes per update (CEM, REINFORCE).
+    pub batch_episodes: usize,
+    /// Episodes with a reward at or above this percentile of the batch are elite (CEM).
+    pub elite_percentile: f64,
+    /// REINFORCE: subtract a learned V(s) from the returns.
+    pub baseline: bool,
+    /// REINFORCE: weight step t by the return from t on (else by the episode's return).
+    pub reward_to_go: bool,
+    /// Normalise the policy weights over each batch.
+    pub normalize: bool,
+    /// A2C: environments stepped in lock-step (the trial's one included).
+    pub n_envs: usize,
+    /// A2C: steps per environment per update (actor-critic: 1).
+    pub n_steps: usize,
+    /// Entropy bonus β.
+    pub ent_coef: f64,
+    /// Value-loss weight.
+    pub vf_coef: f64,
+    /// Gradient-norm clip.
+    pub max_grad_norm: Option<f64>,
+    /// Policy and value share their hidden layers.
+    pub shared_trunk: bool,
+    /// Initial log σ of a Gaussian policy.
+    pub log_std_init: f64,
+    /// Treat time-limit truncations as terminal (else bootstrap from V of the last state).
+    pub timeout_is_terminal: bool,
+}
+
+impl PgConfig {
+    /// Defaults for `algorithm` on CartPole-sized problems.
+    pub fn defaults(algorithm: PgAlgorithm) -> Self {
+        PgConfig {
+            algorithm,
+            hidden: vec![64, 64],
+            lr: 1e-3,
+            gamma: 0.99,
+            batch_episodes: 16,
+            elite_percentile: 70.0,
+            baseline: false,
+            reward_to_go: true,
+            normalize: false,
+            n_envs: 1,
+            n_steps: 1,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: None,
+            shared_trunk: false,
+            log_std_init: 0.0,
+            timeout_is_terminal: false,
+        }
+    }
+
+    fn value_net(&self) -> ValueNet {
+        let wants = match self.algorithm {
+            PgAlgorithm::Cem => false,
+            PgAlgorithm::Reinforce => self.baseline,
+            PgAlgorithm::ActorCritic | PgAlgorithm::A2c => true,
+        };
+        match (wants, self.shared_trunk) {
+            (false, _) => ValueNet::None,
+            (true, true) => ValueNet::Shared,
+            (true, false) => ValueNet::Separate,
+        }
+    }
+}
+
+/// Steps of one environment since the last update, sample-major.
+#[derive(Debug, Clone, Default)]
+struct Rollout {
+    obs: Vec<f32>,
+    discrete: Vec<usize>,
+    continuous: Vec<f32>,
+    rewards: Vec<f32>,
+    /// 1 where the episode ended after this step and nothing is bootstrapped.
+    ends: Vec<bool>,
+    /// Steps cut by the time limit, with the observation to bootstrap from.
+    truncated: Vec<(usize, Vec<f32>)>,
+    /// Observation after the last step.
+    last_obs: Vec<f32>,
+    /// Episode boundaries (CEM, REINFORCE): (first step, total reward).
+    episodes: Vec<(usize, f64)>,
+    episode_start: usize,
+    episode_reward: f64,
+}
+
+impl Rollout {
+    fn len(&self) -> usize {
+        self.rewards.len()
+    }
+    fn clear(&mut self) {
+        let last = std::mem::take(&mut self.last_obs);
+        *self = Rollout {
+            last_obs: last,
+            ..Rollout::default()
+        };
+    }
+}
+
+/// An extra environment of A2C with its current observation and episode seed.
+struct AuxEnv {
+    env: Box<dyn Env>,
+    obs: Vec<f32>,
+    seed: Option<u64>,
+}
+
+/// A policy learner (CEM, REINFORCE, actor-critic, A2C).
+pub struct PgAgent {
+    cfg: PgConfig,
+    nets: PolicyNets,
+    params: Vec<f32>,
+    adam: Adam<f32>,
+    grad: Vec<f32>,
+    ws: PgWork<f32>,
+    rng: Rng,
+    obs_dim: usize,
+    bounds: Vec<(f32, f32)>,
+    scratch: [Vec<f32>; 2],
+    /// The raw (unclipped) Gaussian action of the last `act`, and its clipped copy.
+    raw: Vec<f32>,
+    clipped: Vec<f32>,
+    last_discrete: usize,
+    rolls: Vec<Rollout>,
+    aux: Vec<AuxEnv>,
+    steps: u64,
+    updates: u64,
+    last_loss: f32,
+}
+
+impl PgAgent {
+    /// A learner for these spaces; `aux` are A2C's extra environments (`n_envs − 1` of
+    /// them, with their first reset seeds).
+    pub fn new(
+        cfg: PgConfig,
+        observation: &Space,
+        actions: &Space,
+        init_seed: u64,
+        exploration_seed: u64,
+        aux: Vec<(Box<dyn Env>, u64)>,
+    ) -> Result<Self, AgentError> {
+        let unfit = |m: String| AgentError::Unfit(m);
+        let obs_dim = match observation {
+            Space::Box { shape, .. } if shape.len() == 1 => shape[0],
+            other => {
+                return Err(unfit(format!(
+                    "a policy learner needs vector observations, not {other:?}"
+                )));
+            }
+        };
+        let head = match actions {
+            Space::Discrete(k) if *k >= 1 => Head::Categorical(*k),
+            Space::Box { shape, .. } if shape.len() == 1 && shape[0] >= 1 => {
+                Head::Gaussian(shape[0])
+            }
+            other => return Err(unfit(format!("unsupported action space {other:?}"))),
+        };
+        let want_aux = if cfg.algorithm == PgAlgorithm::A2c {
+            cfg.n_envs.saturating_sub(1)
+        } else {
+            0
+        };
+        if aux.len() != want_aux {
+            return Err(unfit(format!(
+                "{want_aux} extra environments expected, {} given",
+                aux.len()
+            )));
+        }
+        let nets = PolicyNets::new(obs_dim, &cfg.hidden, head, cfg.value_net())
+            .map_err(|e| unfit(e.to_string()))?;
+        let params = nets.init::<f32>(&mut Rng::new(init_seed), cfg.log_std_init);
+        let n = nets.n_params();
+        Ok(PgAgent {
+            adam: Adam::new(n, cfg.lr),
+            grad: vec![0.0; n],
+            ws: PgWork::default(),
+            rng: Rng::new(exploration_seed),
+            obs_dim,
+            bounds: actions.bounds(),
+            scratch: [Vec::new(), Vec::new()],
+            raw: vec![0.0; head.width()],
+            clipped: vec![0.0; head.width()],
+            last_discrete: 0,
+            rolls: vec![Rollout::default(); 1 + aux.len()],
+            aux: aux
+                .into_iter()
+                .map(|(env, seed)| AuxEnv {
+                    env,
+                    obs: Vec::new(),
+                    seed: Some(seed),
+                })
+                .collect(),
+            steps: 0,
+            updates: 0,
+            last_loss: 0.0,
+            cfg,
+            nets,
+            params,
+        })
+    }
+
+    /// The current parameters (policy, value, log σ).
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// Samples an action for `obs` into `last_discrete` or `raw`/`clipped`.
+    fn sample(&mut self, obs: &[f32]) {
+        let pp = self.nets.policy_params(&self.params);
+        let out = self.nets.policy.forward_one(pp, obs, &mut self.scratch);
+        match self.nets.head {
+            Head::Categorical(k) => {
+                let u = self.rng.uniform();
+                self.last_discrete = sample_categorical(out, 1, 0, k, u);
+            }
+            Head::Gaussian(d) => {
+                let ls = self.nets.log_std(&self.params);
+                for j in 0..d {
+                    let a = out[j] + ls[j].exp() * self.rng.normal() as f32;
+                    self.raw[j] = a;
+                    let (lo, hi) = self.bounds[j];
+                    self.clipped[j] = a.clamp(lo, hi);
+                }
+            }
+        }
+    }
+
+    fn action(&self) -> Action<'_> {
+        match self.nets.head {
+            Head::Categorical(_) => Action::Discrete(self.last_discrete),
+            Head::Gaussian(_) => Action::Continuous(&self.clipped),
+        }
+    }
+
+    /// Records the step after the last sampled action in rollout `e`.
+    fn record(&mut self, e: usize, obs: &[f32], step: &Step<'_>) {
+        let r = &mut self.rolls[e];
+        r.obs.extend_from_slice(obs);
+        match self.nets.head {
+            Head::Categorical(_) => r.discrete.push(self.last_discrete),
+            Head::Gaussian(_) => r.continuous.extend_from_slice(&self.raw),
+        }
+        r.rewards.push(step.reward as f32);
+        let cut = step.truncated && !step.terminated && !self.cfg.timeout_is_terminal;
+        r.ends.push(step.done());
+        if cut {
+            r.truncated.push((r.rewards.len() - 1, step.obs.to_vec()));
+        }
+        r.episode_reward += step.reward;
+        if step.done() {
+            r.episodes.push((r.episode_start, r.episode_reward));
+            r.episode_start = r.rewards.len();
+            r.episode_reward = 0.0;
+        }
+        r.last_obs.clear();
+        r.last_obs.extend_from_slice(step.obs);
+        self.steps += 1;
+    }
+
+    /// Steps every extra environment once with its own sampled action.
+    fn step_aux(&mut self) {
+        for e in 0..self.aux.len() {
+            if self.aux[e].obs.is_empty() {
+                let seed = self.aux[e].seed.take();
+                self.aux[e].obs = self.aux[e].env.reset(seed).to_vec();
+            }
+            let obs = std::mem::take(&mut self.aux[e].obs);
+            self.sample(&obs);
+            let action = match self.nets.head {
+                Head::Categorical(_) => Action::Discrete(self.last_discrete),
+                Head::Gaussian(_) => Action::Continuous(&self.clipped),
+            };
+            let aux = &mut self.aux[e];
+            let step = aux.env.step(action);
+            let (reward, terminated, truncated) = (step.reward, step.terminated, step.truncated);
+            let next = step.obs.to_vec();
+            let s = Step {
+                obs: &next,
+                reward,
+                terminated,
+                truncated,
+            };
+            self.record(e + 1, &obs, &s);
+            let aux = &mut self.aux[e];
+            aux.obs = if s.done() {
+                aux.env.reset(None).to_vec()
+            } else {
+                next
+            };
+        }
+    }
+
+    /// Feature-major batch of the rollouts' steps `sel` (indices into the concatenation).
+    fn gather(&self, sel: &[(usize, usize)]) -> (Vec<f32>, usize, Vec<usize>, Vec<f32>) {
+        let n = sel.len();
+        let stride = padded(n);
+        let d = self.obs_dim;
+        let w = self.nets.head.width();
+        let mut obs = vec![0.0; d * stride];
+        let mut disc = Vec::with_capacity(n);
+        let mut cont = vec![0.0; w * stride];
+        for (b, &(e, t)) in sel.iter().enumerate() {
+            let r = &self.rolls[e];
+            for i in 0..d {
+                obs[i * stride + b] = r.obs[t * d + i];
+            }
+            match self.nets.head {
+                Head::Categorical(_) => disc.push(r.discrete[t]),
+                Head::Gaussian(_) => {
+                    for j in 0..w {
+                        cont[j * stride + b] = r.continuous[t * w + j];
+                    }
+                }
+            }
+        }
+        (obs, stride, disc, cont)
+    }
+
+    /// One Adam step on the selected steps with these returns.
+    fn update(&mut self, sel: &[(usize, usize)], returns: &[f32], coefs: PgCoefs) {
+        if sel.is_empty() {
+            return;
+        }
+        let (obs, stride, disc, cont) = self.gather(sel);
+        let actions = match self.nets.head {
+            Head::Categorical(_) => PgActions::Discrete(&disc),
+            Head::Gaussian(_) => PgActions::Continuous(&cont),
+        };
+        let b = PgBatch {
+            obs: &obs,
+            stride,
+            n: sel.len(),
+            actions,
+            returns,
+        };
+        let l = pg_gradient(
+            &self.nets,
+            &self.params,
+            &b,
+            &coefs,
+            &mut self.ws,
+            &mut self.grad,
+        );
+        if let Some(m) = self.cfg.max_grad_norm {
+            clip_grad_norm(&mut self.grad, m as f32);
+        }
+        self.adam.step(&mut self.params, &self.grad);
+        self.updates += 1;
+        self.last_loss = l.total(&coefs);
+    }
+
+    fn coefs(&self) -> PgCoefs {
+        PgCoefs {
+            ent_coef: self.cfg.ent_coef,
+            vf_coef: self.cfg.vf_coef,
+            normalize: self.cfg.normalize,
+        }
+    }
+
+    /// CEM: at a full batch, maximum likelihood on the elite episodes.
+    fn cem_update(&mut self) {
+        let r = &self.rolls[0];
+        if r.episodes.len() < self.cfg.batch_episodes {
+            return;
+        }
+        let rewards: Vec<f64> = r.episodes.iter().map(|e| e.1).collect();
+        let bound = percentile(&rewards, self.cfg.elite_percentile);
+        let mut sel = Vec::new();
+        for (i, &(start, reward)) in r.episodes.iter().enumerate() {
+            let end = r.episodes.get(i + 1).map_or(r.len(), |e| e.0);
+            if reward >= bound {
+                sel.extend((start..end).map(|t| (0, t)));
+            }
+        }
+        let ones = vec![1.0; sel.len()];
+        let coefs = PgCoefs {
+            ent_coef: 0.0,
+            vf_coef: 0.0,
+            normalize: false,
+        };
+        self.update(&sel, &ones, coefs);
+        self.rolls[0].clear();
+    }
+
+    /// REINFORCE: at a full batch, the policy gradient with Monte-Carlo returns.
+    fn reinforce_update(&mut self) {
+        let r = &self.rolls[0];
+        if r.episodes.len() < self.cfg.batch_episodes {
+            return;
+        }
+        let g = self.cfg.gamma as f32;
+        let mut returns = vec![0.0f32; r.len()];
+        for (i, &(start, total)) in r.episodes.iter().enumerate() {
+            let end = r.episodes.get(i + 1).map_or(r.len(), |e| e.0);
+            let mut acc = 0.0f32;
+            for t in (start..end).rev() {
+                acc = r.rewards[t] + g * acc;
+                returns[t] = if self.cfg.reward_to_go {
+                    acc
+                } else {
+                    total as f32
+                };
+            }
+        }
+        let sel: Vec<(usize, usize)> = (0..r.len()).map(|t| (0, t)).collect();
+        let coefs = self.coefs();
+        self.update(&sel, &returns, coefs);
+        self.rolls[0].clear();
+    }
+
+    /// Actor-critic and A2C: after `n_steps` in every environment, n-step returns
+    /// bootstrapped from V of the last observation (and of a truncated episode's last).
+    fn a2c_update(&mut self) {
+        if self.rolls[0].len() < self.cfg.n_steps {
+            return;
+        }
+        let g = self.cfg.gamma as f32;
+        let mut sel = Vec::new();
+        let mut returns = Vec::new();
+        for e in 0..self.rolls.len() {
+            let (mut boot_obs, mut boot_at) = (Vec::new(), Vec::new());
+            let r = &self.rolls[e];
+            for (t, o) in &r.truncated {
+                boot_obs.push(o.clone());
+                boot_at.push(*t);
+            }
+            let last_done = r.ends.last().copied().unwrap_or(true);
+            if !last_done {
+                boot_obs.push(r.last_obs.clone());
+            }
+            let v = self.values_of(&boot_obs);
+            let r = &self.rolls[e];
+            let mut rewards = r.rewards.clone();
+            for (k, t) in boot_at.iter().enumerate() {
+                rewards[*t] += g * v[k];
+            }
+            let mut acc = if last_done { 0.0 } else { v[boot_at.len()] };
+            let mut ret = vec![0.0; r.len()];
+            for t in (0..r.len()).rev() {
+                if r.ends[t] {
+                    acc = 0.0;
+                }
+                acc = rewards[t] + g * acc;
+                ret[t] = acc;
+            }
+            sel.extend((0..r.len()).map(|t| (e, t)));
+            returns.extend(ret);
+        }
+        let coefs = self.coefs();
+        self.update(&sel, &returns, coefs);
+        self.rolls.iter_mut().for_each(Rollout::clear);
+    }
+
+    /// V(s) of a few observations.
+    fn values_of(&mut self, obs: &[Vec<f32>]) -> Vec<f32> {
+        if obs.is_empty() {
+            return Vec::new();
+        }
+        let (n, d) = (obs.len(), self.obs_dim);
+        let stride = padded(n);
+        let mut x = vec![0.0; d * stride];
+        for (b, o) in obs.iter().enumerate() {
+            for i in 0..d {
+                x[i * stride + b] = o[i];
+            }
+        }
+        let mut out = Vec::new();
+        self.nets
+            .values(&self.params, &x, stride, n, &mut self.ws, &mut out);
+        out
+    }
+}
+
+/// NumPy's default (linear) percentile of `xs`.
+pub fn percentile(xs: &[f64], q: f64) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q / 100.0 * (v.len() - 1) as f64;
+    let (lo, frac) = (pos.floor() as usize, pos - pos.floor());
+    let hi = (lo + 1).min(v.len() - 1);
+    v[lo] + (v[hi] - v[lo]) * frac
+}
+
+impl Learner for PgAgent {
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        self.sample(obs);
+        self.action()
+    }
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        self.record(0, obs, step);
+        match self.cfg.algorithm {
+            PgAlgorithm::Cem | PgAlgorithm::Reinforce => {}
+            PgAlgorithm::ActorCritic | PgAlgorithm::A2c => {
+                self.step_aux();
+                self.a2c_update();
+            }
+        }
+    }
+    fn end_episode(&mut self) {
+        match self.cfg.algorithm {
+            PgAlgorithm::Cem => self.cem_update(),
+            PgAlgorithm::Reinforce => self.reinforce_update(),
+            PgAlgorithm::ActorCritic | PgAlgorithm::A2c => {}
+        }
+    }
+    fn counters(&self) -> Counters {
+        Counters {
+            steps: self.steps,
+            updates: self.updates,
+        }
+    }
+    fn scalars(&self) -> Scalars {
+        Scalars {
+            epsilon: None,
+            loss: Some(self.last_loss),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_is_numpy_linear() {
+        let xs = [10.0, 20.0, 30.0, 40.0, 50.0];
+        assert_eq!(percentile(&xs, 70.0), 38.0);
+        assert_eq!(percentile(&xs, 0.0), 10.0);
+        assert_eq!(percentile(&xs, 100.0), 50.0);
+    }
+}

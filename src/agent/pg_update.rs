@@ -1,0 +1,440 @@
+//! The networks of a policy learner (policy, optional value) in one flat parameter vector,
+//! and the gradient of one policy-gradient update, generic over f32 and f64 so that the
+//! PyTorch fixture can check it in both.
+//!
+//! Layout: `[policy MLP | value MLP (separate trunk) | log σ (Gaussian head)]`; with a
+//! shared trunk the policy MLP has one more output, the value. Clipping the gradient's
+//! norm over the whole vector is what `clip_grad_norm_(policy.parameters())` does.
+
+use crate::nn::dist::{PolicyLoss, categorical_loss, gaussian_loss};
+use crate::nn::{Activations, Mlp, NnError, Real, padded};
+use crate::rng::Rng;
+
+/// The distribution family of a policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Head {
+    /// Softmax over this many discrete actions.
+    Categorical(usize),
+    /// Diagonal Gaussian over this many continuous action variables.
+    Gaussian(usize),
+}
+
+impl Head {
+    /// Outputs of the policy network for this head (logits or means).
+    pub fn width(self) -> usize {
+        match self {
+            Head::Categorical(k) | Head::Gaussian(k) => k,
+        }
+    }
+}
+
+/// Whether and how a learner estimates V(s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ValueNet {
+    /// No value estimate (CEM, REINFORCE without baseline).
+    None,
+    /// Its own MLP with the policy's hidden sizes.
+    Separate,
+    /// One more output of the policy MLP (shared hidden layers).
+    Shared,
+}
+
+/// The networks of a policy learner and where their parameters lie.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyNets {
+    /// Observation → logits or means (and V(s) last with a shared trunk).
+    pub policy: Mlp,
+    /// Observation → V(s), with a separate trunk.
+    pub value: Option<Mlp>,
+    /// The distribution family.
+    pub head: Head,
+    /// How V(s) is estimated.
+    pub value_net: ValueNet,
+    value_off: usize,
+    log_std_off: usize,
+    n: usize,
+}
+
+impl PolicyNets {
+    /// Networks for `obs_dim` inputs with `hidden` sizes.
+    pub fn new(
+        obs_dim: usize,
+        hidden: &[usize],
+        head: Head,
+        value_net: ValueNet,
+    ) -> Result<Self, NnError> {
+        let sizes = |out: usize| {
+            let mut s = vec![obs_dim];
+            s.extend_from_slice(hidden);
+            s.push(out);
+            s
+        };
+        let extra = usize::from(value_net == ValueNet::Shared);
+        let policy = Mlp::new(&sizes(head.width() + extra))?;
+        let value = match value_net {
+            ValueNet::Separate => Some(Mlp::new(&sizes(1))?),
+            _ => None,
+        };
+        let value_off = policy.n_params();
+        let log_std_off = value_off + value.as_ref().map_or(0, Mlp::n_params);
+        let n = log_std_off
+            + match head {
+                Head::Gaussian(d) => d,
+                Head::Categorical(_) => 0,
+            };
+        Ok(PolicyNets {
+            policy,
+            value,
+            head,
+            value_net,
+            value_off,
+            log_std_off,
+            n,
+        })
+    }
+
+    /// Total number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.n
+    }
+
+    /// PyTorch-default initial parameters, log σ set to `log_std_init`.
+    pub fn init<T: Real>(&self, rng: &mut Rng, log_std_init: f64) -> Vec<T> {
+        let mut p = self.policy.init::<T>(rng);
+        if let Some(v) = &self.value {
+            p.extend(v.init::<T>(rng));
+        }
+        let ls = T::from(log_std_init).unwrap_or_else(T::zero);
+        p.resize(self.n, ls);
+        p
+    }
+
+    /// The policy MLP's parameters.
+    pub fn policy_params<'a, T>(&self, p: &'a [T]) -> &'a [T] {
+        &p[..self.value_off]
+    }
+
+    /// log σ of a Gaussian head (empty for a categorical one).
+    pub fn log_std<'a, T>(&self, p: &'a [T]) -> &'a [T] {
+        &p[self.log_std_off..self.n]
+    }
+
+    /// V(s) of a batch (`[dim][stride]`) into `out` (first `n` lanes); empty without a value.
+    pub fn values<T: Real>(
+        &self,
+        p: &[T],
+        obs: &[T],
+        stride: usize,
+        n: usize,
+        ws: &mut PgWork<T>,
+        out: &mut Vec<T>,
+    ) {
+        out.clear();
+        match (self.value_net, &self.value) {
+            (ValueNet::Separate, Some(v)) => {
+                let y = v.forward(
+                    &p[self.value_off..self.log_std_off],
+                    obs,
+                    stride,
+                    &mut ws.acts_v,
+                );
+                out.extend_from_slice(&y[..n]);
+            }
+            (ValueNet::Shared, _) => {
+                let k = self.head.width();
+                let y = self
+                    .policy
+                    .forward(self.policy_params(p), obs, stride, &mut ws.acts_p);
+                out.extend_from_slice(&y[k * stride..k * stride + n]);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The actions of an update batch.
+#[derive(Debug, Clone, Copy)]
+pub enum PgActions<'a, T> {
+    /// One index per sample.
+    Discrete(&'a [usize]),
+    /// `[dim][stride]` values.
+    Continuous(&'a [T]),
+}
+
+/// One policy-gradient update's data, feature-major and padded to `stride` lanes.
+#[derive(Debug, Clone, Copy)]
+pub struct PgBatch<'a, T> {
+    /// Observations `[dim][stride]`.
+    pub obs: &'a [T],
+    /// Padded lane count.
+    pub stride: usize,
+    /// Samples.
+    pub n: usize,
+    /// Actions taken.
+    pub actions: PgActions<'a, T>,
+    /// Returns: the value target, and the policy weight (less V(s) with a value net).
+    pub returns: &'a [T],
+}
+
+/// Coefficients of the combined loss.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PgCoefs {
+    /// β of the entropy bonus.
+    pub ent_coef: f64,
+    /// Weight of the value loss.
+    pub vf_coef: f64,
+    /// Normalise the policy weights to mean 0, std 1 over the batch.
+    pub normalize: bool,
+}
+
+/// Reusable buffers of an update.
+#[derive(Debug, Clone, Default)]
+pub struct PgWork<T> {
+    acts_p: Activations<T>,
+    acts_v: Activations<T>,
+    dy_p: Vec<T>,
+    dy_v: Vec<T>,
+    weights: Vec<T>,
+    values: Vec<T>,
+    tmp: Vec<T>,
+}
+
+/// The parts of a policy-gradient loss.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PgLosses<T> {
+    /// −mean(w log π) − β H.
+    pub policy: T,
+    /// mean((R − V)²), 0 without a value.
+    pub value: T,
+    /// Mean entropy.
+    pub entropy: T,
+}
+
+impl<T: Real> PgLosses<T> {
+    /// policy + vf_coef·value: what the gradient is of.
+    pub fn total(&self, c: &PgCoefs) -> T {
+        self.policy + T::from(c.vf_coef).unwrap_or_else(T::zero) * self.value
+    }
+}
+
+/// Gradient of `policy + vf_coef·value` (the entropy bonus inside `policy`) into `grad`
+/// (overwritten). With a value net the policy weight is `R − V(s)` (V held constant), as
+/// A2C and REINFORCE with a baseline; without, the weight is `R`.
+pub fn pg_gradient<T: Real>(
+    nets: &PolicyNets,
+    p: &[T],
+    b: &PgBatch<'_, T>,
+    coefs: &PgCoefs,
+    ws: &mut PgWork<T>,
+    grad: &mut [T],
+) -> PgLosses<T> {
+    let cf = |x: f64| T::from(x).unwrap_or_else(T::zero);
+    let (n, stride) = (b.n, b.stride);
+    debug_assert_eq!(stride, padded(n).max(stride));
+    grad[..nets.n].fill(T::zero());
+    let mut values = std::mem::take(&mut ws.values);
+    nets.values(p, b.obs, stride, n, ws, &mut values);
+    ws.weights.clear();
+    for k in 0..n {
+        let v = values.get(k).copied().unwrap_or_else(T::zero);
+        ws.weights.push(b.returns[k] - v);
+    }
+    if coefs.normalize && n > 1 {
+        let nf = cf(n as f64);
+        let mean = ws.weights.iter().copied().sum::<T>() / nf;
+        let var = ws
+            .weights
+            .iter()
+            .map(|w| (*w - mean) * (*w - mean))
+            .sum::<T>()
+            / cf((n - 1) as f64);
+        let sd = var.sqrt() + cf(1e-8);
+        ws.weights.iter_mut().for_each(|w| *w = (*w - mean) / sd);
+    }
+    let k = nets.head.width();
+    let width = nets.policy.output_dim();
+    let out = nets
+        .policy
+        .forward(nets.policy_params(p), b.obs, stride, &mut ws.acts_p);
+    ws.dy_p.clear();
+    ws.dy_p.resize(width * stride, T::zero());
+    let pl: PolicyLoss<T> = match b.actions {
+        PgActions::Discrete(a) => categorical_loss(
+            out,
+            stride,
+            k,
+            &a[..n],
+            &ws.weights,
+            cf(coefs.ent_coef),
+            &mut ws.dy_p,
+        ),
+        PgActions::Continuous(a) => {
+            let (lo, hi) = (nets.log_std_off, nets.n);
+            let mut dls = vec![T::zero(); hi - lo];
+            let l = gaussian_loss(
+                out,
+                stride,
+                &p[lo..hi],
+                a,
+                &ws.weights,
+                n,
+                cf(coefs.ent_coef),
+                &mut ws.dy_p,
+                &mut dls,
+            );
+            grad[lo..hi].copy_from_slice(&dls);
+            l
+        }
+    };
+    // Value loss vf·mean((V − R)²): dL/dV_b = 2 vf (V_b − R_b) / n.
+    let mut value_loss = T::zero();
+    ws.dy_v.clear();
+    ws.dy_v.resize(stride, T::zero());
+    if !values.is_empty() {
+        let scale = cf(2.0 * coefs.vf_coef / n.max(1) as f64);
+        for j in 0..n {
+            let e = values[j] - b.returns[j];
+            value_loss = value_loss + e * e;
+            ws.dy_v[j] = scale * e;
+        }
+        value_loss = value_loss / cf(n.max(1) as f64);
+    }
+    if nets.value_net == ValueNet::Shared {
+        ws.dy_p[k * stride..(k + 1) * stride].copy_from_slice(&ws.dy_v);
+    }
+    let pp = nets.policy_params(p);
+    ws.tmp.clear();
+    ws.tmp.resize(pp.len(), T::zero());
+    nets.policy
+        .backward(pp, b.obs, &mut ws.acts_p, &ws.dy_p, &mut ws.tmp);
+    grad[..pp.len()].copy_from_slice(&ws.tmp);
+    if let (ValueNet::Separate, Some(v)) = (nets.value_net, &nets.value) {
+        let (lo, hi) = (nets.value_off, nets.log_std_off);
+        // acts_v still holds the forward pass `values` made with these parameters.
+        v.backward(
+            &p[lo..hi],
+            b.obs,
+            &mut ws.acts_v,
+            &ws.dy_v,
+            &mut grad[lo..hi],
+        );
+    }
+    ws.values = values;
+    PgLosses {
+        policy: pl.loss,
+        value: value_loss,
+        entropy: pl.entropy,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch_data(n: usize, dim: usize) -> (Vec<f64>, usize, Vec<usize>, Vec<f64>, Vec<f64>) {
+        let stride = padded(n);
+        let mut rng = Rng::new(3);
+        let mut obs = vec![0.0; dim * stride];
+        for i in 0..dim {
+            for b in 0..n {
+                obs[i * stride + b] = rng.uniform_range(-1.0, 1.0);
+            }
+        }
+        let a: Vec<usize> = (0..n).map(|b| b % 3).collect();
+        let mut ca = vec![0.0; 2 * stride];
+        for x in ca.iter_mut() {
+            *x = rng.uniform_range(-1.0, 1.0);
+        }
+        let r: Vec<f64> = (0..n).map(|_| rng.uniform_range(-2.0, 2.0)).collect();
+        (obs, stride, a, ca, r)
+    }
+
+    /// The full gradient of every head and value kind matches finite differences of the
+    /// loss, with V(s) held constant in the policy weight as the update does.
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let (n, dim) = (7, 4);
+        let (obs, stride, a, ca, r) = batch_data(n, dim);
+        let coefs = PgCoefs {
+            ent_coef: 0.03,
+            vf_coef: 0.5,
+            normalize: false,
+        };
+        for head in [Head::Categorical(3), Head::Gaussian(2)] {
+            for vn in [ValueNet::None, ValueNet::Separate, ValueNet::Shared] {
+                let nets = PolicyNets::new(dim, &[5], head, vn).unwrap();
+                let p: Vec<f64> = nets.init(&mut Rng::new(9), -0.2);
+                let actions = match head {
+                    Head::Categorical(_) => PgActions::Discrete(&a),
+                    Head::Gaussian(_) => PgActions::Continuous(&ca),
+                };
+                let b = PgBatch {
+                    obs: &obs,
+                    stride,
+                    n,
+                    actions,
+                    returns: &r,
+                };
+                let mut ws = PgWork::default();
+                let mut g = vec![0.0; nets.n_params()];
+                pg_gradient(&nets, &p, &b, &coefs, &mut ws, &mut g);
+                // Freeze the policy weights R − V at p, as the update detaches V.
+                let mut v0 = Vec::new();
+                nets.values(&p, &obs, stride, n, &mut ws, &mut v0);
+                let frozen: Vec<f64> = (0..n)
+                    .map(|k| r[k] - v0.get(k).copied().unwrap_or(0.0))
+                    .collect();
+                let loss = |q: &[f64]| {
+                    let mut ws = PgWork::default();
+                    let mut gg = vec![0.0; nets.n_params()];
+                    let l = pg_gradient(&nets, q, &b, &coefs, &mut ws, &mut gg);
+                    // Replace the policy term computed with live V by the frozen one.
+                    let mut live = Vec::new();
+                    nets.values(q, &obs, stride, n, &mut ws, &mut live);
+                    let out = nets
+                        .policy
+                        .forward(
+                            nets.policy_params(q),
+                            &obs,
+                            stride,
+                            &mut Activations::default(),
+                        )
+                        .to_vec();
+                    let mut d = vec![0.0; nets.policy.output_dim() * stride];
+                    let pl = match actions {
+                        PgActions::Discrete(a) => {
+                            categorical_loss(&out, stride, 3, a, &frozen, 0.03, &mut d).loss
+                        }
+                        PgActions::Continuous(ac) => {
+                            let mut dl = vec![0.0; 2];
+                            gaussian_loss(
+                                &out,
+                                stride,
+                                nets.log_std(q),
+                                ac,
+                                &frozen,
+                                n,
+                                0.03,
+                                &mut d,
+                                &mut dl,
+                            )
+                            .loss
+                        }
+                    };
+                    pl + 0.5 * l.value
+                };
+                for i in 0..nets.n_params() {
+                    let (mut up, mut dn) = (p.clone(), p.clone());
+                    up[i] += 1e-6;
+                    dn[i] -= 1e-6;
+                    let fd = (loss(&up) - loss(&dn)) / 2e-6;
+                    assert!(
+                        (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                        "{head:?} {vn:?} param {i}: {} vs {fd}",
+                        g[i]
+                    );
+                }
+            }
+        }
+    }
+}
