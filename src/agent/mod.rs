@@ -4,6 +4,7 @@
 //! Invariant, per env step: act (ε-greedy) → env step → store → learn if |D| > B → target
 //! update (soft every step, or hard every `sync_every` steps) → ε and β advance.
 
+mod ddpg;
 mod learner;
 mod linear;
 mod pg;
@@ -12,6 +13,7 @@ mod tabular;
 mod tracked;
 mod traits;
 
+pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
 pub use learner::{BatchView, QLearner};
 pub use linear::{LinearAgent, LinearConfig};
 pub use pg::{PgAgent, PgAlgorithm, PgConfig, percentile};

@@ -1,0 +1,479 @@
+//! Deep Deterministic Policy Gradient (Lillicrap et al. 2016, as Stable-Baselines3's DDPG):
+//! a tanh actor μ(s) in [−1, 1] scaled to the action box, a critic Q(s, a), target copies
+//! of both moved by soft updates, uniform replay, Gaussian or Ornstein–Uhlenbeck noise
+//! and uniformly random warm-up actions.
+//!
+//! Invariant, per env step: act → env step → store → (after warm-up) one critic step, one
+//! actor step, soft update of both targets. Actions are stored in the actor's [−1, 1]
+//! scale, appended to the state row (`[s | a]`, the critic's input), so the replay
+//! buffer, MACES sharing and the occupancy grid over (state, action) work unchanged.
+
+use super::tracked::{HasTrackedReplay, TrackedReplay};
+use super::{AgentError, Counters, Learner, Scalars};
+use crate::env::{Action, Space, Step};
+use crate::nn::{Activations, Adam, Mlp, Real, soft_update};
+use crate::replay::{Batch, Replay, Transition};
+use crate::rng::Rng;
+use crate::sharing::Sharer;
+use serde::{Deserialize, Serialize};
+
+/// Exploration noise added to the actor's action (in its [−1, 1] scale).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Noise {
+    /// Independent N(0, σ²) per step.
+    Gaussian,
+    /// Ornstein–Uhlenbeck: x ← x + θ(0 − x)dt + σ√dt·N(0, 1), dt = 0.01, reset per episode.
+    OrnsteinUhlenbeck,
+}
+
+/// Everything that defines a DDPG learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DdpgConfig {
+    /// Hidden sizes (ReLU) of the actor and of the critic.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of the actor.
+    pub actor_lr: f64,
+    /// Adam learning rate of the critic.
+    pub critic_lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Soft-update rate τ of both targets.
+    pub tau: f64,
+    /// Mini-batch size.
+    pub batch_size: usize,
+    /// Replay capacity.
+    pub buffer_size: usize,
+    /// Steps of uniformly random actions before learning starts.
+    pub warmup_steps: u64,
+    /// Noise process.
+    pub noise: Noise,
+    /// σ of the noise.
+    pub noise_std: f64,
+    /// θ of the Ornstein–Uhlenbeck process.
+    pub ou_theta: f64,
+    /// Store time-limit truncations as terminal instead of bootstrapping.
+    pub timeout_is_terminal: bool,
+}
+
+impl DdpgConfig {
+    /// Stable-Baselines3's DDPG defaults ([400, 300], lr 1e-3, γ 0.99, τ 0.005, batch
+    /// 256, buffer 10⁶, 100 warm-up steps) with Gaussian noise σ = 0.1 (SB3 adds none unless
+    /// told; the RL Zoo's Pendulum setting is σ = 0.1).
+    pub fn sb3() -> Self {
+        DdpgConfig {
+            hidden: vec![400, 300],
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            buffer_size: 1_000_000,
+            warmup_steps: 100,
+            noise: Noise::Gaussian,
+            noise_std: 0.1,
+            ou_theta: 0.15,
+            timeout_is_terminal: false,
+        }
+    }
+}
+
+/// The four networks of DDPG and their optimisers, generic for the PyTorch fixture.
+#[derive(Debug, Clone)]
+pub struct DdpgNets<T> {
+    /// Observation → action pre-activations (tanh follows).
+    pub actor: Mlp,
+    /// `[s | a]` → Q.
+    pub critic: Mlp,
+    /// Actor parameters.
+    pub actor_p: Vec<T>,
+    /// Critic parameters.
+    pub critic_p: Vec<T>,
+    /// Target actor parameters.
+    pub actor_t: Vec<T>,
+    /// Target critic parameters.
+    pub critic_t: Vec<T>,
+    actor_opt: Adam<T>,
+    critic_opt: Adam<T>,
+    ws: DdpgWork<T>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct DdpgWork<T> {
+    acts_a: Activations<T>,
+    acts_c: Activations<T>,
+    x: Vec<T>,
+    y: Vec<T>,
+    dq: Vec<T>,
+    dx: Vec<T>,
+    da: Vec<T>,
+    ga: Vec<T>,
+    gc: Vec<T>,
+}
+
+/// One update's batch: `s_a` is `[s | a]` feature-major (`[obs + act][stride]`), `s2` the
+/// next observations (`[obs][stride]`).
+#[derive(Debug, Clone, Copy)]
+pub struct DdpgBatch<'a, T> {
+    /// Samples.
+    pub n: usize,
+    /// Padded lanes.
+    pub stride: usize,
+    /// States and actions.
+    pub s_a: &'a [T],
+    /// Rewards.
+    pub r: &'a [T],
+    /// 1 where the next state is terminal.
+    pub terminal: &'a [T],
+    /// Next states.
+    pub s2: &'a [T],
+}
+
+/// The losses of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DdpgLosses<T> {
+    /// mean((Q(s, a) − y)²) before the critic step.
+    pub critic: T,
+    /// −mean Q(s, μ(s)) after the critic step, before the actor step.
+    pub actor: T,
+}
+
+impl<T: Real> DdpgNets<T> {
+    /// Networks for `obs_dim` observations and `act_dim` actions, initialised from `rng`
+    /// (actor first, then critic); targets start equal.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: &[usize],
+        actor_lr: f64,
+        critic_lr: f64,
+        rng: &mut Rng,
+    ) -> Result<Self, crate::nn::NnError> {
+        let sizes = |i: usize, o: usize| {
+            let mut s = vec![i];
+            s.extend_from_slice(hidden);
+            s.push(o);
+            s
+        };
+        let actor = Mlp::new(&sizes(obs_dim, act_dim))?;
+        let critic = Mlp::new(&sizes(obs_dim + act_dim, 1))?;
+        let actor_p = actor.init::<T>(rng);
+        let critic_p = critic.init::<T>(rng);
+        Ok(Self::from_params(actor, critic, actor_p, critic_p, actor_lr, critic_lr))
+    }
+
+    /// Networks with given parameters (targets equal to them).
+    pub fn from_params(
+        actor: Mlp,
+        critic: Mlp,
+        actor_p: Vec<T>,
+        critic_p: Vec<T>,
+        actor_lr: f64,
+        critic_lr: f64,
+    ) -> Self {
+        DdpgNets {
+            actor_opt: Adam::new(actor.n_params(), actor_lr),
+            critic_opt: Adam::new(critic.n_params(), critic_lr),
+            actor_t: actor_p.clone(),
+            critic_t: critic_p.clone(),
+            actor,
+            critic,
+            actor_p,
+            critic_p,
+            ws: DdpgWork::default(),
+        }
+    }
+
+    /// μ(s) in [−1, 1] for one observation.
+    pub fn act_one(&self, obs: &[T], scratch: &mut [Vec<T>; 2], out: &mut [T]) {
+        let y = self.actor.forward_one(&self.actor_p, obs, scratch);
+        for (o, v) in out.iter_mut().zip(y) {
+            *o = v.tanh();
+        }
+    }
+
+    /// One critic step, one actor step and the soft update of both targets by `tau`.
+    pub fn update(&mut self, b: &DdpgBatch<'_, T>, gamma: T, tau: T) -> DdpgLosses<T> {
+        let (n, stride) = (b.n, b.stride);
+        let od = self.actor.input_dim();
+        let ad = self.actor.output_dim();
+        let ws = &mut self.ws;
+        // Target: y = r + γ (1 − d) Q'(s', μ'(s')).
+        let mu_t = self
+            .actor
+            .forward(&self.actor_t, &b.s2[..od * stride], stride, &mut ws.acts_a);
+        ws.x.clear();
+        ws.x.extend_from_slice(&b.s2[..od * stride]);
+        ws.x.extend(mu_t.iter().map(|v| v.tanh()));
+        let q_t = self.critic.forward(&self.critic_t, &ws.x, stride, &mut ws.acts_c);
+        ws.y.clear();
+        for k in 0..n {
+            ws.y.push(b.r[k] + gamma * (T::one() - b.terminal[k]) * q_t[k]);
+        }
+        // Critic: mean((Q(s, a) − y)²).
+        let q = self.critic.forward(&self.critic_p, b.s_a, stride, &mut ws.acts_c);
+        ws.dq.clear();
+        ws.dq.resize(stride, T::zero());
+        let mut critic_loss = T::zero();
+        let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
+        for k in 0..n {
+            let e = q[k] - ws.y[k];
+            critic_loss = critic_loss + e * e;
+            ws.dq[k] = (e + e) * inv_n;
+        }
+        ws.gc.clear();
+        ws.gc.resize(self.critic.n_params(), T::zero());
+        self.critic
+            .backward(&self.critic_p, b.s_a, &mut ws.acts_c, &ws.dq, &mut ws.gc);
+        self.critic_opt.step(&mut self.critic_p, &ws.gc);
+        // Actor: −mean Q(s, μ(s)) through the updated critic.
+        let pre = self.actor.forward(&self.actor_p, &b.s_a[..od * stride], stride, &mut ws.acts_a);
+        ws.da.clear();
+        ws.da.extend(pre.iter().map(|v| v.tanh()));
+        for j in 0..ad {
+            ws.da[j * stride + n..(j + 1) * stride].fill(T::zero());
+        }
+        ws.x.clear();
+        ws.x.extend_from_slice(&b.s_a[..od * stride]);
+        ws.x.extend_from_slice(&ws.da);
+        let q = self.critic.forward(&self.critic_p, &ws.x, stride, &mut ws.acts_c);
+        let actor_loss = -(0..n).map(|k| q[k]).sum::<T>() * inv_n;
+        ws.dq.fill(T::zero());
+        ws.dq[..n].fill(-inv_n);
+        ws.gc.fill(T::zero());
+        self.critic.backward_with_input(
+            &self.critic_p,
+            &ws.x,
+            &mut ws.acts_c,
+            &ws.dq,
+            &mut ws.gc,
+            Some(&mut ws.dx),
+        );
+        // dL/dpre = dL/da · (1 − a²), from the action rows of dL/dx.
+        for j in 0..ad {
+            for k in 0..stride {
+                let a = ws.da[j * stride + k];
+                let g = ws.dx[(od + j) * stride + k];
+                ws.da[j * stride + k] = if k < n { g * (T::one() - a * a) } else { T::zero() };
+            }
+        }
+        ws.ga.clear();
+        ws.ga.resize(self.actor.n_params(), T::zero());
+        self.actor.backward(
+            &self.actor_p,
+            &b.s_a[..od * stride],
+            &mut ws.acts_a,
+            &ws.da,
+            &mut ws.ga,
+        );
+        self.actor_opt.step(&mut self.actor_p, &ws.ga);
+        soft_update(&mut self.critic_t, &self.critic_p, tau);
+        soft_update(&mut self.actor_t, &self.actor_p, tau);
+        DdpgLosses {
+            critic: critic_loss * inv_n,
+            actor: actor_loss,
+        }
+    }
+}
+
+/// A DDPG learner with its replay buffer and generators.
+pub struct DdpgAgent {
+    cfg: DdpgConfig,
+    nets: DdpgNets<f32>,
+    replay: TrackedReplay,
+    batch: Batch,
+    explore: Rng,
+    sampling: Rng,
+    obs_dim: usize,
+    bounds: Vec<(f32, f32)>,
+    scratch: [Vec<f32>; 2],
+    /// Last action in [−1, 1] and scaled to the env's box.
+    unit: Vec<f32>,
+    scaled: Vec<f32>,
+    ou: Vec<f64>,
+    row: Vec<f32>,
+    row2: Vec<f32>,
+    frame: u64,
+    updates: u64,
+    last_loss: f32,
+    id: u8,
+    own_seq: u32,
+}
+
+impl DdpgAgent {
+    /// A learner for vector observations and a `Box` action space.
+    pub fn new(
+        cfg: DdpgConfig,
+        observation: &Space,
+        actions: &Space,
+        seeds: super::AgentSeeds,
+    ) -> Result<Self, AgentError> {
+        let obs_dim = match observation {
+            Space::Box { shape, .. } if shape.len() == 1 => shape[0],
+            other => {
+                return Err(AgentError::Unfit(format!(
+                    "DDPG needs vector observations, not {other:?}"
+                )));
+            }
+        };
+        let act_dim = match actions {
+            Space::Box { shape, .. } if shape.len() == 1 && shape[0] >= 1 => shape[0],
+            other => {
+                return Err(AgentError::Unfit(format!(
+                    "DDPG needs a continuous (Box) action space, not {other:?}"
+                )));
+            }
+        };
+        let bounds = actions.bounds();
+        if bounds.iter().any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo < hi)) {
+            return Err(AgentError::Unfit(format!(
+                "DDPG needs finite action bounds, not {bounds:?}"
+            )));
+        }
+        let nets = DdpgNets::new(
+            obs_dim,
+            act_dim,
+            &cfg.hidden,
+            cfg.actor_lr,
+            cfg.critic_lr,
+            &mut Rng::new(seeds.network_init),
+        )
+        .map_err(|e| AgentError::Unfit(e.to_string()))?;
+        let dim = obs_dim + act_dim;
+        Ok(DdpgAgent {
+            replay: TrackedReplay::new(Replay::new(cfg.buffer_size, dim, None)),
+            batch: Batch::default(),
+            explore: Rng::new(seeds.exploration),
+            sampling: Rng::new(seeds.replay_sampling),
+            obs_dim,
+            bounds,
+            scratch: [Vec::new(), Vec::new()],
+            unit: vec![0.0; act_dim],
+            scaled: vec![0.0; act_dim],
+            ou: vec![0.0; act_dim],
+            row: vec![0.0; dim],
+            row2: vec![0.0; dim],
+            frame: 0,
+            updates: 0,
+            last_loss: 0.0,
+            id: 0,
+            own_seq: 0,
+            nets,
+            cfg,
+        })
+    }
+
+    /// The networks.
+    pub fn nets(&self) -> &DdpgNets<f32> {
+        &self.nets
+    }
+
+    fn choose(&mut self, obs: &[f32]) {
+        if self.frame < self.cfg.warmup_steps {
+            for u in &mut self.unit {
+                *u = self.explore.uniform_range(-1.0, 1.0) as f32;
+            }
+        } else {
+            self.nets.act_one(obs, &mut self.scratch, &mut self.unit);
+            let s = self.cfg.noise_std;
+            for (j, u) in self.unit.iter_mut().enumerate() {
+                let eps = match self.cfg.noise {
+                    Noise::Gaussian => s * self.explore.normal(),
+                    Noise::OrnsteinUhlenbeck => {
+                        let dt = 0.01;
+                        let x = &mut self.ou[j];
+                        *x += self.cfg.ou_theta * (0.0 - *x) * dt
+                            + s * dt.sqrt() * self.explore.normal();
+                        *x
+                    }
+                };
+                *u = (*u + eps as f32).clamp(-1.0, 1.0);
+            }
+        }
+        for ((sc, u), (lo, hi)) in self.scaled.iter_mut().zip(&self.unit).zip(&self.bounds) {
+            *sc = lo + (u + 1.0) * 0.5 * (hi - lo);
+        }
+    }
+
+    fn learn(&mut self) {
+        self.replay
+            .replay
+            .sample(&mut self.sampling, self.cfg.batch_size, 0.0, &mut self.batch, true);
+        let b = &self.batch;
+        let view = DdpgBatch {
+            n: b.n,
+            stride: b.stride,
+            s_a: &b.s,
+            r: &b.r,
+            terminal: &b.terminal,
+            s2: &b.s2,
+        };
+        let l = self
+            .nets
+            .update(&view, self.cfg.gamma as f32, self.cfg.tau as f32);
+        self.last_loss = l.critic;
+        self.updates += 1;
+    }
+}
+
+impl Learner for DdpgAgent {
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        self.choose(obs);
+        Action::Continuous(&self.scaled)
+    }
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        let od = self.obs_dim;
+        self.row[..od].copy_from_slice(obs);
+        self.row[od..].copy_from_slice(&self.unit);
+        self.row2[..od].copy_from_slice(step.obs);
+        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+        let t = Transition {
+            s: &self.row,
+            a: 0,
+            r: step.reward as f32,
+            terminal,
+            s2: &self.row2,
+            origin: self.id,
+            seq: self.own_seq,
+        };
+        self.replay.store(&t, None);
+        self.own_seq = self.own_seq.wrapping_add(1);
+        self.frame += 1;
+        if self.frame > self.cfg.warmup_steps && self.replay.replay.len() >= self.cfg.batch_size {
+            self.learn();
+        }
+    }
+    fn end_episode(&mut self) {
+        self.ou.fill(0.0);
+    }
+    fn counters(&self) -> Counters {
+        Counters {
+            steps: self.frame,
+            updates: self.updates,
+        }
+    }
+    fn scalars(&self) -> Scalars {
+        Scalars {
+            epsilon: None,
+            loss: Some(self.last_loss),
+        }
+    }
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        Some(self)
+    }
+    fn set_id(&mut self, id: u8) {
+        self.id = id;
+    }
+}
+
+impl HasTrackedReplay for DdpgAgent {
+    fn tracked(&self) -> &TrackedReplay {
+        &self.replay
+    }
+    fn tracked_mut(&mut self) -> &mut TrackedReplay {
+        &mut self.replay
+    }
+    fn own_id(&self) -> u8 {
+        self.id
+    }
+}
