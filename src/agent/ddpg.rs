@@ -159,7 +159,9 @@ impl<T: Real> DdpgNets<T> {
         let critic = Mlp::new(&sizes(obs_dim + act_dim, 1))?;
         let actor_p = actor.init::<T>(rng);
         let critic_p = critic.init::<T>(rng);
-        Ok(Self::from_params(actor, critic, actor_p, critic_p, actor_lr, critic_lr))
+        Ok(Self::from_params(
+            actor, critic, actor_p, critic_p, actor_lr, critic_lr,
+        ))
     }
 
     /// Networks with given parameters (targets equal to them).
@@ -205,13 +207,17 @@ impl<T: Real> DdpgNets<T> {
         ws.x.clear();
         ws.x.extend_from_slice(&b.s2[..od * stride]);
         ws.x.extend(mu_t.iter().map(|v| v.tanh()));
-        let q_t = self.critic.forward(&self.critic_t, &ws.x, stride, &mut ws.acts_c);
+        let q_t = self
+            .critic
+            .forward(&self.critic_t, &ws.x, stride, &mut ws.acts_c);
         ws.y.clear();
         for k in 0..n {
             ws.y.push(b.r[k] + gamma * (T::one() - b.terminal[k]) * q_t[k]);
         }
         // Critic: mean((Q(s, a) − y)²).
-        let q = self.critic.forward(&self.critic_p, b.s_a, stride, &mut ws.acts_c);
+        let q = self
+            .critic
+            .forward(&self.critic_p, b.s_a, stride, &mut ws.acts_c);
         ws.dq.clear();
         ws.dq.resize(stride, T::zero());
         let mut critic_loss = T::zero();
@@ -227,7 +233,9 @@ impl<T: Real> DdpgNets<T> {
             .backward(&self.critic_p, b.s_a, &mut ws.acts_c, &ws.dq, &mut ws.gc);
         self.critic_opt.step(&mut self.critic_p, &ws.gc);
         // Actor: −mean Q(s, μ(s)) through the updated critic.
-        let pre = self.actor.forward(&self.actor_p, &b.s_a[..od * stride], stride, &mut ws.acts_a);
+        let pre = self
+            .actor
+            .forward(&self.actor_p, &b.s_a[..od * stride], stride, &mut ws.acts_a);
         ws.da.clear();
         ws.da.extend(pre.iter().map(|v| v.tanh()));
         for j in 0..ad {
@@ -236,7 +244,9 @@ impl<T: Real> DdpgNets<T> {
         ws.x.clear();
         ws.x.extend_from_slice(&b.s_a[..od * stride]);
         ws.x.extend_from_slice(&ws.da);
-        let q = self.critic.forward(&self.critic_p, &ws.x, stride, &mut ws.acts_c);
+        let q = self
+            .critic
+            .forward(&self.critic_p, &ws.x, stride, &mut ws.acts_c);
         let actor_loss = -(0..n).map(|k| q[k]).sum::<T>() * inv_n;
         ws.dq.fill(T::zero());
         ws.dq[..n].fill(-inv_n);
@@ -254,7 +264,11 @@ impl<T: Real> DdpgNets<T> {
             for k in 0..stride {
                 let a = ws.da[j * stride + k];
                 let g = ws.dx[(od + j) * stride + k];
-                ws.da[j * stride + k] = if k < n { g * (T::one() - a * a) } else { T::zero() };
+                ws.da[j * stride + k] = if k < n {
+                    g * (T::one() - a * a)
+                } else {
+                    T::zero()
+                };
             }
         }
         ws.ga.clear();
@@ -325,7 +339,10 @@ impl DdpgAgent {
             }
         };
         let bounds = actions.bounds();
-        if bounds.iter().any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo < hi)) {
+        if bounds
+            .iter()
+            .any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo < hi))
+        {
             return Err(AgentError::Unfit(format!(
                 "DDPG needs finite action bounds, not {bounds:?}"
             )));
@@ -396,9 +413,13 @@ impl DdpgAgent {
     }
 
     fn learn(&mut self) {
-        self.replay
-            .replay
-            .sample(&mut self.sampling, self.cfg.batch_size, 0.0, &mut self.batch, true);
+        self.replay.replay.sample(
+            &mut self.sampling,
+            self.cfg.batch_size,
+            0.0,
+            &mut self.batch,
+            true,
+        );
         let b = &self.batch;
         let view = DdpgBatch {
             n: b.n,
@@ -475,5 +496,12 @@ impl HasTrackedReplay for DdpgAgent {
     }
     fn own_id(&self) -> u8 {
         self.id
+    }
+    /// `[s | a]`: the observation's bounds, then [−1, 1] per action variable.
+    fn row_space(&self, observation: &Space) -> Space {
+        let (mut low, mut high): (Vec<f32>, Vec<f32>) = observation.bounds().into_iter().unzip();
+        low.extend(std::iter::repeat_n(-1.0, self.unit.len()));
+        high.extend(std::iter::repeat_n(1.0, self.unit.len()));
+        Space::vector(low, high)
     }
 }

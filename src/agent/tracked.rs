@@ -116,6 +116,10 @@ pub(crate) trait HasTrackedReplay {
     fn tracked(&self) -> &TrackedReplay;
     fn tracked_mut(&mut self) -> &mut TrackedReplay;
     fn own_id(&self) -> u8;
+    /// See [`Sharer::row_space`].
+    fn row_space(&self, observation: &crate::env::Space) -> crate::env::Space {
+        observation.clone()
+    }
 }
 
 impl<L: HasTrackedReplay> Sharer for L {
@@ -136,5 +140,8 @@ impl<L: HasTrackedReplay> Sharer for L {
     }
     fn keep_provenance(&mut self) {
         self.tracked_mut().keep_provenance();
+    }
+    fn row_space(&self, observation: &crate::env::Space) -> crate::env::Space {
+        HasTrackedReplay::row_space(self, observation)
     }
 }

@@ -24,6 +24,48 @@ pub struct MemoryEstimate {
     pub drivers: String,
 }
 
+/// Observation and action widths of `v`'s env (1 each for a custom env).
+fn widths(v: &Variant) -> (usize, usize) {
+    let o = v.env.id.observation_space().map_or(1, |s| s.flat_dim());
+    let a = v
+        .env
+        .id
+        .action_space()
+        .map_or(1, |s| s.n().unwrap_or(s.flat_dim()));
+    (o, a)
+}
+
+/// Parameters of an MLP with these sizes.
+fn mlp_params(sizes: &[usize]) -> usize {
+    sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+}
+
+/// A policy learner: its networks with Adam (×4) and one rollout or batch of episodes
+/// (bounded by `goal.max_episodes` × the time limit for CEM and REINFORCE).
+fn policy_bytes(v: &Variant, p: &crate::agent::PgConfig) -> u64 {
+    let (o, a) = widths(v);
+    let sizes = |out: usize| [&[o][..], &p.hidden, &[out]].concat();
+    let params = mlp_params(&sizes(a + 1)) + mlp_params(&sizes(1)) + a;
+    let widest = p.hidden.iter().copied().max().unwrap_or(1);
+    let steps = match p.algorithm {
+        crate::agent::PgAlgorithm::Cem | crate::agent::PgAlgorithm::Reinforce => {
+            p.batch_episodes * v.env.max_episode_steps.unwrap_or(10_000)
+        }
+        _ => p.n_envs * p.n_steps,
+    };
+    (params * 4 * 4 + steps * (o + a + 4) * 4 * (2 + widest / 8)) as u64
+}
+
+/// DDPG: replay of `[s | a]` rows at capacity, four networks and two Adams, the batch.
+fn ddpg_bytes(v: &Variant, d: &crate::agent::DdpgConfig) -> u64 {
+    let (o, a) = widths(v);
+    let replay = Replay::estimate_bytes(d.buffer_size, &[o + a], false);
+    let actor = mlp_params(&[&[o][..], &d.hidden, &[a]].concat());
+    let critic = mlp_params(&[&[o + a][..], &d.hidden, &[1]].concat());
+    let acts: usize = d.hidden.iter().sum::<usize>() * d.batch_size * 4 * 4;
+    (replay + (actor + critic) * 5 * 4 + acts) as u64
+}
+
 /// Bytes of one agent of `v`: replay at capacity, the occupancy grid, networks and Adam
 /// state (online, target, two moments, gradient), and the batch workspaces.
 fn agent_bytes(v: &Variant) -> u64 {
@@ -48,6 +90,8 @@ fn agent_bytes(v: &Variant) -> u64 {
             let tiles: usize = l.bins.iter().product();
             return (tiles * l.tilings * na * 8) as u64;
         }
+        AgentConfig::Policy(p) => return policy_bytes(v, p),
+        AgentConfig::Ddpg(d) => return ddpg_bytes(v, d),
     };
     let shape = v
         .env
@@ -110,6 +154,14 @@ pub fn estimate(variants: &[&Variant], threads: usize) -> MemoryEstimate {
                 ),
                 AgentConfig::Tabular(_) => "a Q table".to_string(),
                 AgentConfig::Linear(_) => "tile weights".to_string(),
+                AgentConfig::Policy(p) => format!(
+                    "agent.hidden = {:?}, agent.n_envs = {}",
+                    p.hidden, p.n_envs
+                ),
+                AgentConfig::Ddpg(d) => format!(
+                    "agent.buffer_size = {}, agent.batch_size = {}, agent.hidden = {:?}",
+                    d.buffer_size, d.batch_size, d.hidden
+                ),
             };
             format!(
                 "largest agent: variant `{}` ({keys}); {} trial(s) at once × {} agent(s); {} trials × \

@@ -10,9 +10,11 @@ use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
 use super::results::{ResultsDir, ResultsError, TrialResult};
 use super::trial::{TrialSetup, agent_seeds};
-use crate::agent::{AgentSeeds, DqnAgent, Learner, LinearAgent, TabularAgent};
+use crate::agent::{
+    AgentSeeds, DdpgAgent, DqnAgent, Learner, LinearAgent, PgAgent, PgAlgorithm, TabularAgent,
+};
 use crate::env::{Env, EnvId, Space, TimeLimit};
-use crate::rng::SEED_SCHEME;
+use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
 use crate::sharing::InProcessBoard;
 use rayon::prelude::*;
 use std::collections::BTreeSet;
@@ -119,6 +121,15 @@ pub struct LearnerContext<'a> {
     pub seeds: AgentSeeds,
     /// Agent index within the trial.
     pub agent: usize,
+    /// The run's environments, for learners that step more than the trial's one (A2C).
+    pub(crate) envs: &'a EnvFactory,
+}
+
+impl LearnerContext<'_> {
+    /// One more environment of the variant, seeded with `seed` (A2C's extra ones).
+    pub fn make_env(&self, seed: u64) -> Result<Box<dyn Env>, RunError> {
+        (self.envs)(self.variant, seed)
+    }
 }
 
 /// Builds a learner for one agent.
@@ -163,6 +174,34 @@ pub fn builtin_learners() -> LearnerFactory {
             AgentConfig::Linear(l) => Box::new(
                 LinearAgent::new(l.clone(), c.observation, c.actions, c.seeds.exploration)
                     .map_err(fail)?,
+            ),
+            AgentConfig::Policy(p) => {
+                // A2C's extra environments: seeds derived from the agent's environment seed.
+                let extra = if p.algorithm == PgAlgorithm::A2c {
+                    p.n_envs - 1
+                } else {
+                    0
+                };
+                let aux = (1..=extra as u64)
+                    .map(|k| {
+                        let seed = derive_seed(c.seeds.environment, 0, 0, k, Purpose::Environment);
+                        c.make_env(seed).map(|e| (e, seed))
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                Box::new(
+                    PgAgent::new(
+                        p.clone(),
+                        c.observation,
+                        c.actions,
+                        c.seeds.network_init,
+                        c.seeds.exploration,
+                        aux,
+                    )
+                    .map_err(fail)?,
+                )
+            }
+            AgentConfig::Ddpg(d) => Box::new(
+                DdpgAgent::new(d.clone(), c.observation, c.actions, c.seeds).map_err(fail)?,
             ),
         })
     })

@@ -139,7 +139,8 @@ impl Member {
                 v.goal.max_episodes
             },
             episodes: self.rewards.len(),
-            steps: self.steps,
+            // A2C also steps environments of its own: the learner's count is the total.
+            steps: self.steps.max(c.steps),
             updates: c.updates,
             episode_rewards: self.rewards,
             experiences_sent: self.peer.sent,
@@ -172,6 +173,7 @@ impl TrialSetup<'_> {
             actions: &actions,
             seeds,
             agent: i,
+            envs: self.envs,
         };
         let mut learner = (self.learners)(&ctx)?;
         learner.set_id(i as u8);
@@ -188,8 +190,10 @@ impl TrialSetup<'_> {
                 ))
             })?;
             if sh.method.is_focused() {
+                // Continuous actions are part of the stored row: one action cell.
                 let n = actions.n().unwrap_or(1);
-                sharer.keep_grid(sharing_grid(sh, &observation, n).map_err(unfit)?);
+                let rows = sharer.row_space(&observation);
+                sharer.keep_grid(sharing_grid(sh, &rows, n).map_err(unfit)?);
             }
             if sh.skip_known {
                 sharer.keep_provenance();

@@ -14,6 +14,7 @@ mod matmul;
 
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
+use matmul::{Mat, MatMut, matmul};
 
 use crate::rng::Rng;
 use std::fmt::Debug;
@@ -487,6 +488,21 @@ impl Mlp {
             let relu = l + 1 < self.n_layers();
             let w = &params[wo..wo + ni * no];
             let bias = &params[bo..bo + no];
+            if use_gemm(ni, no, stride) {
+                for o in 0..no {
+                    out[o * stride..(o + 1) * stride].fill(bias[o]);
+                }
+                matmul(
+                    MatMut::rows(out, no, stride),
+                    true,
+                    Mat::rows(w, no, ni),
+                    Mat::rows(input, ni, stride),
+                );
+                if relu {
+                    out.iter_mut().for_each(|a| *a = a.max(T::zero()));
+                }
+                continue;
+            }
             // Chunk-major: for each group of LANES samples, every output accumulates in
             // registers over the inputs; the summation order is fixed (bias, then i = 0, 1, …).
             for c in 0..stride / LANES {
@@ -573,12 +589,25 @@ impl Mlp {
             let (wo, bo, ni, no) = self.layer(l);
             let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
             let delta = &acts.delta;
+            let gemm = use_gemm(ni, no, stride);
             for o in 0..no {
                 let d = &delta[o * stride..(o + 1) * stride];
                 grad[bo + o] = lane_sum(d);
+                if gemm {
+                    continue;
+                }
                 for i in 0..ni {
                     grad[wo + o * ni + i] = lane_dot(d, &input[i * stride..(i + 1) * stride]);
                 }
+            }
+            if gemm {
+                // dW = δ · inputᵀ.
+                matmul(
+                    MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
+                    false,
+                    Mat::rows(delta, no, stride),
+                    Mat::rows(input, ni, stride).t(),
+                );
             }
             if l == 0 && dx.is_none() {
                 break;
@@ -590,7 +619,16 @@ impl Mlp {
             };
             next.clear();
             next.resize(ni * stride, T::zero());
-            for o in 0..no {
+            if gemm {
+                // δ_prev = Wᵀ · δ.
+                matmul(
+                    MatMut::rows(next, ni, stride),
+                    false,
+                    Mat::rows(&params[wo..wo + no * ni], no, ni).t(),
+                    Mat::rows(delta, no, stride),
+                );
+            }
+            for o in (0..no).filter(|_| !gemm) {
                 let d = &delta[o * stride..(o + 1) * stride];
                 for i in 0..ni {
                     let w = params[wo + o * ni + i];
@@ -611,6 +649,16 @@ impl Mlp {
             std::mem::swap(&mut acts.delta, &mut acts.delta_next);
         }
     }
+}
+
+/// Layers at least this large (inputs × outputs) use the `gemm` kernels; smaller ones (every
+/// thesis network) keep the register loops, whose results the golden tests hold.
+pub const GEMM_MIN_WEIGHTS: usize = 16_384;
+
+/// True when a layer of `ni` inputs and `no` outputs over `stride` lanes goes through gemm.
+#[inline]
+fn use_gemm(ni: usize, no: usize, stride: usize) -> bool {
+    ni * no >= GEMM_MIN_WEIGHTS && stride >= 4 * LANES
 }
 
 /// The LANES values of `v` starting at `at`, as a fixed-size array (one bounds check).
@@ -782,6 +830,58 @@ mod tests {
                 let fd = (loss(&a) - loss(&c)) / 2e-6;
                 assert!((fd - dx[k]).abs() < 1e-6, "dx[{i}][{b}]: {} vs {fd}", dx[k]);
             }
+        }
+    }
+
+    /// Layers big enough for the gemm path: the batched forward matches the per-sample one,
+    /// and parameter and input gradients match finite differences.
+    #[test]
+    fn gemm_layers_match_forward_one_and_finite_differences() {
+        let net = Mlp::new(&[3, 130, 130, 1]).unwrap();
+        assert!(use_gemm(130, 130, 32) && !use_gemm(3, 130, 32));
+        let mut rng = Rng::new(8);
+        let p: Vec<f64> = net.init(&mut rng);
+        let (n, stride) = (30, padded(30));
+        let mut x = vec![0.0; 3 * stride];
+        for b in 0..n {
+            for i in 0..3 {
+                x[i * stride + b] = rng.uniform_range(-2.0, 2.0);
+            }
+        }
+        let mut acts = Activations::default();
+        let out = net.forward(&p, &x, stride, &mut acts).to_vec();
+        let mut scratch = [Vec::new(), Vec::new()];
+        for b in 0..n {
+            let xb: Vec<f64> = (0..3).map(|i| x[i * stride + b]).collect();
+            let o = net.forward_one(&p, &xb, &mut scratch)[0];
+            assert!((o - out[b]).abs() < 1e-12, "sample {b}");
+        }
+        let loss = |q: &[f64], xx: &[f64]| {
+            let mut a = Activations::default();
+            let y = net.forward(q, xx, stride, &mut a);
+            (0..n).map(|b| 0.5 * y[b] * y[b]).sum::<f64>()
+        };
+        let mut dy = out.clone();
+        dy[n..].fill(0.0);
+        let (mut g, mut dx) = (vec![0.0; net.n_params()], Vec::new());
+        net.backward_with_input(&p, &x, &mut acts, &dy, &mut g, Some(&mut dx));
+        for k in (0..net.n_params()).step_by(97) {
+            let (mut a, mut c) = (p.clone(), p.clone());
+            a[k] += 1e-6;
+            c[k] -= 1e-6;
+            let fd = (loss(&a, &x) - loss(&c, &x)) / 2e-6;
+            assert!(
+                (fd - g[k]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "param {k}: {} vs {fd}",
+                g[k]
+            );
+        }
+        for k in [0, 5, stride + 3, 2 * stride + 29] {
+            let (mut a, mut c) = (x.clone(), x.clone());
+            a[k] += 1e-6;
+            c[k] -= 1e-6;
+            let fd = (loss(&p, &a) - loss(&p, &c)) / 2e-6;
+            assert!((fd - dx[k]).abs() < 1e-5 * (1.0 + fd.abs()), "dx {k}");
         }
     }
 

@@ -10,6 +10,7 @@ use super::board::{Board, Request};
 use super::config::{ReceivedPriority, SharingConfig};
 use super::grid::OccupancyGrid;
 use super::methods::{DrawRules, batch_from_slots, select_broadcast, select_focused};
+use crate::env::Space;
 use crate::replay::Replay;
 use crate::rng::Rng;
 
@@ -26,6 +27,12 @@ pub trait Sharer {
     fn keep_grid(&mut self, grid: OccupancyGrid);
     /// Tracks which (origin, sequence) experiences the buffer holds, for `skip_known`.
     fn keep_provenance(&mut self);
+    /// The space of the state rows the buffer stores, given the env's observation
+    /// space (the grid aggregates these rows): the observation itself unless the learner
+    /// appends more (DDPG appends its action in [−1, 1]).
+    fn row_space(&self, observation: &Space) -> Space {
+        observation.clone()
+    }
 }
 
 /// One agent's sharing state: its teacher RNG, whether it is finished, and its counters.

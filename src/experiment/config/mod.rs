@@ -6,7 +6,7 @@
 use crate::agent::DqnConfig;
 use crate::env::EnvId;
 use crate::sharing::SharingConfig;
-use raw::{RawLinear, RawTabular, RawVariant};
+use raw::{RawDdpg, RawLinear, RawPolicy, RawTabular, RawVariant};
 use resolve::resolve;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -174,6 +174,10 @@ pub enum AgentConfig {
     Tabular(crate::agent::TabularConfig),
     /// Tile-coded linear control (`linear_sarsa`, `linear_q_learning`).
     Linear(crate::agent::LinearConfig),
+    /// A policy learner (`cem`, `reinforce`, `actor_critic`, `a2c`).
+    Policy(crate::agent::PgConfig),
+    /// DDPG (`ddpg`).
+    Ddpg(crate::agent::DdpgConfig),
 }
 
 impl Variant {
@@ -181,7 +185,7 @@ impl Variant {
     pub fn dqn(&self) -> Option<&DqnConfig> {
         match &self.agent {
             AgentConfig::Dqn(d) => Some(d),
-            AgentConfig::Tabular(_) | AgentConfig::Linear(_) => None,
+            _ => None,
         }
     }
 }
@@ -235,6 +239,16 @@ fn resolve_merged(
     }
     let table = toml::Value::Table(merged);
     match algorithm.as_deref() {
+        Some("cem" | "reinforce" | "actor_critic" | "a2c") => {
+            let raw: RawVariant<RawPolicy> =
+                serde_path_to_error::deserialize(table).map_err(key_error)?;
+            Ok((policy::resolve_policy(raw, index)?, false))
+        }
+        Some("ddpg") => {
+            let raw: RawVariant<RawDdpg> =
+                serde_path_to_error::deserialize(table).map_err(key_error)?;
+            Ok((policy::resolve_ddpg(raw, index)?, false))
+        }
         Some(a) if a.starts_with("linear_") => {
             let raw: RawVariant<RawLinear> =
                 serde_path_to_error::deserialize(table).map_err(key_error)?;
@@ -446,7 +460,7 @@ impl Experiment {
 }
 
 /// The `algorithm` names.
-pub const ALGORITHMS: [&str; 10] = [
+pub const ALGORITHMS: [&str; 15] = [
     "dqn",
     "q_learning",
     "sarsa",
@@ -457,6 +471,11 @@ pub const ALGORITHMS: [&str; 10] = [
     "monte_carlo",
     "linear_sarsa",
     "linear_q_learning",
+    "cem",
+    "reinforce",
+    "actor_critic",
+    "a2c",
+    "ddpg",
 ];
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the
@@ -496,6 +515,7 @@ impl Experiment {
 }
 
 mod layer;
+mod policy;
 mod raw;
 mod resolve;
 mod tabular;

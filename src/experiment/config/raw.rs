@@ -23,6 +23,52 @@ pub(super) enum Algorithm {
     MonteCarlo,
     LinearSarsa,
     LinearQLearning,
+    Cem,
+    Reinforce,
+    ActorCritic,
+    A2c,
+    Ddpg,
+}
+
+/// The `[agent]` keys of a policy learner (CEM, REINFORCE, actor-critic, A2C); which
+/// apply depends on the algorithm (`config::policy::PG_KEYS`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPolicy {
+    pub(super) hidden: Option<Vec<u64>>,
+    pub(super) lr: f64,
+    pub(super) gamma: Option<f64>,
+    pub(super) batch_episodes: Option<u64>,
+    pub(super) elite_percentile: Option<f64>,
+    pub(super) baseline: Option<bool>,
+    pub(super) reward_to_go: Option<bool>,
+    pub(super) normalize: Option<bool>,
+    pub(super) n_envs: Option<u64>,
+    pub(super) n_steps: Option<u64>,
+    pub(super) ent_coef: Option<f64>,
+    pub(super) vf_coef: Option<f64>,
+    pub(super) max_grad_norm: Option<f64>,
+    pub(super) shared_trunk: Option<bool>,
+    pub(super) log_std_init: Option<f64>,
+    pub(super) timeout_is_terminal: Option<bool>,
+}
+
+/// The `[agent]` keys of DDPG (defaults: Stable-Baselines3's).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDdpg {
+    pub(super) hidden: Option<Vec<u64>>,
+    pub(super) actor_lr: Option<f64>,
+    pub(super) critic_lr: Option<f64>,
+    pub(super) gamma: Option<f64>,
+    pub(super) tau: Option<f64>,
+    pub(super) batch_size: Option<u64>,
+    pub(super) buffer_size: Option<u64>,
+    pub(super) warmup_steps: Option<u64>,
+    pub(super) noise: Option<crate::agent::Noise>,
+    pub(super) noise_std: Option<f64>,
+    pub(super) ou_theta: Option<f64>,
+    pub(super) timeout_is_terminal: Option<bool>,
 }
 
 /// The `[agent]` keys of a tile-coded linear learner.

@@ -4,7 +4,9 @@
 
 use super::{AgentConfig, Experiment, Variant};
 use crate::agent::TargetUpdate;
+use crate::agent::{DdpgConfig, Noise, PgAlgorithm, PgConfig};
 use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
+use crate::env::Space;
 use crate::nn::Network;
 use crate::sharing::SharingConfig;
 use serde::Serialize;
@@ -81,6 +83,12 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
             };
             t.insert("algorithm".into(), Value::String(name.into()));
         }
+        AgentConfig::Policy(p) => {
+            t.insert("algorithm".into(), val(&p.algorithm)?);
+        }
+        AgentConfig::Ddpg(_) => {
+            t.insert("algorithm".into(), Value::String("ddpg".into()));
+        }
         AgentConfig::Dqn(_) => {}
     }
     t.insert("agent".into(), Value::Table(agent_table(v)?));
@@ -95,6 +103,8 @@ fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         AgentConfig::Dqn(a) => a,
         AgentConfig::Tabular(c) => return tabular_table(c),
         AgentConfig::Linear(l) => return linear_table(l),
+        AgentConfig::Policy(p) => return policy_table(p, v),
+        AgentConfig::Ddpg(d) => return ddpg_table(d),
     };
     let mut t = Table::new();
     t.insert("network".into(), val(&a.network)?);
@@ -142,6 +152,39 @@ fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         per.insert("beta_cap".into(), Value::Boolean(p.beta_cap));
         per.insert("weight_norm".into(), val(&p.weight_norm)?);
         t.insert("per".into(), Value::Table(per));
+    }
+    Ok(t)
+}
+
+/// A config struct as a table, every field written.
+fn struct_table<T: Serialize>(x: &T) -> Result<Table, toml::ser::Error> {
+    match val(x)? {
+        Value::Table(t) => Ok(t),
+        _ => Ok(Table::new()),
+    }
+}
+
+fn policy_table(p: &PgConfig, v: &Variant) -> Result<Table, toml::ser::Error> {
+    let mut t = struct_table(p)?;
+    t.remove("algorithm");
+    let keep = super::policy::pg_keys(p.algorithm);
+    let continuous = matches!(v.env.id.action_space(), None | Some(Space::Box { .. }));
+    t.retain(|k, _| {
+        keep.contains(&k)
+            || ["hidden", "lr", "gamma", "timeout_is_terminal"].contains(&k)
+            || (k == "log_std_init" && continuous)
+    });
+    if p.algorithm == PgAlgorithm::Reinforce && !p.baseline {
+        t.remove("vf_coef");
+        t.remove("shared_trunk");
+    }
+    Ok(t)
+}
+
+fn ddpg_table(d: &DdpgConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = struct_table(d)?;
+    if d.noise != Noise::OrnsteinUhlenbeck {
+        t.remove("ou_theta");
     }
     Ok(t)
 }
