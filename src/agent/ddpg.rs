@@ -11,7 +11,7 @@
 use super::tracked::{HasTrackedReplay, TrackedReplay};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Space, Step};
-use crate::nn::{Activations, Adam, Mlp, Real, soft_update};
+use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};
 use crate::replay::{Batch, Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::Sharer;
@@ -281,8 +281,8 @@ impl<T: Real> DdpgNets<T> {
             &mut ws.ga,
         );
         self.actor_opt.step(&mut self.actor_p, &ws.ga);
-        soft_update(&mut self.critic_t, &self.critic_p, tau);
-        soft_update(&mut self.actor_t, &self.actor_p, tau);
+        polyak_update(&mut self.critic_t, &self.critic_p, tau);
+        polyak_update(&mut self.actor_t, &self.actor_p, tau);
         DdpgLosses {
             critic: critic_loss * inv_n,
             actor: actor_loss,

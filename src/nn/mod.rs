@@ -733,6 +733,15 @@ pub fn clip_grad_norm<T: Real>(grad: &mut [T], max_norm: T) -> T {
     norm
 }
 
+/// Polyak averaging `target ← target·(1 − τ) + τ·online`, in Stable-Baselines3's order
+/// of operations (`polyak_update`).
+pub fn polyak_update<T: Real>(target: &mut [T], online: &[T], tau: T) {
+    let keep = T::one() - tau;
+    for (t, o) in target.iter_mut().zip(online) {
+        *t = *t * keep + tau * *o;
+    }
+}
+
 /// Soft target update `target ← target + τ (online − target)`.
 pub fn soft_update<T: Real>(target: &mut [T], online: &[T], tau: T) {
     for (t, o) in target.iter_mut().zip(online) {
