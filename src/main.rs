@@ -90,6 +90,10 @@ enum BenchPart {
     CnnSmall,
     /// Nature CNN update, with the PyTorch peer.
     CnnNature,
+    /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
+    Ddpg,
+    /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
+    DdpgSmall,
 }
 
 /// Arguments of `maces run`.
@@ -433,6 +437,20 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             "{:.1} µs/round",
             bench::bench_focused_round(20 * scale as usize, false)
         ),
+        BenchPart::Ddpg | BenchPart::DdpgSmall => {
+            let small = part == BenchPart::DdpgSmall;
+            let ours = bench::bench_ddpg(small, 100 * scale, 5);
+            println!("maces DDPG: {ours:.1} µs per step");
+            if !no_peer {
+                match bench::bench_peer_sb3_ddpg(500 * scale, small) {
+                    Ok(p) => println!(
+                        "Stable-Baselines3 DDPG: {p:.1} µs per step ({:.1}× maces)",
+                        p / ours
+                    ),
+                    Err(e) => println!("Stable-Baselines3 peer: {e}"),
+                }
+            }
+        }
         BenchPart::CnnSmall | BenchPart::CnnNature => {
             let nature = part == BenchPart::CnnNature;
             if no_peer {

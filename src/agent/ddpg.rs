@@ -211,8 +211,8 @@ impl<T: Real> DdpgNets<T> {
             .critic
             .forward(&self.critic_t, &ws.x, stride, &mut ws.acts_c);
         ws.y.clear();
-        for k in 0..n {
-            ws.y.push(b.r[k] + gamma * (T::one() - b.terminal[k]) * q_t[k]);
+        for ((r, d), q) in b.r[..n].iter().zip(&b.terminal[..n]).zip(&q_t[..n]) {
+            ws.y.push(*r + gamma * (T::one() - *d) * *q);
         }
         // Critic: mean((Q(s, a) − y)²).
         let q = self
@@ -222,10 +222,10 @@ impl<T: Real> DdpgNets<T> {
         ws.dq.resize(stride, T::zero());
         let mut critic_loss = T::zero();
         let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
-        for k in 0..n {
-            let e = q[k] - ws.y[k];
+        for ((dq, q), y) in ws.dq.iter_mut().zip(&q[..n]).zip(&ws.y) {
+            let e = *q - *y;
             critic_loss = critic_loss + e * e;
-            ws.dq[k] = (e + e) * inv_n;
+            *dq = (e + e) * inv_n;
         }
         ws.gc.clear();
         ws.gc.resize(self.critic.n_params(), T::zero());

@@ -292,10 +292,10 @@ pub fn pg_gradient<T: Real>(
     ws.dy_v.resize(stride, T::zero());
     if !values.is_empty() {
         let scale = cf(2.0 * coefs.vf_coef / n.max(1) as f64);
-        for j in 0..n {
-            let e = values[j] - b.returns[j];
+        for ((dv, v), r) in ws.dy_v.iter_mut().zip(&values[..n]).zip(b.returns) {
+            let e = *v - *r;
             value_loss = value_loss + e * e;
-            ws.dy_v[j] = scale * e;
+            *dv = scale * e;
         }
         value_loss = value_loss / cf(n.max(1) as f64);
     }

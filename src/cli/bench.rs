@@ -47,6 +47,14 @@ pub struct BenchReport {
     pub peer_note: Option<String>,
     /// Peer µs / our µs.
     pub speedup_vs_pytorch: Option<f64>,
+    /// µs per env step of DDPG on Pendulum-v1 with SB3's default networks (400-300, batch 256).
+    pub ddpg_us_per_step: f64,
+    /// The same with 64-64 networks at batch 64.
+    pub ddpg_small_us_per_step: f64,
+    /// Stable-Baselines3's DDPG, same settings, when it could be run.
+    pub peer_sb3_ddpg_us_per_step: Option<f64>,
+    /// Stable-Baselines3's DDPG with 64-64 networks at batch 64.
+    pub peer_sb3_ddpg_small_us_per_step: Option<f64>,
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
@@ -89,29 +97,85 @@ pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
     let Ok(mut agent) = agent else {
         unreachable!("the thesis learner fits CartPole");
     };
-    let mut obs = env.reset(Some(seeds.environment)).to_vec();
-    // The trial loop's step: act, env step, observe, reset at the end of an episode.
-    let mut step = |agent: &mut DqnAgent| {
+    us_per_step(
+        &mut env,
+        &mut agent,
+        seeds.environment,
+        warmup,
+        block,
+        blocks,
+    )
+}
+
+/// µs per env step of `agent` learning on `env` (the trial loop's step: act, env step,
+/// observe, reset at the end of an episode): median over `blocks` blocks after `warmup`.
+fn us_per_step<E: Env, L: Learner>(
+    env: &mut E,
+    agent: &mut L,
+    seed: u64,
+    warmup: u64,
+    block: u64,
+    blocks: usize,
+) -> f64 {
+    let mut obs = env.reset(Some(seed)).to_vec();
+    let mut step = |agent: &mut L| {
         let s = env.step(agent.act(&obs));
         agent.observe(&obs, &s);
         let done = s.done();
         obs.copy_from_slice(s.obs);
         if done {
+            agent.end_episode();
             obs.copy_from_slice(env.reset(None));
         }
     };
     for _ in 0..warmup {
-        step(&mut agent);
+        step(agent);
     }
     let mut us = Vec::new();
     for _ in 0..blocks {
         let t = Instant::now();
         for _ in 0..block {
-            step(&mut agent);
+            step(agent);
         }
         us.push(t.elapsed().as_secs_f64() * 1e6 / block as f64);
     }
     quantile(&us, 0.5)
+}
+
+/// µs per env step of DDPG learning on Pendulum-v1, one thread: SB3's default networks
+/// (400-300, batch 256) or (`small`) 64-64 at batch 64; the 300 warm-up steps fill the
+/// buffer past a batch.
+pub fn bench_ddpg(small: bool, block: u64, blocks: usize) -> f64 {
+    use maces::agent::{DdpgAgent, DdpgConfig};
+    use maces::env::Pendulum;
+    let mut cfg = DdpgConfig::sb3();
+    cfg.warmup_steps = 100;
+    if small {
+        (cfg.hidden, cfg.batch_size) = (vec![64, 64], 64);
+    }
+    let seeds = AgentSeeds {
+        network_init: 1,
+        environment: 2,
+        exploration: 3,
+        replay_sampling: 4,
+    };
+    let mut env = TimeLimit::new(Pendulum::new(2), 200);
+    let Ok(mut agent) = DdpgAgent::new(cfg, &env.observation_space(), &env.action_space(), seeds)
+    else {
+        unreachable!("DDPG fits Pendulum");
+    };
+    us_per_step(&mut env, &mut agent, seeds.environment, 300, block, blocks)
+}
+
+/// Runs `scripts/peer_sb3.py speed` (Stable-Baselines3's DDPG on Pendulum-v1, one thread).
+pub fn bench_peer_sb3_ddpg(steps: u64, small: bool) -> Result<f64, String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_sb3.py");
+    let mut args = vec!["speed".to_string(), steps.to_string()];
+    if small {
+        args.push("small".into());
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    run_peer(&script, &args, "us_per_step")
 }
 
 const FOCUSED: &str = r#"
@@ -454,6 +518,14 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         (10_000_000, 7, 5_000, 2_000, 25, 20_000)
     };
     let cartpole_steps_per_s = bench_cartpole(cp_steps, cp_blocks);
+    let (ddpg_block, ddpg_blocks, sb3_steps) = if quick { (20, 3, 200) } else { (200, 5, 1000) };
+    let ddpg_us_per_step = bench_ddpg(false, ddpg_block, ddpg_blocks);
+    let ddpg_small_us_per_step = bench_ddpg(true, 5 * ddpg_block, ddpg_blocks);
+    let sb3 = |small| {
+        peer.then(|| bench_peer_sb3_ddpg(sb3_steps, small).ok())
+            .flatten()
+    };
+    let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let focused_round_us = bench_focused_round(20, false);
@@ -499,6 +571,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
         peer_pytorch_us_per_step,
         peer_note,
+        ddpg_us_per_step,
+        ddpg_small_us_per_step,
+        peer_sb3_ddpg_us_per_step,
+        peer_sb3_ddpg_small_us_per_step,
     }
 }
 
@@ -560,6 +636,35 @@ impl BenchReport {
             "goal ≥ 20 M",
         );
         s.push_str(&self.peer_rows());
+        s.push_str(&self.ddpg_rows());
+        s
+    }
+
+    /// DDPG on Pendulum, with Stable-Baselines3 beside it when it ran.
+    fn ddpg_rows(&self) -> String {
+        let mut s = String::new();
+        let pairs = [
+            (
+                "DDPG µs/step, Pendulum, 400-300 batch 256",
+                self.ddpg_us_per_step,
+                self.peer_sb3_ddpg_us_per_step,
+            ),
+            (
+                "DDPG µs/step, Pendulum, 64-64 batch 64",
+                self.ddpg_small_us_per_step,
+                self.peer_sb3_ddpg_small_us_per_step,
+            ),
+        ];
+        for (name, ours, peer) in pairs {
+            s.push_str(&format!("{name:<44} {ours:>16.1}   \n"));
+            if let Some(p) = peer {
+                s.push_str(&format!(
+                    "{:<44} {p:>16.1}   ratio {:.1}×\n",
+                    "  Stable-Baselines3 DDPG, same settings",
+                    p / ours
+                ));
+            }
+        }
         s
     }
 

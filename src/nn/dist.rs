@@ -109,13 +109,13 @@ pub fn gaussian_loss<T: Real>(
         let ls = log_std[k];
         let inv_var = (-(ls + ls)).exp();
         let mut dls = T::zero();
-        for b in 0..n {
+        for (b, w) in weights[..n].iter().enumerate() {
             let i = k * stride + b;
             let e = actions[i] - mean[i];
             let lp = -c::<T>(0.5) * e * e * inv_var - ls - c::<T>(HALF_LOG_TAU);
-            loss = loss - weights[b] * lp;
-            dmean[i] = -weights[b] * e * inv_var * inv_n;
-            dls = dls + weights[b] * (T::one() - e * e * inv_var);
+            loss = loss - *w * lp;
+            dmean[i] = -*w * e * inv_var * inv_n;
+            dls = dls + *w * (T::one() - e * e * inv_var);
         }
         dlog_std[k] = dlog_std[k] + dls * inv_n;
     }
@@ -178,7 +178,7 @@ mod tests {
 
     #[test]
     fn categorical_gradient_matches_finite_differences() {
-        let (k, stride, n) = (3, 8, 5);
+        let (k, stride) = (3, 8);
         let logits: Vec<f64> = (0..k * stride)
             .map(|i| ((i * 7) % 11) as f64 * 0.3 - 1.0)
             .collect();
@@ -191,9 +191,9 @@ mod tests {
         };
         let mut g = vec![0.0; k * stride];
         categorical_loss(&logits, stride, k, &actions, &w, beta, &mut g);
-        for i in 0..k * stride {
+        for (i, gi) in g.iter().enumerate() {
             let want = fd(&f, &logits, i);
-            assert!((g[i] - want).abs() < 1e-7, "logit {i}: {} vs {want}", g[i]);
+            assert!((gi - want).abs() < 1e-7, "logit {i}: {gi} vs {want}");
         }
     }
 
@@ -215,17 +215,13 @@ mod tests {
         gaussian_loss(
             &mean, stride, &log_std, &acts, &w, n, beta, &mut dm, &mut dl,
         );
-        for i in 0..d * stride {
+        for (i, g) in dm.iter().enumerate() {
             let want = fd(&|m: &[f64]| loss(m, &log_std), &mean, i);
-            assert!((dm[i] - want).abs() < 1e-7, "mean {i}: {} vs {want}", dm[i]);
+            assert!((g - want).abs() < 1e-7, "mean {i}: {g} vs {want}");
         }
-        for k in 0..d {
+        for (k, g) in dl.iter().enumerate() {
             let want = fd(&|ls: &[f64]| loss(&mean, ls), &log_std, k);
-            assert!(
-                (dl[k] - want).abs() < 1e-7,
-                "log_std {k}: {} vs {want}",
-                dl[k]
-            );
+            assert!((g - want).abs() < 1e-7, "log_std {k}: {g} vs {want}");
         }
         // The log-density agrees with the loss's per-sample term.
         let lp = gaussian_log_prob(&[0.0], &[0.0], &[0.0]);

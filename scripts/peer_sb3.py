@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Stable-Baselines3 peer runs for maces issue 12, one core (torch.set_num_threads(1)).
+
+  peer_sb3.py ddpg SEEDS STEPS OUT.json   DDPG on Pendulum-v1 with SB3's default
+      hyperparameters plus NormalActionNoise(0, 0.1) (SB3 adds no noise by default; its RL
+      Zoo uses 0.1 for Pendulum), STEPS environment steps per seed. Records each episode's
+      return, the mean of the last 10 and the wall time per environment step.
+  peer_sb3.py a2c SEEDS MAX_STEPS OUT.json   A2C on CartPole-v1 with SB3's defaults over 8
+      environments (make_vec_env); stops when the mean return of the last 100 finished
+      episodes is >= 475 and records the environment steps that took (or MAX_STEPS).
+  peer_sb3.py speed STEPS [small]   µs per environment step of SB3's DDPG on Pendulum-v1
+      while learning (after 300 warm-up steps), SB3's defaults or (`small`) 64-64 networks
+      and batch 64; prints one JSON line {"us_per_step": ...} (used by `maces bench`).
+SEEDS is a comma-separated list.
+"""
+import json
+import sys
+import time
+
+import numpy as np
+import torch
+
+torch.set_num_threads(1)
+
+from stable_baselines3 import A2C, DDPG  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.monitor import Monitor  # noqa: E402
+from stable_baselines3.common.noise import NormalActionNoise  # noqa: E402
+import gymnasium as gym  # noqa: E402
+
+
+class Returns(BaseCallback):
+    """Collects finished episodes' returns; stops at a mean of the last `window` >= bound."""
+
+    def __init__(self, window=None, bound=None):
+        super().__init__()
+        self.returns, self.window, self.bound, self.solved_at = [], window, bound, None
+
+    def _on_step(self):
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.returns.append(float(info["episode"]["r"]))
+        if self.bound is not None and len(self.returns) >= self.window:
+            if np.mean(self.returns[-self.window:]) >= self.bound:
+                self.solved_at = self.num_timesteps
+                return False
+        return True
+
+
+def ddpg(seed, steps):
+    env = Monitor(gym.make("Pendulum-v1"))
+    noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
+    model = DDPG("MlpPolicy", env, action_noise=noise, seed=seed, device="cpu", verbose=0)
+    cb = Returns()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=cb)
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "returns": cb.returns, "final_mean10": float(np.mean(cb.returns[-10:])),
+            "wall_s": wall, "us_per_step": wall / steps * 1e6}
+
+
+def a2c(seed, max_steps):
+    env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
+    model = A2C("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
+    cb = Returns(window=100, bound=475.0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=max_steps, callback=cb)
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "solved": cb.solved_at is not None,
+            "steps_to_solve": cb.solved_at or max_steps, "episodes": len(cb.returns),
+            "wall_s": wall, "us_per_step": wall / model.num_timesteps * 1e6}
+
+
+def speed(steps, small):
+    env = gym.make("Pendulum-v1")
+    noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
+    kw = dict(policy_kwargs=dict(net_arch=[64, 64]), batch_size=64) if small else {}
+    model = DDPG("MlpPolicy", env, action_noise=noise, seed=0, device="cpu", verbose=0, **kw)
+    model.learn(total_timesteps=300)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    print(json.dumps({"us_per_step": (time.perf_counter() - t0) / steps * 1e6}))
+
+
+def main():
+    if sys.argv[1] == "speed":
+        return speed(int(sys.argv[2]), len(sys.argv) > 3 and sys.argv[3] == "small")
+    mode, seeds, steps, out = sys.argv[1], [int(s) for s in sys.argv[2].split(",")], int(sys.argv[3]), sys.argv[4]
+    runs = []
+    for s in seeds:
+        r = ddpg(s, steps) if mode == "ddpg" else a2c(s, steps)
+        runs.append(r)
+        print(json.dumps({k: v for k, v in r.items() if k != "returns"}), flush=True)
+        with open(out, "w") as f:
+            json.dump({"mode": mode, "steps": steps, "runs": runs}, f)
+
+
+if __name__ == "__main__":
+    main()

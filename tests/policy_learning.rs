@@ -1,0 +1,234 @@
+//! Policy-gradient learners and DDPG learn, through the one runner and config, with fixed
+//! seeds; their results reproduce whatever the thread count; keys they do not use are refused.
+
+use maces::env::{Action, Env, Space, Step};
+use maces::experiment::{Experiment, Runner, TrialResult};
+
+fn run(toml: &str, threads: usize) -> Vec<TrialResult> {
+    let exp = Experiment::parse(toml).expect("valid config");
+    Runner::new(&exp).threads(threads).run().expect("run")
+}
+
+fn cartpole(algorithm: &str, agent: &str, max_episodes: usize) -> String {
+    format!(
+        r#"
+        name = "pg"
+        seed = 7
+        trials = 2
+        algorithm = "{algorithm}"
+        env.id = "CartPole-v0"
+        goal = {{ window = 100, bound = 195.0, max_episodes = {max_episodes} }}
+        agent = {agent}
+        "#
+    )
+}
+
+fn assert_solved(results: &[TrialResult], max_etc: usize) {
+    for r in results {
+        assert!(
+            r.solved,
+            "trial {} not solved in {} episodes",
+            r.trial, r.episodes
+        );
+        assert!(
+            r.etc <= max_etc,
+            "trial {} took {} episodes",
+            r.trial,
+            r.etc
+        );
+    }
+}
+
+#[test]
+fn cem_solves_cartpole_v0() {
+    let cfg = cartpole(
+        "cem",
+        "{ hidden = [128], lr = 0.01, batch_episodes = 16, elite_percentile = 70.0 }",
+        2000,
+    );
+    assert_solved(&run(&cfg, 2), 1500);
+}
+
+#[test]
+fn reinforce_with_and_without_baseline_solves_cartpole_v0() {
+    for agent in [
+        "{ hidden = [128], lr = 0.01, batch_episodes = 4 }",
+        "{ hidden = [128], lr = 0.01, batch_episodes = 4, baseline = true, normalize = true }",
+    ] {
+        assert_solved(&run(&cartpole("reinforce", agent, 2000), 2), 1200);
+    }
+}
+
+#[test]
+fn a2c_solves_cartpole_v0_and_counts_every_env_step() {
+    let cfg = cartpole(
+        "a2c",
+        "{ hidden = [64, 64], lr = 7e-4, n_envs = 4, n_steps = 5 }",
+        2000,
+    );
+    let res = run(&cfg, 2);
+    assert_solved(&res, 1500);
+    for r in &res {
+        let own: f64 = r.episode_rewards.iter().sum();
+        // CartPole rewards 1 per step: the trial's env alone made `own` steps; four envs
+        // in lock-step make four times as many.
+        assert!(r.steps as f64 >= 3.9 * own, "{} steps vs {own}", r.steps);
+    }
+}
+
+#[test]
+fn actor_critic_improves_on_random_play() {
+    let cfg = cartpole(
+        "actor_critic",
+        "{ hidden = [64], lr = 1e-3, ent_coef = 0.01 }",
+        400,
+    );
+    for r in run(&cfg, 2) {
+        let first: f64 = r.episode_rewards[..20].iter().sum::<f64>() / 20.0;
+        let last = r.episode_rewards[r.episodes - 20..].iter().sum::<f64>() / 20.0;
+        assert!(
+            last > 2.0 * first && last > 60.0,
+            "first {first}, last {last}"
+        );
+    }
+}
+
+/// One-step episodes: the reward is −(a − 0.5)², whatever the observation.
+struct Target {
+    obs: [f32; 1],
+}
+
+impl Env for Target {
+    fn observation_space(&self) -> Space {
+        Space::vector(vec![-1.0], vec![1.0])
+    }
+    fn action_space(&self) -> Space {
+        Space::vector(vec![-2.0], vec![2.0])
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> &[f32] {
+        &self.obs
+    }
+    fn step(&mut self, a: Action<'_>) -> Step<'_> {
+        let Action::Continuous(v) = a else {
+            panic!("continuous actions expected")
+        };
+        let e = f64::from(v[0]) - 0.5;
+        Step {
+            obs: &self.obs,
+            reward: -e * e,
+            terminated: true,
+            truncated: false,
+        }
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+}
+
+#[test]
+fn gaussian_reinforce_finds_the_target_action() {
+    let exp = Experiment::parse(
+        r#"
+        name = "target"
+        seed = 3
+        trials = 2
+        algorithm = "reinforce"
+        env.id = "custom"
+        goal = { window = 50, bound = -0.05, max_episodes = 3000 }
+        agent = { hidden = [16], lr = 0.01, batch_episodes = 8, baseline = true, log_std_init = 0.0 }
+        "#,
+    )
+    .expect("config");
+    let res = Runner::new(&exp)
+        .threads(1)
+        .env_factory(|_| Target { obs: [0.0] })
+        .run()
+        .expect("run");
+    for r in res {
+        assert!(r.solved, "mean of the last 50 ≥ −0.05 within 3000 episodes");
+    }
+}
+
+const PENDULUM: &str = r#"
+    name = "pendulum"
+    seed = 11
+    trials = 1
+    algorithm = "ddpg"
+    env.id = "Pendulum-v1"
+    goal = { window = 10, bound = -400.0, max_episodes = 60 }
+    agent = { hidden = [64, 64], batch_size = 64, buffer_size = 20000, warmup_steps = 1000 }
+"#;
+
+#[test]
+fn ddpg_learns_to_swing_up_pendulum() {
+    let r = &run(PENDULUM, 1)[0];
+    assert!(r.solved, "returns {:?}", r.episode_rewards);
+}
+
+#[test]
+fn ddpg_shares_through_focused_es_identically_on_any_thread_count() {
+    let cfg = PENDULUM
+        .replace("max_episodes = 60", "max_episodes = 12")
+        .replace(
+            "trials = 1",
+            "trials = 2\nagents = 2\nsharing = { method = \"focused\", kappa = 64, bins = 4 }",
+        );
+    let (one, two) = (run(&cfg, 1), run(&cfg, 2));
+    assert_eq!(one.len(), 4);
+    for (a, b) in one.iter().zip(&two) {
+        assert_eq!(a.episode_rewards, b.episode_rewards);
+        assert_eq!(a.experiences_received, b.experiences_received);
+    }
+    assert!(
+        one.iter()
+            .all(|r| r.experiences_sent > 0 && r.experiences_received > 0)
+    );
+}
+
+#[test]
+fn a2c_reproduces_across_thread_counts() {
+    let cfg = cartpole("a2c", "{ hidden = [32], lr = 1e-3, n_envs = 3 }", 30);
+    let (a, b) = (run(&cfg, 1), run(&cfg, 2));
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.episode_rewards, y.episode_rewards);
+        assert_eq!(x.steps, y.steps);
+    }
+}
+
+#[test]
+fn keys_an_algorithm_does_not_use_are_refused() {
+    let bad = [
+        (
+            cartpole("a2c", "{ lr = 1e-3, elite_percentile = 70.0 }", 10),
+            "agent.elite_percentile",
+        ),
+        (
+            cartpole("cem", "{ lr = 1e-3, n_envs = 4 }", 10),
+            "agent.n_envs",
+        ),
+        (
+            cartpole("reinforce", "{ lr = 1e-3, vf_coef = 0.5 }", 10),
+            "agent.vf_coef",
+        ),
+        (
+            cartpole("reinforce", "{ lr = 1e-3, log_std_init = 0.0 }", 10),
+            "agent.log_std_init",
+        ),
+        (cartpole("ddpg", "{ }", 10), "env.id"),
+        (
+            cartpole("a2c", "{ lr = 1e-3 }\nsharing = { method = \"naive\" }", 10),
+            "sharing.method",
+        ),
+        (
+            PENDULUM.replace(
+                "trials = 1",
+                "trials = 1\nsharing = { method = \"focused_prioritized\" }",
+            ),
+            "sharing.method",
+        ),
+    ];
+    for (cfg, key) in bad {
+        let err = Experiment::parse(&cfg).expect_err("refused").to_string();
+        assert!(err.contains(key), "{key}: {err}");
+    }
+}
