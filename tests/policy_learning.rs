@@ -187,7 +187,7 @@ fn ddpg_shares_through_focused_es_identically_on_any_thread_count() {
 
 #[test]
 fn a2c_reproduces_across_thread_counts() {
-    let cfg = cartpole("a2c", "{ hidden = [32], lr = 1e-3, n_envs = 3 }", 30);
+    let cfg = cartpole("a2c", "{ hidden = [32], lr = 1e-3, n_envs = 3 }", 100);
     let (a, b) = (run(&cfg, 1), run(&cfg, 2));
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.episode_rewards, y.episode_rewards);
@@ -199,24 +199,28 @@ fn a2c_reproduces_across_thread_counts() {
 fn keys_an_algorithm_does_not_use_are_refused() {
     let bad = [
         (
-            cartpole("a2c", "{ lr = 1e-3, elite_percentile = 70.0 }", 10),
+            cartpole("a2c", "{ lr = 1e-3, elite_percentile = 70.0 }", 100),
             "agent.elite_percentile",
         ),
         (
-            cartpole("cem", "{ lr = 1e-3, n_envs = 4 }", 10),
+            cartpole("cem", "{ lr = 1e-3, n_envs = 4 }", 100),
             "agent.n_envs",
         ),
         (
-            cartpole("reinforce", "{ lr = 1e-3, vf_coef = 0.5 }", 10),
+            cartpole("reinforce", "{ lr = 1e-3, vf_coef = 0.5 }", 100),
             "agent.vf_coef",
         ),
         (
-            cartpole("reinforce", "{ lr = 1e-3, log_std_init = 0.0 }", 10),
+            cartpole("reinforce", "{ lr = 1e-3, log_std_init = 0.0 }", 100),
             "agent.log_std_init",
         ),
-        (cartpole("ddpg", "{ }", 10), "env.id"),
+        (cartpole("ddpg", "{ }", 100), "env.id"),
         (
-            cartpole("a2c", "{ lr = 1e-3 }\nsharing = { method = \"naive\" }", 10),
+            cartpole(
+                "a2c",
+                "{ lr = 1e-3 }\nsharing = { method = \"naive\" }",
+                100,
+            ),
             "sharing.method",
         ),
         (
