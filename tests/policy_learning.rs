@@ -236,3 +236,27 @@ fn keys_an_algorithm_does_not_use_are_refused() {
         assert!(err.contains(key), "{key}: {err}");
     }
 }
+
+#[test]
+fn dqn_reaches_continuous_actions_through_action_bins() {
+    let cfg = |bins: &str| {
+        format!(
+            r#"
+            name = "binned"
+            seed = 5
+            trials = 1
+            env = {{ id = "Pendulum-v1"{bins} }}
+            goal = {{ window = 3, bound = 0.0, max_episodes = 3 }}
+            agent = {{ hidden = [32], lr = 1e-3, gamma = 0.98, batch_size = 32, buffer_size = 5000,
+                       eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 500 }}
+            "#
+        )
+    };
+    let err = Experiment::parse(&cfg("")).expect_err("DQN needs discrete actions");
+    assert!(err.to_string().contains("env.action_bins"), "{err}");
+    let r = &run(&cfg(", action_bins = 5"), 1)[0];
+    assert_eq!((r.episodes, r.steps), (3, 600));
+    assert!(r.updates > 0);
+    let err = Experiment::parse(&cfg(", action_bins = 1")).expect_err("one bin");
+    assert!(err.to_string().contains("env.action_bins"), "{err}");
+}

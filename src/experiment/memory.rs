@@ -81,12 +81,12 @@ fn agent_bytes(v: &Variant) -> u64 {
                 .observation_space_with(&opts)
                 .and_then(|s| s.n())
                 .unwrap_or(1);
-            let na = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(1);
+            let na = v.env.action_space().and_then(|s| s.n()).unwrap_or(1);
             let kept = Replay::estimate_bytes(t.buffer_size, &[1], false);
             return (ns * na * 20 + kept) as u64;
         }
         AgentConfig::Linear(l) => {
-            let na = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(1);
+            let na = v.env.action_space().and_then(|s| s.n()).unwrap_or(1);
             let tiles: usize = l.bins.iter().product();
             return (tiles * l.tilings * na * 8) as u64;
         }
@@ -98,7 +98,7 @@ fn agent_bytes(v: &Variant) -> u64 {
         .id
         .observation_space()
         .map_or_else(|| vec![1], |s| s.shape());
-    let n_actions = v.env.id.action_space().and_then(|s| s.n()).unwrap_or(2);
+    let n_actions = v.env.action_space().and_then(|s| s.n()).unwrap_or(2);
     let replay = Replay::estimate_bytes(a.buffer_size, &shape, a.per.is_some());
     let input: usize = shape.iter().product();
     let params = match (a.network, shape.as_slice()) {

@@ -13,7 +13,7 @@ use super::trial::{TrialSetup, agent_seeds};
 use crate::agent::{
     AgentSeeds, DdpgAgent, DqnAgent, Learner, LinearAgent, PgAgent, PgAlgorithm, TabularAgent,
 };
-use crate::env::{Env, EnvId, Space, TimeLimit};
+use crate::env::{DiscreteActions, Env, EnvId, Space, TimeLimit};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
 use crate::sharing::InProcessBoard;
 use rayon::prelude::*;
@@ -144,7 +144,7 @@ pub fn builtin_envs() -> EnvFactory {
             .id
             .make_with(&v.env.options(), v.env.max_episode_steps, seed);
         match made {
-            Ok(Some(env)) => Ok(env),
+            Ok(Some(env)) => with_action_bins(v, env),
             Ok(None) => Err(RunError::NoEnvFactory(v.name.clone())),
             Err(e) => Err(RunError::Unfit {
                 variant: v.name.clone(),
@@ -152,6 +152,19 @@ pub fn builtin_envs() -> EnvFactory {
             }),
         }
     })
+}
+
+/// `env` with its continuous actions offered as `env.action_bins` values per dimension.
+fn with_action_bins(v: &Variant, env: Box<dyn Env>) -> Result<Box<dyn Env>, RunError> {
+    match v.env.action_bins {
+        None => Ok(env),
+        Some(k) => DiscreteActions::new(env, k)
+            .map(|d| Box::new(d) as Box<dyn Env>)
+            .map_err(|e| RunError::Unfit {
+                variant: v.name.clone(),
+                message: e.to_string(),
+            }),
+    }
 }
 
 /// The learners of each variant's `algorithm` and `agent` section: Double DQN or tabular
@@ -291,10 +304,13 @@ impl<'a> Runner<'a> {
             if v.env.id != EnvId::Custom {
                 return builtin(v, seed);
             }
-            Ok(match v.env.max_episode_steps {
-                Some(m) => Box::new(TimeLimit::new(make(seed), m)) as Box<dyn Env>,
-                None => Box::new(make(seed)),
-            })
+            with_action_bins(
+                v,
+                match v.env.max_episode_steps {
+                    Some(m) => Box::new(TimeLimit::new(make(seed), m)) as Box<dyn Env>,
+                    None => Box::new(make(seed)),
+                },
+            )
         });
         self
     }

@@ -4,7 +4,7 @@
 //! and preset applied) and valid; every rejection names the key, the value and what is allowed.
 
 use crate::agent::DqnConfig;
-use crate::env::EnvId;
+use crate::env::{EnvId, Space};
 use crate::sharing::SharingConfig;
 use raw::{RawDdpg, RawLinear, RawPolicy, RawTabular, RawVariant};
 use resolve::resolve;
@@ -130,6 +130,10 @@ pub struct EnvConfig {
     /// FrozenLake: a map of `S`, `F`, `H`, `G` rows instead of the id's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map: Option<Vec<String>>,
+    /// Continuous actions offered as `action_bins` evenly spaced values per dimension
+    /// (`env::DiscreteActions`), for DQN and the tabular learners.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_bins: Option<usize>,
 }
 
 /// One fully resolved variant of an experiment.
@@ -191,6 +195,19 @@ impl Variant {
 }
 
 impl EnvConfig {
+    /// The action space the learner sees: the id's, or `Discrete(bins^d)` with
+    /// `action_bins` (`None` for `custom`).
+    pub fn action_space(&self) -> Option<Space> {
+        let space = self.id.action_space()?;
+        match (self.action_bins, &space) {
+            (Some(k), Space::Box { shape, .. }) => {
+                let d: usize = shape.iter().product();
+                Some(Space::Discrete(k.pow(d as u32)))
+            }
+            _ => Some(space),
+        }
+    }
+
     /// The options of the environment (FrozenLake's).
     pub fn options(&self) -> crate::env::EnvOptions {
         crate::env::EnvOptions {

@@ -99,7 +99,7 @@ fn unit(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
 fn spaces(env: &EnvConfig) -> (Option<Space>, Option<Space>) {
     (
         env.id.observation_space_with(&env.options()),
-        env.id.action_space(),
+        env.action_space(),
     )
 }
 

@@ -156,6 +156,7 @@ pub(super) struct RawEnv {
     pub(super) max_episode_steps: Option<u64>,
     pub(super) is_slippery: Option<bool>,
     pub(super) map: Option<Vec<String>>,
+    pub(super) action_bins: Option<u64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

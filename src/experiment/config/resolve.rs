@@ -69,6 +69,16 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         "(not dqn)",
         "dqn with these agent keys",
     )?;
+    c.ensure(
+        !matches!(
+            common.env.action_space(),
+            Some(crate::env::Space::Box { .. })
+        ),
+        "env.id",
+        spelled(&common.env.id),
+        "an environment with Discrete actions for DQN (give env.action_bins to offer a \
+         continuous action box as evenly spaced values, or use algorithm = \"ddpg\")",
+    )?;
     let (dim, image) = grid_shape(&c, raw.env.id, &agent)?;
     let sharing = match &raw.sharing {
         None => SharingConfig::none(),
@@ -212,11 +222,34 @@ pub(super) fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigErro
             &err.to_string(),
         )?;
     }
+    if let Some(k) = e.action_bins {
+        let dims = match e.id.action_space() {
+            Some(crate::env::Space::Box { shape, .. }) => Some(shape.iter().product::<usize>()),
+            Some(_) => None,
+            None => Some(1),
+        };
+        c.ensure(
+            dims.is_some(),
+            "env.action_bins",
+            k,
+            "only for an environment with continuous (Box) actions",
+        )?;
+        let n = dims
+            .and_then(|d| k.checked_pow(d as u32))
+            .unwrap_or(u64::MAX);
+        c.ensure(
+            k >= 2 && n <= 256,
+            "env.action_bins",
+            k,
+            "an integer ≥ 2 whose power by the action dimensions is at most 256",
+        )?;
+    }
     Ok(EnvConfig {
         id: e.id,
         max_episode_steps: max_steps.map(|m| m as usize),
         is_slippery: e.is_slippery,
         map: e.map.clone(),
+        action_bins: e.action_bins.map(|k| k as usize),
     })
 }
 

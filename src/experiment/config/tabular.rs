@@ -26,7 +26,7 @@ pub(super) fn resolve_tabular(
     let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
     for space in [
         env.id.observation_space_with(&env.options()),
-        env.id.action_space(),
+        env.action_space(),
     ]
     .into_iter()
     .flatten()

@@ -66,6 +66,9 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
             Value::Array(m.iter().map(|r| Value::String(r.clone())).collect()),
         );
     }
+    if let Some(k) = v.env.action_bins {
+        env.insert("action_bins".into(), int(k));
+    }
     t.insert("env".into(), Value::Table(env));
     let mut goal = Table::new();
     goal.insert("window".into(), int(v.goal.window));
@@ -168,7 +171,7 @@ fn policy_table(p: &PgConfig, v: &Variant) -> Result<Table, toml::ser::Error> {
     let mut t = struct_table(p)?;
     t.remove("algorithm");
     let keep = super::policy::pg_keys(p.algorithm);
-    let continuous = matches!(v.env.id.action_space(), None | Some(Space::Box { .. }));
+    let continuous = matches!(v.env.action_space(), None | Some(Space::Box { .. }));
     t.retain(|k, _| {
         keep.contains(&k)
             || ["hidden", "lr", "gamma", "timeout_is_terminal"].contains(&k)
