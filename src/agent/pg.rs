@@ -16,7 +16,7 @@ use super::pg_update::{
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
-use crate::nn::{Adam, clip_grad_norm, padded};
+use crate::nn::{Activations, Adam, clip_grad_norm, padded};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -148,6 +148,10 @@ struct AuxEnv {
     env: Box<dyn Env>,
     obs: Vec<f32>,
     seed: Option<u64>,
+    /// The action sampled for it (index, or raw and clipped values).
+    discrete: usize,
+    raw: Vec<f32>,
+    clipped: Vec<f32>,
 }
 
 /// A policy learner (CEM, REINFORCE, actor-critic, A2C).
@@ -162,6 +166,9 @@ pub struct PgAgent {
     obs_dim: usize,
     bounds: Vec<(f32, f32)>,
     scratch: [Vec<f32>; 2],
+    /// Batched acting (A2C): the observations `[dim][stride]` and activations.
+    x: Vec<f32>,
+    acts: Activations<f32>,
     /// The raw (unclipped) Gaussian action of the last `act`, and its clipped copy.
     raw: Vec<f32>,
     clipped: Vec<f32>,
@@ -223,6 +230,8 @@ impl PgAgent {
             obs_dim,
             bounds: actions.bounds(),
             scratch: [Vec::new(), Vec::new()],
+            x: Vec::new(),
+            acts: Activations::default(),
             raw: vec![0.0; head.width()],
             clipped: vec![0.0; head.width()],
             last_discrete: 0,
@@ -233,6 +242,9 @@ impl PgAgent {
                     env,
                     obs: Vec::new(),
                     seed: Some(seed),
+                    discrete: 0,
+                    raw: vec![0.0; head.width()],
+                    clipped: vec![0.0; head.width()],
                 })
                 .collect(),
             steps: 0,
@@ -249,24 +261,69 @@ impl PgAgent {
         &self.params
     }
 
-    /// Samples an action for `obs` into `last_discrete` or `raw`/`clipped`.
+    /// Samples the action for `obs` (the trial's env) and, for A2C, the actions of every
+    /// extra environment, from one batched forward pass (lane 0 the trial's env, lane e the
+    /// e-th extra one), drawing in lane order.
     fn sample(&mut self, obs: &[f32]) {
         let pp = self.nets.policy_params(&self.params);
-        let out = self.nets.policy.forward_one(pp, obs, &mut self.scratch);
-        match self.nets.head {
-            Head::Categorical(k) => {
-                let u = self.rng.uniform();
-                self.last_discrete = sample_categorical(out, 1, 0, k, u);
+        if self.aux.is_empty() {
+            let out = self.nets.policy.forward_one(pp, obs, &mut self.scratch);
+            let ls = self.nets.log_std(&self.params);
+            self.last_discrete = draw(
+                self.nets.head,
+                out,
+                1,
+                0,
+                ls,
+                &self.bounds,
+                &mut self.rng,
+                (&mut self.raw, &mut self.clipped),
+            );
+            return;
+        }
+        for a in &mut self.aux {
+            if a.obs.is_empty() {
+                let seed = a.seed.take();
+                a.obs = a.env.reset(seed).to_vec();
             }
-            Head::Gaussian(d) => {
-                let ls = self.nets.log_std(&self.params);
-                for j in 0..d {
-                    let a = out[j] + ls[j].exp() * self.rng.normal() as f32;
-                    self.raw[j] = a;
-                    let (lo, hi) = self.bounds[j];
-                    self.clipped[j] = a.clamp(lo, hi);
-                }
+        }
+        let (d, n) = (self.obs_dim, 1 + self.aux.len());
+        let stride = padded(n);
+        self.x.clear();
+        self.x.resize(d * stride, 0.0);
+        for i in 0..d {
+            self.x[i * stride] = obs[i];
+            for (e, a) in self.aux.iter().enumerate() {
+                self.x[i * stride + e + 1] = a.obs[i];
             }
+        }
+        let out = self
+            .nets
+            .policy
+            .forward(pp, &self.x, stride, &mut self.acts);
+        let ls = self.nets.log_std(&self.params);
+        let (head, bounds, rng) = (self.nets.head, &self.bounds, &mut self.rng);
+        self.last_discrete = draw(
+            head,
+            out,
+            stride,
+            0,
+            ls,
+            bounds,
+            rng,
+            (&mut self.raw, &mut self.clipped),
+        );
+        for (e, a) in self.aux.iter_mut().enumerate() {
+            a.discrete = draw(
+                head,
+                out,
+                stride,
+                e + 1,
+                ls,
+                bounds,
+                rng,
+                (&mut a.raw, &mut a.clipped),
+            );
         }
     }
 
@@ -302,20 +359,15 @@ impl PgAgent {
         self.steps += 1;
     }
 
-    /// Steps every extra environment once with its own sampled action.
+    /// Steps every extra environment once with the action sampled for it.
     fn step_aux(&mut self) {
         for e in 0..self.aux.len() {
-            if self.aux[e].obs.is_empty() {
-                let seed = self.aux[e].seed.take();
-                self.aux[e].obs = self.aux[e].env.reset(seed).to_vec();
-            }
-            let obs = std::mem::take(&mut self.aux[e].obs);
-            self.sample(&obs);
-            let action = match self.nets.head {
-                Head::Categorical(_) => Action::Discrete(self.last_discrete),
-                Head::Gaussian(_) => Action::Continuous(&self.clipped),
-            };
             let aux = &mut self.aux[e];
+            let obs = std::mem::take(&mut aux.obs);
+            let action = match self.nets.head {
+                Head::Categorical(_) => Action::Discrete(aux.discrete),
+                Head::Gaussian(_) => Action::Continuous(&aux.clipped),
+            };
             let step = aux.env.step(action);
             let (reward, terminated, truncated) = (step.reward, step.terminated, step.truncated);
             let next = step.obs.to_vec();
@@ -325,6 +377,9 @@ impl PgAgent {
                 terminated,
                 truncated,
             };
+            // `record` files the last sampled action: this env's.
+            self.last_discrete = aux.discrete;
+            self.raw.copy_from_slice(&aux.raw);
             self.record(e + 1, &obs, &s);
             let aux = &mut self.aux[e];
             aux.obs = if s.done() {
@@ -513,6 +568,33 @@ impl PgAgent {
         self.nets
             .values(&self.params, &x, stride, n, &mut self.ws, &mut out);
         out
+    }
+}
+
+/// Draws one action from lane `b` of the policy's outputs (`[k][stride]`): an index for a
+/// categorical head (returned), or μ + σ·N(0, 1) per variable into `raw` and its copy
+/// clipped to `bounds` into `clipped` for a Gaussian one.
+#[allow(clippy::too_many_arguments)]
+fn draw(
+    head: Head,
+    out: &[f32],
+    stride: usize,
+    b: usize,
+    log_std: &[f32],
+    bounds: &[(f32, f32)],
+    rng: &mut Rng,
+    (raw, clipped): (&mut [f32], &mut [f32]),
+) -> usize {
+    match head {
+        Head::Categorical(k) => sample_categorical(out, stride, b, k, rng.uniform()),
+        Head::Gaussian(d) => {
+            for j in 0..d {
+                let a = out[j * stride + b] + log_std[j].exp() * rng.normal() as f32;
+                raw[j] = a;
+                clipped[j] = a.clamp(bounds[j].0, bounds[j].1);
+            }
+            0
+        }
     }
 }
 
