@@ -291,8 +291,8 @@ impl PgAgent {
         let stride = padded(n);
         self.x.clear();
         self.x.resize(d * stride, 0.0);
-        for i in 0..d {
-            self.x[i * stride] = obs[i];
+        for (i, o) in obs.iter().enumerate().take(d) {
+            self.x[i * stride] = *o;
             for (e, a) in self.aux.iter().enumerate() {
                 self.x[i * stride + e + 1] = a.obs[i];
             }
