@@ -174,3 +174,35 @@ fn mountaincar_continuous_matches_gymnasium_bit_exact() {
     let n = replay_continuous("MountainCarContinuous-v0", || MountainCarContinuous::new(0));
     assert_eq!(n, 6 * 999 + 2 * 106);
 }
+
+/// NumPy's seeding as Gymnasium uses it, and the initial states Gymnasium draws at reset
+/// (first with the seed, then the next reset without one), bit for bit.
+#[test]
+fn gymnasium_seeding_and_initial_states_match_numpy() {
+    use maces::env::{EnvId, NpRandom, gymnasium_initial_state};
+    let fx = load_fixture("numpy_random.json");
+    for case in fx["seeds"].as_array().expect("seeds") {
+        let seed = case["seed"].as_u64().expect("seed");
+        let mut g = NpRandom::new(seed);
+        for r in case["raw"].as_array().expect("raw") {
+            let want: u64 = r.as_str().expect("decimal string").parse().expect("u64");
+            assert_eq!(g.next_u64(), want, "seed {seed}");
+        }
+        let mut g = NpRandom::new(seed);
+        for w in f64s(&case["uniform_m005_005"]) {
+            assert_eq!(g.uniform(-0.05, 0.05).to_bits(), w.to_bits(), "seed {seed}");
+        }
+        for (name, states) in case["resets"].as_object().expect("resets") {
+            let id: EnvId = serde_json::from_value(serde_json::json!(name)).expect("env id");
+            let mut g = NpRandom::new(seed);
+            for (k, want) in states.as_array().expect("two").iter().enumerate() {
+                let got = gymnasium_initial_state(id, &mut g).expect("classic control");
+                let want = f64s(want);
+                assert_eq!(got.len(), want.len());
+                for (a, b) in got.iter().zip(&want) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{name} seed {seed} reset {k}");
+                }
+            }
+        }
+    }
+}

@@ -11,6 +11,7 @@ mod continuous;
 mod discrete_actions;
 mod find_the_goal;
 mod mountaincar;
+mod np_random;
 mod toytext;
 
 pub use acrobot::Acrobot;
@@ -23,6 +24,7 @@ pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
 }
 pub use mountaincar::MountainCar;
+pub use np_random::{NpRandom, gymnasium_initial_state};
 pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 
 use crate::rng::Rng;

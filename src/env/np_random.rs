@@ -1,0 +1,140 @@
+//! NumPy's default generator as Gymnasium seeds it (`Generator(PCG64(SeedSequence(seed)))`),
+//! so that an environment can draw its initial state exactly as Gymnasium's does, and the
+//! initial states Gymnasium's classic-control environments draw at `reset`.
+//!
+//! Invariant: `NpRandom::new(s)` gives NumPy's raw outputs and `uniform` draws for seed `s`
+//! bit for bit (checked against `tests/fixtures/numpy_random.json`, made with NumPy 2.4).
+
+use super::EnvId;
+use std::f64::consts::PI;
+
+const MULT: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
+
+/// NumPy's PCG64 bit generator seeded through `SeedSequence`.
+#[derive(Debug, Clone)]
+pub struct NpRandom {
+    state: u128,
+    inc: u128,
+}
+
+/// `SeedSequence(entropy).generate_state(4, uint64)` for a non-negative integer entropy.
+fn seed_sequence_state(entropy: u64) -> [u64; 4] {
+    const INIT_A: u32 = 0x43b0_d7e5;
+    const MULT_A: u32 = 0x931e_8875;
+    const INIT_B: u32 = 0x8b51_f9dd;
+    const MULT_B: u32 = 0x58f3_8ded;
+    const MIX_MULT_L: u32 = 0xca01_f9dd;
+    const MIX_MULT_R: u32 = 0x4973_f715;
+    // The integer as little-endian 32-bit words, as few as needed (at least one).
+    let mut words = vec![entropy as u32];
+    if entropy >> 32 != 0 {
+        words.push((entropy >> 32) as u32);
+    }
+    let mut hash_const = INIT_A;
+    let mut hashmix = |v: u32| {
+        let mut v = v ^ hash_const;
+        hash_const = hash_const.wrapping_mul(MULT_A);
+        v = v.wrapping_mul(hash_const);
+        v ^ (v >> 16)
+    };
+    let mix = |x: u32, y: u32| {
+        let r = MIX_MULT_L
+            .wrapping_mul(x)
+            .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+        r ^ (r >> 16)
+    };
+    let mut pool = [0u32; 4];
+    for (i, p) in pool.iter_mut().enumerate() {
+        *p = hashmix(words.get(i).copied().unwrap_or(0));
+    }
+    for src in 0..4 {
+        for dst in 0..4 {
+            if src != dst {
+                let h = hashmix(pool[src]);
+                pool[dst] = mix(pool[dst], h);
+            }
+        }
+    }
+    let mut hash_b = INIT_B;
+    let mut out = [0u32; 8];
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut v = pool[i % 4] ^ hash_b;
+        hash_b = hash_b.wrapping_mul(MULT_B);
+        v = v.wrapping_mul(hash_b);
+        *o = v ^ (v >> 16);
+    }
+    let w = |k: usize| u64::from(out[2 * k]) | (u64::from(out[2 * k + 1]) << 32);
+    [w(0), w(1), w(2), w(3)]
+}
+
+impl NpRandom {
+    /// The generator of `np.random.default_rng(seed)` (and of Gymnasium's `reset(seed=…)`).
+    pub fn new(seed: u64) -> Self {
+        let s = seed_sequence_state(seed);
+        let initstate = (u128::from(s[0]) << 64) | u128::from(s[1]);
+        let initseq = (u128::from(s[2]) << 64) | u128::from(s[3]);
+        let mut g = NpRandom {
+            state: 0,
+            inc: (initseq << 1) | 1,
+        };
+        g.step();
+        g.state = g.state.wrapping_add(initstate);
+        g.step();
+        g
+    }
+
+    fn step(&mut self) {
+        self.state = self.state.wrapping_mul(MULT).wrapping_add(self.inc);
+    }
+
+    /// The next raw 64-bit output (`bit_generator.random_raw()`).
+    pub fn next_u64(&mut self) -> u64 {
+        self.step();
+        let rot = (self.state >> 122) as u32;
+        let x = ((self.state >> 64) as u64) ^ (self.state as u64);
+        x.rotate_right(rot)
+    }
+
+    /// `Generator.uniform(low, high)`: low + (high − low)·U with 53 random bits.
+    pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
+        let u = (self.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0);
+        low + (high - low) * u
+    }
+}
+
+/// The internal state Gymnasium 1.4's `reset` draws for a classic-control `id` from its
+/// `np_random` (`None` for the others).
+pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>> {
+    let mut draw = |lo: &[f64], hi: &[f64]| -> Vec<f64> {
+        lo.iter()
+            .zip(hi)
+            .map(|(l, h)| rng.uniform(*l, *h))
+            .collect()
+    };
+    Some(match id {
+        EnvId::CartPoleV0 | EnvId::CartPoleV1 => draw(&[-0.05; 4], &[0.05; 4]),
+        // `.astype(np.float32)`.
+        EnvId::AcrobotV1 => draw(&[-0.1; 4], &[0.1; 4])
+            .into_iter()
+            .map(|x| f64::from(x as f32))
+            .collect(),
+        EnvId::MountainCarV0 | EnvId::MountainCarContinuousV0 => {
+            vec![draw(&[-0.6], &[-0.4])[0], 0.0]
+        }
+        EnvId::PendulumV1 => draw(&[-PI, -1.0], &[PI, 1.0]),
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_zero_matches_numpy() {
+        // np.random.default_rng(0).bit_generator.random_raw(2)
+        let mut g = NpRandom::new(0);
+        assert_eq!(g.next_u64(), 11_749_869_230_777_074_271);
+        assert_eq!(g.next_u64(), 4_976_686_463_289_251_617);
+    }
+}
