@@ -1,0 +1,573 @@
+//! `maces._maces`: the native half of the Python package — environments (single and
+//! vectorised, stepped with the GIL released), experiments, the K-S test and reports.
+//!
+//! Invariant: every error crosses into Python as an exception with maces's message; no
+//! input from Python can panic (actions are range-checked before they reach an env).
+
+use maces::env::{
+    Acrobot, Action, CartPole, Env, EnvId, EnvOptions, FindTheGoal, FindTheGoalConfig, FrameStack,
+    MountainCar, MountainCarContinuous, NpRandom, Pendulum, Space, StateEnv,
+    gymnasium_initial_state,
+};
+use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+fn value_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// An error and its sources on one line, as the CLI prints them.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cur = c.source();
+    }
+    s
+}
+
+fn parse_id(id: &str) -> PyResult<EnvId> {
+    serde_json::from_value::<EnvId>(serde_json::Value::String(id.to_string()))
+        .ok()
+        .filter(|i| *i != EnvId::Custom)
+        .ok_or_else(|| {
+            value_err(format!(
+                "unknown environment {id:?}: one of {}",
+                EnvId::NAMES
+            ))
+        })
+}
+
+/// An environment as built for Python: classic control exposes its state (so resets can
+/// follow Gymnasium's seeding), Find the Goal its frames; no time limit (Gymnasium's
+/// `TimeLimit` wraps it, or the vector env counts steps).
+enum Inner {
+    State(Box<dyn StateEnv>),
+    Room(Box<FrameStack<FindTheGoal>>),
+    Plain(Box<dyn Env>),
+}
+
+impl Inner {
+    fn build(id: EnvId, seed: u64) -> PyResult<Inner> {
+        Ok(match id {
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => Inner::State(Box::new(CartPole::new(seed))),
+            EnvId::AcrobotV1 => Inner::State(Box::new(Acrobot::new(seed))),
+            EnvId::MountainCarV0 => Inner::State(Box::new(MountainCar::new(seed))),
+            EnvId::PendulumV1 => Inner::State(Box::new(Pendulum::new(seed))),
+            EnvId::MountainCarContinuousV0 => {
+                Inner::State(Box::new(MountainCarContinuous::new(seed)))
+            }
+            EnvId::FindTheGoal => Inner::Room(Box::new(FrameStack::new(
+                FindTheGoal::new(seed, FindTheGoalConfig::default()),
+                4,
+            ))),
+            other => {
+                // Toy text: no limit of its own here (usize::MAX never truncates).
+                let env = other
+                    .make_with(&EnvOptions::default(), Some(usize::MAX), seed)
+                    .map_err(value_err)?
+                    .ok_or_else(|| value_err(format!("{other:?} cannot be built")))?;
+                Inner::Plain(env)
+            }
+        })
+    }
+    fn env(&mut self) -> &mut dyn Env {
+        match self {
+            Inner::State(e) => e.as_mut(),
+            Inner::Room(e) => e.as_mut(),
+            Inner::Plain(e) => e.as_mut(),
+        }
+    }
+    fn env_ref(&self) -> &dyn Env {
+        match self {
+            Inner::State(e) => e.as_ref(),
+            Inner::Room(e) => e.as_ref(),
+            Inner::Plain(e) => e.as_ref(),
+        }
+    }
+}
+
+/// One environment and its Gymnasium-style seeding.
+struct Seeded {
+    id: EnvId,
+    inner: Inner,
+    np: Option<NpRandom>,
+    seed: u64,
+}
+
+impl Seeded {
+    fn new(id: EnvId, seed: u64) -> PyResult<Self> {
+        Ok(Seeded {
+            id,
+            inner: Inner::build(id, seed)?,
+            np: None,
+            seed,
+        })
+    }
+
+    /// Resets as Gymnasium does: a classic-control state drawn from NumPy's generator
+    /// seeded with `seed` (or continuing it); other envs through their own reset.
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        let drawn = match &self.inner {
+            Inner::State(_) => {
+                if let Some(s) = seed {
+                    self.np = Some(NpRandom::new(s));
+                }
+                let fallback = self.seed;
+                let np = self.np.get_or_insert_with(|| NpRandom::new(fallback));
+                gymnasium_initial_state(self.id, np)
+            }
+            _ => None,
+        };
+        match (&mut self.inner, drawn) {
+            (Inner::State(env), Some(state)) => {
+                env.reset(None);
+                env.set_state(&state);
+                env.obs()
+            }
+            (inner, _) => inner.env().reset(seed),
+        }
+    }
+}
+
+/// A space as a dict: `{"kind": "discrete", "n": n}` or `{"kind": "box", "low", "high", "shape"}`.
+fn space_dict<'py>(py: Python<'py>, s: &Space) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    match s {
+        Space::Discrete(n) => {
+            d.set_item("kind", "discrete")?;
+            d.set_item("n", *n)?;
+        }
+        Space::Box { low, high, shape } => {
+            d.set_item("kind", "box")?;
+            d.set_item("low", low.clone())?;
+            d.set_item("high", high.clone())?;
+            d.set_item("shape", shape.clone())?;
+        }
+    }
+    Ok(d)
+}
+
+/// The action `a` checked against `space` into `buf` (continuous) or an index.
+fn read_action(space: &Space, a: &Bound<'_, PyAny>, buf: &mut Vec<f32>) -> PyResult<Option<usize>> {
+    match space {
+        Space::Discrete(n) => {
+            let i: i64 = a
+                .extract()
+                .or_else(|_| a.call_method0("item").and_then(|x| x.extract()))
+                .map_err(|_| value_err(format!("action {a} is not an integer")))?;
+            if i < 0 || i as u64 >= *n as u64 {
+                return Err(value_err(format!("action {i} is outside Discrete({n})")));
+            }
+            Ok(Some(i as usize))
+        }
+        Space::Box { low, .. } => {
+            let v: Vec<f32> = a
+                .extract()
+                .or_else(|_| a.call_method0("tolist").and_then(|x| x.extract()))
+                .or_else(|_| a.extract::<f32>().map(|x| vec![x]))
+                .map_err(|_| value_err(format!("action {a} is not a vector of floats")))?;
+            if v.len() != low.len() || v.iter().any(|x| x.is_nan()) {
+                return Err(value_err(format!(
+                    "action {v:?} must have {} finite values",
+                    low.len()
+                )));
+            }
+            *buf = v;
+            Ok(None)
+        }
+    }
+}
+
+/// A maces environment driven from Python (no time limit of its own).
+#[pyclass(unsendable, module = "maces._maces")]
+struct RawEnv {
+    env: Seeded,
+    actions: Space,
+    buf: Vec<f32>,
+}
+
+#[pymethods]
+impl RawEnv {
+    #[new]
+    fn new(id: &str, seed: u64) -> PyResult<Self> {
+        let env = Seeded::new(parse_id(id)?, seed)?;
+        let actions = env.inner.env_ref().action_space();
+        Ok(RawEnv {
+            env,
+            actions,
+            buf: Vec::new(),
+        })
+    }
+    /// The observation space as a dict.
+    fn observation_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        space_dict(py, &self.env.inner.env_ref().observation_space())
+    }
+    /// The action space as a dict.
+    fn action_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        space_dict(py, &self.actions)
+    }
+    /// Starts an episode; returns the observation (float32).
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.env.reset(seed))
+    }
+    /// One step: (observation, reward, terminated, truncated).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
+        let a = match read_action(&self.actions, action, &mut self.buf)? {
+            Some(i) => Action::Discrete(i),
+            None => Action::Continuous(&self.buf),
+        };
+        let s = self.env.inner.env().step(a);
+        Ok((
+            PyArray1::from_slice(py, s.obs),
+            s.reward,
+            s.terminated,
+            s.truncated,
+        ))
+    }
+    /// The internal f64 state of a classic-control env (`env.unwrapped.state`).
+    fn state(&self) -> PyResult<Vec<f64>> {
+        match &self.env.inner {
+            Inner::State(e) => Ok(e.state().to_vec()),
+            _ => Err(value_err("this environment has no classic-control state")),
+        }
+    }
+    /// Sets the internal state of a classic-control env.
+    fn set_state(&mut self, state: Vec<f64>) -> PyResult<()> {
+        match &mut self.env.inner {
+            Inner::State(e) if e.state().len() == state.len() => {
+                e.set_state(&state);
+                Ok(())
+            }
+            _ => Err(value_err("a state of the environment's length is needed")),
+        }
+    }
+    /// Find the Goal's current view as an (84, 84, 3) uint8 RGB array.
+    fn render_rgb<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let Inner::Room(room) = &self.env.inner else {
+            return Err(value_err("only FindTheGoal renders"));
+        };
+        let frame = room.inner().frame();
+        let side = maces::env::find_the_goal_consts::SIDE;
+        let rgb: Vec<u8> = frame
+            .iter()
+            .flat_map(|v| [(v.clamp(0.0, 1.0) * 255.0).round() as u8; 3])
+            .collect();
+        numpy::ndarray::Array3::from_shape_vec((side, side, 3), rgb)
+            .map(|a| PyArray3::from_owned_array(py, a))
+            .map_err(value_err)
+    }
+}
+
+/// N environments of one id stepped in one call with the GIL released; Gymnasium's
+/// next-step autoreset (the step after an episode's end resets that env).
+#[pyclass(unsendable, module = "maces._maces")]
+struct VecEnv {
+    envs: Vec<Seeded>,
+    elapsed: Vec<usize>,
+    needs_reset: Vec<bool>,
+    max_steps: Option<usize>,
+    actions: Space,
+    dim: usize,
+}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (id, num_envs, seed, max_episode_steps=None))]
+    fn new(
+        id: &str,
+        num_envs: usize,
+        seed: u64,
+        max_episode_steps: Option<usize>,
+    ) -> PyResult<Self> {
+        let id = parse_id(id)?;
+        if num_envs == 0 {
+            return Err(value_err("num_envs must be ≥ 1"));
+        }
+        let envs = (0..num_envs as u64)
+            .map(|i| Seeded::new(id, seed.wrapping_add(i)))
+            .collect::<PyResult<Vec<_>>>()?;
+        let actions = envs[0].inner.env_ref().action_space();
+        let dim = envs[0].inner.env_ref().observation_space().flat_dim();
+        Ok(VecEnv {
+            elapsed: vec![0; num_envs],
+            needs_reset: vec![false; num_envs],
+            envs,
+            max_steps: max_episode_steps,
+            actions,
+            dim,
+        })
+    }
+    /// Resets every env (env i with `seed + i` when a seed is given); returns (N, dim) obs.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (n, d) = (self.envs.len(), self.dim);
+        let mut out = vec![0.0f32; n * d];
+        for (i, e) in self.envs.iter_mut().enumerate() {
+            out[i * d..(i + 1) * d]
+                .copy_from_slice(e.reset(seed.map(|s| s.wrapping_add(i as u64))));
+        }
+        self.elapsed.fill(0);
+        self.needs_reset.fill(false);
+        numpy::ndarray::Array2::from_shape_vec((n, d), out)
+            .map(|a| PyArray2::from_owned_array(py, a))
+            .map_err(value_err)
+    }
+    /// Steps every env: (obs (N, dim), rewards, terminated, truncated).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let n = self.envs.len();
+        let acts = VecActions::read(&self.actions, actions, n)?;
+        let d = self.dim;
+        let (mut obs, mut rew, mut term, mut trunc) = (
+            vec![0.0f32; n * d],
+            vec![0.0f64; n],
+            vec![false; n],
+            vec![false; n],
+        );
+        let max = self.max_steps;
+        let (envs, elapsed, needs) = (&mut self.envs, &mut self.elapsed, &mut self.needs_reset);
+        py.detach(|| {
+            for i in 0..n {
+                let e = &mut envs[i];
+                let o = if needs[i] {
+                    needs[i] = false;
+                    elapsed[i] = 0;
+                    e.reset(None)
+                } else {
+                    let s = e.inner.env().step(acts.get(i));
+                    elapsed[i] += 1;
+                    rew[i] = s.reward;
+                    term[i] = s.terminated;
+                    trunc[i] = s.truncated || max.is_some_and(|m| elapsed[i] >= m);
+                    needs[i] = term[i] || trunc[i];
+                    s.obs
+                };
+                obs[i * d..(i + 1) * d].copy_from_slice(o);
+            }
+        });
+        let obs = numpy::ndarray::Array2::from_shape_vec((n, d), obs).map_err(value_err)?;
+        Ok((
+            PyArray2::from_owned_array(py, obs),
+            PyArray1::from_vec(py, rew),
+            PyArray1::from_vec(py, term),
+            PyArray1::from_vec(py, trunc),
+        ))
+    }
+    /// Number of environments.
+    fn __len__(&self) -> usize {
+        self.envs.len()
+    }
+}
+
+/// The actions of a vector step, read and checked under the GIL.
+enum VecActions {
+    Discrete(Vec<usize>),
+    Continuous(Vec<f32>, usize),
+}
+
+impl VecActions {
+    fn read(space: &Space, a: &Bound<'_, PyAny>, n: usize) -> PyResult<Self> {
+        match space {
+            Space::Discrete(k) => {
+                let v: Vec<i64> = match a.extract::<PyReadonlyArray1<i64>>() {
+                    Ok(arr) => arr.as_slice().map_err(value_err)?.to_vec(),
+                    Err(_) => a
+                        .extract()
+                        .map_err(|_| value_err("actions must be N integers"))?,
+                };
+                if v.len() != n || v.iter().any(|x| *x < 0 || *x as u64 >= *k as u64) {
+                    return Err(value_err(format!("actions must be {n} integers in 0..{k}")));
+                }
+                Ok(VecActions::Discrete(
+                    v.into_iter().map(|x| x as usize).collect(),
+                ))
+            }
+            Space::Box { low, .. } => {
+                let d = low.len();
+                let v: Vec<f32> = match a.extract::<PyReadonlyArray2<f32>>() {
+                    Ok(arr) => arr.as_array().iter().copied().collect(),
+                    Err(_) => a
+                        .call_method1("astype", ("float32",))
+                        .and_then(|x| x.call_method0("ravel"))
+                        .and_then(|x| x.call_method0("tolist"))
+                        .and_then(|x| x.extract())
+                        .map_err(|_| value_err("actions must be an (N, dim) float array"))?,
+                };
+                if v.len() != n * d || v.iter().any(|x| x.is_nan()) {
+                    return Err(value_err(format!("actions must be {n}×{d} finite floats")));
+                }
+                Ok(VecActions::Continuous(v, d))
+            }
+        }
+    }
+    fn get(&self, i: usize) -> Action<'_> {
+        match self {
+            VecActions::Discrete(v) => Action::Discrete(v[i]),
+            VecActions::Continuous(v, d) => Action::Continuous(&v[i * d..(i + 1) * d]),
+        }
+    }
+}
+
+/// Prints "trial k/N done" lines on stderr as trials finish.
+struct Progress {
+    done: AtomicUsize,
+    total: AtomicUsize,
+    quiet: bool,
+}
+
+impl Observer for Progress {
+    fn on_event(&self, event: &Event<'_>) -> Result<(), ObserverError> {
+        match event {
+            Event::Started { total, done } => {
+                self.total.store(*total, Ordering::Relaxed);
+                self.done.store(*done, Ordering::Relaxed);
+            }
+            Event::TrialDone { variant, trial, .. } if !self.quiet => {
+                let d = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+                let t = self.total.load(Ordering::Relaxed);
+                eprintln!(
+                    "maces: {}/{} trials ({} trial {})",
+                    d, t, variant.name, trial
+                );
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Runs an experiment (a file path or TOML text); returns the result lines as JSON strings.
+/// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
+#[pyfunction]
+#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false))]
+#[allow(clippy::too_many_arguments)]
+fn run(
+    py: Python<'_>,
+    config: &str,
+    trials: Option<u64>,
+    variants: Option<Vec<String>>,
+    threads: usize,
+    out: Option<std::path::PathBuf>,
+    resume: bool,
+    quiet: bool,
+) -> PyResult<Vec<String>> {
+    let path = std::path::Path::new(config);
+    let mut exp = if !config.contains('\n') && path.exists() {
+        Experiment::load(path)
+    } else {
+        Experiment::parse(config)
+    }
+    .map_err(value_err)?;
+    if let Some(t) = trials {
+        exp.set_trials(t).map_err(value_err)?;
+    }
+    let variants = variants.unwrap_or_default();
+    let progress = Progress {
+        done: AtomicUsize::new(0),
+        total: AtomicUsize::new(0),
+        quiet,
+    };
+    let results = py.detach(|| match &out {
+        Some(dir) => {
+            let opts = RunOptions {
+                threads,
+                out: dir.clone(),
+                resume,
+                variants: variants.clone(),
+                ..RunOptions::default()
+            };
+            maces::experiment::run_into_dir(&exp, &opts, &[&progress])
+        }
+        None => Runner::new(&exp)
+            .threads(threads)
+            .variants(&variants)
+            .observer(&progress)
+            .run(),
+    });
+    let results = results.map_err(|e| PyRuntimeError::new_err(chain(&e)))?;
+    results
+        .iter()
+        .map(|r| serde_json::to_string(r).map_err(value_err))
+        .collect()
+}
+
+/// Two-sample Kolmogorov–Smirnov test, as `scipy.stats.ks_2samp`: (statistic, p-value).
+#[pyfunction]
+#[pyo3(signature = (x, y, alternative="two-sided", method="auto"))]
+fn ks_2samp(x: Vec<f64>, y: Vec<f64>, alternative: &str, method: &str) -> PyResult<(f64, f64)> {
+    use maces::stats::{Alternative, Method};
+    let alt = match alternative {
+        "two-sided" => Alternative::TwoSided,
+        "less" => Alternative::Less,
+        "greater" => Alternative::Greater,
+        a => {
+            return Err(value_err(format!(
+                "alternative {a:?}: two-sided, less or greater"
+            )));
+        }
+    };
+    let m = match method {
+        "auto" => Method::Auto,
+        "exact" => Method::Exact,
+        "asymp" => Method::Asymp,
+        m => return Err(value_err(format!("method {m:?}: auto, exact or asymp"))),
+    };
+    let r = maces::stats::ks_2samp(&x, &y, alt, m).map_err(value_err)?;
+    Ok((r.statistic, r.pvalue))
+}
+
+/// Writes a results folder's report (report.md, report.html, plots/); returns the HTML path.
+#[pyfunction]
+fn report(dir: std::path::PathBuf) -> PyResult<String> {
+    let loaded = maces::report::load_dir(&dir).map_err(value_err)?;
+    let rows = maces::report::rows(&loaded.experiment, &loaded.results);
+    let files = maces::report::write_report(&dir, &loaded, &rows).map_err(value_err)?;
+    Ok(files.html.display().to_string())
+}
+
+/// The environment ids maces knows.
+#[pyfunction]
+fn env_ids() -> Vec<String> {
+    EnvId::NAMES
+        .split(", ")
+        .filter(|n| *n != "custom")
+        .map(str::to_string)
+        .collect()
+}
+
+#[pymodule]
+fn _maces(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<RawEnv>()?;
+    m.add_class::<VecEnv>()?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(ks_2samp, m)?)?;
+    m.add_function(wrap_pyfunction!(report, m)?)?;
+    m.add_function(wrap_pyfunction!(env_ids, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,85 @@
+"""maces from Python: its environments as Gymnasium environments (``gymnasium.make("maces/CartPole-v1")``),
+a vector env stepped in one native call, experiments (``maces.run``), the K-S test and reports.
+
+Experiments run in Rust with the GIL released; errors arrive as ``ValueError`` (bad input: config,
+action, id) or ``RuntimeError`` (a run that failed), with maces's message.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Sequence
+
+import gymnasium
+
+from . import _maces
+from .envs import MacesEnv, MacesVectorEnv, make_vec, register_envs
+
+__all__ = ["MacesEnv", "MacesVectorEnv", "make_vec", "run", "Results", "ks_2samp", "report", "env_ids"]
+
+register_envs()
+
+
+def env_ids() -> list[str]:
+    """The ids of maces's environments (registered in Gymnasium as ``maces/<id>``)."""
+    return list(_maces.env_ids())
+
+
+@dataclass
+class Results:
+    """The result lines of a run (one dict per agent of each trial, as the JSONL files hold)."""
+
+    lines: list[dict[str, Any]] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    def __iter__(self):
+        return iter(self.lines)
+
+    def __getitem__(self, i):
+        return self.lines[i]
+
+    def variant(self, name: str) -> "Results":
+        """The lines of one variant."""
+        return Results([r for r in self.lines if r["variant"] == name])
+
+    def etc(self, variant: str | None = None) -> list[int]:
+        """Episodes to convergence, one per agent (of one variant when named)."""
+        return [r["etc"] for r in (self.variant(variant) if variant else self)]
+
+    def to_pandas(self):
+        """A pandas DataFrame, one row per line (needs pandas)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.lines)
+
+
+def run(
+    config: str,
+    trials: int | None = None,
+    variants: Sequence[str] | None = None,
+    threads: int = 0,
+    out: str | None = None,
+    resume: bool = False,
+    quiet: bool = False,
+) -> Results:
+    """Runs an experiment file (or TOML text) as ``maces run`` does; progress goes to stderr.
+
+    With ``out`` the result lines are also written to ``<out>/<name>/`` (resumable with
+    ``resume=True``); ``threads=0`` uses every core (results do not depend on it).
+    """
+    lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
+                       None if out is None else str(out), resume, quiet)
+    return Results([json.loads(s) for s in lines])
+
+
+def ks_2samp(x: Iterable[float], y: Iterable[float], alternative: str = "two-sided",
+             method: str = "auto") -> tuple[float, float]:
+    """Two-sample Kolmogorov-Smirnov test, as ``scipy.stats.ks_2samp``: (statistic, p-value)."""
+    return _maces.ks_2samp([float(v) for v in x], [float(v) for v in y], alternative, method)
+
+
+def report(results_dir: str) -> str:
+    """Writes report.md, report.html and plots/ for a results folder; returns the HTML path."""
+    return _maces.report(str(results_dir))
