@@ -70,8 +70,29 @@ def run(
     ``resume=True``); ``threads=0`` uses every core (results do not depend on it).
     """
     lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
-                       None if out is None else str(out), resume, quiet)
+                       None if out is None else str(out), resume, quiet, _bridge_make)
     return Results([json.loads(s) for s in lines])
+
+
+def _space_dict(space: gymnasium.spaces.Space) -> dict:
+    """A Gymnasium Discrete or Box space as the dict the native side reads."""
+    import numpy as np
+
+    if isinstance(space, gymnasium.spaces.Discrete):
+        if int(space.start) != 0:
+            raise ValueError(f"Discrete spaces must start at 0, not {space.start}")
+        return {"kind": "discrete", "n": int(space.n)}
+    if isinstance(space, gymnasium.spaces.Box):
+        return {"kind": "box", "low": np.asarray(space.low, dtype=np.float32).ravel().tolist(),
+                "high": np.asarray(space.high, dtype=np.float32).ravel().tolist(),
+                "shape": [int(d) for d in space.shape]}
+    raise ValueError(f"maces runs Gymnasium environments with Discrete or Box spaces, not {space}")
+
+
+def _bridge_make(env_id: str):
+    """The bridge's factory for ``env.id = "gymnasium:<id>"``: the env and its two spaces."""
+    env = gymnasium.make(env_id)
+    return env, _space_dict(env.observation_space), _space_dict(env.action_space)
 
 
 def ks_2samp(x: Iterable[float], y: Iterable[float], alternative: str = "two-sided",

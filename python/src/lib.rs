@@ -6,7 +6,7 @@
 
 use maces::env::{
     Acrobot, Action, CartPole, Env, EnvId, EnvOptions, FindTheGoal, FindTheGoalConfig, FrameStack,
-    MountainCar, MountainCarContinuous, NpRandom, Pendulum, Space, StateEnv,
+    MountainCar, MountainCarContinuous, NpRandom, Pendulum, Space, StateEnv, Step,
     gymnasium_initial_state,
 };
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
@@ -434,6 +434,112 @@ impl VecActions {
     }
 }
 
+/// A Gymnasium environment living in Python, stepped from maces's trial loop (the GIL is
+/// taken for every call). A Python exception ends the episode and is kept in `error`, so
+/// that `run` raises it when the run is over.
+struct PyGymEnv {
+    env: Py<PyAny>,
+    obs_space: Space,
+    act_space: Space,
+    obs: Vec<f32>,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+/// A space dict (as `maces._space_dict` makes them) as a maces space.
+fn space_from(d: &Bound<'_, PyAny>) -> PyResult<Space> {
+    let kind: String = d.get_item("kind")?.extract()?;
+    Ok(match kind.as_str() {
+        "discrete" => Space::Discrete(d.get_item("n")?.extract()?),
+        _ => Space::Box {
+            low: d.get_item("low")?.extract()?,
+            high: d.get_item("high")?.extract()?,
+            shape: d.get_item("shape")?.extract()?,
+        },
+    })
+}
+
+impl PyGymEnv {
+    fn fail(&mut self, e: PyErr) {
+        let mut slot = self.error.lock().unwrap_or_else(|p| p.into_inner());
+        slot.get_or_insert_with(|| e.to_string());
+    }
+    /// Reads an observation (an int for Discrete spaces, an array otherwise) into `obs`.
+    fn read_obs(&mut self, o: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.obs = match self.obs_space {
+            Space::Discrete(_) => vec![o.extract::<i64>()? as f32],
+            _ => o
+                .py()
+                .import("numpy")?
+                .call_method1("asarray", (o, "float32"))?
+                .call_method0("ravel")?
+                .call_method0("tolist")?
+                .extract()?,
+        };
+        if self.obs.len() != self.obs_space.flat_dim() {
+            return Err(value_err(format!(
+                "the environment returned {} values for a space of {}",
+                self.obs.len(),
+                self.obs_space.flat_dim()
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Env for PyGymEnv {
+    fn observation_space(&self) -> Space {
+        self.obs_space.clone()
+    }
+    fn action_space(&self) -> Space {
+        self.act_space.clone()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        let r = Python::attach(|py| -> PyResult<()> {
+            let kw = PyDict::new(py);
+            kw.set_item("seed", seed)?;
+            let out = self.env.bind(py).call_method("reset", (), Some(&kw))?;
+            let obs = out.get_item(0)?;
+            self.read_obs(&obs)
+        });
+        if let Err(e) = r {
+            self.fail(e);
+            self.obs = vec![0.0; self.obs_space.flat_dim()];
+        }
+        &self.obs
+    }
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let r = Python::attach(|py| -> PyResult<(f64, bool, bool)> {
+            let a = match action {
+                Action::Discrete(i) => i.into_pyobject(py)?.into_any(),
+                Action::Continuous(v) => PyArray1::from_slice(py, v).into_any(),
+            };
+            let out = self.env.bind(py).call_method1("step", (a,))?;
+            self.read_obs(&out.get_item(0)?)?;
+            Ok((
+                out.get_item(1)?.extract()?,
+                out.get_item(2)?.extract()?,
+                out.get_item(3)?.extract()?,
+            ))
+        });
+        let (reward, terminated, truncated) = match r {
+            Ok(x) => x,
+            Err(e) => {
+                self.fail(e);
+                (0.0, true, false)
+            }
+        };
+        Step {
+            obs: &self.obs,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+}
+
 /// Prints "trial k/N done" lines on stderr as trials finish.
 struct Progress {
     done: AtomicUsize,
@@ -465,7 +571,7 @@ impl Observer for Progress {
 /// Runs an experiment (a file path or TOML text); returns the result lines as JSON strings.
 /// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
 #[pyfunction]
-#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false))]
+#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -476,6 +582,7 @@ fn run(
     out: Option<std::path::PathBuf>,
     resume: bool,
     quiet: bool,
+    gymnasium_make: Option<Py<PyAny>>,
 ) -> PyResult<Vec<String>> {
     let path = std::path::Path::new(config);
     let mut exp = if !config.contains('\n') && path.exists() {
@@ -493,6 +600,31 @@ fn run(
         total: AtomicUsize::new(0),
         quiet,
     };
+    let error = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
+    let runner = match gymnasium_make {
+        Some(make) => {
+            let builtin = maces::experiment::builtin_envs();
+            let slot = error.clone();
+            Runner::new(&exp).variant_env_factory(move |v, seed| match &v.env.gymnasium {
+                None => builtin(v, seed),
+                Some(id) => Python::attach(|py| -> PyResult<Box<dyn Env>> {
+                    let made = make.bind(py).call1((id.as_str(),))?;
+                    Ok(Box::new(PyGymEnv {
+                        env: made.get_item(0)?.unbind(),
+                        obs_space: space_from(&made.get_item(1)?)?,
+                        act_space: space_from(&made.get_item(2)?)?,
+                        obs: Vec::new(),
+                        error: slot.clone(),
+                    }))
+                })
+                .map_err(|e| maces::experiment::RunError::Unfit {
+                    variant: v.name.clone(),
+                    message: format!("gymnasium.make({id:?}): {e}"),
+                }),
+            })
+        }
+        None => Runner::new(&exp),
+    };
     let results = py.detach(|| match &out {
         Some(dir) => {
             let opts = RunOptions {
@@ -502,15 +634,20 @@ fn run(
                 variants: variants.clone(),
                 ..RunOptions::default()
             };
-            maces::experiment::run_into_dir(&exp, &opts, &[&progress])
+            maces::experiment::run_into_dir_with(runner, &exp, &opts, &[&progress])
         }
-        None => Runner::new(&exp)
+        None => runner
             .threads(threads)
             .variants(&variants)
             .observer(&progress)
             .run(),
     });
     let results = results.map_err(|e| PyRuntimeError::new_err(chain(&e)))?;
+    if let Some(e) = error.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        return Err(PyRuntimeError::new_err(format!(
+            "a Gymnasium environment failed: {e}"
+        )));
+    }
     results
         .iter()
         .map(|r| serde_json::to_string(r).map_err(value_err))

@@ -24,7 +24,7 @@ pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
 }
 pub use mountaincar::MountainCar;
-pub use np_random::{NpRandom, gymnasium_initial_state};
+pub use np_random::{GymnasiumSeeding, NpRandom, gymnasium_initial_state};
 pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 
 use crate::rng::Rng;
@@ -363,6 +363,9 @@ pub struct EnvOptions {
     pub is_slippery: Option<bool>,
     /// FrozenLake: the map as rows of `S`, `F`, `H`, `G` (default: the id's standard map).
     pub map: Option<Vec<String>>,
+    /// Classic control: draw initial states as Gymnasium does (NumPy's generator seeded
+    /// with the reset seed) instead of from maces's generator.
+    pub gymnasium_seeding: bool,
 }
 
 impl EnvId {
@@ -497,6 +500,9 @@ impl EnvId {
         let Some(limit) = limit else {
             return Ok(None);
         };
+        if opts.gymnasium_seeding {
+            return Ok(self.make_gymnasium_seeded(limit, seed));
+        }
         Ok(Some(match self {
             EnvId::CartPoleV0 | EnvId::CartPoleV1 => {
                 Box::new(TimeLimit::new(CartPole::new(seed), limit))
@@ -517,6 +523,36 @@ impl EnvId {
             }
             _ => return Ok(None),
         }))
+    }
+}
+
+impl EnvId {
+    /// A classic-control env of this id with Gymnasium's reset seeding, in its time limit.
+    fn make_gymnasium_seeded(self, limit: usize, seed: u64) -> Option<Box<dyn Env>> {
+        fn wrap<E: StateEnv + 'static>(
+            e: E,
+            id: EnvId,
+            limit: usize,
+            seed: u64,
+        ) -> Option<Box<dyn Env>> {
+            let g = GymnasiumSeeding::new(e, id, seed)?;
+            Some(Box::new(TimeLimit::new(g, limit)))
+        }
+        match self {
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => wrap(CartPole::new(seed), self, limit, seed),
+            EnvId::AcrobotV1 => wrap(Acrobot::new(seed), self, limit, seed),
+            EnvId::MountainCarV0 => wrap(MountainCar::new(seed), self, limit, seed),
+            EnvId::PendulumV1 => wrap(Pendulum::new(seed), self, limit, seed),
+            EnvId::MountainCarContinuousV0 => {
+                wrap(MountainCarContinuous::new(seed), self, limit, seed)
+            }
+            _ => None,
+        }
+    }
+
+    /// True for the classic-control ids (whose resets can follow Gymnasium's seeding).
+    pub fn is_classic_control(self) -> bool {
+        gymnasium_initial_state(self, &mut NpRandom::new(0)).is_some()
     }
 }
 

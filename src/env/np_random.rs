@@ -5,7 +5,7 @@
 //! Invariant: `NpRandom::new(s)` gives NumPy's raw outputs and `uniform` draws for seed `s`
 //! bit for bit (checked against `tests/fixtures/numpy_random.json`, made with NumPy 2.4).
 
-use super::EnvId;
+use super::{Action, Env, EnvId, Space, StateEnv, Step};
 use std::f64::consts::PI;
 
 const MULT: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
@@ -124,6 +124,66 @@ pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>
         EnvId::PendulumV1 => draw(&[-PI, -1.0], &[PI, 1.0]),
         _ => return None,
     })
+}
+
+/// A classic-control env whose resets draw the initial state as Gymnasium's do: from
+/// NumPy's generator seeded with the reset seed (continued by unseeded resets), so its
+/// episodes start where Gymnasium's env with the same reset seeds starts them.
+pub struct GymnasiumSeeding<E> {
+    inner: E,
+    id: EnvId,
+    np: NpRandom,
+}
+
+impl<E: StateEnv> GymnasiumSeeding<E> {
+    /// Wraps `inner`, a classic-control env of kind `id`; resets before any seed draw from
+    /// `NpRandom::new(seed)`. `None` when `id` is not classic control.
+    pub fn new(inner: E, id: EnvId, seed: u64) -> Option<Self> {
+        gymnasium_initial_state(id, &mut NpRandom::new(0))?;
+        Some(GymnasiumSeeding {
+            inner,
+            id,
+            np: NpRandom::new(seed),
+        })
+    }
+    /// The wrapped environment.
+    pub fn inner(&self) -> &E {
+        &self.inner
+    }
+}
+
+impl<E: StateEnv> Env for GymnasiumSeeding<E> {
+    fn observation_space(&self) -> Space {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> Space {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        if let Some(s) = seed {
+            self.np = NpRandom::new(s);
+        }
+        self.inner.reset(None);
+        if let Some(state) = gymnasium_initial_state(self.id, &mut self.np) {
+            self.inner.set_state(&state);
+        }
+        self.inner.obs()
+    }
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        self.inner.step(action)
+    }
+    fn obs(&self) -> &[f32] {
+        self.inner.obs()
+    }
+}
+
+impl<E: StateEnv> StateEnv for GymnasiumSeeding<E> {
+    fn state(&self) -> &[f64] {
+        self.inner.state()
+    }
+    fn set_state(&mut self, state: &[f64]) {
+        self.inner.set_state(state)
+    }
 }
 
 #[cfg(test)]

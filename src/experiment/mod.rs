@@ -22,5 +22,6 @@ pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
     EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
     TensorboardOptions, builtin_envs, builtin_learners, run_experiment, run_into_dir,
+    run_into_dir_with,
 };
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

@@ -139,6 +139,15 @@ pub type LearnerFactory =
 /// The built-in environments, by `env.id`, in their time limits.
 pub fn builtin_envs() -> EnvFactory {
     Arc::new(|v: &Variant, seed: u64| {
+        if let Some(g) = &v.env.gymnasium {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!(
+                    "env.id = \"gymnasium:{g}\" is built through Python: run it with maces.run() \
+                     from the maces Python package"
+                ),
+            });
+        }
         let made = v
             .env
             .id
@@ -290,6 +299,23 @@ impl<'a> Runner<'a> {
     /// Trials already finished (e.g. read back for a resume): not run again, but returned.
     pub fn completed(mut self, results: Vec<TrialResult>) -> Self {
         self.completed = results;
+        self
+    }
+    /// Environments for every variant, built from the variant and the agent's environment
+    /// seed (for the bridges of other front ends, e.g. Gymnasium environments from Python);
+    /// `env.max_episode_steps` and `env.action_bins` are applied as for the built-in ones.
+    pub fn variant_env_factory<F>(mut self, make: F) -> Self
+    where
+        F: Fn(&Variant, u64) -> Result<Box<dyn Env>, RunError> + Send + Sync + 'static,
+    {
+        self.envs = Arc::new(move |v: &Variant, seed: u64| {
+            let env = make(v, seed)?;
+            let env: Box<dyn Env> = match (v.env.id, v.env.max_episode_steps) {
+                (EnvId::Custom, Some(m)) => Box::new(TimeLimit::new(env, m)),
+                _ => env,
+            };
+            with_action_bins(v, env)
+        });
         self
     }
     /// Environments for variants with `env.id = "custom"`, built from the agent's
@@ -539,7 +565,18 @@ pub fn run_into_dir(
     opts: &RunOptions,
     observers: &[&dyn Observer],
 ) -> Result<Vec<TrialResult>, RunError> {
-    let mut runner = Runner::new(exp)
+    run_into_dir_with(Runner::new(exp), exp, opts, observers)
+}
+
+/// [`run_into_dir`] with a runner the caller configured (its environment and learner
+/// factories); `opts` sets its threads, variants and memory bound.
+pub fn run_into_dir_with<'a>(
+    runner: Runner<'a>,
+    exp: &Experiment,
+    opts: &RunOptions,
+    observers: &[&'a dyn Observer],
+) -> Result<Vec<TrialResult>, RunError> {
+    let mut runner = runner
         .threads(opts.threads)
         .variants(&opts.variants)
         .max_memory(opts.max_memory);

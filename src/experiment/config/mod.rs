@@ -134,6 +134,31 @@ pub struct EnvConfig {
     /// (`env::DiscreteActions`), for DQN and the tabular learners.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action_bins: Option<usize>,
+    /// How a classic-control env draws its initial states.
+    #[serde(default, skip_serializing_if = "Seeding::is_maces")]
+    pub seeding: Seeding,
+    /// A Gymnasium environment id (`env.id = "gymnasium:<id>"`, with `id` = `custom`),
+    /// built through Python by the `maces` package.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gymnasium: Option<String>,
+}
+
+/// Where a classic-control environment's initial states come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Seeding {
+    /// maces's generator, seeded with the reset seed.
+    #[default]
+    Maces,
+    /// NumPy's generator as Gymnasium seeds it: the same initial states as Gymnasium's env
+    /// reset with the same seeds.
+    Gymnasium,
+}
+
+impl Seeding {
+    fn is_maces(&self) -> bool {
+        *self == Seeding::Maces
+    }
 }
 
 /// One fully resolved variant of an experiment.
@@ -213,6 +238,7 @@ impl EnvConfig {
         crate::env::EnvOptions {
             is_slippery: self.is_slippery,
             map: self.map.clone(),
+            gymnasium_seeding: self.seeding == Seeding::Gymnasium,
         }
     }
 }

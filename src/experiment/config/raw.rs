@@ -149,10 +149,19 @@ pub(super) enum BinsSpec {
     Each(Vec<u64>),
 }
 
+/// `env.id`: a maces id, or another string (`"gymnasium:<id>"`, checked when resolved).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawEnvId {
+    Known(EnvId),
+    Named(String),
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawEnv {
-    pub(super) id: EnvId,
+    pub(super) id: RawEnvId,
+    pub(super) seeding: Option<super::Seeding>,
     pub(super) max_episode_steps: Option<u64>,
     pub(super) is_slippery: Option<bool>,
     pub(super) map: Option<Vec<String>>,

@@ -79,7 +79,7 @@ pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigEr
         "an environment with Discrete actions for DQN (give env.action_bins to offer a \
          continuous action box as evenly spaced values, or use algorithm = \"ddpg\")",
     )?;
-    let (dim, image) = grid_shape(&c, raw.env.id, &agent)?;
+    let (dim, image) = grid_shape(&c, common.env.id, &agent)?;
     let sharing = match &raw.sharing {
         None => SharingConfig::none(),
         Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
@@ -194,8 +194,29 @@ pub(super) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> 
 }
 
 /// The `[env]` section.
-pub(super) fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigError> {
+pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigError> {
+    let (id, gymnasium) = match &raw.id {
+        RawEnvId::Known(id) => (*id, None),
+        RawEnvId::Named(s) => match s.strip_prefix("gymnasium:") {
+            Some(g) if !g.is_empty() && g.len() <= 200 => {
+                (crate::env::EnvId::Custom, Some(g.to_string()))
+            }
+            _ => {
+                return Err(ConfigError::Range {
+                    variant: c.variant.to_string(),
+                    key: "env.id".into(),
+                    value: format!("\"{s}\""),
+                    allowed: format!(
+                        "one of {}, or \"gymnasium:<id>\" (from Python)",
+                        crate::env::EnvId::NAMES
+                    ),
+                });
+            }
+        },
+    };
+    let e = RawEnvResolved { id, raw };
     let max_steps = e
+        .raw
         .max_episode_steps
         .or(e.id.default_max_steps().map(|m| m as u64));
     if let Some(m) = max_steps {
@@ -203,26 +224,39 @@ pub(super) fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigErro
     }
     if !e.id.is_frozen_lake() {
         c.ensure(
-            e.is_slippery.is_none(),
+            e.raw.is_slippery.is_none(),
             "env.is_slippery",
             "(given)",
             "only for FrozenLake",
         )?;
-        c.ensure(e.map.is_none(), "env.map", "(given)", "only for FrozenLake")?;
+        c.ensure(
+            e.raw.map.is_none(),
+            "env.map",
+            "(given)",
+            "only for FrozenLake",
+        )?;
     }
+    let seeding = e.raw.seeding.unwrap_or_default();
+    c.ensure(
+        seeding == super::Seeding::Maces || e.id.is_classic_control(),
+        "env.seeding",
+        "\"gymnasium\"",
+        "\"maces\" for this environment (Gymnasium's reset seeding is for classic control)",
+    )?;
     let opts = crate::env::EnvOptions {
-        is_slippery: e.is_slippery,
-        map: e.map.clone(),
+        is_slippery: e.raw.is_slippery,
+        map: e.raw.map.clone(),
+        gymnasium_seeding: seeding == super::Seeding::Gymnasium,
     };
     if let Err(err) = e.id.check_options(&opts) {
         c.ensure(
             false,
             "env.map",
-            format!("{:?}", e.map.as_deref().unwrap_or(&[])),
+            format!("{:?}", e.raw.map.as_deref().unwrap_or(&[])),
             &err.to_string(),
         )?;
     }
-    if let Some(k) = e.action_bins {
+    if let Some(k) = e.raw.action_bins {
         let dims = match e.id.action_space() {
             Some(crate::env::Space::Box { shape, .. }) => Some(shape.iter().product::<usize>()),
             Some(_) => None,
@@ -247,10 +281,18 @@ pub(super) fn resolve_env(c: &Check, e: &RawEnv) -> Result<EnvConfig, ConfigErro
     Ok(EnvConfig {
         id: e.id,
         max_episode_steps: max_steps.map(|m| m as usize),
-        is_slippery: e.is_slippery,
-        map: e.map.clone(),
-        action_bins: e.action_bins.map(|k| k as usize),
+        is_slippery: e.raw.is_slippery,
+        map: e.raw.map.clone(),
+        action_bins: e.raw.action_bins.map(|k| k as usize),
+        seeding,
+        gymnasium,
     })
+}
+
+/// A raw `[env]` section with its id resolved.
+struct RawEnvResolved<'a> {
+    id: crate::env::EnvId,
+    raw: &'a RawEnv,
 }
 
 /// The `[agent]` section.

@@ -53,7 +53,13 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         t.insert("thesis".into(), val(th)?);
     }
     let mut env = Table::new();
-    env.insert("id".into(), val(&v.env.id)?);
+    match &v.env.gymnasium {
+        Some(g) => env.insert("id".into(), Value::String(format!("gymnasium:{g}"))),
+        None => env.insert("id".into(), val(&v.env.id)?),
+    };
+    if v.env.seeding != super::Seeding::Maces {
+        env.insert("seeding".into(), val(&v.env.seeding)?);
+    }
     if let Some(m) = v.env.max_episode_steps {
         env.insert("max_episode_steps".into(), int(m));
     }

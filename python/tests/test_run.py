@@ -1,0 +1,121 @@
+"""Experiments from Python: maces.run against the CLI, the Gymnasium bridge against the native env,
+the K-S test against the Rust one's known values, reports, and errors as exceptions."""
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+
+import pytest
+
+import maces
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+SMALL = """
+name = "py-small"
+seed = 3
+trials = 3
+env = { id = "CartPole-v0" }
+goal = { window = 5, bound = 60.0, max_episodes = 40 }
+agent = { hidden = [16, 8], lr = 1e-3, gamma = 0.99, batch_size = 16, buffer_size = 2000,
+          eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 1000 }
+[[variants]]
+name = "dqn"
+[[variants]]
+name = "dqn-focused"
+agents = 2
+sharing = { method = "focused", kappa = 32 }
+"""
+
+
+def untimed(line):
+    return {k: v for k, v in line.items() if k not in ("wall_s", "sharing_wall_s")}
+
+
+def maces_bin():
+    path = os.environ.get("MACES_BIN") or REPO / "target" / "release" / "maces"
+    if not pathlib.Path(path).exists():
+        if os.environ.get("CI") == "true":
+            raise AssertionError(f"{path} missing: build the CLI first (cargo build --release)")
+        pytest.skip(f"{path} missing: run cargo build --release to compare with the CLI")
+    return str(path)
+
+
+def test_run_returns_the_cli_result_lines(tmp_path):
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(SMALL)
+    res = maces.run(str(cfg), threads=2, quiet=True)
+    assert len(res) == 3 + 6 and len(res.variant("dqn-focused")) == 6
+    subprocess.run([maces_bin(), "run", str(cfg), "--out", str(tmp_path / "cli")], check=True,
+                   capture_output=True)
+    cli = []
+    for v in ("dqn", "dqn-focused"):
+        cli += [json.loads(l) for l in (tmp_path / "cli" / "py-small" / f"{v}.jsonl").read_text().splitlines()]
+    key = lambda r: (r["variant"], r["trial"], r["agent"])  # noqa: E731
+    assert sorted(map(untimed, res), key=key) == sorted(map(untimed, cli), key=key)
+    df = res.to_pandas()
+    assert set(df["variant"]) == {"dqn", "dqn-focused"} and len(df) == 9
+
+
+def test_run_writes_a_results_folder_and_report(tmp_path):
+    res = maces.run(SMALL, out=str(tmp_path), quiet=True)
+    html = maces.report(str(tmp_path / "py-small"))
+    assert pathlib.Path(html).exists() and len(res) == 9
+    again = maces.run(SMALL, out=str(tmp_path), resume=True, quiet=True)
+    assert sorted(map(untimed, again), key=str) == sorted(map(untimed, res), key=str)
+
+
+BRIDGE = """
+name = "bridge"
+seed = 5
+trials = 2
+goal = {{ window = 5, bound = 80.0, max_episodes = 25 }}
+env = {{ id = "{env}" {extra} }}
+agent = {{ hidden = [16], lr = 1e-3, gamma = 0.99, batch_size = 16, buffer_size = 2000,
+          eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 800 }}
+"""
+
+
+def test_gymnasium_bridge_gives_the_native_etc_sample():
+    # The native env with Gymnasium's reset seeding starts every episode where Gymnasium's
+    # CartPole-v1 does for the same seeds; the dynamics are bit-exact, so the learner sees the
+    # same steps and the result lines match.
+    native = maces.run(BRIDGE.format(env="CartPole-v1", extra=', seeding = "gymnasium"'), quiet=True)
+    bridged = maces.run(BRIDGE.format(env="gymnasium:CartPole-v1", extra=""), quiet=True)
+    assert [r["etc"] for r in native] == [r["etc"] for r in bridged]
+    assert [r["episode_rewards"] for r in native] == [r["episode_rewards"] for r in bridged]
+    # With maces's own reset seeding the initial states differ, so the samples do in general.
+    own = maces.run(BRIDGE.format(env="CartPole-v1", extra=""), quiet=True)
+    assert [r["episode_rewards"] for r in own] != [r["episode_rewards"] for r in native]
+
+
+def test_bridge_refuses_unsupported_spaces():
+    with pytest.raises(RuntimeError, match="Discrete or Box"):
+        maces.run(BRIDGE.format(env="gymnasium:Blackjack-v1", extra=""), quiet=True)
+
+
+def test_ks_2samp_matches_scipy_values():
+    """Every case of the scipy fixture, every alternative and method."""
+    fixtures = pathlib.Path(os.environ.get("MACES_FIXTURES", REPO / "tests" / "fixtures"))
+    cases = json.loads((fixtures / "ks_scipy.json").read_text())["cases"]
+    for c in cases:
+        for alt, by_method in c["results"].items():
+            for method in ("exact", "asymp", "auto"):
+                want = by_method.get(method) if isinstance(by_method, dict) else None
+                if want is None:
+                    continue
+                d, p = maces.ks_2samp(c["x"], c["y"], alt, method)
+                assert d == want["statistic"], (c["name"], alt, method)
+                assert abs(p - want["pvalue"]) <= 1e-12 * max(1.0, want["pvalue"]), (c["name"], alt, method)
+    with pytest.raises(ValueError):
+        maces.ks_2samp([], [1.0])
+
+
+def test_errors_are_python_exceptions(tmp_path):
+    with pytest.raises(ValueError, match="agent.lr"):
+        maces.run(SMALL.replace("lr = 1e-3", "lr = -1.0"))
+    with pytest.raises(ValueError, match="gymnasium:<id>"):
+        maces.run(SMALL.replace('"CartPole-v0"', '"Nope-v9"'))
+    with pytest.raises(ValueError):
+        maces.report(str(tmp_path / "missing"))
