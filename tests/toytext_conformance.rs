@@ -91,7 +91,7 @@ fn transition_models_equal_gymnasiums_entry_for_entry() {
         assert_eq!(id.default_max_steps(), limit, "{name}: time limit");
         let opts = EnvOptions {
             is_slippery: e["kwargs"]["is_slippery"].as_bool(),
-            map: None,
+            ..EnvOptions::default()
         };
         assert!(id.make_with(&opts, None, 0).expect("builds").is_some());
     }
