@@ -7,7 +7,10 @@
       return, the mean of the last 10 and the wall time per environment step.
   peer_sb3.py a2c SEEDS MAX_STEPS OUT.json   A2C on CartPole-v1 with SB3's defaults over 8
       environments (make_vec_env); stops when the mean return of the last 100 finished
-      episodes is >= 475 and records the environment steps that took (or MAX_STEPS).
+      episodes of environment 0 is >= 475 (maces's goal: its trial's own environment) and
+      records the environment steps of all 8 that took (or MAX_STEPS).
+  peer_sb3.py a2c-all ...   the same with the last 100 episodes of any of the 8 environments
+      (what SB3's ep_rew_mean reports).
   peer_sb3.py speed STEPS [small]   µs per environment step of SB3's DDPG on Pendulum-v1
       while learning (after 300 warm-up steps), SB3's defaults or (`small`) 64-64 networks
       and batch 64; prints one JSON line {"us_per_step": ...} (used by `maces bench`).
@@ -33,12 +36,14 @@ import gymnasium as gym  # noqa: E402
 class Returns(BaseCallback):
     """Collects finished episodes' returns; stops at a mean of the last `window` >= bound."""
 
-    def __init__(self, window=None, bound=None):
+    def __init__(self, window=None, bound=None, first_env_only=False):
         super().__init__()
         self.returns, self.window, self.bound, self.solved_at = [], window, bound, None
+        self.first_env_only = first_env_only
 
     def _on_step(self):
-        for info in self.locals.get("infos", []):
+        infos = self.locals.get("infos", [])
+        for info in infos[:1] if self.first_env_only else infos:
             if "episode" in info:
                 self.returns.append(float(info["episode"]["r"]))
         if self.bound is not None and len(self.returns) >= self.window:
@@ -60,10 +65,10 @@ def ddpg(seed, steps):
             "wall_s": wall, "us_per_step": wall / steps * 1e6}
 
 
-def a2c(seed, max_steps):
+def a2c(seed, max_steps, first_env_only):
     env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
     model = A2C("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
-    cb = Returns(window=100, bound=475.0)
+    cb = Returns(window=100, bound=475.0, first_env_only=first_env_only)
     t0 = time.perf_counter()
     model.learn(total_timesteps=max_steps, callback=cb)
     wall = time.perf_counter() - t0
@@ -89,7 +94,7 @@ def main():
     mode, seeds, steps, out = sys.argv[1], [int(s) for s in sys.argv[2].split(",")], int(sys.argv[3]), sys.argv[4]
     runs = []
     for s in seeds:
-        r = ddpg(s, steps) if mode == "ddpg" else a2c(s, steps)
+        r = ddpg(s, steps) if mode == "ddpg" else a2c(s, steps, mode == "a2c")
         runs.append(r)
         print(json.dumps({k: v for k, v in r.items() if k != "returns"}), flush=True)
         with open(out, "w") as f:

@@ -6,8 +6,7 @@
 
 use maces::env::{
     Acrobot, Action, CartPole, Env, EnvId, EnvOptions, FindTheGoal, FindTheGoalConfig, FrameStack,
-    MountainCar, MountainCarContinuous, NpRandom, Pendulum, Space, StateEnv, Step,
-    gymnasium_initial_state,
+    GymnasiumSeeding, MountainCar, MountainCarContinuous, Pendulum, Space, StateEnv, Step,
 };
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
@@ -55,14 +54,19 @@ enum Inner {
 
 impl Inner {
     fn build(id: EnvId, seed: u64) -> PyResult<Inner> {
-        Ok(match id {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => Inner::State(Box::new(CartPole::new(seed))),
-            EnvId::AcrobotV1 => Inner::State(Box::new(Acrobot::new(seed))),
-            EnvId::MountainCarV0 => Inner::State(Box::new(MountainCar::new(seed))),
-            EnvId::PendulumV1 => Inner::State(Box::new(Pendulum::new(seed))),
-            EnvId::MountainCarContinuousV0 => {
-                Inner::State(Box::new(MountainCarContinuous::new(seed)))
+        // Classic control resets as Gymnasium's: NumPy's generator seeded with the reset seed.
+        fn gym<E: StateEnv + 'static>(e: E, id: EnvId, seed: u64) -> Inner {
+            match GymnasiumSeeding::new(e, id, seed) {
+                Some(g) => Inner::State(Box::new(g)),
+                None => unreachable!("{id:?} is classic control"),
             }
+        }
+        Ok(match id {
+            EnvId::CartPoleV0 | EnvId::CartPoleV1 => gym(CartPole::new(seed), id, seed),
+            EnvId::AcrobotV1 => gym(Acrobot::new(seed), id, seed),
+            EnvId::MountainCarV0 => gym(MountainCar::new(seed), id, seed),
+            EnvId::PendulumV1 => gym(Pendulum::new(seed), id, seed),
+            EnvId::MountainCarContinuousV0 => gym(MountainCarContinuous::new(seed), id, seed),
             EnvId::FindTheGoal => Inner::Room(Box::new(FrameStack::new(
                 FindTheGoal::new(seed, FindTheGoalConfig::default()),
                 4,
@@ -93,46 +97,19 @@ impl Inner {
     }
 }
 
-/// One environment and its Gymnasium-style seeding.
+/// One environment as Python sees it.
 struct Seeded {
-    id: EnvId,
     inner: Inner,
-    np: Option<NpRandom>,
-    seed: u64,
 }
 
 impl Seeded {
     fn new(id: EnvId, seed: u64) -> PyResult<Self> {
         Ok(Seeded {
-            id,
             inner: Inner::build(id, seed)?,
-            np: None,
-            seed,
         })
     }
-
-    /// Resets as Gymnasium does: a classic-control state drawn from NumPy's generator
-    /// seeded with `seed` (or continuing it); other envs through their own reset.
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
-        let drawn = match &self.inner {
-            Inner::State(_) => {
-                if let Some(s) = seed {
-                    self.np = Some(NpRandom::new(s));
-                }
-                let fallback = self.seed;
-                let np = self.np.get_or_insert_with(|| NpRandom::new(fallback));
-                gymnasium_initial_state(self.id, np)
-            }
-            _ => None,
-        };
-        match (&mut self.inner, drawn) {
-            (Inner::State(env), Some(state)) => {
-                env.reset(None);
-                env.set_state(&state);
-                env.obs()
-            }
-            (inner, _) => inner.env().reset(seed),
-        }
+        self.inner.env().reset(seed)
     }
 }
 
