@@ -240,8 +240,13 @@ fn shipped_configs_parse() {
                 assert_eq!(v.trials * v.agents, 20);
                 continue;
             }
-            if v.dqn().is_none() {
-                // The tabular configs (Listing 5.1 and the toy-text set) are not thesis tables.
+            let cartpole = matches!(
+                v.env.id,
+                maces::env::EnvId::CartPoleV0 | maces::env::EnvId::CartPoleV1
+            );
+            if v.dqn().is_none() || !cartpole {
+                // The tabular, policy-gradient and DDPG configs and DQN on other envs
+                // (LunarLander through the Python bridge) are not thesis tables.
                 continue;
             }
             // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
