@@ -5,7 +5,7 @@
 //! ignored), and `write` emits exactly the keys this module accepts for it.
 
 use super::raw::{Algorithm, RawDdpg, RawPolicy, RawVariant};
-use super::resolve::{Check, assemble, resolve_common, resolve_sharing, spelled};
+use super::resolve::{Check, assemble, refuse_sharing, resolve_common, resolve_sharing, spelled};
 use super::{AgentConfig, ConfigError, EnvConfig, InitWeights, Variant};
 use crate::agent::{DdpgConfig, PgAlgorithm, PgConfig};
 use crate::env::Space;
@@ -147,14 +147,9 @@ pub(super) fn resolve_policy(
         )?;
     }
     let cfg = pg_config(&c, a, algorithm)?;
-    c.ensure(
-        raw.sharing
-            .as_ref()
-            .is_none_or(|s| s.method == ShareMethod::None),
-        "sharing.method",
-        raw.sharing
-            .as_ref()
-            .map_or(String::new(), |s| spelled(&s.method)),
+    refuse_sharing(
+        &c,
+        &raw,
         "\"none\" for on-policy learners (sharing replays experiences; DDPG and DQN can)",
     )?;
     Ok(assemble(

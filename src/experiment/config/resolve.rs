@@ -117,6 +117,22 @@ pub(super) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common
     })
 }
 
+/// Refuses a `[sharing]` section other than `method = "none"` for a learner that cannot
+/// share (`allowed` says why).
+pub(super) fn refuse_sharing<A>(
+    c: &Check,
+    raw: &RawVariant<A>,
+    allowed: &str,
+) -> Result<(), ConfigError> {
+    let method = raw.sharing.as_ref().map(|s| s.method);
+    c.ensure(
+        method.is_none_or(|m| m == crate::sharing::ShareMethod::None),
+        "sharing.method",
+        method.map_or(String::new(), |m| spelled(&m)),
+        allowed,
+    )
+}
+
 /// The variant from its resolved parts.
 pub(super) fn assemble<A>(
     raw: &RawVariant<A>,

@@ -1,7 +1,7 @@
 //! Resolution and validation of a variant with a tabular TD learner.
 
 use super::raw::{Algorithm, RawLinear, RawTabular, RawVariant};
-use super::resolve::{Check, assemble, resolve_common, resolve_sharing, spelled};
+use super::resolve::{Check, assemble, refuse_sharing, resolve_common, resolve_sharing, spelled};
 use super::{AgentConfig, ConfigError, InitWeights, Variant};
 use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
 use crate::sharing::{ShareMethod, SharingConfig};
@@ -303,16 +303,7 @@ pub(super) fn resolve_linear(
         _ => TdRule::Sarsa,
     };
     let agent = linear_agent(&c, &raw.agent, &common.env, rule)?;
-    c.ensure(
-        raw.sharing
-            .as_ref()
-            .is_none_or(|s| s.method == ShareMethod::None),
-        "sharing.method",
-        raw.sharing
-            .as_ref()
-            .map_or(String::new(), |s| spelled(&s.method)),
-        "\"none\" for tile-coded learners",
-    )?;
+    refuse_sharing(&c, &raw, "\"none\" for tile-coded learners")?;
     Ok(assemble(
         &raw,
         index,
