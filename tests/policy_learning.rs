@@ -149,6 +149,30 @@ fn gaussian_reinforce_finds_the_target_action() {
     }
 }
 
+#[test]
+fn gaussian_cem_finds_the_target_action() {
+    let exp = Experiment::parse(
+        r#"
+        name = "target-cem"
+        seed = 4
+        trials = 2
+        algorithm = "cem"
+        env.id = "custom"
+        goal = { window = 50, bound = -0.05, max_episodes = 3000 }
+        agent = { hidden = [16], lr = 0.01, batch_episodes = 16, elite_percentile = 70.0, log_std_init = 0.0 }
+        "#,
+    )
+    .expect("config");
+    let res = Runner::new(&exp)
+        .threads(1)
+        .env_factory(|_| Target { obs: [0.0] })
+        .run()
+        .expect("run");
+    for r in res {
+        assert!(r.solved, "mean of the last 50 ≥ −0.05 within 3000 episodes");
+    }
+}
+
 const PENDULUM: &str = r#"
     name = "pendulum"
     seed = 11
