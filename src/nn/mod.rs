@@ -653,7 +653,7 @@ impl Mlp {
 
 /// Layers at least this large (inputs × outputs) use the `gemm` kernels; smaller ones (every
 /// thesis network) keep the register loops, whose results the golden tests hold.
-pub const GEMM_MIN_WEIGHTS: usize = 16_384;
+pub const GEMM_MIN_WEIGHTS: usize = 4_096;
 
 /// True when a layer of `ni` inputs and `no` outputs over `stride` lanes goes through gemm.
 #[inline]
