@@ -90,6 +90,8 @@ enum BenchPart {
     CnnSmall,
     /// Nature CNN update, with the PyTorch peer.
     CnnNature,
+    /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
+    DqnWide,
     /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
     Ddpg,
     /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
@@ -437,6 +439,19 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             "{:.1} µs/round",
             bench::bench_focused_round(20 * scale as usize, false)
         ),
+        BenchPart::DqnWide => {
+            let ours = bench::bench_dqn_wide(5_000, 200 * scale, 25);
+            println!("maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step");
+            if !no_peer {
+                match bench::bench_peer_wide(500 * scale) {
+                    Ok(p) => println!(
+                        "PyTorch, same network: {p:.1} µs per step ({:.1}× maces)",
+                        p / ours
+                    ),
+                    Err(e) => println!("PyTorch peer: {e}"),
+                }
+            }
+        }
         BenchPart::Ddpg | BenchPart::DdpgSmall => {
             let small = part == BenchPart::DdpgSmall;
             let ours = bench::bench_ddpg(small, 100 * scale, 5);

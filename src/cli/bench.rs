@@ -55,6 +55,12 @@ pub struct BenchReport {
     pub peer_sb3_ddpg_us_per_step: Option<f64>,
     /// Stable-Baselines3's DDPG with 64-64 networks at batch 64.
     pub peer_sb3_ddpg_small_us_per_step: Option<f64>,
+    /// µs per env step of the DQN with a 4-64-64-2 network at batch 64.
+    pub dqn_wide_us_per_step: f64,
+    /// The PyTorch peer's µs per step with the same network and batch.
+    pub peer_pytorch_wide_us_per_step: Option<f64>,
+    /// Peer µs / our µs for the wide network.
+    pub wide_speedup_vs_pytorch: Option<f64>,
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
@@ -81,6 +87,17 @@ pub fn bench_cartpole(steps: u64, blocks: usize) -> f64 {
 
 /// µs per env step of a learning agent: warm-up, then the median over blocks.
 pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
+    bench_dqn_with(DqnConfig::thesis_cartpole(per), warmup, block, blocks)
+}
+
+/// µs per env step of the thesis DQN with a 4-64-64-2 network at batch 64, one thread.
+pub fn bench_dqn_wide(warmup: u64, block: u64, blocks: usize) -> f64 {
+    let mut cfg = DqnConfig::thesis_cartpole(false);
+    (cfg.hidden, cfg.batch_size) = (vec![64, 64], 64);
+    bench_dqn_with(cfg, warmup, block, blocks)
+}
+
+fn bench_dqn_with(cfg: DqnConfig, warmup: u64, block: u64, blocks: usize) -> f64 {
     let seeds = AgentSeeds {
         network_init: 1,
         environment: 2,
@@ -88,12 +105,7 @@ pub fn bench_dqn(per: bool, warmup: u64, block: u64, blocks: usize) -> f64 {
         replay_sampling: 4,
     };
     let mut env = TimeLimit::new(CartPole::new(2), 200);
-    let agent = DqnAgent::new(
-        DqnConfig::thesis_cartpole(per),
-        &env.observation_space(),
-        &env.action_space(),
-        seeds,
-    );
+    let agent = DqnAgent::new(cfg, &env.observation_space(), &env.action_space(), seeds);
     let Ok(mut agent) = agent else {
         unreachable!("the thesis learner fits CartPole");
     };
@@ -502,6 +514,19 @@ pub fn bench_peer(steps: u64) -> Result<f64, String> {
     )
 }
 
+/// The PyTorch peer's µs per step with the 4-64-64-2 network at batch 64.
+pub fn bench_peer_wide(steps: u64) -> Result<f64, String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_dqn_cartpole.py");
+    let steps = steps.to_string();
+    run_peer(
+        &script,
+        &[
+            "speed", "--steps", &steps, "--hidden", "64,64", "--batch", "64",
+        ],
+        "us_per_step",
+    )
+}
+
 /// Runs `scripts/peer_tabular_qlearning.py` (Python + Gymnasium Q-learning on FrozenLake
 /// 8×8), if a Python with gymnasium is found: its agent steps per second.
 pub fn bench_peer_tabular(steps: u64) -> Result<f64, String> {
@@ -526,6 +551,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
             .flatten()
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
+    let dqn_wide_us_per_step = bench_dqn_wide(warm, block, blocks);
+    let peer_pytorch_wide_us_per_step =
+        peer.then(|| bench_peer_wide(peer_steps / 4).ok()).flatten();
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let focused_round_us = bench_focused_round(20, false);
@@ -575,6 +603,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         ddpg_small_us_per_step,
         peer_sb3_ddpg_us_per_step,
         peer_sb3_ddpg_small_us_per_step,
+        wide_speedup_vs_pytorch: peer_pytorch_wide_us_per_step.map(|p| p / dqn_wide_us_per_step),
+        dqn_wide_us_per_step,
+        peer_pytorch_wide_us_per_step,
     }
 }
 
