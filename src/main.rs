@@ -92,6 +92,8 @@ enum BenchPart {
     CnnNature,
     /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
     DqnWide,
+    /// A 64-agent Focused ES trial on one and two threads.
+    Agents64,
     /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
     Ddpg,
     /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
@@ -439,6 +441,17 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             "{:.1} µs/round",
             bench::bench_focused_round(20 * scale as usize, false)
         ),
+        BenchPart::Agents64 => {
+            let episodes = if quick { 5 } else { 100 };
+            let (us, share, w1) = bench::bench_agents64(1, episodes);
+            let (_, _, w2) = bench::bench_agents64(2, episodes);
+            println!(
+                "64-agent Focused ES: {us:.1} µs per agent step, sharing {:.0} % of the time, \
+                 2 threads {:.2}× one",
+                100.0 * share,
+                w1 / w2
+            );
+        }
         BenchPart::DqnWide => {
             let ours = bench::bench_dqn_wide(5_000, 200 * scale, 25);
             println!("maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step");

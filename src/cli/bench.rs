@@ -61,6 +61,12 @@ pub struct BenchReport {
     pub peer_pytorch_wide_us_per_step: Option<f64>,
     /// Peer µs / our µs for the wide network.
     pub wide_speedup_vs_pytorch: Option<f64>,
+    /// µs of wall time per agent env step of a 64-agent Focused ES trial, one thread.
+    pub agents64_us_per_agent_step: f64,
+    /// Share of that trial's wall time spent sharing.
+    pub agents64_sharing_share: f64,
+    /// One thread's wall time over two threads' on the same trial.
+    pub agents64_two_thread_speedup: f64,
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
@@ -287,6 +293,25 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
         wall += rs[0].wall_s;
     }
     share / wall
+}
+
+/// One 64-agent Focused ES trial of the bench config (CartPole-v0, `episodes` episodes per
+/// agent) in a pool of `threads` threads: (µs of wall time per agent env step, share of the
+/// wall time spent sharing, wall seconds).
+pub fn bench_agents64(threads: usize, episodes: usize) -> (f64, f64, f64) {
+    let mut v = focused_variant();
+    v.agents = 64;
+    v.goal.max_episodes = episodes;
+    v.goal.window = v.goal.window.min(episodes);
+    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(threads).build() else {
+        unreachable!("a thread pool of 1 or 2 threads can be built");
+    };
+    let Ok(rs) = pool.install(|| maces::experiment::run_trial(1, &v, 0)) else {
+        unreachable!("the embedded bench config runs in memory");
+    };
+    let steps: u64 = rs.iter().map(|r| r.steps).sum();
+    let wall = rs[0].wall_s;
+    (wall * 1e6 / steps as f64, rs[0].sharing_wall_s / wall, wall)
 }
 
 /// Agent steps per second of tabular Q-learning on slippery FrozenLake 8×8 with its
@@ -552,6 +577,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
     let dqn_wide_us_per_step = bench_dqn_wide(warm, block, blocks);
+    let episodes64 = if quick { 5 } else { 100 };
+    let (agents64_us_per_agent_step, agents64_sharing_share, wall1) = bench_agents64(1, episodes64);
+    let (_, _, wall2) = bench_agents64(2, episodes64);
     let peer_pytorch_wide_us_per_step =
         peer.then(|| bench_peer_wide(peer_steps / 4).ok()).flatten();
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
@@ -606,6 +634,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         wide_speedup_vs_pytorch: peer_pytorch_wide_us_per_step.map(|p| p / dqn_wide_us_per_step),
         dqn_wide_us_per_step,
         peer_pytorch_wide_us_per_step,
+        agents64_us_per_agent_step,
+        agents64_sharing_share,
+        agents64_two_thread_speedup: wall1 / wall2,
     }
 }
 
@@ -668,6 +699,13 @@ impl BenchReport {
         );
         s.push_str(&self.peer_rows());
         s.push_str(&self.ddpg_rows());
+        s.push_str(&format!(
+            "{:<44} {:>16.1}   sharing {:.0} %, 2 threads {:.2}×\n",
+            "64-agent Focused ES µs per agent step",
+            self.agents64_us_per_agent_step,
+            100.0 * self.agents64_sharing_share,
+            self.agents64_two_thread_speedup
+        ));
         s
     }
 
