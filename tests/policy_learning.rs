@@ -125,19 +125,20 @@ impl Env for Target {
     }
 }
 
-#[test]
-fn gaussian_reinforce_finds_the_target_action() {
-    let exp = Experiment::parse(
+/// Runs two trials of `algorithm` with `agent` keys on the one-step target env and asserts
+/// that each solves (mean of the last 50 rewards ≥ −0.05 within 3000 episodes).
+fn assert_finds_target(algorithm: &str, agent: &str, seed: u64) {
+    let exp = Experiment::parse(&format!(
         r#"
         name = "target"
-        seed = 3
+        seed = {seed}
         trials = 2
-        algorithm = "reinforce"
+        algorithm = "{algorithm}"
         env.id = "custom"
-        goal = { window = 50, bound = -0.05, max_episodes = 3000 }
-        agent = { hidden = [16], lr = 0.01, batch_episodes = 8, baseline = true, log_std_init = 0.0 }
-        "#,
-    )
+        goal = {{ window = 50, bound = -0.05, max_episodes = 3000 }}
+        agent = {agent}
+        "#
+    ))
     .expect("config");
     let res = Runner::new(&exp)
         .threads(1)
@@ -145,32 +146,29 @@ fn gaussian_reinforce_finds_the_target_action() {
         .run()
         .expect("run");
     for r in res {
-        assert!(r.solved, "mean of the last 50 ≥ −0.05 within 3000 episodes");
+        assert!(
+            r.solved,
+            "{algorithm}: mean of the last 50 ≥ −0.05 within 3000 episodes"
+        );
     }
 }
 
 #[test]
+fn gaussian_reinforce_finds_the_target_action() {
+    assert_finds_target(
+        "reinforce",
+        "{ hidden = [16], lr = 0.01, batch_episodes = 8, baseline = true, log_std_init = 0.0 }",
+        3,
+    );
+}
+
+#[test]
 fn gaussian_cem_finds_the_target_action() {
-    let exp = Experiment::parse(
-        r#"
-        name = "target-cem"
-        seed = 4
-        trials = 2
-        algorithm = "cem"
-        env.id = "custom"
-        goal = { window = 50, bound = -0.05, max_episodes = 3000 }
-        agent = { hidden = [16], lr = 0.01, batch_episodes = 16, elite_percentile = 70.0, log_std_init = 0.0 }
-        "#,
-    )
-    .expect("config");
-    let res = Runner::new(&exp)
-        .threads(1)
-        .env_factory(|_| Target { obs: [0.0] })
-        .run()
-        .expect("run");
-    for r in res {
-        assert!(r.solved, "mean of the last 50 ≥ −0.05 within 3000 episodes");
-    }
+    assert_finds_target(
+        "cem",
+        "{ hidden = [16], lr = 0.01, batch_episodes = 16, elite_percentile = 70.0, log_std_init = 0.0 }",
+        4,
+    );
 }
 
 const PENDULUM: &str = r#"

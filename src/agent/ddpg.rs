@@ -322,22 +322,17 @@ impl DdpgAgent {
         actions: &Space,
         seeds: super::AgentSeeds,
     ) -> Result<Self, AgentError> {
-        let obs_dim = match observation {
-            Space::Box { shape, .. } if shape.len() == 1 => shape[0],
-            other => {
-                return Err(AgentError::Unfit(format!(
-                    "DDPG needs vector observations, not {other:?}"
-                )));
-            }
-        };
-        let act_dim = match actions {
-            Space::Box { shape, .. } if shape.len() == 1 && shape[0] >= 1 => shape[0],
-            other => {
-                return Err(AgentError::Unfit(format!(
-                    "DDPG needs a continuous (Box) action space, not {other:?}"
-                )));
-            }
-        };
+        let unfit = |m: String| AgentError::Unfit(m);
+        let obs_dim = observation.vector_dim().ok_or_else(|| {
+            unfit(format!(
+                "DDPG needs vector observations, not {observation:?}"
+            ))
+        })?;
+        let act_dim = actions.vector_dim().filter(|d| *d >= 1).ok_or_else(|| {
+            unfit(format!(
+                "DDPG needs a continuous (Box) action space, not {actions:?}"
+            ))
+        })?;
         let bounds = actions.bounds();
         if bounds
             .iter()

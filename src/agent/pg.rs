@@ -131,6 +131,39 @@ struct Rollout {
 }
 
 impl Rollout {
+    /// Appends the step that followed `obs` and the action taken there (an index for a
+    /// categorical policy, the unclipped values for a Gaussian one); a time-limit cut is
+    /// kept to bootstrap from unless `timeout_is_terminal`.
+    fn push(
+        &mut self,
+        obs: &[f32],
+        head: Head,
+        (discrete, raw): (usize, &[f32]),
+        step: &Step<'_>,
+        timeout_is_terminal: bool,
+    ) {
+        let cut = step.truncated && !step.terminated && !timeout_is_terminal;
+        self.obs.extend_from_slice(obs);
+        match head {
+            Head::Categorical(_) => self.discrete.push(discrete),
+            Head::Gaussian(_) => self.continuous.extend_from_slice(raw),
+        }
+        self.rewards.push(step.reward as f32);
+        self.ends.push(step.done());
+        if cut {
+            self.truncated
+                .push((self.rewards.len() - 1, step.obs.to_vec()));
+        }
+        self.episode_reward += step.reward;
+        if step.done() {
+            self.episodes
+                .push((self.episode_start, self.episode_reward));
+            self.episode_start = self.rewards.len();
+            self.episode_reward = 0.0;
+        }
+        self.last_obs.clear();
+        self.last_obs.extend_from_slice(step.obs);
+    }
     fn len(&self) -> usize {
         self.rewards.len()
     }
@@ -192,14 +225,11 @@ impl PgAgent {
         aux: Vec<(Box<dyn Env>, u64)>,
     ) -> Result<Self, AgentError> {
         let unfit = |m: String| AgentError::Unfit(m);
-        let obs_dim = match observation {
-            Space::Box { shape, .. } if shape.len() == 1 => shape[0],
-            other => {
-                return Err(unfit(format!(
-                    "a policy learner needs vector observations, not {other:?}"
-                )));
-            }
-        };
+        let obs_dim = observation.vector_dim().ok_or_else(|| {
+            unfit(format!(
+                "a policy learner needs vector observations, not {observation:?}"
+            ))
+        })?;
         let head = match actions {
             Space::Discrete(k) if *k >= 1 => Head::Categorical(*k),
             Space::Box { shape, .. } if shape.len() == 1 && shape[0] >= 1 => {
@@ -334,31 +364,6 @@ impl PgAgent {
         }
     }
 
-    /// Records the step after the last sampled action in rollout `e`.
-    fn record(&mut self, e: usize, obs: &[f32], step: &Step<'_>) {
-        let r = &mut self.rolls[e];
-        r.obs.extend_from_slice(obs);
-        match self.nets.head {
-            Head::Categorical(_) => r.discrete.push(self.last_discrete),
-            Head::Gaussian(_) => r.continuous.extend_from_slice(&self.raw),
-        }
-        r.rewards.push(step.reward as f32);
-        let cut = step.truncated && !step.terminated && !self.cfg.timeout_is_terminal;
-        r.ends.push(step.done());
-        if cut {
-            r.truncated.push((r.rewards.len() - 1, step.obs.to_vec()));
-        }
-        r.episode_reward += step.reward;
-        if step.done() {
-            r.episodes.push((r.episode_start, r.episode_reward));
-            r.episode_start = r.rewards.len();
-            r.episode_reward = 0.0;
-        }
-        r.last_obs.clear();
-        r.last_obs.extend_from_slice(step.obs);
-        self.steps += 1;
-    }
-
     /// Steps every extra environment once with the action sampled for it.
     fn step_aux(&mut self) {
         for e in 0..self.aux.len() {
@@ -377,11 +382,9 @@ impl PgAgent {
                 terminated,
                 truncated,
             };
-            // `record` files the last sampled action: this env's.
-            self.last_discrete = aux.discrete;
-            self.raw.copy_from_slice(&aux.raw);
-            self.record(e + 1, &obs, &s);
-            let aux = &mut self.aux[e];
+            let tit = self.cfg.timeout_is_terminal;
+            self.rolls[e + 1].push(&obs, self.nets.head, (aux.discrete, &aux.raw), &s, tit);
+            self.steps += 1;
             aux.obs = if s.done() {
                 aux.env.reset(None).to_vec()
             } else {
@@ -617,7 +620,15 @@ impl Learner for PgAgent {
         self.action()
     }
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
-        self.record(0, obs, step);
+        let tit = self.cfg.timeout_is_terminal;
+        self.rolls[0].push(
+            obs,
+            self.nets.head,
+            (self.last_discrete, &self.raw),
+            step,
+            tit,
+        );
+        self.steps += 1;
         match self.cfg.algorithm {
             PgAlgorithm::Cem | PgAlgorithm::Reinforce => {}
             PgAlgorithm::ActorCritic | PgAlgorithm::A2c => {

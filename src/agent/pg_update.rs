@@ -196,7 +196,6 @@ pub struct PgWork<T> {
     dy_v: Vec<T>,
     weights: Vec<T>,
     values: Vec<T>,
-    tmp: Vec<T>,
 }
 
 /// The parts of a policy-gradient loss.
@@ -270,8 +269,7 @@ pub fn pg_gradient<T: Real>(
         ),
         PgActions::Continuous(a) => {
             let (lo, hi) = (nets.log_std_off, nets.n);
-            let mut dls = vec![T::zero(); hi - lo];
-            let l = gaussian_loss(
+            gaussian_loss(
                 out,
                 stride,
                 &p[lo..hi],
@@ -280,10 +278,8 @@ pub fn pg_gradient<T: Real>(
                 n,
                 cf(coefs.ent_coef),
                 &mut ws.dy_p,
-                &mut dls,
-            );
-            grad[lo..hi].copy_from_slice(&dls);
-            l
+                &mut grad[lo..hi],
+            )
         }
     };
     // Value loss vf·mean((V − R)²): dL/dV_b = 2 vf (V_b − R_b) / n.
@@ -303,11 +299,8 @@ pub fn pg_gradient<T: Real>(
         ws.dy_p[k * stride..(k + 1) * stride].copy_from_slice(&ws.dy_v);
     }
     let pp = nets.policy_params(p);
-    ws.tmp.clear();
-    ws.tmp.resize(pp.len(), T::zero());
     nets.policy
-        .backward(pp, b.obs, &mut ws.acts_p, &ws.dy_p, &mut ws.tmp);
-    grad[..pp.len()].copy_from_slice(&ws.tmp);
+        .backward(pp, b.obs, &mut ws.acts_p, &ws.dy_p, &mut grad[..pp.len()]);
     if let (ValueNet::Separate, Some(v)) = (nets.value_net, &nets.value) {
         let (lo, hi) = (nets.value_off, nets.log_std_off);
         // acts_v still holds the forward pass `values` made with these parameters.

@@ -55,6 +55,13 @@ impl Space {
         let shape = vec![low.len()];
         Space::Box { low, high, shape }
     }
+    /// The length of a one-dimensional `Box` (a vector space), `None` for anything else.
+    pub fn vector_dim(&self) -> Option<usize> {
+        match self {
+            Space::Box { shape, .. } if shape.len() == 1 => Some(shape[0]),
+            _ => None,
+        }
+    }
     /// The number of values, `n`, of a discrete space.
     pub fn n(&self) -> Option<usize> {
         match self {

@@ -139,7 +139,9 @@ impl<E: StateEnv> GymnasiumSeeding<E> {
     /// Wraps `inner`, a classic-control env of kind `id`; resets before any seed draw from
     /// `NpRandom::new(seed)`. `None` when `id` is not classic control.
     pub fn new(inner: E, id: EnvId, seed: u64) -> Option<Self> {
-        gymnasium_initial_state(id, &mut NpRandom::new(0))?;
+        if !id.is_classic_control() {
+            return None;
+        }
         Some(GymnasiumSeeding {
             inner,
             id,

@@ -106,8 +106,7 @@ fn spaces(env: &EnvConfig) -> (Option<Space>, Option<Space>) {
 fn vector_observations(c: &Check, env: &EnvConfig, who: &str) -> Result<(), ConfigError> {
     let (obs, _) = spaces(env);
     c.ensure(
-        obs.as_ref()
-            .is_none_or(|s| matches!(s, Space::Box { shape, .. } if shape.len() == 1)),
+        obs.as_ref().is_none_or(|s| s.vector_dim().is_some()),
         "env.id",
         spelled(&env.id),
         &format!("an environment with vector observations for {who}"),
