@@ -2,7 +2,9 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use maces::experiment::{Experiment, MemoryBound, RunOptions, TensorboardOptions, run_into_dir};
+use maces::experiment::{
+    Experiment, MemoryBound, RunOptions, Shard, TensorboardOptions, merge_dirs, run_into_dir,
+};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -137,6 +139,11 @@ struct RunArgs {
     /// bytes; default: the memory the machine has available).
     #[arg(long, value_name = "SIZE", value_parser = parse_size)]
     max_memory: Option<u64>,
+    /// Run only the K-th of N disjoint slices of the (variant, trial) list (e.g. 2/3), for
+    /// a sweep split over machines; join the slices' folders with `maces merge`. Any split
+    /// gives the results of the unsplit run.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<Shard>,
 }
 
 /// Parses `8G`, `512M`, `64K` or a number of bytes.
@@ -182,6 +189,19 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Join results folders of one experiment (e.g. the shards of a sweep, each run with
+    /// --shard K/N) into one folder, as if the experiment had run unsplit.
+    ///
+    /// Refuses folders made with different configs and trials present in two folders;
+    /// unfinished trials are left out and listed. The inputs are only read.
+    Merge {
+        /// Results folders (each holding manifest.json), e.g. results-1/NAME results-2/NAME.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// The merged folder (must hold no results yet).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Compare two results folders side by side (same variant names are paired).
     Compare {
@@ -263,6 +283,17 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
             quiet,
         } => reproduce(name, out, threads, quiet),
+        Command::Merge { dirs, out } => {
+            let m = merge_dirs(&dirs, &out)?;
+            for d in &m.dropped {
+                eprintln!("left out: {d}");
+            }
+            for (v, n) in &m.trials {
+                println!("{v}: {n} trial(s)");
+            }
+            println!("merged {} folder(s) into {}", dirs.len(), out.display());
+            Ok(())
+        }
         Command::Compare { a, b } => {
             let la = maces::report::load_dir(&a)?;
             let lb = maces::report::load_dir(&b)?;
@@ -354,6 +385,7 @@ fn run_command(args: RunArgs) -> Result<()> {
         max_memory: args
             .max_memory
             .map_or(MemoryBound::Available, MemoryBound::Bytes),
+        shard: args.shard.unwrap_or(Shard::ALL),
     };
     run(&exp, &opts, args.quiet)
 }

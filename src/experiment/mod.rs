@@ -8,6 +8,7 @@ pub mod memory;
 mod observe;
 pub(crate) mod results;
 mod runner;
+mod shard;
 mod trial;
 
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
@@ -24,4 +25,5 @@ pub use runner::{
     TensorboardOptions, builtin_envs, builtin_learners, run_experiment, run_into_dir,
     run_into_dir_with,
 };
+pub use shard::{MergeSummary, Shard, merge_dirs};
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

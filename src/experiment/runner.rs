@@ -9,6 +9,7 @@ use super::config::{AgentConfig, Experiment, Variant};
 use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
 use super::results::{ResultsDir, ResultsError, TrialResult};
+use super::shard::Shard;
 use super::trial::{TrialSetup, agent_seeds};
 use crate::agent::{
     AgentSeeds, DdpgAgent, DqnAgent, Learner, LinearAgent, PgAgent, PgAlgorithm, TabularAgent,
@@ -255,7 +256,14 @@ pub struct Runner<'a> {
     learners: LearnerFactory,
     observers: Vec<&'a dyn Observer>,
     max_memory: MemoryBound,
+    shard: Shard,
+    trial_runner: Option<TrialRunner>,
 }
+
+/// Runs one whole trial elsewhere (e.g. as agent processes sharing over a networked board)
+/// and returns its results in agent order; see [`Runner::trial_runner`].
+pub type TrialRunner =
+    Arc<dyn Fn(&Variant, usize) -> Result<Vec<TrialResult>, RunError> + Send + Sync>;
 
 /// The memory a run may take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -279,7 +287,20 @@ impl<'a> Runner<'a> {
             learners: builtin_learners(),
             observers: Vec::new(),
             max_memory: MemoryBound::Available,
+            shard: Shard::ALL,
+            trial_runner: None,
         }
+    }
+    /// Runs only the trials of `shard` (one slice of a sweep split over machines).
+    pub fn shard(mut self, shard: Shard) -> Self {
+        self.shard = shard;
+        self
+    }
+    /// Runs each trial with `run` instead of in this process (observers still see every
+    /// trial's results; the environment and learner factories are not used).
+    pub fn trial_runner(mut self, run: TrialRunner) -> Self {
+        self.trial_runner = Some(run);
+        self
     }
     /// The memory bound the run's estimate is checked against before it starts.
     pub fn max_memory(mut self, bound: MemoryBound) -> Self {
@@ -418,7 +439,9 @@ impl<'a> Runner<'a> {
         let selected = self.selected()?;
         let mut all = Vec::new();
         let mut tasks = Vec::new();
+        let mut total = 0;
         for v in &selected {
+            let held = |t: usize| self.shard.holds(self.exp, v.index, t);
             let done: BTreeSet<usize> = self
                 .completed
                 .iter()
@@ -428,12 +451,16 @@ impl<'a> Runner<'a> {
             all.extend(
                 self.completed
                     .iter()
-                    .filter(|r| r.variant == v.name && r.trial < v.trials)
+                    .filter(|r| r.variant == v.name && r.trial < v.trials && held(r.trial))
                     .cloned(),
             );
-            tasks.extend((0..v.trials).filter(|t| !done.contains(t)).map(|t| (*v, t)));
+            total += (0..v.trials).filter(|&t| held(t)).count();
+            tasks.extend(
+                (0..v.trials)
+                    .filter(|&t| held(t) && !done.contains(&t))
+                    .map(|t| (*v, t)),
+            );
         }
-        let total: usize = selected.iter().map(|v| v.trials).sum();
         let threads = self.thread_count()?;
         self.check_memory(&selected, threads.min(tasks.len()))?;
         self.emit(&Event::Started {
@@ -454,7 +481,10 @@ impl<'a> Runner<'a> {
             tasks
                 .par_iter()
                 .map(|&(v, t)| {
-                    let r = setup.run(v, t, &mut InProcessBoard::default())?;
+                    let r = match &self.trial_runner {
+                        Some(run) => run(v, t)?,
+                        None => setup.run(v, t, &mut InProcessBoard::default())?,
+                    };
                     setup_emit(
                         &self.observers,
                         &Event::TrialDone {
@@ -496,6 +526,8 @@ pub struct RunOptions {
     pub tensorboard: Option<TensorboardOptions>,
     /// The memory bound checked before the run starts.
     pub max_memory: MemoryBound,
+    /// The slice of the experiment's trials to run.
+    pub shard: Shard,
 }
 
 impl Default for RunOptions {
@@ -507,6 +539,7 @@ impl Default for RunOptions {
             variants: Vec::new(),
             tensorboard: None,
             max_memory: MemoryBound::Available,
+            shard: Shard::ALL,
         }
     }
 }
@@ -579,7 +612,8 @@ pub fn run_into_dir_with<'a>(
     let mut runner = runner
         .threads(opts.threads)
         .variants(&opts.variants)
-        .max_memory(opts.max_memory);
+        .max_memory(opts.max_memory)
+        .shard(opts.shard);
     let selected = runner.selected()?;
     let dir = ResultsDir::open(&opts.out.join(&exp.name), exp, opts.resume)?;
     let mut completed = Vec::new();
