@@ -3,13 +3,15 @@
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use maces::experiment::{
-    Experiment, MemoryBound, RunOptions, Shard, TensorboardOptions, merge_dirs, run_into_dir,
+    Experiment, MemoryBound, RunOptions, Runner, Shard, TensorboardOptions, merge_dirs,
+    run_into_dir, run_into_dir_with,
 };
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod cli {
     pub mod bench;
+    pub mod board;
     pub mod progress;
     pub mod render;
 }
@@ -144,6 +146,16 @@ struct RunArgs {
     /// gives the results of the unsplit run.
     #[arg(long, value_name = "K/N")]
     shard: Option<Shard>,
+    /// Run each trial's agents as separate `maces agent` processes that share through the
+    /// Redis server at URL (redis://[user:password@]host:port/ or rediss:// for TLS);
+    /// without a value, the URL is read from MACES_REDIS_URL. Same results as without.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = cli::board::FROM_ENV)]
+    board: Option<String>,
+    /// With --board: the run id that names the run's keys (default: a fresh one).
+    #[arg(long, requires = "board")]
+    run_id: Option<String>,
+    #[command(flatten)]
+    board_flags: cli::board::BoardFlags,
 }
 
 /// Parses `8G`, `512M`, `64K` or a number of bytes.
@@ -189,6 +201,43 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Run one agent of one trial, sharing with the trial's other agents (run the same way,
+    /// here or on other machines) through a Redis server; prints the agent's result line.
+    ///
+    /// Every agent of the trial must use the same experiment file, overrides and --run-id.
+    /// Prefer MACES_REDIS_URL for a URL with a password (command lines are visible to
+    /// other users).
+    Agent {
+        /// Experiment file.
+        file: PathBuf,
+        /// Redis URL, redis://[user:password@]host:port/ (rediss:// for TLS); default:
+        /// MACES_REDIS_URL.
+        #[arg(long, value_name = "URL")]
+        board: Option<String>,
+        /// Names the run's keys on the server; the same for every agent of the run.
+        #[arg(long)]
+        run_id: String,
+        /// Variant name.
+        #[arg(long)]
+        variant: String,
+        /// Trial index (from 0).
+        #[arg(long)]
+        trial: usize,
+        /// Agent index within the trial (from 0).
+        #[arg(long)]
+        agent: usize,
+        /// Override the number of trials of every variant (as for `maces run`).
+        #[arg(long)]
+        trials: Option<u64>,
+        /// Override the experiment seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Also append the result line to this JSONL file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        flags: cli::board::BoardFlags,
     },
     /// Join results folders of one experiment (e.g. the shards of a sweep, each run with
     /// --shard K/N) into one folder, as if the experiment had run unsplit.
@@ -283,6 +332,30 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
             quiet,
         } => reproduce(name, out, threads, quiet),
+        Command::Agent {
+            file,
+            board,
+            run_id,
+            variant,
+            trial,
+            agent,
+            trials,
+            seed,
+            out,
+            flags,
+        } => {
+            let exp = load_with(&file, trials, seed)?;
+            cli::board::agent(cli::board::AgentJob {
+                exp: &exp,
+                url: cli::board::board_url(board.as_deref())?,
+                run_id,
+                variant,
+                trial,
+                agent,
+                out,
+                flags,
+            })
+        }
         Command::Merge { dirs, out } => {
             let m = merge_dirs(&dirs, &out)?;
             for d in &m.dropped {
@@ -366,13 +439,32 @@ fn thread_count(threads: usize) -> usize {
 
 /// `maces run`: the file with the command line's overrides.
 fn run_command(args: RunArgs) -> Result<()> {
-    let mut exp = load(&args.file)?;
-    if let Some(t) = args.trials {
-        exp.set_trials(t).context("--trials")?;
-    }
-    if let Some(s) = args.seed {
-        exp.seed = s;
-    }
+    let exp = load_with(&args.file, args.trials, args.seed)?;
+    let board = match &args.board {
+        None => None,
+        Some(flag) => {
+            if args.tensorboard.is_some() {
+                anyhow::bail!("--tensorboard is not available with --board (the agents run in other processes)");
+            }
+            let mut overrides = Vec::new();
+            if let Some(t) = args.trials {
+                overrides.push(format!("--trials={t}"));
+            }
+            if let Some(s) = args.seed {
+                overrides.push(format!("--seed={s}"));
+            }
+            let agents = cli::board::LocalAgents {
+                file: args.file.clone(),
+                overrides,
+                url: cli::board::board_url(Some(flag))?,
+                run_id: args.run_id.clone().unwrap_or_else(cli::board::fresh_run_id),
+                flags: args.board_flags.clone(),
+            };
+            let server = agents.target()?.display;
+            eprintln!("maces: agents share through {server} (run {})", agents.run_id);
+            Some(agents)
+        }
+    };
     let opts = RunOptions {
         threads: args.threads,
         out: args.out,
@@ -387,14 +479,44 @@ fn run_command(args: RunArgs) -> Result<()> {
             .map_or(MemoryBound::Available, MemoryBound::Bytes),
         shard: args.shard.unwrap_or(Shard::ALL),
     };
-    run(&exp, &opts, args.quiet)
+    match board {
+        None => run(&exp, &opts, args.quiet, Runner::new(&exp)),
+        Some(agents) => {
+            let runner = Runner::new(&exp).trial_runner(agents.clone().trial_runner()?);
+            let done = run(&exp, &opts, args.quiet, runner);
+            agents.clean_up(&exp);
+            done
+        }
+    }
+}
+
+/// Loads an experiment file with the command line's `--trials` and `--seed`.
+fn load_with(file: &Path, trials: Option<u64>, seed: Option<u64>) -> Result<Experiment> {
+    let mut exp = load(file)?;
+    if let Some(t) = trials {
+        exp.set_trials(t).context("--trials")?;
+    }
+    if let Some(s) = seed {
+        exp.seed = s;
+    }
+    Ok(exp)
 }
 
 /// Runs into the results folder with a progress bar, prints the table.
-fn run(exp: &Experiment, opts: &RunOptions, quiet: bool) -> Result<()> {
+fn run<'a>(
+    exp: &'a Experiment,
+    opts: &RunOptions,
+    quiet: bool,
+    runner: Runner<'a>,
+) -> Result<()> {
     let n_threads = thread_count(opts.threads);
+    let shard = if opts.shard == Shard::ALL {
+        String::new()
+    } else {
+        format!(" (shard {} of them)", opts.shard)
+    };
     eprintln!(
-        "maces: {} — {} variant(s), {} trials, {} thread(s), results in {}",
+        "maces: {} — {} variant(s), {} trials{shard}, {} thread(s), results in {}",
         exp.name,
         exp.variants.len(),
         exp.total_trials(),
@@ -403,7 +525,7 @@ fn run(exp: &Experiment, opts: &RunOptions, quiet: bool) -> Result<()> {
     );
     let t = Instant::now();
     let progress = cli::progress::Progress::new(!quiet);
-    let results = run_into_dir(exp, opts, &[&progress])?;
+    let results = run_into_dir_with(runner, exp, opts, &[&progress])?;
     print!(
         "{}",
         maces::report::terminal_table(&maces::report::rows(exp, &results))

@@ -4,6 +4,7 @@
 //! index, config), never on the thread that ran it or the order trials finished in.
 
 mod config;
+mod distributed;
 pub mod memory;
 mod observe;
 pub(crate) mod results;
@@ -21,9 +22,11 @@ pub use observe::{
 };
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
+    TrialRunner,
     EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
     TensorboardOptions, builtin_envs, builtin_learners, run_experiment, run_into_dir,
     run_into_dir_with,
 };
+pub use distributed::{board_metadata, connect_agent_board};
 pub use shard::{MergeSummary, Shard, merge_dirs};
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

@@ -55,6 +55,10 @@ pub struct TrialResult {
     /// Seconds of that spent in sharing stages (requests, answers, inboxes).
     #[serde(default)]
     pub sharing_wall_s: f64,
+    /// Peers this agent stopped waiting for (they died or went silent past the timeout of
+    /// a networked board): when not empty the trial is degraded and not comparable.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lost_agents: Vec<usize>,
 }
 
 impl TrialResult {

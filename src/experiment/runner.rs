@@ -16,7 +16,7 @@ use crate::agent::{
 };
 use crate::env::{DiscreteActions, Env, EnvId, Space, TimeLimit};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
-use crate::sharing::InProcessBoard;
+use crate::sharing::{Board, InProcessBoard};
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -430,6 +430,44 @@ impl<'a> Runner<'a> {
             o.on_event(e).map_err(RunError::Observer)?;
         }
         Ok(())
+    }
+
+    /// Runs agent `agent` of trial `trial` of variant `variant` alone, sharing through
+    /// `board` with the trial's other agents wherever they run (e.g. a
+    /// [`RedisBoard`](crate::sharing::RedisBoard)); observers see its episodes. With every
+    /// agent of the trial run this way, the results equal [`Runner::run`]'s bit for bit.
+    pub fn run_agent<B: Board>(
+        &self,
+        variant: &str,
+        trial: usize,
+        agent: usize,
+        board: &mut B,
+    ) -> Result<TrialResult, RunError> {
+        let v = self
+            .exp
+            .variants
+            .iter()
+            .find(|v| v.name == variant)
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.exp.variants.iter().map(|v| v.name.as_str()).collect();
+                RunError::NoSuchVariant(variant.to_string(), names.join(", "))
+            })?;
+        if trial >= v.trials || agent >= v.agents {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!(
+                    "trial {trial} agent {agent} does not exist: the variant has {} trials of {} agents",
+                    v.trials, v.agents
+                ),
+            });
+        }
+        let setup = TrialSetup {
+            exp_seed: self.exp.seed,
+            envs: &self.envs,
+            learners: &self.learners,
+            observers: &self.observers,
+        };
+        setup.run_agent(v, trial, agent, board)
     }
 
     /// Runs every selected (variant, trial) not among the completed ones, in parallel;

@@ -15,7 +15,7 @@ use crate::env::{Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
 use crate::sharing::{
     Board, InProcessBoard, OccupancyGrid, PeerState, ShareMethod, Sharer, SharingConfig,
-    grid::Pooling, share_round,
+    answer_requests, grid::Pooling, post_request, receive_inbox, share_round,
 };
 use rayon::prelude::*;
 use std::time::Instant;
@@ -149,6 +149,7 @@ impl Member {
             bytes_received: self.peer.bytes_received,
             wall_s: 0.0,
             sharing_wall_s: 0.0,
+            lost_agents: Vec::new(),
         }
     }
 }
@@ -286,9 +287,10 @@ impl TrialSetup<'_> {
             }
             self.episode_events(v, trial, &members)?;
             if sharing {
-                if !v.sharing.completion_lag {
-                    for m in members.iter_mut() {
-                        m.peer.done |= m.finished(v);
+                for m in members.iter_mut() {
+                    m.peer.finished = m.finished(v);
+                    if !v.sharing.completion_lag {
+                        m.peer.done |= m.peer.finished;
                     }
                 }
                 let t = Instant::now();
@@ -307,6 +309,78 @@ impl TrialSetup<'_> {
                 ..m.result(v, self.exp_seed, trial, i)
             })
             .collect())
+    }
+}
+
+impl TrialSetup<'_> {
+    /// Runs agent `agent` of trial `trial` of `v` alone in this process, sharing through
+    /// `board` with peers that run the same method elsewhere; returns its result.
+    ///
+    /// The same rounds as [`TrialSetup::run`], from one agent's side: it plays its episode,
+    /// posts its request, answers the round's requests, takes its inbox; the trial ends on
+    /// the round where every request says `last`. With the same board contents this gives
+    /// the in-process result bit for bit.
+    pub fn run_agent<B: Board>(
+        &self,
+        v: &Variant,
+        trial: usize,
+        agent: usize,
+        board: &mut B,
+    ) -> Result<TrialResult, RunError> {
+        let start = Instant::now();
+        let mut m = self.member(v, trial, agent)?;
+        let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+        let board_err = |e: B::Error| RunError::Board(Box::new(e));
+        let actions = m.env.action_space().n().unwrap_or(1);
+        if let Some(s) = m.learner.sharer() {
+            // Image stacks `[k, h, w]` are made of frames of h·w values.
+            let frame = match *s.row_space(&m.env.observation_space()).shape().as_slice() {
+                [_, h, w] => Some(h * w),
+                _ => None,
+            };
+            board.expect_rows(s.teacher_view().0.ring.dim(), frame, actions);
+        }
+        let mut round = 0u64;
+        let mut sharing_s = 0.0;
+        loop {
+            m.peer.done |= m.finished(v);
+            if m.peer.done && (!sharing || round == 0) {
+                // Alone, or at round 0 where every agent of the variant is equally done.
+                break;
+            }
+            m.play();
+            self.episode_events(v, trial, std::slice::from_ref(&m))?;
+            if !sharing {
+                continue;
+            }
+            m.peer.finished = m.finished(v);
+            if !v.sharing.completion_lag {
+                m.peer.done |= m.peer.finished;
+            }
+            let t = Instant::now();
+            let learner = m.learner.sharer().ok_or_else(|| RunError::Unfit {
+                variant: v.name.clone(),
+                message: "a learner stopped offering its replay buffer for sharing".into(),
+            })?;
+            let sh = &v.sharing;
+            post_request(sh, &m.peer, &*learner, round, board).map_err(board_err)?;
+            let requests = board.requests(round, v.agents).map_err(board_err)?;
+            answer_requests(sh, &mut m.peer, learner, &requests, round, board)
+                .map_err(board_err)?;
+            receive_inbox(sh, &mut m.peer, learner, round, v.agents, board).map_err(board_err)?;
+            board.end_round(round).map_err(board_err)?;
+            sharing_s += t.elapsed().as_secs_f64();
+            round += 1;
+            if requests.iter().all(|r| r.last) {
+                break;
+            }
+        }
+        Ok(TrialResult {
+            wall_s: start.elapsed().as_secs_f64(),
+            sharing_wall_s: sharing_s,
+            lost_agents: board.lost().into_iter().map(usize::from).collect(),
+            ..m.result(v, self.exp_seed, trial, agent)
+        })
     }
 }
 

@@ -12,6 +12,11 @@ pub struct Request {
     pub round: u64,
     /// Whether the requester still takes data (false: finished; answers are discarded).
     pub open: bool,
+    /// Whether the requester plays no more episodes after this round (finished, or
+    /// reaching its goal or episode cap now): when every request of a round says so, the
+    /// trial ends. Lets agents in separate processes stop on the same round.
+    #[serde(default)]
+    pub last: bool,
     /// Focused requests: the requester's explored cells (count > ζ), sorted. The mask is
     /// every other cell. `None` for naive requests (anything will do).
     pub explored: Option<Vec<u64>>,
@@ -77,7 +82,7 @@ impl SharedBatch {
 /// use maces::sharing::{Board, InProcessBoard, Request, SharedBatch};
 /// let mut board = InProcessBoard::default();
 /// for agent in 0..2 {
-///     board.post(Request { agent, round: 0, open: true, explored: None }).unwrap();
+///     board.post(Request { agent, round: 0, open: true, last: false, explored: None }).unwrap();
 /// }
 /// assert_eq!(board.requests(0, 2).unwrap().len(), 2);
 /// board.deliver(SharedBatch { from: 0, to: 1, round: 0, ..Default::default() }).unwrap();
@@ -107,6 +112,14 @@ pub trait Board: Send {
     ) -> Result<Vec<SharedBatch>, Self::Error>;
     /// Forgets what is left of `round` (its requests and answer marks).
     fn end_round(&mut self, round: u64) -> Result<(), Self::Error>;
+    /// Agents this board stopped waiting for (a networked board's dead peers); sorted.
+    fn lost(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    /// Received batches must have state rows of width `dim` and actions below `actions`; a
+    /// networked board rejects others, and may send rows made of image frames of `frame`
+    /// values as u8 frames (an in-process board needs neither).
+    fn expect_rows(&mut self, _dim: usize, _frame: Option<usize>, _actions: usize) {}
 }
 
 /// A board in the memory of one process, for agents that run their halves in order.
@@ -240,6 +253,7 @@ mod tests {
             agent: 1,
             round: 3,
             open: true,
+            last: false,
             explored: Some(vec![4, 9]),
         };
         let back: Request = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();

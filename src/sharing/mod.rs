@@ -10,8 +10,11 @@ mod config;
 pub mod grid;
 pub mod methods;
 mod round;
+pub mod redis_board;
+pub mod wire;
 
 pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
+pub use redis_board::{BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target};
 pub use config::{ReceivedPriority, SharingConfig};
 pub use grid::OccupancyGrid;
 pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};

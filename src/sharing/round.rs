@@ -44,6 +44,8 @@ pub struct PeerState {
     pub share_rng: Rng,
     /// Finished: takes no more data (and teaches only with `finished_teach`).
     pub done: bool,
+    /// Reached its goal or episode cap (it will be `done` from the next round on).
+    pub finished: bool,
     /// Experiences sent.
     pub sent: u64,
     /// Experiences received and stored.
@@ -61,6 +63,7 @@ impl PeerState {
             id,
             share_rng: Rng::new(share_seed),
             done: false,
+            finished: false,
             sent: 0,
             received: 0,
             bytes_sent: 0,
@@ -86,6 +89,7 @@ pub fn post_request<B: Board + ?Sized>(
         agent: me.id,
         round,
         open: !me.done,
+        last: me.done || me.finished,
         explored,
     })
 }
