@@ -444,7 +444,9 @@ fn run_command(args: RunArgs) -> Result<()> {
         None => None,
         Some(flag) => {
             if args.tensorboard.is_some() {
-                anyhow::bail!("--tensorboard is not available with --board (the agents run in other processes)");
+                anyhow::bail!(
+                    "--tensorboard is not available with --board (the agents run in other processes)"
+                );
             }
             let mut overrides = Vec::new();
             if let Some(t) = args.trials {
@@ -461,7 +463,10 @@ fn run_command(args: RunArgs) -> Result<()> {
                 flags: args.board_flags.clone(),
             };
             let server = agents.target()?.display;
-            eprintln!("maces: agents share through {server} (run {})", agents.run_id);
+            eprintln!(
+                "maces: agents share through {server} (run {})",
+                agents.run_id
+            );
             Some(agents)
         }
     };
@@ -503,12 +508,7 @@ fn load_with(file: &Path, trials: Option<u64>, seed: Option<u64>) -> Result<Expe
 }
 
 /// Runs into the results folder with a progress bar, prints the table.
-fn run<'a>(
-    exp: &'a Experiment,
-    opts: &RunOptions,
-    quiet: bool,
-    runner: Runner<'a>,
-) -> Result<()> {
+fn run<'a>(exp: &'a Experiment, opts: &RunOptions, quiet: bool, runner: Runner<'a>) -> Result<()> {
     let n_threads = thread_count(opts.threads);
     let shard = if opts.shard == Shard::ALL {
         String::new()

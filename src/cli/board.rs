@@ -108,8 +108,9 @@ pub fn agent(job: AgentJob<'_>) -> Result<()> {
     )
     .with_context(|| format!("{tag}: cannot join the board at {server}"))?;
     let warn_tag = tag.clone();
-    let mut board =
-        board.on_warning(Box::new(move |m| eprintln!("maces {warn_tag}: warning: {m}")));
+    let mut board = board.on_warning(Box::new(move |m| {
+        eprintln!("maces {warn_tag}: warning: {m}")
+    }));
     eprintln!("maces {tag}: joined {server} (run {})", job.run_id);
     let r = Runner::new(job.exp)
         .run_agent(&job.variant, job.trial, job.agent, &mut board)
@@ -173,9 +174,8 @@ impl LocalAgents {
         let exe = std::env::current_exe().context("cannot find the maces executable")?;
         let me = Arc::new(self);
         Ok(Arc::new(move |v: &Variant, t: usize| {
-            me.run_trial(&exe, v, t).map_err(|e| {
-                RunError::Board(Box::new(std::io::Error::other(format!("{e:#}"))))
-            })
+            me.run_trial(&exe, v, t)
+                .map_err(|e| RunError::Board(Box::new(std::io::Error::other(format!("{e:#}")))))
         }))
     }
 
@@ -205,12 +205,18 @@ impl LocalAgents {
                 .wait_with_output()
                 .with_context(|| format!("agent {i} of trial {t}"))?;
             let stderr = String::from_utf8_lossy(&out.stderr);
-            for l in stderr.lines().filter(|l| l.contains("warning") || l.contains("error")) {
+            for l in stderr
+                .lines()
+                .filter(|l| l.contains("warning") || l.contains("error"))
+            {
                 eprintln!("{l}");
             }
             let stdout = String::from_utf8_lossy(&out.stdout);
             let line = stdout.lines().rev().find(|l| !l.trim().is_empty());
-            match (out.status.success(), line.map(serde_json::from_str::<TrialResult>)) {
+            match (
+                out.status.success(),
+                line.map(serde_json::from_str::<TrialResult>),
+            ) {
                 (true, Some(Ok(r))) => results.push(r),
                 _ => failed.push(format!(
                     "agent {i} ({}): {}",

@@ -22,7 +22,10 @@ pub fn board_metadata(exp: &Experiment) -> Vec<(String, String)> {
             "maces_version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
         ),
-        ("config_hash".to_string(), format!("{:016x}", fnv1a(json.as_bytes()))),
+        (
+            "config_hash".to_string(),
+            format!("{:016x}", fnv1a(json.as_bytes())),
+        ),
     ];
     for v in &exp.variants {
         m.push((format!("{}.agents", v.name), v.agents.to_string()));

@@ -17,16 +17,15 @@ pub use config::{
     AgentConfig, Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN,
     MAX_TRIALS, ThesisRow, Variant, valid_name,
 };
+pub use distributed::{board_metadata, connect_agent_board};
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    TrialRunner,
     EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
-    TensorboardOptions, builtin_envs, builtin_learners, run_experiment, run_into_dir,
+    TensorboardOptions, TrialRunner, builtin_envs, builtin_learners, run_experiment, run_into_dir,
     run_into_dir_with,
 };
-pub use distributed::{board_metadata, connect_agent_board};
 pub use shard::{MergeSummary, Shard, merge_dirs};
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

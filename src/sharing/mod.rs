@@ -9,13 +9,15 @@ pub mod board;
 mod config;
 pub mod grid;
 pub mod methods;
-mod round;
 pub mod redis_board;
+mod round;
 pub mod wire;
 
 pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
-pub use redis_board::{BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target};
 pub use config::{ReceivedPriority, SharingConfig};
 pub use grid::OccupancyGrid;
 pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
+pub use redis_board::{
+    BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target,
+};
 pub use round::{PeerState, Sharer, answer_requests, post_request, receive_inbox, share_round};

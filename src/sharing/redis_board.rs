@@ -95,7 +95,9 @@ pub enum RedisBoardError {
         server: String,
     },
     /// The ACL user may not run a command or touch a key.
-    #[error("{server}: the Redis user is not allowed to {what} (check its ACL: it needs the key prefix {prefix}*)")]
+    #[error(
+        "{server}: the Redis user is not allowed to {what} (check its ACL: it needs the key prefix {prefix}*)"
+    )]
     NoPermission {
         /// The server.
         server: String,
@@ -199,7 +201,10 @@ pub fn redis_target(url: &str, insecure: bool) -> Result<RedisTarget, RedisBoard
         redis::ConnectionAddr::Unix(p) => (p.display().to_string(), 0, false),
         other => (format!("{other:?}"), 0, false),
     };
-    let user = settings.username().map(|u| format!("{u}@")).unwrap_or_default();
+    let user = settings
+        .username()
+        .map(|u| format!("{u}@"))
+        .unwrap_or_default();
     let scheme = if tls { "rediss" } else { "redis" };
     let display = if port == 0 {
         format!("{scheme}+unix://{user}{host}")
@@ -492,8 +497,7 @@ impl std::fmt::Debug for RedisBoard {
 fn key_part(what: &str, s: &str) -> Result<(), RedisBoardError> {
     let ok = !s.is_empty()
         && s.len() <= 128
-        && s
-            .chars()
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
     if ok {
         Ok(())
@@ -532,12 +536,10 @@ impl RedisBoard {
         let trial_prefix = format!("{prefix}{}:t{}:", addr.variant, addr.trial);
         let mut link = Link::new(target.clone(), opts.reconnect_for, prefix.clone());
         let meta_key = format!("{prefix}meta");
-        let fields: Vec<(String, String)> = std::iter::once((
-            "wire_version".to_string(),
-            wire::WIRE_VERSION.to_string(),
-        ))
-        .chain(meta.iter().cloned())
-        .collect();
+        let fields: Vec<(String, String)> =
+            std::iter::once(("wire_version".to_string(), wire::WIRE_VERSION.to_string()))
+                .chain(meta.iter().cloned())
+                .collect();
         let ttl_s = opts.key_ttl.as_secs().max(1);
         let theirs: Vec<Option<String>> = link.run("write the run's metadata", |c| {
             let mut p = redis::pipe();
@@ -636,19 +638,13 @@ impl RedisBoard {
         let id = entry_id(round);
         let ttl_s = self.opts.key_ttl.as_secs().max(1);
         let added: Result<(), RedisBoardError> = self.link.run("write an entry", |c| {
-            let r: Result<Value, RedisError> = redis::cmd("XADD")
+            let _: Value = redis::cmd("XADD")
                 .arg(key)
                 .arg(&id)
                 .arg("d")
                 .arg(bytes)
-                .query(c);
-            match r {
-                Err(e) if e.code() == Some("ERR") && e.to_string().contains("equal or smaller") => {
-                    Err(e)
-                }
-                Err(e) => Err(e),
-                Ok(_) => redis::cmd("EXPIRE").arg(key).arg(ttl_s).query(c),
-            }
+                .query(c)?;
+            redis::cmd("EXPIRE").arg(key).arg(ttl_s).query(c)
         });
         match added {
             Ok(()) => {}
@@ -696,7 +692,12 @@ impl RedisBoard {
         Ok(())
     }
 
-    fn write_logged(&mut self, key: String, round: u64, bytes: Vec<u8>) -> Result<(), RedisBoardError> {
+    fn write_logged(
+        &mut self,
+        key: String,
+        round: u64,
+        bytes: Vec<u8>,
+    ) -> Result<(), RedisBoardError> {
         self.write(&key, round, &bytes)?;
         self.pending.push((key, round, bytes));
         Ok(())
@@ -946,7 +947,11 @@ impl Board for RedisBoard {
         // taking their inboxes): trim this agent's streams to the last two rounds.
         let me = self.addr.agent;
         let mut keys = vec![self.req_key(me)];
-        keys.extend((0..self.addr.agents as u8).filter(|j| *j != me).map(|j| self.ans_key(me, j)));
+        keys.extend(
+            (0..self.addr.agents as u8)
+                .filter(|j| *j != me)
+                .map(|j| self.ans_key(me, j)),
+        );
         let min = format!("{round}-0");
         self.link.run("trim old rounds", |c| {
             let mut p = redis::pipe();

@@ -150,7 +150,9 @@ impl<'a> Reader<'a> {
                 return Ok(x);
             }
         }
-        Err(WireError::Invalid(format!("{what}: varint longer than 64 bits")))
+        Err(WireError::Invalid(format!(
+            "{what}: varint longer than 64 bits"
+        )))
     }
     /// A count that needs at least `min_bytes` bytes per item still to come.
     fn count(&mut self, min_bytes: usize, what: &'static str) -> Result<usize, WireError> {
@@ -243,7 +245,7 @@ fn quantizes(xs: &[f32]) -> bool {
 /// `len`), states whose values are all u8/255 travel as deduplicated u8 frames.
 pub fn encode_batch(b: &SharedBatch, frame: Option<usize>) -> Vec<u8> {
     let n = b.len();
-    let frame = frame.filter(|&f| f > 0 && b.dim % f == 0 && n > 0);
+    let frame = frame.filter(|&f| f > 0 && b.dim.is_multiple_of(f) && n > 0);
     let frames = frame.filter(|_| quantizes(&b.s) && quantizes(&b.s2));
     let has_priority = !b.priority.is_empty();
     let mut w = Writer::new(KIND_BATCH, b.payload_bytes() as usize + 32);
@@ -252,18 +254,15 @@ pub fn encode_batch(b: &SharedBatch, frame: Option<usize>) -> Vec<u8> {
     w.u64(b.round);
     w.u32(b.dim as u32);
     w.u32(n as u32);
-    w.u8(
-        if has_priority { FLAG_PRIORITY } else { 0 }
-            | if frames.is_some() { FLAG_FRAMES } else { 0 },
-    );
+    w.u8(if has_priority { FLAG_PRIORITY } else { 0 }
+        | if frames.is_some() { FLAG_FRAMES } else { 0 });
     match frames {
         Some(f) => {
-            let pixels: Vec<u8> = b
-                .s
-                .iter()
-                .chain(&b.s2)
-                .map(|&v| (v * 255.0).round() as u8)
-                .collect();
+            let pixels: Vec<u8> =
+                b.s.iter()
+                    .chain(&b.s2)
+                    .map(|&v| (v * 255.0).round() as u8)
+                    .collect();
             let mut index: HashMap<&[u8], u32> = HashMap::new();
             let mut order: Vec<&[u8]> = Vec::new();
             let mut ids = Vec::with_capacity(pixels.len() / f);
@@ -320,7 +319,7 @@ pub fn decode_batch(bytes: &[u8]) -> Result<SharedBatch, WireError> {
         .ok_or_else(|| WireError::Invalid(format!("{n} × {dim} values")))?;
     let (s, s2) = if flags & FLAG_FRAMES != 0 {
         let f = rd.u32("frame length")? as usize;
-        if f == 0 || dim % f != 0 {
+        if f == 0 || !dim.is_multiple_of(f) {
             return Err(WireError::Invalid(format!(
                 "frame length {f} for width {dim}"
             )));
@@ -447,10 +446,7 @@ mod tests {
             dim: 4,
             ..Default::default()
         };
-        assert_eq!(
-            decode_batch(&encode_batch(&empty, Some(2))).unwrap(),
-            empty
-        );
+        assert_eq!(decode_batch(&encode_batch(&empty, Some(2))).unwrap(), empty);
     }
 
     #[test]

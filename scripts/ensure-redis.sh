@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Installs Debian's redis-server when it is missing (the Redis board tests start their own).
+set -euo pipefail
+if command -v redis-server >/dev/null 2>&1; then
+  exit 0
+fi
+if [ "$(id -u)" -ne 0 ]; then
+  echo "redis-server is missing and installing it needs root: apt-get install -y redis-server" >&2
+  exit 1
+fi
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq
+apt-get install -y -qq redis-server >/dev/null
+# The package starts a system server on 6379; the tests do not need it.
+(service redis-server stop || systemctl stop redis-server) >/dev/null 2>&1 || true
+command -v redis-server >/dev/null

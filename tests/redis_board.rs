@@ -1,0 +1,473 @@
+//! Agents of a trial as separate processes sharing through a real `redis-server` (started
+//! by each test on a free loopback port, with an append-only file in a temp folder):
+//! results equal the in-process run bit for bit, survive a server restart, degrade (not
+//! hang) when an agent dies, and refuse wrong passwords, unsafe URLs, foreign configs
+//! and corrupt entries.
+//!
+//! Without `redis-server` these tests skip with a message, except under `CI=true`
+//! (`scripts/ensure-redis.sh` installs it).
+
+use maces::experiment::{Experiment, Runner, TrialResult};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A 2-agent and a 4-agent Focused ES variant and a 1-agent baseline on CartPole.
+const CFG: &str = r#"
+name = "dist"
+seed = 3
+trials = 2
+[goal]
+window = 5
+bound = 60.0
+max_episodes = 60
+[env]
+id = "CartPole-v0"
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[[variants]]
+name = "focused2"
+agents = 2
+sharing.method = "focused"
+[[variants]]
+name = "focused4"
+agents = 4
+sharing.method = "focused"
+sharing.tilings = 5
+[[variants]]
+name = "dqn"
+"#;
+
+/// One trial of three agents long enough (seconds) to be disturbed mid-way.
+const LONG: &str = r#"
+name = "long"
+seed = 8
+trials = 1
+[goal]
+window = 5
+bound = 1000.0
+max_episodes = 300
+[env]
+id = "CartPole-v0"
+[agent]
+hidden = [64, 64]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[[variants]]
+name = "focused"
+agents = 3
+sharing.method = "focused"
+"#;
+
+/// One stream entry as XRANGE returns it: id, then field-value pairs.
+type StreamEntry = (String, Vec<(String, Vec<u8>)>);
+
+fn have_redis() -> bool {
+    let found = Command::new("redis-server")
+        .arg("--version")
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !found {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but redis-server is missing: run scripts/ensure-redis.sh"
+        );
+        eprintln!("skipping: redis-server not found (scripts/ensure-redis.sh installs it)");
+    }
+    found
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("maces-redis-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+/// A redis-server of this test, stopped by its PID when dropped.
+struct Server {
+    child: Option<Child>,
+    port: u16,
+    dir: PathBuf,
+    password: Option<String>,
+}
+
+impl Server {
+    fn start(dir: &Path, password: Option<&str>) -> Server {
+        let port = TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("free port")
+            .port();
+        let mut s = Server {
+            child: None,
+            port,
+            dir: dir.to_path_buf(),
+            password: password.map(String::from),
+        };
+        s.launch();
+        s
+    }
+
+    fn launch(&mut self) {
+        let mut c = Command::new("redis-server");
+        c.args(["--bind", "127.0.0.1", "--port"])
+            .arg(self.port.to_string())
+            .arg("--dir")
+            .arg(&self.dir)
+            .args([
+                "--appendonly",
+                "yes",
+                "--appendfsync",
+                "always",
+                "--save",
+                "",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        if let Some(p) = &self.password {
+            c.args(["--requirepass", p]);
+        }
+        self.child = Some(c.spawn().expect("start redis-server"));
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < deadline {
+            if let Ok(mut con) = redis::Client::open(self.url())
+                .and_then(|c| c.get_connection_with_timeout(Duration::from_millis(200)))
+                && redis::cmd("PING").query::<String>(&mut con).is_ok()
+            {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("redis-server did not come up on port {}", self.port);
+    }
+
+    fn url(&self) -> String {
+        match &self.password {
+            Some(p) => format!("redis://:{p}@127.0.0.1:{}/", self.port),
+            None => format!("redis://127.0.0.1:{}/", self.port),
+        }
+    }
+
+    fn con(&self) -> redis::Connection {
+        redis::Client::open(self.url())
+            .and_then(|c| c.get_connection())
+            .expect("test connection")
+    }
+
+    fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+fn maces() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_maces"))
+}
+
+fn agent(cfg: &Path, url: &str, run: &str, variant: &str, trial: usize, i: usize) -> Command {
+    let mut c = maces();
+    c.arg("agent")
+        .arg(cfg)
+        .args(["--run-id", run, "--variant", variant])
+        .arg(format!("--trial={trial}"))
+        .arg(format!("--agent={i}"))
+        .env("MACES_REDIS_URL", url)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn result_of(o: &Output) -> TrialResult {
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "agent failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(out.lines().last().expect("a result line")).expect("result line")
+}
+
+fn in_process(text: &str, variant: &str) -> Vec<TrialResult> {
+    let exp = Experiment::parse(text).expect("config");
+    Runner::new(&exp)
+        .threads(1)
+        .variants(&[variant.to_string()])
+        .run()
+        .expect("in-process run")
+        .iter()
+        .map(TrialResult::without_timing)
+        .collect()
+}
+
+fn read_lines(path: &Path) -> Vec<TrialResult> {
+    let mut rs: Vec<TrialResult> = std::fs::read_to_string(path)
+        .expect("results file")
+        .lines()
+        .map(|l| serde_json::from_str::<TrialResult>(l).expect("line"))
+        .map(|r| r.without_timing())
+        .collect();
+    rs.sort_by_key(|r| (r.trial, r.agent));
+    rs
+}
+
+#[test]
+fn two_and_four_agent_trials_over_redis_equal_the_in_process_run() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("equal");
+    let srv = Server::start(&d, None);
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let out = d.join("res");
+    let o = maces()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quiet", "--threads", "2", "--board"])
+        .arg(srv.url())
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for v in ["focused2", "focused4", "dqn"] {
+        let got = read_lines(&out.join("dist").join(format!("{v}.jsonl")));
+        let want = in_process(CFG, v);
+        assert_eq!(got.len(), want.len());
+        assert_eq!(got, want, "variant {v}: the Redis run differs");
+        if v != "dqn" {
+            assert!(got.iter().all(|r| r.experiences_received > 0));
+        }
+    }
+    // The run removed its keys.
+    let keys: Vec<String> = redis::cmd("KEYS")
+        .arg("maces:*")
+        .query(&mut srv.con())
+        .unwrap();
+    assert!(keys.is_empty(), "left behind: {keys:?}");
+}
+
+#[test]
+fn a_server_restart_mid_trial_changes_nothing() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("restart");
+    let mut srv = Server::start(&d, None);
+    let cfg = d.join("long.toml");
+    std::fs::write(&cfg, LONG).unwrap();
+    let url = srv.url();
+    let kids: Vec<Child> = (0..3)
+        .map(|i| agent(&cfg, &url, "r1", "focused", 0, i).spawn().unwrap())
+        .collect();
+    // Wait until the trial is well under way (round 20's requests are on the board).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let top: Vec<StreamEntry> = redis::cmd("XREVRANGE")
+            .arg("maces:long:r1:focused:t0:req:0")
+            .arg("+")
+            .arg("-")
+            .arg("COUNT")
+            .arg(1)
+            .query(&mut srv.con())
+            .unwrap_or_default();
+        let round = top
+            .first()
+            .and_then(|(id, _)| id.split('-').next()?.parse::<u64>().ok())
+            .unwrap_or(0);
+        if round >= 20 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the trial did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    srv.kill();
+    std::thread::sleep(Duration::from_millis(1500));
+    srv.launch();
+    let mut results = Vec::new();
+    let mut reconnected = 0;
+    for k in kids {
+        let o = k.wait_with_output().unwrap();
+        reconnected += usize::from(String::from_utf8_lossy(&o.stderr).contains("reconnected to"));
+        results.push(result_of(&o).without_timing());
+    }
+    assert!(reconnected > 0, "no agent noticed the restart");
+    let want = in_process(LONG, "focused");
+    assert_eq!(
+        results, want,
+        "the restarted run differs from the undisturbed one"
+    );
+    assert!(results.iter().all(|r| r.lost_agents.is_empty()));
+}
+
+#[test]
+fn a_dead_agent_degrades_the_trial_without_hanging() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("dead");
+    let srv = Server::start(&d, None);
+    let cfg = d.join("long.toml");
+    std::fs::write(&cfg, LONG).unwrap();
+    let url = srv.url();
+    let start = Instant::now();
+    let mut kids: Vec<Child> = (0..3)
+        .map(|i| {
+            agent(&cfg, &url, "d1", "focused", 0, i)
+                .arg("--peer-timeout=2")
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(800));
+    let mut victim = kids.pop().unwrap();
+    victim.kill().unwrap();
+    let _ = victim.wait();
+    for k in kids {
+        let o = k.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        let r = result_of(&o);
+        assert_eq!(r.lost_agents, vec![2], "{err}");
+        assert!(err.contains("giving up on agent 2"), "{err}");
+        assert_eq!(r.episodes, 300, "the survivors finished their trial");
+    }
+    assert!(
+        start.elapsed() < Duration::from_secs(60),
+        "took {:?}",
+        start.elapsed()
+    );
+}
+
+#[test]
+fn wrong_password_unsafe_urls_and_foreign_configs_are_clear_errors() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("refuse");
+    let srv = Server::start(&d, Some("s3cret-pw"));
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let bad = format!("redis://:wrong-pw-123@127.0.0.1:{}/", srv.port);
+    let o = agent(&cfg, &bad, "p1", "focused2", 0, 0).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("wrong user or password"), "{err}");
+    assert!(
+        !err.contains("wrong-pw-123"),
+        "the password was echoed: {err}"
+    );
+
+    // A plain, password-less server on another machine is refused before connecting.
+    let o = agent(&cfg, "redis://10.255.255.1:6379/", "p1", "focused2", 0, 0)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--insecure"), "{err}");
+    let o = agent(&cfg, "http://127.0.0.1:1/", "p1", "focused2", 0, 0)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("redis://"), "{err}");
+
+    // Agent 0 joins with seed 3; agent 1 with seed 4 is refused: the configs differ.
+    let mut first = agent(&cfg, &srv.url(), "p2", "focused2", 0, 0)
+        .arg("--join-timeout=3")
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let o = agent(&cfg, &srv.url(), "p2", "focused2", 0, 1)
+        .arg("--seed=4")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("config_hash"), "{err}");
+    // The first agent gives its missing peer up after the join timeout and finishes.
+    let o = first.wait().unwrap();
+    assert!(o.success());
+    let _ = first.kill();
+}
+
+#[test]
+fn a_corrupt_entry_is_rejected_and_logged_not_fatal() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("corrupt");
+    let srv = Server::start(&d, None);
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let url = srv.url();
+    // Garbage where agent 1's round-0 request goes, and a well-checksummed batch with a
+    // lying size header where its round-0 answer to agent 0 goes.
+    let mut con = srv.con();
+    let _: String = redis::cmd("XADD")
+        .arg("maces:dist:c1:focused2:t0:req:1")
+        .arg("1-0")
+        .arg("d")
+        .arg(&b"MACE\x01\x01garbage-garbage"[..])
+        .query(&mut con)
+        .unwrap();
+    let mut lying = b"MACE\x01\x02\x01\x00".to_vec();
+    lying.extend_from_slice(&1u64.to_le_bytes());
+    lying.extend_from_slice(&4u32.to_le_bytes());
+    lying.extend_from_slice(&u32::MAX.to_le_bytes());
+    lying.push(0);
+    let crc = crc32fast::hash(&lying);
+    lying.extend_from_slice(&crc.to_le_bytes());
+    let _: String = redis::cmd("XADD")
+        .arg("maces:dist:c1:focused2:t0:ans:1:0")
+        .arg("1-0")
+        .arg("d")
+        .arg(&lying[..])
+        .query(&mut con)
+        .unwrap();
+    let kids: Vec<Child> = (0..2)
+        .map(|i| agent(&cfg, &url, "c1", "focused2", 0, i).spawn().unwrap())
+        .collect();
+    let outs: Vec<Output> = kids
+        .into_iter()
+        .map(|k| k.wait_with_output().unwrap())
+        .collect();
+    let err0 = String::from_utf8_lossy(&outs[0].stderr);
+    assert!(
+        err0.contains("rejected agent 1's request of round 0"),
+        "{err0}"
+    );
+    assert!(
+        err0.contains("rejected agent 1's batch of round 0"),
+        "{err0}"
+    );
+    assert!(err0.contains("2 rejected"), "{err0}");
+    let err1 = String::from_utf8_lossy(&outs[1].stderr);
+    assert!(
+        err1.contains("differs from what this agent wrote"),
+        "{err1}"
+    );
+    for o in &outs {
+        let r = result_of(o);
+        assert!(r.lost_agents.is_empty() && r.episodes > 0);
+        assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+    }
+}
