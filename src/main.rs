@@ -11,6 +11,7 @@ use std::time::Instant;
 
 mod cli {
     pub mod bench;
+    pub mod bench_redis;
     pub mod board;
     pub mod progress;
     pub mod render;
@@ -102,6 +103,8 @@ enum BenchPart {
     Ddpg,
     /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
     DdpgSmall,
+    /// A Focused ES round and whole trials between two agents over a local redis-server.
+    Redis,
 }
 
 /// Arguments of `maces run`.
@@ -619,6 +622,24 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 }
             }
         }
+        BenchPart::Redis => match cli::bench_redis::bench_redis(20, if quick { 1 } else { 8 }) {
+            Ok(r) => println!(
+                "Focused ES round over loopback Redis: {:.0} µs (in process {:.0} µs); \
+                 {:.0} bytes on the wire per round for {:.0} payload bytes ({:.3}×); \
+                 2-agent CartPole trials {:.2} s over Redis vs {:.2} s in process ({:.2}×), \
+                 results identical: {}",
+                r.round_us,
+                r.inprocess_round_us,
+                r.wire_bytes_per_round,
+                r.payload_bytes_per_round,
+                r.wire_bytes_per_round / r.payload_bytes_per_round,
+                r.trial_wall_s,
+                r.inprocess_trial_wall_s,
+                r.trial_wall_s / r.inprocess_trial_wall_s,
+                r.identical
+            ),
+            Err(e) => println!("Redis bench not run: {e}"),
+        },
         BenchPart::Ddpg | BenchPart::DdpgSmall => {
             let small = part == BenchPart::DdpgSmall;
             let ours = bench::bench_ddpg(small, 100 * scale, 5);

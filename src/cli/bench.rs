@@ -67,6 +67,14 @@ pub struct BenchReport {
     pub agents64_sharing_share: f64,
     /// One thread's wall time over two threads' on the same trial.
     pub agents64_two_thread_speedup: f64,
+    /// Median µs of a two-agent Focused ES round over loopback Redis (None: no redis-server).
+    pub redis_round_us: Option<f64>,
+    /// Bytes on the wire per round over Redis divided by the in-process payload bytes.
+    pub redis_wire_ratio: Option<f64>,
+    /// Wall time of two-agent CartPole Focused ES trials over Redis / in process.
+    pub redis_trial_wall_ratio: Option<f64>,
+    /// Every Redis figure, or why they were not measured.
+    pub redis: Result<super::bench_redis::RedisFigures, String>,
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
@@ -199,7 +207,7 @@ pub fn bench_peer_sb3_ddpg(steps: u64, small: bool) -> Result<f64, String> {
 const FOCUSED: &str = r#"
 name = "bench"
 seed = 1
-trials = 4
+trials = 8
 agents = 2
 [env]
 id = "CartPole-v0"
@@ -222,6 +230,45 @@ kappa = 128
 zeta = 10
 "#;
 
+/// Agent `i` of the bench's Focused ES variant with its grid, its buffer filled by
+/// learning (`fill`) or empty, and its sharing state.
+pub(crate) fn focused_peer(
+    v: &maces::experiment::Variant,
+    i: usize,
+    fill: bool,
+) -> (maces::sharing::PeerState, DqnAgent) {
+    use maces::agent::play_episode;
+    use maces::experiment::{agent_seeds, sharing_grid};
+    use maces::sharing::Sharer;
+    let Some(dqn) = v.dqn() else {
+        unreachable!("the embedded bench config is a DQN one");
+    };
+    let seeds = agent_seeds(1, v, 0, i);
+    let mut env = TimeLimit::new(CartPole::new(seeds.environment), 200);
+    let space = env.observation_space();
+    let (Ok(mut a), Ok(grid)) = (
+        DqnAgent::new(dqn.clone(), &space, &env.action_space(), seeds),
+        sharing_grid(&v.sharing, &space, 2),
+    ) else {
+        unreachable!("the embedded bench config fits CartPole");
+    };
+    a.set_id(i as u8);
+    a.keep_grid(grid);
+    let mut seed = Some(seeds.environment);
+    while fill && a.replay().len() < dqn.buffer_size {
+        play_episode(&mut env, &mut a, seed.take(), None);
+    }
+    (maces::sharing::PeerState::new(i as u8, 100 + i as u64), a)
+}
+
+/// The bench's two-agent Focused ES experiment (CartPole-v0, κ = 128, ζ = 10).
+pub(crate) fn focused_experiment() -> maces::experiment::Experiment {
+    match maces::experiment::Experiment::parse(FOCUSED) {
+        Ok(e) => e,
+        Err(e) => unreachable!("the embedded bench config is valid: {e}"),
+    }
+}
+
 fn focused_variant() -> maces::experiment::Variant {
     match maces::experiment::Experiment::parse(FOCUSED) {
         Ok(e) => e.variants[0].clone(),
@@ -234,31 +281,9 @@ fn focused_variant() -> maces::experiment::Variant {
 /// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
 /// so every experience of the first is a candidate (the worst case for a teacher).
 pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
-    use maces::agent::{Learner, play_episode};
-    use maces::experiment::{agent_seeds, sharing_grid};
     use maces::sharing::{PeerState, Sharer, share_round};
     let v = focused_variant();
-    let Some(dqn) = v.dqn() else {
-        unreachable!("the embedded bench config is a DQN one");
-    };
-    let make = |i: usize, fill: bool| {
-        let seeds = agent_seeds(1, &v, 0, i);
-        let mut env = TimeLimit::new(CartPole::new(seeds.environment), 200);
-        let space = env.observation_space();
-        let (Ok(mut a), Ok(grid)) = (
-            DqnAgent::new(dqn.clone(), &space, &env.action_space(), seeds),
-            sharing_grid(&v.sharing, &space, 2),
-        ) else {
-            unreachable!("the embedded bench config fits CartPole");
-        };
-        a.set_id(i as u8);
-        a.keep_grid(grid);
-        let mut seed = Some(seeds.environment);
-        while fill && a.replay().len() < dqn.buffer_size {
-            play_episode(&mut env, &mut a, seed.take(), None);
-        }
-        (PeerState::new(i as u8, 100 + i as u64), a)
-    };
+    let make = |i: usize, fill: bool| focused_peer(&v, i, fill);
     let mut peers: Vec<(PeerState, DqnAgent)> =
         (0..2).map(|i| make(i, !(cold && i == 1))).collect();
     let mut board = maces::sharing::InProcessBoard::default();
@@ -587,6 +612,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let focused_round_us = bench_focused_round(20, false);
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
+    let redis = super::bench_redis::bench_redis(20, if quick { 1 } else { 8 });
     let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
     let tabular_steps_per_s = bench_tabular(if quick { 200_000 } else { 5_000_000 }, 5);
     let peer_tabular_steps_per_s = peer
@@ -637,6 +663,16 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         agents64_us_per_agent_step,
         agents64_sharing_share,
         agents64_two_thread_speedup: wall1 / wall2,
+        redis_round_us: redis.as_ref().ok().map(|r| r.round_us),
+        redis_wire_ratio: redis
+            .as_ref()
+            .ok()
+            .map(|r| r.wire_bytes_per_round / r.payload_bytes_per_round),
+        redis_trial_wall_ratio: redis
+            .as_ref()
+            .ok()
+            .map(|r| r.trial_wall_s / r.inprocess_trial_wall_s),
+        redis,
     }
 }
 
@@ -706,7 +742,33 @@ impl BenchReport {
             100.0 * self.agents64_sharing_share,
             self.agents64_two_thread_speedup
         ));
+        s.push_str(&self.redis_rows());
         s
+    }
+
+    /// The Redis board's round, bytes and trial figures.
+    fn redis_rows(&self) -> String {
+        match &self.redis {
+            Err(e) => format!(
+                "{:<44} {:>16}   {e}\n",
+                "Focused ES round over Redis", "not run"
+            ),
+            Ok(r) => format!(
+                "{:<44} {:>16.0}   goal ≤ 2000; in process {:.0}\n\
+                 {:<44} {:>16.3}   goal ≤ 1.2 ({:.0} of {:.0} B per round)\n\
+                 {:<44} {:>16.2}   goal ≤ 1.5; identical results: {}\n",
+                "Focused ES round over loopback Redis, µs",
+                r.round_us,
+                r.inprocess_round_us,
+                "  bytes on the wire / in-process payload",
+                r.wire_bytes_per_round / r.payload_bytes_per_round,
+                r.wire_bytes_per_round,
+                r.payload_bytes_per_round,
+                "2-agent trial wall, Redis / in process",
+                r.trial_wall_s / r.inprocess_trial_wall_s,
+                r.identical
+            ),
+        }
     }
 
     /// DDPG on Pendulum, with Stable-Baselines3 beside it when it ran.

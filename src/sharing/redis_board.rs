@@ -237,6 +237,12 @@ impl KindName for RedisError {
     }
 }
 
+/// A write refused because its stream already holds that id (or a later one).
+fn is_duplicate(e: &RedisBoardError) -> bool {
+    matches!(e, RedisBoardError::Server { source, .. }
+        if source.to_string().contains("equal or smaller"))
+}
+
 fn retryable(e: &RedisError) -> bool {
     e.is_io_error()
         || e.is_connection_dropped()
@@ -335,6 +341,9 @@ impl Link {
         }
     }
 }
+
+/// Streams are trimmed (and their time to live renewed) once every this many rounds.
+const TRIM_EVERY: u64 = 32;
 
 /// The stream id of round `round`'s entry.
 fn entry_id(round: u64) -> String {
@@ -476,6 +485,10 @@ pub struct RedisBoard {
     started: Instant,
     /// This round's writes, rewritten after a reconnect: (key, round, bytes).
     pending: Vec<(String, u64, Vec<u8>)>,
+    /// Writes not sent yet (they go with the next read, in one round trip).
+    queued: Vec<(String, u64, Vec<u8>)>,
+    /// Keys this board has given a time to live.
+    ttl_set: std::collections::HashSet<String>,
     delivered: BTreeSet<u8>,
     own_request: Option<Request>,
     stats: WireStats,
@@ -604,6 +617,8 @@ impl RedisBoard {
             lost: BTreeSet::new(),
             started: Instant::now(),
             pending: Vec::new(),
+            queued: Vec::new(),
+            ttl_set: std::collections::HashSet::new(),
             delivered: BTreeSet::new(),
             own_request: None,
             stats: WireStats::default(),
@@ -632,25 +647,28 @@ impl RedisBoard {
         format!("{}ans:{from}:{to}", self.trial_prefix)
     }
 
-    /// Appends `bytes` as round `round`'s entry of `key`; an entry already there (a
+    /// Appends `bytes` as round `round`'s entry of `key` now; an entry already there (a
     /// retry after a reconnect) counts as written.
     fn write(&mut self, key: &str, round: u64, bytes: &[u8]) -> Result<(), RedisBoardError> {
         let id = entry_id(round);
         let ttl_s = self.opts.key_ttl.as_secs().max(1);
         let added: Result<(), RedisBoardError> = self.link.run("write an entry", |c| {
-            let _: Value = redis::cmd("XADD")
+            redis::pipe()
+                .cmd("XADD")
                 .arg(key)
                 .arg(&id)
                 .arg("d")
                 .arg(bytes)
-                .query(c)?;
-            redis::cmd("EXPIRE").arg(key).arg(ttl_s).query(c)
+                .ignore()
+                .cmd("EXPIRE")
+                .arg(key)
+                .arg(ttl_s)
+                .ignore()
+                .query(c)
         });
         match added {
             Ok(()) => {}
-            Err(RedisBoardError::Server { source, .. })
-                if source.to_string().contains("equal or smaller") =>
-            {
+            Err(e) if is_duplicate(&e) => {
                 let there: Value = self.link.run("read an entry back", |c| {
                     redis::cmd("XRANGE").arg(key).arg(&id).arg(&id).query(c)
                 })?;
@@ -670,6 +688,7 @@ impl RedisBoard {
             Err(e) => return Err(e),
         }
         self.stats.bytes_written += bytes.len() as u64;
+        self.ttl_set.insert(key.to_string());
         self.after_io()
     }
 
@@ -679,28 +698,72 @@ impl RedisBoard {
             return Ok(());
         }
         self.link.reconnected = false;
-        let pending = std::mem::take(&mut self.pending);
+        let mut all = std::mem::take(&mut self.pending);
+        all.append(&mut self.queued);
         (self.warn)(&format!(
             "reconnected to {}; writing this round's {} entries again",
             self.link.target.display,
-            pending.len()
+            all.len()
         ));
-        for (key, round, bytes) in &pending {
+        for (key, round, bytes) in &all {
             self.write(key, *round, bytes)?;
         }
-        self.pending = pending;
+        self.pending = all;
         Ok(())
     }
 
-    fn write_logged(
-        &mut self,
-        key: String,
-        round: u64,
-        bytes: Vec<u8>,
-    ) -> Result<(), RedisBoardError> {
-        self.write(&key, round, &bytes)?;
-        self.pending.push((key, round, bytes));
+    /// Queues round `round`'s entry of `key`; it goes out with the next read or flush.
+    fn write_logged(&mut self, key: String, round: u64, bytes: Vec<u8>) {
+        self.queued.push((key, round, bytes));
+    }
+
+    /// The queued writes as pipeline commands (a TTL for keys that have none yet).
+    fn queued_commands(&self, p: &mut redis::Pipeline) {
+        let ttl_s = self.opts.key_ttl.as_secs().max(1);
+        for (key, round, bytes) in &self.queued {
+            p.cmd("XADD")
+                .arg(key)
+                .arg(entry_id(*round))
+                .arg("d")
+                .arg(&bytes[..])
+                .ignore();
+            if !self.ttl_set.contains(key) {
+                p.cmd("EXPIRE").arg(key).arg(ttl_s).ignore();
+            }
+        }
+    }
+
+    /// The queued writes went through: count them, remember them for a rewrite.
+    fn queued_done(&mut self) {
+        for (key, round, bytes) in std::mem::take(&mut self.queued) {
+            self.stats.bytes_written += bytes.len() as u64;
+            self.ttl_set.insert(key.clone());
+            self.pending.push((key, round, bytes));
+        }
+    }
+
+    /// Writes what is queued, one by one (after a pipeline met an entry already there).
+    fn write_queued_singly(&mut self) -> Result<(), RedisBoardError> {
+        for (key, round, bytes) in std::mem::take(&mut self.queued) {
+            self.write(&key, round, &bytes)?;
+            self.pending.push((key, round, bytes));
+        }
         Ok(())
+    }
+
+    /// Writes what is queued in one round trip.
+    fn flush(&mut self) -> Result<(), RedisBoardError> {
+        if self.queued.is_empty() {
+            return Ok(());
+        }
+        let mut p = redis::pipe();
+        self.queued_commands(&mut p);
+        match self.link.run("write entries", |c| p.query::<()>(c)) {
+            Ok(()) => self.queued_done(),
+            Err(e) if is_duplicate(&e) => self.write_queued_singly()?,
+            Err(e) => return Err(e),
+        }
+        self.after_io()
     }
 
     /// Peers still waited for, other than this agent.
@@ -721,19 +784,41 @@ impl RedisBoard {
         let after = format!("{round}-18446744073709551615");
         let mut got = BTreeMap::new();
         let mut missing = keys;
+        if missing.is_empty() {
+            self.flush()?;
+        }
         let mut last_check = Instant::now();
         while !missing.is_empty() {
-            let reply: Value = self.link.run("wait for peers", |c| {
-                let mut cmd = redis::cmd("XREAD");
-                cmd.arg("COUNT").arg(1).arg("BLOCK").arg(100).arg("STREAMS");
-                for (_, k) in &missing {
-                    cmd.arg(k);
+            let mut read = redis::cmd("XREAD");
+            read.arg("COUNT")
+                .arg(1)
+                .arg("BLOCK")
+                .arg(100)
+                .arg("STREAMS");
+            for (_, k) in &missing {
+                read.arg(k);
+            }
+            for _ in &missing {
+                read.arg(&after);
+            }
+            // The queued writes travel in the same round trip as the first read.
+            let mut p = redis::pipe();
+            self.queued_commands(&mut p);
+            p.add_command(read.clone());
+            let reply: Value = match self
+                .link
+                .run("wait for peers", |c| p.query::<(Value,)>(c).map(|(v,)| v))
+            {
+                Ok(v) => {
+                    self.queued_done();
+                    v
                 }
-                for _ in &missing {
-                    cmd.arg(&after);
+                Err(e) if is_duplicate(&e) => {
+                    self.write_queued_singly()?;
+                    self.link.run("wait for peers", |c| read.query(c))?
                 }
-                cmd.query(c)
-            })?;
+                Err(e) => return Err(e),
+            };
             self.after_io()?;
             let mut by_key = xread_entries(&reply);
             missing.retain(|(peer, key)| {
@@ -830,7 +915,7 @@ impl Board for RedisBoard {
         // A new round: last round's rewrite log is obsolete.
         self.pending.clear();
         let bytes = wire::encode_request(&req);
-        self.write_logged(self.req_key(req.agent), req.round, bytes)?;
+        self.write_logged(self.req_key(req.agent), req.round, bytes);
         self.own_request = Some(req);
         Ok(())
     }
@@ -880,7 +965,7 @@ impl Board for RedisBoard {
             )));
         }
         let bytes = wire::encode_batch(&batch, self.frame);
-        self.write_logged(self.ans_key(batch.from, batch.to), batch.round, bytes)?;
+        self.write_logged(self.ans_key(batch.from, batch.to), batch.round, bytes);
         self.delivered.insert(batch.to);
         Ok(())
     }
@@ -896,7 +981,7 @@ impl Board for RedisBoard {
         let delivered = std::mem::take(&mut self.delivered);
         for j in 0..self.addr.agents as u8 {
             if j != teacher && !delivered.contains(&j) {
-                self.write_logged(self.ans_key(teacher, j), round, Vec::new())?;
+                self.write_logged(self.ans_key(teacher, j), round, Vec::new());
             }
         }
         Ok(())
@@ -943,9 +1028,15 @@ impl Board for RedisBoard {
     }
 
     fn end_round(&mut self, round: u64) -> Result<(), RedisBoardError> {
+        self.flush()?;
+        if round % TRIM_EVERY != TRIM_EVERY - 1 {
+            return Ok(());
+        }
         // Everyone has read rounds before `round` (they posted `round`'s requests after
-        // taking their inboxes): trim this agent's streams to the last two rounds.
+        // taking their inboxes): trim this agent's streams to the last two rounds, and
+        // renew their time to live.
         let me = self.addr.agent;
+        let ttl_s = self.opts.key_ttl.as_secs().max(1);
         let mut keys = vec![self.req_key(me)];
         keys.extend(
             (0..self.addr.agents as u8)
@@ -957,6 +1048,7 @@ impl Board for RedisBoard {
             let mut p = redis::pipe();
             for k in &keys {
                 p.cmd("XTRIM").arg(k).arg("MINID").arg(&min).ignore();
+                p.cmd("EXPIRE").arg(k).arg(ttl_s).ignore();
             }
             p.query::<()>(c)
         })?;
