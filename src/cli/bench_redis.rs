@@ -89,17 +89,20 @@ fn text<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// One agent's round times (µs), bytes written to Redis, and payload bytes sent.
+type RoundFigures = (Vec<f64>, u64, u64);
+
 /// `rounds` Focused ES rounds between two agents with full buffers, each agent a thread
 /// with its own connection: agent 0's round times (µs), wire bytes and payload bytes of both.
-fn rounds_over_redis(url: &str, rounds: usize) -> Result<(Vec<f64>, u64, u64), String> {
+fn rounds_over_redis(url: &str, rounds: usize) -> Result<RoundFigures, String> {
     let exp = focused_experiment();
     let v = &exp.variants[0];
     let run_id = format!("bench-rounds-{}", std::process::id());
-    let per_agent: Vec<Result<(Vec<f64>, u64, u64), String>> = std::thread::scope(|sc| {
+    let per_agent: Vec<Result<RoundFigures, String>> = std::thread::scope(|sc| {
         let handles: Vec<_> = (0..2)
             .map(|i| {
                 let (exp, run_id) = (&exp, &run_id);
-                sc.spawn(move || -> Result<(Vec<f64>, u64, u64), String> {
+                sc.spawn(move || -> Result<RoundFigures, String> {
                     let (mut peer, mut agent) = focused_peer(v, i, true);
                     let target = redis_target(url, false).map_err(text)?;
                     let mut board = connect_agent_board(
