@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs Debian's redis-server when it is missing (the Redis board tests start their own).
+# Installs Debian's redis-server (and openssl, for the TLS test's certificates) when missing;
+# the Redis board tests start their own servers.
 set -euo pipefail
 if command -v redis-server >/dev/null 2>&1; then
   exit 0
@@ -10,7 +11,7 @@ if [ "$(id -u)" -ne 0 ]; then
 fi
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq
-apt-get install -y -qq redis-server >/dev/null
+apt-get install -y -qq redis-server openssl >/dev/null
 # The package starts a system server on 6379; the tests do not need it.
 (service redis-server stop || systemctl stop redis-server) >/dev/null 2>&1 || true
 command -v redis-server >/dev/null

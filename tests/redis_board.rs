@@ -471,3 +471,141 @@ fn a_corrupt_entry_is_rejected_and_logged_not_fatal() {
         assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
     }
 }
+
+/// A CA and a server certificate for `localhost` / 127.0.0.1 made with openssl, or None.
+fn tls_certs(dir: &Path) -> Option<()> {
+    let run = |args: &[&str]| {
+        Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n",
+    )
+    .ok()?;
+    let ok = run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.crt",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=maces test CA",
+    ]) && run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "srv.key",
+        "-out",
+        "srv.csr",
+        "-subj",
+        "/CN=localhost",
+    ]) && run(&[
+        "x509",
+        "-req",
+        "-in",
+        "srv.csr",
+        "-CA",
+        "ca.crt",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "srv.crt",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    ]);
+    ok.then_some(())
+}
+
+#[test]
+fn trials_over_tls_equal_the_in_process_run_and_an_unknown_ca_is_refused() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("tls");
+    if tls_certs(&d).is_none() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but openssl cannot make test certificates"
+        );
+        eprintln!("skipping: openssl not found");
+        return;
+    }
+    let port = TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let mut server = Command::new("redis-server")
+        .args([
+            "--port",
+            "0",
+            "--bind",
+            "127.0.0.1",
+            "--save",
+            "",
+            "--tls-port",
+        ])
+        .arg(port.to_string())
+        .args([
+            "--tls-cert-file",
+            "srv.crt",
+            "--tls-key-file",
+            "srv.key",
+            "--tls-ca-cert-file",
+            "ca.crt",
+            "--tls-auth-clients",
+            "no",
+        ])
+        .current_dir(&d)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "the TLS server did not come up");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let url = format!("rediss://localhost:{port}/");
+    let out = d.join("res");
+    let o = maces()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quiet", "--variant", "focused2", "--board", &url, "--out"])
+        .arg(&out)
+        .env("SSL_CERT_FILE", d.join("ca.crt"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let got = read_lines(&out.join("dist").join("focused2.jsonl"));
+    assert_eq!(got, in_process(CFG, "focused2"));
+    // Without the test CA the certificate is unknown: a clear error at once, no retrying.
+    let t = Instant::now();
+    let o = agent(&cfg, &url, "t2", "focused2", 0, 0)
+        .env_remove("SSL_CERT_FILE")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("TLS with"), "{err}");
+    assert!(t.elapsed() < Duration::from_secs(20), "{:?}", t.elapsed());
+    let _ = server.kill();
+    let _ = server.wait();
+}

@@ -88,6 +88,17 @@ pub enum RedisBoardError {
         /// The server, without credentials.
         server: String,
     },
+    /// The TLS handshake failed (an unknown certificate authority, a wrong host name).
+    #[error(
+        "TLS with {server} failed: {message}; if the server's certificate is signed by your own \
+         authority, point SSL_CERT_FILE at that authority's certificate"
+    )]
+    Tls {
+        /// The server.
+        server: String,
+        /// What the TLS library said.
+        message: String,
+    },
     /// Wrong user or password.
     #[error("cannot log in to {server}: wrong user or password")]
     Auth {
@@ -243,12 +254,19 @@ fn is_duplicate(e: &RedisBoardError) -> bool {
         if source.to_string().contains("equal or smaller"))
 }
 
+/// A TLS failure (retrying cannot fix it), as rustls words it inside an I/O error.
+fn is_tls_failure(e: &RedisError) -> bool {
+    let m = e.to_string();
+    m.contains("certificate") || m.contains("InvalidCertificate") || m.contains("handshake")
+}
+
 fn retryable(e: &RedisError) -> bool {
-    e.is_io_error()
-        || e.is_connection_dropped()
-        || e.is_connection_refusal()
-        || e.is_timeout()
-        || matches!(e.code(), Some("LOADING" | "TRYAGAIN" | "MASTERDOWN"))
+    !is_tls_failure(e)
+        && (e.is_io_error()
+            || e.is_connection_dropped()
+            || e.is_connection_refusal()
+            || e.is_timeout()
+            || matches!(e.code(), Some("LOADING" | "TRYAGAIN" | "MASTERDOWN")))
 }
 
 /// One connection that reconnects with backoff.
@@ -280,6 +298,12 @@ impl Link {
             || matches!(e.code(), Some("WRONGPASS" | "NOAUTH"))
         {
             return RedisBoardError::Auth { server };
+        }
+        if is_tls_failure(&e) {
+            return RedisBoardError::Tls {
+                server,
+                message: e.to_string(),
+            };
         }
         if e.code() == Some("NOPERM") {
             return RedisBoardError::NoPermission {
