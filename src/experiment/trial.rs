@@ -13,8 +13,9 @@ use crate::agent::{AgentSeeds, Learner, StepTrace, play_episode};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
+use crate::sharing::occupancy::{CellMap, Pairwise, SimHash};
 use crate::sharing::{
-    Board, InProcessBoard, OccupancyGrid, PeerState, ShareMethod, Sharer, SharingConfig,
+    Board, InProcessBoard, Occupancy, OccupancyGrid, PeerState, ShareMethod, Sharer, SharingConfig,
     answer_requests, grid::Pooling, post_request, receive_inbox, share_round,
 };
 use rayon::prelude::*;
@@ -77,8 +78,19 @@ pub fn sharing_grid(
         [b] if bounds.len() > 1 => vec![*b; bounds.len()],
         other => other.to_vec(),
     };
-    let disc = Discretizer::new(&bounds, &bins, &sh.tile_offsets).map_err(|e| e.to_string())?;
-    let grid = OccupancyGrid::new(disc, n_actions);
+    let map = match sh.occupancy {
+        Occupancy::Grid => CellMap::Grid(
+            Discretizer::new(&bounds, &bins, &sh.tile_offsets).map_err(|e| e.to_string())?,
+        ),
+        Occupancy::Simhash => {
+            CellMap::SimHash(SimHash::new(&bounds, sh.hash_bits, sh.hash_tables)?)
+        }
+        Occupancy::Pairwise => {
+            let b = bins.iter().copied().max().unwrap_or(10);
+            CellMap::Pairwise(Pairwise::new(&bounds, b)?)
+        }
+    };
+    let grid = OccupancyGrid::with_map(map, n_actions);
     Ok(match pooling {
         Some(p) => grid.with_pooling(p),
         None => grid,

@@ -13,6 +13,27 @@ pub enum ReceivedPriority {
     Teacher,
 }
 
+/// How experiences are counted into cells for Focused ES (see [`super::occupancy`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Occupancy {
+    /// The thesis's joint grid over `bins` (with tile coding).
+    #[default]
+    Grid,
+    /// Signs of `hash_bits` random projections, `hash_tables` times.
+    Simhash,
+    /// Joint `bins` of every pair of variables.
+    Pairwise,
+}
+
+fn default_hash_bits() -> usize {
+    8
+}
+
+fn default_hash_tables() -> usize {
+    1
+}
+
 /// Resolved sharing settings of a variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SharingConfig {
@@ -22,6 +43,18 @@ pub struct SharingConfig {
     pub kappa: usize,
     /// ζ: a cell is unexplored for a requester when its count is ≤ ζ.
     pub zeta: usize,
+    /// When set, ζ is ⌊this × the requester's mean count per non-empty cell⌋ instead.
+    #[serde(default)]
+    pub zeta_relative: Option<f64>,
+    /// The occupancy measure of Focused ES.
+    #[serde(default)]
+    pub occupancy: Occupancy,
+    /// SimHash: projections per table.
+    #[serde(default = "default_hash_bits")]
+    pub hash_bits: usize,
+    /// SimHash: tables.
+    #[serde(default = "default_hash_tables")]
+    pub hash_tables: usize,
     /// Bins per observation variable.
     pub bins: Vec<usize>,
     /// Bounds per variable; `None`: the observation space's, clipped to ±10.
@@ -49,6 +82,10 @@ impl SharingConfig {
             method: ShareMethod::None,
             kappa: 128,
             zeta: 10,
+            zeta_relative: None,
+            occupancy: Occupancy::Grid,
+            hash_bits: default_hash_bits(),
+            hash_tables: default_hash_tables(),
             bins: vec![],
             bounds: None,
             tile_offsets: vec![0.0],

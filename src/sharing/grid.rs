@@ -1,6 +1,7 @@
 //! The occupancy grid: how many experiences of a buffer fall in each joint
 //! (tiling, state bins…, action) cell, and which ring slots they are.
 
+use super::occupancy::CellMap;
 use crate::discretize::{Discretizer, block_mean};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -11,7 +12,9 @@ use std::collections::{BTreeMap, VecDeque};
 /// stored (a `BTreeMap`, so iteration is in cell order and deterministic).
 #[derive(Debug, Clone)]
 pub struct OccupancyGrid {
-    disc: Discretizer,
+    map: CellMap,
+    /// Entries over all cells (experiences × tilings).
+    entries: usize,
     n_actions: usize,
     cells: BTreeMap<u64, VecDeque<u32>>,
     /// The cells of each ring slot (one per tiling), so eviction needs no state.
@@ -31,10 +34,15 @@ pub struct Pooling {
 }
 
 impl OccupancyGrid {
-    /// An empty grid over `disc` × `n_actions`.
+    /// An empty grid over `disc` × `n_actions` (the thesis's joint grid).
     pub fn new(disc: Discretizer, n_actions: usize) -> Self {
+        Self::with_map(CellMap::Grid(disc), n_actions)
+    }
+    /// An empty grid over the cells of `map` × `n_actions`.
+    pub fn with_map(map: CellMap, n_actions: usize) -> Self {
         OccupancyGrid {
-            disc,
+            map,
+            entries: 0,
             n_actions,
             cells: BTreeMap::new(),
             slot_cells: Vec::new(),
@@ -47,13 +55,13 @@ impl OccupancyGrid {
         self.pooling = Some(pooling);
         self
     }
-    /// The discretiser.
-    pub fn discretizer(&self) -> &Discretizer {
-        &self.disc
+    /// The occupancy measure.
+    pub fn map(&self) -> &CellMap {
+        &self.map
     }
     /// Adds ring slot `slot` holding (s, a) to its cell in every tiling.
     pub fn insert(&mut self, slot: u32, s: &[f32], a: usize) {
-        let t_n = self.disc.tilings();
+        let t_n = self.map.tilings();
         let at = slot as usize * t_n;
         if self.slot_cells.len() < at + t_n {
             self.slot_cells.resize(at + t_n, 0);
@@ -66,18 +74,20 @@ impl OccupancyGrid {
             None => s,
         };
         for t in 0..t_n {
-            let c = self.disc.cell(t, state, a, self.n_actions);
+            let c = self.map.cell(t, state, a, self.n_actions);
             self.slot_cells[at + t] = c;
             self.cells.entry(c).or_default().push_back(slot);
         }
+        self.entries += t_n;
     }
     /// Removes ring slot `slot` (about to be overwritten): the oldest entry of each of its cells.
     pub fn evict(&mut self, slot: u32) {
-        let t_n = self.disc.tilings();
+        let t_n = self.map.tilings();
         let at = slot as usize * t_n;
         for t in 0..t_n {
             let c = self.slot_cells[at + t];
             if let Some(list) = self.cells.get_mut(&c) {
+                self.entries -= 1;
                 let front = list.pop_front();
                 debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
                 if list.is_empty() {
@@ -96,7 +106,17 @@ impl OccupancyGrid {
     }
     /// Total entries (experiences × tilings).
     pub fn entries(&self) -> usize {
-        self.cells.values().map(|l| l.len()).sum()
+        self.entries
+    }
+    /// The count above which a cell is explored: `zeta`, or with `relative = Some(r)`,
+    /// ⌊r × the mean count of the non-empty cells⌋ — a threshold that means the same for
+    /// measures with few or many cells.
+    pub fn threshold(&self, zeta: usize, relative: Option<f64>) -> usize {
+        match relative {
+            None => zeta,
+            Some(_) if self.cells.is_empty() => 0,
+            Some(r) => (r * self.entries as f64 / self.cells.len() as f64).floor() as usize,
+        }
     }
     /// The cells with count > ζ, sorted: the complement of a request's mask (count ≤ ζ,
     /// zero included), which is what a request carries.
@@ -134,6 +154,22 @@ mod tests {
         assert_eq!(g.count(0), 1);
         g.evict(1);
         assert_eq!(g.non_empty(), 1);
+    }
+
+    #[test]
+    fn a_relative_threshold_scales_with_the_mean_count() {
+        let mut g = grid(&[0.0]);
+        assert_eq!(g.threshold(10, Some(1.0)), 0, "empty grid");
+        for (slot, x) in [0.1f32, 0.1, 0.1, 0.1, 0.9, 0.9].iter().enumerate() {
+            g.insert(slot as u32, &[*x], 0);
+        }
+        // Two non-empty cells holding 4 and 2: mean 3.
+        assert_eq!(g.threshold(10, None), 10);
+        assert_eq!(g.threshold(10, Some(1.0)), 3);
+        assert_eq!(g.explored(g.threshold(10, Some(1.0))), vec![0]);
+        assert_eq!(g.threshold(10, Some(0.5)), 1);
+        g.evict(0);
+        assert_eq!(g.entries(), 5);
     }
 
     #[test]

@@ -9,12 +9,13 @@ pub mod board;
 mod config;
 pub mod grid;
 pub mod methods;
+pub mod occupancy;
 pub mod redis_board;
 mod round;
 pub mod wire;
 
 pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
-pub use config::{ReceivedPriority, SharingConfig};
+pub use config::{Occupancy, ReceivedPriority, SharingConfig};
 pub use grid::OccupancyGrid;
 pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
 pub use redis_board::{

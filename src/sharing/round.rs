@@ -81,9 +81,9 @@ pub fn post_request<B: Board + ?Sized>(
     board: &mut B,
 ) -> Result<(), B::Error> {
     let explored = sh.method.is_focused().then(|| {
-        learner
-            .grid()
-            .map_or_else(Vec::new, |g| g.explored(sh.zeta))
+        learner.grid().map_or_else(Vec::new, |g| {
+            g.explored(g.threshold(sh.zeta, sh.zeta_relative))
+        })
     });
     board.post(Request {
         agent: me.id,

@@ -6,7 +6,7 @@ use crate::agent::{DqnConfig, TargetUpdate};
 use crate::discretize::thesis_tile_offsets;
 use crate::nn::Network;
 use crate::replay::{PerConfig, PriorityRule, WeightNorm};
-use crate::sharing::{ReceivedPriority, SharingConfig};
+use crate::sharing::{Occupancy, ReceivedPriority, SharingConfig};
 
 pub(super) struct Check<'a> {
     pub(super) variant: &'a str,
@@ -552,6 +552,52 @@ pub(super) fn resolve_sharing(
         "an integer in 1..=1000000",
     )?;
     let zeta = sh.zeta.unwrap_or(10);
+    if let Some(r) = sh.zeta_relative {
+        c.ensure(
+            (0.0..=1000.0).contains(&r),
+            "sharing.zeta_relative",
+            r,
+            "a number in 0..=1000 (times the requester's mean count per non-empty cell)",
+        )?;
+    }
+    let occupancy = sh.occupancy.unwrap_or_default();
+    let simhash = occupancy == Occupancy::Simhash;
+    for (key, given) in [("hash_bits", sh.hash_bits), ("hash_tables", sh.hash_tables)] {
+        c.ensure(
+            simhash || given.is_none(),
+            &format!("sharing.{key}"),
+            given.unwrap_or(0),
+            "only with sharing.occupancy = \"simhash\"",
+        )?;
+    }
+    let hash_bits = sh.hash_bits.unwrap_or(8);
+    c.ensure(
+        (1..=24).contains(&hash_bits),
+        "sharing.hash_bits",
+        hash_bits,
+        "an integer in 1..=24",
+    )?;
+    let hash_tables = sh.hash_tables.unwrap_or(1);
+    c.ensure(
+        (1..=64).contains(&hash_tables),
+        "sharing.hash_tables",
+        hash_tables,
+        "an integer in 1..=64",
+    )?;
+    c.ensure(
+        occupancy == Occupancy::Grid
+            || (sh.tilings.is_none_or(|t| t == 1)
+                && sh.tile_offsets.as_ref().is_none_or(|o| o[..] == [0.0])),
+        "sharing.occupancy",
+        spelled(&occupancy),
+        "\"grid\" with sharing.tilings or sharing.tile_offsets (tile coding is the grid's)",
+    )?;
+    c.ensure(
+        occupancy != Occupancy::Pairwise || !image,
+        "sharing.occupancy",
+        spelled(&occupancy),
+        "\"grid\" or \"simhash\" for image observations",
+    )?;
     let bins = sharing_bins(c, sh, dim, image)?;
     check_bounds(c, sh, dim)?;
     let tile_offsets = tile_offsets(c, sh)?;
@@ -567,6 +613,10 @@ pub(super) fn resolve_sharing(
         method: sh.method,
         kappa: kappa as usize,
         zeta: zeta as usize,
+        zeta_relative: sh.zeta_relative,
+        occupancy,
+        hash_bits: hash_bits as usize,
+        hash_tables: hash_tables as usize,
         bins,
         bounds: sh.bounds.clone(),
         tile_offsets,

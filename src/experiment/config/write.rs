@@ -261,6 +261,14 @@ fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
     t.insert("method".into(), val(&s.method)?);
     t.insert("kappa".into(), int(s.kappa));
     t.insert("zeta".into(), int(s.zeta));
+    if let Some(r) = s.zeta_relative {
+        t.insert("zeta_relative".into(), Value::Float(r));
+    }
+    t.insert("occupancy".into(), val(&s.occupancy)?);
+    if s.occupancy == crate::sharing::Occupancy::Simhash {
+        t.insert("hash_bits".into(), int(s.hash_bits));
+        t.insert("hash_tables".into(), int(s.hash_tables));
+    }
     t.insert(
         "bins".into(),
         Value::Array(s.bins.iter().map(|b| int(*b)).collect()),
