@@ -105,6 +105,8 @@ enum BenchPart {
     DdpgSmall,
     /// A Focused ES round and whole trials between two agents over a local redis-server.
     Redis,
+    /// µs per Focused ES round on Acrobot (full buffers) with each occupancy measure.
+    Measures,
 }
 
 /// Arguments of `maces run`.
@@ -620,6 +622,11 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                     ),
                     Err(e) => println!("PyTorch peer: {e}"),
                 }
+            }
+        }
+        BenchPart::Measures => {
+            for (name, us) in bench::bench_measures(20 * scale as usize / 10 + 20) {
+                println!("Focused ES round, Acrobot-v1, 2 agents, full buffers, {name}: {us:.1} µs");
             }
         }
         BenchPart::Redis => match cli::bench_redis::bench_redis(20, if quick { 1 } else { 8 }) {

@@ -244,13 +244,16 @@ pub(crate) fn focused_peer(
         unreachable!("the embedded bench config is a DQN one");
     };
     let seeds = agent_seeds(1, v, 0, i);
-    let mut env = TimeLimit::new(CartPole::new(seeds.environment), 200);
+    let Ok(mut env) = maces::experiment::builtin_envs()(v, seeds.environment) else {
+        unreachable!("the bench configs use built-in environments");
+    };
     let space = env.observation_space();
+    let actions = env.action_space();
     let (Ok(mut a), Ok(grid)) = (
-        DqnAgent::new(dqn.clone(), &space, &env.action_space(), seeds),
-        sharing_grid(&v.sharing, &space, 2),
+        DqnAgent::new(dqn.clone(), &space, &actions, seeds),
+        sharing_grid(&v.sharing, &space, actions.n().unwrap_or(1)),
     ) else {
-        unreachable!("the embedded bench config fits CartPole");
+        unreachable!("the bench configs fit their environments");
     };
     a.set_id(i as u8);
     a.keep_grid(grid);
@@ -259,6 +262,53 @@ pub(crate) fn focused_peer(
         play_episode(&mut env, &mut a, seed.take(), None);
     }
     (maces::sharing::PeerState::new(i as u8, 100 + i as u64), a)
+}
+
+/// Two-agent Focused ES on Acrobot-v1 (6 variables) with each occupancy measure.
+const MEASURES: &str = r#"
+name = "bench-measures"
+seed = 1
+trials = 1
+agents = 2
+[env]
+id = "Acrobot-v1"
+[goal]
+window = 10
+bound = -100.0
+max_episodes = 1000
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 20000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 4000
+[sharing]
+method = "focused"
+kappa = 128
+zeta = 10
+[[variants]]
+name = "grid"
+[[variants]]
+name = "simhash8"
+sharing = { method = "focused", occupancy = "simhash", hash_bits = 8 }
+[[variants]]
+name = "pairwise10"
+sharing = { method = "focused", occupancy = "pairwise" }
+"#;
+
+/// Median µs of a Focused ES round between two Acrobot agents with full 20000-transition
+/// buffers, per occupancy measure (grid, SimHash 8 bits, pairwise 10 bins).
+pub fn bench_measures(rounds: usize) -> Vec<(String, f64)> {
+    let Ok(exp) = maces::experiment::Experiment::parse(MEASURES) else {
+        unreachable!("the embedded measures config is valid");
+    };
+    exp.variants
+        .iter()
+        .map(|v| (v.name.clone(), bench_focused_round_of(v, rounds, false)))
+        .collect()
 }
 
 /// The bench's two-agent Focused ES experiment (CartPole-v0, κ = 128, ζ = 10).
@@ -281,9 +331,13 @@ fn focused_variant() -> maces::experiment::Variant {
 /// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
 /// so every experience of the first is a candidate (the worst case for a teacher).
 pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
+    bench_focused_round_of(&focused_variant(), rounds, cold)
+}
+
+/// [`bench_focused_round`] for the agents of variant `v`.
+pub fn bench_focused_round_of(v: &maces::experiment::Variant, rounds: usize, cold: bool) -> f64 {
     use maces::sharing::{PeerState, Sharer, share_round};
-    let v = focused_variant();
-    let make = |i: usize, fill: bool| focused_peer(&v, i, fill);
+    let make = |i: usize, fill: bool| focused_peer(v, i, fill);
     let mut peers: Vec<(PeerState, DqnAgent)> =
         (0..2).map(|i| make(i, !(cold && i == 1))).collect();
     let mut board = maces::sharing::InProcessBoard::default();
