@@ -626,7 +626,9 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         }
         BenchPart::Measures => {
             for (name, us) in bench::bench_measures(20 * scale as usize / 10 + 20) {
-                println!("Focused ES round, Acrobot-v1, 2 agents, full buffers, {name}: {us:.1} µs");
+                println!(
+                    "Focused ES round, Acrobot-v1, 2 agents, full buffers, {name}: {us:.1} µs"
+                );
             }
         }
         BenchPart::Redis => match cli::bench_redis::bench_redis(20, if quick { 1 } else { 8 }) {

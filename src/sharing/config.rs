@@ -63,6 +63,9 @@ pub struct SharingConfig {
     pub tile_offsets: Vec<f64>,
     /// List each experience once per request even if several tilings mark it unexplored.
     pub dedup_tiles: bool,
+    /// Focused ES draws spread over the unexplored cells (one per cell, pass after pass).
+    #[serde(default)]
+    pub per_cell: bool,
     /// fasterRL's draws: prioritized ES with replacement; prioritized focused exactly κ.
     pub fasterrl_draws: bool,
     /// Priority of received experiences.
@@ -90,6 +93,7 @@ impl SharingConfig {
             bounds: None,
             tile_offsets: vec![0.0],
             dedup_tiles: false,
+            per_cell: false,
             fasterrl_draws: false,
             received_priority: ReceivedPriority::Teacher,
             completion_lag: false,

@@ -50,6 +50,9 @@ pub struct DrawRules {
     pub fasterrl_draws: bool,
     /// List each experience once even when several tilings mark it unexplored.
     pub dedup_tiles: bool,
+    /// Focused ES: spread κ over the unexplored cells (one experience per cell, cells in
+    /// random order, pass after pass) instead of drawing uniformly over their experiences.
+    pub per_cell: bool,
 }
 
 /// Slots of a broadcast batch (Naive or Prioritized ES).
@@ -107,6 +110,9 @@ pub fn select_focused(
     }
     let explicit =
         method == ShareMethod::PrioritizedFocused || exclude_origin.is_some() || rules.dedup_tiles;
+    if !explicit && rules.per_cell {
+        return per_cell_draw(&cells, rules.kappa, rng);
+    }
     if !explicit {
         let mut ends = Vec::with_capacity(cells.len());
         let mut total = 0usize;
@@ -165,6 +171,48 @@ pub fn select_focused(
     }
 }
 
+/// κ slots spread over `cells`: in a random order of the cells, one more experience from
+/// each cell that has one left, pass after pass; the experiences within a cell are distinct
+/// and uniform. O(κ + cells).
+fn per_cell_draw(
+    cells: &[&std::collections::VecDeque<u32>],
+    kappa: usize,
+    rng: &mut Rng,
+) -> Vec<usize> {
+    let total: usize = cells.iter().map(|c| c.len()).sum();
+    let k = kappa.min(total);
+    let mut order: Vec<usize> = (0..cells.len()).collect();
+    for i in (1..order.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        order.swap(i, j);
+    }
+    let mut counts = vec![0usize; cells.len()];
+    let mut picked = 0;
+    let mut live = order;
+    while picked < k {
+        live.retain(|&c| counts[c] < cells[c].len());
+        for &c in &live {
+            if picked == k {
+                break;
+            }
+            counts[c] += 1;
+            picked += 1;
+        }
+    }
+    let mut out = Vec::with_capacity(k);
+    let mut picks = Vec::new();
+    for (c, &m) in counts.iter().enumerate() {
+        if m == 0 {
+            continue;
+        }
+        picks.clear();
+        picks.resize(m, 0);
+        rng.distinct_below(cells[c].len(), &mut picks);
+        out.extend(picks.iter().map(|&p| cells[c][p] as usize));
+    }
+    out
+}
+
 /// Copies the slots into a batch from `from` to `to`, with the teacher's priorities when
 /// `with_priority`.
 pub fn batch_from_slots(
@@ -209,6 +257,7 @@ mod tests {
     use super::*;
     use crate::discretize::Discretizer;
     use crate::replay::{PerConfig, PriorityRule, Transition, WeightNorm};
+    use std::collections::VecDeque;
 
     fn filled(n: usize, per: bool) -> (Replay, OccupancyGrid) {
         let cfg = PerConfig {
@@ -244,6 +293,28 @@ mod tests {
             kappa,
             fasterrl_draws: fasterrl,
             dedup_tiles: false,
+            per_cell: false,
+        }
+    }
+
+    #[test]
+    fn per_cell_draws_spread_over_the_cells() {
+        let big: VecDeque<u32> = (10..15).collect();
+        let one: VecDeque<u32> = [20].into_iter().collect();
+        let two: VecDeque<u32> = [30, 31].into_iter().collect();
+        let cells = [&big, &one, &two];
+        let mut rng = Rng::new(4);
+        for (kappa, want_big) in [(3, 1), (5, 2), (8, 5), (100, 5)] {
+            let mut got = per_cell_draw(&cells, kappa, &mut rng);
+            assert_eq!(got.len(), kappa.min(8));
+            let n_big = got.iter().filter(|s| (10..15).contains(*s)).count();
+            assert_eq!(n_big, want_big, "κ = {kappa}: {got:?}");
+            if kappa >= 3 {
+                assert!(got.contains(&20), "every cell gets one before any gets two");
+            }
+            got.sort_unstable();
+            got.dedup();
+            assert_eq!(got.len(), kappa.min(8), "distinct experiences");
         }
     }
 

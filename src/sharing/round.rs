@@ -132,6 +132,7 @@ fn teacher_batches(
         kappa: sh.kappa,
         fasterrl_draws: sh.fasterrl_draws,
         dedup_tiles: sh.dedup_tiles,
+        per_cell: sh.per_cell,
     };
     let with_priority = method.is_prioritized();
     let (replay, grid) = learner.teacher_view();

@@ -139,6 +139,7 @@ pub(super) struct RawSharing {
     pub(super) tilings: Option<u64>,
     pub(super) tile_offsets: Option<Vec<f64>>,
     pub(super) dedup_tiles: Option<bool>,
+    pub(super) per_cell: Option<bool>,
     pub(super) fasterrl_draws: Option<bool>,
     pub(super) received_priority: Option<ReceivedPriority>,
     pub(super) completion_lag: Option<bool>,

@@ -621,6 +621,7 @@ pub(super) fn resolve_sharing(
         bounds: sh.bounds.clone(),
         tile_offsets,
         dedup_tiles: sh.dedup_tiles.unwrap_or(false),
+        per_cell: sh.per_cell.unwrap_or(false),
         fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
         received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
         completion_lag: sh.completion_lag.unwrap_or(false),

@@ -286,6 +286,7 @@ fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
     );
     for (k, b) in [
         ("dedup_tiles", s.dedup_tiles),
+        ("per_cell", s.per_cell),
         ("fasterrl_draws", s.fasterrl_draws),
         ("completion_lag", s.completion_lag),
         ("finished_teach", s.finished_teach),
