@@ -122,7 +122,7 @@ pub(crate) trait HasTrackedReplay {
     }
 }
 
-impl<L: HasTrackedReplay> Sharer for L {
+impl<L: HasTrackedReplay + Send> Sharer for L {
     fn grid(&self) -> Option<&OccupancyGrid> {
         self.tracked().grid.as_ref()
     }

@@ -146,8 +146,8 @@ impl RingBuffer {
         let evicting = self.len == self.capacity;
         match &mut self.states {
             States::Dense { s, s2 } => {
-                s[p * d..(p + 1) * d].copy_from_slice(t.s);
-                s2[p * d..(p + 1) * d].copy_from_slice(t.s2);
+                copy_row(&mut s[p * d..(p + 1) * d], t.s);
+                copy_row(&mut s2[p * d..(p + 1) * d], t.s2);
             }
             States::Frames {
                 store,
@@ -195,8 +195,8 @@ impl RingBuffer {
         let d = self.dim;
         match &self.states {
             States::Dense { s: ss, s2: ss2 } => {
-                s.copy_from_slice(&ss[i * d..(i + 1) * d]);
-                s2.copy_from_slice(&ss2[i * d..(i + 1) * d]);
+                copy_row(s, &ss[i * d..(i + 1) * d]);
+                copy_row(s2, &ss2[i * d..(i + 1) * d]);
             }
             States::Frames {
                 store,
@@ -559,6 +559,36 @@ impl Replay {
             0
         };
         capacity * per_slot + states + prio
+    }
+}
+
+/// Copies one state row. Rows of the classic-control widths are copied as fixed-size
+/// arrays (register moves): `copy_from_slice` calls `memcpy`, which for 16 bytes cost more
+/// than the copy (8 % of a 64-agent Focused ES trial in `perf`, two calls per shared
+/// experience).
+#[inline]
+fn copy_row(dst: &mut [f32], src: &[f32]) {
+    #[inline(always)]
+    fn fixed<const N: usize>(dst: &mut [f32], src: &[f32]) -> bool {
+        match (<&mut [f32; N]>::try_from(dst), <&[f32; N]>::try_from(src)) {
+            (Ok(d), Ok(s)) => {
+                *d = *s;
+                true
+            }
+            _ => false,
+        }
+    }
+    let done = match src.len() {
+        1 => fixed::<1>(dst, src),
+        2 => fixed::<2>(dst, src),
+        3 => fixed::<3>(dst, src),
+        4 => fixed::<4>(dst, src),
+        6 => fixed::<6>(dst, src),
+        8 => fixed::<8>(dst, src),
+        _ => false,
+    };
+    if !done {
+        dst.copy_from_slice(src);
     }
 }
 

@@ -16,7 +16,12 @@ pub struct OccupancyGrid {
     /// Entries over all cells (experiences × tilings).
     entries: usize,
     n_actions: usize,
-    cells: BTreeMap<u64, VecDeque<u32>>,
+    /// Non-empty cell → index of its FIFO of ring slots in `lists`.
+    cells: BTreeMap<u64, u32>,
+    /// FIFOs of ring slots (oldest first); emptied ones are kept in `free` for reuse, so
+    /// cells coming and going do not allocate.
+    lists: Vec<VecDeque<u32>>,
+    free: Vec<u32>,
     /// The cells of each ring slot (one per tiling), so eviction needs no state.
     slot_cells: Vec<u64>,
     /// Block-mean pooling applied to states before discretising (image stacks).
@@ -45,6 +50,8 @@ impl OccupancyGrid {
             entries: 0,
             n_actions,
             cells: BTreeMap::new(),
+            lists: Vec::new(),
+            free: Vec::new(),
             slot_cells: Vec::new(),
             pooling: None,
             features: Vec::new(),
@@ -76,7 +83,15 @@ impl OccupancyGrid {
         for t in 0..t_n {
             let c = self.map.cell(t, state, a, self.n_actions);
             self.slot_cells[at + t] = c;
-            self.cells.entry(c).or_default().push_back(slot);
+            let (lists, free) = (&mut self.lists, &mut self.free);
+            let i = *self.cells.entry(c).or_insert_with(|| match free.pop() {
+                Some(i) => i,
+                None => {
+                    lists.push(VecDeque::new());
+                    (lists.len() - 1) as u32
+                }
+            });
+            self.lists[i as usize].push_back(slot);
         }
         self.entries += t_n;
     }
@@ -86,19 +101,23 @@ impl OccupancyGrid {
         let at = slot as usize * t_n;
         for t in 0..t_n {
             let c = self.slot_cells[at + t];
-            if let Some(list) = self.cells.get_mut(&c) {
+            if let Some(&i) = self.cells.get(&c) {
                 self.entries -= 1;
+                let list = &mut self.lists[i as usize];
                 let front = list.pop_front();
                 debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
                 if list.is_empty() {
                     self.cells.remove(&c);
+                    self.free.push(i);
                 }
             }
         }
     }
     /// Experiences counted in cell `c`.
     pub fn count(&self, c: u64) -> usize {
-        self.cells.get(&c).map_or(0, |l| l.len())
+        self.cells
+            .get(&c)
+            .map_or(0, |&i| self.lists[i as usize].len())
     }
     /// Number of non-empty cells.
     pub fn non_empty(&self) -> usize {
@@ -123,13 +142,15 @@ impl OccupancyGrid {
     pub fn explored(&self, zeta: usize) -> Vec<u64> {
         self.cells
             .iter()
-            .filter(|(_, l)| l.len() > zeta)
+            .filter(|(_, i)| self.lists[**i as usize].len() > zeta)
             .map(|(c, _)| *c)
             .collect()
     }
     /// Non-empty cells and their ring slots (oldest first), in cell order.
     pub fn iter(&self) -> impl Iterator<Item = (u64, &VecDeque<u32>)> {
-        self.cells.iter().map(|(c, l)| (*c, l))
+        self.cells
+            .iter()
+            .map(|(c, i)| (*c, &self.lists[*i as usize]))
     }
 }
 

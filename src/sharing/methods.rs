@@ -5,6 +5,7 @@ use super::grid::OccupancyGrid;
 use crate::replay::{Replay, SumTree};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// How agents share experiences.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,14 +97,29 @@ pub fn select_focused(
     exclude_origin: Option<u8>,
     rng: &mut Rng,
 ) -> Vec<usize> {
+    let cells: Vec<(u64, &VecDeque<u32>)> = grid.iter().collect();
+    select_focused_in(method, rules, replay, &cells, explored, exclude_origin, rng)
+}
+
+/// [`select_focused`] over a snapshot of the teacher's non-empty cells in cell order (taken
+/// once per round and reused for every request: a flat list is cheaper to walk than the map).
+pub fn select_focused_in(
+    method: ShareMethod,
+    rules: &DrawRules,
+    replay: &Replay,
+    teacher_cells: &[(u64, &VecDeque<u32>)],
+    explored: &[u64],
+    exclude_origin: Option<u8>,
+    rng: &mut Rng,
+) -> Vec<usize> {
     // Merge-join the teacher's non-empty cells (in cell order) with the sorted explored list.
     let mut cells = Vec::new();
-    let mut e = explored.iter().peekable();
-    for (c, slots) in grid.iter() {
-        while e.peek().is_some_and(|x| **x < c) {
-            e.next();
+    let mut e = 0;
+    for &(c, slots) in teacher_cells {
+        while e < explored.len() && explored[e] < c {
+            e += 1;
         }
-        if e.peek().is_some_and(|x| **x == c) {
+        if e < explored.len() && explored[e] == c {
             continue;
         }
         cells.push(slots);

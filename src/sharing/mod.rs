@@ -21,4 +21,7 @@ pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, se
 pub use redis_board::{
     BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target,
 };
-pub use round::{PeerState, Sharer, answer_requests, post_request, receive_inbox, share_round};
+pub use round::{
+    PeerState, Sharer, answer_requests, make_request, post_request, receive_inbox, share_round,
+    store_inbox, teach,
+};

@@ -9,13 +9,15 @@ use super::SharedBatch;
 use super::board::{Board, Request};
 use super::config::{ReceivedPriority, SharingConfig};
 use super::grid::OccupancyGrid;
-use super::methods::{DrawRules, batch_from_slots, select_broadcast, select_focused};
+use super::methods::{DrawRules, batch_from_slots, select_broadcast, select_focused_in};
 use crate::env::Space;
 use crate::replay::Replay;
 use crate::rng::Rng;
+use rayon::prelude::*;
 
-/// What a learner that keeps a replay buffer offers to sharing.
-pub trait Sharer {
+/// What a learner that keeps a replay buffer offers to sharing (Send: the teachers of a
+/// round answer in parallel).
+pub trait Sharer: Send {
     /// The occupancy grid kept in step with the buffer, if any.
     fn grid(&self) -> Option<&OccupancyGrid>;
     /// Buffer and grid together (a teacher reads both; the buffer mutably for distinct
@@ -72,6 +74,27 @@ impl PeerState {
     }
 }
 
+/// The request `me` posts for `round` (its explored cells when focused).
+pub fn make_request(
+    sh: &SharingConfig,
+    me: &PeerState,
+    learner: &dyn Sharer,
+    round: u64,
+) -> Request {
+    let explored = sh.method.is_focused().then(|| {
+        learner.grid().map_or_else(Vec::new, |g| {
+            g.explored(g.threshold(sh.zeta, sh.zeta_relative))
+        })
+    });
+    Request {
+        agent: me.id,
+        round,
+        open: !me.done,
+        last: me.done || me.finished,
+        explored,
+    }
+}
+
 /// First half: `me` posts its request for `round` (its explored cells when focused).
 pub fn post_request<B: Board + ?Sized>(
     sh: &SharingConfig,
@@ -80,18 +103,32 @@ pub fn post_request<B: Board + ?Sized>(
     round: u64,
     board: &mut B,
 ) -> Result<(), B::Error> {
-    let explored = sh.method.is_focused().then(|| {
-        learner.grid().map_or_else(Vec::new, |g| {
-            g.explored(g.threshold(sh.zeta, sh.zeta_relative))
-        })
-    });
-    board.post(Request {
-        agent: me.id,
-        round,
-        open: !me.done,
-        last: me.done || me.finished,
-        explored,
-    })
+    board.post(make_request(sh, me, learner, round))
+}
+
+/// The batches `me`, as a teacher, sends for the open requests of others in `requests`
+/// (all requests of the round, sorted by agent), counted in its sent totals.
+pub fn teach(
+    sh: &SharingConfig,
+    me: &mut PeerState,
+    learner: &mut dyn Sharer,
+    requests: &[Request],
+    round: u64,
+) -> Vec<SharedBatch> {
+    let teaches = !me.done || sh.finished_teach;
+    let open: Vec<&Request> = requests
+        .iter()
+        .filter(|r| teaches && r.open && r.agent != me.id)
+        .collect();
+    if open.is_empty() {
+        return Vec::new();
+    }
+    let batches = teacher_batches(sh, me, learner, &open, round);
+    for b in &batches {
+        me.sent += b.len() as u64;
+        me.bytes_sent += b.payload_bytes();
+    }
+    batches
 }
 
 /// Second half: `me`, as a teacher, answers every open request of others in `requests`
@@ -104,17 +141,8 @@ pub fn answer_requests<B: Board + ?Sized>(
     round: u64,
     board: &mut B,
 ) -> Result<(), B::Error> {
-    let teaches = !me.done || sh.finished_teach;
-    let open: Vec<&Request> = requests
-        .iter()
-        .filter(|r| teaches && r.open && r.agent != me.id)
-        .collect();
-    if !open.is_empty() {
-        for b in teacher_batches(sh, me, learner, &open, round) {
-            me.sent += b.len() as u64;
-            me.bytes_sent += b.payload_bytes();
-            board.deliver(b)?;
-        }
+    for b in teach(sh, me, learner, requests, round) {
+        board.deliver(b)?;
     }
     board.answered(round, me.id)
 }
@@ -159,14 +187,15 @@ fn teacher_batches(
             ));
         }
     } else if let Some(grid) = grid {
+        let cells: Vec<(u64, &std::collections::VecDeque<u32>)> = grid.iter().collect();
         for r in open {
             let explored = r.explored.as_deref().unwrap_or(&[]);
             let exclude = sh.skip_known.then_some(r.agent);
-            let slots = select_focused(
+            let slots = select_focused_in(
                 method,
                 &rules,
                 replay,
-                grid,
+                &cells,
                 explored,
                 exclude,
                 &mut me.share_rng,
@@ -195,35 +224,82 @@ pub fn receive_inbox<B: Board + ?Sized>(
     board: &mut B,
 ) -> Result<(), B::Error> {
     let inbox = board.inbox(round, me.id, teachers)?;
-    if me.done {
-        return Ok(());
-    }
-    let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
-    for b in &inbox {
-        me.bytes_received += b.payload_bytes();
-        me.received += learner.receive(b, teacher_priority, sh.skip_known);
-    }
+    store_inbox(sh, me, learner, &inbox);
     Ok(())
 }
 
-/// A whole round for agents held together: every agent posts, every teacher answers in
-/// index order, every agent receives, then the board forgets the round.
+/// Stores `inbox` (sorted by teacher) in `me`'s buffer unless it is finished.
+pub fn store_inbox(
+    sh: &SharingConfig,
+    me: &mut PeerState,
+    learner: &mut dyn Sharer,
+    inbox: &[SharedBatch],
+) {
+    if me.done {
+        return;
+    }
+    let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
+    for b in inbox {
+        me.bytes_received += b.payload_bytes();
+        me.received += learner.receive(b, teacher_priority, sh.skip_known);
+    }
+}
+
+/// From this many agents on, a round's requests, answers and inboxes are computed in
+/// parallel (each touches only its own agent; the board still sees them in agent order).
+const PARALLEL_FROM: usize = 4;
+
+/// A whole round for agents held together: every agent posts, every teacher answers (in
+/// parallel, delivered in index order), every agent receives, then the board forgets the
+/// round. The results do not depend on the thread count.
 pub fn share_round<B: Board + ?Sized>(
     sh: &SharingConfig,
     peers: &mut [(&mut PeerState, &mut dyn Sharer)],
     board: &mut B,
     round: u64,
 ) -> Result<(), B::Error> {
-    for (me, learner) in peers.iter() {
-        post_request(sh, me, &**learner, round, board)?;
-    }
-    let requests = board.requests(round, peers.len())?;
-    for (me, learner) in peers.iter_mut() {
-        answer_requests(sh, me, &mut **learner, &requests, round, board)?;
-    }
     let n = peers.len();
-    for (me, learner) in peers.iter_mut() {
-        receive_inbox(sh, me, &mut **learner, round, n, board)?;
+    let parallel = n >= PARALLEL_FROM;
+    let requests: Vec<Request> = if parallel {
+        peers
+            .par_iter_mut()
+            .map(|(me, l)| make_request(sh, me, &**l, round))
+            .collect()
+    } else {
+        peers
+            .iter()
+            .map(|(me, l)| make_request(sh, me, &**l, round))
+            .collect()
+    };
+    for r in requests {
+        board.post(r)?;
+    }
+    let requests = board.requests(round, n)?;
+    let teach_one =
+        |(me, l): &mut (&mut PeerState, &mut dyn Sharer)| teach(sh, me, &mut **l, &requests, round);
+    let batches: Vec<Vec<SharedBatch>> = if parallel {
+        peers.par_iter_mut().map(teach_one).collect()
+    } else {
+        peers.iter_mut().map(teach_one).collect()
+    };
+    for ((me, _), bs) in peers.iter().zip(batches) {
+        for b in bs {
+            board.deliver(b)?;
+        }
+        board.answered(round, me.id)?;
+    }
+    let mut inboxes = Vec::with_capacity(n);
+    for (me, _) in peers.iter() {
+        inboxes.push(board.inbox(round, me.id, n)?);
+    }
+    let store_one =
+        |((me, l), inbox): (&mut (&mut PeerState, &mut dyn Sharer), Vec<SharedBatch>)| {
+            store_inbox(sh, me, &mut **l, &inbox)
+        };
+    if parallel {
+        peers.par_iter_mut().zip(inboxes).for_each(store_one);
+    } else {
+        peers.iter_mut().zip(inboxes).for_each(store_one);
     }
     board.end_round(round)
 }
