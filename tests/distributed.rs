@@ -139,6 +139,28 @@ fn three_shards_merged_equal_the_unsplit_run() {
         !o.status.success() && err.contains("different config"),
         "{err}"
     );
+    // `maces agent` names what does not exist before it connects anywhere.
+    for (variant, agent, want) in [
+        ("nope", "0", "no variant named `nope`"),
+        ("focused", "2", "there is no trial 0 agent 2"),
+    ] {
+        let o = maces(&[
+            "agent",
+            cfg,
+            "--board",
+            "redis://127.0.0.1:1/",
+            "--run-id",
+            "x",
+            "--variant",
+            variant,
+            "--trial",
+            "0",
+            "--agent",
+            agent,
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{err}");
+    }
     // A bad shard is a clear error.
     let o = maces(&["run", cfg, "--shard", "4/3"]);
     let err = String::from_utf8_lossy(&o.stderr);

@@ -7,6 +7,8 @@
 //! Without `redis-server` these tests skip with a message, except under `CI=true`
 //! (`scripts/ensure-redis.sh` installs it).
 
+mod common;
+
 use maces::experiment::{Experiment, Runner, TrialResult};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
@@ -14,7 +16,8 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A 2-agent and a 4-agent Focused ES variant and a 1-agent baseline on CartPole.
-const CFG: &str = r#"
+const CFG: &str = concat!(
+    r#"
 name = "dist"
 seed = 3
 trials = 2
@@ -22,18 +25,9 @@ trials = 2
 window = 5
 bound = 60.0
 max_episodes = 60
-[env]
-id = "CartPole-v0"
-[agent]
-hidden = [16, 8]
-lr = 1e-3
-gamma = 0.99
-batch_size = 32
-buffer_size = 5000
-eps_start = 1.0
-eps_final = 0.0
-eps_decay_frames = 2000
-[[variants]]
+"#,
+    cartpole_env_and_agent!(),
+    r#"[[variants]]
 name = "focused2"
 agents = 2
 sharing.method = "focused"
@@ -44,7 +38,8 @@ sharing.method = "focused"
 sharing.tilings = 5
 [[variants]]
 name = "dqn"
-"#;
+"#
+);
 
 /// One trial of three agents long enough (seconds) to be disturbed mid-way.
 const LONG: &str = r#"

@@ -89,6 +89,27 @@ fn text<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// Agent `i` of trial `trial` of the bench variant on the board at `url`.
+fn agent_board(
+    url: &str,
+    exp: &maces::experiment::Experiment,
+    run_id: &str,
+    trial: usize,
+    i: usize,
+) -> Result<maces::sharing::RedisBoard, String> {
+    let target = redis_target(url, false).map_err(text)?;
+    connect_agent_board(
+        target,
+        exp,
+        run_id,
+        &exp.variants[0].name,
+        trial,
+        i,
+        RedisOptions::default(),
+    )
+    .map_err(text)
+}
+
 /// One agent's round times (µs), bytes written to Redis, and payload bytes sent.
 type RoundFigures = (Vec<f64>, u64, u64);
 
@@ -104,17 +125,7 @@ fn rounds_over_redis(url: &str, rounds: usize) -> Result<RoundFigures, String> {
                 let (exp, run_id) = (&exp, &run_id);
                 sc.spawn(move || -> Result<RoundFigures, String> {
                     let (mut peer, mut agent) = focused_peer(v, i, true);
-                    let target = redis_target(url, false).map_err(text)?;
-                    let mut board = connect_agent_board(
-                        target,
-                        exp,
-                        run_id,
-                        &v.name,
-                        0,
-                        i,
-                        RedisOptions::default(),
-                    )
-                    .map_err(text)?;
+                    let mut board = agent_board(url, exp, run_id, 0, i)?;
                     board.expect_rows(4, None, 2);
                     let sh = &v.sharing;
                     let mut us = Vec::with_capacity(rounds);
@@ -165,17 +176,7 @@ fn trial_over_redis(url: &str, t: usize) -> Result<Vec<TrialResult>, String> {
                 .map(|i| {
                     let (exp, run_id) = (&exp, &run_id);
                     sc.spawn(move || -> Result<TrialResult, String> {
-                        let target = redis_target(url, false).map_err(text)?;
-                        let mut board = connect_agent_board(
-                            target,
-                            exp,
-                            run_id,
-                            &v.name,
-                            t,
-                            i,
-                            RedisOptions::default(),
-                        )
-                        .map_err(text)?;
+                        let mut board = agent_board(url, exp, run_id, t, i)?;
                         Runner::new(exp)
                             .run_agent(&v.name, t, i, &mut board)
                             .map_err(|e| format!("{e:?}"))

@@ -93,6 +93,24 @@ pub struct AgentJob<'a> {
 
 /// `maces agent`: runs one agent, prints its result line on stdout.
 pub fn agent(job: AgentJob<'_>) -> Result<()> {
+    let Some(v) = job.exp.variants.iter().find(|v| v.name == job.variant) else {
+        let names: Vec<&str> = job.exp.variants.iter().map(|v| v.name.as_str()).collect();
+        bail!(
+            "no variant named `{}` in this experiment (it has: {})",
+            job.variant,
+            names.join(", ")
+        );
+    };
+    if job.trial >= v.trials || job.agent >= v.agents {
+        bail!(
+            "variant `{}` has {} trials of {} agents: there is no trial {} agent {}",
+            v.name,
+            v.trials,
+            v.agents,
+            job.trial,
+            job.agent
+        );
+    }
     let target = redis_target(&job.url, job.flags.insecure)?;
     let opts = job.flags.options()?;
     let server = target.display.clone();
