@@ -67,6 +67,25 @@ enum RenderEnv {
     FindTheGoal,
 }
 
+/// The Find the Goal layouts `maces render` can draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum RoomLayout {
+    /// 7 × 7 floor, start, heading and goal at random (ours).
+    Random,
+    /// The original mission: 5 × 5 floor, start on the near row facing the far wall, the
+    /// goal in the far wall's middle positions.
+    Classroom,
+}
+
+impl RoomLayout {
+    fn layout(self) -> maces::env::Layout {
+        match self {
+            RoomLayout::Random => maces::env::Layout::Random,
+            RoomLayout::Classroom => maces::env::Layout::Classroom,
+        }
+    }
+}
+
 /// Who acts in `maces render`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Policy {
@@ -276,12 +295,20 @@ enum Command {
         /// Who acts.
         #[arg(long, value_enum, default_value_t = Policy::Random)]
         policy: Policy,
-        /// Output folder.
-        #[arg(long)]
-        out: PathBuf,
+        /// The room's layout.
+        #[arg(long, value_enum, default_value_t = RoomLayout::Random)]
+        layout: RoomLayout,
+        /// Output folder (not needed with --stats).
+        #[arg(long, required_unless_present = "stats")]
+        out: Option<PathBuf>,
         /// Pixel scale of the frame files (1 to 16).
         #[arg(long, default_value_t = 4)]
         scale: usize,
+        /// Instead of frames: over N resets, the random policy's success rate and episode
+        /// length (1000-action episodes), how often the goal is in view at the start, and
+        /// the oracle's mean shortest path.
+        #[arg(long, value_name = "N")]
+        stats: Option<u64>,
     },
     /// Print the summary table of a results folder and write its report (report.md, report.html
     /// with embedded plots, plots/*.png and *.svg).
@@ -390,9 +417,31 @@ fn dispatch(command: Command) -> Result<()> {
             env: RenderEnv::FindTheGoal,
             seed,
             policy,
+            layout,
             out,
             scale,
-        } => cli::render::render(seed, policy, &out, scale),
+            stats,
+        } => match (stats, out) {
+            (Some(n), _) => {
+                if n == 0 || n > 1_000_000 {
+                    anyhow::bail!("--stats {n} is not allowed: 1 to 1000000 resets");
+                }
+                let s = cli::render::room_stats(layout.layout(), n, 1000);
+                println!(
+                    "{layout:?} room, {n} resets: random policy reaches the goal in {:.1} % of \
+                     1000-action episodes, mean length {:.1}; goal in view at the start {:.1} %; \
+                     oracle path mean {:.2}, longest {}",
+                    100.0 * s.random_success,
+                    s.random_length,
+                    100.0 * s.goal_in_view,
+                    s.oracle_mean,
+                    s.oracle_max
+                );
+                Ok(())
+            }
+            (None, Some(out)) => cli::render::render(seed, policy, layout.layout(), &out, scale),
+            (None, None) => anyhow::bail!("give --out DIR (or --stats N)"),
+        },
         Command::Report { dir } => {
             let loaded = maces::report::load_dir(&dir)?;
             for s in &loaded.skipped {

@@ -1,6 +1,16 @@
-//! "Find the Goal": a stand-in for the thesis's Marlo task. A 7 × 7 room walled on every
-//! side, seen first-person through an 84 × 84 grayscale ray-cast view; the agent must walk
-//! into a goal block placed at random each episode.
+//! "Find the Goal": a stand-in for the thesis's Marlo task. A room walled on every side,
+//! seen first-person through an 84 × 84 grayscale ray-cast view; the agent must walk into a
+//! goal block. Two layouts:
+//! - [`Layout::Random`] (ours, harder): a 7 × 7 floor, the goal on any cell, the agent on
+//!   any other, facing any of four directions.
+//! - [`Layout::Classroom`] (the original mission: marLo's FindTheGoal, built by Malmö's
+//!   `ClassroomDecoratorImplementation` with a 7 × 7 × 7 building: one room whose 7 × 7
+//!   interior has its walls drawn outside it): the goal block stands on the second row from
+//!   the far wall (`z0 + length − 2`: our y = 6) at one of the 3 middle columns
+//!   (`x0 + 2 + rand(width − 4)`: our x = 3, 4 or 5); the agent starts on the near row
+//!   (`z0 + 0.5`: our y = 1) at `x0 + rand(width − 2)` (our x = 1…5, so never right of the
+//!   goal's columns by more than the original allows), facing the far wall (+y, the mission's
+//!   yaw 0).
 //!
 //! Invariant: frames are a pure function of (position, heading, goal), quantised to
 //! multiples of 1/255, so the same seed gives the same frames byte for byte and a frame can
@@ -12,7 +22,7 @@ use std::f64::consts::PI;
 
 /// Frame side in pixels.
 pub const SIDE: usize = 84;
-/// Floor cells per side.
+/// Floor cells per side (both layouts: the original building's 7 × 7 interior).
 pub const ROOM: usize = 7;
 const GRID: usize = ROOM + 2;
 
@@ -28,9 +38,23 @@ pub const GOAL: f64 = 0.97;
 /// Actions: turn left, turn right, move forward, move backward.
 pub const ACTIONS: usize = 4;
 
+/// Where the room puts the agent and the goal at each reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// 7 × 7 floor, goal and start anywhere, any of four headings (ours).
+    #[default]
+    Random,
+    /// The original mission: start on the near row facing the far wall, the goal on the
+    /// second row from the far wall in one of the 3 middle columns.
+    Classroom,
+}
+
 /// Settings of the room.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FindTheGoalConfig {
+    /// Start, heading and goal rules.
+    pub layout: Layout,
     /// Turn per turn action, degrees.
     pub turn_degrees: f64,
     /// Step length per move, in cells.
@@ -44,6 +68,7 @@ pub struct FindTheGoalConfig {
 impl Default for FindTheGoalConfig {
     fn default() -> Self {
         FindTheGoalConfig {
+            layout: Layout::Random,
             turn_degrees: 90.0,
             step: 1.0,
             max_steps: 100,
@@ -280,6 +305,17 @@ impl Env for FindTheGoal {
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
+        if self.cfg.layout == Layout::Classroom {
+            // Malmö's offsets from the interior's corner (our cell (1, 1)); width = length = 7.
+            let w = ROOM as u64;
+            self.goal = (1 + 2 + self.rng.below(w - 4) as usize, 1 + ROOM - 2);
+            self.x = (1 + self.rng.below(w - 2)) as f64 + 0.5;
+            self.y = 1.5;
+            self.heading = PI / 2.0;
+            self.steps = 0;
+            self.render();
+            return &self.frame;
+        }
         let n = (ROOM * ROOM) as u64;
         let g = self.rng.below(n) as usize;
         let mut s = self.rng.below(n - 1) as usize;
@@ -466,6 +502,34 @@ mod tests {
             assert_eq!(a.frame(), b.frame());
         }
         assert!(a.frame().iter().all(|v| (v * 255.0).round() / 255.0 == *v));
+    }
+
+    #[test]
+    fn the_classroom_starts_on_the_near_row_facing_the_goal() {
+        let cfg = FindTheGoalConfig {
+            layout: Layout::Classroom,
+            ..FindTheGoalConfig::default()
+        };
+        let mut e = FindTheGoal::new(1, cfg);
+        let mut seen = std::collections::BTreeSet::new();
+        let mut total = 0;
+        for seed in 0..300 {
+            e.reset(Some(seed));
+            let ((x, y), (gx, gy)) = (e.cell(), e.goal());
+            assert_eq!(y, 1, "near row");
+            assert!((1..=5).contains(&x), "start x {x}");
+            assert_eq!(gy, 6, "second row from the far wall");
+            assert!((3..=5).contains(&gx), "goal x {gx}");
+            assert!((e.heading() - PI / 2.0).abs() < 1e-12, "facing +y");
+            // The goal block is in view: its luminance is above any wall's.
+            assert!(e.frame().iter().any(|&v| v > 0.63), "seed {seed}");
+            let plan = e.oracle_plan().expect("reachable");
+            total += plan.len();
+            seen.insert((x, gx));
+        }
+        assert_eq!(seen.len(), 15, "every start column with every goal column");
+        let mean = total as f64 / 300.0;
+        assert!((5.0..=9.0).contains(&mean), "oracle path mean {mean}");
     }
 
     #[test]

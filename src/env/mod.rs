@@ -18,7 +18,7 @@ pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
 pub use continuous::{MountainCarContinuous, Pendulum, angle_normalize};
 pub use discrete_actions::{DiscreteActions, DiscretizeActionsError};
-pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack};
+pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack, Layout};
 /// Constants of the Find the Goal room.
 pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
@@ -373,6 +373,8 @@ pub struct EnvOptions {
     /// Classic control: draw initial states as Gymnasium does (NumPy's generator seeded
     /// with the reset seed) instead of from maces's generator.
     pub gymnasium_seeding: bool,
+    /// Find the Goal: the room's layout.
+    pub layout: Layout,
 }
 
 impl EnvId {
@@ -524,6 +526,7 @@ impl EnvId {
                 // The room ends its own episodes at the limit, with Marlo's −0.1 penalty.
                 let cfg = FindTheGoalConfig {
                     max_steps: limit,
+                    layout: opts.layout,
                     ..FindTheGoalConfig::default()
                 };
                 Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4))

@@ -141,6 +141,9 @@ pub struct EnvConfig {
     /// built through Python by the `maces` package.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gymnasium: Option<String>,
+    /// Find the Goal: where the agent starts and the goal is (`None`: the random room).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<crate::env::Layout>,
 }
 
 /// Where a classic-control environment's initial states come from.
@@ -239,6 +242,7 @@ impl EnvConfig {
             is_slippery: self.is_slippery,
             map: self.map.clone(),
             gymnasium_seeding: self.seeding == Seeding::Gymnasium,
+            layout: self.layout.unwrap_or_default(),
         }
     }
 }

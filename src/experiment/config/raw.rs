@@ -171,6 +171,7 @@ pub(super) struct RawEnv {
     pub(super) is_slippery: Option<bool>,
     pub(super) map: Option<Vec<String>>,
     pub(super) action_bins: Option<u64>,
+    pub(super) layout: Option<crate::env::Layout>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -259,10 +259,17 @@ pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         "\"gymnasium\"",
         "\"maces\" for this environment (Gymnasium's reset seeding is for classic control)",
     )?;
+    c.ensure(
+        e.raw.layout.is_none() || e.id == crate::env::EnvId::FindTheGoal,
+        "env.layout",
+        "(given)",
+        "only for FindTheGoal",
+    )?;
     let opts = crate::env::EnvOptions {
         is_slippery: e.raw.is_slippery,
         map: e.raw.map.clone(),
         gymnasium_seeding: seeding == super::Seeding::Gymnasium,
+        layout: e.raw.layout.unwrap_or_default(),
     };
     if let Err(err) = e.id.check_options(&opts) {
         c.ensure(
@@ -302,6 +309,7 @@ pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         action_bins: e.raw.action_bins.map(|k| k as usize),
         seeding,
         gymnasium,
+        layout: e.raw.layout,
     })
 }
 

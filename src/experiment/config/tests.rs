@@ -222,3 +222,28 @@ fn resolved_config_written_out_parses_back_to_itself() {
     }
     assert!(n >= 8, "every shipped config was checked ({n})");
 }
+
+#[test]
+fn the_room_layout_belongs_to_find_the_goal_and_round_trips() {
+    let room = BASE
+        .replace("CartPole-v0", "FindTheGoal")
+        .replace("hidden = [16, 8]", "network = \"small_cnn\"")
+        .replace("[env]", "[env]\nlayout = \"classroom\"");
+    let e = Experiment::parse(&room).unwrap();
+    assert_eq!(
+        e.variants[0].env.layout,
+        Some(crate::env::Layout::Classroom)
+    );
+    let back = Experiment::parse(&e.to_toml().unwrap()).unwrap();
+    assert_eq!(back, e);
+    let m = match Experiment::parse(&BASE.replace("[env]", "[env]\nlayout = \"classroom\"")) {
+        Ok(_) => panic!("a layout accepted for CartPole"),
+        Err(e) => e.to_string(),
+    };
+    assert!(m.contains("env.layout") && m.contains("FindTheGoal"), "{m}");
+    let m = match Experiment::parse(&room.replace("\"classroom\"", "\"maze\"")) {
+        Ok(_) => panic!("an unknown layout accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(m.contains("layout"), "{m}");
+}

@@ -75,6 +75,9 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     if let Some(k) = v.env.action_bins {
         env.insert("action_bins".into(), int(k));
     }
+    if let Some(l) = v.env.layout {
+        env.insert("layout".into(), val(&l)?);
+    }
     t.insert("env".into(), Value::Table(env));
     let mut goal = Table::new();
     goal.insert("window".into(), int(v.goal.window));
