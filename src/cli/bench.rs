@@ -73,8 +73,10 @@ pub struct BenchReport {
     pub redis_wire_ratio: Option<f64>,
     /// Wall time of two-agent CartPole Focused ES trials over Redis / in process.
     pub redis_trial_wall_ratio: Option<f64>,
-    /// Every Redis figure, or why they were not measured.
-    pub redis: Result<super::bench_redis::RedisFigures, String>,
+    /// Every Redis figure (None: not measured, see `redis_note`).
+    pub redis: Option<super::bench_redis::RedisFigures>,
+    /// Why the Redis figures were not measured (no redis-server, …).
+    pub redis_note: Option<String>,
 }
 
 /// CartPole steps per second: median over `blocks` blocks of `steps` steps.
@@ -726,7 +728,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
             .as_ref()
             .ok()
             .map(|r| r.trial_wall_s / r.inprocess_trial_wall_s),
-        redis,
+        redis_note: redis.as_ref().err().cloned(),
+        redis: redis.ok(),
     }
 }
 
@@ -802,12 +805,15 @@ impl BenchReport {
 
     /// The Redis board's round, bytes and trial figures.
     fn redis_rows(&self) -> String {
-        match &self.redis {
-            Err(e) => format!(
-                "{:<44} {:>16}   {e}\n",
-                "Focused ES round over Redis", "not run"
-            ),
-            Ok(r) => format!(
+        match (&self.redis, &self.redis_note) {
+            (None, note) => {
+                let e = note.as_deref().unwrap_or("not measured");
+                format!(
+                    "{:<44} {:>16}   {e}\n",
+                    "Focused ES round over Redis", "not run"
+                )
+            }
+            (Some(r), _) => format!(
                 "{:<44} {:>16.0}   goal ≤ 2000; in process {:.0}\n\
                  {:<44} {:>16.3}   goal ≤ 1.2 ({:.0} of {:.0} B per round)\n\
                  {:<44} {:>16.2}   goal ≤ 1.5; identical results: {}\n",
