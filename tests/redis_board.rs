@@ -93,6 +93,14 @@ fn tmp(tag: &str) -> PathBuf {
     d
 }
 
+/// A loopback port nobody listens on (the OS picks it).
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("free port")
+        .port()
+}
+
 /// A redis-server of this test, stopped by its PID when dropped.
 struct Server {
     child: Option<Child>,
@@ -103,10 +111,7 @@ struct Server {
 
 impl Server {
     fn start(dir: &Path, password: Option<&str>) -> Server {
-        let port = TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .expect("free port")
-            .port();
+        let port = free_port();
         let mut s = Server {
             child: None,
             port,
@@ -542,10 +547,7 @@ fn trials_over_tls_equal_the_in_process_run_and_an_unknown_ca_is_refused() {
         eprintln!("skipping: openssl not found");
         return;
     }
-    let port = TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .unwrap()
-        .port();
+    let port = free_port();
     let mut server = Command::new("redis-server")
         .args([
             "--port",

@@ -110,6 +110,23 @@ fn agent_board(
     .map_err(text)
 }
 
+/// Runs `agent(i)` for agents 0 and 1 on two threads; their results in agent order.
+fn on_two_threads<T: Send>(
+    agent: impl Fn(usize) -> Result<T, String> + Sync,
+) -> Result<Vec<T>, String> {
+    std::thread::scope(|sc| {
+        let agent = &agent;
+        let handles: Vec<_> = (0..2).map(|i| sc.spawn(move || agent(i))).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a bench thread panicked".into()))
+            })
+            .collect()
+    })
+}
+
 /// One agent's round times (µs), bytes written to Redis, and payload bytes sent.
 type RoundFigures = (Vec<f64>, u64, u64);
 
@@ -119,42 +136,26 @@ fn rounds_over_redis(url: &str, rounds: usize) -> Result<RoundFigures, String> {
     let exp = focused_experiment();
     let v = &exp.variants[0];
     let run_id = format!("bench-rounds-{}", std::process::id());
-    let per_agent: Vec<Result<RoundFigures, String>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = (0..2)
-            .map(|i| {
-                let (exp, run_id) = (&exp, &run_id);
-                sc.spawn(move || -> Result<RoundFigures, String> {
-                    let (mut peer, mut agent) = focused_peer(v, i, true);
-                    let mut board = agent_board(url, exp, run_id, 0, i)?;
-                    board.expect_rows(4, None, 2);
-                    let sh = &v.sharing;
-                    let mut us = Vec::with_capacity(rounds);
-                    for r in 0..rounds as u64 {
-                        let t = Instant::now();
-                        post_request(sh, &peer, &agent, r, &mut board).map_err(text)?;
-                        let reqs = board.requests(r, 2).map_err(text)?;
-                        answer_requests(sh, &mut peer, &mut agent, &reqs, r, &mut board)
-                            .map_err(text)?;
-                        receive_inbox(sh, &mut peer, &mut agent, r, 2, &mut board).map_err(text)?;
-                        board.end_round(r).map_err(text)?;
-                        us.push(t.elapsed().as_secs_f64() * 1e6);
-                    }
-                    Ok((us, board.stats().bytes_written, peer.bytes_sent))
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err("a bench thread panicked".into()))
-            })
-            .collect()
-    });
+    let per_agent = on_two_threads(|i| -> Result<RoundFigures, String> {
+        let (mut peer, mut agent) = focused_peer(v, i, true);
+        let mut board = agent_board(url, &exp, &run_id, 0, i)?;
+        board.expect_rows(4, None, 2);
+        let sh = &v.sharing;
+        let mut us = Vec::with_capacity(rounds);
+        for r in 0..rounds as u64 {
+            let t = Instant::now();
+            post_request(sh, &peer, &agent, r, &mut board).map_err(text)?;
+            let reqs = board.requests(r, 2).map_err(text)?;
+            answer_requests(sh, &mut peer, &mut agent, &reqs, r, &mut board).map_err(text)?;
+            receive_inbox(sh, &mut peer, &mut agent, r, 2, &mut board).map_err(text)?;
+            board.end_round(r).map_err(text)?;
+            us.push(t.elapsed().as_secs_f64() * 1e6);
+        }
+        Ok((us, board.stats().bytes_written, peer.bytes_sent))
+    })?;
     let mut us0 = Vec::new();
     let (mut wire, mut payload) = (0, 0);
-    for (i, r) in per_agent.into_iter().enumerate() {
-        let (us, w, p) = r?;
+    for (i, (us, w, p)) in per_agent.into_iter().enumerate() {
         if i == 0 {
             us0 = us;
         }
@@ -169,33 +170,12 @@ fn trial_over_redis(url: &str, t: usize) -> Result<Vec<TrialResult>, String> {
     let exp = focused_experiment();
     let v = &exp.variants[0];
     let run_id = format!("bench-trials-{}", std::process::id());
-    let mut out = Vec::new();
-    {
-        let rs: Vec<Result<TrialResult, String>> = std::thread::scope(|sc| {
-            let handles: Vec<_> = (0..2)
-                .map(|i| {
-                    let (exp, run_id) = (&exp, &run_id);
-                    sc.spawn(move || -> Result<TrialResult, String> {
-                        let mut board = agent_board(url, exp, run_id, t, i)?;
-                        Runner::new(exp)
-                            .run_agent(&v.name, t, i, &mut board)
-                            .map_err(|e| format!("{e:?}"))
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|_| Err("a bench thread panicked".into()))
-                })
-                .collect()
-        });
-        for r in rs {
-            out.push(r?);
-        }
-    }
-    Ok(out)
+    on_two_threads(|i| {
+        let mut board = agent_board(url, &exp, &run_id, t, i)?;
+        Runner::new(&exp)
+            .run_agent(&v.name, t, i, &mut board)
+            .map_err(|e| format!("{e:?}"))
+    })
 }
 
 /// Runs the Redis figures: `rounds` rounds and `trials` whole trials.

@@ -370,10 +370,7 @@ impl TrialSetup<'_> {
                 m.peer.done |= m.peer.finished;
             }
             let t = Instant::now();
-            let learner = m.learner.sharer().ok_or_else(|| RunError::Unfit {
-                variant: v.name.clone(),
-                message: "a learner stopped offering its replay buffer for sharing".into(),
-            })?;
+            let learner = m.learner.sharer().ok_or_else(|| stopped_sharing(v))?;
             let sh = &v.sharing;
             post_request(sh, &m.peer, &*learner, round, board).map_err(board_err)?;
             let requests = board.requests(round, v.agents).map_err(board_err)?;
@@ -396,6 +393,14 @@ impl TrialSetup<'_> {
     }
 }
 
+/// The error of a sharing member whose learner no longer offers its buffer.
+fn stopped_sharing(v: &Variant) -> RunError {
+    RunError::Unfit {
+        variant: v.name.clone(),
+        message: "a learner stopped offering its replay buffer for sharing".into(),
+    }
+}
+
 /// The sharing stage of one round for the members of a trial.
 fn share<B: Board>(
     v: &Variant,
@@ -406,12 +411,7 @@ fn share<B: Board>(
     let mut peers: Vec<(&mut PeerState, &mut dyn Sharer)> = Vec::with_capacity(members.len());
     for m in members.iter_mut() {
         // Every member of a sharing variant was checked to have a sharer when it was made.
-        let Some(s) = m.learner.sharer() else {
-            return Err(RunError::Unfit {
-                variant: v.name.clone(),
-                message: "a learner stopped offering its replay buffer for sharing".into(),
-            });
-        };
+        let s = m.learner.sharer().ok_or_else(|| stopped_sharing(v))?;
         peers.push((&mut m.peer, s));
     }
     share_round(&v.sharing, &mut peers, board, round).map_err(|e| RunError::Board(Box::new(e)))

@@ -16,7 +16,7 @@
 //! writes its current round's entries again (refused as duplicates where they survived).
 
 use super::board::{Board, Request, SharedBatch};
-use super::wire::{self, WireError};
+use super::wire;
 use redis::{Client, Connection, ErrorKind, RedisError, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::net::IpAddr;
@@ -374,6 +374,16 @@ fn entry_id(round: u64) -> String {
     format!("{}-0", round + 1)
 }
 
+/// Appends round `round`'s entry of `key` to a pipeline (its reply ignored).
+fn xadd(p: &mut redis::Pipeline, key: &str, round: u64, bytes: &[u8]) {
+    p.cmd("XADD")
+        .arg(key)
+        .arg(entry_id(round))
+        .arg("d")
+        .arg(bytes)
+        .ignore();
+}
+
 /// `(id, data)` of the entries of one stream in an XRANGE or XREAD reply.
 fn stream_entries(v: &Value) -> Vec<(String, Vec<u8>)> {
     let Value::Array(entries) = v else {
@@ -676,20 +686,10 @@ impl RedisBoard {
     fn write(&mut self, key: &str, round: u64, bytes: &[u8]) -> Result<(), RedisBoardError> {
         let id = entry_id(round);
         let ttl_s = self.opts.key_ttl.as_secs().max(1);
-        let added: Result<(), RedisBoardError> = self.link.run("write an entry", |c| {
-            redis::pipe()
-                .cmd("XADD")
-                .arg(key)
-                .arg(&id)
-                .arg("d")
-                .arg(bytes)
-                .ignore()
-                .cmd("EXPIRE")
-                .arg(key)
-                .arg(ttl_s)
-                .ignore()
-                .query(c)
-        });
+        let mut p = redis::pipe();
+        xadd(&mut p, key, round, bytes);
+        p.cmd("EXPIRE").arg(key).arg(ttl_s).ignore();
+        let added: Result<(), RedisBoardError> = self.link.run("write an entry", |c| p.query(c));
         match added {
             Ok(()) => {}
             Err(e) if is_duplicate(&e) => {
@@ -745,12 +745,7 @@ impl RedisBoard {
     fn queued_commands(&self, p: &mut redis::Pipeline) {
         let ttl_s = self.opts.key_ttl.as_secs().max(1);
         for (key, round, bytes) in &self.queued {
-            p.cmd("XADD")
-                .arg(key)
-                .arg(entry_id(*round))
-                .arg("d")
-                .arg(&bytes[..])
-                .ignore();
+            xadd(p, key, *round, bytes);
             if !self.ttl_set.contains(key) {
                 p.cmd("EXPIRE").arg(key).arg(ttl_s).ignore();
             }
@@ -1110,13 +1105,6 @@ impl RedisBoard {
             return Some("an origin outside the trial".into());
         }
         None
-    }
-}
-
-/// Lets a `WireError` read as a board error where a caller wants one type.
-impl From<WireError> for RedisBoardError {
-    fn from(e: WireError) -> Self {
-        RedisBoardError::Misuse(e.to_string())
     }
 }
 

@@ -259,29 +259,21 @@ pub fn share_round<B: Board + ?Sized>(
     round: u64,
 ) -> Result<(), B::Error> {
     let n = peers.len();
-    let parallel = n >= PARALLEL_FROM;
-    let requests: Vec<Request> = if parallel {
-        peers
-            .par_iter_mut()
-            .map(|(me, l)| make_request(sh, me, &**l, round))
-            .collect()
-    } else {
-        peers
-            .iter()
-            .map(|(me, l)| make_request(sh, me, &**l, round))
-            .collect()
-    };
+    // Below PARALLEL_FROM agents every pass is one sequential job.
+    let requests: Vec<Request> = peers
+        .par_iter_mut()
+        .with_min_len(PARALLEL_FROM)
+        .map(|(me, l)| make_request(sh, me, &**l, round))
+        .collect();
     for r in requests {
         board.post(r)?;
     }
     let requests = board.requests(round, n)?;
-    let teach_one =
-        |(me, l): &mut (&mut PeerState, &mut dyn Sharer)| teach(sh, me, &mut **l, &requests, round);
-    let batches: Vec<Vec<SharedBatch>> = if parallel {
-        peers.par_iter_mut().map(teach_one).collect()
-    } else {
-        peers.iter_mut().map(teach_one).collect()
-    };
+    let batches: Vec<Vec<SharedBatch>> = peers
+        .par_iter_mut()
+        .with_min_len(PARALLEL_FROM)
+        .map(|(me, l)| teach(sh, me, &mut **l, &requests, round))
+        .collect();
     for ((me, _), bs) in peers.iter().zip(batches) {
         for b in bs {
             board.deliver(b)?;
@@ -292,14 +284,10 @@ pub fn share_round<B: Board + ?Sized>(
     for (me, _) in peers.iter() {
         inboxes.push(board.inbox(round, me.id, n)?);
     }
-    let store_one =
-        |((me, l), inbox): (&mut (&mut PeerState, &mut dyn Sharer), Vec<SharedBatch>)| {
-            store_inbox(sh, me, &mut **l, &inbox)
-        };
-    if parallel {
-        peers.par_iter_mut().zip(inboxes).for_each(store_one);
-    } else {
-        peers.iter_mut().zip(inboxes).for_each(store_one);
-    }
+    peers
+        .par_iter_mut()
+        .with_min_len(PARALLEL_FROM)
+        .zip(inboxes)
+        .for_each(|((me, l), inbox)| store_inbox(sh, me, &mut **l, &inbox));
     board.end_round(round)
 }
