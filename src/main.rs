@@ -72,8 +72,8 @@ enum RenderEnv {
 enum RoomLayout {
     /// 7 × 7 floor, start, heading and goal at random (ours).
     Random,
-    /// The original mission: 5 × 5 floor, start on the near row facing the far wall, the
-    /// goal in the far wall's middle positions.
+    /// The original mission: 7 × 7 floor, start on the near row facing the far wall, the
+    /// goal on the second row from the far wall, in one of its 3 middle cells.
     Classroom,
 }
 
@@ -569,11 +569,16 @@ fn run<'a>(exp: &'a Experiment, opts: &RunOptions, quiet: bool, runner: Runner<'
     } else {
         format!(" (shard {} of them)", opts.shard)
     };
+    let chosen: Vec<_> = exp
+        .variants
+        .iter()
+        .filter(|v| opts.variants.is_empty() || opts.variants.contains(&v.name))
+        .collect();
     eprintln!(
         "maces: {} — {} variant(s), {} trials{shard}, {} thread(s), results in {}",
         exp.name,
-        exp.variants.len(),
-        exp.total_trials(),
+        chosen.len(),
+        chosen.iter().map(|v| v.trials).sum::<usize>(),
         n_threads,
         opts.out.join(&exp.name).display()
     );

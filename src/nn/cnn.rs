@@ -397,6 +397,10 @@ impl Cnn {
         let (ci, h, w) = self.input;
         let d = self.input_dim();
         let xs = &x[n * d..(n + 1) * d];
+        if c0.s == 4 && h == c0.hb * 4 && w == c0.wb * 4 {
+            // Both shipped nets (8×8/4 on 84 × 84): one pass per input row.
+            return deinterleave_rows::<T, 4>(xs, x0, (ci, h), c0.wb, c0.plane());
+        }
         runs(Some(c0), (ci, h, w), (h * w, w, 1), |r| {
             r.copy(xs, x0, |v| v)
         });
@@ -671,6 +675,29 @@ fn strided<T: Copy, const S: usize>(from: &[T], to: &mut [T], f: impl Fn(T) -> T
         *d = f(chunk[0]);
     }
     last[0] = f(from[(n - 1) * S]);
+}
+
+/// [`runs`] + [`Run::copy`] for an input whose sides are multiples of the stride `S`: each
+/// row of `S·wb` values is split into its `S` phases, `plane` apart in the space-to-depth
+/// input (the same values at the same places; measured on `maces bench --only cnn-small`).
+fn deinterleave_rows<T: Copy, const S: usize>(
+    xs: &[T],
+    x0: &mut [T],
+    (chans, h): (usize, usize),
+    wb: usize,
+    plane: usize,
+) {
+    let w = wb * S;
+    for (r, row) in xs.chunks_exact(w).take(chans * h).enumerate() {
+        let (ch, y) = (r / h, r % h);
+        let base = (ch * S + y % S) * S * plane + (y / S) * wb;
+        let dst = &mut x0[base..base + (S - 1) * plane + wb];
+        for (i, chunk) in row.chunks_exact(S).enumerate() {
+            for (dx, v) in chunk.iter().enumerate() {
+                dst[dx * plane + i] = *v;
+            }
+        }
+    }
 }
 
 /// The runs of a `(chans, h, w)` activation map (channel, row and column pitch `pitch`) that

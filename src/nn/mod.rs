@@ -11,10 +11,12 @@ mod adam;
 mod cnn;
 pub mod dist;
 mod matmul;
+mod small;
 
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
 use matmul::{Mat, MatMut, matmul};
+use small::{small_forward, small_input_grad, small_weight_grad};
 
 use crate::rng::Rng;
 use std::fmt::Debug;
@@ -503,27 +505,7 @@ impl Mlp {
                 }
                 continue;
             }
-            // Chunk-major: for each group of LANES samples, every output accumulates in
-            // registers over the inputs; the summation order is fixed (bias, then i = 0, 1, …).
-            for c in 0..stride / LANES {
-                let lane0 = c * LANES;
-                for o in 0..no {
-                    let mut acc = [bias[o]; LANES];
-                    let row = &w[o * ni..(o + 1) * ni];
-                    for (i, &wi) in row.iter().enumerate() {
-                        let xc: &[T; LANES] = lanes(input, i * stride + lane0);
-                        for k in 0..LANES {
-                            acc[k] = acc[k] + wi * xc[k];
-                        }
-                    }
-                    if relu {
-                        for a in &mut acc {
-                            *a = a.max(T::zero());
-                        }
-                    }
-                    out[o * stride + lane0..o * stride + lane0 + LANES].copy_from_slice(&acc);
-                }
-            }
+            small_forward(w, bias, input, out, (ni, no, stride), relu);
         }
         acts.output()
     }
@@ -591,16 +573,11 @@ impl Mlp {
             let delta = &acts.delta;
             let gemm = use_gemm(ni, no, stride);
             for o in 0..no {
-                let d = &delta[o * stride..(o + 1) * stride];
-                grad[bo + o] = lane_sum(d);
-                if gemm {
-                    continue;
-                }
-                for i in 0..ni {
-                    grad[wo + o * ni + i] = lane_dot(d, &input[i * stride..(i + 1) * stride]);
-                }
+                grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
             }
-            if gemm {
+            if !gemm {
+                small_weight_grad(delta, input, &mut grad[wo..wo + no * ni], (ni, no, stride));
+            } else {
                 // dW = δ · inputᵀ.
                 matmul(
                     MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
@@ -628,15 +605,8 @@ impl Mlp {
                     Mat::rows(delta, no, stride),
                 );
             }
-            for o in (0..no).filter(|_| !gemm) {
-                let d = &delta[o * stride..(o + 1) * stride];
-                for i in 0..ni {
-                    let w = params[wo + o * ni + i];
-                    let p = &mut next[i * stride..(i + 1) * stride];
-                    for (pb, &db) in p.iter_mut().zip(d) {
-                        *pb = *pb + w * db;
-                    }
-                }
+            if !gemm {
+                small_input_grad(&params[wo..wo + no * ni], delta, next, (ni, no, stride));
             }
             if l == 0 {
                 break; // the input has no activation: dx is the sum itself
@@ -661,15 +631,6 @@ fn use_gemm(ni: usize, no: usize, stride: usize) -> bool {
     ni * no >= GEMM_MIN_WEIGHTS && stride >= 4 * LANES
 }
 
-/// The LANES values of `v` starting at `at`, as a fixed-size array (one bounds check).
-#[inline(always)]
-fn lanes<T>(v: &[T], at: usize) -> &[T; LANES] {
-    match v[at..at + LANES].try_into() {
-        Ok(a) => a,
-        Err(_) => unreachable!("a slice of LANES elements converts to an array"),
-    }
-}
-
 /// Sum of a lane-padded slice with [`LANES`] partial sums, combined in a fixed order.
 #[inline]
 fn lane_sum<T: Real>(a: &[T]) -> T {
@@ -677,18 +638,6 @@ fn lane_sum<T: Real>(a: &[T]) -> T {
     for c in a.chunks_exact(LANES) {
         for k in 0..LANES {
             acc[k] = acc[k] + c[k];
-        }
-    }
-    fold_lanes(acc)
-}
-
-/// Dot product of two lane-padded slices, in the same fixed order as [`lane_sum`].
-#[inline]
-fn lane_dot<T: Real>(a: &[T], b: &[T]) -> T {
-    let mut acc = [T::zero(); LANES];
-    for (ca, cb) in a.chunks_exact(LANES).zip(b.chunks_exact(LANES)) {
-        for k in 0..LANES {
-            acc[k] = acc[k] + ca[k] * cb[k];
         }
     }
     fold_lanes(acc)

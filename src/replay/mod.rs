@@ -220,9 +220,17 @@ impl RingBuffer {
         let d = self.dim;
         batch.n = n;
         batch.stride = stride;
-        batch.s.clear();
+        if feature_major {
+            // Padding lanes must be zero: clear everything.
+            batch.s.clear();
+            batch.s2.clear();
+        } else {
+            // Sample-major rows 0..n are overwritten below; only the padding rows are zeroed
+            // (clearing all of a 32 × 4 × 84 × 84 image batch cost 5 % of a CNN trial).
+            batch.s.truncate(n * d);
+            batch.s2.truncate(n * d);
+        }
         batch.s.resize(d * stride, 0.0);
-        batch.s2.clear();
         batch.s2.resize(d * stride, 0.0);
         batch.a.clear();
         batch.r.clear();
