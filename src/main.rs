@@ -42,7 +42,7 @@ enum Shipped {
     /// Table 6.4: Find the Goal with the Nature CNN (the code's values; hours).
     #[value(name = "table-6.4")]
     Table64,
-    /// Table 6.4 with the small CNN (about 25 minutes on 2 cores).
+    /// Table 6.4 with the small CNN (about an hour on 2 cores).
     #[value(name = "table-6.4-small")]
     Table64Small,
 }

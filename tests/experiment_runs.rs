@@ -219,10 +219,22 @@ fn shipped_configs_parse() {
         let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         for v in &e.variants {
             if v.env.id == maces::env::EnvId::FindTheGoal {
-                // Table 6.4's code values (spec §8).
+                // Table 6.4's code values (spec §8) in the original mission's room, at the
+                // thesis's bound 0.35 and the script's 0.40 (the "-0.40" variants).
+                let bound = if v.name.ends_with("-0.40") {
+                    0.40
+                } else {
+                    0.35
+                };
                 assert_eq!(
                     (v.goal.window, v.goal.bound, v.goal.max_episodes),
-                    (5, 0.40, 100)
+                    (5, bound, 100),
+                    "{}",
+                    v.name
+                );
+                assert_eq!(
+                    (v.env.layout, v.env.max_episode_steps),
+                    (Some(maces::env::Layout::Classroom), Some(1000))
                 );
                 assert_eq!(
                     (

@@ -1,6 +1,8 @@
 //! Golden results: result lines recorded before the library seam was cut (maces 0.1.0 at
 //! commit 8cc02b9, `maces run … --trials N`) must come out bit-identical, timing aside.
-
+//! Table 6.4-small's lines were re-recorded when its config moved to the original mission's
+//! room, the 1000-command quota and batch 16 every step (issue 13): trial 0 of
+//! `maces reproduce table-6.4-small`.
 use maces::experiment::{Experiment, TrialResult};
 use std::path::PathBuf;
 

@@ -71,7 +71,7 @@ impl Default for FindTheGoalConfig {
             layout: Layout::Random,
             turn_degrees: 90.0,
             step: 1.0,
-            max_steps: 100,
+            max_steps: 1000,
             fov_degrees: 66.0,
         }
     }

@@ -340,7 +340,8 @@ pub enum EnvId {
     /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
     #[serde(rename = "MountainCarContinuous-v0")]
     MountainCarContinuousV0,
-    /// The Find the Goal room seen as a stack of four 84×84 frames; 100 actions.
+    /// The Find the Goal room seen as a stack of four 84×84 frames; 1000 actions (the
+    /// original mission's command quota).
     #[serde(rename = "FindTheGoal")]
     FindTheGoal,
     /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
@@ -419,7 +420,8 @@ impl EnvId {
         match self {
             EnvId::CartPoleV0 | EnvId::MountainCarV0 | EnvId::PendulumV1 => Some(200),
             EnvId::MountainCarContinuousV0 => Some(999),
-            EnvId::FindTheGoal | EnvId::FrozenLakeV1 => Some(100),
+            EnvId::FrozenLakeV1 => Some(100),
+            EnvId::FindTheGoal => Some(1000),
             EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
             EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 => Some(200),
             EnvId::CliffWalkingV1 | EnvId::CliffWalkingSlipperyV1 | EnvId::Custom => None,

@@ -137,6 +137,8 @@ fn hidden_sizes_belong_to_the_mlp_only() {
         .replace("hidden = [16, 8]", "network = \"small_cnn\"");
     let e = Experiment::parse(&cnn).unwrap();
     assert_eq!(e.variants[0].dqn().expect("dqn").network, Network::SmallCnn);
+    // The room's episodes end at the original mission's 1000-command quota by default.
+    assert_eq!(e.variants[0].env.max_episode_steps, Some(1000));
     let m = match Experiment::parse(&cnn.replace("[agent]", "[agent]\nhidden = [512]")) {
         Ok(_) => panic!("hidden sizes accepted for a CNN"),
         Err(e) => e.to_string(),
