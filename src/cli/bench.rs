@@ -29,6 +29,11 @@ pub struct BenchReport {
     pub focused_round_us: f64,
     /// The same when the requester's buffer is empty (every teacher experience a candidate).
     pub focused_round_cold_us: f64,
+    /// Median µs of the first 5 rounds, while experiences still flow (the requester's
+    /// unexplored cells are many).
+    pub focused_round_flowing_us: f64,
+    /// Median µs of rounds 16–30, in steady state (little left to send).
+    pub focused_round_steady_us: f64,
     /// Share of a two-agent Focused ES trial's wall time spent in sharing stages.
     pub sharing_share_of_trial: f64,
     /// Tabular Q-learning agent steps per second on FrozenLake 8×8 (one thread).
@@ -41,6 +46,8 @@ pub struct BenchReport {
     pub cnn_nature_ms: f64,
     /// PyTorch CPU's ms for the same update (scripts/peer_cnn_update.py), when it could be run.
     pub peer_cnn_nature_ms: Option<f64>,
+    /// Median over the alternating rounds of maces ms / PyTorch ms on that update.
+    pub cnn_nature_ratio_vs_pytorch: Option<f64>,
     /// The PyTorch reference's µs per step, when it could be run.
     pub peer_pytorch_us_per_step: Option<f64>,
     /// Why the peer did not run, if it did not.
@@ -338,6 +345,11 @@ pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
 
 /// [`bench_focused_round`] for the agents of variant `v`.
 pub fn bench_focused_round_of(v: &maces::experiment::Variant, rounds: usize, cold: bool) -> f64 {
+    quantile(&focused_rounds(v, rounds, cold), 0.5)
+}
+
+/// µs of each of `rounds` consecutive Focused ES rounds between two agents of `v`.
+pub fn focused_rounds(v: &maces::experiment::Variant, rounds: usize, cold: bool) -> Vec<f64> {
     use maces::sharing::{PeerState, Sharer, share_round};
     let make = |i: usize, fill: bool| focused_peer(v, i, fill);
     let mut peers: Vec<(PeerState, DqnAgent)> =
@@ -359,7 +371,7 @@ pub fn bench_focused_round_of(v: &maces::experiment::Variant, rounds: usize, col
         }
         us.push(t.elapsed().as_secs_f64() * 1e6);
     }
-    quantile(&us, 0.5)
+    us
 }
 
 /// Fraction of wall time that two-agent Focused ES trials spend sharing.
@@ -665,7 +677,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         peer.then(|| bench_peer_wide(peer_steps / 4).ok()).flatten();
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
-    let focused_round_us = bench_focused_round(20, false);
+    let rounds = focused_rounds(&focused_variant(), 30, false);
+    let focused_round_us = quantile(&rounds[..20], 0.5);
+    let (focused_round_flowing_us, focused_round_steady_us) =
+        (quantile(&rounds[..5], 0.5), quantile(&rounds[15..], 0.5));
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let redis = super::bench_redis::bench_redis(20, if quick { 1 } else { 8 });
@@ -675,11 +690,12 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         .then(|| bench_peer_tabular(if quick { 20_000 } else { 200_000 }).ok())
         .flatten();
     let cnn_reps = if quick { 1 } else { 3 };
-    let (cnn_nature_ms, peer_cnn_nature_ms) = if peer {
-        let (ours, theirs, _) = compare_cnn_update(true, 1, cnn_reps);
-        (ours, theirs.ok())
+    let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = if peer {
+        let (ours, theirs, ratios) = compare_cnn_update(true, if quick { 1 } else { 3 }, cnn_reps);
+        let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
+        (ours, theirs.ok(), ratio)
     } else {
-        (bench_cnn_update(true, 128, cnn_reps), None)
+        (bench_cnn_update(true, 128, cnn_reps), None, None)
     };
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized =
@@ -700,11 +716,14 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         buffer_bytes_prioritized,
         focused_round_us,
         focused_round_cold_us,
+        focused_round_flowing_us,
+        focused_round_steady_us,
         render_fps,
         tabular_steps_per_s,
         peer_tabular_steps_per_s,
         cnn_nature_ms,
         peer_cnn_nature_ms,
+        cnn_nature_ratio_vs_pytorch,
         sharing_share_of_trial,
         speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
         peer_pytorch_us_per_step,
@@ -773,6 +792,16 @@ impl BenchReport {
         row(
             "  same, requester's buffer empty, µs",
             format!("{:.1}", self.focused_round_cold_us),
+            "",
+        );
+        row(
+            "  rounds 1–5 (experiences flowing), µs",
+            format!("{:.1}", self.focused_round_flowing_us),
+            "",
+        );
+        row(
+            "  rounds 16–30 (steady state), µs",
+            format!("{:.1}", self.focused_round_steady_us),
             "",
         );
         row(
@@ -881,7 +910,10 @@ impl BenchReport {
             row(
                 "  PyTorch CPU, same network, 1 thread, ms",
                 format!("{p:.1}"),
-                &format!("ratio {:.2}", self.cnn_nature_ms / p),
+                &match self.cnn_nature_ratio_vs_pytorch {
+                    Some(r) => format!("median round ratio {r:.2} (goal ≤ 0.7)"),
+                    None => format!("ratio {:.2}", self.cnn_nature_ms / p),
+                },
             );
         }
         match (self.peer_pytorch_us_per_step, &self.peer_note) {

@@ -33,76 +33,114 @@ pub(super) fn small_forward<T: Real>(
     (ni, no, stride): (usize, usize, usize),
     relu: bool,
 ) {
+    let m = Weights { w, row: ni, col: 1 };
+    blocked(m, Some(bias), x, out, (no, ni, stride), relu);
+}
+
+/// `next[i][b] = Σ_o w[o][i]·delta[o][b]`, summed from zero in the order o = 0, 1, ….
+pub(super) fn small_input_grad<T: Real>(
+    w: &[T],
+    delta: &[T],
+    next: &mut [T],
+    (ni, no, stride): (usize, usize, usize),
+) {
+    let m = Weights { w, row: 1, col: ni };
+    blocked(m, None, delta, next, (ni, no, stride), false);
+}
+
+/// A weight matrix read as `m(r, c) = w[r·row + c·col]` (a layer's `W` or its transpose).
+#[derive(Clone, Copy)]
+struct Weights<'a, T> {
+    w: &'a [T],
+    row: usize,
+    col: usize,
+}
+
+/// `out[r][b] = act(init[r] + Σ_c m(r, c)·x[c][b])` over `rows` outputs, `k` inputs and
+/// `stride` lanes (init 0 when `None`), summed in the order c = 0, 1, …, in blocks of
+/// [`OB`] rows × up to 4·[`LANES`] lanes.
+fn blocked<T: Real>(
+    m: Weights<'_, T>,
+    init: Option<&[T]>,
+    x: &[T],
+    out: &mut [T],
+    (rows, k, stride): (usize, usize, usize),
+    relu: bool,
+) {
     let mut lane0 = 0;
     while lane0 < stride {
-        let left = stride - lane0;
-        let mut o0 = 0;
-        while o0 < no {
-            let ob = (no - o0).min(OB);
-            let at = (lane0, o0);
-            match (left >= 4 * LANES, left >= 2 * LANES, ob == OB) {
-                (true, _, true) => {
-                    fwd::<T, OB, { 4 * LANES }>(w, bias, x, out, at, (ni, stride), relu)
-                }
-                (true, _, false) => {
-                    fwd::<T, 1, { 4 * LANES }>(w, bias, x, out, at, (ni, stride), relu)
-                }
-                (false, true, true) => {
-                    fwd::<T, OB, { 2 * LANES }>(w, bias, x, out, at, (ni, stride), relu)
-                }
-                (false, true, false) => {
-                    fwd::<T, 1, { 2 * LANES }>(w, bias, x, out, at, (ni, stride), relu)
-                }
-                (false, false, true) => {
-                    fwd::<T, OB, LANES>(w, bias, x, out, at, (ni, stride), relu)
-                }
-                (false, false, false) => {
-                    fwd::<T, 1, LANES>(w, bias, x, out, at, (ni, stride), relu)
-                }
-            }
-            o0 += if ob == OB { OB } else { 1 };
-        }
-        lane0 += if left >= 4 * LANES {
-            4 * LANES
-        } else if left >= 2 * LANES {
-            2 * LANES
-        } else {
-            LANES
+        let lanes = match stride - lane0 {
+            l if l >= 4 * LANES => 4 * LANES,
+            l if l >= 2 * LANES => 2 * LANES,
+            _ => LANES,
         };
+        let mut r0 = 0;
+        while r0 < rows {
+            let full = rows - r0 >= OB;
+            let a = Block {
+                m,
+                init,
+                x,
+                r0,
+                lane0,
+                k,
+                stride,
+                relu,
+            };
+            match (lanes, full) {
+                (l, true) if l == 4 * LANES => a.run::<OB, { 4 * LANES }>(out),
+                (l, false) if l == 4 * LANES => a.run::<1, { 4 * LANES }>(out),
+                (l, true) if l == 2 * LANES => a.run::<OB, { 2 * LANES }>(out),
+                (l, false) if l == 2 * LANES => a.run::<1, { 2 * LANES }>(out),
+                (_, true) => a.run::<OB, LANES>(out),
+                (_, false) => a.run::<1, LANES>(out),
+            }
+            r0 += if full { OB } else { 1 };
+        }
+        lane0 += lanes;
     }
 }
 
-#[inline(always)]
-fn fwd<T: Real, const B: usize, const L: usize>(
-    w: &[T],
-    bias: &[T],
-    x: &[T],
-    out: &mut [T],
-    (lane0, o0): (usize, usize),
-    (ni, stride): (usize, usize),
+/// One block of [`blocked`]: rows from `r0`, lanes from `lane0`.
+struct Block<'a, T> {
+    m: Weights<'a, T>,
+    init: Option<&'a [T]>,
+    x: &'a [T],
+    r0: usize,
+    lane0: usize,
+    k: usize,
+    stride: usize,
     relu: bool,
-) {
-    let mut acc = [[T::zero(); L]; B];
-    for (j, a) in acc.iter_mut().enumerate() {
-        *a = [bias[o0 + j]; L];
-    }
-    for i in 0..ni {
-        let xi: &[T; L] = block(x, i * stride + lane0);
+}
+
+impl<T: Real> Block<'_, T> {
+    #[inline(always)]
+    fn run<const B: usize, const L: usize>(&self, out: &mut [T]) {
+        let (m, r0, lane0, stride) = (self.m, self.r0, self.lane0, self.stride);
+        let mut acc = [[T::zero(); L]; B];
+        if let Some(init) = self.init {
+            for (j, a) in acc.iter_mut().enumerate() {
+                *a = [init[r0 + j]; L];
+            }
+        }
+        for c in 0..self.k {
+            let xc: &[T; L] = block(self.x, c * stride + lane0);
+            for (j, a) in acc.iter_mut().enumerate() {
+                let wv = m.w[(r0 + j) * m.row + c * m.col];
+                for l in 0..L {
+                    a[l] = a[l] + wv * xc[l];
+                }
+            }
+        }
         for (j, a) in acc.iter_mut().enumerate() {
-            let wij = w[(o0 + j) * ni + i];
-            for k in 0..L {
-                a[k] = a[k] + wij * xi[k];
+            if self.relu {
+                for v in a.iter_mut() {
+                    *v = v.max(T::zero());
+                }
             }
+            let at = (r0 + j) * stride + lane0;
+            out[at..at + L].copy_from_slice(a);
         }
-    }
-    for (j, a) in acc.iter_mut().enumerate() {
-        if relu {
-            for v in a.iter_mut() {
-                *v = v.max(T::zero());
-            }
-        }
-        let at = (o0 + j) * stride + lane0;
-        out[at..at + L].copy_from_slice(a);
     }
 }
 
@@ -149,71 +187,5 @@ fn wgrad<T: Real, const B: usize>(d: &[T], x: &[T], g: &mut [T], i0: usize, stri
     }
     for (j, a) in acc.into_iter().enumerate() {
         g[i0 + j] = fold_lanes(a);
-    }
-}
-
-/// `next[i][b] = Σ_o w[o][i]·delta[o][b]`, summed from zero in the order o = 0, 1, ….
-pub(super) fn small_input_grad<T: Real>(
-    w: &[T],
-    delta: &[T],
-    next: &mut [T],
-    (ni, no, stride): (usize, usize, usize),
-) {
-    let mut lane0 = 0;
-    while lane0 < stride {
-        let left = stride - lane0;
-        let mut i0 = 0;
-        while i0 < ni {
-            let ib = (ni - i0).min(OB);
-            let at = (lane0, i0);
-            match (left >= 4 * LANES, left >= 2 * LANES, ib == OB) {
-                (true, _, true) => {
-                    igrad::<T, OB, { 4 * LANES }>(w, delta, next, at, (ni, no, stride))
-                }
-                (true, _, false) => {
-                    igrad::<T, 1, { 4 * LANES }>(w, delta, next, at, (ni, no, stride))
-                }
-                (false, true, true) => {
-                    igrad::<T, OB, { 2 * LANES }>(w, delta, next, at, (ni, no, stride))
-                }
-                (false, true, false) => {
-                    igrad::<T, 1, { 2 * LANES }>(w, delta, next, at, (ni, no, stride))
-                }
-                (false, false, true) => igrad::<T, OB, LANES>(w, delta, next, at, (ni, no, stride)),
-                (false, false, false) => igrad::<T, 1, LANES>(w, delta, next, at, (ni, no, stride)),
-            }
-            i0 += if ib == OB { OB } else { 1 };
-        }
-        lane0 += if left >= 4 * LANES {
-            4 * LANES
-        } else if left >= 2 * LANES {
-            2 * LANES
-        } else {
-            LANES
-        };
-    }
-}
-
-#[inline(always)]
-fn igrad<T: Real, const B: usize, const L: usize>(
-    w: &[T],
-    delta: &[T],
-    next: &mut [T],
-    (lane0, i0): (usize, usize),
-    (ni, no, stride): (usize, usize, usize),
-) {
-    let mut acc = [[T::zero(); L]; B];
-    for o in 0..no {
-        let dc: &[T; L] = block(delta, o * stride + lane0);
-        for (j, a) in acc.iter_mut().enumerate() {
-            let wij = w[o * ni + i0 + j];
-            for k in 0..L {
-                a[k] = a[k] + wij * dc[k];
-            }
-        }
-    }
-    for (j, a) in acc.iter().enumerate() {
-        let at = (i0 + j) * stride + lane0;
-        next[at..at + L].copy_from_slice(a);
     }
 }
