@@ -9,7 +9,7 @@
 //! same tree), so results are bit-identical and the golden result lines hold. No fused
 //! multiply-add for the same reason: it would change the last bits of every thesis result.
 
-use super::{LANES, Real, fold_lanes};
+use super::{LANES, Real};
 
 /// Outputs per block.
 const OB: usize = 4;
@@ -144,10 +144,11 @@ impl<T: Real> Block<'_, T> {
     }
 }
 
-/// `grad[o][i] = Σ_b delta[o][b]·x[i][b]` with [`LANES`] partial sums per dot, folded as
-/// `lane_dot` folds them; several inputs at once. (Transposing the input so that the fold
-/// becomes vertical adds was tried: slower on the thesis net, 6.6–7.9 against 5.6–6.1 µs
-/// per DQN step in alternating `maces bench --only dqn` rounds.)
+/// `grad[o][i] = Σ_b delta[o][b]·x[i][b]` with [`LANES`] partial sums per dot (lane
+/// `b mod LANES`), folded in `fold_lanes`'s tree (the old per-dot loop's order); several
+/// inputs at once, their folds as vertical adds over the transposed accumulators (3.82–3.93
+/// against 3.91–4.25 µs per DQN step in alternating `maces bench --only dqn` rounds).
+/// Transposing the input instead was slower (6.6–7.9 against 5.6–6.1 µs, a loaded machine).
 pub(super) fn small_weight_grad<T: Real>(
     delta: &[T],
     x: &[T],
@@ -185,7 +186,13 @@ fn wgrad<T: Real, const B: usize>(d: &[T], x: &[T], g: &mut [T], i0: usize, stri
             }
         }
     }
-    for (j, a) in acc.into_iter().enumerate() {
-        g[i0 + j] = fold_lanes(a);
-    }
+    // The fold of every dot at once: lane k of all B accumulators side by side, then the
+    // same tree as `fold_lanes` as vertical adds.
+    let t: [[T; B]; LANES] = std::array::from_fn(|k| std::array::from_fn(|j| acc[j][k]));
+    let add = |x: &[T; B], y: &[T; B]| -> [T; B] { std::array::from_fn(|j| x[j] + y[j]) };
+    let r = add(
+        &add(&add(&t[0], &t[4]), &add(&t[1], &t[5])),
+        &add(&add(&t[2], &t[6]), &add(&t[3], &t[7])),
+    );
+    g[i0..i0 + B].copy_from_slice(&r);
 }

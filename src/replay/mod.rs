@@ -237,10 +237,13 @@ impl RingBuffer {
         batch.terminal.clear();
         match (&self.states, feature_major) {
             (States::Dense { s, s2 }, true) => {
-                for (b, &i) in batch.idx.iter().enumerate() {
-                    for k in 0..d {
-                        batch.s[k * stride + b] = s[i * d + k];
-                        batch.s2[k * stride + b] = s2[i * d + k];
+                // Feature by feature, so each write run is contiguous.
+                for k in 0..d {
+                    let row = &mut batch.s[k * stride..k * stride + n];
+                    let row2 = &mut batch.s2[k * stride..k * stride + n];
+                    for ((v, v2), &i) in row.iter_mut().zip(row2.iter_mut()).zip(&batch.idx) {
+                        *v = s[i * d + k];
+                        *v2 = s2[i * d + k];
                     }
                 }
             }
@@ -263,11 +266,12 @@ impl RingBuffer {
                 }
             }
         }
-        for &i in &batch.idx {
-            batch.a.push(self.a[i] as usize);
-            batch.r.push(self.r[i]);
-            batch.terminal.push(f32::from(self.terminal[i]));
-        }
+        let idx = &batch.idx;
+        batch.a.extend(idx.iter().map(|&i| self.a[i] as usize));
+        batch.r.extend(idx.iter().map(|&i| self.r[i]));
+        batch
+            .terminal
+            .extend(idx.iter().map(|&i| f32::from(self.terminal[i])));
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
