@@ -34,10 +34,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .ok_or_else(|| format!("no variant {name} in {path}"))?;
     let cfg = v.dqn().ok_or("the probe needs a DQN variant")?.clone();
     let limit = v.env.max_episode_steps;
+    let default = FindTheGoalConfig::default();
     let room = FindTheGoalConfig {
         layout: v.env.layout.unwrap_or_default(),
-        max_steps: limit.unwrap_or(1000),
-        ..FindTheGoalConfig::default()
+        max_steps: limit.unwrap_or(default.max_steps),
+        ..default
     };
     let seeds = agent_seeds(exp.seed, v, trial, 0);
     let mut env = v

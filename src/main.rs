@@ -426,11 +426,12 @@ fn dispatch(command: Command) -> Result<()> {
                 if n == 0 || n > 1_000_000 {
                     anyhow::bail!("--stats {n} is not allowed: 1 to 1000000 resets");
                 }
-                let s = cli::render::room_stats(layout.layout(), n, 1000);
+                let quota = maces::env::FindTheGoalConfig::default().max_steps;
+                let s = cli::render::room_stats(layout.layout(), n, quota);
                 println!(
                     "{layout:?} room, {n} resets: random policy reaches the goal in {:.1} % of \
-                     1000-action episodes, mean length {:.1}; goal in view at the start {:.1} %; \
-                     oracle path mean {:.2}, longest {}",
+                     {quota}-action episodes, mean length {:.1}; goal in view at the start \
+                     {:.1} %; oracle path mean {:.2}, longest {}",
                     100.0 * s.random_success,
                     s.random_length,
                     100.0 * s.goal_in_view,
@@ -569,11 +570,8 @@ fn run<'a>(exp: &'a Experiment, opts: &RunOptions, quiet: bool, runner: Runner<'
     } else {
         format!(" (shard {} of them)", opts.shard)
     };
-    let chosen: Vec<_> = exp
-        .variants
-        .iter()
-        .filter(|v| opts.variants.is_empty() || opts.variants.contains(&v.name))
-        .collect();
+    let runner = runner.variants(&opts.variants);
+    let chosen = runner.selected()?;
     eprintln!(
         "maces: {} — {} variant(s), {} trials{shard}, {} thread(s), results in {}",
         exp.name,

@@ -98,12 +98,6 @@ pub struct RoomStats {
     pub oracle_max: usize,
 }
 
-/// Whether a frame shows part of the goal block: pixels brighter than any wall can be
-/// (walls are at most 0.62, the goal at least 0.97 / (1 + 0.05 × 10) = 0.65 in the room).
-pub fn goal_visible(frame: &[f32]) -> bool {
-    frame.iter().any(|&v| v > 0.63)
-}
-
 /// Plays `episodes` resets (seeds 0..episodes) of `layout` with a uniform random policy
 /// (episodes cut at `max_steps`) and asks the oracle for the shortest path of each.
 pub fn room_stats(layout: Layout, episodes: u64, max_steps: usize) -> RoomStats {
@@ -117,7 +111,7 @@ pub fn room_stats(layout: Layout, episodes: u64, max_steps: usize) -> RoomStats 
     let (mut wins, mut length, mut seen, mut oracle, mut longest) = (0u64, 0u64, 0u64, 0usize, 0);
     for seed in 0..episodes {
         env.reset(Some(seed));
-        seen += u64::from(goal_visible(env.frame()));
+        seen += u64::from(env.goal_in_view());
         let d = env.oracle_distance().unwrap_or(0);
         oracle += d;
         longest = longest.max(d);

@@ -146,6 +146,11 @@ impl FindTheGoal {
         &self.frame
     }
 
+    /// Whether the current frame shows part of the goal block.
+    pub fn goal_in_view(&self) -> bool {
+        goal_visible(&self.frame)
+    }
+
     /// Ray-casts the view into the frame buffer (DDA per column).
     pub fn render(&mut self) {
         let half = (self.cfg.fov_degrees.to_radians() / 2.0).tan();
@@ -305,27 +310,29 @@ impl Env for FindTheGoal {
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
         reseed(&mut self.rng, seed);
-        if self.cfg.layout == Layout::Classroom {
-            // Malmö's offsets from the interior's corner (our cell (1, 1)); width = length = 7.
-            let w = ROOM as u64;
-            self.goal = (1 + 2 + self.rng.below(w - 4) as usize, 1 + ROOM - 2);
-            self.x = (1 + self.rng.below(w - 2)) as f64 + 0.5;
-            self.y = 1.5;
-            self.heading = PI / 2.0;
-            self.steps = 0;
-            self.render();
-            return &self.frame;
+        match self.cfg.layout {
+            Layout::Classroom => {
+                // Malmö's offsets from the interior's corner (our cell (1, 1)); width =
+                // length = 7.
+                let w = ROOM as u64;
+                self.goal = (1 + 2 + self.rng.below(w - 4) as usize, 1 + ROOM - 2);
+                self.x = (1 + self.rng.below(w - 2)) as f64 + 0.5;
+                self.y = 1.5;
+                self.heading = PI / 2.0;
+            }
+            Layout::Random => {
+                let n = (ROOM * ROOM) as u64;
+                let g = self.rng.below(n) as usize;
+                let mut s = self.rng.below(n - 1) as usize;
+                if s >= g {
+                    s += 1;
+                }
+                self.goal = (1 + g % ROOM, 1 + g / ROOM);
+                self.x = (1 + s % ROOM) as f64 + 0.5;
+                self.y = (1 + s / ROOM) as f64 + 0.5;
+                self.heading = self.rng.below(4) as f64 * PI / 2.0;
+            }
         }
-        let n = (ROOM * ROOM) as u64;
-        let g = self.rng.below(n) as usize;
-        let mut s = self.rng.below(n - 1) as usize;
-        if s >= g {
-            s += 1;
-        }
-        self.goal = (1 + g % ROOM, 1 + g / ROOM);
-        self.x = (1 + s % ROOM) as f64 + 0.5;
-        self.y = (1 + s / ROOM) as f64 + 0.5;
-        self.heading = self.rng.below(4) as f64 * PI / 2.0;
         self.steps = 0;
         self.render();
         &self.frame
@@ -360,6 +367,12 @@ impl Env for FindTheGoal {
     fn obs(&self) -> &[f32] {
         &self.frame
     }
+}
+
+/// Whether a frame shows part of the goal block: pixels brighter than any wall can be
+/// (walls are at most 0.62, the goal at least 0.97 / (1 + 0.05 × 10) = 0.65 in the room).
+pub fn goal_visible(frame: &[f32]) -> bool {
+    frame.iter().any(|&v| v > 0.63)
 }
 
 /// Stacks the last `k` frames of an env, newest last, zero-filled at reset.
@@ -521,8 +534,7 @@ mod tests {
             assert_eq!(gy, 6, "second row from the far wall");
             assert!((3..=5).contains(&gx), "goal x {gx}");
             assert!((e.heading() - PI / 2.0).abs() < 1e-12, "facing +y");
-            // The goal block is in view: its luminance is above any wall's.
-            assert!(e.frame().iter().any(|&v| v > 0.63), "seed {seed}");
+            assert!(e.goal_in_view(), "seed {seed}");
             let plan = e.oracle_plan().expect("reachable");
             total += plan.len();
             seen.insert((x, gx));

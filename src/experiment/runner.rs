@@ -372,7 +372,8 @@ impl<'a> Runner<'a> {
         self
     }
 
-    fn selected(&self) -> Result<Vec<&'a Variant>, RunError> {
+    /// The variants this runner will run (all, or those named with [`Runner::variants`]).
+    pub fn selected(&self) -> Result<Vec<&'a Variant>, RunError> {
         if self.variants.is_empty() {
             return Ok(self.exp.variants.iter().collect());
         }

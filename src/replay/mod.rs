@@ -247,22 +247,24 @@ impl RingBuffer {
                     }
                 }
             }
-            _ => {
+            (States::Frames { .. }, true) => {
                 let mut tmp = (vec![0.0; d], vec![0.0; d]);
                 for (b, &i) in batch.idx.iter().enumerate() {
-                    if feature_major {
-                        self.states_into(i, &mut tmp.0, &mut tmp.1);
-                        for k in 0..d {
-                            batch.s[k * stride + b] = tmp.0[k];
-                            batch.s2[k * stride + b] = tmp.1[k];
-                        }
-                    } else {
-                        let (sb, s2b) = (
-                            &mut batch.s[b * d..(b + 1) * d],
-                            &mut batch.s2[b * d..(b + 1) * d],
-                        );
-                        self.states_into(i, sb, s2b);
+                    self.states_into(i, &mut tmp.0, &mut tmp.1);
+                    for k in 0..d {
+                        batch.s[k * stride + b] = tmp.0[k];
+                        batch.s2[k * stride + b] = tmp.1[k];
                     }
+                }
+            }
+            (_, false) => {
+                // Straight into the batch rows: no scratch (an image state is 113 KB).
+                for (b, &i) in batch.idx.iter().enumerate() {
+                    let (sb, s2b) = (
+                        &mut batch.s[b * d..(b + 1) * d],
+                        &mut batch.s2[b * d..(b + 1) * d],
+                    );
+                    self.states_into(i, sb, s2b);
                 }
             }
         }
