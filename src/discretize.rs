@@ -6,6 +6,7 @@
 //! `searchsorted(edges, x, side="right")` over float32 edges.
 
 use crate::env::Space;
+use std::cmp::Ordering;
 
 /// Errors building a discretiser.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -61,6 +62,9 @@ pub struct Discretizer {
     bins: Vec<usize>,
     /// Inner edges per tiling, per variable (float32).
     edges: Vec<Vec<Vec<f32>>>,
+    /// Per tiling and variable: (first inner edge, bins per unit), to guess a bin before
+    /// the exact comparisons against the edges.
+    guides: Vec<Vec<(f32, f32)>>,
     cells_per_tiling: u64,
 }
 
@@ -90,7 +94,7 @@ impl Discretizer {
                     message: "needs at least 1 bin".into(),
                 });
             }
-            if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
+            if lo.partial_cmp(&hi) != Some(Ordering::Less) {
                 return Err(DiscretizeError::Variable {
                     var: v,
                     message: format!("bounds [{lo}, {hi}] are not increasing"),
@@ -98,7 +102,7 @@ impl Discretizer {
             }
             cells = cells.saturating_mul(b as u64);
         }
-        let edges = offsets
+        let edges: Vec<Vec<Vec<f32>>> = offsets
             .iter()
             .map(|&o| {
                 bins.iter()
@@ -116,9 +120,22 @@ impl Discretizer {
                     .collect()
             })
             .collect();
+        let guides = edges
+            .iter()
+            .map(|tiling| {
+                tiling
+                    .iter()
+                    .zip(bins.iter().zip(bounds))
+                    .map(|(e, (&b, &(lo, hi)))| {
+                        (e.first().copied().unwrap_or(lo), b as f32 / (hi - lo))
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(Discretizer {
             bins: bins.to_vec(),
             edges,
+            guides,
             cells_per_tiling: cells,
         })
     }
@@ -139,7 +156,25 @@ impl Discretizer {
     /// Bin of `x` for variable `v` in tiling `t`: the number of inner edges ≤ x.
     #[inline]
     pub fn bin(&self, t: usize, v: usize, x: f32) -> usize {
-        self.edges[t][v].partition_point(|e| *e <= x)
+        // The edges are (nearly) equally spaced: guess from the spacing, then step to the
+        // exact count with the float32 comparisons themselves (usually none or one). The
+        // result is `partition_point(|e| e <= x)` for any x (NaN: 0), only cheaper than
+        // the binary search, which was the largest part of a grid insert.
+        let e = &self.edges[t][v];
+        let (first, per_unit) = self.guides[t][v];
+        let f = (x - first) * per_unit + 1.0;
+        let mut g = if f > 0.0 {
+            (f as usize).min(e.len())
+        } else {
+            0
+        };
+        while g > 0 && matches!(e[g - 1].partial_cmp(&x), Some(Ordering::Greater) | None) {
+            g -= 1;
+        }
+        while g < e.len() && e[g] <= x {
+            g += 1;
+        }
+        g
     }
 
     /// Row-major joint state index of `state` in tiling `t` (without tiling or action).
@@ -264,5 +299,33 @@ mod tests {
         }
         let m = block_mean(&x, (4, 84, 84), (4, 28, 28));
         assert_eq!(m, vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn the_guided_bin_is_the_binary_search() {
+        let d = Discretizer::new(
+            &[(-2.4, 2.4), (-10.0, 10.0), (0.0, 1.0), (-1.0, 3.0)],
+            &[10, 7, 1, 3],
+            &[0.0, 0.05, -0.3],
+        )
+        .unwrap();
+        let mut rng = crate::rng::Rng::new(7);
+        let mut xs: Vec<f32> = (0..20_000)
+            .map(|_| (rng.uniform() * 30.0 - 15.0) as f32)
+            .collect();
+        xs.extend([f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0]);
+        for t in 0..3 {
+            for v in 0..4 {
+                // Every edge and its float neighbours, where the guess is most likely off.
+                let mut probe = xs.clone();
+                for &e in &d.edges[t][v] {
+                    probe.extend([e, e.next_down(), e.next_up()]);
+                }
+                for &x in &probe {
+                    let want = d.edges[t][v].partition_point(|e| *e <= x);
+                    assert_eq!(d.bin(t, v, x), want, "tiling {t}, variable {v}, x {x}");
+                }
+            }
+        }
     }
 }

@@ -3,27 +3,50 @@
 
 use super::occupancy::CellMap;
 use crate::discretize::{Discretizer, block_mean};
-use std::collections::{BTreeMap, VecDeque};
+use rustc_hash::FxHashMap;
+use std::collections::VecDeque;
+
+/// No list: an entry of a slot that was never inserted (or already evicted).
+const NONE: u32 = u32::MAX;
+
+/// Fresh or emptied cells tolerated (at least) before the sorted order is rebuilt.
+const SETTLE_MIN: usize = 64;
+
+/// The sorted order is rebuilt once fresh cells exceed 1/this of it (each iteration sorts
+/// the fresh ones) or empties exceed 1/this of the live cells (each iteration skips them):
+/// an O(cells) merge every cells/this changes.
+const SETTLE_SHARE: usize = 16;
 
 /// Sparse counts of a replay buffer's experiences per joint state–action cell.
 ///
 /// Kept in step with the ring: [`OccupancyGrid::insert`] after each push and
-/// [`OccupancyGrid::evict`] before a push overwrites a slot. Only non-empty cells are
-/// stored (a `BTreeMap`, so iteration is in cell order and deterministic).
+/// [`OccupancyGrid::evict`] before a push overwrites a slot. A hash index finds a cell's
+/// FIFO of ring slots in O(1); cells that empty keep their FIFO (so cells coming and going
+/// neither allocate nor rebalance a tree) until empties outnumber the live cells. Iteration
+/// is in cell order: a sorted list of cells plus the few cells created since it was last
+/// merged, so results do not depend on hashing.
 #[derive(Debug, Clone)]
 pub struct OccupancyGrid {
     map: CellMap,
     /// Entries over all cells (experiences × tilings).
     entries: usize,
     n_actions: usize,
-    /// Non-empty cell → index of its FIFO of ring slots in `lists`.
-    cells: BTreeMap<u64, u32>,
-    /// FIFOs of ring slots (oldest first); emptied ones are kept in `free` for reuse, so
-    /// cells coming and going do not allocate.
+    /// Cell → index of its FIFO in `lists` (live or emptied).
+    index: FxHashMap<u64, u32>,
+    /// Per list: its ring slots (oldest first).
     lists: Vec<VecDeque<u32>>,
+    /// Lists not in the index, ready for reuse.
     free: Vec<u32>,
-    /// The cells of each ring slot (one per tiling), so eviction needs no state.
-    slot_cells: Vec<u64>,
+    /// (cell, list) of the indexed lists, sorted by cell.
+    order: Vec<(u64, u32)>,
+    /// (cell, list) of lists indexed since `order` was last merged, unsorted.
+    fresh: Vec<(u64, u32)>,
+    /// The previous `order`'s buffer, reused by the next merge (no large allocation).
+    spare: Vec<(u64, u32)>,
+    /// Lists in the index that hold no slot.
+    empty: usize,
+    /// The list of each (ring slot, tiling), so eviction needs neither state nor lookup.
+    slot_lists: Vec<u32>,
     /// Block-mean pooling applied to states before discretising (image stacks).
     pooling: Option<Pooling>,
     features: Vec<f32>,
@@ -49,10 +72,14 @@ impl OccupancyGrid {
             map,
             entries: 0,
             n_actions,
-            cells: BTreeMap::new(),
+            index: FxHashMap::default(),
             lists: Vec::new(),
             free: Vec::new(),
-            slot_cells: Vec::new(),
+            order: Vec::new(),
+            fresh: Vec::new(),
+            spare: Vec::new(),
+            empty: 0,
+            slot_lists: Vec::new(),
             pooling: None,
             features: Vec::new(),
         }
@@ -70,8 +97,8 @@ impl OccupancyGrid {
     pub fn insert(&mut self, slot: u32, s: &[f32], a: usize) {
         let t_n = self.map.tilings();
         let at = slot as usize * t_n;
-        if self.slot_cells.len() < at + t_n {
-            self.slot_cells.resize(at + t_n, 0);
+        if self.slot_lists.len() < at + t_n {
+            self.slot_lists.resize(at + t_n, NONE);
         }
         let state: &[f32] = match self.pooling {
             Some(p) => {
@@ -82,46 +109,90 @@ impl OccupancyGrid {
         };
         for t in 0..t_n {
             let c = self.map.cell(t, state, a, self.n_actions);
-            self.slot_cells[at + t] = c;
-            let (lists, free) = (&mut self.lists, &mut self.free);
-            let i = *self.cells.entry(c).or_insert_with(|| match free.pop() {
-                Some(i) => i,
-                None => {
-                    lists.push(VecDeque::new());
-                    (lists.len() - 1) as u32
+            let id = match self.index.get(&c) {
+                Some(&id) => {
+                    if self.lists[id as usize].is_empty() {
+                        self.empty -= 1;
+                    }
+                    id
                 }
-            });
-            self.lists[i as usize].push_back(slot);
+                None => {
+                    let id = self.free.pop().unwrap_or_else(|| {
+                        self.lists.push(VecDeque::new());
+                        (self.lists.len() - 1) as u32
+                    });
+                    self.index.insert(c, id);
+                    self.fresh.push((c, id));
+                    id
+                }
+            };
+            self.lists[id as usize].push_back(slot);
+            self.slot_lists[at + t] = id;
         }
         self.entries += t_n;
+        if self.fresh.len() > SETTLE_MIN.max(self.order.len() / SETTLE_SHARE) {
+            self.settle();
+        }
     }
     /// Removes ring slot `slot` (about to be overwritten): the oldest entry of each of its cells.
     pub fn evict(&mut self, slot: u32) {
         let t_n = self.map.tilings();
         let at = slot as usize * t_n;
         for t in 0..t_n {
-            let c = self.slot_cells[at + t];
-            if let Some(&i) = self.cells.get(&c) {
-                self.entries -= 1;
-                let list = &mut self.lists[i as usize];
-                let front = list.pop_front();
-                debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
-                if list.is_empty() {
-                    self.cells.remove(&c);
-                    self.free.push(i);
-                }
+            let id = self
+                .slot_lists
+                .get_mut(at + t)
+                .map_or(NONE, |e| std::mem::replace(e, NONE));
+            if id == NONE {
+                continue;
+            }
+            self.entries -= 1;
+            let list = &mut self.lists[id as usize];
+            let front = list.pop_front();
+            debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
+            if list.is_empty() {
+                self.empty += 1;
             }
         }
+        if self.too_many_empty() {
+            self.settle();
+        }
+    }
+    fn too_many_empty(&self) -> bool {
+        self.empty > SETTLE_MIN.max(self.non_empty() / SETTLE_SHARE)
+    }
+    /// Merges the fresh cells into the sorted order and, when there are too many empty
+    /// cells, forgets them (their FIFOs are kept for reuse).
+    fn settle(&mut self) {
+        let lists = &self.lists;
+        if self.too_many_empty() {
+            let (index, free) = (&mut self.index, &mut self.free);
+            let mut forget = |&(c, id): &(u64, u32)| {
+                let keep = !lists[id as usize].is_empty();
+                if !keep {
+                    index.remove(&c);
+                    free.push(id);
+                }
+                keep
+            };
+            self.order.retain(&mut forget);
+            self.fresh.retain(&mut forget);
+            self.empty = 0;
+        }
+        self.fresh.sort_unstable();
+        merge_by_cell(&self.order, &self.fresh, &mut self.spare);
+        std::mem::swap(&mut self.order, &mut self.spare);
+        self.fresh.clear();
     }
     /// Experiences counted in cell `c`.
     pub fn count(&self, c: u64) -> usize {
-        self.cells
+        self.index
             .get(&c)
             .map_or(0, |&i| self.lists[i as usize].len())
     }
     /// Number of non-empty cells.
     pub fn non_empty(&self) -> usize {
-        self.cells.len()
+        self.index.len() - self.empty
     }
     /// Total entries (experiences × tilings).
     pub fn entries(&self) -> usize {
@@ -133,25 +204,66 @@ impl OccupancyGrid {
     pub fn threshold(&self, zeta: usize, relative: Option<f64>) -> usize {
         match relative {
             None => zeta,
-            Some(_) if self.cells.is_empty() => 0,
-            Some(r) => (r * self.entries as f64 / self.cells.len() as f64).floor() as usize,
+            Some(_) if self.non_empty() == 0 => 0,
+            Some(r) => (r * self.entries as f64 / self.non_empty() as f64).floor() as usize,
         }
     }
     /// The cells with count > ζ, sorted: the complement of a request's mask (count ≤ ζ,
     /// zero included), which is what a request carries.
     pub fn explored(&self, zeta: usize) -> Vec<u64> {
-        self.cells
-            .iter()
-            .filter(|(_, i)| self.lists[**i as usize].len() > zeta)
-            .map(|(c, _)| *c)
+        self.iter()
+            .filter(|(_, slots)| slots.len() > zeta)
+            .map(|(c, _)| c)
             .collect()
     }
     /// Non-empty cells and their ring slots (oldest first), in cell order.
     pub fn iter(&self) -> impl Iterator<Item = (u64, &VecDeque<u32>)> {
-        self.cells
-            .iter()
-            .map(|(c, i)| (*c, &self.lists[*i as usize]))
+        // The sorted cells merged on the fly with the few fresh ones, sorted here.
+        let mut fresh = self.fresh.clone();
+        fresh.sort_unstable();
+        let (mut i, mut j) = (0, 0);
+        std::iter::from_fn(move || {
+            loop {
+                let next = match (self.order.get(i), fresh.get(j)) {
+                    (Some(x), Some(y)) if x.0 < y.0 => {
+                        i += 1;
+                        x
+                    }
+                    (_, Some(y)) => {
+                        j += 1;
+                        y
+                    }
+                    (Some(x), None) => {
+                        i += 1;
+                        x
+                    }
+                    (None, None) => return None,
+                };
+                let slots = &self.lists[next.1 as usize];
+                if !slots.is_empty() {
+                    return Some((next.0, slots));
+                }
+            }
+        })
     }
+}
+
+/// Two cell-sorted (cell, list) lists merged into `out` in cell order (cells are distinct).
+fn merge_by_cell(a: &[(u64, u32)], b: &[(u64, u32)], out: &mut Vec<(u64, u32)>) {
+    out.clear();
+    out.reserve(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if a[i].0 < b[j].0 {
+            out.push(a[i]);
+            i += 1;
+        } else {
+            out.push(b[j]);
+            j += 1;
+        }
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
 }
 
 #[cfg(test)]
@@ -202,5 +314,36 @@ mod tests {
         // Tiling 1 shifts edges up by 0.1 (range 1): 0.2 is in bin 0 there, bin 0 in tiling 0.
         assert_eq!(g.count(1), 1);
         assert_eq!(g.count(4 * 2 + 1), 1, "tiling 1, bin 0, action 1");
+    }
+
+    #[test]
+    fn many_cells_come_and_go_in_cell_order() {
+        // 1 000 cells of one variable; a ring of 300 slots sweeps over them three times, so
+        // cells are created, emptied, forgotten and reused while the counts must stay those
+        // of the last 300 experiences, iterated in cell order.
+        let disc = Discretizer::new(&[(0.0, 1000.0)], &[1000], &[0.0]).unwrap();
+        let mut g = OccupancyGrid::new(disc, 1);
+        let cap = 300u32;
+        let x = |k: u32| [((k * 7919) % 1000) as f32 + 0.5];
+        for k in 0..3000u32 {
+            if k >= cap {
+                g.evict(k % cap);
+            }
+            g.insert(k % cap, &x(k), 0);
+            if k % 97 == 0 || k == 2999 {
+                let mut want = std::collections::BTreeMap::new();
+                for j in k.saturating_sub(cap - 1)..=k {
+                    *want.entry(x(j)[0] as u64).or_insert(0usize) += 1;
+                }
+                let got: Vec<(u64, usize)> = g.iter().map(|(c, l)| (c, l.len())).collect();
+                assert_eq!(got, want.into_iter().collect::<Vec<_>>(), "after {k}");
+                assert_eq!(g.non_empty(), got.len());
+                assert_eq!(g.entries(), (k + 1).min(cap) as usize);
+            }
+        }
+        assert!(
+            g.index.len() <= 2 * g.non_empty() + 2 * SETTLE_MIN,
+            "empties are forgotten"
+        );
     }
 }

@@ -247,8 +247,18 @@ pub fn batch_from_slots(
         dim,
         ..Default::default()
     };
-    b.s.resize(slots.len() * dim, 0.0);
-    b.s2.resize(slots.len() * dim, 0.0);
+    let n = slots.len();
+    b.s.resize(n * dim, 0.0);
+    b.s2.resize(n * dim, 0.0);
+    // One allocation per column (pushing would grow each several times).
+    b.a.reserve_exact(n);
+    b.r.reserve_exact(n);
+    b.terminal.reserve_exact(n);
+    b.origin.reserve_exact(n);
+    b.seq.reserve_exact(n);
+    if with_priority {
+        b.priority.reserve_exact(n);
+    }
     for (k, &i) in slots.iter().enumerate() {
         replay.ring.states_into(
             i,
