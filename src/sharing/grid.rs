@@ -35,6 +35,8 @@ pub struct OccupancyGrid {
     index: FxHashMap<u64, u32>,
     /// Per list: its ring slots (oldest first).
     lists: Vec<VecDeque<u32>>,
+    /// Per list: its length, dense (a pass over the cells reads these, not the lists).
+    counts: Vec<u32>,
     /// Lists not in the index, ready for reuse.
     free: Vec<u32>,
     /// (cell, list) of the indexed lists, sorted by cell.
@@ -74,6 +76,7 @@ impl OccupancyGrid {
             n_actions,
             index: FxHashMap::default(),
             lists: Vec::new(),
+            counts: Vec::new(),
             free: Vec::new(),
             order: Vec::new(),
             fresh: Vec::new(),
@@ -111,7 +114,7 @@ impl OccupancyGrid {
             let c = self.map.cell(t, state, a, self.n_actions);
             let id = match self.index.get(&c) {
                 Some(&id) => {
-                    if self.lists[id as usize].is_empty() {
+                    if self.counts[id as usize] == 0 {
                         self.empty -= 1;
                     }
                     id
@@ -119,6 +122,7 @@ impl OccupancyGrid {
                 None => {
                     let id = self.free.pop().unwrap_or_else(|| {
                         self.lists.push(VecDeque::new());
+                        self.counts.push(0);
                         (self.lists.len() - 1) as u32
                     });
                     self.index.insert(c, id);
@@ -127,6 +131,7 @@ impl OccupancyGrid {
                 }
             };
             self.lists[id as usize].push_back(slot);
+            self.counts[id as usize] += 1;
             self.slot_lists[at + t] = id;
         }
         self.entries += t_n;
@@ -150,6 +155,7 @@ impl OccupancyGrid {
             let list = &mut self.lists[id as usize];
             let front = list.pop_front();
             debug_assert_eq!(front, Some(slot), "grid out of step with the ring");
+            self.counts[id as usize] -= 1;
             if list.is_empty() {
                 self.empty += 1;
             }
@@ -164,11 +170,11 @@ impl OccupancyGrid {
     /// Merges the fresh cells into the sorted order and, when there are too many empty
     /// cells, forgets them (their FIFOs are kept for reuse).
     fn settle(&mut self) {
-        let lists = &self.lists;
+        let counts = &self.counts;
         if self.too_many_empty() {
             let (index, free) = (&mut self.index, &mut self.free);
             let mut forget = |&(c, id): &(u64, u32)| {
-                let keep = !lists[id as usize].is_empty();
+                let keep = counts[id as usize] > 0;
                 if !keep {
                     index.remove(&c);
                     free.push(id);
@@ -188,7 +194,7 @@ impl OccupancyGrid {
     pub fn count(&self, c: u64) -> usize {
         self.index
             .get(&c)
-            .map_or(0, |&i| self.lists[i as usize].len())
+            .map_or(0, |&i| self.counts[i as usize] as usize)
     }
     /// Number of non-empty cells.
     pub fn non_empty(&self) -> usize {
@@ -211,41 +217,79 @@ impl OccupancyGrid {
     /// The cells with count > ζ, sorted: the complement of a request's mask (count ≤ ζ,
     /// zero included), which is what a request carries.
     pub fn explored(&self, zeta: usize) -> Vec<u64> {
-        self.iter()
-            .filter(|(_, slots)| slots.len() > zeta)
-            .map(|(c, _)| c)
-            .collect()
+        let mut out = Vec::new();
+        self.each_sorted(|c, id| {
+            if self.counts[id as usize] as usize > zeta {
+                out.push(c);
+            }
+        });
+        out
+    }
+    /// The non-empty cells in cell order, with their counts: a teacher's snapshot for
+    /// answering a round's requests.
+    pub fn snapshot(&self) -> Snapshot<'_> {
+        let mut cells = Vec::with_capacity(self.non_empty());
+        self.each_sorted(|cell, list| {
+            let count = self.counts[list as usize];
+            if count > 0 {
+                cells.push(CellRef { cell, count, list });
+            }
+        });
+        Snapshot { grid: self, cells }
     }
     /// Non-empty cells and their ring slots (oldest first), in cell order.
     pub fn iter(&self) -> impl Iterator<Item = (u64, &VecDeque<u32>)> {
-        // The sorted cells merged on the fly with the few fresh ones, sorted here.
-        let mut fresh = self.fresh.clone();
-        fresh.sort_unstable();
-        let (mut i, mut j) = (0, 0);
-        std::iter::from_fn(move || {
-            loop {
-                let next = match (self.order.get(i), fresh.get(j)) {
-                    (Some(x), Some(y)) if x.0 < y.0 => {
-                        i += 1;
-                        x
-                    }
-                    (_, Some(y)) => {
-                        j += 1;
-                        y
-                    }
-                    (Some(x), None) => {
-                        i += 1;
-                        x
-                    }
-                    (None, None) => return None,
-                };
-                let slots = &self.lists[next.1 as usize];
-                if !slots.is_empty() {
-                    return Some((next.0, slots));
-                }
-            }
+        let snap = self.snapshot();
+        (0..snap.cells.len()).map(move |k| {
+            let c = snap.cells[k];
+            (c.cell, &self.lists[c.list as usize])
         })
     }
+    /// Calls `f(cell, list)` for every indexed cell (empty ones too) in cell order: the
+    /// sorted cells merged with the fresh ones, sorted here (they are few).
+    fn each_sorted(&self, mut f: impl FnMut(u64, u32)) {
+        let mut fresh = self.fresh.clone();
+        fresh.sort_unstable();
+        let (a, b) = (&self.order, &fresh);
+        let (mut i, mut j) = (0, 0);
+        while i < a.len() && j < b.len() {
+            if a[i].0 < b[j].0 {
+                f(a[i].0, a[i].1);
+                i += 1;
+            } else {
+                f(b[j].0, b[j].1);
+                j += 1;
+            }
+        }
+        a[i..].iter().chain(&b[j..]).for_each(|&(c, id)| f(c, id));
+    }
+}
+
+/// A grid's non-empty cells in cell order with their counts, taken once per round by a
+/// teacher and reused for every request (the counts sit in one flat list; only the picked
+/// cells' slot lists are read).
+#[derive(Debug, Clone)]
+pub struct Snapshot<'a> {
+    grid: &'a OccupancyGrid,
+    /// The non-empty cells, in cell order.
+    pub cells: Vec<CellRef>,
+}
+
+impl Snapshot<'_> {
+    /// The ring slots (oldest first) of one of the snapshot's cells.
+    pub fn slots(&self, c: &CellRef) -> &VecDeque<u32> {
+        &self.grid.lists[c.list as usize]
+    }
+}
+
+/// A non-empty cell of a [`Snapshot`]: its id, its count and its slot list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellRef {
+    /// Cell id.
+    pub cell: u64,
+    /// Experiences in it.
+    pub count: u32,
+    list: u32,
 }
 
 /// Two cell-sorted (cell, list) lists merged into `out` in cell order (cells are distinct).

@@ -1,7 +1,7 @@
 //! The teacher's side of the four sharing methods: which of its experiences it sends.
 
 use super::board::SharedBatch;
-use super::grid::OccupancyGrid;
+use super::grid::{OccupancyGrid, Snapshot};
 use crate::replay::{Replay, SumTree};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
@@ -97,17 +97,24 @@ pub fn select_focused(
     exclude_origin: Option<u8>,
     rng: &mut Rng,
 ) -> Vec<usize> {
-    let cells: Vec<(u64, &VecDeque<u32>)> = grid.iter().collect();
-    select_focused_in(method, rules, replay, &cells, explored, exclude_origin, rng)
+    select_focused_in(
+        method,
+        rules,
+        replay,
+        &grid.snapshot(),
+        explored,
+        exclude_origin,
+        rng,
+    )
 }
 
-/// [`select_focused`] over a snapshot of the teacher's non-empty cells in cell order (taken
-/// once per round and reused for every request: a flat list is cheaper to walk than the map).
+/// [`select_focused`] over a snapshot of the teacher's grid (taken once per round and
+/// reused for every request).
 pub fn select_focused_in(
     method: ShareMethod,
     rules: &DrawRules,
     replay: &Replay,
-    teacher_cells: &[(u64, &VecDeque<u32>)],
+    grid: &Snapshot<'_>,
     explored: &[u64],
     exclude_origin: Option<u8>,
     rng: &mut Rng,
@@ -115,25 +122,26 @@ pub fn select_focused_in(
     // Merge-join the teacher's non-empty cells (in cell order) with the sorted explored list.
     let mut cells = Vec::new();
     let mut e = 0;
-    for &(c, slots) in teacher_cells {
-        while e < explored.len() && explored[e] < c {
+    for c in &grid.cells {
+        while e < explored.len() && explored[e] < c.cell {
             e += 1;
         }
-        if e < explored.len() && explored[e] == c {
+        if e < explored.len() && explored[e] == c.cell {
             continue;
         }
-        cells.push(slots);
+        cells.push(c);
     }
     let explicit =
         method == ShareMethod::PrioritizedFocused || exclude_origin.is_some() || rules.dedup_tiles;
     if !explicit && rules.per_cell {
-        return per_cell_draw(&cells, rules.kappa, rng);
+        let lists: Vec<&VecDeque<u32>> = cells.iter().map(|c| grid.slots(c)).collect();
+        return per_cell_draw(&lists, rules.kappa, rng);
     }
     if !explicit {
         let mut ends = Vec::with_capacity(cells.len());
         let mut total = 0usize;
         for c in &cells {
-            total += c.len();
+            total += c.count as usize;
             ends.push(total);
         }
         let k = rules.kappa.min(total);
@@ -144,13 +152,13 @@ pub fn select_focused_in(
             .map(|p| {
                 let ci = ends.partition_point(|&end| end <= p);
                 let start = if ci == 0 { 0 } else { ends[ci - 1] };
-                cells[ci][p - start] as usize
+                grid.slots(cells[ci])[p - start] as usize
             })
             .collect();
     }
     let mut cand: Vec<usize> = cells
         .iter()
-        .flat_map(|c| c.iter().map(|s| *s as usize))
+        .flat_map(|c| grid.slots(c).iter().map(|s| *s as usize))
         .collect();
     if let Some(o) = exclude_origin {
         cand.retain(|&s| replay.ring.meta(s).origin != o);

@@ -16,7 +16,7 @@ pub mod wire;
 
 pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
 pub use config::{Occupancy, ReceivedPriority, SharingConfig};
-pub use grid::OccupancyGrid;
+pub use grid::{CellRef, OccupancyGrid, Snapshot};
 pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
 pub use redis_board::{
     BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target,

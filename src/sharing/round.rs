@@ -187,7 +187,7 @@ fn teacher_batches(
             ));
         }
     } else if let Some(grid) = grid {
-        let cells: Vec<(u64, &std::collections::VecDeque<u32>)> = grid.iter().collect();
+        let snapshot = grid.snapshot();
         for r in open {
             let explored = r.explored.as_deref().unwrap_or(&[]);
             let exclude = sh.skip_known.then_some(r.agent);
@@ -195,7 +195,7 @@ fn teacher_batches(
                 method,
                 &rules,
                 replay,
-                &cells,
+                &snapshot,
                 explored,
                 exclude,
                 &mut me.share_rng,
