@@ -126,7 +126,9 @@ pub trait Board: Send {
 #[derive(Debug, Default)]
 pub struct InProcessBoard {
     requests: BTreeMap<(u64, u8), Request>,
-    inboxes: BTreeMap<(u64, u8, u8), SharedBatch>,
+    /// Per (round, requester): its batches as delivered (one map entry per inbox, not per
+    /// batch: a 64-agent round delivers 4 032 batches on one thread).
+    inboxes: BTreeMap<(u64, u8), Vec<SharedBatch>>,
     answered: BTreeMap<u64, usize>,
 }
 
@@ -172,7 +174,9 @@ impl Board for InProcessBoard {
     }
     fn deliver(&mut self, batch: SharedBatch) -> Result<(), InProcessError> {
         self.inboxes
-            .insert((batch.round, batch.to, batch.from), batch);
+            .entry((batch.round, batch.to))
+            .or_default()
+            .push(batch);
         Ok(())
     }
     fn answered(&mut self, round: u64, _teacher: u8) -> Result<(), InProcessError> {
@@ -194,15 +198,13 @@ impl Board for InProcessBoard {
                 expected: teachers,
             });
         }
-        let keys: Vec<_> = self
-            .inboxes
-            .range((round, agent, 0)..=(round, agent, u8::MAX))
-            .map(|(k, _)| *k)
-            .collect();
-        Ok(keys
-            .into_iter()
-            .filter_map(|k| self.inboxes.remove(&k))
-            .collect())
+        let mut got = self.inboxes.remove(&(round, agent)).unwrap_or_default();
+        // Teacher order; a teacher that delivered twice counts with its last batch.
+        got.sort_by_key(|b| b.from);
+        got.reverse();
+        got.dedup_by_key(|b| b.from);
+        got.reverse();
+        Ok(got)
     }
     fn end_round(&mut self, round: u64) -> Result<(), InProcessError> {
         self.requests.retain(|k, _| k.0 != round);
@@ -219,11 +221,13 @@ mod tests {
     #[test]
     fn inbox_is_in_teacher_order_and_drained() {
         let mut b = InProcessBoard::default();
-        for from in [2u8, 0, 1] {
+        // Teacher 2 delivers twice: its last batch (dim 9) counts.
+        for (from, dim) in [(2u8, 1), (0, 1), (2, 9), (1, 1)] {
             b.deliver(SharedBatch {
                 from,
                 to: 3,
                 round: 7,
+                dim,
                 ..Default::default()
             })
             .unwrap();
@@ -239,8 +243,13 @@ mod tests {
         for t in 0..3 {
             b.answered(7, t).unwrap();
         }
-        let got: Vec<u8> = b.inbox(7, 3, 3).unwrap().iter().map(|x| x.from).collect();
-        assert_eq!(got, vec![0, 1, 2]);
+        let got: Vec<(u8, usize)> = b
+            .inbox(7, 3, 3)
+            .unwrap()
+            .iter()
+            .map(|x| (x.from, x.dim))
+            .collect();
+        assert_eq!(got, vec![(0, 1), (1, 1), (2, 9)]);
         assert!(b.inbox(7, 3, 3).unwrap().is_empty());
         assert_eq!(b.inbox(7, 4, 3).unwrap().len(), 1);
         b.end_round(7).unwrap();
