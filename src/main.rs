@@ -13,6 +13,7 @@ mod cli {
     pub mod bench;
     pub mod bench_redis;
     pub mod board;
+    pub mod peak;
     pub mod progress;
     pub mod render;
 }
@@ -665,7 +666,13 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         }
         BenchPart::DqnWide => {
             let ours = bench::bench_dqn_wide(5_000, 200 * scale, 25);
-            println!("maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step");
+            let peak = cli::peak::peak_gflops(5);
+            let share = cli::peak::share_of_peak(cli::peak::wide_dqn_step_flops(), ours, peak);
+            println!(
+                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {:.1} % of one core's \
+                 peak ({peak:.0} GFLOP/s)",
+                100.0 * share
+            );
             if !no_peer {
                 match bench::bench_peer_wide(500 * scale) {
                     Ok(p) => println!(
@@ -717,16 +724,30 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         }
         BenchPart::CnnSmall | BenchPart::CnnNature => {
             let nature = part == BenchPart::CnnNature;
+            let of_peak = |ms: f64| {
+                let peak = cli::peak::peak_gflops(5);
+                let share =
+                    cli::peak::share_of_peak(cli::peak::nature_update_flops(), ms * 1e3, peak);
+                if nature {
+                    format!(
+                        ", {:.0} % of one core's peak ({peak:.0} GFLOP/s)",
+                        100.0 * share
+                    )
+                } else {
+                    String::new()
+                }
+            };
             if no_peer {
-                println!(
-                    "{:.2} ms/update (batch 128)",
-                    bench::bench_cnn_update(nature, 128, 5)
-                );
+                let ms = bench::bench_cnn_update(nature, 128, 5);
+                println!("{ms:.2} ms/update (batch 128){}", of_peak(ms));
                 return;
             }
             let rounds = if quick { 1 } else { 5 };
             let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
-            print!("{ours:.2} ms/update (batch 128, median of {rounds} rounds)");
+            print!(
+                "{ours:.2} ms/update (batch 128, median of {rounds} rounds){}",
+                of_peak(ours)
+            );
             match peer {
                 Ok(p) => {
                     let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();

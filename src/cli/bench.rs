@@ -48,6 +48,12 @@ pub struct BenchReport {
     pub peer_cnn_nature_ms: Option<f64>,
     /// Median over the alternating rounds of maces ms / PyTorch ms on that update.
     pub cnn_nature_ratio_vs_pytorch: Option<f64>,
+    /// One core's single-precision multiply-add peak, GFLOP/s (best of 5 runs).
+    pub peak_gflops: f64,
+    /// The Nature CNN update's matrix-product flops per second over the peak.
+    pub cnn_nature_share_of_peak: f64,
+    /// The 4-64-64-2 DQN step's matrix-product flops per second over the peak.
+    pub dqn_wide_share_of_peak: f64,
     /// The PyTorch reference's µs per step, when it could be run.
     pub peer_pytorch_us_per_step: Option<f64>,
     /// Why the peer did not run, if it did not.
@@ -697,6 +703,12 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     } else {
         (bench_cnn_update(true, 128, cnn_reps), None, None)
     };
+    use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
+    let peak_gflops = super::peak::peak_gflops(5);
+    let cnn_nature_share_of_peak =
+        share_of_peak(nature_update_flops(), cnn_nature_ms * 1e3, peak_gflops);
+    let dqn_wide_share_of_peak =
+        share_of_peak(wide_dqn_step_flops(), dqn_wide_us_per_step, peak_gflops);
     let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
     let buffer_bytes_prioritized =
         Replay::new(20_000, 4, DqnConfig::thesis_cartpole(true).per).memory_bytes();
@@ -724,6 +736,9 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         cnn_nature_ms,
         peer_cnn_nature_ms,
         cnn_nature_ratio_vs_pytorch,
+        peak_gflops,
+        cnn_nature_share_of_peak,
+        dqn_wide_share_of_peak,
         sharing_share_of_trial,
         speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
         peer_pytorch_us_per_step,
@@ -773,6 +788,15 @@ impl BenchReport {
             "DQN + PER µs per env step with learning",
             format!("{:.2}", self.dqn_per_us_per_step),
             "goal ≤ 15",
+        );
+        row(
+            "DQN 4-64-64-2, batch 64, µs per env step",
+            format!("{:.1}", self.dqn_wide_us_per_step),
+            &format!(
+                "{:.1} % of one core's peak ({:.0} GFLOP/s)",
+                100.0 * self.dqn_wide_share_of_peak,
+                self.peak_gflops
+            ),
         );
         row(
             "20000-transition buffer, uniform",
@@ -904,7 +928,11 @@ impl BenchReport {
         row(
             "Nature CNN DDQN update, batch 128, ms",
             format!("{:.1}", self.cnn_nature_ms),
-            "goal ≤ PyTorch",
+            &format!(
+                "goal ≤ PyTorch; {:.0} % of one core's peak ({:.0} GFLOP/s)",
+                100.0 * self.cnn_nature_share_of_peak,
+                self.peak_gflops
+            ),
         );
         if let Some(p) = self.peer_cnn_nature_ms {
             row(

@@ -256,6 +256,15 @@ impl Cnn {
     pub fn n_params(&self) -> usize {
         self.n_params
     }
+    /// Multiply-adds of one sample's forward pass per layer (convolutions, then dense).
+    pub fn layer_macs(&self) -> Vec<u64> {
+        let convs = self
+            .convs
+            .iter()
+            .map(|c| (c.cout * c.hout * c.wout * c.cin * c.k * c.k) as u64);
+        let dense = self.dense.iter().map(|d| (d.nin * d.nout) as u64);
+        convs.chain(dense).collect()
+    }
     /// Input size per sample (c·h·w).
     pub fn input_dim(&self) -> usize {
         self.input.0 * self.input.1 * self.input.2
@@ -763,6 +772,18 @@ mod tests {
         assert_eq!((c[0].hout, c[1].hout, c[2].hout), (20, 9, 7));
         assert_eq!(n.dense[0].nin, 3136);
         assert!(Cnn::new((1, 4, 4), &[ConvSpec::new(1, 5, 1)], &[], 2).is_err());
+        // Mnih et al. 2015's layers: 20·20·32 outputs of 4·8·8 inputs, 9·9·64 of 32·4·4,
+        // 7·7·64 of 64·3·3, then 3136 → 512 → 4.
+        assert_eq!(
+            n.layer_macs(),
+            vec![
+                20 * 20 * 32 * 256,
+                9 * 9 * 64 * 512,
+                7 * 7 * 64 * 576,
+                3136 * 512,
+                512 * 4
+            ]
+        );
     }
 
     #[test]
