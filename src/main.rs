@@ -666,7 +666,7 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         }
         BenchPart::DqnWide => {
             let ours = bench::bench_dqn_wide(5_000, 200 * scale, 25);
-            let peak = cli::peak::peak_gflops(5);
+            let peak = cli::peak::peak_gflops(20);
             let share = cli::peak::share_of_peak(cli::peak::wide_dqn_step_flops(), ours, peak);
             println!(
                 "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {:.1} % of one core's \
@@ -725,7 +725,7 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         BenchPart::CnnSmall | BenchPart::CnnNature => {
             let nature = part == BenchPart::CnnNature;
             let of_peak = |ms: f64| {
-                let peak = cli::peak::peak_gflops(5);
+                let peak = cli::peak::peak_gflops(20);
                 let share =
                     cli::peak::share_of_peak(cli::peak::nature_update_flops(), ms * 1e3, peak);
                 if nature {

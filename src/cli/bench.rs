@@ -48,7 +48,7 @@ pub struct BenchReport {
     pub peer_cnn_nature_ms: Option<f64>,
     /// Median over the alternating rounds of maces ms / PyTorch ms on that update.
     pub cnn_nature_ratio_vs_pytorch: Option<f64>,
-    /// One core's single-precision multiply-add peak, GFLOP/s (best of 5 runs).
+    /// One core's single-precision multiply-add peak, GFLOP/s (best of 20 runs).
     pub peak_gflops: f64,
     /// The Nature CNN update's matrix-product flops per second over the peak.
     pub cnn_nature_share_of_peak: f64,
@@ -704,7 +704,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         (bench_cnn_update(true, 128, cnn_reps), None, None)
     };
     use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
-    let peak_gflops = super::peak::peak_gflops(5);
+    let peak_gflops = super::peak::peak_gflops(20);
     let cnn_nature_share_of_peak =
         share_of_peak(nature_update_flops(), cnn_nature_ms * 1e3, peak_gflops);
     let dqn_wide_share_of_peak =
