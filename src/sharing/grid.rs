@@ -22,9 +22,9 @@ const SETTLE_SHARE: usize = 16;
 /// Kept in step with the ring: [`OccupancyGrid::insert`] after each push and
 /// [`OccupancyGrid::evict`] before a push overwrites a slot. A hash index finds a cell's
 /// FIFO of ring slots in O(1); cells that empty keep their FIFO (so cells coming and going
-/// neither allocate nor rebalance a tree) until empties outnumber the live cells. Iteration
-/// is in cell order: a sorted list of cells plus the few cells created since it was last
-/// merged, so results do not depend on hashing.
+/// neither allocate nor rebalance a tree) until empties exceed 1/16 of the live cells.
+/// Iteration is in cell order: a sorted list of cells merged with the few cells created
+/// since the list was last rebuilt, so results do not depend on hashing.
 #[derive(Debug, Clone)]
 pub struct OccupancyGrid {
     map: CellMap,
@@ -164,6 +164,7 @@ impl OccupancyGrid {
             self.settle();
         }
     }
+    /// Whether skipping the emptied cells costs more than forgetting them.
     fn too_many_empty(&self) -> bool {
         self.empty > SETTLE_MIN.max(self.non_empty() / SETTLE_SHARE)
     }
@@ -186,7 +187,10 @@ impl OccupancyGrid {
             self.empty = 0;
         }
         self.fresh.sort_unstable();
-        merge_by_cell(&self.order, &self.fresh, &mut self.spare);
+        let spare = &mut self.spare;
+        spare.clear();
+        spare.reserve(self.order.len() + self.fresh.len());
+        merge_by_cell(&self.order, &self.fresh, |e| spare.push(*e));
         std::mem::swap(&mut self.order, &mut self.spare);
         self.fresh.clear();
     }
@@ -250,18 +254,7 @@ impl OccupancyGrid {
     fn each_sorted(&self, mut f: impl FnMut(u64, u32)) {
         let mut fresh = self.fresh.clone();
         fresh.sort_unstable();
-        let (a, b) = (&self.order, &fresh);
-        let (mut i, mut j) = (0, 0);
-        while i < a.len() && j < b.len() {
-            if a[i].0 < b[j].0 {
-                f(a[i].0, a[i].1);
-                i += 1;
-            } else {
-                f(b[j].0, b[j].1);
-                j += 1;
-            }
-        }
-        a[i..].iter().chain(&b[j..]).for_each(|&(c, id)| f(c, id));
+        merge_by_cell(&self.order, &fresh, |&(c, id)| f(c, id));
     }
 }
 
@@ -292,22 +285,20 @@ pub struct CellRef {
     list: u32,
 }
 
-/// Two cell-sorted (cell, list) lists merged into `out` in cell order (cells are distinct).
-fn merge_by_cell(a: &[(u64, u32)], b: &[(u64, u32)], out: &mut Vec<(u64, u32)>) {
-    out.clear();
-    out.reserve(a.len() + b.len());
+/// Calls `f` on the entries of two cell-sorted (cell, list) lists in cell order (the
+/// cells are distinct).
+fn merge_by_cell(a: &[(u64, u32)], b: &[(u64, u32)], mut f: impl FnMut(&(u64, u32))) {
     let (mut i, mut j) = (0, 0);
     while i < a.len() && j < b.len() {
         if a[i].0 < b[j].0 {
-            out.push(a[i]);
+            f(&a[i]);
             i += 1;
         } else {
-            out.push(b[j]);
+            f(&b[j]);
             j += 1;
         }
     }
-    out.extend_from_slice(&a[i..]);
-    out.extend_from_slice(&b[j..]);
+    a[i..].iter().chain(&b[j..]).for_each(f);
 }
 
 #[cfg(test)]
