@@ -1,5 +1,10 @@
 //! The occupancy grid: how many experiences of a buffer fall in each joint
 //! (tiling, state bins…, action) cell, and which ring slots they are.
+//!
+//! The cell index hashes with rustc-hash's FxHash: every received experience looks its cell
+//! up, and on 2 000 cell ids a lookup took 2.2–3.0 ns against 8.6–10.9 ns with the standard
+//! library's SipHash (three runs of 5 M lookups on this project's machine); cell ids are
+//! not attacker-controlled, so SipHash's protection buys nothing here.
 
 use super::occupancy::CellMap;
 use crate::discretize::{Discretizer, block_mean};
