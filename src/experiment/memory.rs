@@ -8,6 +8,7 @@
 use super::config::{AgentConfig, Variant};
 use crate::nn::{Cnn, Network};
 use crate::replay::Replay;
+use crate::sharing::Occupancy;
 
 /// A run's estimated peak memory, and what drives it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -118,9 +119,20 @@ fn agent_bytes(v: &Variant) -> u64 {
     };
     // Batches of s and s' as f32, and activations of the same order as the input.
     let workspace = 4 * a.batch_size * input * 4;
-    // Each stored transition sits in one cell list per tiling (a u32 slot, list overhead).
+    // Each stored transition sits in one cell list per tiling (its slot and list id, 8 B),
+    // and each cell costs about 120 B (FIFO header and smallest allocation, count, hash
+    // index entry, two sorted-order entries): bounded by one cell per entry, as in six
+    // dimensions.
+    let tilings = match v.sharing.occupancy {
+        Occupancy::Grid => v.sharing.tile_offsets.len(),
+        Occupancy::Simhash => v.sharing.hash_tables,
+        Occupancy::Pairwise => {
+            let vars = v.sharing.bins.len().max(widths(v).0);
+            vars * vars.saturating_sub(1) / 2
+        }
+    };
     let grid = if v.sharing.method.is_focused() {
-        a.buffer_size * v.sharing.tile_offsets.len() * 24
+        a.buffer_size * tilings.max(1) * 128
     } else {
         0
     };
@@ -232,5 +244,27 @@ mod tests {
             "{}",
             eb.drivers
         );
+    }
+
+    #[test]
+    fn focused_grids_count_each_tiling_and_pair() {
+        let with = |sharing: &str| {
+            let e = Experiment::parse(&format!(
+                "name = \"m\"\nseed = 1\ntrials = 1\nagents = 2\nenv.id = \"CartPole-v0\"\n\
+                 goal = {{ window = 5, bound = 1.0, max_episodes = 100 }}\n\
+                 agent = {{ hidden = [16, 8], lr = 1e-3, gamma = 0.99, batch_size = 32, \
+                 eps_start = 1.0, eps_final = 0.0, eps_decay_frames = 100, buffer_size = 20000 }}\n\
+                 sharing = {sharing}\n"
+            ))
+            .expect("config");
+            let v: Vec<&Variant> = e.variants.iter().collect();
+            estimate(&v, 1).per_agent
+        };
+        let naive = with("{ method = \"naive\" }");
+        let grid = with("{ method = \"focused\" }");
+        let pairwise = with("{ method = \"focused\", occupancy = \"pairwise\" }");
+        // One tiling; CartPole's 4 variables make 6 pairs.
+        assert_eq!(grid - naive, 20_000 * 128);
+        assert_eq!(pairwise - naive, 6 * 20_000 * 128);
     }
 }
