@@ -669,9 +669,8 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             let peak = cli::peak::peak_gflops(20);
             let share = cli::peak::share_of_peak(cli::peak::wide_dqn_step_flops(), ours, peak);
             println!(
-                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {:.1} % of one core's \
-                 peak ({peak:.0} GFLOP/s)",
-                100.0 * share
+                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
+                cli::peak::describe(share, peak)
             );
             if !no_peer {
                 match bench::bench_peer_wide(500 * scale) {
@@ -724,18 +723,15 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         }
         BenchPart::CnnSmall | BenchPart::CnnNature => {
             let nature = part == BenchPart::CnnNature;
+            // The peak is measured only for the Nature net, whose flops are counted.
             let of_peak = |ms: f64| {
-                let peak = cli::peak::peak_gflops(20);
-                let share =
-                    cli::peak::share_of_peak(cli::peak::nature_update_flops(), ms * 1e3, peak);
-                if nature {
-                    format!(
-                        ", {:.0} % of one core's peak ({peak:.0} GFLOP/s)",
-                        100.0 * share
-                    )
-                } else {
-                    String::new()
+                if !nature {
+                    return String::new();
                 }
+                let peak = cli::peak::peak_gflops(20);
+                let flops = cli::peak::nature_update_flops();
+                let share = cli::peak::share_of_peak(flops, ms * 1e3, peak);
+                format!(", {}", cli::peak::describe(share, peak))
             };
             if no_peer {
                 let ms = bench::bench_cnn_update(nature, 128, 5);

@@ -792,11 +792,7 @@ impl BenchReport {
         row(
             "DQN 4-64-64-2, batch 64, µs per env step",
             format!("{:.1}", self.dqn_wide_us_per_step),
-            &format!(
-                "{:.1} % of one core's peak ({:.0} GFLOP/s)",
-                100.0 * self.dqn_wide_share_of_peak,
-                self.peak_gflops
-            ),
+            &super::peak::describe(self.dqn_wide_share_of_peak, self.peak_gflops),
         );
         row(
             "20000-transition buffer, uniform",
@@ -929,9 +925,8 @@ impl BenchReport {
             "Nature CNN DDQN update, batch 128, ms",
             format!("{:.1}", self.cnn_nature_ms),
             &format!(
-                "goal ≤ PyTorch; {:.0} % of one core's peak ({:.0} GFLOP/s)",
-                100.0 * self.cnn_nature_share_of_peak,
-                self.peak_gflops
+                "goal ≤ PyTorch; {}",
+                super::peak::describe(self.cnn_nature_share_of_peak, self.peak_gflops)
             ),
         );
         if let Some(p) = self.peer_cnn_nature_ms {

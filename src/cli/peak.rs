@@ -90,6 +90,14 @@ pub fn share_of_peak(flops: f64, us: f64, peak: f64) -> f64 {
     flops / us * 1e-3 / peak
 }
 
+/// "x % of one core's peak (y GFLOP/s)", the bench's wording for a share of the peak.
+pub fn describe(share: f64, peak: f64) -> String {
+    format!(
+        "{:.1} % of one core's peak ({peak:.0} GFLOP/s)",
+        100.0 * share
+    )
+}
+
 /// Multiply-adds per sample of each layer of an MLP with these layer sizes.
 pub fn mlp_layer_macs(sizes: &[usize]) -> Vec<u64> {
     sizes.windows(2).map(|w| (w[0] * w[1]) as u64).collect()

@@ -8,7 +8,6 @@
 use super::config::{AgentConfig, Variant};
 use crate::nn::{Cnn, Network};
 use crate::replay::Replay;
-use crate::sharing::Occupancy;
 
 /// A run's estimated peak memory, and what drives it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -123,14 +122,8 @@ fn agent_bytes(v: &Variant) -> u64 {
     // and each cell costs about 120 B (FIFO header and smallest allocation, count, hash
     // index entry, two sorted-order entries): bounded by one cell per entry, as in six
     // dimensions.
-    let tilings = match v.sharing.occupancy {
-        Occupancy::Grid => v.sharing.tile_offsets.len(),
-        Occupancy::Simhash => v.sharing.hash_tables,
-        Occupancy::Pairwise => {
-            let vars = v.sharing.bins.len().max(widths(v).0);
-            vars * vars.saturating_sub(1) / 2
-        }
-    };
+    let variables = v.sharing.bins.len().max(widths(v).0);
+    let tilings = v.sharing.cells_per_experience(variables);
     let grid = if v.sharing.method.is_focused() {
         a.buffer_size * tilings.max(1) * 128
     } else {

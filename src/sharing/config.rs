@@ -79,6 +79,15 @@ pub struct SharingConfig {
 }
 
 impl SharingConfig {
+    /// Cells each experience counts in (the tilings of the measure the trial builds) for
+    /// observations of `variables` variables: tile offsets, SimHash tables or variable pairs.
+    pub fn cells_per_experience(&self, variables: usize) -> usize {
+        match self.occupancy {
+            Occupancy::Grid => self.tile_offsets.len(),
+            Occupancy::Simhash => self.hash_tables,
+            Occupancy::Pairwise => variables * variables.saturating_sub(1) / 2,
+        }
+    }
     /// No sharing.
     pub fn none() -> Self {
         SharingConfig {
