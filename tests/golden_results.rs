@@ -2,7 +2,9 @@
 //! commit 8cc02b9, `maces run … --trials N`) must come out bit-identical, timing aside.
 //! Table 6.4-small's lines were re-recorded when its config moved to the original mission's
 //! room, the 1000-command quota and batch 16 every step (issue 13): trial 0 of
-//! `maces reproduce table-6.4-small`.
+//! `maces reproduce table-6.4-small`. Table 6.1's and 6.2's lines were re-recorded when the
+//! MLP kernels took fused multiply-adds (issue 14; `maces run … --trials 2`, the variants
+//! below), which changes the last bits of every result; the README's tables were re-run.
 use maces::experiment::{Experiment, TrialResult};
 use std::path::PathBuf;
 

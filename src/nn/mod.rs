@@ -527,7 +527,7 @@ impl Mlp {
                 let row = &params[wo + o * ni..wo + (o + 1) * ni];
                 let mut s = params[bo + o];
                 for (w, xi) in row.iter().zip(a.iter()) {
-                    s = s + *w * *xi;
+                    s = w.mul_add(*xi, s);
                 }
                 if l + 1 < self.n_layers() {
                     s = s.max(T::zero());

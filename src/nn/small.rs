@@ -4,10 +4,13 @@
 //! The previous loops kept one running sum per output and walked the inputs, so every add
 //! waited on the one before it (latency-bound, ~8 % of a core's peak). These compute a block
 //! of outputs × a block of lanes at once, each element in its own register lane, so the
-//! chains run side by side. Every element is summed in exactly the order of the old loops
-//! (bias, then input 0, 1, …; the weight gradient with 8 partial sums per dot, folded in the
-//! same tree), so results are bit-identical and the golden result lines hold. No fused
-//! multiply-add for the same reason: it would change the last bits of every thesis result.
+//! chains run side by side. Every element is summed in a fixed order (bias, then input 0,
+//! 1, …; the weight gradient with 8 partial sums per dot, folded in `fold_lanes`'s tree),
+//! whatever the thread count, with one fused multiply-add per product (`mul_add`: one
+//! instruction where the CPU has FMA, the same correctly rounded value everywhere else).
+//! FMA made the thesis DQN step 9 % faster (median of six alternating `maces bench --only
+//! dqn` pairs) and changed the last bits of every result, so the golden lines of Tables
+//! 6.1 and 6.2 were re-recorded with it (issue 14).
 
 use super::{LANES, Real};
 
@@ -128,7 +131,7 @@ impl<T: Real> Block<'_, T> {
             for (j, a) in acc.iter_mut().enumerate() {
                 let wv = m.w[(r0 + j) * m.row + c * m.col];
                 for l in 0..L {
-                    a[l] = a[l] + wv * xc[l];
+                    a[l] = wv.mul_add(xc[l], a[l]);
                 }
             }
         }
@@ -182,7 +185,7 @@ fn wgrad<T: Real, const B: usize>(d: &[T], x: &[T], g: &mut [T], i0: usize, stri
         for (j, a) in acc.iter_mut().enumerate() {
             let xc: &[T; LANES] = block(x, (i0 + j) * stride + c);
             for k in 0..LANES {
-                a[k] = a[k] + dc[k] * xc[k];
+                a[k] = dc[k].mul_add(xc[k], a[k]);
             }
         }
     }
