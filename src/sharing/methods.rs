@@ -119,46 +119,104 @@ pub fn select_focused_in(
     exclude_origin: Option<u8>,
     rng: &mut Rng,
 ) -> Vec<usize> {
+    let mut out = Vec::new();
+    let req = FocusedRequest {
+        explored,
+        exclude_origin,
+    };
+    select_focused_into(
+        method,
+        rules,
+        replay,
+        grid,
+        req,
+        rng,
+        &mut FocusScratch::default(),
+        &mut out,
+    );
+    out
+}
+
+/// One focused request as a teacher reads it: the requester's explored cells and the
+/// origin whose experiences it does not want.
+#[derive(Debug, Clone, Copy)]
+pub struct FocusedRequest<'a> {
+    /// Sorted cells the requester has explored more than ζ times.
+    pub explored: &'a [u64],
+    /// Drop experiences that came from this agent.
+    pub exclude_origin: Option<u8>,
+}
+
+/// Working lists of [`select_focused_into`], kept between the requests a teacher answers.
+#[derive(Debug, Default)]
+pub struct FocusScratch {
+    /// Indices into the snapshot's cells of the cells the requester has not explored.
+    cells: Vec<u32>,
+    /// Running experience counts over those cells.
+    ends: Vec<usize>,
+    /// Drawn positions.
+    picks: Vec<usize>,
+}
+
+/// [`select_focused_in`] writing the slots into `out` (cleared first), its working lists in
+/// `scratch`; the same draws and the same slots in the same order.
+#[allow(clippy::too_many_arguments)]
+pub fn select_focused_into(
+    method: ShareMethod,
+    rules: &DrawRules,
+    replay: &Replay,
+    grid: &Snapshot<'_>,
+    req: FocusedRequest<'_>,
+    rng: &mut Rng,
+    scratch: &mut FocusScratch,
+    out: &mut Vec<usize>,
+) {
+    out.clear();
+    let (explored, exclude_origin) = (req.explored, req.exclude_origin);
     // Merge-join the teacher's non-empty cells (in cell order) with the sorted explored list.
-    let mut cells = Vec::new();
+    let cells = &mut scratch.cells;
+    cells.clear();
     let mut e = 0;
-    for c in &grid.cells {
+    for (ci, c) in grid.cells.iter().enumerate() {
         while e < explored.len() && explored[e] < c.cell {
             e += 1;
         }
         if e < explored.len() && explored[e] == c.cell {
             continue;
         }
-        cells.push(c);
+        cells.push(ci as u32);
     }
+    let cell = |i: u32| &grid.cells[i as usize];
     let explicit =
         method == ShareMethod::PrioritizedFocused || exclude_origin.is_some() || rules.dedup_tiles;
     if !explicit && rules.per_cell {
-        let lists: Vec<&VecDeque<u32>> = cells.iter().map(|c| grid.slots(c)).collect();
-        return per_cell_draw(&lists, rules.kappa, rng);
+        let lists: Vec<&VecDeque<u32>> = cells.iter().map(|&c| grid.slots(cell(c))).collect();
+        *out = per_cell_draw(&lists, rules.kappa, rng);
+        return;
     }
     if !explicit {
-        let mut ends = Vec::with_capacity(cells.len());
+        let ends = &mut scratch.ends;
+        ends.clear();
         let mut total = 0usize;
-        for c in &cells {
-            total += c.count as usize;
+        for &c in cells.iter() {
+            total += cell(c).count as usize;
             ends.push(total);
         }
         let k = rules.kappa.min(total);
-        let mut picks = vec![0; k];
-        rng.distinct_below(total, &mut picks);
-        return picks
-            .into_iter()
-            .map(|p| {
-                let ci = ends.partition_point(|&end| end <= p);
-                let start = if ci == 0 { 0 } else { ends[ci - 1] };
-                grid.slots(cells[ci])[p - start] as usize
-            })
-            .collect();
+        let picks = &mut scratch.picks;
+        picks.clear();
+        picks.resize(k, 0);
+        rng.distinct_below(total, picks);
+        out.extend(picks.iter().map(|&p| {
+            let ci = ends.partition_point(|&end| end <= p);
+            let start = if ci == 0 { 0 } else { ends[ci - 1] };
+            grid.slots(cell(cells[ci]))[p - start] as usize
+        }));
+        return;
     }
     let mut cand: Vec<usize> = cells
         .iter()
-        .flat_map(|c| grid.slots(c).iter().map(|s| *s as usize))
+        .flat_map(|&c| grid.slots(cell(c)).iter().map(|s| *s as usize))
         .collect();
     if let Some(o) = exclude_origin {
         cand.retain(|&s| replay.ring.meta(s).origin != o);
@@ -168,7 +226,7 @@ pub fn select_focused_in(
         cand.dedup();
     }
     if cand.is_empty() {
-        return cand;
+        return;
     }
     match (method, replay.prio.as_ref()) {
         (ShareMethod::PrioritizedFocused, Some(pr)) => {
@@ -184,13 +242,13 @@ pub fn select_focused_in(
             } else {
                 tree.draw_distinct(rng, cand.len(), rules.kappa.min(cand.len()), &mut idx);
             }
-            idx.into_iter().map(|i| cand[i]).collect()
+            out.extend(idx.into_iter().map(|i| cand[i]));
         }
         _ => {
             let k = rules.kappa.min(cand.len());
             let mut picks = vec![0; k];
             rng.distinct_below(cand.len(), &mut picks);
-            picks.into_iter().map(|p| cand[p]).collect()
+            out.extend(picks.into_iter().map(|p| cand[p]));
         }
     }
 }
@@ -247,18 +305,34 @@ pub fn batch_from_slots(
     round: u64,
     with_priority: bool,
 ) -> SharedBatch {
+    let mut b = SharedBatch::default();
+    batch_from_slots_into(&mut b, replay, slots, (from, to, round), with_priority);
+    b
+}
+
+/// [`batch_from_slots`] into `b`, whose columns are cleared and refilled (a spent batch's
+/// buffers are reused: a 64-agent round moves 4 032 batches of 8 columns each).
+pub fn batch_from_slots_into(
+    b: &mut SharedBatch,
+    replay: &Replay,
+    slots: &[usize],
+    (from, to, round): (u8, u8, u64),
+    with_priority: bool,
+) {
     let dim = replay.ring.dim();
-    let mut b = SharedBatch {
-        from,
-        to,
-        round,
-        dim,
-        ..Default::default()
-    };
+    (b.from, b.to, b.round, b.dim) = (from, to, round, dim);
     let n = slots.len();
-    b.s.resize(n * dim, 0.0);
-    b.s2.resize(n * dim, 0.0);
-    // One allocation per column (pushing would grow each several times).
+    for col in [&mut b.s, &mut b.s2] {
+        col.clear();
+        col.resize(n * dim, 0.0);
+    }
+    b.a.clear();
+    b.r.clear();
+    b.terminal.clear();
+    b.origin.clear();
+    b.seq.clear();
+    b.priority.clear();
+    // One allocation per column at most (pushing would grow each several times).
     b.a.reserve_exact(n);
     b.r.reserve_exact(n);
     b.terminal.reserve_exact(n);
@@ -283,7 +357,6 @@ pub fn batch_from_slots(
             b.priority.push(pr.get(i));
         }
     }
-    b
 }
 
 #[cfg(test)]
@@ -461,5 +534,54 @@ mod tests {
         let b = batch_from_slots(&r, &p, 0, 1, 0, true);
         assert_eq!((b.len(), b.priority.len(), b.s.len()), (40, 40, 40));
         assert_eq!(b.payload_bytes(), 40 * (8 + 15));
+    }
+
+    #[test]
+    fn a_reused_batch_equals_a_fresh_one() {
+        let (r, _) = filled(50, true);
+        let big: Vec<usize> = (0..40).collect();
+        let small = [7usize, 3, 49, 0, 3];
+        let mut b = batch_from_slots(&r, &big, 2, 5, 9, true);
+        batch_from_slots_into(&mut b, &r, &small, (1, 4, 11), false);
+        assert_eq!(b, batch_from_slots(&r, &small, 1, 4, 11, false));
+        batch_from_slots_into(&mut b, &r, &big, (0, 3, 12), true);
+        assert_eq!(b, batch_from_slots(&r, &big, 0, 3, 12, true));
+        assert_eq!(b.priority.len(), 40);
+    }
+
+    #[test]
+    fn focused_draws_with_kept_scratch_equal_fresh_ones() {
+        let (r, g) = filled(200, false);
+        let snap = g.snapshot();
+        let explored: Vec<u64> = snap.cells.iter().step_by(3).map(|c| c.cell).collect();
+        let (mut rng_a, mut rng_b) = (Rng::new(8), Rng::new(8));
+        let mut scratch = FocusScratch::default();
+        let mut out = vec![99; 3];
+        for (kappa, ex) in [(16, &explored[..]), (300, &[][..]), (5, &explored[1..])] {
+            let fresh = select_focused_in(
+                ShareMethod::Focused,
+                &rules(kappa, false),
+                &r,
+                &snap,
+                ex,
+                None,
+                &mut rng_a,
+            );
+            let req = FocusedRequest {
+                explored: ex,
+                exclude_origin: None,
+            };
+            select_focused_into(
+                ShareMethod::Focused,
+                &rules(kappa, false),
+                &r,
+                &snap,
+                req,
+                &mut rng_b,
+                &mut scratch,
+                &mut out,
+            );
+            assert_eq!(out, fresh);
+        }
     }
 }

@@ -9,7 +9,10 @@ use super::SharedBatch;
 use super::board::{Board, Request};
 use super::config::{ReceivedPriority, SharingConfig};
 use super::grid::OccupancyGrid;
-use super::methods::{DrawRules, batch_from_slots, select_broadcast, select_focused_in};
+use super::methods::{
+    DrawRules, FocusScratch, FocusedRequest, batch_from_slots_into, select_broadcast,
+    select_focused_into,
+};
 use crate::env::Space;
 use crate::replay::Replay;
 use crate::rng::Rng;
@@ -56,6 +59,9 @@ pub struct PeerState {
     pub bytes_sent: u64,
     /// Payload bytes addressed to this agent.
     pub bytes_received: u64,
+    /// Stored inbox batches kept for their buffers: the next batches this agent teaches
+    /// are written into them (an agent receives about as many batches as it sends).
+    spare: Vec<SharedBatch>,
 }
 
 impl PeerState {
@@ -70,7 +76,20 @@ impl PeerState {
             received: 0,
             bytes_sent: 0,
             bytes_received: 0,
+            spare: Vec::new(),
         }
+    }
+
+    /// Keeps the spent batches of a stored inbox for reuse, up to one per possible peer.
+    fn recycle(&mut self, inbox: Vec<SharedBatch>) {
+        const MAX_SPARE: usize = u8::MAX as usize;
+        let room = MAX_SPARE.saturating_sub(self.spare.len());
+        self.spare.extend(inbox.into_iter().take(room));
+    }
+
+    /// A batch to write into: a spent one when there is one.
+    fn blank_batch(&mut self) -> SharedBatch {
+        self.spare.pop().unwrap_or_default()
     }
 }
 
@@ -177,37 +196,44 @@ fn teacher_batches(
             } else {
                 slots.clone()
             };
-            out.push(batch_from_slots(
+            let mut b = me.blank_batch();
+            batch_from_slots_into(
+                &mut b,
                 replay,
                 &mine,
-                me.id,
-                r.agent,
-                round,
+                (me.id, r.agent, round),
                 with_priority,
-            ));
+            );
+            out.push(b);
         }
     } else if let Some(grid) = grid {
         let snapshot = grid.snapshot();
+        let mut scratch = FocusScratch::default();
+        let mut slots = Vec::new();
         for r in open {
-            let explored = r.explored.as_deref().unwrap_or(&[]);
-            let exclude = sh.skip_known.then_some(r.agent);
-            let slots = select_focused_in(
+            let req = FocusedRequest {
+                explored: r.explored.as_deref().unwrap_or(&[]),
+                exclude_origin: sh.skip_known.then_some(r.agent),
+            };
+            select_focused_into(
                 method,
                 &rules,
                 replay,
                 &snapshot,
-                explored,
-                exclude,
+                req,
                 &mut me.share_rng,
+                &mut scratch,
+                &mut slots,
             );
-            out.push(batch_from_slots(
+            let mut b = me.blank_batch();
+            batch_from_slots_into(
+                &mut b,
                 replay,
                 &slots,
-                me.id,
-                r.agent,
-                round,
+                (me.id, r.agent, round),
                 with_priority,
-            ));
+            );
+            out.push(b);
         }
     }
     out
@@ -225,6 +251,7 @@ pub fn receive_inbox<B: Board + ?Sized>(
 ) -> Result<(), B::Error> {
     let inbox = board.inbox(round, me.id, teachers)?;
     store_inbox(sh, me, learner, &inbox);
+    me.recycle(inbox);
     Ok(())
 }
 
@@ -288,6 +315,9 @@ pub fn share_round<B: Board + ?Sized>(
         .par_iter_mut()
         .with_min_len(PARALLEL_FROM)
         .zip(inboxes)
-        .for_each(|((me, l), inbox)| store_inbox(sh, me, &mut **l, &inbox));
+        .for_each(|((me, l), inbox)| {
+            store_inbox(sh, me, &mut **l, &inbox);
+            me.recycle(inbox);
+        });
     board.end_round(round)
 }
