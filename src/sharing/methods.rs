@@ -119,22 +119,13 @@ pub fn select_focused_in(
     exclude_origin: Option<u8>,
     rng: &mut Rng,
 ) -> Vec<usize> {
-    let mut out = Vec::new();
     let req = FocusedRequest {
         explored,
         exclude_origin,
     };
-    select_focused_into(
-        method,
-        rules,
-        replay,
-        grid,
-        req,
-        rng,
-        &mut FocusScratch::default(),
-        &mut out,
-    );
-    out
+    let mut scratch = FocusScratch::default();
+    select_focused_into(method, rules, replay, grid, req, rng, &mut scratch);
+    scratch.out
 }
 
 /// One focused request as a teacher reads it: the requester's explored cells and the
@@ -156,21 +147,22 @@ pub struct FocusScratch {
     ends: Vec<usize>,
     /// Drawn positions.
     picks: Vec<usize>,
+    /// The selected slots.
+    out: Vec<usize>,
 }
 
-/// [`select_focused_in`] writing the slots into `out` (cleared first), its working lists in
-/// `scratch`; the same draws and the same slots in the same order.
-#[allow(clippy::too_many_arguments)]
-pub fn select_focused_into(
+/// [`select_focused_in`] with its working lists and its answer in `scratch`: the same draws
+/// and the same slots in the same order.
+pub fn select_focused_into<'s>(
     method: ShareMethod,
     rules: &DrawRules,
     replay: &Replay,
     grid: &Snapshot<'_>,
     req: FocusedRequest<'_>,
     rng: &mut Rng,
-    scratch: &mut FocusScratch,
-    out: &mut Vec<usize>,
-) {
+    scratch: &'s mut FocusScratch,
+) -> &'s [usize] {
+    let out = &mut scratch.out;
     out.clear();
     let (explored, exclude_origin) = (req.explored, req.exclude_origin);
     // Merge-join the teacher's non-empty cells (in cell order) with the sorted explored list.
@@ -192,7 +184,7 @@ pub fn select_focused_into(
     if !explicit && rules.per_cell {
         let lists: Vec<&VecDeque<u32>> = cells.iter().map(|&c| grid.slots(cell(c))).collect();
         *out = per_cell_draw(&lists, rules.kappa, rng);
-        return;
+        return out;
     }
     if !explicit {
         let ends = &mut scratch.ends;
@@ -212,7 +204,7 @@ pub fn select_focused_into(
             let start = if ci == 0 { 0 } else { ends[ci - 1] };
             grid.slots(cell(cells[ci]))[p - start] as usize
         }));
-        return;
+        return out;
     }
     let mut cand: Vec<usize> = cells
         .iter()
@@ -226,7 +218,7 @@ pub fn select_focused_into(
         cand.dedup();
     }
     if cand.is_empty() {
-        return;
+        return out;
     }
     match (method, replay.prio.as_ref()) {
         (ShareMethod::PrioritizedFocused, Some(pr)) => {
@@ -251,6 +243,7 @@ pub fn select_focused_into(
             out.extend(picks.into_iter().map(|p| cand[p]));
         }
     }
+    out
 }
 
 /// κ slots spread over `cells`: in a random order of the cells, one more experience from
@@ -555,8 +548,10 @@ mod tests {
         let snap = g.snapshot();
         let explored: Vec<u64> = snap.cells.iter().step_by(3).map(|c| c.cell).collect();
         let (mut rng_a, mut rng_b) = (Rng::new(8), Rng::new(8));
-        let mut scratch = FocusScratch::default();
-        let mut out = vec![99; 3];
+        let mut scratch = FocusScratch {
+            out: vec![99; 3],
+            ..Default::default()
+        };
         for (kappa, ex) in [(16, &explored[..]), (300, &[][..]), (5, &explored[1..])] {
             let fresh = select_focused_in(
                 ShareMethod::Focused,
@@ -571,7 +566,7 @@ mod tests {
                 explored: ex,
                 exclude_origin: None,
             };
-            select_focused_into(
+            let kept = select_focused_into(
                 ShareMethod::Focused,
                 &rules(kappa, false),
                 &r,
@@ -579,9 +574,8 @@ mod tests {
                 req,
                 &mut rng_b,
                 &mut scratch,
-                &mut out,
             );
-            assert_eq!(out, fresh);
+            assert_eq!(kept, &fresh[..]);
         }
     }
 }

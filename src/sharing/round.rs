@@ -209,27 +209,19 @@ fn teacher_batches(
     } else if let Some(grid) = grid {
         let snapshot = grid.snapshot();
         let mut scratch = FocusScratch::default();
-        let mut slots = Vec::new();
         for r in open {
             let req = FocusedRequest {
                 explored: r.explored.as_deref().unwrap_or(&[]),
                 exclude_origin: sh.skip_known.then_some(r.agent),
             };
-            select_focused_into(
-                method,
-                &rules,
-                replay,
-                &snapshot,
-                req,
-                &mut me.share_rng,
-                &mut scratch,
-                &mut slots,
-            );
+            let rng = &mut me.share_rng;
+            let slots =
+                select_focused_into(method, &rules, replay, &snapshot, req, rng, &mut scratch);
             let mut b = me.blank_batch();
             batch_from_slots_into(
                 &mut b,
                 replay,
-                &slots,
+                slots,
                 (me.id, r.agent, round),
                 with_priority,
             );
