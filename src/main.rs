@@ -665,21 +665,36 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             );
         }
         BenchPart::DqnWide => {
-            let ours = bench::bench_dqn_wide(5_000, 200 * scale, 25);
+            let steps = (5_000, 200 * scale, 25);
             let peak = cli::peak::peak_gflops(20);
-            let share = cli::peak::share_of_peak(cli::peak::wide_dqn_step_flops(), ours, peak);
+            let flops = cli::peak::wide_dqn_step_flops();
+            let of_peak = |us| cli::peak::describe(cli::peak::share_of_peak(flops, us, peak), peak);
+            if no_peer {
+                let ours = bench::bench_dqn_wide(steps.0, steps.1, steps.2);
+                println!(
+                    "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
+                    of_peak(ours)
+                );
+                return;
+            }
+            let rounds = if quick { 1 } else { 3 };
+            let (ours, peer, ratios) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
             println!(
-                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
-                cli::peak::describe(share, peak)
+                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step ({}), {}",
+                rounds_text(rounds),
+                of_peak(ours)
             );
-            if !no_peer {
-                match bench::bench_peer_wide(500 * scale) {
-                    Ok(p) => println!(
-                        "PyTorch, same network: {p:.1} µs per step ({:.1}× maces)",
-                        p / ours
-                    ),
-                    Err(e) => println!("PyTorch peer: {e}"),
+            match peer {
+                Ok(p) => {
+                    let speedups: Vec<f64> = ratios.iter().map(|r| 1.0 / r).collect();
+                    let r: Vec<String> = speedups.iter().map(|x| format!("{x:.1}")).collect();
+                    let median = maces::stats::quantile(&speedups, 0.5);
+                    println!(
+                        "PyTorch, same network: {p:.1} µs per step; speed-up per round: {} (median {median:.1}×)",
+                        r.join(" ")
+                    );
                 }
+                Err(e) => println!("PyTorch peer: {e}"),
             }
         }
         BenchPart::Measures => {
@@ -741,7 +756,8 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             let rounds = if quick { 1 } else { 5 };
             let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
             print!(
-                "{ours:.2} ms/update (batch 128, median of {rounds} rounds){}",
+                "{ours:.2} ms/update (batch 128, {}){}",
+                rounds_text(rounds),
                 of_peak(ours)
             );
             match peer {
@@ -755,6 +771,14 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 Err(e) => println!("; PyTorch peer not run: {e}"),
             }
         }
+    }
+}
+
+/// "one round" or "median of n rounds", for a figure measured in alternating rounds.
+fn rounds_text(rounds: usize) -> String {
+    match rounds {
+        1 => "one round".to_string(),
+        n => format!("median of {n} rounds"),
     }
 }
 

@@ -72,7 +72,7 @@ pub struct BenchReport {
     pub dqn_wide_us_per_step: f64,
     /// The PyTorch peer's µs per step with the same network and batch.
     pub peer_pytorch_wide_us_per_step: Option<f64>,
-    /// Peer µs / our µs for the wide network.
+    /// Peer µs / our µs for the wide network: the median over alternating rounds.
     pub wide_speedup_vs_pytorch: Option<f64>,
     /// µs of wall time per agent env step of a 64-agent Focused ES trial, one thread.
     pub agents64_us_per_agent_step: f64,
@@ -602,15 +602,44 @@ pub fn compare_cnn_update(
     rounds: usize,
     reps: usize,
 ) -> (f64, Result<f64, String>, Vec<f64>) {
-    let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    alternate(
+        rounds,
+        || bench_cnn_update(nature, 128, reps),
+        || bench_peer_cnn(nature),
+    )
+}
+
+/// maces vs PyTorch CPU on the 4-64-64-2 DQN step at batch 64, in `rounds` alternating
+/// rounds (maces `warmup` + `blocks` × `block` steps, the peer `peer_steps`): the medians of
+/// (maces µs, peer µs) and each round's maces / PyTorch ratio.
+pub fn compare_dqn_wide(
+    rounds: usize,
+    (warmup, block, blocks): (u64, u64, usize),
+    peer_steps: u64,
+) -> (f64, Result<f64, String>, Vec<f64>) {
+    alternate(
+        rounds,
+        || bench_dqn_wide(warmup, block, blocks),
+        || bench_peer_wide(peer_steps),
+    )
+}
+
+/// `rounds` rounds of `ours` then `theirs` (the peer left out after its first failure): the
+/// median of ours, the median of theirs or its error, and each round's ours / theirs.
+fn alternate(
+    rounds: usize,
+    mut ours: impl FnMut() -> f64,
+    mut theirs: impl FnMut() -> Result<f64, String>,
+) -> (f64, Result<f64, String>, Vec<f64>) {
+    let (mut mine, mut peer, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut failure = None;
     for _ in 0..rounds.max(1) {
-        let m = bench_cnn_update(nature, 128, reps);
-        ours.push(m);
+        let m = ours();
+        mine.push(m);
         if failure.is_none() {
-            match bench_peer_cnn(nature) {
+            match theirs() {
                 Ok(p) => {
-                    theirs.push(p);
+                    peer.push(p);
                     ratios.push(m / p);
                 }
                 Err(e) => failure = Some(e),
@@ -619,9 +648,9 @@ pub fn compare_cnn_update(
     }
     let peer = match failure {
         Some(e) => Err(e),
-        None => Ok(quantile(&theirs, 0.5)),
+        None => Ok(quantile(&peer, 0.5)),
     };
-    (quantile(&ours, 0.5), peer, ratios)
+    (quantile(&mine, 0.5), peer, ratios)
 }
 
 /// Runs the PyTorch peer's speed mode for `steps` steps, if a Python with torch is found
@@ -675,12 +704,24 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
             .flatten()
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
-    let dqn_wide_us_per_step = bench_dqn_wide(warm, block, blocks);
+    let wide_rounds = if quick { 1 } else { 3 };
+    let (dqn_wide_us_per_step, peer_wide, wide_ratios) = if peer {
+        compare_dqn_wide(wide_rounds, (warm, block, blocks), peer_steps / 4)
+    } else {
+        (
+            bench_dqn_wide(warm, block, blocks),
+            Err(String::new()),
+            Vec::new(),
+        )
+    };
+    let peer_pytorch_wide_us_per_step = peer_wide.ok();
+    let wide_speedups: Vec<f64> = wide_ratios.iter().map(|r| 1.0 / r).collect();
+    let wide_speedup_vs_pytorch = peer_pytorch_wide_us_per_step
+        .is_some()
+        .then(|| quantile(&wide_speedups, 0.5));
     let episodes64 = if quick { 5 } else { 100 };
     let (agents64_us_per_agent_step, agents64_sharing_share, wall1) = bench_agents64(1, episodes64);
     let (_, _, wall2) = bench_agents64(2, episodes64);
-    let peer_pytorch_wide_us_per_step =
-        peer.then(|| bench_peer_wide(peer_steps / 4).ok()).flatten();
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let rounds = focused_rounds(&focused_variant(), 30, false);
@@ -747,7 +788,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         ddpg_small_us_per_step,
         peer_sb3_ddpg_us_per_step,
         peer_sb3_ddpg_small_us_per_step,
-        wide_speedup_vs_pytorch: peer_pytorch_wide_us_per_step.map(|p| p / dqn_wide_us_per_step),
+        wide_speedup_vs_pytorch,
         dqn_wide_us_per_step,
         peer_pytorch_wide_us_per_step,
         agents64_us_per_agent_step,
@@ -956,5 +997,40 @@ impl BenchReport {
             (None, None) => {}
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod alternate_tests {
+    use super::alternate;
+
+    #[test]
+    fn alternating_rounds_pair_each_figure_with_its_peer() {
+        let mut ours = [3.0, 1.0, 2.0].into_iter();
+        let mut theirs = [30.0, 20.0, 4.0].into_iter();
+        let (m, p, r) = alternate(
+            3,
+            || ours.next().unwrap_or(0.0),
+            || Ok(theirs.next().unwrap_or(0.0)),
+        );
+        assert_eq!((m, p), (2.0, Ok(20.0)));
+        assert_eq!(r, vec![0.1, 0.05, 0.5]);
+    }
+
+    #[test]
+    fn a_failing_peer_is_asked_once_and_reported() {
+        let mut asked = 0;
+        let (m, p, r) = alternate(
+            3,
+            || 5.0,
+            || {
+                asked += 1;
+                Err("no torch".to_string())
+            },
+        );
+        assert_eq!(
+            (m, p, r.len(), asked),
+            (5.0, Err("no torch".to_string()), 0, 1)
+        );
     }
 }
