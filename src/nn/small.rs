@@ -8,9 +8,9 @@
 //! 1, …; the weight gradient with 8 partial sums per dot, folded in `fold_lanes`'s tree),
 //! whatever the thread count, with one fused multiply-add per product (`mul_add`: one
 //! instruction where the CPU has FMA, the same correctly rounded value everywhere else).
-//! FMA made the thesis DQN step 9 % faster (median of six alternating `maces bench --only
-//! dqn` pairs) and changed the last bits of every result, so the golden lines of Tables
-//! 6.1 and 6.2 were re-recorded with it (issue 14).
+//! FMA made the thesis DQN step 11 % faster (medians of twelve alternating `maces bench
+//! --only dqn` pairs, 14.83 → 13.22 µs on a busy machine) and changed the last bits of every
+//! result, so the golden lines of Tables 6.1 and 6.2 were re-recorded with it (issue 14).
 
 use super::{LANES, Real};
 
