@@ -678,7 +678,7 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 return;
             }
             let rounds = if quick { 1 } else { 3 };
-            let (ours, peer, ratios) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
+            let (ours, peer, speedups) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
             println!(
                 "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step ({}), {}",
                 rounds_text(rounds),
@@ -686,7 +686,6 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             );
             match peer {
                 Ok(p) => {
-                    let speedups: Vec<f64> = ratios.iter().map(|r| 1.0 / r).collect();
                     let r: Vec<String> = speedups.iter().map(|x| format!("{x:.1}")).collect();
                     let median = maces::stats::quantile(&speedups, 0.5);
                     println!(

@@ -611,17 +611,18 @@ pub fn compare_cnn_update(
 
 /// maces vs PyTorch CPU on the 4-64-64-2 DQN step at batch 64, in `rounds` alternating
 /// rounds (maces `warmup` + `blocks` × `block` steps, the peer `peer_steps`): the medians of
-/// (maces µs, peer µs) and each round's maces / PyTorch ratio.
+/// (maces µs, peer µs) and each round's speed-up (PyTorch µs / maces µs).
 pub fn compare_dqn_wide(
     rounds: usize,
     (warmup, block, blocks): (u64, u64, usize),
     peer_steps: u64,
 ) -> (f64, Result<f64, String>, Vec<f64>) {
-    alternate(
+    let (ours, peer, ratios) = alternate(
         rounds,
         || bench_dqn_wide(warmup, block, blocks),
         || bench_peer_wide(peer_steps),
-    )
+    );
+    (ours, peer, ratios.iter().map(|r| 1.0 / r).collect())
 }
 
 /// `rounds` rounds of `ours` then `theirs` (the peer left out after its first failure): the
@@ -705,20 +706,14 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
     let wide_rounds = if quick { 1 } else { 3 };
-    let (dqn_wide_us_per_step, peer_wide, wide_ratios) = if peer {
-        compare_dqn_wide(wide_rounds, (warm, block, blocks), peer_steps / 4)
+    let (dqn_wide_us_per_step, peer_pytorch_wide_us_per_step, wide_speedup_vs_pytorch) = if peer {
+        let (ours, theirs, speedups) =
+            compare_dqn_wide(wide_rounds, (warm, block, blocks), peer_steps / 4);
+        let speedup = theirs.is_ok().then(|| quantile(&speedups, 0.5));
+        (ours, theirs.ok(), speedup)
     } else {
-        (
-            bench_dqn_wide(warm, block, blocks),
-            Err(String::new()),
-            Vec::new(),
-        )
+        (bench_dqn_wide(warm, block, blocks), None, None)
     };
-    let peer_pytorch_wide_us_per_step = peer_wide.ok();
-    let wide_speedups: Vec<f64> = wide_ratios.iter().map(|r| 1.0 / r).collect();
-    let wide_speedup_vs_pytorch = peer_pytorch_wide_us_per_step
-        .is_some()
-        .then(|| quantile(&wide_speedups, 0.5));
     let episodes64 = if quick { 5 } else { 100 };
     let (agents64_us_per_agent_step, agents64_sharing_share, wall1) = bench_agents64(1, episodes64);
     let (_, _, wall2) = bench_agents64(2, episodes64);

@@ -242,26 +242,26 @@ pub fn receive_inbox<B: Board + ?Sized>(
     board: &mut B,
 ) -> Result<(), B::Error> {
     let inbox = board.inbox(round, me.id, teachers)?;
-    store_inbox(sh, me, learner, &inbox);
-    me.recycle(inbox);
+    store_inbox(sh, me, learner, inbox);
     Ok(())
 }
 
-/// Stores `inbox` (sorted by teacher) in `me`'s buffer unless it is finished.
+/// Stores `inbox` (sorted by teacher) in `me`'s buffer unless it is finished, then keeps
+/// its batches for `me`'s next teaching.
 pub fn store_inbox(
     sh: &SharingConfig,
     me: &mut PeerState,
     learner: &mut dyn Sharer,
-    inbox: &[SharedBatch],
+    inbox: Vec<SharedBatch>,
 ) {
-    if me.done {
-        return;
+    if !me.done {
+        let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
+        for b in &inbox {
+            me.bytes_received += b.payload_bytes();
+            me.received += learner.receive(b, teacher_priority, sh.skip_known);
+        }
     }
-    let teacher_priority = sh.received_priority == ReceivedPriority::Teacher;
-    for b in inbox {
-        me.bytes_received += b.payload_bytes();
-        me.received += learner.receive(b, teacher_priority, sh.skip_known);
-    }
+    me.recycle(inbox);
 }
 
 /// From this many agents on, a round's requests, answers and inboxes are computed in
@@ -307,9 +307,6 @@ pub fn share_round<B: Board + ?Sized>(
         .par_iter_mut()
         .with_min_len(PARALLEL_FROM)
         .zip(inboxes)
-        .for_each(|((me, l), inbox)| {
-            store_inbox(sh, me, &mut **l, &inbox);
-            me.recycle(inbox);
-        });
+        .for_each(|((me, l), inbox)| store_inbox(sh, me, &mut **l, inbox));
     board.end_round(round)
 }
