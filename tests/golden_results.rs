@@ -5,6 +5,10 @@
 //! `maces reproduce table-6.4-small`. Table 6.1's and 6.2's lines were re-recorded when the
 //! MLP kernels took fused multiply-adds (issue 14; `maces run … --trials 2`, the variants
 //! below), which changes the last bits of every result; the README's tables were re-run.
+//! Table 6.4-small's lines were re-recorded again when the CNN's products moved to the
+//! AVX-512 tap kernels (issue 14, `nn::shifted`; `maces run experiments/table-6.4-small.toml
+//! --trials 1 --variant dqn --variant dqn-pr-prioritized-focused-es`): they hold on CPUs
+//! with AVX-512F, as the gemm path's kernels (also chosen by the CPU) did before.
 use maces::experiment::{Experiment, TrialResult};
 use std::path::PathBuf;
 

@@ -11,6 +11,17 @@
 //! are applied while the output is scattered into the next layer's space-to-depth input (or
 //! the flatten). The backward pass runs the same views transposed.
 //!
+//! With f32 on an AVX-512F CPU the three products of a layer (forward, weight gradient,
+//! input gradient) run in the `shifted` kernels instead: each sums over all `kb² · c·s²` taps
+//! (kernel offset × channel) at once in registers, with no packing and one write of the
+//! output, where gemm is called once per offset and sample and packs the weights each time.
+//! Measured with `maces bench --only cnn-nature --no-peer`, six alternating runs of the
+//! binary before and after (issue 14): Nature update medians 256.9 → 228.0 ms (−11 %); small
+//! net (`--only cnn-small`) 61.7 → 44.2 ms (−28 %). Profile after (`perf`, Nature): kernels
+//! 50 %, the dense layers' gemm 12 %, the activations' scatter into the next layer's input
+//! 8 %. f64 (the conformance and finite-difference tests) and CPUs without AVX-512F keep the
+//! gemm path; both paths are tested against PyTorch's fixture and against each other.
+//!
 //! Why not the textbook im2col: copying every window (`k²/s²` times the input: 4× for the
 //! Nature net's first two layers, 9× for the third) into a column matrix that gemm then
 //! packs again cost a quarter of the update. Measured with `maces bench --only cnn-nature`
@@ -29,6 +40,7 @@
 //! same learner drives both.
 
 use super::matmul::{Mat, MatMut, matmul};
+use super::shifted::{Avx512, accumulate_taps, correlate, packed_index};
 use super::{NnError, Real};
 use crate::rng::Rng;
 
@@ -76,6 +88,15 @@ struct Conv {
     b: usize,
     /// For each PyTorch weight index, its place in the repacked `[kb²][cout][cb]` weights.
     wmap: Vec<u32>,
+    /// Where this layer's output lands in the next layer's input.
+    out_runs: Runs,
+    /// The AVX-512 kernels' forms (see `shifted`): each weight's place in the forward
+    /// weights (rows `cout`, taps `(offset, channel)`) and in the input-gradient weights
+    /// (rows `cb`, taps `(offset, output channel)`), and the taps' input offsets.
+    fmap: Vec<u32>,
+    bmap: Vec<u32>,
+    fwd_taps: Vec<usize>,
+    back_taps: Vec<usize>,
 }
 
 impl Conv {
@@ -107,6 +128,11 @@ impl Conv {
             w: at,
             b: at + cs.out * cin * k * k,
             wmap: Vec::new(),
+            out_runs: Runs::default(),
+            fmap: Vec::new(),
+            bmap: Vec::new(),
+            fwd_taps: Vec::new(),
+            back_taps: Vec::new(),
         }
     }
     /// Output channels, rows and (valid) columns.
@@ -125,20 +151,44 @@ impl Conv {
     fn shift(&self, o: usize) -> usize {
         (o / self.kb) * self.wb + o % self.kb
     }
+    /// Row length of the input-gradient kernel's output gradient: a margin of the largest
+    /// shift before each channel's positions, so that every tap reads backwards in bounds.
+    fn dy_row(&self) -> usize {
+        self.dy_margin() + self.plane()
+    }
+    fn dy_margin(&self) -> usize {
+        self.shift(self.kb * self.kb - 1)
+    }
     fn fill_wmap(&mut self) {
-        let (k, s, kb) = (self.k, self.s, self.kb);
-        self.wmap = Vec::with_capacity(self.cout * self.cin * k * k);
-        for co in 0..self.cout {
+        let (k, s, kb, nk) = (self.k, self.s, self.kb, self.kb * self.kb);
+        let (cout, cb) = (self.cout, self.cb);
+        self.wmap = Vec::with_capacity(cout * self.cin * k * k);
+        self.fmap = Vec::with_capacity(self.wmap.capacity());
+        self.bmap = Vec::with_capacity(self.wmap.capacity());
+        for co in 0..cout {
             for ci in 0..self.cin {
                 for ky in 0..k {
                     for kx in 0..k {
                         let o = (ky / s) * kb + kx / s;
                         let ch = (ci * s + ky % s) * s + kx % s;
-                        self.wmap.push(((o * self.cout + co) * self.cb + ch) as u32);
+                        self.wmap.push(((o * cout + co) * cb + ch) as u32);
+                        let f = packed_index(co, o * cb + ch, cout, nk * cb);
+                        self.fmap.push(f as u32);
+                        let b = packed_index(ch, o * cout + co, cb, nk * cout);
+                        self.bmap.push(b as u32);
                     }
                 }
             }
         }
+        let (plane, margin, row) = (self.plane(), self.dy_margin(), self.dy_row());
+        self.fwd_taps = (0..nk)
+            .flat_map(|o| (0..cb).map(move |ch| (o, ch)))
+            .map(|(o, ch)| self.shift(o) + ch * plane)
+            .collect();
+        self.back_taps = (0..nk)
+            .flat_map(|o| (0..cout).map(move |co| (o, co)))
+            .map(|(o, co)| co * row + margin - self.shift(o))
+            .collect();
     }
 }
 
@@ -154,6 +204,8 @@ struct Dense {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cnn {
     input: (usize, usize, usize),
+    /// Where the input lands in the first conv's space-to-depth input.
+    input_runs: Runs,
     convs: Vec<Conv>,
     dense: Vec<Dense>,
     n_params: usize,
@@ -168,8 +220,17 @@ pub struct CnnWork<T> {
     /// Per conv layer its input in space-to-depth form, `[sample][s_len]`. Places no
     /// activation maps to are never written, so they stay zero.
     s2d: Vec<Vec<T>>,
-    /// Per conv layer its repacked weights `[kb²][cout][cb]`.
+    /// Per conv layer its repacked weights `[kb²][cout][cb]` (the gemm path).
     wk: Vec<Vec<T>>,
+    /// The CPU proof when the AVX-512 kernels run this pass (f32 on an AVX-512F CPU).
+    cpu: Option<Avx512>,
+    /// Keep to the gemm path (tests compare the two).
+    gemm_only: bool,
+    /// Per conv layer its weights packed for the forward and the input-gradient kernels.
+    fk: Vec<Vec<T>>,
+    bk: Vec<Vec<T>>,
+    /// One sample's output gradient `[cout][dy_row]` for the input-gradient kernel.
+    dyc: Vec<T>,
     /// The flattened output of the last conv (the first dense layer's input).
     flat: Vec<T>,
     /// Per dense layer its output (after ReLU but the last), sample-major.
@@ -209,9 +270,11 @@ impl Cnn {
             (c, h, w) = (conv.cout, conv.hout, conv.wout);
             layers.push(conv);
         }
-        for l in &mut layers {
-            l.fill_wmap();
+        for l in 0..layers.len() {
+            layers[l].fill_wmap();
+            layers[l].out_runs = Runs::new(layers.get(l + 1), layers[l].out_shape());
         }
+        let input_runs = layers.first().map(|c0| Runs::new(Some(c0), input));
         let mut nin = c * h * w;
         let mut dense = Vec::new();
         for &nout in hidden.iter().chain(std::iter::once(&outputs)) {
@@ -229,6 +292,7 @@ impl Cnn {
         }
         Ok(Cnn {
             input,
+            input_runs: input_runs.unwrap_or_default(),
             convs: layers,
             dense,
             n_params: n,
@@ -384,13 +448,28 @@ impl Cnn {
         let nc = self.convs.len();
         ws.s2d.resize_with(nc, Vec::new);
         ws.wk.resize_with(nc, Vec::new);
+        ws.fk.resize_with(nc, Vec::new);
+        ws.bk.resize_with(nc, Vec::new);
         ws.outs.resize_with(self.dense.len(), Vec::new);
+        ws.cpu = match T::f32s(&[]) {
+            Some(_) if !ws.gemm_only => Avx512::detect(),
+            _ => None,
+        };
+        let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv| {
+            to.clear();
+            to.resize(c.kb * c.kb * c.cout * c.cb, T::zero());
+            for (v, &m) in params[c.w..c.b].iter().zip(map) {
+                to[m as usize] = *v;
+            }
+        };
         for (l, c) in self.convs.iter().enumerate() {
-            let wk = &mut ws.wk[l];
-            wk.clear();
-            wk.resize(c.kb * c.kb * c.cout * c.cb, T::zero());
-            for (v, &m) in params[c.w..c.b].iter().zip(&c.wmap) {
-                wk[m as usize] = *v;
+            if ws.cpu.is_some() {
+                repack(&mut ws.fk[l], &c.fmap, c);
+                if keep && l > 0 {
+                    repack(&mut ws.bk[l], &c.bmap, c);
+                }
+            } else {
+                repack(&mut ws.wk[l], &c.wmap, c);
             }
             // The first layer's input is rebuilt from `x` by the backward pass.
             let slots = if l > 0 { slots } else { 1 };
@@ -410,9 +489,8 @@ impl Cnn {
             // Both shipped nets (8×8/4 on 84 × 84): one pass per input row.
             return deinterleave_rows::<T, 4>(xs, x0, (ci, h), c0.wb, c0.plane());
         }
-        runs(Some(c0), (ci, h, w), (h * w, w, 1), |r| {
-            r.copy(xs, x0, |v| v)
-        });
+        self.input_runs
+            .each((h * w, w, 1), |r| r.copy(xs, x0, |v| v));
     }
 
     /// Sample `n` through every conv layer; the first reads `x0`, each writes the next
@@ -433,16 +511,26 @@ impl Cnn {
             };
             let p = c.positions();
             ws.y.resize(c.cout * p, T::zero());
-            for o in 0..c.kb * c.kb {
-                matmul(
-                    MatMut::rows(&mut ws.y, c.cout, p),
-                    o > 0,
-                    Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
-                    Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
-                );
+            let kernel = (
+                ws.cpu,
+                T::f32s(&ws.fk[l]),
+                T::f32s(xin),
+                T::f32s_mut(&mut ws.y),
+            );
+            if let (Some(cpu), Some(w), Some(x), Some(y)) = kernel {
+                correlate(cpu, w, x, &c.fwd_taps, y, (c.cout, p, p));
+            } else {
+                for o in 0..c.kb * c.kb {
+                    matmul(
+                        MatMut::rows(&mut ws.y, c.cout, p),
+                        o > 0,
+                        Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
+                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                    );
+                }
             }
             let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
-            runs(self.convs.get(l + 1), c.out_shape(), (p, c.wb, 1), |r| {
+            c.out_runs.each((p, c.wb, 1), |r| {
                 let b = bias[r.ch];
                 r.copy(y, dst, |v| (v + b).max(T::zero()));
             });
@@ -580,9 +668,7 @@ impl Cnn {
                 let dyn_ = &mut ws.y;
                 dyn_.fill(T::zero());
                 let pitch = (1, c.wb * c.cout, c.cout);
-                runs(self.convs.get(l + 1), c.out_shape(), pitch, |r| {
-                    r.gather_back(dn, dyn_)
-                });
+                c.out_runs.each(pitch, |r| r.gather_back(dn, dyn_));
                 for row in ws.y.chunks_exact(c.cout) {
                     for (g, v) in grad[c.b..c.b + c.cout].iter_mut().zip(row) {
                         *g = *g + *v;
@@ -595,26 +681,56 @@ impl Cnn {
                     n
                 };
                 let xin = &ws.s2d[l][slot * c.s_len..(slot + 1) * c.s_len];
-                for o in 0..nk {
-                    // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
-                    matmul(
-                        MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
-                        true,
-                        Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
-                        Mat::rows(&ws.y, p, c.cout),
-                    );
+                let kernel = (
+                    ws.cpu,
+                    T::f32s(xin),
+                    T::f32s(&ws.y),
+                    T::f32s_mut(&mut ws.dwk),
+                );
+                if let (Some(cpu), Some(x), Some(dy), Some(dw)) = kernel {
+                    // dW'ᵀ[(o, ch)][co] += Σ_j X[ch][shift(o) + j] · dY[j][co].
+                    accumulate_taps(cpu, x, &c.fwd_taps, dy, dw, (p, c.cout));
+                } else {
+                    for o in 0..nk {
+                        // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
+                        matmul(
+                            MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
+                            true,
+                            Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                            Mat::rows(&ws.y, p, c.cout),
+                        );
+                    }
                 }
                 if l > 0 {
                     let dx = &mut ws.delta_prev[n * c.s_len..(n + 1) * c.s_len];
                     let xin = &ws.s2d[l][n * c.s_len..(n + 1) * c.s_len];
-                    for o in 0..nk {
-                        // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
-                        matmul(
-                            MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
-                            true,
-                            Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
-                            Mat::rows(&ws.y, p, c.cout).t(),
-                        );
+                    if ws.cpu.is_some() {
+                        // dY channel-major behind a margin, each offset's taps reading back.
+                        ws.dyc.clear();
+                        ws.dyc.resize(c.cout * c.dy_row(), T::zero());
+                        let dyc = &mut ws.dyc[c.dy_margin()..];
+                        c.out_runs
+                            .each((c.dy_row(), c.wb, 1), |r| r.gather_back(dn, dyc));
+                    }
+                    let kernel = (
+                        ws.cpu,
+                        T::f32s(&ws.bk[l]),
+                        T::f32s(&ws.dyc),
+                        T::f32s_mut(dx),
+                    );
+                    if let (Some(cpu), Some(w), Some(dy), Some(dx)) = kernel {
+                        // dX[ch][i] = Σ_o Σ_co W'[o][co][ch] · dY[co][i − shift(o)].
+                        correlate(cpu, w, dy, &c.back_taps, dx, (c.cb, c.plane(), c.plane()));
+                    } else {
+                        for o in 0..nk {
+                            // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
+                            matmul(
+                                MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
+                                true,
+                                Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
+                                Mat::rows(&ws.y, p, c.cout).t(),
+                            );
+                        }
                     }
                     // ReLU' of this layer's input, while the sample is in cache.
                     relu_grad(dx, xin);
@@ -709,46 +825,58 @@ fn deinterleave_rows<T: Copy, const S: usize>(
     }
 }
 
-/// The runs of a `(chans, h, w)` activation map (channel, row and column pitch `pitch`) that
-/// the next layer reads, as they land in its per-sample input: the
-/// space-to-depth input of `next`, or the C-major flatten when `next` is `None`.
-fn runs(
-    next: Option<&Conv>,
-    (chans, h, w): (usize, usize, usize),
-    (cp, rp, xp): (usize, usize, usize),
-    mut f: impl FnMut(Run),
-) {
-    match next {
-        None => {
-            for ch in 0..chans {
-                for y in 0..h {
-                    f(Run {
-                        ch,
-                        src: ch * cp + y * rp,
-                        step: xp,
-                        to: (ch * h + y) * w,
-                        len: w,
-                    });
-                }
-            }
-        }
-        Some(c) => {
-            let (s, plane) = (c.s, c.plane());
-            let (hmax, wmax) = (h.min(c.hb * s), w.min(c.wb * s));
-            for ch in 0..chans {
-                for y in 0..hmax {
-                    let (by, dy) = (y / s, y % s);
-                    for dx in 0..s.min(wmax) {
-                        f(Run {
-                            ch,
-                            src: ch * cp + y * rp + dx * xp,
-                            step: s * xp,
-                            to: ((ch * s + dy) * s + dx) * plane + by * c.wb,
-                            len: (wmax - dx).div_ceil(s),
-                        });
+/// The runs of a `(chans, h, w)` activation map that the next layer reads, as they land in
+/// its per-sample input (the space-to-depth input of a conv, or the C-major flatten): listed
+/// once per net, so a pass spends no divisions on them.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Runs {
+    /// The next layer's stride (1 for the flatten): the step between a run's elements.
+    s: usize,
+    /// Per run: channel, row, first column, place in the next input, length.
+    at: Vec<[u32; 5]>,
+}
+
+impl Runs {
+    fn new(next: Option<&Conv>, (chans, h, w): (usize, usize, usize)) -> Runs {
+        let mut at = Vec::new();
+        let mut push = |v: [usize; 5]| at.push(v.map(|x| x as u32));
+        match next {
+            None => {
+                for ch in 0..chans {
+                    for y in 0..h {
+                        push([ch, y, 0, (ch * h + y) * w, w]);
                     }
                 }
+                Runs { s: 1, at }
             }
+            Some(c) => {
+                let (s, plane) = (c.s, c.plane());
+                let (hmax, wmax) = (h.min(c.hb * s), w.min(c.wb * s));
+                for ch in 0..chans {
+                    for y in 0..hmax {
+                        let (by, dy) = (y / s, y % s);
+                        for dx in 0..s.min(wmax) {
+                            let to = ((ch * s + dy) * s + dx) * plane + by * c.wb;
+                            push([ch, y, dx, to, (wmax - dx).div_ceil(s)]);
+                        }
+                    }
+                }
+                Runs { s, at }
+            }
+        }
+    }
+
+    /// Each run, read from a map with channel, row and column pitch `pitch`.
+    fn each(&self, (cp, rp, xp): (usize, usize, usize), mut f: impl FnMut(Run)) {
+        for &[ch, y, dx, to, len] in &self.at {
+            let ch = ch as usize;
+            f(Run {
+                ch,
+                src: ch * cp + y as usize * rp + dx as usize * xp,
+                step: self.s * xp,
+                to: to as usize,
+                len: len as usize,
+            });
         }
     }
 }
@@ -810,6 +938,63 @@ mod tests {
         let (ra, rb) = net.forward_no_grad_pair((&pa, &pb), &x, 3, 8, (&mut wa, &mut wb));
         assert_eq!((ra, rb), (&qa[..], &qb[..]));
         assert_ne!(qa, qb);
+    }
+
+    /// One f32 forward and backward on the AVX-512 kernels and on gemm: outputs and
+    /// gradients agree to f32 rounding (the sums run in different orders).
+    fn kernels_agree_with_gemm(net: &Cnn) {
+        if Avx512::detect().is_none() {
+            eprintln!("skipped: no AVX-512F here, so f32 runs on gemm only");
+            return;
+        }
+        let mut rng = Rng::new(11);
+        let p: Vec<f32> = net.init(&mut rng);
+        let (batch, stride) = (5, 8);
+        let x: Vec<f32> = (0..batch * net.input_dim())
+            .map(|_| rng.uniform_range(0.0, 1.0) as f32)
+            .collect();
+        let dy: Vec<f32> = (0..net.output_dim() * stride)
+            .map(|i| {
+                if i % stride < batch {
+                    rng.uniform_range(-1.0, 1.0) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let pass = |gemm_only: bool| {
+            let mut ws = CnnWork {
+                gemm_only,
+                ..CnnWork::default()
+            };
+            let q = net.forward(&p, &x, batch, stride, &mut ws).to_vec();
+            assert_eq!(ws.cpu.is_some(), !gemm_only);
+            let mut g = vec![0.0f32; net.n_params()];
+            net.backward(&p, &x, &mut ws, &dy, stride, &mut g);
+            (q, g)
+        };
+        let ((qk, gk), (qg, gg)) = (pass(false), pass(true));
+        for (what, a, b) in [("output", &qk, &qg), ("gradient", &gk, &gg)] {
+            let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            for (i, (u, v)) in a.iter().zip(b.iter()).enumerate() {
+                assert!(
+                    (u - v).abs() <= 1e-5 * scale,
+                    "{what}[{i}]: kernel {u}, gemm {v} (scale {scale})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn avx512_kernels_agree_with_gemm_on_every_layer_shape() {
+        let c = ConvSpec::new;
+        // Channel counts off the 8-row blocks, positions off the 16-lane vectors, strides
+        // 1, 2 and 4, kernels padded to the stride, and the shipped small net.
+        kernels_agree_with_gemm(&Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap());
+        kernels_agree_with_gemm(
+            &Cnn::new((3, 23, 23), &[c(11, 5, 2), c(9, 3, 1)], &[], 2).unwrap(),
+        );
+        kernels_agree_with_gemm(&Cnn::small((4, 36, 36), 4).unwrap());
     }
 
     fn finite_difference_check(net: Cnn) {

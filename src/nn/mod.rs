@@ -11,6 +11,7 @@ mod adam;
 mod cnn;
 pub mod dist;
 mod matmul;
+mod shifted;
 mod small;
 
 pub use adam::Adam;
@@ -26,8 +27,24 @@ pub const LANES: usize = 8;
 
 mod sealed {
     /// Only f32 and f64 are network element types.
-    pub trait Sealed {}
-    impl Sealed for f32 {}
+    pub trait Sealed: Sized {
+        /// The slice as f32s, when the type is f32 (the AVX-512 CNN kernels' type).
+        fn f32s(_: &[Self]) -> Option<&[f32]> {
+            None
+        }
+        /// [`Sealed::f32s`], writable.
+        fn f32s_mut(_: &mut [Self]) -> Option<&mut [f32]> {
+            None
+        }
+    }
+    impl Sealed for f32 {
+        fn f32s(s: &[f32]) -> Option<&[f32]> {
+            Some(s)
+        }
+        fn f32s_mut(s: &mut [f32]) -> Option<&mut [f32]> {
+            Some(s)
+        }
+    }
     impl Sealed for f64 {}
 }
 

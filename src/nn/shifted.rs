@@ -1,0 +1,499 @@
+//! AVX-512 kernels for the CNN's shifted-window products (forward and input gradient).
+//!
+//! One output row is a weighted sum of input rows read at given offsets ("taps"):
+//! `y[r][j] = Σ_k w(r, k) · x[offs[k] + j]`. A convolution in space-to-depth form is such a
+//! sum over `kb² · c·s²` taps (kernel offset × input channel), and its input gradient is one
+//! over `kb² · cout` taps of the output gradient read backwards. A tile keeps 8 rows × 3
+//! vectors of 16 positions in 24 registers for the whole tap loop: each tap is 3 loads and 8
+//! broadcasts for 24 fused multiply-adds, the weights are packed once per pass, and the output
+//! is written once, where the gemm path packs the weights on every (sample, kernel offset)
+//! call and reads and writes the output again for each offset.
+//!
+//! Why hand-written (issue 14): on the Nature net's three layers (128 samples, one thread,
+//! fifteen interleaved rounds, best round) gemm took 13.2 / 10.6 / 7.5 ms and this kernel
+//! 9.2 / 9.5 / 6.0 ms. The same loop written portably (`[f32; 16]` arrays and `mul_add`)
+//! ran at 0.7–33 GFLOP/s: LLVM does not keep it in zmm registers. So the kernel uses
+//! `std::arch` behind runtime detection, for f32 only; without AVX-512F (or in f64) the CNN
+//! uses gemm. Every output is summed in tap order with one FMA per product, so results do
+//! not depend on the tile sizes; they differ from the gemm path in the last bits.
+
+/// Proof that the CPU runs AVX-512F; only [`Avx512::detect`] makes one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Avx512(());
+
+impl Avx512 {
+    /// The proof, when this CPU has AVX-512F.
+    pub(super) fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Some(Avx512(()));
+        }
+        None
+    }
+}
+
+/// Rows per block of the packed weights (and per tile).
+const ROWS: usize = 8;
+
+/// Where weight (row `r`, tap `k`) of a `rows × taps` matrix lies in the packed layout:
+/// blocks of [`ROWS`] rows (the last one may be shorter), each stored `[tap][row]`.
+pub(super) fn packed_index(r: usize, k: usize, rows: usize, taps: usize) -> usize {
+    let r0 = r - r % ROWS;
+    let h = ROWS.min(rows - r0);
+    r0 * taps + k * h + (r - r0)
+}
+
+/// `y[r·ys + j] = Σ_k w(r, k) · x[offs[k] + j]` for `r < rows`, `j < n`, with `w` packed as
+/// [`packed_index`] says; summed in tap order, one fused multiply-add per product.
+pub(super) fn correlate(
+    cpu: Avx512,
+    w: &[f32],
+    x: &[f32],
+    offs: &[usize],
+    y: &mut [f32],
+    (rows, n, ys): (usize, usize, usize),
+) {
+    if rows == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        ys >= n,
+        "correlate: output rows of {n} overlap at stride {ys}"
+    );
+    assert!(
+        (rows - 1) * ys + n <= y.len(),
+        "correlate: {rows} rows of {n} leave an output of {}",
+        y.len()
+    );
+    assert!(w.len() >= rows * offs.len(), "correlate: weights too short");
+    if let Some(&max) = offs.iter().max() {
+        assert!(max + n <= x.len(), "correlate: a tap reads past the input");
+    }
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F, the only feature `run` enables. The asserts above keep
+    // every access in bounds: `run` reads `w[..rows·taps]`, `x[off + j]` for each tap and
+    // `j < n` (the last vector of a row through a mask that loads no lane at or past `n`, and
+    // whose first lane is in bounds), and writes `y[r·ys + j]` for `r < rows`, `j < n` the
+    // same way; `y` is borrowed mutably, so it aliases neither `w` nor `x`.
+    unsafe {
+        x86::run(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+    }
+}
+
+/// `out[t·cols + c] += Σ_{j<n} x[offs[t] + j] · g[j·cols + c]` for every tap `t` and
+/// `c < cols` (a convolution's weight gradient, `g` the output gradient position-major);
+/// each element continues from its value in `out` in position order, one fused
+/// multiply-add per product.
+pub(super) fn accumulate_taps(
+    cpu: Avx512,
+    x: &[f32],
+    offs: &[usize],
+    g: &[f32],
+    out: &mut [f32],
+    (n, cols): (usize, usize),
+) {
+    if n == 0 || cols == 0 || offs.is_empty() {
+        return;
+    }
+    assert!(
+        out.len() >= offs.len() * cols,
+        "accumulate_taps: output too short"
+    );
+    assert!(g.len() >= n * cols, "accumulate_taps: gradient too short");
+    if let Some(&max) = offs.iter().max() {
+        assert!(
+            max + n <= x.len(),
+            "accumulate_taps: a tap reads past the input"
+        );
+    }
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F, the only feature `run_taps` enables. The asserts above
+    // keep every access in bounds: it reads `x[off + j]` for each tap and `j < n`,
+    // `g[j·cols + c]` and `out[t·cols + c]` for `c < cols` (the last vector of a row through a
+    // mask that touches no lane at or past `cols`, and whose first lane is in bounds), and
+    // writes only those `out` elements; `out` is borrowed mutably, so it aliases nothing.
+    unsafe {
+        x86::run_taps(x.as_ptr(), offs, g.as_ptr(), out.as_mut_ptr(), (n, cols))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::ROWS;
+    use std::arch::x86_64::*;
+
+    /// Vectors of 16 positions per tile.
+    const VECS: usize = 3;
+
+    /// See [`super::correlate`]; raw pointers whose bounds the caller checked.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        (rows, n, ys): (usize, usize, usize),
+    ) {
+        let nv = n.div_ceil(16);
+        let tail: u16 = match n % 16 {
+            0 => u16::MAX,
+            r => (1u16 << r) - 1,
+        };
+        let taps = offs.len();
+        // Tiles as even as possible (27 vectors: nine of 3; 7: 3, 2, 2; 4: 2, 2): a tile of
+        // one vector does 8 multiply-adds for 8 broadcasts and 2 loads, and stalls on loads.
+        let tiles = nv.div_ceil(VECS);
+        let mut j = 0;
+        for t in 0..tiles {
+            let v = nv / tiles + usize::from(t < nv % tiles);
+            let mask = if j + v == nv { tail } else { u16::MAX };
+            let mut r0 = 0;
+            while r0 < rows {
+                let h = ROWS.min(rows - r0);
+                // SAFETY: in bounds as `correlate` checked (block `r0` of the packed weights,
+                // positions from 16·j, rows from r0).
+                unsafe {
+                    let t = Tile {
+                        w: w.add(r0 * taps),
+                        x: x.add(16 * j),
+                        y: y.add(r0 * ys + 16 * j),
+                        ys,
+                        mask,
+                    };
+                    dispatch(t, offs, h, v);
+                }
+                r0 += h;
+            }
+            j += v;
+        }
+    }
+
+    /// Multiply-add accumulators of a weight-gradient tile (taps × column vectors).
+    const TAP_ACC: usize = 24;
+
+    /// See [`super::accumulate_taps`]; raw pointers whose bounds the caller checked.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run_taps(
+        x: *const f32,
+        offs: &[usize],
+        g: *const f32,
+        out: *mut f32,
+        (n, cols): (usize, usize),
+    ) {
+        let nv = cols.div_ceil(16);
+        let tail: u16 = match cols % 16 {
+            0 => u16::MAX,
+            r => (1u16 << r) - 1,
+        };
+        // Column tiles of at most 4 vectors, as even as possible; then as many taps as keep
+        // 24 accumulators (4 vectors: 6 taps; 2 vectors: 12).
+        let tiles = nv.div_ceil(4);
+        let mut c = 0;
+        for t in 0..tiles {
+            let v = nv / tiles + usize::from(t < nv % tiles);
+            let mask = if c + v == nv { tail } else { u16::MAX };
+            let h = TAP_ACC / v;
+            for (i, taps) in offs.chunks(h).enumerate() {
+                // SAFETY: in bounds as `accumulate_taps` checked (taps from i·h, columns from
+                // 16·c).
+                unsafe {
+                    let t = TapTile {
+                        x,
+                        g: g.add(16 * c),
+                        out: out.add(i * h * cols + 16 * c),
+                        cols,
+                        n,
+                        mask,
+                    };
+                    match v {
+                        1 => tap_tile::<24, 1>(t, taps),
+                        2 => tap_tile::<12, 2>(t, taps),
+                        3 => tap_tile::<8, 3>(t, taps),
+                        _ => tap_tile::<6, 4>(t, taps),
+                    }
+                }
+            }
+            c += v;
+        }
+    }
+
+    /// One weight-gradient tile's pointers: the input, its first gradient column, its first
+    /// output element; the row length of both, the positions, the lanes of its last vector.
+    #[derive(Clone, Copy)]
+    struct TapTile {
+        x: *const f32,
+        g: *const f32,
+        out: *mut f32,
+        cols: usize,
+        n: usize,
+        mask: u16,
+    }
+
+    /// Up to `H` taps (`taps.len()`) × `V` column vectors, accumulated in registers over every
+    /// position; missing taps repeat the last one and are not stored.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn tap_tile<const H: usize, const V: usize>(t: TapTile, taps: &[usize]) {
+        let hn = taps.len();
+        let mut rows = [t.x; H];
+        let mut acc = [[_mm512_setzero_ps(); V]; H];
+        // SAFETY: the taps' rows and the tile's output rows, as `run_taps` guarantees; the
+        // last vector of a row touches only `mask`'s lanes.
+        unsafe {
+            for (h, row) in rows.iter_mut().enumerate() {
+                *row = t.x.add(taps[h.min(hn - 1)]);
+            }
+            for (h, acc) in acc.iter_mut().enumerate().take(hn) {
+                for (v, a) in acc.iter_mut().enumerate() {
+                    let o = t.out.add(h * t.cols + 16 * v);
+                    *a = if v + 1 < V {
+                        _mm512_loadu_ps(o)
+                    } else {
+                        _mm512_maskz_loadu_ps(t.mask, o)
+                    };
+                }
+            }
+            for j in 0..t.n {
+                let gp = t.g.add(j * t.cols);
+                let mut gv = [_mm512_setzero_ps(); V];
+                for (v, gv) in gv.iter_mut().enumerate() {
+                    *gv = if v + 1 < V {
+                        _mm512_loadu_ps(gp.add(16 * v))
+                    } else {
+                        _mm512_maskz_loadu_ps(t.mask, gp.add(16 * v))
+                    };
+                }
+                for (acc, row) in acc.iter_mut().zip(&rows) {
+                    let b = _mm512_set1_ps(*row.add(j));
+                    for (a, gv) in acc.iter_mut().zip(&gv) {
+                        *a = _mm512_fmadd_ps(b, *gv, *a);
+                    }
+                }
+            }
+            for (h, acc) in acc.iter().enumerate().take(hn) {
+                for (v, a) in acc.iter().enumerate() {
+                    let o = t.out.add(h * t.cols + 16 * v);
+                    if v + 1 < V {
+                        _mm512_storeu_ps(o, *a);
+                    } else {
+                        _mm512_mask_storeu_ps(o, t.mask, *a);
+                    }
+                }
+            }
+        }
+    }
+
+    /// One tile's pointers: packed weights of its row block, first input position, first
+    /// output element; output row stride; the lanes of its last vector.
+    #[derive(Clone, Copy)]
+    struct Tile {
+        w: *const f32,
+        x: *const f32,
+        y: *mut f32,
+        ys: usize,
+        mask: u16,
+    }
+
+    macro_rules! dispatch_tiles {
+        ($t:expr, $offs:expr, $h:expr, $v:expr; $($hh:literal),*) => {
+            match ($h, $v) {
+                $(
+                    ($hh, 1) => tile::<$hh, 1>($t, $offs),
+                    ($hh, 2) => tile::<$hh, 2>($t, $offs),
+                    ($hh, 3) => tile::<$hh, 3>($t, $offs),
+                )*
+                _ => unreachable!("tile sizes are at most {ROWS} rows and 3 vectors"),
+            }
+        };
+    }
+
+    /// The tile of `h` rows and `v` vectors.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn dispatch(t: Tile, offs: &[usize], h: usize, v: usize) {
+        // SAFETY: forwarded from `run`.
+        unsafe { dispatch_tiles!(t, offs, h, v; 1, 2, 3, 4, 5, 6, 7, 8) }
+    }
+
+    /// `H` rows × `V` vectors of outputs, accumulated in registers over every tap.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn tile<const H: usize, const V: usize>(t: Tile, offs: &[usize]) {
+        let mut acc = [[_mm512_setzero_ps(); V]; H];
+        let mut w = t.w;
+        for &off in offs {
+            // SAFETY: tap `off` from the tile's first position, as `run` guarantees; the last
+            // vector loads only the lanes in `mask`.
+            unsafe {
+                let xp = t.x.add(off);
+                let mut xv = [_mm512_setzero_ps(); V];
+                for (v, xv) in xv.iter_mut().enumerate() {
+                    *xv = if v + 1 < V {
+                        _mm512_loadu_ps(xp.add(16 * v))
+                    } else {
+                        _mm512_maskz_loadu_ps(t.mask, xp.add(16 * v))
+                    };
+                }
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let b = _mm512_set1_ps(*w.add(r));
+                    for (a, xv) in acc.iter_mut().zip(&xv) {
+                        *a = _mm512_fmadd_ps(b, *xv, *a);
+                    }
+                }
+                w = w.add(H);
+            }
+        }
+        for (r, acc) in acc.iter().enumerate() {
+            for (v, a) in acc.iter().enumerate() {
+                // SAFETY: row r of the tile, vector v; the last one stores only `mask`'s lanes.
+                unsafe {
+                    let yp = t.y.add(r * t.ys + 16 * v);
+                    if v + 1 < V {
+                        _mm512_storeu_ps(yp, *a);
+                    } else {
+                        _mm512_mask_storeu_ps(yp, t.mask, *a);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` input values in [−1, 1).
+    fn inputs(n: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| ((i * 7919) % 1013) as f32 / 517.0 - 1.0)
+            .collect()
+    }
+
+    /// `n` weight values in [−1.5, 1.5].
+    fn weights(n: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| ((i * 104_729) % 997) as f32 / 331.0 - 1.5)
+            .collect()
+    }
+
+    fn same_bits(got: &[f32], want: &[f32], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}: length");
+        for (i, (a, e)) in got.iter().zip(want).enumerate() {
+            assert!(
+                a.to_bits() == e.to_bits(),
+                "{what}: element {i} is {a}, want {e}"
+            );
+        }
+    }
+
+    /// The sum written out plainly, in the same order.
+    fn naive(
+        w: &[f32],
+        x: &[f32],
+        offs: &[usize],
+        (rows, n, ys): (usize, usize, usize),
+    ) -> Vec<f32> {
+        let mut y = vec![f32::NAN; (rows - 1) * ys + n];
+        for r in 0..rows {
+            for j in 0..n {
+                let mut s = 0.0f32;
+                for (k, &off) in offs.iter().enumerate() {
+                    s = w[packed_index(r, k, rows, offs.len())].mul_add(x[off + j], s);
+                }
+                y[r * ys + j] = s;
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn every_tile_shape_and_tail_equals_the_plain_sum_bit_for_bit() {
+        let Some(cpu) = Avx512::detect() else {
+            eprintln!("skipped: this CPU has no AVX-512F, the CNN uses gemm");
+            return;
+        };
+        // Rows 1..=19 cover full and short row blocks; n covers whole, partial and several
+        // tiles of vectors; ys > n leaves gaps that must stay untouched.
+        for rows in [1, 3, 8, 11, 19] {
+            for (n, ys) in [
+                (1, 1),
+                (16, 16),
+                (17, 20),
+                (47, 47),
+                (48, 50),
+                (100, 100),
+                (130, 131),
+            ] {
+                let taps = 7;
+                let offs: Vec<usize> = (0..taps).map(|k| (k * 37) % 23 + k).collect();
+                let xlen = offs.iter().max().map_or(0, |m| m + n);
+                let (x, w) = (inputs(xlen), weights(rows * taps));
+                let want = naive(&w, &x, &offs, (rows, n, ys));
+                let mut y = vec![f32::NAN; want.len()];
+                correlate(cpu, &w, &x, &offs, &mut y, (rows, n, ys));
+                same_bits(&y, &want, &format!("rows {rows} n {n} ys {ys}"));
+            }
+        }
+    }
+
+    #[test]
+    fn weight_gradient_tiles_equal_the_plain_sum_bit_for_bit() {
+        let Some(cpu) = Avx512::detect() else {
+            eprintln!("skipped: this CPU has no AVX-512F, the CNN uses gemm");
+            return;
+        };
+        // Columns 8..80 cover one to five vectors (tiles of 1-3 and 4, masked tails); 31
+        // taps leave a short tap tile in every layout.
+        for cols in [8, 16, 32, 40, 64, 80] {
+            for n in [1, 5, 64] {
+                let taps = 31;
+                let offs: Vec<usize> = (0..taps).map(|k| (k * 53) % 41 + 2 * k).collect();
+                let xlen = offs.iter().max().map_or(0, |m| m + n);
+                let (x, g) = (inputs(xlen), weights(n * cols));
+                let start: Vec<f32> = (0..taps * cols).map(|i| (i % 7) as f32 - 3.0).collect();
+                let mut want = start.clone();
+                for (t, &off) in offs.iter().enumerate() {
+                    for c in 0..cols {
+                        let s = &mut want[t * cols + c];
+                        for j in 0..n {
+                            *s = x[off + j].mul_add(g[j * cols + c], *s);
+                        }
+                    }
+                }
+                let mut got = start.clone();
+                got.push(f32::NAN); // past the output: must stay untouched
+                accumulate_taps(cpu, &x, &offs, &g, &mut got, (n, cols));
+                assert!(
+                    got[taps * cols].is_nan(),
+                    "cols {cols} n {n}: wrote past the output"
+                );
+                same_bits(&got[..want.len()], &want, &format!("cols {cols} n {n}"));
+            }
+        }
+    }
+
+    #[test]
+    fn packed_blocks_tile_the_matrix_without_gaps() {
+        let (rows, taps) = (19, 5);
+        let mut seen: Vec<usize> = (0..rows)
+            .flat_map(|r| (0..taps).map(move |k| packed_index(r, k, rows, taps)))
+            .collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..rows * taps).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_tap_past_the_input_is_refused() {
+        let Some(cpu) = Avx512::detect() else {
+            eprintln!("skipped: this CPU has no AVX-512F");
+            return;
+        };
+        let refused = std::panic::catch_unwind(|| {
+            let mut y = [0.0f32; 4];
+            correlate(cpu, &[1.0], &[0.0; 4], &[1], &mut y, (1, 4, 4));
+        });
+        assert!(refused.is_err());
+    }
+}
