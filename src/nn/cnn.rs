@@ -15,12 +15,14 @@
 //! input gradient) run in the `shifted` kernels instead: each sums over all `kb² · c·s²` taps
 //! (kernel offset × channel) at once in registers, with no packing and one write of the
 //! output, where gemm is called once per offset and sample and packs the weights each time.
-//! Measured with `maces bench --only cnn-nature --no-peer`, six alternating runs of the
-//! binary before and after (issue 14): Nature update medians 256.9 → 228.0 ms (−11 %); small
-//! net (`--only cnn-small`) 61.7 → 44.2 ms (−28 %). Profile after (`perf`, Nature): kernels
-//! 50 %, the dense layers' gemm 12 %, the activations' scatter into the next layer's input
-//! 8 %. f64 (the conformance and finite-difference tests) and CPUs without AVX-512F keep the
-//! gemm path; both paths are tested against PyTorch's fixture and against each other.
+//! Measured with `maces bench --only cnn-nature --no-peer`, fifteen alternating runs of the
+//! binaries before and after (issue 14; medians): Nature update 324.4 → 251.3 ms (−23 %),
+//! then 243.7 ms with the activation runs as element pairs (below); small net (`--only
+//! cnn-small`, ten runs) 81.8 → 61.7 → 59.4 ms. Profile after the kernels (`perf`, Nature):
+//! kernels 50 %, the dense layers' gemm 12 %, the activations' scatter into the next layer's
+//! input 8 %. f64 (the conformance and finite-difference tests) and CPUs without AVX-512F
+//! keep the gemm path; both paths are tested against PyTorch's fixture and against each
+//! other.
 //!
 //! Why not the textbook im2col: copying every window (`k²/s²` times the input: 4× for the
 //! Nature net's first two layers, 9× for the third) into a column matrix that gemm then
@@ -88,8 +90,12 @@ struct Conv {
     b: usize,
     /// For each PyTorch weight index, its place in the repacked `[kb²][cout][cb]` weights.
     wmap: Vec<u32>,
-    /// Where this layer's output lands in the next layer's input.
-    out_runs: Runs,
+    /// Where this layer's output lands in the next layer's input, element by element, read
+    /// from the forward output `[cout][p]`, from the position-major gradient `[p][cout]` and
+    /// from the input-gradient kernel's `[cout][dy_row]` (after its margin).
+    fwd_pairs: Pairs,
+    back_pairs: Pairs,
+    dyc_pairs: Pairs,
     /// The AVX-512 kernels' forms (see `shifted`): each weight's place in the forward
     /// weights (rows `cout`, taps `(offset, channel)`) and in the input-gradient weights
     /// (rows `cb`, taps `(offset, output channel)`), and the taps' input offsets.
@@ -128,7 +134,9 @@ impl Conv {
             w: at,
             b: at + cs.out * cin * k * k,
             wmap: Vec::new(),
-            out_runs: Runs::default(),
+            fwd_pairs: Pairs::default(),
+            back_pairs: Pairs::default(),
+            dyc_pairs: Pairs::default(),
             fmap: Vec::new(),
             bmap: Vec::new(),
             fwd_taps: Vec::new(),
@@ -272,7 +280,11 @@ impl Cnn {
         }
         for l in 0..layers.len() {
             layers[l].fill_wmap();
-            layers[l].out_runs = Runs::new(layers.get(l + 1), layers[l].out_shape());
+            let runs = Runs::new(layers.get(l + 1), layers[l].out_shape());
+            let c = &mut layers[l];
+            c.fwd_pairs = runs.pairs((c.p, c.wb, 1), c.cout);
+            c.back_pairs = runs.pairs((1, c.wb * c.cout, c.cout), c.cout);
+            c.dyc_pairs = runs.pairs((c.dy_row(), c.wb, 1), c.cout);
         }
         let input_runs = layers.first().map(|c0| Runs::new(Some(c0), input));
         let mut nin = c * h * w;
@@ -529,11 +541,9 @@ impl Cnn {
                     );
                 }
             }
-            let (y, bias) = (&ws.y, &params[c.b..c.b + c.cout]);
-            c.out_runs.each((p, c.wb, 1), |r| {
-                let b = bias[r.ch];
-                r.copy(y, dst, |v| (v + b).max(T::zero()));
-            });
+            let bias = &params[c.b..c.b + c.cout];
+            c.fwd_pairs
+                .scatter(&ws.y, dst, |ch, v| (v + bias[ch]).max(T::zero()));
         }
     }
 
@@ -667,8 +677,7 @@ impl Cnn {
                 let dn = &ws.delta[n * next_len..(n + 1) * next_len];
                 let dyn_ = &mut ws.y;
                 dyn_.fill(T::zero());
-                let pitch = (1, c.wb * c.cout, c.cout);
-                c.out_runs.each(pitch, |r| r.gather_back(dn, dyn_));
+                c.back_pairs.gather_back(dn, dyn_);
                 for row in ws.y.chunks_exact(c.cout) {
                     for (g, v) in grad[c.b..c.b + c.cout].iter_mut().zip(row) {
                         *g = *g + *v;
@@ -708,9 +717,7 @@ impl Cnn {
                         // dY channel-major behind a margin, each offset's taps reading back.
                         ws.dyc.clear();
                         ws.dyc.resize(c.cout * c.dy_row(), T::zero());
-                        let dyc = &mut ws.dyc[c.dy_margin()..];
-                        c.out_runs
-                            .each((c.dy_row(), c.wb, 1), |r| r.gather_back(dn, dyc));
+                        c.dyc_pairs.gather_back(dn, &mut ws.dyc[c.dy_margin()..]);
                     }
                     let kernel = (
                         ws.cpu,
@@ -780,13 +787,6 @@ impl Run {
                     *d = f(*v);
                 }
             }
-        }
-    }
-    /// The adjoint of [`Run::copy`] without `f`: `map[src + i·step] = next[to + i]`.
-    fn gather_back<T: Copy>(self, next: &[T], map: &mut [T]) {
-        let to = map[self.src..].iter_mut().step_by(self.step);
-        for (m, v) in to.zip(&next[self.to..self.to + self.len]) {
-            *m = *v;
         }
     }
 }
@@ -866,6 +866,20 @@ impl Runs {
         }
     }
 
+    /// Every element of the runs as read from a map with pitch `pitch`, by channel.
+    fn pairs(&self, pitch: (usize, usize, usize), chans: usize) -> Pairs {
+        let mut starts = vec![0u32; chans + 1];
+        let mut at = Vec::new();
+        self.each(pitch, |r| {
+            at.extend((0..r.len).map(|i| [(r.to + i) as u32, (r.src + i * r.step) as u32]));
+            starts[r.ch + 1] = at.len() as u32;
+        });
+        for c in 1..=chans {
+            starts[c] = starts[c].max(starts[c - 1]);
+        }
+        Pairs { starts, at }
+    }
+
     /// Each run, read from a map with channel, row and column pitch `pitch`.
     fn each(&self, (cp, rp, xp): (usize, usize, usize), mut f: impl FnMut(Run)) {
         for &[ch, y, dx, to, len] in &self.at {
@@ -877,6 +891,34 @@ impl Runs {
                 to: to as usize,
                 len: len as usize,
             });
+        }
+    }
+}
+
+/// The runs of [`Runs`] as single elements for one pitch of the map: a loop over them has no
+/// per-run set-up, which for runs of 7–10 elements cost more than the copying (`perf`: the
+/// scatter and gathers took 12 % of a Nature update as runs).
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Pairs {
+    /// Where each channel's pairs start in `at` (one more entry: the end).
+    starts: Vec<u32>,
+    /// Per element: its place in the next layer's input, its place in the map.
+    at: Vec<[u32; 2]>,
+}
+
+impl Pairs {
+    /// `next[to] = f(channel, map[src])` for every element.
+    fn scatter<T: Copy>(&self, map: &[T], next: &mut [T], f: impl Fn(usize, T) -> T) {
+        for (ch, w) in self.starts.windows(2).enumerate() {
+            for &[to, src] in &self.at[w[0] as usize..w[1] as usize] {
+                next[to as usize] = f(ch, map[src as usize]);
+            }
+        }
+    }
+    /// The adjoint without `f`: `map[src] = next[to]` for every element.
+    fn gather_back<T: Copy>(&self, next: &[T], map: &mut [T]) {
+        for &[to, src] in &self.at {
+            map[src as usize] = next[to as usize];
         }
     }
 }
