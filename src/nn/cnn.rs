@@ -271,7 +271,15 @@ impl Cnn {
                 return Err(bad());
             }
             let conv = Conv::geometry(c, h, w, cs, n);
-            if conv.s_len.max(conv.kb * conv.kb * conv.cout * conv.cb) > u32::MAX as usize {
+            // Every index the layer's maps store as u32: its input, weights, output map and
+            // the input-gradient kernel's output gradient.
+            let biggest = [
+                conv.s_len,
+                conv.kb * conv.kb * conv.cout * conv.cb,
+                conv.cout * conv.p,
+                conv.cout * conv.dy_row(),
+            ];
+            if biggest.iter().any(|&n| n > u32::MAX as usize) {
                 return Err(bad());
             }
             n = conv.b + conv.cout;
