@@ -212,8 +212,8 @@ struct Dense {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cnn {
     input: (usize, usize, usize),
-    /// Where the input lands in the first conv's space-to-depth input.
-    input_runs: Runs,
+    /// Where the input lands in the first conv's space-to-depth input, element by element.
+    input_pairs: Pairs,
     convs: Vec<Conv>,
     dense: Vec<Dense>,
     n_params: usize,
@@ -294,7 +294,10 @@ impl Cnn {
             c.back_pairs = runs.pairs((1, c.wb * c.cout, c.cout), c.cout);
             c.dyc_pairs = runs.pairs((c.dy_row(), c.wb, 1), c.cout);
         }
-        let input_runs = layers.first().map(|c0| Runs::new(Some(c0), input));
+        let (chans, rows, cols) = input;
+        let input_pairs = layers
+            .first()
+            .map(|c0| Runs::new(Some(c0), input).pairs((rows * cols, cols, 1), chans));
         let mut nin = c * h * w;
         let mut dense = Vec::new();
         for &nout in hidden.iter().chain(std::iter::once(&outputs)) {
@@ -312,7 +315,7 @@ impl Cnn {
         }
         Ok(Cnn {
             input,
-            input_runs: input_runs.unwrap_or_default(),
+            input_pairs: input_pairs.unwrap_or_default(),
             convs: layers,
             dense,
             n_params: n,
@@ -509,8 +512,7 @@ impl Cnn {
             // Both shipped nets (8×8/4 on 84 × 84): one pass per input row.
             return deinterleave_rows::<T, 4>(xs, x0, (ci, h), c0.wb, c0.plane());
         }
-        self.input_runs
-            .each((h * w, w, 1), |r| r.copy(xs, x0, |v| v));
+        self.input_pairs.scatter(xs, x0, |_, v| v);
     }
 
     /// Sample `n` through every conv layer; the first reads `x0`, each writes the next
@@ -777,40 +779,7 @@ struct Run {
     len: usize,
 }
 
-impl Run {
-    /// `dst[to + i] = f(src[src + i·step])` over the run.
-    fn copy<T: Copy>(self, src: &[T], dst: &mut [T], f: impl Fn(T) -> T) {
-        if self.len == 0 {
-            return;
-        }
-        let from = &src[self.src..self.src + (self.len - 1) * self.step + 1];
-        let to = &mut dst[self.to..self.to + self.len];
-        // Constant steps (the strides in use) let the compiler unroll and vectorize.
-        match self.step {
-            1 => strided::<T, 1>(from, to, f),
-            2 => strided::<T, 2>(from, to, f),
-            4 => strided::<T, 4>(from, to, f),
-            _ => {
-                for (d, v) in to.iter_mut().zip(from.iter().step_by(self.step)) {
-                    *d = f(*v);
-                }
-            }
-        }
-    }
-}
-
-/// `to[i] = f(from[i·S])`; `from` holds exactly `(to.len() - 1)·S + 1` elements.
-#[inline(always)]
-fn strided<T: Copy, const S: usize>(from: &[T], to: &mut [T], f: impl Fn(T) -> T) {
-    let n = to.len();
-    let (head, last) = to.split_at_mut(n - 1);
-    for (d, chunk) in head.iter_mut().zip(from.chunks_exact(S)) {
-        *d = f(chunk[0]);
-    }
-    last[0] = f(from[(n - 1) * S]);
-}
-
-/// [`runs`] + [`Run::copy`] for an input whose sides are multiples of the stride `S`: each
+/// [`Pairs::scatter`] of the input for an input whose sides are multiples of the stride `S`: each
 /// row of `S·wb` values is split into its `S` phases, `plane` apart in the space-to-depth
 /// input (the same values at the same places; measured on `maces bench --only cnn-small`).
 fn deinterleave_rows<T: Copy, const S: usize>(

@@ -127,6 +127,26 @@ mod x86 {
     /// Vectors of 16 positions per tile.
     const VECS: usize = 3;
 
+    /// `n` lanes cut into vectors of 16, grouped into as few tiles of at most `max` vectors
+    /// as possible, as even as possible (27 vectors by 3: nine of 3; 7: 3, 2, 2; 4: 2, 2 —
+    /// a one-vector tile does 8 multiply-adds for 8 broadcasts and 2 loads and stalls on
+    /// loads): each tile's first vector, its vector count, and the lanes of its last vector.
+    fn even_tiles(n: usize, max: usize) -> impl Iterator<Item = (usize, usize, u16)> {
+        let nv = n.div_ceil(16);
+        let tail: u16 = match n % 16 {
+            0 => u16::MAX,
+            r => (1u16 << r) - 1,
+        };
+        let tiles = nv.div_ceil(max);
+        (0..tiles).scan(0, move |first, t| {
+            let v = nv / tiles + usize::from(t < nv % tiles);
+            let at = *first;
+            *first += v;
+            let mask = if at + v == nv { tail } else { u16::MAX };
+            Some((at, v, mask))
+        })
+    }
+
     /// See [`super::correlate`]; raw pointers whose bounds the caller checked.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn run(
@@ -136,19 +156,8 @@ mod x86 {
         y: *mut f32,
         (rows, n, ys): (usize, usize, usize),
     ) {
-        let nv = n.div_ceil(16);
-        let tail: u16 = match n % 16 {
-            0 => u16::MAX,
-            r => (1u16 << r) - 1,
-        };
         let taps = offs.len();
-        // Tiles as even as possible (27 vectors: nine of 3; 7: 3, 2, 2; 4: 2, 2): a tile of
-        // one vector does 8 multiply-adds for 8 broadcasts and 2 loads, and stalls on loads.
-        let tiles = nv.div_ceil(VECS);
-        let mut j = 0;
-        for t in 0..tiles {
-            let v = nv / tiles + usize::from(t < nv % tiles);
-            let mask = if j + v == nv { tail } else { u16::MAX };
+        for (j, v, mask) in even_tiles(n, VECS) {
             let mut r0 = 0;
             while r0 < rows {
                 let h = ROWS.min(rows - r0);
@@ -166,7 +175,6 @@ mod x86 {
                 }
                 r0 += h;
             }
-            j += v;
         }
     }
 
@@ -182,18 +190,9 @@ mod x86 {
         out: *mut f32,
         (n, cols): (usize, usize),
     ) {
-        let nv = cols.div_ceil(16);
-        let tail: u16 = match cols % 16 {
-            0 => u16::MAX,
-            r => (1u16 << r) - 1,
-        };
         // Column tiles of at most 4 vectors, as even as possible; then as many taps as keep
         // 24 accumulators (4 vectors: 6 taps; 2 vectors: 12).
-        let tiles = nv.div_ceil(4);
-        let mut c = 0;
-        for t in 0..tiles {
-            let v = nv / tiles + usize::from(t < nv % tiles);
-            let mask = if c + v == nv { tail } else { u16::MAX };
+        for (c, v, mask) in even_tiles(cols, 4) {
             let h = TAP_ACC / v;
             for (i, taps) in offs.chunks(h).enumerate() {
                 // SAFETY: in bounds as `accumulate_taps` checked (taps from i·h, columns from
@@ -215,7 +214,6 @@ mod x86 {
                     }
                 }
             }
-            c += v;
         }
     }
 
