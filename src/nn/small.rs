@@ -158,6 +158,21 @@ pub(super) fn small_weight_grad<T: Real>(
     grad: &mut [T],
     (ni, no, stride): (usize, usize, usize),
 ) {
+    if let (Some(cpu), Some(d), Some(xs)) = (Avx2Fma::detect(), T::f32s(delta), T::f32s(x))
+        && let Some(g) = T::f32s_mut(grad)
+    {
+        return weight_grad_f32(cpu, d, xs, g, (ni, no, stride));
+    }
+    portable_weight_grad(delta, x, grad, (ni, no, stride));
+}
+
+/// [`small_weight_grad`] in plain Rust: any `Real`, any CPU.
+fn portable_weight_grad<T: Real>(
+    delta: &[T],
+    x: &[T],
+    grad: &mut [T],
+    (ni, no, stride): (usize, usize, usize),
+) {
     for o in 0..no {
         let d = &delta[o * stride..(o + 1) * stride];
         let g = &mut grad[o * ni..(o + 1) * ni];
@@ -198,4 +213,192 @@ fn wgrad<T: Real, const B: usize>(d: &[T], x: &[T], g: &mut [T], i0: usize, stri
         &add(&add(&t[2], &t[6]), &add(&t[3], &t[7])),
     );
     g[i0..i0 + B].copy_from_slice(&r);
+}
+
+/// Proof that the CPU runs AVX2 and FMA; only [`Avx2Fma::detect`] makes one.
+#[derive(Debug, Clone, Copy)]
+struct Avx2Fma(());
+
+impl Avx2Fma {
+    /// The proof, when this CPU has AVX2 and FMA.
+    fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Some(Avx2Fma(()));
+        }
+        None
+    }
+}
+
+/// [`small_weight_grad`] for f32 with AVX2 and FMA, bit-identical to the portable loop: each
+/// dot keeps its [`LANES`] partial sums in one register across the chunks (one fused
+/// multiply-add per product, chunk order), in blocks of 4 outputs × 4 inputs (8 loads per 16
+/// FMAs, where the portable loop loads an output's δ again for every input block), and
+/// folds 8 dots at once with shuffles and horizontal adds in `fold_lanes`'s tree, where the
+/// portable loop's transposition compiled to one insert per element and was the largest
+/// part of the thesis net's backward pass (`perf annotate`).
+fn weight_grad_f32(
+    cpu: Avx2Fma,
+    delta: &[f32],
+    x: &[f32],
+    grad: &mut [f32],
+    (ni, no, stride): (usize, usize, usize),
+) {
+    assert!(
+        stride % LANES == 0,
+        "weight_grad: stride {stride} is not lane-padded"
+    );
+    assert!(delta.len() >= no * stride, "weight_grad: δ too short");
+    assert!(x.len() >= ni * stride, "weight_grad: input too short");
+    assert!(grad.len() >= no * ni, "weight_grad: gradient too short");
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX2 and FMA, the features `x86::weight_grad` enables. The asserts
+    // keep every access in bounds: it reads `delta[o·stride + c..+8]` for `o < no` and
+    // `x[i·stride + c..+8]` for `i < ni`, `c + 8 ≤ stride`, and writes `grad[o·ni + i]`;
+    // `grad` is borrowed mutably, so it aliases neither input.
+    unsafe {
+        x86::weight_grad(
+            delta.as_ptr(),
+            x.as_ptr(),
+            grad.as_mut_ptr(),
+            (ni, no, stride),
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    portable_weight_grad(delta, x, grad, (ni, no, stride));
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    /// See `weight_grad_f32`; the caller checks the features and bounds.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn weight_grad(
+        d: *const f32,
+        x: *const f32,
+        g: *mut f32,
+        (ni, no, stride): (usize, usize, usize),
+    ) {
+        let mut o0 = 0;
+        while o0 < no {
+            let bo = if no - o0 >= 4 { 4 } else { 1 };
+            let mut i0 = 0;
+            while i0 < ni {
+                let bi = if ni - i0 >= 4 { 4 } else { 1 };
+                let at = (d, x, g, o0, i0, ni, stride);
+                // SAFETY: the block lies within `no × ni` (the caller's bounds).
+                unsafe {
+                    match (bo, bi) {
+                        (4, 4) => block::<4, 4, 16>(at),
+                        (4, _) => block::<4, 1, 4>(at),
+                        (_, 4) => block::<1, 4, 4>(at),
+                        _ => block::<1, 1, 1>(at),
+                    }
+                }
+                i0 += bi;
+            }
+            o0 += bo;
+        }
+    }
+
+    /// Dots (o0 + p, i0 + q) for p < BO, q < BI; N = BO·BI.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn block<const BO: usize, const BI: usize, const N: usize>(
+        (d, x, g, o0, i0, ni, stride): (
+            *const f32,
+            *const f32,
+            *mut f32,
+            usize,
+            usize,
+            usize,
+            usize,
+        ),
+    ) {
+        let mut acc = [_mm256_setzero_ps(); N];
+        let mut c = 0;
+        while c < stride {
+            // SAFETY (all loads): rows o0 + p < no of δ and i0 + q < ni of x, lanes c..c + 8
+            // with c + 8 ≤ stride.
+            let dv: [__m256; BO] =
+                std::array::from_fn(|p| unsafe { _mm256_loadu_ps(d.add((o0 + p) * stride + c)) });
+            let xv: [__m256; BI] =
+                std::array::from_fn(|q| unsafe { _mm256_loadu_ps(x.add((i0 + q) * stride + c)) });
+            for p in 0..BO {
+                for q in 0..BI {
+                    acc[p * BI + q] = _mm256_fmadd_ps(dv[p], xv[q], acc[p * BI + q]);
+                }
+            }
+            c += 8;
+        }
+        let mut out = [0.0f32; 16];
+        for (k, chunk) in acc.chunks(8).enumerate() {
+            let mut eight = [_mm256_setzero_ps(); 8];
+            eight[..chunk.len()].copy_from_slice(chunk);
+            // SAFETY: `out` has room for 8 values at 8k (N ≤ 16).
+            unsafe { _mm256_storeu_ps(out.as_mut_ptr().add(8 * k), fold8(eight)) };
+        }
+        for p in 0..BO {
+            for q in 0..BI {
+                // SAFETY: (o0 + p, i0 + q) is inside the gradient.
+                unsafe { *g.add((o0 + p) * ni + i0 + q) = out[p * BI + q] };
+            }
+        }
+    }
+
+    /// The 8 lanes of each of 8 vectors summed as `fold_lanes` does,
+    /// `((a0 + a4) + (a1 + a5)) + ((a2 + a6) + (a3 + a7))`, as one vector of the 8 sums.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn fold8(a: [__m256; 8]) -> __m256 {
+        // Halves added: [a0+a4, a1+a5, a2+a6, a3+a7] of vector j, two vectors per register.
+        let half = |j: usize, k: usize| {
+            let lo = _mm256_permute2f128_ps::<0x20>(a[j], a[k]);
+            let hi = _mm256_permute2f128_ps::<0x31>(a[j], a[k]);
+            _mm256_add_ps(lo, hi)
+        };
+        let (s01, s23, s45, s67) = (half(0, 1), half(2, 3), half(4, 5), half(6, 7));
+        // Pairs added: (a0+a4)+(a1+a5) and (a2+a6)+(a3+a7), then the two: lanes hold the
+        // sums of vectors 0, 2, 4, 6 | 1, 3, 5, 7.
+        let h = _mm256_hadd_ps(_mm256_hadd_ps(s01, s23), _mm256_hadd_ps(s45, s67));
+        _mm256_permutevar8x32_ps(h, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The AVX2 weight gradient equals the portable loop bit for bit on every block shape
+    /// and edge (outputs and inputs 1–9, strides 8–40).
+    #[test]
+    fn avx2_weight_gradient_is_bit_identical_to_the_portable_loop() {
+        let Some(cpu) = Avx2Fma::detect() else {
+            eprintln!("skipped: this CPU lacks AVX2/FMA");
+            return;
+        };
+        let mut rng = Rng::new(7);
+        for no in 1..=9 {
+            for ni in 1..=9 {
+                for stride in [8, 16, 32, 40] {
+                    let mut v = |n: usize| -> Vec<f32> {
+                        (0..n)
+                            .map(|_| rng.uniform_range(-2.0, 2.0) as f32)
+                            .collect()
+                    };
+                    let (d, x) = (v(no * stride), v(ni * stride));
+                    let mut want = vec![f32::NAN; no * ni];
+                    let mut got = vec![f32::NAN; no * ni];
+                    portable_weight_grad(&d, &x, &mut want, (ni, no, stride));
+                    weight_grad_f32(cpu, &d, &x, &mut got, (ni, no, stride));
+                    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got), bits(&want), "no {no} ni {ni} stride {stride}");
+                }
+            }
+        }
+    }
 }

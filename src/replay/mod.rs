@@ -1,5 +1,10 @@
-//! Experience replay: a ring buffer of transitions stored as structure of arrays, with
-//! uniform sampling without replacement, or prioritized sampling on a sum tree.
+//! Experience replay: a ring buffer of transitions, with uniform sampling without
+//! replacement, or prioritized sampling on a sum tree.
+//!
+//! A slot's fields sit together (its state and next state in one row, its scalars in one
+//! record), so a random read of a slot (a mini-batch draw, a teacher's shared experience)
+//! touches two cache lines, not one per field: with 64 agents' buffers far beyond the
+//! cache, the seven separate arrays of the first layout cost a miss each.
 //!
 //! Invariant: pushing a transition never allocates; the slot written is `pos`, and when
 //! the buffer is full it evicts the oldest transition (FIFO), as the original deque did.
@@ -35,9 +40,13 @@ pub struct Transition<'a> {
 
 /// How the states of a ring are stored.
 #[derive(Debug, Clone)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "one per buffer: a box would only add a pointer hop to every frame read"
+)]
 enum States {
-    /// Two f32 arrays, `[slot][dim]`.
-    Dense { s: Vec<f32>, s2: Vec<f32> },
+    /// One f32 array, `[slot][s | s2]` (2·dim per slot).
+    Dense { rows: Vec<f32> },
     /// Stacks of `k` frames by id into a deduplicated `u8` frame store.
     Frames {
         store: FrameStore,
@@ -47,7 +56,7 @@ enum States {
     },
 }
 
-/// The scalar fields of a stored transition.
+/// The scalar fields of a stored transition (12 bytes, kept together per slot).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Meta {
     /// Action.
@@ -62,7 +71,7 @@ pub struct Meta {
     pub seq: u32,
 }
 
-/// FIFO ring of transitions, structure of arrays.
+/// FIFO ring of transitions: per slot one state row and one scalar record.
 #[derive(Debug, Clone)]
 pub struct RingBuffer {
     dim: usize,
@@ -70,12 +79,17 @@ pub struct RingBuffer {
     len: usize,
     pos: usize,
     states: States,
-    a: Vec<u8>,
-    r: Vec<f32>,
-    terminal: Vec<u8>,
-    origin: Vec<u8>,
-    seq: Vec<u32>,
+    meta: Vec<Meta>,
 }
+
+/// The record of a slot never written.
+const BLANK: Meta = Meta {
+    a: 0,
+    r: 0.0,
+    terminal: false,
+    origin: 0,
+    seq: 0,
+};
 
 impl RingBuffer {
     fn with_states(capacity: usize, dim: usize, states: States) -> Self {
@@ -85,11 +99,7 @@ impl RingBuffer {
             len: 0,
             pos: 0,
             states,
-            a: vec![0; capacity],
-            r: vec![0.0; capacity],
-            terminal: vec![0; capacity],
-            origin: vec![0; capacity],
-            seq: vec![0; capacity],
+            meta: vec![BLANK; capacity],
         }
     }
     /// An empty buffer of `capacity` transitions with states of `dim` floats.
@@ -98,8 +108,7 @@ impl RingBuffer {
             capacity,
             dim,
             States::Dense {
-                s: vec![0.0; capacity * dim],
-                s2: vec![0.0; capacity * dim],
+                rows: vec![0.0; capacity * 2 * dim],
             },
         )
     }
@@ -145,9 +154,11 @@ impl RingBuffer {
         let d = self.dim;
         let evicting = self.len == self.capacity;
         match &mut self.states {
-            States::Dense { s, s2 } => {
-                copy_row(&mut s[p * d..(p + 1) * d], t.s);
-                copy_row(&mut s2[p * d..(p + 1) * d], t.s2);
+            States::Dense { rows } => {
+                let row = &mut rows[2 * p * d..2 * (p + 1) * d];
+                let (s, s2) = row.split_at_mut(d);
+                copy_row(s, t.s);
+                copy_row(s2, t.s2);
             }
             States::Frames {
                 store,
@@ -171,32 +182,46 @@ impl RingBuffer {
                 }
             }
         }
-        self.a[p] = t.a;
-        self.r[p] = t.r;
-        self.terminal[p] = u8::from(t.terminal);
-        self.origin[p] = t.origin;
-        self.seq[p] = t.seq;
+        self.meta[p] = Meta {
+            a: t.a,
+            r: t.r,
+            terminal: t.terminal,
+            origin: t.origin,
+            seq: t.seq,
+        };
         self.pos = (p + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         p
     }
+    /// Asks the CPU to start loading slot `i`'s state row and record (a hint: no effect on
+    /// results). Reading many random slots, call this for all of them first, so their
+    /// cache misses overlap instead of queueing one after another.
+    #[inline]
+    pub fn prefetch(&self, i: usize) {
+        if let States::Dense { rows } = &self.states {
+            prefetch_read(&rows[2 * i * self.dim..]);
+        }
+        prefetch_read(&self.meta[i..]);
+    }
+    /// [`RingBuffer::prefetch`] of every slot in `slots`.
+    #[inline]
+    pub fn prefetch_all(&self, slots: &[usize]) {
+        for &i in slots {
+            self.prefetch(i);
+        }
+    }
     /// The scalar fields of slot `i`.
     pub fn meta(&self, i: usize) -> Meta {
-        Meta {
-            a: self.a[i],
-            r: self.r[i],
-            terminal: self.terminal[i] != 0,
-            origin: self.origin[i],
-            seq: self.seq[i],
-        }
+        self.meta[i]
     }
     /// Writes the state and next state of slot `i` into `s` and `s2` (each `dim` long).
     pub fn states_into(&self, i: usize, s: &mut [f32], s2: &mut [f32]) {
         let d = self.dim;
         match &self.states {
-            States::Dense { s: ss, s2: ss2 } => {
-                copy_row(s, &ss[i * d..(i + 1) * d]);
-                copy_row(s2, &ss2[i * d..(i + 1) * d]);
+            States::Dense { rows } => {
+                let (r, r2) = rows[2 * i * d..2 * (i + 1) * d].split_at(d);
+                copy_row(s, r);
+                copy_row(s2, r2);
             }
             States::Frames {
                 store,
@@ -235,15 +260,17 @@ impl RingBuffer {
         batch.a.clear();
         batch.r.clear();
         batch.terminal.clear();
+        self.prefetch_all(&batch.idx);
         match (&self.states, feature_major) {
-            (States::Dense { s, s2 }, true) => {
-                // Feature by feature, so each write run is contiguous.
+            (States::Dense { rows }, true) => {
+                // Feature by feature, so each write run is contiguous (a slot's row stays
+                // in cache after its first feature).
                 for k in 0..d {
                     let row = &mut batch.s[k * stride..k * stride + n];
                     let row2 = &mut batch.s2[k * stride..k * stride + n];
                     for ((v, v2), &i) in row.iter_mut().zip(row2.iter_mut()).zip(&batch.idx) {
-                        *v = s[i * d + k];
-                        *v2 = s2[i * d + k];
+                        *v = rows[2 * i * d + k];
+                        *v2 = rows[2 * i * d + d + k];
                     }
                 }
             }
@@ -268,17 +295,17 @@ impl RingBuffer {
                 }
             }
         }
-        let idx = &batch.idx;
-        batch.a.extend(idx.iter().map(|&i| self.a[i] as usize));
-        batch.r.extend(idx.iter().map(|&i| self.r[i]));
-        batch
-            .terminal
-            .extend(idx.iter().map(|&i| f32::from(self.terminal[i])));
+        for &i in &batch.idx {
+            let m = &self.meta[i];
+            batch.a.push(m.a as usize);
+            batch.r.push(m.r);
+            batch.terminal.push(f32::from(m.terminal));
+        }
     }
     /// Bytes of heap memory held.
     pub fn memory_bytes(&self) -> usize {
         let states = match &self.states {
-            States::Dense { s, s2 } => (s.len() + s2.len()) * 4,
+            States::Dense { rows } => rows.len() * 4,
             States::Frames {
                 store,
                 s_ids,
@@ -286,12 +313,22 @@ impl RingBuffer {
                 ..
             } => store.memory_bytes() + (s_ids.len() + s2_ids.len()) * 4,
         };
-        states
-            + (self.r.len() + self.seq.len()) * 4
-            + self.a.len()
-            + self.terminal.len()
-            + self.origin.len()
+        states + self.meta.len() * std::mem::size_of::<Meta>()
     }
+}
+
+/// Starts loading the cache line of `v[0]` (x86-64: a `prefetcht0` hint; elsewhere nothing).
+#[inline(always)]
+fn prefetch_read<T>(v: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(first) = v.first() {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: SSE is part of the x86-64 baseline, and a prefetch is a hint that neither
+        // faults nor changes memory; the address is that of a live element besides.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(first).cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
 }
 
 /// A sampled mini-batch, feature-major (`s[k * stride + b]`), padded to `stride` lanes.
@@ -561,7 +598,7 @@ impl Replay {
     /// hold (`[k, h, w]`: deduplicated frames), without allocating it: what
     /// [`Replay::memory_bytes`] reports once it is full, or a little more.
     pub fn estimate_bytes(capacity: usize, shape: &[usize], prioritized: bool) -> usize {
-        let per_slot = 4 + 4 + 1 + 1 + 1; // reward, sequence, action, terminal, origin
+        let per_slot = std::mem::size_of::<Meta>(); // reward, sequence, action, terminal, origin
         let states = match *shape {
             [k, h, w] => 2 * capacity * k * 4 + (capacity + 2 * k) * (h * w + 60),
             _ => 2 * capacity * shape.iter().product::<usize>() * 4,

@@ -334,6 +334,7 @@ pub fn batch_from_slots_into(
     if with_priority {
         b.priority.reserve_exact(n);
     }
+    replay.ring.prefetch_all(slots);
     for (k, &i) in slots.iter().enumerate() {
         replay.ring.states_into(
             i,
