@@ -163,11 +163,8 @@ impl Discretizer {
         let e = &self.edges[t][v];
         let (first, per_unit) = self.guides[t][v];
         let f = (x - first) * per_unit + 1.0;
-        let mut g = if f > 0.0 {
-            (f as usize).min(e.len())
-        } else {
-            0
-        };
+        // `as` saturates: a negative guess (or NaN) is 0, a huge one is clamped; no branch.
+        let mut g = (f as usize).min(e.len());
         while g > 0 && matches!(e[g - 1].partial_cmp(&x), Some(Ordering::Greater) | None) {
             g -= 1;
         }
