@@ -11,7 +11,18 @@
 //! FMA made the thesis DQN step 11 % faster (medians of twelve alternating `maces bench
 //! --only dqn` pairs, 14.83 → 13.22 µs on a busy machine) and changed the last bits of every
 //! result, so the golden lines of Tables 6.1 and 6.2 were re-recorded with it (issue 14).
+//!
+//! In f32 on x86-64 the same sums run on `std::arch` kernels behind runtime detection: the
+//! weight gradient on AVX2/FMA (the portable fold's transposition compiled to one insert per
+//! element) and the forward and input-gradient blocks on AVX-512F (16-lane vectors, each input
+//! vector loaded once per tile). They compute every element with the same operations in the
+//! same order, so results are bit-identical to the portable loops (unit tests below; the
+//! golden tests pass unchanged). Thesis DQN step, alternating `maces bench --only dqn` runs:
+//! 17.0–18.8 → 11.8–13.7 µs with the weight gradient, then 9.3–13.2 → 6.4–10.6 µs with the
+//! blocks (a loaded machine). Portable code for both ran at the speeds above: LLVM neither
+//! keeps the folds in registers nor reuses a loaded input vector across rows.
 
+use super::shifted::Avx512;
 use super::{LANES, Real};
 
 /// Outputs per block.
@@ -63,6 +74,29 @@ struct Weights<'a, T> {
 /// `stride` lanes (init 0 when `None`), summed in the order c = 0, 1, …, in blocks of
 /// [`OB`] rows × up to 4·[`LANES`] lanes.
 fn blocked<T: Real>(
+    m: Weights<'_, T>,
+    init: Option<&[T]>,
+    x: &[T],
+    out: &mut [T],
+    (rows, k, stride): (usize, usize, usize),
+    relu: bool,
+) {
+    if let (Some(cpu), Some(w), Some(xs)) = (Avx512::detect(), T::f32s(m.w), T::f32s(x))
+        && let Some(o) = T::f32s_mut(out)
+    {
+        let init = init.map(|i| T::f32s(i).unwrap_or(&[]));
+        let m = Weights {
+            w,
+            row: m.row,
+            col: m.col,
+        };
+        return blocked_f32(cpu, m, init, xs, o, (rows, k, stride), relu);
+    }
+    portable_blocked(m, init, x, out, (rows, k, stride), relu);
+}
+
+/// [`blocked`] in plain Rust: any `Real`, any CPU.
+fn portable_blocked<T: Real>(
     m: Weights<'_, T>,
     init: Option<&[T]>,
     x: &[T],
@@ -270,9 +304,180 @@ fn weight_grad_f32(
     portable_weight_grad(delta, x, grad, (ni, no, stride));
 }
 
+/// [`blocked`] for f32 with AVX-512F, bit-identical to the portable blocks: tiles of up to
+/// 8 rows × 2 vectors of 16 lanes (16 accumulators; per input 2 loads and 8 broadcasts for
+/// 16 fused multiply-adds of 16 lanes), where the portable blocks, 4 rows × 4 vectors of 8
+/// lanes, reload each input vector for every row. Every element keeps its own chain, bias
+/// then input 0, 1, …, so the tiling does not change a bit.
+fn blocked_f32(
+    cpu: Avx512,
+    m: Weights<'_, f32>,
+    init: Option<&[f32]>,
+    x: &[f32],
+    out: &mut [f32],
+    (rows, k, stride): (usize, usize, usize),
+    relu: bool,
+) {
+    if rows == 0 || stride == 0 {
+        return;
+    }
+    assert!(
+        stride % LANES == 0,
+        "blocked: stride {stride} is not lane-padded"
+    );
+    assert!(x.len() >= k * stride, "blocked: input too short");
+    assert!(out.len() >= rows * stride, "blocked: output too short");
+    if k > 0 {
+        assert!(
+            m.w.len() > (rows - 1) * m.row + (k - 1) * m.col,
+            "blocked: weights too short"
+        );
+    }
+    if let Some(i) = init {
+        assert!(i.len() >= rows, "blocked: bias too short");
+    }
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F, the only feature `x86::blocked` enables. The asserts keep
+    // every access in bounds: it reads `w[r·row + c·col]` for `r < rows`, `c < k`,
+    // `init[r]`, and `x[c·stride + j]` for `j < stride` (a vector that would pass `stride`
+    // goes through a mask that loads only its first 8 lanes, `stride` being a multiple of 8),
+    // and writes `out[r·stride + j]` the same way; `out` is borrowed mutably, so it aliases
+    // none of the inputs.
+    unsafe {
+        x86::blocked(
+            (m.w.as_ptr(), m.row, m.col),
+            init.map(<[f32]>::as_ptr),
+            x.as_ptr(),
+            out.as_mut_ptr(),
+            (rows, k, stride),
+            relu,
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    unreachable!("an Avx512 proof exists only on x86-64");
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
+
+    /// The inputs of one [`blocked`] pass (see `blocked_f32`).
+    #[derive(Clone, Copy)]
+    struct Pass {
+        w: *const f32,
+        row: usize,
+        col: usize,
+        init: Option<*const f32>,
+        x: *const f32,
+        out: *mut f32,
+        k: usize,
+        stride: usize,
+        relu: bool,
+    }
+
+    /// See `blocked_f32`; the caller checks the feature and bounds.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn blocked(
+        (w, row, col): (*const f32, usize, usize),
+        init: Option<*const f32>,
+        x: *const f32,
+        out: *mut f32,
+        (rows, k, stride): (usize, usize, usize),
+        relu: bool,
+    ) {
+        let p = Pass {
+            w,
+            row,
+            col,
+            init,
+            x,
+            out,
+            k,
+            stride,
+            relu,
+        };
+        let mut lane0 = 0;
+        while lane0 < stride {
+            let left = stride - lane0;
+            // Two full vectors, one, or one whose upper 8 lanes are past the stride.
+            let (two, mask, step) = match left {
+                l if l >= 32 => (true, 0xFFFF, 32),
+                l if l >= 16 => (false, 0xFFFF, 16),
+                _ => (false, 0x00FF, 8),
+            };
+            let mut r0 = 0;
+            while r0 < rows {
+                let left_rows = rows - r0;
+                let r = if left_rows >= 8 {
+                    8
+                } else if left_rows >= 4 {
+                    4
+                } else if left_rows >= 2 {
+                    2
+                } else {
+                    1
+                };
+                let at = (r0, lane0, mask);
+                // SAFETY: rows r0..r0 + r and the tile's lanes are inside the pass.
+                unsafe {
+                    match (two, r) {
+                        (true, 8) => tile::<8, 2>(p, at),
+                        (true, 4) => tile::<4, 2>(p, at),
+                        (true, 2) => tile::<2, 2>(p, at),
+                        (true, _) => tile::<1, 2>(p, at),
+                        (false, 8) => tile::<8, 1>(p, at),
+                        (false, 4) => tile::<4, 1>(p, at),
+                        (false, 2) => tile::<2, 1>(p, at),
+                        (false, _) => tile::<1, 1>(p, at),
+                    }
+                }
+                r0 += r;
+            }
+            lane0 += step;
+        }
+    }
+
+    /// Rows r0..r0 + R × V vectors of 16 lanes from lane0 (the last vector through `mask`).
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn tile<const R: usize, const V: usize>(
+        p: Pass,
+        (r0, lane0, mask): (usize, usize, u16),
+    ) {
+        let m = |v: usize| if v + 1 == V { mask } else { 0xFFFF };
+        let mut acc = [[_mm512_setzero_ps(); V]; R];
+        if let Some(init) = p.init {
+            for (j, a) in acc.iter_mut().enumerate() {
+                // SAFETY: r0 + j < rows.
+                *a = [_mm512_set1_ps(unsafe { *init.add(r0 + j) }); V];
+            }
+        }
+        for c in 0..p.k {
+            // SAFETY: lanes lane0 + 16v + (lanes the mask keeps) ≤ stride.
+            let xv: [__m512; V] = std::array::from_fn(|v| unsafe {
+                _mm512_maskz_loadu_ps(m(v), p.x.add(c * p.stride + lane0 + 16 * v))
+            });
+            for (j, a) in acc.iter_mut().enumerate() {
+                // SAFETY: r0 + j < rows, c < k.
+                let wv = _mm512_set1_ps(unsafe { *p.w.add((r0 + j) * p.row + c * p.col) });
+                for v in 0..V {
+                    a[v] = _mm512_fmadd_ps(wv, xv[v], a[v]);
+                }
+            }
+        }
+        let zero = _mm512_setzero_ps();
+        for (j, a) in acc.iter().enumerate() {
+            for (v, &av) in a.iter().enumerate() {
+                // max(a, 0) gives +0 for ±0 and NaN, as `f32::max(a, 0.0)` does.
+                let y = if p.relu { _mm512_max_ps(av, zero) } else { av };
+                // SAFETY: row r0 + j < rows, lanes as for the loads.
+                unsafe {
+                    _mm512_mask_storeu_ps(p.out.add((r0 + j) * p.stride + lane0 + 16 * v), m(v), y);
+                }
+            }
+        }
+    }
 
     /// See `weight_grad_f32`; the caller checks the features and bounds.
     #[target_feature(enable = "avx2,fma")]
@@ -372,6 +577,62 @@ mod x86 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// The AVX-512 blocks equal the portable ones bit for bit (forward with bias and ReLU,
+    /// including exact zeros of both signs, and the transposed input-gradient read), on row
+    /// counts 1–19, inputs 0–9 and strides 8–56, and leave the lanes past `stride` alone.
+    #[test]
+    fn avx512_blocks_are_bit_identical_to_the_portable_ones() {
+        let Some(cpu) = Avx512::detect() else {
+            eprintln!("skipped: this CPU lacks AVX-512F");
+            return;
+        };
+        let mut rng = Rng::new(11);
+        for rows in 1..=19 {
+            for k in 0..=9 {
+                for stride in [8, 16, 24, 32, 40, 56] {
+                    let mut v = |n: usize| -> Vec<f32> {
+                        (0..n)
+                            .map(|i| match i % 7 {
+                                0 => 0.0,
+                                1 => -0.0,
+                                _ => rng.uniform_range(-2.0, 2.0) as f32,
+                            })
+                            .collect()
+                    };
+                    let (w, x, bias) = (v(rows * k), v(k * stride), v(rows));
+                    for (m, init, relu) in [
+                        (
+                            Weights {
+                                w: &w,
+                                row: k,
+                                col: 1,
+                            },
+                            Some(&bias[..]),
+                            true,
+                        ),
+                        (
+                            Weights {
+                                w: &w,
+                                row: 1,
+                                col: rows,
+                            },
+                            None,
+                            false,
+                        ),
+                    ] {
+                        let mut want = vec![f32::NAN; rows * stride + 3];
+                        let mut got = want.clone();
+                        let n = rows * stride;
+                        portable_blocked(m, init, &x, &mut want[..n], (rows, k, stride), relu);
+                        blocked_f32(cpu, m, init, &x, &mut got[..n], (rows, k, stride), relu);
+                        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&got), bits(&want), "rows {rows} k {k} stride {stride}");
+                    }
+                }
+            }
+        }
+    }
 
     /// The AVX2 weight gradient equals the portable loop bit for bit on every block shape
     /// and edge (outputs and inputs 1–9, strides 8–40).
