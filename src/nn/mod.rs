@@ -174,7 +174,17 @@ impl<T: Real> QNet<T> for Mlp {
         Mlp::backward(self, params, x, &mut ws.acts, dy, grad);
     }
     fn greedy(&self, params: &[T], obs: &[T], ws: &mut MlpWork<T>) -> usize {
-        argmax(self.forward_one(params, obs, &mut ws.one))
+        // One sample in lane 0 of the batched layout: the blocked kernels run a layer's
+        // outputs side by side, where `forward_one` chains each output's sum on the one
+        // before it (9 % of a 4-64-64-2 DQN step in `perf`); same sums, same bits.
+        let x = &mut ws.one[0];
+        x.clear();
+        x.resize(obs.len() * LANES, T::zero());
+        for (i, v) in obs.iter().enumerate() {
+            x[i * LANES] = *v;
+        }
+        let q = Mlp::forward(self, params, x, LANES, &mut ws.acts);
+        argmax_strided(q, 0, LANES, self.output_dim())
     }
 }
 
@@ -875,6 +885,28 @@ mod tests {
         let one = net.forward_one(&p, &x1, &mut scratch);
         assert_eq!(one[0], batched[0]);
         assert_eq!(one[1], batched[LANES]);
+    }
+
+    /// The batched greedy pick sees the same Q-values, bit for bit, as `forward_one`.
+    #[test]
+    fn greedy_matches_forward_one_bit_for_bit() {
+        let net = Mlp::new(&[4, 64, 64, 3]).unwrap();
+        let mut rng = Rng::new(9);
+        let p: Vec<f32> = net.init(&mut rng);
+        let mut ws = MlpWork::default();
+        let mut scratch = [Vec::new(), Vec::new()];
+        for _ in 0..50 {
+            let obs: Vec<f32> = (0..4)
+                .map(|_| rng.uniform_range(-3.0, 3.0) as f32)
+                .collect();
+            let one = net.forward_one(&p, &obs, &mut scratch).to_vec();
+            let pick = QNet::greedy(&net, &p, &obs, &mut ws);
+            let q = &ws.acts.outs[net.n_layers() - 1];
+            for (a, v) in one.iter().enumerate() {
+                assert_eq!(q[a * LANES].to_bits(), v.to_bits());
+            }
+            assert_eq!(pick, argmax(&one));
+        }
     }
 
     #[test]
