@@ -578,6 +578,21 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
+    /// `n` values in [−2, 2), every seventh an exact +0 and the next a −0.
+    fn values(rng: &mut Rng, n: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| match i % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => rng.uniform_range(-2.0, 2.0) as f32,
+            })
+            .collect()
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|f| f.to_bits()).collect()
+    }
+
     /// The AVX-512 blocks equal the portable ones bit for bit (forward with bias and ReLU,
     /// including exact zeros of both signs, and the transposed input-gradient read), on row
     /// counts 1–19, inputs 0–9 and strides 8–56, and leave the lanes past `stride` alone.
@@ -591,15 +606,7 @@ mod tests {
         for rows in 1..=19 {
             for k in 0..=9 {
                 for stride in [8, 16, 24, 32, 40, 56] {
-                    let mut v = |n: usize| -> Vec<f32> {
-                        (0..n)
-                            .map(|i| match i % 7 {
-                                0 => 0.0,
-                                1 => -0.0,
-                                _ => rng.uniform_range(-2.0, 2.0) as f32,
-                            })
-                            .collect()
-                    };
+                    let mut v = |n: usize| values(&mut rng, n);
                     let (w, x, bias) = (v(rows * k), v(k * stride), v(rows));
                     for (m, init, relu) in [
                         (
@@ -623,10 +630,8 @@ mod tests {
                     ] {
                         let mut want = vec![f32::NAN; rows * stride + 3];
                         let mut got = want.clone();
-                        let n = rows * stride;
-                        portable_blocked(m, init, &x, &mut want[..n], (rows, k, stride), relu);
-                        blocked_f32(cpu, m, init, &x, &mut got[..n], (rows, k, stride), relu);
-                        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                        portable_blocked(m, init, &x, &mut want, (rows, k, stride), relu);
+                        blocked_f32(cpu, m, init, &x, &mut got, (rows, k, stride), relu);
                         assert_eq!(bits(&got), bits(&want), "rows {rows} k {k} stride {stride}");
                     }
                 }
@@ -646,17 +651,11 @@ mod tests {
         for no in 1..=9 {
             for ni in 1..=9 {
                 for stride in [8, 16, 32, 40] {
-                    let mut v = |n: usize| -> Vec<f32> {
-                        (0..n)
-                            .map(|_| rng.uniform_range(-2.0, 2.0) as f32)
-                            .collect()
-                    };
-                    let (d, x) = (v(no * stride), v(ni * stride));
+                    let (d, x) = (values(&mut rng, no * stride), values(&mut rng, ni * stride));
                     let mut want = vec![f32::NAN; no * ni];
                     let mut got = vec![f32::NAN; no * ni];
                     portable_weight_grad(&d, &x, &mut want, (ni, no, stride));
                     weight_grad_f32(cpu, &d, &x, &mut got, (ni, no, stride));
-                    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
                     assert_eq!(bits(&got), bits(&want), "no {no} ni {ni} stride {stride}");
                 }
             }
