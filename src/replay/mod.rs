@@ -462,11 +462,9 @@ impl Priorities {
     }
     /// Draws `n` slots with replacement, P(i) ∝ p_i^α, among the first `len` slots.
     pub fn sample(&self, rng: &mut Rng, len: usize, n: usize, out: &mut Vec<usize>) {
-        out.clear();
         let total = self.sum.total();
-        for _ in 0..n {
-            out.push(self.sum.find(rng.uniform() * total, len));
-        }
+        let mut masses: Vec<f64> = (0..n).map(|_| rng.uniform() * total).collect();
+        self.sum.find_all(&mut masses, len, out);
     }
     /// Draws up to `n` distinct slots, P ∝ p^α among those not yet drawn.
     pub fn sample_distinct(&mut self, rng: &mut Rng, len: usize, n: usize, out: &mut Vec<usize>) {

@@ -77,7 +77,32 @@ impl SumTree {
             mass -= if right { left } else { 0.0 };
             n = 2 * n + usize::from(right);
         }
-        let mut i = (n - self.leaves).min(len - 1);
+        self.settle(n - self.leaves, len)
+    }
+    /// [`SumTree::find`] of every mass in `masses`, into `out` (cleared first). The descents
+    /// go level by level side by side, so their cache misses overlap: one descent is a
+    /// chain of dependent loads, and in a 20000-slot tree its lower levels miss (`find` was
+    /// the largest part of a prioritized DQN step in `perf`). Same arithmetic, same slots.
+    pub fn find_all(&self, masses: &mut [f64], len: usize, out: &mut Vec<usize>) {
+        out.clear();
+        out.resize(masses.len(), 1);
+        let mut width = 1;
+        while width < self.leaves {
+            for (n, mass) in out.iter_mut().zip(masses.iter_mut()) {
+                let left = self.nodes[2 * *n];
+                let right = *mass >= left;
+                *mass -= if right { left } else { 0.0 };
+                *n = 2 * *n + usize::from(right);
+            }
+            width *= 2;
+        }
+        for n in out.iter_mut() {
+            *n = self.settle(*n - self.leaves, len);
+        }
+    }
+    /// The leaf a descent reached, moved to a valid positive slot.
+    fn settle(&self, leaf: usize, len: usize) -> usize {
+        let mut i = leaf.min(len - 1);
         // Rounding can land past the last valid slot or on a zero slot: take the nearest
         // positive slot, searching left first, then right.
         if self.get(i) <= 0.0 {
@@ -146,6 +171,27 @@ impl ExtremumTree {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// The side-by-side descents land on the slots single descents do, zero slots and the
+    /// ends of the mass range included.
+    #[test]
+    fn find_all_equals_find() {
+        let mut rng = Rng::new(3);
+        for (cap, len) in [(1, 1), (9, 9), (20_000, 20_000), (20_000, 777)] {
+            let mut t = SumTree::new(cap);
+            for i in 0..len {
+                let v = if i % 5 == 1 { 0.0 } else { rng.uniform() * 3.0 };
+                t.set(i, v);
+            }
+            let total = t.total();
+            let mut masses: Vec<f64> = (0..500).map(|_| rng.uniform() * total).collect();
+            masses.extend([0.0, total * (1.0 - 1e-16), total]);
+            let want: Vec<usize> = masses.iter().map(|&m| t.find(m, len)).collect();
+            let mut got = Vec::new();
+            t.find_all(&mut masses.clone(), len, &mut got);
+            assert_eq!(got, want, "capacity {cap}, {len} slots");
+        }
+    }
 
     #[test]
     fn sampling_follows_priorities() {
