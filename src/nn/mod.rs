@@ -116,21 +116,22 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
     /// Greedy action for one observation (first index on ties).
     fn greedy(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> usize {
         let na = self.output_dim();
-        let (x, stride) = if self.feature_major_input() {
-            let mut x = vec![T::zero(); obs.len() * LANES];
-            for (i, v) in obs.iter().enumerate() {
-                x[i * LANES] = *v;
-            }
-            (x, LANES)
+        let mut x = Vec::new();
+        if self.feature_major_input() {
+            lane0_input(obs, &mut x);
         } else {
-            (obs.to_vec(), LANES)
-        };
-        argmax_strided(
-            self.forward_no_grad(params, &x, 1, stride, ws),
-            0,
-            stride,
-            na,
-        )
+            x.extend_from_slice(obs);
+        }
+        argmax_strided(self.forward_no_grad(params, &x, 1, LANES, ws), 0, LANES, na)
+    }
+}
+
+/// `obs` as sample 0 of a feature-major batch of [`LANES`] lanes (`[dim][LANES]`), into `x`.
+fn lane0_input<T: Real>(obs: &[T], x: &mut Vec<T>) {
+    x.clear();
+    x.resize(obs.len() * LANES, T::zero());
+    for (i, v) in obs.iter().enumerate() {
+        x[i * LANES] = *v;
     }
 }
 
@@ -178,11 +179,7 @@ impl<T: Real> QNet<T> for Mlp {
         // outputs side by side, where `forward_one` chains each output's sum on the one
         // before it (9 % of a 4-64-64-2 DQN step in `perf`); same sums, same bits.
         let x = &mut ws.one[0];
-        x.clear();
-        x.resize(obs.len() * LANES, T::zero());
-        for (i, v) in obs.iter().enumerate() {
-            x[i * LANES] = *v;
-        }
+        lane0_input(obs, x);
         let q = Mlp::forward(self, params, x, LANES, &mut ws.acts);
         argmax_strided(q, 0, LANES, self.output_dim())
     }

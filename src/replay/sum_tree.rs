@@ -86,15 +86,14 @@ impl SumTree {
     pub fn find_all(&self, masses: &mut [f64], len: usize, out: &mut Vec<usize>) {
         out.clear();
         out.resize(masses.len(), 1);
-        let mut width = 1;
-        while width < self.leaves {
+        // `leaves` is a power of two: every descent takes log₂(leaves) levels.
+        for _ in 0..self.leaves.trailing_zeros() {
             for (n, mass) in out.iter_mut().zip(masses.iter_mut()) {
                 let left = self.nodes[2 * *n];
                 let right = *mass >= left;
                 *mass -= if right { left } else { 0.0 };
                 *n = 2 * *n + usize::from(right);
             }
-            width *= 2;
         }
         for n in out.iter_mut() {
             *n = self.settle(*n - self.leaves, len);
