@@ -112,13 +112,10 @@ impl Rng {
         let k = out.len();
         assert!(k <= n, "cannot draw {k} distinct values below {n}");
         if k * 4 <= n {
-            let mut i = 0;
-            while i < k {
-                let c = self.below(n as u64) as usize;
-                if !out[..i].contains(&c) {
-                    out[i] = c;
-                    i += 1;
-                }
+            if k <= LINEAR_MAX {
+                self.distinct_below_linear(n, out);
+            } else {
+                self.distinct_below_hashed(n, out);
             }
         } else {
             let mut all: Vec<usize> = (0..n).collect();
@@ -129,7 +126,51 @@ impl Rng {
             }
         }
     }
+
+    /// The rejection sampling of [`Rng::distinct_below`], each candidate tested against the
+    /// values drawn before it.
+    fn distinct_below_linear(&mut self, n: usize, out: &mut [usize]) {
+        let mut i = 0;
+        while i < out.len() {
+            let c = self.below(n as u64) as usize;
+            if !out[..i].contains(&c) {
+                out[i] = c;
+                i += 1;
+            }
+        }
+    }
+
+    /// The rejection sampling of [`Rng::distinct_below`] with the values drawn so far in a
+    /// hash set: the same draws, accepted and rejected alike, in O(1) per draw (the linear
+    /// test was O(k) per draw, 4.6 % of a 64-agent Focused ES trial at κ = 128).
+    fn distinct_below_hashed(&mut self, n: usize, out: &mut [usize]) {
+        // Open addressing at a load of at most one half; no drawn value is `usize::MAX`.
+        let bits = (2 * out.len()).next_power_of_two().trailing_zeros();
+        let mask = (1usize << bits) - 1;
+        let mut table = vec![usize::MAX; mask + 1];
+        let mut i = 0;
+        while i < out.len() {
+            let c = self.below(n as u64) as usize;
+            let mut h = (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) as usize >> (64 - bits);
+            let fresh = loop {
+                match table[h] {
+                    usize::MAX => break true,
+                    v if v == c => break false,
+                    _ => h = (h + 1) & mask,
+                }
+            };
+            if fresh {
+                table[h] = c;
+                out[i] = c;
+                i += 1;
+            }
+        }
+    }
 }
+
+/// Draws up to this many distinct values test each candidate against the earlier ones
+/// directly (a few vector compares); more use a hash set.
+const LINEAR_MAX: usize = 32;
 
 #[cfg(test)]
 mod tests {
@@ -144,6 +185,25 @@ mod tests {
         assert_ne!(base, derive_seed(7, 0, 0, 0, Purpose::Exploration));
         assert_ne!(base, derive_seed(8, 0, 0, 0, Purpose::Environment));
         assert_eq!(base, derive_seed(7, 0, 0, 0, Purpose::Environment));
+    }
+
+    #[test]
+    fn hashed_distinct_draws_equal_the_linear_test() {
+        // The hash set decides exactly as the linear scan, so the draws are the same.
+        for (n, k, seed) in [
+            (200, 33, 1),
+            (20_000, 128, 2),
+            (1 << 40, 500, 3),
+            (4000, 1000, 4),
+        ] {
+            let (mut a, mut b) = (Rng::new(seed), Rng::new(seed));
+            let mut got = vec![0; k];
+            a.distinct_below_hashed(n, &mut got);
+            let mut want = vec![0; k];
+            b.distinct_below_linear(n, &mut want);
+            assert_eq!(got, want, "n {n} k {k}");
+            assert_eq!(a.next_u64(), b.next_u64(), "same generator state after");
+        }
     }
 
     #[test]

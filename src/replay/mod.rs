@@ -189,7 +189,8 @@ impl RingBuffer {
             origin: t.origin,
             seq: t.seq,
         };
-        self.pos = (p + 1) % self.capacity;
+        // A compare, not `%`: the division was 14 % of a push in a 64-agent profile.
+        self.pos = if p + 1 == self.capacity { 0 } else { p + 1 };
         self.len = (self.len + 1).min(self.capacity);
         p
     }
@@ -320,15 +321,23 @@ impl RingBuffer {
 /// Starts loading the cache line of `v[0]` (x86-64: a `prefetcht0` hint; elsewhere nothing).
 #[inline(always)]
 fn prefetch_read<T>(v: &[T]) {
-    #[cfg(target_arch = "x86_64")]
     if let Some(first) = v.first() {
+        prefetch_ref(first);
+    }
+}
+
+/// Starts loading the cache line of `x` (x86-64: a `prefetcht0` hint; elsewhere nothing).
+#[inline(always)]
+pub(crate) fn prefetch_ref<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         // SAFETY: SSE is part of the x86-64 baseline, and a prefetch is a hint that neither
-        // faults nor changes memory; the address is that of a live element besides.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(first).cast()) };
+        // faults nor changes memory; the address is that of a live value besides.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(x).cast()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = v;
+    let _ = x;
 }
 
 /// A sampled mini-batch, feature-major (`s[k * stride + b]`), padded to `stride` lanes.

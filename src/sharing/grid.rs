@@ -4,7 +4,9 @@
 //! The cell index hashes with rustc-hash's FxHash: every received experience looks its cell
 //! up, and on 2 000 cell ids a lookup took 2.2–3.0 ns against 8.6–10.9 ns with the standard
 //! library's SipHash (three runs of 5 M lookups on this project's machine); cell ids are
-//! not attacker-controlled, so SipHash's protection buys nothing here.
+//! not attacker-controlled, so SipHash's protection buys nothing here. Where the whole cell
+//! space is small (CartPole's 10⁴ bins × 2 actions) the index is a flat table instead: one
+//! load per lookup, no hashing or probing.
 
 use super::occupancy::CellMap;
 use crate::discretize::{Discretizer, block_mean};
@@ -37,7 +39,7 @@ pub struct OccupancyGrid {
     entries: usize,
     n_actions: usize,
     /// Cell → index of its FIFO in `lists` (live or emptied).
-    index: FxHashMap<u64, u32>,
+    index: CellIndex,
     /// Per list: its ring slots (oldest first).
     lists: Vec<VecDeque<u32>>,
     /// Per list: its length, dense (a pass over the cells reads these, not the lists).
@@ -75,11 +77,14 @@ impl OccupancyGrid {
     }
     /// An empty grid over the cells of `map` × `n_actions`.
     pub fn with_map(map: CellMap, n_actions: usize) -> Self {
+        let cells = (map.tilings() as u64)
+            .saturating_mul(map.cells_per_tiling())
+            .saturating_mul(n_actions as u64);
         OccupancyGrid {
+            index: CellIndex::for_cells(cells),
             map,
             entries: 0,
             n_actions,
-            index: FxHashMap::default(),
             lists: Vec::new(),
             counts: Vec::new(),
             free: Vec::new(),
@@ -117,8 +122,8 @@ impl OccupancyGrid {
         };
         for t in 0..t_n {
             let c = self.map.cell(t, state, a, self.n_actions);
-            let id = match self.index.get(&c) {
-                Some(&id) => {
+            let id = match self.index.get(c) {
+                Some(id) => {
                     if self.counts[id as usize] == 0 {
                         self.empty -= 1;
                     }
@@ -182,7 +187,7 @@ impl OccupancyGrid {
             let mut forget = |&(c, id): &(u64, u32)| {
                 let keep = counts[id as usize] > 0;
                 if !keep {
-                    index.remove(&c);
+                    index.remove(c);
                     free.push(id);
                 }
                 keep
@@ -202,8 +207,8 @@ impl OccupancyGrid {
     /// Experiences counted in cell `c`.
     pub fn count(&self, c: u64) -> usize {
         self.index
-            .get(&c)
-            .map_or(0, |&i| self.counts[i as usize] as usize)
+            .get(c)
+            .map_or(0, |i| self.counts[i as usize] as usize)
     }
     /// Number of non-empty cells.
     pub fn non_empty(&self) -> usize {
@@ -260,6 +265,73 @@ impl OccupancyGrid {
         let mut fresh = self.fresh.clone();
         fresh.sort_unstable();
         merge_by_cell(&self.order, &fresh, |&(c, id)| f(c, id));
+    }
+}
+
+/// Cell spaces up to this size are indexed by a flat table (4 bytes per cell).
+const DENSE_MAX_CELLS: u64 = 1 << 16;
+
+/// Cell → list index: a flat table over a small cell space, else a hash map.
+#[derive(Debug, Clone)]
+enum CellIndex {
+    /// `table[cell]` (or [`NONE`]), and how many cells are indexed.
+    Dense { table: Vec<u32>, len: usize },
+    /// The indexed cells of a large space.
+    Hashed(FxHashMap<u64, u32>),
+}
+
+impl CellIndex {
+    /// An empty index over `cells` possible cell ids.
+    fn for_cells(cells: u64) -> Self {
+        if cells <= DENSE_MAX_CELLS {
+            CellIndex::Dense {
+                table: vec![NONE; cells as usize],
+                len: 0,
+            }
+        } else {
+            CellIndex::Hashed(FxHashMap::default())
+        }
+    }
+    /// The list of cell `c`, if indexed.
+    #[inline]
+    fn get(&self, c: u64) -> Option<u32> {
+        match self {
+            CellIndex::Dense { table, .. } => {
+                table.get(c as usize).copied().filter(|&id| id != NONE)
+            }
+            CellIndex::Hashed(m) => m.get(&c).copied(),
+        }
+    }
+    /// Indexes cell `c` (not indexed yet) as list `id`.
+    fn insert(&mut self, c: u64, id: u32) {
+        match self {
+            CellIndex::Dense { table, len } => {
+                table[c as usize] = id;
+                *len += 1;
+            }
+            CellIndex::Hashed(m) => {
+                m.insert(c, id);
+            }
+        }
+    }
+    /// Forgets cell `c` (indexed).
+    fn remove(&mut self, c: u64) {
+        match self {
+            CellIndex::Dense { table, len } => {
+                table[c as usize] = NONE;
+                *len -= 1;
+            }
+            CellIndex::Hashed(m) => {
+                m.remove(&c);
+            }
+        }
+    }
+    /// Cells indexed.
+    fn len(&self) -> usize {
+        match self {
+            CellIndex::Dense { len, .. } => *len,
+            CellIndex::Hashed(m) => m.len(),
+        }
     }
 }
 
@@ -360,30 +432,45 @@ mod tests {
     fn many_cells_come_and_go_in_cell_order() {
         // 1 000 cells of one variable; a ring of 300 slots sweeps over them three times, so
         // cells are created, emptied, forgotten and reused while the counts must stay those
-        // of the last 300 experiences, iterated in cell order.
-        let disc = Discretizer::new(&[(0.0, 1000.0)], &[1000], &[0.0]).unwrap();
-        let mut g = OccupancyGrid::new(disc, 1);
-        let cap = 300u32;
-        let x = |k: u32| [((k * 7919) % 1000) as f32 + 0.5];
-        for k in 0..3000u32 {
-            if k >= cap {
-                g.evict(k % cap);
-            }
-            g.insert(k % cap, &x(k), 0);
-            if k % 97 == 0 || k == 2999 {
-                let mut want = std::collections::BTreeMap::new();
-                for j in k.saturating_sub(cap - 1)..=k {
-                    *want.entry(x(j)[0] as u64).or_insert(0usize) += 1;
+        // of the last 300 experiences, iterated in cell order. Once with a flat index and
+        // once with a hashed one (an unused second variable makes the cell space large).
+        for (bins, dense) in [(vec![1000], true), (vec![1000, 100], false)] {
+            let bounds = vec![(0.0, 1000.0); bins.len()];
+            let disc = Discretizer::new(&bounds, &bins, &[0.0]).unwrap();
+            let mut g = OccupancyGrid::new(disc, 1);
+            assert_eq!(matches!(g.index, CellIndex::Dense { .. }), dense);
+            let cap = 300u32;
+            let tail = bins.len() - 1;
+            let x = |k: u32| {
+                let mut s = vec![0.5; bins.len()];
+                s[0] = ((k * 7919) % 1000) as f32 + 0.5;
+                s
+            };
+            let cell = |k: u32| (x(k)[0] as u64) * 100u64.pow(tail as u32);
+            for k in 0..3000u32 {
+                if k >= cap {
+                    g.evict(k % cap);
                 }
-                let got: Vec<(u64, usize)> = g.iter().map(|(c, l)| (c, l.len())).collect();
-                assert_eq!(got, want.into_iter().collect::<Vec<_>>(), "after {k}");
-                assert_eq!(g.non_empty(), got.len());
-                assert_eq!(g.entries(), (k + 1).min(cap) as usize);
+                g.insert(k % cap, &x(k), 0);
+                if k % 97 == 0 || k == 2999 {
+                    let mut want = std::collections::BTreeMap::new();
+                    for j in k.saturating_sub(cap - 1)..=k {
+                        *want.entry(cell(j)).or_insert(0usize) += 1;
+                    }
+                    let got: Vec<(u64, usize)> = g.iter().map(|(c, l)| (c, l.len())).collect();
+                    assert_eq!(got, want.into_iter().collect::<Vec<_>>(), "after {k}");
+                    assert_eq!(g.non_empty(), got.len());
+                    assert_eq!(g.entries(), (k + 1).min(cap) as usize);
+                    assert_eq!(
+                        g.count(cell(k)),
+                        got.iter().find(|e| e.0 == cell(k)).unwrap().1
+                    );
+                }
             }
+            assert!(
+                g.index.len() <= 2 * g.non_empty() + 2 * SETTLE_MIN,
+                "empties are forgotten"
+            );
         }
-        assert!(
-            g.index.len() <= 2 * g.non_empty() + 2 * SETTLE_MIN,
-            "empties are forgotten"
-        );
     }
 }

@@ -147,6 +147,8 @@ pub struct FocusScratch {
     ends: Vec<usize>,
     /// Drawn positions.
     picks: Vec<usize>,
+    /// Where each drawn position lies: (index into `cells`, place in that cell's list).
+    at: Vec<(u32, usize)>,
     /// The selected slots.
     out: Vec<usize>,
 }
@@ -199,11 +201,20 @@ pub fn select_focused_into<'s>(
         picks.clear();
         picks.resize(k, 0);
         rng.distinct_below(total, picks);
-        out.extend(picks.iter().map(|&p| {
+        // First where every draw lies, asking for its list entry's cache line, then the
+        // entries: the lists are scattered over the heap, and reading each entry at once
+        // waited on one cache miss after another (`perf`: most of this function's time).
+        let at = &mut scratch.at;
+        at.clear();
+        at.extend(picks.iter().map(|&p| {
             let ci = ends.partition_point(|&end| end <= p);
             let start = if ci == 0 { 0 } else { ends[ci - 1] };
-            grid.slots(cell(cells[ci]))[p - start] as usize
+            if let Some(s) = grid.slots(cell(cells[ci])).get(p - start) {
+                crate::replay::prefetch_ref(s);
+            }
+            (cells[ci], p - start)
         }));
+        out.extend(at.iter().map(|&(c, k)| grid.slots(cell(c))[k] as usize));
         return out;
     }
     let mut cand: Vec<usize> = cells
@@ -316,40 +327,35 @@ pub fn batch_from_slots_into(
     (b.from, b.to, b.round, b.dim) = (from, to, round, dim);
     let n = slots.len();
     for col in [&mut b.s, &mut b.s2] {
-        col.clear();
+        // Every element is written below: a recycled batch of at least this size keeps its
+        // contents instead of being cleared (the fill was 2.5 % of a 64-agent trial).
+        col.truncate(n * dim);
         col.resize(n * dim, 0.0);
     }
-    b.a.clear();
-    b.r.clear();
-    b.terminal.clear();
-    b.origin.clear();
-    b.seq.clear();
-    b.priority.clear();
-    // One allocation per column at most (pushing would grow each several times).
-    b.a.reserve_exact(n);
-    b.r.reserve_exact(n);
-    b.terminal.reserve_exact(n);
-    b.origin.reserve_exact(n);
-    b.seq.reserve_exact(n);
-    if with_priority {
-        b.priority.reserve_exact(n);
-    }
-    replay.ring.prefetch_all(slots);
+    let ring = &replay.ring;
+    ring.prefetch_all(slots);
     for (k, &i) in slots.iter().enumerate() {
-        replay.ring.states_into(
+        ring.states_into(
             i,
             &mut b.s[k * dim..(k + 1) * dim],
             &mut b.s2[k * dim..(k + 1) * dim],
         );
-        let t = replay.ring.meta(i);
-        b.a.push(t.a);
-        b.r.push(t.r);
-        b.terminal.push(t.terminal);
-        b.origin.push(t.origin);
-        b.seq.push(t.seq);
-        if with_priority && let Some(pr) = replay.prio.as_ref() {
-            b.priority.push(pr.get(i));
-        }
+    }
+    // Column by column from the records (now cached): each a tight loop of known length.
+    let meta = |i: &usize| ring.meta(*i);
+    b.a.clear();
+    b.a.extend(slots.iter().map(|i| meta(i).a));
+    b.r.clear();
+    b.r.extend(slots.iter().map(|i| meta(i).r));
+    b.terminal.clear();
+    b.terminal.extend(slots.iter().map(|i| meta(i).terminal));
+    b.origin.clear();
+    b.origin.extend(slots.iter().map(|i| meta(i).origin));
+    b.seq.clear();
+    b.seq.extend(slots.iter().map(|i| meta(i).seq));
+    b.priority.clear();
+    if with_priority && let Some(pr) = replay.prio.as_ref() {
+        b.priority.extend(slots.iter().map(|&i| pr.get(i)));
     }
 }
 
