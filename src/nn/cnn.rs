@@ -20,9 +20,12 @@
 //! then 243.7 ms with the activation runs as element pairs (below); small net (`--only
 //! cnn-small`, ten runs) 81.8 → 61.7 → 59.4 ms. Profile after the kernels (`perf`, Nature):
 //! kernels 50 %, the dense layers' gemm 12 %, the activations' scatter into the next layer's
-//! input 8 %. f64 (the conformance and finite-difference tests) and CPUs without AVX-512F
-//! keep the gemm path; both paths are tested against PyTorch's fixture and against each
-//! other.
+//! input 8 %. That scatter (bias and ReLU on the way) now runs in spans of up to 16 values:
+//! a masked load, or for a stride-2 next layer two loads and one permute, then one masked
+//! store per span (`perf` of the same bench: 7.0 % → 2.6 % of the update; same values, tested
+//! bit for bit against the element pairs). f64 (the conformance and finite-difference tests)
+//! and CPUs without AVX-512F keep the gemm path and the pairs; both paths are tested against
+//! PyTorch's fixture and against each other.
 //!
 //! Why not the textbook im2col: copying every window (`k²/s²` times the input: 4× for the
 //! Nature net's first two layers, 9× for the third) into a column matrix that gemm then
@@ -42,7 +45,7 @@
 //! same learner drives both.
 
 use super::matmul::{Mat, MatMut, matmul};
-use super::shifted::{Avx512, accumulate_taps, correlate, packed_index};
+use super::shifted::{Avx512, accumulate_taps, correlate, packed_index, scatter_bias_relu};
 use super::{NnError, Real};
 use crate::rng::Rng;
 
@@ -96,6 +99,8 @@ struct Conv {
     fwd_pairs: Pairs,
     back_pairs: Pairs,
     dyc_pairs: Pairs,
+    /// The forward output's runs as spans of at most 16, for the AVX-512 scatter.
+    fwd_spans: Spans,
     /// The AVX-512 kernels' forms (see `shifted`): each weight's place in the forward
     /// weights (rows `cout`, taps `(offset, channel)`) and in the input-gradient weights
     /// (rows `cb`, taps `(offset, output channel)`), and the taps' input offsets.
@@ -137,6 +142,7 @@ impl Conv {
             fwd_pairs: Pairs::default(),
             back_pairs: Pairs::default(),
             dyc_pairs: Pairs::default(),
+            fwd_spans: Spans::default(),
             fmap: Vec::new(),
             bmap: Vec::new(),
             fwd_taps: Vec::new(),
@@ -291,6 +297,7 @@ impl Cnn {
             let runs = Runs::new(layers.get(l + 1), layers[l].out_shape());
             let c = &mut layers[l];
             c.fwd_pairs = runs.pairs((c.p, c.wb, 1), c.cout);
+            c.fwd_spans = runs.spans((c.p, c.wb, 1));
             c.back_pairs = runs.pairs((1, c.wb * c.cout, c.cout), c.cout);
             c.dyc_pairs = runs.pairs((c.dy_row(), c.wb, 1), c.cout);
         }
@@ -552,8 +559,15 @@ impl Cnn {
                 }
             }
             let bias = &params[c.b..c.b + c.cout];
-            c.fwd_pairs
-                .scatter(&ws.y, dst, |ch, v| (v + bias[ch]).max(T::zero()));
+            let fast = (ws.cpu, T::f32s(&ws.y), T::f32s(bias));
+            if let (Some(cpu), Some(y), Some(b)) = fast
+                && let Some(d) = T::f32s_mut(dst)
+            {
+                scatter_bias_relu(cpu, y, d, (&c.fwd_spans.at, c.fwd_spans.step), b);
+            } else {
+                c.fwd_pairs
+                    .scatter(&ws.y, dst, |ch, v| (v + bias[ch]).max(T::zero()));
+            }
         }
     }
 
@@ -843,6 +857,20 @@ impl Runs {
         }
     }
 
+    /// The runs as read from a map with pitch `pitch`, cut into spans of at most 16.
+    fn spans(&self, pitch: (usize, usize, usize)) -> Spans {
+        let mut at = Vec::new();
+        let mut step = 1;
+        self.each(pitch, |r| {
+            step = r.step;
+            for i in (0..r.len).step_by(16) {
+                let len = (r.len - i).min(16);
+                at.push([r.ch, r.src + i * r.step, r.to + i, len].map(|x| x as u32));
+            }
+        });
+        Spans { step, at }
+    }
+
     /// Every element of the runs as read from a map with pitch `pitch`, by channel.
     fn pairs(&self, pitch: (usize, usize, usize), chans: usize) -> Pairs {
         let mut starts = vec![0u32; chans + 1];
@@ -870,6 +898,14 @@ impl Runs {
             });
         }
     }
+}
+
+/// The runs of [`Runs`] for one pitch of the map in spans of at most 16 elements, each
+/// `[channel, first source, first destination, length]`, read `step` apart.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Spans {
+    step: usize,
+    at: Vec<[u32; 4]>,
 }
 
 /// The runs of [`Runs`] as single elements for one pitch of the map: a loop over them has no
@@ -940,6 +976,49 @@ mod tests {
         // rounded up to 16. 4×4/2 on 11×11: the last input row and column are never read.
         finite_difference_check(Cnn::new((2, 9, 9), &[c(3, 3, 2), c(4, 2, 1)], &[5], 3).unwrap());
         finite_difference_check(Cnn::new((3, 11, 11), &[c(2, 4, 2), c(3, 3, 1)], &[], 2).unwrap());
+    }
+
+    #[test]
+    fn the_vector_scatter_equals_the_element_pairs_bit_for_bit() {
+        let Some(cpu) = Avx512::detect() else {
+            eprintln!("skipped: this CPU has no AVX-512F");
+            return;
+        };
+        // Every layer of both nets (stride-2, stride-1 and flatten targets), outputs with
+        // zeros of both signs, NaN and values either side of −bias; the untouched places of
+        // the next input must stay as they were.
+        let nets = [Cnn::nature((4, 84, 84), 4), Cnn::small((4, 36, 36), 4)];
+        for net in nets.into_iter().map(Result::unwrap) {
+            for (l, c) in net.convs.iter().enumerate() {
+                let y: Vec<f32> = (0..c.cout * c.p)
+                    .map(|i| match i % 11 {
+                        0 => -0.0,
+                        1 => 0.0,
+                        2 => f32::NAN,
+                        k => (k as f32 - 6.0) * 0.37,
+                    })
+                    .collect();
+                let bias: Vec<f32> = (0..c.cout)
+                    .map(|k| {
+                        if k % 3 == 0 {
+                            -0.0
+                        } else {
+                            k as f32 * 0.1 - 1.0
+                        }
+                    })
+                    .collect();
+                let len = net.next_len(l);
+                let mut want = vec![7.5f32; len];
+                c.fwd_pairs
+                    .scatter(&y, &mut want, |ch, v| (v + bias[ch]).max(0.0));
+                let mut got = vec![7.5f32; len];
+                let spans = (&c.fwd_spans.at[..], c.fwd_spans.step);
+                scatter_bias_relu(cpu, &y, &mut got, spans, &bias);
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.to_bits(), w.to_bits(), "layer {l}, element {i}");
+                }
+            }
+        }
     }
 
     #[test]

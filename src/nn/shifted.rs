@@ -119,10 +119,94 @@ pub(super) fn accumulate_taps(
     }
 }
 
+/// `next[to + i] = max(map[src + i·step] + bias[ch], 0)` for `i < len` and every span
+/// `[ch, src, to, len]` (`len` 1 to 16): a conv layer's bias and ReLU while its output is
+/// scattered into the next layer's input, one gather (or masked load) and one masked store
+/// per span where the element pairs cost two index loads and a store per element. The same
+/// f32 add and `max` as the scalar loop, so the same values.
+pub(super) fn scatter_bias_relu(
+    cpu: Avx512,
+    map: &[f32],
+    next: &mut [f32],
+    (spans, step): (&[[u32; 4]], usize),
+    bias: &[f32],
+) {
+    for &[ch, src, to, len] in spans {
+        let (src, to, len) = (src as usize, to as usize, len as usize);
+        assert!(
+            (1..=16).contains(&len) && (ch as usize) < bias.len(),
+            "scatter_bias_relu: span of {len} elements, channel {ch}"
+        );
+        assert!(
+            src + (len - 1) * step < map.len() && to + len <= next.len(),
+            "scatter_bias_relu: a span reads or writes out of bounds"
+        );
+    }
+    assert!(
+        15 * step <= i32::MAX as usize,
+        "scatter_bias_relu: step {step} too large"
+    );
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F, the only feature `scatter_spans` enables. The asserts
+    // above keep every access in bounds: a span reads `map[src + i·step]` and writes
+    // `next[to + i]` only for the `len` lanes of its mask, and reads `bias[ch]`; `next` is
+    // borrowed mutably, so it aliases neither `map` nor `bias`.
+    unsafe {
+        x86::scatter_spans(map.as_ptr(), next.as_mut_ptr(), spans, step, bias.as_ptr())
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::ROWS;
     use std::arch::x86_64::*;
+
+    /// The first `n` (at most 16) lanes.
+    fn lane_mask(n: u32) -> u16 {
+        if n >= 16 { u16::MAX } else { (1u16 << n) - 1 }
+    }
+
+    /// See [`super::scatter_bias_relu`]; raw pointers whose bounds the caller checked.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn scatter_spans(
+        map: *const f32,
+        next: *mut f32,
+        spans: &[[u32; 4]],
+        step: usize,
+        bias: *const f32,
+    ) {
+        let lanes = _mm512_mullo_epi32(
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+            _mm512_set1_epi32(step as i32),
+        );
+        let evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+        let zero = _mm512_setzero_ps();
+        for &[ch, src, to, len] in spans {
+            let mask = lane_mask(len);
+            // SAFETY: the span's values only (masked lanes read nothing), as
+            // `scatter_bias_relu` checked.
+            unsafe {
+                let from = map.add(src as usize);
+                let v = match step {
+                    1 => _mm512_maskz_loadu_ps(mask, from),
+                    2 => {
+                        // The span covers 2·len − 1 values: two masked loads, then the even
+                        // ones picked out by one permute (a gather was half of this loop).
+                        let n = 2 * len - 1;
+                        let lo = _mm512_maskz_loadu_ps(lane_mask(n.min(16)), from);
+                        let hi =
+                            _mm512_maskz_loadu_ps(lane_mask(n.saturating_sub(16)), from.add(16));
+                        _mm512_permutex2var_ps(lo, evens, hi)
+                    }
+                    _ => _mm512_mask_i32gather_ps::<4>(zero, mask, lanes, from),
+                };
+                let b = _mm512_set1_ps(*bias.add(ch as usize));
+                let r = _mm512_max_ps(_mm512_add_ps(v, b), zero);
+                _mm512_mask_storeu_ps(next.add(to as usize), mask, r);
+            }
+        }
+    }
 
     /// Vectors of 16 positions per tile.
     const VECS: usize = 3;
