@@ -151,7 +151,7 @@ impl Rng {
         let mut i = 0;
         while i < out.len() {
             let c = self.below(n as u64) as usize;
-            let mut h = (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) as usize >> (64 - bits);
+            let mut h = ((c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize;
             let fresh = loop {
                 match table[h] {
                     usize::MAX => break true,

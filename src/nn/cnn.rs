@@ -860,15 +860,17 @@ impl Runs {
     /// The runs as read from a map with pitch `pitch`, cut into spans of at most 16.
     fn spans(&self, pitch: (usize, usize, usize)) -> Spans {
         let mut at = Vec::new();
-        let mut step = 1;
         self.each(pitch, |r| {
-            step = r.step;
             for i in (0..r.len).step_by(16) {
                 let len = (r.len - i).min(16);
                 at.push([r.ch, r.src + i * r.step, r.to + i, len].map(|x| x as u32));
             }
         });
-        Spans { step, at }
+        // Every run steps `s` columns of the map: see `each`.
+        Spans {
+            step: self.s * pitch.2,
+            at,
+        }
     }
 
     /// Every element of the runs as read from a map with pitch `pitch`, by channel.
