@@ -117,7 +117,7 @@ enum BenchPart {
     CnnNature,
     /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
     DqnWide,
-    /// A 64-agent Focused ES trial on one and two threads.
+    /// A 64-agent Focused ES trial on one and two threads, and the same agents unshared.
     Agents64,
     /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
     Ddpg,
@@ -655,11 +655,13 @@ fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         ),
         BenchPart::Agents64 => {
             let episodes = if quick { 5 } else { 100 };
-            let (us, share, w1) = bench::bench_agents64(1, episodes);
-            let (_, _, w2) = bench::bench_agents64(2, episodes);
+            let (us, share, w1) = bench::bench_agents64(1, episodes, true);
+            let (_, _, w2) = bench::bench_agents64(2, episodes, true);
+            let (alone, _, _) = bench::bench_agents64(1, episodes, false);
             println!(
                 "64-agent Focused ES: {us:.1} µs per agent step, sharing {:.0} % of the time, \
-                 2 threads {:.2}× one",
+                 2 threads {:.2}× one; the same agents without sharing: {alone:.1} µs per \
+                 agent step",
                 100.0 * share,
                 w1 / w2
             );

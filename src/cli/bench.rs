@@ -80,6 +80,9 @@ pub struct BenchReport {
     pub agents64_sharing_share: f64,
     /// One thread's wall time over two threads' on the same trial.
     pub agents64_two_thread_speedup: f64,
+    /// µs per agent env step of the same 64 agents learning without sharing, one thread:
+    /// the floor under the sharing figure.
+    pub agents64_unshared_us_per_agent_step: f64,
     /// Median µs of a two-agent Focused ES round over loopback Redis (None: no redis-server).
     pub redis_round_us: Option<f64>,
     /// Bytes on the wire per round over Redis divided by the in-process payload bytes.
@@ -395,10 +398,14 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
 }
 
 /// One 64-agent Focused ES trial of the bench config (CartPole-v0, `episodes` episodes per
-/// agent) in a pool of `threads` threads: (µs of wall time per agent env step, share of the
-/// wall time spent sharing, wall seconds).
-pub fn bench_agents64(threads: usize, episodes: usize) -> (f64, f64, f64) {
+/// agent) in a pool of `threads` threads, or (`share` false) the same 64 agents learning
+/// without sharing: (µs of wall time per agent env step, share of the wall time spent
+/// sharing, wall seconds).
+pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> (f64, f64, f64) {
     let mut v = focused_variant();
+    if !share {
+        v.sharing.method = maces::sharing::ShareMethod::None;
+    }
     v.agents = 64;
     v.goal.max_episodes = episodes;
     v.goal.window = v.goal.window.min(episodes);
@@ -715,8 +722,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         (bench_dqn_wide(warm, block, blocks), None, None)
     };
     let episodes64 = if quick { 5 } else { 100 };
-    let (agents64_us_per_agent_step, agents64_sharing_share, wall1) = bench_agents64(1, episodes64);
-    let (_, _, wall2) = bench_agents64(2, episodes64);
+    let (agents64_us_per_agent_step, agents64_sharing_share, wall1) =
+        bench_agents64(1, episodes64, true);
+    let (_, _, wall2) = bench_agents64(2, episodes64, true);
+    let (agents64_unshared_us_per_agent_step, _, _) = bench_agents64(1, episodes64, false);
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let rounds = focused_rounds(&focused_variant(), 30, false);
@@ -789,6 +798,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         agents64_us_per_agent_step,
         agents64_sharing_share,
         agents64_two_thread_speedup: wall1 / wall2,
+        agents64_unshared_us_per_agent_step,
         redis_round_us: redis.as_ref().ok().map(|r| r.round_us),
         redis_wire_ratio: redis
             .as_ref()
@@ -878,11 +888,12 @@ impl BenchReport {
         s.push_str(&self.peer_rows());
         s.push_str(&self.ddpg_rows());
         s.push_str(&format!(
-            "{:<44} {:>16.1}   sharing {:.0} %, 2 threads {:.2}×\n",
+            "{:<44} {:>16.1}   sharing {:.0} %, 2 threads {:.2}×, unshared {:.1}\n",
             "64-agent Focused ES µs per agent step",
             self.agents64_us_per_agent_step,
             100.0 * self.agents64_sharing_share,
-            self.agents64_two_thread_speedup
+            self.agents64_two_thread_speedup,
+            self.agents64_unshared_us_per_agent_step
         ));
         s.push_str(&self.redis_rows());
         s
