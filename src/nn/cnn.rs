@@ -485,21 +485,29 @@ impl Cnn {
             Some(_) if !ws.gemm_only => Avx512::detect(),
             _ => None,
         };
-        let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv| {
+        // The kernels' weights start on a cache line ([`line_start`]): the channel-wide
+        // tiles load 64 weights per tap, which straddle lines when they do not.
+        let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv, aligned: bool| {
             to.clear();
-            to.resize(c.kb * c.kb * c.cout * c.cb, T::zero());
+            let room = if aligned {
+                64 / std::mem::size_of::<T>()
+            } else {
+                0
+            };
+            to.resize(c.kb * c.kb * c.cout * c.cb + room, T::zero());
+            let at = if aligned { line_start(to) } else { 0 };
             for (v, &m) in params[c.w..c.b].iter().zip(map) {
-                to[m as usize] = *v;
+                to[at + m as usize] = *v;
             }
         };
         for (l, c) in self.convs.iter().enumerate() {
             if ws.cpu.is_some() {
-                repack(&mut ws.fk[l], &c.fmap, c);
+                repack(&mut ws.fk[l], &c.fmap, c, true);
                 if keep && l > 0 {
-                    repack(&mut ws.bk[l], &c.bmap, c);
+                    repack(&mut ws.bk[l], &c.bmap, c, true);
                 }
             } else {
-                repack(&mut ws.wk[l], &c.wmap, c);
+                repack(&mut ws.wk[l], &c.wmap, c, false);
             }
             // The first layer's input is rebuilt from `x` by the backward pass.
             let slots = if l > 0 { slots } else { 1 };
@@ -542,7 +550,7 @@ impl Cnn {
             ws.y.resize(c.cout * p, T::zero());
             let kernel = (
                 ws.cpu,
-                T::f32s(&ws.fk[l]),
+                T::f32s(&ws.fk[l][line_start(&ws.fk[l])..]),
                 T::f32s(xin),
                 T::f32s_mut(&mut ws.y),
             );
@@ -745,7 +753,7 @@ impl Cnn {
                     }
                     let kernel = (
                         ws.cpu,
-                        T::f32s(&ws.bk[l]),
+                        T::f32s(&ws.bk[l][line_start(&ws.bk[l])..]),
                         T::f32s(&ws.dyc),
                         T::f32s_mut(dx),
                     );
@@ -944,6 +952,16 @@ fn relu_grad<T: Real>(d: &mut [T], activation: &[T]) {
             *g = T::zero();
         }
     }
+}
+
+/// The first index of `v` on a 64-byte boundary (`v` holds 64 bytes more than it uses;
+/// 0 when it is empty).
+fn line_start<T>(v: &[T]) -> usize {
+    if v.is_empty() {
+        return 0;
+    }
+    let a = v.as_ptr() as usize;
+    (64 - a % 64) % 64 / std::mem::size_of::<T>()
 }
 
 #[cfg(test)]

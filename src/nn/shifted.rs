@@ -9,6 +9,16 @@
 //! is written once, where the gemm path packs the weights on every (sample, kernel offset)
 //! call and reads and writes the output again for each offset.
 //!
+//! A tap's 3 position vectors start wherever the tap's offset falls, so in the
+//! space-to-depth layout (planes of 441, 100 and 81 values, rows of 21, 10 and 9) nearly
+//! every one straddles two cache lines and costs two loads: 14 load slots per 24 FMAs. A
+//! matrix of a multiple of 64 rows (the Nature net's 64-channel layers forward, and the
+//! input gradients of its 128- and 64-channel inputs) runs through channel-wide tiles
+//! instead: 4 vectors of 16 rows × 6 positions, each tap's 64 weights in 4 loads from a
+//! packed block that starts on a cache line, its inputs in 6 broadcasts: 10 load slots, none
+//! split. On those four shapes (one thread, 60 interleaved rounds in one process, run twice)
+//! they ran 6–17 % faster than the position tiles (medians 46.0–52.6 → 50.7–58.4 GFLOP/s).
+//!
 //! Why hand-written (issue 14): on the Nature net's three layers (128 samples, one thread,
 //! fifteen interleaved rounds, best round) gemm took 13.2 / 10.6 / 7.5 ms and this kernel
 //! 9.2 / 9.5 / 6.0 ms. The same loop written portably (`[f32; 16]` arrays and `mul_add`)
@@ -35,11 +45,25 @@ impl Avx512 {
 /// Rows per block of the packed weights (and per tile).
 const ROWS: usize = 8;
 
+/// Rows per block of a matrix with a multiple of this many rows: such a matrix runs through
+/// the channel-wide tiles (4 vectors of rows × 6 positions).
+const WIDE: usize = 64;
+
+/// Positions per channel-wide tile.
+const WIDE_POS: usize = 6;
+
+/// Whether a `rows`-row matrix runs through the channel-wide tiles.
+fn is_wide(rows: usize) -> bool {
+    rows.is_multiple_of(WIDE)
+}
+
 /// Where weight (row `r`, tap `k`) of a `rows × taps` matrix lies in the packed layout:
-/// blocks of [`ROWS`] rows (the last one may be shorter), each stored `[tap][row]`.
+/// blocks of [`ROWS`] rows (the last one may be shorter), or of [`WIDE`] rows when the rows
+/// are a multiple of it, each stored `[tap][row]`.
 pub(super) fn packed_index(r: usize, k: usize, rows: usize, taps: usize) -> usize {
-    let r0 = r - r % ROWS;
-    let h = ROWS.min(rows - r0);
+    let block = if is_wide(rows) { WIDE } else { ROWS };
+    let r0 = r - r % block;
+    let h = block.min(rows - r0);
     r0 * taps + k * h + (r - r0)
 }
 
@@ -77,7 +101,11 @@ pub(super) fn correlate(
     // whose first lane is in bounds), and writes `y[r·ys + j]` for `r < rows`, `j < n` the
     // same way; `y` is borrowed mutably, so it aliases neither `w` nor `x`.
     unsafe {
-        x86::run(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+        if is_wide(rows) {
+            x86::run_wide(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+        } else {
+            x86::run(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+        }
     }
 }
 
@@ -159,7 +187,7 @@ pub(super) fn scatter_bias_relu(
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::ROWS;
+    use super::{ROWS, WIDE, WIDE_POS};
     use std::arch::x86_64::*;
 
     /// The first `n` (at most 16) lanes.
@@ -258,6 +286,89 @@ mod x86 {
                     dispatch(t, offs, h, v);
                 }
                 r0 += h;
+            }
+        }
+    }
+
+    /// See [`super::correlate`] for a multiple of [`WIDE`] rows: tiles of 64 rows (4
+    /// vectors, their weights loaded per tap in 4 loads, aligned when `w` is) × 6 positions
+    /// (6 broadcasts), so no tap's input is read by a vector load that straddles two cache
+    /// lines as the position tiles' loads do at every unaligned tap.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run_wide(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        (rows, n, ys): (usize, usize, usize),
+    ) {
+        let taps = offs.len();
+        for r0 in (0..rows).step_by(WIDE) {
+            let mut j = 0;
+            while j < n {
+                let p = WIDE_POS.min(n - j);
+                // SAFETY: in bounds as `correlate` checked (block `r0` of the packed weights,
+                // positions j..j + p < n, rows from r0).
+                unsafe {
+                    let t = Tile {
+                        w: w.add(r0 * taps),
+                        x: x.add(j),
+                        y: y.add(r0 * ys + j),
+                        ys,
+                        mask: 0,
+                    };
+                    match p {
+                        6 => wide_tile::<6>(t, offs),
+                        5 => wide_tile::<5>(t, offs),
+                        4 => wide_tile::<4>(t, offs),
+                        3 => wide_tile::<3>(t, offs),
+                        2 => wide_tile::<2>(t, offs),
+                        _ => wide_tile::<1>(t, offs),
+                    }
+                }
+                j += p;
+            }
+        }
+    }
+
+    /// 64 rows × `P` positions of outputs, accumulated in registers over every tap.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn wide_tile<const P: usize>(t: Tile, offs: &[usize]) {
+        const V: usize = WIDE / 16;
+        let mut acc = [[_mm512_setzero_ps(); P]; V];
+        let mut w = t.w;
+        for &off in offs {
+            // SAFETY: tap `off` from the tile's first position plus p < P, and the tap's 64
+            // packed weights, as `run_wide` guarantees.
+            unsafe {
+                let xp = t.x.add(off);
+                let wv: [__m512; V] = std::array::from_fn(|v| _mm512_loadu_ps(w.add(16 * v)));
+                for p in 0..P {
+                    let b = _mm512_set1_ps(*xp.add(p));
+                    for (a, wv) in acc.iter_mut().zip(&wv) {
+                        a[p] = _mm512_fmadd_ps(b, *wv, a[p]);
+                    }
+                }
+                w = w.add(WIDE);
+            }
+        }
+        // Rows are the lanes: write each row's P positions through a small transpose.
+        let mut lanes = [[0.0f32; 16]; P];
+        for (v, acc) in acc.iter().enumerate() {
+            for (p, a) in acc.iter().enumerate() {
+                // SAFETY: a 16-float local array.
+                unsafe { _mm512_storeu_ps(lanes[p].as_mut_ptr(), *a) };
+            }
+            for l in 0..16 {
+                // SAFETY: row 16·v + l of the tile's 64, positions p < P, as `run_wide`
+                // guarantees.
+                unsafe {
+                    let yp = t.y.add((16 * v + l) * t.ys);
+                    for (p, lane) in lanes.iter().enumerate() {
+                        *yp.add(p) = lane[l];
+                    }
+                }
             }
         }
     }
@@ -496,9 +607,10 @@ mod tests {
             eprintln!("skipped: this CPU has no AVX-512F, the CNN uses gemm");
             return;
         };
-        // Rows 1..=19 cover full and short row blocks; n covers whole, partial and several
-        // tiles of vectors; ys > n leaves gaps that must stay untouched.
-        for rows in [1, 3, 8, 11, 19] {
+        // Rows 1..=19 cover full and short row blocks, 64 and 128 the channel-wide tiles
+        // (with 300 taps); n covers whole, partial and several tiles of vectors (and of 6
+        // positions); ys > n leaves gaps that must stay untouched.
+        for rows in [1, 3, 8, 11, 19, 64, 128] {
             for (n, ys) in [
                 (1, 1),
                 (16, 16),
@@ -508,7 +620,7 @@ mod tests {
                 (100, 100),
                 (130, 131),
             ] {
-                let taps = 7;
+                let taps = if rows >= 64 { 300 } else { 7 };
                 let offs: Vec<usize> = (0..taps).map(|k| (k * 37) % 23 + k).collect();
                 let xlen = offs.iter().max().map_or(0, |m| m + n);
                 let (x, w) = (inputs(xlen), weights(rows * taps));
@@ -558,12 +670,13 @@ mod tests {
 
     #[test]
     fn packed_blocks_tile_the_matrix_without_gaps() {
-        let (rows, taps) = (19, 5);
-        let mut seen: Vec<usize> = (0..rows)
-            .flat_map(|r| (0..taps).map(move |k| packed_index(r, k, rows, taps)))
-            .collect();
-        seen.sort_unstable();
-        assert_eq!(seen, (0..rows * taps).collect::<Vec<_>>());
+        for (rows, taps) in [(19, 5), (64, 3), (128, 7)] {
+            let mut seen: Vec<usize> = (0..rows)
+                .flat_map(|r| (0..taps).map(move |k| packed_index(r, k, rows, taps)))
+                .collect();
+            seen.sort_unstable();
+            assert_eq!(seen, (0..rows * taps).collect::<Vec<_>>());
+        }
     }
 
     #[test]
