@@ -698,7 +698,11 @@ impl Cnn {
             let (p, next_len, nk) = (c.positions(), self.next_len(l), c.kb * c.kb);
             ws.dwk.clear();
             ws.dwk.resize(nk * c.cout * c.cb, T::zero());
-            ws.y.resize(c.cout * p, T::zero());
+            // dY starts on a cache line: the weight-gradient kernel loads its rows in vectors
+            // (4–13 % faster aligned on the Nature layers, in one process, interleaved).
+            let dlen = c.cout * p;
+            ws.y.resize(dlen + 64 / std::mem::size_of::<T>(), T::zero());
+            let at = line_start(&ws.y);
             if l > 0 {
                 ws.delta_prev.clear();
                 ws.delta_prev.resize(batch * c.s_len, T::zero());
@@ -707,10 +711,10 @@ impl Cnn {
             for n in 0..batch {
                 // dY position-major `[p][cout]`: then gemm packs neither X_o nor dY below.
                 let dn = &ws.delta[n * next_len..(n + 1) * next_len];
-                let dyn_ = &mut ws.y;
+                let dyn_ = &mut ws.y[at..at + dlen];
                 dyn_.fill(T::zero());
                 c.back_pairs.gather_back(dn, dyn_);
-                for row in ws.y.chunks_exact(c.cout) {
+                for row in ws.y[at..at + dlen].chunks_exact(c.cout) {
                     for (g, v) in grad[c.b..c.b + c.cout].iter_mut().zip(row) {
                         *g = *g + *v;
                     }
@@ -725,7 +729,7 @@ impl Cnn {
                 let kernel = (
                     ws.cpu,
                     T::f32s(xin),
-                    T::f32s(&ws.y),
+                    T::f32s(&ws.y[at..at + dlen]),
                     T::f32s_mut(&mut ws.dwk),
                 );
                 if let (Some(cpu), Some(x), Some(dy), Some(dw)) = kernel {
@@ -738,7 +742,7 @@ impl Cnn {
                             MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
                             true,
                             Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
-                            Mat::rows(&ws.y, p, c.cout),
+                            Mat::rows(&ws.y[at..at + dlen], p, c.cout),
                         );
                     }
                 }
@@ -767,7 +771,7 @@ impl Cnn {
                                 MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
                                 true,
                                 Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
-                                Mat::rows(&ws.y, p, c.cout).t(),
+                                Mat::rows(&ws.y[at..at + dlen], p, c.cout).t(),
                             );
                         }
                     }
