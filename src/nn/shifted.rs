@@ -276,13 +276,7 @@ mod x86 {
                 // SAFETY: in bounds as `correlate` checked (block `r0` of the packed weights,
                 // positions from 16·j, rows from r0).
                 unsafe {
-                    let t = Tile {
-                        w: w.add(r0 * taps),
-                        x: x.add(16 * j),
-                        y: y.add(r0 * ys + 16 * j),
-                        ys,
-                        mask,
-                    };
+                    let t = Tile::at((w, x, y), (taps, ys), (r0, 16 * j), mask);
                     dispatch(t, offs, h, v);
                 }
                 r0 += h;
@@ -310,13 +304,7 @@ mod x86 {
                 // SAFETY: in bounds as `correlate` checked (block `r0` of the packed weights,
                 // positions j..j + p < n, rows from r0).
                 unsafe {
-                    let t = Tile {
-                        w: w.add(r0 * taps),
-                        x: x.add(j),
-                        y: y.add(r0 * ys + j),
-                        ys,
-                        mask: 0,
-                    };
+                    let t = Tile::at((w, x, y), (taps, ys), (r0, j), 0);
                     match p {
                         6 => wide_tile::<6>(t, offs),
                         5 => wide_tile::<5>(t, offs),
@@ -487,6 +475,32 @@ mod x86 {
         y: *mut f32,
         ys: usize,
         mask: u16,
+    }
+
+    impl Tile {
+        /// The tile of the row block from `r0` and the positions from `j` of a product of
+        /// `taps` taps with output rows `ys` apart (`mask`: the lanes of its last vector).
+        ///
+        /// # Safety
+        /// The block's packed weights, its input from `j` and its output must lie within
+        /// the allocations `w`, `x` and `y` point into.
+        unsafe fn at(
+            (w, x, y): (*const f32, *const f32, *mut f32),
+            (taps, ys): (usize, usize),
+            (r0, j): (usize, usize),
+            mask: u16,
+        ) -> Tile {
+            // SAFETY: the caller's promise.
+            unsafe {
+                Tile {
+                    w: w.add(r0 * taps),
+                    x: x.add(j),
+                    y: y.add(r0 * ys + j),
+                    ys,
+                    mask,
+                }
+            }
+        }
     }
 
     macro_rules! dispatch_tiles {
