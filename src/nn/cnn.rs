@@ -485,29 +485,22 @@ impl Cnn {
             Some(_) if !ws.gemm_only => Avx512::detect(),
             _ => None,
         };
-        // The kernels' weights start on a cache line ([`line_start`]): the channel-wide
+        // The weights start on a cache line (read through [`on_line`]): the channel-wide
         // tiles load 64 weights per tap, which straddle lines when they do not.
-        let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv, aligned: bool| {
-            to.clear();
-            let room = if aligned {
-                64 / std::mem::size_of::<T>()
-            } else {
-                0
-            };
-            to.resize(c.kb * c.kb * c.cout * c.cb + room, T::zero());
-            let at = if aligned { line_start(to) } else { 0 };
+        let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv| {
+            let at = zeroed_on_line(to, c.kb * c.kb * c.cout * c.cb);
             for (v, &m) in params[c.w..c.b].iter().zip(map) {
                 to[at + m as usize] = *v;
             }
         };
         for (l, c) in self.convs.iter().enumerate() {
             if ws.cpu.is_some() {
-                repack(&mut ws.fk[l], &c.fmap, c, true);
+                repack(&mut ws.fk[l], &c.fmap, c);
                 if keep && l > 0 {
-                    repack(&mut ws.bk[l], &c.bmap, c, true);
+                    repack(&mut ws.bk[l], &c.bmap, c);
                 }
             } else {
-                repack(&mut ws.wk[l], &c.wmap, c, false);
+                repack(&mut ws.wk[l], &c.wmap, c);
             }
             // The first layer's input is rebuilt from `x` by the backward pass.
             let slots = if l > 0 { slots } else { 1 };
@@ -550,7 +543,7 @@ impl Cnn {
             ws.y.resize(c.cout * p, T::zero());
             let kernel = (
                 ws.cpu,
-                T::f32s(&ws.fk[l][line_start(&ws.fk[l])..]),
+                T::f32s(on_line(&ws.fk[l])),
                 T::f32s(xin),
                 T::f32s_mut(&mut ws.y),
             );
@@ -561,7 +554,7 @@ impl Cnn {
                     matmul(
                         MatMut::rows(&mut ws.y, c.cout, p),
                         o > 0,
-                        Mat::new(&ws.wk[l], o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
+                        Mat::new(on_line(&ws.wk[l]), o * c.cout * c.cb, c.cout, c.cb, c.cb, 1),
                         Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
                     );
                 }
@@ -701,13 +694,12 @@ impl Cnn {
             // dY starts on a cache line: the weight-gradient kernel loads its rows in vectors
             // (4–13 % faster aligned on the Nature layers, in one process, interleaved).
             let dlen = c.cout * p;
-            ws.y.resize(dlen + 64 / std::mem::size_of::<T>(), T::zero());
-            let at = line_start(&ws.y);
+            let at = zeroed_on_line(&mut ws.y, dlen);
             if l > 0 {
                 ws.delta_prev.clear();
                 ws.delta_prev.resize(batch * c.s_len, T::zero());
             }
-            let wk = &ws.wk[l];
+            let wk = on_line(&ws.wk[l]);
             for n in 0..batch {
                 // dY position-major `[p][cout]`: then gemm packs neither X_o nor dY below.
                 let dn = &ws.delta[n * next_len..(n + 1) * next_len];
@@ -757,7 +749,7 @@ impl Cnn {
                     }
                     let kernel = (
                         ws.cpu,
-                        T::f32s(&ws.bk[l][line_start(&ws.bk[l])..]),
+                        T::f32s(on_line(&ws.bk[l])),
                         T::f32s(&ws.dyc),
                         T::f32s_mut(dx),
                     );
@@ -958,14 +950,29 @@ fn relu_grad<T: Real>(d: &mut [T], activation: &[T]) {
     }
 }
 
-/// The first index of `v` on a 64-byte boundary (`v` holds 64 bytes more than it uses;
-/// 0 when it is empty).
+/// Bytes of a cache line.
+const LINE: usize = 64;
+
+/// The first index of `v` on a cache line (0 when `v` is empty).
 fn line_start<T>(v: &[T]) -> usize {
     if v.is_empty() {
         return 0;
     }
     let a = v.as_ptr() as usize;
-    (64 - a % 64) % 64 / std::mem::size_of::<T>()
+    (LINE - a % LINE) % LINE / std::mem::size_of::<T>()
+}
+
+/// Refills `v` with zeros, `len` of them from a cache line on (one line's worth more than
+/// `len` in all); returns where they start.
+fn zeroed_on_line<T: Real>(v: &mut Vec<T>, len: usize) -> usize {
+    v.clear();
+    v.resize(len + LINE / std::mem::size_of::<T>(), T::zero());
+    line_start(v)
+}
+
+/// The part of `v` from its first cache line on (where [`zeroed_on_line`] put its values).
+fn on_line<T>(v: &[T]) -> &[T] {
+    &v[line_start(v)..]
 }
 
 #[cfg(test)]
