@@ -32,7 +32,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .find(|v| v.name == name)
         .ok_or_else(|| format!("no variant {name} in {path}"))?;
-    let cfg = v.dqn().ok_or("the probe needs a DQN variant")?.clone();
+    let cfg = v
+        .agent
+        .get::<maces::agent::DqnConfig>()
+        .ok_or("the probe needs a DQN variant")?
+        .clone();
     let limit = v.env.max_episode_steps;
     let default = FindTheGoalConfig::default();
     let room = FindTheGoalConfig {

@@ -238,10 +238,16 @@ fn shipped_configs_parse() {
                 );
                 assert_eq!(
                     (
-                        v.dqn().expect("dqn").lr,
-                        v.dqn().expect("dqn").gamma,
-                        v.dqn().expect("dqn").buffer_size,
-                        v.dqn().expect("dqn").eps_decay_frames
+                        v.agent.get::<maces::agent::DqnConfig>().expect("dqn").lr,
+                        v.agent.get::<maces::agent::DqnConfig>().expect("dqn").gamma,
+                        v.agent
+                            .get::<maces::agent::DqnConfig>()
+                            .expect("dqn")
+                            .buffer_size,
+                        v.agent
+                            .get::<maces::agent::DqnConfig>()
+                            .expect("dqn")
+                            .eps_decay_frames
                     ),
                     (2e-4, 0.97, 10_000, 600)
                 );
@@ -256,7 +262,7 @@ fn shipped_configs_parse() {
                 v.env.id,
                 maces::env::EnvId::CartPoleV0 | maces::env::EnvId::CartPoleV1
             );
-            if v.dqn().is_none() || !cartpole {
+            if v.agent.get::<maces::agent::DqnConfig>().is_none() || !cartpole {
                 // The tabular, policy-gradient and DDPG configs and DQN on other envs
                 // (LunarLander through the Python bridge) are not thesis tables.
                 continue;
@@ -268,14 +274,26 @@ fn shipped_configs_parse() {
             );
             assert_eq!(
                 (
-                    v.dqn().expect("dqn").lr,
-                    v.dqn().expect("dqn").gamma,
-                    v.dqn().expect("dqn").batch_size,
-                    v.dqn().expect("dqn").buffer_size
+                    v.agent.get::<maces::agent::DqnConfig>().expect("dqn").lr,
+                    v.agent.get::<maces::agent::DqnConfig>().expect("dqn").gamma,
+                    v.agent
+                        .get::<maces::agent::DqnConfig>()
+                        .expect("dqn")
+                        .batch_size,
+                    v.agent
+                        .get::<maces::agent::DqnConfig>()
+                        .expect("dqn")
+                        .buffer_size
                 ),
                 (1e-3, 0.99, 32, 20_000)
             );
-            assert_eq!(v.dqn().expect("dqn").eps_decay_frames, 4000);
+            assert_eq!(
+                v.agent
+                    .get::<maces::agent::DqnConfig>()
+                    .expect("dqn")
+                    .eps_decay_frames,
+                4000
+            );
             assert_eq!(v.env.max_episode_steps, Some(200));
             // About 100 samples per variant, as the thesis design.
             let samples = v.trials * v.agents;

@@ -258,7 +258,7 @@ pub(crate) fn focused_peer(
     use maces::agent::play_episode;
     use maces::experiment::{agent_seeds, sharing_grid};
     use maces::sharing::Sharer;
-    let Some(dqn) = v.dqn() else {
+    let Some(dqn) = v.agent.get::<maces::agent::DqnConfig>() else {
         unreachable!("the embedded bench config is a DQN one");
     };
     let seeds = agent_seeds(1, v, 0, i);

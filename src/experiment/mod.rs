@@ -3,8 +3,10 @@
 //! Invariant: a trial's result depends only on (experiment seed, variant index, trial
 //! index, config), never on the thread that ran it or the order trials finished in.
 
-mod config;
+pub(crate) mod config;
 mod distributed;
+mod error;
+mod factory;
 pub mod memory;
 mod observe;
 pub(crate) mod results;
@@ -12,19 +14,22 @@ mod runner;
 mod shard;
 mod trial;
 
+pub use crate::agent::settings::AgentConfig;
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
+pub use config::kit::Parsed;
 pub use config::{
-    AgentConfig, Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN,
-    MAX_TRIALS, ThesisRow, Variant, valid_name,
+    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
+    Seeding, ThesisRow, Variant, valid_name,
 };
 pub use distributed::{board_metadata, connect_agent_board};
+pub use error::RunError;
+pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    EnvFactory, LearnerContext, LearnerFactory, MemoryBound, RunError, RunOptions, Runner,
-    TensorboardOptions, TrialRunner, builtin_envs, builtin_learners, run_experiment, run_into_dir,
+    MemoryBound, RunOptions, Runner, TensorboardOptions, TrialRunner, run_experiment, run_into_dir,
     run_into_dir_with,
 };
 pub use shard::{MergeSummary, Shard, merge_dirs};

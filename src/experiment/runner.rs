@@ -5,230 +5,23 @@
 //! Invariant: results depend only on (experiment seed, variant, trial, config), never on
 //! the thread count, the observers, or the order in which trials finish.
 
-use super::config::{AgentConfig, Experiment, Variant};
+use super::config::{Experiment, Variant};
+use super::error::RunError;
+use super::factory::{
+    EnvFactory, LearnerFactory, builtin_envs, builtin_learners, with_action_bins,
+};
 use super::memory::{available_memory, estimate, human_bytes};
-use super::observe::{Event, JsonlSink, Observer, ObserverError, TensorboardObserver};
-use super::results::{ResultsDir, ResultsError, TrialResult};
+use super::observe::{Event, JsonlSink, Observer, TensorboardObserver};
+use super::results::{ResultsDir, TrialResult};
 use super::shard::Shard;
 use super::trial::{TrialSetup, agent_seeds};
-use crate::agent::{
-    AgentSeeds, DdpgAgent, DqnAgent, Learner, LinearAgent, PgAgent, PgAlgorithm, TabularAgent,
-};
-use crate::env::{DiscreteActions, Env, EnvId, Space, TimeLimit};
-use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
+use crate::env::{Env, EnvId, TimeLimit};
+use crate::rng::SEED_SCHEME;
 use crate::sharing::{Board, InProcessBoard};
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::Arc;
-
-/// Errors of a run.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// Results could not be read or written.
-    #[error(transparent)]
-    Results(#[from] ResultsError),
-    /// The thread pool could not be built.
-    #[error("cannot start {threads} worker threads")]
-    Threads {
-        /// Threads asked for.
-        threads: usize,
-        /// Cause.
-        #[source]
-        source: rayon::ThreadPoolBuildError,
-    },
-    /// `--variant` named no variant of the file.
-    #[error("no variant named `{0}` in this experiment (it has: {1})")]
-    NoSuchVariant(String, String),
-    /// More worker threads than make sense on this machine.
-    #[error(
-        "--threads {asked} is not allowed: at most {max} (4 × the {cores} cores); more threads only add overhead"
-    )]
-    TooManyThreads {
-        /// Threads asked for.
-        asked: usize,
-        /// Cores of this machine.
-        cores: usize,
-        /// The cap.
-        max: usize,
-    },
-    /// The run would need more memory than the bound.
-    #[error(
-        "this run needs about {estimate} of memory, more than the {bound} allowed ({source_of_bound}); {drivers}. \
-         Lower those keys, use fewer --threads, or raise the bound with --max-memory"
-    )]
-    Memory {
-        /// The estimate, for people.
-        estimate: String,
-        /// The bound, for people.
-        bound: String,
-        /// Where the bound comes from.
-        source_of_bound: &'static str,
-        /// The keys that drive the estimate.
-        drivers: String,
-    },
-    /// Lines in the results folder were made with other seeds than this config's.
-    #[error("{}: trial {trial} agent {agent} was run with other seeds than this config ({what}); resuming would mix results: use another --out", path.display())]
-    ForeignLines {
-        /// The variant file.
-        path: PathBuf,
-        /// Trial index of the line.
-        trial: usize,
-        /// Agent index of the line.
-        agent: usize,
-        /// What differs.
-        what: String,
-    },
-    /// A variant names `env.id = "custom"` but the runner was given no environment factory.
-    #[error("variant `{0}` has env.id = \"custom\": give the runner an env_factory")]
-    NoEnvFactory(String),
-    /// The learner, environment and sharing settings of a variant do not fit together.
-    #[error("variant `{variant}`: {message}")]
-    Unfit {
-        /// Variant name.
-        variant: String,
-        /// What does not fit.
-        message: String,
-    },
-    /// A learner factory failed.
-    #[error("variant `{variant}`: cannot build the learner")]
-    Learner {
-        /// Variant name.
-        variant: String,
-        /// Cause.
-        #[source]
-        source: Box<dyn std::error::Error + Send + Sync>,
-    },
-    /// The requests board failed.
-    #[error("requests board")]
-    Board(#[source] Box<dyn std::error::Error + Send + Sync>),
-    /// An observer failed (a results file could not be written, …).
-    #[error("observer")]
-    Observer(#[source] ObserverError),
-}
-
-/// Builds the environment of a variant's agent from its environment seed.
-pub type EnvFactory = Arc<dyn Fn(&Variant, u64) -> Result<Box<dyn Env>, RunError> + Send + Sync>;
-
-/// What a learner factory is told about the agent to build.
-pub struct LearnerContext<'a> {
-    /// The variant (its `agent` section holds the DQN settings).
-    pub variant: &'a Variant,
-    /// Observation space of the agent's environment.
-    pub observation: &'a Space,
-    /// Action space of the agent's environment.
-    pub actions: &'a Space,
-    /// The agent's seeds.
-    pub seeds: AgentSeeds,
-    /// Agent index within the trial.
-    pub agent: usize,
-    /// The run's environments, for learners that step more than the trial's one (A2C).
-    pub(crate) envs: &'a EnvFactory,
-}
-
-impl LearnerContext<'_> {
-    /// One more environment of the variant, seeded with `seed` (A2C's extra ones).
-    pub fn make_env(&self, seed: u64) -> Result<Box<dyn Env>, RunError> {
-        (self.envs)(self.variant, seed)
-    }
-}
-
-/// Builds a learner for one agent.
-pub type LearnerFactory =
-    Arc<dyn Fn(&LearnerContext<'_>) -> Result<Box<dyn Learner>, RunError> + Send + Sync>;
-
-/// The built-in environments, by `env.id`, in their time limits.
-pub fn builtin_envs() -> EnvFactory {
-    Arc::new(|v: &Variant, seed: u64| {
-        if let Some(g) = &v.env.gymnasium {
-            return Err(RunError::Unfit {
-                variant: v.name.clone(),
-                message: format!(
-                    "env.id = \"gymnasium:{g}\" is built through Python: run it with maces.run() \
-                     from the maces Python package"
-                ),
-            });
-        }
-        let made = v
-            .env
-            .id
-            .make_with(&v.env.options(), v.env.max_episode_steps, seed);
-        match made {
-            Ok(Some(env)) => with_action_bins(v, env),
-            Ok(None) => Err(RunError::NoEnvFactory(v.name.clone())),
-            Err(e) => Err(RunError::Unfit {
-                variant: v.name.clone(),
-                message: e.to_string(),
-            }),
-        }
-    })
-}
-
-/// `env` with its continuous actions offered as `env.action_bins` values per dimension.
-fn with_action_bins(v: &Variant, env: Box<dyn Env>) -> Result<Box<dyn Env>, RunError> {
-    match v.env.action_bins {
-        None => Ok(env),
-        Some(k) => DiscreteActions::new(env, k)
-            .map(|d| Box::new(d) as Box<dyn Env>)
-            .map_err(|e| RunError::Unfit {
-                variant: v.name.clone(),
-                message: e.to_string(),
-            }),
-    }
-}
-
-/// The learners of each variant's `algorithm` and `agent` section: Double DQN or tabular
-/// TD control.
-pub fn builtin_learners() -> LearnerFactory {
-    Arc::new(|c: &LearnerContext<'_>| {
-        let fail = |e: crate::agent::AgentError| RunError::Learner {
-            variant: c.variant.name.clone(),
-            source: Box::new(e),
-        };
-        Ok(match &c.variant.agent {
-            AgentConfig::Dqn(d) => {
-                Box::new(DqnAgent::new(d.clone(), c.observation, c.actions, c.seeds).map_err(fail)?)
-                    as Box<dyn Learner>
-            }
-            AgentConfig::Tabular(t) => Box::new(
-                TabularAgent::new(t.clone(), c.observation, c.actions, c.seeds.exploration)
-                    .map_err(fail)?,
-            ),
-            AgentConfig::Linear(l) => Box::new(
-                LinearAgent::new(l.clone(), c.observation, c.actions, c.seeds.exploration)
-                    .map_err(fail)?,
-            ),
-            AgentConfig::Policy(p) => {
-                // A2C's extra environments: seeds derived from the agent's environment seed.
-                let extra = if p.algorithm == PgAlgorithm::A2c {
-                    p.n_envs - 1
-                } else {
-                    0
-                };
-                let aux = (1..=extra as u64)
-                    .map(|k| {
-                        let seed = derive_seed(c.seeds.environment, 0, 0, k, Purpose::Environment);
-                        c.make_env(seed).map(|e| (e, seed))
-                    })
-                    .collect::<Result<Vec<_>, _>>()?;
-                Box::new(
-                    PgAgent::new(
-                        p.clone(),
-                        c.observation,
-                        c.actions,
-                        c.seeds.network_init,
-                        c.seeds.exploration,
-                        aux,
-                    )
-                    .map_err(fail)?,
-                )
-            }
-            AgentConfig::Ddpg(d) => Box::new(
-                DdpgAgent::new(d.clone(), c.observation, c.actions, c.seeds).map_err(fail)?,
-            ),
-        })
-    })
-}
 
 /// Runs the trials of an experiment in memory.
 ///

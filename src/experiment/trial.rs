@@ -6,9 +6,10 @@
 //! in teacher order); so results depend only on the seeds, never on thread scheduling.
 
 use super::config::{InitWeights, Variant};
+use super::error::RunError;
+use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
-use super::runner::{EnvFactory, LearnerContext, LearnerFactory, RunError};
 use crate::agent::{AgentSeeds, Learner, StepTrace, play_episode};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
@@ -423,8 +424,8 @@ fn share<B: Board>(
 /// inside an episode), then, when sharing, every agent posts a request, every teacher
 /// answers, and each requester adds its inbox to its buffer in teacher-index order.
 pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialResult>, RunError> {
-    let envs = super::runner::builtin_envs();
-    let learners = super::runner::builtin_learners();
+    let envs = super::factory::builtin_envs();
+    let learners = super::factory::builtin_learners();
     TrialSetup {
         exp_seed,
         envs: &envs,

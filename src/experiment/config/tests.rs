@@ -62,13 +62,22 @@ fn base_resolves_with_defaults() {
     assert_eq!(v.name, "default");
     assert_eq!(v.env.max_episode_steps, Some(200));
     assert_eq!(
-        v.dqn().expect("dqn").target_update,
+        v.agent
+            .get::<crate::agent::DqnConfig>()
+            .expect("dqn")
+            .target_update,
         TargetUpdate::Soft { tau: 0.005 }
     );
     assert!(
-        !v.dqn().expect("dqn").timeout_is_terminal
+        !v.agent
+            .get::<crate::agent::DqnConfig>()
+            .expect("dqn")
+            .timeout_is_terminal
             && v.init_weights == InitWeights::Independent
-            && v.dqn().expect("dqn").double
+            && v.agent
+                .get::<crate::agent::DqnConfig>()
+                .expect("dqn")
+                .double
     );
     assert_eq!((v.agents, v.sharing.method), (1, ShareMethod::None));
 }
@@ -82,13 +91,29 @@ fn compat_preset_sets_quirks_and_explicit_keys_win() {
     .unwrap();
     let a = &e.variants[0];
     assert!(
-        a.dqn().expect("dqn").timeout_is_terminal && a.init_weights == InitWeights::SameEverywhere
+        a.agent
+            .get::<crate::agent::DqnConfig>()
+            .expect("dqn")
+            .timeout_is_terminal
+            && a.init_weights == InitWeights::SameEverywhere
     );
-    let per = a.dqn().expect("dqn").per.as_ref().unwrap();
+    let per = a
+        .agent
+        .get::<crate::agent::DqnConfig>()
+        .expect("dqn")
+        .per
+        .as_ref()
+        .unwrap();
     assert_eq!(per.priority, PriorityRule::WeightedSquaredTd);
     assert!(!per.beta_cap);
     assert_eq!(per.weight_norm, WeightNorm::BatchMax);
-    assert!(!e.variants[1].dqn().expect("dqn").timeout_is_terminal);
+    assert!(
+        !e.variants[1]
+            .agent
+            .get::<crate::agent::DqnConfig>()
+            .expect("dqn")
+            .timeout_is_terminal
+    );
     assert_eq!(e.variants[1].index, 1);
 }
 
@@ -136,7 +161,14 @@ fn hidden_sizes_belong_to_the_mlp_only() {
         .replace("CartPole-v0", "FindTheGoal")
         .replace("hidden = [16, 8]", "network = \"small_cnn\"");
     let e = Experiment::parse(&cnn).unwrap();
-    assert_eq!(e.variants[0].dqn().expect("dqn").network, Network::SmallCnn);
+    assert_eq!(
+        e.variants[0]
+            .agent
+            .get::<crate::agent::DqnConfig>()
+            .expect("dqn")
+            .network,
+        Network::SmallCnn
+    );
     // The room's episodes end at the original mission's 1000-command quota by default.
     assert_eq!(e.variants[0].env.max_episode_steps, Some(1000));
     let m = match Experiment::parse(&cnn.replace("[agent]", "[agent]\nhidden = [512]")) {

@@ -2,23 +2,10 @@
 //!
 //! Invariant: `Experiment::parse(&exp.to_toml()?)` gives `exp` back.
 
-use super::{AgentConfig, Experiment, Variant};
-use crate::agent::TargetUpdate;
-use crate::agent::{DdpgConfig, Noise, PgAlgorithm, PgConfig};
-use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
-use crate::env::Space;
-use crate::nn::Network;
+use super::kit::{int, val};
+use super::types::{Experiment, Variant};
 use crate::sharing::SharingConfig;
-use serde::Serialize;
 use toml::{Table, Value};
-
-fn val<T: Serialize + ?Sized>(x: &T) -> Result<Value, toml::ser::Error> {
-    Value::try_from(x)
-}
-
-fn int(x: impl TryInto<i64>) -> Value {
-    Value::Integer(x.try_into().unwrap_or(i64::MAX))
-}
 
 impl Experiment {
     /// The experiment as a TOML config file with every default and preset written out;
@@ -84,177 +71,16 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     goal.insert("bound".into(), Value::Float(v.goal.bound));
     goal.insert("max_episodes".into(), int(v.goal.max_episodes));
     t.insert("goal".into(), Value::Table(goal));
-    match &v.agent {
-        AgentConfig::Tabular(c) => {
-            t.insert("algorithm".into(), val(&c.rule)?);
-        }
-        AgentConfig::Linear(l) => {
-            let name = match l.rule {
-                TdRule::QLearning => "linear_q_learning",
-                _ => "linear_sarsa",
-            };
-            t.insert("algorithm".into(), Value::String(name.into()));
-        }
-        AgentConfig::Policy(p) => {
-            t.insert("algorithm".into(), val(&p.algorithm)?);
-        }
-        AgentConfig::Ddpg(_) => {
-            t.insert("algorithm".into(), Value::String("ddpg".into()));
-        }
-        AgentConfig::Dqn(_) => {}
+    let settings = v.agent.settings();
+    if let Some(a) = settings.algorithm() {
+        t.insert("algorithm".into(), Value::String(a));
     }
-    t.insert("agent".into(), Value::Table(agent_table(v)?));
+    t.insert(
+        "agent".into(),
+        Value::Table(settings.agent_table(&v.facts())?),
+    );
     if v.sharing != SharingConfig::none() {
         t.insert("sharing".into(), Value::Table(sharing_table(&v.sharing)?));
-    }
-    Ok(t)
-}
-
-fn agent_table(v: &Variant) -> Result<Table, toml::ser::Error> {
-    let a = match &v.agent {
-        AgentConfig::Dqn(a) => a,
-        AgentConfig::Tabular(c) => return tabular_table(c),
-        AgentConfig::Linear(l) => return linear_table(l),
-        AgentConfig::Policy(p) => return policy_table(p, v),
-        AgentConfig::Ddpg(d) => return ddpg_table(d),
-    };
-    let mut t = Table::new();
-    t.insert("network".into(), val(&a.network)?);
-    if a.network == Network::Mlp {
-        t.insert(
-            "hidden".into(),
-            Value::Array(a.hidden.iter().map(|h| int(*h)).collect()),
-        );
-    }
-    t.insert("lr".into(), Value::Float(a.lr));
-    t.insert("gamma".into(), Value::Float(a.gamma));
-    t.insert("batch_size".into(), int(a.batch_size));
-    t.insert("buffer_size".into(), int(a.buffer_size));
-    t.insert("eps_start".into(), Value::Float(a.eps_start));
-    t.insert("eps_final".into(), Value::Float(a.eps_final));
-    t.insert("eps_decay_frames".into(), int(a.eps_decay_frames));
-    match a.target_update {
-        TargetUpdate::Soft { tau } => {
-            t.insert("target_update".into(), Value::String("soft".into()));
-            t.insert("tau".into(), Value::Float(tau));
-        }
-        TargetUpdate::Hard { every } => {
-            t.insert("target_update".into(), Value::String("hard".into()));
-            t.insert("sync_every".into(), int(every));
-        }
-    }
-    t.insert("double".into(), Value::Boolean(a.double));
-    if let Some(g) = a.grad_clip {
-        t.insert("grad_clip".into(), Value::Float(g));
-    }
-    t.insert(
-        "timeout_is_terminal".into(),
-        Value::Boolean(a.timeout_is_terminal),
-    );
-    t.insert("init_weights".into(), val(&v.init_weights)?);
-    t.insert("learn_every".into(), int(a.learn_every));
-    t.insert("prioritized".into(), Value::Boolean(a.per.is_some()));
-    if let Some(p) = &a.per {
-        let mut per = Table::new();
-        per.insert("alpha".into(), Value::Float(p.alpha));
-        per.insert("beta_start".into(), Value::Float(p.beta_start));
-        per.insert("beta_frames".into(), int(p.beta_frames));
-        per.insert("eps".into(), Value::Float(p.eps));
-        per.insert("priority".into(), val(&p.priority)?);
-        per.insert("beta_cap".into(), Value::Boolean(p.beta_cap));
-        per.insert("weight_norm".into(), val(&p.weight_norm)?);
-        t.insert("per".into(), Value::Table(per));
-    }
-    Ok(t)
-}
-
-/// A config struct as a table, every field written.
-fn struct_table<T: Serialize>(x: &T) -> Result<Table, toml::ser::Error> {
-    match val(x)? {
-        Value::Table(t) => Ok(t),
-        _ => Ok(Table::new()),
-    }
-}
-
-fn policy_table(p: &PgConfig, v: &Variant) -> Result<Table, toml::ser::Error> {
-    let mut t = struct_table(p)?;
-    t.remove("algorithm");
-    let keep = super::policy::pg_keys(p.algorithm);
-    let continuous = matches!(v.env.action_space(), None | Some(Space::Box { .. }));
-    t.retain(|k, _| {
-        keep.contains(&k)
-            || ["hidden", "lr", "gamma", "timeout_is_terminal"].contains(&k)
-            || (k == "log_std_init" && continuous)
-    });
-    if p.algorithm == PgAlgorithm::Reinforce && !p.baseline {
-        t.remove("vf_coef");
-        t.remove("shared_trunk");
-    }
-    Ok(t)
-}
-
-fn ddpg_table(d: &DdpgConfig) -> Result<Table, toml::ser::Error> {
-    let mut t = struct_table(d)?;
-    if d.noise != Noise::OrnsteinUhlenbeck {
-        t.remove("ou_theta");
-    }
-    Ok(t)
-}
-
-fn linear_table(l: &LinearConfig) -> Result<Table, toml::ser::Error> {
-    let mut t = Table::new();
-    t.insert("alpha".into(), Value::Float(l.alpha));
-    t.insert("gamma".into(), Value::Float(l.gamma));
-    t.insert("eps_start".into(), Value::Float(l.eps_start));
-    t.insert("eps_final".into(), Value::Float(l.eps_final));
-    t.insert("eps_decay_frames".into(), int(l.eps_decay_frames));
-    t.insert("tilings".into(), int(l.tilings));
-    t.insert(
-        "bins".into(),
-        Value::Array(l.bins.iter().map(|b| int(*b)).collect()),
-    );
-    if let Some(b) = &l.bounds {
-        let pairs = b
-            .iter()
-            .map(|(lo, hi)| Value::Array(vec![Value::Float(*lo as f64), Value::Float(*hi as f64)]))
-            .collect();
-        t.insert("bounds".into(), Value::Array(pairs));
-    }
-    t.insert("initial_w".into(), Value::Float(l.initial_w));
-    Ok(t)
-}
-
-fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
-    let mut t = Table::new();
-    t.insert("step_size".into(), val(&c.step_size)?);
-    if c.step_size == StepSize::Constant {
-        t.insert("alpha".into(), Value::Float(c.alpha));
-    }
-    t.insert("gamma".into(), Value::Float(c.gamma));
-    t.insert("eps_start".into(), Value::Float(c.eps_start));
-    t.insert("eps_final".into(), Value::Float(c.eps_final));
-    t.insert("eps_decay_frames".into(), int(c.eps_decay_frames));
-    t.insert("initial_q".into(), Value::Float(c.initial_q));
-    t.insert(
-        "timeout_is_terminal".into(),
-        Value::Boolean(c.timeout_is_terminal),
-    );
-    if matches!(
-        c.rule,
-        TdRule::NStepSarsa | TdRule::TreeBackup | TdRule::NStepQ
-    ) {
-        t.insert("n".into(), int(c.n));
-    }
-    if c.buffer_size > 0 {
-        t.insert("buffer_size".into(), int(c.buffer_size));
-    }
-    if c.rule == TdRule::MonteCarlo {
-        t.insert("first_visit".into(), Value::Boolean(c.first_visit));
-        t.insert("importance".into(), val(&c.importance)?);
-        if c.importance == Importance::Weighted {
-            t.remove("step_size");
-            t.remove("alpha");
-        }
     }
     Ok(t)
 }

@@ -10,15 +10,16 @@
 //! lock-step with it; their steps count in `Counters::steps`, their episodes do not count
 //! towards the goal (only the trial's environment's do).
 
-use super::pg_update::{
-    Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet, pg_gradient,
-};
+pub(crate) mod config;
+pub mod update;
+
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
 use crate::nn::{Activations, Adam, clip_grad_norm, padded};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
+use update::{Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet, pg_gradient};
 
 /// Which policy learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -6,6 +6,8 @@
 //! (Q-learning), Q(s′, a′) for the a′ it will really take next from s′ (Sarsa), or the
 //! ε-greedy expectation of Q(s′, ·) (Expected Sarsa).
 
+pub(crate) mod config;
+
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, linear_epsilon};
 use crate::env::{Action, Space, Step};

@@ -8,7 +8,9 @@
 //! scale, appended to the state row (`[s | a]`, the critic's input), so the replay
 //! buffer, MACES sharing and the occupancy grid over (state, action) work unchanged.
 
-use super::tracked::{HasTrackedReplay, TrackedReplay};
+pub(crate) mod config;
+
+use super::off_policy::{HasTrackedReplay, TrackedReplay};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Space, Step};
 use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};

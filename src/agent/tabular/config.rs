@@ -1,26 +1,55 @@
-//! Resolution and validation of a variant with a tabular TD learner.
+//! The tabular family's config section: the `[agent]` keys of the TD and Monte Carlo
+//! rules (raw → resolved, with checks), the sharing they allow, the TOML writer, the
+//! memory estimate, the builder and the registry line.
+//!
+//! Invariant: `tabular_table` writes exactly the keys `parse` accepts for the rule.
 
-use super::raw::{Algorithm, RawLinear, RawTabular, RawVariant};
-use super::resolve::{Check, assemble, refuse_sharing, resolve_common, resolve_sharing, spelled};
-use super::{AgentConfig, ConfigError, InitWeights, Variant};
-use crate::agent::{Importance, LinearConfig, StepSize, TabularConfig, TdRule};
+use super::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
+use crate::agent::registry::{Family, from_json_as};
+use crate::agent::settings::{
+    AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
+};
+use crate::agent::traits::Learner;
+use crate::experiment::config::kit::{
+    self, Check, Parsed, RawVariant, assemble, check_schedule, int, missing, resolve_common,
+    resolve_sharing, spelled, val,
+};
+use crate::experiment::config::types::ConfigError;
+use crate::replay::Replay;
 use crate::sharing::{ShareMethod, SharingConfig};
+use serde::Deserialize;
+use toml::{Table, Value};
 
+/// The registry line of the tabular family.
+pub const FAMILY: Family = Family {
+    name: "tabular",
+    algorithms: &[
+        "q_learning",
+        "sarsa",
+        "expected_sarsa",
+        "n_step_sarsa",
+        "tree_backup",
+        "n_step_q",
+        "monte_carlo",
+    ],
+    parse,
+    from_json: from_json_as::<TabularConfig>,
+};
+
+/// Parses a tabular variant.
 /// A variant with a tabular TD learner.
-pub(super) fn resolve_tabular(
-    raw: RawVariant<RawTabular>,
-    index: usize,
-) -> Result<Variant, ConfigError> {
+fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
+    let raw: RawVariant<RawTabular> = kit::deserialize(table)?;
     let c = Check { variant: &raw.name };
     let common = resolve_common(&c, &raw)?;
     let env = &common.env;
-    let rule = match raw.algorithm {
-        Algorithm::QLearning => TdRule::QLearning,
-        Algorithm::Sarsa => TdRule::Sarsa,
-        Algorithm::NStepSarsa => TdRule::NStepSarsa,
-        Algorithm::TreeBackup => TdRule::TreeBackup,
-        Algorithm::NStepQ => TdRule::NStepQ,
-        Algorithm::MonteCarlo => TdRule::MonteCarlo,
+    let rule = match raw.algorithm.as_deref() {
+        Some("q_learning") => TdRule::QLearning,
+        Some("sarsa") => TdRule::Sarsa,
+        Some("n_step_sarsa") => TdRule::NStepSarsa,
+        Some("tree_backup") => TdRule::TreeBackup,
+        Some("n_step_q") => TdRule::NStepQ,
+        Some("monte_carlo") => TdRule::MonteCarlo,
         _ => TdRule::ExpectedSarsa,
     };
     let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
@@ -46,8 +75,9 @@ pub(super) fn resolve_tabular(
         common,
         sharing,
         InitWeights::Independent,
-        AgentConfig::Tabular(agent),
-    ))
+        AgentConfig::new(agent),
+    )
+    .into())
 }
 
 /// The `[sharing]` section of a tabular variant: Naive or Focused ES for the off-policy
@@ -141,14 +171,6 @@ fn resolve_tabular_agent(
     })
 }
 
-fn missing(c: &Check, key: &str, what: &str) -> ConfigError {
-    ConfigError::Key {
-        variant: c.variant.to_string(),
-        key: key.into(),
-        message: format!("missing: {what}"),
-    }
-}
-
 /// `agent.first_visit` and `agent.importance`, for Monte Carlo only.
 fn monte_carlo_keys(
     c: &Check,
@@ -223,40 +245,6 @@ fn check_numbers(c: &Check, a: &RawTabular) -> Result<(), ConfigError> {
     c.ensure(q0.is_finite(), "agent.initial_q", q0, "a finite number")
 }
 
-/// γ and the ε schedule, shared by the tabular and tile-coded learners.
-fn check_schedule(
-    c: &Check,
-    gamma: f64,
-    eps_start: f64,
-    eps_final: f64,
-    eps_decay_frames: u64,
-) -> Result<(), ConfigError> {
-    c.ensure(
-        (0.0..=1.0).contains(&gamma),
-        "agent.gamma",
-        gamma,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&eps_start),
-        "agent.eps_start",
-        eps_start,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=eps_start).contains(&eps_final),
-        "agent.eps_final",
-        eps_final,
-        &format!("a number in [0, agent.eps_start ({eps_start})]"),
-    )?;
-    c.ensure(
-        eps_decay_frames >= 1,
-        "agent.eps_decay_frames",
-        eps_decay_frames,
-        "an integer ≥ 1",
-    )
-}
-
 /// `agent.n`, for the n-step rules only.
 fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> {
     let n_step = matches!(
@@ -291,99 +279,91 @@ fn steps(c: &Check, a: &RawTabular, rule: TdRule) -> Result<usize, ConfigError> 
     }
 }
 
-/// A variant with a tile-coded linear learner (vector observations, discrete actions).
-pub(super) fn resolve_linear(
-    raw: RawVariant<RawLinear>,
-    index: usize,
-) -> Result<Variant, ConfigError> {
-    let c = Check { variant: &raw.name };
-    let common = resolve_common(&c, &raw)?;
-    let rule = match raw.algorithm {
-        Algorithm::LinearQLearning => TdRule::QLearning,
-        _ => TdRule::Sarsa,
-    };
-    let agent = linear_agent(&c, &raw.agent, &common.env, rule)?;
-    refuse_sharing(&c, &raw, "\"none\" for tile-coded learners")?;
-    Ok(assemble(
-        &raw,
-        index,
-        common,
-        SharingConfig::none(),
-        InitWeights::Independent,
-        AgentConfig::Linear(agent),
-    ))
+/// The `[agent]` keys of a tabular TD learner.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTabular {
+    alpha: Option<f64>,
+    step_size: Option<crate::agent::StepSize>,
+    gamma: f64,
+    eps_start: f64,
+    eps_final: f64,
+    eps_decay_frames: u64,
+    initial_q: Option<f64>,
+    timeout_is_terminal: Option<bool>,
+    n: Option<u64>,
+    first_visit: Option<bool>,
+    importance: Option<crate::agent::Importance>,
+    buffer_size: Option<u64>,
 }
 
-/// The `[agent]` section of a tile-coded learner.
-fn linear_agent(
-    c: &Check,
-    a: &RawLinear,
-    env: &super::EnvConfig,
-    rule: TdRule,
-) -> Result<LinearConfig, ConfigError> {
-    c.ensure(
-        a.alpha > 0.0 && a.alpha <= 1.0,
-        "agent.alpha",
-        a.alpha,
-        "a number in (0, 1]",
-    )?;
-    check_schedule(c, a.gamma, a.eps_start, a.eps_final, a.eps_decay_frames)?;
-    c.ensure(
-        (1..=64).contains(&a.tilings),
-        "agent.tilings",
-        a.tilings,
-        "an integer in 1..=64",
-    )?;
-    check_tiles(c, a, env)?;
-    let initial_w = a.initial_w.unwrap_or(0.0);
-    c.ensure(
-        initial_w.is_finite(),
-        "agent.initial_w",
-        initial_w,
-        "a finite number",
-    )?;
-    Ok(LinearConfig {
-        rule,
-        alpha: a.alpha,
-        gamma: a.gamma,
-        eps_start: a.eps_start,
-        eps_final: a.eps_final,
-        eps_decay_frames: a.eps_decay_frames,
-        tilings: a.tilings as usize,
-        bins: a.bins.iter().map(|b| *b as usize).collect(),
-        bounds: a.bounds.clone(),
-        initial_w,
-    })
-}
-
-/// `agent.bins` and `agent.bounds` against the observation variables.
-fn check_tiles(c: &Check, a: &RawLinear, env: &super::EnvConfig) -> Result<(), ConfigError> {
-    let dim = env
-        .id
-        .observation_space_with(&env.options())
-        .filter(|s| s.n().is_none())
-        .map(|s| s.flat_dim());
-    c.ensure(
-        env.id == crate::env::EnvId::Custom || dim.is_some(),
-        "env.id",
-        spelled(&env.id),
-        "an environment with vector observations for a tile-coded learner",
-    )?;
-    c.ensure(
-        dim.is_none_or(|d| a.bins.len() == d) && a.bins.iter().all(|b| (1..=1000).contains(b)),
-        "agent.bins",
-        format!("{:?}", a.bins),
-        "1 to 1000 tiles per observation variable, one count per variable",
-    )?;
-    if let Some(b) = &a.bounds {
-        c.ensure(
-            b.len() == a.bins.len()
-                && b.iter()
-                    .all(|(lo, hi)| lo < hi && lo.is_finite() && hi.is_finite()),
-            "agent.bounds",
-            format!("{b:?}"),
-            "one finite [low, high] per variable, low < high",
-        )?;
+impl LearnerSettings for TabularConfig {
+    fn family(&self) -> &'static str {
+        "tabular"
     }
-    Ok(())
+    fn algorithm(&self) -> Option<String> {
+        kit::val(&self.rule)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+    }
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or_default()
+    }
+    fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
+        tabular_table(self)
+    }
+    fn memory_bytes(&self, facts: &VariantFacts<'_>) -> u64 {
+        // A Q table of f64, a visit count of u32 and a weight of f64 per (state, action),
+        // and the transitions kept for sharing.
+        let ns = facts.observation.as_ref().and_then(|s| s.n()).unwrap_or(1);
+        let na = facts.actions.as_ref().and_then(|s| s.n()).unwrap_or(1);
+        let kept = Replay::estimate_bytes(self.buffer_size, &[1], false);
+        (ns * na * 20 + kept) as u64
+    }
+    fn memory_drivers(&self) -> String {
+        "a Q table".to_string()
+    }
+    fn build(&self, c: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
+        let agent = TabularAgent::new(self.clone(), c.observation, c.actions, c.seeds.exploration)
+            .map_err(|e| BuildError::Unfit(Box::new(e)))?;
+        Ok(Box::new(agent))
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+fn tabular_table(c: &TabularConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = Table::new();
+    t.insert("step_size".into(), val(&c.step_size)?);
+    if c.step_size == StepSize::Constant {
+        t.insert("alpha".into(), Value::Float(c.alpha));
+    }
+    t.insert("gamma".into(), Value::Float(c.gamma));
+    t.insert("eps_start".into(), Value::Float(c.eps_start));
+    t.insert("eps_final".into(), Value::Float(c.eps_final));
+    t.insert("eps_decay_frames".into(), int(c.eps_decay_frames));
+    t.insert("initial_q".into(), Value::Float(c.initial_q));
+    t.insert(
+        "timeout_is_terminal".into(),
+        Value::Boolean(c.timeout_is_terminal),
+    );
+    if matches!(
+        c.rule,
+        TdRule::NStepSarsa | TdRule::TreeBackup | TdRule::NStepQ
+    ) {
+        t.insert("n".into(), int(c.n));
+    }
+    if c.buffer_size > 0 {
+        t.insert("buffer_size".into(), int(c.buffer_size));
+    }
+    if c.rule == TdRule::MonteCarlo {
+        t.insert("first_visit".into(), Value::Boolean(c.first_visit));
+        t.insert("importance".into(), val(&c.importance)?);
+        if c.importance == Importance::Weighted {
+            t.remove("step_size");
+            t.remove("alpha");
+        }
+    }
+    Ok(t)
 }

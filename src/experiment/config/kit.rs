@@ -1,19 +1,190 @@
-//! Resolution and validation of one variant, section by section.
+//! The toolkit of every learner family's config section: the checks that name key, value
+//! and what is allowed, the sections all variants share (counts, goal, env, sharing), and
+//! the assembly of a [`Variant`].
+//!
+//! Invariant: a family parser that goes through [`resolve_common`] and [`assemble`] gets the
+//! same checks, in the same order, as every other family.
 
-use super::raw::*;
-use super::{AgentConfig, ConfigError, EnvConfig, Goal, InitWeights, ThesisRow, Variant};
-use crate::agent::{DqnConfig, TargetUpdate};
+pub(crate) use super::raw::*;
+use super::types::{ConfigError, EnvConfig, Goal, InitWeights, ThesisRow, Variant};
+use crate::agent::settings::AgentConfig;
 use crate::discretize::thesis_tile_offsets;
-use crate::nn::Network;
-use crate::replay::{PerConfig, PriorityRule, WeightNorm};
+use crate::env::Space;
 use crate::sharing::{Occupancy, ReceivedPriority, SharingConfig};
 
-pub(super) struct Check<'a> {
-    pub(super) variant: &'a str,
+/// What a family parser gives back: the variant, and a key it was given but did not use
+/// (refused unless some variant of the file uses it).
+#[derive(Debug)]
+pub struct Parsed {
+    /// The resolved variant.
+    pub variant: Variant,
+    /// A key given to this variant that its settings leave unused (e.g. `agent.per`).
+    pub unused: Option<&'static str>,
+}
+
+impl From<Variant> for Parsed {
+    fn from(variant: Variant) -> Self {
+        Parsed {
+            variant,
+            unused: None,
+        }
+    }
+}
+
+/// The merged variant table read as a [`RawVariant`] with the family's `[agent]` keys `A`;
+/// an unknown key or a wrong type names its dotted path.
+pub(crate) fn deserialize<A: serde::de::DeserializeOwned>(
+    table: toml::Table,
+) -> Result<RawVariant<A>, ConfigError> {
+    let vname = table
+        .get("name")
+        .and_then(|n| n.as_str())
+        .unwrap_or_default()
+        .to_string();
+    serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(
+        |e: serde_path_to_error::Error<toml::de::Error>| ConfigError::Key {
+            variant: vname,
+            key: e.path().to_string(),
+            message: e.into_inner().message().to_string(),
+        },
+    )
+}
+
+/// A value as a TOML value (for the TOML writers).
+pub(crate) fn val<T: serde::Serialize + ?Sized>(x: &T) -> Result<toml::Value, toml::ser::Error> {
+    toml::Value::try_from(x)
+}
+
+/// An integer as a TOML value (saturating at `i64::MAX`).
+pub(crate) fn int(x: impl TryInto<i64>) -> toml::Value {
+    toml::Value::Integer(x.try_into().unwrap_or(i64::MAX))
+}
+
+/// A config struct as a table, every field written.
+pub(crate) fn struct_table<T: serde::Serialize>(x: &T) -> Result<toml::Table, toml::ser::Error> {
+    match val(x)? {
+        toml::Value::Table(t) => Ok(t),
+        _ => Ok(toml::Table::new()),
+    }
+}
+
+/// γ and the ε schedule, shared by the tabular and tile-coded learners.
+pub(crate) fn check_schedule(
+    c: &Check,
+    gamma: f64,
+    eps_start: f64,
+    eps_final: f64,
+    eps_decay_frames: u64,
+) -> Result<(), ConfigError> {
+    c.ensure(
+        (0.0..=1.0).contains(&gamma),
+        "agent.gamma",
+        gamma,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=1.0).contains(&eps_start),
+        "agent.eps_start",
+        eps_start,
+        "a number in [0, 1]",
+    )?;
+    c.ensure(
+        (0.0..=eps_start).contains(&eps_final),
+        "agent.eps_final",
+        eps_final,
+        &format!("a number in [0, agent.eps_start ({eps_start})]"),
+    )?;
+    c.ensure(
+        eps_decay_frames >= 1,
+        "agent.eps_decay_frames",
+        eps_decay_frames,
+        "an integer ≥ 1",
+    )
+}
+
+/// A required key that is missing.
+pub(crate) fn missing(c: &Check, key: &str, what: &str) -> ConfigError {
+    ConfigError::Key {
+        variant: c.variant.to_string(),
+        key: key.into(),
+        message: format!("missing: {what}"),
+    }
+}
+
+/// Observation and action widths a learner's memory estimate uses (1 each when unknown).
+pub(crate) fn widths(facts: &crate::agent::settings::VariantFacts<'_>) -> (usize, usize) {
+    let o = facts.observation.as_ref().map_or(1, |s| s.flat_dim());
+    let a = facts
+        .actions
+        .as_ref()
+        .map_or(1, |s| s.n().unwrap_or(s.flat_dim()));
+    (o, a)
+}
+
+/// Parameters of an MLP with these sizes.
+pub(crate) fn mlp_params(sizes: &[usize]) -> usize {
+    sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+}
+
+/// `agent.hidden`: 1 to 8 layers of 1 to 4096 units (`default` when absent).
+pub(crate) fn hidden(
+    c: &Check,
+    h: &Option<Vec<u64>>,
+    default: &[usize],
+) -> Result<Vec<usize>, ConfigError> {
+    let Some(h) = h else {
+        return Ok(default.to_vec());
+    };
+    c.ensure(
+        !h.is_empty() && h.len() <= 8 && h.iter().all(|x| (1..=4096).contains(x)),
+        "agent.hidden",
+        format!("{h:?}"),
+        "1 to 8 layer sizes, each in 1..=4096",
+    )?;
+    Ok(h.iter().map(|x| *x as usize).collect())
+}
+
+/// A finite number > 0.
+pub(crate) fn positive(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
+    c.ensure(x > 0.0 && x.is_finite(), key, x, "a number > 0")?;
+    Ok(x)
+}
+
+/// A number in [0, 1].
+pub(crate) fn unit(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
+    c.ensure((0.0..=1.0).contains(&x), key, x, "a number in [0, 1]")?;
+    Ok(x)
+}
+
+/// The spaces of the variant's env (`None` for `custom`).
+pub(crate) fn spaces(env: &EnvConfig) -> (Option<Space>, Option<Space>) {
+    (
+        env.id.observation_space_with(&env.options()),
+        env.action_space(),
+    )
+}
+
+/// Refuses an environment whose observations are not vectors (`who` needs them).
+pub(crate) fn vector_observations(
+    c: &Check,
+    env: &EnvConfig,
+    who: &str,
+) -> Result<(), ConfigError> {
+    let (obs, _) = spaces(env);
+    c.ensure(
+        obs.as_ref().is_none_or(|s| s.vector_dim().is_some()),
+        "env.id",
+        spelled(&env.id),
+        &format!("an environment with vector observations for {who}"),
+    )
+}
+
+pub(crate) struct Check<'a> {
+    pub(crate) variant: &'a str,
 }
 
 impl Check<'_> {
-    pub(super) fn ensure(
+    pub(crate) fn ensure(
         &self,
         ok: bool,
         key: &str,
@@ -34,7 +205,7 @@ impl Check<'_> {
 }
 
 /// A value as the config file spells it (`"nature_cnn"`, not `NatureCnn`).
-pub(super) fn spelled<T: serde::Serialize>(x: &T) -> String {
+pub(crate) fn spelled<T: serde::Serialize>(x: &T) -> String {
     match toml::Value::try_from(x) {
         Ok(toml::Value::String(s)) => format!("\"{s}\""),
         Ok(v) => v.to_string(),
@@ -43,7 +214,7 @@ pub(super) fn spelled<T: serde::Serialize>(x: &T) -> String {
 }
 
 /// The thesis's figures must be finite and ≥ 0 (they are counts and episode numbers).
-pub(super) fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> {
+pub(crate) fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> {
     let figures = [
         ("thesis.mean", t.mean),
         ("thesis.std", t.std),
@@ -59,52 +230,16 @@ pub(super) fn check_thesis(c: &Check, t: &ThesisRow) -> Result<(), ConfigError> 
     Ok(())
 }
 
-pub(super) fn resolve(raw: RawVariant, index: usize) -> Result<Variant, ConfigError> {
-    let c = Check { variant: &raw.name };
-    let common = resolve_common(&c, &raw)?;
-    let agent = resolve_agent(&c, &raw.agent)?;
-    c.ensure(
-        raw.algorithm == Algorithm::Dqn,
-        "algorithm",
-        "(not dqn)",
-        "dqn with these agent keys",
-    )?;
-    c.ensure(
-        !matches!(
-            common.env.action_space(),
-            Some(crate::env::Space::Box { .. })
-        ),
-        "env.id",
-        spelled(&common.env.id),
-        "an environment with Discrete actions for DQN (give env.action_bins to offer a \
-         continuous action box as evenly spaced values, or use algorithm = \"ddpg\")",
-    )?;
-    let (dim, image) = grid_shape(&c, common.env.id, &agent)?;
-    let sharing = match &raw.sharing {
-        None => SharingConfig::none(),
-        Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
-    };
-    let init_weights = raw.agent.init_weights.unwrap_or(InitWeights::Independent);
-    Ok(assemble(
-        &raw,
-        index,
-        common,
-        sharing,
-        init_weights,
-        AgentConfig::Dqn(agent),
-    ))
-}
-
 /// What every variant has, whatever its learner: counts, goal and environment.
-pub(super) struct Common {
+pub(crate) struct Common {
     trials: usize,
     agents: usize,
-    pub(super) env: EnvConfig,
+    pub(crate) env: EnvConfig,
     goal: Goal,
 }
 
 /// `trials`, `agents`, `thesis`, `[goal]` and `[env]`.
-pub(super) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common, ConfigError> {
+pub(crate) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common, ConfigError> {
     let (trials, agents) = resolve_counts(c, raw)?;
     if let Some(t) = &raw.thesis {
         check_thesis(c, t)?;
@@ -119,7 +254,7 @@ pub(super) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common
 
 /// Refuses a `[sharing]` section other than `method = "none"` for a learner that cannot
 /// share (`allowed` says why).
-pub(super) fn refuse_sharing<A>(
+pub(crate) fn refuse_sharing<A>(
     c: &Check,
     raw: &RawVariant<A>,
     allowed: &str,
@@ -134,7 +269,7 @@ pub(super) fn refuse_sharing<A>(
 }
 
 /// The variant from its resolved parts.
-pub(super) fn assemble<A>(
+pub(crate) fn assemble<A>(
     raw: &RawVariant<A>,
     index: usize,
     common: Common,
@@ -160,13 +295,13 @@ pub(super) fn assemble<A>(
 }
 
 /// `trials` and `agents`.
-pub(super) fn resolve_counts<A>(
+pub(crate) fn resolve_counts<A>(
     c: &Check,
     raw: &RawVariant<A>,
 ) -> Result<(usize, usize), ConfigError> {
     c.ensure(raw.trials >= 1, "trials", raw.trials, "an integer ≥ 1")?;
     c.ensure(
-        raw.trials <= super::MAX_TRIALS,
+        raw.trials <= super::types::MAX_TRIALS,
         "trials",
         raw.trials,
         "at most 1000000",
@@ -182,7 +317,7 @@ pub(super) fn resolve_counts<A>(
 }
 
 /// The `[goal]` section.
-pub(super) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
+pub(crate) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> {
     c.ensure(g.window >= 1, "goal.window", g.window, "an integer ≥ 1")?;
     c.ensure(
         g.max_episodes >= 1,
@@ -210,7 +345,7 @@ pub(super) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> 
 }
 
 /// The `[env]` section.
-pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigError> {
+pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigError> {
     let (id, gymnasium) = match &raw.id {
         RawEnvId::Known(id) => (*id, None),
         RawEnvId::Named(s) => match s.strip_prefix("gymnasium:") {
@@ -254,7 +389,7 @@ pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
     }
     let seeding = e.raw.seeding.unwrap_or_default();
     c.ensure(
-        seeding == super::Seeding::Maces || e.id.is_classic_control(),
+        seeding == super::types::Seeding::Maces || e.id.is_classic_control(),
         "env.seeding",
         "\"gymnasium\"",
         "\"maces\" for this environment (Gymnasium's reset seeding is for classic control)",
@@ -268,7 +403,7 @@ pub(super) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
     let opts = crate::env::EnvOptions {
         is_slippery: e.raw.is_slippery,
         map: e.raw.map.clone(),
-        gymnasium_seeding: seeding == super::Seeding::Gymnasium,
+        gymnasium_seeding: seeding == super::types::Seeding::Gymnasium,
         layout: e.raw.layout.unwrap_or_default(),
     };
     if let Err(err) = e.id.check_options(&opts) {
@@ -319,233 +454,7 @@ struct RawEnvResolved<'a> {
     raw: &'a RawEnv,
 }
 
-/// The `[agent]` section.
-fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
-    check_agent_numbers(c, a)?;
-    let target_update = resolve_target(c, a)?;
-    if let Some(gc) = a.grad_clip {
-        c.ensure(
-            gc > 0.0 && gc.is_finite(),
-            "agent.grad_clip",
-            gc,
-            "a number > 0 (omit the key for no clipping)",
-        )?;
-    }
-    if let Some(le) = a.learn_every {
-        c.ensure(
-            (1..=1000).contains(&le),
-            "agent.learn_every",
-            le,
-            "an integer in 1..=1000",
-        )?;
-    }
-    let per = if a.prioritized {
-        Some(resolve_per(c, a.per.as_ref())?)
-    } else {
-        // `agent.per` may sit in the shared keys of a file whose variants differ in
-        // `agent.prioritized`; it is used only by the prioritized ones.
-        None
-    };
-    Ok(DqnConfig {
-        hidden: a.hidden.iter().map(|h| *h as usize).collect(),
-        lr: a.lr,
-        gamma: a.gamma,
-        batch_size: a.batch_size as usize,
-        buffer_size: a.buffer_size as usize,
-        eps_start: a.eps_start,
-        eps_final: a.eps_final,
-        eps_decay_frames: a.eps_decay_frames,
-        target_update,
-        double: a.double,
-        grad_clip: a.grad_clip,
-        timeout_is_terminal: a.timeout_is_terminal.unwrap_or(false),
-        per,
-        network: a.network,
-        learn_every: a.learn_every.unwrap_or(1),
-    })
-}
-
-/// Layer sizes, learning rate, discount, batch and buffer sizes, ε schedule.
-fn check_agent_numbers(c: &Check, a: &RawAgent) -> Result<(), ConfigError> {
-    if a.network == Network::Mlp {
-        c.ensure(
-            !a.hidden.is_empty(),
-            "agent.hidden",
-            format!("{:?}", a.hidden),
-            "one or more layer sizes, e.g. [16, 8] (required by network = \"mlp\")",
-        )?;
-    } else {
-        c.ensure(
-            a.hidden.is_empty(),
-            "agent.hidden",
-            format!("{:?}", a.hidden),
-            "absent: the CNNs have fixed layers (it applies to network = \"mlp\" only)",
-        )?;
-    }
-    for (i, h) in a.hidden.iter().enumerate() {
-        c.ensure(
-            (1..=4096).contains(h),
-            &format!("agent.hidden[{i}]"),
-            h,
-            "an integer in 1..=4096",
-        )?;
-    }
-    c.ensure(
-        a.lr > 0.0 && a.lr.is_finite(),
-        "agent.lr",
-        a.lr,
-        "a number > 0",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.gamma),
-        "agent.gamma",
-        a.gamma,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        a.batch_size >= 1,
-        "agent.batch_size",
-        a.batch_size,
-        "an integer ≥ 1",
-    )?;
-    c.ensure(
-        a.buffer_size >= a.batch_size,
-        "agent.buffer_size",
-        a.buffer_size,
-        &format!("at least agent.batch_size ({})", a.batch_size),
-    )?;
-    c.ensure(
-        a.buffer_size <= 100_000_000,
-        "agent.buffer_size",
-        a.buffer_size,
-        "at most 100000000",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.eps_start),
-        "agent.eps_start",
-        a.eps_start,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&a.eps_final),
-        "agent.eps_final",
-        a.eps_final,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        a.eps_final <= a.eps_start,
-        "agent.eps_final",
-        a.eps_final,
-        &format!("at most agent.eps_start ({})", a.eps_start),
-    )?;
-    c.ensure(
-        a.eps_decay_frames >= 1,
-        "agent.eps_decay_frames",
-        a.eps_decay_frames,
-        "an integer ≥ 1",
-    )?;
-    Ok(())
-}
-
-/// `agent.target_update` with `tau` or `sync_every`.
-fn resolve_target(c: &Check, a: &RawAgent) -> Result<TargetUpdate, ConfigError> {
-    Ok(match a.target_update {
-        RawTarget::Soft => {
-            c.ensure(
-                a.sync_every.is_none(),
-                "agent.sync_every",
-                a.sync_every.unwrap_or(0),
-                "only with target_update = \"hard\"",
-            )?;
-            let tau = a.tau.unwrap_or(0.005);
-            c.ensure(
-                tau > 0.0 && tau <= 1.0,
-                "agent.tau",
-                tau,
-                "a number in (0, 1]",
-            )?;
-            TargetUpdate::Soft { tau }
-        }
-        RawTarget::Hard => {
-            c.ensure(
-                a.tau.is_none(),
-                "agent.tau",
-                a.tau.unwrap_or(0.0),
-                "only with target_update = \"soft\"",
-            )?;
-            let every = a.sync_every.unwrap_or(2000);
-            c.ensure(every >= 1, "agent.sync_every", every, "an integer ≥ 1")?;
-            TargetUpdate::Hard { every }
-        }
-    })
-}
-
-/// `[agent.per]` of a prioritized agent.
-fn resolve_per(c: &Check, p: Option<&RawPer>) -> Result<PerConfig, ConfigError> {
-    let p = p.cloned().unwrap_or_default();
-    let cfg = PerConfig {
-        alpha: p.alpha.unwrap_or(0.6),
-        beta_start: p.beta_start.unwrap_or(0.4),
-        beta_frames: p.beta_frames.unwrap_or(10_000),
-        eps: p.eps.unwrap_or(1e-6),
-        priority: p.priority.unwrap_or(PriorityRule::AbsTd),
-        beta_cap: p.beta_cap.unwrap_or(true),
-        weight_norm: p.weight_norm.unwrap_or(WeightNorm::GlobalMin),
-    };
-    c.ensure(
-        cfg.alpha >= 0.0 && cfg.alpha <= 1.0,
-        "agent.per.alpha",
-        cfg.alpha,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        (0.0..=1.0).contains(&cfg.beta_start),
-        "agent.per.beta_start",
-        cfg.beta_start,
-        "a number in [0, 1]",
-    )?;
-    c.ensure(
-        cfg.beta_frames >= 1,
-        "agent.per.beta_frames",
-        cfg.beta_frames,
-        "an integer ≥ 1",
-    )?;
-    c.ensure(
-        cfg.eps > 0.0 && cfg.eps.is_finite(),
-        "agent.per.eps",
-        cfg.eps,
-        "a number > 0",
-    )?;
-    Ok(cfg)
-}
-
-/// The variables the occupancy grid aggregates (`None` for a custom env, checked by the
-/// runner) and whether observations are image stacks; CNNs need image stacks.
-fn grid_shape(
-    c: &Check,
-    id: crate::env::EnvId,
-    agent: &DqnConfig,
-) -> Result<(Option<usize>, bool), ConfigError> {
-    // A custom environment's shapes are known only when the program builds it: the runner
-    // checks them then.
-    let shape = id.observation_space().map(|s| s.shape());
-    let image = shape.as_ref().is_some_and(|s| s.len() == 3);
-    // The grid of an image stack pools 4×28×28 blocks of the (4, 84, 84) stack: 9 features.
-    let dim = match &shape {
-        _ if image => Some(9),
-        Some(s) => Some(s.iter().product()),
-        None => None,
-    };
-    c.ensure(
-        image || shape.is_none() || agent.network == Network::Mlp,
-        "agent.network",
-        spelled(&agent.network),
-        "\"mlp\" for vector observations (CNNs need an image environment such as FindTheGoal)",
-    )?;
-    Ok((dim, image))
-}
-
-pub(super) fn resolve_sharing(
+pub(crate) fn resolve_sharing(
     c: &Check,
     sh: &RawSharing,
     dim: Option<usize>,

@@ -1,19 +1,38 @@
-//! Resolution and validation of a variant with a policy learner (CEM, REINFORCE,
-//! actor-critic, A2C) or DDPG.
+//! The policy-gradient family's config section (CEM, REINFORCE, actor-critic, A2C): the
+//! `[agent]` keys each algorithm uses (raw → resolved, with checks), the TOML writer, the
+//! memory estimate, the builder (A2C's extra environments) and the registry line.
 //!
 //! Invariant: a key that the chosen algorithm does not use is refused (never silently
-//! ignored), and `write` emits exactly the keys this module accepts for it.
+//! ignored), and `policy_table` emits exactly the keys `parse` accepts for it.
 
-use super::raw::{Algorithm, RawDdpg, RawPolicy, RawVariant};
-use super::resolve::{Check, assemble, refuse_sharing, resolve_common, resolve_sharing, spelled};
-use super::{AgentConfig, ConfigError, EnvConfig, InitWeights, Variant};
-use crate::agent::{DdpgConfig, PgAlgorithm, PgConfig};
+use super::{PgAgent, PgAlgorithm, PgConfig};
+use crate::agent::registry::{Family, from_json_as};
+use crate::agent::settings::{
+    AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
+};
+use crate::agent::traits::Learner;
 use crate::env::Space;
-use crate::sharing::{ShareMethod, SharingConfig};
+use crate::experiment::config::kit::{
+    self, Check, Parsed, RawVariant, assemble, hidden, positive, refuse_sharing, resolve_common,
+    spaces, spelled, unit, vector_observations,
+};
+use crate::experiment::config::types::ConfigError;
+use crate::rng::{Purpose, derive_seed};
+use crate::sharing::SharingConfig;
+use serde::Deserialize;
+use toml::Table;
+
+/// The registry line of the policy-gradient family.
+pub const FAMILY: Family = Family {
+    name: "pg",
+    algorithms: &["cem", "reinforce", "actor_critic", "a2c"],
+    parse,
+    from_json: from_json_as::<PgConfig>,
+};
 
 /// The `[agent]` keys each policy learner uses (besides `hidden`, `lr`, `gamma`,
 /// `timeout_is_terminal`, and `log_std_init` for continuous actions).
-pub(super) fn pg_keys(a: PgAlgorithm) -> &'static [&'static str] {
+fn pg_keys(a: PgAlgorithm) -> &'static [&'static str] {
     match a {
         PgAlgorithm::Cem => &["batch_episodes", "elite_percentile"],
         PgAlgorithm::Reinforce => &[
@@ -62,65 +81,21 @@ fn given(a: &RawPolicy) -> Vec<&'static str> {
     flags.iter().filter(|f| f.1).map(|f| f.0).collect()
 }
 
-fn pg_algorithm(a: Algorithm) -> PgAlgorithm {
+fn pg_algorithm(a: Option<&str>) -> PgAlgorithm {
     match a {
-        Algorithm::Cem => PgAlgorithm::Cem,
-        Algorithm::Reinforce => PgAlgorithm::Reinforce,
-        Algorithm::ActorCritic => PgAlgorithm::ActorCritic,
+        Some("cem") => PgAlgorithm::Cem,
+        Some("reinforce") => PgAlgorithm::Reinforce,
+        Some("actor_critic") => PgAlgorithm::ActorCritic,
         _ => PgAlgorithm::A2c,
     }
 }
 
-/// `agent.hidden`: 1 to 8 layers of 1 to 4096 units.
-fn hidden(c: &Check, h: &Option<Vec<u64>>, default: &[usize]) -> Result<Vec<usize>, ConfigError> {
-    let Some(h) = h else {
-        return Ok(default.to_vec());
-    };
-    c.ensure(
-        !h.is_empty() && h.len() <= 8 && h.iter().all(|x| (1..=4096).contains(x)),
-        "agent.hidden",
-        format!("{h:?}"),
-        "1 to 8 layer sizes, each in 1..=4096",
-    )?;
-    Ok(h.iter().map(|x| *x as usize).collect())
-}
-
-fn positive(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
-    c.ensure(x > 0.0 && x.is_finite(), key, x, "a number > 0")?;
-    Ok(x)
-}
-
-fn unit(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
-    c.ensure((0.0..=1.0).contains(&x), key, x, "a number in [0, 1]")?;
-    Ok(x)
-}
-
-/// The spaces of the variant's env (`None` for `custom`).
-fn spaces(env: &EnvConfig) -> (Option<Space>, Option<Space>) {
-    (
-        env.id.observation_space_with(&env.options()),
-        env.action_space(),
-    )
-}
-
-fn vector_observations(c: &Check, env: &EnvConfig, who: &str) -> Result<(), ConfigError> {
-    let (obs, _) = spaces(env);
-    c.ensure(
-        obs.as_ref().is_none_or(|s| s.vector_dim().is_some()),
-        "env.id",
-        spelled(&env.id),
-        &format!("an environment with vector observations for {who}"),
-    )
-}
-
-/// A variant with a policy learner.
-pub(super) fn resolve_policy(
-    raw: RawVariant<RawPolicy>,
-    index: usize,
-) -> Result<Variant, ConfigError> {
+/// Parses a variant with a policy learner.
+fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
+    let raw: RawVariant<RawPolicy> = kit::deserialize(table)?;
     let c = Check { variant: &raw.name };
     let common = resolve_common(&c, &raw)?;
-    let algorithm = pg_algorithm(raw.algorithm);
+    let algorithm = pg_algorithm(raw.algorithm.as_deref());
     let a = &raw.agent;
     let allowed = pg_keys(algorithm);
     for k in given(a) {
@@ -157,8 +132,9 @@ pub(super) fn resolve_policy(
         common,
         SharingConfig::none(),
         InitWeights::Independent,
-        AgentConfig::Policy(cfg),
-    ))
+        AgentConfig::new(cfg),
+    )
+    .into())
 }
 
 /// The `[agent]` section of a policy learner.
@@ -256,96 +232,108 @@ fn pg_config(c: &Check, a: &RawPolicy, algorithm: PgAlgorithm) -> Result<PgConfi
     Ok(cfg)
 }
 
-/// A variant with a DDPG learner (Naive and Focused ES may share its replay).
-pub(super) fn resolve_ddpg(raw: RawVariant<RawDdpg>, index: usize) -> Result<Variant, ConfigError> {
-    let c = Check { variant: &raw.name };
-    let common = resolve_common(&c, &raw)?;
-    vector_observations(&c, &common.env, "DDPG")?;
-    let (obs, act) = spaces(&common.env);
-    c.ensure(
-        act.as_ref().is_none_or(|s| matches!(s, Space::Box { .. })),
-        "env.id",
-        spelled(&common.env.id),
-        "an environment with continuous (Box) actions for DDPG, e.g. Pendulum-v1",
-    )?;
-    let cfg = ddpg_config(&c, &raw.agent)?;
-    let sharing = match raw
-        .sharing
-        .as_ref()
-        .filter(|s| s.method != ShareMethod::None)
-    {
-        None => SharingConfig::none(),
-        Some(sh) => {
-            c.ensure(
-                matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
-                "sharing.method",
-                spelled(&sh.method),
-                "\"naive\" or \"focused\" for DDPG (the prioritized methods need prioritized replay)",
-            )?;
-            // The grid aggregates the state and the action: one variable each.
-            let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
-            resolve_sharing(&c, sh, dim, false, false)?
-        }
-    };
-    Ok(assemble(
-        &raw,
-        index,
-        common,
-        sharing,
-        InitWeights::Independent,
-        AgentConfig::Ddpg(cfg),
-    ))
+/// The `[agent]` keys of a policy learner (CEM, REINFORCE, actor-critic, A2C); which
+/// apply depends on the algorithm (`pg_keys`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPolicy {
+    hidden: Option<Vec<u64>>,
+    lr: f64,
+    gamma: Option<f64>,
+    batch_episodes: Option<u64>,
+    elite_percentile: Option<f64>,
+    baseline: Option<bool>,
+    reward_to_go: Option<bool>,
+    normalize: Option<bool>,
+    n_envs: Option<u64>,
+    n_steps: Option<u64>,
+    ent_coef: Option<f64>,
+    vf_coef: Option<f64>,
+    max_grad_norm: Option<f64>,
+    shared_trunk: Option<bool>,
+    log_std_init: Option<f64>,
+    timeout_is_terminal: Option<bool>,
 }
 
-/// The `[agent]` section of DDPG.
-fn ddpg_config(c: &Check, a: &RawDdpg) -> Result<DdpgConfig, ConfigError> {
-    let mut cfg = DdpgConfig::sb3();
-    cfg.hidden = hidden(c, &a.hidden, &cfg.hidden)?;
-    cfg.actor_lr = positive(c, "agent.actor_lr", a.actor_lr.unwrap_or(cfg.actor_lr))?;
-    cfg.critic_lr = positive(c, "agent.critic_lr", a.critic_lr.unwrap_or(cfg.critic_lr))?;
-    cfg.gamma = unit(c, "agent.gamma", a.gamma.unwrap_or(cfg.gamma))?;
-    let tau = a.tau.unwrap_or(cfg.tau);
-    c.ensure(
-        tau > 0.0 && tau <= 1.0,
-        "agent.tau",
-        tau,
-        "a number in (0, 1]",
-    )?;
-    cfg.tau = tau;
-    let batch = a.batch_size.unwrap_or(cfg.batch_size as u64);
-    c.ensure(
-        (1..=65_536).contains(&batch),
-        "agent.batch_size",
-        batch,
-        "an integer in 1..=65536",
-    )?;
-    let buffer = a.buffer_size.unwrap_or(cfg.buffer_size as u64);
-    c.ensure(
-        buffer >= batch && buffer <= 100_000_000,
-        "agent.buffer_size",
-        buffer,
-        &format!("an integer from agent.batch_size ({batch}) to 100000000"),
-    )?;
-    (cfg.batch_size, cfg.buffer_size) = (batch as usize, buffer as usize);
-    cfg.warmup_steps = a.warmup_steps.unwrap_or(cfg.warmup_steps);
-    cfg.noise = a.noise.unwrap_or(cfg.noise);
-    let sd = a.noise_std.unwrap_or(cfg.noise_std);
-    c.ensure(
-        sd >= 0.0 && sd.is_finite(),
-        "agent.noise_std",
-        sd,
-        "a number ≥ 0",
-    )?;
-    cfg.noise_std = sd;
-    if let Some(t) = a.ou_theta {
-        c.ensure(
-            cfg.noise == crate::agent::Noise::OrnsteinUhlenbeck,
-            "agent.ou_theta",
-            t,
-            "only with agent.noise = \"ornstein_uhlenbeck\"",
-        )?;
-        cfg.ou_theta = positive(c, "agent.ou_theta", t)?;
+impl LearnerSettings for PgConfig {
+    fn family(&self) -> &'static str {
+        "pg"
     }
-    cfg.timeout_is_terminal = a.timeout_is_terminal.unwrap_or(false);
-    Ok(cfg)
+    fn algorithm(&self) -> Option<String> {
+        kit::val(&self.algorithm)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+    }
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or_default()
+    }
+    fn agent_table(&self, facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
+        policy_table(self, facts)
+    }
+    /// Its networks with Adam (×4) and one rollout or batch of episodes (bounded by
+    /// `goal.max_episodes` × the time limit for CEM and REINFORCE).
+    fn memory_bytes(&self, facts: &VariantFacts<'_>) -> u64 {
+        let (o, a) = kit::widths(facts);
+        let sizes = |out: usize| [&[o][..], &self.hidden, &[out]].concat();
+        let params = kit::mlp_params(&sizes(a + 1)) + kit::mlp_params(&sizes(1)) + a;
+        let widest = self.hidden.iter().copied().max().unwrap_or(1);
+        let steps = match self.algorithm {
+            PgAlgorithm::Cem | PgAlgorithm::Reinforce => {
+                self.batch_episodes * facts.max_episode_steps.unwrap_or(10_000)
+            }
+            _ => self.n_envs * self.n_steps,
+        };
+        (params * 4 * 4 + steps * (o + a + 4) * 4 * (2 + widest / 8)) as u64
+    }
+    fn memory_drivers(&self) -> String {
+        format!(
+            "agent.hidden = {:?}, agent.n_envs = {}",
+            self.hidden, self.n_envs
+        )
+    }
+    fn build(&self, c: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
+        // A2C's extra environments: seeds derived from the agent's environment seed.
+        let extra = if self.algorithm == PgAlgorithm::A2c {
+            self.n_envs - 1
+        } else {
+            0
+        };
+        let aux = (1..=extra as u64)
+            .map(|k| {
+                let seed = derive_seed(c.seeds.environment, 0, 0, k, Purpose::Environment);
+                (c.make_env)(seed).map(|e| (e, seed))
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(BuildError::Env)?;
+        let agent = PgAgent::new(
+            self.clone(),
+            c.observation,
+            c.actions,
+            c.seeds.network_init,
+            c.seeds.exploration,
+            aux,
+        )
+        .map_err(|e| BuildError::Unfit(Box::new(e)))?;
+        Ok(Box::new(agent))
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+fn policy_table(p: &PgConfig, facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
+    let mut t = kit::struct_table(p)?;
+    t.remove("algorithm");
+    let keep = pg_keys(p.algorithm);
+    let continuous = matches!(facts.actions, None | Some(Space::Box { .. }));
+    t.retain(|k, _| {
+        keep.contains(&k)
+            || ["hidden", "lr", "gamma", "timeout_is_terminal"].contains(&k)
+            || (k == "log_std_init" && continuous)
+    });
+    if p.algorithm == PgAlgorithm::Reinforce && !p.baseline {
+        t.remove("vf_coef");
+        t.remove("shared_trunk");
+    }
+    Ok(t)
 }

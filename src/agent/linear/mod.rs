@@ -5,6 +5,8 @@
 //! of the one-step Sarsa or Q-learning target, so with one tiling and one bin per state it
 //! is the tabular learner.
 
+pub(crate) mod config;
+
 use super::AgentError;
 use super::tabular::TdRule;
 use super::traits::{Counters, Learner, Scalars};
@@ -118,7 +120,7 @@ impl LinearAgent {
         (0..self.n_actions).map(|a| self.q(obs, a)).collect()
     }
     fn epsilon_at(&self, t: u64) -> f64 {
-        super::linear_epsilon(
+        crate::agent::linear_epsilon(
             self.cfg.eps_start,
             self.cfg.eps_final,
             self.cfg.eps_decay_frames,

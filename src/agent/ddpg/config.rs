@@ -1,0 +1,190 @@
+//! DDPG's config section: the `[agent]` keys (defaults: Stable-Baselines3's; raw →
+//! resolved, with checks), the sharing it allows, the TOML writer, the memory estimate,
+//! the builder and the registry line.
+//!
+//! Invariant: `ddpg_table` writes exactly the keys `parse` accepts.
+
+use super::{DdpgAgent, DdpgConfig, Noise};
+use crate::agent::registry::{Family, from_json_as};
+use crate::agent::settings::{
+    AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
+};
+use crate::agent::traits::Learner;
+use crate::env::Space;
+use crate::experiment::config::kit::{
+    self, Check, Parsed, RawVariant, assemble, hidden, positive, resolve_common, resolve_sharing,
+    spaces, spelled, unit, vector_observations,
+};
+use crate::experiment::config::types::ConfigError;
+use crate::replay::Replay;
+use crate::sharing::{ShareMethod, SharingConfig};
+use serde::Deserialize;
+use toml::Table;
+
+/// The registry line of the DDPG family.
+pub const FAMILY: Family = Family {
+    name: "ddpg",
+    algorithms: &["ddpg"],
+    parse,
+    from_json: from_json_as::<DdpgConfig>,
+};
+
+/// Parses a variant with a DDPG learner (Naive and Focused ES may share its replay).
+fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
+    let raw: RawVariant<RawDdpg> = kit::deserialize(table)?;
+    let c = Check { variant: &raw.name };
+    let common = resolve_common(&c, &raw)?;
+    vector_observations(&c, &common.env, "DDPG")?;
+    let (obs, act) = spaces(&common.env);
+    c.ensure(
+        act.as_ref().is_none_or(|s| matches!(s, Space::Box { .. })),
+        "env.id",
+        spelled(&common.env.id),
+        "an environment with continuous (Box) actions for DDPG, e.g. Pendulum-v1",
+    )?;
+    let cfg = ddpg_config(&c, &raw.agent)?;
+    let sharing = match raw
+        .sharing
+        .as_ref()
+        .filter(|s| s.method != ShareMethod::None)
+    {
+        None => SharingConfig::none(),
+        Some(sh) => {
+            c.ensure(
+                matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
+                "sharing.method",
+                spelled(&sh.method),
+                "\"naive\" or \"focused\" for DDPG (the prioritized methods need prioritized replay)",
+            )?;
+            // The grid aggregates the state and the action: one variable each.
+            let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
+            resolve_sharing(&c, sh, dim, false, false)?
+        }
+    };
+    Ok(assemble(
+        &raw,
+        index,
+        common,
+        sharing,
+        InitWeights::Independent,
+        AgentConfig::new(cfg),
+    )
+    .into())
+}
+
+/// The `[agent]` section of DDPG.
+fn ddpg_config(c: &Check, a: &RawDdpg) -> Result<DdpgConfig, ConfigError> {
+    let mut cfg = DdpgConfig::sb3();
+    cfg.hidden = hidden(c, &a.hidden, &cfg.hidden)?;
+    cfg.actor_lr = positive(c, "agent.actor_lr", a.actor_lr.unwrap_or(cfg.actor_lr))?;
+    cfg.critic_lr = positive(c, "agent.critic_lr", a.critic_lr.unwrap_or(cfg.critic_lr))?;
+    cfg.gamma = unit(c, "agent.gamma", a.gamma.unwrap_or(cfg.gamma))?;
+    let tau = a.tau.unwrap_or(cfg.tau);
+    c.ensure(
+        tau > 0.0 && tau <= 1.0,
+        "agent.tau",
+        tau,
+        "a number in (0, 1]",
+    )?;
+    cfg.tau = tau;
+    let batch = a.batch_size.unwrap_or(cfg.batch_size as u64);
+    c.ensure(
+        (1..=65_536).contains(&batch),
+        "agent.batch_size",
+        batch,
+        "an integer in 1..=65536",
+    )?;
+    let buffer = a.buffer_size.unwrap_or(cfg.buffer_size as u64);
+    c.ensure(
+        buffer >= batch && buffer <= 100_000_000,
+        "agent.buffer_size",
+        buffer,
+        &format!("an integer from agent.batch_size ({batch}) to 100000000"),
+    )?;
+    (cfg.batch_size, cfg.buffer_size) = (batch as usize, buffer as usize);
+    cfg.warmup_steps = a.warmup_steps.unwrap_or(cfg.warmup_steps);
+    cfg.noise = a.noise.unwrap_or(cfg.noise);
+    let sd = a.noise_std.unwrap_or(cfg.noise_std);
+    c.ensure(
+        sd >= 0.0 && sd.is_finite(),
+        "agent.noise_std",
+        sd,
+        "a number ≥ 0",
+    )?;
+    cfg.noise_std = sd;
+    if let Some(t) = a.ou_theta {
+        c.ensure(
+            cfg.noise == crate::agent::Noise::OrnsteinUhlenbeck,
+            "agent.ou_theta",
+            t,
+            "only with agent.noise = \"ornstein_uhlenbeck\"",
+        )?;
+        cfg.ou_theta = positive(c, "agent.ou_theta", t)?;
+    }
+    cfg.timeout_is_terminal = a.timeout_is_terminal.unwrap_or(false);
+    Ok(cfg)
+}
+
+/// The `[agent]` keys of DDPG (defaults: Stable-Baselines3's).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDdpg {
+    hidden: Option<Vec<u64>>,
+    actor_lr: Option<f64>,
+    critic_lr: Option<f64>,
+    gamma: Option<f64>,
+    tau: Option<f64>,
+    batch_size: Option<u64>,
+    buffer_size: Option<u64>,
+    warmup_steps: Option<u64>,
+    noise: Option<super::Noise>,
+    noise_std: Option<f64>,
+    ou_theta: Option<f64>,
+    timeout_is_terminal: Option<bool>,
+}
+
+impl LearnerSettings for DdpgConfig {
+    fn family(&self) -> &'static str {
+        "ddpg"
+    }
+    fn algorithm(&self) -> Option<String> {
+        Some("ddpg".to_string())
+    }
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or_default()
+    }
+    fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
+        ddpg_table(self)
+    }
+    /// Replay of `[s | a]` rows at capacity, four networks and two Adams, the batch.
+    fn memory_bytes(&self, facts: &VariantFacts<'_>) -> u64 {
+        let (o, a) = kit::widths(facts);
+        let replay = Replay::estimate_bytes(self.buffer_size, &[o + a], false);
+        let actor = kit::mlp_params(&[&[o][..], &self.hidden, &[a]].concat());
+        let critic = kit::mlp_params(&[&[o + a][..], &self.hidden, &[1]].concat());
+        let acts: usize = self.hidden.iter().sum::<usize>() * self.batch_size * 4 * 4;
+        (replay + (actor + critic) * 5 * 4 + acts) as u64
+    }
+    fn memory_drivers(&self) -> String {
+        format!(
+            "agent.buffer_size = {}, agent.batch_size = {}, agent.hidden = {:?}",
+            self.buffer_size, self.batch_size, self.hidden
+        )
+    }
+    fn build(&self, c: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
+        let agent = DdpgAgent::new(self.clone(), c.observation, c.actions, c.seeds)
+            .map_err(|e| BuildError::Unfit(Box::new(e)))?;
+        Ok(Box::new(agent))
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+fn ddpg_table(d: &DdpgConfig) -> Result<Table, toml::ser::Error> {
+    let mut t = kit::struct_table(d)?;
+    if d.noise != Noise::OrnsteinUhlenbeck {
+        t.remove("ou_theta");
+    }
+    Ok(t)
+}

@@ -1,0 +1,519 @@
+//! Double DQN (optionally with prioritized replay): the learner, its config section and its
+//! memory estimate. The learner owns its networks, replay buffer and generators; the trial
+//! owns the environment.
+//!
+//! Invariant, per env step: act (ε-greedy) → env step → store → learn if |D| > B → target
+//! update (soft every step, or hard every `sync_every` steps) → ε and β advance (spec §6).
+
+pub(crate) mod config;
+mod learner;
+
+pub use learner::{BatchView, QLearner};
+
+use super::off_policy::TrackedReplay;
+use super::traits::{Counters, Learner, Scalars};
+use super::{AgentError, AgentSeeds, linear_epsilon};
+use crate::env::{Action, Space, Step};
+use crate::nn::{AnyNet, Cnn, Mlp, Network};
+use crate::replay::{Batch, PerConfig, Replay, Transition};
+use crate::rng::Rng;
+use crate::sharing::{SharedBatch, Sharer};
+use serde::{Deserialize, Serialize};
+
+/// How the target network follows the online network.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetUpdate {
+    /// θ⁻ ← τθ + (1−τ)θ⁻ after every env step.
+    Soft {
+        /// τ.
+        tau: f64,
+    },
+    /// θ⁻ ← θ every `every` env steps.
+    Hard {
+        /// Period in env steps.
+        every: u64,
+    },
+}
+
+/// Everything that defines a DQN learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DqnConfig {
+    /// Hidden layer sizes of the Q-network.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Mini-batch size B; learning starts when |D| > B.
+    pub batch_size: usize,
+    /// Replay capacity.
+    pub buffer_size: usize,
+    /// ε at step 0.
+    pub eps_start: f64,
+    /// Final ε.
+    pub eps_final: f64,
+    /// Steps over which ε falls linearly to its final value.
+    pub eps_decay_frames: u64,
+    /// Target-network update rule.
+    pub target_update: TargetUpdate,
+    /// Double DQN targets (else plain DQN).
+    pub double: bool,
+    /// Gradient-norm clip.
+    pub grad_clip: Option<f64>,
+    /// Store time-limit truncations as terminal (fasterRL) instead of bootstrapping.
+    pub timeout_is_terminal: bool,
+    /// Prioritized replay settings, or `None` for uniform replay.
+    pub per: Option<PerConfig>,
+    /// Q-network kind (`hidden` applies to the MLP).
+    #[serde(default)]
+    pub network: Network,
+    /// One gradient step every this many env steps (1 = every step, as the original).
+    #[serde(default = "one")]
+    pub learn_every: u64,
+}
+
+fn one() -> u64 {
+    1
+}
+
+impl DqnConfig {
+    /// The thesis's CartPole learner (spec §8): 4-16-8-2, lr 1e-3, γ 0.99, B 32, 20 000
+    /// transitions, ε 1 → 0 over 4000 frames, soft τ 0.005, Double DQN; standard PER if `per`.
+    pub fn thesis_cartpole(per: bool) -> Self {
+        DqnConfig {
+            hidden: vec![16, 8],
+            lr: 1e-3,
+            gamma: 0.99,
+            batch_size: 32,
+            buffer_size: 20_000,
+            eps_start: 1.0,
+            eps_final: 0.0,
+            eps_decay_frames: 4000,
+            target_update: TargetUpdate::Soft { tau: 0.005 },
+            double: true,
+            grad_clip: None,
+            timeout_is_terminal: false,
+            per: per.then(PerConfig::standard),
+            network: Network::Mlp,
+            learn_every: 1,
+        }
+    }
+
+    /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
+    pub fn epsilon_at(&self, t: u64) -> f64 {
+        linear_epsilon(self.eps_start, self.eps_final, self.eps_decay_frames, t)
+    }
+}
+
+/// A Double DQN learner: Q-networks, replay buffer and its generators.
+///
+/// ```
+/// use maces::agent::{AgentSeeds, DqnAgent, DqnConfig, play_episode};
+/// use maces::env::{Env, EnvId};
+/// let mut env = EnvId::CartPoleV0.make(None, 1).unwrap();
+/// let seeds = AgentSeeds { network_init: 1, environment: 1, exploration: 2, replay_sampling: 3 };
+/// let mut agent = DqnAgent::new(
+///     DqnConfig::thesis_cartpole(false),
+///     &env.observation_space(),
+///     &env.action_space(),
+///     seeds,
+/// ).unwrap();
+/// let ep = play_episode(&mut env, &mut agent, Some(seeds.environment), None);
+/// assert!(ep.steps >= 1 && ep.reward == ep.steps as f64);
+/// ```
+pub struct DqnAgent {
+    cfg: DqnConfig,
+    learner: QLearner<f32, AnyNet>,
+    replay: TrackedReplay,
+    batch: Batch,
+    explore: Rng,
+    sampling: Rng,
+    n_actions: usize,
+    action: usize,
+    frame: u64,
+    updates: u64,
+    last_loss: f32,
+    id: u8,
+    own_seq: u32,
+}
+
+impl DqnAgent {
+    /// A learner for these spaces with seeded streams; both networks start equal.
+    pub fn new(
+        cfg: DqnConfig,
+        observation: &Space,
+        actions: &Space,
+        seeds: AgentSeeds,
+    ) -> Result<Self, AgentError> {
+        let na = match actions.n() {
+            Some(n @ 1..=256) => n,
+            _ => return Err(AgentError::ActionSpace(actions.clone())),
+        };
+        let shape = observation.shape();
+        let dim = observation.flat_dim();
+        let built: Result<AnyNet, String> = match (cfg.network, shape.as_slice()) {
+            (Network::Mlp, _) => {
+                let mut sizes = vec![dim];
+                sizes.extend(&cfg.hidden);
+                sizes.push(na);
+                Mlp::new(&sizes).map(AnyNet::Mlp).map_err(|e| e.to_string())
+            }
+            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), na)
+                .map(AnyNet::Cnn)
+                .map_err(|e| e.to_string()),
+            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), na)
+                .map(AnyNet::Cnn)
+                .map_err(|e| e.to_string()),
+            (_, _) => Err("a CNN needs (c, h, w) observations".into()),
+        };
+        let net = built.map_err(|message| AgentError::Network {
+            network: cfg.network,
+            shape: shape.clone(),
+            message,
+        })?;
+        let online: Vec<f32> = net.init(&mut Rng::new(seeds.network_init));
+        let target = online.clone();
+        let learner = QLearner::new(
+            net,
+            online,
+            target,
+            cfg.lr,
+            cfg.gamma,
+            cfg.double,
+            cfg.grad_clip,
+        );
+        let replay = match *shape.as_slice() {
+            [k, h, w] => Replay::with_frames(cfg.buffer_size, h * w, k, cfg.per.clone()),
+            _ => Replay::new(cfg.buffer_size, dim, cfg.per.clone()),
+        };
+        Ok(DqnAgent {
+            learner,
+            replay: TrackedReplay::new(replay),
+            batch: Batch::default(),
+            explore: Rng::new(seeds.exploration),
+            sampling: Rng::new(seeds.replay_sampling),
+            n_actions: na,
+            action: 0,
+            frame: 0,
+            updates: 0,
+            last_loss: 0.0,
+            id: 0,
+            own_seq: 0,
+            cfg,
+        })
+    }
+
+    /// This agent's index.
+    pub fn id(&self) -> u8 {
+        self.id
+    }
+
+    /// Stores one transition in the buffer (at `priority`, or the maximum when `None`),
+    /// keeping the grid and provenance index in step.
+    pub fn store(&mut self, t: &Transition, priority: Option<f32>) {
+        self.replay.store(t, priority);
+    }
+
+    /// True when the buffer holds experience (origin, seq) (needs the provenance index).
+    pub fn holds(&self, origin: u8, seq: u32) -> bool {
+        self.replay.holds(origin, seq)
+    }
+
+    /// Adds a received batch to the buffer, in order. With `teacher_priority` the teacher's
+    /// priorities are kept (else received data enters at the maximum priority); with
+    /// `skip_known` experiences this agent produced or already holds are dropped.
+    /// Returns how many were stored.
+    pub fn receive(&mut self, b: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
+        self.replay
+            .receive(b, self.id, teacher_priority, skip_known)
+    }
+
+    /// Env steps taken so far.
+    pub fn frames(&self) -> u64 {
+        self.frame
+    }
+    /// Gradient updates made so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    /// Current ε.
+    pub fn epsilon(&self) -> f64 {
+        self.cfg.epsilon_at(self.frame)
+    }
+    /// Loss of the most recent update.
+    pub fn last_loss(&self) -> f32 {
+        self.last_loss
+    }
+    /// The replay buffer.
+    pub fn replay(&self) -> &Replay {
+        &self.replay.replay
+    }
+    /// The replay buffer, mutably (for received experiences).
+    pub fn replay_mut(&mut self) -> &mut Replay {
+        &mut self.replay.replay
+    }
+    /// The learner (networks and optimiser).
+    pub fn learner(&self) -> &QLearner<f32, AnyNet> {
+        &self.learner
+    }
+
+    /// Stores the step that followed the last action, learns when due, and moves the
+    /// target network and the schedules on.
+    #[inline]
+    fn observe_step(&mut self, obs: &[f32], step: &Step<'_>) {
+        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
+        let t = Transition {
+            s: obs,
+            a: self.action as u8,
+            r: step.reward as f32,
+            terminal,
+            s2: step.obs,
+            origin: self.id,
+            seq: self.own_seq,
+        };
+        self.store(&t, None);
+        self.own_seq = self.own_seq.wrapping_add(1);
+        if self.replay.replay.len() > self.cfg.batch_size
+            && self.frame.is_multiple_of(self.cfg.learn_every)
+        {
+            self.learn();
+        }
+        match self.cfg.target_update {
+            TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),
+            TargetUpdate::Hard { every } => {
+                if every > 0 && self.frame.is_multiple_of(every) {
+                    self.learner.sync_target();
+                }
+            }
+        }
+        self.frame += 1;
+    }
+
+    fn learn(&mut self) {
+        let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
+        let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
+        self.replay.replay.sample(
+            &mut self.sampling,
+            self.cfg.batch_size,
+            beta,
+            &mut self.batch,
+            feature_major,
+        );
+        let b = &self.batch;
+        let view = BatchView {
+            n: b.n,
+            stride: b.stride,
+            s: &b.s,
+            a: &b.a,
+            r: &b.r,
+            terminal: &b.terminal,
+            s2: &b.s2,
+            w: if b.w.is_empty() { None } else { Some(&b.w) },
+        };
+        self.last_loss = self.learner.update(&view);
+        if let Some(pr) = self.replay.replay.prio.as_mut() {
+            pr.update(&self.batch.idx, &self.learner.td, &self.batch.w);
+        }
+        self.updates += 1;
+    }
+}
+
+impl Learner for DqnAgent {
+    #[inline]
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        let eps = self.cfg.epsilon_at(self.frame);
+        self.action = if self.explore.uniform() < eps {
+            self.explore.below(self.n_actions as u64) as usize
+        } else {
+            self.learner.greedy(obs)
+        };
+        Action::Discrete(self.action)
+    }
+    #[inline]
+    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
+        self.observe_step(obs, step);
+    }
+    fn counters(&self) -> Counters {
+        Counters {
+            steps: self.frame,
+            updates: self.updates,
+        }
+    }
+    fn scalars(&self) -> Scalars {
+        Scalars {
+            epsilon: Some(self.epsilon()),
+            loss: Some(self.last_loss),
+        }
+    }
+    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
+        Some(self)
+    }
+    fn set_id(&mut self, id: u8) {
+        self.id = id;
+    }
+}
+
+impl super::off_policy::HasTrackedReplay for DqnAgent {
+    fn tracked(&self) -> &TrackedReplay {
+        &self.replay
+    }
+    fn tracked_mut(&mut self) -> &mut TrackedReplay {
+        &mut self.replay
+    }
+    fn own_id(&self) -> u8 {
+        self.id
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::{Episode, play_episode};
+    use crate::env::EnvId;
+
+    fn cfg() -> DqnConfig {
+        DqnConfig::thesis_cartpole(false)
+    }
+
+    /// A DQN agent with its environment, driven step by step as the trial loop does.
+    struct Driven {
+        env: Box<dyn crate::env::Env>,
+        a: DqnAgent,
+        obs: Vec<f32>,
+        seed: Option<u64>,
+    }
+
+    impl Driven {
+        fn new(c: DqnConfig, env: Option<Box<dyn crate::env::Env>>) -> Self {
+            let env = env.expect("built-in env");
+            let a = DqnAgent::new(c, &env.observation_space(), &env.action_space(), seeds())
+                .expect("agent fits env");
+            Driven {
+                env,
+                a,
+                obs: vec![],
+                seed: Some(seeds().environment),
+            }
+        }
+        fn begin(&mut self) {
+            self.obs = self.env.reset(self.seed.take()).to_vec();
+        }
+        /// One step; true when the episode ended.
+        fn step(&mut self) -> bool {
+            let s = self.env.step(self.a.act(&self.obs));
+            self.a.observe(&self.obs, &s);
+            self.obs.copy_from_slice(s.obs);
+            s.done()
+        }
+        fn episode(&mut self) -> Episode {
+            play_episode(&mut self.env, &mut self.a, self.seed.take(), None)
+        }
+    }
+
+    fn seeds() -> AgentSeeds {
+        AgentSeeds {
+            network_init: 1,
+            environment: 2,
+            exploration: 3,
+            replay_sampling: 4,
+        }
+    }
+
+    #[test]
+    fn epsilon_schedule_is_linear_then_flat() {
+        let c = cfg();
+        assert_eq!(c.epsilon_at(0), 1.0);
+        assert_eq!(c.epsilon_at(2000), 0.5);
+        assert_eq!(c.epsilon_at(4000), 0.0);
+        assert_eq!(c.epsilon_at(9000), 0.0);
+    }
+
+    #[test]
+    fn learning_starts_strictly_after_batch_size() {
+        let mut a = Driven::new(cfg(), EnvId::CartPoleV0.make(None, 0));
+        a.begin();
+        let mut n = 0;
+        while n < 32 {
+            if a.step() {
+                a.begin();
+            }
+            n += 1;
+        }
+        assert_eq!((a.a.replay().len(), a.a.updates()), (32, 0));
+        if a.step() {
+            a.begin();
+        }
+        assert_eq!((a.a.replay().len(), a.a.updates()), (33, 1));
+    }
+
+    /// Plays until the first time-limit truncation and returns the stored terminal flag
+    /// of that last transition.
+    fn terminal_flag_at_timeout(timeout_is_terminal: bool) -> bool {
+        let mut c = cfg();
+        c.timeout_is_terminal = timeout_is_terminal;
+        c.batch_size = 1_000_000; // never learn: only storage matters here
+        let mut a = Driven::new(c, EnvId::MountainCarV0.make(Some(7), 0));
+        a.begin();
+        let mut steps = 0;
+        while !a.step() {
+            steps += 1;
+        }
+        assert_eq!(steps + 1, 7, "MountainCar cannot reach the goal in 7 steps");
+        let ring = &a.a.replay().ring;
+        let last = (ring.next_slot() + ring.capacity() - 1) % ring.capacity();
+        assert_eq!(ring.len(), 7);
+        (0..6).for_each(|i| assert!(!ring.meta(i).terminal));
+        ring.meta(last).terminal
+    }
+
+    #[test]
+    fn truncation_bootstraps_by_default_and_is_terminal_in_compat() {
+        assert!(!terminal_flag_at_timeout(false));
+        assert!(terminal_flag_at_timeout(true));
+    }
+
+    #[test]
+    fn real_termination_is_always_terminal() {
+        let mut c = cfg();
+        c.batch_size = 1_000_000;
+        let mut a = Driven::new(c, EnvId::CartPoleV0.make(None, 0));
+        let ep = a.episode();
+        assert!(ep.steps < 200, "random play should fall before the limit");
+        let ring = &a.a.replay().ring;
+        assert!(ring.meta(ring.len() - 1).terminal);
+        assert!((0..ring.len() - 1).all(|i| !ring.meta(i).terminal));
+    }
+
+    #[test]
+    fn hard_target_sync_copies_every_period() {
+        let mut c = cfg();
+        c.target_update = TargetUpdate::Hard { every: 50 };
+        let mut a = Driven::new(c, EnvId::CartPoleV0.make(None, 0));
+        a.begin();
+        let step = |a: &mut Driven| {
+            if a.step() {
+                a.begin();
+            }
+        };
+        for _ in 0..50 {
+            step(&mut a);
+        }
+        // Learning started at step 33: the online net moved, the target has not yet.
+        assert_ne!(a.a.learner().online, a.a.learner().target);
+        step(&mut a); // frame 50: copy after this step's update
+        assert_eq!(a.a.learner().online, a.a.learner().target);
+        step(&mut a);
+        assert_ne!(a.a.learner().online, a.a.learner().target);
+    }
+
+    #[test]
+    fn same_seeds_same_trajectory() {
+        let run = || {
+            let mut a = Driven::new(cfg(), EnvId::CartPoleV0.make(None, 0));
+            let eps: Vec<u64> = (0..20).map(|_| a.episode().steps).collect();
+            (eps, a.a.learner().online.clone())
+        };
+        assert_eq!(run(), run());
+    }
+}

@@ -1,0 +1,144 @@
+//! The learner families: one line each (name, `algorithm` values, config parser, reader of
+//! the manifest's JSON), and the families users register at run time.
+//!
+//! Invariant: an `algorithm` value names at most one family, so a config file means the
+//! same learner whatever was registered after it was written.
+
+use super::settings::AgentConfig;
+use crate::experiment::config::kit::Parsed;
+use crate::experiment::config::types::ConfigError;
+use serde::Deserialize;
+use std::sync::RwLock;
+
+/// Parses one merged variant table (its `name` set) at position `index` of the file.
+pub type ParseFn = fn(toml::Table, usize) -> Result<Parsed, ConfigError>;
+
+/// Reads a family's settings back from their JSON form (a manifest); `None` if not its own.
+pub type FromJsonFn = fn(&serde_json::Value) -> Option<AgentConfig>;
+
+/// One learner family, as the registry lists it.
+#[derive(Debug, Clone, Copy)]
+pub struct Family {
+    /// Registry name (what [`LearnerSettings::family`](super::LearnerSettings::family) returns).
+    pub name: &'static str,
+    /// The `algorithm` values that select this family; the first family also takes a
+    /// variant without `algorithm`.
+    pub algorithms: &'static [&'static str],
+    /// The config parser.
+    pub parse: ParseFn,
+    /// The reader of the settings' JSON form.
+    pub from_json: FromJsonFn,
+}
+
+/// Why a family cannot be registered.
+#[derive(Debug, thiserror::Error)]
+pub enum RegistryError {
+    /// An `algorithm` value or family name is taken.
+    #[error(
+        "cannot register learner family `{family}`: `{name}` is already taken by family `{holder}`"
+    )]
+    Taken {
+        /// The family being registered.
+        family: String,
+        /// The name already in use.
+        name: String,
+        /// The family that holds it.
+        holder: String,
+    },
+}
+
+/// The built-in families, in the order their JSON forms are tried.
+fn builtin() -> [Family; 5] {
+    [
+        super::dqn::config::FAMILY,
+        super::tabular::config::FAMILY,
+        super::linear::config::FAMILY,
+        super::pg::config::FAMILY,
+        super::ddpg::config::FAMILY,
+    ]
+}
+
+static REGISTERED: RwLock<Vec<Family>> = RwLock::new(Vec::new());
+
+/// Every family: the built-in ones, then those registered, in registration order.
+pub fn families() -> Vec<Family> {
+    let mut all = builtin().to_vec();
+    match REGISTERED.read() {
+        Ok(r) => all.extend(r.iter().copied()),
+        Err(p) => all.extend(p.into_inner().iter().copied()),
+    }
+    all
+}
+
+/// Registers a learner family defined outside the crate; config files can then name its
+/// `algorithm` values. Registering the same family (same name and parser) again is a no-op.
+pub fn register(family: Family) -> Result<(), RegistryError> {
+    let mut reg = match REGISTERED.write() {
+        Ok(r) => r,
+        Err(p) => p.into_inner(),
+    };
+    let mut all = builtin().to_vec();
+    all.extend(reg.iter().copied());
+    if all
+        .iter()
+        .any(|f| f.name == family.name && std::ptr::fn_addr_eq(f.parse, family.parse))
+    {
+        return Ok(());
+    }
+    for f in &all {
+        let clash = std::iter::once(&family.name)
+            .chain(family.algorithms)
+            .find(|n| **n == f.name || f.algorithms.contains(n));
+        if let Some(n) = clash {
+            return Err(RegistryError::Taken {
+                family: family.name.to_string(),
+                name: n.to_string(),
+                holder: f.name.to_string(),
+            });
+        }
+    }
+    reg.push(family);
+    Ok(())
+}
+
+/// The family an `algorithm` value selects (`None`: the default family, DQN).
+pub fn find(algorithm: Option<&str>) -> Option<Family> {
+    let all = families();
+    match algorithm {
+        None => all.first().copied(),
+        Some(a) => all.into_iter().find(|f| f.algorithms.contains(&a)),
+    }
+}
+
+/// Every `algorithm` value, family by family.
+pub fn algorithm_names() -> Vec<&'static str> {
+    families()
+        .iter()
+        .flat_map(|f| f.algorithms.iter().copied())
+        .collect()
+}
+
+impl<'de> Deserialize<'de> for AgentConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = serde_json::Value::deserialize(d)?;
+        families()
+            .iter()
+            .find_map(|f| (f.from_json)(&v))
+            .ok_or_else(|| {
+                serde::de::Error::custom(
+                    "agent settings of no registered learner family (is the family that wrote \
+                     them registered?)",
+                )
+            })
+    }
+}
+
+/// `from_json` for a family whose settings type is its JSON form.
+pub fn from_json_as<T>(v: &serde_json::Value) -> Option<AgentConfig>
+where
+    T: super::LearnerSettings + serde::de::DeserializeOwned,
+{
+    serde_json::from_value::<T>(v.clone())
+        .ok()
+        .map(AgentConfig::new)
+}

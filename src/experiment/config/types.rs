@@ -1,0 +1,249 @@
+//! The resolved experiment: what a config file means once every default and preset is
+//! applied ([`Experiment`], [`Variant`] and their sections), and its errors.
+//!
+//! Invariant: every value here has passed its checks; nothing here parses.
+
+pub use crate::agent::settings::InitWeights;
+use crate::agent::settings::{AgentConfig, VariantFacts};
+use crate::env::{EnvId, Space};
+use crate::sharing::SharingConfig;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Errors in an experiment file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {}", path.display())]
+    Read {
+        /// File path.
+        path: PathBuf,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not valid TOML / JSON.
+    #[error("{} is not valid {format}", path.display())]
+    Syntax {
+        /// File path (`<text>` for parsed text).
+        path: PathBuf,
+        /// "TOML" or "JSON".
+        format: &'static str,
+        /// The parser's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A key is unknown or has the wrong type.
+    #[error("variant `{variant}`: key `{key}`: {message}")]
+    Key {
+        /// Variant name.
+        variant: String,
+        /// Dotted key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("variant `{variant}`: `{key}` = {value} is not allowed: {allowed}")]
+    Range {
+        /// Variant name.
+        variant: String,
+        /// Dotted key path.
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// Something about the file as a whole.
+    #[error("{0}")]
+    File(String),
+}
+
+/// Which quirks of the original code are reproduced by default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Compat {
+    /// Corrected, standard behaviour.
+    #[default]
+    None,
+    /// Every quirk of fasterRL that shaped the thesis numbers (spec §10).
+    Fasterrl,
+}
+
+/// The thesis's published figures for a variant, printed beside ours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThesisRow {
+    /// Where the figures come from, e.g. "Table 6.1".
+    pub source: String,
+    /// ETC mean.
+    pub mean: Option<f64>,
+    /// ETC population std.
+    pub std: Option<f64>,
+    /// Failed trials.
+    pub failures: Option<u64>,
+    /// First quartile.
+    pub q1: Option<f64>,
+    /// Median.
+    pub median: Option<f64>,
+    /// Third quartile.
+    pub q3: Option<f64>,
+}
+
+/// The "until win" goal of a trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    /// Episodes in the moving window.
+    pub window: usize,
+    /// Solved when the window's mean reward is ≥ this.
+    pub bound: f64,
+    /// Trials stop unsolved after this many episodes.
+    pub max_episodes: usize,
+}
+
+/// The environment of a variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvConfig {
+    /// Which environment.
+    pub id: EnvId,
+    /// Episode step limit (Gymnasium's default when absent; `None` for `custom`, whose
+    /// environment ends its own episodes, and for CliffWalking, which has none).
+    pub max_episode_steps: Option<usize>,
+    /// FrozenLake: slippery ice (default true).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub is_slippery: Option<bool>,
+    /// FrozenLake: a map of `S`, `F`, `H`, `G` rows instead of the id's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<Vec<String>>,
+    /// Continuous actions offered as `action_bins` evenly spaced values per dimension
+    /// (`env::DiscreteActions`), for DQN and the tabular learners.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_bins: Option<usize>,
+    /// How a classic-control env draws its initial states.
+    #[serde(default, skip_serializing_if = "Seeding::is_maces")]
+    pub seeding: Seeding,
+    /// A Gymnasium environment id (`env.id = "gymnasium:<id>"`, with `id` = `custom`),
+    /// built through Python by the `maces` package.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gymnasium: Option<String>,
+    /// Find the Goal: where the agent starts and the goal is (`None`: the random room).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<crate::env::Layout>,
+}
+
+/// Where a classic-control environment's initial states come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Seeding {
+    /// maces's generator, seeded with the reset seed.
+    #[default]
+    Maces,
+    /// NumPy's generator as Gymnasium seeds it: the same initial states as Gymnasium's env
+    /// reset with the same seeds.
+    Gymnasium,
+}
+
+impl Seeding {
+    fn is_maces(&self) -> bool {
+        *self == Seeding::Maces
+    }
+}
+
+/// One fully resolved variant of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Variant {
+    /// Name (the results file is `<name>.jsonl`).
+    pub name: String,
+    /// Position in the file; part of every seed of this variant.
+    pub index: usize,
+    /// Free text.
+    pub description: Option<String>,
+    /// Number of trials.
+    pub trials: usize,
+    /// Compat preset in force.
+    pub compat: Compat,
+    /// Environment.
+    pub env: EnvConfig,
+    /// Goal.
+    pub goal: Goal,
+    /// Agents per trial; each agent's ETC is one sample.
+    pub agents: usize,
+    /// Variant this one is compared against (improvement, K-S test).
+    pub baseline: Option<String>,
+    /// The thesis's figures for this variant.
+    pub thesis: Option<ThesisRow>,
+    /// The learner: one registered family's resolved settings.
+    pub agent: AgentConfig,
+    /// Which agents share initial weights.
+    pub init_weights: InitWeights,
+    /// Experience sharing.
+    pub sharing: SharingConfig,
+}
+
+impl EnvConfig {
+    /// The action space the learner sees: the id's, or `Discrete(bins^d)` with
+    /// `action_bins` (`None` for `custom`).
+    pub fn action_space(&self) -> Option<Space> {
+        let space = self.id.action_space()?;
+        match (self.action_bins, &space) {
+            (Some(k), Space::Box { shape, .. }) => {
+                let d: usize = shape.iter().product();
+                Some(Space::Discrete(k.pow(d as u32)))
+            }
+            _ => Some(space),
+        }
+    }
+
+    /// The options of the environment (FrozenLake's).
+    pub fn options(&self) -> crate::env::EnvOptions {
+        crate::env::EnvOptions {
+            is_slippery: self.is_slippery,
+            map: self.map.clone(),
+            gymnasium_seeding: self.seeding == Seeding::Gymnasium,
+            layout: self.layout.unwrap_or_default(),
+        }
+    }
+}
+
+/// A parsed experiment: a name, a seed and one or more variants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Experiment {
+    /// Experiment name (the results folder).
+    pub name: String,
+    /// Experiment seed from which every other seed derives.
+    pub seed: u64,
+    /// Variants in file order.
+    pub variants: Vec<Variant>,
+}
+
+/// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the
+/// 255 bytes most file systems allow for a file name.
+pub const MAX_NAME_LEN: usize = 200;
+
+/// Most trials per variant.
+pub const MAX_TRIALS: u64 = 1_000_000;
+
+/// True when `s` can be an experiment or variant name: it becomes a file or folder name,
+/// so letters, digits, '-', '_' and '.' only, not `.` or `..`, at most [`MAX_NAME_LEN`].
+pub fn valid_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= MAX_NAME_LEN
+        && s != "."
+        && s != ".."
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+impl Variant {
+    /// What the learner's settings may read of this variant (spaces, limit, sharing).
+    pub fn facts(&self) -> VariantFacts<'_> {
+        VariantFacts {
+            observation: self.env.id.observation_space_with(&self.env.options()),
+            actions: self.env.action_space(),
+            max_episode_steps: self.env.max_episode_steps,
+            init_weights: self.init_weights,
+            sharing: &self.sharing,
+        }
+    }
+}
