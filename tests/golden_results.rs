@@ -8,7 +8,9 @@
 //! Table 6.4-small's lines were re-recorded again when the CNN's products moved to the
 //! AVX-512 tap kernels (issue 14, `nn::shifted`; `maces run experiments/table-6.4-small.toml
 //! --trials 1 --variant dqn --variant dqn-pr-prioritized-focused-es`): they hold on CPUs
-//! with AVX-512F, as the gemm path's kernels (also chosen by the CPU) did before.
+//! with AVX-512F. On other CPUs the CNN runs on gemm, whose lines are in
+//! `table-6.4-small.gemm.jsonl`, recorded the same way at commit 804714c on an AMD EPYC
+//! without AVX-512F.
 use maces::experiment::{Experiment, TrialResult};
 use std::path::PathBuf;
 
@@ -70,8 +72,18 @@ fn table_6_2_one_to_three_agents_is_unchanged() {
     assert_same("table-6.2", run("table-6.2", 2, &v));
 }
 
+/// The CNN's kernels depend on the CPU (`nn::shifted` on AVX-512F, gemm elsewhere), and so
+/// do the last bits of a CNN trial: each path has its own record.
+fn cnn_golden() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        return "table-6.4-small";
+    }
+    "table-6.4-small.gemm"
+}
+
 #[test]
 fn table_6_4_small_one_trial_is_unchanged() {
     let v = ["dqn", "dqn-pr-prioritized-focused-es"];
-    assert_same("table-6.4-small", run("table-6.4-small", 1, &v));
+    assert_same(cnn_golden(), run("table-6.4-small", 1, &v));
 }

@@ -1,9 +1,9 @@
 //! `maces render`: one episode of the Find the Goal room as PNG frames and a contact sheet.
 
-use crate::Policy;
 use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
 use maces::env::{Action, Env, FindTheGoal, FindTheGoalConfig, Layout, find_the_goal_consts::SIDE};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Frames shown on the contact sheet at most.
 const SHEET_FRAMES: usize = 48;
@@ -133,5 +133,102 @@ pub fn room_stats(layout: Layout, episodes: u64, max_steps: usize) -> RoomStats 
         goal_in_view: seen as f64 / n,
         oracle_mean: oracle as f64 / n,
         oracle_max: longest,
+    }
+}
+
+/// Environments `maces render` can draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RenderEnv {
+    /// The Find the Goal room.
+    FindTheGoal,
+}
+
+/// The Find the Goal layouts `maces render` can draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RoomLayout {
+    /// 7 × 7 floor, start, heading and goal at random (ours).
+    Random,
+    /// The original mission: 7 × 7 floor, start on the near row facing the far wall, the
+    /// goal on the second row from the far wall, in one of its 3 middle cells.
+    Classroom,
+}
+
+impl RoomLayout {
+    pub fn layout(self) -> maces::env::Layout {
+        match self {
+            RoomLayout::Random => maces::env::Layout::Random,
+            RoomLayout::Classroom => maces::env::Layout::Classroom,
+        }
+    }
+}
+
+/// Who acts in `maces render`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Policy {
+    /// Uniform random actions.
+    Random,
+    /// The shortest path to the goal.
+    Oracle,
+}
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Environment (only find-the-goal has pictures).
+    #[arg(long, value_enum, default_value_t = RenderEnv::FindTheGoal)]
+    pub env: RenderEnv,
+    /// Reset seed (start, heading and goal).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Who acts.
+    #[arg(long, value_enum, default_value_t = Policy::Random)]
+    pub policy: Policy,
+    /// The room's layout.
+    #[arg(long, value_enum, default_value_t = RoomLayout::Random)]
+    pub layout: RoomLayout,
+    /// Output folder (not needed with --stats).
+    #[arg(long, required_unless_present = "stats")]
+    pub out: Option<PathBuf>,
+    /// Pixel scale of the frame files (1 to 16).
+    #[arg(long, default_value_t = 4)]
+    pub scale: usize,
+    /// Instead of frames: over N resets, the random policy's success rate and episode
+    /// length (1000-action episodes), how often the goal is in view at the start, and
+    /// the oracle's mean shortest path.
+    #[arg(long, value_name = "N")]
+    pub stats: Option<u64>,
+}
+
+/// `maces render`: frames of one episode, or a layout's statistics with `--stats`.
+pub fn render_command(args: RenderArgs) -> Result<()> {
+    let RenderArgs {
+        env: RenderEnv::FindTheGoal,
+        seed,
+        policy,
+        layout,
+        out,
+        scale,
+        stats,
+    } = args;
+    match (stats, out) {
+        (Some(n), _) => {
+            if n == 0 || n > 1_000_000 {
+                anyhow::bail!("--stats {n} is not allowed: 1 to 1000000 resets");
+            }
+            let quota = maces::env::FindTheGoalConfig::default().max_steps;
+            let s = room_stats(layout.layout(), n, quota);
+            println!(
+                "{layout:?} room, {n} resets: random policy reaches the goal in {:.1} % of \
+             {quota}-action episodes, mean length {:.1}; goal in view at the start \
+             {:.1} %; oracle path mean {:.2}, longest {}",
+                100.0 * s.random_success,
+                s.random_length,
+                100.0 * s.goal_in_view,
+                s.oracle_mean,
+                s.oracle_max
+            );
+            Ok(())
+        }
+        (None, Some(out)) => render(seed, policy, layout.layout(), &out, scale),
+        (None, None) => anyhow::bail!("give --out DIR (or --stats N)"),
     }
 }

@@ -5,7 +5,7 @@
 //! Invariant: the server is started by the bench (a free loopback port, no persistence)
 //! and stopped when it ends; both sides use the same agents, seeds and rounds.
 
-use super::bench::{bench_focused_round, focused_experiment, focused_peer};
+use super::sharing::{bench_focused_round, focused_experiment, focused_peer};
 use maces::experiment::{Runner, TrialResult, connect_agent_board, run_trial};
 use maces::sharing::redis_board::{RedisOptions, redis_target};
 use maces::sharing::{Board, answer_requests, post_request, receive_inbox};

@@ -1,0 +1,418 @@
+//! `maces bench`: speed and memory figures, with the PyTorch peer's figure when available.
+//!
+//! Invariant: every figure is a median over repeated blocks measured in this process, and
+//! the peer (if found) runs in the same invocation, so ratios compare like with like.
+
+mod cnn;
+mod dqn;
+pub mod part;
+mod peers;
+pub mod redis;
+mod render;
+mod sharing;
+mod tabular;
+
+pub use cnn::*;
+pub use dqn::*;
+pub use peers::*;
+pub use render::*;
+pub use sharing::*;
+pub use tabular::*;
+
+use maces::agent::DqnConfig;
+use maces::replay::Replay;
+use maces::stats::quantile;
+use serde::Serialize;
+
+/// Figures measured by one bench run.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    /// CartPole env steps per second, one thread (median of blocks).
+    pub cartpole_steps_per_s: f64,
+    /// µs per env step of a learning DQN agent (thesis config), one thread, median of blocks.
+    pub dqn_us_per_step: f64,
+    /// The same with prioritized replay.
+    pub dqn_per_us_per_step: f64,
+    /// Bytes of a 20000-transition CartPole uniform buffer.
+    pub buffer_bytes_uniform: usize,
+    /// Bytes of a 20000-transition CartPole prioritized buffer.
+    pub buffer_bytes_prioritized: usize,
+    /// µs for one Focused ES round between two agents with full 20000-transition buffers, κ = 128.
+    pub focused_round_us: f64,
+    /// The same when the requester's buffer is empty (every teacher experience a candidate).
+    pub focused_round_cold_us: f64,
+    /// Median µs of the first 5 rounds, while experiences still flow (the requester's
+    /// unexplored cells are many).
+    pub focused_round_flowing_us: f64,
+    /// Median µs of rounds 16–30, in steady state (little left to send).
+    pub focused_round_steady_us: f64,
+    /// Share of a two-agent Focused ES trial's wall time spent in sharing stages.
+    pub sharing_share_of_trial: f64,
+    /// Tabular Q-learning agent steps per second on FrozenLake 8×8 (one thread).
+    pub tabular_steps_per_s: f64,
+    /// The same loop in Python with Gymnasium, when it could be run.
+    pub peer_tabular_steps_per_s: Option<f64>,
+    /// Find the Goal frames rendered per second, one thread.
+    pub render_fps: f64,
+    /// ms per Double-DQN update of the Nature CNN at batch 128, one thread.
+    pub cnn_nature_ms: f64,
+    /// PyTorch CPU's ms for the same update (scripts/peer_cnn_update.py), when it could be run.
+    pub peer_cnn_nature_ms: Option<f64>,
+    /// Median over the alternating rounds of maces ms / PyTorch ms on that update.
+    pub cnn_nature_ratio_vs_pytorch: Option<f64>,
+    /// One core's single-precision multiply-add peak, GFLOP/s (best of 20 runs).
+    pub peak_gflops: f64,
+    /// The Nature CNN update's matrix-product flops per second over the peak.
+    pub cnn_nature_share_of_peak: f64,
+    /// The 4-64-64-2 DQN step's matrix-product flops per second over the peak.
+    pub dqn_wide_share_of_peak: f64,
+    /// The PyTorch reference's µs per step, when it could be run.
+    pub peer_pytorch_us_per_step: Option<f64>,
+    /// Why the peer did not run, if it did not.
+    pub peer_note: Option<String>,
+    /// Peer µs / our µs.
+    pub speedup_vs_pytorch: Option<f64>,
+    /// µs per env step of DDPG on Pendulum-v1 with SB3's default networks (400-300, batch 256).
+    pub ddpg_us_per_step: f64,
+    /// The same with 64-64 networks at batch 64.
+    pub ddpg_small_us_per_step: f64,
+    /// Stable-Baselines3's DDPG, same settings, when it could be run.
+    pub peer_sb3_ddpg_us_per_step: Option<f64>,
+    /// Stable-Baselines3's DDPG with 64-64 networks at batch 64.
+    pub peer_sb3_ddpg_small_us_per_step: Option<f64>,
+    /// µs per env step of the DQN with a 4-64-64-2 network at batch 64.
+    pub dqn_wide_us_per_step: f64,
+    /// The PyTorch peer's µs per step with the same network and batch.
+    pub peer_pytorch_wide_us_per_step: Option<f64>,
+    /// Peer µs / our µs for the wide network: the median over alternating rounds.
+    pub wide_speedup_vs_pytorch: Option<f64>,
+    /// µs of wall time per agent env step of a 64-agent Focused ES trial, one thread.
+    pub agents64_us_per_agent_step: f64,
+    /// Share of that trial's wall time spent sharing.
+    pub agents64_sharing_share: f64,
+    /// One thread's wall time over two threads' on the same trial.
+    pub agents64_two_thread_speedup: f64,
+    /// µs per agent env step of the same 64 agents learning without sharing, one thread:
+    /// the floor under the sharing figure.
+    pub agents64_unshared_us_per_agent_step: f64,
+    /// Median µs of a two-agent Focused ES round over loopback Redis (None: no redis-server).
+    pub redis_round_us: Option<f64>,
+    /// Bytes on the wire per round over Redis divided by the in-process payload bytes.
+    pub redis_wire_ratio: Option<f64>,
+    /// Wall time of two-agent CartPole Focused ES trials over Redis / in process.
+    pub redis_trial_wall_ratio: Option<f64>,
+    /// Every Redis figure (None: not measured, see `redis_note`).
+    pub redis: Option<redis::RedisFigures>,
+    /// Why the Redis figures were not measured (no redis-server, …).
+    pub redis_note: Option<String>,
+}
+
+/// Runs every benchmark; `quick` shortens them (for smoke tests), `peer` runs PyTorch too.
+pub fn run(quick: bool, peer: bool) -> BenchReport {
+    let (cp_steps, cp_blocks, warm, block, blocks, peer_steps) = if quick {
+        (200_000, 3, 500, 500, 3, 2000)
+    } else {
+        (10_000_000, 7, 5_000, 2_000, 25, 20_000)
+    };
+    let cartpole_steps_per_s = bench_cartpole(cp_steps, cp_blocks);
+    let (ddpg_block, ddpg_blocks, sb3_steps) = if quick { (20, 3, 200) } else { (200, 5, 1000) };
+    let ddpg_us_per_step = bench_ddpg(false, ddpg_block, ddpg_blocks);
+    let ddpg_small_us_per_step = bench_ddpg(true, 5 * ddpg_block, ddpg_blocks);
+    let sb3 = |small| {
+        peer.then(|| bench_peer_sb3_ddpg(sb3_steps, small).ok())
+            .flatten()
+    };
+    let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
+    let wide_rounds = if quick { 1 } else { 3 };
+    let (dqn_wide_us_per_step, peer_pytorch_wide_us_per_step, wide_speedup_vs_pytorch) = if peer {
+        let (ours, theirs, speedups) =
+            compare_dqn_wide(wide_rounds, (warm, block, blocks), peer_steps / 4);
+        let speedup = theirs.is_ok().then(|| quantile(&speedups, 0.5));
+        (ours, theirs.ok(), speedup)
+    } else {
+        (bench_dqn_wide(warm, block, blocks), None, None)
+    };
+    let episodes64 = if quick { 5 } else { 100 };
+    let (agents64_us_per_agent_step, agents64_sharing_share, wall1) =
+        bench_agents64(1, episodes64, true);
+    let (_, _, wall2) = bench_agents64(2, episodes64, true);
+    let (agents64_unshared_us_per_agent_step, _, _) = bench_agents64(1, episodes64, false);
+    let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
+    let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
+    let rounds = focused_rounds(&focused_variant(), 30, false);
+    let focused_round_us = quantile(&rounds[..20], 0.5);
+    let (focused_round_flowing_us, focused_round_steady_us) =
+        (quantile(&rounds[..5], 0.5), quantile(&rounds[15..], 0.5));
+    let focused_round_cold_us = bench_focused_round(20, true);
+    let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
+    let redis = redis::bench_redis(20, if quick { 1 } else { 8 });
+    let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
+    let tabular_steps_per_s = bench_tabular(if quick { 200_000 } else { 5_000_000 }, 5);
+    let peer_tabular_steps_per_s = peer
+        .then(|| bench_peer_tabular(if quick { 20_000 } else { 200_000 }).ok())
+        .flatten();
+    let cnn_reps = if quick { 1 } else { 3 };
+    let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = if peer {
+        let (ours, theirs, ratios) = compare_cnn_update(true, if quick { 1 } else { 3 }, cnn_reps);
+        let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
+        (ours, theirs.ok(), ratio)
+    } else {
+        (bench_cnn_update(true, 128, cnn_reps), None, None)
+    };
+    use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
+    let peak_gflops = super::peak::peak_gflops(20);
+    let cnn_nature_share_of_peak =
+        share_of_peak(nature_update_flops(), cnn_nature_ms * 1e3, peak_gflops);
+    let dqn_wide_share_of_peak =
+        share_of_peak(wide_dqn_step_flops(), dqn_wide_us_per_step, peak_gflops);
+    let buffer_bytes_uniform = Replay::new(20_000, 4, None).memory_bytes();
+    let buffer_bytes_prioritized =
+        Replay::new(20_000, 4, DqnConfig::thesis_cartpole(true).per).memory_bytes();
+    let (peer_pytorch_us_per_step, peer_note) = if peer {
+        match bench_peer(peer_steps) {
+            Ok(us) => (Some(us), None),
+            Err(e) => (None, Some(e)),
+        }
+    } else {
+        (None, Some("not run (--no-peer)".to_string()))
+    };
+    BenchReport {
+        cartpole_steps_per_s,
+        dqn_us_per_step,
+        dqn_per_us_per_step,
+        buffer_bytes_uniform,
+        buffer_bytes_prioritized,
+        focused_round_us,
+        focused_round_cold_us,
+        focused_round_flowing_us,
+        focused_round_steady_us,
+        render_fps,
+        tabular_steps_per_s,
+        peer_tabular_steps_per_s,
+        cnn_nature_ms,
+        peer_cnn_nature_ms,
+        cnn_nature_ratio_vs_pytorch,
+        peak_gflops,
+        cnn_nature_share_of_peak,
+        dqn_wide_share_of_peak,
+        sharing_share_of_trial,
+        speedup_vs_pytorch: peer_pytorch_us_per_step.map(|p| p / dqn_us_per_step),
+        peer_pytorch_us_per_step,
+        peer_note,
+        ddpg_us_per_step,
+        ddpg_small_us_per_step,
+        peer_sb3_ddpg_us_per_step,
+        peer_sb3_ddpg_small_us_per_step,
+        wide_speedup_vs_pytorch,
+        dqn_wide_us_per_step,
+        peer_pytorch_wide_us_per_step,
+        agents64_us_per_agent_step,
+        agents64_sharing_share,
+        agents64_two_thread_speedup: wall1 / wall2,
+        agents64_unshared_us_per_agent_step,
+        redis_round_us: redis.as_ref().ok().map(|r| r.round_us),
+        redis_wire_ratio: redis
+            .as_ref()
+            .ok()
+            .map(|r| r.wire_bytes_per_round / r.payload_bytes_per_round),
+        redis_trial_wall_ratio: redis
+            .as_ref()
+            .ok()
+            .map(|r| r.trial_wall_s / r.inprocess_trial_wall_s),
+        redis_note: redis.as_ref().err().cloned(),
+        redis: redis.ok(),
+    }
+}
+
+impl BenchReport {
+    /// The report as a table for the terminal.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let mut row = |name: &str, value: String, goal: &str| {
+            s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
+        };
+        row(
+            "CartPole env steps/s (1 thread)",
+            format!("{:.1} M", self.cartpole_steps_per_s / 1e6),
+            "goal ≥ 20 M",
+        );
+        row(
+            "DQN µs per env step with learning",
+            format!("{:.2}", self.dqn_us_per_step),
+            "goal ≤ 10",
+        );
+        row(
+            "DQN + PER µs per env step with learning",
+            format!("{:.2}", self.dqn_per_us_per_step),
+            "goal ≤ 15",
+        );
+        row(
+            "DQN 4-64-64-2, batch 64, µs per env step",
+            format!("{:.1}", self.dqn_wide_us_per_step),
+            &super::peak::describe(self.dqn_wide_share_of_peak, self.peak_gflops),
+        );
+        row(
+            "20000-transition buffer, uniform",
+            format!("{:.2} MB", self.buffer_bytes_uniform as f64 / 1e6),
+            "goal ≤ 2 MB",
+        );
+        row(
+            "20000-transition buffer, prioritized",
+            format!("{:.2} MB", self.buffer_bytes_prioritized as f64 / 1e6),
+            "",
+        );
+        row(
+            "Focused ES round, 2 full buffers, κ=128, µs",
+            format!("{:.1}", self.focused_round_us),
+            "goal ≤ 100",
+        );
+        row(
+            "  same, requester's buffer empty, µs",
+            format!("{:.1}", self.focused_round_cold_us),
+            "",
+        );
+        row(
+            "  rounds 1–5 (experiences flowing), µs",
+            format!("{:.1}", self.focused_round_flowing_us),
+            "",
+        );
+        row(
+            "  rounds 16–30 (steady state), µs",
+            format!("{:.1}", self.focused_round_steady_us),
+            "",
+        );
+        row(
+            "share of a Focused ES trial spent sharing",
+            format!("{:.1} %", 100.0 * self.sharing_share_of_trial),
+            "goal ≤ 5 %",
+        );
+        row(
+            "Find the Goal frames rendered per second",
+            format!("{:.0}", self.render_fps),
+            "goal ≥ 20000",
+        );
+        row(
+            "tabular Q-learning steps/s, FrozenLake 8×8",
+            format!("{:.1} M", self.tabular_steps_per_s / 1e6),
+            "goal ≥ 20 M",
+        );
+        s.push_str(&self.peer_rows());
+        s.push_str(&self.ddpg_rows());
+        s.push_str(&format!(
+            "{:<44} {:>16.1}   sharing {:.0} %, 2 threads {:.2}×, unshared {:.1}\n",
+            "64-agent Focused ES µs per agent step",
+            self.agents64_us_per_agent_step,
+            100.0 * self.agents64_sharing_share,
+            self.agents64_two_thread_speedup,
+            self.agents64_unshared_us_per_agent_step
+        ));
+        s.push_str(&self.redis_rows());
+        s
+    }
+
+    /// The Redis board's round, bytes and trial figures.
+    fn redis_rows(&self) -> String {
+        match (&self.redis, &self.redis_note) {
+            (None, note) => {
+                let e = note.as_deref().unwrap_or("not measured");
+                format!(
+                    "{:<44} {:>16}   {e}\n",
+                    "Focused ES round over Redis", "not run"
+                )
+            }
+            (Some(r), _) => format!(
+                "{:<44} {:>16.0}   goal ≤ 2000; in process {:.0}\n\
+                 {:<44} {:>16.3}   goal ≤ 1.2 ({:.0} of {:.0} B per round)\n\
+                 {:<44} {:>16.2}   goal ≤ 1.5; identical results: {}\n",
+                "Focused ES round over loopback Redis, µs",
+                r.round_us,
+                r.inprocess_round_us,
+                "  bytes on the wire / in-process payload",
+                r.wire_bytes_per_round / r.payload_bytes_per_round,
+                r.wire_bytes_per_round,
+                r.payload_bytes_per_round,
+                "2-agent trial wall, Redis / in process",
+                r.trial_wall_s / r.inprocess_trial_wall_s,
+                r.identical
+            ),
+        }
+    }
+
+    /// DDPG on Pendulum, with Stable-Baselines3 beside it when it ran.
+    fn ddpg_rows(&self) -> String {
+        let mut s = String::new();
+        let pairs = [
+            (
+                "DDPG µs/step, Pendulum, 400-300 batch 256",
+                self.ddpg_us_per_step,
+                self.peer_sb3_ddpg_us_per_step,
+            ),
+            (
+                "DDPG µs/step, Pendulum, 64-64 batch 64",
+                self.ddpg_small_us_per_step,
+                self.peer_sb3_ddpg_small_us_per_step,
+            ),
+        ];
+        for (name, ours, peer) in pairs {
+            s.push_str(&format!("{name:<44} {ours:>16.1}   \n"));
+            if let Some(p) = peer {
+                s.push_str(&format!(
+                    "{:<44} {p:>16.1}   ratio {:.1}×\n",
+                    "  Stable-Baselines3 DDPG, same settings",
+                    p / ours
+                ));
+            }
+        }
+        s
+    }
+
+    /// The rows of the tabular and CNN peers and the PyTorch reference.
+    fn peer_rows(&self) -> String {
+        let mut s = String::new();
+        let mut row = |name: &str, value: String, goal: &str| {
+            s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
+        };
+        if let Some(p) = self.peer_tabular_steps_per_s {
+            row(
+                "  Python + Gymnasium, same loop, steps/s",
+                format!("{:.0}", p),
+                &format!("ratio {:.0}×", self.tabular_steps_per_s / p),
+            );
+        }
+        row(
+            "Nature CNN DDQN update, batch 128, ms",
+            format!("{:.1}", self.cnn_nature_ms),
+            &format!(
+                "goal ≤ PyTorch; {}",
+                super::peak::describe(self.cnn_nature_share_of_peak, self.peak_gflops)
+            ),
+        );
+        if let Some(p) = self.peer_cnn_nature_ms {
+            row(
+                "  PyTorch CPU, same network, 1 thread, ms",
+                format!("{p:.1}"),
+                &match self.cnn_nature_ratio_vs_pytorch {
+                    Some(r) => format!("median round ratio {r:.2} (goal ≤ 0.7)"),
+                    None => format!("ratio {:.2}", self.cnn_nature_ms / p),
+                },
+            );
+        }
+        match (self.peer_pytorch_us_per_step, &self.peer_note) {
+            (Some(p), _) => {
+                row(
+                    "PyTorch reference µs per env step",
+                    format!("{p:.1}"),
+                    "same run",
+                );
+                row(
+                    "speed-up over PyTorch",
+                    format!("{:.0}×", p / self.dqn_us_per_step),
+                    "",
+                );
+            }
+            (None, Some(n)) => s.push_str(&format!("PyTorch reference: {n}\n")),
+            (None, None) => {}
+        }
+        s
+    }
+}

@@ -1,0 +1,200 @@
+//! `maces bench --only PART`: one figure, printed (for profiling one part).
+
+use crate::cli::bench;
+use clap::ValueEnum;
+
+/// One part of `maces bench`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchPart {
+    /// CartPole env steps per second.
+    Cartpole,
+    /// µs per DQN env step with learning.
+    Dqn,
+    /// µs per DQN + PER env step.
+    DqnPer,
+    /// µs per Focused ES round of two agents.
+    FocusedRound,
+    /// Find the Goal frames per second.
+    Render,
+    /// Tabular Q-learning agent steps per second on FrozenLake 8×8.
+    Tabular,
+    /// Small CNN update, with the PyTorch peer.
+    CnnSmall,
+    /// Nature CNN update, with the PyTorch peer.
+    CnnNature,
+    /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
+    DqnWide,
+    /// A 64-agent Focused ES trial on one and two threads, and the same agents unshared.
+    Agents64,
+    /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
+    Ddpg,
+    /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
+    DdpgSmall,
+    /// A Focused ES round and whole trials between two agents over a local redis-server.
+    Redis,
+    /// µs per Focused ES round on Acrobot (full buffers) with each occupancy measure.
+    Measures,
+}
+
+/// `maces bench --only PART`: one figure.
+pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
+    let scale = if quick { 1 } else { 10 };
+    match part {
+        BenchPart::Cartpole => {
+            println!("{:.0} steps/s", bench::bench_cartpole(1_000_000 * scale, 7))
+        }
+        BenchPart::Dqn | BenchPart::DqnPer => println!(
+            "{:.3} µs/step",
+            bench::bench_dqn(part == BenchPart::DqnPer, 5_000, 2_000 * scale, 25)
+        ),
+        BenchPart::Tabular => {
+            let ours = bench::bench_tabular(1_000_000 * scale, 5);
+            print!("{ours:.0} agent steps/s");
+            match (no_peer, bench::bench_peer_tabular(20_000 * scale)) {
+                (true, _) => println!(),
+                (false, Ok(p)) => println!(
+                    "; Python + Gymnasium {p:.0} steps/s; ratio {:.0}×",
+                    ours / p
+                ),
+                (false, Err(e)) => println!("; Python peer not run: {e}"),
+            }
+        }
+        BenchPart::Render => println!(
+            "{:.0} frames/s",
+            bench::bench_render(20_000 * scale as usize, 5)
+        ),
+        BenchPart::FocusedRound => println!(
+            "{:.1} µs/round",
+            bench::bench_focused_round(20 * scale as usize, false)
+        ),
+        BenchPart::Agents64 => {
+            let episodes = if quick { 5 } else { 100 };
+            let (us, share, w1) = bench::bench_agents64(1, episodes, true);
+            let (_, _, w2) = bench::bench_agents64(2, episodes, true);
+            let (alone, _, _) = bench::bench_agents64(1, episodes, false);
+            println!(
+                "64-agent Focused ES: {us:.1} µs per agent step, sharing {:.0} % of the time, \
+                 2 threads {:.2}× one; the same agents without sharing: {alone:.1} µs per \
+                 agent step",
+                100.0 * share,
+                w1 / w2
+            );
+        }
+        BenchPart::DqnWide => {
+            let steps = (5_000, 200 * scale, 25);
+            let peak = crate::cli::peak::peak_gflops(20);
+            let flops = crate::cli::peak::wide_dqn_step_flops();
+            let of_peak = |us| {
+                crate::cli::peak::describe(crate::cli::peak::share_of_peak(flops, us, peak), peak)
+            };
+            if no_peer {
+                let ours = bench::bench_dqn_wide(steps.0, steps.1, steps.2);
+                println!(
+                    "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
+                    of_peak(ours)
+                );
+                return;
+            }
+            let rounds = if quick { 1 } else { 3 };
+            let (ours, peer, speedups) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
+            println!(
+                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step ({}), {}",
+                rounds_text(rounds),
+                of_peak(ours)
+            );
+            match peer {
+                Ok(p) => {
+                    let r: Vec<String> = speedups.iter().map(|x| format!("{x:.1}")).collect();
+                    let median = maces::stats::quantile(&speedups, 0.5);
+                    println!(
+                        "PyTorch, same network: {p:.1} µs per step; speed-up per round: {} (median {median:.1}×)",
+                        r.join(" ")
+                    );
+                }
+                Err(e) => println!("PyTorch peer: {e}"),
+            }
+        }
+        BenchPart::Measures => {
+            for (name, us) in bench::bench_measures(20 * scale as usize / 10 + 20) {
+                println!(
+                    "Focused ES round, Acrobot-v1, 2 agents, full buffers, {name}: {us:.1} µs"
+                );
+            }
+        }
+        BenchPart::Redis => match super::redis::bench_redis(20, if quick { 1 } else { 8 }) {
+            Ok(r) => println!(
+                "Focused ES round over loopback Redis: {:.0} µs (in process {:.0} µs); \
+                 {:.0} bytes on the wire per round for {:.0} payload bytes ({:.3}×); \
+                 2-agent CartPole trials {:.2} s over Redis vs {:.2} s in process ({:.2}×), \
+                 results identical: {}",
+                r.round_us,
+                r.inprocess_round_us,
+                r.wire_bytes_per_round,
+                r.payload_bytes_per_round,
+                r.wire_bytes_per_round / r.payload_bytes_per_round,
+                r.trial_wall_s,
+                r.inprocess_trial_wall_s,
+                r.trial_wall_s / r.inprocess_trial_wall_s,
+                r.identical
+            ),
+            Err(e) => println!("Redis bench not run: {e}"),
+        },
+        BenchPart::Ddpg | BenchPart::DdpgSmall => {
+            let small = part == BenchPart::DdpgSmall;
+            let ours = bench::bench_ddpg(small, 100 * scale, 5);
+            println!("maces DDPG: {ours:.1} µs per step");
+            if !no_peer {
+                match bench::bench_peer_sb3_ddpg(500 * scale, small) {
+                    Ok(p) => println!(
+                        "Stable-Baselines3 DDPG: {p:.1} µs per step ({:.1}× maces)",
+                        p / ours
+                    ),
+                    Err(e) => println!("Stable-Baselines3 peer: {e}"),
+                }
+            }
+        }
+        BenchPart::CnnSmall | BenchPart::CnnNature => {
+            let nature = part == BenchPart::CnnNature;
+            // The peak is measured only for the Nature net, whose flops are counted.
+            let of_peak = |ms: f64| {
+                if !nature {
+                    return String::new();
+                }
+                let peak = crate::cli::peak::peak_gflops(20);
+                let flops = crate::cli::peak::nature_update_flops();
+                let share = crate::cli::peak::share_of_peak(flops, ms * 1e3, peak);
+                format!(", {}", crate::cli::peak::describe(share, peak))
+            };
+            if no_peer {
+                let ms = bench::bench_cnn_update(nature, 128, 5);
+                println!("{ms:.2} ms/update (batch 128){}", of_peak(ms));
+                return;
+            }
+            let rounds = if quick { 1 } else { 5 };
+            let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
+            print!(
+                "{ours:.2} ms/update (batch 128, {}){}",
+                rounds_text(rounds),
+                of_peak(ours)
+            );
+            match peer {
+                Ok(p) => {
+                    let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+                    println!(
+                        "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
+                        r.join(" ")
+                    );
+                }
+                Err(e) => println!("; PyTorch peer not run: {e}"),
+            }
+        }
+    }
+}
+
+/// "one round" or "median of n rounds", for a figure measured in alternating rounds.
+fn rounds_text(rounds: usize) -> String {
+    match rounds {
+        1 => "one round".to_string(),
+        n => format!("median of {n} rounds"),
+    }
+}

@@ -1,0 +1,205 @@
+//! Figures of sharing: Focused ES rounds (and the Python peer of one), the occupancy
+//! measures, a whole shared trial, and 64 agents.
+
+use maces::agent::{DqnAgent, Learner};
+use maces::env::Env;
+use maces::stats::quantile;
+use std::time::Instant;
+
+pub(crate) const FOCUSED: &str = r#"
+name = "bench"
+seed = 1
+trials = 8
+agents = 2
+[env]
+id = "CartPole-v0"
+[goal]
+window = 10
+bound = 199.0
+max_episodes = 1000
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 20000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 4000
+[sharing]
+method = "focused"
+kappa = 128
+zeta = 10
+"#;
+
+/// Agent `i` of the bench's Focused ES variant with its grid, its buffer filled by
+/// learning (`fill`) or empty, and its sharing state.
+pub(crate) fn focused_peer(
+    v: &maces::experiment::Variant,
+    i: usize,
+    fill: bool,
+) -> (maces::sharing::PeerState, DqnAgent) {
+    use maces::agent::play_episode;
+    use maces::experiment::{agent_seeds, sharing_grid};
+    use maces::sharing::Sharer;
+    let Some(dqn) = v.agent.get::<maces::agent::DqnConfig>() else {
+        unreachable!("the embedded bench config is a DQN one");
+    };
+    let seeds = agent_seeds(1, v, 0, i);
+    let Ok(mut env) = maces::experiment::builtin_envs()(v, seeds.environment) else {
+        unreachable!("the bench configs use built-in environments");
+    };
+    let space = env.observation_space();
+    let actions = env.action_space();
+    let (Ok(mut a), Ok(grid)) = (
+        DqnAgent::new(dqn.clone(), &space, &actions, seeds),
+        sharing_grid(&v.sharing, &space, actions.n().unwrap_or(1)),
+    ) else {
+        unreachable!("the bench configs fit their environments");
+    };
+    a.set_id(i as u8);
+    a.keep_grid(grid);
+    let mut seed = Some(seeds.environment);
+    while fill && a.replay().len() < dqn.buffer_size {
+        play_episode(&mut env, &mut a, seed.take(), None);
+    }
+    (maces::sharing::PeerState::new(i as u8, 100 + i as u64), a)
+}
+
+/// Two-agent Focused ES on Acrobot-v1 (6 variables) with each occupancy measure.
+pub(crate) const MEASURES: &str = r#"
+name = "bench-measures"
+seed = 1
+trials = 1
+agents = 2
+[env]
+id = "Acrobot-v1"
+[goal]
+window = 10
+bound = -100.0
+max_episodes = 1000
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 20000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 4000
+[sharing]
+method = "focused"
+kappa = 128
+zeta = 10
+[[variants]]
+name = "grid"
+[[variants]]
+name = "simhash8"
+sharing = { method = "focused", occupancy = "simhash", hash_bits = 8 }
+[[variants]]
+name = "pairwise10"
+sharing = { method = "focused", occupancy = "pairwise" }
+"#;
+
+/// Median µs of a Focused ES round between two Acrobot agents with full 20000-transition
+/// buffers, per occupancy measure (grid, SimHash 8 bits, pairwise 10 bins).
+pub fn bench_measures(rounds: usize) -> Vec<(String, f64)> {
+    let Ok(exp) = maces::experiment::Experiment::parse(MEASURES) else {
+        unreachable!("the embedded measures config is valid");
+    };
+    exp.variants
+        .iter()
+        .map(|v| (v.name.clone(), bench_focused_round_of(v, rounds, false)))
+        .collect()
+}
+
+/// The bench's two-agent Focused ES experiment (CartPole-v0, κ = 128, ζ = 10).
+pub(crate) fn focused_experiment() -> maces::experiment::Experiment {
+    match maces::experiment::Experiment::parse(FOCUSED) {
+        Ok(e) => e,
+        Err(e) => unreachable!("the embedded bench config is valid: {e}"),
+    }
+}
+
+pub(crate) fn focused_variant() -> maces::experiment::Variant {
+    match maces::experiment::Experiment::parse(FOCUSED) {
+        Ok(e) => e.variants[0].clone(),
+        Err(e) => unreachable!("the embedded bench config is valid: {e}"),
+    }
+}
+
+/// Median µs of a Focused ES round between two agents whose 20000-transition buffers are
+/// full (filled by learning agents, so the grids hold realistic coverage), κ = 128:
+/// requests, answers and inboxes stored. With `cold`, the second agent's buffer is empty,
+/// so every experience of the first is a candidate (the worst case for a teacher).
+pub fn bench_focused_round(rounds: usize, cold: bool) -> f64 {
+    bench_focused_round_of(&focused_variant(), rounds, cold)
+}
+
+/// [`bench_focused_round`] for the agents of variant `v`.
+pub fn bench_focused_round_of(v: &maces::experiment::Variant, rounds: usize, cold: bool) -> f64 {
+    quantile(&focused_rounds(v, rounds, cold), 0.5)
+}
+
+/// µs of each of `rounds` consecutive Focused ES rounds between two agents of `v`.
+pub fn focused_rounds(v: &maces::experiment::Variant, rounds: usize, cold: bool) -> Vec<f64> {
+    use maces::sharing::{PeerState, Sharer, share_round};
+    let make = |i: usize, fill: bool| focused_peer(v, i, fill);
+    let mut peers: Vec<(PeerState, DqnAgent)> =
+        (0..2).map(|i| make(i, !(cold && i == 1))).collect();
+    let mut board = maces::sharing::InProcessBoard::default();
+    let mut us = Vec::new();
+    for r in 0..rounds {
+        if cold {
+            // Keep the requester cold: answer against an empty explored set every round.
+            peers[1] = make(1, false);
+        }
+        let mut refs: Vec<(&mut PeerState, &mut dyn Sharer)> = peers
+            .iter_mut()
+            .map(|(p, a)| (p, a as &mut dyn Sharer))
+            .collect();
+        let t = Instant::now();
+        if let Err(e) = share_round(&v.sharing, &mut refs, &mut board, r as u64) {
+            unreachable!("in-process board failed: {e}");
+        }
+        us.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    us
+}
+
+/// Fraction of wall time that two-agent Focused ES trials spend sharing.
+pub fn bench_sharing_share(trials: usize) -> f64 {
+    let v = focused_variant();
+    let (mut share, mut wall) = (0.0, 0.0);
+    for t in 0..trials {
+        let Ok(rs) = maces::experiment::run_trial(1, &v, t) else {
+            unreachable!("the embedded bench config runs in memory");
+        };
+        share += rs[0].sharing_wall_s;
+        wall += rs[0].wall_s;
+    }
+    share / wall
+}
+
+/// One 64-agent Focused ES trial of the bench config (CartPole-v0, `episodes` episodes per
+/// agent) in a pool of `threads` threads, or (`share` false) the same 64 agents learning
+/// without sharing: (µs of wall time per agent env step, share of the wall time spent
+/// sharing, wall seconds).
+pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> (f64, f64, f64) {
+    let mut v = focused_variant();
+    if !share {
+        v.sharing.method = maces::sharing::ShareMethod::None;
+    }
+    v.agents = 64;
+    v.goal.max_episodes = episodes;
+    v.goal.window = v.goal.window.min(episodes);
+    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(threads).build() else {
+        unreachable!("a thread pool of 1 or 2 threads can be built");
+    };
+    let Ok(rs) = pool.install(|| maces::experiment::run_trial(1, &v, 0)) else {
+        unreachable!("the embedded bench config runs in memory");
+    };
+    let steps: u64 = rs.iter().map(|r| r.steps).sum();
+    let wall = rs[0].wall_s;
+    (wall * 1e6 / steps as f64, rs[0].sharing_wall_s / wall, wall)
+}

@@ -1,0 +1,182 @@
+//! `maces run`: an experiment file with the command line's overrides, into a results
+//! folder, with a progress bar, then the table.
+
+use super::{load_with, thread_count};
+use anyhow::Result;
+use maces::experiment::{
+    Experiment, MemoryBound, RunOptions, Runner, Shard, TensorboardOptions, run_into_dir_with,
+};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `maces run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Experiment file (TOML; .json files are read as JSON).
+    pub file: PathBuf,
+    /// Override the number of trials of every variant.
+    #[arg(long)]
+    pub trials: Option<u64>,
+    /// Override the experiment seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Results root folder.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Continue an earlier run of the same config, skipping finished trials.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only this variant (repeatable).
+    #[arg(long = "variant", value_name = "NAME")]
+    pub variants: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Write TensorBoard event files under DIR/<variant>/trial<k>-agent<i>/ (per episode:
+    /// reward, steps, ε, loss, experiences received).
+    #[arg(long, value_name = "DIR")]
+    pub tensorboard: Option<PathBuf>,
+    /// With --tensorboard, also log every env step (reward, ε, loss).
+    #[arg(long, requires = "tensorboard")]
+    pub tensorboard_steps: bool,
+    /// Refuse to start when the run's estimated memory exceeds SIZE (e.g. 8G, 512M, or
+    /// bytes; default: the memory the machine has available).
+    #[arg(long, value_name = "SIZE", value_parser = parse_size)]
+    pub max_memory: Option<u64>,
+    /// Run only the K-th of N disjoint slices of the (variant, trial) list (e.g. 2/3), for
+    /// a sweep split over machines; join the slices' folders with `maces merge`. Any split
+    /// gives the results of the unsplit run.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<Shard>,
+    /// Run each trial's agents as separate `maces agent` processes that share through the
+    /// Redis server at URL (redis://[user:password@]host:port/ or rediss:// for TLS);
+    /// without a value, the URL is read from MACES_REDIS_URL. Same results as without.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = super::board::FROM_ENV)]
+    pub board: Option<String>,
+    /// With --board: the run id that names the run's keys (default: a fresh one).
+    #[arg(long, requires = "board")]
+    pub run_id: Option<String>,
+    #[command(flatten)]
+    pub board_flags: super::board::BoardFlags,
+}
+
+/// Parses `8G`, `512M`, `64K` or a number of bytes.
+pub(crate) fn parse_size(s: &str) -> std::result::Result<u64, String> {
+    let t = s.trim();
+    let (num, mult) = match t.char_indices().last() {
+        Some((i, 'G' | 'g')) => (&t[..i], 1u64 << 30),
+        Some((i, 'M' | 'm')) => (&t[..i], 1 << 20),
+        Some((i, 'K' | 'k')) => (&t[..i], 1 << 10),
+        _ => (t, 1),
+    };
+    let n: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a size: a number with an optional K, M or G"))?;
+    if !(n.is_finite() && n > 0.0) {
+        return Err(format!("`{s}` is not a size: it must be > 0"));
+    }
+    Ok((n * mult as f64) as u64)
+}
+
+/// `maces run`: the file with the command line's overrides.
+pub(crate) fn run_command(args: RunArgs) -> Result<()> {
+    let exp = load_with(&args.file, args.trials, args.seed)?;
+    let board = match &args.board {
+        None => None,
+        Some(flag) => {
+            if args.tensorboard.is_some() {
+                anyhow::bail!(
+                    "--tensorboard is not available with --board (the agents run in other processes)"
+                );
+            }
+            let mut overrides = Vec::new();
+            if let Some(t) = args.trials {
+                overrides.push(format!("--trials={t}"));
+            }
+            if let Some(s) = args.seed {
+                overrides.push(format!("--seed={s}"));
+            }
+            let agents = super::board::LocalAgents {
+                file: args.file.clone(),
+                overrides,
+                url: super::board::board_url(Some(flag))?,
+                run_id: args
+                    .run_id
+                    .clone()
+                    .unwrap_or_else(super::board::fresh_run_id),
+                flags: args.board_flags.clone(),
+            };
+            let server = agents.target()?.display;
+            eprintln!(
+                "maces: agents share through {server} (run {})",
+                agents.run_id
+            );
+            Some(agents)
+        }
+    };
+    let opts = RunOptions {
+        threads: args.threads,
+        out: args.out,
+        resume: args.resume,
+        variants: args.variants,
+        tensorboard: args.tensorboard.map(|dir| TensorboardOptions {
+            dir,
+            per_step: args.tensorboard_steps,
+        }),
+        max_memory: args
+            .max_memory
+            .map_or(MemoryBound::Available, MemoryBound::Bytes),
+        shard: args.shard.unwrap_or(Shard::ALL),
+    };
+    match board {
+        None => run(&exp, &opts, args.quiet, Runner::new(&exp)),
+        Some(agents) => {
+            let runner = Runner::new(&exp).trial_runner(agents.clone().trial_runner()?);
+            let done = run(&exp, &opts, args.quiet, runner);
+            agents.clean_up(&exp);
+            done
+        }
+    }
+}
+
+/// Runs into the results folder with a progress bar, prints the table.
+pub(crate) fn run<'a>(
+    exp: &'a Experiment,
+    opts: &RunOptions,
+    quiet: bool,
+    runner: Runner<'a>,
+) -> Result<()> {
+    let n_threads = thread_count(opts.threads);
+    let shard = if opts.shard == Shard::ALL {
+        String::new()
+    } else {
+        format!(" (shard {} of them)", opts.shard)
+    };
+    let runner = runner.variants(&opts.variants);
+    let chosen = runner.selected()?;
+    eprintln!(
+        "maces: {} — {} variant(s), {} trials{shard}, {} thread(s), results in {}",
+        exp.name,
+        chosen.len(),
+        chosen.iter().map(|v| v.trials).sum::<usize>(),
+        n_threads,
+        opts.out.join(&exp.name).display()
+    );
+    let t = Instant::now();
+    let progress = super::progress::Progress::new(!quiet);
+    let results = run_into_dir_with(runner, exp, opts, &[&progress])?;
+    print!(
+        "{}",
+        maces::report::terminal_table(&maces::report::rows(exp, &results))
+    );
+    println!(
+        "wall time {:.1} s on {} thread(s)",
+        t.elapsed().as_secs_f64(),
+        n_threads
+    );
+    Ok(())
+}
