@@ -1,5 +1,7 @@
-//! A replay buffer kept in step with its occupancy grid and provenance index: what a
-//! sharing learner stores into, teaches from and receives into (DQN and DDPG).
+//! The off-policy core's sharing half: a replay buffer kept in step with its occupancy grid
+//! and provenance index, which a sharing learner stores into, teaches from and receives
+//! into (DQN and DDPG; a learner of one's own gets the whole [`Sharer`] face from
+//! [`HasTrackedReplay`]).
 //!
 //! Invariant: every push goes through [`TrackedReplay::store`], so the grid's cells and
 //! the (origin, sequence) counts always describe exactly the transitions in the buffer.
@@ -111,10 +113,14 @@ impl TrackedReplay {
     }
 }
 
-/// The [`Sharer`] face of a learner whose experiences live in a [`TrackedReplay`].
-pub(crate) trait HasTrackedReplay {
+/// A learner whose experiences live in a [`TrackedReplay`]: implementing these three
+/// methods gives it the whole [`Sharer`] face (teach from the buffer, receive into it).
+pub trait HasTrackedReplay {
+    /// The buffer with its grid.
     fn tracked(&self) -> &TrackedReplay;
+    /// The buffer with its grid, to store into.
     fn tracked_mut(&mut self) -> &mut TrackedReplay;
+    /// This agent's index in its trial (the origin stamped on its experiences).
     fn own_id(&self) -> u8;
     /// See [`Sharer::row_space`].
     fn row_space(&self, observation: &crate::env::Space) -> crate::env::Space {

@@ -16,7 +16,7 @@ mod trial;
 
 pub use crate::agent::settings::AgentConfig;
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
-pub use config::kit::Parsed;
+pub use config::kit::{Parsed, resolve_variant};
 pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
     Seeding, ThesisRow, Variant, valid_name,

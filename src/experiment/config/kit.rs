@@ -653,3 +653,97 @@ fn tile_offsets(c: &Check, sh: &RawSharing) -> Result<Vec<f64>, ConfigError> {
         }
     })
 }
+
+/// Resolves a variant for a learner family defined outside the crate, whose `[agent]` keys
+/// are those of `A`: counts, goal, environment and sharing get every family's checks
+/// (Naive and Focused ES over the observation variables; the prioritized methods need
+/// prioritized replay and are refused), then `settings` makes the learner's settings from
+/// the keys (its `Err` is reported against the `agent` key).
+///
+/// ```
+/// use maces::agent::{AgentConfig, Family, registry::from_json_as};
+/// use maces::experiment::{ConfigError, Experiment, Parsed, resolve_variant};
+/// # use maces::agent::{BuildContext, BuildError, Learner, LearnerSettings, VariantFacts};
+/// #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+/// struct Keys { greed: f64 }
+/// # impl LearnerSettings for Keys {
+/// #     fn family(&self) -> &'static str { "greedy-doc" }
+/// #     fn algorithm(&self) -> Option<String> { Some("greedy_doc".into()) }
+/// #     fn to_json(&self) -> serde_json::Value { serde_json::to_value(self).unwrap() }
+/// #     fn agent_table(&self, _: &VariantFacts<'_>) -> Result<toml::Table, toml::ser::Error> {
+/// #         toml::Table::try_from(self) }
+/// #     fn memory_bytes(&self, _: &VariantFacts<'_>) -> u64 { 0 }
+/// #     fn memory_drivers(&self) -> String { String::new() }
+/// #     fn build(&self, _: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
+/// #         Err(BuildError::Unfit("a doc example".into())) }
+/// #     fn as_any(&self) -> &dyn std::any::Any { self }
+/// # }
+/// fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
+///     resolve_variant(table, index, |k: &Keys| {
+///         if (0.0..=1.0).contains(&k.greed) { Ok(AgentConfig::new(k.clone())) }
+///         else { Err(format!("greed = {} is not in [0, 1]", k.greed)) }
+///     })
+/// }
+/// maces::agent::register(Family {
+///     name: "greedy-doc",
+///     algorithms: &["greedy_doc"],
+///     parse,
+///     from_json: from_json_as::<Keys>,
+/// }).unwrap();
+/// let text = r#"
+///     name = "doc"
+///     seed = 1
+///     trials = 1
+///     algorithm = "greedy_doc"
+///     env.id = "CartPole-v0"
+///     goal = { window = 2, bound = 15.0, max_episodes = 5 }
+///     agent = { greed = 0.5 }
+/// "#;
+/// let exp = Experiment::parse(text).unwrap();
+/// assert_eq!(exp.variants[0].agent.get::<Keys>().unwrap().greed, 0.5);
+/// let bad = Experiment::parse(&text.replace("0.5", "2.0")).unwrap_err();
+/// assert!(bad.to_string().contains("not in [0, 1]"), "{bad}");
+/// ```
+pub fn resolve_variant<A: serde::de::DeserializeOwned>(
+    table: toml::Table,
+    index: usize,
+    settings: impl FnOnce(&A) -> Result<AgentConfig, String>,
+) -> Result<Parsed, ConfigError> {
+    let raw: RawVariant<A> = deserialize(table)?;
+    let c = Check { variant: &raw.name };
+    let common = resolve_common(&c, &raw)?;
+    let agent = settings(&raw.agent).map_err(|message| ConfigError::Key {
+        variant: raw.name.clone(),
+        key: "agent".into(),
+        message,
+    })?;
+    let sharing = match raw
+        .sharing
+        .as_ref()
+        .filter(|s| s.method != crate::sharing::ShareMethod::None)
+    {
+        None => SharingConfig::none(),
+        Some(sh) => {
+            c.ensure(
+                matches!(
+                    sh.method,
+                    crate::sharing::ShareMethod::Naive | crate::sharing::ShareMethod::Focused
+                ),
+                "sharing.method",
+                spelled(&sh.method),
+                "\"naive\" or \"focused\" (the prioritized methods need prioritized replay)",
+            )?;
+            let dim = spaces(&common.env).0.map(|s| s.flat_dim());
+            resolve_sharing(&c, sh, dim, false, false)?
+        }
+    };
+    Ok(assemble(
+        &raw,
+        index,
+        common,
+        sharing,
+        InitWeights::Independent,
+        agent,
+    )
+    .into())
+}
