@@ -1,9 +1,12 @@
 #![warn(missing_docs)]
 //! maces: multi-agent deep reinforcement learning with cooperative experience sharing (MACES).
 //!
-//! Layers, lowest first: [`rng`], [`env`], [`nn`], [`replay`] know nothing of agents;
-//! [`agent`] builds a Double DQN learner on them; [`experiment`] runs seeded trials of
-//! agents from a config file and reports to observers.
+//! Layers, lowest first: [`rng`], [`env`], [`nn`], [`replay`], [`discretize`] know nothing
+//! of agents; [`sharing`] moves experiences between replay buffers; [`agent`] holds the
+//! learner families (DQN, tabular, tile-coded linear, policy gradient, DDPG) and their
+//! [registry](agent::registry); [`experiment`] reads config files and runs seeded trials of
+//! agents, reporting to observers; [`stats`] and [`report`] turn results into tables and
+//! plots. `docs/architecture.md` walks one environment step through them.
 
 pub mod agent;
 pub mod discretize;

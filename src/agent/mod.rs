@@ -9,6 +9,7 @@
 
 pub mod ddpg;
 pub mod dqn;
+pub mod family;
 pub mod linear;
 pub mod off_policy;
 pub mod pg;

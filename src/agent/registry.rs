@@ -4,31 +4,10 @@
 //! Invariant: an `algorithm` value names at most one family, so a config file means the
 //! same learner whatever was registered after it was written.
 
+pub use super::family::{Family, FromJsonFn, ParseFn, from_json_as};
 use super::settings::AgentConfig;
-use crate::experiment::config::kit::Parsed;
-use crate::experiment::config::types::ConfigError;
 use serde::Deserialize;
 use std::sync::RwLock;
-
-/// Parses one merged variant table (its `name` set) at position `index` of the file.
-pub type ParseFn = fn(toml::Table, usize) -> Result<Parsed, ConfigError>;
-
-/// Reads a family's settings back from their JSON form (a manifest); `None` if not its own.
-pub type FromJsonFn = fn(&serde_json::Value) -> Option<AgentConfig>;
-
-/// One learner family, as the registry lists it.
-#[derive(Debug, Clone, Copy)]
-pub struct Family {
-    /// Registry name (what [`LearnerSettings::family`](super::LearnerSettings::family) returns).
-    pub name: &'static str,
-    /// The `algorithm` values that select this family; the first family also takes a
-    /// variant without `algorithm`.
-    pub algorithms: &'static [&'static str],
-    /// The config parser.
-    pub parse: ParseFn,
-    /// The reader of the settings' JSON form.
-    pub from_json: FromJsonFn,
-}
 
 /// Why a family cannot be registered.
 #[derive(Debug, thiserror::Error)]
@@ -131,14 +110,4 @@ impl<'de> Deserialize<'de> for AgentConfig {
                 )
             })
     }
-}
-
-/// `from_json` for a family whose settings type is its JSON form.
-pub fn from_json_as<T>(v: &serde_json::Value) -> Option<AgentConfig>
-where
-    T: super::LearnerSettings + serde::de::DeserializeOwned,
-{
-    serde_json::from_value::<T>(v.clone())
-        .ok()
-        .map(AgentConfig::new)
 }

@@ -3,7 +3,7 @@
 //!
 //! Invariant: the classic-control dynamics are computed in f64 with Gymnasium's exact
 //! operation order, so trajectories match Gymnasium 1.x bit for bit (checked against
-//! `shared/fixtures`). Observations are the f64 state cast to f32, as in Gymnasium.
+//! the Gymnasium fixtures in `tests/fixtures`). Observations are the f64 state cast to f32, as in Gymnasium.
 
 mod acrobot;
 mod cartpole;

@@ -69,7 +69,8 @@ pub enum MemoryBound {
 }
 
 impl<'a> Runner<'a> {
-    /// A runner of every variant of `exp` with the built-in environments and DQN, on all cores.
+    /// A runner of every variant of `exp` with the built-in environments and the registered
+    /// learner families, on all cores.
     pub fn new(exp: &'a Experiment) -> Self {
         Runner {
             exp,

@@ -418,7 +418,7 @@ fn share<B: Board>(
     share_round(&v.sharing, &mut peers, board, round).map_err(|e| RunError::Board(Box::new(e)))
 }
 
-/// Runs one trial of `v` with the built-in environments and DQN learners, in memory.
+/// Runs one trial of `v` with the built-in environments and learners, in memory.
 ///
 /// A round: every unfinished agent plays one episode (in parallel; nothing is exchanged
 /// inside an episode), then, when sharing, every agent posts a request, every teacher

@@ -5,7 +5,7 @@
 //! (`[feature][batch_stride]`, the batch padded to a multiple of [`LANES`]) so that every
 //! inner loop runs over contiguous batch lanes in a fixed order: results are bit-identical
 //! from run to run and vectorise without a gemm call (measured faster than a gemm call per
-//! layer at these sizes, see DESIGN.md).
+//! layer at these sizes: 4.8–5.0 against 7.3–7.6 µs per 4-16-8-2 update at batch 32).
 
 mod adam;
 mod cnn;

@@ -5,7 +5,7 @@
 //! Invariant: `ddpg_table` writes exactly the keys `parse` accepts.
 
 use super::{DdpgAgent, DdpgConfig, Noise};
-use crate::agent::registry::{Family, from_json_as};
+use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };

@@ -5,7 +5,7 @@
 //! parses back to the same settings.
 
 use super::{DqnAgent, DqnConfig, TargetUpdate};
-use crate::agent::registry::{Family, from_json_as};
+use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };

@@ -4,7 +4,7 @@
 //! Invariant: `linear_table` writes exactly the keys `parse` accepts.
 
 use super::{LinearAgent, LinearConfig};
-use crate::agent::registry::{Family, from_json_as};
+use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };

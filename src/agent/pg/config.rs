@@ -6,7 +6,7 @@
 //! ignored), and `policy_table` emits exactly the keys `parse` accepts for it.
 
 use super::{PgAgent, PgAlgorithm, PgConfig};
-use crate::agent::registry::{Family, from_json_as};
+use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };

@@ -5,7 +5,7 @@
 //! Invariant: `tabular_table` writes exactly the keys `parse` accepts for the rule.
 
 use super::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
-use crate::agent::registry::{Family, from_json_as};
+use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };
