@@ -5,13 +5,14 @@
 //!
 //! What it takes: one settings type (the `[agent]` keys, `LearnerSettings`), one learner
 //! (`Learner`, and `Sharer` to share), one parser (`resolve_variant` does the common
-//! sections), one `register` call. Nothing in the crate changes.
+//! sections), one `register` call; for the environment, the `Env` and one `EnvSpec`
+//! registered. Nothing in the crate changes.
 use maces::agent::registry::from_json_as;
 use maces::agent::{
     AgentConfig, BuildContext, BuildError, Counters, Family, Learner, LearnerSettings, Scalars,
     TrackedReplay, VariantFacts,
 };
-use maces::env::{Action, Env, Space, Step};
+use maces::env::{Action, Env, EnvSpec, Space, Step, limited};
 use maces::experiment::{ConfigError, Experiment, Parsed, Runner, resolve_variant};
 use maces::replay::{Replay, Transition};
 use maces::rng::Rng;
@@ -228,7 +229,7 @@ seed = 1
 trials = 40
 agents = 2
 algorithm = "replay_q"
-env = { id = "custom", max_episode_steps = 60 }
+env = { id = "Corridor-v0" }
 goal = { window = 5, bound = 1.0, max_episodes = 300 }
 agent = { alpha = 0.5, gamma = 0.9, epsilon = 0.05, buffer_size = 2000 }
 
@@ -241,7 +242,22 @@ baseline = "alone"
 sharing = { method = "naive", kappa = 32, zeta = 5 }
 "#;
 
+/// The corridor as the environment registry lists it: id, spaces, episode limit, builder.
+static CORRIDOR: EnvSpec = EnvSpec {
+    id: "Corridor-v0",
+    gymnasium: None,
+    max_steps: Some(60),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| Space::Discrete(LEN),
+    action_space: || Space::Discrete(2),
+    make: |_, limit, _seed| Ok(limited(Corridor { pos: 0, obs: [0.0] }, limit)),
+    unwrapped: None,
+    initial_state: None,
+};
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    maces::env::registry::register(&CORRIDOR)?;
     maces::agent::register(Family {
         name: "replay-q",
         algorithms: &["replay_q"],
@@ -249,9 +265,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         from_json: from_json_as::<ReplayQ>,
     })?;
     let exp = Experiment::parse(CONFIG)?;
-    let results = Runner::new(&exp)
-        .env_factory(|_seed| Corridor { pos: 0, obs: [0.0] })
-        .run()?;
+    let results = Runner::new(&exp).run()?;
     let mean_etc = |variant: &str| {
         let etc: Vec<f64> = results
             .iter()

@@ -258,10 +258,8 @@ fn shipped_configs_parse() {
                 assert_eq!(v.trials * v.agents, 20);
                 continue;
             }
-            let cartpole = matches!(
-                v.env.id,
-                maces::env::EnvId::CartPoleV0 | maces::env::EnvId::CartPoleV1
-            );
+            let cartpole =
+                [maces::env::EnvId::CartPoleV0, maces::env::EnvId::CartPoleV1].contains(&v.env.id);
             if v.agent.get::<maces::agent::DqnConfig>().is_none() || !cartpole {
                 // The tabular, policy-gradient and DDPG configs and DQN on other envs
                 // (LunarLander through the Python bridge) are not thesis tables.

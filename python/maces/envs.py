@@ -18,11 +18,9 @@ from gymnasium.vector.utils import batch_space
 from . import _maces
 
 # Gymnasium's time limits for the ids it has; Find the Goal ends its own episodes.
-MAX_EPISODE_STEPS = {
-    "CartPole-v0": 200, "CartPole-v1": 500, "Acrobot-v1": 500, "MountainCar-v0": 200,
-    "Pendulum-v1": 200, "MountainCarContinuous-v0": 999, "FrozenLake-v1": 100,
-    "FrozenLake8x8-v1": 200, "Taxi-v4": 200,
-}
+# Gymnasium's episode limit of each id, from maces's environment registry (None: none, or
+# the env cuts its own episodes).
+MAX_EPISODE_STEPS = {k: v for k, v in _maces.env_limits() if v is not None}
 
 
 def _space(d: dict[str, Any]) -> spaces.Space:

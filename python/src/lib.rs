@@ -4,10 +4,7 @@
 //! Invariant: every error crosses into Python as an exception with maces's message; no
 //! input from Python can panic (actions are range-checked before they reach an env).
 
-use maces::env::{
-    Acrobot, Action, CartPole, Env, EnvId, EnvOptions, FindTheGoal, FindTheGoalConfig, FrameStack,
-    GymnasiumSeeding, MountainCar, MountainCarContinuous, Pendulum, Space, StateEnv, Step,
-};
+use maces::env::{Action, Env, EnvId, FindTheGoal, FrameStack, Space, StateEnv, Step, Unwrapped};
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -32,18 +29,17 @@ fn chain(e: &dyn std::error::Error) -> String {
 }
 
 fn parse_id(id: &str) -> PyResult<EnvId> {
-    serde_json::from_value::<EnvId>(serde_json::Value::String(id.to_string()))
-        .ok()
+    maces::env::registry::find(id)
         .filter(|i| *i != EnvId::Custom)
         .ok_or_else(|| {
             value_err(format!(
                 "unknown environment {id:?}: one of {}",
-                EnvId::NAMES
+                maces::env::registry::names()
             ))
         })
 }
 
-/// An environment as built for Python: classic control exposes its state (so resets can
+/// An environment as built for Python: classic control exposes its state (its resets
 /// follow Gymnasium's seeding), Find the Goal its frames; no time limit (Gymnasium's
 /// `TimeLimit` wraps it, or the vector env counts steps).
 enum Inner {
@@ -54,31 +50,14 @@ enum Inner {
 
 impl Inner {
     fn build(id: EnvId, seed: u64) -> PyResult<Inner> {
-        // Classic control resets as Gymnasium's: NumPy's generator seeded with the reset seed.
-        fn gym<E: StateEnv + 'static>(e: E, id: EnvId, seed: u64) -> Inner {
-            match GymnasiumSeeding::new(e, id, seed) {
-                Some(g) => Inner::State(Box::new(g)),
-                None => unreachable!("{id:?} is classic control"),
-            }
-        }
-        Ok(match id {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => gym(CartPole::new(seed), id, seed),
-            EnvId::AcrobotV1 => gym(Acrobot::new(seed), id, seed),
-            EnvId::MountainCarV0 => gym(MountainCar::new(seed), id, seed),
-            EnvId::PendulumV1 => gym(Pendulum::new(seed), id, seed),
-            EnvId::MountainCarContinuousV0 => gym(MountainCarContinuous::new(seed), id, seed),
-            EnvId::FindTheGoal => Inner::Room(Box::new(FrameStack::new(
-                FindTheGoal::new(seed, FindTheGoalConfig::default()),
-                4,
-            ))),
-            other => {
-                // Toy text: no limit of its own here (usize::MAX never truncates).
-                let env = other
-                    .make_with(&EnvOptions::default(), Some(usize::MAX), seed)
-                    .map_err(value_err)?
-                    .ok_or_else(|| value_err(format!("{other:?} cannot be built")))?;
-                Inner::Plain(env)
-            }
+        let built = id
+            .unwrapped(seed)
+            .ok_or_else(|| value_err(format!("{id} cannot be built")))?
+            .map_err(value_err)?;
+        Ok(match built {
+            Unwrapped::State(e) => Inner::State(e),
+            Unwrapped::Room(e) => Inner::Room(e),
+            Unwrapped::Plain(e) => Inner::Plain(e),
         })
     }
     fn env(&mut self) -> &mut dyn Env {
@@ -665,13 +644,23 @@ fn report(dir: std::path::PathBuf) -> PyResult<String> {
     Ok(files.html.display().to_string())
 }
 
-/// The environment ids maces knows.
+/// The environment ids maces knows, in the registry's order.
 #[pyfunction]
 fn env_ids() -> Vec<String> {
-    EnvId::NAMES
-        .split(", ")
-        .filter(|n| *n != "custom")
-        .map(str::to_string)
+    maces::env::registry::all()
+        .iter()
+        .map(|id| id.name().to_string())
+        .collect()
+}
+
+/// Each environment's episode limit for Gymnasium's `TimeLimit` (`None`: none, or the env
+/// cuts its own episodes), by id.
+#[pyfunction]
+fn env_limits() -> Vec<(String, Option<usize>)> {
+    maces::env::registry::all()
+        .iter()
+        .filter_map(|id| id.spec())
+        .map(|s| (s.id.to_string(), s.max_steps.filter(|_| !s.own_limit)))
         .collect()
 }
 
@@ -683,5 +672,6 @@ fn _maces(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ks_2samp, m)?)?;
     m.add_function(wrap_pyfunction!(report, m)?)?;
     m.add_function(wrap_pyfunction!(env_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(env_limits, m)?)?;
     Ok(())
 }

@@ -1,5 +1,7 @@
 //! Acrobot (Gymnasium `Acrobot-v1`, "book" dynamics, one RK4 step of dt = 0.2).
 
+use super::np_random::{NpRandom, uniform_state};
+use super::spec::{EnvSpec, Unwrapped, classic};
 use super::{Action, Env, Space, StateEnv, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
@@ -145,3 +147,26 @@ impl StateEnv for Acrobot {
         self.update_obs();
     }
 }
+
+/// Gymnasium's initial state: four values uniform in ±0.1, cast to float32.
+fn initial_state(rng: &mut NpRandom) -> Vec<f64> {
+    // `.astype(np.float32)`.
+    uniform_state(rng, &[-0.1; 4], &[0.1; 4])
+        .into_iter()
+        .map(|x| f64::from(x as f32))
+        .collect()
+}
+
+/// `Acrobot-v1`: 500 steps.
+pub const ACROBOT_V1: EnvSpec = EnvSpec {
+    id: "Acrobot-v1",
+    gymnasium: Some("Acrobot-v1"),
+    max_steps: Some(500),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| Acrobot::new(0).observation_space(),
+    action_space: || Acrobot::new(0).action_space(),
+    make: |o, l, s| Ok(classic(Acrobot::new(s), &ACROBOT_V1, o, l, s)),
+    unwrapped: Some(|s| Unwrapped::State(Box::new(Acrobot::new(s)))),
+    initial_state: Some(initial_state),
+};

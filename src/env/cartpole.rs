@@ -1,5 +1,7 @@
 //! CartPole (Gymnasium `CartPole-v1` dynamics, Euler integrator).
 
+use super::np_random::{NpRandom, uniform_state};
+use super::spec::{EnvSpec, Unwrapped, classic};
 use super::{Action, Env, Space, StateEnv, Step, cast_obs, reseed};
 use crate::rng::Rng;
 
@@ -137,3 +139,36 @@ impl StateEnv for CartPole {
         cast_obs(&self.state, &mut self.obs);
     }
 }
+
+/// Gymnasium's initial state: four values uniform in ±0.05.
+fn initial_state(rng: &mut NpRandom) -> Vec<f64> {
+    uniform_state(rng, &[-0.05; 4], &[0.05; 4])
+}
+
+fn spaces_of() -> (Space, Space) {
+    let e = CartPole::new(0);
+    (e.observation_space(), e.action_space())
+}
+
+/// `CartPole-v0`: 200 steps.
+pub const CARTPOLE_V0: EnvSpec = EnvSpec {
+    id: "CartPole-v0",
+    gymnasium: Some("CartPole-v0"),
+    max_steps: Some(200),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| spaces_of().0,
+    action_space: || spaces_of().1,
+    make: |o, l, s| Ok(classic(CartPole::new(s), &CARTPOLE_V0, o, l, s)),
+    unwrapped: Some(|s| Unwrapped::State(Box::new(CartPole::new(s)))),
+    initial_state: Some(initial_state),
+};
+
+/// `CartPole-v1`: 500 steps.
+pub const CARTPOLE_V1: EnvSpec = EnvSpec {
+    id: "CartPole-v1",
+    gymnasium: Some("CartPole-v1"),
+    max_steps: Some(500),
+    make: |o, l, s| Ok(classic(CartPole::new(s), &CARTPOLE_V1, o, l, s)),
+    ..CARTPOLE_V0
+};

@@ -7,6 +7,8 @@
 //! Pendulum's torque term and MountainCarContinuous's state after its first step are
 //! float32; everything else is f64.
 
+use super::np_random::{NpRandom, uniform_state};
+use super::spec::{EnvSpec, Unwrapped, classic};
 use super::{Action, Env, Space, StateEnv, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
@@ -248,6 +250,42 @@ impl StateEnv for MountainCarContinuous {
         self.obs = [state[0] as f32, state[1] as f32];
     }
 }
+
+/// Gymnasium's Pendulum initial state: angle uniform in ±π, velocity in ±1.
+fn pendulum_initial_state(rng: &mut NpRandom) -> Vec<f64> {
+    uniform_state(rng, &[-PI, -1.0], &[PI, 1.0])
+}
+
+/// `Pendulum-v1`: 200 steps.
+pub const PENDULUM_V1: EnvSpec = EnvSpec {
+    id: "Pendulum-v1",
+    gymnasium: Some("Pendulum-v1"),
+    max_steps: Some(200),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| Pendulum::new(0).observation_space(),
+    action_space: || Pendulum::new(0).action_space(),
+    make: |o, l, s| Ok(classic(Pendulum::new(s), &PENDULUM_V1, o, l, s)),
+    unwrapped: Some(|s| Unwrapped::State(Box::new(Pendulum::new(s)))),
+    initial_state: Some(pendulum_initial_state),
+};
+
+/// `MountainCarContinuous-v0`: 999 steps.
+pub const MOUNTAIN_CAR_CONTINUOUS_V0: EnvSpec = EnvSpec {
+    id: "MountainCarContinuous-v0",
+    gymnasium: Some("MountainCarContinuous-v0"),
+    max_steps: Some(999),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| MountainCarContinuous::new(0).observation_space(),
+    action_space: || MountainCarContinuous::new(0).action_space(),
+    make: |o, l, s| {
+        let e = MountainCarContinuous::new(s);
+        Ok(classic(e, &MOUNTAIN_CAR_CONTINUOUS_V0, o, l, s))
+    },
+    unwrapped: Some(|s| Unwrapped::State(Box::new(MountainCarContinuous::new(s)))),
+    initial_state: Some(super::mountaincar::initial_state),
+};
 
 #[cfg(test)]
 mod tests {

@@ -16,6 +16,7 @@
 //! multiples of 1/255, so the same seed gives the same frames byte for byte and a frame can
 //! be stored as `u8` without loss.
 
+use super::spec::{EnvOption, EnvSpec, Unwrapped};
 use super::{Action, Env, Space, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
@@ -453,6 +454,32 @@ impl<E: Env> Env for FrameStack<E> {
         &self.stack
     }
 }
+
+/// `FindTheGoal`: four stacked frames; the room cuts its own episodes (1000 actions).
+pub const FIND_THE_GOAL: EnvSpec = EnvSpec {
+    id: "FindTheGoal",
+    gymnasium: None,
+    max_steps: Some(1000),
+    own_limit: true,
+    options: &[EnvOption::Layout],
+    observation_space: |_| FrameStack::<FindTheGoal>::space_of(SIDE, SIDE, 4),
+    action_space: || Space::Discrete(ACTIONS),
+    make: |o, limit, seed| {
+        // The room ends its own episodes at the limit, with Marlo's −0.1 penalty.
+        let defaults = FindTheGoalConfig::default();
+        let cfg = FindTheGoalConfig {
+            max_steps: limit.unwrap_or(defaults.max_steps),
+            layout: o.layout,
+            ..defaults
+        };
+        Ok(Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4)))
+    },
+    unwrapped: Some(|seed| {
+        let room = FindTheGoal::new(seed, FindTheGoalConfig::default());
+        Unwrapped::Room(Box::new(FrameStack::new(room, 4)))
+    }),
+    initial_state: None,
+};
 
 #[cfg(test)]
 mod tests {

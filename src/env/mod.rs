@@ -12,6 +12,8 @@ mod discrete_actions;
 mod find_the_goal;
 mod mountaincar;
 mod np_random;
+pub mod registry;
+mod spec;
 mod toytext;
 
 pub use acrobot::Acrobot;
@@ -25,6 +27,9 @@ pub mod find_the_goal_consts {
 }
 pub use mountaincar::MountainCar;
 pub use np_random::{GymnasiumSeeding, NpRandom, gymnasium_initial_state};
+pub use spec::{
+    EnvError, EnvId, EnvOption, EnvOptions, EnvSpec, MakeFn, Unwrapped, classic, limited,
+};
 pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 
 use crate::rng::Rng;
@@ -319,252 +324,12 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
 }
 
-/// The environments maces knows by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum EnvId {
-    /// CartPole with a 200-step limit.
-    #[serde(rename = "CartPole-v0")]
-    CartPoleV0,
-    /// CartPole with a 500-step limit.
-    #[serde(rename = "CartPole-v1")]
-    CartPoleV1,
-    /// Acrobot with a 500-step limit.
-    #[serde(rename = "Acrobot-v1")]
-    AcrobotV1,
-    /// MountainCar with a 200-step limit.
-    #[serde(rename = "MountainCar-v0")]
-    MountainCarV0,
-    /// Pendulum swing-up (continuous torque) with a 200-step limit.
-    #[serde(rename = "Pendulum-v1")]
-    PendulumV1,
-    /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
-    #[serde(rename = "MountainCarContinuous-v0")]
-    MountainCarContinuousV0,
-    /// The Find the Goal room seen as a stack of four 84×84 frames; 1000 actions (the
-    /// original mission's command quota).
-    #[serde(rename = "FindTheGoal")]
-    FindTheGoal,
-    /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
-    #[serde(rename = "FrozenLake-v1")]
-    FrozenLakeV1,
-    /// FrozenLake 8×8, slippery unless told otherwise; 200 steps.
-    #[serde(rename = "FrozenLake8x8-v1")]
-    FrozenLake8x8V1,
-    /// Taxi (500 states, 6 actions); 200 steps.
-    #[serde(rename = "Taxi-v4")]
-    TaxiV4,
-    /// CliffWalking (4×12); no time limit.
-    #[serde(rename = "CliffWalking-v1")]
-    CliffWalkingV1,
-    /// CliffWalking with slippery moves (intended or perpendicular, 1/3 each); no time limit.
-    #[serde(rename = "CliffWalkingSlippery-v1")]
-    CliffWalkingSlipperyV1,
-    /// An environment the program supplies (`Runner::env_factory`); not buildable by id.
-    #[serde(rename = "custom")]
-    Custom,
-}
-
-/// Options of the environments that take them (FrozenLake's slipperiness and map).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct EnvOptions {
-    /// FrozenLake: slippery ice (Gymnasium's default, true).
-    pub is_slippery: Option<bool>,
-    /// FrozenLake: the map as rows of `S`, `F`, `H`, `G` (default: the id's standard map).
-    pub map: Option<Vec<String>>,
-    /// Classic control: draw initial states as Gymnasium does (NumPy's generator seeded
-    /// with the reset seed) instead of from maces's generator.
-    pub gymnasium_seeding: bool,
-    /// Find the Goal: the room's layout.
-    pub layout: Layout,
-}
-
-impl EnvId {
-    /// All names accepted in configs.
-    pub const NAMES: &'static str = "CartPole-v0, CartPole-v1, Acrobot-v1, MountainCar-v0, Pendulum-v1, \
-         MountainCarContinuous-v0, FindTheGoal, \
-         FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, CliffWalkingSlippery-v1, custom";
-
-    /// True for FrozenLake, which takes `is_slippery` and `map`.
-    pub fn is_frozen_lake(self) -> bool {
-        matches!(self, EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1)
+impl<E: StateEnv + ?Sized> StateEnv for Box<E> {
+    fn state(&self) -> &[f64] {
+        (**self).state()
     }
-
-    /// Builds a toy-text environment of this id with `opts`.
-    fn toy_text(self, opts: &EnvOptions, seed: u64) -> Result<ToyText, ToyTextError> {
-        let slippery = opts.is_slippery.unwrap_or(true);
-        match (self, &opts.map) {
-            (EnvId::FrozenLakeV1 | EnvId::FrozenLake8x8V1, Some(m)) => {
-                ToyText::frozen_lake(m, slippery, seed)
-            }
-            (EnvId::FrozenLake8x8V1, None) => {
-                ToyText::frozen_lake(&FROZEN_LAKE_8X8, slippery, seed)
-            }
-            (EnvId::TaxiV4, _) => Ok(ToyText::taxi(seed)),
-            (EnvId::CliffWalkingV1, _) => Ok(ToyText::cliff_walking(seed)),
-            (EnvId::CliffWalkingSlipperyV1, _) => Ok(ToyText::cliff_walking_slippery(seed)),
-            _ => ToyText::frozen_lake(&FROZEN_LAKE_4X4, slippery, seed),
-        }
-    }
-
-    /// Checks `opts` for this id: FrozenLake's map must be a valid map.
-    pub fn check_options(self, opts: &EnvOptions) -> Result<(), ToyTextError> {
-        if self.is_frozen_lake() {
-            self.toy_text(opts, 0)?;
-        }
-        Ok(())
-    }
-
-    /// Gymnasium's default episode limit for this id (`None` for `custom`: the program's
-    /// environment ends its own episodes).
-    pub fn default_max_steps(self) -> Option<usize> {
-        match self {
-            EnvId::CartPoleV0 | EnvId::MountainCarV0 | EnvId::PendulumV1 => Some(200),
-            EnvId::MountainCarContinuousV0 => Some(999),
-            EnvId::FrozenLakeV1 => Some(100),
-            EnvId::FindTheGoal => Some(1000),
-            EnvId::CartPoleV1 | EnvId::AcrobotV1 => Some(500),
-            EnvId::FrozenLake8x8V1 | EnvId::TaxiV4 => Some(200),
-            EnvId::CliffWalkingV1 | EnvId::CliffWalkingSlipperyV1 | EnvId::Custom => None,
-        }
-    }
-
-    /// The observation space of this id's environment, without building one (`None` for
-    /// `custom`).
-    pub fn observation_space(self) -> Option<Space> {
-        Some(match self {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => CartPole::new(0).observation_space(),
-            EnvId::AcrobotV1 => Acrobot::new(0).observation_space(),
-            EnvId::MountainCarV0 => MountainCar::new(0).observation_space(),
-            EnvId::PendulumV1 => Pendulum::new(0).observation_space(),
-            EnvId::MountainCarContinuousV0 => MountainCarContinuous::new(0).observation_space(),
-            EnvId::FindTheGoal => FrameStack::<FindTheGoal>::space_of(
-                find_the_goal_consts::SIDE,
-                find_the_goal_consts::SIDE,
-                4,
-            ),
-            EnvId::FrozenLakeV1 => Space::Discrete(16),
-            EnvId::FrozenLake8x8V1 => Space::Discrete(64),
-            EnvId::TaxiV4 => Space::Discrete(500),
-            EnvId::CliffWalkingV1 | EnvId::CliffWalkingSlipperyV1 => Space::Discrete(48),
-            EnvId::Custom => return None,
-        })
-    }
-
-    /// The observation space of this id's environment with `opts` (a custom FrozenLake map
-    /// has its own number of states).
-    pub fn observation_space_with(self, opts: &EnvOptions) -> Option<Space> {
-        match (self.is_frozen_lake(), &opts.map) {
-            (true, Some(m)) => Some(Space::Discrete(m.iter().map(|r| r.len()).sum())),
-            _ => self.observation_space(),
-        }
-    }
-
-    /// The action space of this id's environment (`None` for `custom`).
-    pub fn action_space(self) -> Option<Space> {
-        Some(Space::Discrete(match self {
-            EnvId::PendulumV1 => return Some(Pendulum::new(0).action_space()),
-            EnvId::MountainCarContinuousV0 => {
-                return Some(MountainCarContinuous::new(0).action_space());
-            }
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => 2,
-            EnvId::AcrobotV1 | EnvId::MountainCarV0 => 3,
-            EnvId::FindTheGoal => find_the_goal_consts::ACTIONS,
-            EnvId::FrozenLakeV1
-            | EnvId::FrozenLake8x8V1
-            | EnvId::CliffWalkingV1
-            | EnvId::CliffWalkingSlipperyV1 => 4,
-            EnvId::TaxiV4 => 6,
-            EnvId::Custom => return None,
-        }))
-    }
-
-    /// Builds the environment wrapped in its time limit, with a seeded generator (`None`
-    /// for `custom`, which only the program can build).
-    pub fn make(self, max_steps: Option<usize>, seed: u64) -> Option<Box<dyn Env>> {
-        self.make_with(&EnvOptions::default(), max_steps, seed)
-            .ok()
-            .flatten()
-    }
-
-    /// [`EnvId::make`] with options; an invalid FrozenLake map is an error.
-    pub fn make_with(
-        self,
-        opts: &EnvOptions,
-        max_steps: Option<usize>,
-        seed: u64,
-    ) -> Result<Option<Box<dyn Env>>, ToyTextError> {
-        let limit = max_steps.or(self.default_max_steps());
-        if matches!(
-            self,
-            EnvId::FrozenLakeV1
-                | EnvId::FrozenLake8x8V1
-                | EnvId::TaxiV4
-                | EnvId::CliffWalkingV1
-                | EnvId::CliffWalkingSlipperyV1
-        ) {
-            let env = self.toy_text(opts, seed)?;
-            return Ok(Some(match limit {
-                Some(l) => Box::new(TimeLimit::new(env, l)),
-                None => Box::new(env),
-            }));
-        }
-        let Some(limit) = limit else {
-            return Ok(None);
-        };
-        if opts.gymnasium_seeding {
-            return Ok(self.make_gymnasium_seeded(limit, seed));
-        }
-        Ok(Some(match self {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => {
-                Box::new(TimeLimit::new(CartPole::new(seed), limit))
-            }
-            EnvId::AcrobotV1 => Box::new(TimeLimit::new(Acrobot::new(seed), limit)),
-            EnvId::MountainCarV0 => Box::new(TimeLimit::new(MountainCar::new(seed), limit)),
-            EnvId::PendulumV1 => Box::new(TimeLimit::new(Pendulum::new(seed), limit)),
-            EnvId::MountainCarContinuousV0 => {
-                Box::new(TimeLimit::new(MountainCarContinuous::new(seed), limit))
-            }
-            EnvId::FindTheGoal => {
-                // The room ends its own episodes at the limit, with Marlo's −0.1 penalty.
-                let cfg = FindTheGoalConfig {
-                    max_steps: limit,
-                    layout: opts.layout,
-                    ..FindTheGoalConfig::default()
-                };
-                Box::new(FrameStack::new(FindTheGoal::new(seed, cfg), 4))
-            }
-            _ => return Ok(None),
-        }))
-    }
-}
-
-impl EnvId {
-    /// A classic-control env of this id with Gymnasium's reset seeding, in its time limit.
-    fn make_gymnasium_seeded(self, limit: usize, seed: u64) -> Option<Box<dyn Env>> {
-        fn wrap<E: StateEnv + 'static>(
-            e: E,
-            id: EnvId,
-            limit: usize,
-            seed: u64,
-        ) -> Option<Box<dyn Env>> {
-            let g = GymnasiumSeeding::new(e, id, seed)?;
-            Some(Box::new(TimeLimit::new(g, limit)))
-        }
-        match self {
-            EnvId::CartPoleV0 | EnvId::CartPoleV1 => wrap(CartPole::new(seed), self, limit, seed),
-            EnvId::AcrobotV1 => wrap(Acrobot::new(seed), self, limit, seed),
-            EnvId::MountainCarV0 => wrap(MountainCar::new(seed), self, limit, seed),
-            EnvId::PendulumV1 => wrap(Pendulum::new(seed), self, limit, seed),
-            EnvId::MountainCarContinuousV0 => {
-                wrap(MountainCarContinuous::new(seed), self, limit, seed)
-            }
-            _ => None,
-        }
-    }
-
-    /// True for the classic-control ids (whose resets can follow Gymnasium's seeding).
-    pub fn is_classic_control(self) -> bool {
-        gymnasium_initial_state(self, &mut NpRandom::new(0)).is_some()
+    fn set_state(&mut self, state: &[f64]) {
+        (**self).set_state(state)
     }
 }
 

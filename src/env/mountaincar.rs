@@ -1,5 +1,7 @@
 //! MountainCar (Gymnasium `MountainCar-v0` dynamics).
 
+use super::np_random::{NpRandom, uniform_state};
+use super::spec::{EnvSpec, Unwrapped, classic};
 use super::{Action, Env, Space, StateEnv, Step, cast_obs, reseed};
 use crate::rng::Rng;
 
@@ -81,3 +83,22 @@ impl StateEnv for MountainCar {
         cast_obs(&self.state, &mut self.obs);
     }
 }
+
+/// Gymnasium's initial state: position uniform in [−0.6, −0.4], velocity 0 (both cars).
+pub(crate) fn initial_state(rng: &mut NpRandom) -> Vec<f64> {
+    vec![uniform_state(rng, &[-0.6], &[-0.4])[0], 0.0]
+}
+
+/// `MountainCar-v0`: 200 steps.
+pub const MOUNTAIN_CAR_V0: EnvSpec = EnvSpec {
+    id: "MountainCar-v0",
+    gymnasium: Some("MountainCar-v0"),
+    max_steps: Some(200),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| MountainCar::new(0).observation_space(),
+    action_space: || MountainCar::new(0).action_space(),
+    make: |o, l, s| Ok(classic(MountainCar::new(s), &MOUNTAIN_CAR_V0, o, l, s)),
+    unwrapped: Some(|s| Unwrapped::State(Box::new(MountainCar::new(s)))),
+    initial_state: Some(initial_state),
+};

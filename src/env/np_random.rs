@@ -6,7 +6,6 @@
 //! bit for bit (checked against `tests/fixtures/numpy_random.json`, made with NumPy 2.4).
 
 use super::{Action, Env, EnvId, Space, StateEnv, Step};
-use std::f64::consts::PI;
 
 const MULT: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
 
@@ -102,28 +101,20 @@ impl NpRandom {
     }
 }
 
+/// `lo[i] + (hi[i] − lo[i])·U` for each bound, drawn in order (`np_random.uniform(lo, hi)`).
+pub(crate) fn uniform_state(rng: &mut NpRandom, lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    lo.iter()
+        .zip(hi)
+        .map(|(l, h)| rng.uniform(*l, *h))
+        .collect()
+}
+
 /// The internal state Gymnasium 1.4's `reset` draws for a classic-control `id` from its
 /// `np_random` (`None` for the others).
 pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>> {
-    let mut draw = |lo: &[f64], hi: &[f64]| -> Vec<f64> {
-        lo.iter()
-            .zip(hi)
-            .map(|(l, h)| rng.uniform(*l, *h))
-            .collect()
-    };
-    Some(match id {
-        EnvId::CartPoleV0 | EnvId::CartPoleV1 => draw(&[-0.05; 4], &[0.05; 4]),
-        // `.astype(np.float32)`.
-        EnvId::AcrobotV1 => draw(&[-0.1; 4], &[0.1; 4])
-            .into_iter()
-            .map(|x| f64::from(x as f32))
-            .collect(),
-        EnvId::MountainCarV0 | EnvId::MountainCarContinuousV0 => {
-            vec![draw(&[-0.6], &[-0.4])[0], 0.0]
-        }
-        EnvId::PendulumV1 => draw(&[-PI, -1.0], &[PI, 1.0]),
-        _ => return None,
-    })
+    id.spec()
+        .and_then(|s| s.initial_state)
+        .map(|draw| draw(rng))
 }
 
 /// A classic-control env whose resets draw the initial state as Gymnasium's do: from
@@ -131,7 +122,7 @@ pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>
 /// episodes start where Gymnasium's env with the same reset seeds starts them.
 pub struct GymnasiumSeeding<E> {
     inner: E,
-    id: EnvId,
+    draw: fn(&mut NpRandom) -> Vec<f64>,
     np: NpRandom,
 }
 
@@ -139,14 +130,17 @@ impl<E: StateEnv> GymnasiumSeeding<E> {
     /// Wraps `inner`, a classic-control env of kind `id`; resets before any seed draw from
     /// `NpRandom::new(seed)`. `None` when `id` is not classic control.
     pub fn new(inner: E, id: EnvId, seed: u64) -> Option<Self> {
-        if !id.is_classic_control() {
-            return None;
-        }
-        Some(GymnasiumSeeding {
+        let draw = id.spec()?.initial_state?;
+        Some(Self::with_draw(inner, draw, seed))
+    }
+    /// Wraps `inner`, whose resets draw their initial state with `draw` from
+    /// `NpRandom::new(seed)` (reseeded by each reset seed).
+    pub fn with_draw(inner: E, draw: fn(&mut NpRandom) -> Vec<f64>, seed: u64) -> Self {
+        GymnasiumSeeding {
             inner,
-            id,
+            draw,
             np: NpRandom::new(seed),
-        })
+        }
     }
     /// The wrapped environment.
     pub fn inner(&self) -> &E {
@@ -166,9 +160,8 @@ impl<E: StateEnv> Env for GymnasiumSeeding<E> {
             self.np = NpRandom::new(s);
         }
         self.inner.reset(None);
-        if let Some(state) = gymnasium_initial_state(self.id, &mut self.np) {
-            self.inner.set_state(&state);
-        }
+        let state = (self.draw)(&mut self.np);
+        self.inner.set_state(&state);
         self.inner.obs()
     }
     fn step(&mut self, action: Action<'_>) -> Step<'_> {

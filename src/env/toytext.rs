@@ -5,6 +5,7 @@
 //! entry for entry against `shared/fixtures/toytext_gymnasium.json`); sampling draws from
 //! the env's own seeded generator, so the same seed gives the same episode.
 
+use super::spec::{EnvError, EnvOption, EnvOptions, EnvSpec, limited};
 use super::{Action, Env, Space, Step, reseed};
 use crate::rng::Rng;
 
@@ -391,6 +392,90 @@ impl Env for ToyText {
         &self.obs
     }
 }
+
+/// FrozenLake on the options' map (or `default`), slippery unless told otherwise.
+fn frozen_lake_with(
+    o: &EnvOptions,
+    default: &[&str],
+    limit: Option<usize>,
+    seed: u64,
+) -> Result<Box<dyn Env>, EnvError> {
+    let slippery = o.is_slippery.unwrap_or(true);
+    let env = match &o.map {
+        Some(m) => ToyText::frozen_lake(m, slippery, seed)?,
+        None => ToyText::frozen_lake(default, slippery, seed)?,
+    };
+    Ok(limited(env, limit))
+}
+
+/// The number of states of a FrozenLake map (the options' or `default`).
+fn frozen_lake_states(o: &EnvOptions, default: &[&str]) -> Space {
+    Space::Discrete(match &o.map {
+        Some(m) => m.iter().map(|r| r.len()).sum(),
+        None => default.iter().map(|r| r.len()).sum(),
+    })
+}
+
+/// `FrozenLake-v1`: 4×4 (or the map given), 100 steps.
+pub const FROZEN_LAKE_V1: EnvSpec = EnvSpec {
+    id: "FrozenLake-v1",
+    gymnasium: Some("FrozenLake-v1"),
+    max_steps: Some(100),
+    own_limit: false,
+    options: &[EnvOption::IsSlippery, EnvOption::Map],
+    observation_space: |o| frozen_lake_states(o, &FROZEN_LAKE_4X4),
+    action_space: || Space::Discrete(4),
+    make: |o, l, s| frozen_lake_with(o, &FROZEN_LAKE_4X4, l, s),
+    unwrapped: None,
+    initial_state: None,
+};
+
+/// `FrozenLake8x8-v1`: 8×8 (or the map given), 200 steps.
+pub const FROZEN_LAKE_8X8_V1: EnvSpec = EnvSpec {
+    id: "FrozenLake8x8-v1",
+    gymnasium: Some("FrozenLake8x8-v1"),
+    max_steps: Some(200),
+    observation_space: |o| frozen_lake_states(o, &FROZEN_LAKE_8X8),
+    make: |o, l, s| frozen_lake_with(o, &FROZEN_LAKE_8X8, l, s),
+    ..FROZEN_LAKE_V1
+};
+
+/// `Taxi-v4`: 500 states, 6 actions, 200 steps.
+pub const TAXI_V4: EnvSpec = EnvSpec {
+    id: "Taxi-v4",
+    // Gymnasium 1.4 names the same MDP `Taxi-v3` (the fixtures were drawn from it).
+    gymnasium: Some("Taxi-v3"),
+    max_steps: Some(200),
+    own_limit: false,
+    options: &[],
+    observation_space: |_| Space::Discrete(500),
+    action_space: || Space::Discrete(6),
+    make: |_, l, s| Ok(limited(ToyText::taxi(s), l)),
+    unwrapped: None,
+    initial_state: None,
+};
+
+/// `CliffWalking-v1`: 4×12, no time limit.
+pub const CLIFF_WALKING_V1: EnvSpec = EnvSpec {
+    id: "CliffWalking-v1",
+    gymnasium: Some("CliffWalking-v1"),
+    max_steps: None,
+    own_limit: false,
+    options: &[],
+    observation_space: |_| Space::Discrete(48),
+    action_space: || Space::Discrete(4),
+    make: |_, l, s| Ok(limited(ToyText::cliff_walking(s), l)),
+    unwrapped: None,
+    initial_state: None,
+};
+
+/// `CliffWalkingSlippery-v1`: CliffWalking with slippery moves (Gymnasium's
+/// `CliffWalking-v1` with `is_slippery=True`), no time limit.
+pub const CLIFF_WALKING_SLIPPERY_V1: EnvSpec = EnvSpec {
+    id: "CliffWalkingSlippery-v1",
+    make: |_, l, s| Ok(limited(ToyText::cliff_walking_slippery(s), l)),
+    ..CLIFF_WALKING_V1
+};
 
 #[cfg(test)]
 mod tests {

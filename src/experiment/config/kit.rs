@@ -359,7 +359,7 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
                     value: format!("\"{s}\""),
                     allowed: format!(
                         "one of {}, or \"gymnasium:<id>\" (from Python)",
-                        crate::env::EnvId::NAMES
+                        crate::env::registry::names()
                     ),
                 });
             }
@@ -373,20 +373,19 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
     if let Some(m) = max_steps {
         c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
     }
-    if !e.id.is_frozen_lake() {
-        c.ensure(
-            e.raw.is_slippery.is_none(),
-            "env.is_slippery",
-            "(given)",
-            "only for FrozenLake",
-        )?;
-        c.ensure(
-            e.raw.map.is_none(),
-            "env.map",
-            "(given)",
-            "only for FrozenLake",
-        )?;
-    }
+    use crate::env::EnvOption;
+    c.ensure(
+        e.raw.is_slippery.is_none() || e.id.takes(EnvOption::IsSlippery),
+        "env.is_slippery",
+        "(given)",
+        "only for FrozenLake",
+    )?;
+    c.ensure(
+        e.raw.map.is_none() || e.id.takes(EnvOption::Map),
+        "env.map",
+        "(given)",
+        "only for FrozenLake",
+    )?;
     let seeding = e.raw.seeding.unwrap_or_default();
     c.ensure(
         seeding == super::types::Seeding::Maces || e.id.is_classic_control(),
@@ -395,7 +394,7 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         "\"maces\" for this environment (Gymnasium's reset seeding is for classic control)",
     )?;
     c.ensure(
-        e.raw.layout.is_none() || e.id == crate::env::EnvId::FindTheGoal,
+        e.raw.layout.is_none() || e.id.takes(EnvOption::Layout),
         "env.layout",
         "(given)",
         "only for FindTheGoal",
@@ -406,13 +405,15 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         gymnasium_seeding: seeding == super::types::Seeding::Gymnasium,
         layout: e.raw.layout.unwrap_or_default(),
     };
-    if let Err(err) = e.id.check_options(&opts) {
-        c.ensure(
+    match e.id.check_options(&opts) {
+        Ok(()) => {}
+        Err(err @ crate::env::EnvError::Map(_)) => c.ensure(
             false,
             "env.map",
             format!("{:?}", e.raw.map.as_deref().unwrap_or(&[])),
             &err.to_string(),
-        )?;
+        )?,
+        Err(err) => c.ensure(false, "env", e.id.name(), &err.to_string())?,
     }
     if let Some(k) = e.raw.action_bins {
         let dims = match e.id.action_space() {

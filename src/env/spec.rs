@@ -1,0 +1,300 @@
+//! What the registry knows of one environment ([`EnvSpec`]: id, Gymnasium's id, spaces,
+//! options, episode limit, builders, NumPy's initial-state draw) and the handle configs
+//! name it by ([`EnvId`]).
+//!
+//! Invariant: two ids are equal when they name the same spec id, so an id read back from a
+//! manifest equals the constant the code names.
+
+use super::np_random::{GymnasiumSeeding, NpRandom};
+use super::{Env, FindTheGoal, FrameStack, Layout, Space, StateEnv, TimeLimit, ToyTextError};
+
+/// Options of the environments that take them (FrozenLake's slipperiness and map).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EnvOptions {
+    /// FrozenLake: slippery ice (Gymnasium's default, true).
+    pub is_slippery: Option<bool>,
+    /// FrozenLake: the map as rows of `S`, `F`, `H`, `G` (default: the id's standard map).
+    pub map: Option<Vec<String>>,
+    /// Classic control: draw initial states as Gymnasium does (NumPy's generator seeded
+    /// with the reset seed) instead of from maces's generator.
+    pub gymnasium_seeding: bool,
+    /// Find the Goal: the room's layout.
+    pub layout: Layout,
+}
+
+/// An `[env]` key that only some environments take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EnvOption {
+    /// `env.is_slippery`.
+    IsSlippery,
+    /// `env.map`.
+    Map,
+    /// `env.layout`.
+    Layout,
+}
+
+/// Why an environment cannot be built with the options given.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// A FrozenLake map is not a valid map.
+    #[error(transparent)]
+    Map(#[from] ToyTextError),
+    /// An environment of the program's own refused its options.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Builds an environment with its options, in its episode limit (`None`: no limit), seeded.
+pub type MakeFn = fn(&EnvOptions, Option<usize>, u64) -> Result<Box<dyn Env>, EnvError>;
+
+/// An environment as Python's Gymnasium wrapper drives it: no time limit, and what the
+/// wrapper reads besides observations at hand.
+pub enum Unwrapped {
+    /// Classic control: the f64 state can be read and set.
+    State(Box<dyn StateEnv>),
+    /// Find the Goal: its frames can be drawn.
+    Room(Box<FrameStack<FindTheGoal>>),
+    /// Any other environment.
+    Plain(Box<dyn Env>),
+}
+
+/// One environment, as the registry lists it.
+#[derive(Debug)]
+pub struct EnvSpec {
+    /// The `env.id` configs name it by.
+    pub id: &'static str,
+    /// Gymnasium's id (and version) of the same environment; `None` where Gymnasium has none.
+    pub gymnasium: Option<&'static str>,
+    /// Episode step limit when `env.max_episode_steps` is absent (`None`: none).
+    pub max_steps: Option<usize>,
+    /// The env cuts its own episodes at the limit `make` is given (no `TimeLimit` around it,
+    /// none added by Python).
+    pub own_limit: bool,
+    /// The `[env]` options it takes besides the common ones.
+    pub options: &'static [EnvOption],
+    /// Its observation space under the options.
+    pub observation_space: fn(&EnvOptions) -> Space,
+    /// Its action space.
+    pub action_space: fn() -> Space,
+    /// Its builder.
+    pub make: MakeFn,
+    /// Its builder for Python (`None`: `make` with no limit, seen as a plain env).
+    pub unwrapped: Option<fn(u64) -> Unwrapped>,
+    /// The initial state Gymnasium's `reset` draws from NumPy's generator (classic control:
+    /// its resets can follow Gymnasium's seeding); `None` for the others.
+    pub initial_state: Option<fn(&mut NpRandom) -> Vec<f64>>,
+}
+
+impl EnvSpec {
+    /// True when the env takes option `o`.
+    pub fn takes(&self, o: EnvOption) -> bool {
+        self.options.contains(&o)
+    }
+}
+
+/// `env` in a time limit of `limit` steps (`None`: as it is).
+pub fn limited<E: Env + 'static>(env: E, limit: Option<usize>) -> Box<dyn Env> {
+    match limit {
+        Some(l) => Box::new(TimeLimit::new(env, l)),
+        None => Box::new(env),
+    }
+}
+
+/// A classic-control env in its time limit, its resets drawn as Gymnasium's when the
+/// options ask and `spec` has Gymnasium's draw.
+pub fn classic<E: StateEnv + 'static>(
+    env: E,
+    spec: &EnvSpec,
+    opts: &EnvOptions,
+    limit: Option<usize>,
+    seed: u64,
+) -> Box<dyn Env> {
+    match (opts.gymnasium_seeding, spec.initial_state) {
+        (true, Some(draw)) => limited(GymnasiumSeeding::with_draw(env, draw, seed), limit),
+        _ => limited(env, limit),
+    }
+}
+
+/// The environment of a variant: one the registry lists, or the program's own
+/// (`env.id = "custom"`, built by `Runner::env_factory`).
+#[derive(Clone, Copy)]
+pub enum EnvId {
+    /// An environment the registry lists.
+    Spec(&'static EnvSpec),
+    /// An environment the program supplies (`Runner::env_factory`); not buildable by id.
+    Custom,
+}
+
+#[allow(non_upper_case_globals)]
+impl EnvId {
+    /// CartPole with a 200-step limit.
+    pub const CartPoleV0: EnvId = EnvId::Spec(&super::cartpole::CARTPOLE_V0);
+    /// CartPole with a 500-step limit.
+    pub const CartPoleV1: EnvId = EnvId::Spec(&super::cartpole::CARTPOLE_V1);
+    /// Acrobot with a 500-step limit.
+    pub const AcrobotV1: EnvId = EnvId::Spec(&super::acrobot::ACROBOT_V1);
+    /// MountainCar with a 200-step limit.
+    pub const MountainCarV0: EnvId = EnvId::Spec(&super::mountaincar::MOUNTAIN_CAR_V0);
+    /// Pendulum swing-up (continuous torque) with a 200-step limit.
+    pub const PendulumV1: EnvId = EnvId::Spec(&super::continuous::PENDULUM_V1);
+    /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
+    pub const MountainCarContinuousV0: EnvId =
+        EnvId::Spec(&super::continuous::MOUNTAIN_CAR_CONTINUOUS_V0);
+    /// The Find the Goal room seen as a stack of four 84×84 frames; 1000 actions.
+    pub const FindTheGoal: EnvId = EnvId::Spec(&super::find_the_goal::FIND_THE_GOAL);
+    /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
+    pub const FrozenLakeV1: EnvId = EnvId::Spec(&super::toytext::FROZEN_LAKE_V1);
+    /// FrozenLake 8×8, slippery unless told otherwise; 200 steps.
+    pub const FrozenLake8x8V1: EnvId = EnvId::Spec(&super::toytext::FROZEN_LAKE_8X8_V1);
+    /// Taxi (500 states, 6 actions); 200 steps.
+    pub const TaxiV4: EnvId = EnvId::Spec(&super::toytext::TAXI_V4);
+    /// CliffWalking (4×12); no time limit.
+    pub const CliffWalkingV1: EnvId = EnvId::Spec(&super::toytext::CLIFF_WALKING_V1);
+    /// CliffWalking with slippery moves (intended or perpendicular, 1/3 each); no time limit.
+    pub const CliffWalkingSlipperyV1: EnvId =
+        EnvId::Spec(&super::toytext::CLIFF_WALKING_SLIPPERY_V1);
+
+    /// The name configs use (`"CartPole-v0"`, `"custom"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvId::Spec(s) => s.id,
+            EnvId::Custom => "custom",
+        }
+    }
+
+    /// The registry's spec (`None` for `custom`).
+    pub fn spec(self) -> Option<&'static EnvSpec> {
+        match self {
+            EnvId::Spec(s) => Some(s),
+            EnvId::Custom => None,
+        }
+    }
+
+    /// True when the env takes option `o`.
+    pub fn takes(self, o: EnvOption) -> bool {
+        self.spec().is_some_and(|s| s.takes(o))
+    }
+
+    /// True for FrozenLake, which takes `is_slippery` and `map`.
+    pub fn is_frozen_lake(self) -> bool {
+        self.takes(EnvOption::Map)
+    }
+
+    /// True for the classic-control ids (whose resets can follow Gymnasium's seeding).
+    pub fn is_classic_control(self) -> bool {
+        self.spec().is_some_and(|s| s.initial_state.is_some())
+    }
+
+    /// Checks `opts` for this id (e.g. FrozenLake's map must be a valid map) by building
+    /// one env with them.
+    pub fn check_options(self, opts: &EnvOptions) -> Result<(), EnvError> {
+        match self.spec() {
+            Some(s) => (s.make)(opts, s.max_steps, 0).map(drop),
+            None => Ok(()),
+        }
+    }
+
+    /// Gymnasium's default episode limit for this id (`None` for `custom`: the program's
+    /// environment ends its own episodes).
+    pub fn default_max_steps(self) -> Option<usize> {
+        self.spec().and_then(|s| s.max_steps)
+    }
+
+    /// The observation space of this id's environment, without building one (`None` for
+    /// `custom`).
+    pub fn observation_space(self) -> Option<Space> {
+        self.observation_space_with(&EnvOptions::default())
+    }
+
+    /// The observation space of this id's environment with `opts` (a custom FrozenLake map
+    /// has its own number of states).
+    pub fn observation_space_with(self, opts: &EnvOptions) -> Option<Space> {
+        self.spec().map(|s| (s.observation_space)(opts))
+    }
+
+    /// The action space of this id's environment (`None` for `custom`).
+    pub fn action_space(self) -> Option<Space> {
+        self.spec().map(|s| (s.action_space)())
+    }
+
+    /// Builds the environment wrapped in its time limit, with a seeded generator (`None`
+    /// for `custom`, which only the program can build).
+    pub fn make(self, max_steps: Option<usize>, seed: u64) -> Option<Box<dyn Env>> {
+        self.make_with(&EnvOptions::default(), max_steps, seed)
+            .ok()
+            .flatten()
+    }
+
+    /// [`EnvId::make`] with options; options the env refuses (an invalid FrozenLake map)
+    /// are an error.
+    pub fn make_with(
+        self,
+        opts: &EnvOptions,
+        max_steps: Option<usize>,
+        seed: u64,
+    ) -> Result<Option<Box<dyn Env>>, EnvError> {
+        match self.spec() {
+            Some(s) => (s.make)(opts, max_steps.or(s.max_steps), seed).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    /// The environment as Gymnasium's `make(id).unwrapped` is: no time limit, classic
+    /// control reset with Gymnasium's seeding (`None` for `custom`).
+    pub fn unwrapped(self, seed: u64) -> Option<Result<Unwrapped, EnvError>> {
+        let s = self.spec()?;
+        Some(match (s.unwrapped, s.initial_state) {
+            (Some(build), draw) => Ok(match (build(seed), draw) {
+                (Unwrapped::State(e), Some(d)) => {
+                    Unwrapped::State(Box::new(GymnasiumSeeding::with_draw(e, d, seed)))
+                }
+                (u, _) => u,
+            }),
+            (None, _) => (s.make)(&EnvOptions::default(), None, seed).map(Unwrapped::Plain),
+        })
+    }
+}
+
+impl PartialEq for EnvId {
+    fn eq(&self, other: &Self) -> bool {
+        self.name() == other.name()
+    }
+}
+
+impl Eq for EnvId {}
+
+impl std::hash::Hash for EnvId {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.name().hash(h)
+    }
+}
+
+impl std::fmt::Debug for EnvId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::fmt::Display for EnvId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl serde::Serialize for EnvId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for EnvId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        super::registry::find(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "unknown environment {name:?}: one of {}",
+                super::registry::names()
+            ))
+        })
+    }
+}

@@ -1,0 +1,275 @@
+//! The multilayer perceptron: ReLU after every layer but the last, batched forward and
+//! backward over feature-major activations (register loops for the thesis sizes, gemm for
+//! layers of at least [`GEMM_MIN_WEIGHTS`] weights).
+
+use super::matmul::{Mat, MatMut, matmul};
+use super::small::{small_forward, small_input_grad, small_weight_grad};
+use super::{LANES, NnError, Real};
+use crate::rng::Rng;
+
+/// A multilayer perceptron with ReLU after every layer but the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    /// Offset of each layer's weights in the flat vector; biases follow the weights.
+    offsets: Vec<usize>,
+    n_params: usize,
+}
+
+/// Per-layer outputs of a batched forward pass, kept for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct Activations<T> {
+    stride: usize,
+    pub(super) outs: Vec<Vec<T>>,
+    /// Scratch for the gradient flowing backward.
+    delta: Vec<T>,
+    delta_next: Vec<T>,
+}
+
+impl<T: Real> Activations<T> {
+    /// The output of the last layer (`[out][stride]`).
+    pub fn output(&self) -> &[T] {
+        self.outs.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+    /// The batch stride these activations were computed with.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+}
+
+impl Mlp {
+    /// An MLP with the given layer sizes (input, hidden…, output).
+    pub fn new(sizes: &[usize]) -> Result<Self, NnError> {
+        if sizes.len() < 2 || sizes.contains(&0) {
+            return Err(NnError::BadSizes(sizes.to_vec()));
+        }
+        let mut offsets = Vec::new();
+        let mut n = 0;
+        for w in sizes.windows(2) {
+            offsets.push(n);
+            n += w[0] * w[1] + w[1];
+        }
+        Ok(Mlp {
+            sizes: sizes.to_vec(),
+            offsets,
+            n_params: n,
+        })
+    }
+
+    /// Layer sizes.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+    /// Total number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.n_params
+    }
+    /// Number of layers (weight matrices).
+    pub fn n_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+    /// (weight offset, bias offset, fan_in, fan_out) of layer `l`.
+    pub fn layer(&self, l: usize) -> (usize, usize, usize, usize) {
+        let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+        (self.offsets[l], self.offsets[l] + i * o, i, o)
+    }
+
+    /// PyTorch-default initial parameters: weights and biases U(±1/√fan_in).
+    pub fn init<T: Real>(&self, rng: &mut Rng) -> Vec<T> {
+        let mut p = vec![T::zero(); self.n_params];
+        for l in 0..self.n_layers() {
+            let (w, b, i, o) = self.layer(l);
+            let bound = 1.0 / (i as f64).sqrt();
+            for x in &mut p[w..b + o] {
+                *x = T::from(rng.uniform_range(-bound, bound)).unwrap_or_else(T::zero);
+            }
+        }
+        p
+    }
+
+    /// Batched forward pass on `x` (`[in][stride]`); fills `acts` and returns the output.
+    pub fn forward<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        stride: usize,
+        acts: &'a mut Activations<T>,
+    ) -> &'a [T] {
+        debug_assert_eq!(stride % LANES, 0);
+        debug_assert_eq!(x.len(), self.input_dim() * stride);
+        acts.stride = stride;
+        acts.outs.resize_with(self.n_layers(), Vec::new);
+        for l in 0..self.n_layers() {
+            let (wo, bo, ni, no) = self.layer(l);
+            let (before, rest) = acts.outs.split_at_mut(l);
+            let input: &[T] = if l == 0 { x } else { &before[l - 1] };
+            let out = &mut rest[0];
+            out.resize(no * stride, T::zero());
+            let relu = l + 1 < self.n_layers();
+            let w = &params[wo..wo + ni * no];
+            let bias = &params[bo..bo + no];
+            if use_gemm(ni, no, stride) {
+                for o in 0..no {
+                    out[o * stride..(o + 1) * stride].fill(bias[o]);
+                }
+                matmul(
+                    MatMut::rows(out, no, stride),
+                    true,
+                    Mat::rows(w, no, ni),
+                    Mat::rows(input, ni, stride),
+                );
+                if relu {
+                    out.iter_mut().for_each(|a| *a = a.max(T::zero()));
+                }
+                continue;
+            }
+            small_forward(w, bias, input, out, (ni, no, stride), relu);
+        }
+        acts.output()
+    }
+
+    /// Forward pass for one input vector; `scratch` is reused between calls.
+    pub fn forward_one<'a, T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        scratch: &'a mut [Vec<T>; 2],
+    ) -> &'a [T] {
+        let [a, b] = scratch;
+        a.clear();
+        a.extend_from_slice(x);
+        for l in 0..self.n_layers() {
+            let (wo, bo, ni, no) = self.layer(l);
+            b.clear();
+            for o in 0..no {
+                let row = &params[wo + o * ni..wo + (o + 1) * ni];
+                let mut s = params[bo + o];
+                for (w, xi) in row.iter().zip(a.iter()) {
+                    s = w.mul_add(*xi, s);
+                }
+                if l + 1 < self.n_layers() {
+                    s = s.max(T::zero());
+                }
+                b.push(s);
+            }
+            std::mem::swap(a, b);
+        }
+        a
+    }
+
+    /// Backward pass: given dL/d(output) in `dy` (`[out][stride]`, zero in padding lanes),
+    /// writes dL/d(params) into `grad` (overwritten). `x` is the input of the forward pass.
+    pub fn backward<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        grad: &mut [T],
+    ) {
+        self.backward_with_input(params, x, acts, dy, grad, None);
+    }
+
+    /// [`Mlp::backward`] that also writes dL/dx (`[in][stride]`) into `dx` when given,
+    /// for a loss through a network's input (DDPG's actor through its critic).
+    pub fn backward_with_input<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        grad: &mut [T],
+        mut dx: Option<&mut Vec<T>>,
+    ) {
+        let stride = acts.stride;
+        let nl = self.n_layers();
+        acts.delta.clear();
+        acts.delta.extend_from_slice(dy);
+        for l in (0..nl).rev() {
+            let (wo, bo, ni, no) = self.layer(l);
+            let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
+            let delta = &acts.delta;
+            let gemm = use_gemm(ni, no, stride);
+            for o in 0..no {
+                grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
+            }
+            if !gemm {
+                small_weight_grad(delta, input, &mut grad[wo..wo + no * ni], (ni, no, stride));
+            } else {
+                // dW = δ · inputᵀ.
+                matmul(
+                    MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
+                    false,
+                    Mat::rows(delta, no, stride),
+                    Mat::rows(input, ni, stride).t(),
+                );
+            }
+            if l == 0 && dx.is_none() {
+                break;
+            }
+            // delta_prev[i][b] = relu'(input[i][b]) * Σ_o W[o][i] delta[o][b]
+            let next = match (l, dx.as_mut()) {
+                (0, Some(d)) => &mut **d,
+                _ => &mut acts.delta_next,
+            };
+            next.clear();
+            next.resize(ni * stride, T::zero());
+            if gemm {
+                // δ_prev = Wᵀ · δ.
+                matmul(
+                    MatMut::rows(next, ni, stride),
+                    false,
+                    Mat::rows(&params[wo..wo + no * ni], no, ni).t(),
+                    Mat::rows(delta, no, stride),
+                );
+            }
+            if !gemm {
+                small_input_grad(&params[wo..wo + no * ni], delta, next, (ni, no, stride));
+            }
+            if l == 0 {
+                break; // the input has no activation: dx is the sum itself
+            }
+            for (pb, &ab) in next.iter_mut().zip(input) {
+                if ab <= T::zero() {
+                    *pb = T::zero();
+                }
+            }
+            std::mem::swap(&mut acts.delta, &mut acts.delta_next);
+        }
+    }
+}
+
+/// Layers at least this large (inputs × outputs) use the `gemm` kernels; smaller ones (every
+/// thesis network) keep the register loops, whose results the golden tests hold.
+pub const GEMM_MIN_WEIGHTS: usize = 4_096;
+
+/// True when a layer of `ni` inputs and `no` outputs over `stride` lanes goes through gemm.
+#[inline]
+pub(super) fn use_gemm(ni: usize, no: usize, stride: usize) -> bool {
+    ni * no >= GEMM_MIN_WEIGHTS && stride >= 4 * LANES
+}
+
+/// Sum of a lane-padded slice with [`LANES`] partial sums, combined in a fixed order.
+#[inline]
+fn lane_sum<T: Real>(a: &[T]) -> T {
+    let mut acc = [T::zero(); LANES];
+    for c in a.chunks_exact(LANES) {
+        for k in 0..LANES {
+            acc[k] = acc[k] + c[k];
+        }
+    }
+    fold_lanes(acc)
+}
+
+#[inline]
+fn fold_lanes<T: Real>(acc: [T; LANES]) -> T {
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}

@@ -1,0 +1,347 @@
+//! Options, addresses and errors of the Redis board, and its one connection that reconnects
+//! with backoff.
+
+use redis::{Client, Connection, ErrorKind, RedisError};
+use std::net::IpAddr;
+use std::time::{Duration, Instant};
+
+/// How long to wait for what, and what to allow.
+#[derive(Debug, Clone)]
+pub struct RedisOptions {
+    /// Allow a server that is neither on this machine nor protected by TLS or a password.
+    pub insecure: bool,
+    /// A peer whose heartbeat has been gone this long is given up (the trial goes on,
+    /// degraded).
+    pub peer_timeout: Duration,
+    /// A peer that never showed up is given up after this long.
+    pub join_timeout: Duration,
+    /// Lifetime of the heartbeat key (refreshed three times per lifetime).
+    pub heartbeat_ttl: Duration,
+    /// How long to keep reconnecting to an unreachable server before failing.
+    pub reconnect_for: Duration,
+    /// Every key expires this long after its last write (old runs clean themselves up).
+    pub key_ttl: Duration,
+}
+
+impl Default for RedisOptions {
+    fn default() -> Self {
+        RedisOptions {
+            insecure: false,
+            peer_timeout: Duration::from_secs(30),
+            join_timeout: Duration::from_secs(120),
+            heartbeat_ttl: Duration::from_secs(3),
+            reconnect_for: Duration::from_secs(60),
+            key_ttl: Duration::from_secs(24 * 3600),
+        }
+    }
+}
+
+/// Which agent of which trial of which run a board serves.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BoardAddress {
+    /// Experiment name.
+    pub experiment: String,
+    /// Run id shared by every agent of the run (letters, digits, `.`, `_`, `-`).
+    pub run_id: String,
+    /// Variant name.
+    pub variant: String,
+    /// Trial index.
+    pub trial: usize,
+    /// This agent.
+    pub agent: u8,
+    /// Agents in the trial.
+    pub agents: usize,
+}
+
+/// What can go wrong on a Redis board.
+#[derive(Debug, thiserror::Error)]
+pub enum RedisBoardError {
+    /// The URL is not a Redis URL (its text is not repeated: it may hold a password).
+    #[error("invalid board URL: {0}")]
+    Url(String),
+    /// A plain connection to another machine without any protection.
+    #[error(
+        "refusing to connect to {server} without TLS or a password: use rediss:// or a password \
+         (redis://user:PASSWORD@host:port/, or MACES_REDIS_URL), or pass --insecure"
+    )]
+    Insecure {
+        /// The server, without credentials.
+        server: String,
+    },
+    /// The TLS handshake failed (an unknown certificate authority, a wrong host name).
+    #[error(
+        "TLS with {server} failed: {message}; if the server's certificate is signed by your own \
+         authority, point SSL_CERT_FILE at that authority's certificate"
+    )]
+    Tls {
+        /// The server.
+        server: String,
+        /// What the TLS library said.
+        message: String,
+    },
+    /// Wrong user or password.
+    #[error("cannot log in to {server}: wrong user or password")]
+    Auth {
+        /// The server, without credentials.
+        server: String,
+    },
+    /// The ACL user may not run a command or touch a key.
+    #[error(
+        "{server}: the Redis user is not allowed to {what} (check its ACL: it needs the key prefix {prefix}*)"
+    )]
+    NoPermission {
+        /// The server.
+        server: String,
+        /// What was refused.
+        what: String,
+        /// The keys the run uses.
+        prefix: String,
+    },
+    /// The server stayed unreachable.
+    #[error("cannot reach {server} (tried for {secs} s)")]
+    Unreachable {
+        /// The server.
+        server: String,
+        /// How long it was tried.
+        secs: u64,
+        /// Last failure.
+        #[source]
+        source: RedisError,
+    },
+    /// Another failure reported by the server.
+    #[error("{server}: {what}")]
+    Server {
+        /// The server.
+        server: String,
+        /// What was being done.
+        what: String,
+        /// The server's error.
+        #[source]
+        source: RedisError,
+    },
+    /// The run on the board was started with another config.
+    #[error(
+        "the run at {key} was started with {field} = {theirs}, this agent has {ours}: every agent \
+         of a run must use the same config, seed and maces version (or use another --run-id)"
+    )]
+    Mismatch {
+        /// The metadata hash.
+        key: String,
+        /// The field that differs.
+        field: String,
+        /// This agent's value.
+        ours: String,
+        /// The board's value.
+        theirs: String,
+    },
+    /// Another live process holds this agent's slot.
+    #[error(
+        "agent {agent} of trial {trial} is already running somewhere (its heartbeat {key} is live); \
+         if that process died, wait {ttl_s:.0} s for the key to expire"
+    )]
+    SlotTaken {
+        /// Agent.
+        agent: u8,
+        /// Trial.
+        trial: usize,
+        /// The heartbeat key.
+        key: String,
+        /// Its lifetime in seconds.
+        ttl_s: f64,
+    },
+    /// A stream holds an entry this agent did not write where it must write next.
+    #[error("{key} already holds entries past round {round}: another run uses this --run-id")]
+    Foreign {
+        /// The stream.
+        key: String,
+        /// The round being written.
+        round: u64,
+    },
+    /// The board was called out of its protocol (a bug in the caller).
+    #[error("board misuse: {0}")]
+    Misuse(String),
+}
+
+/// A Redis URL checked for safety, printable without its password.
+#[derive(Debug, Clone)]
+pub struct RedisTarget {
+    pub(super) client: Client,
+    /// `redis://[user@]host:port/db`, password left out.
+    pub display: String,
+}
+
+/// Parses and checks `url`: a `redis://` or `rediss://` URL; a server on another machine
+/// needs TLS or a password unless `insecure`.
+pub fn redis_target(url: &str, insecure: bool) -> Result<RedisTarget, RedisBoardError> {
+    if !(url.starts_with("redis://") || url.starts_with("rediss://")) {
+        return Err(RedisBoardError::Url(
+            "it must start with redis:// or rediss:// (TLS)".into(),
+        ));
+    }
+    let client = Client::open(url).map_err(|e| {
+        RedisBoardError::Url(format!(
+            "{} (expected redis://[user:password@]host:port/[db])",
+            e.kind_name()
+        ))
+    })?;
+    let info = client.get_connection_info();
+    let settings = info.redis_settings();
+    let (host, port, tls) = match info.addr() {
+        redis::ConnectionAddr::Tcp(h, p) => (h.clone(), *p, false),
+        redis::ConnectionAddr::TcpTls { host, port, .. } => (host.clone(), *port, true),
+        redis::ConnectionAddr::Unix(p) => (p.display().to_string(), 0, false),
+        other => (format!("{other:?}"), 0, false),
+    };
+    let user = settings
+        .username()
+        .map(|u| format!("{u}@"))
+        .unwrap_or_default();
+    let scheme = if tls { "rediss" } else { "redis" };
+    let display = if port == 0 {
+        format!("{scheme}+unix://{user}{host}")
+    } else {
+        format!("{scheme}://{user}{host}:{port}/{}", settings.db())
+    };
+    let loopback = port == 0
+        || host == "localhost"
+        || host
+            .trim_matches(['[', ']'])
+            .parse::<IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    if !loopback && !tls && settings.password().is_none() && !insecure {
+        return Err(RedisBoardError::Insecure { server: display });
+    }
+    Ok(RedisTarget { client, display })
+}
+
+trait KindName {
+    fn kind_name(&self) -> String;
+}
+
+impl KindName for RedisError {
+    /// The error's kind only: a parse error's text may quote the URL and its password.
+    fn kind_name(&self) -> String {
+        match self.kind() {
+            ErrorKind::InvalidClientConfig => "not a valid Redis URL".into(),
+            k => format!("{k:?}"),
+        }
+    }
+}
+
+/// A write refused because its stream already holds that id (or a later one).
+pub(super) fn is_duplicate(e: &RedisBoardError) -> bool {
+    matches!(e, RedisBoardError::Server { source, .. }
+        if source.to_string().contains("equal or smaller"))
+}
+
+/// A TLS failure (retrying cannot fix it), as rustls words it inside an I/O error.
+pub(super) fn is_tls_failure(e: &RedisError) -> bool {
+    let m = e.to_string();
+    m.contains("certificate") || m.contains("InvalidCertificate") || m.contains("handshake")
+}
+
+pub(super) fn retryable(e: &RedisError) -> bool {
+    !is_tls_failure(e)
+        && (e.is_io_error()
+            || e.is_connection_dropped()
+            || e.is_connection_refusal()
+            || e.is_timeout()
+            || matches!(e.code(), Some("LOADING" | "TRYAGAIN" | "MASTERDOWN")))
+}
+
+/// One connection that reconnects with backoff.
+pub(super) struct Link {
+    pub(super) target: RedisTarget,
+    pub(super) con: Option<Connection>,
+    pub(super) reconnect_for: Duration,
+    pub(super) prefix: String,
+    /// Set when a connection was re-made (the board then rewrites its round).
+    pub(super) reconnected: bool,
+    pub(super) ever_connected: bool,
+}
+
+impl Link {
+    pub(super) fn new(target: RedisTarget, reconnect_for: Duration, prefix: String) -> Self {
+        Link {
+            target,
+            con: None,
+            reconnect_for,
+            prefix,
+            reconnected: false,
+            ever_connected: false,
+        }
+    }
+
+    pub(super) fn classify(&self, e: RedisError, what: &str) -> RedisBoardError {
+        let server = self.target.display.clone();
+        if e.kind() == ErrorKind::AuthenticationFailed
+            || matches!(e.code(), Some("WRONGPASS" | "NOAUTH"))
+        {
+            return RedisBoardError::Auth { server };
+        }
+        if is_tls_failure(&e) {
+            return RedisBoardError::Tls {
+                server,
+                message: e.to_string(),
+            };
+        }
+        if e.code() == Some("NOPERM") {
+            return RedisBoardError::NoPermission {
+                server,
+                what: what.to_string(),
+                prefix: self.prefix.clone(),
+            };
+        }
+        RedisBoardError::Server {
+            server,
+            what: what.to_string(),
+            source: e,
+        }
+    }
+
+    /// Runs `f` on a live connection, reconnecting with backoff on transport failures.
+    pub(super) fn run<T>(
+        &mut self,
+        what: &str,
+        mut f: impl FnMut(&mut Connection) -> Result<T, RedisError>,
+    ) -> Result<T, RedisBoardError> {
+        let start = Instant::now();
+        let mut backoff = Duration::from_millis(20);
+        loop {
+            let err = match self.con.as_mut() {
+                Some(con) => match f(con) {
+                    Ok(v) => return Ok(v),
+                    Err(e) => e,
+                },
+                None => match self
+                    .target
+                    .client
+                    .get_connection_with_timeout(Duration::from_secs(5))
+                {
+                    Ok(con) => {
+                        con.set_read_timeout(Some(Duration::from_secs(10)))
+                            .map_err(|e| self.classify(e, "set a read timeout"))?;
+                        self.reconnected |= self.ever_connected;
+                        self.ever_connected = true;
+                        self.con = Some(con);
+                        continue;
+                    }
+                    Err(e) => e,
+                },
+            };
+            if !retryable(&err) {
+                return Err(self.classify(err, what));
+            }
+            self.con = None;
+            if start.elapsed() > self.reconnect_for {
+                return Err(RedisBoardError::Unreachable {
+                    server: self.target.display.clone(),
+                    secs: self.reconnect_for.as_secs(),
+                    source: err,
+                });
+            }
+            std::thread::sleep(backoff);
+            backoff = (backoff * 2).min(Duration::from_secs(1));
+        }
+    }
+}
