@@ -10,11 +10,11 @@
 
 pub(crate) mod config;
 
-use super::off_policy::{HasTrackedReplay, TrackedReplay};
+use super::off_policy::{Cadence, HasTrackedReplay, OffPolicyCore, TrackedReplay};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Space, Step};
 use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};
-use crate::replay::{Batch, Replay, Transition};
+use crate::replay::Replay;
 use crate::rng::Rng;
 use crate::sharing::Sharer;
 use serde::{Deserialize, Serialize};
@@ -296,10 +296,8 @@ impl<T: Real> DdpgNets<T> {
 pub struct DdpgAgent {
     cfg: DdpgConfig,
     nets: DdpgNets<f32>,
-    replay: TrackedReplay,
-    batch: Batch,
+    core: OffPolicyCore,
     explore: Rng,
-    sampling: Rng,
     obs_dim: usize,
     bounds: Vec<(f32, f32)>,
     scratch: [Vec<f32>; 2],
@@ -309,11 +307,6 @@ pub struct DdpgAgent {
     ou: Vec<f64>,
     row: Vec<f32>,
     row2: Vec<f32>,
-    frame: u64,
-    updates: u64,
-    last_loss: f32,
-    id: u8,
-    own_seq: u32,
 }
 
 impl DdpgAgent {
@@ -354,11 +347,20 @@ impl DdpgAgent {
         )
         .map_err(|e| AgentError::Unfit(e.to_string()))?;
         let dim = obs_dim + act_dim;
+        // One update per step once warm-up is over and the buffer holds a batch.
+        let cadence = Cadence {
+            warmup: cfg.warmup_steps,
+            min_len: cfg.batch_size,
+            every: 1,
+        };
         Ok(DdpgAgent {
-            replay: TrackedReplay::new(Replay::new(cfg.buffer_size, dim, None)),
-            batch: Batch::default(),
+            core: OffPolicyCore::new(
+                Replay::new(cfg.buffer_size, dim, None),
+                seeds.replay_sampling,
+                cadence,
+                cfg.timeout_is_terminal,
+            ),
             explore: Rng::new(seeds.exploration),
-            sampling: Rng::new(seeds.replay_sampling),
             obs_dim,
             bounds,
             scratch: [Vec::new(), Vec::new()],
@@ -367,11 +369,6 @@ impl DdpgAgent {
             ou: vec![0.0; act_dim],
             row: vec![0.0; dim],
             row2: vec![0.0; dim],
-            frame: 0,
-            updates: 0,
-            last_loss: 0.0,
-            id: 0,
-            own_seq: 0,
             nets,
             cfg,
         })
@@ -383,7 +380,7 @@ impl DdpgAgent {
     }
 
     fn choose(&mut self, obs: &[f32]) {
-        if self.frame < self.cfg.warmup_steps {
+        if self.core.steps() < self.cfg.warmup_steps {
             for u in &mut self.unit {
                 *u = self.explore.uniform_range(-1.0, 1.0) as f32;
             }
@@ -410,14 +407,8 @@ impl DdpgAgent {
     }
 
     fn learn(&mut self) {
-        self.replay.replay.sample(
-            &mut self.sampling,
-            self.cfg.batch_size,
-            0.0,
-            &mut self.batch,
-            true,
-        );
-        let b = &self.batch;
+        self.core.sample(self.cfg.batch_size, 0.0, true);
+        let b = &self.core.batch;
         let view = DdpgBatch {
             n: b.n,
             stride: b.stride,
@@ -429,8 +420,7 @@ impl DdpgAgent {
         let l = self
             .nets
             .update(&view, self.cfg.gamma as f32, self.cfg.tau as f32);
-        self.last_loss = l.critic;
-        self.updates += 1;
+        self.core.updated(l.critic);
     }
 }
 
@@ -444,20 +434,7 @@ impl Learner for DdpgAgent {
         self.row[..od].copy_from_slice(obs);
         self.row[od..].copy_from_slice(&self.unit);
         self.row2[..od].copy_from_slice(step.obs);
-        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
-        let t = Transition {
-            s: &self.row,
-            a: 0,
-            r: step.reward as f32,
-            terminal,
-            s2: &self.row2,
-            origin: self.id,
-            seq: self.own_seq,
-        };
-        self.replay.store(&t, None);
-        self.own_seq = self.own_seq.wrapping_add(1);
-        self.frame += 1;
-        if self.frame > self.cfg.warmup_steps && self.replay.replay.len() >= self.cfg.batch_size {
+        if self.core.record(&self.row, 0, step, &self.row2).learn {
             self.learn();
         }
     }
@@ -465,34 +442,31 @@ impl Learner for DdpgAgent {
         self.ou.fill(0.0);
     }
     fn counters(&self) -> Counters {
-        Counters {
-            steps: self.frame,
-            updates: self.updates,
-        }
+        self.core.counters()
     }
     fn scalars(&self) -> Scalars {
         Scalars {
             epsilon: None,
-            loss: Some(self.last_loss),
+            loss: Some(self.core.last_loss()),
         }
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
         Some(self)
     }
     fn set_id(&mut self, id: u8) {
-        self.id = id;
+        self.core.set_id(id);
     }
 }
 
 impl HasTrackedReplay for DdpgAgent {
     fn tracked(&self) -> &TrackedReplay {
-        &self.replay
+        &self.core.replay
     }
     fn tracked_mut(&mut self) -> &mut TrackedReplay {
-        &mut self.replay
+        &mut self.core.replay
     }
     fn own_id(&self) -> u8 {
-        self.id
+        self.core.id()
     }
     /// `[s | a]`: the observation's bounds, then [−1, 1] per action variable.
     fn row_space(&self, observation: &Space) -> Space {

@@ -8,33 +8,18 @@
 pub(crate) mod config;
 mod learner;
 
+pub use super::off_policy::TargetUpdate;
 pub use learner::{BatchView, QLearner};
 
-use super::off_policy::TrackedReplay;
+use super::off_policy::{Cadence, OffPolicyCore, TargetMove, TrackedReplay};
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, AgentSeeds, linear_epsilon};
 use crate::env::{Action, Space, Step};
 use crate::nn::{AnyNet, Cnn, Mlp, Network};
-use crate::replay::{Batch, PerConfig, Replay, Transition};
+use crate::replay::{PerConfig, Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::{SharedBatch, Sharer};
 use serde::{Deserialize, Serialize};
-
-/// How the target network follows the online network.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TargetUpdate {
-    /// θ⁻ ← τθ + (1−τ)θ⁻ after every env step.
-    Soft {
-        /// τ.
-        tau: f64,
-    },
-    /// θ⁻ ← θ every `every` env steps.
-    Hard {
-        /// Period in env steps.
-        every: u64,
-    },
-}
 
 /// Everything that defines a DQN learner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -125,17 +110,10 @@ impl DqnConfig {
 pub struct DqnAgent {
     cfg: DqnConfig,
     learner: QLearner<f32, AnyNet>,
-    replay: TrackedReplay,
-    batch: Batch,
+    core: OffPolicyCore,
     explore: Rng,
-    sampling: Rng,
     n_actions: usize,
     action: usize,
-    frame: u64,
-    updates: u64,
-    last_loss: f32,
-    id: u8,
-    own_seq: u32,
 }
 
 impl DqnAgent {
@@ -187,37 +165,41 @@ impl DqnAgent {
             [k, h, w] => Replay::with_frames(cfg.buffer_size, h * w, k, cfg.per.clone()),
             _ => Replay::new(cfg.buffer_size, dim, cfg.per.clone()),
         };
+        // Learn once the buffer holds more than a batch (spec §6), every `learn_every` steps.
+        let cadence = Cadence {
+            warmup: 0,
+            min_len: cfg.batch_size + 1,
+            every: cfg.learn_every,
+        };
         Ok(DqnAgent {
             learner,
-            replay: TrackedReplay::new(replay),
-            batch: Batch::default(),
+            core: OffPolicyCore::new(
+                replay,
+                seeds.replay_sampling,
+                cadence,
+                cfg.timeout_is_terminal,
+            ),
             explore: Rng::new(seeds.exploration),
-            sampling: Rng::new(seeds.replay_sampling),
             n_actions: na,
             action: 0,
-            frame: 0,
-            updates: 0,
-            last_loss: 0.0,
-            id: 0,
-            own_seq: 0,
             cfg,
         })
     }
 
     /// This agent's index.
     pub fn id(&self) -> u8 {
-        self.id
+        self.core.id()
     }
 
     /// Stores one transition in the buffer (at `priority`, or the maximum when `None`),
     /// keeping the grid and provenance index in step.
     pub fn store(&mut self, t: &Transition, priority: Option<f32>) {
-        self.replay.store(t, priority);
+        self.core.replay.store(t, priority);
     }
 
     /// True when the buffer holds experience (origin, seq) (needs the provenance index).
     pub fn holds(&self, origin: u8, seq: u32) -> bool {
-        self.replay.holds(origin, seq)
+        self.core.replay.holds(origin, seq)
     }
 
     /// Adds a received batch to the buffer, in order. With `teacher_priority` the teacher's
@@ -225,33 +207,35 @@ impl DqnAgent {
     /// `skip_known` experiences this agent produced or already holds are dropped.
     /// Returns how many were stored.
     pub fn receive(&mut self, b: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
-        self.replay
-            .receive(b, self.id, teacher_priority, skip_known)
+        let id = self.core.id();
+        self.core
+            .replay
+            .receive(b, id, teacher_priority, skip_known)
     }
 
     /// Env steps taken so far.
     pub fn frames(&self) -> u64 {
-        self.frame
+        self.core.steps()
     }
     /// Gradient updates made so far.
     pub fn updates(&self) -> u64 {
-        self.updates
+        self.core.updates()
     }
     /// Current ε.
     pub fn epsilon(&self) -> f64 {
-        self.cfg.epsilon_at(self.frame)
+        self.cfg.epsilon_at(self.core.steps())
     }
     /// Loss of the most recent update.
     pub fn last_loss(&self) -> f32 {
-        self.last_loss
+        self.core.last_loss()
     }
     /// The replay buffer.
     pub fn replay(&self) -> &Replay {
-        &self.replay.replay
+        &self.core.replay.replay
     }
     /// The replay buffer, mutably (for received experiences).
     pub fn replay_mut(&mut self) -> &mut Replay {
-        &mut self.replay.replay
+        &mut self.core.replay.replay
     }
     /// The learner (networks and optimiser).
     pub fn learner(&self) -> &QLearner<f32, AnyNet> {
@@ -259,48 +243,26 @@ impl DqnAgent {
     }
 
     /// Stores the step that followed the last action, learns when due, and moves the
-    /// target network and the schedules on.
+    /// target network on.
     #[inline]
     fn observe_step(&mut self, obs: &[f32], step: &Step<'_>) {
-        let terminal = step.terminated || (step.truncated && self.cfg.timeout_is_terminal);
-        let t = Transition {
-            s: obs,
-            a: self.action as u8,
-            r: step.reward as f32,
-            terminal,
-            s2: step.obs,
-            origin: self.id,
-            seq: self.own_seq,
-        };
-        self.store(&t, None);
-        self.own_seq = self.own_seq.wrapping_add(1);
-        if self.replay.replay.len() > self.cfg.batch_size
-            && self.frame.is_multiple_of(self.cfg.learn_every)
-        {
-            self.learn();
+        let tick = self.core.record(obs, self.action as u8, step, step.obs);
+        if tick.learn {
+            self.learn(tick.index);
         }
-        match self.cfg.target_update {
-            TargetUpdate::Soft { tau } => self.learner.soft_update(tau as f32),
-            TargetUpdate::Hard { every } => {
-                if every > 0 && self.frame.is_multiple_of(every) {
-                    self.learner.sync_target();
-                }
-            }
+        match self.cfg.target_update.after_step(tick.index) {
+            TargetMove::Soft(tau) => self.learner.soft_update(tau as f32),
+            TargetMove::Copy => self.learner.sync_target(),
+            TargetMove::Stay => {}
         }
-        self.frame += 1;
     }
 
-    fn learn(&mut self) {
-        let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(self.frame));
+    /// One update on a fresh mini-batch, after own step `index` (PER's β reads it).
+    fn learn(&mut self, index: u64) {
+        let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(index));
         let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
-        self.replay.replay.sample(
-            &mut self.sampling,
-            self.cfg.batch_size,
-            beta,
-            &mut self.batch,
-            feature_major,
-        );
-        let b = &self.batch;
+        self.core.sample(self.cfg.batch_size, beta, feature_major);
+        let b = &self.core.batch;
         let view = BatchView {
             n: b.n,
             stride: b.stride,
@@ -311,18 +273,19 @@ impl DqnAgent {
             s2: &b.s2,
             w: if b.w.is_empty() { None } else { Some(&b.w) },
         };
-        self.last_loss = self.learner.update(&view);
-        if let Some(pr) = self.replay.replay.prio.as_mut() {
-            pr.update(&self.batch.idx, &self.learner.td, &self.batch.w);
+        let loss = self.learner.update(&view);
+        let b = &self.core.batch;
+        if let Some(pr) = self.core.replay.replay.prio.as_mut() {
+            pr.update(&b.idx, &self.learner.td, &b.w);
         }
-        self.updates += 1;
+        self.core.updated(loss);
     }
 }
 
 impl Learner for DqnAgent {
     #[inline]
     fn act(&mut self, obs: &[f32]) -> Action<'_> {
-        let eps = self.cfg.epsilon_at(self.frame);
+        let eps = self.cfg.epsilon_at(self.core.steps());
         self.action = if self.explore.uniform() < eps {
             self.explore.below(self.n_actions as u64) as usize
         } else {
@@ -335,34 +298,31 @@ impl Learner for DqnAgent {
         self.observe_step(obs, step);
     }
     fn counters(&self) -> Counters {
-        Counters {
-            steps: self.frame,
-            updates: self.updates,
-        }
+        self.core.counters()
     }
     fn scalars(&self) -> Scalars {
         Scalars {
             epsilon: Some(self.epsilon()),
-            loss: Some(self.last_loss),
+            loss: Some(self.core.last_loss()),
         }
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
         Some(self)
     }
     fn set_id(&mut self, id: u8) {
-        self.id = id;
+        self.core.set_id(id);
     }
 }
 
 impl super::off_policy::HasTrackedReplay for DqnAgent {
     fn tracked(&self) -> &TrackedReplay {
-        &self.replay
+        &self.core.replay
     }
     fn tracked_mut(&mut self) -> &mut TrackedReplay {
-        &mut self.replay
+        &mut self.core.replay
     }
     fn own_id(&self) -> u8 {
-        self.id
+        self.core.id()
     }
 }
 

@@ -1,7 +1,6 @@
 //! The off-policy core's sharing half: a replay buffer kept in step with its occupancy grid
 //! and provenance index, which a sharing learner stores into, teaches from and receives
-//! into (DQN and DDPG; a learner of one's own gets the whole [`Sharer`] face from
-//! [`HasTrackedReplay`]).
+//! into (a learner of one's own gets the whole [`Sharer`] face from [`HasTrackedReplay`]).
 //!
 //! Invariant: every push goes through [`TrackedReplay::store`], so the grid's cells and
 //! the (origin, sequence) counts always describe exactly the transitions in the buffer.
