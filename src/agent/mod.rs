@@ -12,6 +12,7 @@ pub mod dqn;
 pub mod family;
 pub mod linear;
 pub mod off_policy;
+pub mod on_policy;
 pub mod pg;
 pub mod registry;
 pub mod settings;

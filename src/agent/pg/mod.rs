@@ -13,6 +13,7 @@
 pub(crate) mod config;
 pub mod update;
 
+use super::on_policy::{Rollout, Taken};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
@@ -109,71 +110,6 @@ impl PgConfig {
             (true, true) => ValueNet::Shared,
             (true, false) => ValueNet::Separate,
         }
-    }
-}
-
-/// Steps of one environment since the last update, sample-major.
-#[derive(Debug, Clone, Default)]
-struct Rollout {
-    obs: Vec<f32>,
-    discrete: Vec<usize>,
-    continuous: Vec<f32>,
-    rewards: Vec<f32>,
-    /// 1 where the episode ended after this step and nothing is bootstrapped.
-    ends: Vec<bool>,
-    /// Steps cut by the time limit, with the observation to bootstrap from.
-    truncated: Vec<(usize, Vec<f32>)>,
-    /// Observation after the last step.
-    last_obs: Vec<f32>,
-    /// Episode boundaries (CEM, REINFORCE): (first step, total reward).
-    episodes: Vec<(usize, f64)>,
-    episode_start: usize,
-    episode_reward: f64,
-}
-
-impl Rollout {
-    /// Appends the step that followed `obs` and the action taken there (an index for a
-    /// categorical policy, the unclipped values for a Gaussian one); a time-limit cut is
-    /// kept to bootstrap from unless `timeout_is_terminal`.
-    fn push(
-        &mut self,
-        obs: &[f32],
-        head: Head,
-        (discrete, raw): (usize, &[f32]),
-        step: &Step<'_>,
-        timeout_is_terminal: bool,
-    ) {
-        let cut = step.truncated && !step.terminated && !timeout_is_terminal;
-        self.obs.extend_from_slice(obs);
-        match head {
-            Head::Categorical(_) => self.discrete.push(discrete),
-            Head::Gaussian(_) => self.continuous.extend_from_slice(raw),
-        }
-        self.rewards.push(step.reward as f32);
-        self.ends.push(step.done());
-        if cut {
-            self.truncated
-                .push((self.rewards.len() - 1, step.obs.to_vec()));
-        }
-        self.episode_reward += step.reward;
-        if step.done() {
-            self.episodes
-                .push((self.episode_start, self.episode_reward));
-            self.episode_start = self.rewards.len();
-            self.episode_reward = 0.0;
-        }
-        self.last_obs.clear();
-        self.last_obs.extend_from_slice(step.obs);
-    }
-    fn len(&self) -> usize {
-        self.rewards.len()
-    }
-    fn clear(&mut self) {
-        let last = std::mem::take(&mut self.last_obs);
-        *self = Rollout {
-            last_obs: last,
-            ..Rollout::default()
-        };
     }
 }
 
@@ -384,7 +320,8 @@ impl PgAgent {
                 truncated,
             };
             let tit = self.cfg.timeout_is_terminal;
-            self.rolls[e + 1].push(&obs, self.nets.head, (aux.discrete, &aux.raw), &s, tit);
+            let taken = taken(self.nets.head, aux.discrete, &aux.raw);
+            self.rolls[e + 1].push(&obs, taken, &s, tit);
             self.steps += 1;
             aux.obs = if s.done() {
                 aux.env.reset(None).to_vec()
@@ -492,20 +429,7 @@ impl PgAgent {
         if r.episodes.len() < self.cfg.batch_episodes {
             return;
         }
-        let g = self.cfg.gamma as f32;
-        let mut returns = vec![0.0f32; r.len()];
-        for (i, &(start, total)) in r.episodes.iter().enumerate() {
-            let end = r.episodes.get(i + 1).map_or(r.len(), |e| e.0);
-            let mut acc = 0.0f32;
-            for t in (start..end).rev() {
-                acc = r.rewards[t] + g * acc;
-                returns[t] = if self.cfg.reward_to_go {
-                    acc
-                } else {
-                    total as f32
-                };
-            }
-        }
+        let returns = r.episode_returns(self.cfg.gamma as f32, self.cfg.reward_to_go);
         let sel: Vec<(usize, usize)> = (0..r.len()).map(|t| (0, t)).collect();
         let coefs = self.coefs();
         self.update(&sel, &returns, coefs);
@@ -522,33 +446,10 @@ impl PgAgent {
         let mut sel = Vec::new();
         let mut returns = Vec::new();
         for e in 0..self.rolls.len() {
-            let (mut boot_obs, mut boot_at) = (Vec::new(), Vec::new());
+            let v = self.values_of(&self.rolls[e].bootstrap_observations());
             let r = &self.rolls[e];
-            for (t, o) in &r.truncated {
-                boot_obs.push(o.clone());
-                boot_at.push(*t);
-            }
-            let last_done = r.ends.last().copied().unwrap_or(true);
-            if !last_done {
-                boot_obs.push(r.last_obs.clone());
-            }
-            let v = self.values_of(&boot_obs);
-            let r = &self.rolls[e];
-            let mut rewards = r.rewards.clone();
-            for (k, t) in boot_at.iter().enumerate() {
-                rewards[*t] += g * v[k];
-            }
-            let mut acc = if last_done { 0.0 } else { v[boot_at.len()] };
-            let mut ret = vec![0.0; r.len()];
-            for t in (0..r.len()).rev() {
-                if r.ends[t] {
-                    acc = 0.0;
-                }
-                acc = rewards[t] + g * acc;
-                ret[t] = acc;
-            }
             sel.extend((0..r.len()).map(|t| (e, t)));
-            returns.extend(ret);
+            returns.extend(r.n_step_returns(g, &v));
         }
         let coefs = self.coefs();
         self.update(&sel, &returns, coefs);
@@ -572,6 +473,14 @@ impl PgAgent {
         self.nets
             .values(&self.params, &x, stride, n, &mut self.ws, &mut out);
         out
+    }
+}
+
+/// The action a policy with this head took: its index, or its unclipped values.
+fn taken(head: Head, index: usize, raw: &[f32]) -> Taken<'_> {
+    match head {
+        Head::Categorical(_) => Taken::Index(index),
+        Head::Gaussian(_) => Taken::Values(raw),
     }
 }
 
@@ -622,13 +531,8 @@ impl Learner for PgAgent {
     }
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
         let tit = self.cfg.timeout_is_terminal;
-        self.rolls[0].push(
-            obs,
-            self.nets.head,
-            (self.last_discrete, &self.raw),
-            step,
-            tit,
-        );
+        let taken = taken(self.nets.head, self.last_discrete, &self.raw);
+        self.rolls[0].push(obs, taken, step, tit);
         self.steps += 1;
         match self.cfg.algorithm {
             PgAlgorithm::Cem | PgAlgorithm::Reinforce => {}

@@ -1,0 +1,230 @@
+//! The on-policy core the policy learners sit on (CEM, REINFORCE, actor-critic and A2C
+//! today; PPO next): one [`Rollout`] per environment of the steps since the last update,
+//! and the returns computed from it (Monte-Carlo per episode, or n-step bootstrapped from
+//! V where an episode was cut or the rollout stops mid-episode).
+//!
+//! Invariant: a rollout holds the steps of one policy only (the learner clears it at each
+//! update), and every return is computed backwards in step order in f32, so a seed gives
+//! the same returns whichever learner asks.
+
+use crate::env::Step;
+
+/// The action a step took: an index (categorical policy) or its unclipped values
+/// (Gaussian policy).
+#[derive(Debug, Clone, Copy)]
+pub enum Taken<'a> {
+    /// A discrete action.
+    Index(usize),
+    /// A continuous action before clipping to the box.
+    Values(&'a [f32]),
+}
+
+/// Steps of one environment since the last update, sample-major.
+#[derive(Debug, Clone, Default)]
+pub struct Rollout {
+    /// Observations, `[step][dim]`.
+    pub(crate) obs: Vec<f32>,
+    /// Discrete actions, one per step (categorical policies).
+    pub(crate) discrete: Vec<usize>,
+    /// Continuous actions, `[step][dim]` (Gaussian policies).
+    pub(crate) continuous: Vec<f32>,
+    /// Rewards, one per step.
+    pub(crate) rewards: Vec<f32>,
+    /// True where the episode ended after this step and nothing is bootstrapped.
+    pub(crate) ends: Vec<bool>,
+    /// Steps cut by the time limit, with the observation to bootstrap from.
+    pub(crate) truncated: Vec<(usize, Vec<f32>)>,
+    /// Observation after the last step.
+    pub(crate) last_obs: Vec<f32>,
+    /// Episode boundaries (CEM, REINFORCE): (first step, total reward).
+    pub(crate) episodes: Vec<(usize, f64)>,
+    episode_start: usize,
+    episode_reward: f64,
+}
+
+impl Rollout {
+    /// Appends the step that followed `obs` and the action taken there; a time-limit cut
+    /// is kept to bootstrap from unless `timeout_is_terminal`.
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        taken: Taken<'_>,
+        step: &Step<'_>,
+        timeout_is_terminal: bool,
+    ) {
+        let cut = step.truncated && !step.terminated && !timeout_is_terminal;
+        self.obs.extend_from_slice(obs);
+        match taken {
+            Taken::Index(i) => self.discrete.push(i),
+            Taken::Values(v) => self.continuous.extend_from_slice(v),
+        }
+        self.rewards.push(step.reward as f32);
+        self.ends.push(step.done());
+        if cut {
+            self.truncated
+                .push((self.rewards.len() - 1, step.obs.to_vec()));
+        }
+        self.episode_reward += step.reward;
+        if step.done() {
+            self.episodes
+                .push((self.episode_start, self.episode_reward));
+            self.episode_start = self.rewards.len();
+            self.episode_reward = 0.0;
+        }
+        self.last_obs.clear();
+        self.last_obs.extend_from_slice(step.obs);
+    }
+
+    /// Steps held.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// True when no step is held.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// Forgets the steps (keeping the last observation).
+    pub fn clear(&mut self) {
+        let last = std::mem::take(&mut self.last_obs);
+        *self = Rollout {
+            last_obs: last,
+            ..Rollout::default()
+        };
+    }
+
+    /// Monte-Carlo returns of the finished episodes: the discounted reward to go from each
+    /// step, or with `!reward_to_go` each episode's total reward at every step.
+    pub fn episode_returns(&self, gamma: f32, reward_to_go: bool) -> Vec<f32> {
+        let mut returns = vec![0.0f32; self.len()];
+        for (i, &(start, total)) in self.episodes.iter().enumerate() {
+            let end = self.episodes.get(i + 1).map_or(self.len(), |e| e.0);
+            let mut acc = 0.0f32;
+            for t in (start..end).rev() {
+                acc = self.rewards[t] + gamma * acc;
+                returns[t] = if reward_to_go { acc } else { total as f32 };
+            }
+        }
+        returns
+    }
+
+    /// The observations [`Rollout::n_step_returns`] needs V of: each time-limit cut's,
+    /// then the last observation when the rollout stops mid-episode.
+    pub fn bootstrap_observations(&self) -> Vec<Vec<f32>> {
+        let mut obs: Vec<Vec<f32>> = self.truncated.iter().map(|(_, o)| o.clone()).collect();
+        if !self.ends_done() {
+            obs.push(self.last_obs.clone());
+        }
+        obs
+    }
+
+    /// n-step returns over the whole rollout, bootstrapped with `values` (V of
+    /// [`Rollout::bootstrap_observations`], in that order) and reset at episode ends.
+    pub fn n_step_returns(&self, gamma: f32, values: &[f32]) -> Vec<f32> {
+        let mut rewards = self.rewards.clone();
+        for (k, (t, _)) in self.truncated.iter().enumerate() {
+            rewards[*t] += gamma * values[k];
+        }
+        let mut acc = if self.ends_done() {
+            0.0
+        } else {
+            values[self.truncated.len()]
+        };
+        let mut ret = vec![0.0; self.len()];
+        for t in (0..self.len()).rev() {
+            if self.ends[t] {
+                acc = 0.0;
+            }
+            acc = rewards[t] + gamma * acc;
+            ret[t] = acc;
+        }
+        ret
+    }
+
+    /// True when the last step ended its episode (or there is none).
+    fn ends_done(&self) -> bool {
+        self.ends.last().copied().unwrap_or(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(obs: &[f32], reward: f64, terminated: bool, truncated: bool) -> Step<'_> {
+        Step {
+            obs,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
+
+    #[test]
+    fn episode_returns_discount_backwards_per_episode() {
+        let mut r = Rollout::default();
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[1.0], 1.0, false, false),
+            false,
+        );
+        r.push(
+            &[1.0],
+            Taken::Index(1),
+            &step(&[2.0], 2.0, true, false),
+            false,
+        );
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[1.0], 4.0, true, false),
+            false,
+        );
+        // Episode 1: 1 + 0.5·2 = 2, then 2; episode 2: 4.
+        assert_eq!(r.episode_returns(0.5, true), vec![2.0, 2.0, 4.0]);
+        assert_eq!(r.episode_returns(0.5, false), vec![3.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn n_step_returns_bootstrap_cuts_and_the_open_end() {
+        let mut r = Rollout::default();
+        // A time-limit cut at step 0, then two steps of an open episode.
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[9.0], 1.0, false, true),
+            false,
+        );
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[1.0], 1.0, false, false),
+            false,
+        );
+        r.push(
+            &[1.0],
+            Taken::Index(0),
+            &step(&[2.0], 1.0, false, false),
+            false,
+        );
+        assert_eq!(r.bootstrap_observations(), vec![vec![9.0], vec![2.0]]);
+        // V(cut obs) = 10, V(last) = 4, γ = 0.5.
+        let ret = r.n_step_returns(0.5, &[10.0, 4.0]);
+        assert_eq!(
+            ret,
+            vec![1.0 + 0.5 * 10.0, 1.0 + 0.5 * 3.0, 1.0 + 0.5 * 4.0]
+        );
+        // With timeout_is_terminal the cut bootstraps nothing.
+        let mut t = Rollout::default();
+        t.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[9.0], 1.0, false, true),
+            true,
+        );
+        assert!(t.bootstrap_observations().is_empty());
+        assert_eq!(t.n_step_returns(0.5, &[]), vec![1.0]);
+    }
+}
