@@ -3,8 +3,10 @@
 //!
 //! Each family folder (`dqn/`, `tabular/`, `linear/`, `pg/`, `ddpg/`) owns its learner, its
 //! config section (keys → resolved settings, checks, TOML writer, memory estimate) and its
-//! tests; no family imports another. [`off_policy`] is the replay-and-sharing core DQN and
-//! DDPG share. Invariant: a learner owns its networks, buffer and generators; the trial owns
+//! tests; no family imports another (the TD targets both value families read live in
+//! `td_rule.rs`). [`off_policy`] is the replay core DQN and DDPG sit on (buffer, sharing
+//! face, cadence, target schedule, counters); [`on_policy`] the rollout core of the policy
+//! learners. Invariant: a learner owns its networks, buffer and generators; the trial owns
 //! the environment, so every learner sees steps in the same order.
 
 pub mod ddpg;
@@ -17,6 +19,7 @@ pub mod pg;
 pub mod registry;
 pub mod settings;
 pub mod tabular;
+mod td_rule;
 mod traits;
 
 pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};

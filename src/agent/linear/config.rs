@@ -8,7 +8,7 @@ use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };
-use crate::agent::tabular::TdRule;
+use crate::agent::td_rule::TdRule;
 use crate::agent::traits::Learner;
 use crate::experiment::config::kit::{
     self, Check, Parsed, RawVariant, assemble, check_schedule, int, refuse_sharing, resolve_common,

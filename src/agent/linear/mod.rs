@@ -8,7 +8,7 @@
 pub(crate) mod config;
 
 use super::AgentError;
-use super::tabular::TdRule;
+use super::td_rule::TdRule;
 use super::traits::{Counters, Learner, Scalars};
 use crate::discretize::Discretizer;
 use crate::env::{Action, Space, Step};
