@@ -1,4 +1,8 @@
 //! The teacher's side of the four sharing methods: which of its experiences it sends.
+//!
+//! `select_focused_into` (about 100 lines) is the Focused ES selection kept whole: its
+//! merge of the teacher's cells with the learner's explored list is the hot loop of a
+//! 64-agent trial.
 
 use super::board::SharedBatch;
 use super::grid::{OccupancyGrid, Snapshot};

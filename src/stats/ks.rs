@@ -4,6 +4,9 @@
 //!
 //! Invariant: every case of `shared/fixtures/ks_scipy.json` is reproduced (statistic
 //! exactly, p-values to 1e-10 relative); operation order follows scipy where it matters.
+//!
+//! `ks_2samp` (about 85 lines) follows scipy's function branch for branch and is kept whole
+//! so the two can be read side by side.
 
 use super::kstwo::kstwo_sf;
 

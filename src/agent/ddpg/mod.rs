@@ -7,6 +7,9 @@
 //! actor step, soft update of both targets. Actions are stored in the actor's [−1, 1]
 //! scale, appended to the state row (`[s | a]`, the critic's input), so the replay
 //! buffer, MACES sharing and the occupancy grid over (state, action) work unchanged.
+//!
+//! `DdpgNets::update` (about 90 lines) is one numeric kernel kept whole: critic step, actor
+//! step and both Polyak moves in SB3's order.
 
 pub(crate) mod config;
 

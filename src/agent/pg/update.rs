@@ -5,6 +5,9 @@
 //! Layout: `[policy MLP | value MLP (separate trunk) | log σ (Gaussian head)]`; with a
 //! shared trunk the policy MLP has one more output, the value. Clipping the gradient's
 //! norm over the whole vector is what `clip_grad_norm_(policy.parameters())` does.
+//!
+//! `pg_gradient` (about 100 lines) is one numeric kernel kept whole: the policy, entropy
+//! and value terms are summed in one fixed order per lane.
 
 use crate::nn::dist::{PolicyLoss, categorical_loss, gaussian_loss};
 use crate::nn::{Activations, Mlp, NnError, Real, padded};

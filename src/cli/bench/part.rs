@@ -80,40 +80,7 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 w1 / w2
             );
         }
-        BenchPart::DqnWide => {
-            let steps = (5_000, 200 * scale, 25);
-            let peak = crate::cli::peak::peak_gflops(20);
-            let flops = crate::cli::peak::wide_dqn_step_flops();
-            let of_peak = |us| {
-                crate::cli::peak::describe(crate::cli::peak::share_of_peak(flops, us, peak), peak)
-            };
-            if no_peer {
-                let ours = bench::bench_dqn_wide(steps.0, steps.1, steps.2);
-                println!(
-                    "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
-                    of_peak(ours)
-                );
-                return;
-            }
-            let rounds = if quick { 1 } else { 3 };
-            let (ours, peer, speedups) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
-            println!(
-                "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step ({}), {}",
-                rounds_text(rounds),
-                of_peak(ours)
-            );
-            match peer {
-                Ok(p) => {
-                    let r: Vec<String> = speedups.iter().map(|x| format!("{x:.1}")).collect();
-                    let median = maces::stats::quantile(&speedups, 0.5);
-                    println!(
-                        "PyTorch, same network: {p:.1} µs per step; speed-up per round: {} (median {median:.1}×)",
-                        r.join(" ")
-                    );
-                }
-                Err(e) => println!("PyTorch peer: {e}"),
-            }
-        }
+        BenchPart::DqnWide => part_dqn_wide(scale, quick, no_peer),
         BenchPart::Measures => {
             for (name, us) in bench::bench_measures(20 * scale as usize / 10 + 20) {
                 println!(
@@ -139,55 +106,96 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             ),
             Err(e) => println!("Redis bench not run: {e}"),
         },
-        BenchPart::Ddpg | BenchPart::DdpgSmall => {
-            let small = part == BenchPart::DdpgSmall;
-            let ours = bench::bench_ddpg(small, 100 * scale, 5);
-            println!("maces DDPG: {ours:.1} µs per step");
-            if !no_peer {
-                match bench::bench_peer_sb3_ddpg(500 * scale, small) {
-                    Ok(p) => println!(
-                        "Stable-Baselines3 DDPG: {p:.1} µs per step ({:.1}× maces)",
-                        p / ours
-                    ),
-                    Err(e) => println!("Stable-Baselines3 peer: {e}"),
-                }
-            }
-        }
-        BenchPart::CnnSmall | BenchPart::CnnNature => {
-            let nature = part == BenchPart::CnnNature;
-            // The peak is measured only for the Nature net, whose flops are counted.
-            let of_peak = |ms: f64| {
-                if !nature {
-                    return String::new();
-                }
-                let peak = crate::cli::peak::peak_gflops(20);
-                let flops = crate::cli::peak::nature_update_flops();
-                let share = crate::cli::peak::share_of_peak(flops, ms * 1e3, peak);
-                format!(", {}", crate::cli::peak::describe(share, peak))
-            };
-            if no_peer {
-                let ms = bench::bench_cnn_update(nature, 128, 5);
-                println!("{ms:.2} ms/update (batch 128){}", of_peak(ms));
-                return;
-            }
-            let rounds = if quick { 1 } else { 5 };
-            let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
-            print!(
-                "{ours:.2} ms/update (batch 128, {}){}",
-                rounds_text(rounds),
-                of_peak(ours)
+        BenchPart::Ddpg | BenchPart::DdpgSmall => part_ddpg(part, scale, no_peer),
+        BenchPart::CnnSmall | BenchPart::CnnNature => part_cnn(part, quick, no_peer),
+    }
+}
+
+/// The wide DQN against PyTorch, with the share of the CPU's peak.
+fn part_dqn_wide(scale: u64, quick: bool, no_peer: bool) {
+    let steps = (5_000, 200 * scale, 25);
+    let peak = crate::cli::peak::peak_gflops(20);
+    let flops = crate::cli::peak::wide_dqn_step_flops();
+    let of_peak =
+        |us| crate::cli::peak::describe(crate::cli::peak::share_of_peak(flops, us, peak), peak);
+    if no_peer {
+        let ours = bench::bench_dqn_wide(steps.0, steps.1, steps.2);
+        println!(
+            "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step, {}",
+            of_peak(ours)
+        );
+        return;
+    }
+    let rounds = if quick { 1 } else { 3 };
+    let (ours, peer, speedups) = bench::compare_dqn_wide(rounds, steps, 500 * scale);
+    println!(
+        "maces DQN 4-64-64-2, batch 64: {ours:.1} µs per step ({}), {}",
+        rounds_text(rounds),
+        of_peak(ours)
+    );
+    match peer {
+        Ok(p) => {
+            let r: Vec<String> = speedups.iter().map(|x| format!("{x:.1}")).collect();
+            let median = maces::stats::quantile(&speedups, 0.5);
+            println!(
+                "PyTorch, same network: {p:.1} µs per step; speed-up per round: {} (median {median:.1}×)",
+                r.join(" ")
             );
-            match peer {
-                Ok(p) => {
-                    let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
-                    println!(
-                        "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
-                        r.join(" ")
-                    );
-                }
-                Err(e) => println!("; PyTorch peer not run: {e}"),
-            }
         }
+        Err(e) => println!("PyTorch peer: {e}"),
+    }
+}
+
+/// DDPG against Stable-Baselines3.
+fn part_ddpg(part: BenchPart, scale: u64, no_peer: bool) {
+    let small = part == BenchPart::DdpgSmall;
+    let ours = bench::bench_ddpg(small, 100 * scale, 5);
+    println!("maces DDPG: {ours:.1} µs per step");
+    if !no_peer {
+        match bench::bench_peer_sb3_ddpg(500 * scale, small) {
+            Ok(p) => println!(
+                "Stable-Baselines3 DDPG: {p:.1} µs per step ({:.1}× maces)",
+                p / ours
+            ),
+            Err(e) => println!("Stable-Baselines3 peer: {e}"),
+        }
+    }
+}
+
+/// A CNN update against PyTorch, with the Nature net's share of the peak.
+fn part_cnn(part: BenchPart, quick: bool, no_peer: bool) {
+    let nature = part == BenchPart::CnnNature;
+    // The peak is measured only for the Nature net, whose flops are counted.
+    let of_peak = |ms: f64| {
+        if !nature {
+            return String::new();
+        }
+        let peak = crate::cli::peak::peak_gflops(20);
+        let flops = crate::cli::peak::nature_update_flops();
+        let share = crate::cli::peak::share_of_peak(flops, ms * 1e3, peak);
+        format!(", {}", crate::cli::peak::describe(share, peak))
+    };
+    if no_peer {
+        let ms = bench::bench_cnn_update(nature, 128, 5);
+        println!("{ms:.2} ms/update (batch 128){}", of_peak(ms));
+        return;
+    }
+    let rounds = if quick { 1 } else { 5 };
+    let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
+    print!(
+        "{ours:.2} ms/update (batch 128, {}){}",
+        rounds_text(rounds),
+        of_peak(ours)
+    );
+    match peer {
+        Ok(p) => {
+            let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+            println!(
+                "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
+                r.join(" ")
+            );
+        }
+        Err(e) => println!("; PyTorch peer not run: {e}"),
     }
 }
 

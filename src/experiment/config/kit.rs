@@ -346,7 +346,34 @@ pub(crate) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> 
 
 /// The `[env]` section.
 pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigError> {
-    let (id, gymnasium) = match &raw.id {
+    let (id, gymnasium) = env_id(c, raw)?;
+    let e = RawEnvResolved { id, raw };
+    let max_steps = e
+        .raw
+        .max_episode_steps
+        .or(e.id.default_max_steps().map(|m| m as u64));
+    if let Some(m) = max_steps {
+        c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
+    }
+    check_env_options(c, &e)?;
+    check_action_bins(c, &e)?;
+    let seeding = e.raw.seeding.unwrap_or_default();
+    Ok(EnvConfig {
+        id: e.id,
+        max_episode_steps: max_steps.map(|m| m as usize),
+        is_slippery: e.raw.is_slippery,
+        map: e.raw.map.clone(),
+        action_bins: e.raw.action_bins.map(|k| k as usize),
+        seeding,
+        gymnasium,
+        layout: e.raw.layout,
+    })
+}
+
+/// `env.id`: a registered environment, `custom`, or `gymnasium:<id>` (the id it runs as
+/// and the Gymnasium id).
+fn env_id(c: &Check, raw: &RawEnv) -> Result<(crate::env::EnvId, Option<String>), ConfigError> {
+    Ok(match &raw.id {
         RawEnvId::Known(id) => (*id, None),
         RawEnvId::Named(s) => match s.strip_prefix("gymnasium:") {
             Some(g) if !g.is_empty() && g.len() <= 200 => {
@@ -364,15 +391,12 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
                 });
             }
         },
-    };
-    let e = RawEnvResolved { id, raw };
-    let max_steps = e
-        .raw
-        .max_episode_steps
-        .or(e.id.default_max_steps().map(|m| m as u64));
-    if let Some(m) = max_steps {
-        c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
-    }
+    })
+}
+
+/// The options only some environments take, Gymnasium's seeding, and the options the
+/// environment itself checks (a FrozenLake map).
+fn check_env_options(c: &Check, e: &RawEnvResolved) -> Result<(), ConfigError> {
     use crate::env::EnvOption;
     c.ensure(
         e.raw.is_slippery.is_none() || e.id.takes(EnvOption::IsSlippery),
@@ -415,6 +439,11 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         )?,
         Err(err) => c.ensure(false, "env", e.id.name(), &err.to_string())?,
     }
+    Ok(())
+}
+
+/// `env.action_bins`: only for a continuous action box, at most 256 actions in all.
+fn check_action_bins(c: &Check, e: &RawEnvResolved) -> Result<(), ConfigError> {
     if let Some(k) = e.raw.action_bins {
         let dims = match e.id.action_space() {
             Some(crate::env::Space::Box { shape, .. }) => Some(shape.iter().product::<usize>()),
@@ -437,16 +466,7 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
             "an integer ≥ 2 whose power by the action dimensions is at most 256",
         )?;
     }
-    Ok(EnvConfig {
-        id: e.id,
-        max_episode_steps: max_steps.map(|m| m as usize),
-        is_slippery: e.raw.is_slippery,
-        map: e.raw.map.clone(),
-        action_bins: e.raw.action_bins.map(|k| k as usize),
-        seeding,
-        gymnasium,
-        layout: e.raw.layout,
-    })
+    Ok(())
 }
 
 /// A raw `[env]` section with its id resolved.

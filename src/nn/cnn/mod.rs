@@ -43,6 +43,9 @@
 //! `W[out][in][kh][kw]` then `b`, then per dense layer `W[out][in]` then `b`); the input is
 //! sample-major NCHW; the output is feature-major (`[action][stride]`) like the MLP's, so the
 //! same learner drives both.
+//!
+//! `Cnn::backward` (about 160 lines) is one numeric kernel kept whole: the layers' backward
+//! passes share their scratch and the order of the sums, which the golden tests hold.
 
 mod layout;
 
