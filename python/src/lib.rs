@@ -4,7 +4,7 @@
 //! Invariant: every error crosses into Python as an exception with maces's message; no
 //! input from Python can panic (actions are range-checked before they reach an env).
 
-use maces::env::{Action, Env, EnvId, FindTheGoal, FrameStack, Space, StateEnv, Step, Unwrapped};
+use maces::env::{Action, Env, EnvId, Framed, Space, StateEnv, Step, Unwrapped};
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -44,7 +44,7 @@ fn parse_id(id: &str) -> PyResult<EnvId> {
 /// `TimeLimit` wraps it, or the vector env counts steps).
 enum Inner {
     State(Box<dyn StateEnv>),
-    Room(Box<FrameStack<FindTheGoal>>),
+    Room(Box<dyn Framed>),
     Plain(Box<dyn Env>),
 }
 
@@ -56,7 +56,7 @@ impl Inner {
             .map_err(value_err)?;
         Ok(match built {
             Unwrapped::State(e) => Inner::State(e),
-            Unwrapped::Room(e) => Inner::Room(e),
+            Unwrapped::Frames(e) => Inner::Room(e),
             Unwrapped::Plain(e) => Inner::Plain(e),
         })
     }
@@ -214,8 +214,7 @@ impl RawEnv {
         let Inner::Room(room) = &self.env.inner else {
             return Err(value_err("only FindTheGoal renders"));
         };
-        let frame = room.inner().frame();
-        let side = maces::env::find_the_goal_consts::SIDE;
+        let (frame, side) = (room.frame(), room.side());
         let rgb: Vec<u8> = frame
             .iter()
             .flat_map(|v| [(v.clamp(0.0, 1.0) * 255.0).round() as u8; 3])

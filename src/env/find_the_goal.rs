@@ -16,7 +16,9 @@
 //! multiples of 1/255, so the same seed gives the same frames byte for byte and a frame can
 //! be stored as `u8` without loss.
 
-use super::spec::{EnvOption, EnvSpec, Unwrapped};
+use super::options::EnvOption;
+pub use super::options::Layout;
+use super::spec::{EnvSpec, Framed, Unwrapped};
 use super::{Action, Env, Space, Step, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
@@ -38,18 +40,6 @@ pub const GOAL: f64 = 0.97;
 
 /// Actions: turn left, turn right, move forward, move backward.
 pub const ACTIONS: usize = 4;
-
-/// Where the room puts the agent and the goal at each reset.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Layout {
-    /// 7 × 7 floor, goal and start anywhere, any of four headings (ours).
-    #[default]
-    Random,
-    /// The original mission: start on the near row facing the far wall, the goal on the
-    /// second row from the far wall in one of the 3 middle columns.
-    Classroom,
-}
 
 /// Settings of the room.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -476,10 +466,19 @@ pub const FIND_THE_GOAL: EnvSpec = EnvSpec {
     },
     unwrapped: Some(|seed| {
         let room = FindTheGoal::new(seed, FindTheGoalConfig::default());
-        Unwrapped::Room(Box::new(FrameStack::new(room, 4)))
+        Unwrapped::Frames(Box::new(FrameStack::new(room, 4)))
     }),
     initial_state: None,
 };
+
+impl Framed for FrameStack<FindTheGoal> {
+    fn frame(&self) -> &[f32] {
+        self.inner().frame()
+    }
+    fn side(&self) -> usize {
+        SIDE
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -12,6 +12,7 @@ mod discrete_actions;
 mod find_the_goal;
 mod mountaincar;
 mod np_random;
+mod options;
 pub mod registry;
 mod spec;
 mod toytext;
@@ -20,15 +21,16 @@ pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
 pub use continuous::{MountainCarContinuous, Pendulum, angle_normalize};
 pub use discrete_actions::{DiscreteActions, DiscretizeActionsError};
-pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack, Layout};
+pub use find_the_goal::{FindTheGoal, FindTheGoalConfig, FrameStack};
 /// Constants of the Find the Goal room.
 pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
 }
 pub use mountaincar::MountainCar;
-pub use np_random::{GymnasiumSeeding, NpRandom, gymnasium_initial_state};
+pub use np_random::{GymnasiumSeeding, NpRandom};
+pub use options::{EnvError, EnvOption, EnvOptions, Layout};
 pub use spec::{
-    EnvError, EnvId, EnvOption, EnvOptions, EnvSpec, MakeFn, Unwrapped, classic, limited,
+    EnvId, EnvSpec, Framed, MakeFn, Unwrapped, classic, gymnasium_initial_state, limited,
 };
 pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 

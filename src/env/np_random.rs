@@ -5,7 +5,7 @@
 //! Invariant: `NpRandom::new(s)` gives NumPy's raw outputs and `uniform` draws for seed `s`
 //! bit for bit (checked against `tests/fixtures/numpy_random.json`, made with NumPy 2.4).
 
-use super::{Action, Env, EnvId, Space, StateEnv, Step};
+use super::{Action, Env, Space, StateEnv, Step};
 
 const MULT: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
 
@@ -109,14 +109,6 @@ pub(crate) fn uniform_state(rng: &mut NpRandom, lo: &[f64], hi: &[f64]) -> Vec<f
         .collect()
 }
 
-/// The internal state Gymnasium 1.4's `reset` draws for a classic-control `id` from its
-/// `np_random` (`None` for the others).
-pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>> {
-    id.spec()
-        .and_then(|s| s.initial_state)
-        .map(|draw| draw(rng))
-}
-
 /// A classic-control env whose resets draw the initial state as Gymnasium's do: from
 /// NumPy's generator seeded with the reset seed (continued by unseeded resets), so its
 /// episodes start where Gymnasium's env with the same reset seeds starts them.
@@ -127,12 +119,6 @@ pub struct GymnasiumSeeding<E> {
 }
 
 impl<E: StateEnv> GymnasiumSeeding<E> {
-    /// Wraps `inner`, a classic-control env of kind `id`; resets before any seed draw from
-    /// `NpRandom::new(seed)`. `None` when `id` is not classic control.
-    pub fn new(inner: E, id: EnvId, seed: u64) -> Option<Self> {
-        let draw = id.spec()?.initial_state?;
-        Some(Self::with_draw(inner, draw, seed))
-    }
     /// Wraps `inner`, whose resets draw their initial state with `draw` from
     /// `NpRandom::new(seed)` (reseeded by each reset seed).
     pub fn with_draw(inner: E, draw: fn(&mut NpRandom) -> Vec<f64>, seed: u64) -> Self {

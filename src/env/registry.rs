@@ -5,6 +5,7 @@
 //! environment whatever was registered after it was written.
 
 use super::spec::{EnvId, EnvSpec};
+use super::{acrobot, cartpole, continuous, find_the_goal, mountaincar, toytext};
 use std::sync::RwLock;
 
 /// Why an environment cannot be registered.
@@ -13,6 +14,44 @@ pub enum EnvRegistryError {
     /// The id is taken by another environment (or is `custom`).
     #[error("cannot register environment `{0}`: the id is already taken")]
     Taken(String),
+}
+
+/// The built-in environments by name, as constants.
+#[allow(non_upper_case_globals)]
+impl EnvId {
+    /// CartPole with a 200-step limit.
+    pub const CartPoleV0: EnvId = EnvId::Spec(&cartpole::CARTPOLE_V0);
+    /// CartPole with a 500-step limit.
+    pub const CartPoleV1: EnvId = EnvId::Spec(&cartpole::CARTPOLE_V1);
+    /// Acrobot with a 500-step limit.
+    pub const AcrobotV1: EnvId = EnvId::Spec(&acrobot::ACROBOT_V1);
+    /// MountainCar with a 200-step limit.
+    pub const MountainCarV0: EnvId = EnvId::Spec(&mountaincar::MOUNTAIN_CAR_V0);
+    /// Pendulum swing-up (continuous torque) with a 200-step limit.
+    pub const PendulumV1: EnvId = EnvId::Spec(&continuous::PENDULUM_V1);
+    /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
+    pub const MountainCarContinuousV0: EnvId = EnvId::Spec(&continuous::MOUNTAIN_CAR_CONTINUOUS_V0);
+    /// The Find the Goal room seen as a stack of four 84×84 frames; 1000 actions.
+    pub const FindTheGoal: EnvId = EnvId::Spec(&find_the_goal::FIND_THE_GOAL);
+    /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
+    pub const FrozenLakeV1: EnvId = EnvId::Spec(&toytext::FROZEN_LAKE_V1);
+    /// FrozenLake 8×8, slippery unless told otherwise; 200 steps.
+    pub const FrozenLake8x8V1: EnvId = EnvId::Spec(&toytext::FROZEN_LAKE_8X8_V1);
+    /// Taxi (500 states, 6 actions); 200 steps.
+    pub const TaxiV4: EnvId = EnvId::Spec(&toytext::TAXI_V4);
+    /// CliffWalking (4×12); no time limit.
+    pub const CliffWalkingV1: EnvId = EnvId::Spec(&toytext::CLIFF_WALKING_V1);
+    /// CliffWalking with slippery moves (intended or perpendicular, 1/3 each); no time limit.
+    pub const CliffWalkingSlipperyV1: EnvId = EnvId::Spec(&toytext::CLIFF_WALKING_SLIPPERY_V1);
+}
+
+impl<'de> serde::Deserialize<'de> for EnvId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        find(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!("unknown environment {name:?}: one of {}", names()))
+        })
+    }
 }
 
 /// The built-in environments, in the order `maces check` and errors list them.
@@ -129,12 +168,12 @@ mod tests {
     fn taken_ids_are_refused() {
         static TWIN: EnvSpec = EnvSpec {
             id: "CartPole-v0",
-            ..super::super::cartpole::CARTPOLE_V0
+            ..cartpole::CARTPOLE_V0
         };
         assert!(matches!(register(&TWIN), Err(EnvRegistryError::Taken(_))));
         static CUSTOM: EnvSpec = EnvSpec {
             id: "custom",
-            ..super::super::cartpole::CARTPOLE_V0
+            ..cartpole::CARTPOLE_V0
         };
         assert!(register(&CUSTOM).is_err());
     }

@@ -6,43 +6,8 @@
 //! manifest equals the constant the code names.
 
 use super::np_random::{GymnasiumSeeding, NpRandom};
-use super::{Env, FindTheGoal, FrameStack, Layout, Space, StateEnv, TimeLimit, ToyTextError};
-
-/// Options of the environments that take them (FrozenLake's slipperiness and map).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct EnvOptions {
-    /// FrozenLake: slippery ice (Gymnasium's default, true).
-    pub is_slippery: Option<bool>,
-    /// FrozenLake: the map as rows of `S`, `F`, `H`, `G` (default: the id's standard map).
-    pub map: Option<Vec<String>>,
-    /// Classic control: draw initial states as Gymnasium does (NumPy's generator seeded
-    /// with the reset seed) instead of from maces's generator.
-    pub gymnasium_seeding: bool,
-    /// Find the Goal: the room's layout.
-    pub layout: Layout,
-}
-
-/// An `[env]` key that only some environments take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EnvOption {
-    /// `env.is_slippery`.
-    IsSlippery,
-    /// `env.map`.
-    Map,
-    /// `env.layout`.
-    Layout,
-}
-
-/// Why an environment cannot be built with the options given.
-#[derive(Debug, thiserror::Error)]
-pub enum EnvError {
-    /// A FrozenLake map is not a valid map.
-    #[error(transparent)]
-    Map(#[from] ToyTextError),
-    /// An environment of the program's own refused its options.
-    #[error("{0}")]
-    Other(String),
-}
+use super::options::{EnvError, EnvOption, EnvOptions};
+use super::{Env, Space, StateEnv, TimeLimit};
 
 /// Builds an environment with its options, in its episode limit (`None`: no limit), seeded.
 pub type MakeFn = fn(&EnvOptions, Option<usize>, u64) -> Result<Box<dyn Env>, EnvError>;
@@ -52,10 +17,18 @@ pub type MakeFn = fn(&EnvOptions, Option<usize>, u64) -> Result<Box<dyn Env>, En
 pub enum Unwrapped {
     /// Classic control: the f64 state can be read and set.
     State(Box<dyn StateEnv>),
-    /// Find the Goal: its frames can be drawn.
-    Room(Box<FrameStack<FindTheGoal>>),
+    /// An image env (Find the Goal): its newest frame can be drawn.
+    Frames(Box<dyn Framed>),
     /// Any other environment.
     Plain(Box<dyn Env>),
+}
+
+/// An environment seen as square grey frames, whose newest frame can be drawn.
+pub trait Framed: Env {
+    /// The newest frame, `side × side` values in [0, 1], row-major.
+    fn frame(&self) -> &[f32];
+    /// The frame's side in pixels.
+    fn side(&self) -> usize;
 }
 
 /// One environment, as the registry lists it.
@@ -125,35 +98,7 @@ pub enum EnvId {
     Custom,
 }
 
-#[allow(non_upper_case_globals)]
 impl EnvId {
-    /// CartPole with a 200-step limit.
-    pub const CartPoleV0: EnvId = EnvId::Spec(&super::cartpole::CARTPOLE_V0);
-    /// CartPole with a 500-step limit.
-    pub const CartPoleV1: EnvId = EnvId::Spec(&super::cartpole::CARTPOLE_V1);
-    /// Acrobot with a 500-step limit.
-    pub const AcrobotV1: EnvId = EnvId::Spec(&super::acrobot::ACROBOT_V1);
-    /// MountainCar with a 200-step limit.
-    pub const MountainCarV0: EnvId = EnvId::Spec(&super::mountaincar::MOUNTAIN_CAR_V0);
-    /// Pendulum swing-up (continuous torque) with a 200-step limit.
-    pub const PendulumV1: EnvId = EnvId::Spec(&super::continuous::PENDULUM_V1);
-    /// MountainCar with a continuous force and a sparse goal reward; 999-step limit.
-    pub const MountainCarContinuousV0: EnvId =
-        EnvId::Spec(&super::continuous::MOUNTAIN_CAR_CONTINUOUS_V0);
-    /// The Find the Goal room seen as a stack of four 84×84 frames; 1000 actions.
-    pub const FindTheGoal: EnvId = EnvId::Spec(&super::find_the_goal::FIND_THE_GOAL);
-    /// FrozenLake 4×4 (or the map given), slippery unless told otherwise; 100 steps.
-    pub const FrozenLakeV1: EnvId = EnvId::Spec(&super::toytext::FROZEN_LAKE_V1);
-    /// FrozenLake 8×8, slippery unless told otherwise; 200 steps.
-    pub const FrozenLake8x8V1: EnvId = EnvId::Spec(&super::toytext::FROZEN_LAKE_8X8_V1);
-    /// Taxi (500 states, 6 actions); 200 steps.
-    pub const TaxiV4: EnvId = EnvId::Spec(&super::toytext::TAXI_V4);
-    /// CliffWalking (4×12); no time limit.
-    pub const CliffWalkingV1: EnvId = EnvId::Spec(&super::toytext::CLIFF_WALKING_V1);
-    /// CliffWalking with slippery moves (intended or perpendicular, 1/3 each); no time limit.
-    pub const CliffWalkingSlipperyV1: EnvId =
-        EnvId::Spec(&super::toytext::CLIFF_WALKING_SLIPPERY_V1);
-
     /// The name configs use (`"CartPole-v0"`, `"custom"`).
     pub fn name(self) -> &'static str {
         match self {
@@ -287,14 +232,19 @@ impl serde::Serialize for EnvId {
     }
 }
 
-impl<'de> serde::Deserialize<'de> for EnvId {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = String::deserialize(d)?;
-        super::registry::find(&name).ok_or_else(|| {
-            serde::de::Error::custom(format!(
-                "unknown environment {name:?}: one of {}",
-                super::registry::names()
-            ))
-        })
+/// The internal state Gymnasium 1.4's `reset` draws for a classic-control `id` from its
+/// `np_random` (`None` for the others).
+pub fn gymnasium_initial_state(id: EnvId, rng: &mut NpRandom) -> Option<Vec<f64>> {
+    id.spec()
+        .and_then(|s| s.initial_state)
+        .map(|draw| draw(rng))
+}
+
+impl<E: StateEnv> GymnasiumSeeding<E> {
+    /// Wraps `inner`, a classic-control env of kind `id`; resets before any seed draw from
+    /// `NpRandom::new(seed)`. `None` when `id` is not classic control.
+    pub fn new(inner: E, id: EnvId, seed: u64) -> Option<Self> {
+        let draw = id.spec()?.initial_state?;
+        Some(Self::with_draw(inner, draw, seed))
     }
 }

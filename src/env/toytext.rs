@@ -5,7 +5,8 @@
 //! entry for entry against `shared/fixtures/toytext_gymnasium.json`); sampling draws from
 //! the env's own seeded generator, so the same seed gives the same episode.
 
-use super::spec::{EnvError, EnvOption, EnvOptions, EnvSpec, limited};
+use super::options::{EnvError, EnvOption, EnvOptions};
+use super::spec::{EnvSpec, limited};
 use super::{Action, Env, Space, Step, reseed};
 use crate::rng::Rng;
 
@@ -390,6 +391,12 @@ impl Env for ToyText {
     }
     fn obs(&self) -> &[f32] {
         &self.obs
+    }
+}
+
+impl From<ToyTextError> for EnvError {
+    fn from(e: ToyTextError) -> Self {
+        EnvError::Map(e.to_string())
     }
 }
 
