@@ -33,7 +33,7 @@ pub enum DiscretizeError {
 }
 
 /// Bounds used for a variable: the observation space's, clipped to ±10 (as the original).
-pub fn default_bounds(space: &Space) -> Vec<(f32, f32)> {
+pub(crate) fn default_bounds(space: &Space) -> Vec<(f32, f32)> {
     space
         .bounds()
         .into_iter()
@@ -43,7 +43,7 @@ pub fn default_bounds(space: &Space) -> Vec<(f32, f32)> {
 
 /// The tile offsets (fractions of each variable's range) of the thesis's tilings:
 /// 1 → {0}; 5 → −0.10…0.10 step 0.05; 11 → step 0.02; 21 → step 0.01; 41 → −0.20…0.20 step 0.01.
-pub fn thesis_tile_offsets(tilings: usize) -> Option<Vec<f64>> {
+pub(crate) fn thesis_tile_offsets(tilings: usize) -> Option<Vec<f64>> {
     let (start, step, n) = match tilings {
         1 => return Some(vec![0.0]),
         5 => (-0.1, 0.05, 5),
@@ -149,7 +149,7 @@ impl Discretizer {
         &self.bins
     }
     /// Joint state cells per tiling.
-    pub fn cells_per_tiling(&self) -> u64 {
+    pub(crate) fn cells_per_tiling(&self) -> u64 {
         self.cells_per_tiling
     }
 
@@ -176,7 +176,7 @@ impl Discretizer {
 
     /// Row-major joint state index of `state` in tiling `t` (without tiling or action).
     #[inline]
-    pub fn state_index(&self, t: usize, state: &[f32]) -> u64 {
+    pub(crate) fn state_index(&self, t: usize, state: &[f32]) -> u64 {
         let mut idx = 0u64;
         for (v, &x) in state.iter().enumerate() {
             idx = idx * self.bins[v] as u64 + self.bin(t, v, x) as u64;
@@ -194,7 +194,7 @@ impl Discretizer {
 
 /// Mean of each `(bc, bh, bw)` block of a `(c, h, w)` tensor (skimage `block_reduce` with
 /// `np.mean`, dimensions divisible by the block), flattened row-major.
-pub fn block_mean(
+pub(crate) fn block_mean(
     x: &[f32],
     (c, h, w): (usize, usize, usize),
     (bc, bh, bw): (usize, usize, usize),

@@ -51,7 +51,7 @@ pub fn derive_seed(
 }
 
 /// Name of the seed-derivation scheme, stored with results.
-pub const SEED_SCHEME: &str = "splitmix64-chain-v1";
+pub(crate) const SEED_SCHEME: &str = "splitmix64-chain-v1";
 
 /// Portable seeded generator (PCG-64 MCG) with the few draws maces needs.
 #[derive(Debug, Clone)]
@@ -77,7 +77,7 @@ impl Rng {
 
     /// Uniform f64 in [low, high).
     #[inline]
-    pub fn uniform_range(&mut self, low: f64, high: f64) -> f64 {
+    pub(crate) fn uniform_range(&mut self, low: f64, high: f64) -> f64 {
         low + (high - low) * self.uniform()
     }
 

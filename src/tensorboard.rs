@@ -33,7 +33,7 @@ const fn crc_table() -> [u32; 256] {
 static CRC_TABLE: [u32; 256] = crc_table();
 
 /// CRC-32C (Castagnoli), as used by TFRecord.
-pub fn crc32c(data: &[u8]) -> u32 {
+pub(crate) fn crc32c(data: &[u8]) -> u32 {
     let mut c = !0u32;
     for b in data {
         c = CRC_TABLE[((c ^ u32::from(*b)) & 0xFF) as usize] ^ (c >> 8);
@@ -66,7 +66,7 @@ fn bytes_field(field: u32, data: &[u8], out: &mut Vec<u8>) {
 }
 
 /// Encodes an `Event` with `wall_time`, `step` and either a file version or scalars.
-pub fn encode_event(
+pub(crate) fn encode_event(
     wall_time: f64,
     step: i64,
     file_version: Option<&str>,

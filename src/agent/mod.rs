@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 
 /// The linear ε schedule every ε-greedy learner shares: ε at step `t` (0-based) is
 /// max(ε_final, ε_start − t·(ε_start − ε_final)/frames).
-pub fn linear_epsilon(start: f64, end: f64, frames: u64, t: u64) -> f64 {
+pub(crate) fn linear_epsilon(start: f64, end: f64, frames: u64, t: u64) -> f64 {
     let e = start - t as f64 * (start - end) / frames.max(1) as f64;
     e.max(end)
 }

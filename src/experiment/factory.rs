@@ -32,7 +32,7 @@ pub struct LearnerContext<'a> {
 
 impl LearnerContext<'_> {
     /// One more environment of the variant, seeded with `seed` (A2C's extra ones).
-    pub fn make_env(&self, seed: u64) -> Result<Box<dyn Env>, RunError> {
+    pub(crate) fn make_env(&self, seed: u64) -> Result<Box<dyn Env>, RunError> {
         (self.envs)(self.variant, seed)
     }
 }

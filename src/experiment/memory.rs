@@ -61,7 +61,7 @@ pub fn estimate(variants: &[&Variant], threads: usize) -> MemoryEstimate {
 }
 
 /// Memory the system says is available for new work (`MemAvailable` of `/proc/meminfo`).
-pub fn available_memory() -> Option<u64> {
+pub(crate) fn available_memory() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
@@ -69,7 +69,7 @@ pub fn available_memory() -> Option<u64> {
 }
 
 /// Bytes written for people: `1.5 GB`, `320.0 MB`.
-pub fn human_bytes(b: u64) -> String {
+pub(crate) fn human_bytes(b: u64) -> String {
     let b = b as f64;
     if b >= 1e9 {
         format!("{:.1} GB", b / 1e9)

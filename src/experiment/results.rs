@@ -120,7 +120,7 @@ pub struct ResultsDir {
 }
 
 /// Name of the lock file in a results folder.
-pub const LOCK_FILE: &str = ".lock";
+pub(crate) const LOCK_FILE: &str = ".lock";
 
 /// Takes the folder's exclusive lock, or says which process holds it.
 fn lock(dir: &Path) -> Result<File, ResultsError> {
@@ -172,7 +172,7 @@ fn remove_leftovers(dir: &Path) -> Result<(), ResultsError> {
 
 /// Lines read back from one variant file.
 #[derive(Debug, Default)]
-pub struct Loaded {
+pub(crate) struct Loaded {
     /// Results that parsed.
     pub results: Vec<TrialResult>,
     /// Human-readable notes on what was skipped.
@@ -238,14 +238,18 @@ impl ResultsDir {
     }
 
     /// Path of a variant's results file.
-    pub fn variant_path(&self, variant: &str) -> PathBuf {
+    pub(crate) fn variant_path(&self, variant: &str) -> PathBuf {
         self.dir.join(format!("{variant}.jsonl"))
     }
 
     /// Reads a variant's finished results: cuts off a partial last line and drops trials
     /// with fewer than `agents` lines (a crash between the lines of one trial), rewriting
     /// the file when something was dropped.
-    pub fn load_and_repair(&self, variant: &str, agents: usize) -> Result<Loaded, ResultsError> {
+    pub(crate) fn load_and_repair(
+        &self,
+        variant: &str,
+        agents: usize,
+    ) -> Result<Loaded, ResultsError> {
         let path = self.variant_path(variant);
         if path.is_dir() {
             return Err(ResultsError::Conflict(format!(
@@ -282,7 +286,7 @@ impl ResultsDir {
     }
 
     /// Opens a variant's file for appending.
-    pub fn appender(&self, variant: &str) -> Result<File, ResultsError> {
+    pub(crate) fn appender(&self, variant: &str) -> Result<File, ResultsError> {
         let path = self.variant_path(variant);
         OpenOptions::new()
             .create(true)
@@ -294,7 +298,7 @@ impl ResultsDir {
 
 /// Splits results into the lines of trials that have exactly `agents` lines (kept, in
 /// order) and the trials that do not, as (trial, lines found).
-pub fn keep_complete_trials(
+pub(crate) fn keep_complete_trials(
     results: Vec<TrialResult>,
     agents: usize,
 ) -> (Vec<TrialResult>, Vec<(usize, usize)>) {
@@ -315,7 +319,7 @@ pub fn keep_complete_trials(
 }
 
 /// Parses JSON lines; unparsable lines are reported in `skipped`.
-pub fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
+pub(crate) fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
     let mut out = Loaded::default();
     for (i, line) in BufReader::new(bytes).lines().enumerate() {
         match line {
@@ -337,7 +341,7 @@ pub fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
 }
 
 /// Appends the lines of one trial in a single write and flushes them to disk.
-pub fn append_lines(file: &mut File, rs: &[TrialResult]) -> std::io::Result<()> {
+pub(crate) fn append_lines(file: &mut File, rs: &[TrialResult]) -> std::io::Result<()> {
     let mut line = String::new();
     for r in rs {
         line.push_str(&serde_json::to_string(r).map_err(std::io::Error::other)?);

@@ -13,7 +13,7 @@ fn c<T: Real>(x: f64) -> T {
 }
 
 /// Log-softmax of one sample's logits (`[k][stride]` at lane `b`) into `out` (length k).
-pub fn log_softmax_lane<T: Real>(logits: &[T], stride: usize, b: usize, out: &mut [T]) {
+pub(crate) fn log_softmax_lane<T: Real>(logits: &[T], stride: usize, b: usize, out: &mut [T]) {
     let k = out.len();
     let mut m = T::neg_infinity();
     for j in 0..k {
@@ -31,7 +31,7 @@ pub fn log_softmax_lane<T: Real>(logits: &[T], stride: usize, b: usize, out: &mu
 
 /// What a policy loss came to (means over the batch).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct PolicyLoss<T> {
+pub(crate) struct PolicyLoss<T> {
     /// The loss minimised: −mean(w·log π(a|s)) − β·mean(H).
     pub loss: T,
     /// Mean entropy of the distributions.
@@ -40,7 +40,7 @@ pub struct PolicyLoss<T> {
 
 /// Categorical policy loss `−(1/n) Σ w_b log π(a_b|s_b) − β (1/n) Σ H_b` over logits
 /// `[k][stride]`; writes dL/dlogits into `dlogits` (zero in padding lanes).
-pub fn categorical_loss<T: Real>(
+pub(crate) fn categorical_loss<T: Real>(
     logits: &[T],
     stride: usize,
     k: usize,
@@ -90,7 +90,7 @@ pub fn gaussian_log_prob<T: Real>(mean: &[T], log_std: &[T], a: &[T]) -> T {
 /// `[d][stride]` and actions `[d][stride]`; writes dL/dmean into `dmean` and adds
 /// dL/dlog σ into `dlog_std`.
 #[allow(clippy::too_many_arguments)]
-pub fn gaussian_loss<T: Real>(
+pub(crate) fn gaussian_loss<T: Real>(
     mean: &[T],
     stride: usize,
     log_std: &[T],
@@ -134,7 +134,7 @@ pub fn gaussian_loss<T: Real>(
 }
 
 /// Samples an index from the softmax of one lane's logits with the uniform `u` in [0, 1).
-pub fn sample_categorical<T: Real>(
+pub(crate) fn sample_categorical<T: Real>(
     logits: &[T],
     stride: usize,
     b: usize,

@@ -10,7 +10,7 @@ use super::Real;
 
 /// A read-only strided matrix inside a slice: element (i, j) is `data[off + i·rs + j·cs]`.
 #[derive(Debug, Clone, Copy)]
-pub struct Mat<'a, T> {
+pub(crate) struct Mat<'a, T> {
     data: &'a [T],
     off: usize,
     rows: usize,
@@ -21,7 +21,7 @@ pub struct Mat<'a, T> {
 
 /// A writable strided matrix inside a slice; its elements never overlap (`cs == 1`, `rs ≥ cols`).
 #[derive(Debug)]
-pub struct MatMut<'a, T> {
+pub(crate) struct MatMut<'a, T> {
     data: &'a mut [T],
     off: usize,
     rows: usize,
@@ -91,7 +91,7 @@ impl<'a, T> MatMut<'a, T> {
 }
 
 /// `dst = a·b` (or `dst += a·b` when `accumulate`), one thread.
-pub fn matmul<T: Real>(dst: MatMut<'_, T>, accumulate: bool, a: Mat<'_, T>, b: Mat<'_, T>) {
+pub(crate) fn matmul<T: Real>(dst: MatMut<'_, T>, accumulate: bool, a: Mat<'_, T>, b: Mat<'_, T>) {
     assert!(
         a.rows == dst.rows && b.cols == dst.cols && a.cols == b.rows,
         "matmul shapes: {}x{} · {}x{} into {}x{}",

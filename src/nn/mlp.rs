@@ -73,7 +73,7 @@ impl Mlp {
         self.n_params
     }
     /// Number of layers (weight matrices).
-    pub fn n_layers(&self) -> usize {
+    pub(crate) fn n_layers(&self) -> usize {
         self.sizes.len() - 1
     }
     /// (weight offset, bias offset, fan_in, fan_out) of layer `l`.
@@ -180,7 +180,7 @@ impl Mlp {
 
     /// [`Mlp::backward`] that also writes dL/dx (`[in][stride]`) into `dx` when given,
     /// for a loss through a network's input (DDPG's actor through its critic).
-    pub fn backward_with_input<T: Real>(
+    pub(crate) fn backward_with_input<T: Real>(
         &self,
         params: &[T],
         x: &[T],

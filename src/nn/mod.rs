@@ -382,7 +382,7 @@ pub fn argmax<T: Real>(q: &[T]) -> usize {
 }
 
 /// [`argmax`] over the `na` outputs of sample `k` of a feature-major `[out][stride]` block.
-pub fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize {
+pub(crate) fn argmax_strided<T: Real>(q: &[T], k: usize, stride: usize, na: usize) -> usize {
     let mut best = 0;
     for a in 1..na {
         if q[a * stride + k] > q[best * stride + k] {
@@ -407,7 +407,7 @@ pub enum NnError {
 
 /// Mean squared error over the first `n` lanes of `pred` against `target`, optionally
 /// importance-weighted; writes dL/dpred into `dpred` (zero elsewhere) and returns the loss.
-pub fn mse<T: Real>(
+pub(crate) fn mse<T: Real>(
     pred: &[T],
     target: &[T],
     weights: Option<&[T]>,

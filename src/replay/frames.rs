@@ -54,7 +54,7 @@ impl FrameStore {
     }
 
     /// Stores `frame` (or finds an identical stored one) and returns its id.
-    pub fn intern(&mut self, frame: &[f32]) -> u32 {
+    pub(crate) fn intern(&mut self, frame: &[f32]) -> u32 {
         if frame.iter().all(|v| *v == 0.0) {
             return ZERO;
         }

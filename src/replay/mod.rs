@@ -144,7 +144,7 @@ impl RingBuffer {
         self.pos
     }
     /// True when the next push evicts the transition in `next_slot()`.
-    pub fn is_full(&self) -> bool {
+    pub(crate) fn is_full(&self) -> bool {
         self.len == self.capacity
     }
     /// Appends `t`, evicting the oldest when full; returns the slot written.
@@ -206,7 +206,7 @@ impl RingBuffer {
     }
     /// [`RingBuffer::prefetch`] of every slot in `slots`.
     #[inline]
-    pub fn prefetch_all(&self, slots: &[usize]) {
+    pub(crate) fn prefetch_all(&self, slots: &[usize]) {
         for &i in slots {
             self.prefetch(i);
         }
@@ -216,7 +216,7 @@ impl RingBuffer {
         self.meta[i]
     }
     /// Writes the state and next state of slot `i` into `s` and `s2` (each `dim` long).
-    pub fn states_into(&self, i: usize, s: &mut [f32], s2: &mut [f32]) {
+    pub(crate) fn states_into(&self, i: usize, s: &mut [f32], s2: &mut [f32]) {
         let d = self.dim;
         match &self.states {
             States::Dense { rows } => {
@@ -418,7 +418,7 @@ impl PerConfig {
     }
 
     /// β after `frames` env steps.
-    pub fn beta_at(&self, frames: u64) -> f64 {
+    pub(crate) fn beta_at(&self, frames: u64) -> f64 {
         let b = self.beta_start + frames as f64 * (1.0 - self.beta_start) / self.beta_frames as f64;
         if self.beta_cap { b.min(1.0) } else { b }
     }
@@ -461,7 +461,7 @@ impl Priorities {
         self.max.set(i, p);
     }
     /// Priority for a new transition: the largest stored priority, or 1 when empty.
-    pub fn insert_priority(&self) -> f32 {
+    pub(crate) fn insert_priority(&self) -> f32 {
         let m = self.max.root();
         if m > 0.0 { m } else { 1.0 }
     }
@@ -476,7 +476,13 @@ impl Priorities {
         self.sum.find_all(&mut masses, len, out);
     }
     /// Draws up to `n` distinct slots, P ∝ p^α among those not yet drawn.
-    pub fn sample_distinct(&mut self, rng: &mut Rng, len: usize, n: usize, out: &mut Vec<usize>) {
+    pub(crate) fn sample_distinct(
+        &mut self,
+        rng: &mut Rng,
+        len: usize,
+        n: usize,
+        out: &mut Vec<usize>,
+    ) {
         self.sum.draw_distinct(rng, len, n, out);
     }
     /// p_i^α of slot `i` (its sampling weight).
@@ -561,7 +567,7 @@ impl Replay {
     }
     /// Stores `t` at priority `p` (the current maximum when `None`); returns its slot.
     #[inline]
-    pub fn push_with_priority(&mut self, t: &Transition, priority: Option<f32>) -> usize {
+    pub(crate) fn push_with_priority(&mut self, t: &Transition, priority: Option<f32>) -> usize {
         let p = self
             .prio
             .as_ref()
@@ -604,7 +610,7 @@ impl Replay {
     /// Bytes a full buffer of `capacity` transitions with observations of `shape` will
     /// hold (`[k, h, w]`: deduplicated frames), without allocating it: what
     /// [`Replay::memory_bytes`] reports once it is full, or a little more.
-    pub fn estimate_bytes(capacity: usize, shape: &[usize], prioritized: bool) -> usize {
+    pub(crate) fn estimate_bytes(capacity: usize, shape: &[usize], prioritized: bool) -> usize {
         let per_slot = std::mem::size_of::<Meta>(); // reward, sequence, action, terminal, origin
         let states = match *shape {
             [k, h, w] => 2 * capacity * k * 4 + (capacity + 2 * k) * (h * w + 60),

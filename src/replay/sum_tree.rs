@@ -17,7 +17,7 @@ impl SumTree {
         }
     }
     /// A tree holding `values` (built bottom-up in O(n)).
-    pub fn from_values(values: &[f64]) -> Self {
+    pub(crate) fn from_values(values: &[f64]) -> Self {
         let mut t = SumTree::new(values.len());
         t.nodes[t.leaves..t.leaves + values.len()].copy_from_slice(values);
         for n in (1..t.leaves).rev() {
@@ -27,7 +27,7 @@ impl SumTree {
     }
     /// Draws up to `k` distinct slots among the first `len`, each with probability
     /// proportional to its value among those not yet drawn; the tree is left unchanged.
-    pub fn draw_distinct(
+    pub(crate) fn draw_distinct(
         &mut self,
         rng: &mut crate::rng::Rng,
         len: usize,
@@ -83,7 +83,7 @@ impl SumTree {
     /// go level by level side by side, so their cache misses overlap: one descent is a
     /// chain of dependent loads, and in a 20000-slot tree its lower levels miss (`find` was
     /// the largest part of a prioritized DQN step in `perf`). Same arithmetic, same slots.
-    pub fn find_all(&self, masses: &mut [f64], len: usize, out: &mut Vec<usize>) {
+    pub(crate) fn find_all(&self, masses: &mut [f64], len: usize, out: &mut Vec<usize>) {
         out.clear();
         out.resize(masses.len(), 1);
         // `leaves` is a power of two: every descent takes log₂(leaves) levels.

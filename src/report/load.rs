@@ -98,7 +98,7 @@ impl RewardCurve {
         self.runs
     }
     /// Mean and population std per episode, up to the longest run (at most the horizon).
-    pub fn mean_std(&self) -> (Vec<f64>, Vec<f64>) {
+    pub(crate) fn mean_std(&self) -> (Vec<f64>, Vec<f64>) {
         let n = self.runs.max(1) as f64;
         let len = self.longest.max(1).min(self.sum.len());
         (0..len)

@@ -46,7 +46,7 @@ pub struct Row {
 }
 
 /// Bootstrap resamples for the confidence intervals.
-pub const BOOTSTRAP: usize = 10_000;
+pub(crate) const BOOTSTRAP: usize = 10_000;
 
 /// What the summary table reads of a result line: a full [`TrialResult`] or a
 /// [`ResultSummary`] read back from disk.

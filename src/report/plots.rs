@@ -141,7 +141,7 @@ fn kde(x: &[f64], at: &[f64]) -> Vec<f64> {
 
 /// A Gaussian KDE on a bounded support: mass that would fall below `lo` or above `hi` is
 /// reflected back in (the boundary-corrected estimate), and the density is 0 outside.
-pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
+pub(crate) fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
     let mut mirrored: Vec<f64> = x.to_vec();
     mirrored.extend(x.iter().map(|v| 2.0 * lo - v));
     mirrored.extend(x.iter().map(|v| 2.0 * hi - v));
@@ -152,7 +152,7 @@ pub fn kde_bounded(x: &[f64], at: &[f64], lo: f64, hi: f64) -> Vec<f64> {
 /// The ETC sample of one variant: the episodes of the solved runs and the count of runs
 /// that failed (stopped at the cap).
 #[derive(Debug, Clone, PartialEq)]
-pub struct EtcSample {
+pub(crate) struct EtcSample {
     /// Legend name.
     pub name: String,
     /// ETC of every solved run.
@@ -410,7 +410,7 @@ impl Figure for Curves<'_> {
 
 /// Mean episode reward per episode with a ±1 std band (thesis Figs 6.5–6.6), from each
 /// variant's [`RewardCurve`] (runs padded with their last reward up to the horizon).
-pub fn reward_curves(
+pub(crate) fn reward_curves(
     stem: &Path,
     title: &str,
     series: &[(String, &super::RewardCurve)],
@@ -565,7 +565,7 @@ impl Figure for Boxes<'_> {
 }
 
 /// Horizontal box plots (Tukey whiskers) of several samples (thesis Fig. 6.7).
-pub fn box_plots(
+pub(crate) fn box_plots(
     stem: &Path,
     title: &str,
     series: &[(String, Vec<f64>)],

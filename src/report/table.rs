@@ -44,7 +44,7 @@ const fn col(header: &'static str, short: &'static str, wide: bool) -> Column {
 }
 
 /// The summary's columns, in order.
-pub const SUMMARY_COLUMNS: [Column; 16] = [
+pub(crate) const SUMMARY_COLUMNS: [Column; 16] = [
     col("variant", "variant", false),
     col("agents", "ag", false),
     col("n", "n", false),
@@ -70,13 +70,13 @@ fn opt(v: Option<f64>, prec: usize) -> String {
 }
 
 /// An improvement in percent with its sign, or a dash.
-pub fn pct(v: Option<f64>) -> String {
+pub(crate) fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| DASH.to_string(), |x| format!("{x:+.1}%"))
 }
 
 /// A p-value: three decimals without trailing zeros from 0.001 up (`1.0`, `0.42`), else
 /// scientific with two digits (`4.1e-4`).
-pub fn pval(v: Option<f64>) -> String {
+pub(crate) fn pval(v: Option<f64>) -> String {
     match v {
         None => DASH.to_string(),
         Some(p) if p >= 1e-3 => {
@@ -164,7 +164,7 @@ pub fn summary(rows: &[Row]) -> Table {
 }
 
 /// Escapes text for HTML element content and attribute values.
-pub fn html_escape(s: &str) -> String {
+pub(crate) fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -81,7 +81,7 @@ pub struct SharingConfig {
 impl SharingConfig {
     /// Bytes of the Focused ES occupancy grid over a buffer of `buffer_size` experiences of
     /// `variables` observation variables (0 for the other methods), an upper bound.
-    pub fn grid_bytes(&self, buffer_size: usize, variables: usize) -> usize {
+    pub(crate) fn grid_bytes(&self, buffer_size: usize, variables: usize) -> usize {
         // Each stored transition sits in one cell list per tiling (its slot and list id, 8 B),
         // and each cell costs about 120 B (FIFO header and smallest allocation, count, hash
         // index entry, two sorted-order entries): bounded by one cell per entry, as in six
@@ -96,7 +96,7 @@ impl SharingConfig {
 
     /// Cells each experience counts in (the tilings of the measure the trial builds) for
     /// observations of `variables` variables: tile offsets, SimHash tables or variable pairs.
-    pub fn cells_per_experience(&self, variables: usize) -> usize {
+    pub(crate) fn cells_per_experience(&self, variables: usize) -> usize {
         match self.occupancy {
             Occupancy::Grid => self.tile_offsets.len(),
             Occupancy::Simhash => self.hash_tables,

@@ -63,7 +63,7 @@ pub struct OccupancyGrid {
 
 /// Block-mean pooling of a `(c, h, w)` state into `(c/bc, h/bh, w/bw)` features.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Pooling {
+pub(crate) struct Pooling {
     /// State shape.
     pub shape: (usize, usize, usize),
     /// Block shape.
@@ -76,7 +76,7 @@ impl OccupancyGrid {
         Self::with_map(CellMap::Grid(disc), n_actions)
     }
     /// An empty grid over the cells of `map` × `n_actions`.
-    pub fn with_map(map: CellMap, n_actions: usize) -> Self {
+    pub(crate) fn with_map(map: CellMap, n_actions: usize) -> Self {
         let cells = (map.tilings() as u64)
             .saturating_mul(map.cells_per_tiling())
             .saturating_mul(n_actions as u64);
@@ -98,7 +98,7 @@ impl OccupancyGrid {
         }
     }
     /// The same grid over block means of the state (the image grid of spec §5).
-    pub fn with_pooling(mut self, pooling: Pooling) -> Self {
+    pub(crate) fn with_pooling(mut self, pooling: Pooling) -> Self {
         self.pooling = Some(pooling);
         self
     }
@@ -211,7 +211,7 @@ impl OccupancyGrid {
             .map_or(0, |i| self.counts[i as usize] as usize)
     }
     /// Number of non-empty cells.
-    pub fn non_empty(&self) -> usize {
+    pub(crate) fn non_empty(&self) -> usize {
         self.index.len() - self.empty
     }
     /// Total entries (experiences × tilings).

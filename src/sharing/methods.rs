@@ -33,14 +33,14 @@ impl ShareMethod {
         matches!(self, ShareMethod::Focused | ShareMethod::PrioritizedFocused)
     }
     /// Draws by priority.
-    pub fn is_prioritized(self) -> bool {
+    pub(crate) fn is_prioritized(self) -> bool {
         matches!(
             self,
             ShareMethod::Prioritized | ShareMethod::PrioritizedFocused
         )
     }
     /// One batch per teacher per round, sent to everyone.
-    pub fn is_broadcast(self) -> bool {
+    pub(crate) fn is_broadcast(self) -> bool {
         matches!(self, ShareMethod::Naive | ShareMethod::Prioritized)
     }
 }
@@ -320,7 +320,7 @@ pub fn batch_from_slots(
 
 /// [`batch_from_slots`] into `b`, whose columns are cleared and refilled (a spent batch's
 /// buffers are reused: a 64-agent round moves 4 032 batches of 8 columns each).
-pub fn batch_from_slots_into(
+pub(crate) fn batch_from_slots_into(
     b: &mut SharedBatch,
     replay: &Replay,
     slots: &[usize],

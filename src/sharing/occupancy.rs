@@ -41,7 +41,7 @@ impl CellMap {
     }
 
     /// Cells per tiling and action.
-    pub fn cells_per_tiling(&self) -> u64 {
+    pub(crate) fn cells_per_tiling(&self) -> u64 {
         match self {
             CellMap::Grid(d) => d.cells_per_tiling(),
             CellMap::SimHash(h) => 1 << h.bits,

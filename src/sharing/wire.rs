@@ -12,14 +12,14 @@ use super::board::{Request, SharedBatch};
 use std::collections::HashMap;
 
 /// Version of the format; a message of another version is refused.
-pub const WIRE_VERSION: u8 = 1;
+pub(crate) const WIRE_VERSION: u8 = 1;
 const MAGIC: &[u8; 4] = b"MACE";
 const KIND_REQUEST: u8 = 1;
 const KIND_BATCH: u8 = 2;
 /// Largest state width accepted (16 M values).
-pub const MAX_DIM: usize = 1 << 24;
+pub(crate) const MAX_DIM: usize = 1 << 24;
 /// Largest number of experiences or explored cells in one message.
-pub const MAX_ITEMS: usize = 1 << 24;
+pub(crate) const MAX_ITEMS: usize = 1 << 24;
 const FLAG_PRIORITY: u8 = 1;
 const FLAG_FRAMES: u8 = 2;
 
@@ -183,7 +183,7 @@ impl<'a> Reader<'a> {
 }
 
 /// Encodes a request; explored cells (sorted) as delta varints.
-pub fn encode_request(r: &Request) -> Vec<u8> {
+pub(crate) fn encode_request(r: &Request) -> Vec<u8> {
     let cells = r.explored.as_deref().unwrap_or(&[]);
     let mut w = Writer::new(KIND_REQUEST, 16 + 3 * cells.len());
     w.u8(r.agent);
@@ -201,7 +201,7 @@ pub fn encode_request(r: &Request) -> Vec<u8> {
 }
 
 /// Decodes and validates a request (cells strictly increasing).
-pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
+pub(crate) fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
     let mut rd = Reader::open(bytes, KIND_REQUEST, "request")?;
     let agent = rd.u8("agent")?;
     let round = rd.u64("round")?;
@@ -243,7 +243,7 @@ fn quantizes(xs: &[f32]) -> bool {
 
 /// Encodes a batch. With `frame` = Some(len) (image states whose width is a multiple of
 /// `len`), states whose values are all u8/255 travel as deduplicated u8 frames.
-pub fn encode_batch(b: &SharedBatch, frame: Option<usize>) -> Vec<u8> {
+pub(crate) fn encode_batch(b: &SharedBatch, frame: Option<usize>) -> Vec<u8> {
     let n = b.len();
     let frame = frame.filter(|&f| f > 0 && b.dim.is_multiple_of(f) && n > 0);
     let frames = frame.filter(|_| quantizes(&b.s) && quantizes(&b.s2));
@@ -299,7 +299,7 @@ pub fn encode_batch(b: &SharedBatch, frame: Option<usize>) -> Vec<u8> {
 }
 
 /// Decodes and validates a batch (sizes, frame ids, flags, checksum).
-pub fn decode_batch(bytes: &[u8]) -> Result<SharedBatch, WireError> {
+pub(crate) fn decode_batch(bytes: &[u8]) -> Result<SharedBatch, WireError> {
     let mut rd = Reader::open(bytes, KIND_BATCH, "batch")?;
     let from = rd.u8("from")?;
     let to = rd.u8("to")?;

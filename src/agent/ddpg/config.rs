@@ -22,7 +22,7 @@ use serde::Deserialize;
 use toml::Table;
 
 /// The registry line of the DDPG family.
-pub const FAMILY: Family = Family {
+pub(crate) const FAMILY: Family = Family {
     name: "ddpg",
     algorithms: &["ddpg"],
     parse,

@@ -192,7 +192,7 @@ impl<T: Real> DdpgNets<T> {
     }
 
     /// μ(s) in [−1, 1] for one observation.
-    pub fn act_one(&self, obs: &[T], scratch: &mut [Vec<T>; 2], out: &mut [T]) {
+    pub(crate) fn act_one(&self, obs: &[T], scratch: &mut [Vec<T>; 2], out: &mut [T]) {
         let y = self.actor.forward_one(&self.actor_p, obs, scratch);
         for (o, v) in out.iter_mut().zip(y) {
             *o = v.tanh();

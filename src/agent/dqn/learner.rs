@@ -166,7 +166,7 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
     }
 
     /// Hard target update θ⁻ ← θ.
-    pub fn sync_target(&mut self) {
+    pub(crate) fn sync_target(&mut self) {
         self.target.copy_from_slice(&self.online);
     }
 }

@@ -86,7 +86,7 @@ impl DqnConfig {
     }
 
     /// ε at global step `t` (0-based): max(ε_f, ε_s − t·(ε_s − ε_f)/frames).
-    pub fn epsilon_at(&self, t: u64) -> f64 {
+    pub(crate) fn epsilon_at(&self, t: u64) -> f64 {
         linear_epsilon(self.eps_start, self.eps_final, self.eps_decay_frames, t)
     }
 }

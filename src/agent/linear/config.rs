@@ -20,7 +20,7 @@ use serde::Deserialize;
 use toml::{Table, Value};
 
 /// The registry line of the tile-coded linear family.
-pub const FAMILY: Family = Family {
+pub(crate) const FAMILY: Family = Family {
     name: "linear",
     algorithms: &["linear_sarsa", "linear_q_learning"],
     parse,

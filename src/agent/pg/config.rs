@@ -23,7 +23,7 @@ use serde::Deserialize;
 use toml::Table;
 
 /// The registry line of the policy-gradient family.
-pub const FAMILY: Family = Family {
+pub(crate) const FAMILY: Family = Family {
     name: "pg",
     algorithms: &["cem", "reinforce", "actor_critic", "a2c"],
     parse,

@@ -113,7 +113,7 @@ impl PolicyNets {
     }
 
     /// The policy MLP's parameters.
-    pub fn policy_params<'a, T>(&self, p: &'a [T]) -> &'a [T] {
+    pub(crate) fn policy_params<'a, T>(&self, p: &'a [T]) -> &'a [T] {
         &p[..self.value_off]
     }
 

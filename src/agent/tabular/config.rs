@@ -21,7 +21,7 @@ use serde::Deserialize;
 use toml::{Table, Value};
 
 /// The registry line of the tabular family.
-pub const FAMILY: Family = Family {
+pub(crate) const FAMILY: Family = Family {
     name: "tabular",
     algorithms: &[
         "q_learning",

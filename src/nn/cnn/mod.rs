@@ -451,7 +451,7 @@ impl Cnn {
     /// [`Cnn::forward_no_grad`] with two parameter vectors on the same input: the input's
     /// space-to-depth copy is made once per sample and read by both (the target and online
     /// next-state passes of Double DQN). Outputs as the two separate calls, bit for bit.
-    pub fn forward_no_grad_pair<'a, 'b, T: Real>(
+    pub(crate) fn forward_no_grad_pair<'a, 'b, T: Real>(
         &self,
         (params_a, params_b): (&[T], &[T]),
         x: &[T],

@@ -40,7 +40,7 @@ pub struct WireStats {
 }
 
 /// Reports a rejected entry or a given-up peer (the library does not print).
-pub type WarnFn = Box<dyn Fn(&str) + Send>;
+pub(crate) type WarnFn = Box<dyn Fn(&str) + Send>;
 
 /// One agent's side of a trial's board on a Redis server.
 pub struct RedisBoard {
@@ -94,7 +94,7 @@ fn key_part(what: &str, s: &str) -> Result<(), RedisBoardError> {
 }
 
 /// The key prefix of a run: `maces:{experiment}:{run-id}:`.
-pub fn run_prefix(experiment: &str, run_id: &str) -> String {
+pub(crate) fn run_prefix(experiment: &str, run_id: &str) -> String {
     format!("maces:{experiment}:{run_id}:")
 }
 
