@@ -12,12 +12,12 @@ use crate::agent::settings::{
 use crate::agent::traits::Learner;
 use crate::env::Space;
 use crate::experiment::config::kit::{
-    self, Check, Parsed, RawVariant, assemble, hidden, positive, resolve_common, resolve_sharing,
+    self, Check, Parsed, RawVariant, assemble, hidden, naive_or_focused, positive, resolve_common,
     spaces, spelled, unit, vector_observations,
 };
 use crate::experiment::config::types::ConfigError;
 use crate::replay::Replay;
-use crate::sharing::{ShareMethod, SharingConfig};
+
 use serde::Deserialize;
 use toml::Table;
 
@@ -43,24 +43,9 @@ fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
         "an environment with continuous (Box) actions for DDPG, e.g. Pendulum-v1",
     )?;
     let cfg = ddpg_config(&c, &raw.agent)?;
-    let sharing = match raw
-        .sharing
-        .as_ref()
-        .filter(|s| s.method != ShareMethod::None)
-    {
-        None => SharingConfig::none(),
-        Some(sh) => {
-            c.ensure(
-                matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
-                "sharing.method",
-                spelled(&sh.method),
-                "\"naive\" or \"focused\" for DDPG (the prioritized methods need prioritized replay)",
-            )?;
-            // The grid aggregates the state and the action: one variable each.
-            let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
-            resolve_sharing(&c, sh, dim, false, false)?
-        }
-    };
+    // The grid aggregates the state and the action: one variable each.
+    let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
+    let sharing = naive_or_focused(&c, raw.sharing.as_ref(), dim, " for DDPG")?;
     Ok(assemble(
         &raw,
         index,

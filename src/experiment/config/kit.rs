@@ -475,6 +475,32 @@ struct RawEnvResolved<'a> {
     raw: &'a RawEnv,
 }
 
+/// The `[sharing]` section of a learner without prioritized replay: none, or Naive or
+/// Focused ES over rows of `dim` values; `for_whom` ends the error's allowed text (e.g.
+/// `" for DDPG"`).
+pub(crate) fn naive_or_focused(
+    c: &Check,
+    sharing: Option<&RawSharing>,
+    dim: Option<usize>,
+    for_whom: &str,
+) -> Result<SharingConfig, ConfigError> {
+    use crate::sharing::ShareMethod;
+    match sharing.filter(|s| s.method != ShareMethod::None) {
+        None => Ok(SharingConfig::none()),
+        Some(sh) => {
+            c.ensure(
+                matches!(sh.method, ShareMethod::Naive | ShareMethod::Focused),
+                "sharing.method",
+                spelled(&sh.method),
+                &format!(
+                    "\"naive\" or \"focused\"{for_whom} (the prioritized methods need prioritized replay)"
+                ),
+            )?;
+            resolve_sharing(c, sh, dim, false, false)
+        }
+    }
+}
+
 pub(crate) fn resolve_sharing(
     c: &Check,
     sh: &RawSharing,
@@ -738,26 +764,8 @@ pub fn resolve_variant<A: serde::de::DeserializeOwned>(
         key: "agent".into(),
         message,
     })?;
-    let sharing = match raw
-        .sharing
-        .as_ref()
-        .filter(|s| s.method != crate::sharing::ShareMethod::None)
-    {
-        None => SharingConfig::none(),
-        Some(sh) => {
-            c.ensure(
-                matches!(
-                    sh.method,
-                    crate::sharing::ShareMethod::Naive | crate::sharing::ShareMethod::Focused
-                ),
-                "sharing.method",
-                spelled(&sh.method),
-                "\"naive\" or \"focused\" (the prioritized methods need prioritized replay)",
-            )?;
-            let dim = spaces(&common.env).0.map(|s| s.flat_dim());
-            resolve_sharing(&c, sh, dim, false, false)?
-        }
-    };
+    let dim = spaces(&common.env).0.map(|s| s.flat_dim());
+    let sharing = naive_or_focused(&c, raw.sharing.as_ref(), dim, "")?;
     Ok(assemble(
         &raw,
         index,
