@@ -90,6 +90,17 @@ pub fn classic<E: StateEnv + 'static>(
 
 /// The environment of a variant: one the registry lists, or the program's own
 /// (`env.id = "custom"`, built by `Runner::env_factory`).
+///
+/// ```
+/// use maces::env::{EnvId, Space, registry};
+/// let id = registry::find("CartPole-v0").expect("built in");
+/// assert_eq!(id, EnvId::CartPoleV0);
+/// assert_eq!(id.default_max_steps(), Some(200));
+/// assert_eq!(id.action_space(), Some(Space::Discrete(2)));
+/// let mut env = id.make(None, 1).expect("buildable by id");
+/// assert_eq!(env.reset(Some(1)).len(), 4);
+/// assert_eq!(EnvId::Custom.make(None, 1).is_none(), true);
+/// ```
 #[derive(Clone, Copy)]
 pub enum EnvId {
     /// An environment the registry lists.

@@ -76,6 +76,15 @@ fn round_half_even(x: f64) -> f64 {
 }
 
 /// Two-sample K-S test of `x` against `y`.
+///
+/// ```
+/// use maces::stats::{Alternative, Method, ks_2samp};
+/// // Disjoint samples of 3: D = 1; exactly 2 of the C(6, 3) = 20 orderings are as extreme.
+/// let r = ks_2samp(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0], Alternative::TwoSided, Method::Exact)
+///     .expect("two non-empty samples");
+/// assert_eq!(r.statistic, 1.0);
+/// assert!((r.pvalue - 0.1).abs() < 1e-12);
+/// ```
 pub fn ks_2samp(
     x: &[f64],
     y: &[f64],

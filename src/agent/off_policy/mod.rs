@@ -201,10 +201,11 @@ mod tests {
     #[test]
     fn cadence_waits_for_warmup_buffer_and_period() {
         let c = Cadence {
-            warmup: 3,
+            warmup: 4,
             min_len: 2,
             every: 2,
         };
+        // Step 4 is the first at the warm-up's end; 0 and 2 fall inside it.
         let due: Vec<u64> = (0..10).filter(|&i| c.due(i, i as usize + 1)).collect();
         assert_eq!(due, vec![4, 6, 8]);
         assert!(!c.due(4, 1), "a buffer below min_len never updates");

@@ -207,6 +207,23 @@ impl EnvConfig {
 }
 
 /// A parsed experiment: a name, a seed and one or more variants.
+///
+/// ```
+/// use maces::experiment::Experiment;
+/// let exp = Experiment::parse(r#"
+///     name = "lake"
+///     seed = 7
+///     trials = 2
+///     algorithm = "q_learning"
+///     env = { id = "FrozenLake-v1" }
+///     goal = { window = 100, bound = 0.7, max_episodes = 2000 }
+///     agent = { alpha = 0.3, gamma = 0.99, eps_start = 1.0, eps_final = 0.02, eps_decay_frames = 1000 }
+/// "#).expect("a valid config");
+/// assert_eq!((exp.seed, exp.variants.len()), (7, 1));
+/// assert_eq!(exp.variants[0].env.max_episode_steps, Some(100));
+/// // The config written back parses to the same experiment.
+/// assert_eq!(Experiment::parse(&exp.to_toml().unwrap()).unwrap(), exp);
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Experiment {
     /// Experiment name (the results folder).
