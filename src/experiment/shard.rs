@@ -89,11 +89,8 @@ fn read_manifest(dir: &Path) -> Result<Manifest, ResultsError> {
     })
 }
 
-/// Joins the results folders `inputs` (each holding one experiment's `manifest.json` and
-/// variant files, e.g. the shards of a sweep) into `out`, which must hold no results yet.
-/// Refuses folders of different configs and trials present in two folders; the lines of
-/// unfinished trials are left out and listed. Inputs are only read.
-pub fn merge_dirs(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary, ResultsError> {
+/// The experiment every folder's manifest holds (they must agree).
+fn same_experiment(inputs: &[PathBuf]) -> Result<Experiment, ResultsError> {
     let Some(first) = inputs.first() else {
         return Err(conflict("merge needs at least one results folder".into()));
     };
@@ -107,6 +104,15 @@ pub fn merge_dirs(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary, Result
             )));
         }
     }
+    Ok(exp)
+}
+
+/// Joins the results folders `inputs` (each holding one experiment's `manifest.json` and
+/// variant files, e.g. the shards of a sweep) into `out`, which must hold no results yet.
+/// Refuses folders of different configs and trials present in two folders; the lines of
+/// unfinished trials are left out and listed. Inputs are only read.
+pub fn merge_dirs(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary, ResultsError> {
+    let exp = same_experiment(inputs)?;
     let mut merged: BTreeMap<String, Vec<TrialResult>> = BTreeMap::new();
     let mut owner: BTreeMap<(String, usize), &Path> = BTreeMap::new();
     let mut dropped = Vec::new();

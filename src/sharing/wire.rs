@@ -7,6 +7,10 @@
 //! indexes, so a corrupt or hostile message is an error, never a panic; and
 //! `decode(encode(x)) == x` bit for bit (frames are used only when every value survives
 //! the u8 round trip exactly).
+//!
+//! `decode_batch` (about 90 lines) stays whole: it reads the batch's fields in their wire
+//! order, each length checked before it is read, and is easier to audit against
+//! `encode_batch` as one piece.
 
 use super::board::{Request, SharedBatch};
 use std::collections::HashMap;

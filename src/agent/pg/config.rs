@@ -143,53 +143,8 @@ fn pg_config(c: &Check, a: &RawPolicy, algorithm: PgAlgorithm) -> Result<PgConfi
     cfg.hidden = hidden(c, &a.hidden, &cfg.hidden)?;
     cfg.lr = positive(c, "agent.lr", a.lr)?;
     cfg.gamma = unit(c, "agent.gamma", a.gamma.unwrap_or(cfg.gamma))?;
-    if algorithm == PgAlgorithm::Reinforce {
-        cfg.batch_episodes = 4;
-    }
-    if let Some(b) = a.batch_episodes {
-        c.ensure(
-            (1..=10_000).contains(&b),
-            "agent.batch_episodes",
-            b,
-            "an integer in 1..=10000",
-        )?;
-        cfg.batch_episodes = b as usize;
-    }
-    if let Some(p) = a.elite_percentile {
-        c.ensure(
-            (0.0..100.0).contains(&p),
-            "agent.elite_percentile",
-            p,
-            "a number in [0, 100)",
-        )?;
-        cfg.elite_percentile = p;
-    }
-    cfg.baseline = a.baseline.unwrap_or(false);
-    cfg.reward_to_go = a.reward_to_go.unwrap_or(true);
-    cfg.normalize = a.normalize.unwrap_or(false);
-    if algorithm == PgAlgorithm::A2c {
-        cfg.n_envs = 8;
-        cfg.n_steps = 5;
-        cfg.max_grad_norm = Some(0.5);
-    }
-    if let Some(n) = a.n_envs {
-        c.ensure(
-            (1..=1024).contains(&n),
-            "agent.n_envs",
-            n,
-            "an integer in 1..=1024",
-        )?;
-        cfg.n_envs = n as usize;
-    }
-    if let Some(n) = a.n_steps {
-        c.ensure(
-            (1..=10_000).contains(&n),
-            "agent.n_steps",
-            n,
-            "an integer in 1..=10000",
-        )?;
-        cfg.n_steps = n as usize;
-    }
+    episode_keys(c, a, algorithm, &mut cfg)?;
+    rollout_keys(c, a, algorithm, &mut cfg)?;
     if let Some(e) = a.ent_coef {
         c.ensure(
             e >= 0.0 && e.is_finite(),
@@ -230,6 +185,74 @@ fn pg_config(c: &Check, a: &RawPolicy, algorithm: PgAlgorithm) -> Result<PgConfi
     }
     cfg.timeout_is_terminal = a.timeout_is_terminal.unwrap_or(false);
     Ok(cfg)
+}
+
+/// The keys of the episode learners (CEM, REINFORCE): the batch, the elite share, the
+/// baseline and the returns' form.
+fn episode_keys(
+    c: &Check,
+    a: &RawPolicy,
+    algorithm: PgAlgorithm,
+    cfg: &mut PgConfig,
+) -> Result<(), ConfigError> {
+    if algorithm == PgAlgorithm::Reinforce {
+        cfg.batch_episodes = 4;
+    }
+    if let Some(b) = a.batch_episodes {
+        c.ensure(
+            (1..=10_000).contains(&b),
+            "agent.batch_episodes",
+            b,
+            "an integer in 1..=10000",
+        )?;
+        cfg.batch_episodes = b as usize;
+    }
+    if let Some(p) = a.elite_percentile {
+        c.ensure(
+            (0.0..100.0).contains(&p),
+            "agent.elite_percentile",
+            p,
+            "a number in [0, 100)",
+        )?;
+        cfg.elite_percentile = p;
+    }
+    cfg.baseline = a.baseline.unwrap_or(false);
+    cfg.reward_to_go = a.reward_to_go.unwrap_or(true);
+    cfg.normalize = a.normalize.unwrap_or(false);
+    Ok(())
+}
+
+/// The keys of the rollout learners (actor-critic, A2C): environments and steps per update.
+fn rollout_keys(
+    c: &Check,
+    a: &RawPolicy,
+    algorithm: PgAlgorithm,
+    cfg: &mut PgConfig,
+) -> Result<(), ConfigError> {
+    if algorithm == PgAlgorithm::A2c {
+        cfg.n_envs = 8;
+        cfg.n_steps = 5;
+        cfg.max_grad_norm = Some(0.5);
+    }
+    if let Some(n) = a.n_envs {
+        c.ensure(
+            (1..=1024).contains(&n),
+            "agent.n_envs",
+            n,
+            "an integer in 1..=1024",
+        )?;
+        cfg.n_envs = n as usize;
+    }
+    if let Some(n) = a.n_steps {
+        c.ensure(
+            (1..=10_000).contains(&n),
+            "agent.n_steps",
+            n,
+            "an integer in 1..=10000",
+        )?;
+        cfg.n_steps = n as usize;
+    }
+    Ok(())
 }
 
 /// The `[agent]` keys of a policy learner (CEM, REINFORCE, actor-critic, A2C); which

@@ -2,6 +2,9 @@
 //!
 //! Invariant: every figure is a median over repeated blocks measured in this process, and
 //! the peer (if found) runs in the same invocation, so ratios compare like with like.
+//!
+//! `run` (about 115 lines) and `BenchReport::table` (about 85) stay whole: each is a flat
+//! list, one measurement or one printed row per figure, in the order the report shows them.
 
 mod cnn;
 mod dqn;

@@ -524,6 +524,46 @@ pub(crate) fn resolve_sharing(
             "a number in 0..=1000 (times the requester's mean count per non-empty cell)",
         )?;
     }
+    let (occupancy, hash_bits, hash_tables) = occupancy(c, sh, image)?;
+    let bins = sharing_bins(c, sh, dim, image)?;
+    check_bounds(c, sh, dim)?;
+    let tile_offsets = tile_offsets(c, sh)?;
+    if sh.method.is_prioritized() {
+        c.ensure(
+            prioritized,
+            "sharing.method",
+            spelled(&sh.method),
+            "prioritized methods need agent.prioritized = true",
+        )?;
+    }
+    Ok(SharingConfig {
+        method: sh.method,
+        kappa: kappa as usize,
+        zeta: zeta as usize,
+        zeta_relative: sh.zeta_relative,
+        occupancy,
+        hash_bits: hash_bits as usize,
+        hash_tables: hash_tables as usize,
+        bins,
+        bounds: sh.bounds.clone(),
+        tile_offsets,
+        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
+        per_cell: sh.per_cell.unwrap_or(false),
+        fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
+        received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
+        completion_lag: sh.completion_lag.unwrap_or(false),
+        finished_teach: sh.finished_teach.unwrap_or(true),
+        skip_known: sh.skip_known.unwrap_or(false),
+    })
+}
+
+/// `sharing.occupancy` and its keys: the hash's bits and tables (SimHash only), tile
+/// coding (the grid only), no pairwise distances over images.
+fn occupancy(
+    c: &Check,
+    sh: &RawSharing,
+    image: bool,
+) -> Result<(Occupancy, u64, u64), ConfigError> {
     let occupancy = sh.occupancy.unwrap_or_default();
     let simhash = occupancy == Occupancy::Simhash;
     for (key, given) in [("hash_bits", sh.hash_bits), ("hash_tables", sh.hash_tables)] {
@@ -562,36 +602,7 @@ pub(crate) fn resolve_sharing(
         spelled(&occupancy),
         "\"grid\" or \"simhash\" for image observations",
     )?;
-    let bins = sharing_bins(c, sh, dim, image)?;
-    check_bounds(c, sh, dim)?;
-    let tile_offsets = tile_offsets(c, sh)?;
-    if sh.method.is_prioritized() {
-        c.ensure(
-            prioritized,
-            "sharing.method",
-            spelled(&sh.method),
-            "prioritized methods need agent.prioritized = true",
-        )?;
-    }
-    Ok(SharingConfig {
-        method: sh.method,
-        kappa: kappa as usize,
-        zeta: zeta as usize,
-        zeta_relative: sh.zeta_relative,
-        occupancy,
-        hash_bits: hash_bits as usize,
-        hash_tables: hash_tables as usize,
-        bins,
-        bounds: sh.bounds.clone(),
-        tile_offsets,
-        dedup_tiles: sh.dedup_tiles.unwrap_or(false),
-        per_cell: sh.per_cell.unwrap_or(false),
-        fasterrl_draws: sh.fasterrl_draws.unwrap_or(false),
-        received_priority: sh.received_priority.unwrap_or(ReceivedPriority::Teacher),
-        completion_lag: sh.completion_lag.unwrap_or(false),
-        finished_teach: sh.finished_teach.unwrap_or(true),
-        skip_known: sh.skip_known.unwrap_or(false),
-    })
+    Ok((occupancy, hash_bits, hash_tables))
 }
 
 /// `sharing.bins`: one count per variable (one for all of a custom env's).

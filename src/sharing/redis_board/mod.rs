@@ -120,62 +120,9 @@ impl RedisBoard {
         let prefix = run_prefix(&addr.experiment, &addr.run_id);
         let trial_prefix = format!("{prefix}{}:t{}:", addr.variant, addr.trial);
         let mut link = Link::new(target.clone(), opts.reconnect_for, prefix.clone());
-        let meta_key = format!("{prefix}meta");
-        let fields: Vec<(String, String)> =
-            std::iter::once(("wire_version".to_string(), wire::WIRE_VERSION.to_string()))
-                .chain(meta.iter().cloned())
-                .collect();
-        let ttl_s = opts.key_ttl.as_secs().max(1);
-        let theirs: Vec<Option<String>> = link.run("write the run's metadata", |c| {
-            let mut p = redis::pipe();
-            for (k, v) in &fields {
-                p.cmd("HSETNX").arg(&meta_key).arg(k).arg(v).ignore();
-            }
-            p.cmd("EXPIRE").arg(&meta_key).arg(ttl_s).ignore();
-            p.cmd("HMGET").arg(&meta_key);
-            for (k, _) in &fields {
-                p.arg(k);
-            }
-            let (got,): (Vec<Option<String>>,) = p.query(c)?;
-            Ok(got)
-        })?;
-        for ((field, ours), theirs) in fields.iter().zip(theirs) {
-            let theirs = theirs.unwrap_or_default();
-            if &theirs != ours {
-                return Err(RedisBoardError::Mismatch {
-                    key: meta_key,
-                    field: field.clone(),
-                    ours: ours.clone(),
-                    theirs,
-                });
-            }
-        }
+        agree_on_meta(&mut link, &prefix, meta, &opts)?;
         let alive_key = format!("{trial_prefix}alive:{}", addr.agent);
-        let token = format!(
-            "pid {} started {}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos())
-        );
-        let ttl_ms = opts.heartbeat_ttl.as_millis().max(1) as u64;
-        let claimed: Value = link.run("claim the agent's slot", |c| {
-            redis::cmd("SET")
-                .arg(&alive_key)
-                .arg(&token)
-                .arg("NX")
-                .arg("PX")
-                .arg(ttl_ms)
-                .query(c)
-        })?;
-        if claimed == Value::Nil {
-            return Err(RedisBoardError::SlotTaken {
-                agent: addr.agent,
-                trial: addr.trial,
-                key: alive_key,
-                ttl_s: opts.heartbeat_ttl.as_secs_f64(),
-            });
-        }
+        let token = claim_slot(&mut link, &alive_key, &addr, &opts)?;
         let heartbeat = Heartbeat::start(target, alive_key.clone(), token, opts.heartbeat_ttl);
         link.reconnected = false;
         Ok(RedisBoard {
@@ -447,6 +394,83 @@ impl RedisBoard {
         self.stats.rejected += 1;
         (self.warn)(&format!("agent {}: rejected {what}", self.addr.agent));
     }
+}
+
+/// Writes the run's metadata fields where absent and checks that the run's holds ours:
+/// agents of one run agree on the config hash, wire version, agents, κ and ζ.
+fn agree_on_meta(
+    link: &mut Link,
+    prefix: &str,
+    meta: &[(String, String)],
+    opts: &RedisOptions,
+) -> Result<(), RedisBoardError> {
+    let meta_key = format!("{prefix}meta");
+    let fields: Vec<(String, String)> =
+        std::iter::once(("wire_version".to_string(), wire::WIRE_VERSION.to_string()))
+            .chain(meta.iter().cloned())
+            .collect();
+    let ttl_s = opts.key_ttl.as_secs().max(1);
+    let theirs: Vec<Option<String>> = link.run("write the run's metadata", |c| {
+        let mut p = redis::pipe();
+        for (k, v) in &fields {
+            p.cmd("HSETNX").arg(&meta_key).arg(k).arg(v).ignore();
+        }
+        p.cmd("EXPIRE").arg(&meta_key).arg(ttl_s).ignore();
+        p.cmd("HMGET").arg(&meta_key);
+        for (k, _) in &fields {
+            p.arg(k);
+        }
+        let (got,): (Vec<Option<String>>,) = p.query(c)?;
+        Ok(got)
+    })?;
+    for ((field, ours), theirs) in fields.iter().zip(theirs) {
+        let theirs = theirs.unwrap_or_default();
+        if &theirs != ours {
+            return Err(RedisBoardError::Mismatch {
+                key: meta_key,
+                field: field.clone(),
+                ours: ours.clone(),
+                theirs,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Claims the agent's heartbeat key (set only if absent, expiring); returns the token that
+/// the heartbeat keeps writing.
+fn claim_slot(
+    link: &mut Link,
+    alive_key: &str,
+    addr: &BoardAddress,
+    opts: &RedisOptions,
+) -> Result<String, RedisBoardError> {
+    let token = format!(
+        "pid {} started {}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    );
+    let ttl_ms = opts.heartbeat_ttl.as_millis().max(1) as u64;
+    let claimed: Value = link.run("claim the agent's slot", |c| {
+        redis::cmd("SET")
+            .arg(alive_key)
+            .arg(&token)
+            .arg("NX")
+            .arg("PX")
+            .arg(ttl_ms)
+            .query(c)
+    })?;
+    if claimed == Value::Nil {
+        return Err(RedisBoardError::SlotTaken {
+            agent: addr.agent,
+            trial: addr.trial,
+            key: alive_key.to_string(),
+            ttl_s: opts.heartbeat_ttl.as_secs_f64(),
+        });
+    }
+    Ok(token)
 }
 
 impl Drop for RedisBoard {
