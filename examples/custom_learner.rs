@@ -76,9 +76,6 @@ impl LearnerSettings for ReplayQ {
     fn algorithm(&self) -> Option<String> {
         Some("replay_q".into())
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, _: &VariantFacts<'_>) -> Result<toml::Table, toml::ser::Error> {
         toml::Table::try_from(self)
     }
@@ -106,9 +103,6 @@ impl LearnerSettings for ReplayQ {
             seq: 0,
             counters: Counters::default(),
         }))
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

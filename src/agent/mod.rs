@@ -32,7 +32,8 @@ pub use pg::update::{
 pub use pg::{PgAgent, PgAlgorithm, PgConfig, percentile};
 pub use registry::{Family, register};
 pub use settings::{
-    AgentConfig, BoxError, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
+    AgentConfig, BoxError, BuildContext, BuildError, InitWeights, LearnerSettings, SettingsBase,
+    VariantFacts,
 };
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};

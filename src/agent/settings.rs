@@ -69,14 +69,31 @@ pub enum BuildError {
     Env(BoxError),
 }
 
-/// The resolved settings of one learner family, as a variant holds them.
-pub trait LearnerSettings: Debug + Send + Sync + 'static {
+/// What every serializable settings type has without writing it: its JSON form and its
+/// concrete type (blanket-implemented for `Serialize + 'static` types).
+pub trait SettingsBase: Any {
+    /// The settings as JSON: the manifest's `agent` entry.
+    fn to_json(&self) -> serde_json::Value;
+    /// The settings, for a downcast to the family's own type.
+    fn as_any(&self) -> &dyn Any;
+}
+
+impl<T: serde::Serialize + Any> SettingsBase for T {
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or_default()
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
+
+/// The resolved settings of one learner family, as a variant holds them (their JSON form
+/// and downcast come from [`SettingsBase`]).
+pub trait LearnerSettings: SettingsBase + Debug + Send + Sync + 'static {
     /// The registry name of the family that parsed these settings.
     fn family(&self) -> &'static str;
     /// The `algorithm` value the TOML writer emits (`None`: the key is left out, as for DQN).
     fn algorithm(&self) -> Option<String>;
-    /// The settings as JSON: the manifest's `agent` entry.
-    fn to_json(&self) -> serde_json::Value;
     /// The `[agent]` table with every key explicit; parsing it back gives these settings.
     fn agent_table(&self, facts: &VariantFacts<'_>) -> Result<toml::Table, toml::ser::Error>;
     /// Bytes of one agent at its largest (buffers at capacity, networks, tables, workspaces).
@@ -90,8 +107,6 @@ pub trait LearnerSettings: Debug + Send + Sync + 'static {
     fn uses(&self, _key: &str) -> bool {
         false
     }
-    /// The settings, for a downcast to the family's own type.
-    fn as_any(&self) -> &dyn Any;
 }
 
 /// The learner of a variant: one family's resolved settings.

@@ -135,9 +135,6 @@ impl LearnerSettings for DdpgConfig {
     fn algorithm(&self) -> Option<String> {
         Some("ddpg".to_string())
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
         ddpg_table(self)
     }
@@ -160,9 +157,6 @@ impl LearnerSettings for DdpgConfig {
         let agent = DdpgAgent::new(self.clone(), c.observation, c.actions, c.seeds)
             .map_err(|e| BuildError::Unfit(Box::new(e)))?;
         Ok(Box::new(agent))
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

@@ -350,9 +350,6 @@ impl LearnerSettings for DqnConfig {
     fn algorithm(&self) -> Option<String> {
         None
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
         agent_table(self, facts.init_weights)
     }
@@ -375,9 +372,6 @@ impl LearnerSettings for DqnConfig {
     }
     fn uses(&self, key: &str) -> bool {
         key == "agent.per" && self.per.is_some()
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

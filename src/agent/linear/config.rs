@@ -151,9 +151,6 @@ impl LearnerSettings for LinearConfig {
             .to_string(),
         )
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
         linear_table(self)
     }
@@ -169,9 +166,6 @@ impl LearnerSettings for LinearConfig {
         let agent = LinearAgent::new(self.clone(), c.observation, c.actions, c.seeds.exploration)
             .map_err(|e| BuildError::Unfit(Box::new(e)))?;
         Ok(Box::new(agent))
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

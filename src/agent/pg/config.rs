@@ -287,9 +287,6 @@ impl LearnerSettings for PgConfig {
             .ok()
             .and_then(|v| v.as_str().map(str::to_string))
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
         policy_table(self, facts)
     }
@@ -338,9 +335,6 @@ impl LearnerSettings for PgConfig {
         )
         .map_err(|e| BuildError::Unfit(Box::new(e)))?;
         Ok(Box::new(agent))
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

@@ -306,9 +306,6 @@ impl LearnerSettings for TabularConfig {
             .ok()
             .and_then(|v| v.as_str().map(str::to_string))
     }
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_default()
-    }
     fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
         tabular_table(self)
     }
@@ -327,9 +324,6 @@ impl LearnerSettings for TabularConfig {
         let agent = TabularAgent::new(self.clone(), c.observation, c.actions, c.seeds.exploration)
             .map_err(|e| BuildError::Unfit(Box::new(e)))?;
         Ok(Box::new(agent))
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }
 

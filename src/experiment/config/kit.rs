@@ -727,14 +727,12 @@ fn tile_offsets(c: &Check, sh: &RawSharing) -> Result<Vec<f64>, ConfigError> {
 /// # impl LearnerSettings for Keys {
 /// #     fn family(&self) -> &'static str { "greedy-doc" }
 /// #     fn algorithm(&self) -> Option<String> { Some("greedy_doc".into()) }
-/// #     fn to_json(&self) -> serde_json::Value { serde_json::to_value(self).unwrap() }
 /// #     fn agent_table(&self, _: &VariantFacts<'_>) -> Result<toml::Table, toml::ser::Error> {
 /// #         toml::Table::try_from(self) }
 /// #     fn memory_bytes(&self, _: &VariantFacts<'_>) -> u64 { 0 }
 /// #     fn memory_drivers(&self) -> String { String::new() }
 /// #     fn build(&self, _: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
 /// #         Err(BuildError::Unfit("a doc example".into())) }
-/// #     fn as_any(&self) -> &dyn std::any::Any { self }
 /// # }
 /// fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
 ///     resolve_variant(table, index, |k: &Keys| {
