@@ -4,7 +4,7 @@
 //! Invariant: every error crosses into Python as an exception with maces's message; no
 //! input from Python can panic (actions are range-checked before they reach an env).
 
-use maces::env::{Action, Env, EnvId, Framed, Space, StateEnv, Step, Unwrapped};
+use maces::env::{Action, Env, EnvId, Space, StateEnv, Step, Unwrapped};
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -39,56 +39,28 @@ fn parse_id(id: &str) -> PyResult<EnvId> {
         })
 }
 
-/// An environment as built for Python: classic control exposes its state (its resets
-/// follow Gymnasium's seeding), Find the Goal its frames; no time limit (Gymnasium's
-/// `TimeLimit` wraps it, or the vector env counts steps).
-enum Inner {
-    State(Box<dyn StateEnv>),
-    Room(Box<dyn Framed>),
-    Plain(Box<dyn Env>),
-}
-
-impl Inner {
-    fn build(id: EnvId, seed: u64) -> PyResult<Inner> {
-        let built = id
-            .unwrapped(seed)
-            .ok_or_else(|| value_err(format!("{id} cannot be built")))?
-            .map_err(value_err)?;
-        Ok(match built {
-            Unwrapped::State(e) => Inner::State(e),
-            Unwrapped::Frames(e) => Inner::Room(e),
-            Unwrapped::Plain(e) => Inner::Plain(e),
-        })
-    }
-    fn env(&mut self) -> &mut dyn Env {
-        match self {
-            Inner::State(e) => e.as_mut(),
-            Inner::Room(e) => e.as_mut(),
-            Inner::Plain(e) => e.as_mut(),
-        }
-    }
-    fn env_ref(&self) -> &dyn Env {
-        match self {
-            Inner::State(e) => e.as_ref(),
-            Inner::Room(e) => e.as_ref(),
-            Inner::Plain(e) => e.as_ref(),
-        }
-    }
+/// An environment as built for Python (`EnvId::unwrapped`): classic control exposes its
+/// state (its resets follow Gymnasium's seeding), Find the Goal its frames; no time limit
+/// (Gymnasium's `TimeLimit` wraps it, or the vector env counts steps).
+fn build(id: EnvId, seed: u64) -> PyResult<Unwrapped> {
+    id.unwrapped(seed)
+        .ok_or_else(|| value_err(format!("{id} cannot be built")))?
+        .map_err(value_err)
 }
 
 /// One environment as Python sees it.
 struct Seeded {
-    inner: Inner,
+    inner: Unwrapped,
 }
 
 impl Seeded {
     fn new(id: EnvId, seed: u64) -> PyResult<Self> {
         Ok(Seeded {
-            inner: Inner::build(id, seed)?,
+            inner: build(id, seed)?,
         })
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
-        self.inner.env().reset(seed)
+        self.inner.env_mut().reset(seed)
     }
 }
 
@@ -154,7 +126,7 @@ impl RawEnv {
     #[new]
     fn new(id: &str, seed: u64) -> PyResult<Self> {
         let env = Seeded::new(parse_id(id)?, seed)?;
-        let actions = env.inner.env_ref().action_space();
+        let actions = env.inner.env().action_space();
         Ok(RawEnv {
             env,
             actions,
@@ -163,7 +135,7 @@ impl RawEnv {
     }
     /// The observation space as a dict.
     fn observation_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        space_dict(py, &self.env.inner.env_ref().observation_space())
+        space_dict(py, &self.env.inner.env().observation_space())
     }
     /// The action space as a dict.
     fn action_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -184,7 +156,7 @@ impl RawEnv {
             Some(i) => Action::Discrete(i),
             None => Action::Continuous(&self.buf),
         };
-        let s = self.env.inner.env().step(a);
+        let s = self.env.inner.env_mut().step(a);
         Ok((
             PyArray1::from_slice(py, s.obs),
             s.reward,
@@ -195,14 +167,14 @@ impl RawEnv {
     /// The internal f64 state of a classic-control env (`env.unwrapped.state`).
     fn state(&self) -> PyResult<Vec<f64>> {
         match &self.env.inner {
-            Inner::State(e) => Ok(e.state().to_vec()),
+            Unwrapped::State(e) => Ok(e.state().to_vec()),
             _ => Err(value_err("this environment has no classic-control state")),
         }
     }
     /// Sets the internal state of a classic-control env.
     fn set_state(&mut self, state: Vec<f64>) -> PyResult<()> {
         match &mut self.env.inner {
-            Inner::State(e) if e.state().len() == state.len() => {
+            Unwrapped::State(e) if e.state().len() == state.len() => {
                 e.set_state(&state);
                 Ok(())
             }
@@ -211,7 +183,7 @@ impl RawEnv {
     }
     /// Find the Goal's current view as an (84, 84, 3) uint8 RGB array.
     fn render_rgb<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let Inner::Room(room) = &self.env.inner else {
+        let Unwrapped::Frames(room) = &self.env.inner else {
             return Err(value_err("only FindTheGoal renders"));
         };
         let (frame, side) = (room.frame(), room.side());
@@ -254,8 +226,8 @@ impl VecEnv {
         let envs = (0..num_envs as u64)
             .map(|i| Seeded::new(id, seed.wrapping_add(i)))
             .collect::<PyResult<Vec<_>>>()?;
-        let actions = envs[0].inner.env_ref().action_space();
-        let dim = envs[0].inner.env_ref().observation_space().flat_dim();
+        let actions = envs[0].inner.env().action_space();
+        let dim = envs[0].inner.env().observation_space().flat_dim();
         Ok(VecEnv {
             elapsed: vec![0; num_envs],
             needs_reset: vec![false; num_envs],
@@ -315,7 +287,7 @@ impl VecEnv {
                     elapsed[i] = 0;
                     e.reset(None)
                 } else {
-                    let s = e.inner.env().step(acts.get(i));
+                    let s = e.inner.env_mut().step(acts.get(i));
                     elapsed[i] += 1;
                     rew[i] = s.reward;
                     term[i] = s.terminated;

@@ -23,6 +23,25 @@ pub enum Unwrapped {
     Plain(Box<dyn Env>),
 }
 
+impl Unwrapped {
+    /// The environment, whatever else it exposes.
+    pub fn env(&self) -> &dyn Env {
+        match self {
+            Unwrapped::State(e) => e.as_ref(),
+            Unwrapped::Frames(e) => e.as_ref(),
+            Unwrapped::Plain(e) => e.as_ref(),
+        }
+    }
+    /// The environment, mutably.
+    pub fn env_mut(&mut self) -> &mut dyn Env {
+        match self {
+            Unwrapped::State(e) => e.as_mut(),
+            Unwrapped::Frames(e) => e.as_mut(),
+            Unwrapped::Plain(e) => e.as_mut(),
+        }
+    }
+}
+
 /// An environment seen as square grey frames, whose newest frame can be drawn.
 pub trait Framed: Env {
     /// The newest frame, `side × side` values in [0, 1], row-major.
