@@ -20,6 +20,7 @@ pub mod registry;
 pub mod settings;
 pub mod tabular;
 mod td_rule;
+pub mod tensors;
 mod traits;
 
 pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
@@ -36,6 +37,7 @@ pub use settings::{
     VariantFacts,
 };
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
+pub use tensors::{Tensor, TensorData, TensorError, Tensors};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 
 use crate::env::Space;

@@ -3,6 +3,7 @@
 //! Invariant: the loop owns the environment and calls, per step, `act` → `env.step` →
 //! `observe`, so every learner sees steps in the same order whatever drives it.
 
+use super::tensors::{TensorError, Tensors};
 use crate::env::{Action, Env, Step};
 use crate::sharing::Sharer;
 
@@ -67,6 +68,25 @@ pub trait Learner: Send {
     }
     /// Sets this agent's index within its trial (stamped on the experiences it makes).
     fn set_id(&mut self, _id: u8) {}
+    /// The trained parameters as named tensors (PyTorch state_dict names and shapes);
+    /// `None` where the learner does not save them.
+    fn save(&self) -> Option<Tensors> {
+        None
+    }
+    /// Loads parameters [`Learner::save`] wrote, into a learner built with the same
+    /// settings and spaces.
+    fn load(&mut self, _tensors: &Tensors) -> Result<(), TensorError> {
+        Err(TensorError::NotSaved)
+    }
+    /// The trained policy's action for `obs`: no exploration, nothing learned, ties to the
+    /// first action (learners that save override it; the default is [`Learner::act`]).
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        self.act(obs)
+    }
+    /// The learner's value of each action in `obs` (Q-values), where it keeps them.
+    fn action_values(&mut self, _obs: &[f32]) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 impl<L: Learner + ?Sized> Learner for Box<L> {
@@ -92,6 +112,18 @@ impl<L: Learner + ?Sized> Learner for Box<L> {
     }
     fn set_id(&mut self, id: u8) {
         (**self).set_id(id)
+    }
+    fn save(&self) -> Option<Tensors> {
+        (**self).save()
+    }
+    fn load(&mut self, tensors: &Tensors) -> Result<(), TensorError> {
+        (**self).load(tensors)
+    }
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        (**self).greedy(obs)
+    }
+    fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
+        (**self).action_values(obs)
     }
 }
 

@@ -59,6 +59,13 @@ pub struct RunArgs {
     /// With --board: the run id that names the run's keys (default: a fresh one).
     #[arg(long, requires = "board")]
     pub run_id: Option<String>,
+    /// Keep trained agents: `final` (each agent when its trial ends), `best` (whenever its
+    /// goal-window mean is the highest so far), `every:N` (every N episodes), or a
+    /// comma-separated list; written as
+    /// OUT/<experiment>/agents/<variant>/trial<k>-agent<i>/<tag>.safetensors. Replaces the
+    /// file's [save] table.
+    #[arg(long, value_name = "TAGS", value_parser = maces::experiment::SaveSpec::parse)]
+    pub save: Option<maces::experiment::SaveSpec>,
     #[command(flatten)]
     pub board_flags: super::board::BoardFlags,
 }
@@ -131,6 +138,7 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
             .max_memory
             .map_or(MemoryBound::Available, MemoryBound::Bytes),
         shard: args.shard.unwrap_or(Shard::ALL),
+        save: args.save,
     };
     match board {
         None => run(&exp, &opts, args.quiet, Runner::new(&exp)),

@@ -84,6 +84,9 @@ pub enum RunError {
     /// The requests board failed.
     #[error("requests board")]
     Board(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// A trained agent could not be saved.
+    #[error("cannot save a trained agent")]
+    Save(#[source] super::agent_file::AgentFileError),
     /// An observer failed (a results file could not be written, …).
     #[error("observer")]
     Observer(#[source] ObserverError),

@@ -3,6 +3,7 @@
 //! Invariant: a trial's result depends only on (experiment seed, variant index, trial
 //! index, config), never on the thread that ran it or the order trials finished in.
 
+pub mod agent_file;
 pub(crate) mod config;
 mod distributed;
 mod error;
@@ -11,6 +12,7 @@ pub mod memory;
 mod observe;
 pub(crate) mod results;
 mod runner;
+mod saving;
 mod shard;
 mod trial;
 
@@ -19,7 +21,7 @@ pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::kit::{Parsed, resolve_variant};
 pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
-    Seeding, ThesisRow, Variant, valid_name,
+    SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
 pub use distributed::{board_metadata, connect_agent_board};
 pub use error::RunError;
@@ -32,5 +34,6 @@ pub use runner::{
     MemoryBound, RunOptions, Runner, TensorboardOptions, TrialRunner, run_experiment, run_into_dir,
     run_into_dir_with,
 };
+pub use saving::SavePlan;
 pub use shard::{MergeSummary, Shard, merge_dirs};
 pub use trial::{agent_seeds, goal_reached, run_trial, sharing_grid};

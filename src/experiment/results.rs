@@ -202,7 +202,7 @@ impl ResultsDir {
                     mpath.display()
                 ))
             })?;
-            if old.experiment != *exp {
+            if !old.experiment.same_trials(exp) {
                 return Err(ResultsError::Conflict(format!(
                     "{} was made with a different config (or --trials/--seed); resuming would mix results. \
                      Use the same config, or another --out",
@@ -355,13 +355,19 @@ pub(crate) fn append_lines(file: &mut File, rs: &[TrialResult]) -> std::io::Resu
 /// Writes `bytes` to `path` through a temporary file and a rename, so a crash or a full
 /// disk leaves either the old file or the new one, never half of one.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ResultsError> {
+    replace_file(path, bytes).map_err(|(p, e)| io(&p)(e))
+}
+
+/// Writes `bytes` to `path` through a `.tmp` file beside it, synced and renamed into place,
+/// so `path` holds the old or the new contents, never part of them; an error names the
+/// file that failed.
+pub(crate) fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), (PathBuf, std::io::Error)> {
     let tmp = path.with_extension("tmp");
-    let written = File::create(&tmp)
-        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
-        .map_err(io(&tmp));
+    let written =
+        File::create(&tmp).and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()));
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
-        return Err(e);
+        return Err((tmp, e));
     }
-    std::fs::rename(&tmp, path).map_err(io(path))
+    std::fs::rename(&tmp, path).map_err(|e| (path.to_path_buf(), e))
 }

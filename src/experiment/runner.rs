@@ -5,7 +5,7 @@
 //! Invariant: results depend only on (experiment seed, variant, trial, config), never on
 //! the thread count, the observers, or the order in which trials finish.
 
-use super::config::{Experiment, Variant};
+use super::config::{Experiment, SaveSpec, Variant};
 use super::error::RunError;
 use super::factory::{
     EnvFactory, LearnerFactory, builtin_envs, builtin_learners, with_action_bins,
@@ -13,6 +13,7 @@ use super::factory::{
 use super::memory::{available_memory, estimate, human_bytes};
 use super::observe::{Event, JsonlSink, Observer, TensorboardObserver};
 use super::results::{ResultsDir, TrialResult};
+use super::saving::SavePlan;
 use super::shard::Shard;
 use super::trial::{TrialSetup, agent_seeds};
 use crate::env::{Env, EnvId, TimeLimit};
@@ -51,6 +52,7 @@ pub struct Runner<'a> {
     max_memory: MemoryBound,
     shard: Shard,
     trial_runner: Option<TrialRunner>,
+    save: Option<SavePlan>,
 }
 
 /// Runs one whole trial elsewhere (e.g. as agent processes sharing over a networked board)
@@ -83,7 +85,13 @@ impl<'a> Runner<'a> {
             max_memory: MemoryBound::Available,
             shard: Shard::ALL,
             trial_runner: None,
+            save: None,
         }
+    }
+    /// Saves trained agents as `plan` says (nothing is saved without a plan).
+    pub fn save(mut self, plan: SavePlan) -> Self {
+        self.save = (!plan.spec.is_none()).then_some(plan);
+        self
     }
     /// Runs only the trials of `shard` (one slice of a sweep split over machines).
     pub fn shard(mut self, shard: Shard) -> Self {
@@ -261,6 +269,7 @@ impl<'a> Runner<'a> {
             envs: &self.envs,
             learners: &self.learners,
             observers: &self.observers,
+            save: self.save.as_ref(),
         };
         setup.run_agent(v, trial, agent, board)
     }
@@ -305,6 +314,7 @@ impl<'a> Runner<'a> {
             envs: &self.envs,
             learners: &self.learners,
             observers: &self.observers,
+            save: self.save.as_ref(),
         };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -361,6 +371,8 @@ pub struct RunOptions {
     pub max_memory: MemoryBound,
     /// The slice of the experiment's trials to run.
     pub shard: Shard,
+    /// Which trained agents to save (replaces the file's `[save]`; `None`: the file's).
+    pub save: Option<SaveSpec>,
 }
 
 impl Default for RunOptions {
@@ -373,6 +385,7 @@ impl Default for RunOptions {
             tensorboard: None,
             max_memory: MemoryBound::Available,
             shard: Shard::ALL,
+            save: None,
         }
     }
 }
@@ -473,6 +486,25 @@ pub fn run_into_dir_with<'a>(
         .tensorboard
         .as_ref()
         .map(|t| TensorboardObserver::new(t.dir.clone(), t.per_step));
+    let spec = opts.save.unwrap_or(exp.save);
+    if !spec.is_none() {
+        if runner.trial_runner.is_some() {
+            return Err(RunError::Unfit {
+                variant: selected
+                    .first()
+                    .map_or_else(String::new, |v| v.name.clone()),
+                message: "saving trained agents is not available when the agents run in other \
+                          processes (--board); run without --save / [save]"
+                    .into(),
+            });
+        }
+        runner = runner.save(SavePlan {
+            dir: opts.out.join(&exp.name).join("agents"),
+            spec,
+            experiment: exp.name.clone(),
+            experiment_seed: exp.seed,
+        });
+    }
     runner = runner.completed(completed).observer(&sink);
     if let Some(tb) = &tb {
         runner = runner.observer(tb);

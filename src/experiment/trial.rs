@@ -10,6 +10,7 @@ use super::error::RunError;
 use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
+use super::saving::{SavePlan, Snapshot};
 use crate::agent::{AgentSeeds, Learner, StepTrace, play_episode};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
@@ -109,6 +110,10 @@ struct Member {
     rewards: Vec<f64>,
     steps: u64,
     trace: Option<Vec<StepTrace>>,
+    /// Observation and action space as the learner sees them.
+    spaces: (Space, Space),
+    /// The highest goal-window mean so far (for the `best` save).
+    best: f64,
 }
 
 impl Member {
@@ -133,6 +138,18 @@ impl Member {
         );
         self.rewards.push(ep.reward);
         self.steps += ep.steps;
+    }
+
+    fn snapshot(&self, trial: usize, agent: usize) -> Snapshot<'_> {
+        Snapshot {
+            learner: &*self.learner,
+            spaces: &self.spaces,
+            seeds: self.seeds,
+            rewards: &self.rewards,
+            steps: self.steps,
+            trial,
+            agent,
+        }
     }
 
     fn result(self, v: &Variant, exp_seed: u64, trial: usize, agent: usize) -> TrialResult {
@@ -173,6 +190,8 @@ pub(crate) struct TrialSetup<'a> {
     pub envs: &'a EnvFactory,
     pub learners: &'a LearnerFactory,
     pub observers: &'a [&'a dyn Observer],
+    /// Which trained agents to save, and where.
+    pub save: Option<&'a SavePlan>,
 }
 
 impl TrialSetup<'_> {
@@ -191,6 +210,9 @@ impl TrialSetup<'_> {
         };
         let mut learner = (self.learners)(&ctx)?;
         learner.set_id(i as u8);
+        if let Some(plan) = self.save {
+            plan.check(v, &*learner)?;
+        }
         let sh = &v.sharing;
         if sh.method != ShareMethod::None {
             let unfit = |message: String| RunError::Unfit {
@@ -230,6 +252,8 @@ impl TrialSetup<'_> {
             rewards: Vec::new(),
             steps: 0,
             trace: wants_steps.then(Vec::new),
+            spaces: (observation, actions),
+            best: f64::NEG_INFINITY,
         })
     }
 
@@ -271,6 +295,45 @@ impl TrialSetup<'_> {
         Ok(())
     }
 
+    /// Saves what the plan asks after the round's episodes (members that played one).
+    fn save_round(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &mut [Member],
+        first: usize,
+    ) -> Result<(), RunError> {
+        let Some(plan) = self.save else {
+            return Ok(());
+        };
+        for (i, m) in members.iter_mut().enumerate() {
+            if m.peer.done || m.rewards.is_empty() {
+                continue;
+            }
+            let mut best = m.best;
+            plan.after_episode(v, &m.snapshot(trial, first + i), &mut best)?;
+            m.best = best;
+        }
+        Ok(())
+    }
+
+    /// Saves every member's `final` when the plan asks.
+    fn save_final(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &[Member],
+        first: usize,
+    ) -> Result<(), RunError> {
+        match self.save {
+            Some(plan) if plan.spec.at_end => members
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, m)| plan.write(v, &m.snapshot(trial, first + i), "final")),
+            _ => Ok(()),
+        }
+    }
+
     /// Runs trial `trial` of `v` on `board`; returns one result per agent, in agent order.
     pub fn run<B: Board>(
         &self,
@@ -299,6 +362,7 @@ impl TrialSetup<'_> {
                 members.par_iter_mut().for_each(Member::play);
             }
             self.episode_events(v, trial, &members)?;
+            self.save_round(v, trial, &mut members, 0)?;
             if sharing {
                 for m in members.iter_mut() {
                     m.peer.finished = m.finished(v);
@@ -312,6 +376,7 @@ impl TrialSetup<'_> {
             }
             round += 1;
         }
+        self.save_final(v, trial, &members, 0)?;
         let wall_s = start.elapsed().as_secs_f64();
         Ok(members
             .into_iter()
@@ -363,6 +428,7 @@ impl TrialSetup<'_> {
             }
             m.play();
             self.episode_events(v, trial, std::slice::from_ref(&m))?;
+            self.save_round(v, trial, std::slice::from_mut(&mut m), agent)?;
             if !sharing {
                 continue;
             }
@@ -385,6 +451,7 @@ impl TrialSetup<'_> {
                 break;
             }
         }
+        self.save_final(v, trial, std::slice::from_ref(&m), agent)?;
         Ok(TrialResult {
             wall_s: start.elapsed().as_secs_f64(),
             sharing_wall_s: sharing_s,
@@ -431,6 +498,7 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialRe
         envs: &envs,
         learners: &learners,
         observers: &[],
+        save: None,
     }
     .run(v, trial, &mut InProcessBoard::default())
 }

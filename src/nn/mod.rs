@@ -14,10 +14,12 @@ mod matmul;
 mod mlp;
 mod shifted;
 mod small;
+mod state_dict;
 
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
 pub use mlp::{Activations, GEMM_MIN_WEIGHTS, Mlp};
+pub use state_dict::TensorSlot;
 
 use crate::rng::Rng;
 use std::fmt::Debug;
@@ -123,6 +125,18 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
             x.extend_from_slice(obs);
         }
         argmax_strided(self.forward_no_grad(params, &x, 1, LANES, ws), 0, LANES, na)
+    }
+    /// Q-values of every action for one observation.
+    fn q_values(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> Vec<T> {
+        let na = self.output_dim();
+        let mut x = Vec::new();
+        if self.feature_major_input() {
+            lane0_input(obs, &mut x);
+        } else {
+            x.extend_from_slice(obs);
+        }
+        let q = self.forward_no_grad(params, &x, 1, LANES, ws);
+        (0..na).map(|a| q[a * LANES]).collect()
     }
 }
 
@@ -361,6 +375,13 @@ impl<T: Real> QNet<T> for AnyNet {
 }
 
 impl AnyNet {
+    /// The PyTorch state_dict layout of the network (see [`TensorSlot`]).
+    pub fn state_dict(&self, prefix: &str) -> Vec<TensorSlot> {
+        match self {
+            AnyNet::Mlp(n) => n.state_dict(prefix),
+            AnyNet::Cnn(n) => n.state_dict(prefix),
+        }
+    }
     /// PyTorch-default initial parameters.
     pub fn init<T: Real>(&self, rng: &mut Rng) -> Vec<T> {
         match self {

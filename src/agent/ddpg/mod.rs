@@ -14,6 +14,7 @@
 pub(crate) mod config;
 
 use super::off_policy::{Cadence, HasTrackedReplay, OffPolicyCore, TrackedReplay};
+use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Space, Step};
 use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};
@@ -404,6 +405,11 @@ impl DdpgAgent {
                 *u = (*u + eps as f32).clamp(-1.0, 1.0);
             }
         }
+        self.scale_unit();
+    }
+
+    /// The action in [−1, 1] scaled to the env's box.
+    fn scale_unit(&mut self) {
         for ((sc, u), (lo, hi)) in self.scaled.iter_mut().zip(&self.unit).zip(&self.bounds) {
             *sc = lo + (u + 1.0) * 0.5 * (hi - lo);
         }
@@ -458,6 +464,36 @@ impl Learner for DdpgAgent {
     }
     fn set_id(&mut self, id: u8) {
         self.core.set_id(id);
+    }
+    /// The actor (`actor.*`, tanh after its last layer) and the critic (`critic.*`, input
+    /// `[s | a]` with a in [−1, 1]).
+    fn save(&self) -> Option<Tensors> {
+        let mut t = Tensors::default();
+        t.push_slots(&self.nets.actor.state_dict("actor."), &self.nets.actor_p);
+        t.push_slots(&self.nets.critic.state_dict("critic."), &self.nets.critic_p);
+        Some(t)
+    }
+    /// Loads both networks; the target networks start equal to them.
+    fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
+        let (sa, sc) = (
+            self.nets.actor.state_dict("actor."),
+            self.nets.critic.state_dict("critic."),
+        );
+        let names: Vec<&str> = slot_names(&sa).into_iter().chain(slot_names(&sc)).collect();
+        t.only(&names)?;
+        let (mut a, mut c) = (self.nets.actor_p.clone(), self.nets.critic_p.clone());
+        t.load_slots(&sa, &mut a)?;
+        t.load_slots(&sc, &mut c)?;
+        self.nets.actor_t.copy_from_slice(&a);
+        self.nets.critic_t.copy_from_slice(&c);
+        (self.nets.actor_p, self.nets.critic_p) = (a, c);
+        Ok(())
+    }
+    /// μ(s) without noise, scaled to the action box.
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        self.nets.act_one(obs, &mut self.scratch, &mut self.unit);
+        self.scale_unit();
+        Action::Continuous(&self.scaled)
     }
 }
 

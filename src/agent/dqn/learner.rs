@@ -98,6 +98,11 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
         self.net.greedy(&self.online, obs, &mut self.one)
     }
 
+    /// Q(obs, ·) of the online network.
+    pub fn q_values(&mut self, obs: &[T]) -> Vec<T> {
+        self.net.q_values(&self.online, obs, &mut self.one)
+    }
+
     /// One gradient step on `b`; returns the loss before the step.
     pub fn update(&mut self, b: &BatchView<T>) -> T {
         let (n, stride) = (b.n, b.stride);

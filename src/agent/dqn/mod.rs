@@ -12,6 +12,7 @@ pub use super::off_policy::TargetUpdate;
 pub use learner::{BatchView, QLearner};
 
 use super::off_policy::{Cadence, OffPolicyCore, TargetMove, TrackedReplay};
+use super::tensors::{TensorError, Tensors, slot_names};
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, AgentSeeds, linear_epsilon};
 use crate::env::{Action, Space, Step};
@@ -311,6 +312,34 @@ impl Learner for DqnAgent {
     }
     fn set_id(&mut self, id: u8) {
         self.core.set_id(id);
+    }
+    /// The online Q-network, named as `torch.nn.Sequential` names it.
+    fn save(&self) -> Option<Tensors> {
+        let mut t = Tensors::default();
+        t.push_slots(&self.learner.net.state_dict(""), &self.learner.online);
+        Some(t)
+    }
+    /// Loads the online network; the target network starts equal to it.
+    fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
+        let slots = self.learner.net.state_dict("");
+        t.only(&slot_names(&slots))?;
+        let mut online = self.learner.online.clone();
+        t.load_slots(&slots, &mut online)?;
+        self.learner.target.copy_from_slice(&online);
+        self.learner.online = online;
+        Ok(())
+    }
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        Action::Discrete(self.learner.greedy(obs))
+    }
+    fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
+        Some(
+            self.learner
+                .q_values(obs)
+                .into_iter()
+                .map(f64::from)
+                .collect(),
+        )
     }
 }
 

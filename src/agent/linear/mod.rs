@@ -9,6 +9,7 @@ pub(crate) mod config;
 
 use super::AgentError;
 use super::td_rule::TdRule;
+use super::tensors::{TensorError, Tensors};
 use super::traits::{Counters, Learner, Scalars};
 use crate::discretize::Discretizer;
 use crate::env::{Action, Space, Step};
@@ -192,5 +193,28 @@ impl Learner for LinearAgent {
             epsilon: Some(self.epsilon_at(self.frame)),
             loss: Some((self.last_td * self.last_td) as f32),
         }
+    }
+    /// The tile weights as `w` `[tilings, tiles per tiling, actions]`.
+    fn save(&self) -> Option<Tensors> {
+        let mut t = Tensors::default();
+        t.push_f64("w", self.w_shape(), &self.w);
+        Some(t)
+    }
+    fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
+        t.only(&["w"])?;
+        let shape = self.w_shape();
+        t.load_f64("w", &shape, &mut self.w)
+    }
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        Action::Discrete(crate::nn::argmax(&self.values(obs)))
+    }
+    fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
+        Some(self.values(obs))
+    }
+}
+
+impl LinearAgent {
+    fn w_shape(&self) -> Vec<usize> {
+        vec![self.disc.tilings(), self.cells, self.n_actions]
     }
 }

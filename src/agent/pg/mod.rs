@@ -14,6 +14,7 @@ pub(crate) mod config;
 pub mod update;
 
 use super::on_policy::{Rollout, Taken};
+use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
@@ -559,6 +560,34 @@ impl Learner for PgAgent {
         Scalars {
             epsilon: None,
             loss: Some(self.last_loss),
+        }
+    }
+    /// The policy (`policy.*`), the separate value net (`value.*`) and a Gaussian's `log_std`.
+    fn save(&self) -> Option<Tensors> {
+        let mut t = Tensors::default();
+        t.push_slots(&self.nets.state_dict(), &self.params);
+        Some(t)
+    }
+    fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
+        let slots = self.nets.state_dict();
+        t.only(&slot_names(&slots))?;
+        let mut params = self.params.clone();
+        t.load_slots(&slots, &mut params)?;
+        self.params = params;
+        Ok(())
+    }
+    /// The most probable action, or the Gaussian's mean clipped to the bounds.
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        let pp = self.nets.policy_params(&self.params);
+        let out = self.nets.policy.forward_one(pp, obs, &mut self.scratch);
+        match self.nets.head {
+            Head::Categorical(k) => Action::Discrete(crate::nn::argmax(&out[..k])),
+            Head::Gaussian(d) => {
+                for ((c, m), (lo, hi)) in self.clipped.iter_mut().zip(&out[..d]).zip(&self.bounds) {
+                    *c = m.clamp(*lo, *hi);
+                }
+                Action::Continuous(&self.clipped)
+            }
         }
     }
 }

@@ -10,7 +10,7 @@
 //! and value terms are summed in one fixed order per lane.
 
 use crate::nn::dist::{PolicyLoss, categorical_loss, gaussian_loss};
-use crate::nn::{Activations, Mlp, NnError, Real, padded};
+use crate::nn::{Activations, Mlp, NnError, Real, TensorSlot, padded};
 use crate::rng::Rng;
 
 /// The distribution family of a policy.
@@ -120,6 +120,26 @@ impl PolicyNets {
     /// log σ of a Gaussian head (empty for a categorical one).
     pub fn log_std<'a, T>(&self, p: &'a [T]) -> &'a [T] {
         &p[self.log_std_off..self.n]
+    }
+
+    /// Where each saved tensor lies in the flat parameters: `policy.*` (with V(s) as its
+    /// last output under a shared trunk), `value.*`, and `log_std` for a Gaussian head.
+    pub fn state_dict(&self) -> Vec<TensorSlot> {
+        let mut slots = self.policy.state_dict("policy.");
+        if let Some(v) = &self.value {
+            slots.extend(v.state_dict("value.").into_iter().map(|mut s| {
+                s.offset += self.value_off;
+                s
+            }));
+        }
+        if self.n > self.log_std_off {
+            slots.push(TensorSlot {
+                name: "log_std".into(),
+                shape: vec![self.n - self.log_std_off],
+                offset: self.log_std_off,
+            });
+        }
+        slots
     }
 
     /// V(s) of a batch (`[dim][stride]`) into `out` (first `n` lanes); empty without a value.

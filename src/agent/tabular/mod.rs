@@ -9,6 +9,7 @@
 pub(crate) mod config;
 
 pub use super::td_rule::TdRule;
+use super::tensors::{TensorError, Tensors};
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, linear_epsilon};
 use crate::env::{Action, Space, Step};
@@ -511,6 +512,29 @@ impl Learner for TabularAgent {
             epsilon: Some(self.epsilon_at(self.frame)),
             loss: Some((self.last_td * self.last_td) as f32),
         }
+    }
+    /// The Q table as `q` `[states, actions]`.
+    fn save(&self) -> Option<Tensors> {
+        let mut t = Tensors::default();
+        t.push_f64("q", self.q_shape(), &self.q);
+        Some(t)
+    }
+    fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
+        t.only(&["q"])?;
+        let shape = self.q_shape();
+        t.load_f64("q", &shape, &mut self.q)
+    }
+    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
+        Action::Discrete(argmax(self.row(state_of(obs))))
+    }
+    fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
+        Some(self.row(state_of(obs)).to_vec())
+    }
+}
+
+impl TabularAgent {
+    fn q_shape(&self) -> Vec<usize> {
+        vec![self.q.len() / self.n_actions, self.n_actions]
     }
 }
 

@@ -7,7 +7,7 @@
 
 use super::kit::Parsed;
 use super::layer;
-use super::types::{ConfigError, Experiment, MAX_TRIALS, Variant, valid_name};
+use super::types::{ConfigError, Experiment, MAX_TRIALS, SaveSpec, Variant, valid_name};
 use crate::agent::registry;
 use std::path::Path;
 
@@ -77,6 +77,25 @@ fn top_seed(table: &toml::Table) -> Result<u64, ConfigError> {
 }
 
 /// The name of variant `index` (`default` for the one variant of a file without any).
+/// The `[save]` table, taken out of the shared keys.
+fn top_save(table: &mut toml::Table) -> Result<SaveSpec, ConfigError> {
+    let Some(v) = table.remove("save") else {
+        return Ok(SaveSpec::default());
+    };
+    let save: SaveSpec = v.try_into().map_err(|e: toml::de::Error| {
+        ConfigError::File(format!(
+            "[save]: {}; it takes `final` and `best` (true/false) and `every` (episodes)",
+            e.message().trim()
+        ))
+    })?;
+    if save.every == Some(0) {
+        return Err(ConfigError::File(
+            "[save]: `every` = 0 is not allowed: a number of episodes ≥ 1".into(),
+        ));
+    }
+    Ok(save)
+}
+
 fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<String, ConfigError> {
     match vt.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
@@ -170,6 +189,7 @@ impl Experiment {
         let variants = variant_tables(table.remove("variants"))?;
         let name = top_name(&table)?;
         let seed = top_seed(&table)?;
+        let save = top_save(&mut table)?;
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         let mut unused: Vec<(String, &str)> = Vec::new();
@@ -214,6 +234,7 @@ impl Experiment {
             name,
             seed,
             variants: out,
+            save,
         })
     }
 

@@ -16,5 +16,5 @@ pub(crate) mod write;
 
 pub use types::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
-    Seeding, ThesisRow, Variant, valid_name,
+    SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };

@@ -206,6 +206,54 @@ impl EnvConfig {
     }
 }
 
+/// Which trained agents a run keeps (`[save]` in the file, or `maces run --save`); saving
+/// changes no result, so it is not part of what a resumed run must match.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaveSpec {
+    /// Each agent when its trial ends (`final.safetensors`).
+    #[serde(rename = "final", default)]
+    pub at_end: bool,
+    /// Each agent whenever its goal-window mean is the highest so far (`best.safetensors`).
+    #[serde(default)]
+    pub best: bool,
+    /// Each agent every this many episodes (`ep<N>.safetensors`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub every: Option<usize>,
+}
+
+impl SaveSpec {
+    /// True when nothing is saved.
+    pub fn is_none(&self) -> bool {
+        *self == SaveSpec::default()
+    }
+    /// Parses `final`, `best`, `every:N` or a comma-separated list of them.
+    pub fn parse(s: &str) -> Result<SaveSpec, String> {
+        let mut out = SaveSpec::default();
+        for part in s.split(',').map(str::trim) {
+            match part {
+                "final" => out.at_end = true,
+                "best" => out.best = true,
+                p if p.starts_with("every:") => {
+                    let n = p["every:".len()..]
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|n| *n >= 1);
+                    out.every = Some(n.ok_or_else(|| {
+                        format!("`{p}`: every:N needs a whole number of episodes N ≥ 1")
+                    })?);
+                }
+                p => {
+                    return Err(format!(
+                        "`{p}` is not a save tag: use final, best, every:N or a comma-separated list"
+                    ));
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
 /// A parsed experiment: a name, a seed and one or more variants.
 ///
 /// ```
@@ -232,6 +280,16 @@ pub struct Experiment {
     pub seed: u64,
     /// Variants in file order.
     pub variants: Vec<Variant>,
+    /// Which trained agents to keep.
+    #[serde(default, skip_serializing_if = "SaveSpec::is_none")]
+    pub save: SaveSpec,
+}
+
+impl Experiment {
+    /// True when `other` runs the same trials (everything but [`Experiment::save`] equal).
+    pub fn same_trials(&self, other: &Experiment) -> bool {
+        (&self.name, self.seed, &self.variants) == (&other.name, other.seed, &other.variants)
+    }
 }
 
 /// Longest experiment or variant name: `<name>.jsonl` and `<name>.tmp` must fit in the

@@ -20,6 +20,9 @@ impl Experiment {
             .map(|v| variant_table(v).map(Value::Table))
             .collect::<Result<Vec<_>, _>>()?;
         top.insert("variants".into(), Value::Array(variants));
+        if !self.save.is_none() {
+            top.insert("save".into(), val(&self.save)?);
+        }
         toml::to_string_pretty(&top)
     }
 }

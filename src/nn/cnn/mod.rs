@@ -365,6 +365,14 @@ impl Cnn {
         let dense = self.dense.iter().map(|d| (d.nin * d.nout) as u64);
         convs.chain(dense).collect()
     }
+    /// Per conv layer (in channels, out channels, kernel side, weight offset).
+    pub(crate) fn conv_weights(&self) -> impl Iterator<Item = (usize, usize, usize, usize)> + '_ {
+        self.convs.iter().map(|c| (c.cin, c.cout, c.k, c.w))
+    }
+    /// Per dense layer (inputs, outputs, weight offset).
+    pub(crate) fn dense_weights(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        self.dense.iter().map(|d| (d.nin, d.nout, d.w))
+    }
     /// Input size per sample (c·h·w).
     pub fn input_dim(&self) -> usize {
         self.input.0 * self.input.1 * self.input.2
