@@ -97,6 +97,12 @@ enum Command {
         /// Second results folder.
         b: PathBuf,
     },
+    /// Play a saved agent greedily for some episodes and print its returns (mean ± std,
+    /// min, max, lengths, success rate against the experiment's goal).
+    ///
+    /// Save agents with `maces run --save final` (or best, every:N). Episode k resets with
+    /// seed S + k, so the same command replays the same episodes.
+    Eval(cli::eval::EvalArgs),
     /// Play one episode of an environment and write what the agent sees as PNG frames
     /// (frame_000.png, …, scaled up) plus a contact sheet (sheet.png).
     Render(cli::render::RenderArgs),
@@ -180,6 +186,7 @@ fn dispatch(command: Command) -> Result<()> {
         }
         Command::Merge { dirs, out } => cli::report::merge(dirs, out),
         Command::Compare { a, b } => cli::report::compare(a, b),
+        Command::Eval(args) => cli::eval::eval_command(args),
         Command::Render(args) => cli::render::render_command(args),
         Command::Report { dir } => cli::report::report(dir),
         Command::Check { file } => cli::check::check(file),

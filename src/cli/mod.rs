@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod board;
 pub mod check;
+pub mod eval;
 pub mod peak;
 pub mod progress;
 pub mod render;

@@ -134,6 +134,24 @@ pub fn find(name: &str) -> Option<EnvId> {
     all().into_iter().find(|id| id.name() == name)
 }
 
+impl std::str::FromStr for EnvId {
+    type Err = String;
+    /// A registered id by name (`custom` is not an environment one can play).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match find(s) {
+            Some(id) if id != EnvId::Custom => Ok(id),
+            _ => Err(format!(
+                "`{s}` is not a maces environment; the ids are: {}",
+                all()
+                    .iter()
+                    .map(|id| id.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        }
+    }
+}
+
 /// Every id configs accept, as errors list them: the registry's, then `custom`.
 pub fn names() -> String {
     let mut n: Vec<&str> = all().iter().map(|id| id.name()).collect();

@@ -7,6 +7,7 @@ pub mod agent_file;
 pub(crate) mod config;
 mod distributed;
 mod error;
+pub mod evaluate;
 mod factory;
 pub mod memory;
 mod observe;
