@@ -13,9 +13,11 @@ from typing import Any, Callable, Iterable, Sequence
 import gymnasium
 
 from . import _maces
+from .agents import Agent, evaluate, load
 from .envs import MacesEnv, MacesVectorEnv, make_vec, register_envs
 
-__all__ = ["MacesEnv", "MacesVectorEnv", "make_vec", "run", "Results", "ks_2samp", "report", "env_ids"]
+__all__ = ["MacesEnv", "MacesVectorEnv", "make_vec", "run", "Results", "ks_2samp", "report", "env_ids",
+           "Agent", "load", "evaluate"]
 
 register_envs()
 
@@ -63,14 +65,17 @@ def run(
     out: str | None = None,
     resume: bool = False,
     quiet: bool = False,
+    save: str | None = None,
 ) -> Results:
     """Runs an experiment file (or TOML text) as ``maces run`` does; progress goes to stderr.
 
     With ``out`` the result lines are also written to ``<out>/<name>/`` (resumable with
-    ``resume=True``); ``threads=0`` uses every core (results do not depend on it).
+    ``resume=True``); ``threads=0`` uses every core (results do not depend on it). ``save``
+    (``"final"``, ``"best"``, ``"every:N"`` or a comma-separated list, needs ``out``) keeps the
+    trained agents under ``<out>/<name>/agents/`` for ``maces.load``.
     """
     lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
-                       None if out is None else str(out), resume, quiet, _bridge_make)
+                       None if out is None else str(out), resume, quiet, _bridge_make, save)
     return Results([json.loads(s) for s in lines])
 
 

@@ -4,6 +4,8 @@
 //! Invariant: every error crosses into Python as an exception with maces's message; no
 //! input from Python can panic (actions are range-checked before they reach an env).
 
+mod agent;
+
 use maces::env::{Action, Env, EnvId, Space, StateEnv, Step, Unwrapped};
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
@@ -498,7 +500,7 @@ impl Observer for Progress {
 /// Runs an experiment (a file path or TOML text); returns the result lines as JSON strings.
 /// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
 #[pyfunction]
-#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None))]
+#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -510,7 +512,12 @@ fn run(
     resume: bool,
     quiet: bool,
     gymnasium_make: Option<Py<PyAny>>,
+    save: Option<String>,
 ) -> PyResult<Vec<String>> {
+    let save = save
+        .map(|s| maces::experiment::SaveSpec::parse(&s))
+        .transpose()
+        .map_err(value_err)?;
     let path = std::path::Path::new(config);
     let mut exp = if !config.contains('\n') && path.exists() {
         Experiment::load(path)
@@ -520,6 +527,11 @@ fn run(
     .map_err(value_err)?;
     if let Some(t) = trials {
         exp.set_trials(t).map_err(value_err)?;
+    }
+    if (save.is_some() || !exp.save.is_none()) && out.is_none() {
+        return Err(value_err(
+            "save needs out: the agents are written under <out>/<experiment>/agents/",
+        ));
     }
     let variants = variants.unwrap_or_default();
     let progress = Progress {
@@ -559,6 +571,7 @@ fn run(
                 out: dir.clone(),
                 resume,
                 variants: variants.clone(),
+                save,
                 ..RunOptions::default()
             };
             maces::experiment::run_into_dir_with(runner, &exp, &opts, &[&progress])
@@ -639,6 +652,8 @@ fn env_limits() -> Vec<(String, Option<usize>)> {
 fn _maces(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RawEnv>()?;
     m.add_class::<VecEnv>()?;
+    m.add_class::<agent::Agent>()?;
+    m.add_function(wrap_pyfunction!(agent::load_agent, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(ks_2samp, m)?)?;
     m.add_function(wrap_pyfunction!(report, m)?)?;

@@ -12,6 +12,7 @@ pub mod part;
 mod peers;
 pub mod redis;
 mod render;
+mod save;
 mod sharing;
 mod tabular;
 

@@ -34,6 +34,8 @@ pub enum BenchPart {
     Redis,
     /// µs per Focused ES round on Acrobot (full buffers) with each occupancy measure.
     Measures,
+    /// Table 6.1 DQN trials with and without `--save every:100`, and one agent file write.
+    Save,
 }
 
 /// `maces bench --only PART`: one figure.
@@ -108,6 +110,24 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         },
         BenchPart::Ddpg | BenchPart::DdpgSmall => part_ddpg(part, scale, no_peer),
         BenchPart::CnnSmall | BenchPart::CnnNature => part_cnn(part, quick, no_peer),
+        BenchPart::Save => {
+            let (trials, rounds) = if quick { (5, 3) } else { (20, 5) };
+            let c = super::save::bench_save(trials, rounds);
+            let per_trial_us = c.files as f64 * c.write_us / c.trials as f64;
+            println!(
+                "Table 6.1 DQN, {} trials on one thread (median of {rounds} runs each, alternated): \
+                 {:.2} s plain, {:.2} s with --save every:100 ({:+.2} %); {} files, {:.0} µs per \
+                 file write: {:.3} % of a trial's {:.3} s",
+                c.trials,
+                c.plain_s,
+                c.saving_s,
+                100.0 * (c.saving_s / c.plain_s - 1.0),
+                c.files,
+                c.write_us,
+                100.0 * per_trial_us * 1e-6 / (c.plain_s / c.trials as f64),
+                c.plain_s / c.trials as f64
+            );
+        }
     }
 }
 
