@@ -57,7 +57,7 @@ pub(crate) fn thesis_tile_offsets(tilings: usize) -> Option<Vec<f64>> {
 }
 
 /// Maps a continuous state to one joint cell per tiling.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Discretizer {
     bins: Vec<usize>,
     /// Inner edges per tiling, per variable (float32).

@@ -19,5 +19,6 @@ pub mod replay;
 pub mod report;
 pub mod rng;
 pub mod sharing;
+pub mod state;
 pub mod stats;
 pub mod tensorboard;

@@ -54,7 +54,7 @@ pub fn derive_seed(
 pub(crate) const SEED_SCHEME: &str = "splitmix64-chain-v1";
 
 /// Portable seeded generator (PCG-64 MCG) with the few draws maces needs.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Rng(Pcg64Mcg);
 
 impl Rng {

@@ -194,6 +194,14 @@ impl Observer for Recorder {
             }
             Event::Finished => "finish".into(),
             Event::Skipped(s) => format!("skipped {s}"),
+            Event::Resumed {
+                variant,
+                trial,
+                round,
+            } => {
+                format!("resumed {} {trial} {round}", variant.name)
+            }
+            _ => "other".into(),
         };
         self.log.lock().expect("log").push(line);
         Ok(())

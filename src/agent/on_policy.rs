@@ -20,7 +20,7 @@ pub enum Taken<'a> {
 }
 
 /// Steps of one environment since the last update, sample-major.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Rollout {
     /// Observations, `[step][dim]`.
     pub(crate) obs: Vec<f32>,

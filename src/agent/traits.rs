@@ -6,6 +6,7 @@
 use super::tensors::{TensorError, Tensors};
 use crate::env::{Action, Env, Step};
 use crate::sharing::Sharer;
+use crate::state::StateError;
 
 /// Counters a learner reports for results.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -87,6 +88,15 @@ pub trait Learner: Send {
     fn action_values(&mut self, _obs: &[f32]) -> Option<Vec<f64>> {
         None
     }
+    /// Everything the learner has learned and will draw (parameters, optimiser moments,
+    /// targets, buffer, generators, schedules, counters), for a mid-trial checkpoint.
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        Err(StateError::Unsupported("this learner".into()))
+    }
+    /// Restores [`Learner::save_state`]'s bytes into a learner built with the same settings.
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), StateError> {
+        Err(StateError::Unsupported("this learner".into()))
+    }
 }
 
 impl<L: Learner + ?Sized> Learner for Box<L> {
@@ -124,6 +134,12 @@ impl<L: Learner + ?Sized> Learner for Box<L> {
     }
     fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
         (**self).action_values(obs)
+    }
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        (**self).save_state()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        (**self).load_state(bytes)
     }
 }
 

@@ -45,8 +45,18 @@ impl Observer for Progress {
                 self.bar
                     .set_message(format!("{} #{trial}: ETC {}", variant.name, etcs.join("/")));
             }
+            Event::Resumed {
+                variant,
+                trial,
+                round,
+            } => self.bar.suspend(|| {
+                eprintln!(
+                    "maces: {} trial {trial} continues from its checkpoint after {round} episodes",
+                    variant.name
+                )
+            }),
             Event::Finished => self.bar.finish_and_clear(),
-            Event::Episode(_) => {}
+            _ => {}
         }
         Ok(())
     }

@@ -66,6 +66,12 @@ pub struct RunArgs {
     /// file's [save] table.
     #[arg(long, value_name = "TAGS", value_parser = maces::experiment::SaveSpec::parse)]
     pub save: Option<maces::experiment::SaveSpec>,
+    /// Write each running trial's whole state every N episodes to
+    /// OUT/<experiment>/checkpoints/<variant>/trial<k>.ckpt (atomically; deleted once the
+    /// trial's line is written). After a crash, `--resume` continues each trial from its
+    /// checkpoint and writes the line an uninterrupted run writes.
+    #[arg(long, value_name = "N")]
+    pub checkpoint_every: Option<usize>,
     #[command(flatten)]
     pub board_flags: super::board::BoardFlags,
 }
@@ -139,6 +145,7 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
             .map_or(MemoryBound::Available, MemoryBound::Bytes),
         shard: args.shard.unwrap_or(Shard::ALL),
         save: args.save,
+        checkpoint_every: args.checkpoint_every,
     };
     match board {
         None => run(&exp, &opts, args.quiet, Runner::new(&exp)),

@@ -85,6 +85,8 @@ impl Acrobot {
 }
 
 impl Env for Acrobot {
+    crate::state::fields_state!("Acrobot"; state, obs, rng);
+
     fn observation_space(&self) -> Space {
         let high = vec![1.0, 1.0, 1.0, 1.0, MAX_VEL_1 as f32, MAX_VEL_2 as f32];
         Space::Box {

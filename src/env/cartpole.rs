@@ -66,6 +66,8 @@ impl CartPole {
 }
 
 impl Env for CartPole {
+    crate::state::fields_state!("CartPole"; state, obs, rng, steps_beyond_terminated);
+
     fn observation_space(&self) -> Space {
         let t = self.theta_threshold;
         Space::Box {

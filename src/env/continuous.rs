@@ -66,6 +66,8 @@ impl Pendulum {
 }
 
 impl Env for Pendulum {
+    crate::state::fields_state!("Pendulum"; state, obs, rng);
+
     fn observation_space(&self) -> Space {
         Space::vector(vec![-1.0, -1.0, -8.0], vec![1.0, 1.0, 8.0])
     }
@@ -191,6 +193,8 @@ impl MountainCarContinuous {
 }
 
 impl Env for MountainCarContinuous {
+    crate::state::fields_state!("MountainCarContinuous"; state, obs, rng);
+
     fn observation_space(&self) -> Space {
         Space::vector(
             vec![MC_MIN_POSITION as f32, -MC_MAX_SPEED as f32],

@@ -86,6 +86,8 @@ impl<E: Env> DiscreteActions<E> {
 }
 
 impl<E: Env> Env for DiscreteActions<E> {
+    crate::state::wrapper_state!("DiscreteActions"; buf);
+
     fn observation_space(&self) -> Space {
         self.inner.observation_space()
     }

@@ -289,6 +289,8 @@ fn quantise(v: f32) -> f32 {
 }
 
 impl Env for FindTheGoal {
+    crate::state::fields_state!("FindTheGoal"; rng, x, y, heading, goal, steps, frame);
+
     fn observation_space(&self) -> Space {
         Space::Box {
             low: vec![0.0; SIDE * SIDE],
@@ -407,6 +409,8 @@ impl<E: Env> FrameStack<E> {
 }
 
 impl<E: Env> Env for FrameStack<E> {
+    crate::state::wrapper_state!("FrameStack"; stack);
+
     fn observation_space(&self) -> Space {
         match self.inner.observation_space() {
             Space::Box { low, high, shape } => Space::Box {

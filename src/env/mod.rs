@@ -35,6 +35,7 @@ pub use spec::{
 pub use toytext::{FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, Outcome, ToyText, ToyTextError};
 
 use crate::rng::Rng;
+use crate::state::StateError;
 
 /// An observation or action space, as Gymnasium's `Discrete` and `Box`.
 ///
@@ -173,6 +174,15 @@ pub trait Env: Send {
     fn step(&mut self, action: Action<'_>) -> Step<'_>;
     /// Current observation.
     fn obs(&self) -> &[f32];
+    /// The environment's mutable state (generators, position, step counters), for a
+    /// mid-trial checkpoint; environments that keep none they can save say so.
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        Err(StateError::Unsupported("this environment".into()))
+    }
+    /// Restores [`Env::save_state`]'s bytes into an env built with the same config.
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), StateError> {
+        Err(StateError::Unsupported("this environment".into()))
+    }
 }
 
 /// Turns a `Discrete(n)` observation (its index) into a one-hot vector of length `n`, for
@@ -203,6 +213,8 @@ impl<E: Env> OneHot<E> {
 }
 
 impl<E: Env> Env for OneHot<E> {
+    crate::state::wrapper_state!("OneHot"; obs);
+
     fn observation_space(&self) -> Space {
         match self.n {
             0 => self.inner.observation_space(),
@@ -284,6 +296,8 @@ impl<E: Env> TimeLimit<E> {
 }
 
 impl<E: Env> Env for TimeLimit<E> {
+    crate::state::wrapper_state!("TimeLimit"; elapsed);
+
     fn observation_space(&self) -> Space {
         self.inner.observation_space()
     }
@@ -323,6 +337,12 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn obs(&self) -> &[f32] {
         (**self).obs()
+    }
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        (**self).save_state()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        (**self).load_state(bytes)
     }
 }
 

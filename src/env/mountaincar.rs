@@ -33,6 +33,8 @@ impl MountainCar {
 }
 
 impl Env for MountainCar {
+    crate::state::fields_state!("MountainCar"; state, obs, rng);
+
     fn observation_space(&self) -> Space {
         Space::Box {
             shape: vec![2],

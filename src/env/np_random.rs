@@ -10,7 +10,7 @@ use super::{Action, Env, Space, StateEnv, Step};
 const MULT: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
 
 /// NumPy's PCG64 bit generator seeded through `SeedSequence`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct NpRandom {
     state: u128,
     inc: u128,
@@ -135,6 +135,8 @@ impl<E: StateEnv> GymnasiumSeeding<E> {
 }
 
 impl<E: StateEnv> Env for GymnasiumSeeding<E> {
+    crate::state::wrapper_state!("GymnasiumSeeding"; np);
+
     fn observation_space(&self) -> Space {
         self.inner.observation_space()
     }

@@ -361,6 +361,8 @@ impl ToyText {
 }
 
 impl Env for ToyText {
+    crate::state::fields_state!("a toy-text env"; rng, s, obs);
+
     fn observation_space(&self) -> Space {
         Space::Discrete(self.p.len())
     }

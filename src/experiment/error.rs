@@ -84,6 +84,14 @@ pub enum RunError {
     /// The requests board failed.
     #[error("requests board")]
     Board(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// A mid-trial checkpoint could not be written or read.
+    #[error("checkpoint {}: {what}", path.display())]
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
     /// A trained agent could not be saved.
     #[error("cannot save a trained agent")]
     Save(#[source] super::agent_file::AgentFileError),

@@ -4,6 +4,7 @@
 //! index, config), never on the thread that ran it or the order trials finished in.
 
 pub mod agent_file;
+pub mod checkpoint;
 pub(crate) mod config;
 mod distributed;
 mod error;

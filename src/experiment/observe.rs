@@ -42,6 +42,7 @@ pub struct EpisodeEvent<'a> {
 
 /// Something that happened in a run.
 #[derive(Debug, Clone, Copy)]
+#[non_exhaustive]
 pub enum Event<'a> {
     /// The run starts: `total` trials selected, `done` of them already finished.
     Started {
@@ -62,6 +63,15 @@ pub enum Event<'a> {
         trial: usize,
         /// Results in agent order.
         results: &'a [TrialResult],
+    },
+    /// A trial continues from its mid-trial checkpoint.
+    Resumed {
+        /// The variant.
+        variant: &'a Variant,
+        /// Trial index.
+        trial: usize,
+        /// Rounds (episodes per agent) the checkpoint had played.
+        round: u64,
     },
     /// Every trial finished.
     Finished,

@@ -5,6 +5,7 @@
 //! Invariant: results depend only on (experiment seed, variant, trial, config), never on
 //! the thread count, the observers, or the order in which trials finish.
 
+use super::checkpoint::CheckpointPlan;
 use super::config::{Experiment, SaveSpec, Variant};
 use super::error::RunError;
 use super::factory::{
@@ -53,6 +54,7 @@ pub struct Runner<'a> {
     shard: Shard,
     trial_runner: Option<TrialRunner>,
     save: Option<SavePlan>,
+    checkpoints: Option<CheckpointPlan>,
 }
 
 /// Runs one whole trial elsewhere (e.g. as agent processes sharing over a networked board)
@@ -86,7 +88,14 @@ impl<'a> Runner<'a> {
             shard: Shard::ALL,
             trial_runner: None,
             save: None,
+            checkpoints: None,
         }
+    }
+    /// Reads (and with `plan.every`, writes) mid-trial checkpoints as `plan` says; a
+    /// trial's checkpoint is deleted once its results are handed to the observers.
+    pub fn checkpoints(mut self, plan: CheckpointPlan) -> Self {
+        self.checkpoints = Some(plan);
+        self
     }
     /// Saves trained agents as `plan` says (nothing is saved without a plan).
     pub fn save(mut self, plan: SavePlan) -> Self {
@@ -270,6 +279,7 @@ impl<'a> Runner<'a> {
             learners: &self.learners,
             observers: &self.observers,
             save: self.save.as_ref(),
+            checkpoints: self.checkpoints.as_ref(),
         };
         setup.run_agent(v, trial, agent, board)
     }
@@ -315,6 +325,7 @@ impl<'a> Runner<'a> {
             learners: &self.learners,
             observers: &self.observers,
             save: self.save.as_ref(),
+            checkpoints: self.checkpoints.as_ref(),
         };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -336,6 +347,9 @@ impl<'a> Runner<'a> {
                             results: &r,
                         },
                     )?;
+                    if let Some(plan) = &self.checkpoints {
+                        plan.remove(v, t)?;
+                    }
                     Ok(r)
                 })
                 .collect()
@@ -373,6 +387,9 @@ pub struct RunOptions {
     pub shard: Shard,
     /// Which trained agents to save (replaces the file's `[save]`; `None`: the file's).
     pub save: Option<SaveSpec>,
+    /// Write each trial's checkpoint every this many rounds (a resumed run continues from
+    /// the checkpoints it finds either way).
+    pub checkpoint_every: Option<usize>,
 }
 
 impl Default for RunOptions {
@@ -386,6 +403,7 @@ impl Default for RunOptions {
             max_memory: MemoryBound::Available,
             shard: Shard::ALL,
             save: None,
+            checkpoint_every: None,
         }
     }
 }
@@ -502,6 +520,40 @@ pub fn run_into_dir_with<'a>(
             dir: opts.out.join(&exp.name).join("agents"),
             spec,
             experiment: exp.name.clone(),
+            experiment_seed: exp.seed,
+        });
+    }
+    let ckpt_dir = opts.out.join(&exp.name).join("checkpoints");
+    if opts.checkpoint_every == Some(0) {
+        return Err(RunError::Unfit {
+            variant: selected
+                .first()
+                .map_or_else(String::new, |v| v.name.clone()),
+            message: "--checkpoint-every 0 is not allowed: a number of episodes ≥ 1".into(),
+        });
+    }
+    if runner.trial_runner.is_some() {
+        if opts.checkpoint_every.is_some() {
+            return Err(RunError::Unfit {
+                variant: selected
+                    .first()
+                    .map_or_else(String::new, |v| v.name.clone()),
+                message: "mid-trial checkpoints are not available when the agents run in other \
+                          processes (--board)"
+                    .into(),
+            });
+        }
+    } else {
+        if !opts.resume && ckpt_dir.exists() {
+            // A fresh run: checkpoints left in the folder belong to no trial of it.
+            std::fs::remove_dir_all(&ckpt_dir).map_err(|e| RunError::Checkpoint {
+                path: ckpt_dir.clone(),
+                what: e.to_string(),
+            })?;
+        }
+        runner = runner.checkpoints(CheckpointPlan {
+            dir: ckpt_dir,
+            every: opts.checkpoint_every,
             experiment_seed: exp.seed,
         });
     }

@@ -5,6 +5,7 @@
 //! sharing: every agent posts, every teacher answers in index order, every agent receives
 //! in teacher order); so results depend only on the seeds, never on thread scheduling.
 
+use super::checkpoint::{CheckpointPlan, MemberState, TrialState};
 use super::config::{InitWeights, Variant};
 use super::error::RunError;
 use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
@@ -192,6 +193,8 @@ pub(crate) struct TrialSetup<'a> {
     pub observers: &'a [&'a dyn Observer],
     /// Which trained agents to save, and where.
     pub save: Option<&'a SavePlan>,
+    /// Where trials' mid-trial checkpoints are read and written.
+    pub checkpoints: Option<&'a CheckpointPlan>,
 }
 
 impl TrialSetup<'_> {
@@ -212,6 +215,14 @@ impl TrialSetup<'_> {
         learner.set_id(i as u8);
         if let Some(plan) = self.save {
             plan.check(v, &*learner)?;
+        }
+        if self.checkpoints.is_some_and(|p| p.every.is_some()) {
+            let unfit = |e: crate::state::StateError| RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!("--checkpoint-every: {e}"),
+            };
+            learner.save_state().map_err(unfit)?;
+            env.save_state().map_err(unfit)?;
         }
         let sh = &v.sharing;
         if sh.method != ShareMethod::None {
@@ -334,6 +345,94 @@ impl TrialSetup<'_> {
         }
     }
 
+    /// The trial's state after `round` rounds.
+    fn capture(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &[Member],
+        (round, sharing_s): (u64, f64),
+    ) -> Result<TrialState, RunError> {
+        let at = |i: usize, e: crate::state::StateError| RunError::Unfit {
+            variant: v.name.clone(),
+            message: format!("trial {trial} agent {i}: {e}"),
+        };
+        let members = members
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                Ok(MemberState {
+                    env: m.env.save_state().map_err(|e| at(i, e))?,
+                    learner: m.learner.save_state().map_err(|e| at(i, e))?,
+                    peer: m.peer.clone(),
+                    env_seed: m.env_seed,
+                    rewards: m.rewards.clone(),
+                    steps: m.steps,
+                    best: m.best,
+                })
+            })
+            .collect::<Result<Vec<_>, RunError>>()?;
+        Ok(TrialState {
+            round,
+            sharing_s,
+            members,
+        })
+    }
+
+    /// Restores a checkpoint into freshly built members; returns (rounds played, seconds
+    /// spent sharing).
+    fn restore(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &mut [Member],
+        state: TrialState,
+    ) -> Result<(u64, f64), RunError> {
+        let path = self
+            .checkpoints
+            .map(|p| p.path(&v.name, trial))
+            .unwrap_or_default();
+        let bad = |what: String| RunError::Checkpoint {
+            path: path.clone(),
+            what,
+        };
+        if state.members.len() != members.len() {
+            return Err(bad(format!(
+                "{} agents saved, the trial has {}",
+                state.members.len(),
+                members.len()
+            )));
+        }
+        for (i, (m, s)) in members.iter_mut().zip(state.members).enumerate() {
+            m.env
+                .load_state(&s.env)
+                .and_then(|()| m.learner.load_state(&s.learner))
+                .map_err(|e| bad(format!("agent {i}: {e}")))?;
+            m.peer = s.peer;
+            m.env_seed = s.env_seed;
+            m.rewards = s.rewards;
+            m.steps = s.steps;
+            m.best = s.best;
+        }
+        Ok((state.round, state.sharing_s))
+    }
+
+    /// Writes the trial's checkpoint when one is due after `round` rounds.
+    fn checkpoint(
+        &self,
+        v: &Variant,
+        trial: usize,
+        members: &[Member],
+        at: (u64, f64),
+    ) -> Result<(), RunError> {
+        match self.checkpoints {
+            Some(plan) if plan.due(at.0) => {
+                plan.write(v, trial, self.capture(v, trial, members, at)?)
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Runs trial `trial` of `v` on `board`; returns one result per agent, in agent order.
     pub fn run<B: Board>(
         &self,
@@ -348,6 +447,19 @@ impl TrialSetup<'_> {
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
         let mut round = 0u64;
         let mut sharing_s = 0.0;
+        if let Some(state) = self
+            .checkpoints
+            .map(|p| p.read(v, trial))
+            .transpose()?
+            .flatten()
+        {
+            (round, sharing_s) = self.restore(v, trial, &mut members, state)?;
+            self.emit(&Event::Resumed {
+                variant: v,
+                trial,
+                round,
+            })?;
+        }
         loop {
             // As fasterRL: the goal is checked before each episode (the top of a round).
             for m in members.iter_mut() {
@@ -375,6 +487,7 @@ impl TrialSetup<'_> {
                 sharing_s += t.elapsed().as_secs_f64();
             }
             round += 1;
+            self.checkpoint(v, trial, &members, (round, sharing_s))?;
         }
         self.save_final(v, trial, &members, 0)?;
         let wall_s = start.elapsed().as_secs_f64();
@@ -499,6 +612,7 @@ pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialRe
         learners: &learners,
         observers: &[],
         save: None,
+        checkpoints: None,
     }
     .run(v, trial, &mut InProcessBoard::default())
 }

@@ -3,7 +3,7 @@
 use super::Real;
 
 /// Adam state for one flat parameter vector.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Adam<T> {
     lr: T,
     beta1: T,

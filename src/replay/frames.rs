@@ -13,7 +13,7 @@ use std::hash::{Hash, Hasher};
 const ZERO: u32 = u32::MAX;
 
 /// Reference-counted, content-deduplicated `u8` frames.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct FrameStore {
     frame_len: usize,
     slab: Vec<u8>,

@@ -39,7 +39,7 @@ pub struct Transition<'a> {
 }
 
 /// How the states of a ring are stored.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 #[expect(
     clippy::large_enum_variant,
     reason = "one per buffer: a box would only add a pointer hop to every frame read"
@@ -57,7 +57,7 @@ enum States {
 }
 
 /// The scalar fields of a stored transition (12 bytes, kept together per slot).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Meta {
     /// Action.
     pub a: u8,
@@ -72,7 +72,7 @@ pub struct Meta {
 }
 
 /// FIFO ring of transitions: per slot one state row and one scalar record.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RingBuffer {
     dim: usize,
     capacity: usize,
@@ -425,7 +425,7 @@ impl PerConfig {
 }
 
 /// Priorities of the slots of a ring buffer.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Priorities {
     cfg: PerConfig,
     /// p_i^α for sampling.
@@ -524,7 +524,7 @@ impl Priorities {
 }
 
 /// A replay buffer: the ring, with priorities when prioritized replay is on.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Replay {
     /// The transitions.
     pub ring: RingBuffer,

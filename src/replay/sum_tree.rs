@@ -1,7 +1,7 @@
 //! Segment trees over the replay slots: sums (for proportional sampling) and min/max.
 
 /// A complete binary tree over `leaves` slots (a power of two) holding sums of priorities.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SumTree {
     leaves: usize,
     nodes: Vec<f64>,
@@ -120,7 +120,7 @@ impl SumTree {
 }
 
 /// A tree of minima or maxima (f32) over the replay slots.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ExtremumTree {
     leaves: usize,
     nodes: Vec<f32>,

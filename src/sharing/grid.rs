@@ -32,7 +32,7 @@ const SETTLE_SHARE: usize = 16;
 /// neither allocate nor rebalance a tree) until empties exceed 1/16 of the live cells.
 /// Iteration is in cell order: a sorted list of cells merged with the few cells created
 /// since the list was last rebuilt, so results do not depend on hashing.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct OccupancyGrid {
     map: CellMap,
     /// Entries over all cells (experiences × tilings).
@@ -62,7 +62,7 @@ pub struct OccupancyGrid {
 }
 
 /// Block-mean pooling of a `(c, h, w)` state into `(c/bc, h/bh, w/bw)` features.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Pooling {
     /// State shape.
     pub shape: (usize, usize, usize),
@@ -272,7 +272,7 @@ impl OccupancyGrid {
 const DENSE_MAX_CELLS: u64 = 1 << 16;
 
 /// Cell → list index: a flat table over a small cell space, else a hash map.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 enum CellIndex {
     /// `table[cell]` (or [`NONE`]), and how many cells are indexed.
     Dense { table: Vec<u32>, len: usize },

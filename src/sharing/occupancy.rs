@@ -20,7 +20,7 @@ use crate::rng::Rng;
 const SIMHASH_SEED: u64 = 0x5157_4841_5348_0001;
 
 /// Maps (state, action) to one cell per tiling.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub enum CellMap {
     /// The thesis's joint grid (with tile coding).
     Grid(Discretizer),
@@ -62,7 +62,7 @@ impl CellMap {
 }
 
 /// SimHash over states scaled to [−1, 1].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SimHash {
     bits: usize,
     tables: usize,
@@ -114,7 +114,7 @@ impl SimHash {
 }
 
 /// Joint bins of every pair of variables.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Pairwise {
     bins: usize,
     pairs: Vec<(usize, usize)>,

@@ -41,7 +41,7 @@ pub trait Sharer: Send {
 }
 
 /// One agent's sharing state: its teacher RNG, whether it is finished, and its counters.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PeerState {
     /// Agent index (the board's address).
     pub id: u8,
@@ -61,6 +61,7 @@ pub struct PeerState {
     pub bytes_received: u64,
     /// Stored inbox batches kept for their buffers: the next batches this agent teaches
     /// are written into them (an agent receives about as many batches as it sends).
+    #[serde(skip)]
     spare: Vec<SharedBatch>,
 }
 

@@ -21,6 +21,7 @@ use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};
 use crate::replay::Replay;
 use crate::rng::Rng;
 use crate::sharing::Sharer;
+use crate::state::StateError;
 use serde::{Deserialize, Serialize};
 
 /// Exploration noise added to the actor's action (in its [−1, 1] scale).
@@ -464,6 +465,39 @@ impl Learner for DdpgAgent {
     }
     fn set_id(&mut self, id: u8) {
         self.core.set_id(id);
+    }
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        let n = &self.nets;
+        Ok(crate::state::encode(&(
+            (&n.actor_p, &n.critic_p, &n.actor_t, &n.critic_t),
+            (&n.actor_opt, &n.critic_opt),
+            &self.core,
+            &self.explore,
+            (&self.unit, &self.scaled, &self.ou),
+        )))
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        type Params = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+        type S = (
+            Params,
+            (Adam<f32>, Adam<f32>),
+            OffPolicyCore,
+            Rng,
+            (Vec<f32>, Vec<f32>, Vec<f64>),
+        );
+        let (p, opt, core, explore, noise): S = crate::state::decode(bytes, "a DDPG learner")?;
+        let n = &mut self.nets;
+        if p.0.len() != n.actor_p.len() || p.1.len() != n.critic_p.len() {
+            return Err(StateError::Decode {
+                what: "a DDPG learner",
+                message: "the saved networks have other sizes".into(),
+            });
+        }
+        (n.actor_p, n.critic_p, n.actor_t, n.critic_t) = p;
+        (n.actor_opt, n.critic_opt) = opt;
+        (self.core, self.explore) = (core, explore);
+        (self.unit, self.scaled, self.ou) = noise;
+        Ok(())
     }
     /// The actor (`actor.*`, tanh after its last layer) and the critic (`critic.*`, input
     /// `[s | a]` with a in [−1, 1]).

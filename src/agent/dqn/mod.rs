@@ -20,6 +20,7 @@ use crate::nn::{AnyNet, Cnn, Mlp, Network};
 use crate::replay::{PerConfig, Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::{SharedBatch, Sharer};
+use crate::state::StateError;
 use serde::{Deserialize, Serialize};
 
 /// Everything that defines a DQN learner.
@@ -312,6 +313,40 @@ impl Learner for DqnAgent {
     }
     fn set_id(&mut self, id: u8) {
         self.core.set_id(id);
+    }
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        let l = &self.learner;
+        Ok(crate::state::encode(&(
+            &l.online,
+            &l.target,
+            &l.adam,
+            &self.core,
+            &self.explore,
+            self.action,
+        )))
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        type S = (
+            Vec<f32>,
+            Vec<f32>,
+            crate::nn::Adam<f32>,
+            OffPolicyCore,
+            Rng,
+            usize,
+        );
+        let (online, target, adam, core, explore, action): S =
+            crate::state::decode(bytes, "a DQN learner")?;
+        let n = self.learner.online.len();
+        if online.len() != n || target.len() != n {
+            return Err(StateError::Decode {
+                what: "a DQN learner",
+                message: format!("{} parameters saved, the network has {n}", online.len()),
+            });
+        }
+        let l = &mut self.learner;
+        (l.online, l.target, l.adam) = (online, target, adam);
+        (self.core, self.explore, self.action) = (core, explore, action);
+        Ok(())
     }
     /// The online Q-network, named as `torch.nn.Sequential` names it.
     fn save(&self) -> Option<Tensors> {

@@ -194,6 +194,8 @@ impl Learner for LinearAgent {
             loss: Some((self.last_td * self.last_td) as f32),
         }
     }
+    crate::state::fields_state!("a tile-coding learner"; w, explore, frame, updates, action,
+        pending, last_td);
     /// The tile weights as `w` `[tilings, tiles per tiling, actions]`.
     fn save(&self) -> Option<Tensors> {
         let mut t = Tensors::default();

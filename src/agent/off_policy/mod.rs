@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 /// When an off-policy learner updates: from its `warmup`-th own step on, once the buffer
 /// holds at least `min_len` transitions, on every `every`-th step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Cadence {
     /// Own steps taken before the first update may come.
     pub warmup: u64,
@@ -89,11 +89,12 @@ pub struct Tick {
 }
 
 /// The state every off-policy learner keeps besides its networks.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct OffPolicyCore {
     /// The buffer with its grid and provenance index.
     pub replay: TrackedReplay,
-    /// The last sampled mini-batch.
+    /// The last sampled mini-batch (a workspace: not part of the saved state).
+    #[serde(skip)]
     pub batch: Batch,
     sampling: Rng,
     cadence: Cadence,

@@ -14,7 +14,7 @@ fn provenance_key(origin: u8, seq: u32) -> u64 {
 }
 
 /// A replay buffer with its (optional) occupancy grid and provenance index.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TrackedReplay {
     /// The buffer.
     pub replay: Replay,

@@ -20,6 +20,7 @@ use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
 use crate::nn::{Activations, Adam, clip_grad_norm, padded};
 use crate::rng::Rng;
+use crate::state::StateError;
 use serde::{Deserialize, Serialize};
 use update::{Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet, pg_gradient};
 
@@ -561,6 +562,48 @@ impl Learner for PgAgent {
             epsilon: None,
             loss: Some(self.last_loss),
         }
+    }
+    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+        let aux = self
+            .aux
+            .iter()
+            .map(|a| {
+                let env = a.env.save_state()?;
+                Ok((env, &a.obs, a.seed, a.discrete, &a.raw, &a.clipped))
+            })
+            .collect::<Result<Vec<_>, StateError>>()?;
+        Ok(crate::state::encode(&(
+            (&self.params, &self.adam, &self.grad, &self.rng),
+            (&self.raw, &self.clipped, self.last_discrete),
+            (&self.rolls, aux),
+            (self.steps, self.updates, self.last_loss),
+        )))
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        type Aux = (Vec<u8>, Vec<f32>, Option<u64>, usize, Vec<f32>, Vec<f32>);
+        type S = (
+            (Vec<f32>, Adam<f32>, Vec<f32>, Rng),
+            (Vec<f32>, Vec<f32>, usize),
+            (Vec<Rollout>, Vec<Aux>),
+            (u64, u64, f32),
+        );
+        let (learned, last, (rolls, aux), counts): S =
+            crate::state::decode(bytes, "a policy learner")?;
+        if learned.0.len() != self.params.len() || aux.len() != self.aux.len() {
+            return Err(StateError::Decode {
+                what: "a policy learner",
+                message: "the saved networks or environments have other sizes".into(),
+            });
+        }
+        for (a, (env, obs, seed, discrete, raw, clipped)) in self.aux.iter_mut().zip(aux) {
+            a.env.load_state(&env)?;
+            (a.obs, a.seed, a.discrete, a.raw, a.clipped) = (obs, seed, discrete, raw, clipped);
+        }
+        (self.params, self.adam, self.grad, self.rng) = learned;
+        (self.raw, self.clipped, self.last_discrete) = last;
+        self.rolls = rolls;
+        (self.steps, self.updates, self.last_loss) = counts;
+        Ok(())
     }
     /// The policy (`policy.*`), the separate value net (`value.*`) and a Gaussian's `log_std`.
     fn save(&self) -> Option<Tensors> {

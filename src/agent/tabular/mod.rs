@@ -79,7 +79,7 @@ pub struct TabularConfig {
 
 /// What a sharing tabular learner keeps: its recent transitions (own and received), the
 /// occupancy grid over them, and the provenance stamps of its own.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Shared {
     replay: Replay,
     grid: Option<OccupancyGrid>,
@@ -513,6 +513,8 @@ impl Learner for TabularAgent {
             loss: Some((self.last_td * self.last_td) as f32),
         }
     }
+    crate::state::fields_state!("a tabular learner"; q, visits, explore, frame, updates, action,
+        pending, window, behaviour, window_b, weights, last_b, shared, target, last_td);
     /// The Q table as `q` `[states, actions]`.
     fn save(&self) -> Option<Tensors> {
         let mut t = Tensors::default();
