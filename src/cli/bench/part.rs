@@ -127,6 +127,17 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 100.0 * per_trial_us * 1e-6 / (c.plain_s / c.trials as f64),
                 c.plain_s / c.trials as f64
             );
+            match super::save::bench_checkpoint_ftg() {
+                Ok(k) => println!(
+                    "mid-trial checkpoint of a table-6.4-small agent ({} transitions of (4, 84, 84) \
+                     u8 frame stacks, PER): {:.1} MB, written and synced in {:.3} s, restored in {:.3} s",
+                    k.transitions,
+                    k.bytes as f64 / 1e6,
+                    k.write_s,
+                    k.restore_s
+                ),
+                Err(e) => println!("checkpoint bench not run: {e}"),
+            }
         }
     }
 }

@@ -105,3 +105,85 @@ pub fn bench_save(trials: u64, rounds: usize) -> SaveCost {
         },
     }
 }
+
+/// What a mid-trial checkpoint of one Find the Goal agent costs.
+#[derive(Debug, Clone, Copy)]
+pub struct CheckpointCost {
+    /// Transitions in the agent's buffer.
+    pub transitions: usize,
+    /// Bytes of the agent's state (learner and environment).
+    pub bytes: usize,
+    /// Seconds to capture the state, checksum it and write it synced.
+    pub write_s: f64,
+    /// Seconds to read it back into a fresh agent.
+    pub restore_s: f64,
+}
+
+/// The `table-6.4-small` agent (small CNN, 10 000 transitions of (4, 84, 84) frame stacks,
+/// PER) with a full buffer of random-walk transitions: one checkpoint written and restored.
+pub fn bench_checkpoint_ftg() -> Result<CheckpointCost, String> {
+    use maces::agent::{DqnAgent, DqnConfig, Learner};
+    use maces::env::{Action, Env};
+    use maces::replay::Transition;
+    let text = include_str!("../../../experiments/table-6.4-small.toml");
+    let exp = Experiment::parse(text).map_err(|e| e.to_string())?;
+    let v = &exp.variants[0];
+    let envs = maces::experiment::builtin_envs();
+    let seeds = maces::experiment::agent_seeds(exp.seed, v, 0, 0);
+    let mut env = envs(v, seeds.environment).map_err(|e| e.to_string())?;
+    let (observation, actions) = (env.observation_space(), env.action_space());
+    let Some(cfg) = v.agent.get::<DqnConfig>() else {
+        return Err("the table-6.4-small learner is not a DQN".into());
+    };
+    let build =
+        || DqnAgent::new(cfg.clone(), &observation, &actions, seeds).map_err(|e| e.to_string());
+    let mut learner = build()?;
+    let capacity = cfg.buffer_size;
+    let mut rng = maces::rng::Rng::new(5);
+    let mut obs = env.reset(Some(1)).to_vec();
+    for seq in 0..capacity as u32 {
+        let step = env.step(Action::Discrete(rng.below(3) as usize));
+        let next = step.obs.to_vec();
+        let t = Transition {
+            s: &obs,
+            a: 0,
+            r: step.reward as f32,
+            terminal: step.terminated,
+            s2: &next,
+            origin: 0,
+            seq,
+        };
+        learner.store(&t, None);
+        obs = if step.done() {
+            env.reset(None).to_vec()
+        } else {
+            next
+        };
+    }
+    let path = std::env::temp_dir().join(format!("maces-bench-ckpt-{}.ckpt", std::process::id()));
+    let t = Instant::now();
+    let state = learner.save_state().map_err(|e| e.to_string())?;
+    let env_state = env.save_state().map_err(|e| e.to_string())?;
+    let mut bytes = state.clone();
+    bytes.extend_from_slice(&env_state);
+    let crc = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    std::fs::write(&path, &bytes)
+        .and_then(|()| std::fs::File::open(&path)?.sync_all())
+        .map_err(|e| e.to_string())?;
+    let write_s = t.elapsed().as_secs_f64();
+    let mut fresh = build()?;
+    let t = Instant::now();
+    let read = std::fs::read(&path).map_err(|e| e.to_string())?;
+    fresh
+        .load_state(&read[..state.len()])
+        .map_err(|e| e.to_string())?;
+    let restore_s = t.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&path);
+    Ok(CheckpointCost {
+        transitions: capacity,
+        bytes: bytes.len(),
+        write_s,
+        restore_s,
+    })
+}
