@@ -98,8 +98,7 @@ fn crash_and_resume(exp: &Experiment, crash: usize, every: usize, tag: &str) {
         seen: AtomicUsize::new(0),
     };
     let err = run_into_dir(exp, &opts(&cut, Some(every), false), &[&crash])
-        .err()
-        .expect("the crash stops the run");
+        .expect_err("the crash stops the run");
     assert!(format!("{err:?}").contains("went away"), "{err:?}");
     let ckpts = cut.join(&exp.name).join("checkpoints");
     assert!(
@@ -265,9 +264,7 @@ fn a_damaged_checkpoint_stops_the_run_naming_it() {
     let n = bytes.len();
     bytes[n / 2] ^= 0x04;
     std::fs::write(&files[0], &bytes).expect("write");
-    let e = run_into_dir(&exp, &opts(&cut, Some(10), true), &[])
-        .err()
-        .expect("refused");
+    let e = run_into_dir(&exp, &opts(&cut, Some(10), true), &[]).expect_err("refused");
     let msg = format!("{e}");
     assert!(
         msg.contains("damaged") && msg.contains(&files[0].display().to_string()),
@@ -276,9 +273,7 @@ fn a_damaged_checkpoint_stops_the_run_naming_it() {
     std::fs::write(&files[0], b"MACESCKP\x07\0\0\0\0\0\0\0").expect("write");
     let msg = format!(
         "{}",
-        run_into_dir(&exp, &opts(&cut, Some(10), true), &[])
-            .err()
-            .expect("refused")
+        run_into_dir(&exp, &opts(&cut, Some(10), true), &[]).expect_err("refused")
     );
     assert!(msg.contains("layout version 7"), "{msg}");
     // A fresh run (no --resume) into an emptied folder ignores what is left there.
