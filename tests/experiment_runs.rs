@@ -366,11 +366,15 @@ fn tensorboard_event_files_are_valid() {
     // Version header + one event per episode + one per env step.
     assert_eq!(records.len() as u64, 1 + steps.0 as u64 + steps.1);
     assert!(records[0].windows(13).any(|w| w == b"brain.Event:2"));
-    assert!(
-        records
-            .iter()
-            .any(|r| r.windows(14).any(|w| w == b"reward/episode"))
-    );
+    for tag in [&b"reward/episode"[..], b"value", b"steps_per_s"] {
+        assert!(
+            records
+                .iter()
+                .any(|r| r.windows(tag.len()).any(|w| w == tag)),
+            "a {} scalar",
+            String::from_utf8_lossy(tag)
+        );
+    }
     // Read back with TensorBoard itself when a Python with it is around.
     let python =
         std::env::var("MACES_PEER_PYTHON").unwrap_or_else(|_| ".venv-peers/bin/python".into());

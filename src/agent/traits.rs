@@ -24,6 +24,10 @@ pub struct Scalars {
     pub epsilon: Option<f64>,
     /// Loss of the most recent update.
     pub loss: Option<f32>,
+    /// The learner's own value estimate: the mean max-Q of the last episode's greedy steps
+    /// (DQN), the critic's Q(s, μ(s)) of the last update (DDPG), the mean V(s) of the last
+    /// update's bootstrap states (actor-critic, A2C).
+    pub value: Option<f64>,
 }
 
 /// A learning agent as the trial loop drives it.

@@ -13,6 +13,7 @@ use std::collections::HashMap;
 use std::fs::File;
 use std::path::PathBuf;
 use std::sync::Mutex;
+use std::time::Instant;
 
 /// What an observer may fail with.
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
@@ -140,7 +141,8 @@ impl Observer for JsonlSink {
 pub struct TensorboardObserver {
     dir: PathBuf,
     per_step: bool,
-    writers: Mutex<HashMap<(String, usize, usize), EventWriter>>,
+    /// Per agent: its writer, and the time and step count of its last episode.
+    writers: Mutex<HashMap<(String, usize, usize), (EventWriter, Option<(Instant, u64)>)>>,
 }
 
 impl TensorboardObserver {
@@ -164,9 +166,16 @@ impl TensorboardObserver {
                     .dir
                     .join(e.variant)
                     .join(format!("trial{}-agent{}", e.trial, e.agent));
-                slot.insert(EventWriter::create(&path)?)
+                slot.insert((EventWriter::create(&path)?, None))
             }
         };
+        let now = Instant::now();
+        let rate = w.1.map(|(t, steps)| {
+            let dt = now.duration_since(t).as_secs_f64().max(1e-9);
+            e.steps.saturating_sub(steps) as f64 / dt
+        });
+        w.1 = Some((now, e.steps));
+        let w = &mut w.0;
         for t in e.trace {
             w.scalars(
                 t.frame as i64,
@@ -177,16 +186,19 @@ impl TensorboardObserver {
                 ],
             )?;
         }
-        w.scalars(
-            e.episode as i64,
-            &[
-                ("reward/episode", e.reward as f32),
-                ("steps", e.steps as f32),
-                ("epsilon", e.scalars.epsilon.unwrap_or(0.0) as f32),
-                ("loss", e.scalars.loss.unwrap_or(0.0)),
-                ("received", e.received as f32),
-            ],
-        )?;
+        let mut values = vec![
+            ("reward/episode", e.reward as f32),
+            ("steps", e.steps as f32),
+            ("epsilon", e.scalars.epsilon.unwrap_or(0.0) as f32),
+            ("loss", e.scalars.loss.unwrap_or(0.0)),
+            ("received", e.received as f32),
+        ];
+        values.extend(
+            [("value", e.scalars.value), ("steps_per_s", rate)]
+                .into_iter()
+                .filter_map(|(k, v)| v.map(|v| (k, v as f32))),
+        );
+        w.scalars(e.episode as i64, &values)?;
         w.flush()
     }
 }

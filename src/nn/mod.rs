@@ -115,8 +115,8 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
         stride: usize,
         grad: &mut [T],
     );
-    /// Greedy action for one observation (first index on ties).
-    fn greedy(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> usize {
+    /// Greedy action for one observation (first index on ties) and its Q-value.
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> (usize, T) {
         let na = self.output_dim();
         let mut x = Vec::new();
         if self.feature_major_input() {
@@ -124,7 +124,9 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
         } else {
             x.extend_from_slice(obs);
         }
-        argmax_strided(self.forward_no_grad(params, &x, 1, LANES, ws), 0, LANES, na)
+        let q = self.forward_no_grad(params, &x, 1, LANES, ws);
+        let a = argmax_strided(q, 0, LANES, na);
+        (a, q[a * LANES])
     }
     /// Q-values of every action for one observation.
     fn q_values(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> Vec<T> {
@@ -188,14 +190,15 @@ impl<T: Real> QNet<T> for Mlp {
     ) {
         Mlp::backward(self, params, x, &mut ws.acts, dy, grad);
     }
-    fn greedy(&self, params: &[T], obs: &[T], ws: &mut MlpWork<T>) -> usize {
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut MlpWork<T>) -> (usize, T) {
         // One sample in lane 0 of the batched layout: the blocked kernels run a layer's
         // outputs side by side, where `forward_one` chains each output's sum on the one
         // before it (9 % of a 4-64-64-2 DQN step in `perf`); same sums, same bits.
         let x = &mut ws.one[0];
         lane0_input(obs, x);
         let q = Mlp::forward(self, params, x, LANES, &mut ws.acts);
-        argmax_strided(q, 0, LANES, self.output_dim())
+        let a = argmax_strided(q, 0, LANES, self.output_dim());
+        (a, q[a * LANES])
     }
 }
 
@@ -366,7 +369,7 @@ impl<T: Real> QNet<T> for AnyNet {
             AnyNet::Cnn(n) => QNet::backward(n, params, x, &mut ws.cnn, dy, stride, grad),
         }
     }
-    fn greedy(&self, params: &[T], obs: &[T], ws: &mut AnyWork<T>) -> usize {
+    fn greedy(&self, params: &[T], obs: &[T], ws: &mut AnyWork<T>) -> (usize, T) {
         match self {
             AnyNet::Mlp(n) => QNet::greedy(n, params, obs, &mut ws.mlp),
             AnyNet::Cnn(n) => QNet::greedy(n, params, obs, &mut ws.cnn),
@@ -652,12 +655,13 @@ mod tests {
                 .map(|_| rng.uniform_range(-3.0, 3.0) as f32)
                 .collect();
             let one = net.forward_one(&p, &obs, &mut scratch).to_vec();
-            let pick = QNet::greedy(&net, &p, &obs, &mut ws);
+            let (pick, value) = QNet::greedy(&net, &p, &obs, &mut ws);
             let q = &ws.acts.outs[net.n_layers() - 1];
             for (a, v) in one.iter().enumerate() {
                 assert_eq!(q[a * LANES].to_bits(), v.to_bits());
             }
             assert_eq!(pick, argmax(&one));
+            assert_eq!(value.to_bits(), one[pick].to_bits());
         }
     }
 

@@ -312,6 +312,8 @@ pub struct DdpgAgent {
     ou: Vec<f64>,
     row: Vec<f32>,
     row2: Vec<f32>,
+    /// Q(s, μ(s)) of the last update's batch (for logging).
+    last_q: Option<f64>,
 }
 
 impl DdpgAgent {
@@ -374,6 +376,7 @@ impl DdpgAgent {
             ou: vec![0.0; act_dim],
             row: vec![0.0; dim],
             row2: vec![0.0; dim],
+            last_q: None,
             nets,
             cfg,
         })
@@ -431,6 +434,7 @@ impl DdpgAgent {
             .nets
             .update(&view, self.cfg.gamma as f32, self.cfg.tau as f32);
         self.core.updated(l.critic);
+        self.last_q = Some(-f64::from(l.actor));
     }
 }
 
@@ -458,6 +462,7 @@ impl Learner for DdpgAgent {
         Scalars {
             epsilon: None,
             loss: Some(self.core.last_loss()),
+            value: self.last_q,
         }
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {

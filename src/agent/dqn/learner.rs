@@ -95,6 +95,10 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
 
     /// Greedy action for one observation (first index on ties).
     pub fn greedy(&mut self, obs: &[T]) -> usize {
+        self.greedy_value(obs).0
+    }
+    /// The greedy action for `obs` and its Q-value.
+    pub fn greedy_value(&mut self, obs: &[T]) -> (usize, T) {
         self.net.greedy(&self.online, obs, &mut self.one)
     }
 

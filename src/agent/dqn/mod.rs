@@ -116,6 +116,10 @@ pub struct DqnAgent {
     explore: Rng,
     n_actions: usize,
     action: usize,
+    /// Sum and count of the current episode's greedy max-Q (for logging).
+    episode_q: (f64, u64),
+    /// Mean greedy max-Q of the last episode.
+    last_q: Option<f64>,
 }
 
 impl DqnAgent {
@@ -184,6 +188,8 @@ impl DqnAgent {
             explore: Rng::new(seeds.exploration),
             n_actions: na,
             action: 0,
+            episode_q: (0.0, 0),
+            last_q: None,
             cfg,
         })
     }
@@ -291,9 +297,16 @@ impl Learner for DqnAgent {
         self.action = if self.explore.uniform() < eps {
             self.explore.below(self.n_actions as u64) as usize
         } else {
-            self.learner.greedy(obs)
+            let (a, q) = self.learner.greedy_value(obs);
+            self.episode_q.0 += f64::from(q);
+            self.episode_q.1 += 1;
+            a
         };
         Action::Discrete(self.action)
+    }
+    fn end_episode(&mut self) {
+        let (sum, n) = std::mem::take(&mut self.episode_q);
+        self.last_q = (n > 0).then(|| sum / n as f64);
     }
     #[inline]
     fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
@@ -306,6 +319,7 @@ impl Learner for DqnAgent {
         Scalars {
             epsilon: Some(self.epsilon()),
             loss: Some(self.core.last_loss()),
+            value: self.last_q,
         }
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
@@ -398,6 +412,52 @@ mod tests {
 
     fn cfg() -> DqnConfig {
         DqnConfig::thesis_cartpole(false)
+    }
+
+    /// The logged value is the mean of max_a Q(s, a) over the episode's greedy steps.
+    #[test]
+    fn value_is_the_mean_greedy_max_q_of_the_episode() {
+        let c = DqnConfig {
+            eps_start: 0.0,
+            eps_final: 0.0,
+            batch_size: 500, // no update in one episode: the network stays put
+            ..cfg()
+        };
+        let mut env = EnvId::CartPoleV0.make(None, 3).expect("env");
+        let mut a = DqnAgent::new(c, &env.observation_space(), &env.action_space(), seeds())
+            .expect("agent");
+        assert_eq!(a.scalars().value, None, "no episode yet");
+        let mut obs = env.reset(Some(3)).to_vec();
+        let mut maxima = Vec::new();
+        loop {
+            let q = a.action_values(&obs).expect("Q-values");
+            maxima.push(q.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+            let step = env.step(a.act(&obs));
+            let done = step.done();
+            let next = step.obs.to_vec();
+            a.observe(&obs, &env_step(&next, done));
+            obs = next;
+            if done {
+                a.end_episode();
+                break;
+            }
+        }
+        assert_eq!(a.counters().updates, 0);
+        let mean = maxima.iter().sum::<f64>() / maxima.len() as f64;
+        let got = a.scalars().value.expect("a value after an episode");
+        assert!(
+            (got - mean).abs() <= 1e-12 * mean.abs().max(1.0),
+            "{got} vs {mean}"
+        );
+    }
+
+    fn env_step(obs: &[f32], done: bool) -> Step<'_> {
+        Step {
+            obs,
+            reward: 1.0,
+            terminated: done,
+            truncated: false,
+        }
     }
 
     /// A DQN agent with its environment, driven step by step as the trial loop does.

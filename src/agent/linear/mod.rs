@@ -192,6 +192,7 @@ impl Learner for LinearAgent {
         Scalars {
             epsilon: Some(self.epsilon_at(self.frame)),
             loss: Some((self.last_td * self.last_td) as f32),
+            value: None,
         }
     }
     crate::state::fields_state!("a tile-coding learner"; w, explore, frame, updates, action,

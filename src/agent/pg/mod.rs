@@ -150,6 +150,8 @@ pub struct PgAgent {
     steps: u64,
     updates: u64,
     last_loss: f32,
+    /// Mean V(s) of the last update's bootstrap states (for logging).
+    last_value: Option<f64>,
 }
 
 impl PgAgent {
@@ -219,6 +221,7 @@ impl PgAgent {
             steps: 0,
             updates: 0,
             last_loss: 0.0,
+            last_value: None,
             cfg,
             nets,
             params,
@@ -447,12 +450,16 @@ impl PgAgent {
         let g = self.cfg.gamma as f32;
         let mut sel = Vec::new();
         let mut returns = Vec::new();
+        let (mut v_sum, mut v_n) = (0.0f64, 0usize);
         for e in 0..self.rolls.len() {
             let v = self.values_of(&self.rolls[e].bootstrap_observations());
+            v_sum += v.iter().map(|x| f64::from(*x)).sum::<f64>();
+            v_n += v.len();
             let r = &self.rolls[e];
             sel.extend((0..r.len()).map(|t| (e, t)));
             returns.extend(r.n_step_returns(g, &v));
         }
+        self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
         let coefs = self.coefs();
         self.update(&sel, &returns, coefs);
         self.rolls.iter_mut().for_each(Rollout::clear);
@@ -561,6 +568,7 @@ impl Learner for PgAgent {
         Scalars {
             epsilon: None,
             loss: Some(self.last_loss),
+            value: self.last_value,
         }
     }
     fn save_state(&self) -> Result<Vec<u8>, StateError> {

@@ -511,6 +511,7 @@ impl Learner for TabularAgent {
         Scalars {
             epsilon: Some(self.epsilon_at(self.frame)),
             loss: Some((self.last_td * self.last_td) as f32),
+            value: None,
         }
     }
     crate::state::fields_state!("a tabular learner"; q, visits, explore, frame, updates, action,
