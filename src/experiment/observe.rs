@@ -142,8 +142,11 @@ pub struct TensorboardObserver {
     dir: PathBuf,
     per_step: bool,
     /// Per agent: its writer, and the time and step count of its last episode.
-    writers: Mutex<HashMap<(String, usize, usize), (EventWriter, Option<(Instant, u64)>)>>,
+    writers: Mutex<HashMap<AgentKey, (EventWriter, Option<(Instant, u64)>)>>,
 }
+
+/// (variant, trial, agent).
+type AgentKey = (String, usize, usize);
 
 impl TensorboardObserver {
     /// Logs per episode (reward, steps, ε, loss, experiences received), and with
