@@ -142,11 +142,14 @@ pub struct TensorboardObserver {
     dir: PathBuf,
     per_step: bool,
     /// Per agent: its writer, and the time and step count of its last episode.
-    writers: Mutex<HashMap<AgentKey, (EventWriter, Option<(Instant, u64)>)>>,
+    writers: Mutex<HashMap<AgentKey, AgentLog>>,
 }
 
 /// (variant, trial, agent).
 type AgentKey = (String, usize, usize);
+
+/// An agent's event writer, and the time and step count of its last episode.
+type AgentLog = (EventWriter, Option<(Instant, u64)>);
 
 impl TensorboardObserver {
     /// Logs per episode (reward, steps, ε, loss, experiences received), and with
