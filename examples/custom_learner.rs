@@ -183,7 +183,7 @@ impl Learner for ReplayQAgent {
     fn scalars(&self) -> Scalars {
         Scalars {
             epsilon: Some(self.cfg.epsilon),
-            loss: None,
+            ..Scalars::default()
         }
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
