@@ -14,6 +14,7 @@ pub mod env;
 pub mod experiment;
 mod font;
 pub mod frames;
+pub mod image;
 pub mod nn;
 pub mod replay;
 pub mod report;

@@ -435,3 +435,88 @@ fn damaged_and_foreign_files_are_refused() {
         "the undamaged file loads"
     );
 }
+
+#[test]
+fn the_cli_evaluates_and_renders_a_saved_agent() {
+    let bin = env!("CARGO_BIN_EXE_maces");
+    let dir = tmp("cli");
+    let exp = Experiment::parse(CARTPOLE).expect("config");
+    let o = RunOptions {
+        out: dir.clone(),
+        threads: 2,
+        variants: vec!["alone".into()],
+        save: Some(SaveSpec::parse("final").expect("tags")),
+        ..RunOptions::default()
+    };
+    run_experiment(&exp, &o).expect("run");
+    let path = dir.join("keep/agents/alone/trial0-agent0/final.safetensors");
+    let out = std::process::Command::new(bin)
+        .args(["eval", "--episodes", "3", "--seed", "7", "--json"])
+        .arg(&path)
+        .output()
+        .expect("maces eval");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    for k in [
+        "env",
+        "episodes",
+        "returns",
+        "lengths",
+        "mean_return",
+        "std_return",
+        "success_rate",
+    ] {
+        assert!(j.get(k).is_some(), "--json has {k}: {j}");
+    }
+    let mut agent = LoadedAgent::open(&path, None).expect("load");
+    let lib = evaluate(
+        &mut agent,
+        &EvalOptions {
+            episodes: 3,
+            seed: 7,
+            epsilon: 0.0,
+        },
+    )
+    .expect("eval");
+    assert_eq!(
+        j["returns"],
+        serde_json::json!(lib.returns),
+        "the CLI plays the library's episodes"
+    );
+    let frames = dir.join("frames");
+    let out = std::process::Command::new(bin)
+        .args(["render", "--seed", "7", "--policy"])
+        .arg(&path)
+        .arg("--out")
+        .arg(&frames)
+        .output()
+        .expect("maces render");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let steps = lib.lengths[0] as usize;
+    let pngs = std::fs::read_dir(&frames)
+        .expect("frames")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("frame_"))
+        .count();
+    assert_eq!(pngs, steps + 1, "one picture per step and the start");
+    let gif = std::fs::File::open(frames.join("episode.gif")).expect("gif");
+    let mut decoder = gif::DecodeOptions::new().read_info(gif).expect("a GIF");
+    let mut n = 0;
+    while let Some(f) = decoder.read_next_frame().expect("frame") {
+        assert_eq!((f.width, f.height), (600, 400));
+        n += 1;
+    }
+    assert_eq!(n, steps + 1);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains(&format!("return {:.2}", lib.returns[0]))
+    );
+    assert!(frames.join("sheet.png").exists());
+}

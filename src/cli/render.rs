@@ -1,8 +1,12 @@
-//! `maces render`: one episode of the Find the Goal room as PNG frames and a contact sheet.
+//! `maces render`: one episode as PNG frames, an animated GIF and a contact sheet: the Find
+//! the Goal room (random, oracle), any environment with random actions, or a saved agent.
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
-use maces::env::{Action, Env, FindTheGoal, FindTheGoalConfig, Layout, find_the_goal_consts::SIDE};
+use maces::env::{
+    Action, Env, EnvId, FindTheGoal, FindTheGoalConfig, Layout, find_the_goal_consts::SIDE,
+};
+use maces::experiment::evaluate::LoadedAgent;
 use std::path::{Path, PathBuf};
 
 /// Frames shown on the contact sheet at most.
@@ -34,7 +38,7 @@ pub fn render(seed: u64, policy: Policy, layout: Layout, out: &Path, scale: usiz
                 .oracle_plan()
                 .and_then(|p| p.first().copied())
                 .unwrap_or(0),
-            Policy::Random => rng.below(4) as usize,
+            _ => rng.below(4) as usize,
         };
         let s = env.step(Action::Discrete(a));
         ret += s.reward;
@@ -136,13 +140,6 @@ pub fn room_stats(layout: Layout, episodes: u64, max_steps: usize) -> RoomStats 
     }
 }
 
-/// Environments `maces render` can draw.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum RenderEnv {
-    /// The Find the Goal room.
-    FindTheGoal,
-}
-
 /// The Find the Goal layouts `maces render` can draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RoomLayout {
@@ -163,37 +160,67 @@ impl RoomLayout {
 }
 
 /// Who acts in `maces render`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Policy {
     /// Uniform random actions.
     Random,
-    /// The shortest path to the goal.
+    /// The shortest path to the goal (Find the Goal only).
     Oracle,
+    /// A saved agent, played greedily.
+    Agent(PathBuf),
+}
+
+impl std::str::FromStr for Policy {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Ok(match s {
+            "random" => Policy::Random,
+            "oracle" => Policy::Oracle,
+            path if path.ends_with(".safetensors") || Path::new(path).exists() => {
+                Policy::Agent(PathBuf::from(path))
+            }
+            other => {
+                return Err(format!(
+                    "`{other}` is neither random, oracle nor a saved agent (a .safetensors file)"
+                ));
+            }
+        })
+    }
+}
+
+/// `--env`: `find-the-goal` or any maces environment id.
+fn parse_env(s: &str) -> std::result::Result<EnvId, String> {
+    match s {
+        "find-the-goal" => Ok(EnvId::FindTheGoal),
+        other => other.parse(),
+    }
 }
 
 #[derive(clap::Args)]
 pub struct RenderArgs {
-    /// Environment (only find-the-goal has pictures).
-    #[arg(long, value_enum, default_value_t = RenderEnv::FindTheGoal)]
-    pub env: RenderEnv,
-    /// Reset seed (start, heading and goal).
+    /// Environment: find-the-goal (the default) or any maces id (CartPole-v1, Acrobot-v1,
+    /// MountainCar-v0, MountainCarContinuous-v0, Pendulum-v1, FrozenLake-v1, Taxi-v4, …);
+    /// with a saved agent, its own environment unless given.
+    #[arg(long, value_parser = parse_env)]
+    pub env: Option<EnvId>,
+    /// Reset seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Who acts.
-    #[arg(long, value_enum, default_value_t = Policy::Random)]
+    /// Who acts: random, oracle (Find the Goal) or a saved agent's .safetensors file.
+    #[arg(long, default_value = "random")]
     pub policy: Policy,
-    /// The room's layout.
+    /// The room's layout (Find the Goal).
     #[arg(long, value_enum, default_value_t = RoomLayout::Random)]
     pub layout: RoomLayout,
     /// Output folder (not needed with --stats).
     #[arg(long, required_unless_present = "stats")]
     pub out: Option<PathBuf>,
-    /// Pixel scale of the frame files (1 to 16).
+    /// Pixel scale of Find the Goal's frame files with random/oracle (1 to 16).
     #[arg(long, default_value_t = 4)]
     pub scale: usize,
-    /// Instead of frames: over N resets, the random policy's success rate and episode
-    /// length (1000-action episodes), how often the goal is in view at the start, and
-    /// the oracle's mean shortest path.
+    /// Instead of frames: over N resets of the Find the Goal room, the random policy's
+    /// success rate and episode length (1000-action episodes), how often the goal is in
+    /// view at the start, and the oracle's mean shortest path.
     #[arg(long, value_name = "N")]
     pub stats: Option<u64>,
 }
@@ -201,7 +228,7 @@ pub struct RenderArgs {
 /// `maces render`: frames of one episode, or a layout's statistics with `--stats`.
 pub fn render_command(args: RenderArgs) -> Result<()> {
     let RenderArgs {
-        env: RenderEnv::FindTheGoal,
+        env,
         seed,
         policy,
         layout,
@@ -228,7 +255,126 @@ pub fn render_command(args: RenderArgs) -> Result<()> {
             );
             Ok(())
         }
-        (None, Some(out)) => render(seed, policy, layout.layout(), &out, scale),
+        (None, Some(out)) => match (policy, env) {
+            (Policy::Agent(path), env) => render_agent(&path, env, seed, &out),
+            (p, None) => render(seed, p, layout.layout(), &out, scale),
+            (p, Some(id)) if id == EnvId::FindTheGoal => {
+                render(seed, p, layout.layout(), &out, scale)
+            }
+            (Policy::Oracle, Some(id)) => bail!("--policy oracle is for find-the-goal, not {id}"),
+            (Policy::Random, Some(id)) => render_random(id, seed, &out),
+        },
         (None, None) => anyhow::bail!("give --out DIR (or --stats N)"),
     }
+}
+
+/// Steps after which a rendered episode is cut (an environment without a limit may never
+/// end: CliffWalking under a poor policy).
+const MAX_RENDER_STEPS: usize = 2000;
+
+/// Frames shown on a picture sheet at most.
+const PICTURE_SHEET: usize = 24;
+
+/// One episode of `env` from reset seed `seed`, acting with `act`, as pictures: every
+/// frame's PNG, an animated GIF and a contact sheet whose title names the return.
+fn render_episode(
+    env: &mut dyn Env,
+    act: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+    seed: u64,
+    out: &Path,
+    who: &str,
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let discrete = env.action_space().n().is_some();
+    let mut obs = env.reset(Some(seed)).to_vec();
+    let picture = |env: &dyn Env| {
+        env.picture()
+            .ok_or_else(|| anyhow::anyhow!("this environment has no picture to draw"))
+    };
+    let mut frames = vec![picture(env)?];
+    let mut captions = vec!["0: start".to_string()];
+    let (mut ret, mut steps) = (0.0, 0usize);
+    let env_done = loop {
+        let a = act(&obs);
+        let step = if discrete {
+            env.step(Action::Discrete(a.first().copied().unwrap_or(0.0) as usize))
+        } else {
+            env.step(Action::Continuous(&a))
+        };
+        ret += step.reward;
+        steps += 1;
+        let ended = step.done();
+        obs.copy_from_slice(step.obs);
+        captions.push(format!("{steps}: return {ret:.1}"));
+        frames.push(picture(env)?);
+        if ended || steps >= MAX_RENDER_STEPS {
+            break ended;
+        }
+    };
+    for (i, f) in frames.iter().enumerate() {
+        f.write_png(&out.join(format!("frame_{i:03}.png")))?;
+    }
+    let delay = if env.observation_space().n().is_some() {
+        25
+    } else {
+        4
+    };
+    maces::image::write_gif(&out.join("episode.gif"), &frames, delay)?;
+    let shrink = if frames[0].w >= 400 { 4 } else { 2 };
+    let every = frames.len().div_ceil(PICTURE_SHEET).max(1);
+    let (tiles, caps): (Vec<_>, Vec<_>) = frames
+        .iter()
+        .zip(&captions)
+        .step_by(every)
+        .map(|(f, c)| (f.shrunk(shrink), c.clone()))
+        .unzip();
+    let cut = if steps >= MAX_RENDER_STEPS && !env_done {
+        format!(" (cut at {MAX_RENDER_STEPS})")
+    } else {
+        String::new()
+    };
+    let title = format!("{who}, reset seed {seed}: return {ret:.2} in {steps} steps{cut}");
+    maces::image::write_sheet(&out.join("sheet.png"), &tiles, 6, &caps, &title)?;
+    println!(
+        "{title}; {} frames, episode.gif and sheet.png written to {}",
+        frames.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// A saved agent plays one greedy episode.
+fn render_agent(path: &Path, env: Option<EnvId>, seed: u64, out: &Path) -> Result<()> {
+    let mut agent = LoadedAgent::open(path, env)?;
+    let learner = &mut agent.learner;
+    let mut act = |obs: &[f32]| match learner.greedy(obs) {
+        Action::Discrete(a) => vec![a as f32],
+        Action::Continuous(v) => v.to_vec(),
+    };
+    let who = format!("{} on {}", path.display(), agent.variant.env.id);
+    render_episode(&mut *agent.env, &mut act, seed, out, &who)
+}
+
+/// Uniform random actions in `id` at its default limit.
+fn render_random(id: EnvId, seed: u64, out: &Path) -> Result<()> {
+    let Some(mut env) = id.make(id.default_max_steps(), seed) else {
+        bail!("{id} cannot be built here");
+    };
+    let space = env.action_space();
+    let mut rng = maces::rng::Rng::new(seed ^ 0x5EED);
+    let mut act = |_: &[f32]| match &space {
+        maces::env::Space::Discrete(n) => vec![rng.below(*n as u64) as f32],
+        maces::env::Space::Box { low, high, .. } => low
+            .iter()
+            .zip(high)
+            .map(|(l, h)| (f64::from(*l) + rng.uniform() * f64::from(h - l)) as f32)
+            .collect(),
+    };
+    render_episode(
+        &mut *env,
+        &mut act,
+        seed,
+        out,
+        &format!("random actions on {id}"),
+    )
 }

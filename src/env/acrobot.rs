@@ -85,6 +85,9 @@ impl Acrobot {
 }
 
 impl Env for Acrobot {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(super::draw::acrobot(self.state[0], self.state[1]))
+    }
     crate::state::fields_state!("Acrobot"; state, obs, rng);
 
     fn observation_space(&self) -> Space {

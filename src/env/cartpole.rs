@@ -66,6 +66,14 @@ impl CartPole {
 }
 
 impl Env for CartPole {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(super::draw::cartpole(
+            self.state[0],
+            self.state[2],
+            X_THRESHOLD,
+            LENGTH,
+        ))
+    }
     crate::state::fields_state!("CartPole"; state, obs, rng, steps_beyond_terminated);
 
     fn observation_space(&self) -> Space {

@@ -66,6 +66,9 @@ impl Pendulum {
 }
 
 impl Env for Pendulum {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(super::draw::pendulum(self.state[0]))
+    }
     crate::state::fields_state!("Pendulum"; state, obs, rng);
 
     fn observation_space(&self) -> Space {
@@ -193,6 +196,9 @@ impl MountainCarContinuous {
 }
 
 impl Env for MountainCarContinuous {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(super::draw::mountain_car(self.state[0], MC_GOAL_POSITION))
+    }
     crate::state::fields_state!("MountainCarContinuous"; state, obs, rng);
 
     fn observation_space(&self) -> Space {

@@ -86,6 +86,9 @@ impl<E: Env> DiscreteActions<E> {
 }
 
 impl<E: Env> Env for DiscreteActions<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
     crate::state::wrapper_state!("DiscreteActions"; buf);
 
     fn observation_space(&self) -> Space {

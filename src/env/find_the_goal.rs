@@ -289,6 +289,10 @@ fn quantise(v: f32) -> f32 {
 }
 
 impl Env for FindTheGoal {
+    /// The agent's view, scaled ×4.
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(crate::image::Image::from_gray(SIDE, SIDE, &self.frame, 4))
+    }
     crate::state::fields_state!("FindTheGoal"; rng, x, y, heading, goal, steps, frame);
 
     fn observation_space(&self) -> Space {
@@ -409,6 +413,9 @@ impl<E: Env> FrameStack<E> {
 }
 
 impl<E: Env> Env for FrameStack<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
     crate::state::wrapper_state!("FrameStack"; stack);
 
     fn observation_space(&self) -> Space {

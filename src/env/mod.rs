@@ -9,6 +9,7 @@ mod acrobot;
 mod cartpole;
 mod continuous;
 mod discrete_actions;
+mod draw;
 mod find_the_goal;
 mod mountaincar;
 mod np_random;
@@ -183,6 +184,11 @@ pub trait Env: Send {
     fn load_state(&mut self, _bytes: &[u8]) -> Result<(), StateError> {
         Err(StateError::Unsupported("this environment".into()))
     }
+    /// A picture of the current state, as Gymnasium's `rgb_array` renderer draws it
+    /// (`None` where the environment has none).
+    fn picture(&self) -> Option<crate::image::Image> {
+        None
+    }
 }
 
 /// Turns a `Discrete(n)` observation (its index) into a one-hot vector of length `n`, for
@@ -213,6 +219,9 @@ impl<E: Env> OneHot<E> {
 }
 
 impl<E: Env> Env for OneHot<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
     crate::state::wrapper_state!("OneHot"; obs);
 
     fn observation_space(&self) -> Space {
@@ -296,6 +305,9 @@ impl<E: Env> TimeLimit<E> {
 }
 
 impl<E: Env> Env for TimeLimit<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
     crate::state::wrapper_state!("TimeLimit"; elapsed);
 
     fn observation_space(&self) -> Space {
@@ -343,6 +355,9 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         (**self).load_state(bytes)
+    }
+    fn picture(&self) -> Option<crate::image::Image> {
+        (**self).picture()
     }
 }
 

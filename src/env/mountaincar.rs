@@ -33,6 +33,9 @@ impl MountainCar {
 }
 
 impl Env for MountainCar {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(super::draw::mountain_car(self.state[0], GOAL_POSITION))
+    }
     crate::state::fields_state!("MountainCar"; state, obs, rng);
 
     fn observation_space(&self) -> Space {

@@ -135,6 +135,9 @@ impl<E: StateEnv> GymnasiumSeeding<E> {
 }
 
 impl<E: StateEnv> Env for GymnasiumSeeding<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
     crate::state::wrapper_state!("GymnasiumSeeding"; np);
 
     fn observation_space(&self) -> Space {

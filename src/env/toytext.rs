@@ -43,6 +43,18 @@ pub struct ToyText {
     rng: Rng,
     s: usize,
     obs: [f32; 1],
+    picture: Picture,
+}
+
+/// How a toy-text world is drawn.
+#[derive(Debug, Clone)]
+enum Picture {
+    /// A FrozenLake map.
+    Lake(Vec<Vec<u8>>),
+    /// Taxi's 5 × 5 world.
+    Taxi,
+    /// CliffWalking's 4 × 12 grid.
+    Cliff,
 }
 
 /// The standard FrozenLake maps.
@@ -61,6 +73,7 @@ impl ToyText {
             rng: Rng::new(seed),
             s: 0,
             obs: [0.0],
+            picture: Picture::Cliff,
         }
     }
 
@@ -131,7 +144,11 @@ impl ToyText {
             .iter()
             .map(|c| f64::from(u8::from(*c == b'S')))
             .collect();
-        Ok(ToyText::new(p, isd, 4, seed))
+        let lake = rows.iter().map(|r| r.to_vec()).collect();
+        Ok(ToyText {
+            picture: Picture::Lake(lake),
+            ..ToyText::new(p, isd, 4, seed)
+        })
     }
 
     /// Taxi-v4 (deterministic): 500 states (taxi row, column, passenger location or in the
@@ -211,7 +228,10 @@ impl ToyText {
         }
         let total: f64 = isd.iter().sum();
         isd.iter_mut().for_each(|x| *x /= total);
-        ToyText::new(p, isd, 6, seed)
+        ToyText {
+            picture: Picture::Taxi,
+            ..ToyText::new(p, isd, 6, seed)
+        }
     }
 
     /// CliffWalking-v1 (deterministic): a 4×12 grid, start at the bottom left (36), goal at
@@ -361,6 +381,13 @@ impl ToyText {
 }
 
 impl Env for ToyText {
+    fn picture(&self) -> Option<crate::image::Image> {
+        Some(match &self.picture {
+            Picture::Lake(rows) => super::draw::lake(rows, self.s),
+            Picture::Taxi => super::draw::taxi(self.s),
+            Picture::Cliff => super::draw::cliff(self.s),
+        })
+    }
     crate::state::fields_state!("a toy-text env"; rng, s, obs);
 
     fn observation_space(&self) -> Space {
