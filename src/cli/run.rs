@@ -36,7 +36,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Write TensorBoard event files under DIR/<variant>/trial<k>-agent<i>/ (per episode:
-    /// reward, steps, ε, loss, experiences received).
+    /// reward, steps, ε, loss, experiences received, the learner's value estimate, env
+    /// steps per second).
     #[arg(long, value_name = "DIR")]
     pub tensorboard: Option<PathBuf>,
     /// With --tensorboard, also log every env step (reward, ε, loss).
