@@ -3,6 +3,8 @@
 //! CartPole trial and a Find the Goal trial; `kill -9` of the CLI loses nothing; a damaged
 //! checkpoint stops the run with an error naming it.
 
+mod common;
+use common::untimed_lines;
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, run_into_dir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -53,31 +55,6 @@ impl Observer for Resumes {
     }
 }
 
-/// The result lines of a folder without their wall times, sorted.
-fn lines(dir: &Path) -> Vec<serde_json::Value> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).expect("results folder").flatten() {
-        if e.path().extension().is_some_and(|x| x == "jsonl") {
-            let text = std::fs::read_to_string(e.path()).expect("results");
-            for l in text.lines() {
-                let mut j: serde_json::Value = serde_json::from_str(l).expect("json line");
-                let o = j.as_object_mut().expect("object");
-                o.remove("wall_s");
-                o.remove("sharing_wall_s");
-                out.push(j);
-            }
-        }
-    }
-    out.sort_by_key(|j| {
-        (
-            j["variant"].to_string(),
-            j["trial"].as_u64(),
-            j["agent"].as_u64(),
-        )
-    });
-    out
-}
-
 fn opts(out: &Path, every: Option<usize>, resume: bool) -> RunOptions {
     RunOptions {
         out: out.to_path_buf(),
@@ -117,8 +94,8 @@ fn crash_and_resume(exp: &Experiment, crash: usize, every: usize, tag: &str) {
         "{seen:?}"
     );
     assert_eq!(
-        lines(&whole.join(&exp.name)),
-        lines(&cut.join(&exp.name)),
+        untimed_lines(&whole.join(&exp.name)),
+        untimed_lines(&cut.join(&exp.name)),
         "{tag}: the resumed trial writes the uninterrupted trial's lines"
     );
     let left: Vec<_> = walk(&ckpts);
@@ -340,7 +317,10 @@ fn kill_9_of_the_cli_loses_nothing() {
     let err = String::from_utf8_lossy(&resumed.stderr);
     assert!(resumed.status.success(), "{err}");
     assert!(err.contains("continues from its checkpoint after"), "{err}");
-    assert_eq!(lines(&dir.join("whole/kill")), lines(&dir.join("cut/kill")));
+    assert_eq!(
+        untimed_lines(&dir.join("whole/kill")),
+        untimed_lines(&dir.join("cut/kill"))
+    );
     assert!(
         !ckpt.exists(),
         "the checkpoint is deleted once the line is written"

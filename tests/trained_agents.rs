@@ -2,6 +2,8 @@
 //! as the agent that was saved; saving changes no result; damaged or foreign files are
 //! refused with one clear error; evaluation replays.
 
+mod common;
+use common::untimed_lines;
 use maces::agent::settings::{BoxError, BuildContext};
 use maces::agent::{Learner, play_episode};
 use maces::env::{Action, EnvId};
@@ -238,28 +240,6 @@ const CARTPOLE: &str = concat!(
     "sharing = { method = \"focused\", kappa = 64, zeta = 5, bins = 6 }\n",
 );
 
-fn lines(dir: &Path) -> Vec<serde_json::Value> {
-    let mut out = Vec::new();
-    for v in ["alone", "focused"] {
-        let text = std::fs::read_to_string(dir.join(format!("{v}.jsonl"))).expect("results");
-        for l in text.lines() {
-            let mut j: serde_json::Value = serde_json::from_str(l).expect("json line");
-            for k in ["wall_s", "sharing_wall_s"] {
-                j.as_object_mut().expect("object").remove(k);
-            }
-            out.push(j);
-        }
-    }
-    out.sort_by_key(|j| {
-        (
-            j["variant"].to_string(),
-            j["trial"].as_u64(),
-            j["agent"].as_u64(),
-        )
-    });
-    out
-}
-
 #[test]
 fn saving_changes_no_result_and_writes_every_tag() {
     let exp = Experiment::parse(CARTPOLE).expect("config");
@@ -273,7 +253,10 @@ fn saving_changes_no_result_and_writes_every_tag() {
     run_experiment(&exp, &opts(&plain, None)).expect("run");
     let spec = SaveSpec::parse("final,best,every:25").expect("tags");
     let results = run_experiment(&exp, &opts(&saved, Some(spec))).expect("run with saving");
-    assert_eq!(lines(&plain.join("keep")), lines(&saved.join("keep")));
+    assert_eq!(
+        untimed_lines(&plain.join("keep")),
+        untimed_lines(&saved.join("keep"))
+    );
     assert!(
         !plain.join("keep/agents").exists(),
         "nothing saved without --save"

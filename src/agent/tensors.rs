@@ -137,15 +137,16 @@ impl Tensors {
         }
         Ok(t)
     }
-    /// Copies the 32-bit tensor `name` of `shape` into `out` (whose length is the shape's).
-    pub fn load_f32(
+    /// Copies the tensor `name` of `shape` and `T`'s dtype into `out` (whose length is the
+    /// shape's).
+    fn load<T: Element>(
         &self,
         name: &str,
         shape: &[usize],
-        out: &mut [f32],
+        out: &mut [T],
     ) -> Result<(), TensorError> {
-        match &self.checked(name, shape, "F32")?.data {
-            TensorData::F32(v) if v.len() == out.len() => {
+        match T::values(&self.checked(name, shape, T::DTYPE)?.data) {
+            Some(v) if v.len() == out.len() => {
                 out.copy_from_slice(v);
                 Ok(())
             }
@@ -156,6 +157,15 @@ impl Tensors {
             }),
         }
     }
+    /// Copies the 32-bit tensor `name` of `shape` into `out` (whose length is the shape's).
+    pub fn load_f32(
+        &self,
+        name: &str,
+        shape: &[usize],
+        out: &mut [f32],
+    ) -> Result<(), TensorError> {
+        self.load(name, shape, out)
+    }
     /// Copies the 64-bit tensor `name` of `shape` into `out`.
     pub fn load_f64(
         &self,
@@ -163,17 +173,7 @@ impl Tensors {
         shape: &[usize],
         out: &mut [f64],
     ) -> Result<(), TensorError> {
-        match &self.checked(name, shape, "F64")?.data {
-            TensorData::F64(v) if v.len() == out.len() => {
-                out.copy_from_slice(v);
-                Ok(())
-            }
-            _ => Err(TensorError::Shape {
-                name: name.to_string(),
-                want: vec![out.len()],
-                got: shape.to_vec(),
-            }),
-        }
+        self.load(name, shape, out)
     }
     /// Copies every slot of a network into its flat parameter vector.
     pub fn load_slots(&self, slots: &[TensorSlot], params: &mut [f32]) -> Result<(), TensorError> {
@@ -192,6 +192,32 @@ impl Tensors {
     /// The names of every tensor, in order.
     pub fn names(&self) -> Vec<&str> {
         self.0.iter().map(|t| t.name.as_str()).collect()
+    }
+}
+
+/// A value type tensors hold.
+trait Element: Copy {
+    const DTYPE: &'static str;
+    fn values(d: &TensorData) -> Option<&[Self]>;
+}
+
+impl Element for f32 {
+    const DTYPE: &'static str = "F32";
+    fn values(d: &TensorData) -> Option<&[f32]> {
+        match d {
+            TensorData::F32(v) => Some(v),
+            TensorData::F64(_) => None,
+        }
+    }
+}
+
+impl Element for f64 {
+    const DTYPE: &'static str = "F64";
+    fn values(d: &TensorData) -> Option<&[f64]> {
+        match d {
+            TensorData::F64(v) => Some(v),
+            TensorData::F32(_) => None,
+        }
     }
 }
 

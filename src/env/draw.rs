@@ -237,16 +237,7 @@ pub fn cliff(s: usize) -> Image {
 /// framed in magenta, the passenger (blue) at its stand, the taxi yellow (green with the
 /// passenger aboard).
 pub fn taxi(s: usize) -> Image {
-    const MAP: [&[u8]; 7] = [
-        b"+---------+",
-        b"|R: | : :G|",
-        b"| : | : : |",
-        b"| : : : : |",
-        b"| | : | : |",
-        b"|Y| : |B: |",
-        b"+---------+",
-    ];
-    const STANDS: [(usize, usize); 4] = [(0, 0), (0, 4), (4, 0), (4, 3)];
+    use super::toytext::{TAXI_MAP as MAP, TAXI_STANDS as STANDS};
     let (dest, rest) = (s % 4, s / 4);
     let (pass, rest) = (rest % 5, rest / 5);
     let (col, row) = (rest % 5, rest / 5);

@@ -57,6 +57,20 @@ enum Picture {
     Cliff,
 }
 
+/// Taxi's world: `:` between cells lets the taxi pass, `|` does not (Gymnasium's MAP).
+pub(super) const TAXI_MAP: [&[u8]; 7] = [
+    b"+---------+",
+    b"|R: | : :G|",
+    b"| : | : : |",
+    b"| : : : : |",
+    b"| | : | : |",
+    b"|Y| : |B: |",
+    b"+---------+",
+];
+
+/// Taxi's stands R, G, Y, B as (row, column).
+pub(super) const TAXI_STANDS: [(usize, usize); 4] = [(0, 0), (0, 4), (4, 0), (4, 3)];
+
 /// The standard FrozenLake maps.
 pub const FROZEN_LAKE_4X4: [&str; 4] = ["SFFF", "FHFH", "FFFH", "HFFG"];
 /// The 8×8 FrozenLake map.
@@ -157,17 +171,8 @@ impl ToyText {
     // when below 4, as Gymnasium's code does.
     #[allow(clippy::needless_range_loop)]
     pub fn taxi(seed: u64) -> Self {
-        // Walls: `:` between cells lets the taxi pass, `|` does not (Gymnasium's MAP).
-        const MAP: [&[u8]; 7] = [
-            b"+---------+",
-            b"|R: | : :G|",
-            b"| : | : : |",
-            b"| : : : : |",
-            b"| | : | : |",
-            b"|Y| : |B: |",
-            b"+---------+",
-        ];
-        const LOCS: [(usize, usize); 4] = [(0, 0), (0, 4), (4, 0), (4, 3)];
+        const MAP: [&[u8]; 7] = TAXI_MAP;
+        const LOCS: [(usize, usize); 4] = TAXI_STANDS;
         let encode =
             |r: usize, c: usize, pass: usize, dest: usize| ((r * 5 + c) * 5 + pass) * 4 + dest;
         let mut p = vec![Vec::new(); 500];

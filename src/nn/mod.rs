@@ -118,27 +118,25 @@ pub trait QNet<T: Real>: Clone + Send + Sync {
     /// Greedy action for one observation (first index on ties) and its Q-value.
     fn greedy(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> (usize, T) {
         let na = self.output_dim();
-        let mut x = Vec::new();
-        if self.feature_major_input() {
-            lane0_input(obs, &mut x);
-        } else {
-            x.extend_from_slice(obs);
-        }
-        let q = self.forward_no_grad(params, &x, 1, LANES, ws);
+        let q = self.forward_one_lane(params, obs, ws);
         let a = argmax_strided(q, 0, LANES, na);
         (a, q[a * LANES])
     }
     /// Q-values of every action for one observation.
     fn q_values(&self, params: &[T], obs: &[T], ws: &mut Self::Work) -> Vec<T> {
         let na = self.output_dim();
+        let q = self.forward_one_lane(params, obs, ws);
+        (0..na).map(|a| q[a * LANES]).collect()
+    }
+    /// The no-grad output `[out][LANES]` for one observation in lane 0.
+    fn forward_one_lane<'a>(&self, params: &[T], obs: &[T], ws: &'a mut Self::Work) -> &'a [T] {
         let mut x = Vec::new();
         if self.feature_major_input() {
             lane0_input(obs, &mut x);
         } else {
             x.extend_from_slice(obs);
         }
-        let q = self.forward_no_grad(params, &x, 1, LANES, ws);
-        (0..na).map(|a| q[a * LANES]).collect()
+        self.forward_no_grad(params, &x, 1, LANES, ws)
     }
 }
 

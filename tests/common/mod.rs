@@ -58,3 +58,29 @@ pub fn f64s(v: &serde_json::Value) -> Vec<f64> {
 pub fn rel_err(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300).max(a.abs()).max(1e-12)
 }
+
+/// Every result line of a results folder's `*.jsonl` files without their wall times,
+/// sorted by (variant, trial, agent): what two runs of one config must agree on.
+pub fn untimed_lines(dir: &std::path::Path) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).expect("results folder").flatten() {
+        if e.path().extension().is_some_and(|x| x == "jsonl") {
+            let text = std::fs::read_to_string(e.path()).expect("results");
+            for l in text.lines() {
+                let mut j: serde_json::Value = serde_json::from_str(l).expect("json line");
+                let o = j.as_object_mut().expect("object");
+                o.remove("wall_s");
+                o.remove("sharing_wall_s");
+                out.push(j);
+            }
+        }
+    }
+    out.sort_by_key(|j| {
+        (
+            j["variant"].to_string(),
+            j["trial"].as_u64(),
+            j["agent"].as_u64(),
+        )
+    });
+    out
+}
