@@ -236,8 +236,8 @@ pub fn cliff(s: usize) -> Image {
 /// Taxi's 5 × 5 world in state `s`: walls, the four stands (R, G, Y, B), the destination
 /// framed in magenta, the passenger (blue) at its stand, the taxi yellow (green with the
 /// passenger aboard).
-pub fn taxi(s: usize) -> Image {
-    use super::toytext::{TAXI_MAP as MAP, TAXI_STANDS as STANDS};
+pub fn taxi(s: usize, (map, stands): (&[&[u8]; 7], &[(usize, usize); 4])) -> Image {
+    let (map_rows, stands_at) = (map, stands);
     let (dest, rest) = (s % 4, s / 4);
     let (pass, rest) = (rest % 5, rest / 5);
     let (col, row) = (rest % 5, rest / 5);
@@ -253,10 +253,10 @@ pub fn taxi(s: usize) -> Image {
         [230, 220, 110],
         [120, 150, 230],
     ];
-    for (i, &(r, c)) in STANDS.iter().enumerate() {
+    for (i, &(r, c)) in stands_at.iter().enumerate() {
         cell(&mut img, r, c, stand_colours[i]);
     }
-    let (dr, dc) = STANDS[dest.min(3)];
+    let (dr, dc) = stands_at[dest.min(3)];
     let (x, y) = (dc * CELL, dr * CELL);
     for k in 0..4 {
         img.line(
@@ -282,7 +282,7 @@ pub fn taxi(s: usize) -> Image {
     }
     for r in 0..5 {
         for c in 0..4 {
-            if MAP[r + 1][2 * c + 2] == b'|' {
+            if map_rows[r + 1][2 * c + 2] == b'|' {
                 let x = (c + 1) * CELL;
                 img.fill_rect((x - 3, r * CELL), (x + 3, (r + 1) * CELL), [40, 40, 40]);
             }
@@ -305,7 +305,7 @@ pub fn taxi(s: usize) -> Image {
         taxi_colour,
     );
     if pass < 4 {
-        let (r, c) = STANDS[pass];
+        let (r, c) = stands_at[pass];
         img.fill_circle(
             (c * CELL + CELL / 2) as f64,
             (r * CELL + CELL / 2) as f64,
@@ -379,7 +379,17 @@ mod tests {
         );
         assert_eq!(at(&img, 32, 32), [200, 220, 235], "the start");
         // Taxi state 0: taxi at (0, 0), passenger at R, destination R.
-        let t = taxi(((2 * 5 + 3) * 5 + 4) * 4 + 1);
+        const MAP: [&[u8]; 7] = [
+            b"+---------+",
+            b"|R: | : :G|",
+            b"| : | : : |",
+            b"| : : : : |",
+            b"| | : | : |",
+            b"|Y| : |B: |",
+            b"+---------+",
+        ];
+        let stands = [(0, 0), (0, 4), (4, 0), (4, 3)];
+        let t = taxi(((2 * 5 + 3) * 5 + 4) * 4 + 1, (&MAP, &stands));
         assert_eq!(
             at(&t, 3 * 64 + 32, 2 * 64 + 32),
             [60, 170, 60],

@@ -389,7 +389,7 @@ impl Env for ToyText {
     fn picture(&self) -> Option<crate::image::Image> {
         Some(match &self.picture {
             Picture::Lake(rows) => super::draw::lake(rows, self.s),
-            Picture::Taxi => super::draw::taxi(self.s),
+            Picture::Taxi => super::draw::taxi(self.s, (&TAXI_MAP, &TAXI_STANDS)),
             Picture::Cliff => super::draw::cliff(self.s),
         })
     }
