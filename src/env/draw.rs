@@ -236,8 +236,7 @@ pub fn cliff(s: usize) -> Image {
 /// Taxi's 5 × 5 world in state `s`: walls, the four stands (R, G, Y, B), the destination
 /// framed in magenta, the passenger (blue) at its stand, the taxi yellow (green with the
 /// passenger aboard).
-pub fn taxi(s: usize, (map, stands): (&[&[u8]; 7], &[(usize, usize); 4])) -> Image {
-    let (map_rows, stands_at) = (map, stands);
+pub fn taxi(s: usize, (map_rows, stands_at): (&[&[u8]; 7], &[(usize, usize); 4])) -> Image {
     let (dest, rest) = (s % 4, s / 4);
     let (pass, rest) = (rest % 5, rest / 5);
     let (col, row) = (rest % 5, rest / 5);
