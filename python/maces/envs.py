@@ -44,10 +44,10 @@ class MacesEnv(gymnasium.Env):
         self.observation_space = _space(self._raw.observation_space())
         self.action_space = _space(self._raw.action_space())
         self._discrete_obs = isinstance(self.observation_space, spaces.Discrete)
-        # Only the room has pictures.
-        self.metadata = {"render_modes": ["rgb_array"] if env_id == "FindTheGoal" else [], "render_fps": 10}
+        # Every env draws itself (classic control as Gymnasium does, toy text as grids).
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": 10 if env_id == "FindTheGoal" else 30}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: only FindTheGoal renders, as 'rgb_array'")
+            raise ValueError(f"render_mode {render_mode!r}: maces environments render as 'rgb_array'")
         self.render_mode = render_mode
 
     def _obs(self, o: np.ndarray):

@@ -183,10 +183,20 @@ impl RawEnv {
             _ => Err(value_err("a state of the environment's length is needed")),
         }
     }
-    /// Find the Goal's current view as an (84, 84, 3) uint8 RGB array.
+    /// The current picture as an (h, w, 3) uint8 RGB array: Find the Goal's (84, 84) view,
+    /// the classic-control envs as Gymnasium draws them, toy-text worlds as grids.
     fn render_rgb<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
         let Unwrapped::Frames(room) = &self.env.inner else {
-            return Err(value_err("only FindTheGoal renders"));
+            let img = self
+                .env
+                .inner
+                .env()
+                .picture()
+                .ok_or_else(|| value_err("this environment has no picture"))?;
+            let rgb: Vec<u8> = img.px.iter().flatten().copied().collect();
+            return numpy::ndarray::Array3::from_shape_vec((img.h, img.w, 3), rgb)
+                .map(|a| PyArray3::from_owned_array(py, a))
+                .map_err(value_err);
         };
         let (frame, side) = (room.frame(), room.side());
         let rgb: Vec<u8> = frame

@@ -103,3 +103,41 @@ def test_bad_files_and_observations_raise_value_error(tmp_path):
         maces.run(CARTPOLE, save="final")
     with pytest.raises(ValueError, match="not a save tag"):
         maces.run(CARTPOLE, out=str(tmp_path / "x"), save="sometimes")
+
+
+FIND_THE_GOAL = """
+name = "py-room"
+seed = 6
+trials = 1
+env = { id = "FindTheGoal", max_episode_steps = 20 }
+goal = { window = 2, bound = 1e9, max_episodes = 3 }
+agent = { network = "small_cnn", lr = 1e-3, gamma = 0.97, batch_size = 8, buffer_size = 100,
+          eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 30 }
+[[variants]]
+name = "cnn"
+"""
+
+
+@pytest.mark.skipif(torch is None, reason="torch and safetensors are not installed")
+def test_saved_cnn_loads_into_torch_conv2d_layers(tmp_path):
+    path = saved(tmp_path, FIND_THE_GOAL, "py-room", "cnn")
+    agent = maces.load(path)
+    n = agent.action_space.n
+    nn = torch.nn
+    # 84 → (84 − 8)/4 + 1 = 20 → (20 − 4)/2 + 1 = 9: 16·9·9 inputs to the dense layer.
+    net = nn.Sequential(nn.Conv2d(4, 8, 8, stride=4), nn.ReLU(), nn.Conv2d(8, 16, 4, stride=2),
+                        nn.ReLU(), nn.Flatten(), nn.Linear(16 * 9 * 9, 64), nn.ReLU(),
+                        nn.Linear(64, n))
+    net.load_state_dict(load_file(str(path)))
+    env = gym.make("maces/FindTheGoal")
+    obs, _ = env.reset(seed=2)
+    states = []
+    for _ in range(10):
+        states.append(np.asarray(obs, dtype=np.float32))
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    with torch.no_grad():
+        want = net(torch.from_numpy(np.stack(states))).numpy().astype(np.float64)
+    got = np.stack([agent.q_values(s) for s in states])
+    assert np.abs(got - want).max() <= 1e-5 * max(1.0, np.abs(want).max())

@@ -93,3 +93,22 @@ def test_find_the_goal_renders_rgb():
     env.reset(seed=1)
     img = env.render()
     assert img.shape == (84, 84, 3) and img.dtype == np.uint8 and img.max() > img.min()
+
+
+@pytest.mark.parametrize("env_id,shape", [("CartPole-v1", (400, 600, 3)), ("Acrobot-v1", (500, 500, 3)),
+                                          ("MountainCar-v0", (400, 600, 3)), ("Pendulum-v1", (500, 500, 3)),
+                                          ("Taxi-v4", (320, 320, 3)), ("FrozenLake-v1", (256, 256, 3))])
+def test_every_env_renders_as_gymnasium_sizes_it(env_id, shape):
+    env = gym.make(f"maces/{env_id}", render_mode="rgb_array")
+    env.reset(seed=1)
+    img = env.render()
+    assert img.shape == shape and img.dtype == np.uint8 and img.max() > img.min()
+
+
+def test_cartpole_picture_follows_the_state():
+    env = gym.make("maces/CartPole-v1", render_mode="rgb_array")
+    env.reset(seed=1)
+    env.unwrapped._raw.set_state([1.0, 0.0, 0.0, 0.0])
+    img = env.render()
+    # Gymnasium's geometry: 125 px per unit from the centre, the cart's body 85–115 px up.
+    assert (img[399 - 95, 425] == 0).all() and (img[399 - 95, 300] == 255).all()
