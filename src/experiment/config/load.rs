@@ -55,7 +55,7 @@ fn top_name(table: &toml::Table) -> Result<String, ConfigError> {
     match table.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, 1 to 200 characters"
+            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not starting with '.', 1 to 200 characters"
         ))),
         None => Err(ConfigError::File(
             "missing key `name` (the experiment's name)".into(),
@@ -100,7 +100,7 @@ fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<St
     match vt.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, 1 to 200 characters"
+            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not starting with '.', 1 to 200 characters"
         ))),
         None if index == 0 && !has_variants => Ok("default".to_string()),
         None => Err(ConfigError::File(format!(
@@ -145,14 +145,33 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
+/// Largest experiment file read (16 MiB).
+pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
+
 impl Experiment {
     /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.to_path_buf();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let read_err = |source| ConfigError::Read {
             path: p.clone(),
             source,
-        })?;
+        };
+        // Look before reading: a device or a pipe (/dev/zero) would never end.
+        let md = std::fs::metadata(path).map_err(read_err)?;
+        if !md.is_file() {
+            return Err(ConfigError::File(format!(
+                "{} is not a regular file: an experiment file is a TOML or JSON file",
+                path.display()
+            )));
+        }
+        if md.len() > MAX_CONFIG_BYTES {
+            return Err(ConfigError::File(format!(
+                "{} is {} bytes: experiment files are at most {MAX_CONFIG_BYTES} bytes (16 MiB)",
+                path.display(),
+                md.len()
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(read_err)?;
         let is_json = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"));

@@ -8,6 +8,7 @@
 pub(crate) mod kit;
 mod layer;
 mod load;
+pub use load::MAX_CONFIG_BYTES;
 pub(crate) mod raw;
 #[cfg(test)]
 mod tests;

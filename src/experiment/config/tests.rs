@@ -281,3 +281,30 @@ fn the_room_layout_belongs_to_find_the_goal_and_round_trips() {
     };
     assert!(m.contains("layout"), "{m}");
 }
+
+#[test]
+fn names_starting_with_a_dot_are_refused() {
+    for bad in [".git", "...", ".", "..", ".hidden"] {
+        let text = BASE.replace("name = \"t\"", &format!("name = \"{bad}\""));
+        let e = Experiment::parse(&text).expect_err(bad).to_string();
+        assert!(e.contains("not starting with '.'"), "{bad}: {e}");
+        let v = format!("{BASE}[[variants]]\nname = \"{bad}\"\n");
+        assert!(Experiment::parse(&v).is_err(), "variant {bad}");
+    }
+    let ok = BASE.replace("name = \"t\"", "name = \"v1.2-final\"");
+    assert!(Experiment::parse(&ok).is_ok(), "a dot inside a name is fine");
+}
+
+#[test]
+fn devices_folders_and_huge_files_are_refused_before_reading() {
+    for p in ["/dev/zero", "/dev/urandom", "/tmp"] {
+        let e = Experiment::load(std::path::Path::new(p)).expect_err(p).to_string();
+        assert!(e.contains("not a regular file"), "{p}: {e}");
+    }
+    let big = std::env::temp_dir().join(format!("maces-big-{}.toml", std::process::id()));
+    let f = std::fs::File::create(&big).expect("create");
+    f.set_len(MAX_CONFIG_BYTES + 1).expect("sparse file");
+    let e = Experiment::load(&big).expect_err("too big").to_string();
+    std::fs::remove_file(&big).ok();
+    assert!(e.contains("at most"), "{e}");
+}

@@ -300,12 +300,12 @@ pub const MAX_NAME_LEN: usize = 200;
 pub const MAX_TRIALS: u64 = 1_000_000;
 
 /// True when `s` can be an experiment or variant name: it becomes a file or folder name,
-/// so letters, digits, '-', '_' and '.' only, not `.` or `..`, at most [`MAX_NAME_LEN`].
+/// so letters, digits, '-', '_' and '.' only, not starting with '.' (no `..`, `.git`,
+/// hidden folders), at most [`MAX_NAME_LEN`].
 pub fn valid_name(s: &str) -> bool {
     !s.is_empty()
         && s.len() <= MAX_NAME_LEN
-        && s != "."
-        && s != ".."
+        && !s.starts_with('.')
         && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
 }
