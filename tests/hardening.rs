@@ -370,3 +370,77 @@ fn binary_garbage_in_a_results_file_is_skipped_line_by_line() {
         "{notes}"
     );
 }
+
+#[test]
+fn a_finished_run_leaves_no_lock_and_more_trials_extend_it() {
+    let d = tmp("extend");
+    let exp = Experiment::parse(SMALL).expect("config");
+    run_experiment(&exp, &opts(&d)).expect("4 trials");
+    let folder = d.join("hard");
+    assert!(!folder.join(".lock").exists(), "the lock goes with the run");
+    let four = common::untimed_lines(&folder);
+    let mut more = exp.clone();
+    more.set_trials(7).expect("7 trials");
+    let mut o = opts(&d);
+    o.resume = true;
+    let seven = run_experiment(&more, &o).expect("adding trials to a finished run");
+    assert_eq!(seven.len(), 7);
+    let extended = common::untimed_lines(&folder);
+    assert_eq!(
+        &extended[..4],
+        &four[..],
+        "the first four trials are kept as they were"
+    );
+    let fresh = tmp("seven");
+    run_experiment(&more, &opts(&fresh)).expect("7 trials at once");
+    assert_eq!(
+        extended,
+        common::untimed_lines(&fresh.join("hard")),
+        "the same as one run of 7"
+    );
+    // A real change is still refused.
+    let mut other = more.clone();
+    other.seed = 4;
+    let e = run_experiment(&other, &o).expect_err("another seed");
+    assert!(e.to_string().contains("different config"), "{e}");
+}
+
+#[test]
+fn lines_that_are_not_results_are_kept_aside_not_deleted() {
+    let d = tmp("rejected");
+    let exp = Experiment::parse(SMALL).expect("config");
+    run_experiment(&exp, &opts(&d)).expect("run");
+    let path = d.join("hard/default.jsonl");
+    let mut text = std::fs::read_to_string(&path).expect("lines");
+    text.push_str("{\"this is\": \"not a result\"}\n{\"cut by a crash");
+    std::fs::write(&path, &text).expect("write");
+    let mut o = opts(&d);
+    o.resume = true;
+    let back = run_experiment(&exp, &o).expect("resume");
+    assert_eq!(back.len(), 4);
+    let kept = std::fs::read_to_string(d.join("hard/default.rejected.jsonl")).expect("kept lines");
+    assert_eq!(kept, "{\"this is\": \"not a result\"}\n{\"cut by a crash\n");
+    assert_eq!(
+        std::fs::read_to_string(&path)
+            .expect("lines")
+            .lines()
+            .count(),
+        4
+    );
+}
+
+#[test]
+fn a_run_refused_before_it_starts_leaves_nothing() {
+    let d = tmp("refused");
+    let text = SMALL.replace("id = \"CartPole-v0\"", "id = \"gymnasium:CartPole-v1\"");
+    let exp = Experiment::parse(&text).expect("config");
+    let e = run_experiment(&exp, &opts(&d)).expect_err("needs Python");
+    assert!(
+        format!("{e}").contains("Python") || format!("{e:?}").contains("Python"),
+        "{e:?}"
+    );
+    assert!(
+        !d.join("hard").exists(),
+        "no folder, manifest, lock or empty lines left"
+    );
+}

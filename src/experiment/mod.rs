@@ -22,8 +22,8 @@ pub use crate::agent::settings::AgentConfig;
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::kit::{Parsed, resolve_variant};
 pub use config::{
-    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
-    SaveSpec, Seeding, ThesisRow, Variant, valid_name,
+    Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_CONFIG_BYTES, MAX_NAME_LEN,
+    MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
 pub use distributed::{board_metadata, connect_agent_board};
 pub use error::RunError;

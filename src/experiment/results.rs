@@ -111,12 +111,21 @@ pub struct Manifest {
     pub experiment: Experiment,
 }
 
-/// The results folder of one experiment, locked for this process while the value lives.
+/// The results folder of one experiment, locked for this process while the value lives;
+/// the lock file is removed when it is dropped.
 #[derive(Debug)]
 pub struct ResultsDir {
     dir: PathBuf,
     /// `.lock`, holding an exclusive advisory lock and this process's PID.
     _lock: File,
+}
+
+impl Drop for ResultsDir {
+    fn drop(&mut self) {
+        // Still holding the lock: no other run can be between its open and its lock of
+        // this file (a run that opened it earlier failed its try_lock and left).
+        let _ = std::fs::remove_file(self.dir.join(LOCK_FILE));
+    }
 }
 
 /// Name of the lock file in a results folder.
@@ -177,6 +186,8 @@ pub(crate) struct Loaded {
     pub results: Vec<TrialResult>,
     /// Human-readable notes on what was skipped.
     pub skipped: Vec<String>,
+    /// The raw text of the lines that were not results.
+    pub rejected: Vec<String>,
 }
 
 impl ResultsDir {
@@ -204,8 +215,8 @@ impl ResultsDir {
             })?;
             if !old.experiment.same_trials(exp) {
                 return Err(ResultsError::Conflict(format!(
-                    "{} was made with a different config (or --trials/--seed); resuming would mix results. \
-                     Use the same config, or another --out",
+                    "{} was made with a different config (or --seed); resuming would mix results. \
+                     Use the same config (the number of trials may change), or another --out",
                     dir.display()
                 )));
             }
@@ -263,6 +274,31 @@ impl ResultsDir {
         let bytes = std::fs::read(&path).map_err(io(&path))?;
         let complete = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
         let mut loaded = parse_lines(&bytes[..complete], &path);
+        if complete < bytes.len() {
+            // A line cut by a crash: kept with the rejected ones, not lost.
+            loaded
+                .rejected
+                .push(String::from_utf8_lossy(&bytes[complete..]).into_owned());
+        }
+        if !loaded.rejected.is_empty() {
+            let kept = self.dir.join(format!("{variant}.rejected.jsonl"));
+            let mut f = OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&kept)
+                .map_err(io(&kept))?;
+            let mut text = loaded.rejected.join("\n");
+            text.push('\n');
+            f.write_all(text.as_bytes())
+                .and_then(|()| f.sync_all())
+                .map_err(io(&kept))?;
+            loaded.skipped.push(format!(
+                "{}: {} line(s) that are not results moved to {}",
+                path.display(),
+                loaded.rejected.len(),
+                kept.display()
+            ));
+        }
         let (kept, unfinished) = keep_complete_trials(std::mem::take(&mut loaded.results), agents);
         loaded.results = kept;
         let dropped: usize = unfinished.iter().map(|(_, n)| n).sum();
@@ -326,11 +362,14 @@ pub(crate) fn parse_lines(bytes: &[u8], path: &Path) -> Loaded {
             Ok(l) if l.trim().is_empty() => {}
             Ok(l) => match serde_json::from_str::<TrialResult>(&l) {
                 Ok(r) => out.results.push(r),
-                Err(e) => out.skipped.push(format!(
-                    "{}:{}: not a trial result ({e})",
-                    path.display(),
-                    i + 1
-                )),
+                Err(e) => {
+                    out.skipped.push(format!(
+                        "{}:{}: not a trial result ({e})",
+                        path.display(),
+                        i + 1
+                    ));
+                    out.rejected.push(l);
+                }
             },
             Err(e) => out
                 .skipped

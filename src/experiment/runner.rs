@@ -479,7 +479,9 @@ pub fn run_into_dir_with<'a>(
         .max_memory(opts.max_memory)
         .shard(opts.shard);
     let selected = runner.selected()?;
-    let dir = ResultsDir::open(&opts.out.join(&exp.name), exp, opts.resume)?;
+    let folder = opts.out.join(&exp.name);
+    let existed = folder.exists();
+    let dir = ResultsDir::open(&folder, exp, opts.resume)?;
     let mut completed = Vec::new();
     let mut skipped = Vec::new();
     let mut files = Vec::new();
@@ -564,5 +566,27 @@ pub fn run_into_dir_with<'a>(
     for o in observers {
         runner = runner.observer(*o);
     }
-    runner.run()
+    let done = runner.run();
+    if done.is_err() && !existed {
+        // A run that stopped before it wrote anything leaves no folder behind.
+        drop(dir);
+        remove_if_untouched(&folder);
+    }
+    done
+}
+
+/// Removes `folder` when it holds only what opening it made (manifest, lock, empty result
+/// files): no result line, checkpoint or saved agent.
+fn remove_if_untouched(folder: &std::path::Path) {
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    let untouched = entries.flatten().all(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let empty = e.metadata().is_ok_and(|m| m.is_file() && m.len() == 0);
+        name == "manifest.json" || name == ".lock" || (name.ends_with(".jsonl") && empty)
+    });
+    if untouched {
+        let _ = std::fs::remove_dir_all(folder);
+    }
 }

@@ -292,13 +292,18 @@ fn names_starting_with_a_dot_are_refused() {
         assert!(Experiment::parse(&v).is_err(), "variant {bad}");
     }
     let ok = BASE.replace("name = \"t\"", "name = \"v1.2-final\"");
-    assert!(Experiment::parse(&ok).is_ok(), "a dot inside a name is fine");
+    assert!(
+        Experiment::parse(&ok).is_ok(),
+        "a dot inside a name is fine"
+    );
 }
 
 #[test]
 fn devices_folders_and_huge_files_are_refused_before_reading() {
     for p in ["/dev/zero", "/dev/urandom", "/tmp"] {
-        let e = Experiment::load(std::path::Path::new(p)).expect_err(p).to_string();
+        let e = Experiment::load(std::path::Path::new(p))
+            .expect_err(p)
+            .to_string();
         assert!(e.contains("not a regular file"), "{p}: {e}");
     }
     let big = std::env::temp_dir().join(format!("maces-big-{}.toml", std::process::id()));

@@ -286,9 +286,21 @@ pub struct Experiment {
 }
 
 impl Experiment {
-    /// True when `other` runs the same trials (everything but [`Experiment::save`] equal).
+    /// True when `other` can continue this experiment's results: equal but for
+    /// [`Experiment::save`] and the number of trials per variant (a trial's seeds do not
+    /// depend on how many trials there are, so more trials extend a finished run).
     pub fn same_trials(&self, other: &Experiment) -> bool {
-        (&self.name, self.seed, &self.variants) == (&other.name, other.seed, &other.variants)
+        let counted_out = |e: &Experiment| -> Vec<Variant> {
+            e.variants
+                .iter()
+                .map(|v| Variant {
+                    trials: 0,
+                    ..v.clone()
+                })
+                .collect()
+        };
+        (&self.name, self.seed) == (&other.name, other.seed)
+            && counted_out(self) == counted_out(other)
     }
 }
 
