@@ -60,7 +60,7 @@ class Results:
 def run(
     config: str,
     trials: int | None = None,
-    variants: Sequence[str] | None = None,
+    variants: str | Sequence[str] | None = None,
     threads: int = 0,
     out: str | None = None,
     resume: bool = False,
@@ -74,6 +74,8 @@ def run(
     (``"final"``, ``"best"``, ``"every:N"`` or a comma-separated list, needs ``out``) keeps the
     trained agents under ``<out>/<name>/agents/`` for ``maces.load``.
     """
+    if isinstance(variants, str):
+        variants = [variants]  # one name, not its letters
     lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
                        None if out is None else str(out), resume, quiet, _bridge_make, save)
     return Results([json.loads(s) for s in lines])

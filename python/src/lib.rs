@@ -529,7 +529,18 @@ fn run(
         .transpose()
         .map_err(value_err)?;
     let path = std::path::Path::new(config);
-    let mut exp = if !config.contains('\n') && path.exists() {
+    let one_line = !config.contains('\n');
+    let named_file = one_line
+        && [".toml", ".json"]
+            .iter()
+            .any(|e| config.to_ascii_lowercase().ends_with(e));
+    if named_file && !path.exists() {
+        return Err(value_err(format!(
+            "{config}: no such experiment file (give a path to a .toml or .json file, or the \
+             config's TOML text)"
+        )));
+    }
+    let mut exp = if one_line && path.exists() {
         Experiment::load(path)
     } else {
         Experiment::parse(config)
@@ -544,6 +555,11 @@ fn run(
         ));
     }
     let variants = variants.unwrap_or_default();
+    // An unknown variant is bad input: ValueError, before anything runs.
+    Runner::new(&exp)
+        .variants(&variants)
+        .selected()
+        .map_err(value_err)?;
     let progress = Progress {
         done: AtomicUsize::new(0),
         total: AtomicUsize::new(0),

@@ -112,6 +112,16 @@ def test_ks_2samp_matches_scipy_values():
         maces.ks_2samp([], [1.0])
 
 
+def test_python_messages_say_what_is_wrong(tmp_path):
+    with pytest.raises(ValueError, match="no such experiment file"):
+        maces.run(str(tmp_path / "nonexistent.toml"))
+    with pytest.raises(ValueError, match="no variant named"):
+        maces.run(SMALL, variants=["nope"])
+    # One name as a string is that variant, not its letters.
+    res = maces.run(SMALL.replace("trials = 3", "trials = 1"), variants="dqn", quiet=True)
+    assert {r["variant"] for r in res} == {"dqn"}
+
+
 def test_errors_are_python_exceptions(tmp_path):
     with pytest.raises(ValueError, match="agent.lr"):
         maces.run(SMALL.replace("lr = 1e-3", "lr = -1.0"))

@@ -14,7 +14,8 @@ use std::time::Instant;
 pub struct RunArgs {
     /// Experiment file (TOML; .json files are read as JSON).
     pub file: PathBuf,
-    /// Override the number of trials of every variant.
+    /// Set every variant's number of trials to N (a file whose variants have different
+    /// counts, e.g. fewer trials for its two-agent variants, gets N for each).
     #[arg(long)]
     pub trials: Option<u64>,
     /// Override the experiment seed.
