@@ -161,18 +161,49 @@ fn replay_continuous<E: StateEnv>(env_id: &str, make: impl Fn() -> E) -> usize {
     checked
 }
 
+/// Steps the fixture records for `env_id`, counted from the file (any valid fixture of this
+/// format, whatever its seeds and lengths); every episode must end on its last step.
+fn fixture_steps(env_id: &str) -> usize {
+    let fx = load_fixture("continuous_gymnasium.json");
+    let spec = fx["envs"]
+        .as_array()
+        .expect("envs")
+        .iter()
+        .find(|e| e["env_id"] == env_id)
+        .expect("env in fixture");
+    let episodes = spec["episodes"].as_array().expect("episodes");
+    assert!(!episodes.is_empty(), "{env_id}: the fixture holds episodes");
+    episodes
+        .iter()
+        .map(|ep| {
+            let steps = ep["steps"].as_array().expect("steps");
+            let last = steps.last().expect("an episode has steps");
+            let ended = last["terminated"].as_bool() == Some(true)
+                || last["truncated"].as_bool() == Some(true);
+            assert!(ended, "{env_id}: each recorded episode runs to its end");
+            steps.len()
+        })
+        .sum()
+}
+
 #[test]
 fn pendulum_matches_gymnasium_bit_exact() {
+    let n = replay_continuous("Pendulum-v1", || Pendulum::new(0));
     assert_eq!(
-        replay_continuous("Pendulum-v1", || Pendulum::new(0)),
-        8 * 200
+        n,
+        fixture_steps("Pendulum-v1"),
+        "every recorded step replayed"
     );
 }
 
 #[test]
 fn mountaincar_continuous_matches_gymnasium_bit_exact() {
     let n = replay_continuous("MountainCarContinuous-v0", || MountainCarContinuous::new(0));
-    assert_eq!(n, 6 * 999 + 2 * 106);
+    assert_eq!(
+        n,
+        fixture_steps("MountainCarContinuous-v0"),
+        "every recorded step replayed"
+    );
 }
 
 /// NumPy's seeding as Gymnasium uses it, and the initial states Gymnasium draws at reset
