@@ -444,3 +444,32 @@ fn a_run_refused_before_it_starts_leaves_nothing() {
         "no folder, manifest, lock or empty lines left"
     );
 }
+
+#[test]
+fn the_address_space_limit_bounds_the_memory_estimate() {
+    let d = tmp("ulimit");
+    let cfg = d.join("big.toml");
+    std::fs::write(
+        &cfg,
+        SMALL
+            .replace("buffer_size = 5000", "buffer_size = 100000000")
+            .replace("trials = 4", "trials = 2"),
+    )
+    .expect("config");
+    // 3 GB of address space; the run's own estimate is about 8.8 GB.
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 3000000 && exec {} run {} --out {} --quiet --threads 2",
+            bin(),
+            cfg.display(),
+            d.join("out").display()
+        ))
+        .output()
+        .expect("sh");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "refused: {err}");
+    assert_eq!(out.status.code(), Some(1), "an error, not an abort: {err}");
+    assert!(err.contains("address-space limit"), "{err}");
+    assert!(!d.join("out/hard").exists(), "nothing left behind");
+}

@@ -209,6 +209,24 @@ impl RawEnv {
     }
 }
 
+/// This process's resident memory (`VmRSS` of `/proc/self/status`; 0 where unknown).
+fn resident_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("VmRSS:"))?
+                .split_whitespace()
+                .nth(1)?
+                .parse::<u64>()
+                .ok()
+        })
+        .map_or(0, |kib| kib * 1024)
+}
+
+/// Most environments one vector env holds.
+const MAX_VEC_ENVS: usize = 1 << 20;
+
 /// N environments of one id stepped in one call with the GIL released; Gymnasium's
 /// next-step autoreset (the step after an episode's end resets that env).
 #[pyclass(unsendable, module = "maces._maces")]
@@ -232,14 +250,36 @@ impl VecEnv {
         max_episode_steps: Option<usize>,
     ) -> PyResult<Self> {
         let id = parse_id(id)?;
-        if num_envs == 0 {
-            return Err(value_err("num_envs must be ≥ 1"));
+        if num_envs == 0 || num_envs > MAX_VEC_ENVS {
+            return Err(value_err(format!(
+                "num_envs = {num_envs} is not allowed: 1 to {MAX_VEC_ENVS}"
+            )));
         }
-        let envs = (0..num_envs as u64)
+        // A few envs built and measured (resident memory), then the memory the rest would
+        // take checked against the bound before building them.
+        let sample = num_envs.min(64);
+        let before = resident_bytes();
+        let mut envs = (0..sample as u64)
             .map(|i| Seeded::new(id, seed.wrapping_add(i)))
             .collect::<PyResult<Vec<_>>>()?;
-        let actions = envs[0].inner.env().action_space();
+        let grown = resident_bytes().saturating_sub(before) / sample as u64;
         let dim = envs[0].inner.env().observation_space().flat_dim();
+        let per_env = grown.max(1024 + 64 * dim as u64);
+        let need = per_env.saturating_mul((num_envs - sample) as u64);
+        if let Some((bound, source)) = maces::experiment::memory::memory_bound()
+            && need > bound
+        {
+            return Err(value_err(format!(
+                "num_envs = {num_envs} needs about {:.1} GB ({per_env} bytes each), more than \
+                 the {:.1} GB of {source}",
+                need as f64 / 1e9,
+                bound as f64 / 1e9
+            )));
+        }
+        for i in sample as u64..num_envs as u64 {
+            envs.push(Seeded::new(id, seed.wrapping_add(i))?);
+        }
+        let actions = envs[0].inner.env().action_space();
         Ok(VecEnv {
             elapsed: vec![0; num_envs],
             needs_reset: vec![false; num_envs],
@@ -608,7 +648,11 @@ fn run(
             .observer(&progress)
             .run(),
     });
-    let results = results.map_err(|e| PyRuntimeError::new_err(chain(&e)))?;
+    let results = results.map_err(|e| match e {
+        // The run would not fit in memory: bad input, refused before anything was allocated.
+        maces::experiment::RunError::Memory { .. } => value_err(chain(&e)),
+        _ => PyRuntimeError::new_err(chain(&e)),
+    })?;
     if let Some(e) = error.lock().unwrap_or_else(|p| p.into_inner()).take() {
         return Err(PyRuntimeError::new_err(format!(
             "a Gymnasium environment failed: {e}"

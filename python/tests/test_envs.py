@@ -112,3 +112,24 @@ def test_cartpole_picture_follows_the_state():
     img = env.render()
     # Gymnasium's geometry: 125 px per unit from the centre, the cart's body 85–115 px up.
     assert (img[399 - 95, 425] == 0).all() and (img[399 - 95, 300] == 255).all()
+
+
+def test_inputs_that_would_exhaust_memory_raise_value_error():
+    with pytest.raises(ValueError, match="not allowed"):
+        gym.make_vec("maces/CartPole-v1", num_envs=10**9)
+    # 2^20 rooms of (4, 84, 84) frame stacks need far more than any machine has.
+    with pytest.raises(ValueError, match="needs about"):
+        maces.make_vec("FindTheGoal", 2**20)
+    big = """
+name = "big"
+seed = 1
+trials = 2
+env.id = "CartPole-v0"
+goal = { window = 5, bound = 1e9, max_episodes = 10 }
+agents = 64
+agent = { hidden = [16], lr = 1e-3, gamma = 0.99, batch_size = 32, buffer_size = 100000000,
+          eps_start = 1.0, eps_final = 0.0, eps_decay_frames = 100 }
+"""
+    # 64 agents of 10^8-transition buffers: about 280 GB for one trial.
+    with pytest.raises(ValueError, match="memory"):
+        maces.run(big, threads=1, quiet=True)

@@ -68,6 +68,60 @@ pub(crate) fn available_memory() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// What is left under this process's address-space limit (`ulimit -v`, RLIMIT_AS): the
+/// limit of `/proc/self/limits` less the `VmSize` of `/proc/self/status`.
+fn address_space_left() -> Option<u64> {
+    let limits = std::fs::read_to_string("/proc/self/limits").ok()?;
+    let line = limits
+        .lines()
+        .find(|l| l.starts_with("Max address space"))?;
+    let soft = line.split_whitespace().nth(3)?;
+    let limit: u64 = soft.parse().ok()?; // "unlimited" does not parse: no bound
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let vm_kib: u64 = status
+        .lines()
+        .find(|l| l.starts_with("VmSize:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(limit.saturating_sub(vm_kib * 1024))
+}
+
+/// What is left under the cgroup's memory limit (v2 `memory.max` less `memory.current`,
+/// or v1 `memory.limit_in_bytes` less `memory.usage_in_bytes`).
+fn cgroup_left() -> Option<u64> {
+    let read = |p: &str| -> Option<u64> { std::fs::read_to_string(p).ok()?.trim().parse().ok() };
+    let (max, used) = match read("/sys/fs/cgroup/memory.max") {
+        Some(m) => (m, read("/sys/fs/cgroup/memory.current").unwrap_or(0)),
+        None => (
+            read("/sys/fs/cgroup/memory/memory.limit_in_bytes")?,
+            read("/sys/fs/cgroup/memory/memory.usage_in_bytes").unwrap_or(0),
+        ),
+    };
+    // v1 writes "no limit" as a number near 2^63.
+    (max < 1 << 60).then(|| max.saturating_sub(used))
+}
+
+/// The memory a run may still take: the smallest of what the system has available, what
+/// the address-space limit leaves and what the cgroup's limit leaves, with where it comes
+/// from (`None` where the system reports none of them).
+pub fn memory_bound() -> Option<(u64, &'static str)> {
+    [
+        available_memory().map(|b| (b, "the memory this machine has available")),
+        address_space_left().map(|b| {
+            (
+                b,
+                "what this process's address-space limit (ulimit -v) leaves",
+            )
+        }),
+        cgroup_left().map(|b| (b, "what the cgroup's memory limit (memory.max) leaves")),
+    ]
+    .into_iter()
+    .flatten()
+    .min_by_key(|(b, _)| *b)
+}
+
 /// Bytes written for people: `1.5 GB`, `320.0 MB`.
 pub(crate) fn human_bytes(b: u64) -> String {
     let b = b as f64;

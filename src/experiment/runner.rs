@@ -11,7 +11,7 @@ use super::error::RunError;
 use super::factory::{
     EnvFactory, LearnerFactory, builtin_envs, builtin_learners, with_action_bins,
 };
-use super::memory::{available_memory, estimate, human_bytes};
+use super::memory::{estimate, human_bytes, memory_bound};
 use super::observe::{Event, JsonlSink, Observer, TensorboardObserver};
 use super::results::{ResultsDir, TrialResult};
 use super::saving::SavePlan;
@@ -65,8 +65,9 @@ pub type TrialRunner =
 /// The memory a run may take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MemoryBound {
-    /// What the system reports as available when the run starts (not checked where it
-    /// reports nothing).
+    /// The smallest of what the system reports as available, what the address-space limit
+    /// (`ulimit -v`) leaves and what the cgroup's `memory.max` leaves, when the run starts
+    /// (not checked where the system reports none of them).
     Available,
     /// At most these bytes.
     Bytes(u64),
@@ -220,8 +221,8 @@ impl<'a> Runner<'a> {
     fn check_memory(&self, selected: &[&Variant], concurrent: usize) -> Result<(), RunError> {
         let (bound, source_of_bound) = match self.max_memory {
             MemoryBound::Bytes(b) => (b, "--max-memory"),
-            MemoryBound::Available => match available_memory() {
-                Some(b) => (b, "the memory this machine has available"),
+            MemoryBound::Available => match memory_bound() {
+                Some(b) => b,
                 None => return Ok(()),
             },
         };
