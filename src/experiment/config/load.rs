@@ -145,6 +145,38 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
+/// A parser's message with every line cut to [`Shortened::WIDTH`] characters: the TOML
+/// parser quotes the offending line whole, which for one long line is megabytes.
+#[derive(Debug)]
+struct Shortened(String);
+
+impl Shortened {
+    const WIDTH: usize = 200;
+    fn of(e: &dyn std::fmt::Display) -> Self {
+        let lines: Vec<String> = e
+            .to_string()
+            .lines()
+            .map(|l| match l.char_indices().nth(Self::WIDTH) {
+                Some((at, _)) => format!(
+                    "{}… ({} more characters)",
+                    &l[..at],
+                    l[at..].chars().count()
+                ),
+                None => l.to_string(),
+            })
+            .collect();
+        Shortened(lines.join("\n"))
+    }
+}
+
+impl std::fmt::Display for Shortened {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Shortened {}
+
 /// Largest experiment file read (16 MiB).
 pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
 
@@ -179,13 +211,13 @@ impl Experiment {
             serde_json::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
                 format: "JSON",
-                source: Box::new(e),
+                source: Box::new(Shortened::of(&e)),
             })?
         } else {
             toml::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
                 format: "TOML",
-                source: Box::new(e),
+                source: Box::new(Shortened::of(&e)),
             })?
         };
         Self::from_table(table)
@@ -196,7 +228,7 @@ impl Experiment {
         let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
             path: "<text>".into(),
             format: "TOML",
-            source: Box::new(e),
+            source: Box::new(Shortened::of(&e)),
         })?;
         Self::from_table(table)
     }

@@ -313,3 +313,17 @@ fn devices_folders_and_huge_files_are_refused_before_reading() {
     std::fs::remove_file(&big).ok();
     assert!(e.contains("at most"), "{e}");
 }
+
+#[test]
+fn a_syntax_error_on_a_long_line_is_quoted_short() {
+    let long = format!("{BASE}\nbad = [{}", "1, ".repeat(100_000));
+    let e = Experiment::parse(&long).expect_err("syntax error");
+    let chain = format!(
+        "{e}: {}",
+        std::error::Error::source(&e)
+            .map(|s| s.to_string())
+            .unwrap_or_default()
+    );
+    assert!(chain.len() < 2_000, "{} bytes of message", chain.len());
+    assert!(chain.contains("more characters"), "{chain}");
+}
