@@ -195,3 +195,54 @@ fn html_report_renders_in_headless_chromium() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn a_single_variant_report_has_its_plots_and_markdown_shows_names_as_written() {
+    let out = tmp("single");
+    let text = CFG
+        .split("[[variants]]")
+        .next()
+        .expect("shared keys")
+        .replace("name = \"rep\"", "name = \"one_of_a_kind\"")
+        .replace("trials = 6", "trials = 3");
+    let exp =
+        Experiment::parse(&format!("{text}[[variants]]\nname = \"dqn_plain\"\n")).expect("config");
+    let o = RunOptions {
+        threads: 2,
+        out: out.clone(),
+        ..RunOptions::default()
+    };
+    run_experiment(&exp, &o).expect("run");
+    let dir = out.join("one_of_a_kind");
+    let loaded = maces::report::load_dir(&dir).expect("load");
+    let files = maces::report::write_report(
+        &dir,
+        &loaded,
+        &maces::report::rows(&loaded.experiment, &loaded.results),
+    )
+    .expect("report");
+    let stems: Vec<String> = files
+        .plots
+        .iter()
+        .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .collect();
+    assert!(
+        stems.iter().any(|s| s.starts_with("rewards-")),
+        "a learning curve: {stems:?}"
+    );
+    assert!(
+        stems.iter().any(|s| s == "etc-dqn_plain"),
+        "an ETC histogram: {stems:?}"
+    );
+    let md = std::fs::read_to_string(&files.markdown).expect("md");
+    assert!(
+        md.starts_with("# one\\_of\\_a\\_kind\n"),
+        "{}",
+        &md[..60.min(md.len())]
+    );
+    assert!(
+        md.contains("dqn\\_plain") && !md.contains(" dqn_plain "),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -164,6 +164,18 @@ pub fn summary(rows: &[Row]) -> Table {
 }
 
 /// Escapes text for HTML element content and attribute values.
+/// `s` with Markdown's markup characters backslash-escaped, so a name shows as written.
+pub(crate) fn md_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if "\\`*_[]<>#|~".contains(c) {
+            out.push('\\');
+        }
+        out.push(c);
+    }
+    out
+}
+
 pub(crate) fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -233,7 +245,7 @@ impl Table {
                 .cells
                 .iter()
                 .map(|c| {
-                    let c = c.replace('|', "\\|");
+                    let c = md_escape(c);
                     if r.thesis && !c.is_empty() {
                         format!("*{c}*")
                     } else {

@@ -4,7 +4,7 @@
 //! Invariant: every user string (experiment, variant and file names, captions) reaches the
 //! HTML escaped, and the page loads nothing from outside itself.
 
-use super::table::{self, html_escape};
+use super::table::{self, html_escape, md_escape};
 use super::{LoadedDir, ReportError, RewardCurve, Row, plots};
 use std::path::{Path, PathBuf};
 
@@ -140,7 +140,9 @@ impl Figures<'_> {
             .map(|v| v.goal.max_episodes)
             .max()
             .map_or(CURVE_HORIZON, |m| m.min(CURVE_HORIZON));
-        for (key, members) in groups.iter().filter(|(_, m)| m.len() >= 2) {
+        // A variant compared with nothing gets its curve only when it is the report's one.
+        let alone = rows.len() == 1;
+        for (key, members) in groups.iter().filter(|(_, m)| m.len() >= 2 || alone) {
             let series: Vec<(String, &RewardCurve)> = members
                 .iter()
                 .filter_map(|m| loaded.curves.get(m).map(|c| (m.clone(), c)))
@@ -157,8 +159,25 @@ impl Figures<'_> {
         Ok(())
     }
 
-    /// Box plots and densities of every variant.
+    /// Box plots and densities of every variant; a single variant's ETC histogram.
     fn overview(&mut self, rows: &[Row]) -> Result<(), ReportError> {
+        if let [only] = rows {
+            let stem = format!("etc-{}", only.variant);
+            let svg = plots::densities(
+                &self.dir.join(&stem),
+                &format!("ETC: {}", only.variant),
+                "episodes to complete",
+                &[self.sample(&only.variant)],
+                self.support(&[only.variant.as_str()]),
+                true,
+            );
+            let caption = format!(
+                "Normalised histogram and boundary-corrected kernel density of the solved runs' ETC of {}; runs \
+                 that failed are the solid bar right of the cap.",
+                only.variant
+            );
+            return self.add(stem, caption, svg);
+        }
         if rows.len() < 2 {
             return Ok(());
         }
@@ -194,7 +213,7 @@ impl Figures<'_> {
 
 fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
     let exp = &loaded.experiment;
-    let mut md = format!("# {}\n\n", exp.name);
+    let mut md = format!("# {}\n\n", md_escape(&exp.name));
     md.push_str(&format!(
         "{} result lines, seed {}. ETC = episodes to complete; std is the population std; K-S p is the \
          two-sided two-sample Kolmogorov–Smirnov p-value against the baseline (scipy's `auto` method).\n\n",
@@ -206,13 +225,15 @@ fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
     for f in figures {
         md.push_str(&format!(
             "![{}](plots/{}.png)\n\n{}\n\n",
-            f.stem, f.stem, f.caption
+            md_escape(&f.stem),
+            f.stem,
+            md_escape(&f.caption)
         ));
     }
     if !loaded.skipped.is_empty() {
         md.push_str("## Skipped\n\n");
         for s in &loaded.skipped {
-            md.push_str(&format!("- {s}\n"));
+            md.push_str(&format!("- {}\n", md_escape(s)));
         }
     }
     md
