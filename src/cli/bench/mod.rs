@@ -228,6 +228,24 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     }
 }
 
+/// `goal`, marked MISSED when `value` is above `bound`.
+fn at_most(value: f64, bound: f64, goal: &str) -> String {
+    if value <= bound {
+        goal.to_string()
+    } else {
+        format!("{goal}: MISSED")
+    }
+}
+
+/// `goal`, marked MISSED when `value` is below `bound`.
+fn at_least(value: f64, bound: f64, goal: &str) -> String {
+    if value >= bound {
+        goal.to_string()
+    } else {
+        format!("{goal}: MISSED")
+    }
+}
+
 impl BenchReport {
     /// The report as a table for the terminal.
     pub fn table(&self) -> String {
@@ -238,17 +256,17 @@ impl BenchReport {
         row(
             "CartPole env steps/s (1 thread)",
             format!("{:.1} M", self.cartpole_steps_per_s / 1e6),
-            "goal ≥ 20 M",
+            &at_least(self.cartpole_steps_per_s, 20e6, "goal ≥ 20 M"),
         );
         row(
             "DQN µs per env step with learning",
             format!("{:.2}", self.dqn_us_per_step),
-            "goal ≤ 10",
+            &at_most(self.dqn_us_per_step, 10.0, "goal ≤ 10"),
         );
         row(
             "DQN + PER µs per env step with learning",
             format!("{:.2}", self.dqn_per_us_per_step),
-            "goal ≤ 15",
+            &at_most(self.dqn_per_us_per_step, 15.0, "goal ≤ 15"),
         );
         row(
             "DQN 4-64-64-2, batch 64, µs per env step",
@@ -258,7 +276,7 @@ impl BenchReport {
         row(
             "20000-transition buffer, uniform",
             format!("{:.2} MB", self.buffer_bytes_uniform as f64 / 1e6),
-            "goal ≤ 2 MB",
+            &at_most(self.buffer_bytes_uniform as f64, 2e6, "goal ≤ 2 MB"),
         );
         row(
             "20000-transition buffer, prioritized",
@@ -268,7 +286,7 @@ impl BenchReport {
         row(
             "Focused ES round, 2 full buffers, κ=128, µs",
             format!("{:.1}", self.focused_round_us),
-            "goal ≤ 100",
+            &at_most(self.focused_round_us, 100.0, "goal ≤ 100"),
         );
         row(
             "  same, requester's buffer empty, µs",
@@ -288,17 +306,17 @@ impl BenchReport {
         row(
             "share of a Focused ES trial spent sharing",
             format!("{:.1} %", 100.0 * self.sharing_share_of_trial),
-            "goal ≤ 5 %",
+            &at_most(self.sharing_share_of_trial, 0.05, "goal ≤ 5 %"),
         );
         row(
             "Find the Goal frames rendered per second",
             format!("{:.0}", self.render_fps),
-            "goal ≥ 20000",
+            &at_least(self.render_fps, 20_000.0, "goal ≥ 20000"),
         );
         row(
             "tabular Q-learning steps/s, FrozenLake 8×8",
             format!("{:.1} M", self.tabular_steps_per_s / 1e6),
-            "goal ≥ 20 M",
+            &at_least(self.tabular_steps_per_s, 20e6, "goal ≥ 20 M"),
         );
         s.push_str(&self.peer_rows());
         s.push_str(&self.ddpg_rows());
@@ -324,21 +342,28 @@ impl BenchReport {
                     "Focused ES round over Redis", "not run"
                 )
             }
-            (Some(r), _) => format!(
-                "{:<44} {:>16.0}   goal ≤ 2000; in process {:.0}\n\
-                 {:<44} {:>16.3}   goal ≤ 1.2 ({:.0} of {:.0} B per round)\n\
-                 {:<44} {:>16.2}   goal ≤ 1.5; identical results: {}\n",
-                "Focused ES round over loopback Redis, µs",
-                r.round_us,
-                r.inprocess_round_us,
-                "  bytes on the wire / in-process payload",
-                r.wire_bytes_per_round / r.payload_bytes_per_round,
-                r.wire_bytes_per_round,
-                r.payload_bytes_per_round,
-                "2-agent trial wall, Redis / in process",
-                r.trial_wall_s / r.inprocess_trial_wall_s,
-                r.identical
-            ),
+            (Some(r), _) => {
+                let bytes = r.wire_bytes_per_round / r.payload_bytes_per_round;
+                let wall = r.trial_wall_s / r.inprocess_trial_wall_s;
+                format!(
+                    "{:<44} {:>16.0}   {}; in process {:.0}\n\
+                     {:<44} {:>16.3}   {} ({:.0} of {:.0} B per round)\n\
+                     {:<44} {:>16.2}   {}; identical results: {}\n",
+                    "Focused ES round over loopback Redis, µs",
+                    r.round_us,
+                    at_most(r.round_us, 2000.0, "goal ≤ 2000"),
+                    r.inprocess_round_us,
+                    "  bytes on the wire / in-process payload",
+                    bytes,
+                    at_most(bytes, 1.2, "goal ≤ 1.2"),
+                    r.wire_bytes_per_round,
+                    r.payload_bytes_per_round,
+                    "2-agent trial wall, Redis / in process",
+                    wall,
+                    at_most(wall, 1.5, "goal ≤ 1.5"),
+                    r.identical
+                )
+            }
         }
     }
 
@@ -387,7 +412,7 @@ impl BenchReport {
             "Nature CNN DDQN update, batch 128, ms",
             format!("{:.1}", self.cnn_nature_ms),
             &format!(
-                "goal ≤ PyTorch; {}",
+                "goal ≤ PyTorch (next row); {}",
                 super::peak::describe(self.cnn_nature_share_of_peak, self.peak_gflops)
             ),
         );
@@ -396,8 +421,15 @@ impl BenchReport {
                 "  PyTorch CPU, same network, 1 thread, ms",
                 format!("{p:.1}"),
                 &match self.cnn_nature_ratio_vs_pytorch {
-                    Some(r) => format!("median round ratio {r:.2} (goal ≤ 0.7)"),
-                    None => format!("ratio {:.2}", self.cnn_nature_ms / p),
+                    Some(r) => format!(
+                        "median round ratio {r:.2} ({})",
+                        at_most(r, 0.7, "goal ≤ 0.7")
+                    ),
+                    None => format!(
+                        "ratio {:.2} ({})",
+                        self.cnn_nature_ms / p,
+                        at_most(self.cnn_nature_ms / p, 1.0, "goal ≤ PyTorch")
+                    ),
                 },
             );
         }
@@ -418,5 +450,18 @@ impl BenchReport {
             (None, None) => {}
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missed_goal_says_so() {
+        assert_eq!(at_most(9.0, 10.0, "goal ≤ 10"), "goal ≤ 10");
+        assert_eq!(at_most(11.0, 10.0, "goal ≤ 10"), "goal ≤ 10: MISSED");
+        assert_eq!(at_least(19e6, 20e6, "goal ≥ 20 M"), "goal ≥ 20 M: MISSED");
+        assert_eq!(at_least(21e6, 20e6, "goal ≥ 20 M"), "goal ≥ 20 M");
     }
 }
