@@ -103,9 +103,12 @@ fn read_action(space: &Space, a: &Bound<'_, PyAny>, buf: &mut Vec<f32>) -> PyRes
                 .or_else(|_| a.call_method0("tolist").and_then(|x| x.extract()))
                 .or_else(|_| a.extract::<f32>().map(|x| vec![x]))
                 .map_err(|_| value_err(format!("action {a} is not a vector of floats")))?;
+            // As Gymnasium's envs: out-of-range values, ±inf included, are clipped to the
+            // bounds by the env; NaN, which Gymnasium lets into the state, is refused.
             if v.len() != low.len() || v.iter().any(|x| x.is_nan()) {
                 return Err(value_err(format!(
-                    "action {v:?} must have {} finite values",
+                    "action {v:?} must have {} values, none NaN (values out of range, ±inf \
+                     included, are clipped to the bounds as Gymnasium does)",
                     low.len()
                 )));
             }

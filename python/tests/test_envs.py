@@ -78,8 +78,16 @@ def test_bad_actions_raise_value_errors():
         env.step(7)
     pend = gym.make("maces/Pendulum-v1").unwrapped
     pend.reset(seed=0)
-    with pytest.raises(ValueError, match="finite values"):
+    with pytest.raises(ValueError, match="none NaN"):
         pend.step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ValueError, match="none NaN"):
+        pend.step(np.array([np.nan], dtype=np.float32))
+    # ±inf is clipped to the torque bound, as Gymnasium's Pendulum does: the same step as 2.0.
+    pend.reset(seed=5)
+    with_inf = pend.step(np.array([np.inf], dtype=np.float32))
+    pend.reset(seed=5)
+    with_two = pend.step(np.array([2.0], dtype=np.float32))
+    assert np.array_equal(with_inf[0], with_two[0]) and with_inf[1] == with_two[1]
     with pytest.raises(ValueError, match="unknown environment"):
         maces.MacesEnv("NoSuchEnv-v0")
     vec = maces.make_vec("CartPole-v1", 3)
