@@ -94,6 +94,15 @@ impl Discretizer {
                     message: "needs at least 1 bin".into(),
                 });
             }
+            if !(lo.is_finite() && hi.is_finite()) {
+                return Err(DiscretizeError::Variable {
+                    var: v,
+                    message: format!(
+                        "bounds [{lo}, {hi}] are not finite: give this variable's bounds \
+                         (an unbounded variable, as CartPole's velocities, has none of its own)"
+                    ),
+                });
+            }
             if lo.partial_cmp(&hi) != Some(Ordering::Less) {
                 return Err(DiscretizeError::Variable {
                     var: v,
@@ -324,5 +333,16 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn unbounded_variables_need_bounds() {
+        let e = Discretizer::new(
+            &[(0.0, 1.0), (f32::NEG_INFINITY, f32::INFINITY)],
+            &[4, 4],
+            &[0.0],
+        )
+        .expect_err("infinite bounds");
+        assert!(e.to_string().contains("not finite"), "{e}");
     }
 }

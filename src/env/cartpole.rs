@@ -80,17 +80,18 @@ impl Env for CartPole {
         let t = self.theta_threshold;
         Space::Box {
             shape: vec![4],
+            // Gymnasium 1.x: the velocities are unbounded (±inf).
             low: vec![
                 -(X_THRESHOLD * 2.0) as f32,
-                f32::MIN,
+                f32::NEG_INFINITY,
                 -(t * 2.0) as f32,
-                f32::MIN,
+                f32::NEG_INFINITY,
             ],
             high: vec![
                 (X_THRESHOLD * 2.0) as f32,
-                f32::MAX,
+                f32::INFINITY,
                 (t * 2.0) as f32,
-                f32::MAX,
+                f32::INFINITY,
             ],
         }
     }
