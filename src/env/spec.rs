@@ -215,7 +215,7 @@ impl EnvId {
     }
 
     /// The environment as Gymnasium's `make(id).unwrapped` is: no time limit, classic
-    /// control reset with Gymnasium's seeding (`None` for `custom`).
+    /// control resets and toy-text draws with Gymnasium's seeding (`None` for `custom`).
     pub fn unwrapped(self, seed: u64) -> Option<Result<Unwrapped, EnvError>> {
         let s = self.spec()?;
         Some(match (s.unwrapped, s.initial_state) {
@@ -225,7 +225,14 @@ impl EnvId {
                 }
                 (u, _) => u,
             }),
-            (None, _) => (s.make)(&EnvOptions::default(), None, seed).map(Unwrapped::Plain),
+            (None, _) => {
+                // Gymnasium's env draws as Gymnasium does (the toy-text worlds' NumPy stream).
+                let opts = EnvOptions {
+                    gymnasium_seeding: true,
+                    ..EnvOptions::default()
+                };
+                (s.make)(&opts, None, seed).map(Unwrapped::Plain)
+            }
         })
     }
 }

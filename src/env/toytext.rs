@@ -5,6 +5,7 @@
 //! entry for entry against `shared/fixtures/toytext_gymnasium.json`); sampling draws from
 //! the env's own seeded generator, so the same seed gives the same episode.
 
+use super::np_random::NpRandom;
 use super::options::{EnvError, EnvOption, EnvOptions};
 use super::spec::{EnvSpec, limited};
 use super::{Action, Env, Space, Step, reseed};
@@ -44,6 +45,9 @@ pub struct ToyText {
     s: usize,
     obs: [f32; 1],
     picture: Picture,
+    /// Gymnasium's draws, when asked for: NumPy's PCG64 reseeded by each reset seed, one
+    /// `random()` per reset and per step (deterministic steps included).
+    np: Option<NpRandom>,
 }
 
 /// How a toy-text world is drawn.
@@ -88,6 +92,7 @@ impl ToyText {
             s: 0,
             obs: [0.0],
             picture: Picture::Cliff,
+            np: None,
         }
     }
 
@@ -368,6 +373,27 @@ impl ToyText {
             .sum()
     }
 
+    /// Draws resets and slips as Gymnasium does: from NumPy's generator seeded with the
+    /// reset seeds (`seed` until the first seeded reset), so a trajectory equals Gymnasium's
+    /// for the same seeds and actions.
+    pub fn with_gymnasium_draws(mut self, seed: u64) -> Self {
+        self.np = Some(NpRandom::new(seed));
+        self
+    }
+
+    /// Gymnasium's `categorical_sample`: `argmax(cumsum(probs) > u)`, index 0 when no
+    /// cumulative probability exceeds `u`.
+    fn numpy_pick(u: f64, probs: impl Iterator<Item = f64>) -> usize {
+        let mut acc = 0.0;
+        for (i, p) in probs.enumerate() {
+            acc += p;
+            if acc > u {
+                return i;
+            }
+        }
+        0
+    }
+
     /// Draws an index from `probs` as Gymnasium's `categorical_sample`: the first index
     /// whose cumulative probability exceeds a uniform draw.
     fn sample(rng: &mut Rng, probs: impl Iterator<Item = f64>) -> usize {
@@ -393,7 +419,7 @@ impl Env for ToyText {
             Picture::Cliff => super::draw::cliff(self.s),
         })
     }
-    crate::state::fields_state!("a toy-text env"; rng, s, obs);
+    crate::state::fields_state!("a toy-text env"; rng, s, obs, np);
 
     fn observation_space(&self) -> Space {
         Space::Discrete(self.p.len())
@@ -402,17 +428,27 @@ impl Env for ToyText {
         Space::Discrete(self.n_actions)
     }
     fn reset(&mut self, seed: Option<u64>) -> &[f32] {
-        reseed(&mut self.rng, seed);
-        let s = Self::sample(&mut self.rng, self.isd.iter().copied());
+        let s = match (&mut self.np, seed) {
+            (Some(np), seed) => {
+                if let Some(seed) = seed {
+                    *np = NpRandom::new(seed);
+                }
+                Self::numpy_pick(np.uniform(0.0, 1.0), self.isd.iter().copied())
+            }
+            (None, seed) => {
+                reseed(&mut self.rng, seed);
+                Self::sample(&mut self.rng, self.isd.iter().copied())
+            }
+        };
         self.set_state(s);
         &self.obs
     }
     fn step(&mut self, action: Action<'_>) -> Step<'_> {
         let outcomes = &self.p[self.s][action.index().min(self.n_actions - 1)];
-        let k = if outcomes.len() == 1 {
-            0
-        } else {
-            Self::sample(&mut self.rng, outcomes.iter().map(|o| o.prob))
+        let k = match &mut self.np {
+            Some(np) => Self::numpy_pick(np.uniform(0.0, 1.0), outcomes.iter().map(|o| o.prob)),
+            None if outcomes.len() == 1 => 0,
+            None => Self::sample(&mut self.rng, outcomes.iter().map(|o| o.prob)),
         };
         let o = outcomes[k];
         self.set_state(o.next);
@@ -446,7 +482,16 @@ fn frozen_lake_with(
         Some(m) => ToyText::frozen_lake(m, slippery, seed)?,
         None => ToyText::frozen_lake(default, slippery, seed)?,
     };
-    Ok(limited(env, limit))
+    Ok(limited(numpy_if(env, o, seed), limit))
+}
+
+/// `env` drawing as Gymnasium's when the options ask for Gymnasium's seeding.
+fn numpy_if(env: ToyText, o: &EnvOptions, seed: u64) -> ToyText {
+    if o.gymnasium_seeding {
+        env.with_gymnasium_draws(seed)
+    } else {
+        env
+    }
 }
 
 /// The number of states of a FrozenLake map (the options' or `default`).
@@ -491,7 +536,7 @@ pub const TAXI_V4: EnvSpec = EnvSpec {
     options: &[],
     observation_space: |_| Space::Discrete(500),
     action_space: || Space::Discrete(6),
-    make: |_, l, s| Ok(limited(ToyText::taxi(s), l)),
+    make: |o, l, s| Ok(limited(numpy_if(ToyText::taxi(s), o, s), l)),
     unwrapped: None,
     initial_state: None,
 };
@@ -505,7 +550,7 @@ pub const CLIFF_WALKING_V1: EnvSpec = EnvSpec {
     options: &[],
     observation_space: |_| Space::Discrete(48),
     action_space: || Space::Discrete(4),
-    make: |_, l, s| Ok(limited(ToyText::cliff_walking(s), l)),
+    make: |o, l, s| Ok(limited(numpy_if(ToyText::cliff_walking(s), o, s), l)),
     unwrapped: None,
     initial_state: None,
 };
@@ -514,7 +559,12 @@ pub const CLIFF_WALKING_V1: EnvSpec = EnvSpec {
 /// `CliffWalking-v1` with `is_slippery=True`), no time limit.
 pub const CLIFF_WALKING_SLIPPERY_V1: EnvSpec = EnvSpec {
     id: "CliffWalkingSlippery-v1",
-    make: |_, l, s| Ok(limited(ToyText::cliff_walking_slippery(s), l)),
+    make: |o, l, s| {
+        Ok(limited(
+            numpy_if(ToyText::cliff_walking_slippery(s), o, s),
+            l,
+        ))
+    },
     ..CLIFF_WALKING_V1
 };
 

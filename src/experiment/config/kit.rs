@@ -412,10 +412,12 @@ fn check_env_options(c: &Check, e: &RawEnvResolved) -> Result<(), ConfigError> {
     )?;
     let seeding = e.raw.seeding.unwrap_or_default();
     c.ensure(
-        seeding == super::types::Seeding::Maces || e.id.is_classic_control(),
+        seeding == super::types::Seeding::Maces
+            || e.id.is_classic_control()
+            || e.id.observation_space().is_some_and(|o| o.n().is_some()),
         "env.seeding",
         "\"gymnasium\"",
-        "\"maces\" for this environment (Gymnasium's reset seeding is for classic control)",
+        "\"maces\" for this environment (Gymnasium's seeding is for classic control and toy text)",
     )?;
     c.ensure(
         e.raw.layout.is_none() || e.id.takes(EnvOption::Layout),
