@@ -103,8 +103,10 @@ enum Command {
     /// Save agents with `maces run --save final` (or best, every:N). Episode k resets with
     /// seed S + k, so the same command replays the same episodes.
     Eval(cli::eval::EvalArgs),
-    /// Play one episode of an environment and write what the agent sees as PNG frames
-    /// (frame_000.png, …, scaled up) plus a contact sheet (sheet.png).
+    /// Play one episode and write it as PNG frames (frame_000.png, …), an animated GIF
+    /// (episode.gif, for a saved agent or random actions) and a contact sheet (sheet.png):
+    /// a saved agent (--policy AGENT.safetensors), random actions in any environment, or
+    /// the Find the Goal room with the oracle.
     Render(cli::render::RenderArgs),
     /// Print the summary table of a results folder and write its report (report.md, report.html
     /// with embedded plots, plots/*.png and *.svg).
