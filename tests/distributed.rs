@@ -161,6 +161,37 @@ fn three_shards_merged_equal_the_unsplit_run() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && err.contains(want), "{err}");
     }
+    // A closed port fails within the connect timeout, naming the address and the cause
+    // (it took the 60 s reconnect window before).
+    let t = std::time::Instant::now();
+    let o = maces(&[
+        "agent",
+        cfg,
+        "--board",
+        "redis://127.0.0.1:1/",
+        "--run-id",
+        "x",
+        "--variant",
+        "focused",
+        "--trial",
+        "0",
+        "--agent",
+        "0",
+        "--connect-timeout",
+        "1",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("cannot reach") && err.contains("127.0.0.1:1"),
+        "{err}"
+    );
+    assert!(err.contains("refused"), "the cause is named: {err}");
+    assert!(
+        t.elapsed().as_secs() < 30,
+        "failed in {:?}, not after a minute",
+        t.elapsed()
+    );
     // A bad shard is a clear error.
     let o = maces(&["run", cfg, "--shard", "4/3"]);
     let err = String::from_utf8_lossy(&o.stderr);

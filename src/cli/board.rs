@@ -29,6 +29,10 @@ pub struct BoardFlags {
     /// Seconds to wait for a peer that has not joined yet.
     #[arg(long, default_value_t = 120.0, value_name = "SECONDS")]
     pub join_timeout: f64,
+    /// Seconds to try reaching the server at first before giving up (a wrong address or a
+    /// closed port fails this fast; a server that goes away later is waited for 60 s).
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    pub connect_timeout: f64,
 }
 
 impl BoardFlags {
@@ -44,6 +48,7 @@ impl BoardFlags {
             insecure: self.insecure,
             peer_timeout: secs("peer-timeout", self.peer_timeout)?,
             join_timeout: secs("join-timeout", self.join_timeout)?,
+            connect_timeout: secs("connect-timeout", self.connect_timeout)?,
             ..RedisOptions::default()
         })
     }
@@ -52,6 +57,7 @@ impl BoardFlags {
         let mut a = vec![
             format!("--peer-timeout={}", self.peer_timeout),
             format!("--join-timeout={}", self.join_timeout),
+            format!("--connect-timeout={}", self.connect_timeout),
         ];
         if self.insecure {
             a.push("--insecure".into());

@@ -17,8 +17,11 @@ pub struct RedisOptions {
     pub join_timeout: Duration,
     /// Lifetime of the heartbeat key (refreshed three times per lifetime).
     pub heartbeat_ttl: Duration,
-    /// How long to keep reconnecting to an unreachable server before failing.
+    /// How long to keep reconnecting to an unreachable server before failing, once it was
+    /// reached (a server restart).
     pub reconnect_for: Duration,
+    /// How long to try the first connection before failing (a wrong address, a closed port).
+    pub connect_timeout: Duration,
     /// Every key expires this long after its last write (old runs clean themselves up).
     pub key_ttl: Duration,
 }
@@ -31,6 +34,7 @@ impl Default for RedisOptions {
             join_timeout: Duration::from_secs(120),
             heartbeat_ttl: Duration::from_secs(3),
             reconnect_for: Duration::from_secs(60),
+            connect_timeout: Duration::from_secs(5),
             key_ttl: Duration::from_secs(24 * 3600),
         }
     }
@@ -98,12 +102,12 @@ pub enum RedisBoardError {
         prefix: String,
     },
     /// The server stayed unreachable.
-    #[error("cannot reach {server} (tried for {secs} s)")]
+    #[error("cannot reach {server} (tried for {secs} s; --connect-timeout sets how long)")]
     Unreachable {
         /// The server.
         server: String,
         /// How long it was tried.
-        secs: u64,
+        secs: f64,
         /// Last failure.
         #[source]
         source: RedisError,
@@ -254,6 +258,8 @@ pub(super) struct Link {
     pub(super) target: RedisTarget,
     pub(super) con: Option<Connection>,
     pub(super) reconnect_for: Duration,
+    /// How long the first connection is tried.
+    pub(super) connect_timeout: Duration,
     pub(super) prefix: String,
     /// Set when a connection was re-made (the board then rewrites its round).
     pub(super) reconnected: bool,
@@ -261,11 +267,16 @@ pub(super) struct Link {
 }
 
 impl Link {
-    pub(super) fn new(target: RedisTarget, reconnect_for: Duration, prefix: String) -> Self {
+    pub(super) fn new(
+        target: RedisTarget,
+        (connect_timeout, reconnect_for): (Duration, Duration),
+        prefix: String,
+    ) -> Self {
         Link {
             target,
             con: None,
             reconnect_for,
+            connect_timeout,
             prefix,
             reconnected: false,
             ever_connected: false,
@@ -333,10 +344,16 @@ impl Link {
                 return Err(self.classify(err, what));
             }
             self.con = None;
-            if start.elapsed() > self.reconnect_for {
+            // A server never reached is given up soon; one that went away is waited for.
+            let window = if self.ever_connected {
+                self.reconnect_for
+            } else {
+                self.connect_timeout
+            };
+            if start.elapsed() > window {
                 return Err(RedisBoardError::Unreachable {
                     server: self.target.display.clone(),
-                    secs: self.reconnect_for.as_secs(),
+                    secs: window.as_secs_f64(),
                     source: err,
                 });
             }

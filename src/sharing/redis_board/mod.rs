@@ -119,7 +119,11 @@ impl RedisBoard {
         }
         let prefix = run_prefix(&addr.experiment, &addr.run_id);
         let trial_prefix = format!("{prefix}{}:t{}:", addr.variant, addr.trial);
-        let mut link = Link::new(target.clone(), opts.reconnect_for, prefix.clone());
+        let mut link = Link::new(
+            target.clone(),
+            (opts.connect_timeout, opts.reconnect_for),
+            prefix.clone(),
+        );
         agree_on_meta(&mut link, &prefix, meta, &opts)?;
         let alive_key = format!("{trial_prefix}alive:{}", addr.agent);
         let token = claim_slot(&mut link, &alive_key, &addr, &opts)?;
@@ -680,7 +684,11 @@ pub fn clear_run(
     key_part("run id", run_id)?;
     key_part("experiment name", experiment)?;
     let pattern = format!("{}*", run_prefix(experiment, run_id));
-    let mut link = Link::new(target.clone(), Duration::from_secs(10), pattern.clone());
+    let mut link = Link::new(
+        target.clone(),
+        (Duration::from_secs(5), Duration::from_secs(10)),
+        pattern.clone(),
+    );
     let mut cursor = 0u64;
     let mut deleted = 0;
     loop {
