@@ -66,18 +66,22 @@ def run(
     resume: bool = False,
     quiet: bool = False,
     save: str | None = None,
+    checkpoint_every: int | None = None,
 ) -> Results:
     """Runs an experiment file (or TOML text) as ``maces run`` does; progress goes to stderr.
 
     With ``out`` the result lines are also written to ``<out>/<name>/`` (resumable with
     ``resume=True``); ``threads=0`` uses every core (results do not depend on it). ``save``
     (``"final"``, ``"best"``, ``"every:N"`` or a comma-separated list, needs ``out``) keeps the
-    trained agents under ``<out>/<name>/agents/`` for ``maces.load``.
+    trained agents under ``<out>/<name>/agents/`` for ``maces.load``; ``checkpoint_every=N``
+    (needs ``out``) checkpoints each trial every N episodes, and ``resume=True`` continues
+    trials from their checkpoints after a crash.
     """
     if isinstance(variants, str):
         variants = [variants]  # one name, not its letters
     lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
-                       None if out is None else str(out), resume, quiet, _bridge_make, save)
+                       None if out is None else str(out), resume, quiet, _bridge_make, save,
+                       checkpoint_every)
     return Results([json.loads(s) for s in lines])
 
 

@@ -553,7 +553,7 @@ impl Observer for Progress {
 /// Runs an experiment (a file path or TOML text); returns the result lines as JSON strings.
 /// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
 #[pyfunction]
-#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None))]
+#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None, checkpoint_every=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -566,7 +566,13 @@ fn run(
     quiet: bool,
     gymnasium_make: Option<Py<PyAny>>,
     save: Option<String>,
+    checkpoint_every: Option<usize>,
 ) -> PyResult<Vec<String>> {
+    if checkpoint_every.is_some() && out.is_none() {
+        return Err(value_err(
+            "checkpoint_every needs out: checkpoints are written under <out>/<experiment>/checkpoints/",
+        ));
+    }
     let save = save
         .map(|s| maces::experiment::SaveSpec::parse(&s))
         .transpose()
@@ -641,6 +647,7 @@ fn run(
                 resume,
                 variants: variants.clone(),
                 save,
+                checkpoint_every,
                 ..RunOptions::default()
             };
             maces::experiment::run_into_dir_with(runner, &exp, &opts, &[&progress])

@@ -141,3 +141,12 @@ def test_saved_cnn_loads_into_torch_conv2d_layers(tmp_path):
         want = net(torch.from_numpy(np.stack(states))).numpy().astype(np.float64)
     got = np.stack([agent.q_values(s) for s in states])
     assert np.abs(got - want).max() <= 1e-5 * max(1.0, np.abs(want).max())
+
+
+def test_run_checkpoints_and_leaves_none_behind(tmp_path):
+    res = maces.run(CARTPOLE, out=str(tmp_path), checkpoint_every=5, quiet=True)
+    assert len(res) == 1
+    ckpts = tmp_path / "py-agents" / "checkpoints"
+    assert not ckpts.exists() or not any(p.is_file() for p in ckpts.rglob("*")), "deleted once written"
+    with pytest.raises(ValueError, match="checkpoint_every needs out"):
+        maces.run(CARTPOLE, checkpoint_every=5)
