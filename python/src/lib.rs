@@ -18,17 +18,7 @@ fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// An error and its sources on one line, as the CLI prints them.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cur = c.source();
-    }
-    s
-}
+use maces::experiment::error_chain as chain;
 
 fn parse_id(id: &str) -> PyResult<EnvId> {
     maces::env::registry::find(id)

@@ -99,3 +99,15 @@ pub enum RunError {
     #[error("observer")]
     Observer(#[source] ObserverError),
 }
+
+/// An error and its sources on one line, `a: b: c`, as the CLI prints them.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        src = c.source();
+    }
+    s
+}

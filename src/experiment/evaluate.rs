@@ -6,6 +6,7 @@
 
 use super::agent_file::{AgentFile, AgentFileError, space_text};
 use super::config::Variant;
+use super::error::error_chain;
 use super::factory::{LearnerContext, builtin_envs, builtin_learners};
 use crate::agent::Learner;
 use crate::env::{Action, Env, EnvId, EnvOption, Space};
@@ -127,17 +128,6 @@ impl LoadedAgent {
         let file = AgentFile::read(path)?;
         Self::new(&file, path, env)
     }
-}
-
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut src = e.source();
-    while let Some(c) = src {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        src = c.source();
-    }
-    s
 }
 
 /// How to evaluate.

@@ -26,7 +26,7 @@ pub use config::{
     MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
 pub use distributed::{board_metadata, connect_agent_board};
-pub use error::RunError;
+pub use error::{RunError, error_chain};
 pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,

@@ -35,6 +35,17 @@ pub(crate) struct Snapshot<'a> {
     pub agent: usize,
 }
 
+/// The refusal of a variant whose learner does not save its parameters.
+fn not_saved(v: &Variant) -> RunError {
+    RunError::Unfit {
+        variant: v.name.clone(),
+        message: format!(
+            "learners of family `{}` do not save their parameters: run without --save / [save]",
+            v.agent.settings().family()
+        ),
+    }
+}
+
 /// The mean of the goal window's last rewards, once a window is full.
 pub(crate) fn window_mean(rewards: &[f64], window: usize) -> Option<f64> {
     (window >= 1 && rewards.len() >= window)
@@ -52,16 +63,7 @@ impl SavePlan {
 
     /// Refuses a learner that cannot be saved before its trial starts.
     pub(crate) fn check(&self, v: &Variant, learner: &dyn Learner) -> Result<(), RunError> {
-        match learner.save() {
-            Some(_) => Ok(()),
-            None => Err(RunError::Unfit {
-                variant: v.name.clone(),
-                message: format!(
-                    "learners of family `{}` do not save their parameters: run without --save / [save]",
-                    v.agent.settings().family()
-                ),
-            }),
-        }
+        learner.save().map(|_| ()).ok_or_else(|| not_saved(v))
     }
 
     /// Writes `snap` as `tag`.
@@ -71,9 +73,7 @@ impl SavePlan {
         snap: &Snapshot<'_>,
         tag: &str,
     ) -> Result<(), RunError> {
-        let Some(tensors) = snap.learner.save() else {
-            return self.check(v, snap.learner);
-        };
+        let tensors = snap.learner.save().ok_or_else(|| not_saved(v))?;
         let c = snap.learner.counters();
         let file = AgentFile {
             meta: AgentMeta {
