@@ -11,9 +11,13 @@
       records the environment steps of all 8 that took (or MAX_STEPS).
   peer_sb3.py a2c-all ...   the same with the last 100 episodes of any of the 8 environments
       (what SB3's ep_rew_mean reports).
-  peer_sb3.py speed STEPS [small]   µs per environment step of SB3's DDPG on Pendulum-v1
-      while learning (after 300 warm-up steps), SB3's defaults or (`small`) 64-64 networks
-      and batch 64; prints one JSON line {"us_per_step": ...} (used by `maces bench`).
+  peer_sb3.py sac|td3 SEEDS STEPS OUT.json   SAC or TD3 on Pendulum-v1 with the RL Zoo's
+      tuned settings (experiments/pendulum-sac.toml, experiments/pendulum-td3.toml), STEPS
+      environment steps per seed; records as ddpg does.
+  peer_sb3.py speed STEPS [small] [ddpg|td3|sac]   µs per environment step of SB3's DDPG
+      (default), TD3 or SAC on Pendulum-v1 while learning (after 300 warm-up steps), SB3's
+      defaults or (`small`) 64-64 networks (DDPG also batch 64); prints one JSON line
+      {"us_per_step": ...} (used by `maces bench`).
 SEEDS is a comma-separated list.
 """
 import json
@@ -25,7 +29,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from stable_baselines3 import A2C, DDPG  # noqa: E402
+from stable_baselines3 import A2C, DDPG, SAC, TD3  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
@@ -65,6 +69,24 @@ def ddpg(seed, steps):
             "wall_s": wall, "us_per_step": wall / steps * 1e6}
 
 
+def zoo(algo, seed, steps):
+    """SAC or TD3 with the RL Zoo's Pendulum-v1 hyperparameters."""
+    env = Monitor(gym.make("Pendulum-v1"))
+    if algo == "sac":
+        model = SAC("MlpPolicy", env, learning_rate=1e-3, seed=seed, device="cpu", verbose=0)
+    else:
+        noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
+        model = TD3("MlpPolicy", env, gamma=0.98, buffer_size=200_000, learning_starts=10_000,
+                    action_noise=noise, learning_rate=1e-3, policy_kwargs=dict(net_arch=[400, 300]),
+                    seed=seed, device="cpu", verbose=0)
+    cb = Returns()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=cb)
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "returns": cb.returns, "final_mean10": float(np.mean(cb.returns[-10:])),
+            "wall_s": wall, "us_per_step": wall / steps * 1e6}
+
+
 def a2c(seed, max_steps, first_env_only):
     env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
     model = A2C("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
@@ -77,11 +99,17 @@ def a2c(seed, max_steps, first_env_only):
             "wall_s": wall, "us_per_step": wall / model.num_timesteps * 1e6}
 
 
-def speed(steps, small):
+def speed(steps, small, algo):
     env = gym.make("Pendulum-v1")
     noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
-    kw = dict(policy_kwargs=dict(net_arch=[64, 64]), batch_size=64) if small else {}
-    model = DDPG("MlpPolicy", env, action_noise=noise, seed=0, device="cpu", verbose=0, **kw)
+    kw = dict(policy_kwargs=dict(net_arch=[64, 64])) if small else {}
+    if algo == "sac":
+        model = SAC("MlpPolicy", env, seed=0, device="cpu", verbose=0, **kw)
+    else:
+        if small and algo == "ddpg":
+            kw["batch_size"] = 64
+        cls = DDPG if algo == "ddpg" else TD3
+        model = cls("MlpPolicy", env, action_noise=noise, seed=0, device="cpu", verbose=0, **kw)
     model.learn(total_timesteps=300)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
@@ -90,11 +118,18 @@ def speed(steps, small):
 
 def main():
     if sys.argv[1] == "speed":
-        return speed(int(sys.argv[2]), len(sys.argv) > 3 and sys.argv[3] == "small")
+        rest = sys.argv[3:]
+        algo = next((a for a in rest if a in ("ddpg", "td3", "sac")), "ddpg")
+        return speed(int(sys.argv[2]), "small" in rest, algo)
     mode, seeds, steps, out = sys.argv[1], [int(s) for s in sys.argv[2].split(",")], int(sys.argv[3]), sys.argv[4]
     runs = []
     for s in seeds:
-        r = ddpg(s, steps) if mode == "ddpg" else a2c(s, steps, mode == "a2c")
+        if mode == "ddpg":
+            r = ddpg(s, steps)
+        elif mode in ("sac", "td3"):
+            r = zoo(mode, s, steps)
+        else:
+            r = a2c(s, steps, mode == "a2c")
         runs.append(r)
         print(json.dumps({k: v for k, v in r.items() if k != "returns"}), flush=True)
         with open(out, "w") as f:

@@ -3,40 +3,12 @@
 //! and in f32 (to ~1e-4 relative: PyTorch's summation order is not specified).
 
 mod common;
-use common::{f64s, load_fixture};
+use common::{cast, close, f64s, feature_major, load_fixture};
 use maces::agent::{
     DdpgBatch, DdpgNets, Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet,
     pg_gradient,
 };
 use maces::nn::{Adam, Mlp, Real, clip_grad_norm, padded};
-
-fn close<T: Real>(what: &str, got: &[T], want: &[f64], tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let g = g.to_f64().expect("finite");
-        assert!(
-            (g - w).abs() <= tol * (1.0 + w.abs()),
-            "{what}[{i}]: got {g:e}, want {w:e}"
-        );
-    }
-}
-
-fn cast<T: Real>(v: &[f64]) -> Vec<T> {
-    v.iter().map(|x| T::from(*x).expect("cast")).collect()
-}
-
-/// Rows of a JSON matrix, transposed to feature-major `[dim][stride]`.
-fn feature_major<T: Real>(rows: &serde_json::Value, stride: usize) -> (Vec<T>, usize, usize) {
-    let rows: Vec<Vec<f64>> = rows.as_array().expect("rows").iter().map(f64s).collect();
-    let (n, d) = (rows.len(), rows[0].len());
-    let mut out = vec![T::zero(); d * stride];
-    for (b, r) in rows.iter().enumerate() {
-        for (i, x) in r.iter().enumerate() {
-            out[i * stride + b] = T::from(*x).expect("cast");
-        }
-    }
-    (out, n, d)
-}
 
 fn a2c_case<T: Real>(key: &str, tol: f64) {
     let fx = load_fixture("a2c_update_torch.json");

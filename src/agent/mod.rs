@@ -1,11 +1,12 @@
 //! Learners: the traits the trial loop drives ([`Learner`], [`Sharer`](crate::sharing::Sharer)),
 //! one folder per learner family, and the [`registry`] that lists the families.
 //!
-//! Each family folder (`dqn/`, `tabular/`, `linear/`, `pg/`, `ddpg/`) owns its learner, its
+//! Each family folder (`dqn/`, `tabular/`, `linear/`, `pg/`, `ddpg/`, `td3/`, `sac/`) owns its learner, its
 //! config section (keys → resolved settings, checks, TOML writer, memory estimate) and its
 //! tests; no family imports another (the TD targets both value families read live in
-//! `td_rule.rs`). [`off_policy`] is the replay core DQN and DDPG sit on (buffer, sharing
-//! face, cadence, target schedule, counters); [`on_policy`] the rollout core of the policy
+//! `td_rule.rs`). [`off_policy`] is the replay core DQN, DDPG, TD3 and SAC sit on (buffer,
+//! sharing face, cadence, target schedule, counters, the continuous-action shell, twin
+//! critics); [`on_policy`] the rollout core of the policy
 //! learners. Invariant: a learner owns its networks, buffer and generators; the trial owns
 //! the environment, so every learner sees steps in the same order.
 
@@ -17,8 +18,10 @@ pub mod off_policy;
 pub mod on_policy;
 pub mod pg;
 pub mod registry;
+pub mod sac;
 pub mod settings;
 pub mod tabular;
+pub mod td3;
 mod td_rule;
 pub mod tensors;
 mod traits;
@@ -27,16 +30,19 @@ pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
 pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate};
 pub use linear::{LinearAgent, LinearConfig};
 pub use off_policy::TrackedReplay;
+pub use off_policy::box_learner::{BoxBatch, BoxLearner, BoxPolicy};
 pub use pg::update::{
     Head, PgActions, PgBatch, PgCoefs, PgLosses, PgWork, PolicyNets, ValueNet, pg_gradient,
 };
 pub use pg::{PgAgent, PgAlgorithm, PgConfig, percentile};
 pub use registry::{Family, register};
+pub use sac::{SacAgent, SacConfig, SacLosses, SacNets, Temperature};
 pub use settings::{
     AgentConfig, BoxError, BuildContext, BuildError, InitWeights, LearnerSettings, SettingsBase,
     VariantFacts,
 };
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
+pub use td3::{Td3Agent, Td3Config, Td3Losses, Td3Nets};
 pub use tensors::{Tensor, TensorData, TensorError, Tensors};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 

@@ -27,13 +27,15 @@ pub enum RegistryError {
 }
 
 /// The built-in families, in the order their JSON forms are tried.
-fn builtin() -> [Family; 5] {
+fn builtin() -> [Family; 7] {
     [
         super::dqn::config::FAMILY,
         super::tabular::config::FAMILY,
         super::linear::config::FAMILY,
         super::pg::config::FAMILY,
         super::ddpg::config::FAMILY,
+        super::td3::config::FAMILY,
+        super::sac::config::FAMILY,
     ]
 }
 

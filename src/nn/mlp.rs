@@ -187,6 +187,31 @@ impl Mlp {
         acts: &mut Activations<T>,
         dy: &[T],
         grad: &mut [T],
+        dx: Option<&mut Vec<T>>,
+    ) {
+        self.backward_parts(params, x, acts, dy, Some(grad), dx);
+    }
+
+    /// dL/dx (`[in][stride]`) into `dx` without the parameter gradient (an actor's loss
+    /// through a critic whose own parameters stay).
+    pub(crate) fn input_grad<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        dx: &mut Vec<T>,
+    ) {
+        self.backward_parts(params, x, acts, dy, None, Some(dx));
+    }
+
+    fn backward_parts<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        acts: &mut Activations<T>,
+        dy: &[T],
+        mut grad: Option<&mut [T]>,
         mut dx: Option<&mut Vec<T>>,
     ) {
         let stride = acts.stride;
@@ -198,19 +223,21 @@ impl Mlp {
             let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
             let delta = &acts.delta;
             let gemm = use_gemm(ni, no, stride);
-            for o in 0..no {
-                grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
-            }
-            if !gemm {
-                small_weight_grad(delta, input, &mut grad[wo..wo + no * ni], (ni, no, stride));
-            } else {
-                // dW = δ · inputᵀ.
-                matmul(
-                    MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
-                    false,
-                    Mat::rows(delta, no, stride),
-                    Mat::rows(input, ni, stride).t(),
-                );
+            if let Some(grad) = grad.as_deref_mut() {
+                for o in 0..no {
+                    grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
+                }
+                if !gemm {
+                    small_weight_grad(delta, input, &mut grad[wo..wo + no * ni], (ni, no, stride));
+                } else {
+                    // dW = δ · inputᵀ.
+                    matmul(
+                        MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
+                        false,
+                        Mat::rows(delta, no, stride),
+                        Mat::rows(input, ni, stride).t(),
+                    );
+                }
             }
             if l == 0 && dx.is_none() {
                 break;

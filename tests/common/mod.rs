@@ -84,3 +84,36 @@ pub fn untimed_lines(dir: &std::path::Path) -> Vec<serde_json::Value> {
     });
     out
 }
+
+/// Asserts `got` matches `want` to `tol` relative (plus `tol` absolute near zero).
+pub fn close<T: maces::nn::Real>(what: &str, got: &[T], want: &[f64], tol: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        let g = g.to_f64().expect("finite");
+        assert!(
+            (g - w).abs() <= tol * (1.0 + w.abs()),
+            "{what}[{i}]: got {g:e}, want {w:e}"
+        );
+    }
+}
+
+/// `v` in the float type `T`.
+pub fn cast<T: maces::nn::Real>(v: &[f64]) -> Vec<T> {
+    v.iter().map(|x| T::from(*x).expect("cast")).collect()
+}
+
+/// Rows of a JSON matrix, transposed to feature-major `[dim][stride]`.
+pub fn feature_major<T: maces::nn::Real>(
+    rows: &serde_json::Value,
+    stride: usize,
+) -> (Vec<T>, usize, usize) {
+    let rows: Vec<Vec<f64>> = rows.as_array().expect("rows").iter().map(f64s).collect();
+    let (n, d) = (rows.len(), rows[0].len());
+    let mut out = vec![T::zero(); d * stride];
+    for (b, r) in rows.iter().enumerate() {
+        for (i, x) in r.iter().enumerate() {
+            out[i * stride + b] = T::from(*x).expect("cast");
+        }
+    }
+    (out, n, d)
+}

@@ -12,11 +12,10 @@ use crate::agent::settings::{
 use crate::agent::traits::Learner;
 use crate::env::Space;
 use crate::experiment::config::kit::{
-    self, Check, Parsed, RawVariant, assemble, hidden, naive_or_focused, positive, resolve_common,
-    spaces, spelled, unit, vector_observations,
+    self, Check, Parsed, RawVariant, assemble, hidden, naive_or_focused, positive, replay_sizes,
+    resolve_common, soft_tau, spaces, spelled, unit, vector_observations,
 };
 use crate::experiment::config::types::ConfigError;
-use crate::replay::Replay;
 
 use serde::Deserialize;
 use toml::Table;
@@ -64,29 +63,13 @@ fn ddpg_config(c: &Check, a: &RawDdpg) -> Result<DdpgConfig, ConfigError> {
     cfg.actor_lr = positive(c, "agent.actor_lr", a.actor_lr.unwrap_or(cfg.actor_lr))?;
     cfg.critic_lr = positive(c, "agent.critic_lr", a.critic_lr.unwrap_or(cfg.critic_lr))?;
     cfg.gamma = unit(c, "agent.gamma", a.gamma.unwrap_or(cfg.gamma))?;
-    let tau = a.tau.unwrap_or(cfg.tau);
-    c.ensure(
-        tau > 0.0 && tau <= 1.0,
-        "agent.tau",
-        tau,
-        "a number in (0, 1]",
+    cfg.tau = soft_tau(c, a.tau.unwrap_or(cfg.tau))?;
+    (cfg.batch_size, cfg.buffer_size) = replay_sizes(
+        c,
+        a.batch_size,
+        a.buffer_size,
+        (cfg.batch_size, cfg.buffer_size),
     )?;
-    cfg.tau = tau;
-    let batch = a.batch_size.unwrap_or(cfg.batch_size as u64);
-    c.ensure(
-        (1..=65_536).contains(&batch),
-        "agent.batch_size",
-        batch,
-        "an integer in 1..=65536",
-    )?;
-    let buffer = a.buffer_size.unwrap_or(cfg.buffer_size as u64);
-    c.ensure(
-        buffer >= batch && buffer <= 100_000_000,
-        "agent.buffer_size",
-        buffer,
-        &format!("an integer from agent.batch_size ({batch}) to 100000000"),
-    )?;
-    (cfg.batch_size, cfg.buffer_size) = (batch as usize, buffer as usize);
     cfg.warmup_steps = a.warmup_steps.unwrap_or(cfg.warmup_steps);
     cfg.noise = a.noise.unwrap_or(cfg.noise);
     let sd = a.noise_std.unwrap_or(cfg.noise_std);
@@ -141,11 +124,13 @@ impl LearnerSettings for DdpgConfig {
     /// Replay of `[s | a]` rows at capacity, four networks and two Adams, the batch.
     fn memory_bytes(&self, facts: &VariantFacts<'_>) -> u64 {
         let (o, a) = kit::widths(facts);
-        let replay = Replay::estimate_bytes(self.buffer_size, &[o + a], false);
-        let actor = kit::mlp_params(&[&[o][..], &self.hidden, &[a]].concat());
-        let critic = kit::mlp_params(&[&[o + a][..], &self.hidden, &[1]].concat());
-        let acts: usize = self.hidden.iter().sum::<usize>() * self.batch_size * 4 * 4;
-        (replay + (actor + critic) * 5 * 4 + acts) as u64
+        kit::box_memory(
+            self.buffer_size,
+            self.batch_size,
+            &self.hidden,
+            (o, a),
+            (a, 1),
+        )
     }
     fn memory_drivers(&self) -> String {
         format!(

@@ -13,14 +13,14 @@
 
 pub(crate) mod config;
 
-use super::off_policy::{Cadence, HasTrackedReplay, OffPolicyCore, TrackedReplay};
+use super::off_policy::box_learner::{
+    BoxBatch, BoxDims, BoxLearner, BoxPolicy, Learned, ShellSettings, box_dims, same_len,
+};
 use super::tensors::{TensorError, Tensors, slot_names};
-use super::{AgentError, Counters, Learner, Scalars};
-use crate::env::{Action, Space, Step};
+use super::{AgentError, AgentSeeds};
+use crate::env::Space;
 use crate::nn::{Activations, Adam, Mlp, Real, polyak_update};
-use crate::replay::Replay;
 use crate::rng::Rng;
-use crate::sharing::Sharer;
 use crate::state::StateError;
 use serde::{Deserialize, Serialize};
 
@@ -118,23 +118,8 @@ struct DdpgWork<T> {
     gc: Vec<T>,
 }
 
-/// One update's batch: `s_a` is `[s | a]` feature-major (`[obs + act][stride]`), `s2` the
-/// next observations (`[obs][stride]`).
-#[derive(Debug, Clone, Copy)]
-pub struct DdpgBatch<'a, T> {
-    /// Samples.
-    pub n: usize,
-    /// Padded lanes.
-    pub stride: usize,
-    /// States and actions.
-    pub s_a: &'a [T],
-    /// Rewards.
-    pub r: &'a [T],
-    /// 1 where the next state is terminal.
-    pub terminal: &'a [T],
-    /// Next states.
-    pub s2: &'a [T],
-}
+/// One update's batch (the shell's view of a replay batch).
+pub type DdpgBatch<'a, T> = BoxBatch<'a, T>;
 
 /// The losses of one update.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -257,15 +242,8 @@ impl<T: Real> DdpgNets<T> {
         let actor_loss = -(0..n).map(|k| q[k]).sum::<T>() * inv_n;
         ws.dq.fill(T::zero());
         ws.dq[..n].fill(-inv_n);
-        ws.gc.fill(T::zero());
-        self.critic.backward_with_input(
-            &self.critic_p,
-            &ws.x,
-            &mut ws.acts_c,
-            &ws.dq,
-            &mut ws.gc,
-            Some(&mut ws.dx),
-        );
+        self.critic
+            .input_grad(&self.critic_p, &ws.x, &mut ws.acts_c, &ws.dq, &mut ws.dx);
         // dL/dpre = dL/da · (1 − a²), from the action rows of dL/dx.
         for j in 0..ad {
             for k in 0..stride {
@@ -297,53 +275,30 @@ impl<T: Real> DdpgNets<T> {
     }
 }
 
-/// A DDPG learner with its replay buffer and generators.
-pub struct DdpgAgent {
+/// DDPG's networks and noise process as the off-policy shell drives them.
+pub struct DdpgPolicy {
     cfg: DdpgConfig,
     nets: DdpgNets<f32>,
-    core: OffPolicyCore,
-    explore: Rng,
-    obs_dim: usize,
-    bounds: Vec<(f32, f32)>,
     scratch: [Vec<f32>; 2],
-    /// Last action in [−1, 1] and scaled to the env's box.
-    unit: Vec<f32>,
-    scaled: Vec<f32>,
     ou: Vec<f64>,
-    row: Vec<f32>,
-    row2: Vec<f32>,
-    /// Q(s, μ(s)) of the last update's batch (for logging).
-    last_q: Option<f64>,
 }
 
-impl DdpgAgent {
+/// A DDPG learner: its policy on the continuous off-policy shell.
+pub type DdpgAgent = BoxLearner<DdpgPolicy>;
+
+impl BoxLearner<DdpgPolicy> {
     /// A learner for vector observations and a `Box` action space.
     pub fn new(
         cfg: DdpgConfig,
         observation: &Space,
         actions: &Space,
-        seeds: super::AgentSeeds,
+        seeds: AgentSeeds,
     ) -> Result<Self, AgentError> {
-        let unfit = |m: String| AgentError::Unfit(m);
-        let obs_dim = observation.vector_dim().ok_or_else(|| {
-            unfit(format!(
-                "DDPG needs vector observations, not {observation:?}"
-            ))
-        })?;
-        let act_dim = actions.vector_dim().filter(|d| *d >= 1).ok_or_else(|| {
-            unfit(format!(
-                "DDPG needs a continuous (Box) action space, not {actions:?}"
-            ))
-        })?;
-        let bounds = actions.bounds();
-        if bounds
-            .iter()
-            .any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo < hi))
-        {
-            return Err(AgentError::Unfit(format!(
-                "DDPG needs finite action bounds, not {bounds:?}"
-            )));
-        }
+        let BoxDims {
+            obs: obs_dim,
+            act: act_dim,
+            bounds,
+        } = box_dims("DDPG", observation, actions)?;
         let nets = DdpgNets::new(
             obs_dim,
             act_dim,
@@ -353,166 +308,92 @@ impl DdpgAgent {
             &mut Rng::new(seeds.network_init),
         )
         .map_err(|e| AgentError::Unfit(e.to_string()))?;
-        let dim = obs_dim + act_dim;
-        // One update per step once warm-up is over and the buffer holds a batch.
-        let cadence = Cadence {
-            warmup: cfg.warmup_steps,
-            min_len: cfg.batch_size,
-            every: 1,
+        let shell = ShellSettings {
+            buffer_size: cfg.buffer_size,
+            batch_size: cfg.batch_size,
+            warmup_steps: cfg.warmup_steps,
+            timeout_is_terminal: cfg.timeout_is_terminal,
         };
-        Ok(DdpgAgent {
-            core: OffPolicyCore::new(
-                Replay::new(cfg.buffer_size, dim, None),
-                seeds.replay_sampling,
-                cadence,
-                cfg.timeout_is_terminal,
-            ),
-            explore: Rng::new(seeds.exploration),
-            obs_dim,
-            bounds,
-            scratch: [Vec::new(), Vec::new()],
-            unit: vec![0.0; act_dim],
-            scaled: vec![0.0; act_dim],
-            ou: vec![0.0; act_dim],
-            row: vec![0.0; dim],
-            row2: vec![0.0; dim],
-            last_q: None,
-            nets,
+        let policy = DdpgPolicy {
             cfg,
-        })
+            nets,
+            scratch: [Vec::new(), Vec::new()],
+            ou: vec![0.0; act_dim],
+        };
+        Ok(BoxLearner::with_policy(
+            policy, obs_dim, bounds, shell, seeds,
+        ))
     }
+}
 
+impl DdpgPolicy {
     /// The networks.
     pub fn nets(&self) -> &DdpgNets<f32> {
         &self.nets
     }
-
-    fn choose(&mut self, obs: &[f32]) {
-        if self.core.steps() < self.cfg.warmup_steps {
-            for u in &mut self.unit {
-                *u = self.explore.uniform_range(-1.0, 1.0) as f32;
-            }
-        } else {
-            self.nets.act_one(obs, &mut self.scratch, &mut self.unit);
-            let s = self.cfg.noise_std;
-            for (j, u) in self.unit.iter_mut().enumerate() {
-                let eps = match self.cfg.noise {
-                    Noise::Gaussian => s * self.explore.normal(),
-                    Noise::OrnsteinUhlenbeck => {
-                        let dt = 0.01;
-                        let x = &mut self.ou[j];
-                        *x += self.cfg.ou_theta * (0.0 - *x) * dt
-                            + s * dt.sqrt() * self.explore.normal();
-                        *x
-                    }
-                };
-                *u = (*u + eps as f32).clamp(-1.0, 1.0);
-            }
-        }
-        self.scale_unit();
-    }
-
-    /// The action in [−1, 1] scaled to the env's box.
-    fn scale_unit(&mut self) {
-        for ((sc, u), (lo, hi)) in self.scaled.iter_mut().zip(&self.unit).zip(&self.bounds) {
-            *sc = lo + (u + 1.0) * 0.5 * (hi - lo);
-        }
-    }
-
-    fn learn(&mut self) {
-        self.core.sample(self.cfg.batch_size, 0.0, true);
-        let b = &self.core.batch;
-        let view = DdpgBatch {
-            n: b.n,
-            stride: b.stride,
-            s_a: &b.s,
-            r: &b.r,
-            terminal: &b.terminal,
-            s2: &b.s2,
-        };
-        let l = self
-            .nets
-            .update(&view, self.cfg.gamma as f32, self.cfg.tau as f32);
-        self.core.updated(l.critic);
-        self.last_q = Some(-f64::from(l.actor));
-    }
 }
 
-impl Learner for DdpgAgent {
-    fn act(&mut self, obs: &[f32]) -> Action<'_> {
-        self.choose(obs);
-        Action::Continuous(&self.scaled)
-    }
-    fn observe(&mut self, obs: &[f32], step: &Step<'_>) {
-        let od = self.obs_dim;
-        self.row[..od].copy_from_slice(obs);
-        self.row[od..].copy_from_slice(&self.unit);
-        self.row2[..od].copy_from_slice(step.obs);
-        if self.core.record(&self.row, 0, step, &self.row2).learn {
-            self.learn();
+impl BoxPolicy for DdpgPolicy {
+    const NAME: &'static str = "a DDPG learner";
+    fn explore(&mut self, obs: &[f32], rng: &mut Rng, unit: &mut [f32]) {
+        self.nets.act_one(obs, &mut self.scratch, unit);
+        let s = self.cfg.noise_std;
+        for (j, u) in unit.iter_mut().enumerate() {
+            let eps = match self.cfg.noise {
+                Noise::Gaussian => s * rng.normal(),
+                Noise::OrnsteinUhlenbeck => {
+                    let dt = 0.01;
+                    let x = &mut self.ou[j];
+                    *x += self.cfg.ou_theta * (0.0 - *x) * dt + s * dt.sqrt() * rng.normal();
+                    *x
+                }
+            };
+            *u = (*u + eps as f32).clamp(-1.0, 1.0);
         }
+    }
+    fn greedy(&mut self, obs: &[f32], unit: &mut [f32]) {
+        self.nets.act_one(obs, &mut self.scratch, unit);
     }
     fn end_episode(&mut self) {
         self.ou.fill(0.0);
     }
-    fn counters(&self) -> Counters {
-        self.core.counters()
-    }
-    fn scalars(&self) -> Scalars {
-        Scalars {
-            epsilon: None,
-            loss: Some(self.core.last_loss()),
-            value: self.last_q,
+    fn learn(&mut self, batch: &BoxBatch<'_, f32>, _rng: &mut Rng) -> Learned {
+        let l = self
+            .nets
+            .update(batch, self.cfg.gamma as f32, self.cfg.tau as f32);
+        Learned {
+            loss: l.critic,
+            value: Some(-f64::from(l.actor)),
         }
     }
-    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
-        Some(self)
-    }
-    fn set_id(&mut self, id: u8) {
-        self.core.set_id(id);
-    }
-    fn save_state(&self) -> Result<Vec<u8>, StateError> {
+    fn save_state(&self) -> Vec<u8> {
         let n = &self.nets;
-        Ok(crate::state::encode(&(
+        crate::state::encode(&(
             (&n.actor_p, &n.critic_p, &n.actor_t, &n.critic_t),
             (&n.actor_opt, &n.critic_opt),
-            &self.core,
-            &self.explore,
-            (&self.unit, &self.scaled, &self.ou),
-        )))
+            &self.ou,
+        ))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         type Params = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
-        type S = (
-            Params,
-            (Adam<f32>, Adam<f32>),
-            OffPolicyCore,
-            Rng,
-            (Vec<f32>, Vec<f32>, Vec<f64>),
-        );
-        let (p, opt, core, explore, noise): S = crate::state::decode(bytes, "a DDPG learner")?;
+        type S = (Params, (Adam<f32>, Adam<f32>), Vec<f64>);
+        let (p, opt, ou): S = crate::state::decode(bytes, Self::NAME)?;
         let n = &mut self.nets;
-        if p.0.len() != n.actor_p.len() || p.1.len() != n.critic_p.len() {
-            return Err(StateError::Decode {
-                what: "a DDPG learner",
-                message: "the saved networks have other sizes".into(),
-            });
-        }
+        same_len(Self::NAME, p.0.len(), n.actor_p.len())?;
+        same_len(Self::NAME, p.1.len(), n.critic_p.len())?;
         (n.actor_p, n.critic_p, n.actor_t, n.critic_t) = p;
         (n.actor_opt, n.critic_opt) = opt;
-        (self.core, self.explore) = (core, explore);
-        (self.unit, self.scaled, self.ou) = noise;
+        self.ou = ou;
         Ok(())
     }
     /// The actor (`actor.*`, tanh after its last layer) and the critic (`critic.*`, input
     /// `[s | a]` with a in [−1, 1]).
-    fn save(&self) -> Option<Tensors> {
+    fn save(&self) -> Tensors {
         let mut t = Tensors::default();
         t.push_slots(&self.nets.actor.state_dict("actor."), &self.nets.actor_p);
         t.push_slots(&self.nets.critic.state_dict("critic."), &self.nets.critic_p);
-        Some(t)
+        t
     }
-    /// Loads both networks; the target networks start equal to them.
     fn load(&mut self, t: &Tensors) -> Result<(), TensorError> {
         let (sa, sc) = (
             self.nets.actor.state_dict("actor."),
@@ -527,30 +408,5 @@ impl Learner for DdpgAgent {
         self.nets.critic_t.copy_from_slice(&c);
         (self.nets.actor_p, self.nets.critic_p) = (a, c);
         Ok(())
-    }
-    /// μ(s) without noise, scaled to the action box.
-    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
-        self.nets.act_one(obs, &mut self.scratch, &mut self.unit);
-        self.scale_unit();
-        Action::Continuous(&self.scaled)
-    }
-}
-
-impl HasTrackedReplay for DdpgAgent {
-    fn tracked(&self) -> &TrackedReplay {
-        &self.core.replay
-    }
-    fn tracked_mut(&mut self) -> &mut TrackedReplay {
-        &mut self.core.replay
-    }
-    fn own_id(&self) -> u8 {
-        self.core.id()
-    }
-    /// `[s | a]`: the observation's bounds, then [−1, 1] per action variable.
-    fn row_space(&self, observation: &Space) -> Space {
-        let (mut low, mut high): (Vec<f32>, Vec<f32>) = observation.bounds().into_iter().unzip();
-        low.extend(std::iter::repeat_n(-1.0, self.unit.len()));
-        high.extend(std::iter::repeat_n(1.0, self.unit.len()));
-        Space::vector(low, high)
     }
 }

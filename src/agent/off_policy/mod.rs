@@ -8,7 +8,9 @@
 //! step's index it returns is the one the cadence and schedules read, so every learner on
 //! the core counts steps the same way.
 
+pub mod box_learner;
 mod tracked;
+pub mod twin_critic;
 
 pub use tracked::{HasTrackedReplay, TrackedReplay};
 

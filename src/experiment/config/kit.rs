@@ -144,6 +144,59 @@ pub(crate) fn hidden(
     Ok(h.iter().map(|x| *x as usize).collect())
 }
 
+/// `agent.batch_size` and `agent.buffer_size` of a replay learner (defaults given),
+/// batch in 1..=65536 and buffer from the batch to 10⁸.
+pub(crate) fn replay_sizes(
+    c: &Check,
+    batch: Option<u64>,
+    buffer: Option<u64>,
+    default: (usize, usize),
+) -> Result<(usize, usize), ConfigError> {
+    let batch = batch.unwrap_or(default.0 as u64);
+    c.ensure(
+        (1..=65_536).contains(&batch),
+        "agent.batch_size",
+        batch,
+        "an integer in 1..=65536",
+    )?;
+    let buffer = buffer.unwrap_or(default.1 as u64);
+    c.ensure(
+        buffer >= batch && buffer <= 100_000_000,
+        "agent.buffer_size",
+        buffer,
+        &format!("an integer from agent.batch_size ({batch}) to 100000000"),
+    )?;
+    Ok((batch as usize, buffer as usize))
+}
+
+/// A soft-update rate τ in (0, 1].
+pub(crate) fn soft_tau(c: &Check, tau: f64) -> Result<f64, ConfigError> {
+    c.ensure(
+        tau > 0.0 && tau <= 1.0,
+        "agent.tau",
+        tau,
+        "a number in (0, 1]",
+    )?;
+    Ok(tau)
+}
+
+/// Bytes of a continuous off-policy learner: `[s | a]` replay at capacity, an actor of
+/// `actor_out` outputs and `critics` critics, each with a target copy and Adam's two moments,
+/// and the activations of a batch.
+pub(crate) fn box_memory(
+    buffer: usize,
+    batch: usize,
+    hidden: &[usize],
+    (o, a): (usize, usize),
+    (actor_out, critics): (usize, usize),
+) -> u64 {
+    let replay = crate::replay::Replay::estimate_bytes(buffer, &[o + a], false);
+    let actor = mlp_params(&[&[o][..], hidden, &[actor_out]].concat());
+    let critic = mlp_params(&[&[o + a][..], hidden, &[1]].concat()) * critics;
+    let acts: usize = hidden.iter().sum::<usize>() * batch * 4 * (2 + 2 * critics);
+    (replay + (actor + critic) * 5 * 4 + acts) as u64
+}
+
 /// A finite number > 0.
 pub(crate) fn positive(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
     c.ensure(x > 0.0 && x.is_finite(), key, x, "a number > 0")?;
