@@ -157,6 +157,14 @@ fn every_family_resumes_bit_for_bit() {
             "algorithm = \"ddpg\"\nenv.id = \"MountainCarContinuous-v0\"\nenv.max_episode_steps = 150\nagent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100, noise = \"ornstein_uhlenbeck\" }",
         ),
         (
+            "td3",
+            "algorithm = \"td3\"\nenv.id = \"Pendulum-v1\"\nenv.max_episode_steps = 150\nagent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }",
+        ),
+        (
+            "sac",
+            "algorithm = \"sac\"\nenv.id = \"MountainCarContinuous-v0\"\nenv.max_episode_steps = 150\nagent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }",
+        ),
+        (
             "dqn-bins",
             "env = { id = \"Pendulum-v1\", action_bins = 5, seeding = \"gymnasium\" }\nagent = { hidden = [16], lr = 1e-3, gamma = 0.99, batch_size = 8, buffer_size = 500, eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 300 }",
         ),

@@ -82,6 +82,18 @@ name = "ddpg"
 algorithm = "ddpg"
 env.id = "Pendulum-v1"
 agent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }
+
+[[variants]]
+name = "td3"
+algorithm = "td3"
+env.id = "Pendulum-v1"
+agent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }
+
+[[variants]]
+name = "sac"
+algorithm = "sac"
+env.id = "MountainCarContinuous-v0"
+agent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }
 "#;
 
 /// Builds agent 0 of trial 0 of `v` as a run would, with its environment.

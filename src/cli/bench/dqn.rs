@@ -99,17 +99,34 @@ pub(crate) fn us_per_step<E: Env, L: Learner>(
     quantile(&us, 0.5)
 }
 
-/// µs per env step of DDPG learning on Pendulum-v1, one thread: SB3's default networks
-/// (400-300, batch 256) or (`small`) 64-64 at batch 64; the 300 warm-up steps fill the
-/// buffer past a batch.
-pub fn bench_ddpg(small: bool, block: u64, blocks: usize) -> f64 {
-    use maces::agent::{DdpgAgent, DdpgConfig};
-    use maces::env::Pendulum;
-    let mut cfg = DdpgConfig::sb3();
-    cfg.warmup_steps = 100;
-    if small {
-        (cfg.hidden, cfg.batch_size) = (vec![64, 64], 64);
+/// A continuous-action off-policy learner `maces bench` times against Stable-Baselines3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoxAlg {
+    /// DDPG.
+    Ddpg,
+    /// TD3.
+    Td3,
+    /// SAC.
+    Sac,
+}
+
+impl BoxAlg {
+    /// The name `scripts/peer_sb3.py speed` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            BoxAlg::Ddpg => "ddpg",
+            BoxAlg::Td3 => "td3",
+            BoxAlg::Sac => "sac",
+        }
     }
+}
+
+/// µs per env step of DDPG, TD3 or SAC learning on Pendulum-v1, one thread, at SB3's
+/// defaults (DDPG and TD3 400-300, SAC 256-256, batch 256) or (`small`) 64-64 networks
+/// (DDPG also batch 64); the 300 warm-up steps fill the buffer past a batch.
+pub fn bench_box(alg: BoxAlg, small: bool, block: u64, blocks: usize) -> f64 {
+    use maces::agent::{DdpgAgent, DdpgConfig, SacAgent, SacConfig, Td3Agent, Td3Config};
+    use maces::env::Pendulum;
     let seeds = AgentSeeds {
         network_init: 1,
         environment: 2,
@@ -117,9 +134,33 @@ pub fn bench_ddpg(small: bool, block: u64, blocks: usize) -> f64 {
         replay_sampling: 4,
     };
     let mut env = TimeLimit::new(Pendulum::new(2), 200);
-    let Ok(mut agent) = DdpgAgent::new(cfg, &env.observation_space(), &env.action_space(), seeds)
-    else {
-        unreachable!("DDPG fits Pendulum");
+    let (obs, act) = (env.observation_space(), env.action_space());
+    let small_net = || vec![64, 64];
+    let built: Result<Box<dyn Learner>, _> = match alg {
+        BoxAlg::Ddpg => {
+            let mut cfg = DdpgConfig::sb3();
+            if small {
+                (cfg.hidden, cfg.batch_size) = (small_net(), 64);
+            }
+            DdpgAgent::new(cfg, &obs, &act, seeds).map(|a| Box::new(a) as Box<dyn Learner>)
+        }
+        BoxAlg::Td3 => {
+            let mut cfg = Td3Config::sb3();
+            if small {
+                cfg.hidden = small_net();
+            }
+            Td3Agent::new(cfg, &obs, &act, seeds).map(|a| Box::new(a) as Box<dyn Learner>)
+        }
+        BoxAlg::Sac => {
+            let mut cfg = SacConfig::sb3();
+            if small {
+                cfg.hidden = small_net();
+            }
+            SacAgent::new(cfg, &obs, &act, seeds).map(|a| Box::new(a) as Box<dyn Learner>)
+        }
+    };
+    let Ok(mut agent) = built else {
+        unreachable!("DDPG, TD3 and SAC fit Pendulum");
     };
     us_per_step(&mut env, &mut agent, seeds.environment, 300, block, blocks)
 }

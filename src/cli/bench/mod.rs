@@ -84,6 +84,30 @@ pub struct BenchReport {
     pub peer_sb3_ddpg_us_per_step: Option<f64>,
     /// Stable-Baselines3's DDPG with 64-64 networks at batch 64.
     pub peer_sb3_ddpg_small_us_per_step: Option<f64>,
+    /// µs per env step of TD3 on Pendulum-v1 at SB3's defaults (400-300, batch 256).
+    pub td3_us_per_step: f64,
+    /// The same with 64-64 networks.
+    pub td3_small_us_per_step: f64,
+    /// Stable-Baselines3's TD3, same settings, when it could be run.
+    pub peer_sb3_td3_us_per_step: Option<f64>,
+    /// Stable-Baselines3's TD3 with 64-64 networks.
+    pub peer_sb3_td3_small_us_per_step: Option<f64>,
+    /// SB3 µs / maces µs at SB3's defaults: the median over alternating rounds.
+    pub td3_speedup_vs_sb3: Option<f64>,
+    /// The same with 64-64 networks.
+    pub td3_small_speedup_vs_sb3: Option<f64>,
+    /// µs per env step of SAC on Pendulum-v1 at SB3's defaults (256-256, batch 256).
+    pub sac_us_per_step: f64,
+    /// The same with 64-64 networks.
+    pub sac_small_us_per_step: f64,
+    /// Stable-Baselines3's SAC, same settings, when it could be run.
+    pub peer_sb3_sac_us_per_step: Option<f64>,
+    /// Stable-Baselines3's SAC with 64-64 networks.
+    pub peer_sb3_sac_small_us_per_step: Option<f64>,
+    /// SB3 µs / maces µs at SB3's defaults: the median over alternating rounds.
+    pub sac_speedup_vs_sb3: Option<f64>,
+    /// The same with 64-64 networks.
+    pub sac_small_speedup_vs_sb3: Option<f64>,
     /// µs per env step of the DQN with a 4-64-64-2 network at batch 64.
     pub dqn_wide_us_per_step: f64,
     /// The PyTorch peer's µs per step with the same network and batch.
@@ -120,13 +144,28 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     };
     let cartpole_steps_per_s = bench_cartpole(cp_steps, cp_blocks);
     let (ddpg_block, ddpg_blocks, sb3_steps) = if quick { (20, 3, 200) } else { (200, 5, 1000) };
-    let ddpg_us_per_step = bench_ddpg(false, ddpg_block, ddpg_blocks);
-    let ddpg_small_us_per_step = bench_ddpg(true, 5 * ddpg_block, ddpg_blocks);
+    let ddpg_us_per_step = bench_box(BoxAlg::Ddpg, false, ddpg_block, ddpg_blocks);
+    let ddpg_small_us_per_step = bench_box(BoxAlg::Ddpg, true, 5 * ddpg_block, ddpg_blocks);
     let sb3 = |small| {
-        peer.then(|| bench_peer_sb3_ddpg(sb3_steps, small).ok())
+        peer.then(|| bench_peer_sb3_box("ddpg", sb3_steps, small).ok())
             .flatten()
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
+    let box_rounds = if quick { 1 } else { 3 };
+    let td3 = compare_box(
+        BoxAlg::Td3,
+        box_rounds,
+        (ddpg_block, ddpg_blocks),
+        sb3_steps,
+        peer,
+    );
+    let sac = compare_box(
+        BoxAlg::Sac,
+        box_rounds,
+        (ddpg_block, ddpg_blocks),
+        sb3_steps,
+        peer,
+    );
     let wide_rounds = if quick { 1 } else { 3 };
     let (dqn_wide_us_per_step, peer_pytorch_wide_us_per_step, wide_speedup_vs_pytorch) = if peer {
         let (ours, theirs, speedups) =
@@ -207,6 +246,18 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         ddpg_small_us_per_step,
         peer_sb3_ddpg_us_per_step,
         peer_sb3_ddpg_small_us_per_step,
+        td3_us_per_step: td3.ours,
+        td3_small_us_per_step: td3.ours_small,
+        peer_sb3_td3_us_per_step: td3.peer,
+        peer_sb3_td3_small_us_per_step: td3.peer_small,
+        td3_speedup_vs_sb3: td3.speedup,
+        td3_small_speedup_vs_sb3: td3.speedup_small,
+        sac_us_per_step: sac.ours,
+        sac_small_us_per_step: sac.ours_small,
+        peer_sb3_sac_us_per_step: sac.peer,
+        peer_sb3_sac_small_us_per_step: sac.peer_small,
+        sac_speedup_vs_sb3: sac.speedup,
+        sac_small_speedup_vs_sb3: sac.speedup_small,
         wide_speedup_vs_pytorch,
         dqn_wide_us_per_step,
         peer_pytorch_wide_us_per_step,
@@ -225,6 +276,57 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
             .map(|r| r.trial_wall_s / r.inprocess_trial_wall_s),
         redis_note: redis.as_ref().err().cloned(),
         redis: redis.ok(),
+    }
+}
+
+/// One continuous-action learner against Stable-Baselines3, at SB3's defaults and at 64-64.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxComparison {
+    /// maces µs per step at SB3's defaults (median of the rounds).
+    pub ours: f64,
+    /// maces µs per step at 64-64.
+    pub ours_small: f64,
+    /// SB3 µs per step at its defaults, when it ran.
+    pub peer: Option<f64>,
+    /// SB3 µs per step at 64-64, when it ran.
+    pub peer_small: Option<f64>,
+    /// Median over the rounds of SB3 µs / maces µs.
+    pub speedup: Option<f64>,
+    /// The same at 64-64.
+    pub speedup_small: Option<f64>,
+}
+
+/// `alg` against Stable-Baselines3 (when `peer`) in `rounds` alternating rounds of maces
+/// (`blocks` × `block` steps) and SB3 (`sb3_steps`), at SB3's defaults and at 64-64.
+pub fn compare_box(
+    alg: BoxAlg,
+    rounds: usize,
+    (block, blocks): (u64, usize),
+    sb3_steps: u64,
+    peer: bool,
+) -> BoxComparison {
+    let side = |small: bool| {
+        let ours = || bench_box(alg, small, if small { 5 * block } else { block }, blocks);
+        if !peer {
+            return (ours(), None, None);
+        }
+        let (o, p, ratios) = alternate(rounds, ours, || {
+            bench_peer_sb3_box(alg.name(), sb3_steps, small)
+        });
+        let speedup = p
+            .is_ok()
+            .then(|| quantile(&ratios.iter().map(|r| 1.0 / r).collect::<Vec<_>>(), 0.5));
+        (o, p.ok(), speedup)
+    };
+    let (ours, peer_us, speedup) = side(false);
+    let (ours_small, peer_small, speedup_small) = side(true);
+    BoxComparison {
+        ours,
+        ours_small,
+        peer: peer_us,
+        peer_small,
+        speedup,
+        speedup_small,
     }
 }
 
@@ -389,6 +491,53 @@ impl BenchReport {
                     "{:<44} {p:>16.1}   ratio {:.1}×\n",
                     "  Stable-Baselines3 DDPG, same settings",
                     p / ours
+                ));
+            }
+        }
+        let rows = [
+            (
+                "TD3",
+                "400-300",
+                self.td3_us_per_step,
+                self.peer_sb3_td3_us_per_step,
+                self.td3_speedup_vs_sb3,
+                None,
+            ),
+            (
+                "TD3",
+                "64-64",
+                self.td3_small_us_per_step,
+                self.peer_sb3_td3_small_us_per_step,
+                self.td3_small_speedup_vs_sb3,
+                None,
+            ),
+            (
+                "SAC",
+                "256-256",
+                self.sac_us_per_step,
+                self.peer_sb3_sac_us_per_step,
+                self.sac_speedup_vs_sb3,
+                Some(3.0),
+            ),
+            (
+                "SAC",
+                "64-64",
+                self.sac_small_us_per_step,
+                self.peer_sb3_sac_small_us_per_step,
+                self.sac_small_speedup_vs_sb3,
+                Some(15.0),
+            ),
+        ];
+        for (alg, net, ours, peer, speedup, goal) in rows {
+            let name = format!("{alg} µs/step, Pendulum, {net} batch 256");
+            s.push_str(&format!("{name:<44} {ours:>16.1}   \n"));
+            if let (Some(p), Some(x)) = (peer, speedup) {
+                let mark = goal.map_or(String::new(), |g| {
+                    format!("; {}", at_least(x, g, &format!("goal ≥ {g}×")))
+                });
+                s.push_str(&format!(
+                    "{:<44} {p:>16.1}   SB3 / maces {x:.1}× (median of rounds){mark}\n",
+                    format!("  Stable-Baselines3 {alg}, same settings")
                 ));
             }
         }

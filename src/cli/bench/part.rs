@@ -30,6 +30,10 @@ pub enum BenchPart {
     Ddpg,
     /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
     DdpgSmall,
+    /// TD3 µs per Pendulum step at SB3's defaults and at 64-64, alternated with SB3's.
+    Td3,
+    /// SAC µs per Pendulum step at SB3's defaults and at 64-64, alternated with SB3's.
+    Sac,
     /// A Focused ES round and whole trials between two agents over a local redis-server.
     Redis,
     /// µs per Focused ES round on Acrobot (full buffers) with each occupancy measure.
@@ -109,6 +113,7 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             Err(e) => println!("Redis bench not run: {e}"),
         },
         BenchPart::Ddpg | BenchPart::DdpgSmall => part_ddpg(part, scale, no_peer),
+        BenchPart::Td3 | BenchPart::Sac => part_box(part, quick, no_peer),
         BenchPart::CnnSmall | BenchPart::CnnNature => part_cnn(part, quick, no_peer),
         BenchPart::Save => {
             let (trials, rounds) = if quick { (5, 3) } else { (20, 5) };
@@ -180,15 +185,39 @@ fn part_dqn_wide(scale: u64, quick: bool, no_peer: bool) {
 /// DDPG against Stable-Baselines3.
 fn part_ddpg(part: BenchPart, scale: u64, no_peer: bool) {
     let small = part == BenchPart::DdpgSmall;
-    let ours = bench::bench_ddpg(small, 100 * scale, 5);
+    let ours = bench::bench_box(bench::BoxAlg::Ddpg, small, 100 * scale, 5);
     println!("maces DDPG: {ours:.1} µs per step");
     if !no_peer {
-        match bench::bench_peer_sb3_ddpg(500 * scale, small) {
+        match bench::bench_peer_sb3_box("ddpg", 500 * scale, small) {
             Ok(p) => println!(
                 "Stable-Baselines3 DDPG: {p:.1} µs per step ({:.1}× maces)",
                 p / ours
             ),
             Err(e) => println!("Stable-Baselines3 peer: {e}"),
+        }
+    }
+}
+
+/// TD3 or SAC against Stable-Baselines3, alternated, at SB3's defaults and at 64-64.
+fn part_box(part: BenchPart, quick: bool, no_peer: bool) {
+    let (alg, name, net) = match part {
+        BenchPart::Td3 => (bench::BoxAlg::Td3, "TD3", "400-300"),
+        _ => (bench::BoxAlg::Sac, "SAC", "256-256"),
+    };
+    let (rounds, block, sb3_steps) = if quick { (1, 20, 100) } else { (3, 100, 500) };
+    let c = bench::compare_box(alg, rounds, (block, 5), sb3_steps, !no_peer);
+    for (net, ours, peer, speedup) in [
+        (net, c.ours, c.peer, c.speedup),
+        ("64-64", c.ours_small, c.peer_small, c.speedup_small),
+    ] {
+        print!("maces {name} {net}: {ours:.1} µs per step");
+        match (peer, speedup) {
+            (Some(p), Some(x)) => println!(
+                "; Stable-Baselines3 {p:.1} µs per step; SB3 / maces {x:.1}× (median of {rounds} \
+                 alternating rounds)"
+            ),
+            _ if no_peer => println!(),
+            _ => println!("; Stable-Baselines3 peer not run (see MACES_PEER_PYTHON)"),
         }
     }
 }

@@ -4,10 +4,15 @@
 use maces::stats::quantile;
 use std::path::PathBuf;
 
-/// Runs `scripts/peer_sb3.py speed` (Stable-Baselines3's DDPG on Pendulum-v1, one thread).
-pub fn bench_peer_sb3_ddpg(steps: u64, small: bool) -> Result<f64, String> {
+/// Runs `scripts/peer_sb3.py speed` (Stable-Baselines3's DDPG, TD3 or SAC, by its
+/// `peer_sb3.py` name, on Pendulum-v1, one thread).
+pub fn bench_peer_sb3_box(algorithm: &str, steps: u64, small: bool) -> Result<f64, String> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_sb3.py");
-    let mut args = vec!["speed".to_string(), steps.to_string()];
+    let mut args = vec![
+        "speed".to_string(),
+        steps.to_string(),
+        algorithm.to_string(),
+    ];
     if small {
         args.push("small".into());
     }
