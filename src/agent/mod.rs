@@ -31,6 +31,7 @@ pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate};
 pub use linear::{LinearAgent, LinearConfig};
 pub use off_policy::TrackedReplay;
 pub use off_policy::box_learner::{BoxBatch, BoxLearner, BoxPolicy};
+pub use pg::ppo::{PpoBatch, PpoCoefs, PpoLosses, Schedule, ppo_gradient};
 pub use pg::update::{
     Head, PgActions, PgBatch, PgCoefs, PgLosses, PgWork, PolicyNets, ValueNet, pg_gradient,
 };

@@ -142,6 +142,43 @@ impl Rollout {
         ret
     }
 
+    /// GAE(λ) advantages and their returns (advantage + V) over the whole rollout, as
+    /// Stable-Baselines3's `compute_returns_and_advantage`: `values` is V of every step's
+    /// observation, `boot` V of [`Rollout::bootstrap_observations`] (a time-limit cut adds
+    /// γ·V(its last observation) to its reward; an episode's end stops the sums).
+    pub fn gae(
+        &self,
+        gamma: f32,
+        lambda: f32,
+        values: &[f32],
+        boot: &[f32],
+    ) -> (Vec<f32>, Vec<f32>) {
+        let mut rewards = self.rewards.clone();
+        for (k, (t, _)) in self.truncated.iter().enumerate() {
+            rewards[*t] += gamma * boot[k];
+        }
+        let n = self.len();
+        let last_v = if self.ends_done() {
+            0.0
+        } else {
+            boot[self.truncated.len()]
+        };
+        let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+        let mut acc = 0.0f32;
+        for t in (0..n).rev() {
+            let (next_v, keep) = match (self.ends[t], t + 1 < n) {
+                (true, _) => (0.0, 0.0),
+                (false, true) => (values[t + 1], 1.0),
+                (false, false) => (last_v, 1.0),
+            };
+            let delta = rewards[t] + gamma * next_v * keep - values[t];
+            acc = delta + gamma * lambda * keep * acc;
+            adv[t] = acc;
+            ret[t] = acc + values[t];
+        }
+        (adv, ret)
+    }
+
     /// True when the last step ended its episode (or there is none).
     fn ends_done(&self) -> bool {
         self.ends.last().copied().unwrap_or(true)
@@ -185,6 +222,52 @@ mod tests {
         // Episode 1: 1 + 0.5·2 = 2, then 2; episode 2: 4.
         assert_eq!(r.episode_returns(0.5, true), vec![2.0, 2.0, 4.0]);
         assert_eq!(r.episode_returns(0.5, false), vec![3.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn gae_with_lambda_one_is_the_n_step_return_and_zero_is_td() {
+        let mut r = Rollout::default();
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[9.0], 1.0, false, true),
+            false,
+        );
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[1.0], 2.0, false, false),
+            false,
+        );
+        r.push(
+            &[1.0],
+            Taken::Index(0),
+            &step(&[2.0], 3.0, true, false),
+            false,
+        );
+        r.push(
+            &[0.0],
+            Taken::Index(0),
+            &step(&[3.0], 4.0, false, false),
+            false,
+        );
+        let values = [0.5, 0.25, 1.5, 2.0];
+        let boot = [10.0, 4.0];
+        let (adv, ret) = r.gae(0.5, 1.0, &values, &boot);
+        // λ = 1: returns are the n-step returns; advantages subtract V.
+        assert_eq!(ret, r.n_step_returns(0.5, &boot));
+        for t in 0..4 {
+            assert_eq!(adv[t], ret[t] - values[t]);
+        }
+        // λ = 0: one-step TD errors, the cut bootstrapping from its own last observation.
+        let (adv0, _) = r.gae(0.5, 0.0, &values, &boot);
+        let want = [
+            1.0 + 0.5 * 10.0 - 0.5,
+            2.0 + 0.5 * 1.5 - 0.25,
+            3.0 - 1.5,
+            4.0 + 0.5 * 4.0 - 2.0,
+        ];
+        assert_eq!(adv0, want);
     }
 
     #[test]

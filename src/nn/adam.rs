@@ -32,6 +32,18 @@ impl<T: Real> Adam<T> {
         }
     }
 
+    /// Adam with ε = `eps` instead of 1e-8 (Stable-Baselines3's on-policy learners use 1e-5).
+    pub fn with_eps(n: usize, lr: f64, eps: f64) -> Self {
+        let mut a = Self::new(n, lr);
+        a.eps = T::from(eps).unwrap_or_else(T::zero);
+        a
+    }
+
+    /// Sets the learning rate of the following steps (a schedule).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = T::from(lr).unwrap_or_else(T::zero);
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> i32 {
         self.t

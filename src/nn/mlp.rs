@@ -1,16 +1,29 @@
-//! The multilayer perceptron: ReLU after every layer but the last, batched forward and
-//! backward over feature-major activations (register loops for the thesis sizes, gemm for
-//! layers of at least [`GEMM_MIN_WEIGHTS`] weights).
+//! The multilayer perceptron: ReLU (or tanh) after every layer but the last, batched
+//! forward and backward over feature-major activations (register loops for the thesis
+//! sizes, gemm for layers of at least [`GEMM_MIN_WEIGHTS`] weights), PyTorch-default or
+//! orthogonal initialisation.
 
 use super::matmul::{Mat, MatMut, matmul};
 use super::small::{small_forward, small_input_grad, small_weight_grad};
 use super::{LANES, NnError, Real};
 use crate::rng::Rng;
 
-/// A multilayer perceptron with ReLU after every layer but the last.
+/// The nonlinearity after every hidden layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// max(0, x).
+    #[default]
+    Relu,
+    /// tanh(x) (Stable-Baselines3's on-policy default).
+    Tanh,
+}
+
+/// A multilayer perceptron with ReLU (or tanh) after every layer but the last.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     sizes: Vec<usize>,
+    activation: Activation,
     /// Offset of each layer's weights in the flat vector; biases follow the weights.
     offsets: Vec<usize>,
     n_params: usize,
@@ -51,9 +64,21 @@ impl Mlp {
         }
         Ok(Mlp {
             sizes: sizes.to_vec(),
+            activation: Activation::Relu,
             offsets,
             n_params: n,
         })
+    }
+
+    /// The same network with `activation` after its hidden layers.
+    pub fn with_activation(mut self, activation: Activation) -> Self {
+        self.activation = activation;
+        self
+    }
+
+    /// The nonlinearity after the hidden layers.
+    pub fn activation(&self) -> Activation {
+        self.activation
     }
 
     /// Layer sizes.
@@ -95,6 +120,22 @@ impl Mlp {
         p
     }
 
+    /// Orthogonal weights (`torch.nn.init.orthogonal_`: the rows, or columns when there are
+    /// more rows, of a Gaussian matrix made orthonormal, times the layer's gain) and zero
+    /// biases, as Stable-Baselines3's `ortho_init`; `gains` has one entry per layer.
+    pub fn init_orthogonal<T: Real>(&self, rng: &mut Rng, gains: &[f64]) -> Vec<T> {
+        let mut p = vec![T::zero(); self.n_params];
+        for l in 0..self.n_layers() {
+            let (w, _, i, o) = self.layer(l);
+            let q = orthogonal(o, i, rng);
+            let g = gains.get(l).copied().unwrap_or(1.0);
+            for (x, v) in p[w..w + o * i].iter_mut().zip(q) {
+                *x = T::from(g * v).unwrap_or_else(T::zero);
+            }
+        }
+        p
+    }
+
     /// Batched forward pass on `x` (`[in][stride]`); fills `acts` and returns the output.
     pub fn forward<'a, T: Real>(
         &self,
@@ -113,7 +154,9 @@ impl Mlp {
             let input: &[T] = if l == 0 { x } else { &before[l - 1] };
             let out = &mut rest[0];
             out.resize(no * stride, T::zero());
-            let relu = l + 1 < self.n_layers();
+            let hidden = l + 1 < self.n_layers();
+            let relu = hidden && self.activation == Activation::Relu;
+            let tanh = hidden && self.activation == Activation::Tanh;
             let w = &params[wo..wo + ni * no];
             let bias = &params[bo..bo + no];
             if use_gemm(ni, no, stride) {
@@ -129,9 +172,12 @@ impl Mlp {
                 if relu {
                     out.iter_mut().for_each(|a| *a = a.max(T::zero()));
                 }
-                continue;
+            } else {
+                small_forward(w, bias, input, out, (ni, no, stride), relu);
             }
-            small_forward(w, bias, input, out, (ni, no, stride), relu);
+            if tanh {
+                out.iter_mut().for_each(|a| *a = a.tanh());
+            }
         }
         acts.output()
     }
@@ -156,7 +202,10 @@ impl Mlp {
                     s = w.mul_add(*xi, s);
                 }
                 if l + 1 < self.n_layers() {
-                    s = s.max(T::zero());
+                    s = match self.activation {
+                        Activation::Relu => s.max(T::zero()),
+                        Activation::Tanh => s.tanh(),
+                    };
                 }
                 b.push(s);
             }
@@ -264,14 +313,60 @@ impl Mlp {
             if l == 0 {
                 break; // the input has no activation: dx is the sum itself
             }
-            for (pb, &ab) in next.iter_mut().zip(input) {
-                if ab <= T::zero() {
-                    *pb = T::zero();
+            match self.activation {
+                Activation::Relu => {
+                    for (pb, &ab) in next.iter_mut().zip(input) {
+                        if ab <= T::zero() {
+                            *pb = T::zero();
+                        }
+                    }
+                }
+                // tanh′ = 1 − tanh², from the layer's output.
+                Activation::Tanh => {
+                    for (pb, &ab) in next.iter_mut().zip(input) {
+                        *pb = *pb * (T::one() - ab * ab);
+                    }
                 }
             }
             std::mem::swap(&mut acts.delta, &mut acts.delta_next);
         }
     }
+}
+
+/// An `rows × cols` matrix (row-major) with orthonormal rows (or columns, when there are
+/// more rows than columns), from a standard Gaussian draw by modified Gram–Schmidt.
+fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
+    let (n, len) = if rows <= cols {
+        (rows, cols)
+    } else {
+        (cols, rows)
+    };
+    let mut v: Vec<Vec<f64>> = (0..n)
+        .map(|_| (0..len).map(|_| rng.normal()).collect())
+        .collect();
+    for k in 0..n {
+        for j in 0..k {
+            let d: f64 = v[k].iter().zip(&v[j]).map(|(a, b)| a * b).sum();
+            let (head, tail) = v.split_at_mut(k);
+            for (a, b) in tail[0].iter_mut().zip(&head[j]) {
+                *a -= d * b;
+            }
+        }
+        let norm = v[k]
+            .iter()
+            .map(|a| a * a)
+            .sum::<f64>()
+            .sqrt()
+            .max(f64::MIN_POSITIVE);
+        v[k].iter_mut().for_each(|a| *a /= norm);
+    }
+    let mut m = vec![0.0; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            m[r * cols + c] = if rows <= cols { v[r][c] } else { v[c][r] };
+        }
+    }
+    m
 }
 
 /// Layers at least this large (inputs × outputs) use the `gemm` kernels; smaller ones (every

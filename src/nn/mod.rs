@@ -18,7 +18,7 @@ mod state_dict;
 
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
-pub use mlp::{Activations, GEMM_MIN_WEIGHTS, Mlp};
+pub use mlp::{Activation, Activations, GEMM_MIN_WEIGHTS, Mlp};
 pub use state_dict::TensorSlot;
 
 use crate::rng::Rng;
@@ -569,6 +569,76 @@ mod tests {
                 assert!((fd - dx[k]).abs() < 1e-6, "dx[{i}][{b}]: {} vs {fd}", dx[k]);
             }
         }
+    }
+
+    /// tanh hidden layers, on the register and the gemm paths: parameter gradients match
+    /// finite differences and the batched forward matches the per-sample one.
+    #[test]
+    fn tanh_layers_match_finite_differences() {
+        for sizes in [&[3, 6, 5, 2][..], &[3, 70, 70, 1][..]] {
+            let net = Mlp::new(sizes).unwrap().with_activation(Activation::Tanh);
+            let mut rng = Rng::new(6);
+            let p: Vec<f64> = net.init(&mut rng);
+            let (n, stride) = (20, padded(20));
+            let mut x = vec![0.0; 3 * stride];
+            for b in 0..n {
+                for i in 0..3 {
+                    x[i * stride + b] = rng.uniform_range(-2.0, 2.0);
+                }
+            }
+            let out_dim = net.output_dim();
+            let loss = |q: &[f64]| {
+                let mut a = Activations::default();
+                let y = net.forward(q, &x, stride, &mut a);
+                (0..out_dim * stride)
+                    .filter(|i| i % stride < n)
+                    .map(|i| 0.5 * y[i] * y[i])
+                    .sum::<f64>()
+            };
+            let mut acts = Activations::default();
+            let mut dy = net.forward(&p, &x, stride, &mut acts).to_vec();
+            for (i, d) in dy.iter_mut().enumerate() {
+                if i % stride >= n {
+                    *d = 0.0;
+                }
+            }
+            let xb: Vec<f64> = (0..3).map(|i| x[i * stride + 4]).collect();
+            let one = net.forward_one(&p, &xb, &mut [Vec::new(), Vec::new()])[0];
+            assert!((one - dy[4]).abs() < 1e-12, "{sizes:?}: forward_one");
+            let mut g = vec![0.0; net.n_params()];
+            net.backward(&p, &x, &mut acts, &dy, &mut g);
+            for k in (0..net.n_params()).step_by(7) {
+                let (mut a, mut c) = (p.clone(), p.clone());
+                a[k] += 1e-6;
+                c[k] -= 1e-6;
+                let fd = (loss(&a) - loss(&c)) / 2e-6;
+                assert!(
+                    (fd - g[k]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "{sizes:?} param {k}: {} vs {fd}",
+                    g[k]
+                );
+            }
+        }
+    }
+
+    /// Orthogonal init: rows (or columns) orthonormal times the gain, biases zero.
+    #[test]
+    fn orthogonal_init_gives_orthonormal_rows_or_columns() {
+        let net = Mlp::new(&[3, 5, 2]).unwrap();
+        let p: Vec<f64> = net.init_orthogonal(&mut Rng::new(3), &[2.0, 0.5]);
+        // Layer 0 is 5 × 3 (more rows): its 3 columns are orthonormal, times 2.
+        for (a, b) in [(0, 0), (0, 1), (1, 2), (2, 2)] {
+            let d: f64 = (0..5).map(|r| p[r * 3 + a] * p[r * 3 + b]).sum();
+            let want = if a == b { 4.0 } else { 0.0 };
+            assert!((d - want).abs() < 1e-12, "columns {a}, {b}: {d}");
+        }
+        assert!(p[15..20].iter().all(|b| *b == 0.0), "layer 0 biases");
+        // Layer 1 is 2 × 5: its rows are orthonormal, times 0.5.
+        let (w, b, _, _) = net.layer(1);
+        let d: f64 = (0..5).map(|c| p[w + c] * p[w + 5 + c]).sum();
+        let n0: f64 = (0..5).map(|c| p[w + c] * p[w + c]).sum();
+        assert!(d.abs() < 1e-12 && (n0 - 0.25).abs() < 1e-12, "{d} {n0}");
+        assert!(p[b..b + 2].iter().all(|x| *x == 0.0));
     }
 
     /// Layers big enough for the gemm path: the batched forward matches the per-sample one,

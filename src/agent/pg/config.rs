@@ -1,10 +1,11 @@
-//! The policy-gradient family's config section (CEM, REINFORCE, actor-critic, A2C): the
+//! The policy-gradient family's config section (CEM, REINFORCE, actor-critic, A2C, PPO): the
 //! `[agent]` keys each algorithm uses (raw → resolved, with checks), the TOML writer, the
 //! memory estimate, the builder (A2C's extra environments) and the registry line.
 //!
 //! Invariant: a key that the chosen algorithm does not use is refused (never silently
 //! ignored), and `policy_table` emits exactly the keys `parse` accepts for it.
 
+use super::ppo::Schedule;
 use super::{PgAgent, PgAlgorithm, PgConfig};
 use crate::agent::family::{Family, from_json_as};
 use crate::agent::settings::{
@@ -17,6 +18,7 @@ use crate::experiment::config::kit::{
     spaces, spelled, unit, vector_observations,
 };
 use crate::experiment::config::types::ConfigError;
+use crate::nn::Activation;
 use crate::rng::{Purpose, derive_seed};
 use crate::sharing::SharingConfig;
 use serde::Deserialize;
@@ -25,7 +27,7 @@ use toml::Table;
 /// The registry line of the policy-gradient family.
 pub(crate) const FAMILY: Family = Family {
     name: "pg",
-    algorithms: &["cem", "reinforce", "actor_critic", "a2c"],
+    algorithms: &["cem", "reinforce", "actor_critic", "a2c", "ppo"],
     parse,
     from_json: from_json_as::<PgConfig>,
 };
@@ -59,6 +61,29 @@ fn pg_keys(a: PgAlgorithm) -> &'static [&'static str] {
             "vf_coef",
             "max_grad_norm",
             "shared_trunk",
+            "activation",
+            "ortho_init",
+            "adam_eps",
+        ],
+        PgAlgorithm::Ppo => &[
+            "n_envs",
+            "n_steps",
+            "normalize",
+            "ent_coef",
+            "vf_coef",
+            "max_grad_norm",
+            "shared_trunk",
+            "activation",
+            "ortho_init",
+            "adam_eps",
+            "n_epochs",
+            "batch_size",
+            "gae_lambda",
+            "clip_range",
+            "clip_range_vf",
+            "lr_schedule",
+            "clip_schedule",
+            "schedule_steps",
         ],
     }
 }
@@ -77,6 +102,17 @@ fn given(a: &RawPolicy) -> Vec<&'static str> {
         ("vf_coef", a.vf_coef.is_some()),
         ("max_grad_norm", a.max_grad_norm.is_some()),
         ("shared_trunk", a.shared_trunk.is_some()),
+        ("activation", a.activation.is_some()),
+        ("ortho_init", a.ortho_init.is_some()),
+        ("adam_eps", a.adam_eps.is_some()),
+        ("n_epochs", a.n_epochs.is_some()),
+        ("batch_size", a.batch_size.is_some()),
+        ("gae_lambda", a.gae_lambda.is_some()),
+        ("clip_range", a.clip_range.is_some()),
+        ("clip_range_vf", a.clip_range_vf.is_some()),
+        ("lr_schedule", a.lr_schedule.is_some()),
+        ("clip_schedule", a.clip_schedule.is_some()),
+        ("schedule_steps", a.schedule_steps.is_some()),
     ];
     flags.iter().filter(|f| f.1).map(|f| f.0).collect()
 }
@@ -86,6 +122,7 @@ fn pg_algorithm(a: Option<&str>) -> PgAlgorithm {
         Some("cem") => PgAlgorithm::Cem,
         Some("reinforce") => PgAlgorithm::Reinforce,
         Some("actor_critic") => PgAlgorithm::ActorCritic,
+        Some("ppo") => PgAlgorithm::Ppo,
         _ => PgAlgorithm::A2c,
     }
 }
@@ -139,12 +176,31 @@ fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
 
 /// The `[agent]` section of a policy learner.
 fn pg_config(c: &Check, a: &RawPolicy, algorithm: PgAlgorithm) -> Result<PgConfig, ConfigError> {
-    let mut cfg = PgConfig::defaults(algorithm);
+    let mut cfg = if algorithm == PgAlgorithm::Ppo {
+        PgConfig::ppo_sb3()
+    } else {
+        PgConfig::defaults(algorithm)
+    };
     cfg.hidden = hidden(c, &a.hidden, &cfg.hidden)?;
-    cfg.lr = positive(c, "agent.lr", a.lr)?;
+    let lr = match a.lr {
+        Some(lr) => lr,
+        None if algorithm == PgAlgorithm::Ppo => cfg.lr,
+        None => {
+            return Err(kit::missing(
+                c,
+                "agent.lr",
+                "the learning rate (a number > 0)",
+            ));
+        }
+    };
+    cfg.lr = positive(c, "agent.lr", lr)?;
     cfg.gamma = unit(c, "agent.gamma", a.gamma.unwrap_or(cfg.gamma))?;
     episode_keys(c, a, algorithm, &mut cfg)?;
     rollout_keys(c, a, algorithm, &mut cfg)?;
+    network_keys(c, a, &mut cfg)?;
+    if algorithm == PgAlgorithm::Ppo {
+        ppo_keys(c, a, &mut cfg)?;
+    }
     if let Some(e) = a.ent_coef {
         c.ensure(
             e >= 0.0 && e.is_finite(),
@@ -218,7 +274,82 @@ fn episode_keys(
     }
     cfg.baseline = a.baseline.unwrap_or(false);
     cfg.reward_to_go = a.reward_to_go.unwrap_or(true);
-    cfg.normalize = a.normalize.unwrap_or(false);
+    cfg.normalize = a.normalize.unwrap_or(cfg.normalize);
+    Ok(())
+}
+
+/// The network keys of A2C and PPO: activation, initialisation, Adam's ε.
+fn network_keys(c: &Check, a: &RawPolicy, cfg: &mut PgConfig) -> Result<(), ConfigError> {
+    cfg.activation = a.activation.unwrap_or(cfg.activation);
+    cfg.ortho_init = a.ortho_init.unwrap_or(cfg.ortho_init);
+    if let Some(e) = a.adam_eps {
+        cfg.adam_eps = positive(c, "agent.adam_eps", e)?;
+    }
+    Ok(())
+}
+
+/// PPO's keys: epochs, mini-batches, GAE, clipping and schedules.
+fn ppo_keys(c: &Check, a: &RawPolicy, cfg: &mut PgConfig) -> Result<(), ConfigError> {
+    if let Some(e) = a.n_epochs {
+        c.ensure(
+            (1..=1000).contains(&e),
+            "agent.n_epochs",
+            e,
+            "an integer in 1..=1000",
+        )?;
+        cfg.n_epochs = e as usize;
+    }
+    let rollout = cfg.n_envs * cfg.n_steps;
+    let batch = a.batch_size.unwrap_or(cfg.batch_size as u64);
+    c.ensure(
+        batch >= 1 && batch as usize <= rollout && rollout.is_multiple_of(batch as usize),
+        "agent.batch_size",
+        batch,
+        &format!(
+            "a divisor of agent.n_steps × agent.n_envs ({} × {} = {rollout})",
+            cfg.n_steps, cfg.n_envs
+        ),
+    )?;
+    c.ensure(
+        batch >= 2 || !cfg.normalize,
+        "agent.batch_size",
+        batch,
+        "at least 2 with agent.normalize = true (advantages are normalised per mini-batch)",
+    )?;
+    cfg.batch_size = batch as usize;
+    cfg.gae_lambda = unit(
+        c,
+        "agent.gae_lambda",
+        a.gae_lambda.unwrap_or(cfg.gae_lambda),
+    )?;
+    cfg.clip_range = positive(
+        c,
+        "agent.clip_range",
+        a.clip_range.unwrap_or(cfg.clip_range),
+    )?;
+    if let Some(v) = a.clip_range_vf {
+        cfg.clip_range_vf = Some(positive(c, "agent.clip_range_vf", v)?);
+    }
+    cfg.lr_schedule = a.lr_schedule.unwrap_or(cfg.lr_schedule);
+    cfg.clip_schedule = a.clip_schedule.unwrap_or(cfg.clip_schedule);
+    let linear = cfg.lr_schedule == Schedule::Linear || cfg.clip_schedule == Schedule::Linear;
+    match a.schedule_steps {
+        Some(n) => {
+            c.ensure(
+                linear && n >= 1,
+                "agent.schedule_steps",
+                n,
+                "an integer ≥ 1, only with a \"linear\" agent.lr_schedule or agent.clip_schedule",
+            )?;
+            cfg.schedule_steps = Some(n);
+        }
+        None => c.ensure(
+            !linear,
+            "agent.schedule_steps",
+            "(absent)",
+            "the env steps a linear schedule reaches 0 at (SB3's total_timesteps)",
+        )?,
+    }
     Ok(())
 }
 
@@ -261,7 +392,7 @@ fn rollout_keys(
 #[serde(deny_unknown_fields)]
 struct RawPolicy {
     hidden: Option<Vec<u64>>,
-    lr: f64,
+    lr: Option<f64>,
     gamma: Option<f64>,
     batch_episodes: Option<u64>,
     elite_percentile: Option<f64>,
@@ -276,6 +407,17 @@ struct RawPolicy {
     shared_trunk: Option<bool>,
     log_std_init: Option<f64>,
     timeout_is_terminal: Option<bool>,
+    activation: Option<Activation>,
+    ortho_init: Option<bool>,
+    adam_eps: Option<f64>,
+    n_epochs: Option<u64>,
+    batch_size: Option<u64>,
+    gae_lambda: Option<f64>,
+    clip_range: Option<f64>,
+    clip_range_vf: Option<f64>,
+    lr_schedule: Option<Schedule>,
+    clip_schedule: Option<Schedule>,
+    schedule_steps: Option<u64>,
 }
 
 impl LearnerSettings for PgConfig {
@@ -313,7 +455,7 @@ impl LearnerSettings for PgConfig {
     }
     fn build(&self, c: &BuildContext<'_>) -> Result<Box<dyn Learner>, BuildError> {
         // A2C's extra environments: seeds derived from the agent's environment seed.
-        let extra = if self.algorithm == PgAlgorithm::A2c {
+        let extra = if matches!(self.algorithm, PgAlgorithm::A2c | PgAlgorithm::Ppo) {
             self.n_envs - 1
         } else {
             0

@@ -11,6 +11,7 @@
 //! towards the goal (only the trial's environment's do).
 
 pub(crate) mod config;
+pub mod ppo;
 pub mod update;
 
 use super::on_policy::{Rollout, Taken};
@@ -18,9 +19,10 @@ use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
-use crate::nn::{Activations, Adam, clip_grad_norm, padded};
+use crate::nn::{Activation, Activations, Adam, clip_grad_norm, padded};
 use crate::rng::Rng;
 use crate::state::StateError;
+use ppo::{PpoBatch, PpoCoefs, Schedule, ppo_gradient};
 use serde::{Deserialize, Serialize};
 use update::{Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet, pg_gradient};
 
@@ -36,6 +38,9 @@ pub enum PgAlgorithm {
     ActorCritic,
     /// Advantage actor-critic: n-step returns over `n_envs` synchronous environments.
     A2c,
+    /// Proximal Policy Optimization: GAE(λ) over `n_envs` × `n_steps`, `n_epochs` passes of
+    /// mini-batches on the clipped surrogate.
+    Ppo,
 }
 
 /// Everything that defines a policy learner.
@@ -75,6 +80,52 @@ pub struct PgConfig {
     pub log_std_init: f64,
     /// Treat time-limit truncations as terminal (else bootstrap from V of the last state).
     pub timeout_is_terminal: bool,
+    /// The nonlinearity of the hidden layers.
+    #[serde(default)]
+    pub activation: Activation,
+    /// Orthogonal initialisation (SB3's `ortho_init`) instead of PyTorch's default.
+    #[serde(default)]
+    pub ortho_init: bool,
+    /// Adam's ε.
+    #[serde(default = "default_adam_eps")]
+    pub adam_eps: f64,
+    /// PPO: passes over each rollout.
+    #[serde(default = "one")]
+    pub n_epochs: usize,
+    /// PPO: mini-batch size.
+    #[serde(default = "one")]
+    pub batch_size: usize,
+    /// PPO: λ of GAE.
+    #[serde(default = "one_f64")]
+    pub gae_lambda: f64,
+    /// PPO: ε of the clipped surrogate.
+    #[serde(default = "default_clip")]
+    pub clip_range: f64,
+    /// PPO: clip of the value change (`None`: unclipped).
+    #[serde(default)]
+    pub clip_range_vf: Option<f64>,
+    /// PPO: how the learning rate moves.
+    #[serde(default)]
+    pub lr_schedule: Schedule,
+    /// PPO: how the clip range moves.
+    #[serde(default)]
+    pub clip_schedule: Schedule,
+    /// PPO: the env steps (all environments) a linear schedule reaches 0 at.
+    #[serde(default)]
+    pub schedule_steps: Option<u64>,
+}
+
+fn default_adam_eps() -> f64 {
+    1e-8
+}
+fn one() -> usize {
+    1
+}
+fn one_f64() -> f64 {
+    1.0
+}
+fn default_clip() -> f64 {
+    0.2
 }
 
 impl PgConfig {
@@ -98,6 +149,38 @@ impl PgConfig {
             shared_trunk: false,
             log_std_init: 0.0,
             timeout_is_terminal: false,
+            activation: Activation::Relu,
+            ortho_init: false,
+            adam_eps: default_adam_eps(),
+            n_epochs: 1,
+            batch_size: 1,
+            gae_lambda: 1.0,
+            clip_range: default_clip(),
+            clip_range_vf: None,
+            lr_schedule: Schedule::Constant,
+            clip_schedule: Schedule::Constant,
+            schedule_steps: None,
+        }
+    }
+
+    /// Stable-Baselines3's PPO defaults: 64-64 tanh networks with orthogonal init, Adam
+    /// 3e-4 (ε 1e-5), one environment × 2048 steps per rollout, 10 epochs of mini-batches of
+    /// 64, γ 0.99, λ 0.95, clip 0.2, advantages normalised, vf_coef 0.5, no entropy bonus,
+    /// gradient norm clipped at 0.5.
+    pub fn ppo_sb3() -> Self {
+        PgConfig {
+            lr: 3e-4,
+            normalize: true,
+            n_envs: 1,
+            n_steps: 2048,
+            max_grad_norm: Some(0.5),
+            activation: Activation::Tanh,
+            ortho_init: true,
+            adam_eps: 1e-5,
+            n_epochs: 10,
+            batch_size: 64,
+            gae_lambda: 0.95,
+            ..PgConfig::defaults(PgAlgorithm::Ppo)
         }
     }
 
@@ -105,7 +188,7 @@ impl PgConfig {
         let wants = match self.algorithm {
             PgAlgorithm::Cem => false,
             PgAlgorithm::Reinforce => self.baseline,
-            PgAlgorithm::ActorCritic | PgAlgorithm::A2c => true,
+            PgAlgorithm::ActorCritic | PgAlgorithm::A2c | PgAlgorithm::Ppo => true,
         };
         match (wants, self.shared_trunk) {
             (false, _) => ValueNet::None,
@@ -178,7 +261,7 @@ impl PgAgent {
             }
             other => return Err(unfit(format!("unsupported action space {other:?}"))),
         };
-        let want_aux = if cfg.algorithm == PgAlgorithm::A2c {
+        let want_aux = if matches!(cfg.algorithm, PgAlgorithm::A2c | PgAlgorithm::Ppo) {
             cfg.n_envs.saturating_sub(1)
         } else {
             0
@@ -190,11 +273,17 @@ impl PgAgent {
             )));
         }
         let nets = PolicyNets::new(obs_dim, &cfg.hidden, head, cfg.value_net())
-            .map_err(|e| unfit(e.to_string()))?;
-        let params = nets.init::<f32>(&mut Rng::new(init_seed), cfg.log_std_init);
+            .map_err(|e| unfit(e.to_string()))?
+            .with_activation(cfg.activation);
+        let mut init_rng = Rng::new(init_seed);
+        let params = if cfg.ortho_init {
+            nets.init_orthogonal::<f32>(&mut init_rng, cfg.log_std_init)
+        } else {
+            nets.init::<f32>(&mut init_rng, cfg.log_std_init)
+        };
         let n = nets.n_params();
         Ok(PgAgent {
-            adam: Adam::new(n, cfg.lr),
+            adam: Adam::with_eps(n, cfg.lr, cfg.adam_eps),
             grad: vec![0.0; n],
             ws: PgWork::default(),
             rng: Rng::new(exploration_seed),
@@ -465,6 +554,136 @@ impl PgAgent {
         self.rolls.iter_mut().for_each(Rollout::clear);
     }
 
+    /// PPO: after `n_steps` in every environment, GAE(λ) from V_old, then `n_epochs`
+    /// passes over the shuffled rollout in mini-batches of `batch_size`, one clipped Adam
+    /// step each; the learning rate and clip range follow their schedules.
+    fn ppo_update(&mut self) {
+        if self.rolls[0].len() < self.cfg.n_steps {
+            return;
+        }
+        let (g, lambda) = (self.cfg.gamma as f32, self.cfg.gae_lambda as f32);
+        let sel: Vec<(usize, usize)> = (0..self.rolls.len())
+            .flat_map(|e| (0..self.rolls[e].len()).map(move |t| (e, t)))
+            .collect();
+        let (obs, stride, disc, cont) = self.gather(&sel);
+        let all = sel.len();
+        // V_old and log π_old of every step, from the parameters that collected them.
+        let mut old_values = Vec::new();
+        self.nets.values(
+            &self.params,
+            &obs,
+            stride,
+            all,
+            &mut self.ws,
+            &mut old_values,
+        );
+        let old_log_prob = self.log_probs(&obs, stride, all, &disc, &cont);
+        let (mut adv, mut ret) = (Vec::with_capacity(all), Vec::with_capacity(all));
+        let (mut v_sum, mut v_n, mut at) = (0.0f64, 0usize, 0usize);
+        for e in 0..self.rolls.len() {
+            let boot = self.values_of(&self.rolls[e].bootstrap_observations());
+            v_sum += boot.iter().map(|x| f64::from(*x)).sum::<f64>();
+            v_n += boot.len();
+            let len = self.rolls[e].len();
+            let (a, r) = self.rolls[e].gae(g, lambda, &old_values[at..at + len], &boot);
+            adv.extend(a);
+            ret.extend(r);
+            at += len;
+        }
+        self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
+        let total = self.cfg.schedule_steps.unwrap_or(self.steps);
+        self.adam
+            .set_lr(self.cfg.lr_schedule.at(self.cfg.lr, self.steps, total));
+        let coefs = PpoCoefs {
+            clip: self
+                .cfg
+                .clip_schedule
+                .at(self.cfg.clip_range, self.steps, total),
+            clip_vf: self.cfg.clip_range_vf,
+            ent_coef: self.cfg.ent_coef,
+            vf_coef: self.cfg.vf_coef,
+            normalize: self.cfg.normalize,
+        };
+        let full = Minibatch {
+            obs: &obs,
+            stride,
+            disc: &disc,
+            cont: &cont,
+            old_log_prob: &old_log_prob,
+            adv: &adv,
+            ret: &ret,
+            old_values: &old_values,
+        };
+        let mut order: Vec<usize> = (0..all).collect();
+        let mut mb = MinibatchBuf::default();
+        for _ in 0..self.cfg.n_epochs {
+            shuffle(&mut order, &mut self.rng);
+            for chunk in order.chunks(self.cfg.batch_size) {
+                mb.fill(&full, chunk, self.obs_dim, self.nets.head.width());
+                let actions = match self.nets.head {
+                    Head::Categorical(_) => PgActions::Discrete(&mb.disc),
+                    Head::Gaussian(_) => PgActions::Continuous(&mb.cont),
+                };
+                let b = PpoBatch {
+                    obs: &mb.obs,
+                    stride: mb.stride,
+                    n: chunk.len(),
+                    actions,
+                    old_log_prob: &mb.old_log_prob,
+                    advantages: &mb.adv,
+                    returns: &mb.ret,
+                    old_values: &mb.old_values,
+                };
+                let l = ppo_gradient(
+                    &self.nets,
+                    &self.params,
+                    &b,
+                    &coefs,
+                    &mut self.ws,
+                    &mut self.grad,
+                );
+                if let Some(m) = self.cfg.max_grad_norm {
+                    clip_grad_norm(&mut self.grad, m as f32);
+                }
+                self.adam.step(&mut self.params, &self.grad);
+                self.updates += 1;
+                self.last_loss = l.total(&coefs);
+            }
+        }
+        self.rolls.iter_mut().for_each(Rollout::clear);
+    }
+
+    /// log π(a|s) of a gathered batch under the current parameters.
+    fn log_probs(
+        &mut self,
+        obs: &[f32],
+        stride: usize,
+        n: usize,
+        disc: &[usize],
+        cont: &[f32],
+    ) -> Vec<f32> {
+        let pp = self.nets.policy_params(&self.params);
+        let out = self.nets.policy.forward(pp, obs, stride, &mut self.acts);
+        let k = self.nets.head.width();
+        let log_std = self.nets.log_std(&self.params);
+        let (mut lane, mut taken) = (vec![0.0f32; k], vec![0.0f32; k]);
+        (0..n)
+            .map(|s| match self.nets.head {
+                Head::Categorical(_) => {
+                    crate::nn::dist::log_softmax_lane(out, stride, s, &mut lane);
+                    lane[disc[s]]
+                }
+                Head::Gaussian(_) => {
+                    for j in 0..k {
+                        lane[j] = out[j * stride + s];
+                        taken[j] = cont[j * stride + s];
+                    }
+                    crate::nn::dist::gaussian_log_prob(&lane, log_std, &taken)
+                }
+            })
+            .collect()
+    }
+
     /// V(s) of a few observations.
     fn values_of(&mut self, obs: &[Vec<f32>]) -> Vec<f32> {
         if obs.is_empty() {
@@ -482,6 +701,73 @@ impl PgAgent {
         self.nets
             .values(&self.params, &x, stride, n, &mut self.ws, &mut out);
         out
+    }
+}
+
+/// A whole PPO rollout, gathered: observations and actions feature-major over `stride`.
+struct Minibatch<'a> {
+    obs: &'a [f32],
+    stride: usize,
+    disc: &'a [usize],
+    cont: &'a [f32],
+    old_log_prob: &'a [f32],
+    adv: &'a [f32],
+    ret: &'a [f32],
+    old_values: &'a [f32],
+}
+
+/// One mini-batch copied out of a [`Minibatch`] (reused between mini-batches).
+#[derive(Default)]
+struct MinibatchBuf {
+    obs: Vec<f32>,
+    stride: usize,
+    disc: Vec<usize>,
+    cont: Vec<f32>,
+    old_log_prob: Vec<f32>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    old_values: Vec<f32>,
+}
+
+impl MinibatchBuf {
+    /// The samples `pick` of `full` (`d` observation and `k` action widths).
+    fn fill(&mut self, full: &Minibatch<'_>, pick: &[usize], d: usize, k: usize) {
+        let n = pick.len();
+        self.stride = padded(n);
+        let (fs, s) = (full.stride, self.stride);
+        self.obs.clear();
+        self.obs.resize(d * s, 0.0);
+        self.cont.clear();
+        self.cont.resize(k * s, 0.0);
+        self.disc.clear();
+        for (b, &i) in pick.iter().enumerate() {
+            for r in 0..d {
+                self.obs[r * s + b] = full.obs[r * fs + i];
+            }
+            if full.disc.is_empty() {
+                for j in 0..k {
+                    self.cont[j * s + b] = full.cont[j * fs + i];
+                }
+            } else {
+                self.disc.push(full.disc[i]);
+            }
+        }
+        let take = |src: &[f32], dst: &mut Vec<f32>| {
+            dst.clear();
+            dst.extend(pick.iter().map(|&i| src[i]));
+        };
+        take(full.old_log_prob, &mut self.old_log_prob);
+        take(full.adv, &mut self.adv);
+        take(full.ret, &mut self.ret);
+        take(full.old_values, &mut self.old_values);
+    }
+}
+
+/// Fisher–Yates shuffle of `v` with `rng`.
+fn shuffle(v: &mut [usize], rng: &mut Rng) {
+    for i in (1..v.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        v.swap(i, j);
     }
 }
 
@@ -549,13 +835,17 @@ impl Learner for PgAgent {
                 self.step_aux();
                 self.a2c_update();
             }
+            PgAlgorithm::Ppo => {
+                self.step_aux();
+                self.ppo_update();
+            }
         }
     }
     fn end_episode(&mut self) {
         match self.cfg.algorithm {
             PgAlgorithm::Cem => self.cem_update(),
             PgAlgorithm::Reinforce => self.reinforce_update(),
-            PgAlgorithm::ActorCritic | PgAlgorithm::A2c => {}
+            PgAlgorithm::ActorCritic | PgAlgorithm::A2c | PgAlgorithm::Ppo => {}
         }
     }
     fn counters(&self) -> Counters {

@@ -10,7 +10,7 @@
 //! and value terms are summed in one fixed order per lane.
 
 use crate::nn::dist::{PolicyLoss, categorical_loss, gaussian_loss};
-use crate::nn::{Activations, Mlp, NnError, Real, TensorSlot, padded};
+use crate::nn::{Activation, Activations, Mlp, NnError, Real, TensorSlot, padded};
 use crate::rng::Rng;
 
 /// The distribution family of a policy.
@@ -53,9 +53,9 @@ pub struct PolicyNets {
     pub head: Head,
     /// How V(s) is estimated.
     pub value_net: ValueNet,
-    value_off: usize,
-    log_std_off: usize,
-    n: usize,
+    pub(super) value_off: usize,
+    pub(super) log_std_off: usize,
+    pub(super) n: usize,
 }
 
 impl PolicyNets {
@@ -99,6 +99,39 @@ impl PolicyNets {
     /// Total number of parameters.
     pub fn n_params(&self) -> usize {
         self.n
+    }
+
+    /// The same networks with `activation` after their hidden layers.
+    pub fn with_activation(mut self, activation: Activation) -> Self {
+        self.policy = self.policy.with_activation(activation);
+        self.value = self.value.map(|v| v.with_activation(activation));
+        self
+    }
+
+    /// Stable-Baselines3's orthogonal initial parameters (`ortho_init`): hidden layers with
+    /// gain √2, the policy's output layer 0.01 (a shared trunk's V row: 1), the value's
+    /// output layer 1, zero biases, log σ set to `log_std_init`.
+    pub fn init_orthogonal<T: Real>(&self, rng: &mut Rng, log_std_init: f64) -> Vec<T> {
+        let gains = |layers: usize, last: f64| {
+            let mut g = vec![std::f64::consts::SQRT_2; layers];
+            g[layers - 1] = last;
+            g
+        };
+        let layers = self.policy.sizes().len() - 1;
+        let mut p = self.policy.init_orthogonal::<T>(rng, &gains(layers, 0.01));
+        if self.value_net == ValueNet::Shared {
+            // The V row of the shared output layer has gain 1, not 0.01.
+            let (w, _, i, o) = self.policy.layer(layers - 1);
+            for x in &mut p[w + (o - 1) * i..w + o * i] {
+                *x = *x * T::from(100.0).unwrap_or_else(T::one);
+            }
+        }
+        if let Some(v) = &self.value {
+            p.extend(v.init_orthogonal::<T>(rng, &gains(layers, 1.0)));
+        }
+        let ls = T::from(log_std_init).unwrap_or_else(T::zero);
+        p.resize(self.n, ls);
+        p
     }
 
     /// PyTorch-default initial parameters, log σ set to `log_std_init`.
@@ -213,12 +246,13 @@ pub struct PgCoefs {
 /// Reusable buffers of an update.
 #[derive(Debug, Clone, Default)]
 pub struct PgWork<T> {
-    acts_p: Activations<T>,
-    acts_v: Activations<T>,
-    dy_p: Vec<T>,
-    dy_v: Vec<T>,
-    weights: Vec<T>,
-    values: Vec<T>,
+    pub(super) acts_p: Activations<T>,
+    pub(super) acts_v: Activations<T>,
+    pub(super) dy_p: Vec<T>,
+    pub(super) dy_v: Vec<T>,
+    pub(super) weights: Vec<T>,
+    pub(super) values: Vec<T>,
+    pub(super) adv: Vec<T>,
 }
 
 /// The parts of a policy-gradient loss.
@@ -237,6 +271,61 @@ impl<T: Real> PgLosses<T> {
     pub fn total(&self, c: &PgCoefs) -> T {
         self.policy + T::from(c.vf_coef).unwrap_or_else(T::zero) * self.value
     }
+}
+
+/// The value half of an update and both backward passes: `vf·mean((V̂ − R)²)` with
+/// V̂ = V, or with `clip = (V_old, c)` V̂ = V_old + clamp(V − V_old, −c, c) (PPO's, as
+/// Stable-Baselines3's `clip_range_vf`); dL/dV into the value output, then the policy
+/// network's backward from `ws.dy_p` and the separate value network's. Returns the mean
+/// squared error.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn value_step<T: Real>(
+    nets: &PolicyNets,
+    p: &[T],
+    obs: &[T],
+    n: usize,
+    values: &[T],
+    returns: &[T],
+    vf_coef: f64,
+    clip: Option<(&[T], T)>,
+    ws: &mut PgWork<T>,
+    grad: &mut [T],
+) -> T {
+    let cf = |x: f64| T::from(x).unwrap_or_else(T::zero);
+    let stride = ws.acts_p.stride();
+    let k = nets.head.width();
+    // Value loss vf·mean((V̂ − R)²): dL/dV_b = 2 vf (V̂_b − R_b) / n where V̂ follows V.
+    let mut value_loss = T::zero();
+    ws.dy_v.clear();
+    ws.dy_v.resize(stride, T::zero());
+    if !values.is_empty() {
+        let scale = cf(2.0 * vf_coef / n.max(1) as f64);
+        for (b, (dv, v)) in ws.dy_v.iter_mut().zip(&values[..n]).enumerate() {
+            let (pred, flows) = match clip {
+                None => (*v, true),
+                Some((old, c)) => {
+                    let d = *v - old[b];
+                    (old[b] + d.max(-c).min(c), d >= -c && d <= c)
+                }
+            };
+            let e = pred - returns[b];
+            value_loss = value_loss + e * e;
+            *dv = if flows { scale * e } else { T::zero() };
+        }
+        value_loss = value_loss / cf(n.max(1) as f64);
+    }
+    if nets.value_net == ValueNet::Shared {
+        ws.dy_p[k * stride..(k + 1) * stride].copy_from_slice(&ws.dy_v);
+    }
+    let pp = nets.policy_params(p);
+    nets.policy
+        .backward(pp, obs, &mut ws.acts_p, &ws.dy_p, &mut grad[..pp.len()]);
+    if let (ValueNet::Separate, Some(v)) = (nets.value_net, &nets.value) {
+        let (lo, hi) = (nets.value_off, nets.log_std_off);
+        // acts_v still holds the forward pass `values` made with these parameters.
+        v.backward(&p[lo..hi], obs, &mut ws.acts_v, &ws.dy_v, &mut grad[lo..hi]);
+    }
+    value_loss
 }
 
 /// Gradient of `policy + vf_coef·value` (the entropy bonus inside `policy`) into `grad`
@@ -305,36 +394,18 @@ pub fn pg_gradient<T: Real>(
             )
         }
     };
-    // Value loss vf·mean((V − R)²): dL/dV_b = 2 vf (V_b − R_b) / n.
-    let mut value_loss = T::zero();
-    ws.dy_v.clear();
-    ws.dy_v.resize(stride, T::zero());
-    if !values.is_empty() {
-        let scale = cf(2.0 * coefs.vf_coef / n.max(1) as f64);
-        for ((dv, v), r) in ws.dy_v.iter_mut().zip(&values[..n]).zip(b.returns) {
-            let e = *v - *r;
-            value_loss = value_loss + e * e;
-            *dv = scale * e;
-        }
-        value_loss = value_loss / cf(n.max(1) as f64);
-    }
-    if nets.value_net == ValueNet::Shared {
-        ws.dy_p[k * stride..(k + 1) * stride].copy_from_slice(&ws.dy_v);
-    }
-    let pp = nets.policy_params(p);
-    nets.policy
-        .backward(pp, b.obs, &mut ws.acts_p, &ws.dy_p, &mut grad[..pp.len()]);
-    if let (ValueNet::Separate, Some(v)) = (nets.value_net, &nets.value) {
-        let (lo, hi) = (nets.value_off, nets.log_std_off);
-        // acts_v still holds the forward pass `values` made with these parameters.
-        v.backward(
-            &p[lo..hi],
-            b.obs,
-            &mut ws.acts_v,
-            &ws.dy_v,
-            &mut grad[lo..hi],
-        );
-    }
+    let value_loss = value_step(
+        nets,
+        p,
+        b.obs,
+        n,
+        &values,
+        b.returns,
+        coefs.vf_coef,
+        None,
+        ws,
+        grad,
+    );
     ws.values = values;
     PgLosses {
         policy: pl.loss,
