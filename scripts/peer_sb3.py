@@ -18,6 +18,11 @@
       (default), TD3 or SAC on Pendulum-v1 while learning (after 300 warm-up steps), SB3's
       defaults or (`small`) 64-64 networks (DDPG also batch 64); prints one JSON line
       {"us_per_step": ...} (used by `maces bench`).
+  peer_sb3.py ppo-speed ROLLOUTS   env steps per second of SB3's PPO (its defaults) on 8
+      CartPole-v1 environments while learning, timed over ROLLOUTS rollouts of 8 × 2048
+      steps after a first; prints {"steps_per_s": ...}.
+  peer_sb3.py ppo SEEDS MAX_STEPS OUT.json   PPO on CartPole-v1 with the RL Zoo's setting
+      (experiments/cartpole-ppo.toml) over 8 environments, stopping as `a2c` does.
 SEEDS is a comma-separated list.
 """
 import json
@@ -29,7 +34,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from stable_baselines3 import A2C, DDPG, SAC, TD3  # noqa: E402
+from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
@@ -99,6 +104,36 @@ def a2c(seed, max_steps, first_env_only):
             "wall_s": wall, "us_per_step": wall / model.num_timesteps * 1e6}
 
 
+def ppo_speed(rollouts):
+    env = make_vec_env("CartPole-v1", n_envs=8, seed=0)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu", verbose=0)
+    per = 8 * model.n_steps
+    model.learn(total_timesteps=per)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=per * rollouts, reset_num_timesteps=False)
+    print(json.dumps({"steps_per_s": per * rollouts / (time.perf_counter() - t0)}))
+
+
+def ppo_zoo(seed, max_steps, first_env_only=True):
+    """The RL Zoo's CartPole-v1 PPO: lin_0.001 and lin_0.2 over 1e5 steps."""
+    env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
+    lin = lambda v: (lambda progress: progress * v)  # noqa: E731
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98, n_epochs=20,
+                ent_coef=0.0, learning_rate=lin(1e-3), clip_range=lin(0.2), seed=seed, device="cpu", verbose=0)
+    cb = Returns(window=100, bound=475.0, first_env_only=first_env_only)
+    t0 = time.perf_counter()
+    # The schedules fall to 0 at 1e5 steps (the Zoo's n_timesteps); learning may go on
+    # past it at lr 0 until the goal's window fills, as maces's schedule_steps does.
+    model.learn(total_timesteps=100_000, callback=cb)
+    if cb.solved_at is None and max_steps > 100_000:
+        model.lr_schedule = lambda _: 0.0  # SB3 would restart its progress; maces stays at 0
+        model.learn(total_timesteps=max_steps - 100_000, callback=cb, reset_num_timesteps=False)
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "solved": cb.solved_at is not None,
+            "steps_to_solve": cb.solved_at or max_steps, "episodes": len(cb.returns),
+            "wall_s": wall}
+
+
 def speed(steps, small, algo):
     env = gym.make("Pendulum-v1")
     noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
@@ -117,6 +152,8 @@ def speed(steps, small, algo):
 
 
 def main():
+    if sys.argv[1] == "ppo-speed":
+        return ppo_speed(int(sys.argv[2]))
     if sys.argv[1] == "speed":
         rest = sys.argv[3:]
         algo = next((a for a in rest if a in ("ddpg", "td3", "sac")), "ddpg")
@@ -128,6 +165,8 @@ def main():
             r = ddpg(s, steps)
         elif mode in ("sac", "td3"):
             r = zoo(mode, s, steps)
+        elif mode == "ppo":
+            r = ppo_zoo(s, steps)
         else:
             r = a2c(s, steps, mode == "a2c")
         runs.append(r)

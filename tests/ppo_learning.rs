@@ -68,13 +68,19 @@ fn bad_ppo_settings_are_refused_by_key() {
         ("{ clip_range_vf = 0.0 }", "agent.clip_range_vf"),
         ("{ gae_lambda = 1.5 }", "agent.gae_lambda"),
         ("{ gae_lambda = -0.1 }", "agent.gae_lambda"),
-        ("{ n_steps = 100, n_envs = 3, batch_size = 64 }", "agent.batch_size"),
+        (
+            "{ n_steps = 100, n_envs = 3, batch_size = 64 }",
+            "agent.batch_size",
+        ),
         ("{ n_steps = 8, batch_size = 16 }", "agent.batch_size"),
         ("{ n_steps = 8, batch_size = 1 }", "agent.batch_size"),
         ("{ n_epochs = 0 }", "agent.n_epochs"),
         ("{ lr_schedule = \"linear\" }", "agent.schedule_steps"),
         ("{ schedule_steps = 1000 }", "agent.schedule_steps"),
-        ("{ lr_schedule = \"cosine\", schedule_steps = 10 }", "lr_schedule"),
+        (
+            "{ lr_schedule = \"cosine\", schedule_steps = 10 }",
+            "lr_schedule",
+        ),
         ("{ activation = \"gelu\" }", "activation"),
         ("{ adam_eps = 0.0 }", "agent.adam_eps"),
         ("{ batch_episodes = 4 }", "agent.batch_episodes"),
@@ -87,13 +93,20 @@ fn bad_ppo_settings_are_refused_by_key() {
         assert!(err.contains(key), "{agent}: {err}");
     }
     // PPO is on-policy: sharing replayed experiences is refused.
-    let shared = ppo("CartPole-v1", "{ }", (5, 100.0, 10), 1)
-        .replace("trials = 1", "trials = 1\nagents = 2\nsharing = { method = \"naive\" }");
+    let shared = ppo("CartPole-v1", "{ }", (5, 100.0, 10), 1).replace(
+        "trials = 1",
+        "trials = 1\nagents = 2\nsharing = { method = \"naive\" }",
+    );
     let err = Experiment::parse(&shared).expect_err("refused").to_string();
     assert!(err.contains("sharing.method"), "{err}");
     // The other policy learners do not take PPO's keys.
-    let a2c = ppo("CartPole-v1", "{ lr = 1e-3, clip_range = 0.2 }", (5, 100.0, 10), 1)
-        .replace("\"ppo\"", "\"a2c\"");
+    let a2c = ppo(
+        "CartPole-v1",
+        "{ lr = 1e-3, clip_range = 0.2 }",
+        (5, 100.0, 10),
+        1,
+    )
+    .replace("\"ppo\"", "\"a2c\"");
     let err = Experiment::parse(&a2c).expect_err("refused").to_string();
     assert!(err.contains("agent.clip_range"), "{err}");
 }

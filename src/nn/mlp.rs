@@ -176,7 +176,7 @@ impl Mlp {
                 small_forward(w, bias, input, out, (ni, no, stride), relu);
             }
             if tanh {
-                out.iter_mut().for_each(|a| *a = a.tanh());
+                T::tanh_slice(out);
             }
         }
         acts.output()
@@ -201,13 +201,13 @@ impl Mlp {
                 for (w, xi) in row.iter().zip(a.iter()) {
                     s = w.mul_add(*xi, s);
                 }
-                if l + 1 < self.n_layers() {
-                    s = match self.activation {
-                        Activation::Relu => s.max(T::zero()),
-                        Activation::Tanh => s.tanh(),
-                    };
+                if l + 1 < self.n_layers() && self.activation == Activation::Relu {
+                    s = s.max(T::zero());
                 }
                 b.push(s);
+            }
+            if l + 1 < self.n_layers() && self.activation == Activation::Tanh {
+                T::tanh_slice(b);
             }
             std::mem::swap(a, b);
         }

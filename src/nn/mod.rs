@@ -10,6 +10,7 @@
 mod adam;
 mod cnn;
 pub mod dist;
+pub mod fast_tanh;
 mod matmul;
 mod mlp;
 mod shifted;
@@ -30,6 +31,8 @@ pub const LANES: usize = 8;
 mod sealed {
     /// Only f32 and f64 are network element types.
     pub trait Sealed: Sized {
+        /// Every element replaced by its tanh (f32: the vectorised [`super::fast_tanh`]).
+        fn tanh_slice(v: &mut [Self]);
         /// The slice as f32s, when the type is f32 (the AVX-512 CNN kernels' type).
         fn f32s(_: &[Self]) -> Option<&[f32]> {
             None
@@ -40,6 +43,9 @@ mod sealed {
         }
     }
     impl Sealed for f32 {
+        fn tanh_slice(v: &mut [f32]) {
+            super::fast_tanh::tanh_in_place(v);
+        }
         fn f32s(s: &[f32]) -> Option<&[f32]> {
             Some(s)
         }
@@ -47,7 +53,11 @@ mod sealed {
             Some(s)
         }
     }
-    impl Sealed for f64 {}
+    impl Sealed for f64 {
+        fn tanh_slice(v: &mut [f64]) {
+            v.iter_mut().for_each(|x| *x = x.tanh());
+        }
+    }
 }
 
 /// Floating-point element type of a network (f32 for training, f64 for conformance tests);

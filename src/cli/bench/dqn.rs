@@ -180,3 +180,45 @@ pub fn compare_dqn_wide(
     );
     (ours, peer, ratios.iter().map(|r| 1.0 / r).collect())
 }
+
+/// Env steps per second (all 8 environments) of PPO learning CartPole-v1, one thread: SB3's
+/// PPO defaults (64-64 tanh networks, orthogonal init, 2048 steps per environment per
+/// rollout, 10 epochs of mini-batches of 64) over 8 environments; timed over `rollouts`
+/// rollouts after a first one.
+pub fn bench_ppo(rollouts: u64) -> f64 {
+    use maces::agent::{PgAgent, PgConfig};
+    let cfg = PgConfig {
+        n_envs: 8,
+        ..PgConfig::ppo_sb3()
+    };
+    let per_rollout = (cfg.n_envs * cfg.n_steps) as u64;
+    let mut env = TimeLimit::new(CartPole::new(1), 500);
+    let aux = (0..cfg.n_envs as u64 - 1)
+        .map(|k| {
+            let e: Box<dyn Env> = Box::new(TimeLimit::new(CartPole::new(10 + k), 500));
+            (e, 10 + k)
+        })
+        .collect();
+    let (obs_space, act_space) = (env.observation_space(), env.action_space());
+    let Ok(mut agent) = PgAgent::new(cfg, &obs_space, &act_space, 1, 3, aux) else {
+        unreachable!("PPO fits CartPole");
+    };
+    let mut obs = env.reset(Some(2)).to_vec();
+    let mut run_until = |agent: &mut PgAgent, steps: u64| {
+        while agent.counters().steps < steps {
+            let s = env.step(agent.act(&obs));
+            agent.observe(&obs, &s);
+            if s.done() {
+                agent.end_episode();
+                obs = env.reset(None).to_vec();
+            } else {
+                obs.copy_from_slice(s.obs);
+            }
+        }
+    };
+    run_until(&mut agent, per_rollout);
+    let t = Instant::now();
+    let start = agent.counters().steps;
+    run_until(&mut agent, per_rollout * (1 + rollouts));
+    (agent.counters().steps - start) as f64 / t.elapsed().as_secs_f64()
+}

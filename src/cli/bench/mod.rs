@@ -330,6 +330,35 @@ pub fn compare_box(
     }
 }
 
+/// PPO against Stable-Baselines3, env steps per second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PpoComparison {
+    /// maces env steps/s (median of the rounds).
+    pub ours: f64,
+    /// SB3 env steps/s, when it ran.
+    pub peer: Option<f64>,
+    /// Median over the rounds of maces / SB3.
+    pub speedup: Option<f64>,
+}
+
+/// PPO (SB3's defaults, 8 CartPole-v1 envs) against SB3 in `rounds` alternating rounds of
+/// `rollouts` timed rollouts each (SB3: one rollout after a first).
+pub fn compare_ppo(rounds: usize, rollouts: u64, peer: bool) -> PpoComparison {
+    if !peer {
+        return PpoComparison {
+            ours: bench_ppo(rollouts),
+            peer: None,
+            speedup: None,
+        };
+    }
+    let (ours, p, ratios) = alternate(rounds, || bench_ppo(rollouts), || bench_peer_sb3_ppo(1));
+    PpoComparison {
+        ours,
+        speedup: p.is_ok().then(|| quantile(&ratios, 0.5)),
+        peer: p.ok(),
+    }
+}
+
 /// `goal`, marked MISSED when `value` is above `bound`.
 fn at_most(value: f64, bound: f64, goal: &str) -> String {
     if value <= bound {

@@ -30,6 +30,8 @@ pub enum BenchPart {
     Ddpg,
     /// DDPG µs per Pendulum step with 64-64 networks, with the Stable-Baselines3 peer.
     DdpgSmall,
+    /// PPO env steps/s on CartPole-v1 with 8 envs at SB3's defaults, alternated with SB3's.
+    Ppo,
     /// TD3 µs per Pendulum step at SB3's defaults and at 64-64, alternated with SB3's.
     Td3,
     /// SAC µs per Pendulum step at SB3's defaults and at 64-64, alternated with SB3's.
@@ -114,6 +116,19 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         },
         BenchPart::Ddpg | BenchPart::DdpgSmall => part_ddpg(part, scale, no_peer),
         BenchPart::Td3 | BenchPart::Sac => part_box(part, quick, no_peer),
+        BenchPart::Ppo => {
+            let rounds = if quick { 1 } else { 3 };
+            let c = bench::compare_ppo(rounds, if quick { 1 } else { 3 }, !no_peer);
+            print!("maces PPO: {:.0} env steps/s", c.ours);
+            match (c.peer, c.speedup) {
+                (Some(p), Some(x)) => println!(
+                    "; Stable-Baselines3 {p:.0} env steps/s; maces / SB3 {x:.1}× (median of \
+                     {rounds} alternating rounds)"
+                ),
+                _ if no_peer => println!(),
+                _ => println!("; Stable-Baselines3 peer not run (see MACES_PEER_PYTHON)"),
+            }
+        }
         BenchPart::CnnSmall | BenchPart::CnnNature => part_cnn(part, quick, no_peer),
         BenchPart::Save => {
             let (trials, rounds) = if quick { (5, 3) } else { (20, 5) };

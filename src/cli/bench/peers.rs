@@ -20,6 +20,17 @@ pub fn bench_peer_sb3_box(algorithm: &str, steps: u64, small: bool) -> Result<f6
     run_peer(&script, &args, "us_per_step")
 }
 
+/// Runs `scripts/peer_sb3.py ppo-speed ROLLOUTS`: Stable-Baselines3's PPO env steps per
+/// second on 8 CartPole-v1 envs, one thread.
+pub fn bench_peer_sb3_ppo(rollouts: u64) -> Result<f64, String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_sb3.py");
+    run_peer(
+        &script,
+        &["ppo-speed", &rollouts.to_string()],
+        "steps_per_s",
+    )
+}
+
 /// The Python that runs the peers: `$MACES_PEER_PYTHON`, or this repository's
 /// `.venv-peers/bin/python` (found from any working folder).
 pub(crate) fn peer_python() -> Result<PathBuf, String> {
