@@ -26,7 +26,7 @@ fn exp_poly(x: f32) -> f32 {
     y = y * r + 8.333_452e-3;
     y = y * r + 4.166_579_6e-2;
     y = y * r + 1.666_666_5e-1;
-    y = y * r + 5.000_000_1e-1;
+    y = y * r + 5e-1;
     y = y * z + r + 1.0;
     y * f32::from_bits((n.wrapping_add(127) as u32) << 23)
 }
@@ -38,10 +38,10 @@ pub fn tanh_f32(x: f32) -> f32 {
     // |x| < 0.625: x + x³·P(x²).
     let z = x * x;
     let mut p = -5.704_988_7e-3f32;
-    p = p * z + 2.063_908_9e-2;
+    p = p * z + 2.063_909e-2;
     p = p * z - 5.373_971_6e-2;
     p = p * z + 1.333_144_2e-1;
-    p = p * z - 3.333_328_2e-1;
+    p = p * z - 3.333_328e-1;
     let small = p * z * x + x;
     // |x| ≥ 0.625: 1 − 2/(e^{2|x|} + 1), with x's sign.
     let e = exp_poly((a + a).min(88.0));
