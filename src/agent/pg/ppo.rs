@@ -1,14 +1,17 @@
 //! Proximal Policy Optimization's update (Schulman et al. 2017, as Stable-Baselines3's
 //! PPO.train): one mini-batch's gradient of the clipped surrogate, the entropy bonus and the
-//! (optionally clipped) value loss, generic over f32 and f64 for the PyTorch fixture; and
-//! the linear schedules of the learning rate and the clip range.
+//! (optionally clipped) value loss, generic over f32 and f64 for the PyTorch fixture; the
+//! linear schedules of the learning rate and the clip range; and the learner's update over
+//! a rollout (GAE, epochs, shuffled mini-batches). Collection is A2C's lock-step rollout.
 //!
 //! Invariant: the policy term's gradient is the policy-gradient kernel's with per-sample
 //! weights r·Â where the unclipped branch of min(r·Â, clip(r)·Â) is taken and 0 where the
 //! clipped one is (its gradient is zero there), so PPO and A2C share one gradient path.
 
-use super::update::{PgActions, PgWork, PolicyNets, value_step};
-use crate::nn::Real;
+use super::update::{Head, PgActions, PgWork, PolicyNets, value_step};
+use super::{PgAgent, Rollout};
+use crate::nn::{Real, clip_grad_norm, padded};
+use crate::rng::Rng;
 use crate::nn::dist::{categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane};
 use serde::{Deserialize, Serialize};
 
@@ -201,3 +204,204 @@ pub fn ppo_gradient<T: Real>(
         approx_kl: kl * inv_n,
     }
 }
+
+impl PgAgent {
+    /// PPO: after `n_steps` in every environment, GAE(λ) from V_old, then `n_epochs`
+    /// passes over the shuffled rollout in mini-batches of `batch_size`, one clipped Adam
+    /// step each; the learning rate and clip range follow their schedules.
+    pub(super) fn ppo_update(&mut self) {
+        if self.rolls[0].len() < self.cfg.n_steps {
+            return;
+        }
+        let (g, lambda) = (self.cfg.gamma as f32, self.cfg.gae_lambda as f32);
+        let sel: Vec<(usize, usize)> = (0..self.rolls.len())
+            .flat_map(|e| (0..self.rolls[e].len()).map(move |t| (e, t)))
+            .collect();
+        let (obs, stride, disc, cont) = self.gather(&sel);
+        let all = sel.len();
+        // V_old and log π_old of every step, from the parameters that collected them.
+        let mut old_values = Vec::new();
+        self.nets.values(
+            &self.params,
+            &obs,
+            stride,
+            all,
+            &mut self.ws,
+            &mut old_values,
+        );
+        let old_log_prob = self.log_probs(&obs, stride, all, &disc, &cont);
+        let (mut adv, mut ret) = (Vec::with_capacity(all), Vec::with_capacity(all));
+        let (mut v_sum, mut v_n, mut at) = (0.0f64, 0usize, 0usize);
+        for e in 0..self.rolls.len() {
+            let boot = self.values_of(&self.rolls[e].bootstrap_observations());
+            v_sum += boot.iter().map(|x| f64::from(*x)).sum::<f64>();
+            v_n += boot.len();
+            let len = self.rolls[e].len();
+            let (a, r) = self.rolls[e].gae(g, lambda, &old_values[at..at + len], &boot);
+            adv.extend(a);
+            ret.extend(r);
+            at += len;
+        }
+        self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
+        let total = self.cfg.schedule_steps.unwrap_or(self.steps);
+        self.adam
+            .set_lr(self.cfg.lr_schedule.at(self.cfg.lr, self.steps, total));
+        let coefs = PpoCoefs {
+            clip: self
+                .cfg
+                .clip_schedule
+                .at(self.cfg.clip_range, self.steps, total),
+            clip_vf: self.cfg.clip_range_vf,
+            ent_coef: self.cfg.ent_coef,
+            vf_coef: self.cfg.vf_coef,
+            normalize: self.cfg.normalize,
+        };
+        let full = Minibatch {
+            obs: &obs,
+            stride,
+            disc: &disc,
+            cont: &cont,
+            old_log_prob: &old_log_prob,
+            adv: &adv,
+            ret: &ret,
+            old_values: &old_values,
+        };
+        let mut order: Vec<usize> = (0..all).collect();
+        let mut mb = MinibatchBuf::default();
+        for _ in 0..self.cfg.n_epochs {
+            shuffle(&mut order, &mut self.rng);
+            for chunk in order.chunks(self.cfg.batch_size) {
+                mb.fill(&full, chunk, self.obs_dim, self.nets.head.width());
+                let actions = match self.nets.head {
+                    Head::Categorical(_) => PgActions::Discrete(&mb.disc),
+                    Head::Gaussian(_) => PgActions::Continuous(&mb.cont),
+                };
+                let b = PpoBatch {
+                    obs: &mb.obs,
+                    stride: mb.stride,
+                    n: chunk.len(),
+                    actions,
+                    old_log_prob: &mb.old_log_prob,
+                    advantages: &mb.adv,
+                    returns: &mb.ret,
+                    old_values: &mb.old_values,
+                };
+                let l = ppo_gradient(
+                    &self.nets,
+                    &self.params,
+                    &b,
+                    &coefs,
+                    &mut self.ws,
+                    &mut self.grad,
+                );
+                if let Some(m) = self.cfg.max_grad_norm {
+                    clip_grad_norm(&mut self.grad, m as f32);
+                }
+                self.adam.step(&mut self.params, &self.grad);
+                self.updates += 1;
+                self.last_loss = l.total(&coefs);
+            }
+        }
+        self.rolls.iter_mut().for_each(Rollout::clear);
+    }
+
+    /// log π(a|s) of a gathered batch under the current parameters.
+    fn log_probs(
+        &mut self,
+        obs: &[f32],
+        stride: usize,
+        n: usize,
+        disc: &[usize],
+        cont: &[f32],
+    ) -> Vec<f32> {
+        let pp = self.nets.policy_params(&self.params);
+        let out = self.nets.policy.forward(pp, obs, stride, &mut self.acts);
+        let k = self.nets.head.width();
+        let log_std = self.nets.log_std(&self.params);
+        let (mut lane, mut taken) = (vec![0.0f32; k], vec![0.0f32; k]);
+        (0..n)
+            .map(|s| match self.nets.head {
+                Head::Categorical(_) => {
+                    crate::nn::dist::log_softmax_lane(out, stride, s, &mut lane);
+                    lane[disc[s]]
+                }
+                Head::Gaussian(_) => {
+                    for j in 0..k {
+                        lane[j] = out[j * stride + s];
+                        taken[j] = cont[j * stride + s];
+                    }
+                    crate::nn::dist::gaussian_log_prob(&lane, log_std, &taken)
+                }
+            })
+            .collect()
+    }
+
+}
+
+/// A whole PPO rollout, gathered: observations and actions feature-major over `stride`.
+struct Minibatch<'a> {
+    obs: &'a [f32],
+    stride: usize,
+    disc: &'a [usize],
+    cont: &'a [f32],
+    old_log_prob: &'a [f32],
+    adv: &'a [f32],
+    ret: &'a [f32],
+    old_values: &'a [f32],
+}
+
+/// One mini-batch copied out of a [`Minibatch`] (reused between mini-batches).
+#[derive(Default)]
+struct MinibatchBuf {
+    obs: Vec<f32>,
+    stride: usize,
+    disc: Vec<usize>,
+    cont: Vec<f32>,
+    old_log_prob: Vec<f32>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    old_values: Vec<f32>,
+}
+
+impl MinibatchBuf {
+    /// The samples `pick` of `full` (`d` observation and `k` action widths).
+    fn fill(&mut self, full: &Minibatch<'_>, pick: &[usize], d: usize, k: usize) {
+        let n = pick.len();
+        self.stride = padded(n);
+        let (fs, s) = (full.stride, self.stride);
+        self.obs.clear();
+        self.obs.resize(d * s, 0.0);
+        self.cont.clear();
+        self.cont.resize(k * s, 0.0);
+        self.disc.clear();
+        for (b, &i) in pick.iter().enumerate() {
+            for r in 0..d {
+                self.obs[r * s + b] = full.obs[r * fs + i];
+            }
+            if full.disc.is_empty() {
+                for j in 0..k {
+                    self.cont[j * s + b] = full.cont[j * fs + i];
+                }
+            } else {
+                self.disc.push(full.disc[i]);
+            }
+        }
+        let take = |src: &[f32], dst: &mut Vec<f32>| {
+            dst.clear();
+            dst.extend(pick.iter().map(|&i| src[i]));
+        };
+        take(full.old_log_prob, &mut self.old_log_prob);
+        take(full.adv, &mut self.adv);
+        take(full.ret, &mut self.ret);
+        take(full.old_values, &mut self.old_values);
+    }
+}
+
+/// Fisher–Yates shuffle of `v` with `rng`.
+fn shuffle(v: &mut [usize], rng: &mut Rng) {
+    for i in (1..v.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        v.swap(i, j);
+    }
+}
+

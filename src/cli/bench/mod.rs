@@ -108,6 +108,14 @@ pub struct BenchReport {
     pub sac_speedup_vs_sb3: Option<f64>,
     /// The same with 64-64 networks.
     pub sac_small_speedup_vs_sb3: Option<f64>,
+    /// Env steps per second of PPO (SB3's defaults, 8 CartPole-v1 envs, 64-64 tanh), one thread.
+    pub ppo_env_steps_per_s: f64,
+    /// The same as µs per env step.
+    pub ppo_us_per_step: f64,
+    /// Stable-Baselines3's PPO env steps per second, same settings, when it could be run.
+    pub peer_sb3_ppo_env_steps_per_s: Option<f64>,
+    /// maces / SB3 env steps per second: the median over alternating rounds.
+    pub ppo_speedup_vs_sb3: Option<f64>,
     /// µs per env step of the DQN with a 4-64-64-2 network at batch 64.
     pub dqn_wide_us_per_step: f64,
     /// The PyTorch peer's µs per step with the same network and batch.
@@ -152,6 +160,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     };
     let (peer_sb3_ddpg_us_per_step, peer_sb3_ddpg_small_us_per_step) = (sb3(false), sb3(true));
     let box_rounds = if quick { 1 } else { 3 };
+    let ppo = compare_ppo(box_rounds, if quick { 1 } else { 3 }, peer);
     let td3 = compare_box(
         BoxAlg::Td3,
         box_rounds,
@@ -246,6 +255,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         ddpg_small_us_per_step,
         peer_sb3_ddpg_us_per_step,
         peer_sb3_ddpg_small_us_per_step,
+        ppo_env_steps_per_s: ppo.ours,
+        ppo_us_per_step: 1e6 / ppo.ours,
+        peer_sb3_ppo_env_steps_per_s: ppo.peer,
+        ppo_speedup_vs_sb3: ppo.speedup,
         td3_us_per_step: td3.ours,
         td3_small_us_per_step: td3.ours_small,
         peer_sb3_td3_us_per_step: td3.peer,
@@ -557,6 +570,19 @@ impl BenchReport {
                 Some(15.0),
             ),
         ];
+        s.push_str(&format!(
+            "{:<44} {:>16.0}   {}\n",
+            "PPO env steps/s, CartPole-v1, 8 envs, 64-64",
+            self.ppo_env_steps_per_s,
+            at_least(self.ppo_env_steps_per_s, 5e5, "goal ≥ 500000")
+        ));
+        if let (Some(p), Some(x)) = (self.peer_sb3_ppo_env_steps_per_s, self.ppo_speedup_vs_sb3) {
+            s.push_str(&format!(
+                "{:<44} {p:>16.0}   maces / SB3 {x:.1}× (median of rounds); {}\n",
+                "  Stable-Baselines3 PPO, same settings",
+                at_least(x, 50.0, "goal ≥ 50×")
+            ));
+        }
         for (alg, net, ours, peer, speedup, goal) in rows {
             let name = format!("{alg} µs/step, Pendulum, {net} batch 256");
             s.push_str(&format!("{name:<44} {ours:>16.1}   \n"));
