@@ -14,7 +14,7 @@
 pub(crate) mod config;
 
 use super::off_policy::box_learner::{
-    BoxBatch, BoxDims, BoxLearner, BoxPolicy, Learned, ShellSettings, box_dims, same_len,
+    BoxBatch, BoxLearner, BoxPolicy, Learned, ShellSettings, same_len,
 };
 use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, AgentSeeds};
@@ -294,35 +294,22 @@ impl BoxLearner<DdpgPolicy> {
         actions: &Space,
         seeds: AgentSeeds,
     ) -> Result<Self, AgentError> {
-        let BoxDims {
-            obs: obs_dim,
-            act: act_dim,
-            bounds,
-        } = box_dims("DDPG", observation, actions)?;
-        let nets = DdpgNets::new(
-            obs_dim,
-            act_dim,
-            &cfg.hidden,
-            cfg.actor_lr,
-            cfg.critic_lr,
-            &mut Rng::new(seeds.network_init),
-        )
-        .map_err(|e| AgentError::Unfit(e.to_string()))?;
         let shell = ShellSettings {
             buffer_size: cfg.buffer_size,
             batch_size: cfg.batch_size,
             warmup_steps: cfg.warmup_steps,
             timeout_is_terminal: cfg.timeout_is_terminal,
         };
-        let policy = DdpgPolicy {
-            cfg,
-            nets,
-            scratch: [Vec::new(), Vec::new()],
-            ou: vec![0.0; act_dim],
-        };
-        Ok(BoxLearner::with_policy(
-            policy, obs_dim, bounds, shell, seeds,
-        ))
+        BoxLearner::build("DDPG", (observation, actions), shell, seeds, |d, rng| {
+            let (a_lr, c_lr) = (cfg.actor_lr, cfg.critic_lr);
+            let nets = DdpgNets::new(d.obs, d.act, &cfg.hidden, a_lr, c_lr, rng)?;
+            Ok(DdpgPolicy {
+                cfg,
+                nets,
+                scratch: [Vec::new(), Vec::new()],
+                ou: vec![0.0; d.act],
+            })
+        })
     }
 }
 

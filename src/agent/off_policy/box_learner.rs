@@ -188,6 +188,27 @@ impl<P: BoxPolicy> BoxLearner<P> {
         }
     }
 
+    /// The shell for `name`'s spaces around the policy `make` builds for their widths from
+    /// the network-init generator (seeded with `seeds.network_init`).
+    pub fn build(
+        name: &str,
+        (observation, actions): (&Space, &Space),
+        shell: ShellSettings,
+        seeds: AgentSeeds,
+        make: impl FnOnce(&BoxDims, &mut Rng) -> Result<P, crate::nn::NnError>,
+    ) -> Result<Self, AgentError> {
+        let dims = box_dims(name, observation, actions)?;
+        let policy = make(&dims, &mut Rng::new(seeds.network_init))
+            .map_err(|e| AgentError::Unfit(e.to_string()))?;
+        Ok(Self::with_policy(
+            policy,
+            dims.obs,
+            dims.bounds,
+            shell,
+            seeds,
+        ))
+    }
+
     /// The family's networks.
     pub fn policy(&self) -> &P {
         &self.policy

@@ -10,9 +10,9 @@
 
 use super::update::{Head, PgActions, PgWork, PolicyNets, value_step};
 use super::{PgAgent, Rollout};
+use crate::nn::dist::{categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane};
 use crate::nn::{Real, clip_grad_norm, padded};
 use crate::rng::Rng;
-use crate::nn::dist::{categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane};
 use serde::{Deserialize, Serialize};
 
 /// How a hyperparameter moves over training.
@@ -335,7 +335,6 @@ impl PgAgent {
             })
             .collect()
     }
-
 }
 
 /// A whole PPO rollout, gathered: observations and actions feature-major over `stride`.
@@ -404,4 +403,3 @@ fn shuffle(v: &mut [usize], rng: &mut Rng) {
         v.swap(i, j);
     }
 }
-

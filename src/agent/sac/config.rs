@@ -7,14 +7,10 @@
 
 use super::{SacAgent, SacConfig};
 use crate::agent::family::{Family, from_json_as};
-use crate::agent::settings::{
-    AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
-};
+use crate::agent::settings::{BuildContext, BuildError, LearnerSettings, VariantFacts};
 use crate::agent::traits::Learner;
-use crate::env::Space;
 use crate::experiment::config::kit::{
-    self, Check, Parsed, RawVariant, assemble, hidden, naive_or_focused, positive, replay_sizes,
-    resolve_common, soft_tau, spaces, spelled, unit, vector_observations,
+    self, Check, Parsed, hidden, positive, replay_sizes, soft_tau, unit,
 };
 use crate::experiment::config::types::ConfigError;
 use serde::Deserialize;
@@ -30,29 +26,7 @@ pub(crate) const FAMILY: Family = Family {
 
 /// Parses a variant with a SAC learner (Naive and Focused ES may share its replay).
 fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
-    let raw: RawVariant<RawSac> = kit::deserialize(table)?;
-    let c = Check { variant: &raw.name };
-    let common = resolve_common(&c, &raw)?;
-    vector_observations(&c, &common.env, "SAC")?;
-    let (obs, act) = spaces(&common.env);
-    c.ensure(
-        act.as_ref().is_none_or(|s| matches!(s, Space::Box { .. })),
-        "env.id",
-        spelled(&common.env.id),
-        "an environment with continuous (Box) actions for SAC, e.g. Pendulum-v1",
-    )?;
-    let cfg = sac_config(&c, &raw.agent)?;
-    let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
-    let sharing = naive_or_focused(&c, raw.sharing.as_ref(), dim, " for SAC")?;
-    Ok(assemble(
-        &raw,
-        index,
-        common,
-        sharing,
-        InitWeights::Independent,
-        AgentConfig::new(cfg),
-    )
-    .into())
+    kit::parse_box_variant(table, index, "SAC", sac_config)
 }
 
 /// `"auto"` or a number, as SB3 spells `ent_coef` and `target_entropy`.

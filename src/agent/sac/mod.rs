@@ -13,7 +13,7 @@
 pub(crate) mod config;
 
 use super::off_policy::box_learner::{
-    BoxBatch, BoxDims, BoxLearner, BoxPolicy, Learned, ShellSettings, box_dims, same_len,
+    BoxBatch, BoxLearner, BoxPolicy, Learned, ShellSettings, same_len,
 };
 use super::off_policy::twin_critic::{Pick, TwinCritic};
 use super::tensors::{TensorError, Tensors, slot_names};
@@ -408,42 +408,28 @@ impl BoxLearner<SacPolicy> {
         actions: &Space,
         seeds: AgentSeeds,
     ) -> Result<Self, AgentError> {
-        let BoxDims {
-            obs: obs_dim,
-            act: act_dim,
-            bounds,
-        } = box_dims("SAC", observation, actions)?;
-        let temperature = match cfg.ent_coef {
-            Some(a) => Temperature::Fixed(a),
-            None => Temperature::Tuned {
-                target: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
-            },
-        };
-        let nets = SacNets::new(
-            obs_dim,
-            act_dim,
-            &cfg.hidden,
-            cfg.lr,
-            temperature,
-            cfg.ent_coef_init,
-            &mut Rng::new(seeds.network_init),
-        )
-        .map_err(|e| AgentError::Unfit(e.to_string()))?;
         let shell = ShellSettings {
             buffer_size: cfg.buffer_size,
             batch_size: cfg.batch_size,
             warmup_steps: cfg.warmup_steps,
             timeout_is_terminal: cfg.timeout_is_terminal,
         };
-        let policy = SacPolicy {
-            cfg,
-            nets,
-            scratch: [Vec::new(), Vec::new()],
-            eps: [Vec::new(), Vec::new()],
-        };
-        Ok(BoxLearner::with_policy(
-            policy, obs_dim, bounds, shell, seeds,
-        ))
+        BoxLearner::build("SAC", (observation, actions), shell, seeds, |d, rng| {
+            let temperature = match cfg.ent_coef {
+                Some(a) => Temperature::Fixed(a),
+                None => Temperature::Tuned {
+                    target: cfg.target_entropy.unwrap_or(-(d.act as f64)),
+                },
+            };
+            let (h, lr, init) = (&cfg.hidden, cfg.lr, cfg.ent_coef_init);
+            let nets = SacNets::new(d.obs, d.act, h, lr, temperature, init, rng)?;
+            Ok(SacPolicy {
+                cfg,
+                nets,
+                scratch: [Vec::new(), Vec::new()],
+                eps: [Vec::new(), Vec::new()],
+            })
+        })
     }
 }
 

@@ -12,7 +12,7 @@
 pub(crate) mod config;
 
 use super::off_policy::box_learner::{
-    BoxBatch, BoxDims, BoxLearner, BoxPolicy, Learned, ShellSettings, box_dims, same_len,
+    BoxBatch, BoxLearner, BoxPolicy, Learned, ShellSettings, same_len,
 };
 use super::off_policy::twin_critic::{Pick, TwinCritic};
 use super::tensors::{TensorError, Tensors, slot_names};
@@ -255,35 +255,21 @@ impl BoxLearner<Td3Policy> {
         actions: &Space,
         seeds: AgentSeeds,
     ) -> Result<Self, AgentError> {
-        let BoxDims {
-            obs: obs_dim,
-            act: act_dim,
-            bounds,
-        } = box_dims("TD3", observation, actions)?;
-        let nets = Td3Nets::new(
-            obs_dim,
-            act_dim,
-            &cfg.hidden,
-            cfg.lr,
-            cfg.policy_delay,
-            &mut Rng::new(seeds.network_init),
-        )
-        .map_err(|e| AgentError::Unfit(e.to_string()))?;
         let shell = ShellSettings {
             buffer_size: cfg.buffer_size,
             batch_size: cfg.batch_size,
             warmup_steps: cfg.warmup_steps,
             timeout_is_terminal: cfg.timeout_is_terminal,
         };
-        let policy = Td3Policy {
-            cfg,
-            nets,
-            scratch: [Vec::new(), Vec::new()],
-            noise: Vec::new(),
-        };
-        Ok(BoxLearner::with_policy(
-            policy, obs_dim, bounds, shell, seeds,
-        ))
+        BoxLearner::build("TD3", (observation, actions), shell, seeds, |d, rng| {
+            let nets = Td3Nets::new(d.obs, d.act, &cfg.hidden, cfg.lr, cfg.policy_delay, rng)?;
+            Ok(Td3Policy {
+                cfg,
+                nets,
+                scratch: [Vec::new(), Vec::new()],
+                noise: Vec::new(),
+            })
+        })
     }
 }
 

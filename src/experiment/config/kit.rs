@@ -197,6 +197,45 @@ pub(crate) fn box_memory(
     (replay + (actor + critic) * 5 * 4 + acts) as u64
 }
 
+/// Parses a variant of a continuous-action replay learner (DDPG, TD3, SAC): vector
+/// observations and Box actions required, Naive or Focused ES over `[s | a]` rows, the
+/// `[agent]` section resolved by `settings`; `name` names the algorithm in messages.
+pub(crate) fn parse_box_variant<A, S>(
+    table: toml::Table,
+    index: usize,
+    name: &str,
+    settings: impl FnOnce(&Check, &A) -> Result<S, ConfigError>,
+) -> Result<Parsed, ConfigError>
+where
+    A: serde::de::DeserializeOwned,
+    S: crate::agent::LearnerSettings,
+{
+    let raw: RawVariant<A> = deserialize(table)?;
+    let c = Check { variant: &raw.name };
+    let common = resolve_common(&c, &raw)?;
+    vector_observations(&c, &common.env, name)?;
+    let (obs, act) = spaces(&common.env);
+    c.ensure(
+        act.as_ref().is_none_or(|s| matches!(s, Space::Box { .. })),
+        "env.id",
+        spelled(&common.env.id),
+        &format!("an environment with continuous (Box) actions for {name}, e.g. Pendulum-v1"),
+    )?;
+    let cfg = settings(&c, &raw.agent)?;
+    // The grid aggregates the state and the action: one variable each.
+    let dim = obs.zip(act).map(|(o, a)| o.flat_dim() + a.flat_dim());
+    let sharing = naive_or_focused(&c, raw.sharing.as_ref(), dim, &format!(" for {name}"))?;
+    Ok(assemble(
+        &raw,
+        index,
+        common,
+        sharing,
+        crate::agent::InitWeights::Independent,
+        crate::agent::AgentConfig::new(cfg),
+    )
+    .into())
+}
+
 /// A finite number > 0.
 pub(crate) fn positive(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
     c.ensure(x > 0.0 && x.is_finite(), key, x, "a number > 0")?;
