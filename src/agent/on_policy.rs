@@ -122,24 +122,9 @@ impl Rollout {
     /// n-step returns over the whole rollout, bootstrapped with `values` (V of
     /// [`Rollout::bootstrap_observations`], in that order) and reset at episode ends.
     pub fn n_step_returns(&self, gamma: f32, values: &[f32]) -> Vec<f32> {
-        let mut rewards = self.rewards.clone();
-        for (k, (t, _)) in self.truncated.iter().enumerate() {
-            rewards[*t] += gamma * values[k];
-        }
-        let mut acc = if self.ends_done() {
-            0.0
-        } else {
-            values[self.truncated.len()]
-        };
-        let mut ret = vec![0.0; self.len()];
-        for t in (0..self.len()).rev() {
-            if self.ends[t] {
-                acc = 0.0;
-            }
-            acc = rewards[t] + gamma * acc;
-            ret[t] = acc;
-        }
-        ret
+        // GAE with λ = 1 and V = 0 is the n-step return, bit for bit: every step's sum is
+        // r + γ·(the next sum), the open end's starts from its bootstrap value.
+        self.gae(gamma, 1.0, &vec![0.0; self.len()], values).1
     }
 
     /// GAE(λ) advantages and their returns (advantage + V) over the whole rollout, as
@@ -254,8 +239,10 @@ mod tests {
         let values = [0.5, 0.25, 1.5, 2.0];
         let boot = [10.0, 4.0];
         let (adv, ret) = r.gae(0.5, 1.0, &values, &boot);
-        // λ = 1: returns are the n-step returns; advantages subtract V.
-        assert_eq!(ret, r.n_step_returns(0.5, &boot));
+        // λ = 1: returns are the discounted sums to each episode's end, the cut one
+        // bootstrapped from V(its last observation) = 10, the open one from V(last) = 4.
+        let want = [1.0 + 0.5 * 10.0, 2.0 + 0.5 * 3.0, 3.0, 4.0 + 0.5 * 4.0];
+        assert_eq!(ret, want);
         for t in 0..4 {
             assert_eq!(adv[t], ret[t] - values[t]);
         }
