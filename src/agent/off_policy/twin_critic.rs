@@ -66,13 +66,10 @@ impl<T: Real> TwinCritic<T> {
         &self.opt
     }
 
-    /// Replaces parameters, targets and optimiser (a checkpoint); false if sizes differ.
-    pub fn restore(&mut self, params: Vec<T>, target: Vec<T>, opt: Adam<T>) -> bool {
-        if params.len() != self.params.len() || target.len() != self.params.len() {
-            return false;
-        }
+    /// Replaces parameters, targets and optimiser (a checkpoint the caller has checked
+    /// for size).
+    pub fn restore(&mut self, params: Vec<T>, target: Vec<T>, opt: Adam<T>) {
         (self.params, self.target, self.opt) = (params, target, opt);
-        true
     }
 
     /// The state_dict slots of both critics: `{prefix}qf0.*` then `{prefix}qf1.*`.

@@ -8,9 +8,9 @@
 //! weights r·Â where the unclipped branch of min(r·Â, clip(r)·Â) is taken and 0 where the
 //! clipped one is (its gradient is zero there), so PPO and A2C share one gradient path.
 
-use super::update::{Head, PgActions, PgWork, PolicyNets, value_step};
+use super::update::{Head, PgActions, PgWork, PolicyNets, lane_log_prob, normalize, value_step};
 use super::{PgAgent, Rollout};
-use crate::nn::dist::{categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane};
+use crate::nn::dist::{categorical_loss, gaussian_loss};
 use crate::nn::{Real, clip_grad_norm, padded};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
@@ -115,12 +115,8 @@ pub fn ppo_gradient<T: Real>(
     nets.values(p, b.obs, stride, n, ws, &mut values);
     ws.adv.clear();
     ws.adv.extend_from_slice(&b.advantages[..n]);
-    if c.normalize && n > 1 {
-        let nf = cf(n as f64);
-        let mean = ws.adv.iter().copied().sum::<T>() / nf;
-        let var = ws.adv.iter().map(|a| (*a - mean) * (*a - mean)).sum::<T>() / cf((n - 1) as f64);
-        let sd = var.sqrt() + cf(1e-8);
-        ws.adv.iter_mut().for_each(|a| *a = (*a - mean) / sd);
+    if c.normalize {
+        normalize(&mut ws.adv);
     }
     let k = nets.head.width();
     let width = nets.policy.output_dim();
@@ -135,19 +131,7 @@ pub fn ppo_gradient<T: Real>(
     let (mut surrogate, mut clipped, mut kl) = (T::zero(), T::zero(), T::zero());
     ws.weights.clear();
     for s in 0..n {
-        let logp = match b.actions {
-            PgActions::Discrete(a) => {
-                log_softmax_lane(out, stride, s, &mut lane);
-                lane[a[s]]
-            }
-            PgActions::Continuous(a) => {
-                for j in 0..k {
-                    lane[j] = out[j * stride + s];
-                    taken[j] = a[j * stride + s];
-                }
-                gaussian_log_prob(&lane, log_std, &taken)
-            }
-        };
+        let logp = lane_log_prob(out, stride, s, &b.actions, log_std, &mut lane, &mut taken);
         let log_ratio = logp - b.old_log_prob[s];
         let r = log_ratio.exp();
         let adv = ws.adv[s];
@@ -319,20 +303,12 @@ impl PgAgent {
         let k = self.nets.head.width();
         let log_std = self.nets.log_std(&self.params);
         let (mut lane, mut taken) = (vec![0.0f32; k], vec![0.0f32; k]);
+        let actions = match self.nets.head {
+            Head::Categorical(_) => PgActions::Discrete(disc),
+            Head::Gaussian(_) => PgActions::Continuous(cont),
+        };
         (0..n)
-            .map(|s| match self.nets.head {
-                Head::Categorical(_) => {
-                    crate::nn::dist::log_softmax_lane(out, stride, s, &mut lane);
-                    lane[disc[s]]
-                }
-                Head::Gaussian(_) => {
-                    for j in 0..k {
-                        lane[j] = out[j * stride + s];
-                        taken[j] = cont[j * stride + s];
-                    }
-                    crate::nn::dist::gaussian_log_prob(&lane, log_std, &taken)
-                }
-            })
+            .map(|s| lane_log_prob(out, stride, s, &actions, log_std, &mut lane, &mut taken))
             .collect()
     }
 }

@@ -9,7 +9,9 @@
 //! `pg_gradient` (about 100 lines) is one numeric kernel kept whole: the policy, entropy
 //! and value terms are summed in one fixed order per lane.
 
-use crate::nn::dist::{PolicyLoss, categorical_loss, gaussian_loss};
+use crate::nn::dist::{
+    PolicyLoss, categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane,
+};
 use crate::nn::{Activation, Activations, Mlp, NnError, Real, TensorSlot, padded};
 use crate::rng::Rng;
 
@@ -273,6 +275,48 @@ impl<T: Real> PgLosses<T> {
     }
 }
 
+/// `v` shifted and scaled to mean 0, std 1 (unbiased std + 1e-8, as PyTorch's
+/// `(x - x.mean()) / (x.std() + 1e-8)`); fewer than two values are left as they are.
+pub(super) fn normalize<T: Real>(v: &mut [T]) {
+    let n = v.len();
+    if n < 2 {
+        return;
+    }
+    let cf = |x: f64| T::from(x).unwrap_or_else(T::zero);
+    let mean = v.iter().copied().sum::<T>() / cf(n as f64);
+    let var = v.iter().map(|w| (*w - mean) * (*w - mean)).sum::<T>() / cf((n - 1) as f64);
+    let sd = var.sqrt() + cf(1e-8);
+    v.iter_mut().for_each(|w| *w = (*w - mean) / sd);
+}
+
+/// log π(a|s) of lane `s` of a policy's outputs `[k][stride]`: the taken index's
+/// log-softmax, or the diagonal Gaussian's log-density of the lane's action values
+/// (`lane`, `taken`: scratch of the head's width).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn lane_log_prob<T: Real>(
+    out: &[T],
+    stride: usize,
+    s: usize,
+    actions: &PgActions<'_, T>,
+    log_std: &[T],
+    lane: &mut [T],
+    taken: &mut [T],
+) -> T {
+    match actions {
+        PgActions::Discrete(a) => {
+            log_softmax_lane(out, stride, s, lane);
+            lane[a[s]]
+        }
+        PgActions::Continuous(a) => {
+            for j in 0..lane.len() {
+                lane[j] = out[j * stride + s];
+                taken[j] = a[j * stride + s];
+            }
+            gaussian_log_prob(lane, log_std, taken)
+        }
+    }
+}
+
 /// The value half of an update and both backward passes: `vf·mean((V̂ − R)²)` with
 /// V̂ = V, or with `clip = (V_old, c)` V̂ = V_old + clamp(V − V_old, −c, c) (PPO's, as
 /// Stable-Baselines3's `clip_range_vf`); dL/dV into the value output, then the policy
@@ -350,17 +394,8 @@ pub fn pg_gradient<T: Real>(
         let v = values.get(k).copied().unwrap_or_else(T::zero);
         ws.weights.push(b.returns[k] - v);
     }
-    if coefs.normalize && n > 1 {
-        let nf = cf(n as f64);
-        let mean = ws.weights.iter().copied().sum::<T>() / nf;
-        let var = ws
-            .weights
-            .iter()
-            .map(|w| (*w - mean) * (*w - mean))
-            .sum::<T>()
-            / cf((n - 1) as f64);
-        let sd = var.sqrt() + cf(1e-8);
-        ws.weights.iter_mut().for_each(|w| *w = (*w - mean) / sd);
+    if coefs.normalize {
+        normalize(&mut ws.weights);
     }
     let k = nets.head.width();
     let width = nets.policy.output_dim();

@@ -508,9 +508,9 @@ impl BoxPolicy for SacPolicy {
         let n = &mut self.nets;
         same_len(Self::NAME, ap.len(), n.actor_p.len())?;
         same_len(Self::NAME, la.len(), 1)?;
-        if !n.critic.restore(cp, ct, copt) {
-            return same_len(Self::NAME, 0, n.critic.params.len());
-        }
+        same_len(Self::NAME, cp.len(), n.critic.params.len())?;
+        same_len(Self::NAME, ct.len(), n.critic.params.len())?;
+        n.critic.restore(cp, ct, copt);
         (n.actor_p, n.actor_opt, n.log_alpha, n.alpha_opt) = (ap, aopt, la, lopt);
         Ok(())
     }

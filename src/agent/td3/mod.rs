@@ -334,9 +334,8 @@ impl BoxPolicy for Td3Policy {
         let n = &mut self.nets;
         same_len(Self::NAME, ap.len(), n.actor_p.len())?;
         same_len(Self::NAME, cp.len(), n.critic.params.len())?;
-        if !n.critic.restore(cp, ct, copt) {
-            return same_len(Self::NAME, 0, n.critic.params.len());
-        }
+        same_len(Self::NAME, ct.len(), n.critic.params.len())?;
+        n.critic.restore(cp, ct, copt);
         (n.actor_p, n.actor_t, n.actor_opt, n.updates) = (ap, at, aopt, updates);
         Ok(())
     }
