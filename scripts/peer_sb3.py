@@ -23,6 +23,11 @@
       steps after a first; prints {"steps_per_s": ...}.
   peer_sb3.py ppo SEEDS MAX_STEPS OUT.json   PPO on CartPole-v1 with the RL Zoo's setting
       (experiments/cartpole-ppo.toml) over 8 environments, stopping as `a2c` does.
+  peer_sb3.py ppo-pendulum SEEDS STEPS OUT.json   PPO on Pendulum-v1 with the RL Zoo's
+      setting (experiments/pendulum-ppo.toml: 4 envs x 1024 steps, 10 epochs of 64, gamma 0.9,
+      lambda 0.95, lr 1e-3, clip 0.2, no entropy bonus) but without gSDE (maces has none),
+      STEPS env steps of all 4; records environment 0's episode returns (maces's trial env)
+      and the mean of its last 10.
 SEEDS is a comma-separated list.
 """
 import json
@@ -134,6 +139,18 @@ def ppo_zoo(seed, max_steps, first_env_only=True):
             "wall_s": wall}
 
 
+def ppo_pendulum(seed, steps):
+    env = make_vec_env("Pendulum-v1", n_envs=4, seed=seed)
+    model = PPO("MlpPolicy", env, n_steps=1024, batch_size=64, gae_lambda=0.95, gamma=0.9, n_epochs=10,
+                ent_coef=0.0, learning_rate=1e-3, clip_range=0.2, seed=seed, device="cpu", verbose=0)
+    cb = Returns(first_env_only=True)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=cb)
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "returns": cb.returns, "final_mean10": float(np.mean(cb.returns[-10:])),
+            "episodes": len(cb.returns), "wall_s": wall}
+
+
 def speed(steps, small, algo):
     env = gym.make("Pendulum-v1")
     noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
@@ -167,6 +184,8 @@ def main():
             r = zoo(mode, s, steps)
         elif mode == "ppo":
             r = ppo_zoo(s, steps)
+        elif mode == "ppo-pendulum":
+            r = ppo_pendulum(s, steps)
         else:
             r = a2c(s, steps, mode == "a2c")
         runs.append(r)

@@ -112,10 +112,18 @@ enum Command {
     /// with embedded plots, plots/*.png and *.svg).
     ///
     /// Reads OUT/<experiment>/manifest.json and the variant files; invalid lines, missing
-    /// variants and results of other configs are skipped and listed.
+    /// variants and results of other configs are skipped and listed. With --peer, another
+    /// library's runs of the same task (e.g. `scripts/peer_sb3.py sac … OUT.json`) are drawn
+    /// beside the variants' reward curves and their final returns set against each variant's
+    /// by K-S.
     Report {
         /// Results folder of one experiment (the one holding manifest.json).
         dir: PathBuf,
+        /// Another library's runs, as LABEL=PATH (repeatable). PATH is JSON
+        /// `{"runs": [{"returns": [...]}, ...]}`, an array of runs `[[...], ...]`, or JSON Lines
+        /// with `returns` or `episode_rewards` per line.
+        #[arg(long = "peer", value_name = "LABEL=PATH")]
+        peers: Vec<String>,
     },
     /// Parse and validate an experiment file, and print it fully resolved (every default
     /// and preset written out); the output is itself a valid experiment file.
@@ -190,7 +198,7 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Compare { a, b } => cli::report::compare(a, b),
         Command::Eval(args) => cli::eval::eval_command(args),
         Command::Render(args) => cli::render::render_command(args),
-        Command::Report { dir } => cli::report::report(dir),
+        Command::Report { dir, peers } => cli::report::report(dir, &peers),
         Command::Check { file } => cli::check::check(file),
         Command::Bench {
             only: Some(part),

@@ -246,3 +246,84 @@ fn a_single_variant_report_has_its_plots_and_markdown_shows_names_as_written() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// Another library's runs beside the variants: the variant's own episode rewards given back
+/// as a peer must be indistinguishable (D = 0, p = 1); runs that all end above every
+/// variant run are separated completely (D = 1), with the exact p of two disjoint samples,
+/// 2 / C(12, 6); the final means are the last `goal.window` = 5 episodes.
+#[test]
+fn peers_are_drawn_and_tested_beside_the_variants() {
+    let out = tmp("peer");
+    let dir = make_results(&out);
+    let runs: Vec<Vec<f64>> = std::fs::read_to_string(dir.join("dqn.jsonl"))
+        .expect("read")
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("json");
+            v["episode_rewards"]
+                .as_array()
+                .expect("rewards")
+                .iter()
+                .map(|x| x.as_f64().expect("number"))
+                .collect()
+        })
+        .collect();
+    assert_eq!(runs.len(), 6);
+    let by_hand: Vec<f64> = runs
+        .iter()
+        .map(|r| r[r.len().saturating_sub(5)..].iter().sum::<f64>() / r.len().min(5) as f64)
+        .collect();
+    let same = out.join("same.json");
+    std::fs::write(&same, serde_json::json!({ "runs": runs.iter().map(|r| serde_json::json!({"returns": r})).collect::<Vec<_>>() }).to_string()).expect("write");
+    let high = out.join("high.json");
+    let above: Vec<Vec<f64>> = (0..6).map(|k| vec![1000.0 + k as f64; 7]).collect();
+    std::fs::write(&high, serde_json::to_string(&above).expect("json")).expect("write");
+    let mut loaded = maces::report::load_dir(&dir).expect("load");
+    let mut finals = loaded.finals["dqn"].clone();
+    let mut want = by_hand.clone();
+    finals.sort_by(f64::total_cmp);
+    want.sort_by(f64::total_cmp);
+    assert_eq!(
+        finals, want,
+        "final means are the last 5 episodes of each run"
+    );
+    for (label, p) in [("twin", &same), ("high", &high)] {
+        loaded.add_peer(maces::report::read_peer(label, p).expect("peer"));
+    }
+    let t = maces::report::peer_table(&loaded).expect("a table with peers");
+    let row = |series: &str, against: &str| {
+        t.rows
+            .iter()
+            .find(|r| r.cells[0] == series && r.cells[5] == against)
+            .unwrap_or_else(|| panic!("no row {series} vs {against}"))
+            .cells
+            .clone()
+    };
+    assert_eq!(
+        row("twin", "dqn")[6..],
+        ["0.00".to_string(), "1.000".into()]
+    );
+    let c = 2.0 / 924.0;
+    assert_eq!(
+        row("high", "dqn")[6..],
+        ["1.00".to_string(), format!("{c:.3}")]
+    );
+    assert_eq!(row("high", "dqn")[2], "1002.5", "mean of 1000..1005");
+    // Two-agent variant: its 3 trials × 2 agents are 6 runs.
+    assert_eq!(row("focused", "–")[1], "6");
+    let files = maces::report::write_report(
+        &dir,
+        &loaded,
+        &maces::report::rows(&loaded.experiment, &loaded.results),
+    )
+    .expect("report");
+    let md = std::fs::read_to_string(&files.markdown).expect("md");
+    assert!(
+        md.contains("## Beside other libraries") && md.contains("rewards-peers"),
+        "{md}"
+    );
+    assert!(files.plots.iter().any(|p| p.ends_with("rewards-peers.svg")));
+    let e = maces::report::read_peer("x", &out.join("absent.json")).expect_err("missing");
+    assert!(e.to_string().contains("absent.json"), "{e}");
+    std::fs::remove_dir_all(&out).ok();
+}

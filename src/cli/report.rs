@@ -5,11 +5,16 @@ use maces::experiment::merge_dirs;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `maces report DIR`: the table of a results folder, and its report files.
-pub fn report(dir: PathBuf) -> Result<()> {
-    let loaded = maces::report::load_dir(&dir)?;
+/// `maces report DIR [--peer LABEL=PATH]…`: the table of a results folder, and its report
+/// files, with other libraries' runs beside the variants.
+pub fn report(dir: PathBuf, peers: &[String]) -> Result<()> {
+    let mut loaded = maces::report::load_dir(&dir)?;
     for s in &loaded.skipped {
         eprintln!("skipped: {s}");
+    }
+    for arg in peers {
+        let (label, path) = maces::report::parse_peer_arg(arg).map_err(anyhow::Error::msg)?;
+        loaded.add_peer(maces::report::read_peer(&label, &path)?);
     }
     print_and_write_report(&dir, &loaded)
 }
@@ -48,6 +53,12 @@ pub(crate) fn print_and_write_report(dir: &Path, loaded: &maces::report::LoadedD
     let t = Instant::now();
     let rows = maces::report::rows(&loaded.experiment, &loaded.results);
     print!("{}", maces::report::terminal_table(&rows));
+    if let Some(t) = maces::report::peer_table(loaded) {
+        print!(
+            "beside other libraries (final mean: the last goal-window episodes of each run)\n{}",
+            t.terminal()
+        );
+    }
     let files = maces::report::write_report(dir, loaded, &rows)?;
     eprintln!(
         "wrote {} and {} ({} plot files) in {:.2} s",

@@ -5,6 +5,7 @@
 //! Invariant: memory grows with the number of result lines (one small summary each) and
 //! the curve horizon, never with the length of the lines; the folder is never modified.
 
+use super::peer::{PeerRuns, final_mean};
 use super::{CURVE_HORIZON, ReportError};
 use crate::experiment::{Experiment, Manifest, TrialResult, valid_name};
 use serde::Deserialize;
@@ -119,6 +120,11 @@ pub struct LoadedDir {
     pub results: Vec<ResultSummary>,
     /// Reward curves per variant name.
     pub curves: BTreeMap<String, RewardCurve>,
+    /// Per variant name, each complete run's mean return over its last `goal.window`
+    /// episodes.
+    pub finals: BTreeMap<String, Vec<f64>>,
+    /// Other libraries' runs shown beside the variants ([`LoadedDir::add_peer`]).
+    pub peers: Vec<PeerRuns>,
     /// One line per thing skipped (bad lines, missing variants, foreign results).
     pub skipped: Vec<String>,
 }
@@ -137,18 +143,34 @@ impl LoadedDir {
     pub fn from_results(experiment: Experiment, results: &[TrialResult]) -> Self {
         let h = horizon(&experiment);
         let mut curves: BTreeMap<String, RewardCurve> = BTreeMap::new();
+        let mut finals: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for r in results {
             curves
                 .entry(r.variant.clone())
                 .or_insert_with(|| RewardCurve::new(h))
                 .add(&r.episode_rewards);
+            if let Some(v) = experiment.variants.iter().find(|v| v.name == r.variant)
+                && !r.episode_rewards.is_empty()
+            {
+                finals
+                    .entry(r.variant.clone())
+                    .or_default()
+                    .push(final_mean(&r.episode_rewards, v.goal.window));
+            }
         }
         LoadedDir {
             experiment,
             results: results.iter().map(ResultSummary::from).collect(),
             curves,
+            finals,
+            peers: Vec::new(),
             skipped: Vec::new(),
         }
+    }
+
+    /// Adds another library's runs, shown beside the variants in the report.
+    pub fn add_peer(&mut self, peer: PeerRuns) {
+        self.peers.push(peer);
     }
 }
 
@@ -229,6 +251,7 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
     let h = horizon(&exp);
     let mut results = Vec::new();
     let mut curves = BTreeMap::new();
+    let mut finals = BTreeMap::new();
     for v in &exp.variants {
         let path = dir.join(format!("{}.jsonl", v.name));
         if !path.is_file() {
@@ -263,15 +286,19 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
         let complete = complete_trials(&own, v.agents, &path, &mut skipped);
         own.retain(|r| complete.contains(&r.trial));
         let mut curve = RewardCurve::new(h);
+        let mut last = Vec::new();
         for_lines(&path, |_, line| {
             if let Ok(Ok(r)) = line.map(serde_json::from_str::<RewardLine>)
                 && complete.contains(&r.trial)
+                && !r.episode_rewards.is_empty()
             {
                 curve.add(&r.episode_rewards);
+                last.push(final_mean(&r.episode_rewards, v.goal.window));
             }
         })
         .map_err(read_err)?;
         curves.insert(v.name.clone(), curve);
+        finals.insert(v.name.clone(), last);
         results.extend(own);
     }
     skipped.dedup();
@@ -280,6 +307,8 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
         experiment: exp,
         results,
         curves,
+        finals,
+        peers: Vec::new(),
         skipped,
     })
 }

@@ -5,6 +5,7 @@
 //! baselines), so `maces report` on a folder gives what `maces run` printed.
 
 mod load;
+mod peer;
 pub(crate) mod plots;
 pub mod table;
 mod write;
@@ -174,6 +175,7 @@ pub enum ReportError {
 }
 
 pub use load::{LoadedDir, ResultSummary, RewardCurve, load_dir};
+pub use peer::{PeerRuns, parse_peer_arg, peer_table, read_peer};
 pub use write::{CURVE_HORIZON, ReportFiles, write_report};
 
 /// Two result sets side by side: for each variant name present in both, both summaries

@@ -159,6 +159,57 @@ impl Figures<'_> {
         Ok(())
     }
 
+    /// Every variant's reward curve beside each peer's (other libraries' runs).
+    fn peer_curves(&mut self) -> Result<(), ReportError> {
+        let loaded = self.loaded;
+        if loaded.peers.is_empty() {
+            return Ok(());
+        }
+        let longest = loaded
+            .peers
+            .iter()
+            .flat_map(|p| p.runs.iter().map(Vec::len))
+            .chain(
+                loaded
+                    .experiment
+                    .variants
+                    .iter()
+                    .map(|v| v.goal.max_episodes),
+            )
+            .max()
+            .unwrap_or(1);
+        let horizon = longest.min(CURVE_HORIZON);
+        let peer_curves: Vec<(String, RewardCurve)> = loaded
+            .peers
+            .iter()
+            .map(|p| (p.label.clone(), p.curve(horizon)))
+            .collect();
+        let series: Vec<(String, &RewardCurve)> = loaded
+            .experiment
+            .variants
+            .iter()
+            .filter_map(|v| loaded.curves.get(&v.name).map(|c| (v.name.clone(), c)))
+            .chain(peer_curves.iter().map(|(n, c)| (n.clone(), c)))
+            .collect();
+        let stem = "rewards-peers".to_string();
+        let svg = plots::reward_curves(
+            &self.dir.join(&stem),
+            "Episode reward beside other libraries",
+            &series,
+        );
+        let sources: Vec<String> = loaded
+            .peers
+            .iter()
+            .map(|p| format!("{} from {}", p.label, p.source.display()))
+            .collect();
+        let caption = format!(
+            "Mean episode reward per episode (±1 std), first {horizon} episodes, every run of each variant and of \
+             each peer ({}); runs that finished earlier are padded with their last episode's reward.",
+            sources.join(", ")
+        );
+        self.add(stem, caption, svg)
+    }
+
     /// Box plots and densities of every variant; a single variant's ETC histogram.
     fn overview(&mut self, rows: &[Row]) -> Result<(), ReportError> {
         if let [only] = rows {
@@ -211,6 +262,12 @@ impl Figures<'_> {
     }
 }
 
+/// What the table of variants beside peers shows.
+const PEER_NOTE: &str = "Final mean: per run, the mean return of its last episodes, as many as the variant's \
+     goal window (each agent of a variant is a run; a peer's runs are measured with the window of the variant \
+     they are set against, 10 when there is none); each peer against each variant by the two-sided two-sample \
+     Kolmogorov–Smirnov test.";
+
 fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
     let exp = &loaded.experiment;
     let mut md = format!("# {}\n\n", md_escape(&exp.name));
@@ -222,6 +279,14 @@ fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
     ));
     md.push_str(&table::summary(rows).markdown());
     md.push('\n');
+    if let Some(t) = super::peer_table(loaded) {
+        md.push_str(&format!(
+            "## Beside other libraries\n\n{}\n\n",
+            md_escape(PEER_NOTE)
+        ));
+        md.push_str(&t.markdown());
+        md.push('\n');
+    }
     for f in figures {
         md.push_str(&format!(
             "![{}](plots/{}.png)\n\n{}\n\n",
@@ -262,6 +327,13 @@ fn html(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
         exp.seed
     ));
     h.push_str(&table::summary(rows).html());
+    if let Some(t) = super::peer_table(loaded) {
+        h.push_str(&format!(
+            "<h2>Beside other libraries</h2>\n<p>{}</p>\n",
+            html_escape(PEER_NOTE)
+        ));
+        h.push_str(&t.html());
+    }
     for (i, f) in figures.iter().enumerate() {
         let body = f.svg.find("<svg").map_or(f.svg.as_str(), |i| &f.svg[i..]);
         h.push_str(&format!(
@@ -297,6 +369,7 @@ pub fn write_report(
     };
     figs.comparisons(rows)?;
     figs.reward_curves(rows)?;
+    figs.peer_curves()?;
     figs.overview(rows)?;
     let md_path = dir.join("report.md");
     std::fs::write(&md_path, markdown(loaded, rows, &figs.figures))
