@@ -42,12 +42,14 @@ pub fn tanh_f32(x: f32) -> f32 {
     p = p * z - 5.373_971_6e-2;
     p = p * z + 1.333_144_2e-1;
     p = p * z - 3.333_328e-1;
-    let small = p * z * x + x;
-    // |x| ≥ 0.625: 1 − 2/(e^{2|x|} + 1), with x's sign.
-    let e = exp_poly((a + a).min(88.0));
+    // x's sign keeps −0 as −0 (x + x³·P(x²) alone would give +0).
+    let small = (p * z * x + x).copysign(x);
+    // |x| ≥ 0.625: 1 − 2/(e^{2|x|} + 1), with x's sign; NaN goes through `exp_poly`'s
+    // clamp as NaN. No select back to x itself: LLVM turns `if c { x } else { y }` into a
+    // masked store of y, which is slow on AMD (`vmaskmovps`: 27 % of a PPO step).
+    let e = exp_poly(a + a);
     let big = (1.0 - 2.0 / (e + 1.0)).copysign(x);
-    let y = if a < 0.625 { small } else { big };
-    if x.is_nan() || a == 0.0 { x } else { y }
+    if a < 0.625 { small } else { big }
 }
 
 /// Every element of `v` replaced by its tanh.
