@@ -158,7 +158,7 @@ fn every_family_resumes_bit_for_bit() {
         ),
         (
             "td3",
-            "algorithm = \"td3\"\nenv.id = \"Pendulum-v1\"\nenv.max_episode_steps = 150\nagent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100 }",
+            "algorithm = \"td3\"\nenv.id = \"Pendulum-v1\"\nenv.max_episode_steps = 150\nagent = { hidden = [16, 16], batch_size = 16, buffer_size = 1000, warmup_steps = 100, noise = \"ornstein_uhlenbeck\", noise_std = 0.4 }",
         ),
         (
             "sac",

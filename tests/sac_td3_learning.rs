@@ -94,6 +94,9 @@ fn bad_sac_and_td3_settings_are_refused_by_key() {
             "agent.target_noise_clip",
         ),
         ("td3", "{ gamma = 1.5 }", "agent.gamma"),
+        ("td3", "{ ou_theta = 0.2 }", "agent.ou_theta"),
+        ("td3", "{ noise = \"pink\" }", "noise"),
+        ("td3", "{ noise_std = -0.1 }", "agent.noise_std"),
         ("td3", "{ ent_coef = 0.1 }", "ent_coef"),
     ];
     for (alg, agent, key) in bad {

@@ -44,24 +44,11 @@ fn ddpg_config(c: &Check, a: &RawDdpg) -> Result<DdpgConfig, ConfigError> {
         (cfg.batch_size, cfg.buffer_size),
     )?;
     cfg.warmup_steps = a.warmup_steps.unwrap_or(cfg.warmup_steps);
-    cfg.noise = a.noise.unwrap_or(cfg.noise);
-    let sd = a.noise_std.unwrap_or(cfg.noise_std);
-    c.ensure(
-        sd >= 0.0 && sd.is_finite(),
-        "agent.noise_std",
-        sd,
-        "a number ≥ 0",
+    (cfg.noise, cfg.noise_std, cfg.ou_theta) = kit::exploration_noise(
+        c,
+        (a.noise, a.noise_std, a.ou_theta),
+        (cfg.noise, cfg.noise_std, cfg.ou_theta),
     )?;
-    cfg.noise_std = sd;
-    if let Some(t) = a.ou_theta {
-        c.ensure(
-            cfg.noise == crate::agent::Noise::OrnsteinUhlenbeck,
-            "agent.ou_theta",
-            t,
-            "only with agent.noise = \"ornstein_uhlenbeck\"",
-        )?;
-        cfg.ou_theta = positive(c, "agent.ou_theta", t)?;
-    }
     cfg.timeout_is_terminal = a.timeout_is_terminal.unwrap_or(false);
     Ok(cfg)
 }

@@ -16,6 +16,7 @@ pub(crate) mod config;
 use super::off_policy::box_learner::{
     BoxBatch, BoxLearner, BoxPolicy, Learned, ShellSettings, same_len,
 };
+use super::off_policy::exploration::ActionNoise;
 use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, AgentSeeds};
 use crate::env::Space;
@@ -24,15 +25,7 @@ use crate::rng::Rng;
 use crate::state::StateError;
 use serde::{Deserialize, Serialize};
 
-/// Exploration noise added to the actor's action (in its [−1, 1] scale).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Noise {
-    /// Independent N(0, σ²) per step.
-    Gaussian,
-    /// Ornstein–Uhlenbeck: x ← x + θ(0 − x)dt + σ√dt·N(0, 1), dt = 0.01, reset per episode.
-    OrnsteinUhlenbeck,
-}
+pub use crate::agent::off_policy::exploration::Noise;
 
 /// Everything that defines a DDPG learner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -280,7 +273,7 @@ pub struct DdpgPolicy {
     cfg: DdpgConfig,
     nets: DdpgNets<f32>,
     scratch: [Vec<f32>; 2],
-    ou: Vec<f64>,
+    noise: ActionNoise,
 }
 
 /// A DDPG learner: its policy on the continuous off-policy shell.
@@ -303,11 +296,12 @@ impl BoxLearner<DdpgPolicy> {
         BoxLearner::build("DDPG", (observation, actions), shell, seeds, |d, rng| {
             let (a_lr, c_lr) = (cfg.actor_lr, cfg.critic_lr);
             let nets = DdpgNets::new(d.obs, d.act, &cfg.hidden, a_lr, c_lr, rng)?;
+            let noise = ActionNoise::new(cfg.noise, cfg.noise_std, cfg.ou_theta, d.act);
             Ok(DdpgPolicy {
                 cfg,
                 nets,
                 scratch: [Vec::new(), Vec::new()],
-                ou: vec![0.0; d.act],
+                noise,
             })
         })
     }
@@ -324,25 +318,13 @@ impl BoxPolicy for DdpgPolicy {
     const NAME: &'static str = "a DDPG learner";
     fn explore(&mut self, obs: &[f32], rng: &mut Rng, unit: &mut [f32]) {
         self.nets.act_one(obs, &mut self.scratch, unit);
-        let s = self.cfg.noise_std;
-        for (j, u) in unit.iter_mut().enumerate() {
-            let eps = match self.cfg.noise {
-                Noise::Gaussian => s * rng.normal(),
-                Noise::OrnsteinUhlenbeck => {
-                    let dt = 0.01;
-                    let x = &mut self.ou[j];
-                    *x += self.cfg.ou_theta * (0.0 - *x) * dt + s * dt.sqrt() * rng.normal();
-                    *x
-                }
-            };
-            *u = (*u + eps as f32).clamp(-1.0, 1.0);
-        }
+        self.noise.perturb(unit, rng);
     }
     fn greedy(&mut self, obs: &[f32], unit: &mut [f32]) {
         self.nets.act_one(obs, &mut self.scratch, unit);
     }
     fn end_episode(&mut self) {
-        self.ou.fill(0.0);
+        self.noise.reset();
     }
     fn learn(&mut self, batch: &BoxBatch<'_, f32>, _rng: &mut Rng) -> Learned {
         let l = self
@@ -358,7 +340,7 @@ impl BoxPolicy for DdpgPolicy {
         crate::state::encode(&(
             (&n.actor_p, &n.critic_p, &n.actor_t, &n.critic_t),
             (&n.actor_opt, &n.critic_opt),
-            &self.ou,
+            self.noise.state(),
         ))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
@@ -368,9 +350,9 @@ impl BoxPolicy for DdpgPolicy {
         let n = &mut self.nets;
         same_len(Self::NAME, p.0.len(), n.actor_p.len())?;
         same_len(Self::NAME, p.1.len(), n.critic_p.len())?;
+        self.noise.restore(ou, Self::NAME)?;
         (n.actor_p, n.critic_p, n.actor_t, n.critic_t) = p;
         (n.actor_opt, n.critic_opt) = opt;
-        self.ou = ou;
         Ok(())
     }
     /// The actor (`actor.*`, tanh after its last layer) and the critic (`critic.*`, input

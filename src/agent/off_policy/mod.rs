@@ -9,6 +9,7 @@
 //! the core counts steps the same way.
 
 pub mod box_learner;
+pub mod exploration;
 mod tracked;
 pub mod twin_critic;
 

@@ -46,7 +46,11 @@ fn td3_config(c: &Check, a: &RawTd3) -> Result<Td3Config, ConfigError> {
         c.ensure(x >= 0.0 && x.is_finite(), key, x, "a number ≥ 0")
             .map(|_| x)
     };
-    cfg.noise_std = nonneg("agent.noise_std", a.noise_std.unwrap_or(cfg.noise_std))?;
+    (cfg.noise, cfg.noise_std, cfg.ou_theta) = kit::exploration_noise(
+        c,
+        (a.noise, a.noise_std, a.ou_theta),
+        (cfg.noise, cfg.noise_std, cfg.ou_theta),
+    )?;
     cfg.target_noise = nonneg(
         "agent.target_noise",
         a.target_noise.unwrap_or(cfg.target_noise),
@@ -78,7 +82,9 @@ struct RawTd3 {
     batch_size: Option<u64>,
     buffer_size: Option<u64>,
     warmup_steps: Option<u64>,
+    noise: Option<crate::agent::Noise>,
     noise_std: Option<f64>,
+    ou_theta: Option<f64>,
     policy_delay: Option<u64>,
     target_noise: Option<f64>,
     target_noise_clip: Option<f64>,
@@ -93,7 +99,11 @@ impl LearnerSettings for Td3Config {
         Some("td3".to_string())
     }
     fn agent_table(&self, _facts: &VariantFacts<'_>) -> Result<Table, toml::ser::Error> {
-        kit::struct_table(self)
+        let mut t = kit::struct_table(self)?;
+        if self.noise != crate::agent::Noise::OrnsteinUhlenbeck {
+            t.remove("ou_theta");
+        }
+        Ok(t)
     }
     /// Replay of `[s | a]` rows at capacity, actor and twin critics with their targets and
     /// Adam moments, the batch's activations.

@@ -14,6 +14,7 @@ pub(crate) mod config;
 use super::off_policy::box_learner::{
     BoxBatch, BoxLearner, BoxPolicy, Learned, ShellSettings, same_len,
 };
+use super::off_policy::exploration::{ActionNoise, Noise};
 use super::off_policy::twin_critic::{Pick, TwinCritic};
 use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, AgentSeeds};
@@ -40,8 +41,14 @@ pub struct Td3Config {
     pub buffer_size: usize,
     /// Steps of uniformly random actions before learning starts.
     pub warmup_steps: u64,
-    /// σ of the Gaussian exploration noise (in the actor's [−1, 1] scale).
+    /// Exploration noise process (Gaussian unless told).
+    #[serde(default)]
+    pub noise: Noise,
+    /// σ of the exploration noise (in the actor's [−1, 1] scale).
     pub noise_std: f64,
+    /// θ of the Ornstein–Uhlenbeck process.
+    #[serde(default = "ou_theta_default")]
+    pub ou_theta: f64,
     /// Critic updates per actor update.
     pub policy_delay: u64,
     /// σ of the target policy smoothing noise.
@@ -50,6 +57,11 @@ pub struct Td3Config {
     pub target_noise_clip: f64,
     /// Store time-limit truncations as terminal instead of bootstrapping.
     pub timeout_is_terminal: bool,
+}
+
+/// Stable-Baselines3's θ of the Ornstein–Uhlenbeck noise.
+fn ou_theta_default() -> f64 {
+    0.15
 }
 
 impl Td3Config {
@@ -65,7 +77,9 @@ impl Td3Config {
             batch_size: 256,
             buffer_size: 1_000_000,
             warmup_steps: 100,
+            noise: Noise::Gaussian,
             noise_std: 0.1,
+            ou_theta: ou_theta_default(),
             policy_delay: 2,
             target_noise: 0.2,
             target_noise_clip: 0.5,
@@ -242,6 +256,7 @@ pub struct Td3Policy {
     nets: Td3Nets<f32>,
     scratch: [Vec<f32>; 2],
     noise: Vec<f32>,
+    exploration: ActionNoise,
 }
 
 /// A TD3 learner: its policy on the continuous off-policy shell.
@@ -263,7 +278,9 @@ impl BoxLearner<Td3Policy> {
         };
         BoxLearner::build("TD3", (observation, actions), shell, seeds, |d, rng| {
             let nets = Td3Nets::new(d.obs, d.act, &cfg.hidden, cfg.lr, cfg.policy_delay, rng)?;
+            let exploration = ActionNoise::new(cfg.noise, cfg.noise_std, cfg.ou_theta, d.act);
             Ok(Td3Policy {
+                exploration,
                 cfg,
                 nets,
                 scratch: [Vec::new(), Vec::new()],
@@ -291,9 +308,10 @@ impl BoxPolicy for Td3Policy {
     const NAME: &'static str = "a TD3 learner";
     fn explore(&mut self, obs: &[f32], rng: &mut Rng, unit: &mut [f32]) {
         self.nets.act_one(obs, &mut self.scratch, unit);
-        for u in unit.iter_mut() {
-            *u = (*u + (self.cfg.noise_std * rng.normal()) as f32).clamp(-1.0, 1.0);
-        }
+        self.exploration.perturb(unit, rng);
+    }
+    fn end_episode(&mut self) {
+        self.exploration.reset();
     }
     fn greedy(&mut self, obs: &[f32], unit: &mut [f32]) {
         self.nets.act_one(obs, &mut self.scratch, unit);
@@ -325,16 +343,19 @@ impl BoxPolicy for Td3Policy {
             (&n.actor_p, &n.actor_t, &n.critic.params, &n.critic.target),
             (&n.actor_opt, n.critic.optimiser()),
             n.updates,
+            self.exploration.state(),
         ))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         type Params = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
-        type S = (Params, (Adam<f32>, Adam<f32>), u64);
-        let ((ap, at, cp, ct), (aopt, copt), updates): S = crate::state::decode(bytes, Self::NAME)?;
+        type S = (Params, (Adam<f32>, Adam<f32>), u64, Vec<f64>);
+        let ((ap, at, cp, ct), (aopt, copt), updates, ou): S =
+            crate::state::decode(bytes, Self::NAME)?;
         let n = &mut self.nets;
         same_len(Self::NAME, ap.len(), n.actor_p.len())?;
         same_len(Self::NAME, cp.len(), n.critic.params.len())?;
         same_len(Self::NAME, ct.len(), n.critic.params.len())?;
+        self.exploration.restore(ou, Self::NAME)?;
         n.critic.restore(cp, ct, copt);
         (n.actor_p, n.actor_t, n.actor_opt, n.updates) = (ap, at, aopt, updates);
         Ok(())

@@ -170,6 +170,37 @@ pub(crate) fn replay_sizes(
 }
 
 /// A soft-update rate τ in (0, 1].
+/// The exploration-noise keys of DDPG and TD3: `agent.noise` ("gaussian" or
+/// "ornstein_uhlenbeck"), `agent.noise_std` (≥ 0) and `agent.ou_theta` (> 0, only with
+/// OU noise); `defaults` are (kind, σ, θ).
+pub(crate) fn exploration_noise(
+    c: &Check,
+    raw: (Option<crate::agent::Noise>, Option<f64>, Option<f64>),
+    defaults: (crate::agent::Noise, f64, f64),
+) -> Result<(crate::agent::Noise, f64, f64), ConfigError> {
+    let kind = raw.0.unwrap_or(defaults.0);
+    let sd = raw.1.unwrap_or(defaults.1);
+    c.ensure(
+        sd >= 0.0 && sd.is_finite(),
+        "agent.noise_std",
+        sd,
+        "a number ≥ 0",
+    )?;
+    let theta = match raw.2 {
+        None => defaults.2,
+        Some(t) => {
+            c.ensure(
+                kind == crate::agent::Noise::OrnsteinUhlenbeck,
+                "agent.ou_theta",
+                t,
+                "only with agent.noise = \"ornstein_uhlenbeck\"",
+            )?;
+            positive(c, "agent.ou_theta", t)?
+        }
+    };
+    Ok((kind, sd, theta))
+}
+
 pub(crate) fn soft_tau(c: &Check, tau: f64) -> Result<f64, ConfigError> {
     c.ensure(
         tau > 0.0 && tau <= 1.0,
