@@ -57,8 +57,24 @@ class Results:
         return pd.DataFrame(self.lines)
 
 
+def _config_text(config: Any) -> str:
+    """A config as the native side reads it: a path or TOML text as given, a dict as JSON."""
+    if isinstance(config, dict):
+        def plain(x):
+            # numpy scalars and arrays (e.g. a swept learning rate) as plain numbers and lists
+            if hasattr(x, "tolist"):
+                return x.tolist()
+            raise TypeError(f"config value {x!r} of type {type(x).__name__} is not a number, "
+                            "string, bool, list or dict")
+        try:
+            return json.dumps(config, default=plain, allow_nan=False)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"config dict: {e}") from None
+    return str(config)
+
+
 def run(
-    config: str,
+    config: str | dict,
     trials: int | None = None,
     variants: str | Sequence[str] | None = None,
     threads: int = 0,
@@ -68,7 +84,11 @@ def run(
     save: str | None = None,
     checkpoint_every: int | None = None,
 ) -> Results:
-    """Runs an experiment file (or TOML text) as ``maces run`` does; progress goes to stderr.
+    """Runs an experiment file (or TOML text, or a dict with the file's keys) as ``maces run``
+    does; progress goes to stderr.
+
+    A dict is validated as a file is: ``{"name": "x", "env": {"id": "CartPole-v0"}, "agent":
+    {"lr": 1e-3}, "variants": [{"name": "dqn"}]}``; a bad value's error names its key path.
 
     With ``out`` the result lines are also written to ``<out>/<name>/`` (resumable with
     ``resume=True``); ``threads=0`` uses every core (results do not depend on it). ``save``
@@ -79,7 +99,7 @@ def run(
     """
     if isinstance(variants, str):
         variants = [variants]  # one name, not its letters
-    lines = _maces.run(str(config), trials, list(variants) if variants else None, threads,
+    lines = _maces.run(_config_text(config), trials, list(variants) if variants else None, threads,
                        None if out is None else str(out), resume, quiet, _bridge_make, save,
                        checkpoint_every)
     return Results([json.loads(s) for s in lines])

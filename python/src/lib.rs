@@ -540,7 +540,8 @@ impl Observer for Progress {
     }
 }
 
-/// Runs an experiment (a file path or TOML text); returns the result lines as JSON strings.
+/// Runs an experiment (a file path, TOML text, or JSON text of a dict); returns the result
+/// lines as JSON strings.
 /// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
 #[pyfunction]
 #[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None, checkpoint_every=None))]
@@ -579,7 +580,11 @@ fn run(
              config's TOML text)"
         )));
     }
-    let mut exp = if one_line && path.exists() {
+    // TOML cannot start with '{' (no inline table at the top), so such text is JSON: a
+    // dict from Python.
+    let mut exp = if config.trim_start().starts_with('{') {
+        Experiment::parse_json(config)
+    } else if one_line && path.exists() {
         Experiment::load(path)
     } else {
         Experiment::parse(config)

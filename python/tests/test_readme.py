@@ -35,3 +35,8 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch):
         ran += 1
     assert ran >= 1
     assert len(scope["res"].etc("dqn")) == 10
+    # Listing 5.1 as a dict gives what its file gives.
+    import maces
+    untimed = lambda r: {k: v for k, v in r.items() if k not in ("wall_s", "sharing_wall_s")}  # noqa: E731
+    from_file = maces.run("experiments/frozenlake-qlearning.toml", quiet=True)
+    assert sorted(map(untimed, scope["listing"]), key=str) == sorted(map(untimed, from_file), key=str)

@@ -129,3 +129,43 @@ def test_errors_are_python_exceptions(tmp_path):
         maces.run(SMALL.replace('"CartPole-v0"', '"Nope-v9"'))
     with pytest.raises(ValueError):
         maces.report(str(tmp_path / "missing"))
+
+
+SMALL_DICT = {
+    "name": "py-small",
+    "seed": 3,
+    "trials": 3,
+    "env": {"id": "CartPole-v0"},
+    "goal": {"window": 5, "bound": 60.0, "max_episodes": 40},
+    "agent": {"hidden": [16, 8], "lr": 1e-3, "gamma": 0.99, "batch_size": 16, "buffer_size": 2000,
+              "eps_start": 1.0, "eps_final": 0.05, "eps_decay_frames": 1000},
+    "variants": [{"name": "dqn"},
+                 {"name": "dqn-focused", "agents": 2, "sharing": {"method": "focused", "kappa": 32}}],
+}
+
+
+def test_a_dict_config_runs_as_its_toml_file_does():
+    """Listing 5.1's dict form: the same keys as the TOML file give the same results."""
+    import numpy as np
+    d = json.loads(json.dumps(SMALL_DICT))
+    d["agent"]["lr"] = np.float64(1e-3)  # numpy scalars pass as numbers
+    from_dict = maces.run(d, threads=2, quiet=True)
+    from_toml = maces.run(SMALL, threads=2, quiet=True)
+    key = lambda r: (r["variant"], r["trial"], r["agent"])  # noqa: E731
+    assert len(from_dict) == 9
+    assert sorted(map(untimed, from_dict), key=key) == sorted(map(untimed, from_toml), key=key)
+
+
+def test_a_bad_dict_config_names_the_key_path():
+    d = json.loads(json.dumps(SMALL_DICT))
+    d["agent"]["lr"] = -1.0
+    with pytest.raises(ValueError, match=r"agent\.lr"):
+        maces.run(d, quiet=True)
+    d = json.loads(json.dumps(SMALL_DICT))
+    d["goal"]["bound"] = float("nan")
+    with pytest.raises(ValueError, match="config dict"):
+        maces.run(d, quiet=True)
+    d = json.loads(json.dumps(SMALL_DICT))
+    d["agent"]["lr"] = object()
+    with pytest.raises(ValueError, match="not a number"):
+        maces.run(d, quiet=True)

@@ -180,6 +180,15 @@ impl std::error::Error for Shortened {}
 /// Largest experiment file read (16 MiB).
 pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
 
+/// A JSON object as the table of an experiment file; `path` names it in errors.
+fn json_table(text: &str, path: std::path::PathBuf) -> Result<toml::Table, ConfigError> {
+    serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
+        path,
+        format: "JSON",
+        source: Box::new(Shortened::of(&e)),
+    })
+}
+
 impl Experiment {
     /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -208,11 +217,7 @@ impl Experiment {
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"));
         let table: toml::Table = if is_json {
-            serde_json::from_str(&text).map_err(|e| ConfigError::Syntax {
-                path: p,
-                format: "JSON",
-                source: Box::new(Shortened::of(&e)),
-            })?
+            json_table(&text, p)?
         } else {
             toml::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
@@ -221,6 +226,12 @@ impl Experiment {
             })?
         };
         Self::from_table(table)
+    }
+
+    /// Parses JSON text with the keys of an experiment file (what Python's `maces.run`
+    /// sends for a dict).
+    pub fn parse_json(text: &str) -> Result<Self, ConfigError> {
+        Self::from_table(json_table(text, "<dict>".into())?)
     }
 
     /// Parses TOML text.
