@@ -136,7 +136,7 @@ def ppo_zoo(seed, max_steps, first_env_only=True):
     wall = time.perf_counter() - t0
     return {"seed": seed, "solved": cb.solved_at is not None,
             "steps_to_solve": cb.solved_at or max_steps, "episodes": len(cb.returns),
-            "wall_s": wall}
+            "returns": cb.returns, "wall_s": wall}
 
 
 def ppo_pendulum(seed, steps):
