@@ -410,3 +410,61 @@ print(len(ev), ev[0].step, ev[0].value)";
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `goal.max_steps` ends a trial at the end of the episode that reaches the budget: for a
+/// DQN agent (its own env's steps) and for PPO (all of its environments' steps), unsolved
+/// with ETC at the episode cap; without the key the same trial runs on. Zero is refused.
+#[test]
+fn a_step_budget_ends_trials_after_the_episode_that_reaches_it() {
+    let budget = |body: &str, max_steps: &str| {
+        format!(
+            "name = \"budget\"\nseed = 4\ntrials = 2\ngoal = {{ window = 5, bound = 1e9, max_episodes = 400{max_steps} }}\n{body}\n[[variants]]\nname = \"v\"\n"
+        )
+    };
+    let dqn = "env.id = \"CartPole-v0\"\nagent = { hidden = [16], lr = 1e-3, gamma = 0.99, batch_size = 16, buffer_size = 1000, eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 500 }";
+    let ppo = "algorithm = \"ppo\"\nenv.id = \"CartPole-v1\"\nagent = { n_envs = 4, n_steps = 64, batch_size = 64, n_epochs = 2 }";
+    for (name, body, per_episode_cap) in [("dqn", dqn, 200u64), ("ppo", ppo, 4 * 500)] {
+        let exp = Experiment::parse(&budget(body, ", max_steps = 3000")).expect(name);
+        let d = tmp(&format!("budget-{name}"));
+        let rs = run_experiment(&exp, &opts(&d, 2)).expect(name);
+        assert_eq!(rs.len(), 2);
+        for r in &rs {
+            assert!(!r.solved && r.etc == 400, "{name}: unsolved at the cap");
+            assert!(
+                r.episodes < 400,
+                "{name}: stopped by the budget, not the cap"
+            );
+            assert!(r.steps >= 3000, "{name}: {} steps", r.steps);
+            // The last episode crossed the budget: before it the agent was short of it.
+            let last = *r.episode_rewards.last().expect("episodes") as u64;
+            let before = r.steps - if name == "dqn" { last } else { 0 };
+            assert!(
+                before < 3000 || name == "ppo",
+                "{name}: {before} steps before the last"
+            );
+            assert!(
+                r.steps < 3000 + per_episode_cap,
+                "{name}: {} steps",
+                r.steps
+            );
+        }
+        let unbounded = Experiment::parse(&budget(body, "")).expect(name);
+        let mut one = unbounded.clone();
+        one.variants[0].trials = 1;
+        one.variants[0].goal.max_episodes = rs[0].episodes + 1;
+        let long = run_experiment(&one, &opts(&tmp(&format!("nobudget-{name}")), 1)).expect(name);
+        assert_eq!(
+            long[0].episodes,
+            rs[0].episodes + 1,
+            "{name}: no budget, no early stop"
+        );
+        assert_eq!(
+            long[0].episode_rewards[..rs[0].episodes],
+            rs[0].episode_rewards[..],
+            "{name}: the budget changes when the trial stops, nothing before"
+        );
+        std::fs::remove_dir_all(&d).ok();
+    }
+    let e = Experiment::parse(&budget(dqn, ", max_steps = 0")).expect_err("zero");
+    assert!(e.to_string().contains("goal.max_steps"), "{e}");
+}

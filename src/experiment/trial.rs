@@ -121,6 +121,13 @@ impl Member {
     fn finished(&self, v: &Variant) -> bool {
         goal_reached(&self.rewards, v.goal.window, v.goal.bound)
             || self.rewards.len() >= v.goal.max_episodes
+            || v.goal.max_steps.is_some_and(|m| self.total_steps() >= m)
+    }
+
+    /// Env steps so far; A2C and PPO also step environments of their own, which their
+    /// learner counts.
+    fn total_steps(&self) -> u64 {
+        self.steps.max(self.learner.counters().steps)
     }
 
     fn play(&mut self) {
@@ -171,7 +178,7 @@ impl Member {
             },
             episodes: self.rewards.len(),
             // A2C also steps environments of its own: the learner's count is the total.
-            steps: self.steps.max(c.steps),
+            steps: self.total_steps(),
             updates: c.updates,
             episode_rewards: self.rewards,
             experiences_sent: self.peer.sent,

@@ -460,10 +460,19 @@ pub(crate) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> 
         g.bound,
         "a finite number",
     )?;
+    if let Some(m) = g.max_steps {
+        c.ensure(
+            m >= 1,
+            "goal.max_steps",
+            m,
+            "an integer ≥ 1 (env steps per agent)",
+        )?;
+    }
     Ok(Goal {
         window: g.window as usize,
         bound: g.bound,
         max_episodes: g.max_episodes as usize,
+        max_steps: g.max_steps,
     })
 }
 

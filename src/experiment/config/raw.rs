@@ -81,4 +81,5 @@ pub(crate) struct RawGoal {
     pub(crate) window: u64,
     pub(crate) bound: f64,
     pub(crate) max_episodes: u64,
+    pub(crate) max_steps: Option<u64>,
 }

@@ -100,6 +100,11 @@ pub struct Goal {
     pub bound: f64,
     /// Trials stop unsolved after this many episodes.
     pub max_episodes: usize,
+    /// Trials also stop unsolved once an agent has taken this many env steps (all of its
+    /// environments' for A2C/PPO), at the end of the episode that reaches it
+    /// (Stable-Baselines3's `total_timesteps` as a budget).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u64>,
 }
 
 /// The environment of a variant.
