@@ -468,3 +468,104 @@ fn a_step_budget_ends_trials_after_the_episode_that_reaches_it() {
     let e = Experiment::parse(&budget(dqn, ", max_steps = 0")).expect_err("zero");
     assert!(e.to_string().contains("goal.max_steps"), "{e}");
 }
+
+const SWEEP: &str = r#"
+name = "sweep"
+seed = 5
+trials = 3
+env = { id = "CartPole-v0" }
+goal = { window = 5, bound = 60.0, max_episodes = 60 }
+agent = { hidden = [16], lr = 1e-3, gamma = 0.99, batch_size = 16, buffer_size = 2000, eps_start = 1.0, eps_final = 0.05, eps_decay_frames = 500 }
+[sweep]
+grid = { "agent.lr" = [1e-3, 3e-3], "agent.batch_size" = [16, 32] }
+"#;
+
+/// A `[sweep]` grid expands into one variant per point, each with the point's values (and
+/// only those changed), named by it; it writes itself out and parses back the same, runs
+/// as variants do, and the report ranks the points by ETC mean, marking the file's own.
+#[test]
+fn a_sweep_grid_runs_as_variants_and_is_ranked() {
+    let exp = Experiment::parse(SWEEP).expect("sweep");
+    let names: Vec<&str> = exp.variants.iter().map(|v| v.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "batch_size=16,lr=0.001",
+            "batch_size=16,lr=0.003",
+            "batch_size=32,lr=0.001",
+            "batch_size=32,lr=0.003"
+        ]
+    );
+    let plain = Experiment::parse(
+        &SWEEP
+            .replace("[sweep]", "[nosweep]")
+            .replace("grid =", "# grid =")
+            .replace("[nosweep]", ""),
+    )
+    .expect("the file without its sweep");
+    for v in &exp.variants {
+        let mut t = v.agent.settings().to_json();
+        let mut base = plain.variants[0].agent.settings().to_json();
+        let (lr, bs) = (t["lr"].clone(), t["batch_size"].clone());
+        assert_eq!(v.name, format!("batch_size={bs},lr={lr}"));
+        for k in ["lr", "batch_size"] {
+            t.as_object_mut().expect("object").remove(k);
+            base.as_object_mut().expect("object").remove(k);
+        }
+        assert_eq!(t, base, "{}: only the swept keys differ", v.name);
+    }
+    let again = Experiment::parse(&exp.to_toml().expect("toml")).expect("its own output parses");
+    assert_eq!(again, exp);
+    let d = tmp("sweep");
+    let rs = run_experiment(&exp, &opts(&d, 2)).expect("run");
+    assert_eq!(rs.len(), 4 * 3);
+    let loaded = maces::report::load_dir(&d.join("sweep")).expect("load");
+    let rows = maces::report::rows(&loaded.experiment, &loaded.results);
+    let t = maces::report::sweep_table(&loaded.experiment, &rows).expect("a ranking");
+    assert_eq!(t.rows.len(), 4);
+    let means: Vec<f64> = t
+        .rows
+        .iter()
+        .map(|r| r.cells[4].parse().expect("mean"))
+        .collect();
+    assert!(
+        means.windows(2).all(|w| w[0] <= w[1]),
+        "best first: {means:?}"
+    );
+    for r in &t.rows {
+        let by_hand: Vec<f64> = rs
+            .iter()
+            .filter(|x| x.variant == r.cells[1])
+            .map(|x| x.etc as f64)
+            .collect();
+        let m = by_hand.iter().sum::<f64>() / by_hand.len() as f64;
+        assert_eq!(r.cells[4], format!("{m:.2}"), "{}", r.cells[1]);
+    }
+    let own: Vec<&str> = t
+        .rows
+        .iter()
+        .filter(|r| !r.cells[6].is_empty())
+        .map(|r| r.cells[1].as_str())
+        .collect();
+    assert_eq!(
+        own,
+        ["batch_size=16,lr=0.001"],
+        "the file's own point is marked"
+    );
+    let files = maces::report::write_report(&d.join("sweep"), &loaded, &rows).expect("report");
+    assert!(files.plots.iter().any(|p| p.ends_with("sweep-lr.svg")));
+    assert!(
+        files
+            .plots
+            .iter()
+            .any(|p| p.ends_with("sweep-batch_size.svg"))
+    );
+    // A sweep past its limit is refused before anything is built.
+    let big = SWEEP.replace("[16, 32] }", "[16, 32] }\nmax_variants = 3");
+    let e = Experiment::parse(&big).expect_err("4 > 3").to_string();
+    assert!(
+        e.contains("4 variants") && e.contains("max_variants"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -53,6 +53,9 @@ pub(crate) fn print_and_write_report(dir: &Path, loaded: &maces::report::LoadedD
     let t = Instant::now();
     let rows = maces::report::rows(&loaded.experiment, &loaded.results);
     print!("{}", maces::report::terminal_table(&rows));
+    if let Some(t) = maces::report::sweep_table(&loaded.experiment, &rows) {
+        print!("sweep points, best first\n{}", t.terminal());
+    }
     if let Some(t) = maces::report::peer_table(loaded) {
         print!(
             "beside other libraries (final mean: the last goal-window episodes of each run)\n{}",

@@ -219,7 +219,7 @@ fn read_manifest(dir: &Path, skipped: &mut Vec<String>) -> Result<Experiment, Re
     let mut exp = manifest.experiment;
     if !valid_name(&exp.name) {
         return Err(folder(format!(
-            "the manifest names the experiment {:?}, which is not a valid name (letters, digits, '-', '_', '.')",
+            "the manifest names the experiment {:?}, which is not a valid name (letters, digits and -_.=,@)",
             exp.name
         )));
     }

@@ -7,6 +7,7 @@
 mod load;
 mod peer;
 pub(crate) mod plots;
+mod sweep;
 pub mod table;
 mod write;
 
@@ -176,6 +177,7 @@ pub enum ReportError {
 
 pub use load::{LoadedDir, ResultSummary, RewardCurve, load_dir};
 pub use peer::{PeerRuns, parse_peer_arg, peer_table, read_peer};
+pub use sweep::sweep_table;
 pub use write::{CURVE_HORIZON, ReportFiles, write_report};
 
 /// Two result sets side by side: for each variant name present in both, both summaries

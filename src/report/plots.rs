@@ -594,6 +594,110 @@ pub(crate) fn box_plots(
     render(stem, &fig)
 }
 
+/// One sweep point on a marginal plot: its category (index into the key's values), ETC mean
+/// and 95 % interval, and whether it is the marked point.
+pub(crate) struct SweepDot {
+    pub cat: usize,
+    pub mean: f64,
+    pub ci: (f64, f64),
+    pub marked: bool,
+}
+
+struct Marginal<'a> {
+    title: &'a str,
+    key: &'a str,
+    values: &'a [String],
+    dots: &'a [SweepDot],
+    hi: f64,
+}
+
+impl Figure for Marginal<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        let n = self.values.len();
+        let values = self.values.to_vec();
+        let mut chart = chart(root, self.title, 70, -0.5..(n as f64 - 0.5), 0.0..self.hi)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n.max(1))
+            .x_label_formatter(&|x| {
+                let k = x.round();
+                if (x - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < values.len() {
+                    values[k as usize].clone()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc(self.key)
+            .y_desc("ETC mean (95 % bootstrap interval)")
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(e)?;
+        // Points spread across their category so intervals do not overlap.
+        let per = |c: usize| self.dots.iter().filter(|d| d.cat == c).count().max(1);
+        let mut seen = vec![0usize; n];
+        for d in self.dots {
+            let k = seen[d.cat];
+            seen[d.cat] += 1;
+            let x = d.cat as f64 - 0.35 + 0.7 * (k as f64 + 0.5) / per(d.cat) as f64;
+            let c = if d.marked { PALETTE[3] } else { PALETTE[0] };
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, d.ci.0), (x, d.ci.1)],
+                    c.mix(0.5).stroke_width(1),
+                )))
+                .map_err(e)?;
+            let r = if d.marked { 5 } else { 3 };
+            chart
+                .draw_series(std::iter::once(Circle::new((x, d.mean), r, c.filled())))
+                .map_err(e)?;
+        }
+        // The mean over the points of each value, as a line.
+        let line: Vec<(f64, f64)> = (0..n)
+            .filter_map(|c| {
+                let m: Vec<f64> = self
+                    .dots
+                    .iter()
+                    .filter(|d| d.cat == c)
+                    .map(|d| d.mean)
+                    .collect();
+                (!m.is_empty()).then(|| (c as f64, m.iter().sum::<f64>() / m.len() as f64))
+            })
+            .collect();
+        chart
+            .draw_series(LineSeries::new(line, PALETTE[7].stroke_width(2)))
+            .map_err(e)?;
+        Ok(())
+    }
+}
+
+/// ETC mean of every sweep point against one swept key's values (a category each), the
+/// marked point in red, the mean over the points of each value as a grey line.
+pub(crate) fn sweep_marginal(
+    stem: &Path,
+    title: &str,
+    key: &str,
+    values: &[String],
+    dots: &[SweepDot],
+) -> Result<String, String> {
+    let hi = dots
+        .iter()
+        .map(|d| d.ci.1.max(d.mean))
+        .fold(1.0f64, f64::max)
+        * 1.05;
+    render(
+        stem,
+        &Marginal {
+            title,
+            key,
+            values,
+            dots,
+            hi,
+        },
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

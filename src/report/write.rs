@@ -159,6 +159,47 @@ impl Figures<'_> {
         Ok(())
     }
 
+    /// One marginal plot per swept key: every point's ETC mean against the key's value.
+    fn sweep(&mut self, rows: &[Row]) -> Result<(), ReportError> {
+        let Some(pts) = super::sweep::ranked(&self.loaded.experiment, rows) else {
+            return Ok(());
+        };
+        for (key, values) in super::sweep::keys_and_values(&pts) {
+            let dots: Vec<plots::SweepDot> = pts
+                .iter()
+                .filter_map(|(r, coords, own)| {
+                    let v = coords.iter().find(|(k, _)| *k == key)?;
+                    Some(plots::SweepDot {
+                        cat: values.iter().position(|x| *x == v.1)?,
+                        mean: r.etc.mean,
+                        ci: r.ci_mean,
+                        marked: *own,
+                    })
+                })
+                .collect();
+            // Keys become file names: keep only the characters a variant name may have.
+            let safe: String = key
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            let stem = format!("sweep-{safe}");
+            let title = format!("ETC by {key}");
+            let svg = plots::sweep_marginal(&self.dir.join(&stem), &title, &key, &values, &dots);
+            let caption = format!(
+                "ETC mean of every sweep point (95 % bootstrap interval) by its value of {key}; the grey line is the \
+                 mean over the points with that value; red: the point of the file's own values."
+            );
+            self.add(stem, caption, svg)?;
+        }
+        Ok(())
+    }
+
     /// Every variant's reward curve beside each peer's (other libraries' runs).
     fn peer_curves(&mut self) -> Result<(), ReportError> {
         let loaded = self.loaded;
@@ -279,6 +320,11 @@ fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
     ));
     md.push_str(&table::summary(rows).markdown());
     md.push('\n');
+    if let Some(t) = super::sweep_table(&loaded.experiment, rows) {
+        md.push_str("## Sweep points, best first\n\n");
+        md.push_str(&t.markdown());
+        md.push('\n');
+    }
     if let Some(t) = super::peer_table(loaded) {
         md.push_str(&format!(
             "## Beside other libraries\n\n{}\n\n",
@@ -327,6 +373,10 @@ fn html(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
         exp.seed
     ));
     h.push_str(&table::summary(rows).html());
+    if let Some(t) = super::sweep_table(&loaded.experiment, rows) {
+        h.push_str("<h2>Sweep points, best first</h2>\n");
+        h.push_str(&t.html());
+    }
     if let Some(t) = super::peer_table(loaded) {
         h.push_str(&format!(
             "<h2>Beside other libraries</h2>\n<p>{}</p>\n",
@@ -370,6 +420,7 @@ pub fn write_report(
     figs.comparisons(rows)?;
     figs.reward_curves(rows)?;
     figs.peer_curves()?;
+    figs.sweep(rows)?;
     figs.overview(rows)?;
     let md_path = dir.join("report.md");
     std::fs::write(&md_path, markdown(loaded, rows, &figs.figures))

@@ -55,7 +55,7 @@ fn top_name(table: &toml::Table) -> Result<String, ConfigError> {
     match table.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "`name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not starting with '.', 1 to 200 characters"
+            "`name` = {v} is not allowed: letters, digits and -_.=,@ only, not starting with '.', 1 to 200 characters"
         ))),
         None => Err(ConfigError::File(
             "missing key `name` (the experiment's name)".into(),
@@ -100,7 +100,7 @@ fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<St
     match vt.get("name") {
         Some(toml::Value::String(s)) if valid_name(s) => Ok(s.clone()),
         Some(v) => Err(ConfigError::File(format!(
-            "variants[{index}]: `name` = {v} is not allowed: letters, digits, '-', '_' and '.' only, not starting with '.', 1 to 200 characters"
+            "variants[{index}]: `name` = {v} is not allowed: letters, digits and -_.=,@ only, not starting with '.', 1 to 200 characters"
         ))),
         None if index == 0 && !has_variants => Ok("default".to_string()),
         None => Err(ConfigError::File(format!(
@@ -251,6 +251,19 @@ impl Experiment {
         let variants = variant_tables(table.remove("variants"))?;
         let name = top_name(&table)?;
         let seed = top_seed(&table)?;
+        let sweep = table.remove("sweep");
+        let swept = sweep.is_some();
+        let variants = if swept {
+            let names = variants
+                .iter()
+                .enumerate()
+                .map(|(i, vt)| variant_name(vt, i, has_variants))
+                .collect::<Result<Vec<_>, _>>()?;
+            super::sweep::expand(&table, variants, names, sweep, seed, has_variants)?
+        } else {
+            variants
+        };
+        let has_variants = has_variants || swept;
         let save = top_save(&mut table)?;
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();

@@ -10,6 +10,7 @@ mod layer;
 mod load;
 pub use load::MAX_CONFIG_BYTES;
 pub(crate) mod raw;
+pub mod sweep;
 #[cfg(test)]
 mod tests;
 pub(crate) mod types;

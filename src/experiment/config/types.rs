@@ -317,14 +317,14 @@ pub const MAX_NAME_LEN: usize = 200;
 pub const MAX_TRIALS: u64 = 1_000_000;
 
 /// True when `s` can be an experiment or variant name: it becomes a file or folder name,
-/// so letters, digits, '-', '_' and '.' only, not starting with '.' (no `..`, `.git`,
+/// so letters, digits, '-', '_', '.', and a sweep point's '=', ',' and '@' only, not starting with '.' (no `..`, `.git`,
 /// hidden folders), at most [`MAX_NAME_LEN`].
 pub fn valid_name(s: &str) -> bool {
     !s.is_empty()
         && s.len() <= MAX_NAME_LEN
         && !s.starts_with('.')
         && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+            .all(|c| c.is_ascii_alphanumeric() || "-_.=,@".contains(c))
 }
 
 impl Variant {
