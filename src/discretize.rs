@@ -5,7 +5,7 @@
 //! upper bin; values outside the bounds fall into the end bins), exactly as the original's
 //! `searchsorted(edges, x, side="right")` over float32 edges.
 
-use crate::env::Space;
+use crate::env::{Action, Env, Space, Step};
 use std::cmp::Ordering;
 
 /// Errors building a discretiser.
@@ -30,6 +30,12 @@ pub enum DiscretizeError {
     /// No tilings.
     #[error("at least one tiling offset is needed")]
     NoTilings,
+    /// The aggregation has more cells than an observation index can name.
+    #[error("the state aggregation has more than {max} cells: use fewer bins")]
+    TooManyCells {
+        /// Most cells.
+        max: u64,
+    },
 }
 
 /// Bounds used for a variable: the observation space's, clipped to ±10 (as the original).
@@ -201,6 +207,78 @@ impl Discretizer {
     }
 }
 
+/// Most cells of an [`AggregatedStates`] observation: each is an index stored in an `f32`,
+/// exact up to 2²⁴.
+pub const MAX_AGGREGATED_CELLS: u64 = 1 << 24;
+
+/// An environment whose continuous observations are seen as one cell index of a state
+/// aggregation (fasterRL's "discretization with aggregation" of the state space), so the
+/// tabular learners run on Box observations: the observation is `[cell]` and the space
+/// `Discrete(cells)`. Values outside the bounds fall in the edge bins.
+pub struct AggregatedStates<E> {
+    inner: E,
+    disc: Discretizer,
+    cells: usize,
+    obs: Vec<f32>,
+}
+
+impl<E: Env> AggregatedStates<E> {
+    /// `bins[v]` bins per observation variable between `bounds[v]`.
+    pub fn new(inner: E, bounds: &[(f32, f32)], bins: &[usize]) -> Result<Self, DiscretizeError> {
+        let disc = Discretizer::new(bounds, bins, &[0.0])?;
+        let cells = bins
+            .iter()
+            .try_fold(1u64, |n, &b| n.checked_mul(b as u64))
+            .filter(|n| *n <= MAX_AGGREGATED_CELLS)
+            .ok_or(DiscretizeError::TooManyCells {
+                max: MAX_AGGREGATED_CELLS,
+            })?;
+        Ok(AggregatedStates {
+            inner,
+            disc,
+            cells: cells as usize,
+            obs: vec![0.0],
+        })
+    }
+
+    fn aggregate(&mut self) {
+        self.obs[0] = self.disc.state_index(0, self.inner.obs()) as f32;
+    }
+}
+
+impl<E: Env> Env for AggregatedStates<E> {
+    fn picture(&self) -> Option<crate::image::Image> {
+        self.inner.picture()
+    }
+    crate::state::wrapper_state!("AggregatedStates"; obs);
+
+    fn observation_space(&self) -> Space {
+        Space::Discrete(self.cells)
+    }
+    fn action_space(&self) -> Space {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> &[f32] {
+        self.inner.reset(seed);
+        self.aggregate();
+        &self.obs
+    }
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        let s = self.inner.step(action);
+        let (reward, terminated, truncated) = (s.reward, s.terminated, s.truncated);
+        self.aggregate();
+        Step {
+            obs: &self.obs,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+}
+
 /// Mean of each `(bc, bh, bw)` block of a `(c, h, w)` tensor (skimage `block_reduce` with
 /// `np.mean`, dimensions divisible by the block), flattened row-major.
 pub(crate) fn block_mean(
@@ -232,6 +310,28 @@ pub(crate) fn block_mean(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn aggregated_states_observe_the_joint_cell_of_the_inner_state() {
+        let inner = crate::env::MountainCar::new(3);
+        let bounds = [(-1.2f32, 0.6f32), (-0.07, 0.07)];
+        let mut env = AggregatedStates::new(inner, &bounds, &[20, 20]).expect("fits");
+        assert_eq!(env.observation_space(), Space::Discrete(400));
+        let disc = Discretizer::new(&bounds, &[20, 20], &[0.0]).expect("grid");
+        env.reset(Some(5));
+        for k in 0..50 {
+            let cell = disc.state_index(0, env.inner.obs()) as f32;
+            assert_eq!(env.obs(), &[cell], "step {k}");
+            let s = env.step(Action::Discrete(k % 3));
+            assert!(s.obs[0] >= 0.0 && s.obs[0] < 400.0);
+        }
+        let too_many =
+            AggregatedStates::new(crate::env::MountainCar::new(1), &bounds, &[5000, 5000]);
+        assert!(matches!(
+            too_many,
+            Err(DiscretizeError::TooManyCells { .. })
+        ));
+    }
     use crate::env::{CartPole, Env};
 
     fn cartpole() -> Discretizer {

@@ -265,6 +265,10 @@ fn shipped_configs_parse() {
                 // (LunarLander through the Python bridge) are not thesis tables.
                 continue;
             }
+            // A sweep's points vary them on purpose; its own point must hold them.
+            if v.description.as_deref() == Some("sweep point") {
+                continue;
+            }
             // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
             assert_eq!(
                 (v.goal.window, v.goal.bound, v.goal.max_episodes),

@@ -531,3 +531,107 @@ fn ordinary_importance_sampling_is_unbiased_across_seeds() {
         "mean {mean} ± {se} vs exact {exact}"
     );
 }
+
+fn shipped(name: &str) -> maces::experiment::Experiment {
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("experiments/{name}.toml"));
+    maces::experiment::Experiment::load(&p).expect("shipped config")
+}
+
+/// State aggregation lets the tabular learners run on Box observations: the shipped
+/// Q-learning configs solve CartPole-v0 (100-episode mean ≥ 195) and MountainCar-v0 (≥ −150)
+/// in every one of 10 trials, while the same table with α = 1e-9 (values that barely move)
+/// solves neither within 300 episodes.
+#[test]
+fn q_learning_on_aggregated_states_solves_cartpole_and_mountain_car() {
+    for (name, cap) in [
+        ("cartpole-qlearning", 1000.0),
+        ("mountaincar-qlearning", 4500.0),
+    ] {
+        let mut exp = shipped(name);
+        exp.set_trials(10).expect("trials");
+        let out = std::env::temp_dir().join(format!("maces-agg-{name}-{}", std::process::id()));
+        let opts = |o: &std::path::Path| maces::experiment::RunOptions {
+            threads: 2,
+            out: o.to_path_buf(),
+            ..maces::experiment::RunOptions::default()
+        };
+        let rs = maces::experiment::run_experiment(&exp, &opts(&out)).expect(name);
+        assert!(rs.iter().all(|r| r.solved), "{name}: every trial solves");
+        let mean = rs.iter().map(|r| r.etc as f64).sum::<f64>() / rs.len() as f64;
+        assert!(mean < cap, "{name}: ETC mean {mean}");
+        let text = exp
+            .to_toml()
+            .expect("toml")
+            .replace("alpha = 0.2", "alpha = 1e-9");
+        let mut frozen = maces::experiment::Experiment::parse(&text).expect("α ≈ 0");
+        frozen.set_trials(2).expect("trials");
+        for v in &mut frozen.variants {
+            v.goal.max_episodes = 300;
+        }
+        let rs =
+            maces::experiment::run_experiment(&frozen, &opts(&out.join("frozen"))).expect(name);
+        assert!(
+            rs.iter().all(|r| !r.solved),
+            "{name}: no learning, no solving"
+        );
+        std::fs::remove_dir_all(&out).ok();
+    }
+}
+
+/// `env.state_bins` and `env.state_bounds` are checked by key.
+#[test]
+fn bad_state_aggregation_is_refused_by_key() {
+    let base = |env: &str| {
+        format!(
+            "name = \"x\"\nseed = 1\ntrials = 1\nalgorithm = \"q_learning\"\nenv = {env}\ngoal = {{ window = 1, bound = 1.0, max_episodes = 2 }}\nagent = {{ alpha = 0.1, gamma = 0.9, eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 10 }}\n"
+        )
+    };
+    let cases = [
+        (
+            "{ id = \"CartPole-v0\", state_bins = 6 }",
+            "env.state_bounds",
+            "unbounded",
+        ),
+        (
+            "{ id = \"MountainCar-v0\", state_bins = [20] }",
+            "env.state_bins",
+            "a list of 2",
+        ),
+        (
+            "{ id = \"MountainCar-v0\", state_bins = 0 }",
+            "env.state_bins",
+            "≥ 1",
+        ),
+        (
+            "{ id = \"MountainCar-v0\", state_bounds = [[0, 1], [0, 1]] }",
+            "env.state_bounds",
+            "only with env.state_bins",
+        ),
+        (
+            "{ id = \"MountainCar-v0\", state_bins = 20, state_bounds = [[1, 0], [0, 1]] }",
+            "env.state_bounds",
+            "low < high",
+        ),
+        (
+            "{ id = \"FrozenLake-v1\", state_bins = 4 }",
+            "env.state_bins",
+            "vector (Box) observations",
+        ),
+        (
+            "{ id = \"MountainCar-v0\", state_bins = 5000 }",
+            "env.state_bins",
+            "2^24",
+        ),
+    ];
+    for (env, key, why) in cases {
+        let e = maces::experiment::Experiment::parse(&base(env))
+            .expect_err(env)
+            .to_string();
+        assert!(e.contains(key) && e.contains(why), "{env}: {e}");
+    }
+    // Without state_bins a tabular learner still refuses a Box observation.
+    let e = maces::experiment::Experiment::parse(&base("{ id = \"MountainCar-v0\" }"))
+        .expect_err("box");
+    assert!(e.to_string().contains("env"), "{e}");
+}

@@ -8,6 +8,7 @@ use super::config::Variant;
 use super::error::RunError;
 use crate::agent::settings::{BoxError, BuildContext, BuildError};
 use crate::agent::{AgentSeeds, Learner};
+use crate::discretize::AggregatedStates;
 use crate::env::{DiscreteActions, Env, Space};
 use std::sync::Arc;
 
@@ -68,16 +69,24 @@ pub fn builtin_envs() -> EnvFactory {
     })
 }
 
-/// `env` with its continuous actions offered as `env.action_bins` values per dimension.
+/// `env` with its continuous actions offered as `env.action_bins` values per dimension
+/// and its observations aggregated into `env.state_bins` cells.
 pub(crate) fn with_action_bins(v: &Variant, env: Box<dyn Env>) -> Result<Box<dyn Env>, RunError> {
-    match v.env.action_bins {
-        None => Ok(env),
+    let unfit = |message: String| RunError::Unfit {
+        variant: v.name.clone(),
+        message,
+    };
+    let env = match v.env.action_bins {
+        None => env,
         Some(k) => DiscreteActions::new(env, k)
             .map(|d| Box::new(d) as Box<dyn Env>)
-            .map_err(|e| RunError::Unfit {
-                variant: v.name.clone(),
-                message: e.to_string(),
-            }),
+            .map_err(|e| unfit(e.to_string()))?,
+    };
+    match (&v.env.state_bins, &v.env.state_bounds) {
+        (Some(bins), Some(bounds)) => AggregatedStates::new(env, bounds, bins)
+            .map(|d| Box::new(d) as Box<dyn Env>)
+            .map_err(|e| unfit(e.to_string())),
+        _ => Ok(env),
     }
 }
 

@@ -94,8 +94,7 @@ fn linear_agent(
 /// `agent.bins` and `agent.bounds` against the observation variables.
 fn check_tiles(c: &Check, a: &RawLinear, env: &EnvConfig) -> Result<(), ConfigError> {
     let dim = env
-        .id
-        .observation_space_with(&env.options())
+        .observation_space()
         .filter(|s| s.n().is_none())
         .map(|s| s.flat_dim());
     c.ensure(

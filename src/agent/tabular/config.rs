@@ -53,12 +53,9 @@ fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
         _ => TdRule::ExpectedSarsa,
     };
     let agent = resolve_tabular_agent(&c, &raw.agent, rule)?;
-    for space in [
-        env.id.observation_space_with(&env.options()),
-        env.action_space(),
-    ]
-    .into_iter()
-    .flatten()
+    for space in [env.observation_space(), env.action_space()]
+        .into_iter()
+        .flatten()
     {
         c.ensure(
             space.n().is_some(),

@@ -281,10 +281,7 @@ pub(crate) fn unit(c: &Check, key: &str, x: f64) -> Result<f64, ConfigError> {
 
 /// The spaces of the variant's env (`None` for `custom`).
 pub(crate) fn spaces(env: &EnvConfig) -> (Option<Space>, Option<Space>) {
-    (
-        env.id.observation_space_with(&env.options()),
-        env.action_space(),
-    )
+    (env.observation_space(), env.action_space())
 }
 
 /// Refuses an environment whose observations are not vectors (`who` needs them).
@@ -489,6 +486,7 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
     }
     check_env_options(c, &e)?;
     check_action_bins(c, &e)?;
+    let (state_bins, state_bounds) = state_aggregation(c, &e)?;
     let seeding = e.raw.seeding.unwrap_or_default();
     Ok(EnvConfig {
         id: e.id,
@@ -496,6 +494,8 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         is_slippery: e.raw.is_slippery,
         map: e.raw.map.clone(),
         action_bins: e.raw.action_bins.map(|k| k as usize),
+        state_bins,
+        state_bounds,
         seeding,
         gymnasium,
         layout: e.raw.layout,
@@ -574,6 +574,111 @@ fn check_env_options(c: &Check, e: &RawEnvResolved) -> Result<(), ConfigError> {
         Err(err) => c.ensure(false, "env", e.id.name(), &err.to_string())?,
     }
     Ok(())
+}
+
+/// `env.state_bins` and `env.state_bounds`: a Box observation of known shape, a bin count
+/// (≥ 1) per variable, bounds from the space or given where it has none, at most
+/// [`crate::discretize::MAX_AGGREGATED_CELLS`] cells.
+#[allow(clippy::type_complexity)]
+fn state_aggregation(
+    c: &Check,
+    e: &RawEnvResolved,
+) -> Result<(Option<Vec<usize>>, Option<Vec<(f32, f32)>>), ConfigError> {
+    let Some(spec) = &e.raw.state_bins else {
+        if let Some(b) = &e.raw.state_bounds {
+            return Err(refuse(
+                c,
+                "env.state_bounds",
+                format!("{b:?}"),
+                "only with env.state_bins",
+            ));
+        }
+        return Ok((None, None));
+    };
+    let space =
+        e.id.observation_space_with(&crate::env::EnvOptions::default())
+            .filter(|s| s.n().is_none() && s.shape().len() == 1);
+    let Some(space) = space else {
+        return Err(refuse(
+            c,
+            "env.state_bins",
+            spelled_bins(spec),
+            "only for a built-in environment with vector (Box) observations",
+        ));
+    };
+    let dim = space.flat_dim();
+    let bins: Vec<usize> = match spec {
+        BinsSpec::All(b) => vec![*b as usize; dim],
+        BinsSpec::Each(v) => v.iter().map(|b| *b as usize).collect(),
+    };
+    if bins.len() != dim || bins.contains(&0) {
+        return Err(refuse(
+            c,
+            "env.state_bins",
+            spelled_bins(spec),
+            &format!("an integer ≥ 1, or a list of {dim} of them (one per observation variable)"),
+        ));
+    }
+    let bounds: Vec<(f32, f32)> = match &e.raw.state_bounds {
+        Some(b) => {
+            let ok = b.len() == dim
+                && b.iter()
+                    .all(|[l, h]| l.is_finite() && h.is_finite() && l < h);
+            if !ok {
+                return Err(refuse(
+                    c,
+                    "env.state_bounds",
+                    format!("{b:?}"),
+                    &format!("{dim} pairs [low, high] of finite numbers, low < high"),
+                ));
+            }
+            b.iter().map(|[l, h]| (*l as f32, *h as f32)).collect()
+        }
+        None => {
+            let b = space.bounds();
+            if let Some(v) = b
+                .iter()
+                .position(|(l, h)| !(l.is_finite() && h.is_finite()))
+            {
+                return Err(refuse(
+                    c,
+                    "env.state_bounds",
+                    "(absent)".into(),
+                    &format!(
+                        "{dim} pairs [low, high]: observation variable {v} of {} is unbounded",
+                        e.id.name()
+                    ),
+                ));
+            }
+            b
+        }
+    };
+    let cells = bins.iter().try_fold(1u64, |n, &b| n.checked_mul(b as u64));
+    if cells.is_none_or(|n| n > crate::discretize::MAX_AGGREGATED_CELLS) {
+        return Err(refuse(
+            c,
+            "env.state_bins",
+            spelled_bins(spec),
+            "at most 2^24 cells in all (the product of the bins)",
+        ));
+    }
+    Ok((Some(bins), Some(bounds)))
+}
+
+fn refuse(c: &Check, key: &str, value: String, allowed: &str) -> ConfigError {
+    ConfigError::Range {
+        variant: c.variant.to_string(),
+        key: key.to_string(),
+        value,
+        allowed: allowed.to_string(),
+    }
+}
+
+fn spelled_bins(spec: &BinsSpec) -> String {
+    match spec {
+        BinsSpec::All(b) => b.to_string(),
+        BinsSpec::Each(v) => format!("{v:?}"),
+    }
 }
 
 /// `env.action_bins`: only for a continuous action box, at most 256 actions in all.

@@ -72,6 +72,8 @@ pub(crate) struct RawEnv {
     pub(crate) is_slippery: Option<bool>,
     pub(crate) map: Option<Vec<String>>,
     pub(crate) action_bins: Option<u64>,
+    pub(crate) state_bins: Option<BinsSpec>,
+    pub(crate) state_bounds: Option<Vec<[f64; 2]>>,
     pub(crate) layout: Option<crate::env::Layout>,
 }
 

@@ -125,6 +125,13 @@ pub struct EnvConfig {
     /// (`env::DiscreteActions`), for DQN and the tabular learners.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action_bins: Option<usize>,
+    /// Box observations seen as one cell of a state aggregation with these bins per
+    /// variable (`discretize::AggregatedStates`), for the tabular learners.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_bins: Option<Vec<usize>>,
+    /// The aggregation's bounds per variable (the space's, or `env.state_bounds`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_bounds: Option<Vec<(f32, f32)>>,
     /// How a classic-control env draws its initial states.
     #[serde(default, skip_serializing_if = "Seeding::is_maces")]
     pub seeding: Seeding,
@@ -197,6 +204,16 @@ impl EnvConfig {
                 Some(Space::Discrete(k.pow(d as u32)))
             }
             _ => Some(space),
+        }
+    }
+
+    /// The observation space the learner sees: the id's, or `Discrete(cells)` with
+    /// `state_bins` (`None` for `custom`).
+    pub fn observation_space(&self) -> Option<Space> {
+        let space = self.id.observation_space_with(&self.options())?;
+        match &self.state_bins {
+            Some(b) => Some(Space::Discrete(b.iter().product())),
+            None => Some(space),
         }
     }
 
@@ -331,7 +348,7 @@ impl Variant {
     /// What the learner's settings may read of this variant (spaces, limit, sharing).
     pub fn facts(&self) -> VariantFacts<'_> {
         VariantFacts {
-            observation: self.env.id.observation_space_with(&self.env.options()),
+            observation: self.env.observation_space(),
             actions: self.env.action_space(),
             max_episode_steps: self.env.max_episode_steps,
             init_weights: self.init_weights,

@@ -65,6 +65,16 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     if let Some(k) = v.env.action_bins {
         env.insert("action_bins".into(), int(k));
     }
+    if let Some(b) = &v.env.state_bins {
+        env.insert("state_bins".into(), val(b)?);
+    }
+    if let Some(b) = &v.env.state_bounds {
+        let pairs: Vec<[f64; 2]> = b
+            .iter()
+            .map(|&(l, h)| [f64::from(l), f64::from(h)])
+            .collect();
+        env.insert("state_bounds".into(), val(&pairs)?);
+    }
     if let Some(l) = v.env.layout {
         env.insert("layout".into(), val(&l)?);
     }
@@ -73,6 +83,9 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     goal.insert("window".into(), int(v.goal.window));
     goal.insert("bound".into(), Value::Float(v.goal.bound));
     goal.insert("max_episodes".into(), int(v.goal.max_episodes));
+    if let Some(m) = v.goal.max_steps {
+        goal.insert("max_steps".into(), int(m));
+    }
     t.insert("goal".into(), Value::Table(goal));
     let settings = v.agent.settings();
     if let Some(a) = settings.algorithm() {
