@@ -410,7 +410,8 @@ mod tests {
         Value::Table(toml::from_str::<Table>(s).expect("toml"))
     }
 
-    fn names(s: &str, seed: u64) -> Vec<String> {
+    /// The file `s`'s sweep over one empty variant named `default`.
+    fn expand_text(s: &str, seed: u64) -> Result<Vec<Table>, ConfigError> {
         let sweep = table(s).as_table().expect("t")["sweep"].clone();
         expand(
             &Table::new(),
@@ -420,10 +421,14 @@ mod tests {
             seed,
             false,
         )
-        .expect("expands")
-        .iter()
-        .map(|t| t["name"].as_str().expect("name").to_string())
-        .collect()
+    }
+
+    fn names(s: &str, seed: u64) -> Vec<String> {
+        expand_text(s, seed)
+            .expect("expands")
+            .iter()
+            .map(|t| t["name"].as_str().expect("name").to_string())
+            .collect()
     }
 
     #[test]
@@ -499,17 +504,7 @@ mod tests {
             ),
         ];
         for (s, want) in cases {
-            let sweep = table(s).as_table().expect("t")["sweep"].clone();
-            let e = expand(
-                &Table::new(),
-                vec![Table::new()],
-                vec!["default".into()],
-                Some(sweep),
-                1,
-                false,
-            )
-            .expect_err(s)
-            .to_string();
+            let e = expand_text(s, 1).expect_err(s).to_string();
             assert!(e.contains(want), "{s}: {e}");
         }
     }
@@ -517,17 +512,7 @@ mod tests {
     #[test]
     fn the_default_limit_is_ten_thousand() {
         let big = "[sweep]\ngrid = { \"agent.a\" = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], \"agent.b\" = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], \"agent.c\" = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], \"agent.d\" = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11] }";
-        let sweep = table(big).as_table().expect("t")["sweep"].clone();
-        let e = expand(
-            &Table::new(),
-            vec![Table::new()],
-            vec!["default".into()],
-            Some(sweep),
-            1,
-            false,
-        )
-        .expect_err("11000 points")
-        .to_string();
+        let e = expand_text(big, 1).expect_err("11000 points").to_string();
         assert!(e.contains("11000 variants") && e.contains("10000"), "{e}");
     }
 }
