@@ -297,10 +297,12 @@ fn shipped_configs_parse() {
                 4000
             );
             assert_eq!(v.env.max_episode_steps, Some(200));
-            // About 100 samples per variant, as the thesis design.
+            // About 100 samples per variant, as the thesis design (a sweep's own point
+            // has the sweep's trials).
             let samples = v.trials * v.agents;
+            let own_point = v.description.as_deref() == Some(maces::experiment::OWN_POINT);
             assert!(
-                (100..=110).contains(&samples),
+                own_point || (100..=110).contains(&samples),
                 "{}: {} has {samples} samples",
                 p.display(),
                 v.name

@@ -3,11 +3,14 @@
 
 use anyhow::{Context, Result, bail};
 use maces::experiment::{Experiment, RunError, Runner, TrialResult, TrialRunner, Variant};
-use maces::sharing::redis_board::{RedisOptions, RedisTarget, clear_run, redis_target};
-use std::io::Write;
+use maces::sharing::redis_board::{RedisOptions, RedisTarget, clear_run, reach, redis_target};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::sync::Arc;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 /// The environment variable that may hold the board URL (keeps a password off the
@@ -136,9 +139,21 @@ pub fn agent(job: AgentJob<'_>) -> Result<()> {
         eprintln!("maces {warn_tag}: warning: {m}")
     }));
     eprintln!("maces {tag}: joined {server} (run {})", job.run_id);
-    let r = Runner::new(job.exp)
-        .run_agent(&job.variant, job.trial, job.agent, &mut board)
-        .with_context(|| format!("{tag} failed"))?;
+    let departure = board.departure();
+    super::stop::on_stop(move |sig| {
+        if let Err(e) = departure.leave_now(Some(&format!("stopped by {sig}"))) {
+            eprintln!("maces: warning: could not tell the board this agent stopped: {e}");
+        }
+    })?;
+    let r = match Runner::new(job.exp).run_agent(&job.variant, job.trial, job.agent, &mut board)
+    {
+        Ok(r) => r,
+        Err(e) => {
+            let why = anyhow::Error::from(e).context(format!("{tag} failed"));
+            board.leave_failed(&one_line(&format!("{why:#}")));
+            return Err(why);
+        }
+    };
     let stats = board.stats();
     let mut line = serde_json::to_string(&r)?;
     line.push('\n');
@@ -171,6 +186,9 @@ pub fn agent(job: AgentJob<'_>) -> Result<()> {
     Ok(())
 }
 
+/// The agent processes running now, by a number of their own (a stop signal kills them).
+type Children = Arc<Mutex<BTreeMap<u64, Child>>>;
+
 /// How `maces run --board` starts each trial's agents.
 #[derive(Clone)]
 pub struct LocalAgents {
@@ -184,12 +202,70 @@ pub struct LocalAgents {
     pub run_id: String,
     /// Timeouts and safety.
     pub flags: BoardFlags,
+    children: Children,
+    next_child: Arc<AtomicU64>,
+}
+
+/// How one agent process ended.
+enum Ended {
+    Exited(ExitStatus),
+    /// Killed by this process (a partner failed, or a stop signal).
+    Stopped,
 }
 
 impl LocalAgents {
+    /// Agents of `file` sharing through `url` under run id `run_id`.
+    pub fn new(
+        file: PathBuf,
+        overrides: Vec<String>,
+        url: String,
+        run_id: String,
+        flags: BoardFlags,
+    ) -> Self {
+        LocalAgents {
+            file,
+            overrides,
+            url,
+            run_id,
+            flags,
+            children: Children::default(),
+            next_child: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
     /// Checks the URL and returns the checked target.
     pub fn target(&self) -> Result<RedisTarget> {
         Ok(redis_target(&self.url, self.flags.insecure)?)
+    }
+
+    /// Checks that the server answers and takes the credentials, within --connect-timeout,
+    /// before any agent starts.
+    pub fn reach(&self) -> Result<()> {
+        let target = self.target()?;
+        reach(&target, self.flags.options()?.connect_timeout)?;
+        Ok(())
+    }
+
+    /// On a stop signal: kill the running agents, then delete the run's keys.
+    pub fn clean_up_on_stop(&self, exp: &Experiment) -> Result<()> {
+        let me = self.clone();
+        let name = exp.name.clone();
+        super::stop::on_stop(move |_| {
+            let n = me.kill_all();
+            eprintln!("maces: stopped {n} agent process(es)");
+            me.clear_keys(&name);
+        })
+    }
+
+    /// Kills every running agent process; returns how many.
+    fn kill_all(&self) -> usize {
+        let mut kids = self.children.lock().unwrap_or_else(PoisonError::into_inner);
+        let n = kids.len();
+        for (_, mut c) in std::mem::take(&mut *kids) {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        n
     }
 
     /// A trial runner that starts the trial's agents as `maces agent` processes and
@@ -203,51 +279,71 @@ impl LocalAgents {
         }))
     }
 
+    fn spawn(&self, exe: &Path, v: &Variant, t: usize, i: usize) -> Result<Child> {
+        Command::new(exe)
+            .arg("agent")
+            .arg(&self.file)
+            .args(["--run-id", &self.run_id, "--variant", &v.name])
+            .arg(format!("--trial={t}"))
+            .arg(format!("--agent={i}"))
+            .args(&self.overrides)
+            .args(self.flags.args())
+            .env(URL_VAR, &self.url)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("cannot start agent {i} of trial {t}"))
+    }
+
     fn run_trial(&self, exe: &Path, v: &Variant, t: usize) -> Result<Vec<TrialResult>> {
-        let mut children = Vec::with_capacity(v.agents);
+        let mut ids = Vec::with_capacity(v.agents);
+        let mut pipes = Vec::with_capacity(v.agents);
         for i in 0..v.agents {
-            let child = Command::new(exe)
-                .arg("agent")
-                .arg(&self.file)
-                .args(["--run-id", &self.run_id, "--variant", &v.name])
-                .arg(format!("--trial={t}"))
-                .arg(format!("--agent={i}"))
-                .args(&self.overrides)
-                .args(self.flags.args())
-                .env(URL_VAR, &self.url)
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .with_context(|| format!("cannot start agent {i} of trial {t}"))?;
-            children.push(child);
+            let mut child = match self.spawn(exe, v, t, i) {
+                Ok(c) => c,
+                Err(e) => {
+                    self.stop_children(&ids);
+                    return Err(e);
+                }
+            };
+            pipes.push((read_all(child.stdout.take()), read_all(child.stderr.take())));
+            let id = self.next_child.fetch_add(1, Ordering::Relaxed);
+            self.children
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .insert(id, child);
+            ids.push(id);
         }
+        let ends = self.wait_children(&ids);
         let mut results = Vec::with_capacity(v.agents);
         let mut failed = Vec::new();
-        for (i, c) in children.into_iter().enumerate() {
-            let out = c
-                .wait_with_output()
-                .with_context(|| format!("agent {i} of trial {t}"))?;
-            let stderr = String::from_utf8_lossy(&out.stderr);
+        let mut stopped = 0;
+        for (i, (end, (out, err))) in ends.into_iter().zip(pipes).enumerate() {
+            let stdout = out.join().unwrap_or_default();
+            let stderr = err.join().unwrap_or_default();
+            let stderr = String::from_utf8_lossy(&stderr);
             for l in stderr
                 .lines()
                 .filter(|l| l.contains("warning") || l.contains("error"))
             {
                 eprintln!("{l}");
             }
-            let stdout = String::from_utf8_lossy(&out.stdout);
+            let stdout = String::from_utf8_lossy(&stdout);
             let line = stdout.lines().rev().find(|l| !l.trim().is_empty());
-            match (
-                out.status.success(),
-                line.map(serde_json::from_str::<TrialResult>),
-            ) {
-                (true, Some(Ok(r))) => results.push(r),
-                _ => failed.push(format!(
-                    "agent {i} ({}): {}",
-                    out.status,
+            match (end, line.map(serde_json::from_str::<TrialResult>)) {
+                (Ended::Exited(s), Some(Ok(r))) if s.success() => results.push(r),
+                (Ended::Stopped, _) => stopped += 1,
+                (Ended::Exited(s), _) => failed.push(format!(
+                    "agent {i} ({s}): {}",
                     stderr.lines().last().unwrap_or("no message")
                 )),
             }
+        }
+        if failed.is_empty() && stopped > 0 {
+            failed.push(format!("{stopped} agent(s) were stopped"));
+        } else if stopped > 0 {
+            failed.push(format!("its {stopped} other agent(s) were stopped"));
         }
         if !failed.is_empty() {
             bail!(
@@ -259,15 +355,82 @@ impl LocalAgents {
         Ok(results)
     }
 
+    /// Waits for the agents `ids`; once one fails, kills the rest (they would wait for it
+    /// until their timeouts).
+    fn wait_children(&self, ids: &[u64]) -> Vec<Ended> {
+        let mut ends: Vec<Option<Ended>> = ids.iter().map(|_| None).collect();
+        loop {
+            let mut any_failed = false;
+            {
+                let mut kids = self.children.lock().unwrap_or_else(PoisonError::into_inner);
+                for (id, end) in ids.iter().zip(ends.iter_mut()) {
+                    if end.is_none() {
+                        *end = match kids.get_mut(id).map(Child::try_wait) {
+                            None | Some(Err(_)) => Some(Ended::Stopped),
+                            Some(Ok(Some(s))) => Some(Ended::Exited(s)),
+                            Some(Ok(None)) => None,
+                        };
+                        if end.is_some() {
+                            kids.remove(id);
+                        }
+                    }
+                    any_failed |= matches!(end, Some(Ended::Exited(s)) if !s.success());
+                }
+            }
+            if ends.iter().all(Option::is_some) {
+                return ends.into_iter().flatten().collect();
+            }
+            if any_failed {
+                self.stop_children(ids);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Kills those of `ids` still running.
+    fn stop_children(&self, ids: &[u64]) {
+        let mut kids = self.children.lock().unwrap_or_else(PoisonError::into_inner);
+        for id in ids {
+            if let Some(mut c) = kids.remove(id) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+
     /// Deletes the run's keys from the server (best effort; they expire anyway).
     pub fn clean_up(&self, exp: &Experiment) {
+        self.clear_keys(&exp.name);
+    }
+
+    fn clear_keys(&self, experiment: &str) {
         match self
             .target()
-            .and_then(|t| Ok(clear_run(&t, &exp.name, &self.run_id)?))
+            .and_then(|t| Ok(clear_run(&t, experiment, &self.run_id)?))
         {
             Ok(n) => eprintln!("maces: removed the run's {n} keys from the board"),
             Err(e) => eprintln!("maces: warning: could not remove the run's keys: {e:#}"),
         }
+    }
+}
+
+/// Reads a child's pipe to its end on a thread of its own (so no pipe fills up).
+fn read_all<R: Read + Send + 'static>(pipe: Option<R>) -> JoinHandle<Vec<u8>> {
+    std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        if let Some(mut p) = pipe {
+            let _ = p.read_to_end(&mut buf);
+        }
+        buf
+    })
+}
+
+/// `text` as one line of at most 300 characters (what peers print of a failure).
+fn one_line(text: &str) -> String {
+    let line = text.lines().next().unwrap_or("");
+    match line.char_indices().nth(300) {
+        Some((i, _)) => format!("{}…", &line[..i]),
+        None => line.to_string(),
     }
 }
 

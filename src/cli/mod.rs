@@ -11,6 +11,7 @@ pub mod render;
 pub mod report;
 pub mod reproduce;
 pub mod run;
+pub mod stop;
 
 use anyhow::{Context, Result};
 use maces::experiment::Experiment;

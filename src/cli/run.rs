@@ -115,21 +115,22 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
             if let Some(s) = args.seed {
                 overrides.push(format!("--seed={s}"));
             }
-            let agents = super::board::LocalAgents {
-                file: args.file.clone(),
+            let agents = super::board::LocalAgents::new(
+                args.file.clone(),
                 overrides,
-                url: super::board::board_url(Some(flag))?,
-                run_id: args
-                    .run_id
+                super::board::board_url(Some(flag))?,
+                args.run_id
                     .clone()
                     .unwrap_or_else(super::board::fresh_run_id),
-                flags: args.board_flags.clone(),
-            };
+                args.board_flags.clone(),
+            );
             let server = agents.target()?.display;
+            agents.reach()?;
             eprintln!(
                 "maces: agents share through {server} (run {})",
                 agents.run_id
             );
+            agents.clean_up_on_stop(&exp)?;
             Some(agents)
         }
     };

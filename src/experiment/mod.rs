@@ -25,6 +25,7 @@ pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_CONFIG_BYTES, MAX_NAME_LEN,
     MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
+pub use config::sweep::OWN_POINT;
 pub use distributed::{board_metadata, connect_agent_board};
 pub use error::{RunError, error_chain};
 pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};

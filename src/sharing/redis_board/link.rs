@@ -89,6 +89,15 @@ pub enum RedisBoardError {
         /// The server, without credentials.
         server: String,
     },
+    /// The server needs a password and the URL gives none.
+    #[error(
+        "{server} needs a password and none was given: put it in the URL \
+         (redis://[user]:PASSWORD@host:port/) or in MACES_REDIS_URL"
+    )]
+    NeedsPassword {
+        /// The server.
+        server: String,
+    },
     /// The ACL user may not run a command or touch a key.
     #[error(
         "{server}: the Redis user is not allowed to {what} (check its ACL: it needs the key prefix {prefix}*)"
@@ -113,14 +122,13 @@ pub enum RedisBoardError {
         source: RedisError,
     },
     /// Another failure reported by the server.
-    #[error("{server}: {what}")]
+    #[error("{server}: {what}: {}", describe(source))]
     Server {
         /// The server.
         server: String,
         /// What was being done.
         what: String,
-        /// The server's error.
-        #[source]
+        /// The server's error (described in one line: a pipeline's repeats are counted).
         source: RedisError,
     },
     /// The run on the board was started with another config.
@@ -232,6 +240,35 @@ impl KindName for RedisError {
     }
 }
 
+/// The server's error codes in `e`: one for a command, one per failed command of a
+/// pipeline.
+fn server_codes(e: &RedisError) -> Vec<String> {
+    let mut codes: Vec<String> = e
+        .clone()
+        .into_server_errors()
+        .map(|items| items.iter().map(|(_, s)| s.code().to_string()).collect())
+        .unwrap_or_default();
+    codes.extend(e.code().map(String::from));
+    codes
+}
+
+/// `e` in one line: a pipeline's failures as the first one's code and detail and how many
+/// commands failed.
+pub(super) fn describe(e: &RedisError) -> String {
+    match e.clone().into_server_errors() {
+        Some(items) if items.len() > 1 => {
+            let (_, first) = &items[0];
+            format!(
+                "{} {} ({} commands failed)",
+                first.code(),
+                first.details().unwrap_or(""),
+                items.len()
+            )
+        }
+        _ => e.to_string(),
+    }
+}
+
 /// A write refused because its stream already holds that id (or a later one).
 pub(super) fn is_duplicate(e: &RedisBoardError) -> bool {
     matches!(e, RedisBoardError::Server { source, .. }
@@ -285,9 +322,12 @@ impl Link {
 
     pub(super) fn classify(&self, e: RedisError, what: &str) -> RedisBoardError {
         let server = self.target.display.clone();
-        if e.kind() == ErrorKind::AuthenticationFailed
-            || matches!(e.code(), Some("WRONGPASS" | "NOAUTH"))
-        {
+        let codes = server_codes(&e);
+        let has = |c: &str| codes.iter().any(|x| x == c);
+        if has("NOAUTH") {
+            return RedisBoardError::NeedsPassword { server };
+        }
+        if e.kind() == ErrorKind::AuthenticationFailed || has("WRONGPASS") {
             return RedisBoardError::Auth { server };
         }
         if is_tls_failure(&e) {
@@ -296,7 +336,7 @@ impl Link {
                 message: e.to_string(),
             };
         }
-        if e.code() == Some("NOPERM") {
+        if has("NOPERM") {
             return RedisBoardError::NoPermission {
                 server,
                 what: what.to_string(),

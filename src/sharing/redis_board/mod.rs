@@ -17,12 +17,16 @@
 
 use super::board::{Board, Request, SharedBatch};
 use super::wire;
-use redis::{RedisError, Value};
+use redis::Value;
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
+mod departure;
 mod link;
 mod streams;
+
+pub use departure::Departure;
+use departure::{alive_key, delete_matching, failed_key, open_key, open_member};
 
 use link::*;
 pub use link::{BoardAddress, RedisBoardError, RedisOptions, RedisTarget, redis_target};
@@ -66,7 +70,7 @@ pub struct RedisBoard {
     stats: WireStats,
     warn: WarnFn,
     heartbeat: Option<Heartbeat>,
-    alive_key: String,
+    departure: Departure,
 }
 
 impl std::fmt::Debug for RedisBoard {
@@ -124,10 +128,18 @@ impl RedisBoard {
             (opts.connect_timeout, opts.reconnect_for),
             prefix.clone(),
         );
-        agree_on_meta(&mut link, &prefix, meta, &opts)?;
-        let alive_key = format!("{trial_prefix}alive:{}", addr.agent);
+        let member = open_member(&addr.variant, addr.trial, addr.agent);
+        agree_on_meta(&mut link, &prefix, (meta, &member), &opts)?;
+        let alive_key = alive_key(&trial_prefix, addr.agent);
         let token = claim_slot(&mut link, &alive_key, &addr, &opts)?;
-        let heartbeat = Heartbeat::start(target, alive_key.clone(), token, opts.heartbeat_ttl);
+        let mut departure = Departure::new(
+            target.clone(),
+            (prefix, trial_prefix.clone()),
+            &addr,
+            opts.key_ttl,
+        );
+        let heartbeat = Heartbeat::start(target, alive_key, token, opts.heartbeat_ttl);
+        departure.heartbeat_stop = Some(heartbeat.stop.clone());
         link.reconnected = false;
         Ok(RedisBoard {
             link,
@@ -147,7 +159,7 @@ impl RedisBoard {
             stats: WireStats::default(),
             warn: Box::new(|_| {}),
             heartbeat: Some(heartbeat),
-            alive_key,
+            departure,
         })
     }
 
@@ -160,6 +172,22 @@ impl RedisBoard {
     /// What crossed the wire so far.
     pub fn stats(&self) -> WireStats {
         self.stats
+    }
+
+    /// How this agent leaves the board, for a signal handler (its own connection).
+    pub fn departure(&self) -> Departure {
+        self.departure.clone()
+    }
+
+    /// Leaves the board now, telling the peers why this agent stopped (they give it up at
+    /// once instead of after a timeout). Best effort: the server may be gone.
+    pub fn leave_failed(&mut self, why: &str) {
+        self.heartbeat.take();
+        if let Some(c) = self.link.con.as_mut() {
+            let _ = self.departure.leave(c, Some(why));
+        } else {
+            let _ = self.departure.leave_now(Some(why));
+        }
     }
 
     fn req_key(&self, agent: u8) -> String {
@@ -354,20 +382,26 @@ impl RedisBoard {
 
     /// Gives up the `missing` peers whose heartbeat is gone past the timeouts.
     fn check_liveness(&mut self, missing: &mut Vec<(u8, String)>) -> Result<(), RedisBoardError> {
-        let keys: Vec<String> = missing
-            .iter()
-            .map(|(p, _)| format!("{}alive:{p}", self.trial_prefix))
-            .collect();
-        let alive: Vec<bool> = self.link.run("check heartbeats", |c| {
+        let peers: Vec<u8> = missing.iter().map(|(p, _)| *p).collect();
+        let replies: Vec<Value> = self.link.run("check heartbeats", |c| {
             let mut p = redis::pipe();
-            for k in &keys {
-                p.cmd("EXISTS").arg(k);
+            for &j in &peers {
+                p.cmd("EXISTS").arg(alive_key(&self.trial_prefix, j));
+                p.cmd("GET").arg(failed_key(&self.trial_prefix, j));
             }
             p.query(c)
         })?;
         let now = Instant::now();
         let mut gave_up = Vec::new();
-        for ((peer, _), alive) in missing.iter().zip(alive) {
+        for (peer, pair) in peers.iter().zip(replies.chunks(2)) {
+            let (alive, failed) = match pair {
+                [Value::Int(a), f] => (*a > 0, value_text(f)),
+                _ => (false, None),
+            };
+            if let Some(why) = failed {
+                gave_up.push((*peer, format!("it stopped: {why}")));
+                continue;
+            }
             let seen = &mut self.last_seen[usize::from(*peer)];
             if alive {
                 *seen = Some(now);
@@ -378,17 +412,16 @@ impl RedisBoard {
                 None => (self.started, self.opts.join_timeout, "it never joined"),
             };
             if now.duration_since(since) > limit {
-                gave_up.push((*peer, what, limit));
+                gave_up.push((*peer, format!("{what} {:.0} s ago", limit.as_secs_f64())));
             }
         }
-        for (peer, what, limit) in gave_up {
+        for (peer, why) in gave_up {
             self.lost.insert(peer);
+            self.departure.lost.store(self.lost.len(), std::sync::atomic::Ordering::SeqCst);
             missing.retain(|(p, _)| *p != peer);
             (self.warn)(&format!(
-                "agent {}: giving up on agent {peer} of trial {} ({what} {:.0} s ago); the trial goes on degraded",
-                self.addr.agent,
-                self.addr.trial,
-                limit.as_secs_f64()
+                "agent {}: giving up on agent {peer} of trial {} ({why}); the trial goes on degraded",
+                self.addr.agent, self.addr.trial,
             ));
         }
         Ok(())
@@ -405,10 +438,11 @@ impl RedisBoard {
 fn agree_on_meta(
     link: &mut Link,
     prefix: &str,
-    meta: &[(String, String)],
+    (meta, member): (&[(String, String)], &str),
     opts: &RedisOptions,
 ) -> Result<(), RedisBoardError> {
     let meta_key = format!("{prefix}meta");
+    let open = open_key(prefix);
     let fields: Vec<(String, String)> =
         std::iter::once(("wire_version".to_string(), wire::WIRE_VERSION.to_string()))
             .chain(meta.iter().cloned())
@@ -416,6 +450,9 @@ fn agree_on_meta(
     let ttl_s = opts.key_ttl.as_secs().max(1);
     let theirs: Vec<Option<String>> = link.run("write the run's metadata", |c| {
         let mut p = redis::pipe();
+        // Joined first: the run's last leaver keeps the metadata while this agent is in.
+        p.cmd("SADD").arg(&open).arg(member).ignore();
+        p.cmd("EXPIRE").arg(&open).arg(ttl_s).ignore();
         for (k, v) in &fields {
             p.cmd("HSETNX").arg(&meta_key).arg(k).arg(v).ignore();
         }
@@ -480,10 +517,18 @@ fn claim_slot(
 impl Drop for RedisBoard {
     fn drop(&mut self) {
         self.heartbeat.take();
-        let key = self.alive_key.clone();
         if let Some(c) = self.link.con.as_mut() {
-            let _: Result<(), RedisError> = redis::cmd("DEL").arg(&key).query(c);
+            let _ = self.departure.leave(c, None);
         }
+    }
+}
+
+/// A reply's text, if it is one (nil is none).
+fn value_text(v: &Value) -> Option<String> {
+    match v {
+        Value::BulkString(b) => Some(String::from_utf8_lossy(b).into_owned()),
+        Value::SimpleString(s) => Some(s.clone()),
+        _ => None,
     }
 }
 
@@ -674,6 +719,16 @@ impl RedisBoard {
     }
 }
 
+/// Checks that the server answers (and takes our credentials) within `timeout`.
+pub fn reach(target: &RedisTarget, timeout: Duration) -> Result<(), RedisBoardError> {
+    let mut link = Link::new(target.clone(), (timeout, timeout), String::new());
+    match link.run("answer PING", |c| redis::cmd("PING").query::<String>(c)) {
+        // An ACL user without PING still reached the server.
+        Ok(_) | Err(RedisBoardError::NoPermission { .. }) => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
 /// Deletes every key of run `run_id` of `experiment` (after the run, when no agent reads
 /// them any more); returns how many were deleted.
 pub fn clear_run(
@@ -689,26 +744,5 @@ pub fn clear_run(
         (Duration::from_secs(5), Duration::from_secs(10)),
         pattern.clone(),
     );
-    let mut cursor = 0u64;
-    let mut deleted = 0;
-    loop {
-        let (next, keys): (u64, Vec<String>) = link.run("list the run's keys", |c| {
-            redis::cmd("SCAN")
-                .arg(cursor)
-                .arg("MATCH")
-                .arg(&pattern)
-                .arg("COUNT")
-                .arg(1000)
-                .query(c)
-        })?;
-        if !keys.is_empty() {
-            deleted += link.run("delete the run's keys", |c| {
-                redis::cmd("DEL").arg(&keys).query::<usize>(c)
-            })?;
-        }
-        if next == 0 {
-            return Ok(deleted);
-        }
-        cursor = next;
-    }
+    link.run("delete the run's keys", |c| delete_matching(c, &pattern))
 }
