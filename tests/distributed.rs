@@ -187,6 +187,27 @@ fn three_shards_merged_equal_the_unsplit_run() {
         "{err}"
     );
     assert!(err.contains("refused"), "the cause is named: {err}");
+    assert_eq!(
+        err.matches("refused").count(),
+        1,
+        "the cause is said once: {err}"
+    );
+    // `run --board` checks the server before starting agents: one message, no clean-up of
+    // keys on a server it never reached.
+    let o = maces(&[
+        "run",
+        cfg,
+        "--board",
+        "redis://127.0.0.1:1/",
+        "--connect-timeout",
+        "1",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("cannot reach"), "{err}");
+    assert!(
+        !err.contains("agent 0") && !err.contains("keys"),
+        "no agent started, no keys to clean: {err}"
+    );
     assert!(
         t.elapsed().as_secs() < 30,
         "failed in {:?}, not after a minute",

@@ -353,6 +353,9 @@ fn a_dead_agent_degrades_the_trial_without_hanging() {
         assert!(err.contains("giving up on agent 2"), "{err}");
         assert_eq!(r.episodes, 300, "the survivors finished their trial");
     }
+    // The survivors counted the dead agent out: the trial's keys are gone.
+    let keys = maces_keys(&srv);
+    assert!(keys.is_empty(), "left behind: {keys:?}");
     assert!(
         start.elapsed() < Duration::from_secs(60),
         "took {:?}",
@@ -378,6 +381,16 @@ fn wrong_password_unsafe_urls_and_foreign_configs_are_clear_errors() {
         !err.contains("wrong-pw-123"),
         "the password was echoed: {err}"
     );
+    // No password at all: one line that says so (not the server's raw NOAUTH replies).
+    let none = format!("redis://127.0.0.1:{}/", srv.port);
+    let o = agent(&cfg, &none, "p1", "focused2", 0, 0).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("needs a password and none was given") && !err.contains("Pipeline"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
 
     // A plain, password-less server on another machine is refused before connecting.
     let o = agent(&cfg, "redis://10.255.255.1:6379/", "p1", "focused2", 0, 0)
@@ -605,4 +618,201 @@ fn trials_over_tls_equal_the_in_process_run_and_an_unknown_ca_is_refused() {
     assert!(t.elapsed() < Duration::from_secs(20), "{:?}", t.elapsed());
     let _ = server.kill();
     let _ = server.wait();
+}
+
+/// Sends `sig` (e.g. "TERM") to process `pid`.
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(pid.to_string())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "kill -{sig} {pid} failed");
+}
+
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut kids = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...: the command may hold spaces, so read after ')'.
+        let after = stat.rsplit_once(')').map_or("", |(_, r)| r);
+        let ppid = after.split_whitespace().nth(1).and_then(|p| p.parse().ok());
+        if ppid == Some(pid) {
+            kids.extend(e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()));
+        }
+    }
+    kids
+}
+
+/// Whether process `pid` is still running (a zombie does not count).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        !s.rsplit_once(')')
+            .is_some_and(|(_, r)| r.trim_start().starts_with('Z'))
+    })
+}
+
+/// The server's keys of maces runs.
+fn maces_keys(srv: &Server) -> Vec<String> {
+    redis::cmd("KEYS")
+        .arg("maces:*")
+        .query(&mut srv.con())
+        .unwrap_or_default()
+}
+
+/// Waits until `n` heartbeat keys are on the server (the agents have joined).
+fn wait_joined(srv: &Server, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while maces_keys(srv)
+        .iter()
+        .filter(|k| k.contains(":alive:"))
+        .count()
+        < n
+    {
+        assert!(Instant::now() < deadline, "the agents did not join");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_stopped_run_board_kills_its_agents_and_deletes_the_runs_keys() {
+    if !have_redis() {
+        return;
+    }
+    for sig in ["TERM", "INT"] {
+        let d = tmp(&format!("stop-{sig}"));
+        let srv = Server::start(&d, None);
+        let cfg = d.join("long.toml");
+        std::fs::write(&cfg, LONG).unwrap();
+        let parent = maces()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quiet", "--board"])
+            .arg(srv.url())
+            .arg("--out")
+            .arg(d.join("res"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_joined(&srv, 3);
+        let agents = children_of(parent.id());
+        assert_eq!(agents.len(), 3, "the run's agent processes: {agents:?}");
+        let t = Instant::now();
+        signal(parent.id(), sig);
+        let o = parent.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        let want = if sig == "TERM" { 143 } else { 130 };
+        assert_eq!(o.status.code(), Some(want), "{err}");
+        assert!(
+            t.elapsed() < Duration::from_secs(15),
+            "stopping took {:?}",
+            t.elapsed()
+        );
+        assert!(err.contains(&format!("SIG{sig}")), "{err}");
+        assert!(
+            agents.iter().all(|&p| !running(p)),
+            "agents left running: {err}"
+        );
+        let keys = maces_keys(&srv);
+        assert!(keys.is_empty(), "left behind after SIG{sig}: {keys:?}");
+    }
+}
+
+#[test]
+fn agents_that_finish_on_their_own_leave_no_keys() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("tidy");
+    let srv = Server::start(&d, None);
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let url = srv.url();
+    // Two trials of two agents, each agent its own process, no `run` to clean up after them.
+    for t in 0..2 {
+        let kids: Vec<Child> = (0..2)
+            .map(|i| agent(&cfg, &url, "tidy", "focused2", t, i).spawn().unwrap())
+            .collect();
+        for k in kids {
+            result_of(&k.wait_with_output().unwrap());
+        }
+    }
+    let keys = maces_keys(&srv);
+    assert!(keys.is_empty(), "left behind: {keys:?}");
+}
+
+#[test]
+fn a_partner_that_stops_or_fails_is_given_up_at_once() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("partner");
+    let srv = Server::start(&d, None);
+    let cfg = d.join("long.toml");
+    std::fs::write(&cfg, LONG).unwrap();
+    let url = srv.url();
+    // A standalone agent stopped by SIGTERM: its partners learn why at once, not after the
+    // 30 s heartbeat timeout, and finish degraded.
+    let mut kids: Vec<Child> = (0..3)
+        .map(|i| agent(&cfg, &url, "p1", "focused", 0, i).spawn().unwrap())
+        .collect();
+    wait_joined(&srv, 3);
+    let victim = kids.pop().unwrap();
+    let t = Instant::now();
+    signal(victim.id(), "TERM");
+    let o = victim.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143));
+    for k in kids {
+        let o = k.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        let r = result_of(&o);
+        assert_eq!(r.lost_agents, vec![2], "{err}");
+        assert!(
+            err.contains("giving up on agent 2") && err.contains("stopped by SIGTERM"),
+            "{err}"
+        );
+    }
+    assert!(
+        t.elapsed() < Duration::from_secs(25),
+        "the partners took {:?}",
+        t.elapsed()
+    );
+    let keys = maces_keys(&srv);
+    assert!(keys.is_empty(), "left behind: {keys:?}");
+
+    // Under `run --board`, an agent that fails (its slot is held by someone else) stops its
+    // partners at once instead of letting them wait 120 s for it to join.
+    let mut con = srv.con();
+    let _: () = redis::cmd("SET")
+        .arg("maces:long:p2:focused:t0:alive:1")
+        .arg("someone else")
+        .arg("EX")
+        .arg(600)
+        .query(&mut con)
+        .unwrap();
+    let t = Instant::now();
+    let o = maces()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quiet", "--run-id", "p2", "--board"])
+        .arg(srv.url())
+        .arg("--out")
+        .arg(d.join("res"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("already running") && err.contains("were stopped"),
+        "{err}"
+    );
+    assert!(
+        t.elapsed() < Duration::from_secs(30),
+        "failed after {:?}",
+        t.elapsed()
+    );
 }

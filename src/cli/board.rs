@@ -145,8 +145,7 @@ pub fn agent(job: AgentJob<'_>) -> Result<()> {
             eprintln!("maces: warning: could not tell the board this agent stopped: {e}");
         }
     })?;
-    let r = match Runner::new(job.exp).run_agent(&job.variant, job.trial, job.agent, &mut board)
-    {
+    let r = match Runner::new(job.exp).run_agent(&job.variant, job.trial, job.agent, &mut board) {
         Ok(r) => r,
         Err(e) => {
             let why = anyhow::Error::from(e).context(format!("{tag} failed"));

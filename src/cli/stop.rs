@@ -40,8 +40,8 @@ fn install() -> Result<()> {
         signal_hook::flag::register_conditional_shutdown(sig, 1, stopping.clone())
             .context("cannot install a signal handler")?;
     }
-    let mut signals = signal_hook::iterator::Signals::new(SIGNALS)
-        .context("cannot install a signal handler")?;
+    let mut signals =
+        signal_hook::iterator::Signals::new(SIGNALS).context("cannot install a signal handler")?;
     std::thread::spawn(move || {
         if let Some(sig) = signals.forever().next() {
             stopping.store(true, std::sync::atomic::Ordering::SeqCst);

@@ -21,11 +21,11 @@ mod trial;
 pub use crate::agent::settings::AgentConfig;
 pub use crate::sharing::{ReceivedPriority, SharingConfig};
 pub use config::kit::{Parsed, resolve_variant};
+pub use config::sweep::OWN_POINT;
 pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_CONFIG_BYTES, MAX_NAME_LEN,
     MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
-pub use config::sweep::OWN_POINT;
 pub use distributed::{board_metadata, connect_agent_board};
 pub use error::{RunError, error_chain};
 pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};

@@ -2,14 +2,16 @@
 //! waiting for it at once), and the last agent of a trial to leave deletes the trial's keys,
 //! the last agent of a run the run's metadata.
 //!
-//! Keys: `{trial}ended` (how many agents left), `{trial}failed:{i}` (why agent `i` stopped,
+//! Keys: `{trial}left` (a set: the agents that left, and those a leaver gave up, so no agent
+//! is counted twice), `{trial}failed:{i}` (why agent `i` stopped,
 //! read by its peers' liveness check), `{run}open` (a set of the agents that joined and have
 //! not left; the run's `meta` goes with its last member).
 
 use super::link::{BoardAddress, RedisTarget};
 use redis::{Connection, RedisError};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 /// What a departing agent needs, shareable with a signal handler's thread.
@@ -18,13 +20,14 @@ pub struct Departure {
     target: RedisTarget,
     run_prefix: String,
     trial_prefix: String,
-    member: String,
+    /// The trial's part of its agents' `open` members (`{variant}:t{trial}`).
+    trial_part: String,
     alive_key: String,
     agent: u8,
     agents: usize,
     key_ttl_s: u64,
     /// Peers this agent gave up (they will not leave by themselves).
-    pub(super) lost: Arc<AtomicUsize>,
+    pub(super) lost: Arc<Mutex<BTreeSet<u8>>>,
     /// The heartbeat thread's stop flag (stopped before the heartbeat key goes).
     pub(super) heartbeat_stop: Option<Arc<AtomicBool>>,
     left: Arc<AtomicBool>,
@@ -33,14 +36,19 @@ pub struct Departure {
 impl std::fmt::Debug for Departure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Departure")
-            .field("member", &self.member)
+            .field("trial", &self.trial_part)
             .finish_non_exhaustive()
     }
 }
 
 /// The member of the run's `open` set that stands for one agent of one trial.
 pub(super) fn open_member(variant: &str, trial: usize, agent: u8) -> String {
-    format!("{variant}:t{trial}:a{agent}")
+    member_of(&format!("{variant}:t{trial}"), agent.into())
+}
+
+/// `open_member` from the trial's part.
+fn member_of(trial_part: &str, agent: u32) -> String {
+    format!("{trial_part}:a{agent}")
 }
 
 /// The run's set of agents that joined and have not left.
@@ -67,14 +75,14 @@ impl Departure {
     ) -> Self {
         Departure {
             target,
-            member: open_member(&addr.variant, addr.trial, addr.agent),
+            trial_part: format!("{}:t{}", addr.variant, addr.trial),
             alive_key: alive_key(&trial_prefix, addr.agent),
             run_prefix,
             trial_prefix,
             agent: addr.agent,
             agents: addr.agents,
             key_ttl_s: key_ttl.as_secs().max(1),
-            lost: Arc::new(AtomicUsize::new(0)),
+            lost: Arc::default(),
             heartbeat_stop: None,
             left: Arc::new(AtomicBool::new(false)),
         }
@@ -92,7 +100,7 @@ impl Departure {
     }
 
     /// Leaves once (later calls do nothing): stops the heartbeat, deletes its key, records
-    /// `failure` for the peers, counts this agent out; the trial's last agent deletes the
+    /// `failure` for the peers, counts this agent (and the peers it gave up) out; the trial's last agent deletes the
     /// trial's keys and the run's last agent the run's metadata. Returns the keys deleted.
     pub fn leave(&self, con: &mut Connection, failure: Option<&str>) -> Result<usize, RedisError> {
         if self.left.swap(true, Ordering::SeqCst) {
@@ -101,7 +109,18 @@ impl Departure {
         if let Some(stop) = &self.heartbeat_stop {
             stop.store(true, Ordering::SeqCst);
         }
-        let ended_key = format!("{}ended", self.trial_prefix);
+        let left_key = format!("{}left", self.trial_prefix);
+        // Members as numbers (a Vec<u8> argument would go as one binary string).
+        let members: Vec<u32> = std::iter::once(self.agent)
+            .chain(
+                self.lost
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .iter()
+                    .copied(),
+            )
+            .map(u32::from)
+            .collect();
         let mut p = redis::pipe();
         if let Some(why) = failure {
             let key = failed_key(&self.trial_prefix, self.agent);
@@ -113,18 +132,21 @@ impl Departure {
                 .ignore();
         }
         p.cmd("DEL").arg(&self.alive_key).ignore();
+        // This agent and those it gave up are out (a killed agent never says so itself).
+        let out: Vec<String> = members
+            .iter()
+            .map(|&a| member_of(&self.trial_part, a))
+            .collect();
         p.cmd("SREM")
             .arg(open_key(&self.run_prefix))
-            .arg(&self.member)
+            .arg(&out)
             .ignore();
-        p.cmd("INCR").arg(&ended_key);
-        p.cmd("EXPIRE")
-            .arg(&ended_key)
-            .arg(self.key_ttl_s)
-            .ignore();
-        let (ended,): (usize,) = p.query(con)?;
+        p.cmd("SADD").arg(&left_key).arg(&members).ignore();
+        p.cmd("EXPIRE").arg(&left_key).arg(self.key_ttl_s).ignore();
+        p.cmd("SCARD").arg(&left_key);
+        let (left,): (usize,) = p.query(con)?;
         let mut deleted = 0;
-        if ended + self.lost.load(Ordering::SeqCst) >= self.agents {
+        if left >= self.agents {
             deleted += delete_matching(con, &format!("{}*", self.trial_prefix))?;
             deleted += self.close_run_if_empty(con)?;
         }

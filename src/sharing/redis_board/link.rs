@@ -111,25 +111,27 @@ pub enum RedisBoardError {
         prefix: String,
     },
     /// The server stayed unreachable.
-    #[error("cannot reach {server} (tried for {secs} s; --connect-timeout sets how long)")]
+    #[error(
+        "cannot reach {server} (tried for {secs} s; --connect-timeout sets how long): {}",
+        describe(cause)
+    )]
     Unreachable {
         /// The server.
         server: String,
         /// How long it was tried.
         secs: f64,
-        /// Last failure.
-        #[source]
-        source: RedisError,
+        /// Last failure (in the message, not as a source: its own source repeats its text).
+        cause: RedisError,
     },
     /// Another failure reported by the server.
-    #[error("{server}: {what}: {}", describe(source))]
+    #[error("{server}: {what}: {}", describe(cause))]
     Server {
         /// The server.
         server: String,
         /// What was being done.
         what: String,
         /// The server's error (described in one line: a pipeline's repeats are counted).
-        source: RedisError,
+        cause: RedisError,
     },
     /// The run on the board was started with another config.
     #[error(
@@ -271,8 +273,8 @@ pub(super) fn describe(e: &RedisError) -> String {
 
 /// A write refused because its stream already holds that id (or a later one).
 pub(super) fn is_duplicate(e: &RedisBoardError) -> bool {
-    matches!(e, RedisBoardError::Server { source, .. }
-        if source.to_string().contains("equal or smaller"))
+    matches!(e, RedisBoardError::Server { cause, .. }
+        if cause.to_string().contains("equal or smaller"))
 }
 
 /// A TLS failure (retrying cannot fix it), as rustls words it inside an I/O error.
@@ -346,7 +348,7 @@ impl Link {
         RedisBoardError::Server {
             server,
             what: what.to_string(),
-            source: e,
+            cause: e,
         }
     }
 
@@ -394,7 +396,7 @@ impl Link {
                 return Err(RedisBoardError::Unreachable {
                     server: self.target.display.clone(),
                     secs: window.as_secs_f64(),
-                    source: err,
+                    cause: err,
                 });
             }
             std::thread::sleep(backoff);

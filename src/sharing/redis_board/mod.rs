@@ -417,7 +417,11 @@ impl RedisBoard {
         }
         for (peer, why) in gave_up {
             self.lost.insert(peer);
-            self.departure.lost.store(self.lost.len(), std::sync::atomic::Ordering::SeqCst);
+            self.departure
+                .lost
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .insert(peer);
             missing.retain(|(p, _)| *p != peer);
             (self.warn)(&format!(
                 "agent {}: giving up on agent {peer} of trial {} ({why}); the trial goes on degraded",
