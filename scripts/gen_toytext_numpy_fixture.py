@@ -1,12 +1,20 @@
 """Records toy-text trajectories from Gymnasium (1.4) for tests/fixtures/toytext_numpy.json:
 resets with seeds the other fixtures never use, then unseeded resets, random actions from an
-LCG, every observation, reward and flag. maces's `env.seeding = "gymnasium"` must replay them.
+LCG, every observation, reward, flag and `info` (`prob`, Taxi's `action_mask`). maces's `env.seeding = "gymnasium"` must replay them.
 
     python scripts/gen_toytext_numpy_fixture.py > tests/fixtures/toytext_numpy.json
 """
 import json
 
 import gymnasium as gym
+
+
+def info_json(info):
+    """The info entries maces gives: `prob` (a float) and `action_mask` (a list of 0/1)."""
+    out = {"prob": float(info["prob"])}
+    if "action_mask" in info:
+        out["action_mask"] = [int(m) for m in info["action_mask"]]
+    return out
 
 CASES = [
     ("FrozenLake-v1", "FrozenLake-v1", {}),
@@ -35,18 +43,18 @@ def main():
             x = seed
             episodes = []
             for ep in range(3):
-                obs, _ = env.reset(seed=seed if ep == 0 else None)
+                obs, info = env.reset(seed=seed if ep == 0 else None)
                 steps = []
                 for _ in range(STEPS):
                     x = lcg(x)
                     a = (x >> 33) % n
-                    o, r, term, trunc, _ = env.step(int(a))
+                    o, r, term, trunc, step_info = env.step(int(a))
                     steps.append({"action": int(a), "obs": int(o), "reward": float(r),
-                                  "terminated": bool(term)})
+                                  "terminated": bool(term), "info": info_json(step_info)})
                     if term:
                         break
                 episodes.append({"reset_seed": seed if ep == 0 else None, "initial_obs": int(obs),
-                                 "steps": steps})
+                                 "initial_info": info_json(info), "steps": steps})
             runs.append({"seed": seed, "episodes": episodes})
         out["envs"].append({"maces_id": maces_id, "gymnasium_id": gym_id, "kwargs": kwargs,
                             "runs": runs})

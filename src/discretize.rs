@@ -250,6 +250,9 @@ impl<E: Env> Env for AggregatedStates<E> {
     fn picture(&self) -> Option<crate::image::Image> {
         self.inner.picture()
     }
+    fn info(&self) -> crate::env::EnvInfo {
+        self.inner.info()
+    }
     crate::state::wrapper_state!("AggregatedStates"; obs);
 
     fn observation_space(&self) -> Space {

@@ -816,3 +816,70 @@ fn a_partner_that_stops_or_fails_is_given_up_at_once() {
         t.elapsed()
     );
 }
+
+/// The README's `ACL SETUSER` line, its continuation lines joined, for experiment `name`.
+fn readme_acl(name: &str, password: &str) -> Vec<String> {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
+        .expect("README.md");
+    let mut line = String::new();
+    for l in readme
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with("ACL SETUSER"))
+    {
+        let l = l.trim();
+        match l.strip_suffix('\\') {
+            Some(part) => line.push_str(part),
+            None => {
+                line.push_str(l);
+                break;
+            }
+        }
+        line.push(' ');
+    }
+    assert!(!line.is_empty(), "the README has no ACL SETUSER line");
+    line.split_whitespace()
+        .skip(1) // ACL
+        .map(|w| {
+            w.replace(">PASSWORD", &format!(">{password}"))
+                .replace("maces:table-6.1:", &format!("maces:{name}:"))
+        })
+        .collect()
+}
+
+#[test]
+fn a_trial_runs_as_the_readmes_least_privileged_acl_user() {
+    if !have_redis() {
+        return;
+    }
+    let d = tmp("acl");
+    let srv = Server::start(&d, Some("admin-secret"));
+    let acl = readme_acl("dist", "agent-secret");
+    let mut set = redis::cmd("ACL");
+    for w in &acl {
+        set.arg(w);
+    }
+    let _: () = set
+        .query(&mut srv.con())
+        .expect("the README's ACL line is valid");
+    let cfg = d.join("dist.toml");
+    std::fs::write(&cfg, CFG).unwrap();
+    let out = d.join("res");
+    let url = format!("redis://maces:agent-secret@127.0.0.1:{}/", srv.port);
+    let o = maces()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quiet", "--variant", "focused2", "--board", &url, "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "as the README's ACL user: {err}");
+    let got = read_lines(&out.join("dist").join("focused2.jsonl"));
+    assert!(
+        got.iter().all(|r| r.experiences_received > 0),
+        "nothing shared"
+    );
+    assert_eq!(got, in_process(CFG, "focused2"));
+    let keys = maces_keys(&srv);
+    assert!(keys.is_empty(), "left behind: {keys:?}");
+}

@@ -4,7 +4,28 @@
 
 mod common;
 use common::load_fixture;
-use maces::env::{Action, EnvOptions, registry};
+use maces::env::{Action, EnvInfo, EnvOptions, registry};
+use serde_json::Value;
+
+/// Asserts that maces's `info` holds what Gymnasium's did: `prob` to the bit, and Taxi's
+/// `action_mask` (present exactly where Gymnasium gave one).
+fn assert_info(got: &EnvInfo, want: &Value, what: &str) {
+    let prob = want["prob"].as_f64().expect("a recorded prob");
+    assert_eq!(
+        got.prob.map(f64::to_bits),
+        Some(prob.to_bits()),
+        "{what}: info prob {:?}, Gymnasium {prob}",
+        got.prob
+    );
+    let mask: Option<Vec<u8>> = want.get("action_mask").map(|m| {
+        m.as_array()
+            .expect("a mask list")
+            .iter()
+            .map(|x| x.as_u64().expect("0 or 1") as u8)
+            .collect()
+    });
+    assert_eq!(got.action_mask, mask, "{what}: info action_mask");
+}
 
 #[test]
 fn toy_text_with_gymnasium_seeding_replays_gymnasium() {
@@ -38,6 +59,11 @@ fn toy_text_with_gymnasium_seeding_replays_gymnasium() {
                     ep["initial_obs"].as_u64().expect("obs"),
                     "{id_name} seed {seed} episode {ei}: initial state"
                 );
+                assert_info(
+                    &env.info(),
+                    &ep["initial_info"],
+                    &format!("{id_name} seed {seed} episode {ei} reset"),
+                );
                 let steps = ep["steps"].as_array().expect("steps");
                 for (si, st) in steps.iter().enumerate() {
                     let a = st["action"].as_u64().expect("action") as usize;
@@ -58,6 +84,7 @@ fn toy_text_with_gymnasium_seeding_replays_gymnasium() {
                         st["terminated"].as_bool().expect("t"),
                         "{what}"
                     );
+                    assert_info(&env.info(), &st["info"], &what);
                     checked += 1;
                 }
             }

@@ -57,11 +57,12 @@ class MacesEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        return self._obs(self._raw.reset(seed)), {}
+        obs = self._raw.reset(seed)
+        return self._obs(obs), self._raw.info()
 
     def step(self, action):
         obs, reward, terminated, truncated = self._raw.step(action)
-        return self._obs(obs), float(reward), bool(terminated), bool(truncated), {}
+        return self._obs(obs), float(reward), bool(terminated), bool(truncated), self._raw.info()
 
     def render(self):
         if self.render_mode == "rgb_array":
@@ -76,7 +77,8 @@ class MacesEnv(gymnasium.Env):
 
 class MacesVectorEnv(VectorEnv):
     """``num_envs`` maces environments stepped in one native call with the GIL released;
-    Gymnasium's next-step autoreset (the step after an episode ends resets that env, with reward 0)."""
+    Gymnasium's next-step autoreset (the step after an episode ends resets that env, with reward 0).
+    Its ``info`` is empty: toy text's ``prob`` and Taxi's ``action_mask`` come from the single env."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 

@@ -159,6 +159,20 @@ impl RawEnv {
             s.truncated,
         ))
     }
+    /// Gymnasium's `info` dict after the last reset or step: toy text's `prob` and Taxi's
+    /// `action_mask` (int8), empty for the other environments.
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let info = self.env.inner.env().info();
+        let d = PyDict::new(py);
+        if let Some(p) = info.prob {
+            d.set_item("prob", p)?;
+        }
+        if let Some(mask) = info.action_mask {
+            let mask: Vec<i8> = mask.into_iter().map(|m| m as i8).collect();
+            d.set_item("action_mask", PyArray1::from_vec(py, mask))?;
+        }
+        Ok(d)
+    }
     /// The internal f64 state of a classic-control env (`env.unwrapped.state`).
     fn state(&self) -> PyResult<Vec<f64>> {
         match &self.env.inner {

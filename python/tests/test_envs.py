@@ -45,6 +45,32 @@ def test_same_trajectory_as_gymnasium(env_id):
                 np.testing.assert_array_equal(o1, o2)
 
 
+def assert_same_info(ours, theirs):
+    """Toy text's info as Gymnasium gives it: `prob` exactly, Taxi's `action_mask` as int8."""
+    assert set(ours) == set(theirs), (ours, theirs)
+    assert ours["prob"] == theirs["prob"]
+    if "action_mask" in theirs:
+        assert ours["action_mask"].dtype == theirs["action_mask"].dtype
+        np.testing.assert_array_equal(ours["action_mask"], theirs["action_mask"])
+
+
+@pytest.mark.parametrize("env_id", ["FrozenLake-v1", "FrozenLake8x8-v1", "Taxi-v4", "CliffWalking-v1"])
+def test_toy_text_trajectory_and_info_as_gymnasium(env_id):
+    ours, theirs = gym.make(f"maces/{env_id}"), gym.make(env_id)
+    for seed in (3, 2**33 + 1):
+        (o1, i1), (o2, i2) = ours.reset(seed=seed), theirs.reset(seed=seed)
+        assert o1 == o2
+        assert_same_info(i1, i2)
+        for a in lcg_actions(theirs.action_space, 400, seed + 1):
+            s1, s2 = ours.step(a), theirs.step(a)
+            assert s1[:4] == s2[:4], (env_id, seed)
+            assert_same_info(s1[4], s2[4])
+            if s1[2] or s1[3]:
+                (o1, i1), (o2, i2) = ours.reset(), theirs.reset()
+                assert o1 == o2
+                assert_same_info(i1, i2)
+
+
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1", "FrozenLake-v1"])
 def test_vector_env_equals_single_envs(env_id):
     n = 5

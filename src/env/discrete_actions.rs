@@ -109,6 +109,9 @@ impl<E: Env> Env for DiscreteActions<E> {
     fn obs(&self) -> &[f32] {
         self.inner.obs()
     }
+    fn info(&self) -> super::EnvInfo {
+        self.inner.info()
+    }
 }
 
 #[cfg(test)]

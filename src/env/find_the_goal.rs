@@ -416,6 +416,9 @@ impl<E: Env> Env for FrameStack<E> {
     fn picture(&self) -> Option<crate::image::Image> {
         self.inner.picture()
     }
+    fn info(&self) -> crate::env::EnvInfo {
+        self.inner.info()
+    }
     crate::state::wrapper_state!("FrameStack"; stack);
 
     fn observation_space(&self) -> Space {

@@ -189,6 +189,20 @@ pub trait Env: Send {
     fn picture(&self) -> Option<crate::image::Image> {
         None
     }
+    /// What Gymnasium's `info` dict holds after the last reset or step (empty where the
+    /// environment gives none).
+    fn info(&self) -> EnvInfo {
+        EnvInfo::default()
+    }
+}
+
+/// The entries of Gymnasium's `info` dict that maces's environments give.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EnvInfo {
+    /// Toy text: the probability of the transition just taken (1 after a reset).
+    pub prob: Option<f64>,
+    /// Taxi: 1 for each action that changes the state, as Gymnasium's `action_mask`.
+    pub action_mask: Option<Vec<u8>>,
 }
 
 /// Turns a `Discrete(n)` observation (its index) into a one-hot vector of length `n`, for
@@ -263,6 +277,9 @@ impl<E: Env> Env for OneHot<E> {
             &self.obs
         }
     }
+    fn info(&self) -> EnvInfo {
+        self.inner.info()
+    }
 }
 
 /// Classic-control environments whose internal f64 state can be read and set directly.
@@ -331,6 +348,9 @@ impl<E: Env> Env for TimeLimit<E> {
     fn obs(&self) -> &[f32] {
         self.inner.obs()
     }
+    fn info(&self) -> EnvInfo {
+        self.inner.info()
+    }
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -358,6 +378,9 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn picture(&self) -> Option<crate::image::Image> {
         (**self).picture()
+    }
+    fn info(&self) -> EnvInfo {
+        (**self).info()
     }
 }
 

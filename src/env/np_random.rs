@@ -161,6 +161,9 @@ impl<E: StateEnv> Env for GymnasiumSeeding<E> {
     fn obs(&self) -> &[f32] {
         self.inner.obs()
     }
+    fn info(&self) -> super::EnvInfo {
+        self.inner.info()
+    }
 }
 
 impl<E: StateEnv> StateEnv for GymnasiumSeeding<E> {

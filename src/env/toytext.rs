@@ -8,7 +8,7 @@
 use super::np_random::NpRandom;
 use super::options::{EnvError, EnvOption, EnvOptions};
 use super::spec::{EnvSpec, limited};
-use super::{Action, Env, Space, Step, reseed};
+use super::{Action, Env, EnvInfo, Space, Step, reseed};
 use crate::rng::Rng;
 
 /// One possible outcome of taking an action in a state.
@@ -48,6 +48,8 @@ pub struct ToyText {
     /// Gymnasium's draws, when asked for: NumPy's PCG64 reseeded by each reset seed, one
     /// `random()` per reset and per step (deterministic steps included).
     np: Option<NpRandom>,
+    /// The probability of the last transition (Gymnasium's `info["prob"]`).
+    last_prob: f64,
 }
 
 /// How a toy-text world is drawn.
@@ -93,6 +95,7 @@ impl ToyText {
             obs: [0.0],
             picture: Picture::Cliff,
             np: None,
+            last_prob: 1.0,
         }
     }
 
@@ -441,6 +444,7 @@ impl Env for ToyText {
             }
         };
         self.set_state(s);
+        self.last_prob = 1.0;
         &self.obs
     }
     fn step(&mut self, action: Action<'_>) -> Step<'_> {
@@ -451,6 +455,7 @@ impl Env for ToyText {
             None => Self::sample(&mut self.rng, outcomes.iter().map(|o| o.prob)),
         };
         let o = outcomes[k];
+        self.last_prob = o.prob;
         self.set_state(o.next);
         Step {
             obs: &self.obs,
@@ -461,6 +466,20 @@ impl Env for ToyText {
     }
     fn obs(&self) -> &[f32] {
         &self.obs
+    }
+    fn info(&self) -> EnvInfo {
+        // Taxi's mask: the actions whose (deterministic) move leaves the state, which is
+        // Gymnasium's `action_mask` rule on every one of Taxi-v4's 500 states.
+        let action_mask = matches!(self.picture, Picture::Taxi).then(|| {
+            self.p[self.s]
+                .iter()
+                .map(|outs| u8::from(outs.iter().any(|o| o.next != self.s)))
+                .collect()
+        });
+        EnvInfo {
+            prob: Some(self.last_prob),
+            action_mask,
+        }
     }
 }
 

@@ -100,13 +100,15 @@ pub enum RedisBoardError {
     },
     /// The ACL user may not run a command or touch a key.
     #[error(
-        "{server}: the Redis user is not allowed to {what} (check its ACL: it needs the key prefix {prefix}*)"
+        "{server}: the Redis user is not allowed to {what}: {said} (check its ACL: it needs the key prefix {prefix}* and the commands the README lists)"
     )]
     NoPermission {
         /// The server.
         server: String,
         /// What was refused.
         what: String,
+        /// The server's reason (which command or key).
+        said: String,
         /// The keys the run uses.
         prefix: String,
     },
@@ -254,6 +256,19 @@ fn server_codes(e: &RedisError) -> Vec<String> {
     codes
 }
 
+/// The server's words for a NOPERM refusal (the first one of a pipeline).
+fn noperm_detail(e: &RedisError) -> String {
+    let first = e.clone().into_server_errors().and_then(|items| {
+        items
+            .iter()
+            .find(|(_, s)| s.code() == "NOPERM")
+            .map(|(_, s)| s.details().unwrap_or("").to_string())
+    });
+    first
+        .or_else(|| e.detail().map(String::from))
+        .unwrap_or_else(|| e.to_string())
+}
+
 /// `e` in one line: a pipeline's failures as the first one's code and detail and how many
 /// commands failed.
 pub(super) fn describe(e: &RedisError) -> String {
@@ -342,6 +357,7 @@ impl Link {
             return RedisBoardError::NoPermission {
                 server,
                 what: what.to_string(),
+                said: noperm_detail(&e),
                 prefix: self.prefix.clone(),
             };
         }
