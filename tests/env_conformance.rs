@@ -85,8 +85,8 @@ fn mountaincar_matches_gymnasium_bit_exact() {
 }
 
 #[test]
-fn acrobot_matches_gymnasium_rk4() {
-    assert!(replay("acrobot_gymnasium.json", || Acrobot::new(0), 1e-12) > 0);
+fn acrobot_matches_gymnasium_bit_exact() {
+    assert!(replay("acrobot_gymnasium.json", || Acrobot::new(0), 0.0) > 0);
 }
 
 #[test]
@@ -236,4 +236,72 @@ fn gymnasium_seeding_and_initial_states_match_numpy() {
             }
         }
     }
+}
+
+/// Acrobot over 3000 steps without a time limit (`acrobot_long.json`, seeds no other fixture
+/// uses): reset by Gymnasium's seeding, then the f64 state and the float32 observation equal
+/// Gymnasium's to the bit at every recorded step.
+#[test]
+fn acrobot_stays_bit_exact_over_long_episodes() {
+    let fx = load_fixture("acrobot_long.json");
+    let steps = fx["header"]["steps"].as_u64().expect("steps") as usize;
+    let episodes = fx["episodes"].as_array().expect("episodes");
+    assert!(!episodes.is_empty());
+    let mut compared = 0;
+    for ep in episodes {
+        let seed = ep["seed"].as_u64().expect("seed");
+        let id = maces::env::registry::find("Acrobot-v1").expect("Acrobot-v1");
+        let Some(Ok(maces::env::Unwrapped::State(mut env))) = id.unwrapped(0) else {
+            panic!("Acrobot-v1 unwrapped has a state");
+        };
+        env.reset(Some(seed));
+        let points = ep["points"].as_array().expect("points");
+        let mut x = seed;
+        let mut next = points.iter().peekable();
+        let mut terminations = 0;
+        for t in 0..=steps {
+            if t > 0 {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let a = ((x >> 33) % 3) as usize;
+                terminations += usize::from(env.step(Action::Discrete(a)).terminated);
+            }
+            let Some(p) = next.next_if(|p| p["step"].as_u64() == Some(t as u64)) else {
+                continue;
+            };
+            let (want_s, want_o) = (f64s(&p["state"]), f64s(&p["obs"]));
+            assert_eq!(env.state().len(), want_s.len());
+            assert_eq!(env.obs().len(), want_o.len());
+            for (k, (g, w)) in env.state().iter().zip(&want_s).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "seed {seed} step {t} state[{k}]: got {g:e}, want {w:e}"
+                );
+            }
+            for (k, (g, w)) in env.obs().iter().zip(&want_o).enumerate() {
+                assert_eq!(
+                    f64::from(*g).to_bits(),
+                    w.to_bits(),
+                    "seed {seed} step {t} obs[{k}]"
+                );
+            }
+            compared += 1;
+        }
+        assert!(
+            next.next().is_none(),
+            "seed {seed}: a recorded step was not reached"
+        );
+        assert_eq!(
+            terminations as u64,
+            ep["terminations"].as_u64().expect("terminations"),
+            "seed {seed}: terminations"
+        );
+    }
+    let recorded: usize = episodes
+        .iter()
+        .map(|e| e["points"].as_array().expect("points").len())
+        .sum();
+    assert_eq!(compared, recorded);
 }

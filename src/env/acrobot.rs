@@ -2,7 +2,7 @@
 
 use super::np_random::{NpRandom, uniform_state};
 use super::spec::{EnvSpec, Unwrapped, classic};
-use super::{Action, Env, Space, StateEnv, Step, reseed};
+use super::{Action, Env, Space, StateEnv, Step, numpy_square, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
 
@@ -36,12 +36,13 @@ fn dsdt(s: &Aug) -> Aug {
         M1 * (LC1 * LC1) + M2 * ((L1 * L1) + (LC2 * LC2) + 2.0 * L1 * LC2 * theta2.cos()) + I1 + I2;
     let d2 = M2 * ((LC2 * LC2) + L1 * LC2 * theta2.cos()) + I2;
     let phi2 = M2 * LC2 * G * (theta1 + theta2 - PI / 2.0).cos();
-    let phi1 = -M2 * L1 * LC2 * (dtheta2 * dtheta2) * theta2.sin()
+    let phi1 = -M2 * L1 * LC2 * numpy_square(dtheta2) * theta2.sin()
         - 2.0 * M2 * L1 * LC2 * dtheta2 * dtheta1 * theta2.sin()
         + (M1 * LC1 + M2 * L1) * G * (theta1 - PI / 2.0).cos()
         + phi2;
-    let ddtheta2 = (a + d2 / d1 * phi1 - M2 * L1 * LC2 * (dtheta1 * dtheta1) * theta2.sin() - phi2)
-        / (M2 * (LC2 * LC2) + I2 - (d2 * d2) / d1);
+    let ddtheta2 =
+        (a + d2 / d1 * phi1 - M2 * L1 * LC2 * numpy_square(dtheta1) * theta2.sin() - phi2)
+            / (M2 * (LC2 * LC2) + I2 - numpy_square(d2) / d1);
     let ddtheta1 = -(d2 * ddtheta2 + phi1) / d1;
     [dtheta1, dtheta2, ddtheta1, ddtheta2, 0.0]
 }

@@ -9,7 +9,7 @@
 
 use super::np_random::{NpRandom, uniform_state};
 use super::spec::{EnvSpec, Unwrapped, classic};
-use super::{Action, Env, Space, StateEnv, Step, reseed};
+use super::{Action, Env, Space, StateEnv, Step, numpy_square, reseed};
 use crate::rng::Rng;
 use std::f64::consts::PI;
 
@@ -94,8 +94,8 @@ impl Env for Pendulum {
         // `u * u` (glibc's powf errs by up to 0.82 ulp); the opaque exponent keeps the
         // compiler from rewriting the call as a multiplication.
         let torque_cost = 0.001f32 * u.powf(std::hint::black_box(2.0));
-        let two = std::hint::black_box(2.0);
-        let costs = angle_normalize(th).powf(two) + 0.1 * thdot.powf(two) + f64::from(torque_cost);
+        let costs =
+            numpy_square(angle_normalize(th)) + 0.1 * numpy_square(thdot) + f64::from(torque_cost);
         let accel = GRAVITY_TERM * th.sin() + f64::from(3.0f32 * u);
         let newthdot = (thdot + accel * DT).clamp(-MAX_SPEED, MAX_SPEED);
         let newth = th + newthdot * DT;

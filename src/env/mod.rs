@@ -196,6 +196,14 @@ pub trait Env: Send {
     }
 }
 
+/// `x**2` of a NumPy float64 as Gymnasium computes it: C's `pow(x, 2)`, which differs from
+/// `x * x` by one ulp for about 0.08 % of values (measured on 10^6 uniform draws). LLVM
+/// rewrites `powf(x, 2.0)` into `x * x`, so the exponent is hidden from it (Acrobot's twelve
+/// calls make its step 470 ns instead of 265 on an AMD EPYC Zen 3).
+pub(crate) fn numpy_square(x: f64) -> f64 {
+    x.powf(std::hint::black_box(2.0))
+}
+
 /// The entries of Gymnasium's `info` dict that maces's environments give.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EnvInfo {
