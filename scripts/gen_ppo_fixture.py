@@ -25,6 +25,9 @@ import torch.nn.functional as F
 torch.set_num_threads(1)
 
 
+OBS_DIM, HIDDEN = 4, [16, 8]
+
+
 def mlp(sizes, seed):
     torch.manual_seed(seed)
     layers = []
@@ -45,7 +48,7 @@ def flat(params, grad=False):
 
 def case(dtype, gaussian):
     k = 2 if gaussian else 3
-    pi, vf = mlp([4, 16, 8, k], 0).to(dtype), mlp([4, 16, 8, 1], 1).to(dtype)
+    pi, vf = mlp([OBS_DIM, *HIDDEN, k], 0).to(dtype), mlp([OBS_DIM, *HIDDEN, 1], 1).to(dtype)
     params = list(pi.parameters()) + list(vf.parameters())
     log_std = None
     if gaussian:
@@ -126,6 +129,7 @@ def main(out):
             "generator": "scripts/gen_ppo_fixture.py",
             "versions": {"torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version()},
             "clip_range": 0.2, "ent_coef": 0.01, "vf_coef": 0.5, "max_grad_norm": 0.5, "lr": 3e-4, "adam_eps": 1e-5,
+            "obs_dim": OBS_DIM, "hidden": HIDDEN, "activation": "tanh",
         },
         "categorical_float64": case(torch.float64, False),
         "categorical_float32": case(torch.float32, False),

@@ -1,17 +1,49 @@
 //! Reproduces the three PyTorch Double-DQN updates of `dqn_update_torch.json` in f64 and f32.
 
 mod common;
-use common::{f64s, load_fixture};
+use common::{close_rel as close, f64s, load_fixture};
 use maces::agent::{BatchView, QLearner};
 use maces::nn::{Activations, Mlp, Real, padded};
 use serde_json::Value;
 
-const LAYERS: [&str; 3] = ["l0", "l1", "l2"];
+/// The state dict's layers in order (`l0`, `l1`, …), as many as it holds.
+fn layers(params: &Value) -> Vec<String> {
+    let obj = params.as_object().expect("a state dict");
+    let layers: Vec<String> = (0..)
+        .map(|i| format!("l{i}"))
+        .take_while(|l| obj.contains_key(&format!("{l}.weight")))
+        .collect();
+    assert_eq!(
+        obj.len(),
+        2 * layers.len(),
+        "only l<i>.weight and l<i>.bias"
+    );
+    layers
+}
+
+/// The MLP's sizes read from the weight shapes (W[out][in] per layer).
+fn sizes(params: &Value) -> Vec<usize> {
+    let mut sizes = Vec::new();
+    for l in layers(params) {
+        let w = params[format!("{l}.weight")].as_array().expect("weight");
+        let cols = w[0].as_array().expect("row").len();
+        if sizes.is_empty() {
+            sizes.push(cols);
+        }
+        assert_eq!(
+            sizes.last(),
+            Some(&cols),
+            "{l}: input matches the layer before"
+        );
+        sizes.push(w.len());
+    }
+    sizes
+}
 
 /// Flattens a PyTorch state dict into our layout (per layer: W[out][in], then b).
 fn flat(params: &Value) -> Vec<f64> {
     let mut out = Vec::new();
-    for l in LAYERS {
+    for l in layers(params) {
         for row in params[format!("{l}.weight")].as_array().expect("weight") {
             out.extend(f64s(row));
         }
@@ -37,23 +69,13 @@ fn cast<T: Real>(v: &[f64]) -> Vec<T> {
     v.iter().map(|x| T::from(*x).expect("cast")).collect()
 }
 
-/// Asserts |got − want| ≤ tol · max(|want|, floor) elementwise.
-fn close<T: Real>(what: &str, got: &[T], want: &[f64], tol: f64, floor: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let g = g.to_f64().expect("f64");
-        let err = (g - w).abs() / w.abs().max(floor);
-        assert!(
-            err <= tol,
-            "{what}[{i}]: got {g:e}, want {w:e}, rel err {err:e} > {tol:e}"
-        );
-    }
-}
-
 fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     let fx = load_fixture("dqn_update_torch.json");
     let hp = &fx["header"]["hyperparameters"];
-    let net = Mlp::new(&[4, 16, 8, 2]).expect("net");
+    let sz = sizes(&fx["initial_online"]);
+    assert_eq!(sz, sizes(&fx["initial_target"]));
+    let n_actions = *sz.last().expect("sizes");
+    let net = Mlp::new(&sz).expect("net");
     let online: Vec<T> = cast(&flat(&fx["initial_online"]));
     let target: Vec<T> = cast(&flat(&fx["initial_target"]));
     assert_eq!(online.len(), net.n_params());
@@ -63,7 +85,8 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     let mut learner = QLearner::new(net.clone(), online, target, lr, gamma, true, None);
     let updates = fx[key].as_array().expect("updates");
     let batches = fx["batches"].as_array().expect("batches");
-    assert_eq!(updates.len(), 3);
+    assert!(!updates.is_empty());
+    assert_eq!(updates.len(), batches.len(), "one batch per update");
     for (k, (up, b)) in updates.iter().zip(batches).enumerate() {
         let n = b["a"].as_array().expect("a").len();
         let stride = padded(n);
@@ -87,8 +110,9 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
             .iter()
             .map(f64s)
             .collect();
+        assert_eq!(want_q.len(), n, "{key} update {k}: one q_s row per sample");
         for (bi, row) in want_q.iter().enumerate() {
-            let got: Vec<T> = (0..2).map(|o| q_s[o * stride + bi]).collect();
+            let got: Vec<T> = (0..n_actions).map(|o| q_s[o * stride + bi]).collect();
             close(
                 &format!("{key} update {k} q_s row {bi}"),
                 &got,

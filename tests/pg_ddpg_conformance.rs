@@ -1,23 +1,63 @@
 //! One A2C update and one DDPG update against PyTorch (`a2c_update_torch.json`,
-//! `ddpg_update_torch.json`, made by `scripts/gen_pg_ddpg_fixtures.py`), in f64 (to ~1e-10)
-//! and in f32 (to ~1e-4 relative: PyTorch's summation order is not specified).
+//! `ddpg_update_torch.json`, made by `scripts/gen_pg_ddpg_fixtures.py`): losses, every
+//! gradient, the gradient norm, and every parameter's change (targets included), relative
+//! with a floor, in f64 and f32 (PyTorch's summation order is not specified). Network sizes,
+//! batch sizes and hyperparameters come from the fixture.
 
 mod common;
-use common::{cast, close, f64s, feature_major, load_fixture};
+use common::{cast, close_rel, f64s, feature_major, load_fixture, moved_as};
 use maces::agent::{
     DdpgBatch, DdpgNets, Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet,
     pg_gradient,
 };
 use maces::nn::{Adam, Mlp, Real, clip_grad_norm, padded};
+use serde_json::Value;
 
-fn a2c_case<T: Real>(key: &str, tol: f64) {
+/// Relative tolerance and the scale below which errors are judged absolutely.
+#[derive(Clone, Copy)]
+struct Tol {
+    rel: f64,
+    floor: f64,
+    /// For parameter changes (a step is far smaller than the parameters it moves).
+    step_floor: f64,
+}
+
+fn sizes(h: &Value, key: &str) -> Vec<usize> {
+    h[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("header {key}"))
+        .iter()
+        .map(|x| x.as_u64().expect("size") as usize)
+        .collect()
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("{key}"))
+}
+
+fn rows(v: &Value) -> usize {
+    v.as_array().expect("rows").len()
+}
+
+fn a2c_case<T: Real>(key: &str, t: Tol) {
     let fx = load_fixture("a2c_update_torch.json");
     let (h, c) = (&fx["header"], &fx[key]);
-    let nets = PolicyNets::new(4, &[16, 8], Head::Categorical(3), ValueNet::Separate).unwrap();
-    let mut p: Vec<T> = cast(&f64s(&c["params_before"]));
+    let (ps, vs) = (sizes(h, "policy_sizes"), sizes(h, "value_sizes"));
+    let (obs_dim, hidden) = (ps[0], &ps[1..ps.len() - 1]);
+    assert_eq!(
+        vs,
+        [&[obs_dim][..], hidden, &[1]].concat(),
+        "a separate value net with the policy's hidden layers"
+    );
+    let head = Head::Categorical(*ps.last().expect("sizes"));
+    let nets = PolicyNets::new(obs_dim, hidden, head, ValueNet::Separate).unwrap();
+    let before = f64s(&c["params_before"]);
+    let mut p: Vec<T> = cast(&before);
     assert_eq!(p.len(), nets.n_params());
-    let stride = padded(10);
-    let (obs, n, _) = feature_major::<T>(&c["obs"], stride);
+    let n = rows(&c["obs"]);
+    let stride = padded(n);
+    let (obs, n_read, dim) = feature_major::<T>(&c["obs"], stride);
+    assert_eq!((n_read, dim), (n, obs_dim));
     let actions: Vec<usize> = c["actions"]
         .as_array()
         .expect("a")
@@ -25,6 +65,7 @@ fn a2c_case<T: Real>(key: &str, tol: f64) {
         .map(|a| a.as_u64().expect("u") as usize)
         .collect();
     let returns: Vec<T> = cast(&f64s(&c["returns"]));
+    assert_eq!((actions.len(), returns.len()), (n, n));
     let b = PgBatch {
         obs: &obs,
         stride,
@@ -33,76 +74,98 @@ fn a2c_case<T: Real>(key: &str, tol: f64) {
         returns: &returns,
     };
     let coefs = PgCoefs {
-        ent_coef: h["ent_coef"].as_f64().expect("ent"),
-        vf_coef: h["vf_coef"].as_f64().expect("vf"),
+        ent_coef: num(h, "ent_coef"),
+        vf_coef: num(h, "vf_coef"),
         normalize: false,
     };
     let mut grad = vec![T::zero(); nets.n_params()];
     let l = pg_gradient(&nets, &p, &b, &coefs, &mut PgWork::default(), &mut grad);
-    close(
+    let (rel, floor) = (t.rel, t.floor);
+    close_rel(
         "policy loss",
         &[l.policy],
-        &[c["policy_loss"].as_f64().expect("l")],
-        tol,
+        &[num(c, "policy_loss")],
+        rel,
+        floor,
     );
-    close(
-        "entropy",
-        &[l.entropy],
-        &[c["entropy"].as_f64().expect("e")],
-        tol,
-    );
-    close(
+    close_rel("entropy", &[l.entropy], &[num(c, "entropy")], rel, floor);
+    close_rel(
         "value loss",
         &[l.value],
-        &[c["value_loss"].as_f64().expect("v")],
-        tol,
+        &[num(c, "value_loss")],
+        rel,
+        floor,
     );
-    close("gradient", &grad, &f64s(&c["grad"]), tol);
-    let max = T::from(h["max_grad_norm"].as_f64().expect("m")).expect("m");
+    close_rel("gradient", &grad, &f64s(&c["grad"]), rel, floor);
+    let max = T::from(num(h, "max_grad_norm")).expect("m");
     let norm = clip_grad_norm(&mut grad, max);
-    close(
-        "grad norm",
-        &[norm],
-        &[c["grad_norm"].as_f64().expect("n")],
-        tol,
-    );
-    let mut adam = Adam::<T>::new(p.len(), h["lr"].as_f64().expect("lr"));
+    close_rel("grad norm", &[norm], &[num(c, "grad_norm")], rel, floor);
+    let mut adam = Adam::<T>::new(p.len(), num(h, "lr"));
     adam.step(&mut p, &grad);
-    close("params after", &p, &f64s(&c["params_after"]), tol);
+    let after = f64s(&c["params_after"]);
+    close_rel("params after", &p, &after, rel, floor);
+    moved_as("params", &before, &p, &after, rel, t.step_floor);
 }
 
 #[test]
 fn a2c_update_matches_pytorch_f64() {
-    a2c_case::<f64>("float64", 1e-10);
+    a2c_case::<f64>(
+        "float64",
+        Tol {
+            rel: 1e-10,
+            floor: 1e-6,
+            step_floor: 1e-6,
+        },
+    );
 }
 
 #[test]
 fn a2c_update_matches_pytorch_f32() {
-    a2c_case::<f32>("float32", 1e-4);
+    a2c_case::<f32>(
+        "float32",
+        Tol {
+            rel: 1e-5,
+            floor: 1e-2,
+            step_floor: 1e-3,
+        },
+    );
 }
 
-fn ddpg_case<T: Real>(key: &str, tol: f64) {
+fn ddpg_case<T: Real>(key: &str, t: Tol) {
     let fx = load_fixture("ddpg_update_torch.json");
     let (h, c) = (&fx["header"], &fx[key]);
+    let (asz, csz) = (sizes(h, "actor_sizes"), sizes(h, "critic_sizes"));
+    let (obs_dim, act_dim) = (asz[0], *asz.last().expect("sizes"));
+    assert_eq!(csz[0], obs_dim + act_dim, "the critic reads [s | a]");
     let pb = &c["params_before"];
-    let lr = h["lr"].as_f64().expect("lr");
+    let (actor_b, critic_b) = (f64s(&pb["actor"]), f64s(&pb["critic"]));
+    let lr = num(h, "lr");
     let mut nets = DdpgNets::<T>::from_params(
-        Mlp::new(&[3, 16, 12, 1]).unwrap(),
-        Mlp::new(&[4, 16, 12, 1]).unwrap(),
-        cast(&f64s(&pb["actor"])),
-        cast(&f64s(&pb["critic"])),
+        Mlp::new(&asz).unwrap(),
+        Mlp::new(&csz).unwrap(),
+        cast(&actor_b),
+        cast(&critic_b),
         lr,
         lr,
     );
-    let stride = padded(12);
-    let (mut s_a, n, _) = feature_major::<T>(&c["obs"], stride);
+    let n = rows(&c["obs"]);
+    let stride = padded(n);
+    let (mut s_a, n_read, dim) = feature_major::<T>(&c["obs"], stride);
+    assert_eq!((n_read, dim), (n, obs_dim));
     let acts: Vec<T> = cast(&f64s(&c["actions"]));
-    let mut arow = vec![T::zero(); stride];
-    arow[..n].copy_from_slice(&acts);
-    s_a.extend(arow);
-    let (s2, _, _) = feature_major::<T>(&c["next_obs"], stride);
+    assert_eq!(acts.len(), n * act_dim);
+    for j in 0..act_dim {
+        let mut arow = vec![T::zero(); stride];
+        for k in 0..n {
+            arow[k] = acts[k * act_dim + j];
+        }
+        s_a.extend(arow);
+    }
+    let (s2, n2, _) = feature_major::<T>(&c["next_obs"], stride);
+    assert_eq!(n2, n);
     let r: Vec<T> = cast(&f64s(&c["rewards"]));
     let d: Vec<T> = cast(&f64s(&c["dones"]));
+    assert_eq!((r.len(), d.len()), (n, n));
     let b = DdpgBatch {
         n,
         stride,
@@ -111,43 +174,59 @@ fn ddpg_case<T: Real>(key: &str, tol: f64) {
         terminal: &d,
         s2: &s2,
     };
-    let cf = |k: &str| T::from(h[k].as_f64().expect(k)).expect("cast");
+    let cf = |k: &str| T::from(num(h, k)).expect("cast");
     let l = nets.update(&b, cf("gamma"), cf("tau"));
-    close(
+    let (rel, floor) = (t.rel, t.floor);
+    close_rel(
         "critic loss",
         &[l.critic],
-        &[c["critic_loss"].as_f64().expect("c")],
-        tol,
+        &[num(c, "critic_loss")],
+        rel,
+        floor,
     );
-    close(
+    close_rel(
         "actor loss",
         &[l.actor],
-        &[c["actor_loss"].as_f64().expect("a")],
-        tol,
+        &[num(c, "actor_loss")],
+        rel,
+        floor,
     );
+    let (ga, gc) = nets.gradients();
+    close_rel("critic grad", gc, &f64s(&c["critic_grad"]), rel, floor);
+    close_rel("actor grad", ga, &f64s(&c["actor_grad"]), rel, floor);
     let after = &c["params_after"];
-    close("actor", &nets.actor_p, &f64s(&after["actor"]), tol);
-    close("critic", &nets.critic_p, &f64s(&after["critic"]), tol);
-    close(
-        "actor target",
-        &nets.actor_t,
-        &f64s(&after["actor_target"]),
-        tol,
-    );
-    close(
-        "critic target",
-        &nets.critic_t,
-        &f64s(&after["critic_target"]),
-        tol,
-    );
+    for (what, before, got) in [
+        ("actor", &actor_b, &nets.actor_p),
+        ("critic", &critic_b, &nets.critic_p),
+        ("actor target", &actor_b, &nets.actor_t),
+        ("critic target", &critic_b, &nets.critic_t),
+    ] {
+        let want = f64s(&after[what.replace(' ', "_")]);
+        close_rel(what, got, &want, rel, floor);
+        moved_as(what, before, got, &want, rel, t.step_floor);
+    }
 }
 
 #[test]
 fn ddpg_update_matches_pytorch_f64() {
-    ddpg_case::<f64>("float64", 1e-10);
+    ddpg_case::<f64>(
+        "float64",
+        Tol {
+            rel: 1e-10,
+            floor: 1e-6,
+            step_floor: 1e-6,
+        },
+    );
 }
 
 #[test]
 fn ddpg_update_matches_pytorch_f32() {
-    ddpg_case::<f32>("float32", 1e-4);
+    ddpg_case::<f32>(
+        "float32",
+        Tol {
+            rel: 1e-5,
+            floor: 1e-2,
+            step_floor: 1e-3,
+        },
+    );
 }

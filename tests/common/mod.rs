@@ -85,16 +85,44 @@ pub fn untimed_lines(dir: &std::path::Path) -> Vec<serde_json::Value> {
     out
 }
 
-/// Asserts `got` matches `want` to `tol` relative (plus `tol` absolute near zero).
-pub fn close<T: maces::nn::Real>(what: &str, got: &[T], want: &[f64], tol: f64) {
+/// Asserts |got − want| ≤ tol · max(|want|, floor) elementwise: relative, with `floor` the
+/// scale below which values are judged absolutely (values near zero come from cancelling
+/// sums, whose error follows their terms, not their result).
+pub fn close_rel<T: maces::nn::Real>(what: &str, got: &[T], want: &[f64], tol: f64, floor: f64) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let g = g.to_f64().expect("finite");
+        let err = (g - w).abs() / w.abs().max(floor);
         assert!(
-            (g - w).abs() <= tol * (1.0 + w.abs()),
-            "{what}[{i}]: got {g:e}, want {w:e}"
+            err <= tol,
+            "{what}[{i}]: got {g:e}, want {w:e}, rel err {err:e} > {tol:e}"
         );
     }
+}
+
+/// Asserts that parameters moved as the fixture's did: `got_after − before` against
+/// `want_after − before`, relative with a floor (`close_rel`), so that a step far smaller
+/// than the parameters (a Polyak target's τ·Δ) is checked, not lost in their size.
+pub fn moved_as<T: maces::nn::Real>(
+    what: &str,
+    before: &[f64],
+    got_after: &[T],
+    want_after: &[f64],
+    tol: f64,
+    floor: f64,
+) {
+    assert_eq!(before.len(), want_after.len(), "{what}: length");
+    let got: Vec<f64> = got_after
+        .iter()
+        .zip(before)
+        .map(|(g, b)| g.to_f64().expect("finite") - b)
+        .collect();
+    let want: Vec<f64> = want_after.iter().zip(before).map(|(w, b)| w - b).collect();
+    assert!(
+        want.iter().any(|d| *d != 0.0),
+        "{what}: the fixture's parameters did not move"
+    );
+    close_rel(&format!("{what} (change)"), &got, &want, tol, floor);
 }
 
 /// `v` in the float type `T`.

@@ -179,6 +179,11 @@ impl<T: Real> DdpgNets<T> {
         }
     }
 
+    /// The gradients of the last update, (actor, critic), as the optimisers were given them.
+    pub fn gradients(&self) -> (&[T], &[T]) {
+        (&self.ws.ga, &self.ws.gc)
+    }
+
     /// One critic step, one actor step and the soft update of both targets by `tau`.
     pub fn update(&mut self, b: &DdpgBatch<'_, T>, gamma: T, tau: T) -> DdpgLosses<T> {
         let (n, stride) = (b.n, b.stride);

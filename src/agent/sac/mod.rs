@@ -238,6 +238,11 @@ impl<T: Real> SacNets<T> {
         }
     }
 
+    /// The last update's actor gradient and log π(a|s) of its actions at s (one per sample).
+    pub fn last_actor_step(&self) -> (&[T], &[T]) {
+        (&self.ws.ga, &self.ws.pi.logp)
+    }
+
     /// One SAC update; `eps_pi` and `eps_next` (`[act][stride]`) are the standard normal
     /// draws of the actions at s and at s′.
     pub fn update(
