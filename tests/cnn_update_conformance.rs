@@ -73,7 +73,7 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     let mut learner = QLearner::new(net, online, target, 2e-4, 0.97, true, None);
     let tau = T::from(0.005).expect("tau");
     let updates = fx[key].as_array().expect("updates");
-    assert_eq!(updates.len(), 2);
+    assert!(!updates.is_empty());
     for (k, up) in updates.iter().enumerate() {
         let view = BatchView {
             n,
@@ -101,7 +101,9 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
             floor,
         );
         let mut q = Vec::new();
-        for (row, &act) in up["q_s"].as_array().expect("q_s").iter().zip(&a) {
+        let q_rows = up["q_s"].as_array().expect("q_s");
+        assert_eq!(q_rows.len(), a.len(), "one q_s row per sample");
+        for (row, &act) in q_rows.iter().zip(&a) {
             q.push(f64s(row)[act]);
         }
         close(

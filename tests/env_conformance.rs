@@ -1,25 +1,89 @@
-//! Replays every Gymnasium trajectory in the fixtures and compares state, reward and flags.
+//! Replays every Gymnasium trajectory in the fixtures, reset by Gymnasium's seeding, and
+//! compares every recorded field to the bit: initial state and observation, then state,
+//! observation, reward and flags after every step, and how each episode ended.
 
 mod common;
 use common::{f64s, load_fixture};
-use maces::env::{
-    Acrobot, Action, CartPole, Env, MountainCar, MountainCarContinuous, Pendulum, StateEnv,
-    TimeLimit,
-};
+use maces::env::{Action, Env, StateEnv, TimeLimit, Unwrapped, registry};
 
-/// Replays all episodes of a fixture; `tol` = 0 means bit-exact.
-fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
+/// `env_id` as Gymnasium's `make(id).unwrapped` (its seeding) under Gymnasium's time limit.
+fn gymnasium_env(env_id: &str, max_steps: usize) -> TimeLimit<Box<dyn StateEnv>> {
+    let id = registry::find(env_id).unwrap_or_else(|| panic!("{env_id} is a maces id"));
+    let Some(Ok(Unwrapped::State(env))) = id.unwrapped(0) else {
+        panic!("{env_id} has a state");
+    };
+    TimeLimit::new(env, max_steps)
+}
+
+/// The observation Gymnasium returns for `state`: the state as float32, or Pendulum's
+/// (cos θ, sin θ, θ̇) and Acrobot's (cos θ₁, sin θ₁, cos θ₂, sin θ₂, θ̇₁, θ̇₂) as float32.
+fn obs_of(env_id: &str, s: &[f64]) -> Vec<f32> {
+    let v: Vec<f64> = match env_id {
+        "Pendulum-v1" => vec![s[0].cos(), s[0].sin(), s[1]],
+        "Acrobot-v1" => vec![s[0].cos(), s[0].sin(), s[1].cos(), s[1].sin(), s[2], s[3]],
+        _ => s.to_vec(),
+    };
+    v.iter().map(|x| *x as f32).collect()
+}
+
+/// Asserts bit equality of a state and an observation with the fixture's (`obs`, where the
+/// fixture records it, else the observation Gymnasium derives from the state).
+fn assert_same(
+    what: &str,
+    env_id: &str,
+    env: &dyn StateEnv,
+    state: &[f64],
+    obs: Option<&serde_json::Value>,
+) {
+    let got = env.state();
+    assert_eq!(got.len(), state.len(), "{what}: state length");
+    for (k, (g, w)) in got.iter().zip(state).enumerate() {
+        assert_eq!(
+            g.to_bits(),
+            w.to_bits(),
+            "{what} state[{k}]: got {g:e}, want {w:e}"
+        );
+    }
+    let want: Vec<f32> = match obs {
+        Some(o) => f64s(o).iter().map(|x| *x as f32).collect(),
+        None => obs_of(env_id, state),
+    };
+    assert_eq!(env.obs().len(), want.len(), "{what}: observation length");
+    for (k, (g, w)) in env.obs().iter().zip(&want).enumerate() {
+        assert_eq!(
+            g.to_bits(),
+            w.to_bits(),
+            "{what} obs[{k}]: got {g:e}, want {w:e}"
+        );
+    }
+}
+
+/// Replays all episodes of a fixture bit for bit: the reset by Gymnasium's seeding with the
+/// episode's seed, then state, observation, reward and flags after every step.
+fn replay(file: &str) -> usize {
     let fx = load_fixture(file);
-    let max_steps = fx["header"]["max_episode_steps"]
-        .as_u64()
-        .expect("max_episode_steps") as usize;
+    let h = &fx["header"];
+    let env_id = h["env_id"].as_str().expect("env_id");
+    let max_steps = h["max_episode_steps"].as_u64().expect("max_episode_steps") as usize;
     let episodes = fx["episodes"].as_array().expect("episodes");
     assert!(!episodes.is_empty());
+    assert_eq!(
+        episodes.len() as u64,
+        h["n_episodes"].as_u64().expect("n_episodes")
+    );
     let mut checked = 0;
     for (ei, ep) in episodes.iter().enumerate() {
-        let mut env = TimeLimit::new(make(), max_steps);
-        env.reset(Some(0));
-        env.inner_mut().set_state(&f64s(&ep["initial_state"]));
+        let mut env = gymnasium_env(env_id, max_steps);
+        env.reset(Some(ep["reset_seed"].as_u64().expect("reset_seed")));
+        let what = format!("{file} episode {ei} reset");
+        let init = f64s(&ep["initial_state"]);
+        assert_same(
+            &what,
+            env_id,
+            env.inner().as_ref(),
+            &init,
+            ep.get("initial_obs"),
+        );
         let steps = ep["steps"].as_array().expect("steps");
         assert_eq!(steps.len() as u64, ep["n_steps"].as_u64().expect("n_steps"));
         for (si, st) in steps.iter().enumerate() {
@@ -28,65 +92,54 @@ fn replay<E: StateEnv>(file: &str, make: impl Fn() -> E, tol: f64) -> usize {
                 let s = env.step(Action::Discrete(action));
                 (s.reward, s.terminated, s.truncated)
             };
+            let what = format!("{file} episode {ei} step {si}");
             let want = f64s(&st["state"]);
-            let got = env.inner().state();
-            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-                let ok = if tol == 0.0 {
-                    g.to_bits() == w.to_bits()
-                } else {
-                    (g - w).abs() <= tol * w.abs().max(1.0)
-                };
-                assert!(
-                    ok,
-                    "{file} episode {ei} step {si} state[{k}]: got {g:e}, want {w:e}"
-                );
-            }
-            if let Some(obs) = st.get("obs") {
-                for (g, w) in env.obs().iter().zip(f64s(obs)) {
-                    assert!(
-                        (*g as f64 - w).abs() <= 1e-6,
-                        "{file} episode {ei} step {si} obs"
-                    );
-                }
-            }
+            assert_same(&what, env_id, env.inner().as_ref(), &want, st.get("obs"));
             assert_eq!(
                 reward,
                 st["reward"].as_f64().expect("reward"),
-                "{file} ep {ei} step {si} reward"
+                "{what} reward"
             );
-            assert_eq!(
-                terminated,
-                st["terminated"].as_bool().expect("t"),
-                "{file} ep {ei} step {si} terminated"
-            );
-            assert_eq!(
-                truncated,
-                st["truncated"].as_bool().expect("t"),
-                "{file} ep {ei} step {si} truncated"
-            );
+            let t = st["terminated"].as_bool().expect("t");
+            assert_eq!(terminated, t, "{what} terminated");
+            let tr = st["truncated"].as_bool().expect("t");
+            assert_eq!(truncated, tr, "{what} truncated");
             checked += 1;
         }
+        let last = steps.last().expect("an episode has steps");
+        let ended = ep["ended_by"].as_str().expect("ended_by");
+        match ended {
+            "terminated" | "truncated" => {
+                assert_eq!(
+                    last[ended].as_bool(),
+                    Some(true),
+                    "{file} episode {ei} ended_by"
+                );
+            }
+            _ => assert!(
+                ended.starts_with("cap_"),
+                "{file} episode {ei}: ended_by {ended}"
+            ),
+        }
     }
-    let total = fx["header"]["n_steps_total"]
-        .as_u64()
-        .expect("n_steps_total") as usize;
+    let total = h["n_steps_total"].as_u64().expect("n_steps_total") as usize;
     assert_eq!(checked, total);
     checked
 }
 
 #[test]
 fn cartpole_matches_gymnasium_bit_exact() {
-    assert!(replay("cartpole_gymnasium.json", || CartPole::new(0), 0.0) > 0);
+    assert!(replay("cartpole_gymnasium.json") > 0);
 }
 
 #[test]
 fn mountaincar_matches_gymnasium_bit_exact() {
-    assert!(replay("mountaincar_gymnasium.json", || MountainCar::new(0), 0.0) > 0);
+    assert!(replay("mountaincar_gymnasium.json") > 0);
 }
 
 #[test]
 fn acrobot_matches_gymnasium_bit_exact() {
-    assert!(replay("acrobot_gymnasium.json", || Acrobot::new(0), 0.0) > 0);
+    assert!(replay("acrobot_gymnasium.json") > 0);
 }
 
 #[test]
@@ -113,7 +166,7 @@ fn lcg_check_values_from_header() {
 
 /// Replays the continuous-action trajectories of `continuous_gymnasium.json` bit for bit:
 /// float32 actions from the file, f64 state, reward and flags after every step.
-fn replay_continuous<E: StateEnv>(env_id: &str, make: impl Fn() -> E) -> usize {
+fn replay_continuous(env_id: &str) -> usize {
     let fx = load_fixture("continuous_gymnasium.json");
     let spec = fx["envs"]
         .as_array()
@@ -122,6 +175,7 @@ fn replay_continuous<E: StateEnv>(env_id: &str, make: impl Fn() -> E) -> usize {
         .find(|e| e["env_id"] == env_id)
         .expect("env in fixture");
     let max_steps = spec["max_episode_steps"].as_u64().expect("limit") as usize;
+    let (low, high) = (f64s(&spec["action_low"]), f64s(&spec["action_high"]));
     let mut checked = 0;
     for (ei, ep) in spec["episodes"]
         .as_array()
@@ -129,35 +183,34 @@ fn replay_continuous<E: StateEnv>(env_id: &str, make: impl Fn() -> E) -> usize {
         .iter()
         .enumerate()
     {
-        let mut env = TimeLimit::new(make(), max_steps);
-        env.reset(Some(0));
-        env.inner_mut().set_state(&f64s(&ep["initial_state"]));
+        let mut env = gymnasium_env(env_id, max_steps);
+        env.reset(Some(ep["reset_seed"].as_u64().expect("reset_seed")));
+        let init = f64s(&ep["initial_state"]);
+        let what = format!("{env_id} episode {ei} reset");
+        assert_same(&what, env_id, env.inner().as_ref(), &init, None);
         for (si, st) in ep["steps"].as_array().expect("steps").iter().enumerate() {
             // Actions are float32 values, exactly representable in the file's f64.
-            let action: Vec<f32> = f64s(&st["action"]).iter().map(|a| *a as f32).collect();
+            let a64 = f64s(&st["action"]);
+            assert_eq!(a64.len(), low.len(), "action width");
+            let action: Vec<f32> = a64.iter().map(|a| *a as f32).collect();
             let (reward, terminated, truncated) = {
                 let s = env.step(Action::Continuous(&action));
                 (s.reward, s.terminated, s.truncated)
             };
+            let what = format!("{env_id} episode {ei} step {si}");
             let want = f64s(&st["state"]);
-            for (k, (g, w)) in env.inner().state().iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{env_id} episode {ei} step {si} state[{k}]: got {g:e}, want {w:e}"
-                );
-            }
+            assert_same(&what, env_id, env.inner().as_ref(), &want, None);
             let r = st["reward"].as_f64().expect("reward");
-            assert_eq!(
-                reward.to_bits(),
-                r.to_bits(),
-                "{env_id} ep {ei} step {si} reward"
-            );
-            assert_eq!(terminated, st["terminated"].as_bool().expect("t"));
-            assert_eq!(truncated, st["truncated"].as_bool().expect("t"));
+            assert_eq!(reward.to_bits(), r.to_bits(), "{what} reward");
+            assert_eq!(terminated, st["terminated"].as_bool().expect("t"), "{what}");
+            assert_eq!(truncated, st["truncated"].as_bool().expect("t"), "{what}");
             checked += 1;
         }
     }
+    assert!(
+        low.iter().zip(&high).all(|(l, h)| l < h),
+        "{env_id}: action bounds"
+    );
     checked
 }
 
@@ -188,7 +241,7 @@ fn fixture_steps(env_id: &str) -> usize {
 
 #[test]
 fn pendulum_matches_gymnasium_bit_exact() {
-    let n = replay_continuous("Pendulum-v1", || Pendulum::new(0));
+    let n = replay_continuous("Pendulum-v1");
     assert_eq!(
         n,
         fixture_steps("Pendulum-v1"),
@@ -198,7 +251,7 @@ fn pendulum_matches_gymnasium_bit_exact() {
 
 #[test]
 fn mountaincar_continuous_matches_gymnasium_bit_exact() {
-    let n = replay_continuous("MountainCarContinuous-v0", || MountainCarContinuous::new(0));
+    let n = replay_continuous("MountainCarContinuous-v0");
     assert_eq!(
         n,
         fixture_steps("MountainCarContinuous-v0"),

@@ -196,7 +196,7 @@ fn ddpg_shares_through_focused_es_identically_on_any_thread_count() {
             "trials = 2\nagents = 2\nsharing = { method = \"focused\", kappa = 64, bins = 4 }",
         );
     let (one, two) = (run(&cfg, 1), run(&cfg, 2));
-    assert_eq!(one.len(), 4);
+    assert_eq!((one.len(), two.len()), (4, 4));
     for (a, b) in one.iter().zip(&two) {
         assert_eq!(a.episode_rewards, b.episode_rewards);
         assert_eq!(a.experiences_received, b.experiences_received);
@@ -211,6 +211,8 @@ fn ddpg_shares_through_focused_es_identically_on_any_thread_count() {
 fn a2c_reproduces_across_thread_counts() {
     let cfg = cartpole("a2c", "{ hidden = [32], lr = 1e-3, n_envs = 3 }", 100);
     let (a, b) = (run(&cfg, 1), run(&cfg, 2));
+    assert!(!a.is_empty());
+    assert_eq!(a.len(), b.len(), "the same trials on 1 and 2 threads");
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.episode_rewards, y.episode_rewards);
         assert_eq!(x.steps, y.steps);

@@ -52,7 +52,7 @@ fn ppo_reproduces_across_thread_counts() {
     let agent = "{ n_envs = 3, n_steps = 16, batch_size = 12, n_epochs = 2 }";
     let cfg = ppo("CartPole-v1", agent, (5, 1e9, 12), 3);
     let (a, b) = (run(&cfg, 1), run(&cfg, 2));
-    assert_eq!(a.len(), 3);
+    assert_eq!((a.len(), b.len()), (3, 3));
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.episode_rewards, y.episode_rewards);
         assert_eq!((x.steps, x.updates), (y.steps, y.updates));

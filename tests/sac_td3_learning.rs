@@ -46,7 +46,7 @@ fn sac_and_td3_share_through_focused_es_identically_on_any_thread_count() {
             "trials = 2\nagents = 2\nsharing = { method = \"focused\", kappa = 64, bins = 4 }",
         );
         let (one, two) = (run(&cfg, 1), run(&cfg, 2));
-        assert_eq!(one.len(), 4, "{alg}");
+        assert_eq!((one.len(), two.len()), (4, 4), "{alg}");
         for (a, b) in one.iter().zip(&two) {
             assert_eq!(a.episode_rewards, b.episode_rewards, "{alg}");
             assert_eq!(a.experiences_received, b.experiences_received, "{alg}");

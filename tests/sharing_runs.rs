@@ -120,6 +120,8 @@ sharing.completion_lag = {lag}
 fn completion_lag_gives_finished_agents_one_more_batch() {
     let lagged = quick_solver(true);
     let prompt = quick_solver(false);
+    assert!(!lagged.is_empty());
+    assert_eq!(lagged.len(), prompt.len(), "one result per agent in both");
     for (a, b) in lagged.iter().zip(&prompt) {
         assert_eq!((a.etc, b.etc), (1, 1));
         assert!(a.solved && b.solved);

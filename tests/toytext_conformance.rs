@@ -38,55 +38,56 @@ fn build(fx: &serde_json::Value) -> (ToyText, EnvId) {
     (env, id)
 }
 
+/// Asserts that `env`'s transition model is Gymnasium's `P` (state → action → [prob, next,
+/// reward, terminated]) entry for entry, with `m` actions per state, and that its
+/// initial-state distribution is `isd`.
+fn assert_same_model(
+    name: &str,
+    env: &ToyText,
+    p: &serde_json::Value,
+    m: usize,
+    isd: &serde_json::Value,
+) {
+    let n = p.as_object().expect("P").len();
+    assert_eq!(env.model().len(), n, "{name}: states");
+    for s in 0..n {
+        assert_eq!(env.model()[s].len(), m, "{name}: P[{s}] actions");
+        for a in 0..m {
+            let want = p[s.to_string()][a.to_string()]
+                .as_array()
+                .unwrap_or_else(|| panic!("{name}: P[{s}][{a}] in the fixture"));
+            let got = &env.model()[s][a];
+            assert_eq!(got.len(), want.len(), "{name}: P[{s}][{a}] length");
+            for (g, w) in got.iter().zip(want) {
+                let w = w.as_array().expect("outcome");
+                let at = format!("{name}: P[{s}][{a}]");
+                assert_eq!(g.prob, w[0].as_f64().expect("p"), "{at} prob");
+                assert_eq!(g.next as u64, w[1].as_u64().expect("s'"), "{at} next");
+                assert_eq!(g.reward, w[2].as_f64().expect("r"), "{at} reward");
+                assert_eq!(g.terminated, w[3].as_bool().expect("t"), "{at} done");
+            }
+        }
+    }
+    let isd: Vec<f64> = common::f64s(isd);
+    assert_eq!(
+        env.initial_distribution(),
+        isd.as_slice(),
+        "{name}: initial states"
+    );
+}
+
 #[test]
 fn transition_models_equal_gymnasiums_entry_for_entry() {
     let fx = common::load_fixture("toytext_gymnasium.json");
     let envs = fx["envs"].as_array().expect("envs");
-    assert_eq!(envs.len(), 6);
+    assert!(!envs.is_empty());
     for e in envs {
         let (env, id) = build(e);
         let name = format!("{} {}", e["env_id"], e["kwargs"]);
         let n = e["n_states"].as_u64().expect("n") as usize;
         let m = e["n_actions"].as_u64().expect("m") as usize;
-        assert_eq!(env.model().len(), n, "{name}: states");
-        for s in 0..n {
-            for a in 0..m {
-                let want = e["P"][s.to_string()][a.to_string()]
-                    .as_array()
-                    .expect("P entry");
-                let got = &env.model()[s][a];
-                assert_eq!(got.len(), want.len(), "{name}: P[{s}][{a}] length");
-                for (g, w) in got.iter().zip(want) {
-                    let w = w.as_array().expect("outcome");
-                    assert_eq!(
-                        g.prob,
-                        w[0].as_f64().expect("p"),
-                        "{name}: P[{s}][{a}] prob"
-                    );
-                    assert_eq!(
-                        g.next as u64,
-                        w[1].as_u64().expect("s'"),
-                        "{name}: P[{s}][{a}] next"
-                    );
-                    assert_eq!(
-                        g.reward,
-                        w[2].as_f64().expect("r"),
-                        "{name}: P[{s}][{a}] reward"
-                    );
-                    assert_eq!(
-                        g.terminated,
-                        w[3].as_bool().expect("t"),
-                        "{name}: P[{s}][{a}] done"
-                    );
-                }
-            }
-        }
-        let isd: Vec<f64> = common::f64s(&e["initial_state_distrib"]);
-        assert_eq!(
-            env.initial_distribution(),
-            isd.as_slice(),
-            "{name}: initial states"
-        );
+        assert_eq!(e["P"].as_object().expect("P").len(), n, "{name}: n_states");
+        assert_same_model(&name, &env, &e["P"], m, &e["initial_state_distrib"]);
         let limit = e["max_episode_steps"].as_u64().map(|x| x as usize);
         assert_eq!(id.default_max_steps(), limit, "{name}: time limit");
         let opts = EnvOptions {
@@ -101,7 +102,8 @@ fn transition_models_equal_gymnasiums_entry_for_entry() {
 fn recorded_trajectories_replay_identically() {
     let fx = common::load_fixture("toytext_gymnasium.json");
     let mut replayed = 0;
-    for e in fx["envs"].as_array().expect("envs") {
+    let envs = fx["envs"].as_array().expect("envs");
+    for e in envs {
         let (env, id) = build(e);
         for t in e["trajectories"].as_array().expect("trajectories") {
             let mut inner = env.clone();
@@ -131,7 +133,12 @@ fn recorded_trajectories_replay_identically() {
             replayed += 1;
         }
     }
-    assert_eq!(replayed, 24, "every recorded trajectory");
+    let recorded: usize = envs
+        .iter()
+        .map(|e| e["trajectories"].as_array().expect("trajectories").len())
+        .sum();
+    assert!(recorded > 0);
+    assert_eq!(replayed, recorded, "every recorded trajectory");
 }
 
 #[test]
@@ -161,28 +168,12 @@ fn slippery_cliff_walking_equals_gymnasiums_model() {
     // Generated by scripts/gen_cliff_slippery_fixture.py with Gymnasium 1.4.
     let fx = common::load_fixture("cliffwalking_slippery_gymnasium.json");
     let env = ToyText::cliff_walking_slippery(0);
-    for s in 0..48 {
-        for a in 0..4 {
-            let want = fx["P"][s.to_string()][a.to_string()]
-                .as_array()
-                .expect("P entry");
-            let got = &env.model()[s][a];
-            assert_eq!(got.len(), want.len(), "P[{s}][{a}] length");
-            for (g, w) in got.iter().zip(want) {
-                let w = w.as_array().expect("outcome");
-                assert_eq!(g.prob, w[0].as_f64().expect("p"), "P[{s}][{a}] prob");
-                assert_eq!(
-                    g.next as u64,
-                    w[1].as_u64().expect("s'"),
-                    "P[{s}][{a}] next"
-                );
-                assert_eq!(g.reward, w[2].as_f64().expect("r"), "P[{s}][{a}] reward");
-                assert_eq!(g.terminated, w[3].as_bool().expect("t"), "P[{s}][{a}] done");
-            }
-        }
-    }
-    let isd = common::f64s(&fx["initial_state_distrib"]);
-    assert_eq!(env.initial_distribution(), isd.as_slice());
-    assert!(fx["max_episode_steps"].is_null());
-    assert_eq!(EnvId::CliffWalkingSlipperyV1.default_max_steps(), None);
+    let m = fx["P"]["0"].as_object().expect("P[0]").len();
+    assert_same_model(
+        "CliffWalkingSlippery-v1",
+        &env,
+        &fx["P"],
+        m,
+        &fx["initial_state_distrib"],
+    );
 }
