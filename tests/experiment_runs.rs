@@ -381,39 +381,59 @@ fn tensorboard_event_files_are_valid() {
             String::from_utf8_lossy(tag)
         );
     }
-    // Read back with TensorBoard itself when a Python with it is around.
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// TensorBoard itself reads the event files back: the episode count, the first step and the
+/// first episode's reward. Ignored in a plain `cargo test` (it needs a Python with
+/// tensorboard); `.ci/run` installs it and runs this with `--ignored`.
+#[test]
+#[ignore = "needs a Python with tensorboard (MACES_PEER_PYTHON); .ci/run runs it"]
+fn tensorboard_reads_the_event_files_back() {
+    use maces::experiment::TensorboardOptions;
+    let exp = Experiment::parse(SMALL).expect("config");
+    let d = tmp("tb-read");
+    let mut o = opts(&d, 2);
+    o.variants = vec!["uniform".into()];
+    o.tensorboard = Some(TensorboardOptions {
+        dir: d.join("tb"),
+        per_step: false,
+    });
+    let rs = run_experiment(&exp, &o).expect("run");
+    let run_dir = d.join("tb").join("uniform").join("trial0-agent0");
+    let trial0 = rs.iter().find(|r| r.trial == 0).expect("trial 0");
     let python =
         std::env::var("MACES_PEER_PYTHON").unwrap_or_else(|_| ".venv-peers/bin/python".into());
     let probe = Command::new(&python)
         .args(["-c", "import tensorboard"])
         .output();
-    if probe.is_ok_and(|o| o.status.success()) {
-        let script = "import sys\n\
+    assert!(
+        probe.is_ok_and(|o| o.status.success()),
+        "{python} cannot import tensorboard (set MACES_PEER_PYTHON to a Python that can)"
+    );
+    let script = "import sys\n\
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator\n\
 ea = EventAccumulator(sys.argv[1]); ea.Reload()\n\
 ev = ea.Scalars('reward/episode')\n\
 print(len(ev), ev[0].step, ev[0].value)";
-        let out = Command::new(&python)
-            .args(["-c", script])
-            .arg(&run_dir)
-            .output()
-            .expect("python");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = String::from_utf8_lossy(&out.stdout);
-        let fields: Vec<&str> = text.split_whitespace().collect();
-        let first = rs
-            .iter()
-            .find(|r| r.trial == 0)
-            .expect("trial 0")
-            .episode_rewards[0];
-        assert_eq!(fields[0].parse::<usize>().expect("count"), steps.0);
-        assert_eq!(fields[1], "1");
-        assert_eq!(fields[2].parse::<f64>().expect("value"), first);
-    }
+    let out = Command::new(&python)
+        .args(["-c", script])
+        .arg(&run_dir)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let fields: Vec<&str> = text.split_whitespace().collect();
+    assert_eq!(fields.len(), 3, "{text}");
+    assert_eq!(fields[0].parse::<usize>().expect("count"), trial0.episodes);
+    assert_eq!(fields[1], "1");
+    // TensorBoard keeps scalars as float32.
+    let value: f64 = fields[2].parse().expect("value");
+    assert_eq!(value, f64::from(trial0.episode_rewards[0] as f32));
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -4,7 +4,7 @@
 //! hang) when an agent dies, and refuse wrong passwords, unsafe URLs, foreign configs
 //! and corrupt entries.
 //!
-//! Without `redis-server` these tests skip with a message, except under `CI=true`
+//! Without `redis-server` these tests skip with a message, except under a truthy `CI` (`true`, `1`, `yes`)
 //! (`scripts/ensure-redis.sh` installs it).
 
 mod common;
@@ -78,8 +78,8 @@ fn have_redis() -> bool {
         .is_ok_and(|s| s.success());
     if !found {
         assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but redis-server is missing: run scripts/ensure-redis.sh"
+            !common::in_ci(),
+            "CI is set but redis-server is missing: run scripts/ensure-redis.sh"
         );
         eprintln!("skipping: redis-server not found (scripts/ensure-redis.sh installs it)");
     }
@@ -554,8 +554,8 @@ fn trials_over_tls_equal_the_in_process_run_and_an_unknown_ca_is_refused() {
     let d = tmp("tls");
     if tls_certs(&d).is_none() {
         assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but openssl cannot make test certificates"
+            !common::in_ci(),
+            "CI is set but openssl cannot make test certificates"
         );
         eprintln!("skipping: openssl not found");
         return;

@@ -12,7 +12,7 @@ try:
     import torch
     from safetensors.torch import load_file
 except ImportError:  # pragma: no cover
-    if os.environ.get("CI") == "true":
+    if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
         raise
     torch = None
 

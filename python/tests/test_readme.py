@@ -27,7 +27,7 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch):
     ran = 0
     for code in snippets():
         if "lunarlander" in code and not has_box2d:
-            if os.environ.get("CI") == "true":
+            if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
                 # Said in the README: the LunarLander snippet needs box2d.
                 assert 'gymnasium[box2d]' in (REPO / "README.md").read_text()
             continue

@@ -36,7 +36,7 @@ def untimed(line):
 def maces_bin():
     path = os.environ.get("MACES_BIN") or REPO / "target" / "release" / "maces"
     if not pathlib.Path(path).exists():
-        if os.environ.get("CI") == "true":
+        if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
             raise AssertionError(f"{path} missing: build the CLI first (cargo build --release)")
         pytest.skip(f"{path} missing: run cargo build --release to compare with the CLI")
     return str(path)

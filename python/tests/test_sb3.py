@@ -9,7 +9,7 @@ import maces  # noqa: F401  (registers maces/…)
 try:
     from stable_baselines3 import DQN
 except ImportError:  # pragma: no cover
-    if os.environ.get("CI") == "true":
+    if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
         raise
     DQN = None
 

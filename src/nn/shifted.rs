@@ -616,11 +616,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512f")),
+        ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+    )]
     fn every_tile_shape_and_tail_equals_the_plain_sum_bit_for_bit() {
-        let Some(cpu) = Avx512::detect() else {
-            eprintln!("skipped: this CPU has no AVX-512F, the CNN uses gemm");
-            return;
-        };
+        let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
         // Rows 1..=19 cover full and short row blocks, 64 and 128 the channel-wide tiles
         // (with 300 taps); n covers whole, partial and several tiles of vectors (and of 6
         // positions); ys > n leaves gaps that must stay untouched.
@@ -647,11 +648,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512f")),
+        ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+    )]
     fn weight_gradient_tiles_equal_the_plain_sum_bit_for_bit() {
-        let Some(cpu) = Avx512::detect() else {
-            eprintln!("skipped: this CPU has no AVX-512F, the CNN uses gemm");
-            return;
-        };
+        let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
         // Columns 8..80 cover one to five vectors (tiles of 1-3 and 4, masked tails); 31
         // taps leave a short tap tile in every layout.
         for cols in [8, 16, 32, 40, 64, 80] {
@@ -694,11 +696,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512f")),
+        ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+    )]
     fn a_tap_past_the_input_is_refused() {
-        let Some(cpu) = Avx512::detect() else {
-            eprintln!("skipped: this CPU has no AVX-512F");
-            return;
-        };
+        let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
         let refused = std::panic::catch_unwind(|| {
             let mut y = [0.0f32; 4];
             correlate(cpu, &[1.0], &[0.0; 4], &[1], &mut y, (1, 4, 4));

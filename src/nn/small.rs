@@ -597,11 +597,12 @@ mod tests {
     /// including exact zeros of both signs, and the transposed input-gradient read), on row
     /// counts 1–19, inputs 0–9 and strides 8–56, and leave the lanes past `stride` alone.
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512f")),
+        ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+    )]
     fn avx512_blocks_are_bit_identical_to_the_portable_ones() {
-        let Some(cpu) = Avx512::detect() else {
-            eprintln!("skipped: this CPU lacks AVX-512F");
-            return;
-        };
+        let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
         let mut rng = Rng::new(11);
         for rows in 1..=19 {
             for k in 0..=9 {
@@ -642,11 +643,16 @@ mod tests {
     /// The AVX2 weight gradient equals the portable loop bit for bit on every block shape
     /// and edge (outputs and inputs 1–9, strides 8–40).
     #[test]
+    #[cfg_attr(
+        not(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            target_feature = "fma"
+        )),
+        ignore = "needs a build for a CPU with AVX2 and FMA (target-cpu=native on one)"
+    )]
     fn avx2_weight_gradient_is_bit_identical_to_the_portable_loop() {
-        let Some(cpu) = Avx2Fma::detect() else {
-            eprintln!("skipped: this CPU lacks AVX2/FMA");
-            return;
-        };
+        let cpu = Avx2Fma::detect().expect("built for AVX2 and FMA, so this CPU has it");
         let mut rng = Rng::new(7);
         for no in 1..=9 {
             for ni in 1..=9 {

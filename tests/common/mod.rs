@@ -24,6 +24,13 @@ eps_decay_frames = 2000
 
 use std::path::PathBuf;
 
+/// Whether `CI` is set to a truthy value (`true`, `1`, `yes`, any case): then a test must
+/// run, not skip, when a part it needs is missing.
+pub fn in_ci() -> bool {
+    std::env::var("CI")
+        .is_ok_and(|v| matches!(v.to_ascii_lowercase().as_str(), "true" | "1" | "yes"))
+}
+
 /// The fixtures folder: `$MACES_FIXTURES`, or the repository's own `tests/fixtures`.
 pub fn fixtures_dir() -> PathBuf {
     match std::env::var_os("MACES_FIXTURES") {

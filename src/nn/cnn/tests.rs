@@ -32,11 +32,12 @@ fn gradient_matches_finite_differences() {
 }
 
 #[test]
+#[cfg_attr(
+    not(all(target_arch = "x86_64", target_feature = "avx512f")),
+    ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+)]
 fn the_vector_scatter_equals_the_element_pairs_bit_for_bit() {
-    let Some(cpu) = Avx512::detect() else {
-        eprintln!("skipped: this CPU has no AVX-512F");
-        return;
-    };
+    let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
     // Every layer of both nets (stride-2, stride-1 and flatten targets), outputs with
     // zeros of both signs, NaN and values either side of −bias; the untouched places of
     // the next input must stay as they were.
@@ -94,10 +95,10 @@ fn paired_no_grad_forward_equals_two_separate_passes() {
 /// One f32 forward and backward on the AVX-512 kernels and on gemm: outputs and
 /// gradients agree to f32 rounding (the sums run in different orders).
 fn kernels_agree_with_gemm(net: &Cnn) {
-    if Avx512::detect().is_none() {
-        eprintln!("skipped: no AVX-512F here, so f32 runs on gemm only");
-        return;
-    }
+    assert!(
+        Avx512::detect().is_some(),
+        "built for AVX-512F, so this CPU has it"
+    );
     let mut rng = Rng::new(11);
     let p: Vec<f32> = net.init(&mut rng);
     let (batch, stride) = (5, 8);
@@ -137,6 +138,10 @@ fn kernels_agree_with_gemm(net: &Cnn) {
 }
 
 #[test]
+#[cfg_attr(
+    not(all(target_arch = "x86_64", target_feature = "avx512f")),
+    ignore = "needs a build for a CPU with AVX-512F (target-cpu=native on one)"
+)]
 fn avx512_kernels_agree_with_gemm_on_every_layer_shape() {
     let c = ConvSpec::new;
     // Channel counts off the 8-row blocks, positions off the 16-lane vectors, strides
