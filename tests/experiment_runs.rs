@@ -77,13 +77,19 @@ fn existing_results_are_not_overwritten_without_resume() {
     let d = tmp("exists");
     let mut o = opts(&d, 2);
     o.variants = vec!["uniform".into()];
-    run_experiment(&exp, &o).expect("first run");
+    let first = run_experiment(&exp, &o).expect("first run");
     let e = run_experiment(&exp, &o).expect_err("second run must refuse");
     assert!(e.to_string().contains("--resume"), "{e}");
     // Resuming a complete run does nothing and returns the same results.
     o.resume = true;
     let again = run_experiment(&exp, &o).expect("resume");
-    assert_eq!(again.len(), 6);
+    let untimed = |rs: &[TrialResult]| {
+        let mut v: Vec<TrialResult> = rs.iter().map(TrialResult::without_timing).collect();
+        v.sort_by_key(|r| (r.trial, r.agent));
+        v
+    };
+    assert_eq!(first.len(), 6);
+    assert_eq!(untimed(&again), untimed(&first), "resume returned other results");
     // A different config cannot resume into the same folder.
     let mut other = exp.clone();
     other.seed = 5;

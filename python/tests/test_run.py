@@ -3,6 +3,7 @@ the K-S test against the Rust one's known values, reports, and errors as excepti
 import json
 import os
 import pathlib
+import re
 import shutil
 import subprocess
 
@@ -61,7 +62,24 @@ def test_run_returns_the_cli_result_lines(tmp_path):
 def test_run_writes_a_results_folder_and_report(tmp_path):
     res = maces.run(SMALL, out=str(tmp_path), quiet=True)
     html = maces.report(str(tmp_path / "py-small"))
-    assert pathlib.Path(html).exists() and len(res) == 9
+    assert len(res) == 9
+    # The report's table says what the result lines say: per variant its samples, failures
+    # and ETC mean; the HTML names every variant and every picture it shows exists.
+    md = (tmp_path / "py-small" / "report.md").read_text()
+    page = pathlib.Path(html).read_text()
+    for v in ("dqn", "dqn-focused"):
+        lines = [r for r in res if r["variant"] == v]
+        row = next(l for l in md.splitlines() if l.startswith(f"| {v} |"))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[2] == str(len(lines)), row
+        assert cells[3] == str(sum(not r["solved"] for r in lines)), row
+        assert cells[4] == f"{sum(r['etc'] for r in lines) / len(lines):.2f}", row
+        assert f">{v}<" in page, v
+    assert page.count("<svg") >= 2, "the HTML shows its plots inline"
+    pictures = re.findall(r"\((plots/[^)]+)\)", md)
+    assert pictures, "report.md shows its plots"
+    for src in pictures:
+        assert (tmp_path / "py-small" / src).is_file(), src
     again = maces.run(SMALL, out=str(tmp_path), resume=True, quiet=True)
     assert sorted(map(untimed, again), key=str) == sorted(map(untimed, res), key=str)
 
@@ -107,7 +125,10 @@ def test_ks_2samp_matches_scipy_values():
                     continue
                 d, p = maces.ks_2samp(c["x"], c["y"], alt, method)
                 assert d == want["statistic"], (c["name"], alt, method)
-                assert abs(p - want["pvalue"]) <= 1e-12 * max(1.0, want["pvalue"]), (c["name"], alt, method)
+                # Relative, as the Rust conformance test: tiny p-values are checked too.
+                wp = want["pvalue"]
+                assert abs(p - wp) <= 1e-10 * max(abs(wp), 1e-300) or (wp == 0.0 and p < 1e-300), (
+                    c["name"], alt, method, p, wp)
     with pytest.raises(ValueError):
         maces.ks_2samp([], [1.0])
 

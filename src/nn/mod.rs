@@ -745,10 +745,29 @@ mod tests {
 
     #[test]
     fn init_within_pytorch_bounds() {
-        let net = Mlp::new(&[4, 16]).unwrap();
+        // PyTorch's nn.Linear default: weights and biases of a layer uniform in ±1/√fan_in,
+        // per layer (fan-ins 4, 64 and 32 here), laid out W[out][in] then b.
+        let sizes = [4, 64, 32, 3];
+        let net = Mlp::new(&sizes).unwrap();
         let p: Vec<f64> = net.init(&mut Rng::new(5));
-        assert!(p.iter().all(|v| v.abs() <= 0.5));
-        assert!(p.iter().any(|v| v.abs() > 0.4));
+        assert_eq!(p.len(), net.n_params());
+        let mut at = 0;
+        for l in sizes.windows(2) {
+            let (fan_in, out) = (l[0], l[1]);
+            let bound = 1.0 / (fan_in as f64).sqrt();
+            for (what, n) in [("weights", fan_in * out), ("biases", out)] {
+                let v = &p[at..at + n];
+                at += n;
+                let max = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                let mean = v.iter().sum::<f64>() / n as f64;
+                assert!(max <= bound, "{fan_in}→{out} {what}: {max} > {bound}");
+                if n >= 32 {
+                    assert!(max > 0.9 * bound, "{fan_in}→{out} {what}: max {max} of {bound}");
+                    assert!(mean.abs() < 0.25 * bound, "{fan_in}→{out} {what}: mean {mean}");
+                }
+            }
+        }
+        assert_eq!(at, p.len());
     }
 
     #[test]
