@@ -89,7 +89,11 @@ fn existing_results_are_not_overwritten_without_resume() {
         v
     };
     assert_eq!(first.len(), 6);
-    assert_eq!(untimed(&again), untimed(&first), "resume returned other results");
+    assert_eq!(
+        untimed(&again),
+        untimed(&first),
+        "resume returned other results"
+    );
     // A different config cannot resume into the same folder.
     let mut other = exp.clone();
     other.seed = 5;

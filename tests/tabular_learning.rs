@@ -2,10 +2,12 @@
 //! Taxi (checked by exact policy evaluation on the transition model), and Sutton & Barto's
 //! Example 6.6 on CliffWalking (Sarsa safe, Q-learning along the cliff).
 
+mod common;
+
 use maces::agent::{
     Importance, Learner, StepSize, TabularAgent, TabularConfig, TdRule, play_episode,
 };
-use maces::env::{Env, FROZEN_LAKE_4X4, TimeLimit, ToyText};
+use maces::env::{Env, FROZEN_LAKE_4X4, FROZEN_LAKE_8X8, TimeLimit, ToyText};
 
 fn cfg(rule: TdRule, alpha: f64, gamma: f64, eps: (f64, f64, u64)) -> TabularConfig {
     TabularConfig {
@@ -68,10 +70,55 @@ fn value_iteration_agrees_with_hand_computed_values() {
     let q = env.optimal_q(0.9, 1e-12);
     let v0 = q[0..4].iter().copied().fold(f64::NEG_INFINITY, f64::max);
     assert!((v0 - 0.9f64.powi(5)).abs() < 1e-9, "{v0}");
-    // Taxi: from any start the optimal return is 20 minus the moves, all −1.
-    let taxi = ToyText::taxi(0);
-    let q = taxi.optimal_q(1.0 - 1e-9, 1e-10);
-    assert!(q.iter().all(|x| *x <= 20.0 + 1e-6));
+}
+
+/// The project's value iteration and policy evaluation against an independent solver:
+/// `toytext_optimal.json` holds Q* from NumPy value iteration on Gymnasium's own `P` and
+/// V^π of π(s) = s mod |A| from an exact linear solve (`scripts/gen_value_iteration_fixture.py`).
+#[test]
+fn value_iteration_and_policy_evaluation_match_an_independent_solver() {
+    let fx = common::load_fixture("toytext_optimal.json");
+    let cases = fx["cases"].as_array().expect("cases");
+    assert!(!cases.is_empty());
+    for c in cases {
+        let id = c["env_id"].as_str().expect("env_id");
+        let slippery = c["kwargs"]["is_slippery"].as_bool();
+        let env = match (id, slippery) {
+            ("FrozenLake-v1", s) => ToyText::frozen_lake(&FROZEN_LAKE_4X4, s.unwrap_or(true), 0),
+            ("FrozenLake8x8-v1", s) => ToyText::frozen_lake(&FROZEN_LAKE_8X8, s.unwrap_or(true), 0),
+            ("Taxi-v4", _) => Ok(ToyText::taxi(0)),
+            ("CliffWalking-v1", Some(true)) => Ok(ToyText::cliff_walking_slippery(0)),
+            ("CliffWalking-v1", _) => Ok(ToyText::cliff_walking(0)),
+            (other, _) => panic!("unexpected env {other}"),
+        }
+        .expect("map");
+        let gamma = c["gamma"].as_f64().expect("gamma");
+        let what = format!("{id} {} γ {gamma}", c["kwargs"]);
+        let (n, m) = (env.model().len(), env.model()[0].len());
+        assert_eq!(n as u64, c["n_states"].as_u64().expect("n"), "{what}");
+        assert_eq!(m as u64, c["n_actions"].as_u64().expect("m"), "{what}");
+        let want_q = common::f64s(&c["q_star"]);
+        let q = env.optimal_q(gamma, 1e-13);
+        assert_eq!(q.len(), want_q.len(), "{what}: Q* size");
+        for (i, (g, w)) in q.iter().zip(&want_q).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-9 * w.abs().max(1.0),
+                "{what}: Q*[{}][{}] {g} vs {w}",
+                i / m,
+                i % m
+            );
+        }
+        let pi: Vec<usize> = (0..n).map(|s| s % m).collect();
+        let want_v = common::f64s(&c["v_pi"]);
+        let v = env.evaluate_policy(&pi, gamma, 1e-13);
+        assert_eq!(v.len(), want_v.len(), "{what}: V^π size");
+        for (s, (g, w)) in v.iter().zip(&want_v).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-9 * w.abs().max(1.0),
+                "{what}: V^π[{s}] {g} vs {w}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -280,7 +327,7 @@ fn tabular_keys_are_checked_like_the_rest() {
 
 #[test]
 fn one_step_n_step_rules_equal_their_one_step_learners_bit_for_bit() {
-    let env = ToyText::frozen_lake(&maces::env::FROZEN_LAKE_8X8, true, 0).expect("map");
+    let env = ToyText::frozen_lake(&FROZEN_LAKE_8X8, true, 0).expect("map");
     for (n_step, one_step) in [
         (TdRule::NStepSarsa, TdRule::Sarsa),
         (TdRule::TreeBackup, TdRule::QLearning),

@@ -762,8 +762,14 @@ mod tests {
                 let mean = v.iter().sum::<f64>() / n as f64;
                 assert!(max <= bound, "{fan_in}→{out} {what}: {max} > {bound}");
                 if n >= 32 {
-                    assert!(max > 0.9 * bound, "{fan_in}→{out} {what}: max {max} of {bound}");
-                    assert!(mean.abs() < 0.25 * bound, "{fan_in}→{out} {what}: mean {mean}");
+                    assert!(
+                        max > 0.9 * bound,
+                        "{fan_in}→{out} {what}: max {max} of {bound}"
+                    );
+                    assert!(
+                        mean.abs() < 0.25 * bound,
+                        "{fan_in}→{out} {what}: mean {mean}"
+                    );
                 }
             }
         }
