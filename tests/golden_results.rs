@@ -1,4 +1,10 @@
-//! Golden results: result lines recorded before the library seam was cut (maces 0.1.0 at
+//! Golden results are **change detectors, not correctness checks**: they hold a run's result
+//! lines as an earlier version of maces produced them, so that a refactoring that was meant
+//! to change nothing is seen to change nothing, bit for bit. They say nothing about whether
+//! those lines are right (the conformance and learning tests do); a change that is meant to
+//! alter results (a new kernel, a fixed bug) re-records them, and the note says why.
+//!
+//! Result lines recorded before the library seam was cut (maces 0.1.0 at
 //! commit 8cc02b9, `maces run … --trials N`) must come out bit-identical, timing aside.
 //! Table 6.4-small's lines were re-recorded when its config moved to the original mission's
 //! room, the 1000-command quota and batch 16 every step (issue 13): trial 0 of
@@ -72,8 +78,9 @@ fn table_6_2_one_to_three_agents_is_unchanged() {
     assert_same("table-6.2", run("table-6.2", 2, &v));
 }
 
-/// The CNN's kernels depend on the CPU (`nn::shifted` on AVX-512F, gemm elsewhere), and so
-/// do the last bits of a CNN trial: each path has its own record.
+/// The CNN's kernels depend on the CPU (`nn::shifted` on AVX-512F, gemm elsewhere, whose own
+/// kernels differ between instruction sets), and so do the last bits of a CNN trial: each
+/// path has its own record, made on a CPU with AVX-512F and on one with AVX2 and FMA only.
 fn cnn_golden() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
@@ -83,6 +90,16 @@ fn cnn_golden() -> &'static str {
 }
 
 #[test]
+#[cfg_attr(
+    not(all(
+        target_arch = "x86_64",
+        any(
+            target_feature = "avx512f",
+            all(target_feature = "avx2", target_feature = "fma")
+        )
+    )),
+    ignore = "the CNN lines were recorded with AVX-512F and with AVX2+FMA kernels only"
+)]
 fn table_6_4_small_one_trial_is_unchanged() {
     let v = ["dqn", "dqn-pr-prioritized-focused-es"];
     assert_same(cnn_golden(), run("table-6.4-small", 1, &v));
