@@ -682,3 +682,52 @@ fn bad_state_aggregation_is_refused_by_key() {
         .expect_err("box");
     assert!(e.to_string().contains("env"), "{e}");
 }
+
+/// Q-learning on Taxi-v4 learns as fast as an independent peer: plain Python + Gymnasium
+/// Q-learning with the same settings (`taxi_qlearning_peer.json`, made by
+/// `scripts/peer_taxi_qlearning_etc.py`, seeds of its own). The ETC samples of as many
+/// maces trials (experiments/toytext-td.toml's `taxi-q-learning`) must not be told apart by
+/// a two-sample K-S test at the 1 % level, and both must solve every trial.
+#[test]
+fn q_learning_on_taxi_learns_as_fast_as_an_independent_peer() {
+    use maces::experiment::{Experiment, Runner};
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture("taxi_qlearning_peer.json");
+    let peer: Vec<f64> = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 50, "a peer sample of at least 50 trials");
+    assert!(fx["solved"].as_array().expect("solved").iter().all(|s| s == true));
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/toytext-td.toml");
+    let mut exp = Experiment::load(std::path::Path::new(path)).expect("config");
+    let h = &fx["header"];
+    let v = exp
+        .variants
+        .iter_mut()
+        .find(|v| v.name == "taxi-q-learning")
+        .expect("the Q-learning variant");
+    v.trials = peer.len();
+    // The peer's settings are the config's: a change to either shows here.
+    let text = std::fs::read_to_string(path).expect("config text");
+    let table: toml::Table = text.parse().expect("TOML");
+    for key in ["alpha", "gamma", "eps_start", "eps_final", "eps_decay_frames"] {
+        let ours = &table["agent"][key];
+        let ours = ours.as_float().or(ours.as_integer().map(|i| i as f64));
+        assert_eq!(ours, h[key].as_f64(), "agent.{key}: the config and the peer differ");
+    }
+    assert_eq!(v.goal.window as u64, h["window"].as_u64().expect("window"));
+    assert_eq!(v.goal.bound, h["bound"].as_f64().expect("bound"));
+    assert_eq!(v.goal.max_episodes as u64, h["max_episodes"].as_u64().expect("max"));
+    exp.variants.retain(|v| v.name == "taxi-q-learning");
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    assert!(rs.iter().all(|r| r.solved), "every maces trial solves");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    assert!(
+        ks.pvalue >= 0.01,
+        "maces ETC mean {:.1} vs the peer's {:.1}: K-S D {:.3}, p {:.2e}",
+        mean(&ours),
+        mean(&peer),
+        ks.statistic,
+        ks.pvalue
+    );
+}
