@@ -1,73 +1,10 @@
 //! Reproduces the three PyTorch Double-DQN updates of `dqn_update_torch.json` in f64 and f32.
 
 mod common;
-use common::{close_rel as close, f64s, load_fixture};
+use common::{cast, close_rel as close, f64s, flat_state_dict as flat, load_fixture};
+use common::{feature_major, mlp_sizes as sizes};
 use maces::agent::{BatchView, QLearner};
 use maces::nn::{Activations, Mlp, Real, padded};
-use serde_json::Value;
-
-/// The state dict's layers in order (`l0`, `l1`, …), as many as it holds.
-fn layers(params: &Value) -> Vec<String> {
-    let obj = params.as_object().expect("a state dict");
-    let layers: Vec<String> = (0..)
-        .map(|i| format!("l{i}"))
-        .take_while(|l| obj.contains_key(&format!("{l}.weight")))
-        .collect();
-    assert_eq!(
-        obj.len(),
-        2 * layers.len(),
-        "only l<i>.weight and l<i>.bias"
-    );
-    layers
-}
-
-/// The MLP's sizes read from the weight shapes (W[out][in] per layer).
-fn sizes(params: &Value) -> Vec<usize> {
-    let mut sizes = Vec::new();
-    for l in layers(params) {
-        let w = params[format!("{l}.weight")].as_array().expect("weight");
-        let cols = w[0].as_array().expect("row").len();
-        if sizes.is_empty() {
-            sizes.push(cols);
-        }
-        assert_eq!(
-            sizes.last(),
-            Some(&cols),
-            "{l}: input matches the layer before"
-        );
-        sizes.push(w.len());
-    }
-    sizes
-}
-
-/// Flattens a PyTorch state dict into our layout (per layer: W[out][in], then b).
-fn flat(params: &Value) -> Vec<f64> {
-    let mut out = Vec::new();
-    for l in layers(params) {
-        for row in params[format!("{l}.weight")].as_array().expect("weight") {
-            out.extend(f64s(row));
-        }
-        out.extend(f64s(&params[format!("{l}.bias")]));
-    }
-    out
-}
-
-/// Rows of a 2-D array into feature-major `[col][stride]`.
-fn feature_major<T: Real>(rows: &Value, stride: usize) -> Vec<T> {
-    let rows = rows.as_array().expect("rows");
-    let d = rows[0].as_array().expect("row").len();
-    let mut out = vec![T::zero(); d * stride];
-    for (b, r) in rows.iter().enumerate() {
-        for (k, v) in f64s(r).into_iter().enumerate() {
-            out[k * stride + b] = T::from(v).expect("cast");
-        }
-    }
-    out
-}
-
-fn cast<T: Real>(v: &[f64]) -> Vec<T> {
-    v.iter().map(|x| T::from(*x).expect("cast")).collect()
-}
 
 fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     let fx = load_fixture("dqn_update_torch.json");
@@ -90,8 +27,8 @@ fn run<T: Real>(key: &str, tol: f64, floor: f64) {
     for (k, (up, b)) in updates.iter().zip(batches).enumerate() {
         let n = b["a"].as_array().expect("a").len();
         let stride = padded(n);
-        let s: Vec<T> = feature_major(&b["s"], stride);
-        let s2: Vec<T> = feature_major(&b["s2"], stride);
+        let s: Vec<T> = feature_major(&b["s"], stride).0;
+        let s2: Vec<T> = feature_major(&b["s2"], stride).0;
         let a: Vec<usize> = b["a"]
             .as_array()
             .expect("a")

@@ -551,13 +551,51 @@ fn weighted_importance_sampling_estimates_the_target_policys_value() {
         (exact - 0.9).abs() < 1e-12 && (est - exact).abs() < 1e-3,
         "weighted IS {est} vs exact {exact}"
     );
-    // On the slippery lake weighted IS converges slowly from above (rare long π-consistent
-    // tails carry weights 4^L): 0.7775 after 200 000 episodes against the exact 0.7143, as an
-    // independent Python + Gymnasium version of the same estimator (0.765 after 50 000).
-    let (est, exact) = is_estimate(true, Importance::Weighted, 20_000, 11);
+}
+
+/// On the slippery lake weighted IS converges slowly from above (rare long π-consistent tails
+/// carry weights 4^L), so the exact value cannot judge a short run: the estimates of as many
+/// seeds after the same number of episodes are judged against an independent Python +
+/// Gymnasium version of the same estimator (`weighted_is_peer.json`, made by
+/// `scripts/peer_weighted_is.py`, seeds of its own), two-sided, by a K-S test at the 1 % level.
+#[test]
+fn weighted_importance_sampling_on_the_slippery_lake_matches_an_independent_peer() {
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture("weighted_is_peer.json");
+    let peer = common::f64s(&fx["estimates"]);
+    let h = &fx["header"];
+    assert!(peer.len() >= 50, "a peer sample of at least 50 seeds");
+    let episodes = h["episodes"].as_u64().expect("episodes") as usize;
+    // The peer's setting is this test's: γ, the time limit, the lake and the target policy.
+    assert_eq!(h["gamma"].as_f64(), Some(0.9));
+    assert_eq!(h["time_limit"].as_u64(), Some(50));
+    assert_eq!(h["desc"], serde_json::json!(["SF", "FG"]));
+    let env = ToyText::frozen_lake(&["SF", "FG"], true, 0).expect("map");
+    let q = env.optimal_q(0.9, 1e-12);
+    let pi: Vec<u64> = q
+        .chunks(4)
+        .map(|r| {
+            let m = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            r.iter().position(|x| *x == m).unwrap_or(0) as u64
+        })
+        .collect();
+    assert_eq!(
+        h["target_policy"],
+        serde_json::json!(pi),
+        "the same target policy"
+    );
+    let ours: Vec<f64> = (0..peer.len() as u64)
+        .map(|k| is_estimate(true, Importance::Weighted, episodes, 1000 + k).0)
+        .collect();
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
     assert!(
-        est > exact && est < exact * 1.2,
-        "weighted IS {est} vs exact {exact}"
+        ks.pvalue >= 0.01,
+        "weighted IS after {episodes} episodes: maces mean {:.4} vs the peer's {:.4}: K-S D {:.3}, p {:.2e}",
+        mean(&ours),
+        mean(&peer),
+        ks.statistic,
+        ks.pvalue
     );
 }
 
@@ -695,7 +733,13 @@ fn q_learning_on_taxi_learns_as_fast_as_an_independent_peer() {
     let fx = common::load_fixture("taxi_qlearning_peer.json");
     let peer: Vec<f64> = common::f64s(&fx["etc"]);
     assert!(peer.len() >= 50, "a peer sample of at least 50 trials");
-    assert!(fx["solved"].as_array().expect("solved").iter().all(|s| s == true));
+    assert!(
+        fx["solved"]
+            .as_array()
+            .expect("solved")
+            .iter()
+            .all(|s| s == true)
+    );
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/toytext-td.toml");
     let mut exp = Experiment::load(std::path::Path::new(path)).expect("config");
     let h = &fx["header"];
@@ -708,14 +752,27 @@ fn q_learning_on_taxi_learns_as_fast_as_an_independent_peer() {
     // The peer's settings are the config's: a change to either shows here.
     let text = std::fs::read_to_string(path).expect("config text");
     let table: toml::Table = text.parse().expect("TOML");
-    for key in ["alpha", "gamma", "eps_start", "eps_final", "eps_decay_frames"] {
+    for key in [
+        "alpha",
+        "gamma",
+        "eps_start",
+        "eps_final",
+        "eps_decay_frames",
+    ] {
         let ours = &table["agent"][key];
         let ours = ours.as_float().or(ours.as_integer().map(|i| i as f64));
-        assert_eq!(ours, h[key].as_f64(), "agent.{key}: the config and the peer differ");
+        assert_eq!(
+            ours,
+            h[key].as_f64(),
+            "agent.{key}: the config and the peer differ"
+        );
     }
     assert_eq!(v.goal.window as u64, h["window"].as_u64().expect("window"));
     assert_eq!(v.goal.bound, h["bound"].as_f64().expect("bound"));
-    assert_eq!(v.goal.max_episodes as u64, h["max_episodes"].as_u64().expect("max"));
+    assert_eq!(
+        v.goal.max_episodes as u64,
+        h["max_episodes"].as_u64().expect("max")
+    );
     exp.variants.retain(|v| v.name == "taxi-q-learning");
     let rs = Runner::new(&exp).threads(2).run().expect("run");
     assert!(rs.iter().all(|r| r.solved), "every maces trial solves");

@@ -19,6 +19,7 @@ pub mod on_policy;
 pub mod pg;
 pub mod registry;
 pub mod sac;
+pub mod schedule;
 pub mod settings;
 pub mod tabular;
 pub mod td3;
@@ -27,7 +28,7 @@ pub mod tensors;
 mod traits;
 
 pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
-pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate};
+pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate, TdLoss};
 pub use linear::{LinearAgent, LinearConfig};
 pub use off_policy::TrackedReplay;
 pub use off_policy::box_learner::{BoxBatch, BoxLearner, BoxPolicy};

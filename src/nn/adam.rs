@@ -44,6 +44,11 @@ impl<T: Real> Adam<T> {
         self.lr = T::from(lr).unwrap_or_else(T::zero);
     }
 
+    /// The learning rate of the next step.
+    pub fn lr(&self) -> f64 {
+        self.lr.to_f64().unwrap_or(f64::NAN)
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> i32 {
         self.t

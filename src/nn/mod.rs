@@ -446,17 +446,51 @@ pub(crate) fn mse<T: Real>(
     n: usize,
     dpred: &mut [T],
 ) -> T {
-    let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
     let two = T::one() + T::one();
+    mean_loss(pred, target, weights, n, dpred, |e, w| {
+        (w * e * e, two * w * e)
+    })
+}
+
+/// Mean (optionally weighted) Huber loss with δ = 1 (PyTorch `smooth_l1_loss`, β = 1): ½e²
+/// where |e| < 1, else |e| − ½; its gradient with respect to `pred` goes into `dpred`.
+pub(crate) fn huber<T: Real>(
+    pred: &[T],
+    target: &[T],
+    weights: Option<&[T]>,
+    n: usize,
+    dpred: &mut [T],
+) -> T {
+    let half = T::from(0.5).unwrap_or_else(T::one);
+    mean_loss(pred, target, weights, n, dpred, |e, w| {
+        if e.abs() < T::one() {
+            (w * (half * e * e), w * e)
+        } else {
+            (w * (e.abs() - half), w * e.signum())
+        }
+    })
+}
+
+/// The mean over `n` samples of w·ℓ(pred − target), with `loss(e, w)` = (w·ℓ(e), w·ℓ′(e));
+/// the gradient with respect to `pred` goes into `dpred` (zero past `n`).
+fn mean_loss<T: Real>(
+    pred: &[T],
+    target: &[T],
+    weights: Option<&[T]>,
+    n: usize,
+    dpred: &mut [T],
+    loss: impl Fn(T, T) -> (T, T),
+) -> T {
+    let inv_n = T::one() / T::from(n).unwrap_or_else(T::one);
     dpred.fill(T::zero());
-    let mut loss = T::zero();
+    let mut total = T::zero();
     for b in 0..n {
-        let e = pred[b] - target[b];
         let w = weights.map_or(T::one(), |w| w[b]);
-        loss = loss + w * e * e;
-        dpred[b] = two * w * e * inv_n;
+        let (l, d) = loss(pred[b] - target[b], w);
+        total = total + l;
+        dpred[b] = d * inv_n;
     }
-    loss * inv_n
+    total * inv_n
 }
 
 /// Scales `grad` so its L2 norm is at most `max_norm` (PyTorch `clip_grad_norm_`); returns the norm before.

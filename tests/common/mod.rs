@@ -152,3 +152,49 @@ pub fn feature_major<T: maces::nn::Real>(
     }
     (out, n, d)
 }
+
+/// The layers of a PyTorch MLP state dict in order (`l0`, `l1`, …), as many as it holds.
+pub fn state_dict_layers(params: &serde_json::Value) -> Vec<String> {
+    let obj = params.as_object().expect("a state dict");
+    let layers: Vec<String> = (0..)
+        .map(|i| format!("l{i}"))
+        .take_while(|l| obj.contains_key(&format!("{l}.weight")))
+        .collect();
+    assert_eq!(
+        obj.len(),
+        2 * layers.len(),
+        "only l<i>.weight and l<i>.bias"
+    );
+    layers
+}
+
+/// The MLP's layer sizes read from a state dict's weight shapes (W[out][in] per layer).
+pub fn mlp_sizes(params: &serde_json::Value) -> Vec<usize> {
+    let mut sizes = Vec::new();
+    for l in state_dict_layers(params) {
+        let w = params[format!("{l}.weight")].as_array().expect("weight");
+        let cols = w[0].as_array().expect("row").len();
+        if sizes.is_empty() {
+            sizes.push(cols);
+        }
+        assert_eq!(
+            sizes.last(),
+            Some(&cols),
+            "{l}: input matches the layer before"
+        );
+        sizes.push(w.len());
+    }
+    sizes
+}
+
+/// A PyTorch MLP state dict flattened into maces's layout (per layer: W[out][in], then b).
+pub fn flat_state_dict(params: &serde_json::Value) -> Vec<f64> {
+    let mut out = Vec::new();
+    for l in state_dict_layers(params) {
+        for row in params[format!("{l}.weight")].as_array().expect("weight") {
+            out.extend(f64s(row));
+        }
+        out.extend(f64s(&params[format!("{l}.bias")]));
+    }
+    out
+}

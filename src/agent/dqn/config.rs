@@ -4,8 +4,9 @@
 //! Invariant: `agent_table` writes exactly the keys `parse` accepts, so a written config
 //! parses back to the same settings.
 
-use super::{DqnAgent, DqnConfig, TargetUpdate};
+use super::{DqnAgent, DqnConfig, TargetUpdate, TdLoss};
 use crate::agent::family::{Family, from_json_as};
+use crate::agent::schedule::Schedule;
 use crate::agent::settings::{
     AgentConfig, BuildContext, BuildError, InitWeights, LearnerSettings, VariantFacts,
 };
@@ -82,6 +83,21 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
             "an integer in 1..=1000",
         )?;
     }
+    let lr_schedule = a.lr_schedule.unwrap_or_default();
+    match a.schedule_steps {
+        Some(n) => c.ensure(
+            n >= 1 && lr_schedule == Schedule::Linear,
+            "agent.schedule_steps",
+            n,
+            "an integer ≥ 1, only with agent.lr_schedule = \"linear\"",
+        )?,
+        None => c.ensure(
+            lr_schedule == Schedule::Constant,
+            "agent.schedule_steps",
+            "(missing)",
+            "the env steps a linear agent.lr_schedule reaches 0 at (SB3's total_timesteps)",
+        )?,
+    }
     let per = if a.prioritized {
         Some(resolve_per(c, a.per.as_ref())?)
     } else {
@@ -105,6 +121,10 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
         per,
         network: a.network,
         learn_every: a.learn_every.unwrap_or(1),
+        loss: a.loss.unwrap_or_default(),
+        dueling: a.dueling.unwrap_or(false),
+        lr_schedule,
+        schedule_steps: a.schedule_steps,
     })
 }
 
@@ -322,6 +342,10 @@ struct RawAgent {
     #[serde(default)]
     prioritized: bool,
     per: Option<RawPer>,
+    loss: Option<TdLoss>,
+    dueling: Option<bool>,
+    lr_schedule: Option<Schedule>,
+    schedule_steps: Option<u64>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -412,6 +436,12 @@ fn agent_table(a: &DqnConfig, init_weights: InitWeights) -> Result<Table, toml::
     );
     t.insert("init_weights".into(), val(&init_weights)?);
     t.insert("learn_every".into(), int(a.learn_every));
+    t.insert("loss".into(), val(&a.loss)?);
+    t.insert("dueling".into(), Value::Boolean(a.dueling));
+    t.insert("lr_schedule".into(), val(&a.lr_schedule)?);
+    if let Some(n) = a.schedule_steps {
+        t.insert("schedule_steps".into(), int(n));
+    }
     t.insert("prioritized".into(), Value::Boolean(a.per.is_some()));
     if let Some(p) = &a.per {
         let mut per = Table::new();
@@ -434,7 +464,8 @@ fn memory_bytes(a: &DqnConfig, facts: &VariantFacts<'_>) -> u64 {
         .observation
         .as_ref()
         .map_or_else(|| vec![1], |s| s.shape());
-    let n_actions = facts.actions.as_ref().and_then(|s| s.n()).unwrap_or(2);
+    let n_actions =
+        facts.actions.as_ref().and_then(|s| s.n()).unwrap_or(2) + usize::from(a.dueling);
     let replay = Replay::estimate_bytes(a.buffer_size, &shape, a.per.is_some());
     let input: usize = shape.iter().product();
     let params = match (a.network, shape.as_slice()) {

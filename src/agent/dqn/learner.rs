@@ -1,6 +1,21 @@
-//! The Double-DQN learning update on an MLP Q-network: targets, loss, backward, Adam.
+//! The Double-DQN learning update on an MLP Q-network: targets, loss (squared or Huber),
+//! an optional dueling head, backward, Adam.
 
-use crate::nn::{Adam, Mlp, QNet, Real, argmax_strided, clip_grad_norm, mse, soft_update};
+use crate::nn::{
+    Adam, Mlp, QNet, Real, argmax, argmax_strided, clip_grad_norm, huber, mse, soft_update,
+};
+use serde::{Deserialize, Serialize};
+
+/// The loss on the TD error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TdLoss {
+    /// Mean squared error (the thesis's and fasterRL's).
+    #[default]
+    Mse,
+    /// Huber with δ = 1 (PyTorch's `smooth_l1_loss`; Stable-Baselines3's and CleanRL's DQN).
+    Huber,
+}
 
 /// A mini-batch as the learner reads it: states feature-major `[dim][stride]`.
 #[derive(Debug, Clone, Copy)]
@@ -40,6 +55,15 @@ pub struct QLearner<T: Real, N: QNet<T> = Mlp> {
     pub double: bool,
     /// Gradient-norm clip, if any.
     pub grad_clip: Option<T>,
+    /// The loss on the TD error.
+    pub loss: TdLoss,
+    /// Dueling head: the net's first output is V(s), the rest A(s, ·), and
+    /// Q = V + A − mean(A) (Wang et al. 2016).
+    pub dueling: bool,
+    duel_s: Vec<T>,
+    duel_t: Vec<T>,
+    duel_pick: Vec<T>,
+    draw: Vec<T>,
     acts_s: N::Work,
     acts_s2: N::Work,
     acts_t: N::Work,
@@ -79,6 +103,12 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
             gamma: c(gamma),
             double,
             grad_clip: grad_clip.map(c),
+            loss: TdLoss::Mse,
+            dueling: false,
+            duel_s: Vec::new(),
+            duel_t: Vec::new(),
+            duel_pick: Vec::new(),
+            draw: Vec::new(),
             acts_s: N::Work::default(),
             acts_s2: N::Work::default(),
             acts_t: N::Work::default(),
@@ -93,24 +123,54 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
         }
     }
 
+    /// This learner with the given loss on the TD error.
+    pub fn with_loss(mut self, loss: TdLoss) -> Self {
+        self.loss = loss;
+        self
+    }
+
+    /// This learner with a dueling head: the net must have one output more than there are
+    /// actions (the first is V).
+    pub fn with_dueling(mut self, dueling: bool) -> Self {
+        self.dueling = dueling;
+        self
+    }
+
+    /// Number of actions (the net's outputs, less the value output of a dueling head).
+    pub fn n_actions(&self) -> usize {
+        self.net.output_dim() - usize::from(self.dueling)
+    }
+
     /// Greedy action for one observation (first index on ties).
     pub fn greedy(&mut self, obs: &[T]) -> usize {
         self.greedy_value(obs).0
     }
     /// The greedy action for `obs` and its Q-value.
     pub fn greedy_value(&mut self, obs: &[T]) -> (usize, T) {
-        self.net.greedy(&self.online, obs, &mut self.one)
+        if !self.dueling {
+            return self.net.greedy(&self.online, obs, &mut self.one);
+        }
+        let q = self.q_values(obs);
+        let a = argmax(&q);
+        (a, q[a])
     }
 
     /// Q(obs, ·) of the online network.
     pub fn q_values(&mut self, obs: &[T]) -> Vec<T> {
-        self.net.q_values(&self.online, obs, &mut self.one)
+        let out = self.net.q_values(&self.online, obs, &mut self.one);
+        if !self.dueling {
+            return out;
+        }
+        let na = out.len() - 1;
+        let mut q = Vec::with_capacity(na);
+        dueling_q(&out, 1, 1, na, &mut q);
+        q
     }
 
     /// One gradient step on `b`; returns the loss before the step.
     pub fn update(&mut self, b: &BatchView<T>) -> T {
         let (n, stride) = (b.n, b.stride);
-        let na = self.net.output_dim();
+        let na = self.n_actions();
         // Double DQN: the online net picks a* on s2 and the target net values it; plain DQN:
         // the target net does both.
         let (qt, q_pick) = if self.double {
@@ -127,6 +187,16 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
                 .forward_no_grad(&self.target, b.s2, n, stride, &mut self.acts_t);
             (qt, qt)
         };
+        let (qt, q_pick) = if !self.dueling {
+            (qt, q_pick)
+        } else if self.double {
+            dueling_q(qt, n, stride, na, &mut self.duel_t);
+            dueling_q(q_pick, n, stride, na, &mut self.duel_pick);
+            (&self.duel_t[..], &self.duel_pick[..])
+        } else {
+            dueling_q(qt, n, stride, na, &mut self.duel_t);
+            (&self.duel_t[..], &self.duel_t[..])
+        };
         self.a_star.clear();
         for k in 0..n {
             self.a_star.push(argmax_strided(q_pick, k, stride, na));
@@ -137,9 +207,13 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
             self.y
                 .push(b.r[k] + self.gamma * (T::one() - b.terminal[k]) * next);
         }
-        let q = self
+        let mut q = self
             .net
             .forward(&self.online, b.s, n, stride, &mut self.acts_s);
+        if self.dueling {
+            dueling_q(q, n, stride, na, &mut self.duel_s);
+            q = &self.duel_s;
+        }
         self.q_taken.clear();
         self.td.clear();
         for k in 0..n {
@@ -148,17 +222,26 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
             self.td.push(v - self.y[k]);
         }
         self.dtaken.resize(n, T::zero());
-        let loss = mse(&self.q_taken, &self.y, b.w, n, &mut self.dtaken);
+        let loss = match self.loss {
+            TdLoss::Mse => mse(&self.q_taken, &self.y, b.w, n, &mut self.dtaken),
+            TdLoss::Huber => huber(&self.q_taken, &self.y, b.w, n, &mut self.dtaken),
+        };
         self.dq.clear();
         self.dq.resize(na * stride, T::zero());
         for (k, (&a, &d)) in b.a[..n].iter().zip(&self.dtaken).enumerate() {
             self.dq[a * stride + k] = d;
         }
+        let dout = if self.dueling {
+            dueling_backward(&self.dq, n, stride, na, &mut self.draw);
+            &self.draw
+        } else {
+            &self.dq
+        };
         self.net.backward(
             &self.online,
             b.s,
             &mut self.acts_s,
-            &self.dq,
+            dout,
             stride,
             &mut self.grad,
         );
@@ -177,6 +260,44 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
     /// Hard target update θ⁻ ← θ.
     pub(crate) fn sync_target(&mut self) {
         self.target.copy_from_slice(&self.online);
+    }
+}
+
+/// Q = V + A − mean(A) for `n` samples of a dueling output `[1 + na][stride]` (row 0 is V),
+/// into `q` as `[na][stride]`.
+fn dueling_q<T: Real>(out: &[T], n: usize, stride: usize, na: usize, q: &mut Vec<T>) {
+    q.clear();
+    q.resize(na * stride, T::zero());
+    let div = T::from(na).unwrap_or_else(T::one);
+    for k in 0..n {
+        let v = out[k];
+        let mut sum = T::zero();
+        for a in 0..na {
+            sum = sum + out[(1 + a) * stride + k];
+        }
+        let mean = sum / div;
+        for a in 0..na {
+            q[a * stride + k] = v + out[(1 + a) * stride + k] - mean;
+        }
+    }
+}
+
+/// The gradient on a dueling output `[1 + na][stride]` from the gradient on Q `[na][stride]`:
+/// dV = Σₐ dQₐ, dAₐ = dQₐ − Σ_b dQ_b / na.
+fn dueling_backward<T: Real>(dq: &[T], n: usize, stride: usize, na: usize, dout: &mut Vec<T>) {
+    dout.clear();
+    dout.resize((1 + na) * stride, T::zero());
+    let div = T::from(na).unwrap_or_else(T::one);
+    for k in 0..n {
+        let mut sum = T::zero();
+        for a in 0..na {
+            sum = sum + dq[a * stride + k];
+        }
+        dout[k] = sum;
+        let mean = sum / div;
+        for a in 0..na {
+            dout[(1 + a) * stride + k] = dq[a * stride + k] - mean;
+        }
     }
 }
 

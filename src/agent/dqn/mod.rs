@@ -9,9 +9,10 @@ pub(crate) mod config;
 mod learner;
 
 pub use super::off_policy::TargetUpdate;
-pub use learner::{BatchView, QLearner};
+pub use learner::{BatchView, QLearner, TdLoss};
 
 use super::off_policy::{Cadence, OffPolicyCore, TargetMove, TrackedReplay};
+use super::schedule::Schedule;
 use super::tensors::{TensorError, Tensors, slot_names};
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, AgentSeeds, linear_epsilon};
@@ -58,6 +59,18 @@ pub struct DqnConfig {
     /// One gradient step every this many env steps (1 = every step, as the original).
     #[serde(default = "one")]
     pub learn_every: u64,
+    /// The loss on the TD error.
+    #[serde(default)]
+    pub loss: TdLoss,
+    /// A dueling head (V and A streams on the last hidden layer).
+    #[serde(default)]
+    pub dueling: bool,
+    /// How the learning rate moves over training.
+    #[serde(default)]
+    pub lr_schedule: Schedule,
+    /// Env steps at which a linear learning-rate schedule reaches 0.
+    #[serde(default)]
+    pub schedule_steps: Option<u64>,
 }
 
 fn one() -> u64 {
@@ -84,6 +97,10 @@ impl DqnConfig {
             per: per.then(PerConfig::standard),
             network: Network::Mlp,
             learn_every: 1,
+            loss: TdLoss::Mse,
+            dueling: false,
+            lr_schedule: Schedule::Constant,
+            schedule_steps: None,
         }
     }
 
@@ -136,17 +153,19 @@ impl DqnAgent {
         };
         let shape = observation.shape();
         let dim = observation.flat_dim();
+        // A dueling head has one output more: V(s) first, then A(s, ·).
+        let outputs = na + usize::from(cfg.dueling);
         let built: Result<AnyNet, String> = match (cfg.network, shape.as_slice()) {
             (Network::Mlp, _) => {
                 let mut sizes = vec![dim];
                 sizes.extend(&cfg.hidden);
-                sizes.push(na);
+                sizes.push(outputs);
                 Mlp::new(&sizes).map(AnyNet::Mlp).map_err(|e| e.to_string())
             }
-            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), na)
+            (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), outputs)
                 .map(AnyNet::Cnn)
                 .map_err(|e| e.to_string()),
-            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), na)
+            (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), outputs)
                 .map(AnyNet::Cnn)
                 .map_err(|e| e.to_string()),
             (_, _) => Err("a CNN needs (c, h, w) observations".into()),
@@ -166,7 +185,9 @@ impl DqnAgent {
             cfg.gamma,
             cfg.double,
             cfg.grad_clip,
-        );
+        )
+        .with_loss(cfg.loss)
+        .with_dueling(cfg.dueling);
         let replay = match *shape.as_slice() {
             [k, h, w] => Replay::with_frames(cfg.buffer_size, h * w, k, cfg.per.clone()),
             _ => Replay::new(cfg.buffer_size, dim, cfg.per.clone()),
@@ -268,6 +289,14 @@ impl DqnAgent {
     /// One update on a fresh mini-batch, after own step `index` (PER's β reads it).
     fn learn(&mut self, index: u64) {
         let beta = self.cfg.per.as_ref().map_or(0.0, |p| p.beta_at(index));
+        if self.cfg.lr_schedule != Schedule::Constant {
+            let total = self.cfg.schedule_steps.unwrap_or(1);
+            let lr = self
+                .cfg
+                .lr_schedule
+                .at(self.cfg.lr, self.core.steps(), total);
+            self.learner.adam.set_lr(lr);
+        }
         let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
         self.core.sample(self.cfg.batch_size, beta, feature_major);
         let b = &self.core.batch;
@@ -589,6 +618,51 @@ mod tests {
         assert_eq!(a.a.learner().online, a.a.learner().target);
         step(&mut a);
         assert_ne!(a.a.learner().online, a.a.learner().target);
+    }
+
+    #[test]
+    fn a_linear_learning_rate_falls_to_zero_at_schedule_steps() {
+        let mut c = cfg();
+        c.lr_schedule = Schedule::Linear;
+        c.schedule_steps = Some(200);
+        let mut a = Driven::new(c.clone(), EnvId::CartPoleV0.make(None, 0));
+        a.begin();
+        let step = |a: &mut Driven| {
+            if a.step() {
+                a.begin();
+            }
+        };
+        for _ in 0..120 {
+            step(&mut a);
+        }
+        // The last update ran after step 120: lr·(1 − 120/200), as Adam holds it (f32).
+        assert_eq!(a.a.frames(), 120);
+        let want = f64::from((c.lr * (1.0 - 120.0 / 200.0)) as f32);
+        assert_eq!(a.a.learner().adam.lr(), want);
+        for _ in 0..100 {
+            step(&mut a);
+        }
+        assert_eq!(a.a.learner().adam.lr(), 0.0, "0 from schedule_steps on");
+    }
+
+    #[test]
+    fn a_dueling_head_adds_the_value_output_and_acts_on_the_actions() {
+        let mut c = cfg();
+        c.dueling = true;
+        let mut a = Driven::new(c, EnvId::CartPoleV0.make(None, 0));
+        let net = &a.a.learner().net;
+        assert_eq!(
+            crate::nn::QNet::<f32>::output_dim(net),
+            3,
+            "V and two advantages"
+        );
+        assert_eq!(a.a.learner().n_actions(), 2);
+        for _ in 0..5 {
+            a.episode();
+        }
+        assert!(a.a.updates() > 0, "it learned");
+        let q = a.a.action_values(&[0.0, 0.0, 0.0, 0.0]).expect("values");
+        assert_eq!(q.len(), 2);
     }
 
     #[test]

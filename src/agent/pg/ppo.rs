@@ -13,32 +13,8 @@ use super::{PgAgent, Rollout};
 use crate::nn::dist::{categorical_loss, gaussian_loss};
 use crate::nn::{Real, clip_grad_norm, padded};
 use crate::rng::Rng;
-use serde::{Deserialize, Serialize};
 
-/// How a hyperparameter moves over training.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Schedule {
-    /// Fixed.
-    #[default]
-    Constant,
-    /// From its value down to 0 at `schedule_steps` env steps (SB3's `linear_schedule`:
-    /// value × (1 − steps / total)).
-    Linear,
-}
-
-impl Schedule {
-    /// The value after `steps` of `total` env steps.
-    pub fn at(self, initial: f64, steps: u64, total: u64) -> f64 {
-        match self {
-            Schedule::Constant => initial,
-            Schedule::Linear => {
-                let left = 1.0 - steps as f64 / total.max(1) as f64;
-                initial * left.max(0.0)
-            }
-        }
-    }
-}
+pub use crate::agent::schedule::Schedule;
 
 /// One mini-batch of a PPO update, feature-major and padded to `stride` lanes.
 #[derive(Debug, Clone, Copy)]

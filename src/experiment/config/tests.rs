@@ -327,3 +327,49 @@ fn a_syntax_error_on_a_long_line_is_quoted_short() {
     assert!(chain.len() < 2_000, "{} bytes of message", chain.len());
     assert!(chain.contains("more characters"), "{chain}");
 }
+
+#[test]
+fn dqn_options_resolve_write_out_and_are_checked_by_key() {
+    let extra =
+        "loss = \"huber\"\ndueling = true\nlr_schedule = \"linear\"\nschedule_steps = 50000\n";
+    let text = BASE.replace(
+        "eps_decay_frames = 4000\n",
+        &format!("eps_decay_frames = 4000\n{extra}"),
+    );
+    let exp = Experiment::parse(&text).expect("options");
+    let a = exp.variants[0]
+        .agent
+        .get::<crate::agent::DqnConfig>()
+        .expect("dqn");
+    assert_eq!(a.loss, crate::agent::TdLoss::Huber);
+    assert!(a.dueling);
+    assert_eq!(a.lr_schedule, crate::agent::Schedule::Linear);
+    assert_eq!(a.schedule_steps, Some(50_000));
+    let back = Experiment::parse(&exp.to_toml().expect("written")).expect("parses back");
+    assert!(back == exp, "written config differs");
+    // Defaults: MSE, no dueling head, a constant rate.
+    let plain = Experiment::parse(BASE).expect("base");
+    let p = plain.variants[0]
+        .agent
+        .get::<crate::agent::DqnConfig>()
+        .expect("dqn");
+    assert_eq!(p.loss, crate::agent::TdLoss::Mse);
+    assert!(!p.dueling && p.lr_schedule == crate::agent::Schedule::Constant);
+    for (bad, key) in [
+        ("loss = \"l1\"\n", "agent.loss"),
+        ("dueling = 1\n", "agent.dueling"),
+        ("lr_schedule = \"linear\"\n", "agent.schedule_steps"),
+        ("schedule_steps = 100\n", "agent.schedule_steps"),
+        (
+            "lr_schedule = \"linear\"\nschedule_steps = 0\n",
+            "agent.schedule_steps",
+        ),
+    ] {
+        let text = BASE.replace(
+            "eps_decay_frames = 4000\n",
+            &format!("eps_decay_frames = 4000\n{bad}"),
+        );
+        let e = Experiment::parse(&text).expect_err(bad).to_string();
+        assert!(e.contains(key), "{bad}: {e}");
+    }
+}
