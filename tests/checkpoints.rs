@@ -149,6 +149,14 @@ fn every_family_resumes_bit_for_bit() {
             "algorithm = \"a2c\"\nenv.id = \"CartPole-v0\"\nagent = { hidden = [16], lr = 7e-4, gamma = 0.99, n_envs = 3, n_steps = 5 }",
         ),
         (
+            "a2c-sb3-gae",
+            "algorithm = \"a2c\"\ncompat = \"sb3\"\nenv.id = \"CartPole-v0\"\nagent = { hidden = [16], n_envs = 3, gae_lambda = 0.9 }",
+        ),
+        (
+            "dqn-options",
+            "env.id = \"CartPole-v0\"\nagent = { hidden = [16, 8], lr = 1e-3, gamma = 0.99, batch_size = 8, buffer_size = 300, eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 300, loss = \"huber\", dueling = true, lr_schedule = \"linear\", schedule_steps = 2000 }",
+        ),
+        (
             "a2c-gaussian",
             "algorithm = \"a2c\"\nenv.id = \"Pendulum-v1\"\nagent = { hidden = [16], lr = 7e-4, gamma = 0.99, n_envs = 2, n_steps = 5 }",
         ),

@@ -10,7 +10,7 @@ use maces::agent::{
     DdpgBatch, DdpgNets, Head, PgActions, PgBatch, PgCoefs, PgWork, PolicyNets, ValueNet,
     pg_gradient,
 };
-use maces::nn::{Adam, Mlp, Real, clip_grad_norm, padded};
+use maces::nn::{Activation, Adam, Mlp, Optimizer, Real, RmsProp, clip_grad_norm, padded};
 use serde_json::Value;
 
 /// Relative tolerance and the scale below which errors are judged absolutely.
@@ -18,7 +18,9 @@ use serde_json::Value;
 struct Tol {
     rel: f64,
     floor: f64,
-    /// For parameter changes (a step is far smaller than the parameters it moves).
+    /// For parameter changes (a step is far smaller than the parameters it moves): the
+    /// relative tolerance and the floor.
+    step_rel: f64,
     step_floor: f64,
 }
 
@@ -39,9 +41,8 @@ fn rows(v: &Value) -> usize {
     v.as_array().expect("rows").len()
 }
 
-fn a2c_case<T: Real>(key: &str, t: Tol) {
-    let fx = load_fixture("a2c_update_torch.json");
-    let (h, c) = (&fx["header"], &fx[key]);
+/// The policy and value nets of an A2C fixture's header (sizes and activation).
+fn a2c_nets(h: &Value) -> PolicyNets {
     let (ps, vs) = (sizes(h, "policy_sizes"), sizes(h, "value_sizes"));
     let (obs_dim, hidden) = (ps[0], &ps[1..ps.len() - 1]);
     assert_eq!(
@@ -49,13 +50,46 @@ fn a2c_case<T: Real>(key: &str, t: Tol) {
         [&[obs_dim][..], hidden, &[1]].concat(),
         "a separate value net with the policy's hidden layers"
     );
+    let activation = match h["activation"].as_str() {
+        None | Some("relu") => Activation::Relu,
+        Some("tanh") => Activation::Tanh,
+        Some(other) => panic!("unknown activation {other}"),
+    };
     let head = Head::Categorical(*ps.last().expect("sizes"));
-    let nets = PolicyNets::new(obs_dim, hidden, head, ValueNet::Separate).unwrap();
+    PolicyNets::new(obs_dim, hidden, head, ValueNet::Separate)
+        .unwrap()
+        .with_activation(activation)
+}
+
+/// The optimiser of an A2C fixture's header: Adam (the default) or RMSprop.
+fn a2c_optimizer<T: Real>(h: &Value, n: usize) -> Optimizer<T> {
+    let lr = num(h, "lr");
+    match h["optimizer"].as_str() {
+        None | Some("adam") => Optimizer::Adam(Adam::new(n, lr)),
+        Some("rmsprop") => {
+            Optimizer::RmsProp(RmsProp::new(n, lr, num(h, "rms_alpha"), num(h, "rms_eps")))
+        }
+        Some(other) => panic!("unknown optimizer {other}"),
+    }
+}
+
+/// One A2C update `c` from parameters `p` (which must be the fixture's `params_before`):
+/// losses, gradient, its norm, the optimiser's step.
+fn a2c_update<T: Real>(
+    h: &Value,
+    c: &Value,
+    nets: &PolicyNets,
+    p: &mut [T],
+    opt: &mut Optimizer<T>,
+    t: Tol,
+) {
     let before = f64s(&c["params_before"]);
-    let mut p: Vec<T> = cast(&before);
+    let (rel, floor) = (t.rel, t.floor);
+    close_rel("params before", p, &before, rel, floor);
     assert_eq!(p.len(), nets.n_params());
     let n = rows(&c["obs"]);
     let stride = padded(n);
+    let obs_dim = sizes(h, "policy_sizes")[0];
     let (obs, n_read, dim) = feature_major::<T>(&c["obs"], stride);
     assert_eq!((n_read, dim), (n, obs_dim));
     let actions: Vec<usize> = c["actions"]
@@ -79,8 +113,7 @@ fn a2c_case<T: Real>(key: &str, t: Tol) {
         normalize: false,
     };
     let mut grad = vec![T::zero(); nets.n_params()];
-    let l = pg_gradient(&nets, &p, &b, &coefs, &mut PgWork::default(), &mut grad);
-    let (rel, floor) = (t.rel, t.floor);
+    let l = pg_gradient(nets, p, &b, &coefs, &mut PgWork::default(), &mut grad);
     close_rel(
         "policy loss",
         &[l.policy],
@@ -100,11 +133,66 @@ fn a2c_case<T: Real>(key: &str, t: Tol) {
     let max = T::from(num(h, "max_grad_norm")).expect("m");
     let norm = clip_grad_norm(&mut grad, max);
     close_rel("grad norm", &[norm], &[num(c, "grad_norm")], rel, floor);
-    let mut adam = Adam::<T>::new(p.len(), num(h, "lr"));
-    adam.step(&mut p, &grad);
+    opt.step(p, &grad);
     let after = f64s(&c["params_after"]);
-    close_rel("params after", &p, &after, rel, floor);
-    moved_as("params", &before, &p, &after, rel, t.step_floor);
+    close_rel("params after", p, &after, rel, floor);
+    moved_as("params", &before, p, &after, t.step_rel, t.step_floor);
+}
+
+fn a2c_case<T: Real>(key: &str, t: Tol) {
+    let fx = load_fixture("a2c_update_torch.json");
+    let (h, c) = (&fx["header"], &fx[key]);
+    let nets = a2c_nets(h);
+    let mut p: Vec<T> = cast(&f64s(&c["params_before"]));
+    let mut opt = a2c_optimizer::<T>(h, p.len());
+    a2c_update(h, c, &nets, &mut p, &mut opt, t);
+}
+
+/// Stable-Baselines3's A2C (`a2c_sb3_update_torch.json`, `scripts/gen_a2c_sb3_fixture.py`):
+/// tanh networks and RMSprop, consecutive updates carrying the optimiser's state.
+fn a2c_sb3_case<T: Real>(key: &str, t: Tol) {
+    let fx = load_fixture("a2c_sb3_update_torch.json");
+    let h = &fx["header"];
+    let updates = fx[key].as_array().expect("updates");
+    assert!(updates.len() >= 2, "consecutive updates");
+    let nets = a2c_nets(h);
+    let mut p: Vec<T> = cast(&f64s(&updates[0]["params_before"]));
+    let mut opt = a2c_optimizer::<T>(h, p.len());
+    assert!(
+        matches!(opt, Optimizer::RmsProp(_)),
+        "the fixture's optimiser"
+    );
+    for c in updates {
+        a2c_update(h, c, &nets, &mut p, &mut opt, t);
+    }
+}
+
+#[test]
+fn a2c_sb3_updates_match_pytorch_f64() {
+    a2c_sb3_case::<f64>(
+        "float64",
+        Tol {
+            rel: 1e-10,
+            floor: 1e-6,
+            step_rel: 1e-10,
+            step_floor: 1e-6,
+        },
+    );
+}
+
+#[test]
+fn a2c_sb3_updates_match_pytorch_f32() {
+    // RMSprop's first steps are ≈ lr/√(1 − α) = 10·lr, about 1 % of the parameters they
+    // move, so a change carries the parameters' own f32 rounding ×100: 1e-4 relative.
+    a2c_sb3_case::<f32>(
+        "float32",
+        Tol {
+            rel: 1e-5,
+            floor: 1e-2,
+            step_rel: 1e-4,
+            step_floor: 1e-3,
+        },
+    );
 }
 
 #[test]
@@ -114,6 +202,7 @@ fn a2c_update_matches_pytorch_f64() {
         Tol {
             rel: 1e-10,
             floor: 1e-6,
+            step_rel: 1e-10,
             step_floor: 1e-6,
         },
     );
@@ -126,6 +215,7 @@ fn a2c_update_matches_pytorch_f32() {
         Tol {
             rel: 1e-5,
             floor: 1e-2,
+            step_rel: 1e-5,
             step_floor: 1e-3,
         },
     );
@@ -203,7 +293,7 @@ fn ddpg_case<T: Real>(key: &str, t: Tol) {
     ] {
         let want = f64s(&after[what.replace(' ', "_")]);
         close_rel(what, got, &want, rel, floor);
-        moved_as(what, before, got, &want, rel, t.step_floor);
+        moved_as(what, before, got, &want, t.step_rel, t.step_floor);
     }
 }
 
@@ -214,6 +304,7 @@ fn ddpg_update_matches_pytorch_f64() {
         Tol {
             rel: 1e-10,
             floor: 1e-6,
+            step_rel: 1e-10,
             step_floor: 1e-6,
         },
     );
@@ -226,6 +317,7 @@ fn ddpg_update_matches_pytorch_f32() {
         Tol {
             rel: 1e-5,
             floor: 1e-2,
+            step_rel: 1e-5,
             step_floor: 1e-3,
         },
     );

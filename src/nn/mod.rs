@@ -13,6 +13,7 @@ pub mod dist;
 pub mod fast_tanh;
 mod matmul;
 mod mlp;
+mod optim;
 mod shifted;
 mod small;
 mod state_dict;
@@ -20,6 +21,7 @@ mod state_dict;
 pub use adam::Adam;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
 pub use mlp::{Activation, Activations, GEMM_MIN_WEIGHTS, Mlp};
+pub use optim::{Optimizer, OptimizerKind, RmsProp};
 pub use state_dict::TensorSlot;
 
 use crate::rng::Rng;

@@ -18,7 +18,7 @@ use crate::experiment::config::kit::{
     spaces, spelled, unit, vector_observations,
 };
 use crate::experiment::config::types::ConfigError;
-use crate::nn::Activation;
+use crate::nn::{Activation, OptimizerKind};
 use crate::rng::{Purpose, derive_seed};
 use crate::sharing::SharingConfig;
 use serde::Deserialize;
@@ -64,6 +64,10 @@ fn pg_keys(a: PgAlgorithm) -> &'static [&'static str] {
             "activation",
             "ortho_init",
             "adam_eps",
+            "gae_lambda",
+            "optimizer",
+            "rms_alpha",
+            "rms_eps",
         ],
         PgAlgorithm::Ppo => &[
             "n_envs",
@@ -113,6 +117,9 @@ fn given(a: &RawPolicy) -> Vec<&'static str> {
         ("lr_schedule", a.lr_schedule.is_some()),
         ("clip_schedule", a.clip_schedule.is_some()),
         ("schedule_steps", a.schedule_steps.is_some()),
+        ("optimizer", a.optimizer.is_some()),
+        ("rms_alpha", a.rms_alpha.is_some()),
+        ("rms_eps", a.rms_eps.is_some()),
     ];
     flags.iter().filter(|f| f.1).map(|f| f.0).collect()
 }
@@ -278,12 +285,40 @@ fn episode_keys(
     Ok(())
 }
 
-/// The network keys of A2C and PPO: activation, initialisation, Adam's ε.
+/// The network keys of A2C and PPO: activation, initialisation, the optimiser and its ε
+/// (and RMSprop's α); a key of the optimiser not chosen is refused.
 fn network_keys(c: &Check, a: &RawPolicy, cfg: &mut PgConfig) -> Result<(), ConfigError> {
     cfg.activation = a.activation.unwrap_or(cfg.activation);
     cfg.ortho_init = a.ortho_init.unwrap_or(cfg.ortho_init);
+    cfg.optimizer = a.optimizer.unwrap_or(cfg.optimizer);
+    let rms = cfg.optimizer == OptimizerKind::Rmsprop;
+    for (k, given, used) in [
+        ("adam_eps", a.adam_eps.is_some(), !rms),
+        ("rms_alpha", a.rms_alpha.is_some(), rms),
+        ("rms_eps", a.rms_eps.is_some(), rms),
+    ] {
+        let other = if rms { "adam" } else { "rmsprop" };
+        c.ensure(
+            !given || used,
+            &format!("agent.{k}"),
+            "(given)",
+            &format!("only with agent.optimizer = \"{other}\""),
+        )?;
+    }
     if let Some(e) = a.adam_eps {
         cfg.adam_eps = positive(c, "agent.adam_eps", e)?;
+    }
+    if let Some(e) = a.rms_eps {
+        cfg.rms_eps = positive(c, "agent.rms_eps", e)?;
+    }
+    if let Some(al) = a.rms_alpha {
+        c.ensure(
+            (0.0..1.0).contains(&al),
+            "agent.rms_alpha",
+            al,
+            "a number in [0, 1)",
+        )?;
+        cfg.rms_alpha = al;
     }
     Ok(())
 }
@@ -364,6 +399,11 @@ fn rollout_keys(
         cfg.n_envs = 8;
         cfg.n_steps = 5;
         cfg.max_grad_norm = Some(0.5);
+        cfg.gae_lambda = unit(
+            c,
+            "agent.gae_lambda",
+            a.gae_lambda.unwrap_or(cfg.gae_lambda),
+        )?;
     }
     if let Some(n) = a.n_envs {
         c.ensure(
@@ -418,6 +458,9 @@ struct RawPolicy {
     lr_schedule: Option<Schedule>,
     clip_schedule: Option<Schedule>,
     schedule_steps: Option<u64>,
+    optimizer: Option<OptimizerKind>,
+    rms_alpha: Option<f64>,
+    rms_eps: Option<f64>,
 }
 
 impl LearnerSettings for PgConfig {
@@ -493,6 +536,13 @@ fn policy_table(p: &PgConfig, facts: &VariantFacts<'_>) -> Result<Table, toml::s
     if p.algorithm == PgAlgorithm::Reinforce && !p.baseline {
         t.remove("vf_coef");
         t.remove("shared_trunk");
+    }
+    // Only the chosen optimiser's keys.
+    if p.optimizer == OptimizerKind::Rmsprop {
+        t.remove("adam_eps");
+    } else {
+        t.remove("rms_alpha");
+        t.remove("rms_eps");
     }
     Ok(t)
 }

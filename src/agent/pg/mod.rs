@@ -19,7 +19,9 @@ use super::tensors::{TensorError, Tensors, slot_names};
 use super::{AgentError, Counters, Learner, Scalars};
 use crate::env::{Action, Env, Space, Step};
 use crate::nn::dist::sample_categorical;
-use crate::nn::{Activation, Activations, Adam, clip_grad_norm, padded};
+use crate::nn::{
+    Activation, Activations, Adam, Optimizer, OptimizerKind, RmsProp, clip_grad_norm, padded,
+};
 use crate::rng::Rng;
 use crate::state::StateError;
 use ppo::Schedule;
@@ -113,6 +115,22 @@ pub struct PgConfig {
     /// PPO: the env steps (all environments) a linear schedule reaches 0 at.
     #[serde(default)]
     pub schedule_steps: Option<u64>,
+    /// The optimiser (A2C may use RMSprop).
+    #[serde(default)]
+    pub optimizer: OptimizerKind,
+    /// RMSprop's smoothing α.
+    #[serde(default = "default_rms_alpha")]
+    pub rms_alpha: f64,
+    /// RMSprop's ε.
+    #[serde(default = "default_rms_eps")]
+    pub rms_eps: f64,
+}
+
+fn default_rms_alpha() -> f64 {
+    0.99
+}
+fn default_rms_eps() -> f64 {
+    1e-5
 }
 
 fn default_adam_eps() -> f64 {
@@ -160,6 +178,9 @@ impl PgConfig {
             lr_schedule: Schedule::Constant,
             clip_schedule: Schedule::Constant,
             schedule_steps: None,
+            optimizer: OptimizerKind::Adam,
+            rms_alpha: default_rms_alpha(),
+            rms_eps: default_rms_eps(),
         }
     }
 
@@ -214,7 +235,7 @@ pub struct PgAgent {
     cfg: PgConfig,
     nets: PolicyNets,
     params: Vec<f32>,
-    adam: Adam<f32>,
+    opt: Optimizer<f32>,
     grad: Vec<f32>,
     ws: PgWork<f32>,
     rng: Rng,
@@ -283,7 +304,12 @@ impl PgAgent {
         };
         let n = nets.n_params();
         Ok(PgAgent {
-            adam: Adam::with_eps(n, cfg.lr, cfg.adam_eps),
+            opt: match cfg.optimizer {
+                OptimizerKind::Adam => Optimizer::Adam(Adam::with_eps(n, cfg.lr, cfg.adam_eps)),
+                OptimizerKind::Rmsprop => {
+                    Optimizer::RmsProp(RmsProp::new(n, cfg.lr, cfg.rms_alpha, cfg.rms_eps))
+                }
+            },
             grad: vec![0.0; n],
             ws: PgWork::default(),
             rng: Rng::new(exploration_seed),
@@ -479,7 +505,7 @@ impl PgAgent {
         if let Some(m) = self.cfg.max_grad_norm {
             clip_grad_norm(&mut self.grad, m as f32);
         }
-        self.adam.step(&mut self.params, &self.grad);
+        self.opt.step(&mut self.params, &self.grad);
         self.updates += 1;
         self.last_loss = l.total(&coefs);
     }
@@ -531,7 +557,8 @@ impl PgAgent {
     }
 
     /// Actor-critic and A2C: after `n_steps` in every environment, n-step returns
-    /// bootstrapped from V of the last observation (and of a truncated episode's last).
+    /// bootstrapped from V of the last observation (and of a truncated episode's last), or
+    /// GAE(λ) returns for λ < 1.
     fn a2c_update(&mut self) {
         if self.rolls[0].len() < self.cfg.n_steps {
             return;
@@ -544,14 +571,77 @@ impl PgAgent {
             let v = self.values_of(&self.rolls[e].bootstrap_observations());
             v_sum += v.iter().map(|x| f64::from(*x)).sum::<f64>();
             v_n += v.len();
-            let r = &self.rolls[e];
-            sel.extend((0..r.len()).map(|t| (e, t)));
-            returns.extend(r.n_step_returns(g, &v));
+            let lambda = self.cfg.gae_lambda as f32;
+            if lambda == 1.0 {
+                let r = &self.rolls[e];
+                returns.extend(r.n_step_returns(g, &v));
+            } else {
+                // GAE(λ): the returns are advantage + V, and the update's advantage is
+                // return − V(s) with the same parameters.
+                let obs: Vec<Vec<f32>> = self.rolls[e]
+                    .obs
+                    .chunks(self.obs_dim)
+                    .map(<[f32]>::to_vec)
+                    .collect();
+                let values = self.values_of(&obs);
+                returns.extend(self.rolls[e].gae(g, lambda, &values, &v).1);
+            }
+            sel.extend((0..self.rolls[e].len()).map(|t| (e, t)));
         }
         self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
         let coefs = self.coefs();
         self.update(&sel, &returns, coefs);
         self.rolls.iter_mut().for_each(Rollout::clear);
+    }
+
+    /// The learner's state with optimiser state `opt` (see `save_state`).
+    fn encode_state<O: serde::Serialize>(&self, opt: &O) -> Result<Vec<u8>, StateError> {
+        let aux = self
+            .aux
+            .iter()
+            .map(|a| {
+                let env = a.env.save_state()?;
+                Ok((env, &a.obs, a.seed, a.discrete, &a.raw, &a.clipped))
+            })
+            .collect::<Result<Vec<_>, StateError>>()?;
+        Ok(crate::state::encode(&(
+            (&self.params, opt, &self.grad, &self.rng),
+            (&self.raw, &self.clipped, self.last_discrete),
+            (&self.rolls, aux),
+            (self.steps, self.updates, self.last_loss),
+        )))
+    }
+
+    /// Restores what `encode_state` wrote and returns the optimiser's state.
+    fn decode_state<O: serde::de::DeserializeOwned>(
+        &mut self,
+        bytes: &[u8],
+    ) -> Result<O, StateError> {
+        type Aux = (Vec<u8>, Vec<f32>, Option<u64>, usize, Vec<f32>, Vec<f32>);
+        type S<O> = (
+            (Vec<f32>, O, Vec<f32>, Rng),
+            (Vec<f32>, Vec<f32>, usize),
+            (Vec<Rollout>, Vec<Aux>),
+            (u64, u64, f32),
+        );
+        let (learned, last, (rolls, aux), counts): S<O> =
+            crate::state::decode(bytes, "a policy learner")?;
+        if learned.0.len() != self.params.len() || aux.len() != self.aux.len() {
+            return Err(StateError::Decode {
+                what: "a policy learner",
+                message: "the saved networks or environments have other sizes".into(),
+            });
+        }
+        for (a, (env, obs, seed, discrete, raw, clipped)) in self.aux.iter_mut().zip(aux) {
+            a.env.load_state(&env)?;
+            (a.obs, a.seed, a.discrete, a.raw, a.clipped) = (obs, seed, discrete, raw, clipped);
+        }
+        let opt;
+        (self.params, opt, self.grad, self.rng) = learned;
+        (self.raw, self.clipped, self.last_discrete) = last;
+        self.rolls = rolls;
+        (self.steps, self.updates, self.last_loss) = counts;
+        Ok(opt)
     }
 
     /// V(s) of a few observations.
@@ -665,45 +755,24 @@ impl Learner for PgAgent {
         }
     }
     fn save_state(&self) -> Result<Vec<u8>, StateError> {
-        let aux = self
-            .aux
-            .iter()
-            .map(|a| {
-                let env = a.env.save_state()?;
-                Ok((env, &a.obs, a.seed, a.discrete, &a.raw, &a.clipped))
-            })
-            .collect::<Result<Vec<_>, StateError>>()?;
-        Ok(crate::state::encode(&(
-            (&self.params, &self.adam, &self.grad, &self.rng),
-            (&self.raw, &self.clipped, self.last_discrete),
-            (&self.rolls, aux),
-            (self.steps, self.updates, self.last_loss),
-        )))
+        // The optimiser's state sits in the first group as its own type, so an Adam
+        // learner's state is encoded as before RMSprop existed.
+        match &self.opt {
+            Optimizer::Adam(a) => self.encode_state(a),
+            Optimizer::RmsProp(r) => self.encode_state(r),
+        }
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
-        type Aux = (Vec<u8>, Vec<f32>, Option<u64>, usize, Vec<f32>, Vec<f32>);
-        type S = (
-            (Vec<f32>, Adam<f32>, Vec<f32>, Rng),
-            (Vec<f32>, Vec<f32>, usize),
-            (Vec<Rollout>, Vec<Aux>),
-            (u64, u64, f32),
-        );
-        let (learned, last, (rolls, aux), counts): S =
-            crate::state::decode(bytes, "a policy learner")?;
-        if learned.0.len() != self.params.len() || aux.len() != self.aux.len() {
-            return Err(StateError::Decode {
-                what: "a policy learner",
-                message: "the saved networks or environments have other sizes".into(),
-            });
+        match self.cfg.optimizer {
+            OptimizerKind::Adam => {
+                let a: Adam<f32> = self.decode_state(bytes)?;
+                self.opt = Optimizer::Adam(a);
+            }
+            OptimizerKind::Rmsprop => {
+                let r: RmsProp<f32> = self.decode_state(bytes)?;
+                self.opt = Optimizer::RmsProp(r);
+            }
         }
-        for (a, (env, obs, seed, discrete, raw, clipped)) in self.aux.iter_mut().zip(aux) {
-            a.env.load_state(&env)?;
-            (a.obs, a.seed, a.discrete, a.raw, a.clipped) = (obs, seed, discrete, raw, clipped);
-        }
-        (self.params, self.adam, self.grad, self.rng) = learned;
-        (self.raw, self.clipped, self.last_discrete) = last;
-        self.rolls = rolls;
-        (self.steps, self.updates, self.last_loss) = counts;
         Ok(())
     }
     /// The policy (`policy.*`), the separate value net (`value.*`) and a Gaussian's `log_std`.

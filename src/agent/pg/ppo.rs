@@ -204,7 +204,7 @@ impl PgAgent {
         }
         self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
         let total = self.cfg.schedule_steps.unwrap_or(self.steps);
-        self.adam
+        self.opt
             .set_lr(self.cfg.lr_schedule.at(self.cfg.lr, self.steps, total));
         let coefs = PpoCoefs {
             clip: self
@@ -257,7 +257,7 @@ impl PgAgent {
                 if let Some(m) = self.cfg.max_grad_norm {
                     clip_grad_norm(&mut self.grad, m as f32);
                 }
-                self.adam.step(&mut self.params, &self.grad);
+                self.opt.step(&mut self.params, &self.grad);
                 self.updates += 1;
                 self.last_loss = l.total(&coefs);
             }

@@ -1,4 +1,5 @@
-//! The `compat = "fasterrl"` preset: one layer of defaults merged under the user's keys.
+//! The `compat = "fasterrl"` and `compat = "sb3"` presets: one layer of defaults merged
+//! under the user's keys.
 //!
 //! Invariant: a key the user wrote always wins; the layer only fills keys left out, and
 //! never creates a section the user did not write (no `[sharing]` for a variant without
@@ -21,11 +22,38 @@ received_priority = "max"
 completion_lag = true
 "#;
 
-/// Merges the preset named by the table's `compat` key under its keys.
-pub(super) fn apply_preset(table: &mut toml::Table) {
-    let fasterrl = matches!(table.get("compat"), Some(toml::Value::String(s)) if s == "fasterrl");
-    if !fasterrl {
-        return;
+/// Stable-Baselines3's A2C defaults (`stable_baselines3.A2C` and its `MlpPolicy`): RMSprop
+/// (α 0.99, ε 1e-5) at 7e-4, 5 steps, λ 1, no entropy bonus, value coefficient 0.5, gradient
+/// norm ≤ 0.5, separate 64-64 tanh networks with orthogonal initialisation, advantages not
+/// normalised. The number of environments is the user's (SB3 takes the vectorised env's).
+const SB3_A2C: &str = r#"
+[agent]
+hidden = [64, 64]
+lr = 7e-4
+gamma = 0.99
+n_steps = 5
+gae_lambda = 1.0
+ent_coef = 0.0
+vf_coef = 0.5
+max_grad_norm = 0.5
+normalize = false
+shared_trunk = false
+activation = "tanh"
+ortho_init = true
+optimizer = "rmsprop"
+rms_alpha = 0.99
+rms_eps = 1e-5
+"#;
+
+/// Merges the preset named by the table's `compat` key under its keys; says why when the
+/// preset does not fit the learner.
+pub(super) fn apply_preset(table: &mut toml::Table) -> Result<(), String> {
+    let compat = table.get("compat").and_then(|v| v.as_str());
+    if compat == Some("sb3") {
+        return apply_sb3(table);
+    }
+    if compat != Some("fasterrl") {
+        return Ok(());
     }
     let Ok(mut layer) = FASTERRL.parse::<toml::Table>() else {
         unreachable!("the embedded preset is valid TOML");
@@ -46,6 +74,37 @@ pub(super) fn apply_preset(table: &mut toml::Table) {
         agent.insert("per".into(), toml::Value::Table(toml::Table::new()));
     }
     merge_under(table, &layer);
+    Ok(())
+}
+
+/// `compat = "sb3"`: Stable-Baselines3's defaults of an A2C learner.
+fn apply_sb3(table: &mut toml::Table) -> Result<(), String> {
+    let algorithm = table.get("algorithm").and_then(|a| a.as_str());
+    if algorithm != Some("a2c") {
+        return Err(format!(
+            "`compat` = \"sb3\" is not allowed with algorithm = {}: it presets Stable-Baselines3's \
+             A2C (PPO, SAC and TD3 have SB3's defaults already)",
+            algorithm.map_or("\"dqn\" (the default)".to_string(), |a| format!("\"{a}\""))
+        ));
+    }
+    let Ok(mut layer) = SB3_A2C.parse::<toml::Table>() else {
+        unreachable!("the embedded preset is valid TOML");
+    };
+    // A user who keeps Adam keeps Adam's keys only.
+    let adam = table
+        .get("agent")
+        .and_then(|a| a.get("optimizer"))
+        .and_then(|o| o.as_str())
+        == Some("adam");
+    if adam && let Some(toml::Value::Table(agent)) = layer.get_mut("agent") {
+        agent.remove("rms_alpha");
+        agent.remove("rms_eps");
+    }
+    if !table.contains_key("agent") {
+        table.insert("agent".into(), toml::Value::Table(toml::Table::new()));
+    }
+    merge_under(table, &layer);
+    Ok(())
 }
 
 /// Fills `user` with the keys of `layer` it lacks, recursing into sections both have.
@@ -74,7 +133,7 @@ mod tests {
         let mut t = table(
             "compat = \"fasterrl\"\n[agent]\ntimeout_is_terminal = false\nprioritized = true\n",
         );
-        apply_preset(&mut t);
+        apply_preset(&mut t).expect("fits");
         let agent = t["agent"].as_table().expect("agent");
         assert_eq!(agent["timeout_is_terminal"].as_bool(), Some(false));
         assert_eq!(agent["init_weights"].as_str(), Some("same_everywhere"));
@@ -86,7 +145,7 @@ mod tests {
     fn no_preset_no_change() {
         let before = table("[agent]\nlr = 1.0\n[sharing]\nmethod = \"naive\"\n");
         let mut t = before.clone();
-        apply_preset(&mut t);
+        apply_preset(&mut t).expect("fits");
         assert_eq!(t, before);
     }
 }

@@ -282,7 +282,8 @@ impl Experiment {
             }
             let mut merged = table.clone();
             merge(&mut merged, &vt);
-            layer::apply_preset(&mut merged);
+            layer::apply_preset(&mut merged)
+                .map_err(|m| ConfigError::File(format!("variant `{vname}`: {m}")))?;
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
             let parsed = resolve_merged(merged, &vname, index)?;

@@ -373,3 +373,50 @@ fn dqn_options_resolve_write_out_and_are_checked_by_key() {
         assert!(e.contains(key), "{bad}: {e}");
     }
 }
+
+#[test]
+fn the_sb3_preset_gives_a2c_stable_baselines3_defaults_and_refuses_other_learners() {
+    let a2c = "name = \"t\"\nseed = 1\ntrials = 1\nalgorithm = \"a2c\"\ncompat = \"sb3\"\n\
+               [env]\nid = \"CartPole-v1\"\n[goal]\nwindow = 10\nbound = 475\nmax_episodes = 10\n";
+    let exp = Experiment::parse(a2c).expect("a2c with the sb3 preset");
+    let p = exp.variants[0]
+        .agent
+        .get::<crate::agent::PgConfig>()
+        .expect("pg");
+    assert_eq!(p.optimizer, crate::nn::OptimizerKind::Rmsprop);
+    assert_eq!((p.rms_alpha, p.rms_eps, p.lr), (0.99, 1e-5, 7e-4));
+    assert_eq!(p.activation, crate::nn::Activation::Tanh);
+    assert!(p.ortho_init && !p.normalize);
+    assert_eq!(
+        (p.n_steps, p.gae_lambda, p.max_grad_norm),
+        (5, 1.0, Some(0.5))
+    );
+    assert_eq!(p.hidden, vec![64, 64]);
+    let back = Experiment::parse(&exp.to_toml().expect("written")).expect("parses back");
+    assert!(back == exp, "written config differs");
+    // A key the user gives wins; Adam keeps Adam's keys.
+    let adam = a2c.replace("[env]", "[agent]\noptimizer = \"adam\"\nlr = 1e-3\n[env]");
+    let exp = Experiment::parse(&adam).expect("adam");
+    let p = exp.variants[0]
+        .agent
+        .get::<crate::agent::PgConfig>()
+        .expect("pg");
+    assert_eq!((p.optimizer, p.lr), (crate::nn::OptimizerKind::Adam, 1e-3));
+    assert_eq!(p.activation, crate::nn::Activation::Tanh);
+    // Other learners have no such preset.
+    let dqn = BASE.replace("trials = 3\n", "trials = 3\ncompat = \"sb3\"\n");
+    let e2 = Experiment::parse(&dqn).expect_err("dqn").to_string();
+    assert!(e2.contains("sb3") && e2.contains("dqn"), "{e2}");
+    // RMSprop's keys belong to RMSprop, Adam's to Adam.
+    let bad = a2c.replace("[env]", "[agent]\nadam_eps = 1e-8\n[env]");
+    let e = Experiment::parse(&bad)
+        .expect_err("adam_eps with rmsprop")
+        .to_string();
+    assert!(e.contains("agent.adam_eps") && e.contains("adam"), "{e}");
+    let bad = a2c.replace("[env]", "[agent]\nrms_alpha = 1.0\n[env]");
+    let e = Experiment::parse(&bad).expect_err("alpha 1").to_string();
+    assert!(e.contains("agent.rms_alpha"), "{e}");
+    let bad = a2c.replace("[env]", "[agent]\ngae_lambda = 1.5\n[env]");
+    let e = Experiment::parse(&bad).expect_err("λ > 1").to_string();
+    assert!(e.contains("agent.gae_lambda"), "{e}");
+}

@@ -69,6 +69,8 @@ pub enum Compat {
     None,
     /// Every quirk of fasterRL that shaped the thesis numbers (spec §10).
     Fasterrl,
+    /// Stable-Baselines3's defaults for the algorithm (A2C: RMSprop, tanh, orthogonal init).
+    Sb3,
 }
 
 /// The thesis's published figures for a variant, printed beside ours.
