@@ -1,6 +1,7 @@
 //! Policy-gradient learners and DDPG learn, through the one runner and config, with fixed
 //! seeds; their results reproduce whatever the thread count; keys they do not use are refused.
 
+mod common;
 use maces::env::{Action, Env, Space, Step};
 use maces::experiment::{Experiment, Runner, TrialResult};
 
@@ -283,4 +284,59 @@ fn dqn_reaches_continuous_actions_through_action_bins() {
     assert!(r.updates > 0);
     let err = Experiment::parse(&cfg(", action_bins = 1")).expect_err("one bin");
     assert!(err.to_string().contains("env.action_bins"), "{err}");
+}
+
+/// A2C with `compat = "sb3"` (experiments/cartpole-a2c.toml's `a2c-sb3`) needs the env steps
+/// Stable-Baselines3's own A2C needs on CartPole-v1 (`sb3_a2c_cartpole.json`: SB3's A2C with
+/// its defaults on 8 environments, seeds of its own, made by `scripts/peer_sb3.py a2c`):
+/// steps of all 8 environments until the trial's own environment's 100-episode mean is ≥ 475.
+/// The two samples must not be told apart by a two-sample K-S test at the 1 % level (the
+/// Adam + ReLU A2C of the same file is: D 0.9, p 2.2e-4), and every trial solves.
+#[test]
+fn a2c_with_the_sb3_preset_needs_the_steps_stable_baselines3_needs() {
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture("sb3_a2c_cartpole.json");
+    assert_eq!(
+        fx["mode"].as_str(),
+        Some("a2c"),
+        "SB3's A2C, the trial's own env's window"
+    );
+    let runs = fx["runs"].as_array().expect("runs");
+    assert!(runs.len() >= 10, "at least 10 SB3 seeds");
+    assert!(
+        runs.iter().all(|r| r["solved"] == true),
+        "SB3 solved every seed"
+    );
+    let peer: Vec<f64> = runs
+        .iter()
+        .map(|r| r["steps_to_solve"].as_f64().expect("steps"))
+        .collect();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/cartpole-a2c.toml");
+    let mut exp = Experiment::load(std::path::Path::new(path)).expect("config");
+    exp.variants.retain(|v| v.name == "a2c-sb3");
+    assert_eq!(exp.variants.len(), 1, "the a2c-sb3 variant");
+    let v = &mut exp.variants[0];
+    assert_eq!(
+        (v.goal.window, v.goal.bound),
+        (100, 475.0),
+        "SB3's side stops at a 100-episode mean of 475"
+    );
+    v.trials = peer.len();
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    assert!(rs.iter().all(|r| r.solved), "every maces trial solves");
+    let ours: Vec<f64> = rs.iter().map(|r| r.steps as f64).collect();
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let median = |x: &[f64]| {
+        let mut v = x.to_vec();
+        v.sort_by(f64::total_cmp);
+        (v[(v.len() - 1) / 2] + v[v.len() / 2]) / 2.0
+    };
+    assert!(
+        ks.pvalue >= 0.01,
+        "maces median {} steps vs SB3's {}: K-S D {:.3}, p {:.2e}",
+        median(&ours),
+        median(&peer),
+        ks.statistic,
+        ks.pvalue
+    );
 }
