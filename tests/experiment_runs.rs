@@ -327,16 +327,67 @@ fn shipped_configs_parse() {
 }
 
 #[test]
-fn dqn_learns_cartpole() {
-    // Statistical check of learning with fixed seeds: 12 trials of the thesis config.
-    // PyTorch's reference reaches ETC 254 ± 134 with no failures; demand every trial
-    // solves and the mean is well below a random-policy's impossible 1000.
+fn dqn_learns_cartpole_as_fast_as_a_pytorch_peer() {
+    // The thesis learner (cartpole-dqn.toml's `dqn`) against an independent single-file
+    // PyTorch Double DQN with the same settings (`dqn_cartpole_peer.json`, made by
+    // `scripts/peer_dqn_cartpole.py`, seeds of its own): 100 maces trials and the peer's
+    // ETC sample must not be told apart by a two-sided K-S test at the 1 % level, every
+    // trial solves, and each ends on a window that meets the goal.
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture("dqn_cartpole_peer.json");
+    let peer = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 50, "a peer sample of at least 50 trials");
+    assert!(
+        fx["failed"]
+            .as_array()
+            .expect("failed")
+            .iter()
+            .all(|f| f == false)
+    );
+    let hp = &fx["header"]["hyperparameters"];
+    assert_eq!(
+        fx["header"]["done_mode"].as_str(),
+        Some("terminal"),
+        "truncation bootstraps"
+    );
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("experiments")
         .join("cartpole-dqn.toml");
     let mut exp = Experiment::load(&p).expect("config");
     exp.variants.truncate(1);
-    exp.variants[0].trials = 12;
+    exp.variants[0].trials = 100;
+    // The peer's settings are the config's.
+    let a = exp.variants[0]
+        .agent
+        .get::<maces::agent::DqnConfig>()
+        .expect("a DQN variant")
+        .clone();
+    let hidden: Vec<usize> = hp["hidden"]
+        .as_array()
+        .expect("hidden")
+        .iter()
+        .map(|h| h.as_u64().expect("size") as usize)
+        .collect();
+    assert_eq!(a.hidden, hidden);
+    let f = |k: &str| hp[k].as_f64().unwrap_or_else(|| panic!("{k}"));
+    assert_eq!((a.lr, a.gamma), (f("lr"), f("gamma")));
+    assert_eq!((a.eps_start, a.eps_final), (f("eps_start"), f("eps_final")));
+    assert_eq!(a.eps_decay_frames as f64, f("eps_decay_frames"));
+    assert_eq!(
+        (a.batch_size as f64, a.buffer_size as f64),
+        (f("batch_size"), f("buffer_size"))
+    );
+    assert_eq!(
+        a.target_update,
+        maces::agent::TargetUpdate::Soft { tau: f("tau") }
+    );
+    assert!(a.double && a.per.is_none() && !a.timeout_is_terminal);
+    let g = &exp.variants[0].goal;
+    assert_eq!(
+        (g.window as f64, g.bound),
+        (f("goal_window"), f("goal_mean"))
+    );
+    assert_eq!(g.max_episodes as f64, f("max_episodes"));
     let d = tmp("learn");
     let rs = run_experiment(&exp, &opts(&d, 2)).expect("run");
     assert!(
@@ -344,12 +395,21 @@ fn dqn_learns_cartpole() {
         "{:?}",
         rs.iter().map(|r| r.etc).collect::<Vec<_>>()
     );
-    let mean = rs.iter().map(|r| r.etc as f64).sum::<f64>() / rs.len() as f64;
-    assert!((60.0..500.0).contains(&mean), "mean ETC {mean}");
     for r in &rs {
         let last: f64 = r.episode_rewards[r.episodes - 10..].iter().sum::<f64>() / 10.0;
         assert!(last >= 199.0);
     }
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    assert!(
+        ks.pvalue >= 0.01,
+        "maces ETC mean {:.1} vs PyTorch's {:.1}: K-S D {:.3}, p {:.2e}",
+        mean(&ours),
+        mean(&peer),
+        ks.statistic,
+        ks.pvalue
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -340,3 +340,90 @@ fn a2c_with_the_sb3_preset_needs_the_steps_stable_baselines3_needs() {
         ks.pvalue
     );
 }
+
+/// Runs `variant` of the shipped `config` with as many trials as the peer sample `fixture`
+/// holds, after `check` has compared the agent's settings with the peer's header and the
+/// goal is the peer's; asserts a two-sided K-S test on ETC at the 1 % level does not tell the
+/// samples apart (an unsolved trial's ETC is `max_episodes` on both sides, so a learner that
+/// stops solving is told apart).
+fn learns_as_fast_as_the_peer(
+    config: &str,
+    variant: &str,
+    fixture: &str,
+    check: impl Fn(&maces::agent::PgConfig, &serde_json::Value),
+) {
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture(fixture);
+    let peer = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    let h = &fx["header"];
+    let path = format!("{}/experiments/{config}.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut exp = Experiment::load(std::path::Path::new(&path)).expect("config");
+    exp.variants.retain(|v| v.name == variant);
+    assert_eq!(exp.variants.len(), 1, "the variant {variant}");
+    let v = &mut exp.variants[0];
+    check(v.agent.get::<maces::agent::PgConfig>().expect("pg"), h);
+    let hidden: Vec<usize> = common::f64s(&h["hidden"])
+        .iter()
+        .map(|x| *x as usize)
+        .collect();
+    let a = v.agent.get::<maces::agent::PgConfig>().expect("pg");
+    assert_eq!((&a.hidden, a.lr), (&hidden, h["lr"].as_f64().expect("lr")));
+    assert_eq!(v.goal.window as u64, h["window"].as_u64().expect("window"));
+    assert_eq!(v.goal.bound, h["bound"].as_f64().expect("bound"));
+    assert_eq!(
+        v.goal.max_episodes as u64,
+        h["max_episodes"].as_u64().expect("max")
+    );
+    v.trials = peer.len();
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    assert!(
+        ks.pvalue >= 0.01,
+        "{variant}: maces ETC mean {:.1} vs the peer's {:.1}: K-S D {:.3}, p {:.2e}",
+        mean(&ours),
+        mean(&peer),
+        ks.statistic,
+        ks.pvalue
+    );
+}
+
+/// REINFORCE (experiments/cartpole-reinforce.toml's `reinforce`) learns CartPole-v0 as fast
+/// as an independent plain-PyTorch REINFORCE with the same settings
+/// (`reinforce_cartpole_peer.json`, made by `scripts/peer_reinforce_cartpole.py`, seeds of
+/// its own).
+#[test]
+fn reinforce_learns_cartpole_as_fast_as_a_pytorch_peer() {
+    learns_as_fast_as_the_peer(
+        "cartpole-reinforce",
+        "reinforce",
+        "reinforce_cartpole_peer.json",
+        |a, h| {
+            assert_eq!(a.gamma, h["gamma"].as_f64().expect("γ"));
+            assert_eq!(
+                a.batch_episodes as u64,
+                h["batch_episodes"].as_u64().expect("batch")
+            );
+            assert!(a.reward_to_go && !a.baseline && !a.normalize && a.ent_coef == 0.0);
+        },
+    );
+}
+
+/// The cross-entropy method (experiments/cartpole-cem.toml) learns CartPole-v0 as fast as an
+/// independent plain-PyTorch CEM with the same settings (`cem_cartpole_peer.json`, made by
+/// `scripts/peer_cem_cartpole.py`, seeds of its own).
+#[test]
+fn cem_learns_cartpole_as_fast_as_a_pytorch_peer() {
+    learns_as_fast_as_the_peer("cartpole-cem", "cem", "cem_cartpole_peer.json", |a, h| {
+        assert_eq!(
+            a.batch_episodes as u64,
+            h["batch_episodes"].as_u64().expect("batch")
+        );
+        assert_eq!(
+            a.elite_percentile,
+            h["elite_percentile"].as_f64().expect("elite")
+        );
+    });
+}
