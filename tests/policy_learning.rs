@@ -77,6 +77,60 @@ fn a2c_solves_cartpole_v0_and_counts_every_env_step() {
     }
 }
 
+/// One-step actor-critic learns CartPole-v0 as an independent plain-PyTorch one-step
+/// actor-critic with the same settings does (`actor_critic_cartpole_peer.json`, made by
+/// `scripts/peer_actor_critic_cartpole.py`, seeds of its own): over 400 episodes (a goal no
+/// trial reaches), the trials' mean returns of their last 20 episodes must not be told apart
+/// by a two-sided K-S test at the 1 % level, and on average they improve on random play.
+#[test]
+fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let fx = common::load_fixture("actor_critic_cartpole_peer.json");
+    let peer = common::f64s(&fx["last20_mean"]);
+    let h = &fx["header"];
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    let (episodes, last) = (
+        h["episodes"].as_u64().expect("episodes") as usize,
+        h["last"].as_u64().expect("last") as usize,
+    );
+    let agent = format!(
+        "{{ hidden = [{}], lr = {}, gamma = {}, ent_coef = {}, vf_coef = {} }}",
+        h["hidden"][0], h["lr"], h["gamma"], h["ent_coef"], h["vf_coef"]
+    );
+    let cfg = cartpole("actor_critic", &agent, episodes)
+        .replace("bound = 195.0", "bound = 1000.0")
+        .replace("trials = 2", &format!("trials = {}", peer.len()));
+    let rs = run(&cfg, 2);
+    assert_eq!(rs.len(), peer.len());
+    let window = |r: &maces::experiment::TrialResult, from: usize| {
+        r.episode_rewards[from..from + last].iter().sum::<f64>() / last as f64
+    };
+    assert!(
+        rs.iter().all(|r| r.episodes == episodes),
+        "every episode played"
+    );
+    let firsts: Vec<f64> = rs.iter().map(|r| window(r, 0)).collect();
+    let ours: Vec<f64> = rs.iter().map(|r| window(r, episodes - last)).collect();
+    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    assert!(
+        mean(&ours) > 2.0 * mean(&firsts),
+        "{} vs {}",
+        mean(&ours),
+        mean(&firsts)
+    );
+    assert!(
+        ks.pvalue >= 0.01,
+        "last-{last} mean {:.1} vs PyTorch's {:.1}: K-S D {:.3}, p {:.2e}",
+        mean(&ours),
+        mean(&peer),
+        ks.statistic,
+        ks.pvalue
+    );
+}
+
+/// Kept beside the peer test, whose 20-trial sample is too spread (21 to 172) to see a
+/// discount 5 % short: these two seeded trials do.
 #[test]
 fn actor_critic_improves_on_random_play() {
     let cfg = cartpole(
