@@ -333,7 +333,6 @@ fn dqn_learns_cartpole_as_fast_as_a_pytorch_peer() {
     // `scripts/peer_dqn_cartpole.py`, seeds of its own): 100 maces trials and the peer's
     // ETC sample must not be told apart by a two-sided K-S test at the 1 % level, every
     // trial solves, and each ends on a window that meets the goal.
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture("dqn_cartpole_peer.json");
     let peer = common::f64s(&fx["etc"]);
     assert!(peer.len() >= 50, "a peer sample of at least 50 trials");
@@ -400,16 +399,7 @@ fn dqn_learns_cartpole_as_fast_as_a_pytorch_peer() {
         assert!(last >= 199.0);
     }
     let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
-    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
-    assert!(
-        ks.pvalue >= 0.01,
-        "maces ETC mean {:.1} vs PyTorch's {:.1}: K-S D {:.3}, p {:.2e}",
-        mean(&ours),
-        mean(&peer),
-        ks.statistic,
-        ks.pvalue
-    );
+    common::assert_not_told_apart("DQN ETC on CartPole", &ours, &peer);
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -84,7 +84,6 @@ fn a2c_solves_cartpole_v0_and_counts_every_env_step() {
 /// by a two-sided K-S test at the 1 % level, and on average they improve on random play.
 #[test]
 fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture("actor_critic_cartpole_peer.json");
     let peer = common::f64s(&fx["last20_mean"]);
     let h = &fx["header"];
@@ -111,7 +110,6 @@ fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
     );
     let firsts: Vec<f64> = rs.iter().map(|r| window(r, 0)).collect();
     let ours: Vec<f64> = rs.iter().map(|r| window(r, episodes - last)).collect();
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
     let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
     assert!(
         mean(&ours) > 2.0 * mean(&firsts),
@@ -119,14 +117,7 @@ fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
         mean(&ours),
         mean(&firsts)
     );
-    assert!(
-        ks.pvalue >= 0.01,
-        "last-{last} mean {:.1} vs PyTorch's {:.1}: K-S D {:.3}, p {:.2e}",
-        mean(&ours),
-        mean(&peer),
-        ks.statistic,
-        ks.pvalue
-    );
+    common::assert_not_told_apart("actor-critic last-20 mean", &ours, &peer);
 }
 
 /// Kept beside the peer test, whose 20-trial sample is too spread (21 to 172) to see a
@@ -348,7 +339,6 @@ fn dqn_reaches_continuous_actions_through_action_bins() {
 /// Adam + ReLU A2C of the same file is: D 0.9, p 2.2e-4), and every trial solves.
 #[test]
 fn a2c_with_the_sb3_preset_needs_the_steps_stable_baselines3_needs() {
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture("sb3_a2c_cartpole.json");
     assert_eq!(
         fx["mode"].as_str(),
@@ -379,20 +369,7 @@ fn a2c_with_the_sb3_preset_needs_the_steps_stable_baselines3_needs() {
     let rs = Runner::new(&exp).threads(2).run().expect("run");
     assert!(rs.iter().all(|r| r.solved), "every maces trial solves");
     let ours: Vec<f64> = rs.iter().map(|r| r.steps as f64).collect();
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
-    let median = |x: &[f64]| {
-        let mut v = x.to_vec();
-        v.sort_by(f64::total_cmp);
-        (v[(v.len() - 1) / 2] + v[v.len() / 2]) / 2.0
-    };
-    assert!(
-        ks.pvalue >= 0.01,
-        "maces median {} steps vs SB3's {}: K-S D {:.3}, p {:.2e}",
-        median(&ours),
-        median(&peer),
-        ks.statistic,
-        ks.pvalue
-    );
+    common::assert_not_told_apart("a2c-sb3 steps to solve", &ours, &peer);
 }
 
 /// Runs `variant` of the shipped `config` with as many trials as the peer sample `fixture`
@@ -406,7 +383,6 @@ fn learns_as_fast_as_the_peer(
     fixture: &str,
     check: impl Fn(&maces::agent::PgConfig, &serde_json::Value),
 ) {
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture(fixture);
     let peer = common::f64s(&fx["etc"]);
     assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
@@ -432,16 +408,7 @@ fn learns_as_fast_as_the_peer(
     v.trials = peer.len();
     let rs = Runner::new(&exp).threads(2).run().expect("run");
     let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
-    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
-    assert!(
-        ks.pvalue >= 0.01,
-        "{variant}: maces ETC mean {:.1} vs the peer's {:.1}: K-S D {:.3}, p {:.2e}",
-        mean(&ours),
-        mean(&peer),
-        ks.statistic,
-        ks.pvalue
-    );
+    common::assert_not_told_apart(&format!("{variant} ETC"), &ours, &peer);
 }
 
 /// REINFORCE (experiments/cartpole-reinforce.toml's `reinforce`) learns CartPole-v0 as fast

@@ -560,7 +560,6 @@ fn weighted_importance_sampling_estimates_the_target_policys_value() {
 /// `scripts/peer_weighted_is.py`, seeds of its own), two-sided, by a K-S test at the 1 % level.
 #[test]
 fn weighted_importance_sampling_on_the_slippery_lake_matches_an_independent_peer() {
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture("weighted_is_peer.json");
     let peer = common::f64s(&fx["estimates"]);
     let h = &fx["header"];
@@ -587,15 +586,10 @@ fn weighted_importance_sampling_on_the_slippery_lake_matches_an_independent_peer
     let ours: Vec<f64> = (0..peer.len() as u64)
         .map(|k| is_estimate(true, Importance::Weighted, episodes, 1000 + k).0)
         .collect();
-    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
-    assert!(
-        ks.pvalue >= 0.01,
-        "weighted IS after {episodes} episodes: maces mean {:.4} vs the peer's {:.4}: K-S D {:.3}, p {:.2e}",
-        mean(&ours),
-        mean(&peer),
-        ks.statistic,
-        ks.pvalue
+    common::assert_not_told_apart(
+        &format!("weighted IS after {episodes} episodes"),
+        &ours,
+        &peer,
     );
 }
 
@@ -729,7 +723,6 @@ fn bad_state_aggregation_is_refused_by_key() {
 #[test]
 fn q_learning_on_taxi_learns_as_fast_as_an_independent_peer() {
     use maces::experiment::{Experiment, Runner};
-    use maces::stats::{Alternative, Method, ks_2samp};
     let fx = common::load_fixture("taxi_qlearning_peer.json");
     let peer: Vec<f64> = common::f64s(&fx["etc"]);
     assert!(peer.len() >= 50, "a peer sample of at least 50 trials");
@@ -777,14 +770,5 @@ fn q_learning_on_taxi_learns_as_fast_as_an_independent_peer() {
     let rs = Runner::new(&exp).threads(2).run().expect("run");
     assert!(rs.iter().all(|r| r.solved), "every maces trial solves");
     let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    let ks = ks_2samp(&ours, &peer, Alternative::TwoSided, Method::Auto).expect("K-S");
-    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
-    assert!(
-        ks.pvalue >= 0.01,
-        "maces ETC mean {:.1} vs the peer's {:.1}: K-S D {:.3}, p {:.2e}",
-        mean(&ours),
-        mean(&peer),
-        ks.statistic,
-        ks.pvalue
-    );
+    common::assert_not_told_apart("Taxi Q-learning ETC", &ours, &peer);
 }

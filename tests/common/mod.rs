@@ -198,3 +198,26 @@ pub fn flat_state_dict(params: &serde_json::Value) -> Vec<f64> {
     }
     out
 }
+
+/// Asserts that a two-sided two-sample K-S test at the 1 % level does not tell `ours` from
+/// the peer's sample; the message gives both means and medians, D and p.
+pub fn assert_not_told_apart(what: &str, ours: &[f64], peer: &[f64]) {
+    use maces::stats::{Alternative, Method, ks_2samp};
+    let ks = ks_2samp(ours, peer, Alternative::TwoSided, Method::Auto).expect("K-S");
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let median = |x: &[f64]| {
+        let mut v = x.to_vec();
+        v.sort_by(f64::total_cmp);
+        (v[(v.len() - 1) / 2] + v[v.len() / 2]) / 2.0
+    };
+    assert!(
+        ks.pvalue >= 0.01,
+        "{what}: maces mean {:.4} (median {}) vs the peer's {:.4} (median {}): K-S D {:.3}, p {:.2e}",
+        mean(ours),
+        median(ours),
+        mean(peer),
+        median(peer),
+        ks.statistic,
+        ks.pvalue
+    );
+}

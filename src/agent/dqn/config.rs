@@ -84,20 +84,8 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
         )?;
     }
     let lr_schedule = a.lr_schedule.unwrap_or_default();
-    match a.schedule_steps {
-        Some(n) => c.ensure(
-            n >= 1 && lr_schedule == Schedule::Linear,
-            "agent.schedule_steps",
-            n,
-            "an integer ≥ 1, only with agent.lr_schedule = \"linear\"",
-        )?,
-        None => c.ensure(
-            lr_schedule == Schedule::Constant,
-            "agent.schedule_steps",
-            "(missing)",
-            "the env steps a linear agent.lr_schedule reaches 0 at (SB3's total_timesteps)",
-        )?,
-    }
+    let linear = lr_schedule == Schedule::Linear;
+    let schedule_steps = kit::schedule_steps(c, a.schedule_steps, linear, "agent.lr_schedule")?;
     let per = if a.prioritized {
         Some(resolve_per(c, a.per.as_ref())?)
     } else {
@@ -124,7 +112,7 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
         loss: a.loss.unwrap_or_default(),
         dueling: a.dueling.unwrap_or(false),
         lr_schedule,
-        schedule_steps: a.schedule_steps,
+        schedule_steps,
     })
 }
 

@@ -2,7 +2,7 @@
 //! an optional dueling head, backward, Adam.
 
 use crate::nn::{
-    Adam, Mlp, QNet, Real, argmax, argmax_strided, clip_grad_norm, huber, mse, soft_update,
+    Adam, LANES, Mlp, QNet, Real, argmax_strided, clip_grad_norm, huber, mse, soft_update,
 };
 use serde::{Deserialize, Serialize};
 
@@ -150,9 +150,19 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
         if !self.dueling {
             return self.net.greedy(&self.online, obs, &mut self.one);
         }
-        let q = self.q_values(obs);
-        let a = argmax(&q);
-        (a, q[a])
+        // Q of lane 0, action by action as `dueling_q` computes it, without a buffer (this
+        // is the acting path).
+        let na = self.n_actions();
+        let out = self.net.forward_one_lane(&self.online, obs, &mut self.one);
+        let (v, mean) = dueling_parts(out, 0, LANES, na);
+        let q = |a: usize| v + out[(1 + a) * LANES] - mean;
+        let mut best = 0;
+        for a in 1..na {
+            if q(a) > q(best) {
+                best = a;
+            }
+        }
+        (best, q(best))
     }
 
     /// Q(obs, ·) of the online network.
@@ -268,18 +278,21 @@ impl<T: Real, N: QNet<T>> QLearner<T, N> {
 fn dueling_q<T: Real>(out: &[T], n: usize, stride: usize, na: usize, q: &mut Vec<T>) {
     q.clear();
     q.resize(na * stride, T::zero());
-    let div = T::from(na).unwrap_or_else(T::one);
     for k in 0..n {
-        let v = out[k];
-        let mut sum = T::zero();
-        for a in 0..na {
-            sum = sum + out[(1 + a) * stride + k];
-        }
-        let mean = sum / div;
+        let (v, mean) = dueling_parts(out, k, stride, na);
         for a in 0..na {
             q[a * stride + k] = v + out[(1 + a) * stride + k] - mean;
         }
     }
+}
+
+/// V and mean(A) of sample `k` of a dueling output `[1 + na][stride]`.
+fn dueling_parts<T: Real>(out: &[T], k: usize, stride: usize, na: usize) -> (T, T) {
+    let mut sum = T::zero();
+    for a in 0..na {
+        sum = sum + out[(1 + a) * stride + k];
+    }
+    (out[k], sum / T::from(na).unwrap_or_else(T::one))
 }
 
 /// The gradient on a dueling output `[1 + na][stride]` from the gradient on Q `[na][stride]`:

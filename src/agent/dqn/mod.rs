@@ -663,6 +663,16 @@ mod tests {
         assert!(a.a.updates() > 0, "it learned");
         let q = a.a.action_values(&[0.0, 0.0, 0.0, 0.0]).expect("values");
         assert_eq!(q.len(), 2);
+        // The acting path's greedy action is the argmax of the Q-values it reports.
+        for k in 0..20 {
+            let x = k as f32 / 10.0 - 1.0;
+            let obs = [x, -x, 0.5 * x, 0.1];
+            let q = a.a.action_values(&obs).expect("values");
+            let Action::Discrete(g) = a.a.greedy(&obs) else {
+                panic!("discrete")
+            };
+            assert_eq!(g, crate::nn::argmax(&q), "{q:?}");
+        }
     }
 
     #[test]

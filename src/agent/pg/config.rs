@@ -368,23 +368,8 @@ fn ppo_keys(c: &Check, a: &RawPolicy, cfg: &mut PgConfig) -> Result<(), ConfigEr
     cfg.lr_schedule = a.lr_schedule.unwrap_or(cfg.lr_schedule);
     cfg.clip_schedule = a.clip_schedule.unwrap_or(cfg.clip_schedule);
     let linear = cfg.lr_schedule == Schedule::Linear || cfg.clip_schedule == Schedule::Linear;
-    match a.schedule_steps {
-        Some(n) => {
-            c.ensure(
-                linear && n >= 1,
-                "agent.schedule_steps",
-                n,
-                "an integer ≥ 1, only with a \"linear\" agent.lr_schedule or agent.clip_schedule",
-            )?;
-            cfg.schedule_steps = Some(n);
-        }
-        None => c.ensure(
-            !linear,
-            "agent.schedule_steps",
-            "(absent)",
-            "the env steps a linear schedule reaches 0 at (SB3's total_timesteps)",
-        )?,
-    }
+    let schedules = "agent.lr_schedule or agent.clip_schedule";
+    cfg.schedule_steps = kit::schedule_steps(c, a.schedule_steps, linear, schedules)?;
     Ok(())
 }
 

@@ -102,6 +102,31 @@ pub(crate) fn check_schedule(
     )
 }
 
+/// `agent.schedule_steps`: required (≥ 1) when a schedule named by `schedules` is linear,
+/// refused otherwise (PPO's and DQN's learning-rate schedules).
+pub(crate) fn schedule_steps(
+    c: &Check,
+    steps: Option<u64>,
+    linear: bool,
+    schedules: &str,
+) -> Result<Option<u64>, ConfigError> {
+    match steps {
+        Some(n) => c.ensure(
+            linear && n >= 1,
+            "agent.schedule_steps",
+            n,
+            &format!("an integer ≥ 1, only with a \"linear\" {schedules}"),
+        )?,
+        None => c.ensure(
+            !linear,
+            "agent.schedule_steps",
+            "(absent)",
+            "the env steps a linear schedule reaches 0 at (SB3's total_timesteps)",
+        )?,
+    }
+    Ok(steps)
+}
+
 /// A required key that is missing.
 pub(crate) fn missing(c: &Check, key: &str, what: &str) -> ConfigError {
     ConfigError::Key {

@@ -55,9 +55,7 @@ pub(super) fn apply_preset(table: &mut toml::Table) -> Result<(), String> {
     if compat != Some("fasterrl") {
         return Ok(());
     }
-    let Ok(mut layer) = FASTERRL.parse::<toml::Table>() else {
-        unreachable!("the embedded preset is valid TOML");
-    };
+    let mut layer = embedded(FASTERRL);
     // A tabular learner has no networks and no prioritized replay: of the agent quirks only
     // the terminal time limit applies to it.
     let dqn = table
@@ -87,9 +85,7 @@ fn apply_sb3(table: &mut toml::Table) -> Result<(), String> {
             algorithm.map_or("\"dqn\" (the default)".to_string(), |a| format!("\"{a}\""))
         ));
     }
-    let Ok(mut layer) = SB3_A2C.parse::<toml::Table>() else {
-        unreachable!("the embedded preset is valid TOML");
-    };
+    let mut layer = embedded(SB3_A2C);
     // A user who keeps Adam keeps Adam's keys only.
     let adam = table
         .get("agent")
@@ -105,6 +101,14 @@ fn apply_sb3(table: &mut toml::Table) -> Result<(), String> {
     }
     merge_under(table, &layer);
     Ok(())
+}
+
+/// An embedded preset as a table.
+fn embedded(preset: &str) -> toml::Table {
+    let Ok(layer) = preset.parse::<toml::Table>() else {
+        unreachable!("the embedded presets are valid TOML");
+    };
+    layer
 }
 
 /// Fills `user` with the keys of `layer` it lacks, recursing into sections both have.
