@@ -16,6 +16,7 @@ mod font;
 pub mod frames;
 pub mod image;
 pub mod nn;
+pub mod queue;
 pub mod replay;
 pub mod report;
 pub mod rng;

@@ -77,6 +77,20 @@ enum Command {
         #[command(flatten)]
         flags: cli::board::BoardFlags,
     },
+    /// Take trials from a Redis work queue (put there by `maces run CONFIG --queue URL`)
+    /// and run them, any number of experiments, until stopped.
+    ///
+    /// Start any number of workers on any machines. A trial whose worker dies is run again
+    /// by another after --visibility-timeout; a trial that fails three times is given up
+    /// and reported to its submitter. Workers run only the built-in environments and
+    /// learners: no code comes from the queue. SIGINT or SIGTERM gives the running trials
+    /// back to the queue at once.
+    Worker(cli::queue::WorkerArgs),
+    /// The Redis work queue: `maces queue status URL`.
+    Queue {
+        #[command(subcommand)]
+        command: cli::queue::QueueCommand,
+    },
     /// Join results folders of one experiment (e.g. the shards of a sweep, each run with
     /// --shard K/N) into one folder, as if the experiment had run unsplit.
     ///
@@ -194,6 +208,8 @@ fn dispatch(command: Command) -> Result<()> {
                 flags,
             })
         }
+        Command::Worker(args) => cli::queue::worker(args),
+        Command::Queue { command } => cli::queue::queue_command(command),
         Command::Merge { dirs, out } => cli::report::merge(dirs, out),
         Command::Compare { a, b } => cli::report::compare(a, b),
         Command::Eval(args) => cli::eval::eval_command(args),

@@ -9,9 +9,10 @@
 
 mod common;
 
+use common::redis_server::{Server, free_port, have_redis, tmp};
+
 use maces::experiment::{Experiment, Runner, TrialResult};
-use std::net::TcpListener;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -69,118 +70,6 @@ sharing.method = "focused"
 
 /// One stream entry as XRANGE returns it: id, then field-value pairs.
 type StreamEntry = (String, Vec<(String, Vec<u8>)>);
-
-fn have_redis() -> bool {
-    let found = Command::new("redis-server")
-        .arg("--version")
-        .stdout(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !found {
-        assert!(
-            !common::in_ci(),
-            "CI is set but redis-server is missing: run scripts/ensure-redis.sh"
-        );
-        eprintln!("skipping: redis-server not found (scripts/ensure-redis.sh installs it)");
-    }
-    found
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("maces-redis-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("tmp dir");
-    d
-}
-
-/// A loopback port nobody listens on (the OS picks it).
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("free port")
-        .port()
-}
-
-/// A redis-server of this test, stopped by its PID when dropped.
-struct Server {
-    child: Option<Child>,
-    port: u16,
-    dir: PathBuf,
-    password: Option<String>,
-}
-
-impl Server {
-    fn start(dir: &Path, password: Option<&str>) -> Server {
-        let port = free_port();
-        let mut s = Server {
-            child: None,
-            port,
-            dir: dir.to_path_buf(),
-            password: password.map(String::from),
-        };
-        s.launch();
-        s
-    }
-
-    fn launch(&mut self) {
-        let mut c = Command::new("redis-server");
-        c.args(["--bind", "127.0.0.1", "--port"])
-            .arg(self.port.to_string())
-            .arg("--dir")
-            .arg(&self.dir)
-            .args([
-                "--appendonly",
-                "yes",
-                "--appendfsync",
-                "always",
-                "--save",
-                "",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null());
-        if let Some(p) = &self.password {
-            c.args(["--requirepass", p]);
-        }
-        self.child = Some(c.spawn().expect("start redis-server"));
-        let deadline = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < deadline {
-            if let Ok(mut con) = redis::Client::open(self.url())
-                .and_then(|c| c.get_connection_with_timeout(Duration::from_millis(200)))
-                && redis::cmd("PING").query::<String>(&mut con).is_ok()
-            {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        panic!("redis-server did not come up on port {}", self.port);
-    }
-
-    fn url(&self) -> String {
-        match &self.password {
-            Some(p) => format!("redis://:{p}@127.0.0.1:{}/", self.port),
-            None => format!("redis://127.0.0.1:{}/", self.port),
-        }
-    }
-
-    fn con(&self) -> redis::Connection {
-        redis::Client::open(self.url())
-            .and_then(|c| c.get_connection())
-            .expect("test connection")
-    }
-
-    fn kill(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        self.kill();
-    }
-}
 
 fn maces() -> Command {
     Command::new(env!("CARGO_BIN_EXE_maces"))
@@ -819,30 +708,9 @@ fn a_partner_that_stops_or_fails_is_given_up_at_once() {
 
 /// The README's `ACL SETUSER` line, its continuation lines joined, for experiment `name`.
 fn readme_acl(name: &str, password: &str) -> Vec<String> {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
-        .expect("README.md");
-    let mut line = String::new();
-    for l in readme
-        .lines()
-        .skip_while(|l| !l.trim_start().starts_with("ACL SETUSER"))
-    {
-        let l = l.trim();
-        match l.strip_suffix('\\') {
-            Some(part) => line.push_str(part),
-            None => {
-                line.push_str(l);
-                break;
-            }
-        }
-        line.push(' ');
-    }
-    assert!(!line.is_empty(), "the README has no ACL SETUSER line");
-    line.split_whitespace()
-        .skip(1) // ACL
-        .map(|w| {
-            w.replace(">PASSWORD", &format!(">{password}"))
-                .replace("maces:table-6.1:", &format!("maces:{name}:"))
-        })
+    common::redis_server::readme_acl("maces", password)
+        .into_iter()
+        .map(|w| w.replace("maces:table-6.1:", &format!("maces:{name}:")))
         .collect()
 }
 

@@ -7,6 +7,7 @@ pub mod check;
 pub mod eval;
 pub mod peak;
 pub mod progress;
+pub mod queue;
 pub mod render;
 pub mod report;
 pub mod reproduce;

@@ -58,6 +58,12 @@ pub struct RunArgs {
     /// without a value, the URL is read from MACES_REDIS_URL. Same results as without.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = super::board::FROM_ENV)]
     pub board: Option<String>,
+    /// Put every trial not done yet on the Redis work queue at URL and wait for `maces
+    /// worker`s (on any machines, started before or after) to run them; results, progress
+    /// and --resume as for a local run. Without a value, the URL is read from
+    /// MACES_REDIS_URL.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = super::board::FROM_ENV, conflicts_with_all = ["board", "tensorboard"])]
+    pub queue: Option<String>,
     /// With --board: the run id that names the run's keys (default: a fresh one).
     #[arg(long, requires = "board")]
     pub run_id: Option<String>,
@@ -150,6 +156,20 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
         save: args.save,
         checkpoint_every: args.checkpoint_every,
     };
+    if let Some(flag) = &args.queue {
+        let flags = super::queue::QueueFlags {
+            insecure: args.board_flags.insecure,
+            connect_timeout: args.board_flags.connect_timeout,
+        };
+        let (queue, server) =
+            super::queue::submitter(&super::board::board_url(Some(flag))?, &flags, &exp)?;
+        eprintln!(
+            "maces: trials go on the queue at {server} (config {}); start `maces worker` anywhere to run them",
+            queue.hash()
+        );
+        let runner = Runner::new(&exp).queue(Box::new(queue));
+        return run_where(&exp, &opts, args.quiet, runner, "the queue's workers");
+    }
     match board {
         None => run(&exp, &opts, args.quiet, Runner::new(&exp)),
         Some(agents) => {
@@ -168,7 +188,18 @@ pub(crate) fn run<'a>(
     quiet: bool,
     runner: Runner<'a>,
 ) -> Result<()> {
-    let n_threads = thread_count(opts.threads);
+    let on = format!("{} thread(s)", thread_count(opts.threads));
+    run_where(exp, opts, quiet, runner, &on)
+}
+
+/// [`run`], saying the trials run on `on`.
+fn run_where<'a>(
+    exp: &'a Experiment,
+    opts: &RunOptions,
+    quiet: bool,
+    runner: Runner<'a>,
+    on: &str,
+) -> Result<()> {
     let shard = if opts.shard == Shard::ALL {
         String::new()
     } else {
@@ -177,11 +208,10 @@ pub(crate) fn run<'a>(
     let runner = runner.variants(&opts.variants);
     let chosen = runner.selected()?;
     eprintln!(
-        "maces: {} — {} variant(s), {} trials{shard}, {} thread(s), results in {}",
+        "maces: {} — {} variant(s), {} trials{shard}, on {on}, results in {}",
         exp.name,
         chosen.len(),
         chosen.iter().map(|v| v.trials).sum::<usize>(),
-        n_threads,
         opts.out.join(&exp.name).display()
     );
     let t = Instant::now();
@@ -191,10 +221,6 @@ pub(crate) fn run<'a>(
         "{}",
         maces::report::terminal_table(&maces::report::rows(exp, &results))
     );
-    println!(
-        "wall time {:.1} s on {} thread(s)",
-        t.elapsed().as_secs_f64(),
-        n_threads
-    );
+    println!("wall time {:.1} s on {on}", t.elapsed().as_secs_f64());
     Ok(())
 }

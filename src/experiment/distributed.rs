@@ -13,19 +13,22 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
+/// A stable hash of the resolved experiment (16 hex digits): two configs with the same
+/// hash run the same trials with the same seeds.
+pub fn config_hash(exp: &Experiment) -> String {
+    let json = serde_json::to_string(exp).unwrap_or_default();
+    format!("{:016x}", fnv1a(json.as_bytes()))
+}
+
 /// What every agent of a run must agree on: the maces version, the resolved config's
 /// hash, and per variant its agents, κ and ζ (named so a mismatch says what differs).
 pub fn board_metadata(exp: &Experiment) -> Vec<(String, String)> {
-    let json = serde_json::to_string(exp).unwrap_or_default();
     let mut m = vec![
         (
             "maces_version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
         ),
-        (
-            "config_hash".to_string(),
-            format!("{:016x}", fnv1a(json.as_bytes())),
-        ),
+        ("config_hash".to_string(), config_hash(exp)),
     ];
     for v in &exp.variants {
         m.push((format!("{}.agents", v.name), v.agents.to_string()));

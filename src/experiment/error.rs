@@ -95,6 +95,12 @@ pub enum RunError {
     /// A trained agent could not be saved.
     #[error("cannot save a trained agent")]
     Save(#[source] super::agent_file::AgentFileError),
+    /// Trials that failed for good where they ran (a queue's workers), one line each.
+    #[error("{} trial(s) failed and are not recorded (the others are): {}", .0.len(), .0.join("; "))]
+    TrialsFailed(Vec<String>),
+    /// The work queue failed.
+    #[error("work queue")]
+    Queue(#[source] Box<dyn std::error::Error + Send + Sync>),
     /// An observer failed (a results file could not be written, …).
     #[error("observer")]
     Observer(#[source] ObserverError),

@@ -26,7 +26,7 @@ pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_CONFIG_BYTES, MAX_NAME_LEN,
     MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
 };
-pub use distributed::{board_metadata, connect_agent_board};
+pub use distributed::{board_metadata, config_hash, connect_agent_board};
 pub use error::{RunError, error_chain};
 pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};
 pub use observe::{
@@ -34,8 +34,8 @@ pub use observe::{
 };
 pub use results::{Manifest, ResultsDir, ResultsError, TrialResult};
 pub use runner::{
-    MemoryBound, RunOptions, Runner, TensorboardOptions, TrialRunner, run_experiment, run_into_dir,
-    run_into_dir_with,
+    MemoryBound, QueueEvent, RunOptions, Runner, TensorboardOptions, TrialQueue, TrialRunner,
+    run_experiment, run_into_dir, run_into_dir_with,
 };
 pub use saving::SavePlan;
 pub use shard::{MergeSummary, Shard, merge_dirs};

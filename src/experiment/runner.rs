@@ -55,6 +55,40 @@ pub struct Runner<'a> {
     trial_runner: Option<TrialRunner>,
     save: Option<SavePlan>,
     checkpoints: Option<CheckpointPlan>,
+    queue: Option<Box<dyn TrialQueue>>,
+}
+
+/// What a [`TrialQueue`] hands back: one trial, finished or given up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum QueueEvent {
+    /// A trial finished.
+    Done {
+        /// Variant name.
+        variant: String,
+        /// Trial index.
+        trial: usize,
+        /// Its results, one per agent.
+        results: Vec<TrialResult>,
+    },
+    /// A trial failed for good (after its retries).
+    Failed {
+        /// Variant name.
+        variant: String,
+        /// Trial index.
+        trial: usize,
+        /// The last error, in one line.
+        error: String,
+    },
+}
+
+/// Trials run by others (e.g. the workers of a Redis work queue): the runner hands over
+/// every pending trial at once and takes them back in the order they finish; see
+/// [`Runner::queue`]. A trial handed back twice counts once.
+pub trait TrialQueue: Send {
+    /// Hands over the trials to run (those not done yet).
+    fn submit(&mut self, trials: &[(&Variant, usize)]) -> Result<(), RunError>;
+    /// Waits for the next trial that finished or failed.
+    fn next(&mut self) -> Result<QueueEvent, RunError>;
 }
 
 /// Runs one whole trial elsewhere (e.g. as agent processes sharing over a networked board)
@@ -90,7 +124,18 @@ impl<'a> Runner<'a> {
             trial_runner: None,
             save: None,
             checkpoints: None,
+            queue: None,
         }
+    }
+    /// Hands every pending trial to `queue` instead of running it here (observers still see
+    /// every trial's results as they come back; the factories are not used).
+    pub fn queue(mut self, queue: Box<dyn TrialQueue>) -> Self {
+        self.queue = Some(queue);
+        self
+    }
+    /// Whether trials run outside this process (a trial runner or a queue).
+    fn runs_elsewhere(&self) -> bool {
+        self.trial_runner.is_some() || self.queue.is_some()
     }
     /// Reads (and with `plan.every`, writes) mid-trial checkpoints as `plan` says; a
     /// trial's checkpoint is deleted once its results are handed to the observers.
@@ -256,15 +301,7 @@ impl<'a> Runner<'a> {
         agent: usize,
         board: &mut B,
     ) -> Result<TrialResult, RunError> {
-        let v = self
-            .exp
-            .variants
-            .iter()
-            .find(|v| v.name == variant)
-            .ok_or_else(|| {
-                let names: Vec<&str> = self.exp.variants.iter().map(|v| v.name.as_str()).collect();
-                RunError::NoSuchVariant(variant.to_string(), names.join(", "))
-            })?;
+        let v = self.variant(variant)?;
         if trial >= v.trials || agent >= v.agents {
             return Err(RunError::Unfit {
                 variant: v.name.clone(),
@@ -274,21 +311,14 @@ impl<'a> Runner<'a> {
                 ),
             });
         }
-        let setup = TrialSetup {
-            exp_seed: self.exp.seed,
-            envs: &self.envs,
-            learners: &self.learners,
-            observers: &self.observers,
-            save: self.save.as_ref(),
-            checkpoints: self.checkpoints.as_ref(),
-        };
+        let setup = self.setup();
         setup.run_agent(v, trial, agent, board)
     }
 
     /// Runs every selected (variant, trial) not among the completed ones, in parallel;
     /// returns the results of the selected variants (completed and new), sorted by
     /// (variant, trial, agent).
-    pub fn run(self) -> Result<Vec<TrialResult>, RunError> {
+    pub fn run(mut self) -> Result<Vec<TrialResult>, RunError> {
         let selected = self.selected()?;
         let mut all = Vec::new();
         let mut tasks = Vec::new();
@@ -320,14 +350,13 @@ impl<'a> Runner<'a> {
             total,
             done: total - tasks.len(),
         })?;
-        let setup = TrialSetup {
-            exp_seed: self.exp.seed,
-            envs: &self.envs,
-            learners: &self.learners,
-            observers: &self.observers,
-            save: self.save.as_ref(),
-            checkpoints: self.checkpoints.as_ref(),
-        };
+        if let Some(mut queue) = self.queue.take() {
+            all.extend(self.run_queued(queue.as_mut(), &tasks)?);
+            all.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
+            self.emit(&Event::Finished)?;
+            return Ok(all);
+        }
+        let setup = self.setup();
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -359,6 +388,127 @@ impl<'a> Runner<'a> {
         all.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
         self.emit(&Event::Finished)?;
         Ok(all)
+    }
+}
+
+impl<'a> Runner<'a> {
+    /// Hands `tasks` to `queue` and takes their results back as they finish; trials that
+    /// failed for good are reported together once every other trial is back.
+    fn run_queued(
+        &self,
+        queue: &mut dyn TrialQueue,
+        tasks: &[(&Variant, usize)],
+    ) -> Result<Vec<TrialResult>, RunError> {
+        queue.submit(tasks)?;
+        let mut waiting: std::collections::BTreeMap<(String, usize), &Variant> = tasks
+            .iter()
+            .map(|&(v, t)| ((v.name.clone(), t), v))
+            .collect();
+        let mut out = Vec::new();
+        let mut failed = Vec::new();
+        while !waiting.is_empty() {
+            match queue.next()? {
+                QueueEvent::Done {
+                    variant,
+                    trial,
+                    results,
+                } => {
+                    let Some(v) = waiting.remove(&(variant.clone(), trial)) else {
+                        continue; // not ours, or back twice
+                    };
+                    if let Err(why) = self.check_returned(v, trial, &results) {
+                        failed.push(format!("{variant} trial {trial}: {why}"));
+                        continue;
+                    }
+                    self.emit(&Event::TrialDone {
+                        variant: v,
+                        trial,
+                        results: &results,
+                    })?;
+                    out.extend(results);
+                }
+                QueueEvent::Failed {
+                    variant,
+                    trial,
+                    error,
+                } => {
+                    if waiting.remove(&(variant.clone(), trial)).is_some() {
+                        failed.push(format!("{variant} trial {trial}: {error}"));
+                    }
+                }
+            }
+        }
+        if failed.is_empty() {
+            Ok(out)
+        } else {
+            Err(RunError::TrialsFailed(failed))
+        }
+    }
+
+    /// Checks a trial's results from elsewhere: one line per agent, in order, with this
+    /// config's seeds.
+    fn check_returned(&self, v: &Variant, t: usize, results: &[TrialResult]) -> Result<(), String> {
+        if results.len() != v.agents {
+            return Err(format!(
+                "{} result lines came back for {} agents",
+                results.len(),
+                v.agents
+            ));
+        }
+        for (i, r) in results.iter().enumerate() {
+            if r.variant != v.name || r.trial != t || r.agent != i {
+                return Err(format!(
+                    "line {i} is for {} trial {} agent {}",
+                    r.variant, r.trial, r.agent
+                ));
+            }
+            if r.experiment_seed != self.exp.seed || r.seeds != agent_seeds(self.exp.seed, v, t, i)
+            {
+                return Err(format!("agent {i} ran with other seeds than this config's"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The variant named `name`.
+    fn variant(&self, name: &str) -> Result<&'a Variant, RunError> {
+        self.exp
+            .variants
+            .iter()
+            .find(|v| v.name == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.exp.variants.iter().map(|v| v.name.as_str()).collect();
+                RunError::NoSuchVariant(name.to_string(), names.join(", "))
+            })
+    }
+
+    /// What every trial run here needs.
+    fn setup(&self) -> TrialSetup<'_> {
+        TrialSetup {
+            exp_seed: self.exp.seed,
+            envs: &self.envs,
+            learners: &self.learners,
+            observers: &self.observers,
+            save: self.save.as_ref(),
+            checkpoints: self.checkpoints.as_ref(),
+        }
+    }
+
+    /// Runs trial `trial` of variant `variant` here, all its agents sharing in this
+    /// process, as [`Runner::run`] would (for a worker of a queue).
+    pub fn run_trial(&self, variant: &str, trial: usize) -> Result<Vec<TrialResult>, RunError> {
+        let v = self.variant(variant)?;
+        if trial >= v.trials {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!(
+                    "there is no trial {trial}: the variant has {} trials",
+                    v.trials
+                ),
+            });
+        }
+        let setup = self.setup();
+        setup.run(v, trial, &mut InProcessBoard::default())
     }
 }
 
@@ -509,13 +659,13 @@ pub fn run_into_dir_with<'a>(
         .map(|t| TensorboardObserver::new(t.dir.clone(), t.per_step));
     let spec = opts.save.unwrap_or(exp.save);
     if !spec.is_none() {
-        if runner.trial_runner.is_some() {
+        if runner.runs_elsewhere() {
             return Err(RunError::Unfit {
                 variant: selected
                     .first()
                     .map_or_else(String::new, |v| v.name.clone()),
                 message: "saving trained agents is not available when the agents run in other \
-                          processes (--board); run without --save / [save]"
+                          processes (--board, --queue); run without --save / [save]"
                     .into(),
             });
         }
@@ -535,14 +685,14 @@ pub fn run_into_dir_with<'a>(
             message: "--checkpoint-every 0 is not allowed: a number of episodes ≥ 1".into(),
         });
     }
-    if runner.trial_runner.is_some() {
+    if runner.runs_elsewhere() {
         if opts.checkpoint_every.is_some() {
             return Err(RunError::Unfit {
                 variant: selected
                     .first()
                     .map_or_else(String::new, |v| v.name.clone()),
                 message: "mid-trial checkpoints are not available when the agents run in other \
-                          processes (--board)"
+                          processes (--board, --queue)"
                     .into(),
             });
         }

@@ -24,6 +24,8 @@ eps_decay_frames = 2000
 
 use std::path::PathBuf;
 
+pub mod redis_server;
+
 /// Whether `CI` is set to a truthy value (`true`, `1`, `yes`, any case): then a test must
 /// run, not skip, when a part it needs is missing.
 pub fn in_ci() -> bool {

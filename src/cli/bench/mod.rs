@@ -10,6 +10,7 @@ mod cnn;
 mod dqn;
 pub mod part;
 mod peers;
+pub mod queue;
 pub mod redis;
 mod render;
 mod save;
@@ -141,6 +142,10 @@ pub struct BenchReport {
     pub redis: Option<redis::RedisFigures>,
     /// Why the Redis figures were not measured (no redis-server, …).
     pub redis_note: Option<String>,
+    /// The Redis work queue's figures (None: not measured, see `queue_note`).
+    pub queue: Option<queue::QueueFigures>,
+    /// Why the queue figures were not measured.
+    pub queue_note: Option<String>,
 }
 
 /// Runs every benchmark; `quick` shortens them (for smoke tests), `peer` runs PyTorch too.
@@ -198,6 +203,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let focused_round_cold_us = bench_focused_round(20, true);
     let sharing_share_of_trial = bench_sharing_share(if quick { 2 } else { 8 });
     let redis = redis::bench_redis(20, if quick { 1 } else { 8 });
+    let queue = queue::bench_queue(if quick { 40 } else { 400 }, if quick { 12 } else { 60 });
     let render_fps = bench_render(if quick { 5_000 } else { 50_000 }, 5);
     let tabular_steps_per_s = bench_tabular(if quick { 200_000 } else { 5_000_000 }, 5);
     let peer_tabular_steps_per_s = peer
@@ -289,6 +295,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
             .map(|r| r.trial_wall_s / r.inprocess_trial_wall_s),
         redis_note: redis.as_ref().err().cloned(),
         redis: redis.ok(),
+        queue_note: queue.as_ref().err().cloned(),
+        queue: queue.ok(),
     }
 }
 
@@ -373,7 +381,7 @@ pub fn compare_ppo(rounds: usize, rollouts: u64, peer: bool) -> PpoComparison {
 }
 
 /// `goal`, marked MISSED when `value` is above `bound`.
-fn at_most(value: f64, bound: f64, goal: &str) -> String {
+pub(crate) fn at_most(value: f64, bound: f64, goal: &str) -> String {
     if value <= bound {
         goal.to_string()
     } else {
@@ -473,6 +481,10 @@ impl BenchReport {
             self.agents64_unshared_us_per_agent_step
         ));
         s.push_str(&self.redis_rows());
+        s.push_str(&queue::queue_rows(
+            self.queue.as_ref(),
+            self.queue_note.as_deref(),
+        ));
         s
     }
 

@@ -38,6 +38,8 @@ pub enum BenchPart {
     Sac,
     /// A Focused ES round and whole trials between two agents over a local redis-server.
     Redis,
+    /// The Redis work queue: overhead per trial, and three workers against one local run.
+    Queue,
     /// µs per Focused ES round on Acrobot (full buffers) with each occupancy measure.
     Measures,
     /// Table 6.1 DQN trials with and without `--save every:100`, and one agent file write.
@@ -114,6 +116,16 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
             ),
             Err(e) => println!("Redis bench not run: {e}"),
         },
+        BenchPart::Queue => {
+            let q = super::queue::bench_queue(
+                if quick { 40 } else { 400 },
+                if quick { 12 } else { 60 },
+            );
+            print!(
+                "{}",
+                super::queue::queue_rows(q.as_ref().ok(), q.as_ref().err().map(String::as_str))
+            );
+        }
         BenchPart::Ddpg | BenchPart::DdpgSmall => part_ddpg(part, scale, no_peer),
         BenchPart::Td3 | BenchPart::Sac => part_box(part, quick, no_peer),
         BenchPart::Ppo => {

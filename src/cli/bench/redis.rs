@@ -35,14 +35,14 @@ pub struct RedisFigures {
 }
 
 /// A redis-server for the bench, killed when dropped.
-struct LocalRedis {
+pub(super) struct LocalRedis {
     child: Child,
     port: u16,
     dir: std::path::PathBuf,
 }
 
 impl LocalRedis {
-    fn start() -> Result<Self, String> {
+    pub(super) fn start() -> Result<Self, String> {
         let port = TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())
             .map_err(|e| format!("no free port: {e}"))?
@@ -72,7 +72,7 @@ impl LocalRedis {
         Err("redis-server did not come up".into())
     }
 
-    fn url(&self) -> String {
+    pub(super) fn url(&self) -> String {
         format!("redis://127.0.0.1:{}/", self.port)
     }
 }

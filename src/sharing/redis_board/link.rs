@@ -181,7 +181,7 @@ pub enum RedisBoardError {
 /// A Redis URL checked for safety, printable without its password.
 #[derive(Debug, Clone)]
 pub struct RedisTarget {
-    pub(super) client: Client,
+    pub(crate) client: Client,
     /// `redis://[user@]host:port/db`, password left out.
     pub display: String,
 }
@@ -271,7 +271,7 @@ fn noperm_detail(e: &RedisError) -> String {
 
 /// `e` in one line: a pipeline's failures as the first one's code and detail and how many
 /// commands failed.
-pub(super) fn describe(e: &RedisError) -> String {
+pub(crate) fn describe(e: &RedisError) -> String {
     match e.clone().into_server_errors() {
         Some(items) if items.len() > 1 => {
             let (_, first) = &items[0];
@@ -287,18 +287,18 @@ pub(super) fn describe(e: &RedisError) -> String {
 }
 
 /// A write refused because its stream already holds that id (or a later one).
-pub(super) fn is_duplicate(e: &RedisBoardError) -> bool {
+pub(crate) fn is_duplicate(e: &RedisBoardError) -> bool {
     matches!(e, RedisBoardError::Server { cause, .. }
         if cause.to_string().contains("equal or smaller"))
 }
 
 /// A TLS failure (retrying cannot fix it), as rustls words it inside an I/O error.
-pub(super) fn is_tls_failure(e: &RedisError) -> bool {
+pub(crate) fn is_tls_failure(e: &RedisError) -> bool {
     let m = e.to_string();
     m.contains("certificate") || m.contains("InvalidCertificate") || m.contains("handshake")
 }
 
-pub(super) fn retryable(e: &RedisError) -> bool {
+pub(crate) fn retryable(e: &RedisError) -> bool {
     !is_tls_failure(e)
         && (e.is_io_error()
             || e.is_connection_dropped()
@@ -308,20 +308,20 @@ pub(super) fn retryable(e: &RedisError) -> bool {
 }
 
 /// One connection that reconnects with backoff.
-pub(super) struct Link {
-    pub(super) target: RedisTarget,
-    pub(super) con: Option<Connection>,
-    pub(super) reconnect_for: Duration,
+pub(crate) struct Link {
+    pub(crate) target: RedisTarget,
+    pub(crate) con: Option<Connection>,
+    pub(crate) reconnect_for: Duration,
     /// How long the first connection is tried.
-    pub(super) connect_timeout: Duration,
-    pub(super) prefix: String,
+    pub(crate) connect_timeout: Duration,
+    pub(crate) prefix: String,
     /// Set when a connection was re-made (the board then rewrites its round).
-    pub(super) reconnected: bool,
-    pub(super) ever_connected: bool,
+    pub(crate) reconnected: bool,
+    pub(crate) ever_connected: bool,
 }
 
 impl Link {
-    pub(super) fn new(
+    pub(crate) fn new(
         target: RedisTarget,
         (connect_timeout, reconnect_for): (Duration, Duration),
         prefix: String,
@@ -337,7 +337,7 @@ impl Link {
         }
     }
 
-    pub(super) fn classify(&self, e: RedisError, what: &str) -> RedisBoardError {
+    pub(crate) fn classify(&self, e: RedisError, what: &str) -> RedisBoardError {
         let server = self.target.display.clone();
         let codes = server_codes(&e);
         let has = |c: &str| codes.iter().any(|x| x == c);
@@ -369,7 +369,7 @@ impl Link {
     }
 
     /// Runs `f` on a live connection, reconnecting with backoff on transport failures.
-    pub(super) fn run<T>(
+    pub(crate) fn run<T>(
         &mut self,
         what: &str,
         mut f: impl FnMut(&mut Connection) -> Result<T, RedisError>,

@@ -22,7 +22,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 mod departure;
-mod link;
+pub(crate) mod link;
 mod streams;
 
 pub use departure::Departure;
