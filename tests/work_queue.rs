@@ -364,6 +364,26 @@ fn a_trial_that_keeps_failing_is_given_up_reported_and_retried_by_the_next_submi
     );
     assert!(wlog.contains("try 3 of 3, given up"), "{wlog}");
     assert!(lines_in(&out.join("queued")).is_empty(), "nothing recorded");
+    let o = maces()
+        .args(["queue", "status"])
+        .env("MACES_REDIS_URL", &url)
+        .output()
+        .expect("maces queue status");
+    let shown = String::from_utf8_lossy(&o.stdout);
+    let row: Vec<&str> = shown
+        .lines()
+        .find(|l| l.starts_with("queued "))
+        .unwrap_or_else(|| panic!("the failed experiment stays listed: {shown}"))
+        .split_whitespace()
+        .skip(2)
+        .collect();
+    assert_eq!(row, ["4", "0", "0", "0", "4"], "{shown}");
+    for t in ["focused2 trial 0", "focused2 trial 1", "dqn trial 0", "dqn trial 1"] {
+        assert!(
+            shown.contains(&format!("failed: queued {t}: config")),
+            "{t} listed with its error: {shown}"
+        );
+    }
     // The next submit writes the right config again and gives each trial fresh tries.
     let mut again = submitter(&cfg, &url, &out, true, &d.join("sub2.log"));
     let mut w2 = worker(&url, "w2", 3.0, &d.join("w2.log"));
@@ -375,6 +395,7 @@ fn a_trial_that_keeps_failing_is_given_up_reported_and_retried_by_the_next_submi
     );
     assert_eq!(lines_in(&out.join("queued")), local(&text));
     let _ = wait_exit(&mut w2, 30, "the worker", &d.join("w2.log"));
+    assert_eq!(keys(&srv), vec!["maces:q:tasks".to_string()], "all cleared once all succeeded");
 }
 
 #[test]
@@ -490,4 +511,42 @@ fn a_queued_experiment_runs_as_the_readmes_least_privileged_acl_user() {
     let _ = wait_exit(&mut w, 30, "the worker", &d.join("w.log"));
     let wlog = std::fs::read_to_string(d.join("w.log")).unwrap_or_default();
     assert!(!wlog.contains("warning"), "{wlog}");
+}
+
+#[test]
+fn one_worker_serves_two_experiments_at_once() {
+    if !have_redis() {
+        return;
+    }
+    let a = CFG.replace("trials = 30", "trials = 4");
+    let b = a.replace("seed = 5", "seed = 9").replace("name = \"queued\"", "name = \"other\"");
+    let (d, cfg_a) = setup("q-two", &a);
+    let cfg_b = d.join("other.toml");
+    std::fs::write(&cfg_b, &b).expect("write config");
+    let srv = Server::start(&d, None);
+    let url = srv.url();
+    let out = d.join("out");
+    let mut sa = submitter(&cfg_a, &url, &out, false, &d.join("a.log"));
+    let mut sb = submitter(&cfg_b, &url, &out, false, &d.join("b.log"));
+    let mut w = worker(&url, "w", 3.0, &d.join("w.log"));
+    for (s, log) in [(&mut sa, "a.log"), (&mut sb, "b.log")] {
+        let status = wait_exit(s, 60, "a submitter", &d.join(log));
+        assert!(status.success(), "{}", std::fs::read_to_string(d.join(log)).unwrap_or_default());
+    }
+    assert_eq!(lines_in(&out.join("queued")), local(&a));
+    assert_eq!(lines_in(&out.join("other")), local(&b));
+    let _ = wait_exit(&mut w, 30, "the worker", &d.join("w.log"));
+}
+
+#[test]
+fn a_plain_text_server_elsewhere_is_refused_without_insecure() {
+    // No server needed: the URL is refused before any connection.
+    let o = maces()
+        .args(["worker", "redis://192.0.2.7:6379/", "--max-idle", "1"])
+        .output()
+        .expect("maces worker");
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{said}");
+    assert!(said.contains("without TLS or a password"), "{said}");
+    assert!(said.contains("--insecure"), "{said}");
 }

@@ -31,6 +31,8 @@ pub struct RedisQueue {
     /// When a trial last came back (or the submitter last warned that none did).
     progress: Instant,
     warn: Option<WarnFn>,
+    /// Trials handed back as failed (their keys stay for `maces queue status`).
+    failures: usize,
 }
 
 impl std::fmt::Debug for RedisQueue {
@@ -88,6 +90,7 @@ impl RedisQueue {
             checked: Instant::now(),
             progress: Instant::now(),
             warn: None,
+            failures: 0,
         })
     }
 
@@ -342,7 +345,8 @@ impl RedisQueue {
         Ok(())
     }
 
-    /// Deletes the experiment's keys (once every trial is back).
+    /// Deletes the experiment's keys (once every trial is back and none failed; failures
+    /// stay on the server for `maces queue status` until the next submit or their expiry).
     fn clear(&mut self) -> Result<(), QueueError> {
         let keys: Vec<String> = ["cfg", "res", "done", "fails", "failed"]
             .iter()
@@ -418,8 +422,12 @@ impl TrialQueue for RedisQueue {
                 self.progress = Instant::now();
                 let (QueueEvent::Done { variant, trial, .. }
                 | QueueEvent::Failed { variant, trial, .. }) = &ev;
-                self.waiting.remove(&(variant.clone(), *trial));
-                if self.waiting.is_empty() {
+                if self.waiting.remove(&(variant.clone(), *trial))
+                    && matches!(ev, QueueEvent::Failed { .. })
+                {
+                    self.failures += 1;
+                }
+                if self.waiting.is_empty() && self.failures == 0 {
                     self.clear().map_err(queue_err)?;
                 }
                 return Ok(ev);

@@ -425,6 +425,16 @@ impl BenchReport {
             format!("{:.1}", self.dqn_wide_us_per_step),
             &super::peak::describe(self.dqn_wide_share_of_peak, self.peak_gflops),
         );
+        if let Some(p) = self.peer_pytorch_wide_us_per_step {
+            let x = self
+                .wide_speedup_vs_pytorch
+                .unwrap_or(p / self.dqn_wide_us_per_step);
+            row(
+                "  PyTorch, same network and batch, µs",
+                format!("{p:.1}"),
+                &format!("speed-up {x:.1}× ({})", at_least(x, 40.0, "goal ≥ 40×")),
+            );
+        }
         row(
             "20000-transition buffer, uniform",
             format!("{:.2} MB", self.buffer_bytes_uniform as f64 / 1e6),
@@ -472,13 +482,22 @@ impl BenchReport {
         );
         s.push_str(&self.peer_rows());
         s.push_str(&self.ddpg_rows());
+        let shared_over_unshared =
+            self.agents64_us_per_agent_step / self.agents64_unshared_us_per_agent_step;
         s.push_str(&format!(
-            "{:<44} {:>16.1}   sharing {:.0} %, 2 threads {:.2}×, unshared {:.1}\n",
+            "{:<44} {:>16.1}   sharing {:.0} % of the time; unshared {:.1}\n\
+             {:<44} {:>16.2}   {}\n\
+             {:<44} {:>16.2}   {}\n",
             "64-agent Focused ES µs per agent step",
             self.agents64_us_per_agent_step,
             100.0 * self.agents64_sharing_share,
+            self.agents64_unshared_us_per_agent_step,
+            "  shared / the same agents unshared",
+            shared_over_unshared,
+            at_most(shared_over_unshared, 2.0, "goal ≤ 2"),
+            "  2 threads' speed-up over 1",
             self.agents64_two_thread_speedup,
-            self.agents64_unshared_us_per_agent_step
+            at_least(self.agents64_two_thread_speedup, 1.6, "goal ≥ 1.6")
         ));
         s.push_str(&self.redis_rows());
         s.push_str(&queue::queue_rows(
