@@ -36,6 +36,14 @@ name = "dqn"
 "#
 );
 
+/// Six trials of about a second each, so one is seen running.
+fn long_trials() -> String {
+    CFG.replace("trials = 30", "trials = 3")
+        .replace("max_episodes = 150", "max_episodes = 400")
+        .replace("bound = 195.0", "bound = 1000.0")
+        .replace("hidden = [16, 8]", "hidden = [64, 64]")
+}
+
 fn maces() -> Command {
     Command::new(env!("CARGO_BIN_EXE_maces"))
 }
@@ -378,7 +386,12 @@ fn a_trial_that_keeps_failing_is_given_up_reported_and_retried_by_the_next_submi
         .skip(2)
         .collect();
     assert_eq!(row, ["4", "0", "0", "0", "4"], "{shown}");
-    for t in ["focused2 trial 0", "focused2 trial 1", "dqn trial 0", "dqn trial 1"] {
+    for t in [
+        "focused2 trial 0",
+        "focused2 trial 1",
+        "dqn trial 0",
+        "dqn trial 1",
+    ] {
         assert!(
             shown.contains(&format!("failed: queued {t}: config")),
             "{t} listed with its error: {shown}"
@@ -395,7 +408,11 @@ fn a_trial_that_keeps_failing_is_given_up_reported_and_retried_by_the_next_submi
     );
     assert_eq!(lines_in(&out.join("queued")), local(&text));
     let _ = wait_exit(&mut w2, 30, "the worker", &d.join("w2.log"));
-    assert_eq!(keys(&srv), vec!["maces:q:tasks".to_string()], "all cleared once all succeeded");
+    assert_eq!(
+        keys(&srv),
+        vec!["maces:q:tasks".to_string()],
+        "all cleared once all succeeded"
+    );
 }
 
 #[test]
@@ -403,12 +420,7 @@ fn queue_status_shows_queued_and_running_trials_and_the_workers() {
     if !have_redis() {
         return;
     }
-    // Trials of about a second, so one is seen running.
-    let text = CFG
-        .replace("trials = 30", "trials = 3")
-        .replace("max_episodes = 150", "max_episodes = 400")
-        .replace("bound = 195.0", "bound = 1000.0")
-        .replace("hidden = [16, 8]", "hidden = [64, 64]");
+    let text = long_trials();
     let (d, cfg) = setup("q-status", &text);
     let srv = Server::start(&d, None);
     let url = srv.url();
@@ -519,7 +531,9 @@ fn one_worker_serves_two_experiments_at_once() {
         return;
     }
     let a = CFG.replace("trials = 30", "trials = 4");
-    let b = a.replace("seed = 5", "seed = 9").replace("name = \"queued\"", "name = \"other\"");
+    let b = a
+        .replace("seed = 5", "seed = 9")
+        .replace("name = \"queued\"", "name = \"other\"");
     let (d, cfg_a) = setup("q-two", &a);
     let cfg_b = d.join("other.toml");
     std::fs::write(&cfg_b, &b).expect("write config");
@@ -531,7 +545,11 @@ fn one_worker_serves_two_experiments_at_once() {
     let mut w = worker(&url, "w", 3.0, &d.join("w.log"));
     for (s, log) in [(&mut sa, "a.log"), (&mut sb, "b.log")] {
         let status = wait_exit(s, 60, "a submitter", &d.join(log));
-        assert!(status.success(), "{}", std::fs::read_to_string(d.join(log)).unwrap_or_default());
+        assert!(
+            status.success(),
+            "{}",
+            std::fs::read_to_string(d.join(log)).unwrap_or_default()
+        );
     }
     assert_eq!(lines_in(&out.join("queued")), local(&a));
     assert_eq!(lines_in(&out.join("other")), local(&b));
@@ -549,4 +567,64 @@ fn a_plain_text_server_elsewhere_is_refused_without_insecure() {
     assert!(!o.status.success(), "{said}");
     assert!(said.contains("without TLS or a password"), "{said}");
     assert!(said.contains("--insecure"), "{said}");
+}
+
+#[test]
+fn a_stopped_worker_gives_its_running_trial_back_at_once() {
+    if !have_redis() {
+        return;
+    }
+    let text = long_trials();
+    let (d, cfg) = setup("q-term", &text);
+    let srv = Server::start(&d, None);
+    let url = srv.url();
+    let out = d.join("out");
+    let mut sub = submitter(&cfg, &url, &out, false, &d.join("sub.log"));
+    let mut first = worker(&url, "first", 30.0, &d.join("first.log"));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while held_by(&srv, "first-0") == 0 {
+        assert!(Instant::now() < deadline, "the worker never took a trial");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let ok = Command::new("kill")
+        .arg("-TERM")
+        .arg(first.id().to_string())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "kill -TERM failed");
+    let status = wait_exit(&mut first, 30, "the stopped worker", &d.join("first.log"));
+    assert_eq!(status.code(), Some(143), "128 + SIGTERM");
+    let said = std::fs::read_to_string(d.join("first.log")).unwrap_or_default();
+    assert!(said.contains("gave 1 running trial(s) back"), "{said}");
+    assert_eq!(
+        held_by(&srv, "first-0"),
+        0,
+        "nothing left held by the stopped worker"
+    );
+    // A second worker with a long visibility timeout finishes the run: the trial was given
+    // back, not left to time out.
+    let mut second = maces()
+        .args([
+            "worker",
+            "--threads",
+            "1",
+            "--visibility-timeout",
+            "600",
+            "--max-idle",
+            "3",
+        ])
+        .args(["--name", "second"])
+        .env("MACES_REDIS_URL", &url)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(d.join("second.log")).expect("log"))
+        .spawn()
+        .expect("start maces worker");
+    let status = wait_exit(&mut sub, 90, "the submitter", &d.join("sub.log"));
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(d.join("sub.log")).unwrap_or_default()
+    );
+    assert_eq!(lines_in(&out.join("queued")), local(&text));
+    let _ = wait_exit(&mut second, 30, "the second worker", &d.join("second.log"));
 }
