@@ -6,7 +6,13 @@ weights (no baseline, not normalised), loss -mean over the batch's steps of G_t 
 Each trial's ETC is the episode at which the mean return of the last 100 is first >= 195
 (3000 at most, then unsolved). One thread. Writes tests/fixtures/reinforce_cartpole_peer.json.
 
-    python scripts/peer_reinforce_cartpole.py [TRIALS] [FIRST_SEED] > part.json
+With --baseline, the `reinforce-baseline` variant's settings instead: a separate 4-128-1 ReLU
+value net V(s) (PyTorch's default init) in the same Adam, weights G_t - V(s_t) (V held
+constant) normalised over the batch (mean, unbiased std + 1e-8), loss
+-mean(w log pi) + 0.5 mean((V(s_t) - G_t)^2). Writes
+tests/fixtures/reinforce_baseline_cartpole_peer.json.
+
+    python scripts/peer_reinforce_cartpole.py [--baseline] [TRIALS] [FIRST_SEED] > part.json
     python scripts/peer_reinforce_cartpole.py merge part1.json part2.json … > tests/fixtures/reinforce_cartpole_peer.json
 """
 import json
@@ -22,11 +28,19 @@ HIDDEN, LR, GAMMA, BATCH = 128, 0.01, 0.99, 4
 WINDOW, BOUND, MAX_EPISODES = 100, 195.0, 3000
 
 
+BASELINE = "--baseline" in sys.argv
+VF_COEF = 0.5
+
+
 def trial(seed):
     torch.manual_seed(seed)
     env = gym.make("CartPole-v0")
     policy = nn.Sequential(nn.Linear(4, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 2))
-    opt = torch.optim.Adam(policy.parameters(), lr=LR)
+    params = list(policy.parameters())
+    if BASELINE:
+        value = nn.Sequential(nn.Linear(4, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
+        params += list(value.parameters())
+    opt = torch.optim.Adam(params, lr=LR)
     returns, batch_obs, batch_act, batch_g = [], [], [], []
     obs, _ = env.reset(seed=seed)
     while len(returns) < MAX_EPISODES:
@@ -55,7 +69,14 @@ def trial(seed):
             o = torch.as_tensor(np.array(batch_obs), dtype=torch.float32)
             logp = torch.distributions.Categorical(logits=policy(o)).log_prob(
                 torch.as_tensor(batch_act))
-            loss = -(torch.as_tensor(batch_g, dtype=torch.float32) * logp).mean()
+            g_t = torch.as_tensor(batch_g, dtype=torch.float32)
+            if BASELINE:
+                v = value(o).squeeze(-1)
+                w = g_t - v.detach()
+                w = (w - w.mean()) / (w.std() + 1e-8)
+                loss = -(w * logp).mean() + VF_COEF * ((v - g_t) ** 2).mean()
+            else:
+                loss = -(g_t * logp).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -77,15 +98,17 @@ def merge(paths):
 def main():
     if sys.argv[1:2] == ["merge"]:
         return merge(sys.argv[2:])
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 30
-    first = int(sys.argv[2]) if len(sys.argv) > 2 else 40_000
+    args = [a for a in sys.argv[1:] if a != "--baseline"]
+    n = int(args[0]) if len(args) > 0 else 30
+    first = int(args[1]) if len(args) > 1 else 40_000
     seeds = [first + k for k in range(n)]
     results = [trial(s) for s in seeds]
     print(json.dumps({
         "header": {"description": __doc__.split("\n\n")[0], "gymnasium": gym.__version__,
                    "torch": torch.__version__, "generator": "scripts/peer_reinforce_cartpole.py",
                    "hidden": [HIDDEN], "lr": LR, "gamma": GAMMA, "batch_episodes": BATCH,
-                   "reward_to_go": True, "window": WINDOW, "bound": BOUND,
+                   "reward_to_go": True, "baseline": BASELINE, "normalize": BASELINE,
+                   "vf_coef": VF_COEF if BASELINE else None, "window": WINDOW, "bound": BOUND,
                    "max_episodes": MAX_EPISODES, "seeds": seeds},
         "etc": [e for e, _ in results], "solved": [ok for _, ok in results]}))
 

@@ -432,6 +432,36 @@ fn reinforce_learns_cartpole_as_fast_as_a_pytorch_peer() {
     );
 }
 
+/// REINFORCE with a learned baseline (experiments/cartpole-reinforce.toml's
+/// `reinforce-baseline`) learns CartPole-v0 as fast as an independent plain-PyTorch
+/// REINFORCE with the same value net, normalisation and loss
+/// (`reinforce_baseline_cartpole_peer.json`, made by `scripts/peer_reinforce_cartpole.py
+/// --baseline`, seeds of its own).
+#[test]
+fn reinforce_with_a_baseline_learns_cartpole_as_fast_as_a_pytorch_peer() {
+    learns_as_fast_as_the_peer(
+        "cartpole-reinforce",
+        "reinforce-baseline",
+        "reinforce_baseline_cartpole_peer.json",
+        |a, h| {
+            assert_eq!(a.gamma, h["gamma"].as_f64().expect("γ"));
+            assert_eq!(
+                a.batch_episodes as u64,
+                h["batch_episodes"].as_u64().expect("batch")
+            );
+            assert_eq!(h["baseline"].as_bool(), Some(true), "the peer's baseline");
+            assert_eq!(
+                h["normalize"].as_bool(),
+                Some(true),
+                "the peer's normalisation"
+            );
+            assert_eq!(a.vf_coef, h["vf_coef"].as_f64().expect("vf_coef"));
+            assert!(a.reward_to_go && a.baseline && a.normalize && a.ent_coef == 0.0);
+            assert!(!a.shared_trunk, "the peer's value net is separate");
+        },
+    );
+}
+
 /// The cross-entropy method (experiments/cartpole-cem.toml) learns CartPole-v0 as fast as an
 /// independent plain-PyTorch CEM with the same settings (`cem_cartpole_peer.json`, made by
 /// `scripts/peer_cem_cartpole.py`, seeds of its own).

@@ -628,3 +628,107 @@ fn a_stopped_worker_gives_its_running_trial_back_at_once() {
     assert_eq!(lines_in(&out.join("queued")), local(&text));
     let _ = wait_exit(&mut second, 30, "the second worker", &d.join("second.log"));
 }
+
+#[test]
+fn a_silent_workers_trial_is_found_behind_many_running_ones() {
+    if !have_redis() {
+        return;
+    }
+    let text = CFG.replace("trials = 30", "trials = 2");
+    let (d, cfg) = setup("q-scan", &text);
+    let srv = Server::start(&d, None);
+    let url = srv.url();
+    let mut con = srv.con();
+    let _: () = redis::cmd("XGROUP")
+        .arg(&["CREATE", "maces:q:tasks", "workers", "0", "MKSTREAM"][..])
+        .query(&mut con)
+        .expect("XGROUP");
+    // 40 trials held by a live worker of another experiment, ahead on the stream.
+    for t in 0..40 {
+        let _: String = redis::cmd("XADD")
+            .arg(&[
+                "maces:q:tasks",
+                "*",
+                "h",
+                "0000000000000000",
+                "v",
+                "other",
+                "t",
+            ][..])
+            .arg(t)
+            .query(&mut con)
+            .expect("XADD");
+    }
+    let _: redis::Value = redis::cmd("XREADGROUP")
+        .arg(&[
+            "GROUP",
+            "workers",
+            "alive",
+            "COUNT",
+            "40",
+            "STREAMS",
+            "maces:q:tasks",
+            ">",
+        ][..])
+        .query(&mut con)
+        .expect("XREADGROUP");
+    let out = d.join("out");
+    let mut sub = submitter(&cfg, &url, &out, false, &d.join("sub.log"));
+    // This experiment's 4 trials, taken by a worker that died two minutes ago.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut taken = 0;
+    while taken < 4 {
+        assert!(
+            Instant::now() < deadline,
+            "the submitter never queued its trials"
+        );
+        let got: Option<redis::streams::StreamReadReply> = redis::cmd("XREADGROUP")
+            .arg(&[
+                "GROUP",
+                "workers",
+                "dead",
+                "COUNT",
+                "4",
+                "STREAMS",
+                "maces:q:tasks",
+                ">",
+            ][..])
+            .query(&mut con)
+            .expect("XREADGROUP");
+        for e in got.into_iter().flat_map(|r| r.keys).flat_map(|k| k.ids) {
+            let _: redis::Value = redis::cmd("XCLAIM")
+                .arg(&["maces:q:tasks", "workers", "dead", "0"][..])
+                .arg(&e.id)
+                .arg(&["IDLE", "120000", "JUSTID"][..])
+                .query(&mut con)
+                .expect("XCLAIM");
+            taken += 1;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut w = maces()
+        .args([
+            "worker",
+            "--threads",
+            "1",
+            "--visibility-timeout",
+            "60",
+            "--max-idle",
+            "5",
+        ])
+        .args(["--name", "rescuer"])
+        .env("MACES_REDIS_URL", &url)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(d.join("w.log")).expect("log"))
+        .spawn()
+        .expect("start maces worker");
+    let status = wait_exit(&mut sub, 30, "the submitter", &d.join("w.log"));
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(d.join("sub.log")).unwrap_or_default()
+    );
+    assert_eq!(lines_in(&out.join("queued")), local(&text));
+    let _ = w.kill();
+    let _ = w.wait();
+}

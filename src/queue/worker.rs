@@ -245,8 +245,11 @@ impl Worker {
         let mut link = self.link();
         let mut configs: HashMap<String, Arc<Experiment>> = HashMap::new();
         let mut idle_since = Instant::now();
+        // Where the scan for silent workers' trials goes on (each call looks at a few
+        // pending entries from here, then wraps around).
+        let mut cursor = "0-0".to_string();
         while !self.stop.load(Ordering::SeqCst) {
-            let Some(task) = self.take(&mut link, me)? else {
+            let Some(task) = self.take(&mut link, me, &mut cursor)? else {
                 if self
                     .opts
                     .max_idle
@@ -308,7 +311,12 @@ impl Worker {
     }
 
     /// A trial whose worker went silent, else a new one (waiting up to a second).
-    fn take(&self, link: &mut Link, me: &str) -> Result<Option<Task>, QueueError> {
+    fn take(
+        &self,
+        link: &mut Link,
+        me: &str,
+        cursor: &mut String,
+    ) -> Result<Option<Task>, QueueError> {
         let vis_ms = self.opts.visibility_timeout.as_millis().max(1);
         let entry = link.run("take a trial", |c| {
             let claimed: redis::RedisResult<redis::streams::StreamAutoClaimReply> =
@@ -317,7 +325,7 @@ impl Worker {
                     .arg(GROUP)
                     .arg(me)
                     .arg(vis_ms as u64)
-                    .arg("0-0")
+                    .arg(cursor.as_str())
                     .arg("COUNT")
                     .arg(1)
                     .query(c);
@@ -329,6 +337,7 @@ impl Worker {
                 }
                 other => other?,
             };
+            *cursor = claimed.next_stream_id;
             if let Some(e) = claimed.claimed.into_iter().next() {
                 return Ok(Some(e));
             }
