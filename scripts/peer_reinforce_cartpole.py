@@ -104,7 +104,7 @@ def main():
     seeds = [first + k for k in range(n)]
     results = [trial(s) for s in seeds]
     print(json.dumps({
-        "header": {"description": __doc__.split("\n\n")[0], "gymnasium": gym.__version__,
+        "header": {"description": __doc__.split("\n\n")[1 if BASELINE else 0], "gymnasium": gym.__version__,
                    "torch": torch.__version__, "generator": "scripts/peer_reinforce_cartpole.py",
                    "hidden": [HIDDEN], "lr": LR, "gamma": GAMMA, "batch_episodes": BATCH,
                    "reward_to_go": True, "baseline": BASELINE, "normalize": BASELINE,

@@ -234,6 +234,12 @@ fn a_single_variant_report_has_its_plots_and_markdown_shows_names_as_written() {
         stems.iter().any(|s| s == "etc-dqn_plain"),
         "an ETC histogram: {stems:?}"
     );
+    assert!(
+        stems.iter().any(|s| s == "steps-dqn_plain"),
+        "reward against env steps: {stems:?}"
+    );
+    let svg = std::fs::read_to_string(dir.join("plots").join("steps-dqn_plain.svg")).expect("svg");
+    assert!(svg.contains("env steps"), "its x axis counts env steps");
     let md = std::fs::read_to_string(&files.markdown).expect("md");
     assert!(
         md.starts_with("# one\\_of\\_a\\_kind\n"),

@@ -40,6 +40,8 @@ pub(crate) struct MemberState {
     pub peer: PeerState,
     pub env_seed: Option<u64>,
     pub rewards: Vec<f64>,
+    /// Env steps when each episode ended.
+    pub ends: Vec<u64>,
     pub steps: u64,
     pub best: f64,
 }

@@ -40,6 +40,10 @@ pub struct TrialResult {
     pub updates: u64,
     /// Reward of every episode.
     pub episode_rewards: Vec<f64>,
+    /// Env steps played (every environment of the agent) when each episode ended: the x
+    /// axis of reward against env steps. Empty in lines of maces before it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub episode_steps: Vec<u64>,
     /// Experiences this agent sent to others.
     pub experiences_sent: u64,
     /// Experiences this agent received (and stored).

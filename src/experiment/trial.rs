@@ -109,6 +109,8 @@ struct Member {
     /// The environment seed, taken by the first reset.
     env_seed: Option<u64>,
     rewards: Vec<f64>,
+    /// Env steps when each episode ended.
+    ends: Vec<u64>,
     steps: u64,
     trace: Option<Vec<StepTrace>>,
     /// Observation and action space as the learner sees them.
@@ -146,6 +148,7 @@ impl Member {
         );
         self.rewards.push(ep.reward);
         self.steps += ep.steps;
+        self.ends.push(self.total_steps());
     }
 
     fn snapshot(&self, trial: usize, agent: usize) -> Snapshot<'_> {
@@ -181,6 +184,7 @@ impl Member {
             steps: self.total_steps(),
             updates: c.updates,
             episode_rewards: self.rewards,
+            episode_steps: self.ends,
             experiences_sent: self.peer.sent,
             experiences_received: self.peer.received,
             bytes_sent: self.peer.bytes_sent,
@@ -268,6 +272,7 @@ impl TrialSetup<'_> {
             seeds,
             env_seed: Some(seeds.environment),
             rewards: Vec::new(),
+            ends: Vec::new(),
             steps: 0,
             trace: wants_steps.then(Vec::new),
             spaces: (observation, actions),
@@ -374,6 +379,7 @@ impl TrialSetup<'_> {
                     peer: m.peer.clone(),
                     env_seed: m.env_seed,
                     rewards: m.rewards.clone(),
+                    ends: m.ends.clone(),
                     steps: m.steps,
                     best: m.best,
                 })
@@ -418,6 +424,7 @@ impl TrialSetup<'_> {
             m.peer = s.peer;
             m.env_seed = s.env_seed;
             m.rewards = s.rewards;
+            m.ends = s.ends;
             m.steps = s.steps;
             m.best = s.best;
         }

@@ -111,6 +111,81 @@ impl RewardCurve {
     }
 }
 
+/// Points of a reward-against-env-steps curve.
+pub const STEP_POINTS: usize = 200;
+
+/// The reward of every run of a variant against env steps, as sums at [`STEP_POINTS`]
+/// evenly spaced step counts up to the variant's longest run: a run's value at step `s` is
+/// the reward of its last episode that ended by `s` (none before its first episode ends;
+/// its last reward after its end, as episode curves pad).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepCurve {
+    /// The step counts.
+    pub at: Vec<f64>,
+    sum: Vec<f64>,
+    sumsq: Vec<f64>,
+    count: Vec<usize>,
+    runs: usize,
+    /// Smallest and largest episode reward seen.
+    pub range: (f64, f64),
+}
+
+impl StepCurve {
+    /// An empty curve up to `max_steps` env steps.
+    pub fn new(max_steps: u64) -> Self {
+        let at = (1..=STEP_POINTS)
+            .map(|k| max_steps as f64 * k as f64 / STEP_POINTS as f64)
+            .collect();
+        StepCurve {
+            at,
+            sum: vec![0.0; STEP_POINTS],
+            sumsq: vec![0.0; STEP_POINTS],
+            count: vec![0; STEP_POINTS],
+            runs: 0,
+            range: (f64::INFINITY, f64::NEG_INFINITY),
+        }
+    }
+    /// Adds one run: its episode rewards and the env steps when each ended (a run without
+    /// step counts, from a maces before them, is left out).
+    pub fn add(&mut self, rewards: &[f64], ends: &[u64]) {
+        if ends.len() != rewards.len() || rewards.is_empty() {
+            return;
+        }
+        let mut k = 0; // episodes ended by the current point
+        for (i, &x) in self.at.iter().enumerate() {
+            while k < ends.len() && ends[k] as f64 <= x {
+                k += 1;
+            }
+            if k == 0 {
+                continue;
+            }
+            let r = rewards[k - 1];
+            self.sum[i] += r;
+            self.sumsq[i] += r * r;
+            self.count[i] += 1;
+        }
+        for r in rewards {
+            self.range = (self.range.0.min(*r), self.range.1.max(*r));
+        }
+        self.runs += 1;
+    }
+    /// Runs added.
+    pub fn runs(&self) -> usize {
+        self.runs
+    }
+    /// Per point with at least one run: (steps, mean, population std).
+    pub(crate) fn points(&self) -> Vec<(f64, f64, f64)> {
+        (0..self.at.len())
+            .filter(|&i| self.count[i] > 0)
+            .map(|i| {
+                let n = self.count[i] as f64;
+                let m = self.sum[i] / n;
+                (self.at[i], m, (self.sumsq[i] / n - m * m).max(0.0).sqrt())
+            })
+            .collect()
+    }
+}
+
 /// A results folder read back: its experiment, the valid results, and what was skipped.
 #[derive(Debug)]
 pub struct LoadedDir {
@@ -120,6 +195,8 @@ pub struct LoadedDir {
     pub results: Vec<ResultSummary>,
     /// Reward curves per variant name.
     pub curves: BTreeMap<String, RewardCurve>,
+    /// Reward against env steps per variant name (runs with step counts only).
+    pub step_curves: BTreeMap<String, StepCurve>,
     /// Per variant name, each complete run's mean return over its last `goal.window`
     /// episodes.
     pub finals: BTreeMap<String, Vec<f64>>,
@@ -144,7 +221,18 @@ impl LoadedDir {
         let h = horizon(&experiment);
         let mut curves: BTreeMap<String, RewardCurve> = BTreeMap::new();
         let mut finals: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut step_curves: BTreeMap<String, StepCurve> = BTreeMap::new();
         for r in results {
+            let longest = results
+                .iter()
+                .filter(|o| o.variant == r.variant)
+                .map(|o| o.steps)
+                .max()
+                .unwrap_or(0);
+            step_curves
+                .entry(r.variant.clone())
+                .or_insert_with(|| StepCurve::new(longest))
+                .add(&r.episode_rewards, &r.episode_steps);
             curves
                 .entry(r.variant.clone())
                 .or_insert_with(|| RewardCurve::new(h))
@@ -162,6 +250,7 @@ impl LoadedDir {
             experiment,
             results: results.iter().map(ResultSummary::from).collect(),
             curves,
+            step_curves,
             finals,
             peers: Vec::new(),
             skipped: Vec::new(),
@@ -200,6 +289,8 @@ fn for_lines(
 struct RewardLine {
     trial: usize,
     episode_rewards: Vec<f64>,
+    #[serde(default)]
+    episode_steps: Vec<u64>,
 }
 
 /// The manifest's experiment, with names checked before they become paths.
@@ -252,6 +343,7 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
     let mut results = Vec::new();
     let mut curves = BTreeMap::new();
     let mut finals = BTreeMap::new();
+    let mut step_curves = BTreeMap::new();
     for v in &exp.variants {
         let path = dir.join(format!("{}.jsonl", v.name));
         if !path.is_file() {
@@ -286,6 +378,7 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
         let complete = complete_trials(&own, v.agents, &path, &mut skipped);
         own.retain(|r| complete.contains(&r.trial));
         let mut curve = RewardCurve::new(h);
+        let mut by_steps = StepCurve::new(own.iter().map(|r| r.steps).max().unwrap_or(0));
         let mut last = Vec::new();
         for_lines(&path, |_, line| {
             if let Ok(Ok(r)) = line.map(serde_json::from_str::<RewardLine>)
@@ -293,11 +386,13 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
                 && !r.episode_rewards.is_empty()
             {
                 curve.add(&r.episode_rewards);
+                by_steps.add(&r.episode_rewards, &r.episode_steps);
                 last.push(final_mean(&r.episode_rewards, v.goal.window));
             }
         })
         .map_err(read_err)?;
         curves.insert(v.name.clone(), curve);
+        step_curves.insert(v.name.clone(), by_steps);
         finals.insert(v.name.clone(), last);
         results.extend(own);
     }
@@ -307,6 +402,7 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
         experiment: exp,
         results,
         curves,
+        step_curves,
         finals,
         peers: Vec::new(),
         skipped,
@@ -353,5 +449,24 @@ mod tests {
         assert_eq!(s, vec![5.0, 75.0, 0.0]);
         assert_eq!(c.range, (10.0, 200.0));
         assert_eq!(c.runs(), 2);
+    }
+
+    #[test]
+    fn step_curve_takes_each_runs_last_finished_episode_by_each_step_count() {
+        let mut c = StepCurve::new(400);
+        // Run A ends episodes at 100, 300 and 400 steps; run B at 200 and 250.
+        c.add(&[1.0, 2.0, 3.0], &[100, 300, 400]);
+        c.add(&[10.0, 20.0], &[200, 250]);
+        c.add(&[5.0], &[]); // no step counts: left out
+        assert_eq!(c.runs(), 2);
+        let pts = c.points();
+        let at = |x: f64| *pts.iter().find(|p| p.0 == x).expect("point");
+        // Before 100 steps nobody has finished an episode.
+        assert!(pts.iter().all(|p| p.0 >= 100.0));
+        assert_eq!(at(100.0), (100.0, 1.0, 0.0));
+        assert_eq!(at(200.0), (200.0, 5.5, 4.5)); // A: 1, B: 10
+        assert_eq!(at(300.0), (300.0, 11.0, 9.0)); // A: 2, B: 20 (padded)
+        assert_eq!(at(400.0), (400.0, 11.5, 8.5)); // A: 3, B: 20
+        assert_eq!(pts.len(), STEP_POINTS - STEP_POINTS / 4 + 1);
     }
 }

@@ -175,7 +175,7 @@ pub enum ReportError {
     },
 }
 
-pub use load::{LoadedDir, ResultSummary, RewardCurve, load_dir};
+pub use load::{LoadedDir, ResultSummary, RewardCurve, STEP_POINTS, StepCurve, load_dir};
 pub use peer::{PeerRuns, parse_peer_arg, peer_table, read_peer};
 pub use sweep::sweep_table;
 pub use write::{CURVE_HORIZON, ReportFiles, write_report};

@@ -356,7 +356,11 @@ pub fn densities(
 
 struct Curves<'a> {
     title: &'a str,
+    /// What the x axis counts.
+    xlabel: &'a str,
     names: Vec<String>,
+    /// Per series, the x of each point.
+    xs: Vec<Vec<f64>>,
     mean: Vec<Vec<f64>>,
     std: Vec<Vec<f64>>,
     lo: f64,
@@ -367,25 +371,28 @@ struct Curves<'a> {
 
 impl Figure for Curves<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        let len = self.mean.iter().map(|m| m.len()).max().unwrap_or(1);
-        let mut chart = chart(root, self.title, 70, 1.0..len as f64, self.lo..self.hi)?;
-        numeric_mesh(&mut chart, "episode", "mean episode reward")?;
+        let (x0, x1) = self
+            .xs
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+        let (x0, x1) = if x0 < x1 { (x0, x1) } else { (1.0, 2.0) };
+        let mut chart = chart(root, self.title, 70, x0..x1, self.lo..self.hi)?;
+        numeric_mesh(&mut chart, self.xlabel, "mean episode reward")?;
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
-            let (m, s) = (&self.mean[i], &self.std[i]);
+            let (xs, m, s) = (&self.xs[i], &self.mean[i], &self.std[i]);
             // The band is clipped to the rewards that occurred: a reward cannot exceed them.
             let (rlo, rhi) = self.range;
-            let upper: Vec<(f64, f64)> = m
+            let upper: Vec<(f64, f64)> = xs
                 .iter()
-                .zip(s)
-                .enumerate()
-                .map(|(k, (a, b))| ((k + 1) as f64, (a + b).min(rhi)))
+                .zip(m.iter().zip(s))
+                .map(|(x, (a, b))| (*x, (a + b).min(rhi)))
                 .collect();
-            let lower: Vec<(f64, f64)> = m
+            let lower: Vec<(f64, f64)> = xs
                 .iter()
-                .zip(s)
-                .enumerate()
-                .map(|(k, (a, b))| ((k + 1) as f64, (a - b).max(rlo)))
+                .zip(m.iter().zip(s))
+                .map(|(x, (a, b))| (*x, (a - b).max(rlo)))
                 .rev()
                 .collect();
             let band: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
@@ -394,7 +401,7 @@ impl Figure for Curves<'_> {
                 .map_err(e)?;
             chart
                 .draw_series(LineSeries::new(
-                    m.iter().enumerate().map(|(k, v)| ((k + 1) as f64, *v)),
+                    xs.iter().zip(m).map(|(x, v)| (*x, *v)),
                     c.stroke_width(2),
                 ))
                 .map_err(e)?
@@ -408,6 +415,59 @@ impl Figure for Curves<'_> {
     }
 }
 
+/// The y range of mean ± std curves clipped to `range`, padded by 5 %.
+fn curve_bounds(mean: &[Vec<f64>], std: &[Vec<f64>], range: (f64, f64)) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (m, s) in mean.iter().zip(std) {
+        for (mu, sd) in m.iter().zip(s) {
+            lo = lo.min((mu - sd).max(range.0));
+            hi = hi.max((mu + sd).min(range.1));
+        }
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = (hi - lo).max(1e-9) * 0.05;
+    (lo - pad, hi + pad)
+}
+
+/// Mean episode reward against env steps with a ±1 std band, from each variant's
+/// [`StepCurve`](super::StepCurve): for learners whose episodes differ in length.
+pub(crate) fn step_curves(
+    stem: &Path,
+    title: &str,
+    series: &[(String, &super::StepCurve)],
+) -> Result<String, String> {
+    let range = series
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, c)| {
+            (a.min(c.range.0), b.max(c.range.1))
+        });
+    let (mut xs, mut mean, mut std) = (Vec::new(), Vec::new(), Vec::new());
+    for (_, c) in series {
+        let pts = c.points();
+        xs.push(pts.iter().map(|p| p.0).collect());
+        mean.push(pts.iter().map(|p| p.1).collect());
+        std.push(pts.iter().map(|p| p.2).collect());
+    }
+    let (lo, hi) = curve_bounds(&mean, &std, range);
+    let fig = Curves {
+        title,
+        xlabel: "env steps",
+        names: series
+            .iter()
+            .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
+            .collect(),
+        xs,
+        mean,
+        std,
+        lo,
+        hi,
+        range,
+    };
+    render(stem, &fig)
+}
+
 /// Mean episode reward per episode with a ±1 std band (thesis Figs 6.5–6.6), from each
 /// variant's [`RewardCurve`] (runs padded with their last reward up to the horizon).
 pub(crate) fn reward_curves(
@@ -415,37 +475,31 @@ pub(crate) fn reward_curves(
     title: &str,
     series: &[(String, &super::RewardCurve)],
 ) -> Result<String, String> {
-    let mut mean = Vec::new();
-    let mut std = Vec::new();
     let range = series
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, c)| {
             (a.min(c.range.0), b.max(c.range.1))
         });
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut xs, mut mean, mut std) = (Vec::new(), Vec::new(), Vec::new());
     for (_, c) in series {
         let (m, s) = c.mean_std();
-        for (mu, sd) in m.iter().zip(&s) {
-            lo = lo.min((mu - sd).max(range.0));
-            hi = hi.max((mu + sd).min(range.1));
-        }
+        xs.push((1..=m.len()).map(|k| k as f64).collect());
         mean.push(m);
         std.push(s);
     }
-    if !lo.is_finite() || !hi.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    let pad = (hi - lo).max(1e-9) * 0.05;
+    let (lo, hi) = curve_bounds(&mean, &std, range);
     let fig = Curves {
         title,
+        xlabel: "episode",
         names: series
             .iter()
             .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
             .collect(),
+        xs,
         mean,
         std,
-        lo: lo - pad,
-        hi: hi + pad,
+        lo,
+        hi,
         range,
     };
     render(stem, &fig)

@@ -5,7 +5,7 @@
 //! HTML escaped, and the page loads nothing from outside itself.
 
 use super::table::{self, html_escape, md_escape};
-use super::{LoadedDir, ReportError, RewardCurve, Row, plots};
+use super::{LoadedDir, ReportError, RewardCurve, Row, STEP_POINTS, StepCurve, plots};
 use std::path::{Path, PathBuf};
 
 /// Files written by [`write_report`].
@@ -155,6 +155,22 @@ impl Figures<'_> {
                  runs that finished earlier are padded with their last episode's reward."
             );
             self.add(stem, caption, svg)?;
+            let by_steps: Vec<(String, &StepCurve)> = members
+                .iter()
+                .filter_map(|m| loaded.step_curves.get(m).map(|c| (m.clone(), c)))
+                .filter(|(_, c)| c.runs() > 0)
+                .collect();
+            if by_steps.len() == series.len() && !by_steps.is_empty() {
+                let stem = format!("steps-{key}");
+                let title = format!("Episode reward against env steps: {key} and its comparisons");
+                let svg = plots::step_curves(&self.dir.join(&stem), &title, &by_steps);
+                let caption = format!(
+                    "Mean reward (±1 std) of the last episode each run finished by that many env steps, at {STEP_POINTS} \
+                     points up to each variant's longest run (every environment of an agent counted); runs that \
+                     finished earlier keep their last episode's reward. For learners whose episodes differ in length."
+                );
+                self.add(stem, caption, svg)?;
+            }
         }
         Ok(())
     }

@@ -59,6 +59,11 @@ name = "dqn"
 /// `n` `maces worker` processes on `url`, one thread each, that stop when idle.
 fn workers(url: &str, n: usize) -> Result<Vec<Child>, String> {
     let exe = std::env::current_exe().map_err(|e| format!("no maces executable: {e}"))?;
+    // A binary rebuilt while the bench runs reads as "… (deleted)": start the new one.
+    let exe = match exe.to_str().and_then(|s| s.strip_suffix(" (deleted)")) {
+        Some(s) => std::path::PathBuf::from(s),
+        None => exe,
+    };
     (0..n)
         .map(|i| {
             Command::new(&exe)
