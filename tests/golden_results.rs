@@ -59,9 +59,20 @@ fn assert_same(name: &str, got: Vec<TrialResult>) {
     for (g, w) in got.iter().zip(&want) {
         // The lines were recorded before they carried `episode_steps`: that field is
         // checked against `steps` and the episodes here, and left out of the comparison.
-        assert_eq!(g.episode_steps.len(), g.episodes, "{name}: one step count per episode");
-        assert_eq!(g.episode_steps.last().copied(), Some(g.steps), "{name}: the last is the total");
-        assert!(g.episode_steps.windows(2).all(|p| p[0] < p[1]), "{name}: steps increase");
+        assert_eq!(
+            g.episode_steps.len(),
+            g.episodes,
+            "{name}: one step count per episode"
+        );
+        assert_eq!(
+            g.episode_steps.last().copied(),
+            Some(g.steps),
+            "{name}: the last is the total"
+        );
+        assert!(
+            g.episode_steps.windows(2).all(|p| p[0] < p[1]),
+            "{name}: steps increase"
+        );
         let g = &TrialResult {
             episode_steps: w.episode_steps.clone(),
             ..g.clone()

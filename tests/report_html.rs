@@ -240,6 +240,10 @@ fn a_single_variant_report_has_its_plots_and_markdown_shows_names_as_written() {
     );
     let svg = std::fs::read_to_string(dir.join("plots").join("steps-dqn_plain.svg")).expect("svg");
     assert!(svg.contains("env steps"), "its x axis counts env steps");
+    assert!(
+        stems.iter().any(|s| s == "profile-final-returns"),
+        "a performance profile: {stems:?}"
+    );
     let md = std::fs::read_to_string(&files.markdown).expect("md");
     assert!(
         md.starts_with("# one\\_of\\_a\\_kind\n"),

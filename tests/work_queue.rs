@@ -646,30 +646,34 @@ fn a_silent_workers_trial_is_found_behind_many_running_ones() {
     // 40 trials held by a live worker of another experiment, ahead on the stream.
     for t in 0..40 {
         let _: String = redis::cmd("XADD")
-            .arg(&[
-                "maces:q:tasks",
-                "*",
-                "h",
-                "0000000000000000",
-                "v",
-                "other",
-                "t",
-            ][..])
+            .arg(
+                &[
+                    "maces:q:tasks",
+                    "*",
+                    "h",
+                    "0000000000000000",
+                    "v",
+                    "other",
+                    "t",
+                ][..],
+            )
             .arg(t)
             .query(&mut con)
             .expect("XADD");
     }
     let _: redis::Value = redis::cmd("XREADGROUP")
-        .arg(&[
-            "GROUP",
-            "workers",
-            "alive",
-            "COUNT",
-            "40",
-            "STREAMS",
-            "maces:q:tasks",
-            ">",
-        ][..])
+        .arg(
+            &[
+                "GROUP",
+                "workers",
+                "alive",
+                "COUNT",
+                "40",
+                "STREAMS",
+                "maces:q:tasks",
+                ">",
+            ][..],
+        )
         .query(&mut con)
         .expect("XREADGROUP");
     let out = d.join("out");
@@ -683,16 +687,18 @@ fn a_silent_workers_trial_is_found_behind_many_running_ones() {
             "the submitter never queued its trials"
         );
         let got: Option<redis::streams::StreamReadReply> = redis::cmd("XREADGROUP")
-            .arg(&[
-                "GROUP",
-                "workers",
-                "dead",
-                "COUNT",
-                "4",
-                "STREAMS",
-                "maces:q:tasks",
-                ">",
-            ][..])
+            .arg(
+                &[
+                    "GROUP",
+                    "workers",
+                    "dead",
+                    "COUNT",
+                    "4",
+                    "STREAMS",
+                    "maces:q:tasks",
+                    ">",
+                ][..],
+            )
             .query(&mut con)
             .expect("XREADGROUP");
         for e in got.into_iter().flat_map(|r| r.keys).flat_map(|k| k.ids) {

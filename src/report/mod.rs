@@ -4,6 +4,7 @@
 //! Invariant: a report is computed from result lines alone (plus the config naming
 //! baselines), so `maces report` on a folder gives what `maces run` printed.
 
+pub mod aggregate;
 mod load;
 mod peer;
 pub(crate) mod plots;

@@ -356,17 +356,19 @@ pub fn densities(
 
 struct Curves<'a> {
     title: &'a str,
-    /// What the x axis counts.
+    /// What the axes show.
     xlabel: &'a str,
+    ylabel: &'a str,
     names: Vec<String>,
-    /// Per series, the x of each point.
+    /// Per series, the x of each point, the line and the band's bounds.
     xs: Vec<Vec<f64>>,
     mean: Vec<Vec<f64>>,
-    std: Vec<Vec<f64>>,
+    lower: Vec<Vec<f64>>,
+    upper: Vec<Vec<f64>>,
     lo: f64,
     hi: f64,
-    /// Smallest and largest episode reward of any run.
-    range: (f64, f64),
+    /// Where the legend goes (where the curves are not).
+    legend: SeriesLabelPosition,
 }
 
 impl Figure for Curves<'_> {
@@ -375,33 +377,24 @@ impl Figure for Curves<'_> {
             .xs
             .iter()
             .flatten()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (1.0, 2.0) };
         let mut chart = chart(root, self.title, 70, x0..x1, self.lo..self.hi)?;
-        numeric_mesh(&mut chart, self.xlabel, "mean episode reward")?;
+        numeric_mesh(&mut chart, self.xlabel, self.ylabel)?;
         for (i, name) in self.names.iter().enumerate() {
             let c = color(i);
-            let (xs, m, s) = (&self.xs[i], &self.mean[i], &self.std[i]);
-            // The band is clipped to the rewards that occurred: a reward cannot exceed them.
-            let (rlo, rhi) = self.range;
-            let upper: Vec<(f64, f64)> = xs
-                .iter()
-                .zip(m.iter().zip(s))
-                .map(|(x, (a, b))| (*x, (a + b).min(rhi)))
-                .collect();
-            let lower: Vec<(f64, f64)> = xs
-                .iter()
-                .zip(m.iter().zip(s))
-                .map(|(x, (a, b))| (*x, (a - b).max(rlo)))
-                .rev()
-                .collect();
-            let band: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
+            let xs = &self.xs[i];
+            let upper = xs.iter().copied().zip(self.upper[i].iter().copied());
+            let lower = xs.iter().copied().zip(self.lower[i].iter().copied()).rev();
+            let band: Vec<(f64, f64)> = upper.chain(lower).collect();
             chart
                 .draw_series(std::iter::once(Polygon::new(band, c.mix(0.15).filled())))
                 .map_err(e)?;
             chart
                 .draw_series(LineSeries::new(
-                    xs.iter().zip(m).map(|(x, v)| (*x, *v)),
+                    xs.iter().zip(&self.mean[i]).map(|(x, v)| (*x, *v)),
                     c.stroke_width(2),
                 ))
                 .map_err(e)?
@@ -410,25 +403,64 @@ impl Figure for Curves<'_> {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
         }
-        // Rewards rise to the right: the lower right is where the curves are not.
-        legend_box(&mut chart, SeriesLabelPosition::LowerRight)
+        legend_box(&mut chart, self.legend.clone())
     }
 }
 
-/// The y range of mean ± std curves clipped to `range`, padded by 5 %.
-fn curve_bounds(mean: &[Vec<f64>], std: &[Vec<f64>], range: (f64, f64)) -> (f64, f64) {
+/// Reward curves as lines with ±1 std bands clipped to the rewards that occurred (`range`:
+/// a mean reward cannot leave them), the y axis fitted with 5 % padding.
+fn reward_figure<'a>(
+    title: &'a str,
+    xlabel: &'a str,
+    names: Vec<String>,
+    series: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    range: (f64, f64),
+) -> Curves<'a> {
+    let (mut xs, mut mean, mut lower, mut upper) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (m, s) in mean.iter().zip(std) {
-        for (mu, sd) in m.iter().zip(s) {
-            lo = lo.min((mu - sd).max(range.0));
-            hi = hi.max((mu + sd).min(range.1));
-        }
+    for (x, m, s) in series {
+        let l: Vec<f64> = m
+            .iter()
+            .zip(&s)
+            .map(|(a, b)| (a - b).max(range.0))
+            .collect();
+        let u: Vec<f64> = m
+            .iter()
+            .zip(&s)
+            .map(|(a, b)| (a + b).min(range.1))
+            .collect();
+        lo = l.iter().copied().fold(lo, f64::min);
+        hi = u.iter().copied().fold(hi, f64::max);
+        xs.push(x);
+        mean.push(m);
+        lower.push(l);
+        upper.push(u);
     }
     if !lo.is_finite() || !hi.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
     let pad = (hi - lo).max(1e-9) * 0.05;
-    (lo - pad, hi + pad)
+    Curves {
+        title,
+        xlabel,
+        ylabel: "mean episode reward",
+        names,
+        xs,
+        mean,
+        lower,
+        upper,
+        lo: lo - pad,
+        hi: hi + pad,
+        // Rewards rise to the right: the lower right is where the curves are not.
+        legend: SeriesLabelPosition::LowerRight,
+    }
+}
+
+/// The smallest and largest reward of every series.
+fn reward_range(ranges: impl Iterator<Item = (f64, f64)>) -> (f64, f64) {
+    ranges.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (lo, hi)| {
+        (a.min(lo), b.max(hi))
+    })
 }
 
 /// Mean episode reward against env steps with a ±1 std band, from each variant's
@@ -438,32 +470,48 @@ pub(crate) fn step_curves(
     title: &str,
     series: &[(String, &super::StepCurve)],
 ) -> Result<String, String> {
-    let range = series
+    let range = reward_range(series.iter().map(|(_, c)| c.range));
+    let lines = series
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, c)| {
-            (a.min(c.range.0), b.max(c.range.1))
-        });
-    let (mut xs, mut mean, mut std) = (Vec::new(), Vec::new(), Vec::new());
-    for (_, c) in series {
-        let pts = c.points();
-        xs.push(pts.iter().map(|p| p.0).collect());
-        mean.push(pts.iter().map(|p| p.1).collect());
-        std.push(pts.iter().map(|p| p.2).collect());
-    }
-    let (lo, hi) = curve_bounds(&mean, &std, range);
+        .map(|(_, c)| {
+            let pts = c.points();
+            (
+                pts.iter().map(|p| p.0).collect(),
+                pts.iter().map(|p| p.1).collect(),
+                pts.iter().map(|p| p.2).collect(),
+            )
+        })
+        .collect();
+    let names = series
+        .iter()
+        .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
+        .collect();
+    render(
+        stem,
+        &reward_figure(title, "env steps", names, lines, range),
+    )
+}
+
+/// A performance profile per series: the fraction of its runs whose final return is above
+/// each threshold, with a 95 % bootstrap band.
+pub(crate) fn profiles(
+    stem: &Path,
+    title: &str,
+    series: &[super::aggregate::Profile],
+) -> Result<String, String> {
     let fig = Curves {
         title,
-        xlabel: "env steps",
-        names: series
-            .iter()
-            .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
-            .collect(),
-        xs,
-        mean,
-        std,
-        lo,
-        hi,
-        range,
+        xlabel: "final return τ",
+        ylabel: "fraction of runs with final return > τ",
+        names: series.iter().map(|s| s.name.clone()).collect(),
+        xs: series.iter().map(|s| s.taus.clone()).collect(),
+        mean: series.iter().map(|s| s.fraction.clone()).collect(),
+        lower: series.iter().map(|s| s.lower.clone()).collect(),
+        upper: series.iter().map(|s| s.upper.clone()).collect(),
+        lo: -0.02,
+        hi: 1.02,
+        // Profiles fall to the right: the upper right is where they are not.
+        legend: SeriesLabelPosition::UpperRight,
     };
     render(stem, &fig)
 }
@@ -475,34 +523,19 @@ pub(crate) fn reward_curves(
     title: &str,
     series: &[(String, &super::RewardCurve)],
 ) -> Result<String, String> {
-    let range = series
+    let range = reward_range(series.iter().map(|(_, c)| c.range));
+    let lines = series
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, c)| {
-            (a.min(c.range.0), b.max(c.range.1))
-        });
-    let (mut xs, mut mean, mut std) = (Vec::new(), Vec::new(), Vec::new());
-    for (_, c) in series {
-        let (m, s) = c.mean_std();
-        xs.push((1..=m.len()).map(|k| k as f64).collect());
-        mean.push(m);
-        std.push(s);
-    }
-    let (lo, hi) = curve_bounds(&mean, &std, range);
-    let fig = Curves {
-        title,
-        xlabel: "episode",
-        names: series
-            .iter()
-            .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
-            .collect(),
-        xs,
-        mean,
-        std,
-        lo,
-        hi,
-        range,
-    };
-    render(stem, &fig)
+        .map(|(_, c)| {
+            let (m, s) = c.mean_std();
+            ((1..=m.len()).map(|k| k as f64).collect(), m, s)
+        })
+        .collect();
+    let names = series
+        .iter()
+        .map(|(n, c)| format!("{n} ({} runs)", c.runs()))
+        .collect();
+    render(stem, &reward_figure(title, "episode", names, lines, range))
 }
 
 struct Boxes<'a> {

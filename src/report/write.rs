@@ -175,6 +175,26 @@ impl Figures<'_> {
         Ok(())
     }
 
+    /// The performance profiles of every variant's final returns (with two or more runs).
+    fn profiles(&mut self) -> Result<(), ReportError> {
+        let ps = super::aggregate::profiles(self.loaded);
+        if ps.is_empty() || ps.iter().all(|p| p.fraction.len() < 2) {
+            return Ok(());
+        }
+        let svg = plots::profiles(
+            &self.dir.join("profile-final-returns"),
+            "Performance profiles of the final returns",
+            &ps,
+        );
+        self.add(
+            "profile-final-returns".into(),
+            "Fraction of each variant's runs whose final return is above τ, with a 95 % bootstrap band \
+             (rliable's performance profile; one task)."
+                .into(),
+            svg,
+        )
+    }
+
     /// One marginal plot per swept key: every point's ETC mean against the key's value.
     fn sweep(&mut self, rows: &[Row]) -> Result<(), ReportError> {
         let Some(pts) = super::sweep::ranked(&self.loaded.experiment, rows) else {
@@ -349,6 +369,14 @@ fn markdown(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
         md.push_str(&t.markdown());
         md.push('\n');
     }
+    if let Some(t) = super::aggregate::aggregate_table(loaded) {
+        md.push_str(&format!(
+            "## Aggregate final returns\n\n{}\n\n",
+            md_escape(super::aggregate::AGGREGATE_NOTE)
+        ));
+        md.push_str(&t.markdown());
+        md.push('\n');
+    }
     for f in figures {
         md.push_str(&format!(
             "![{}](plots/{}.png)\n\n{}\n\n",
@@ -400,6 +428,13 @@ fn html(loaded: &LoadedDir, rows: &[Row], figures: &[Figure]) -> String {
         ));
         h.push_str(&t.html());
     }
+    if let Some(t) = super::aggregate::aggregate_table(loaded) {
+        h.push_str(&format!(
+            "<h2>Aggregate final returns</h2>\n<p>{}</p>\n",
+            html_escape(super::aggregate::AGGREGATE_NOTE)
+        ));
+        h.push_str(&t.html());
+    }
     for (i, f) in figures.iter().enumerate() {
         let body = f.svg.find("<svg").map_or(f.svg.as_str(), |i| &f.svg[i..]);
         h.push_str(&format!(
@@ -438,6 +473,7 @@ pub fn write_report(
     figs.peer_curves()?;
     figs.sweep(rows)?;
     figs.overview(rows)?;
+    figs.profiles()?;
     let md_path = dir.join("report.md");
     std::fs::write(&md_path, markdown(loaded, rows, &figs.figures))
         .map_err(|e| fail(&md_path, e.to_string()))?;

@@ -74,24 +74,50 @@ pub fn bootstrap_ci(
     resamples: usize,
     rng: &mut crate::rng::Rng,
 ) -> (f64, f64) {
+    let (lo, hi) = bootstrap_band(x, |s| vec![stat(s)], level, resamples, rng);
+    (lo[0], hi[0])
+}
+
+/// Pointwise percentile bootstrap interval of a vector statistic (e.g. a performance
+/// profile) at level `level` from `resamples` resamples of `x` drawn with `rng`: the lower
+/// and upper bounds, one per component (NaN for an empty sample).
+pub fn bootstrap_band(
+    x: &[f64],
+    stat: impl Fn(&[f64]) -> Vec<f64>,
+    level: f64,
+    resamples: usize,
+    rng: &mut crate::rng::Rng,
+) -> (Vec<f64>, Vec<f64>) {
+    let width = stat(x).len();
     if x.is_empty() {
-        return (f64::NAN, f64::NAN);
+        return (vec![f64::NAN; width], vec![f64::NAN; width]);
     }
     let mut buf = vec![0.0; x.len()];
-    let mut values: Vec<f64> = (0..resamples)
-        .map(|_| {
-            for b in buf.iter_mut() {
-                *b = x[rng.below(x.len() as u64) as usize];
-            }
-            stat(&buf)
-        })
-        .collect();
-    values.sort_by(f64::total_cmp);
+    let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(resamples); width];
+    for _ in 0..resamples {
+        for b in buf.iter_mut() {
+            *b = x[rng.below(x.len() as u64) as usize];
+        }
+        for (v, s) in values.iter_mut().zip(stat(&buf)) {
+            v.push(s);
+        }
+    }
     let a = (1.0 - level) / 2.0;
-    (
-        quantile_sorted(&values, a),
-        quantile_sorted(&values, 1.0 - a),
-    )
+    values
+        .iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            (quantile_sorted(v, a), quantile_sorted(v, 1.0 - a))
+        })
+        .unzip()
+}
+
+/// A performance profile: the fraction of `x` above each threshold of `taus` (rliable's
+/// `mean(scores > τ)`).
+pub fn performance_profile(x: &[f64], taus: &[f64]) -> Vec<f64> {
+    taus.iter()
+        .map(|t| x.iter().filter(|v| **v > *t).count() as f64 / x.len().max(1) as f64)
+        .collect()
 }
 
 /// The usual row of the thesis tables.
