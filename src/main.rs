@@ -138,6 +138,14 @@ enum Command {
         /// with `returns` or `episode_rewards` per line.
         #[arg(long = "peer", value_name = "LABEL=PATH")]
         peers: Vec<String>,
+        /// Report only this variant (repeatable): the tables, aggregates and plots of a set
+        /// of variants; a baseline outside the set is left out.
+        #[arg(long = "variant", value_name = "NAME")]
+        variants: Vec<String>,
+        /// Write report.md, report.html and plots/ here instead of into DIR (e.g. for a
+        /// report of some variants beside the full one).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Parse and validate an experiment file, and print it fully resolved (every default
     /// and preset written out); the output is itself a valid experiment file.
@@ -214,7 +222,12 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Compare { a, b } => cli::report::compare(a, b),
         Command::Eval(args) => cli::eval::eval_command(args),
         Command::Render(args) => cli::render::render_command(args),
-        Command::Report { dir, peers } => cli::report::report(dir, &peers),
+        Command::Report {
+            dir,
+            peers,
+            variants,
+            out,
+        } => cli::report::report(dir, &peers, &variants, out),
         Command::Check { file } => cli::check::check(file),
         Command::Bench {
             only: Some(part),

@@ -337,3 +337,39 @@ fn peers_are_drawn_and_tested_beside_the_variants() {
     assert!(e.to_string().contains("absent.json"), "{e}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn a_report_of_some_variants_shows_only_them_and_an_unknown_one_is_named() {
+    let out = tmp("some");
+    let dir = make_results(&out);
+    let part = out.join("focused-only");
+    let o = Command::new(env!("CARGO_BIN_EXE_maces"))
+        .arg("report")
+        .arg(&dir)
+        .args(["--variant", "focused", "--out"])
+        .arg(&part)
+        .output()
+        .expect("maces report");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(part.join("report.md")).expect("the report of the set");
+    assert!(md.contains("| focused |"), "{md}");
+    assert!(!md.contains("| dqn |"), "dqn is not in the set: {md}");
+    assert!(md.contains("## Aggregate final returns"), "{md}");
+    assert!(
+        !dir.join("report.md").exists(),
+        "the full folder is left alone"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_maces"))
+        .arg("report")
+        .arg(&dir)
+        .args(["--variant", "nope"])
+        .output()
+        .expect("maces report");
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{said}");
+    assert!(
+        said.contains("no variant named `nope`") && said.contains("dqn, focused"),
+        "{said}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -5,10 +5,22 @@ use maces::experiment::merge_dirs;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `maces report DIR [--peer LABEL=PATH]…`: the table of a results folder, and its report
-/// files, with other libraries' runs beside the variants.
-pub fn report(dir: PathBuf, peers: &[String]) -> Result<()> {
+/// `maces report DIR [--peer LABEL=PATH]… [--variant NAME]… [--out DIR]`: the table of a
+/// results folder (or of some of its variants), and its report files, with other libraries'
+/// runs beside the variants.
+pub fn report(
+    dir: PathBuf,
+    peers: &[String],
+    variants: &[String],
+    out: Option<PathBuf>,
+) -> Result<()> {
     let mut loaded = maces::report::load_dir(&dir)?;
+    if !variants.is_empty() {
+        loaded = loaded.only(variants).map_err(anyhow::Error::msg)?;
+    }
+    let dir = out.unwrap_or(dir);
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| anyhow::anyhow!("cannot make {}: {e}", dir.display()))?;
     for s in &loaded.skipped {
         eprintln!("skipped: {s}");
     }

@@ -257,6 +257,35 @@ impl LoadedDir {
         }
     }
 
+    /// Keeps only the variants named in `names` (a report of a set of variants); a baseline
+    /// outside the set is dropped. Names the first unknown variant and the folder's.
+    pub fn only(mut self, names: &[String]) -> Result<Self, String> {
+        let have: Vec<String> = self
+            .experiment
+            .variants
+            .iter()
+            .map(|v| v.name.clone())
+            .collect();
+        if let Some(bad) = names.iter().find(|n| !have.contains(n)) {
+            return Err(format!(
+                "no variant named `{bad}` in this results folder (it has: {})",
+                have.join(", ")
+            ));
+        }
+        let keep = |n: &String| names.contains(n);
+        self.experiment.variants.retain(|v| keep(&v.name));
+        for v in &mut self.experiment.variants {
+            if v.baseline.as_ref().is_some_and(|b| !keep(b)) {
+                v.baseline = None;
+            }
+        }
+        self.results.retain(|r| keep(&r.variant));
+        self.curves.retain(|k, _| keep(k));
+        self.step_curves.retain(|k, _| keep(k));
+        self.finals.retain(|k, _| keep(k));
+        Ok(self)
+    }
+
     /// Adds another library's runs, shown beside the variants in the report.
     pub fn add_peer(&mut self, peer: PeerRuns) {
         self.peers.push(peer);
