@@ -90,15 +90,25 @@ fn chart<'a, DB: DrawingBackend + 'a>(
         .map_err(e)
 }
 
-/// The mesh of a chart with numeric axes: integer x labels, axis titles.
+/// The mesh of a chart with numeric axes: x labels with as many decimals as a narrow range
+/// needs (integers from a span of 100 up), axis titles.
 fn numeric_mesh<'a, DB: DrawingBackend + 'a>(
     c: &mut Chart<'a, DB>,
     xdesc: &str,
     ydesc: &str,
 ) -> DrawResult {
+    let r = c.x_range();
+    let span = (r.end - r.start).abs();
+    let decimals = if span >= 100.0 {
+        0
+    } else if span >= 10.0 {
+        1
+    } else {
+        2
+    };
     c.configure_mesh()
         .x_desc(xdesc)
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&|x| format!("{x:.decimals$}"))
         .y_desc(ydesc)
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 16))
