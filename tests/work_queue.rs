@@ -557,7 +557,7 @@ fn one_worker_serves_two_experiments_at_once() {
 }
 
 #[test]
-fn a_plain_text_server_elsewhere_is_refused_without_insecure() {
+fn a_plain_text_server_elsewhere_and_a_password_on_the_command_line_are_refused() {
     // No server needed: the URL is refused before any connection.
     let o = maces()
         .args(["worker", "redis://192.0.2.7:6379/", "--max-idle", "1"])
@@ -567,6 +567,20 @@ fn a_plain_text_server_elsewhere_is_refused_without_insecure() {
     assert!(!o.status.success(), "{said}");
     assert!(said.contains("without TLS or a password"), "{said}");
     assert!(said.contains("--insecure"), "{said}");
+    // A password on the command line is refused, for the worker and the submitter alike.
+    for args in [
+        vec!["worker", "redis://maces:secret@127.0.0.1:1/"],
+        vec!["queue", "status", "redis://maces:secret@127.0.0.1:1/"],
+    ] {
+        let o = maces().args(&args).output().expect("maces");
+        let said = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{said}");
+        assert!(said.contains("MACES_REDIS_URL"), "{said}");
+        assert!(
+            !said.contains("secret"),
+            "the password is never printed: {said}"
+        );
+    }
 }
 
 #[test]

@@ -125,9 +125,23 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
     Ok(())
 }
 
-/// The queue's URL: the argument, or MACES_REDIS_URL.
+/// Whether `url` holds a password (`scheme://[user]:password@host…`).
+fn has_password(url: &str) -> bool {
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or("");
+    authority
+        .rsplit_once('@')
+        .is_some_and(|(userinfo, _)| userinfo.contains(':'))
+}
+
+/// The queue's URL: the argument, or MACES_REDIS_URL. A password on the command line (which
+/// other users of the machine can read) is refused.
 pub fn queue_url(arg: Option<&str>) -> Result<String> {
     match arg {
+        Some(u) if u != super::board::FROM_ENV && has_password(u) => bail!(
+            "the queue's URL holds a password, and command lines are visible to other users: \
+             put the URL in {URL_VAR} instead"
+        ),
         Some(u) => board_url(Some(u)),
         None => std::env::var(URL_VAR).map_err(|_| {
             anyhow::anyhow!("no queue: give the Redis URL (redis://HOST:PORT/) or set {URL_VAR}")
@@ -221,4 +235,16 @@ fn status_table(s: &QueueStatus, server: &str) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_password_in_the_url_is_seen() {
+        assert!(super::has_password("redis://:pw@host:6379/"));
+        assert!(super::has_password("rediss://user:pw@host:6379/0"));
+        assert!(!super::has_password("redis://user@host:6379/"));
+        assert!(!super::has_password("redis://127.0.0.1:6379/"));
+        assert!(super::queue_url(Some("redis://u:secret@h:1/")).is_err());
+    }
 }

@@ -162,7 +162,7 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
             connect_timeout: args.board_flags.connect_timeout,
         };
         let (queue, server) =
-            super::queue::submitter(&super::board::board_url(Some(flag))?, &flags, &exp)?;
+            super::queue::submitter(&super::queue::queue_url(Some(flag))?, &flags, &exp)?;
         eprintln!(
             "maces: trials go on the queue at {server} (config {}); start `maces worker` anywhere to run them",
             queue.hash()
