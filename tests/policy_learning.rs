@@ -82,6 +82,7 @@ fn a2c_solves_cartpole_v0_and_counts_every_env_step() {
 /// `scripts/peer_actor_critic_cartpole.py`, seeds of its own): over 400 episodes (a goal no
 /// trial reaches), the trials' mean returns of their last 20 episodes must not be told apart
 /// by a two-sided K-S test at the 1 % level, and on average they improve on random play.
+/// With the 60-trial sample a discount 5 % short (γ 0.94) is told apart (p 1e-4).
 #[test]
 fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
     let fx = common::load_fixture("actor_critic_cartpole_peer.json");
@@ -120,8 +121,8 @@ fn actor_critic_learns_cartpole_as_a_pytorch_peer_does() {
     common::assert_not_told_apart("actor-critic last-20 mean", &ours, &peer);
 }
 
-/// Kept beside the peer test, whose 20-trial sample is too spread (21 to 172) to see a
-/// discount 5 % short: these two seeded trials do.
+/// Kept beside the peer test (whose first, 20-trial sample was too spread to see a discount
+/// 5 % short): two seeded trials that must improve on random play.
 #[test]
 fn actor_critic_improves_on_random_play() {
     let cfg = cartpole(
