@@ -412,6 +412,15 @@ fn learns_as_fast_as_the_peer(
     common::assert_not_told_apart(&format!("{variant} ETC"), &ours, &peer);
 }
 
+/// The peer's γ and batch of episodes are the REINFORCE variant's.
+fn same_returns_and_batches(a: &maces::agent::PgConfig, h: &serde_json::Value) {
+    assert_eq!(a.gamma, h["gamma"].as_f64().expect("γ"));
+    assert_eq!(
+        a.batch_episodes as u64,
+        h["batch_episodes"].as_u64().expect("batch")
+    );
+}
+
 /// REINFORCE (experiments/cartpole-reinforce.toml's `reinforce`) learns CartPole-v0 as fast
 /// as an independent plain-PyTorch REINFORCE with the same settings
 /// (`reinforce_cartpole_peer.json`, made by `scripts/peer_reinforce_cartpole.py`, seeds of
@@ -423,11 +432,7 @@ fn reinforce_learns_cartpole_as_fast_as_a_pytorch_peer() {
         "reinforce",
         "reinforce_cartpole_peer.json",
         |a, h| {
-            assert_eq!(a.gamma, h["gamma"].as_f64().expect("γ"));
-            assert_eq!(
-                a.batch_episodes as u64,
-                h["batch_episodes"].as_u64().expect("batch")
-            );
+            same_returns_and_batches(a, h);
             assert!(a.reward_to_go && !a.baseline && !a.normalize && a.ent_coef == 0.0);
         },
     );
@@ -445,11 +450,7 @@ fn reinforce_with_a_baseline_learns_cartpole_as_fast_as_a_pytorch_peer() {
         "reinforce-baseline",
         "reinforce_baseline_cartpole_peer.json",
         |a, h| {
-            assert_eq!(a.gamma, h["gamma"].as_f64().expect("γ"));
-            assert_eq!(
-                a.batch_episodes as u64,
-                h["batch_episodes"].as_u64().expect("batch")
-            );
+            same_returns_and_batches(a, h);
             assert_eq!(h["baseline"].as_bool(), Some(true), "the peer's baseline");
             assert_eq!(
                 h["normalize"].as_bool(),

@@ -50,8 +50,15 @@ fn maces() -> Command {
 
 /// A `maces worker` with a 1-second visibility timeout that stops after `idle` s of no work.
 fn worker(url: &str, name: &str, idle: f64, log: &Path) -> Child {
+    worker_with(url, name, 1.0, idle, log)
+}
+
+/// A single-thread `maces worker` with visibility timeout `vis` s that stops after `idle` s
+/// of no work, its messages in `log`.
+fn worker_with(url: &str, name: &str, vis: f64, idle: f64, log: &Path) -> Child {
     maces()
-        .args(["worker", "--threads", "1", "--visibility-timeout", "1"])
+        .args(["worker", "--threads", "1"])
+        .arg(format!("--visibility-timeout={vis}"))
         .arg(format!("--max-idle={idle}"))
         .args(["--name", name])
         .env("MACES_REDIS_URL", url)
@@ -617,22 +624,7 @@ fn a_stopped_worker_gives_its_running_trial_back_at_once() {
     );
     // A second worker with a long visibility timeout finishes the run: the trial was given
     // back, not left to time out.
-    let mut second = maces()
-        .args([
-            "worker",
-            "--threads",
-            "1",
-            "--visibility-timeout",
-            "600",
-            "--max-idle",
-            "3",
-        ])
-        .args(["--name", "second"])
-        .env("MACES_REDIS_URL", &url)
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(d.join("second.log")).expect("log"))
-        .spawn()
-        .expect("start maces worker");
+    let mut second = worker_with(&url, "second", 600.0, 3.0, &d.join("second.log"));
     let status = wait_exit(&mut sub, 90, "the submitter", &d.join("sub.log"));
     assert!(
         status.success(),
@@ -726,22 +718,7 @@ fn a_silent_workers_trial_is_found_behind_many_running_ones() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut w = maces()
-        .args([
-            "worker",
-            "--threads",
-            "1",
-            "--visibility-timeout",
-            "60",
-            "--max-idle",
-            "5",
-        ])
-        .args(["--name", "rescuer"])
-        .env("MACES_REDIS_URL", &url)
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(d.join("w.log")).expect("log"))
-        .spawn()
-        .expect("start maces worker");
+    let mut w = worker_with(&url, "rescuer", 60.0, 5.0, &d.join("w.log"));
     let status = wait_exit(&mut sub, 30, "the submitter", &d.join("w.log"));
     assert!(
         status.success(),

@@ -38,15 +38,18 @@ pub struct BoardFlags {
     pub connect_timeout: f64,
 }
 
+/// `s` seconds of the flag `--{what}`, checked: a number > 0 and below `max`.
+pub(crate) fn seconds(what: &str, s: f64, max: f64) -> Result<Duration> {
+    if s.is_finite() && s > 0.0 && s < max {
+        Ok(Duration::from_secs_f64(s))
+    } else {
+        bail!("--{what} must be a number of seconds > 0, not {s}")
+    }
+}
+
 impl BoardFlags {
     fn options(&self) -> Result<RedisOptions> {
-        let secs = |what: &str, s: f64| -> Result<Duration> {
-            if s.is_finite() && s > 0.0 && s < 1e6 {
-                Ok(Duration::from_secs_f64(s))
-            } else {
-                bail!("--{what} must be a number of seconds > 0, not {s}")
-            }
-        };
+        let secs = |what: &str, s: f64| seconds(what, s, 1e6);
         Ok(RedisOptions {
             insecure: self.insecure,
             peer_timeout: secs("peer-timeout", self.peer_timeout)?,

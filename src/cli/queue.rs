@@ -20,13 +20,9 @@ pub struct QueueFlags {
     pub connect_timeout: f64,
 }
 
-/// `s` seconds, checked: a number > 0.
+/// `s` seconds of the flag `--{what}`, checked: a number > 0 (below 10⁷).
 fn seconds(what: &str, s: f64) -> Result<Duration> {
-    if s.is_finite() && s > 0.0 && s < 1e7 {
-        Ok(Duration::from_secs_f64(s))
-    } else {
-        bail!("--{what} must be a number of seconds > 0, not {s}")
-    }
+    super::board::seconds(what, s, 1e7)
 }
 
 impl QueueFlags {

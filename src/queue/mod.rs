@@ -83,6 +83,42 @@ fn parse_field(field: &str) -> Option<(String, usize)> {
     Some((v.to_string(), t.parse().ok()?))
 }
 
+/// Adds to `p` the entry that queues trial `trial` of `variant` of config `hash`.
+fn add_task(p: &mut redis::Pipeline, hash: &str, variant: &str, trial: usize) {
+    p.cmd("XADD")
+        .arg(tasks_key())
+        .arg("*")
+        .arg("h")
+        .arg(hash)
+        .arg("v")
+        .arg(variant)
+        .arg("t")
+        .arg(trial)
+        .ignore();
+}
+
+/// Adds to `p` the acknowledgement of entry `id` and its deletion from the stream.
+fn ack_and_delete(p: &mut redis::Pipeline, id: &str) {
+    p.cmd("XACK")
+        .arg(tasks_key())
+        .arg(GROUP)
+        .arg(id)
+        .ignore()
+        .cmd("XDEL")
+        .arg(tasks_key())
+        .arg(id)
+        .ignore();
+}
+
+/// A reply value as text (bulk or simple string), if it is one.
+fn value_text(v: &redis::Value) -> Option<String> {
+    match v {
+        redis::Value::BulkString(b) => String::from_utf8(b.clone()).ok(),
+        redis::Value::SimpleString(s) => Some(s.clone()),
+        _ => None,
+    }
+}
+
 /// Creates the workers' group (and the stream) unless it exists; a new group delivers the
 /// stream from its start.
 fn ensure_group(con: &mut Connection) -> redis::RedisResult<()> {
@@ -134,13 +170,7 @@ fn read_tasks(link: &mut Link) -> Result<Vec<(String, String, String, usize)>, Q
 fn task_of(
     map: &std::collections::HashMap<String, redis::Value>,
 ) -> Option<(String, String, usize)> {
-    let text = |k: &str| -> Option<String> {
-        match map.get(k)? {
-            redis::Value::BulkString(b) => String::from_utf8(b.clone()).ok(),
-            redis::Value::SimpleString(s) => Some(s.clone()),
-            _ => None,
-        }
-    };
+    let text = |k: &str| map.get(k).and_then(value_text);
     Some((text("h")?, text("v")?, text("t")?.parse().ok()?))
 }
 

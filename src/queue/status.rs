@@ -82,11 +82,7 @@ fn consumers(link: &mut Link) -> Result<Vec<WorkerSeen>, QueueError> {
     Ok(raw
         .iter()
         .map(|c| {
-            let text = |k: &str| match c.get(k) {
-                Some(redis::Value::BulkString(b)) => String::from_utf8_lossy(b).into_owned(),
-                Some(redis::Value::SimpleString(s)) => s.clone(),
-                _ => String::new(),
-            };
+            let text = |k: &str| c.get(k).and_then(value_text).unwrap_or_default();
             let int = |k: &str| match c.get(k) {
                 Some(redis::Value::Int(i)) => (*i).max(0) as u64,
                 _ => 0,

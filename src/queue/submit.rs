@@ -244,16 +244,7 @@ impl RedisQueue {
             self.link.run("queue the trials", |c| {
                 let mut p = redis::pipe();
                 for (v, t) in chunk {
-                    p.cmd("XADD")
-                        .arg(tasks_key())
-                        .arg("*")
-                        .arg("h")
-                        .arg(&hash)
-                        .arg("v")
-                        .arg(v)
-                        .arg("t")
-                        .arg(t)
-                        .ignore();
+                    add_task(&mut p, &hash, v, *t);
                     p.cmd("HDEL").arg(&fails).arg(trial_field(v, *t)).ignore();
                 }
                 p.query::<()>(c)

@@ -181,27 +181,10 @@ impl Worker {
         let mut link = self.link();
         for t in &tasks {
             link.run("give back a trial", |c| {
-                redis::pipe()
-                    .cmd("XADD")
-                    .arg(tasks_key())
-                    .arg("*")
-                    .arg("h")
-                    .arg(&t.hash)
-                    .arg("v")
-                    .arg(&t.variant)
-                    .arg("t")
-                    .arg(t.trial)
-                    .ignore()
-                    .cmd("XACK")
-                    .arg(tasks_key())
-                    .arg(GROUP)
-                    .arg(&t.id)
-                    .ignore()
-                    .cmd("XDEL")
-                    .arg(tasks_key())
-                    .arg(&t.id)
-                    .ignore()
-                    .query::<()>(c)
+                let mut p = redis::pipe();
+                add_task(&mut p, &t.hash, &t.variant, t.trial);
+                ack_and_delete(&mut p, &t.id);
+                p.query::<()>(c)
             })?;
         }
         Ok(tasks.len())
@@ -477,16 +460,9 @@ impl Worker {
                     .query::<()>(c)?;
                 notice(c, &done, &field, "failed")?;
             } else {
-                redis::cmd("XADD")
-                    .arg(tasks_key())
-                    .arg("*")
-                    .arg("h")
-                    .arg(&task.hash)
-                    .arg("v")
-                    .arg(&task.variant)
-                    .arg("t")
-                    .arg(task.trial)
-                    .query::<String>(c)?;
+                let mut p = redis::pipe();
+                add_task(&mut p, &task.hash, &task.variant, task.trial);
+                p.query::<()>(c)?;
             }
             Ok(tries)
         })
@@ -496,17 +472,9 @@ impl Worker {
     /// Acknowledges entry `id` and deletes it from the stream.
     fn acknowledge(&self, link: &mut Link, id: &str) -> Result<(), QueueError> {
         link.run("acknowledge a trial", |c| {
-            redis::pipe()
-                .cmd("XACK")
-                .arg(tasks_key())
-                .arg(GROUP)
-                .arg(id)
-                .ignore()
-                .cmd("XDEL")
-                .arg(tasks_key())
-                .arg(id)
-                .ignore()
-                .query::<()>(c)
+            let mut p = redis::pipe();
+            ack_and_delete(&mut p, id);
+            p.query::<()>(c)
         })
         .map_err(QueueError::from)
     }

@@ -221,17 +221,16 @@ impl LoadedDir {
         let h = horizon(&experiment);
         let mut curves: BTreeMap<String, RewardCurve> = BTreeMap::new();
         let mut finals: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut longest: BTreeMap<&str, u64> = BTreeMap::new();
+        for r in results {
+            let l = longest.entry(r.variant.as_str()).or_default();
+            *l = (*l).max(r.steps);
+        }
         let mut step_curves: BTreeMap<String, StepCurve> = BTreeMap::new();
         for r in results {
-            let longest = results
-                .iter()
-                .filter(|o| o.variant == r.variant)
-                .map(|o| o.steps)
-                .max()
-                .unwrap_or(0);
             step_curves
                 .entry(r.variant.clone())
-                .or_insert_with(|| StepCurve::new(longest))
+                .or_insert_with(|| StepCurve::new(longest[r.variant.as_str()]))
                 .add(&r.episode_rewards, &r.episode_steps);
             curves
                 .entry(r.variant.clone())
