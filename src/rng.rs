@@ -21,6 +21,8 @@ pub enum Purpose {
     ReplaySampling = 4,
     /// Sampling of experiences to share.
     Sharing = 5,
+    /// A team member's sensor noise.
+    Perturbation = 6,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer.

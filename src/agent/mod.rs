@@ -16,6 +16,7 @@ pub mod family;
 pub mod linear;
 pub mod off_policy;
 pub mod on_policy;
+mod perturbed;
 pub mod pg;
 pub mod registry;
 pub mod sac;
@@ -32,6 +33,7 @@ pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate, TdLoss};
 pub use linear::{LinearAgent, LinearConfig};
 pub use off_policy::TrackedReplay;
 pub use off_policy::box_learner::{BoxBatch, BoxLearner, BoxPolicy};
+pub use perturbed::Perturbed;
 pub use pg::ppo::{PpoBatch, PpoCoefs, PpoLosses, Schedule, ppo_gradient};
 pub use pg::update::{
     Head, PgActions, PgBatch, PgCoefs, PgLosses, PgWork, PolicyNets, ValueNet, pg_gradient,

@@ -24,7 +24,12 @@ pub struct MemoryEstimate {
 
 /// Bytes of one agent of `v`, as its learner family estimates them.
 fn agent_bytes(v: &Variant) -> u64 {
-    v.agent.settings().memory_bytes(&v.facts())
+    // A team's largest member.
+    v.agent_views()
+        .iter()
+        .map(|a| a.agent.settings().memory_bytes(&a.facts()))
+        .max()
+        .unwrap_or(0)
 }
 
 /// Estimates the peak memory of running `variants` with `threads` trials at once.

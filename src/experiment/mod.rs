@@ -24,7 +24,7 @@ pub use config::kit::{Parsed, resolve_variant};
 pub use config::sweep::OWN_POINT;
 pub use config::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_CONFIG_BYTES, MAX_NAME_LEN,
-    MAX_TRIALS, SaveSpec, Seeding, ThesisRow, Variant, valid_name,
+    MAX_TRIALS, Perturbation, SaveSpec, Seeding, TeamMember, ThesisRow, Variant, valid_name,
 };
 pub use distributed::{board_metadata, config_hash, connect_agent_board};
 pub use error::{RunError, error_chain};

@@ -17,6 +17,9 @@ use std::path::{Path, PathBuf};
 pub struct TrialResult {
     /// Variant name.
     pub variant: String,
+    /// The agent's team member (`agents = [...]`); absent when the agents are alike.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub member: Option<String>,
     /// Trial index within the variant.
     pub trial: usize,
     /// Agent index within the trial.

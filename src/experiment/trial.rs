@@ -12,7 +12,7 @@ use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
 use super::saving::{SavePlan, Snapshot};
-use crate::agent::{AgentSeeds, Learner, StepTrace, play_episode};
+use crate::agent::{AgentSeeds, Learner, Perturbed, StepTrace, play_episode};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
@@ -102,6 +102,8 @@ pub fn sharing_grid(
 
 /// One agent of a trial with its bookkeeping.
 struct Member {
+    /// A team member's own variant ([`Variant::for_agent`]); `None` when agents are alike.
+    own: Option<Box<Variant>>,
     env: Box<dyn Env>,
     learner: Box<dyn Learner>,
     peer: PeerState,
@@ -120,6 +122,11 @@ struct Member {
 }
 
 impl Member {
+    /// The variant this member was built as: its own in a team, else the trial's.
+    fn kind<'a>(&'a self, v: &'a Variant) -> &'a Variant {
+        self.own.as_deref().unwrap_or(v)
+    }
+
     fn finished(&self, v: &Variant) -> bool {
         goal_reached(&self.rewards, v.goal.window, v.goal.bound)
             || self.rewards.len() >= v.goal.max_episodes
@@ -168,6 +175,7 @@ impl Member {
         let c = self.learner.counters();
         TrialResult {
             variant: v.name.clone(),
+            member: v.member_name(agent).map(str::to_string),
             trial,
             agent,
             experiment_seed: exp_seed,
@@ -209,7 +217,10 @@ pub(crate) struct TrialSetup<'a> {
 }
 
 impl TrialSetup<'_> {
-    fn member(&self, v: &Variant, trial: usize, i: usize) -> Result<Member, RunError> {
+    fn member(&self, team: &Variant, trial: usize, i: usize) -> Result<Member, RunError> {
+        // A team's agent is built as the agent of a variant of its kind.
+        let view = team.for_agent(i);
+        let v: &Variant = &view;
         let seeds = agent_seeds(self.exp_seed, v, trial, i);
         let env = (self.envs)(v, seeds.environment)?;
         let observation = env.observation_space();
@@ -223,6 +234,30 @@ impl TrialSetup<'_> {
             envs: self.envs,
         };
         let mut learner = (self.learners)(&ctx)?;
+        let handicap = team.perturbation(i);
+        if !handicap.is_none() {
+            let seed = derive_seed(
+                self.exp_seed,
+                v.index as u64,
+                trial as u64,
+                i as u64,
+                Purpose::Perturbation,
+            );
+            let noise = handicap.obs_noise;
+            if let Some((index, _)) = noise
+                && index >= observation.flat_dim()
+            {
+                return Err(RunError::Unfit {
+                    variant: v.name.clone(),
+                    message: format!(
+                        "agents `{}`: obs_noise.index = {index} is not a variable of its {}-variable observations",
+                        team.member_name(i).unwrap_or_default(),
+                        observation.flat_dim()
+                    ),
+                });
+            }
+            learner = Box::new(Perturbed::new(learner, handicap.reward_scale, noise, seed));
+        }
         learner.set_id(i as u8);
         if let Some(plan) = self.save {
             plan.check(v, &*learner)?;
@@ -265,7 +300,9 @@ impl TrialSetup<'_> {
             Purpose::Sharing,
         );
         let wants_steps = self.observers.iter().any(|o| o.wants_steps());
+        let own = team.is_team().then(|| Box::new(view.into_owned()));
         Ok(Member {
+            own,
             env,
             learner,
             peer: PeerState::new(i as u8, share_seed),
@@ -334,7 +371,7 @@ impl TrialSetup<'_> {
                 continue;
             }
             let mut best = m.best;
-            plan.after_episode(v, &m.snapshot(trial, first + i), &mut best)?;
+            plan.after_episode(m.kind(v), &m.snapshot(trial, first + i), &mut best)?;
             m.best = best;
         }
         Ok(())
@@ -349,10 +386,9 @@ impl TrialSetup<'_> {
         first: usize,
     ) -> Result<(), RunError> {
         match self.save {
-            Some(plan) if plan.spec.at_end => members
-                .iter()
-                .enumerate()
-                .try_for_each(|(i, m)| plan.write(v, &m.snapshot(trial, first + i), "final")),
+            Some(plan) if plan.spec.at_end => members.iter().enumerate().try_for_each(|(i, m)| {
+                plan.write(m.kind(v), &m.snapshot(trial, first + i), "final")
+            }),
             _ => Ok(()),
         }
     }
@@ -459,6 +495,9 @@ impl TrialSetup<'_> {
             .map(|i| self.member(v, trial, i))
             .collect::<Result<Vec<_>, _>>()?;
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+        if sharing && v.is_team() {
+            rows_fit(v, &mut members)?;
+        }
         let mut round = 0u64;
         let mut sharing_s = 0.0;
         if let Some(state) = self
@@ -586,6 +625,33 @@ impl TrialSetup<'_> {
             ..m.result(v, self.exp_seed, trial, agent)
         })
     }
+}
+
+/// A sharing team's buffers store rows of one width and actions of one space, or the
+/// error names two members that differ.
+fn rows_fit(v: &Variant, members: &mut [Member]) -> Result<(), RunError> {
+    let mut first: Option<(usize, usize, usize)> = None;
+    for (i, m) in members.iter_mut().enumerate() {
+        let actions = m.spaces.1.n().unwrap_or(1);
+        let s = m.learner.sharer().ok_or_else(|| stopped_sharing(v))?;
+        let dim = s.teacher_view().0.ring.dim();
+        match first {
+            None => first = Some((i, dim, actions)),
+            Some((j, d, a)) if (d, a) != (dim, actions) => {
+                let who = |k: usize| v.member_name(k).unwrap_or_default().to_string();
+                return Err(RunError::Unfit {
+                    variant: v.name.clone(),
+                    message: format!(
+                        "agents `{}` (rows of {d} values, {a} action(s)) and `{}` (rows of {dim}                          values, {actions} action(s)) store experiences of different forms and                          cannot share them: give them the same observation and action view, or                          set sharing.method = \"none\"",
+                        who(j),
+                        who(i)
+                    ),
+                });
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
 }
 
 /// The error of a sharing member whose learner no longer offers its buffer.

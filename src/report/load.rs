@@ -6,6 +6,7 @@
 //! the curve horizon, never with the length of the lines; the folder is never modified.
 
 use super::peer::{PeerRuns, final_mean};
+use super::teams::{group_name, regroup, split_teams};
 use super::{CURVE_HORIZON, ReportError};
 use crate::experiment::{Experiment, Manifest, TrialResult, valid_name};
 use serde::Deserialize;
@@ -16,8 +17,11 @@ use std::path::Path;
 /// What a report needs of one result line: all but the per-episode rewards.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct ResultSummary {
-    /// Variant name.
+    /// Variant name (its group's, `<variant>.<member>`, once a report has read it).
     pub variant: String,
+    /// Team member; `None` for identical agents (and once moved into `variant`).
+    #[serde(default)]
+    pub member: Option<String>,
     /// Trial index.
     pub trial: usize,
     /// Agent index.
@@ -42,6 +46,7 @@ impl From<&TrialResult> for ResultSummary {
     fn from(r: &TrialResult) -> Self {
         ResultSummary {
             variant: r.variant.clone(),
+            member: r.member.clone(),
             trial: r.trial,
             agent: r.agent,
             experiment_seed: r.experiment_seed,
@@ -221,33 +226,38 @@ impl LoadedDir {
         let h = horizon(&experiment);
         let mut curves: BTreeMap<String, RewardCurve> = BTreeMap::new();
         let mut finals: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-        let mut longest: BTreeMap<&str, u64> = BTreeMap::new();
+        let mut longest: BTreeMap<String, u64> = BTreeMap::new();
+        let group = |r: &TrialResult| group_name(&r.variant, r.member.as_deref());
         for r in results {
-            let l = longest.entry(r.variant.as_str()).or_default();
+            let l = longest.entry(group(r)).or_default();
             *l = (*l).max(r.steps);
         }
         let mut step_curves: BTreeMap<String, StepCurve> = BTreeMap::new();
         for r in results {
+            let g = group(r);
             step_curves
-                .entry(r.variant.clone())
-                .or_insert_with(|| StepCurve::new(longest[r.variant.as_str()]))
+                .entry(g.clone())
+                .or_insert_with(|| StepCurve::new(longest[&g]))
                 .add(&r.episode_rewards, &r.episode_steps);
             curves
-                .entry(r.variant.clone())
+                .entry(g.clone())
                 .or_insert_with(|| RewardCurve::new(h))
                 .add(&r.episode_rewards);
             if let Some(v) = experiment.variants.iter().find(|v| v.name == r.variant)
                 && !r.episode_rewards.is_empty()
             {
                 finals
-                    .entry(r.variant.clone())
+                    .entry(g)
                     .or_default()
                     .push(final_mean(&r.episode_rewards, v.goal.window));
             }
         }
         LoadedDir {
-            experiment,
-            results: results.iter().map(ResultSummary::from).collect(),
+            experiment: split_teams(&experiment),
+            results: results
+                .iter()
+                .map(|r| regroup(ResultSummary::from(r)))
+                .collect(),
             curves,
             step_curves,
             finals,
@@ -316,6 +326,8 @@ fn for_lines(
 #[derive(Deserialize)]
 struct RewardLine {
     trial: usize,
+    #[serde(default)]
+    member: Option<String>,
     episode_rewards: Vec<f64>,
     #[serde(default)]
     episode_steps: Vec<u64>,
@@ -405,29 +417,43 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
         .map_err(read_err)?;
         let complete = complete_trials(&own, v.agents, &path, &mut skipped);
         own.retain(|r| complete.contains(&r.trial));
-        let mut curve = RewardCurve::new(h);
-        let mut by_steps = StepCurve::new(own.iter().map(|r| r.steps).max().unwrap_or(0));
-        let mut last = Vec::new();
+        // One curve per group: the variant's, or each team member's.
+        let mut longest: BTreeMap<String, u64> = BTreeMap::new();
+        for r in &own {
+            let l = longest
+                .entry(group_name(&v.name, r.member.as_deref()))
+                .or_default();
+            *l = (*l).max(r.steps);
+        }
+        for g in longest.keys() {
+            curves.insert(g.clone(), RewardCurve::new(h));
+            step_curves.insert(g.clone(), StepCurve::new(longest[g]));
+            finals.insert(g.clone(), Vec::new());
+        }
         for_lines(&path, |_, line| {
             if let Ok(Ok(r)) = line.map(serde_json::from_str::<RewardLine>)
                 && complete.contains(&r.trial)
                 && !r.episode_rewards.is_empty()
             {
-                curve.add(&r.episode_rewards);
-                by_steps.add(&r.episode_rewards, &r.episode_steps);
-                last.push(final_mean(&r.episode_rewards, v.goal.window));
+                let g = group_name(&v.name, r.member.as_deref());
+                if let (Some(c), Some(s), Some(f)) = (
+                    curves.get_mut(&g),
+                    step_curves.get_mut(&g),
+                    finals.get_mut(&g),
+                ) {
+                    c.add(&r.episode_rewards);
+                    s.add(&r.episode_rewards, &r.episode_steps);
+                    f.push(final_mean(&r.episode_rewards, v.goal.window));
+                }
             }
         })
         .map_err(read_err)?;
-        curves.insert(v.name.clone(), curve);
-        step_curves.insert(v.name.clone(), by_steps);
-        finals.insert(v.name.clone(), last);
-        results.extend(own);
+        results.extend(own.into_iter().map(regroup));
     }
     skipped.dedup();
     results.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));
     Ok(LoadedDir {
-        experiment: exp,
+        experiment: split_teams(&exp),
         results,
         curves,
         step_curves,

@@ -10,6 +10,7 @@ mod peer;
 pub(crate) mod plots;
 mod sweep;
 pub mod table;
+pub mod teams;
 mod write;
 
 use table::{pct, pval};
@@ -76,7 +77,12 @@ fn etcs(rs: &[ResultSummary]) -> Vec<f64> {
 
 /// Summary rows in the experiment's variant order (variants without results are left out).
 pub fn rows<R: ResultLine>(exp: &Experiment, results: &[R]) -> Vec<Row> {
-    let all: Vec<ResultSummary> = results.iter().map(ResultLine::summary).collect();
+    // A team's members are rows of their own.
+    let exp = &teams::split_teams(exp);
+    let all: Vec<ResultSummary> = results
+        .iter()
+        .map(|r| teams::regroup(r.summary()))
+        .collect();
     let of = |name: &str| -> Vec<ResultSummary> {
         all.iter().filter(|r| r.variant == name).cloned().collect()
     };

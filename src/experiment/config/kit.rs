@@ -436,6 +436,7 @@ pub(crate) fn assemble<A>(
         goal: common.goal,
         init_weights,
         agent,
+        team: Vec::new(),
     }
 }
 

@@ -109,9 +109,34 @@ fn variant_name(vt: &toml::Table, index: usize, has_variants: bool) -> Result<St
     }
 }
 
-/// Every `baseline` names another variant of the file.
+/// Every `baseline` names another variant of the file, or a team's member
+/// (`<variant>.<member>`).
 fn check_baselines(out: &[Variant]) -> Result<(), ConfigError> {
+    let groups: Vec<String> = out
+        .iter()
+        .flat_map(|v| v.team.iter().map(|m| format!("{}.{}", v.name, m.name)))
+        .collect();
+    if let Some(g) = groups.iter().find(|g| out.iter().any(|v| &v.name == *g)) {
+        return Err(ConfigError::File(format!(
+            "variant name `{g}` is also a team member's report name (<variant>.<member>): rename one"
+        )));
+    }
     for v in out {
+        for m in &v.team {
+            let own = format!("{}.{}", v.name, m.name);
+            if let Some(b) = &m.baseline
+                && (b == &own || !(groups.contains(b) || out.iter().any(|x| &x.name == b)))
+            {
+                return Err(ConfigError::Range {
+                    variant: v.name.clone(),
+                    key: format!("agents (`{}`).baseline", m.name),
+                    value: format!("\"{b}\""),
+                    allowed:
+                        "another variant of this file, or another team member as <variant>.<member>"
+                            .into(),
+                });
+            }
+        }
         if v.baseline.as_ref() == Some(&v.name) {
             return Err(ConfigError::Range {
                 variant: v.name.clone(),
@@ -122,6 +147,7 @@ fn check_baselines(out: &[Variant]) -> Result<(), ConfigError> {
         }
         if let Some(b) = &v.baseline
             && !out.iter().any(|x| &x.name == b)
+            && !groups.contains(b)
         {
             return Err(ConfigError::Range {
                 variant: v.name.clone(),
@@ -282,11 +308,13 @@ impl Experiment {
             }
             let mut merged = table.clone();
             merge(&mut merged, &vt);
-            layer::apply_preset(&mut merged)
-                .map_err(|m| ConfigError::File(format!("variant `{vname}`: {m}")))?;
             merged.insert("name".into(), toml::Value::String(vname.clone()));
             merged.remove("seed");
-            let parsed = resolve_merged(merged, &vname, index)?;
+            let parsed = super::team::resolve(merged, &vname, |mut t| {
+                layer::apply_preset(&mut t)
+                    .map_err(|m| ConfigError::File(format!("variant `{vname}`: {m}")))?;
+                resolve_merged(t, &vname, index)
+            })?;
             if let Some(key) = parsed.unused {
                 unused.push((vname.clone(), key));
             }

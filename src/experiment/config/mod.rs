@@ -11,6 +11,7 @@ mod load;
 pub use load::MAX_CONFIG_BYTES;
 pub(crate) mod raw;
 pub mod sweep;
+mod team;
 #[cfg(test)]
 mod tests;
 pub(crate) mod types;
@@ -18,5 +19,5 @@ pub(crate) mod write;
 
 pub use types::{
     Compat, ConfigError, EnvConfig, Experiment, Goal, InitWeights, MAX_NAME_LEN, MAX_TRIALS,
-    SaveSpec, Seeding, ThesisRow, Variant, valid_name,
+    Perturbation, SaveSpec, Seeding, TeamMember, ThesisRow, Variant, valid_name,
 };

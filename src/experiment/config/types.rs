@@ -193,6 +193,58 @@ pub struct Variant {
     pub init_weights: InitWeights,
     /// Experience sharing.
     pub sharing: SharingConfig,
+    /// A heterogeneous team: one entry per agent, in agent order (`agents = [...]` in the
+    /// file); empty when every agent is `agent`, `env` and `init_weights` above.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub team: Vec<TeamMember>,
+}
+
+/// One agent of a heterogeneous team, resolved: its own learner and view of the shared
+/// environment, and what is wrong with it on purpose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeamMember {
+    /// The member's name (result lines and report rows say it).
+    pub name: String,
+    /// Its learner.
+    pub agent: AgentConfig,
+    /// Its environment: the variant's, with its own `state_bins`, `state_bounds` and
+    /// `action_bins`.
+    pub env: EnvConfig,
+    /// Which agents share its initial weights.
+    pub init_weights: InitWeights,
+    /// What it sees and is paid differently from its partners.
+    #[serde(default, skip_serializing_if = "Perturbation::is_none")]
+    pub perturb: Perturbation,
+    /// The variant (or `variant/member`) its report row is compared against.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<String>,
+}
+
+/// A member's deliberate handicap: its rewards scaled, one observation variable noisy.
+/// The trial's episode rewards (and so the goal) stay the environment's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Perturbation {
+    /// The learner is paid `reward × reward_scale`.
+    pub reward_scale: f64,
+    /// Gaussian noise on one observation variable: (index, standard deviation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs_noise: Option<(usize, f64)>,
+}
+
+impl Default for Perturbation {
+    fn default() -> Self {
+        Perturbation {
+            reward_scale: 1.0,
+            obs_noise: None,
+        }
+    }
+}
+
+impl Perturbation {
+    /// True when the member sees and is paid what its environment gives.
+    pub fn is_none(&self) -> bool {
+        *self == Perturbation::default()
+    }
 }
 
 impl EnvConfig {
@@ -347,6 +399,44 @@ pub fn valid_name(s: &str) -> bool {
 }
 
 impl Variant {
+    /// True when the agents differ (`agents = [...]`).
+    pub fn is_team(&self) -> bool {
+        !self.team.is_empty()
+    }
+
+    /// The name of agent `i`'s team member (`None` for identical agents).
+    pub fn member_name(&self, i: usize) -> Option<&str> {
+        self.team.get(i).map(|m| m.name.as_str())
+    }
+
+    /// The handicap of agent `i` (none for identical agents).
+    pub fn perturbation(&self, i: usize) -> Perturbation {
+        self.team.get(i).map(|m| m.perturb).unwrap_or_default()
+    }
+
+    /// Agent `i` as a variant of identical agents: its learner, environment view and
+    /// initial weights in place of the variant's (the variant itself when it has no team).
+    pub fn for_agent(&self, i: usize) -> std::borrow::Cow<'_, Variant> {
+        match self.team.get(i) {
+            None => std::borrow::Cow::Borrowed(self),
+            Some(m) => std::borrow::Cow::Owned(Variant {
+                agent: m.agent.clone(),
+                env: m.env.clone(),
+                init_weights: m.init_weights,
+                team: Vec::new(),
+                ..self.clone()
+            }),
+        }
+    }
+
+    /// Every agent as [`Variant::for_agent`] gives it, the variant once when it has no team.
+    pub fn agent_views(&self) -> Vec<std::borrow::Cow<'_, Variant>> {
+        match self.is_team() {
+            false => vec![std::borrow::Cow::Borrowed(self)],
+            true => (0..self.team.len()).map(|i| self.for_agent(i)).collect(),
+        }
+    }
+
     /// What the learner's settings may read of this variant (spaces, limit, sharing).
     pub fn facts(&self) -> VariantFacts<'_> {
         VariantFacts {

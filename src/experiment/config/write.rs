@@ -35,50 +35,18 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
     }
     t.insert("trials".into(), int(v.trials));
     t.insert("compat".into(), val(&v.compat)?);
-    t.insert("agents".into(), int(v.agents));
+    if v.is_team() {
+        t.insert("agents".into(), team_array(v)?);
+    } else {
+        t.insert("agents".into(), int(v.agents));
+    }
     if let Some(b) = &v.baseline {
         t.insert("baseline".into(), Value::String(b.clone()));
     }
     if let Some(th) = &v.thesis {
         t.insert("thesis".into(), val(th)?);
     }
-    let mut env = Table::new();
-    match &v.env.gymnasium {
-        Some(g) => env.insert("id".into(), Value::String(format!("gymnasium:{g}"))),
-        None => env.insert("id".into(), val(&v.env.id)?),
-    };
-    if v.env.seeding != super::Seeding::Maces {
-        env.insert("seeding".into(), val(&v.env.seeding)?);
-    }
-    if let Some(m) = v.env.max_episode_steps {
-        env.insert("max_episode_steps".into(), int(m));
-    }
-    if let Some(s) = v.env.is_slippery {
-        env.insert("is_slippery".into(), Value::Boolean(s));
-    }
-    if let Some(m) = &v.env.map {
-        env.insert(
-            "map".into(),
-            Value::Array(m.iter().map(|r| Value::String(r.clone())).collect()),
-        );
-    }
-    if let Some(k) = v.env.action_bins {
-        env.insert("action_bins".into(), int(k));
-    }
-    if let Some(b) = &v.env.state_bins {
-        env.insert("state_bins".into(), val(b)?);
-    }
-    if let Some(b) = &v.env.state_bounds {
-        let pairs: Vec<[f64; 2]> = b
-            .iter()
-            .map(|&(l, h)| [f64::from(l), f64::from(h)])
-            .collect();
-        env.insert("state_bounds".into(), val(&pairs)?);
-    }
-    if let Some(l) = v.env.layout {
-        env.insert("layout".into(), val(&l)?);
-    }
-    t.insert("env".into(), Value::Table(env));
+    t.insert("env".into(), Value::Table(env_table(&v.env, !v.is_team())?));
     let mut goal = Table::new();
     goal.insert("window".into(), int(v.goal.window));
     goal.insert("bound".into(), Value::Float(v.goal.bound));
@@ -87,18 +55,114 @@ fn variant_table(v: &Variant) -> Result<Table, toml::ser::Error> {
         goal.insert("max_steps".into(), int(m));
     }
     t.insert("goal".into(), Value::Table(goal));
-    let settings = v.agent.settings();
-    if let Some(a) = settings.algorithm() {
-        t.insert("algorithm".into(), Value::String(a));
+    // A team's learners are its entries'; the variant names none of its own.
+    if !v.is_team() {
+        let (algorithm, agent) = learner_keys(v)?;
+        if let Some(a) = algorithm {
+            t.insert("algorithm".into(), Value::String(a));
+        }
+        t.insert("agent".into(), Value::Table(agent));
     }
-    t.insert(
-        "agent".into(),
-        Value::Table(settings.agent_table(&v.facts())?),
-    );
     if v.sharing != SharingConfig::none() {
         t.insert("sharing".into(), Value::Table(sharing_table(&v.sharing)?));
     }
     Ok(t)
+}
+
+/// A variant's `algorithm` (none for the default family) and `[agent]` table.
+fn learner_keys(v: &Variant) -> Result<(Option<String>, Table), toml::ser::Error> {
+    let settings = v.agent.settings();
+    Ok((settings.algorithm(), settings.agent_table(&v.facts())?))
+}
+
+/// A team as `agents = [...]`: one entry per run of agents with the same name.
+fn team_array(v: &Variant) -> Result<Value, toml::ser::Error> {
+    let mut entries = Vec::new();
+    let mut i = 0;
+    while i < v.team.len() {
+        let m = &v.team[i];
+        let count = v.team[i..].iter().take_while(|x| x.name == m.name).count();
+        let view = v.for_agent(i);
+        let (algorithm, agent) = learner_keys(&view)?;
+        let mut e = Table::new();
+        e.insert("name".into(), Value::String(m.name.clone()));
+        e.insert("count".into(), int(count));
+        e.insert(
+            "algorithm".into(),
+            Value::String(algorithm.unwrap_or_else(|| "dqn".into())),
+        );
+        e.insert("agent".into(), Value::Table(agent));
+        let env = env_table(&m.env, true)?;
+        let own: Table = env
+            .into_iter()
+            .filter(|(k, _)| VIEW_KEYS.contains(&k.as_str()))
+            .collect();
+        if !own.is_empty() {
+            e.insert("env".into(), Value::Table(own));
+        }
+        if m.perturb.reward_scale != 1.0 {
+            e.insert("reward_scale".into(), Value::Float(m.perturb.reward_scale));
+        }
+        if let Some((index, std)) = m.perturb.obs_noise {
+            let mut n = Table::new();
+            n.insert("index".into(), int(index));
+            n.insert("std".into(), Value::Float(std));
+            e.insert("obs_noise".into(), Value::Table(n));
+        }
+        if let Some(b) = &m.baseline {
+            e.insert("baseline".into(), Value::String(b.clone()));
+        }
+        entries.push(Value::Table(e));
+        i += count;
+    }
+    Ok(Value::Array(entries))
+}
+
+/// The `env` keys a team's entry sets for itself.
+const VIEW_KEYS: [&str; 3] = ["state_bins", "state_bounds", "action_bins"];
+
+/// An `[env]` table; without `view`, the keys a team's entries set are left out.
+fn env_table(e: &super::EnvConfig, view: bool) -> Result<Table, toml::ser::Error> {
+    let mut env = Table::new();
+    match &e.gymnasium {
+        Some(g) => env.insert("id".into(), Value::String(format!("gymnasium:{g}"))),
+        None => env.insert("id".into(), val(&e.id)?),
+    };
+    if e.seeding != super::Seeding::Maces {
+        env.insert("seeding".into(), val(&e.seeding)?);
+    }
+    if let Some(m) = e.max_episode_steps {
+        env.insert("max_episode_steps".into(), int(m));
+    }
+    if let Some(s) = e.is_slippery {
+        env.insert("is_slippery".into(), Value::Boolean(s));
+    }
+    if let Some(m) = &e.map {
+        env.insert(
+            "map".into(),
+            Value::Array(m.iter().map(|r| Value::String(r.clone())).collect()),
+        );
+    }
+    if let Some(k) = e.action_bins {
+        env.insert("action_bins".into(), int(k));
+    }
+    if let Some(b) = &e.state_bins {
+        env.insert("state_bins".into(), val(b)?);
+    }
+    if let Some(b) = &e.state_bounds {
+        let pairs: Vec<[f64; 2]> = b
+            .iter()
+            .map(|&(l, h)| [f64::from(l), f64::from(h)])
+            .collect();
+        env.insert("state_bounds".into(), val(&pairs)?);
+    }
+    if let Some(l) = e.layout {
+        env.insert("layout".into(), val(&l)?);
+    }
+    if !view {
+        env.retain(|k, _| !VIEW_KEYS.contains(&k));
+    }
+    Ok(env)
 }
 
 fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
