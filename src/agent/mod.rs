@@ -25,6 +25,7 @@ pub mod settings;
 pub mod tabular;
 pub mod td3;
 mod td_rule;
+mod teach_only;
 pub mod tensors;
 mod traits;
 
@@ -47,6 +48,7 @@ pub use settings::{
 };
 pub use tabular::{Importance, StepSize, TabularAgent, TabularConfig, TdRule};
 pub use td3::{Td3Agent, Td3Config, Td3Losses, Td3Nets};
+pub use teach_only::{TEACH_BUFFER, TeachOnly};
 pub use tensors::{Tensor, TensorData, TensorError, Tensors};
 pub use traits::{Counters, Episode, Learner, Scalars, StepTrace, play_episode};
 

@@ -12,7 +12,7 @@ use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
 use super::saving::{SavePlan, Snapshot};
-use crate::agent::{AgentSeeds, Learner, Perturbed, StepTrace, play_episode};
+use crate::agent::{AgentSeeds, Learner, Perturbed, StepTrace, TeachOnly, play_episode};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
@@ -257,6 +257,18 @@ impl TrialSetup<'_> {
                 });
             }
             learner = Box::new(Perturbed::new(learner, handicap.reward_scale, noise, seed));
+        }
+        if team.teaches_only(i) && team.sharing.method != ShareMethod::None {
+            if actions.n().is_none() {
+                return Err(RunError::Unfit {
+                    variant: v.name.clone(),
+                    message: format!(
+                        "agents `{}` cannot take experiences and teaches only, which needs discrete actions",
+                        team.member_name(i).unwrap_or_default()
+                    ),
+                });
+            }
+            learner = Box::new(TeachOnly::new(learner, observation.flat_dim()));
         }
         learner.set_id(i as u8);
         if let Some(plan) = self.save {

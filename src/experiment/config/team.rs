@@ -9,6 +9,7 @@
 use super::kit::Parsed;
 use super::types::{ConfigError, Perturbation, TeamMember, Variant, valid_name};
 use crate::agent::registry;
+use crate::sharing::ShareMethod;
 use toml::{Table, Value};
 
 /// Keys an entry of `agents = [...]` takes.
@@ -276,20 +277,20 @@ pub(super) fn resolve(
     let Some(entries) = take_entries(&mut merged, vname)? else {
         return resolve(merged);
     };
-    let mut first: Option<Parsed> = None;
+    let mut parsed = Vec::new();
     let mut team = Vec::new();
     for (k, e) in entries.iter().enumerate() {
-        let parsed = resolve(member_table(&merged, e)).map_err(|err| within(k, e, err))?;
-        let v = &parsed.variant;
-        if let Some(f) = &first
-            && f.variant.sharing != v.sharing
-        {
-            return Err(ConfigError::File(format!(
-                "variant `{vname}`: agents[{k}] (`{}`) resolves `[sharing]` differently from \
-                 agents[0]: every agent of a team shares by one method and κ, ζ, grid",
-                e.name
-            )));
-        }
+        let table = member_table(&merged, e);
+        // A learner that refuses `[sharing]` (it cannot take experiences) still teaches.
+        let (p, teach_only) = match resolve(table.clone()) {
+            Err(ConfigError::Range { key, .. }) if key == "sharing.method" => {
+                let mut alone = table;
+                alone.remove("sharing");
+                (resolve(alone).map_err(|err| within(k, e, err))?, true)
+            }
+            other => (other.map_err(|err| within(k, e, err))?, false),
+        };
+        let v = &p.variant;
         let member = TeamMember {
             name: e.name.clone(),
             agent: v.agent.clone(),
@@ -297,24 +298,44 @@ pub(super) fn resolve(
             init_weights: v.init_weights,
             perturb: e.perturb,
             baseline: e.baseline.clone(),
+            teach_only,
         };
         team.extend(std::iter::repeat_n(member, e.count));
-        if first.is_none() {
-            first = Some(parsed);
-        }
+        parsed.push((k, p, teach_only));
     }
-    let Some(mut parsed) = first else {
-        unreachable!("take_entries refuses an empty list");
+    if team.iter().all(|m| m.teach_only) {
+        return Err(ConfigError::File(format!(
+            "variant `{vname}`: no agent of the team can take shared experiences (every one \
+             refuses `[sharing]`): set sharing.method = \"none\" or add a learner with a replay buffer"
+        )));
+    }
+    // The variant's own keys are those of its first member that takes experiences.
+    let learners: Vec<&(usize, Parsed, bool)> = parsed.iter().filter(|(_, _, t)| !t).collect();
+    let Some(&&(k0, ref first, _)) = learners.first() else {
+        unreachable!("some member takes experiences");
     };
-    check_views(vname, &parsed.variant, &team)?;
-    parsed.variant.team = team;
-    Ok(parsed)
+    check_views(vname, &first.variant, &team)?;
+    if let Some((k, _, _)) = learners
+        .iter()
+        .find(|(_, p, _)| p.variant.sharing != first.variant.sharing)
+    {
+        return Err(ConfigError::File(format!(
+            "variant `{vname}`: agents[{k}] (`{}`) resolves `[sharing]` differently from \
+             agents[{k0}] (`{}`): every agent of a team shares by one method, κ, ζ and grid",
+            entries[*k].name, entries[k0].name
+        )));
+    }
+    let Some((_, mut out, _)) = parsed.into_iter().find(|(k, _, _)| *k == k0) else {
+        unreachable!("k0 is one of the members");
+    };
+    out.variant.team = team;
+    Ok(out)
 }
 
 /// A sharing team's members see one observation and action space, or the error names two
 /// that do not.
 fn check_views(vname: &str, v: &Variant, team: &[TeamMember]) -> Result<(), ConfigError> {
-    if v.sharing.method == crate::sharing::ShareMethod::None {
+    if v.sharing.method == ShareMethod::None {
         return Ok(());
     }
     let view = |m: &TeamMember| (m.env.observation_space(), m.env.action_space());

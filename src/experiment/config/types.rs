@@ -215,9 +215,13 @@ pub struct TeamMember {
     /// What it sees and is paid differently from its partners.
     #[serde(default, skip_serializing_if = "Perturbation::is_none")]
     pub perturb: Perturbation,
-    /// The variant (or `variant/member`) its report row is compared against.
+    /// The variant (or `<variant>.<member>`) its report row is compared against.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub baseline: Option<String>,
+    /// Its learner cannot take experiences (it refuses `[sharing]`): it only teaches, from
+    /// a buffer of its own transitions.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub teach_only: bool,
 }
 
 /// A member's deliberate handicap: its rewards scaled, one observation variable noisy.
@@ -407,6 +411,11 @@ impl Variant {
     /// The name of agent `i`'s team member (`None` for identical agents).
     pub fn member_name(&self, i: usize) -> Option<&str> {
         self.team.get(i).map(|m| m.name.as_str())
+    }
+
+    /// True when agent `i` only teaches (see [`TeamMember::teach_only`]).
+    pub fn teaches_only(&self, i: usize) -> bool {
+        self.team.get(i).is_some_and(|m| m.teach_only)
     }
 
     /// The handicap of agent `i` (none for identical agents).
