@@ -227,7 +227,9 @@ fn shipped_configs_parse() {
             continue;
         }
         let e = Experiment::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-        for v in &e.variants {
+        // A team's every member is checked as its own kind.
+        let views: Vec<_> = e.variants.iter().flat_map(|v| v.agent_views()).collect();
+        for v in views.iter().map(|v| &**v) {
             if v.env.id == maces::env::EnvId::FindTheGoal {
                 // Table 6.4's code values (spec §8) in the original mission's room, at the
                 // thesis's bound 0.35 and the script's 0.40 (the "-0.40" variants).
@@ -284,9 +286,12 @@ fn shipped_configs_parse() {
                 (v.goal.window, v.goal.bound, v.goal.max_episodes),
                 (10, 199.0, 1000)
             );
+            // The fast-and-slow team's slow learner learns at a quarter of the rate on purpose.
+            let dqn = v.agent.get::<maces::agent::DqnConfig>().expect("dqn");
+            let slow = e.name == "team-fast-slow" && dqn.lr == 2.5e-4;
             assert_eq!(
                 (
-                    v.agent.get::<maces::agent::DqnConfig>().expect("dqn").lr,
+                    if slow { 1e-3 } else { dqn.lr },
                     v.agent.get::<maces::agent::DqnConfig>().expect("dqn").gamma,
                     v.agent
                         .get::<maces::agent::DqnConfig>()

@@ -114,6 +114,18 @@ fn bad_teams_are_refused_with_the_entry_named() {
     assert!(e.contains("unknown key `colour`"), "{e}");
     let e = err(r#"[{ name = "a", count = 40 }, { name = "b", count = 40 }]"#);
     assert!(e.contains("80 agents"), "{e}");
+    // A learner that takes experiences is not made a teacher only for a method it lacks.
+    let e = match Experiment::parse(&config(
+        r#"[{ name = "a" }, { name = "b" }]"#,
+        "prioritized",
+    )) {
+        Ok(_) => panic!("prioritized sharing without prioritized replay was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("agents[0] (`a`).sharing.method") && e.contains("agent.prioritized"),
+        "{e}"
+    );
     // A tabular learner on aggregated states stores state indices, a DQN raw vectors.
     let e = err(
         r#"[{ name = "tab", algorithm = "q_learning", agent = { alpha = 0.1, gamma = 0.99, eps_start = 1.0, eps_final = 0.01, eps_decay_frames = 1000, buffer_size = 1000 }, env = { state_bins = [1, 1, 6, 3], state_bounds = [[-4.8, 4.8], [-3, 3], [-0.21, 0.21], [-3, 3]] } }, { name = "deep" }]"#,

@@ -76,6 +76,10 @@ pub struct SharingConfig {
     pub finished_teach: bool,
     /// Skip experiences the requester produced or already holds.
     pub skip_known: bool,
+    /// Experience ageing: teachers draw only from the newest this-many experiences of
+    /// their buffers (their own and those they received); `None`: from all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_age: Option<usize>,
 }
 
 impl SharingConfig {
@@ -123,6 +127,7 @@ impl SharingConfig {
             completion_lag: false,
             finished_teach: true,
             skip_known: false,
+            max_age: None,
         }
     }
 }

@@ -58,6 +58,14 @@ pub struct DrawRules {
     /// Focused ES: spread κ over the unexplored cells (one experience per cell, cells in
     /// random order, pass after pass) instead of drawing uniformly over their experiences.
     pub per_cell: bool,
+    /// Draw only from the newest this-many experiences of the buffer (experience ageing).
+    pub max_age: Option<usize>,
+}
+
+/// How many pushes ago slot `s` of `replay` was written (0: the newest).
+fn age(replay: &Replay, s: usize) -> usize {
+    let cap = replay.ring.capacity();
+    (replay.ring.next_slot() + cap - 1 - s) % cap
 }
 
 /// Slots of a broadcast batch (Naive or Prioritized ES).
@@ -68,8 +76,16 @@ pub fn select_broadcast(
     rng: &mut Rng,
 ) -> Vec<usize> {
     let len = replay.len();
-    let k = rules.kappa.min(len);
     let mut out = Vec::new();
+    if let Some(n) = rules.max_age {
+        // The newest min(n, len) slots, newest first.
+        let cap = replay.ring.capacity();
+        let newest = replay.ring.next_slot() + cap - 1;
+        let cand: Vec<usize> = (0..n.min(len)).map(|j| (newest - j) % cap).collect();
+        draw_from(method, rules, replay, &cand, rng, &mut out);
+        return out;
+    }
+    let k = rules.kappa.min(len);
     match (method, replay.prio.as_mut()) {
         (ShareMethod::Prioritized, Some(pr)) => {
             if rules.fasterrl_draws {
@@ -185,8 +201,10 @@ pub fn select_focused_into<'s>(
         cells.push(ci as u32);
     }
     let cell = |i: u32| &grid.cells[i as usize];
-    let explicit =
-        method == ShareMethod::PrioritizedFocused || exclude_origin.is_some() || rules.dedup_tiles;
+    let explicit = method == ShareMethod::PrioritizedFocused
+        || exclude_origin.is_some()
+        || rules.dedup_tiles
+        || rules.max_age.is_some();
     if !explicit && rules.per_cell {
         let lists: Vec<&VecDeque<u32>> = cells.iter().map(|&c| grid.slots(cell(c))).collect();
         *out = per_cell_draw(&lists, rules.kappa, rng);
@@ -232,11 +250,27 @@ pub fn select_focused_into<'s>(
         cand.sort_unstable();
         cand.dedup();
     }
+    if let Some(n) = rules.max_age {
+        cand.retain(|&s| age(replay, s) < n);
+    }
+    draw_from(method, rules, replay, &cand, rng, out);
+    out
+}
+
+/// Up to κ distinct slots of `cand` (by priority for the prioritized methods) into `out`.
+fn draw_from(
+    method: ShareMethod,
+    rules: &DrawRules,
+    replay: &Replay,
+    cand: &[usize],
+    rng: &mut Rng,
+    out: &mut Vec<usize>,
+) {
     if cand.is_empty() {
-        return out;
+        return;
     }
     match (method, replay.prio.as_ref()) {
-        (ShareMethod::PrioritizedFocused, Some(pr)) => {
+        (ShareMethod::Prioritized | ShareMethod::PrioritizedFocused, Some(pr)) => {
             let w: Vec<f64> = cand.iter().map(|&s| pr.weight(s)).collect();
             let mut tree = SumTree::from_values(&w);
             let mut idx = Vec::new();
@@ -258,7 +292,6 @@ pub fn select_focused_into<'s>(
             out.extend(picks.into_iter().map(|p| cand[p]));
         }
     }
-    out
 }
 
 /// κ slots spread over `cells`: in a random order of the cells, one more experience from
@@ -405,6 +438,7 @@ mod tests {
             fasterrl_draws: fasterrl,
             dedup_tiles: false,
             per_cell: false,
+            max_age: None,
         }
     }
 
@@ -427,6 +461,74 @@ mod tests {
             got.dedup();
             assert_eq!(got.len(), kappa.min(8), "distinct experiences");
         }
+    }
+
+    #[test]
+    fn ageing_draws_only_the_newest_experiences() {
+        let mut r = Replay::new(100, 1, None);
+        let mut g = OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[10], &[0.0]).unwrap(), 1);
+        // 150 pushes into 100 slots: the ring has wrapped; seq k is the k-th push.
+        for k in 0..150u32 {
+            if r.ring.is_full() {
+                g.evict(r.ring.next_slot() as u32);
+            }
+            let x = [(k % 10) as f32 / 10.0 + 0.05];
+            let t = Transition {
+                s: &x,
+                a: 0,
+                r: 0.0,
+                terminal: false,
+                s2: &x,
+                origin: 0,
+                seq: k,
+            };
+            let slot = r.push(&t);
+            g.insert(slot as u32, &x, 0);
+        }
+        let aged = DrawRules {
+            max_age: Some(30),
+            ..rules(1000, false)
+        };
+        let seqs = |slots: &[usize]| -> Vec<u32> {
+            let mut v: Vec<u32> = slots.iter().map(|&s| r.ring.meta(s).seq).collect();
+            v.sort_unstable();
+            v
+        };
+        let mut rng = Rng::new(3);
+        let naive = select_broadcast(ShareMethod::Naive, &aged, &mut r.clone(), &mut rng);
+        assert_eq!(
+            seqs(&naive),
+            (120..150).collect::<Vec<_>>(),
+            "the 30 newest, each once"
+        );
+        let explored: Vec<u64> = (0..8).collect();
+        // The 31 newest: the oldest of them, seq 119, lies in an unexplored cell.
+        let aged = DrawRules {
+            max_age: Some(31),
+            ..aged
+        };
+        let focused = select_focused(
+            ShareMethod::Focused,
+            &aged,
+            &r,
+            &g,
+            &explored,
+            None,
+            &mut rng,
+        );
+        let want: Vec<u32> = (119..150).filter(|k| k % 10 >= 8).collect();
+        assert_eq!(seqs(&focused), want, "the newest of the unexplored cells");
+        let all = select_broadcast(
+            ShareMethod::Naive,
+            &rules(1000, false),
+            &mut r.clone(),
+            &mut rng,
+        );
+        assert_eq!(
+            seqs(&all),
+            (50..150).collect::<Vec<_>>(),
+            "without ageing, all"
+        );
     }
 
     #[test]

@@ -181,6 +181,7 @@ fn teacher_batches(
         fasterrl_draws: sh.fasterrl_draws,
         dedup_tiles: sh.dedup_tiles,
         per_cell: sh.per_cell,
+        max_age: sh.max_age,
     };
     let with_priority = method.is_prioritized();
     let (replay, grid) = learner.teacher_view();

@@ -789,6 +789,14 @@ pub(crate) fn resolve_sharing(
             "a number in 0..=1000 (times the requester's mean count per non-empty cell)",
         )?;
     }
+    if let Some(a) = sh.max_age {
+        c.ensure(
+            (1..=100_000_000).contains(&a),
+            "sharing.max_age",
+            a,
+            "an integer in 1..=100000000 (the newest experiences of a teacher's buffer it draws from)",
+        )?;
+    }
     let (occupancy, hash_bits, hash_tables) = occupancy(c, sh, image)?;
     let bins = sharing_bins(c, sh, dim, image)?;
     check_bounds(c, sh, dim)?;
@@ -819,6 +827,7 @@ pub(crate) fn resolve_sharing(
         completion_lag: sh.completion_lag.unwrap_or(false),
         finished_teach: sh.finished_teach.unwrap_or(true),
         skip_known: sh.skip_known.unwrap_or(false),
+        max_age: sh.max_age.map(|a| a as usize),
     })
 }
 

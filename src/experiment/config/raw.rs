@@ -46,6 +46,7 @@ pub(crate) struct RawSharing {
     pub(crate) completion_lag: Option<bool>,
     pub(crate) finished_teach: Option<bool>,
     pub(crate) skip_known: Option<bool>,
+    pub(crate) max_age: Option<u64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -238,6 +238,20 @@ fn member_table(merged: &Table, e: &Entry) -> Table {
     t
 }
 
+/// True when the member's learner refuses even Naive ES: it cannot take experiences at all
+/// (other refusals of `sharing.method`, such as a prioritized method without prioritized
+/// replay, are the user's to fix).
+fn refuses_experiences(
+    table: &Table,
+    resolve: &impl Fn(Table) -> Result<Parsed, ConfigError>,
+) -> bool {
+    let mut naive = table.clone();
+    let mut sh = Table::new();
+    sh.insert("method".into(), Value::String("naive".into()));
+    naive.insert("sharing".into(), Value::Table(sh));
+    matches!(resolve(naive), Err(ConfigError::Range { key, .. }) if key == "sharing.method")
+}
+
 /// An error of member `e` (entry `k`) with its key under `agents[k]`.
 fn within(k: usize, e: &Entry, err: ConfigError) -> ConfigError {
     let at = format!("agents[{k}] (`{}`)", e.name);
@@ -283,10 +297,13 @@ pub(super) fn resolve(
         let table = member_table(&merged, e);
         // A learner that refuses `[sharing]` (it cannot take experiences) still teaches.
         let (p, teach_only) = match resolve(table.clone()) {
-            Err(ConfigError::Range { key, .. }) if key == "sharing.method" => {
+            Err(err @ ConfigError::Range { .. }) if refuses_experiences(&table, &resolve) => {
                 let mut alone = table;
                 alone.remove("sharing");
-                (resolve(alone).map_err(|err| within(k, e, err))?, true)
+                match resolve(alone) {
+                    Ok(p) => (p, true),
+                    Err(_) => return Err(within(k, e, err)),
+                }
             }
             other => (other.map_err(|err| within(k, e, err))?, false),
         };

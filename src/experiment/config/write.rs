@@ -204,5 +204,8 @@ fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
         t.insert(k.into(), Value::Boolean(b));
     }
     t.insert("received_priority".into(), val(&s.received_priority)?);
+    if let Some(a) = s.max_age {
+        t.insert("max_age".into(), int(a));
+    }
     Ok(t)
 }
