@@ -126,12 +126,19 @@ fn bad_teams_are_refused_with_the_entry_named() {
         e.contains("agents[0] (`a`).sharing.method") && e.contains("agent.prioritized"),
         "{e}"
     );
-    // A tabular learner on aggregated states stores state indices, a DQN raw vectors.
-    let e = err(
-        r#"[{ name = "tab", algorithm = "q_learning", agent = { alpha = 0.1, gamma = 0.99, eps_start = 1.0, eps_final = 0.01, eps_decay_frames = 1000, buffer_size = 1000 }, env = { state_bins = [1, 1, 6, 3], state_bounds = [[-4.8, 4.8], [-3, 3], [-0.21, 0.21], [-3, 3]] } }, { name = "deep" }]"#,
-    );
+    // Two DQNs on Pendulum with 5 and 3 torques store actions of different spaces.
+    let pendulum = config(
+        r#"[{ name = "five", env = { action_bins = 5 } }, { name = "three", env = { action_bins = 3 } }]"#,
+        "naive",
+    )
+    .replace("CartPole-v0", "Pendulum-v1");
+    let e = match Experiment::parse(&pendulum) {
+        Ok(_) => panic!("actions of different spaces were accepted"),
+        Err(e) => e.to_string(),
+    };
     assert!(
-        e.contains("`tab` sees Discrete(18)") && e.contains("`deep` sees Box[4]"),
+        e.contains("`five` sees Box[3] and acts in Discrete(5)")
+            && e.contains("`three` sees Box[3] and acts in Discrete(3)"),
         "{e}"
     );
 }
@@ -210,4 +217,31 @@ fn a_report_gives_each_member_its_row() {
     assert_eq!(names, vec![("v.one", 1, 2), ("v.two", 2, 4)]);
     assert_eq!(rows[1].baseline.as_deref(), Some("v.one"));
     assert!(rows[1].ks_p.is_some(), "compared with its baseline");
+}
+
+#[test]
+fn a_q_table_on_aggregated_states_and_a_dqn_teach_each_other() {
+    let tab = r#"{ name = "q", algorithm = "q_learning", agent = { alpha = 0.2, gamma = 1.0, eps_start = 1.0, eps_final = 0.01, eps_decay_frames = 1000, buffer_size = 2000 }, env = { state_bins = [1, 1, 6, 12], state_bounds = [[-4.8, 4.8], [-0.5, 0.5], [-0.2095, 0.2095], [-0.8727, 0.8727]] } }"#;
+    let exp = parse(&config(
+        &format!(r#"[{tab}, {{ name = "dqn" }}]"#),
+        "focused",
+    ));
+    let v = &exp.variants[0];
+    assert!(v.shares_raw_states());
+    assert_eq!(v.sharing.bins, vec![10; 4], "the grid is the raw rows'");
+    assert_eq!(parse(&exp.to_toml().expect("writes")), exp);
+    let rs = run(&exp);
+    for r in &rs {
+        assert!(
+            r.experiences_received > 0 && r.experiences_sent > 0,
+            "{:?} teaches and learns",
+            r.member
+        );
+    }
+    // Alike, two Q-tables share their cells as before.
+    let twins = parse(&config(
+        &format!("[{}]", tab.replace("\"q\"", "\"q\", count = 2")),
+        "naive",
+    ));
+    assert!(!twins.variants[0].shares_raw_states());
 }

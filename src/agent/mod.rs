@@ -10,6 +10,7 @@
 //! learners. Invariant: a learner owns its networks, buffer and generators; the trial owns
 //! the environment, so every learner sees steps in the same order.
 
+mod aggregated;
 pub mod ddpg;
 pub mod dqn;
 pub mod family;
@@ -29,6 +30,7 @@ mod teach_only;
 pub mod tensors;
 mod traits;
 
+pub use aggregated::Aggregated;
 pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
 pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate, TdLoss};
 pub use linear::{LinearAgent, LinearConfig};

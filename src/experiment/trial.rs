@@ -12,7 +12,9 @@ use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
 use super::saving::{SavePlan, Snapshot};
-use crate::agent::{AgentSeeds, Learner, Perturbed, StepTrace, TeachOnly, play_episode};
+use crate::agent::{
+    AgentSeeds, Aggregated, Learner, Perturbed, StepTrace, TeachOnly, play_episode,
+};
 use crate::discretize::{Discretizer, default_bounds};
 use crate::env::{Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
@@ -222,8 +224,27 @@ impl TrialSetup<'_> {
         let view = team.for_agent(i);
         let v: &Variant = &view;
         let seeds = agent_seeds(self.exp_seed, v, trial, i);
-        let env = (self.envs)(v, seeds.environment)?;
-        let observation = env.observation_space();
+        // In a team whose members aggregate states differently, one on aggregated states
+        // plays the raw environment and aggregates in its learner (shares raw rows).
+        let aggregate = match (&v.env.state_bins, &v.env.state_bounds) {
+            (Some(bins), Some(bounds)) if team.shares_raw_states() => Some((bins, bounds)),
+            _ => None,
+        };
+        let env = match aggregate {
+            None => (self.envs)(v, seeds.environment)?,
+            Some(_) => {
+                let raw = Variant {
+                    env: v.env.raw(),
+                    ..v.clone()
+                };
+                (self.envs)(&raw, seeds.environment)?
+            }
+        };
+        let raw_observation = env.observation_space();
+        let observation = match aggregate {
+            None => raw_observation.clone(),
+            Some((bins, _)) => Space::Discrete(bins.iter().product()),
+        };
         let actions = env.action_space();
         let ctx = LearnerContext {
             variant: v,
@@ -234,41 +255,16 @@ impl TrialSetup<'_> {
             envs: self.envs,
         };
         let mut learner = (self.learners)(&ctx)?;
-        let handicap = team.perturbation(i);
-        if !handicap.is_none() {
-            let seed = derive_seed(
-                self.exp_seed,
-                v.index as u64,
-                trial as u64,
-                i as u64,
-                Purpose::Perturbation,
-            );
-            let noise = handicap.obs_noise;
-            if let Some((index, _)) = noise
-                && index >= observation.flat_dim()
-            {
-                return Err(RunError::Unfit {
-                    variant: v.name.clone(),
-                    message: format!(
-                        "agents `{}`: obs_noise.index = {index} is not a variable of its {}-variable observations",
-                        team.member_name(i).unwrap_or_default(),
-                        observation.flat_dim()
-                    ),
-                });
-            }
-            learner = Box::new(Perturbed::new(learner, handicap.reward_scale, noise, seed));
-        }
-        if team.teaches_only(i) && team.sharing.method != ShareMethod::None {
-            if actions.n().is_none() {
-                return Err(RunError::Unfit {
-                    variant: v.name.clone(),
-                    message: format!(
-                        "agents `{}` cannot take experiences and teaches only, which needs discrete actions",
-                        team.member_name(i).unwrap_or_default()
-                    ),
-                });
-            }
-            learner = Box::new(TeachOnly::new(learner, observation.flat_dim()));
+        if team.is_team() {
+            let at = (self.exp_seed, trial, i);
+            learner = dress(
+                team,
+                v,
+                at,
+                learner,
+                aggregate,
+                (&raw_observation, &actions),
+            )?;
         }
         learner.set_id(i as u8);
         if let Some(plan) = self.save {
@@ -297,7 +293,7 @@ impl TrialSetup<'_> {
             if sh.method.is_focused() {
                 // Continuous actions are part of the stored row: one action cell.
                 let n = actions.n().unwrap_or(1);
-                let rows = sharer.row_space(&observation);
+                let rows = sharer.row_space(&raw_observation);
                 sharer.keep_grid(sharing_grid(sh, &rows, n).map_err(unfit)?);
             }
             if sh.skip_known {
@@ -637,6 +633,59 @@ impl TrialSetup<'_> {
             ..m.result(v, self.exp_seed, trial, agent)
         })
     }
+}
+
+/// A team member's learner dressed for its place in the team, innermost first: states
+/// aggregated in the learner where the team shares raw rows, a teaching buffer where it
+/// cannot take experiences, its handicap outermost (so what it keeps is what it saw).
+fn dress(
+    team: &Variant,
+    v: &Variant,
+    (exp_seed, trial, i): (u64, usize, usize),
+    mut learner: Box<dyn Learner>,
+    aggregate: Option<(&Vec<usize>, &Vec<(f32, f32)>)>,
+    (observation, actions): (&Space, &Space),
+) -> Result<Box<dyn Learner>, RunError> {
+    let who = team.member_name(i).unwrap_or_default();
+    let unfit = |message: String| RunError::Unfit {
+        variant: v.name.clone(),
+        message: format!("agents `{who}`: {message}"),
+    };
+    if let Some((bins, bounds)) = aggregate {
+        let wrapped = Aggregated::new(learner, bounds, bins, crate::agent::TEACH_BUFFER)
+            .map_err(|e| unfit(e.to_string()))?;
+        learner = Box::new(wrapped);
+    }
+    if team.teaches_only(i) && team.sharing.method != ShareMethod::None {
+        if actions.n().is_none() {
+            return Err(unfit(
+                "its learner cannot take experiences and teaches only, which needs discrete actions"
+                    .into(),
+            ));
+        }
+        learner = Box::new(TeachOnly::new(learner, observation.flat_dim()));
+    }
+    let handicap = team.perturbation(i);
+    if !handicap.is_none() {
+        let noise = handicap.obs_noise;
+        if let Some((index, _)) = noise
+            && index >= observation.flat_dim()
+        {
+            return Err(unfit(format!(
+                "obs_noise.index = {index} is not a variable of its {}-variable observations",
+                observation.flat_dim()
+            )));
+        }
+        let seed = derive_seed(
+            exp_seed,
+            v.index as u64,
+            trial as u64,
+            i as u64,
+            Purpose::Perturbation,
+        );
+        learner = Box::new(Perturbed::new(learner, handicap.reward_scale, noise, seed));
+    }
+    Ok(learner)
 }
 
 /// A sharing team's buffers store rows of one width and actions of one space, or the

@@ -16,6 +16,18 @@ use toml::{Table, Value};
 const ENTRY_KEYS: &str =
     "name, count, algorithm, agent, env, reward_scale, obs_noise = { index, std }, baseline";
 
+/// The `[sharing]` keys of the occupancy grid.
+const GRID_KEYS: [&str; 8] = [
+    "bins",
+    "bounds",
+    "tilings",
+    "tile_offsets",
+    "occupancy",
+    "hash_bits",
+    "hash_tables",
+    "dedup_tiles",
+];
+
 /// The `env` keys an entry may set: how its learner sees the shared environment.
 const VIEW_KEYS: [&str; 3] = ["state_bins", "state_bounds", "action_bins"];
 
@@ -291,10 +303,22 @@ pub(super) fn resolve(
     let Some(entries) = take_entries(&mut merged, vname)? else {
         return resolve(merged);
     };
+    let tables: Vec<Table> = entries.iter().map(|e| member_table(&merged, e)).collect();
+    // Members that aggregate states differently share raw rows on the grid of a member
+    // that sees raw states: the grid keys are not theirs to resolve.
+    let bins = |t: &Table| t.get("env").and_then(|e| e.get("state_bins")).cloned();
+    let raw = tables.iter().any(|t| bins(t) != bins(&tables[0]));
     let mut parsed = Vec::new();
     let mut team = Vec::new();
-    for (k, e) in entries.iter().enumerate() {
-        let table = member_table(&merged, e);
+    for ((k, e), mut table) in entries.iter().enumerate().zip(tables) {
+        if raw
+            && bins(&table).is_some()
+            && let Some(Value::Table(sh)) = table.get_mut("sharing")
+        {
+            for key in GRID_KEYS {
+                sh.remove(key);
+            }
+        }
         // A learner that refuses `[sharing]` (it cannot take experiences) still teaches.
         let (p, teach_only) = match resolve(table.clone()) {
             Err(err @ ConfigError::Range { .. }) if refuses_experiences(&table, &resolve) => {
@@ -326,16 +350,36 @@ pub(super) fn resolve(
              refuses `[sharing]`): set sharing.method = \"none\" or add a learner with a replay buffer"
         )));
     }
-    // The variant's own keys are those of its first member that takes experiences.
+    // The variant's own keys are those of its first member that takes experiences (and
+    // sees raw states, where the team shares raw rows).
     let learners: Vec<&(usize, Parsed, bool)> = parsed.iter().filter(|(_, _, t)| !t).collect();
-    let Some(&&(k0, ref first, _)) = learners.first() else {
+    let base = learners
+        .iter()
+        .find(|(_, p, _)| !raw || p.variant.env.state_bins.is_none())
+        .or(learners.first());
+    let Some(&&(k0, ref first, _)) = base else {
         unreachable!("some member takes experiences");
     };
     check_views(vname, &first.variant, &team)?;
-    if let Some((k, _, _)) = learners
-        .iter()
-        .find(|(_, p, _)| p.variant.sharing != first.variant.sharing)
-    {
+    // The grid of a member on aggregated states is the raw rows' (the base's).
+    let grid_free = |s: &crate::sharing::SharingConfig| crate::sharing::SharingConfig {
+        bins: Vec::new(),
+        bounds: None,
+        tile_offsets: Vec::new(),
+        occupancy: Default::default(),
+        hash_bits: 0,
+        hash_tables: 0,
+        dedup_tiles: false,
+        ..s.clone()
+    };
+    if let Some((k, _, _)) = learners.iter().find(|(_, p, _)| {
+        let (a, b) = (&p.variant.sharing, &first.variant.sharing);
+        if raw && p.variant.env.state_bins.is_some() {
+            grid_free(a) != grid_free(b)
+        } else {
+            a != b
+        }
+    }) {
         return Err(ConfigError::File(format!(
             "variant `{vname}`: agents[{k}] (`{}`) resolves `[sharing]` differently from \
              agents[{k0}] (`{}`): every agent of a team shares by one method, κ, ζ and grid",
@@ -355,7 +399,16 @@ fn check_views(vname: &str, v: &Variant, team: &[TeamMember]) -> Result<(), Conf
     if v.sharing.method == ShareMethod::None {
         return Ok(());
     }
-    let view = |m: &TeamMember| (m.env.observation_space(), m.env.action_space());
+    // Where the members aggregate states differently, they share raw rows.
+    let raw = {
+        let mut t = v.clone();
+        t.team = team.to_vec();
+        t.shares_raw_states()
+    };
+    let view = |m: &TeamMember| {
+        let env = if raw { m.env.raw() } else { m.env.clone() };
+        (env.observation_space(), env.action_space())
+    };
     let Some(a) = team.first() else { return Ok(()) };
     match team.iter().find(|b| view(b) != view(a)) {
         None => Ok(()),

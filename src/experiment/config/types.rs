@@ -275,6 +275,15 @@ impl EnvConfig {
         }
     }
 
+    /// The environment without its state aggregation (the raw observations).
+    pub fn raw(&self) -> EnvConfig {
+        EnvConfig {
+            state_bins: None,
+            state_bounds: None,
+            ..self.clone()
+        }
+    }
+
     /// The options of the environment (FrozenLake's).
     pub fn options(&self) -> crate::env::EnvOptions {
         crate::env::EnvOptions {
@@ -411,6 +420,15 @@ impl Variant {
     /// The name of agent `i`'s team member (`None` for identical agents).
     pub fn member_name(&self, i: usize) -> Option<&str> {
         self.team.get(i).map(|m| m.name.as_str())
+    }
+
+    /// True when the members of a sharing team see the states through different
+    /// aggregations: those with `env.state_bins` then keep and share raw rows
+    /// ([`crate::agent::Aggregated`]).
+    pub fn shares_raw_states(&self) -> bool {
+        let view = |m: &TeamMember| (m.env.state_bins.clone(), m.env.state_bounds.clone());
+        self.sharing.method != crate::sharing::ShareMethod::None
+            && self.team.iter().any(|m| view(m) != view(&self.team[0]))
     }
 
     /// True when agent `i` only teaches (see [`TeamMember::teach_only`]).
