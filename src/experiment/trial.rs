@@ -635,6 +635,9 @@ impl TrialSetup<'_> {
     }
 }
 
+/// A member's state aggregation: bins and bounds per raw variable.
+type Aggregation<'a> = (&'a Vec<usize>, &'a Vec<(f32, f32)>);
+
 /// A team member's learner dressed for its place in the team, innermost first: states
 /// aggregated in the learner where the team shares raw rows, a teaching buffer where it
 /// cannot take experiences, its handicap outermost (so what it keeps is what it saw).
@@ -643,7 +646,7 @@ fn dress(
     v: &Variant,
     (exp_seed, trial, i): (u64, usize, usize),
     mut learner: Box<dyn Learner>,
-    aggregate: Option<(&Vec<usize>, &Vec<(f32, f32)>)>,
+    aggregate: Option<Aggregation<'_>>,
     (observation, actions): (&Space, &Space),
 ) -> Result<Box<dyn Learner>, RunError> {
     let who = team.member_name(i).unwrap_or_default();
