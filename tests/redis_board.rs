@@ -39,6 +39,14 @@ sharing.method = "focused"
 sharing.tilings = 5
 [[variants]]
 name = "dqn"
+[[variants]]
+name = "team"
+sharing.method = "focused"
+agents = [
+  { name = "q", algorithm = "q_learning", agent = { alpha = 0.2, gamma = 1.0, eps_start = 1.0, eps_final = 0.01, eps_decay_frames = 1000, buffer_size = 2000 }, env = { state_bins = [1, 1, 6, 12], state_bounds = [[-4.8, 4.8], [-0.5, 0.5], [-0.2095, 0.2095], [-0.8727, 0.8727]] } },
+  { name = "noisy", obs_noise = { index = 3, std = 0.5 } },
+  { name = "ppo", algorithm = "ppo", agent = { n_envs = 1, n_steps = 64, batch_size = 32, n_epochs = 2, gamma = 0.98, gae_lambda = 0.8, lr = 1e-3 } },
+]
 "#
 );
 
@@ -141,13 +149,17 @@ fn two_and_four_agent_trials_over_redis_equal_the_in_process_run() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for v in ["focused2", "focused4", "dqn"] {
+    // A heterogeneous team (a Q-table on aggregated states, a handicapped DQN, a PPO that
+    // only teaches) crosses the board unchanged too.
+    for v in ["focused2", "focused4", "dqn", "team"] {
         let got = read_lines(&out.join("dist").join(format!("{v}.jsonl")));
         let want = in_process(CFG, v);
         assert_eq!(got.len(), want.len());
         assert_eq!(got, want, "variant {v}: the Redis run differs");
         if v != "dqn" {
-            assert!(got.iter().all(|r| r.experiences_received > 0));
+            let learners = got.iter().filter(|r| r.member.as_deref() != Some("ppo"));
+            assert!(learners.clone().all(|r| r.experiences_received > 0));
+            assert!(got.iter().all(|r| r.experiences_sent > 0));
         }
     }
     // The run removed its keys.
