@@ -245,3 +245,20 @@ fn a_q_table_on_aggregated_states_and_a_dqn_teach_each_other() {
     ));
     assert!(!twins.variants[0].shares_raw_states());
 }
+
+#[test]
+fn a_team_from_json_is_the_team_from_toml() {
+    let toml = parse(&config(
+        r#"[{ name = "a", count = 2 }, { name = "b", reward_scale = 0.5 }]"#,
+        "naive",
+    ));
+    let table: toml::Table = toml::from_str(&config(
+        r#"[{ name = "a", count = 2 }, { name = "b", reward_scale = 0.5 }]"#,
+        "naive",
+    ))
+    .expect("toml");
+    let json = serde_json::to_string(&table).expect("json");
+    let from_json = Experiment::parse_json(&json).expect("a dict config");
+    assert_eq!(from_json, toml);
+    assert_eq!(from_json.variants[0].agents, 3);
+}
