@@ -221,6 +221,44 @@ fn a_two_agent_focused_es_trial_resumes_bit_for_bit() {
     crash_and_resume(&exp, 73, 10, "focused");
 }
 
+/// A heterogeneous team: a Q-table on aggregated states, a DQN with a broken sensor, a PPO
+/// that only teaches; every wrapper's state (raw-row buffer, noise generator, teaching
+/// buffer) must come back.
+const TEAM: &str = r#"
+name = "team-ckpt"
+seed = 12
+trials = 1
+goal = { window = 10, bound = 195.0, max_episodes = 40 }
+[env]
+id = "CartPole-v0"
+[agent]
+hidden = [16, 8]
+lr = 1e-3
+gamma = 0.99
+batch_size = 32
+buffer_size = 5000
+eps_start = 1.0
+eps_final = 0.0
+eps_decay_frames = 2000
+[sharing]
+method = "focused"
+kappa = 64
+[[variants]]
+name = "team"
+agents = [
+  { name = "q", algorithm = "q_learning", agent = { alpha = 0.2, gamma = 1.0, eps_start = 1.0, eps_final = 0.01, eps_decay_frames = 1000, buffer_size = 2000 }, env = { state_bins = [1, 1, 6, 12], state_bounds = [[-4.8, 4.8], [-0.5, 0.5], [-0.2095, 0.2095], [-0.8727, 0.8727]] } },
+  { name = "noisy", obs_noise = { index = 3, std = 0.5 }, reward_scale = 0.5 },
+  { name = "ppo", algorithm = "ppo", agent = { n_envs = 1, n_steps = 64, batch_size = 32, n_epochs = 2, gamma = 0.98, gae_lambda = 0.8, lr = 1e-3 } },
+]
+"#;
+
+#[test]
+fn a_heterogeneous_team_resumes_bit_for_bit() {
+    let exp = Experiment::parse(TEAM).expect("config");
+    // 3 agents × 40 episodes; the crash comes in round 25.
+    crash_and_resume(&exp, 75, 4, "team");
+}
+
 #[test]
 fn a_find_the_goal_trial_resumes_bit_for_bit() {
     let text = r#"

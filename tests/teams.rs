@@ -262,3 +262,23 @@ fn a_team_from_json_is_the_team_from_toml() {
     assert_eq!(from_json, toml);
     assert_eq!(from_json.variants[0].agents, 3);
 }
+
+#[test]
+fn a_team_gives_the_same_results_on_one_thread_or_two() {
+    let exp = parse(&config(
+        r#"[{ name = "a" }, { name = "b", agent = { hidden = [32] }, obs_noise = { index = 0, std = 0.2 } }]"#,
+        "focused",
+    ));
+    let on = |threads: usize| -> Vec<TrialResult> {
+        let mut rs: Vec<TrialResult> = maces::experiment::Runner::new(&exp)
+            .threads(threads)
+            .run()
+            .expect("runs")
+            .iter()
+            .map(TrialResult::without_timing)
+            .collect();
+        rs.sort_by_key(|r| (r.trial, r.agent));
+        rs
+    };
+    assert_eq!(on(1), on(2));
+}
