@@ -281,11 +281,14 @@ fn shipped_configs_parse() {
             if v.description.as_deref() == Some("sweep point") {
                 continue;
             }
-            // Every shipped CartPole config uses the thesis hyperparameters (spec §8).
-            assert_eq!(
-                (v.goal.window, v.goal.bound, v.goal.max_episodes),
+            // Every shipped CartPole config uses the thesis hyperparameters (spec §8); the
+            // tabular-and-DQN team has the Q-learner's goal for both (said in the file).
+            let goal = if e.name == "team-tabular-dqn" {
+                (100, 195.0, 5000)
+            } else {
                 (10, 199.0, 1000)
-            );
+            };
+            assert_eq!((v.goal.window, v.goal.bound, v.goal.max_episodes), goal);
             // The fast-and-slow team's slow learner learns at a quarter of the rate on purpose.
             let dqn = v.agent.get::<maces::agent::DqnConfig>().expect("dqn");
             let slow = e.name == "team-fast-slow" && dqn.lr == 2.5e-4;

@@ -6,7 +6,7 @@
 //! the curve horizon, never with the length of the lines; the folder is never modified.
 
 use super::peer::{PeerRuns, final_mean};
-use super::teams::{group_name, regroup, split_teams};
+use super::teams::{group_name, split_teams};
 use super::{CURVE_HORIZON, ReportError};
 use crate::experiment::{Experiment, Manifest, TrialResult, valid_name};
 use serde::Deserialize;
@@ -40,6 +40,17 @@ pub struct ResultSummary {
     pub experiences_received: u64,
     /// Wall seconds of the trial.
     pub wall_s: f64,
+}
+
+impl ResultSummary {
+    /// The line renamed to its report group, `<variant>.<member>` (its member moved into
+    /// the name).
+    pub(crate) fn regrouped(mut self) -> Self {
+        if let Some(m) = self.member.take() {
+            self.variant = group_name(&self.variant, Some(&m));
+        }
+        self
+    }
 }
 
 impl From<&TrialResult> for ResultSummary {
@@ -256,7 +267,7 @@ impl LoadedDir {
             experiment: split_teams(&experiment),
             results: results
                 .iter()
-                .map(|r| regroup(ResultSummary::from(r)))
+                .map(|r| ResultSummary::from(r).regrouped())
                 .collect(),
             curves,
             step_curves,
@@ -448,7 +459,7 @@ pub fn load_dir(dir: &Path) -> Result<LoadedDir, ReportError> {
             }
         })
         .map_err(read_err)?;
-        results.extend(own.into_iter().map(regroup));
+        results.extend(own.into_iter().map(ResultSummary::regrouped));
     }
     skipped.dedup();
     results.sort_by(|a, b| (&a.variant, a.trial, a.agent).cmp(&(&b.variant, b.trial, b.agent)));

@@ -79,10 +79,7 @@ fn etcs(rs: &[ResultSummary]) -> Vec<f64> {
 pub fn rows<R: ResultLine>(exp: &Experiment, results: &[R]) -> Vec<Row> {
     // A team's members are rows of their own.
     let exp = &teams::split_teams(exp);
-    let all: Vec<ResultSummary> = results
-        .iter()
-        .map(|r| teams::regroup(r.summary()))
-        .collect();
+    let all: Vec<ResultSummary> = results.iter().map(|r| r.summary().regrouped()).collect();
     let of = |name: &str| -> Vec<ResultSummary> {
         all.iter().filter(|r| r.variant == name).cloned().collect()
     };

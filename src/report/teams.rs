@@ -4,7 +4,6 @@
 //! Invariant: a report of a file without teams is unchanged; a member's row holds exactly
 //! the result lines whose `member` names it.
 
-use super::load::ResultSummary;
 use crate::experiment::{Experiment, Variant};
 
 /// The report name of a result line's group: its variant, or `<variant>.<member>`.
@@ -44,12 +43,4 @@ pub fn split_teams(exp: &Experiment) -> Experiment {
         variants,
         ..exp.clone()
     }
-}
-
-/// The line renamed to its group (its member moved into the name).
-pub(crate) fn regroup(mut r: ResultSummary) -> ResultSummary {
-    if let Some(m) = r.member.take() {
-        r.variant = group_name(&r.variant, Some(&m));
-    }
-    r
 }
