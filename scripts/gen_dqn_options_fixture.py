@@ -12,6 +12,9 @@ initial parameters cast to float64):
                 get_linear_fn(lr, 0, 1) at progress 1 - step/total), set on Adam's param group
                 before each step; 4-32-3.
   per_huber   - Huber with importance weights: loss = mean(w * huber(q - y)), 4-16-8-2.
+  n_step      - 3-step returns: each sample holds k = 1..3 rewards (k < 3 only at an episode's
+                end), r = sum_i gamma^i r_i, and the target bootstraps with gamma^k:
+                y = r + gamma^k (1 - d) Q_tgt(s', a*); Double DQN, MSE, 4-16-8-2.
 
 All losses are means over the batch. Adam: torch.optim.Adam (betas .9/.999, eps 1e-8). After each
 step: soft target update tgt <- tgt + tau (online - tgt). Parameter layout: l<i>.weight
@@ -39,6 +42,9 @@ CASES = [
          schedule=dict(total=1000, steps=[100, 400, 900]), seed=30),
     dict(name="per_huber", sizes=[4, 16, 8, 2], loss="huber", dueling=False, double=True,
          lr=1e-3, gamma=0.99, tau=0.005, reward_scale=3.0, weights=True, schedule=None, seed=40),
+    dict(name="n_step", sizes=[4, 16, 8, 2], loss="mse", dueling=False, double=True,
+         lr=1e-3, gamma=0.95, tau=0.005, reward_scale=1.0, weights=False, schedule=None, seed=50,
+         n_step=3),
 ]
 
 
@@ -84,7 +90,16 @@ def make_batches(case, rng):
         r = rng.normal(0, case["reward_scale"], 32)
         w = rng.uniform(0.2, 1.0, 32) if case["weights"] else None
         f = lambda x: x.astype(np.float32).astype(np.float64)  # noqa: E731
-        out.append(dict(s=f(s), a=a, r=f(r), term=term, s2=f(s2), w=None if w is None else f(w)))
+        b = dict(s=f(s), a=a, r=f(r), term=term, s2=f(s2), w=None if w is None else f(w))
+        n = case.get("n_step")
+        if n:
+            # k rewards each: n mostly, fewer where the episode ended after them.
+            k = np.where(rng.random(32) < 0.3, rng.integers(1, n, 32), n)
+            seqs = [f(rng.normal(0, case["reward_scale"], int(j))) for j in k]
+            b["k"] = k
+            b["rewards"] = seqs
+            b["r"] = np.array([sum(case["gamma"] ** i * x for i, x in enumerate(q)) for q in seqs])
+        out.append(b)
     return out
 
 
@@ -109,7 +124,8 @@ def run(case, dtype, batches):
             q_s2_tgt = tgt(s2)
             pick = q_s2_online if case["double"] else q_s2_tgt
             a_star = pick.argmax(dim=1, keepdim=True)
-            y = r + case["gamma"] * (1.0 - d) * q_s2_tgt.gather(1, a_star).squeeze(1)
+            disc = case["gamma"] ** t(b["k"]) if "k" in b else case["gamma"]
+            y = r + disc * (1.0 - d) * q_s2_tgt.gather(1, a_star).squeeze(1)
         q_all = net(s)
         q = q_all.gather(1, a.unsqueeze(1)).squeeze(1)
         if case["loss"] == "huber":
@@ -146,7 +162,9 @@ def main():
             initial_online=io32, initial_target=it32,
             batches=[dict(s=b["s"].tolist(), a=b["a"].tolist(), r=b["r"].tolist(),
                           terminated=b["term"].tolist(), s2=b["s2"].tolist(),
-                          w=None if b["w"] is None else b["w"].tolist()) for b in batches],
+                          w=None if b["w"] is None else b["w"].tolist(),
+                          **({"k": b["k"].tolist(), "rewards": [q.tolist() for q in b["rewards"]]}
+                             if "k" in b else {})) for b in batches],
             float32_updates=st32, float64_updates=st64))
         print(case["name"], [u["loss"] for u in st64], "huber linear:",
               [u["huber_linear"] for u in st64], file=sys.stderr)

@@ -41,6 +41,17 @@ pub fn decode<'a, T: Deserialize<'a>>(
     })
 }
 
+/// A value from the front of `bytes`, and the bytes after it.
+pub fn decode_prefix<'a, T: Deserialize<'a>>(
+    bytes: &'a [u8],
+    what: &'static str,
+) -> Result<(T, &'a [u8]), StateError> {
+    postcard::take_from_bytes(bytes).map_err(|e| StateError::Decode {
+        what,
+        message: e.to_string(),
+    })
+}
+
 /// `save_state` / `load_state` of a component whose mutable state is the listed fields.
 macro_rules! fields_state {
     ($what:literal; $($field:ident),+) => {

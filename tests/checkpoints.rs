@@ -187,6 +187,19 @@ fn every_family_resumes_bit_for_bit() {
     }
 }
 
+#[test]
+fn an_n_step_dqn_resumes_bit_for_bit() {
+    // Greedy soon, so that the n-step window and each transition's reward count, lost in
+    // a resume, would change the actions.
+    let exp = Experiment::parse(
+        "name = \"n-step\"\nseed = 21\ntrials = 1\ngoal = { window = 2, bound = 1e9, max_episodes = 20 }\n\
+         env.id = \"CartPole-v0\"\nagent = { hidden = [16, 8], lr = 3e-3, gamma = 0.99, batch_size = 8, \
+         buffer_size = 1000, eps_start = 1.0, eps_final = 0.0, eps_decay_frames = 60, n_step = 4 }",
+    )
+    .expect("config");
+    crash_and_resume(&exp, 12, 4, "dqn-n-step");
+}
+
 const FOCUSED: &str = r#"
 name = "focused-ckpt"
 seed = 9

@@ -1,12 +1,13 @@
 //! DQN's options against PyTorch (`dqn_options_torch.json`, made by
 //! `scripts/gen_dqn_options_fixture.py`): the Huber loss, the dueling head, plain-DQN targets
-//! with a linear learning-rate schedule, and Huber with importance weights, each three
+//! with a linear learning-rate schedule, Huber with importance weights, and 3-step returns
+//! (our sums of each sample's rewards, its γ^k bootstrap), each three
 //! consecutive updates in f64 and f32. Every case's sizes and settings come from the fixture.
 
 mod common;
 use common::{cast, close_rel as close, f64s, feature_major, flat_state_dict as flat};
 use common::{load_fixture, mlp_sizes, moved_as};
-use maces::agent::{BatchView, QLearner, Schedule, TdLoss};
+use maces::agent::{BatchView, QLearner, Schedule, TdLoss, bootstrap_share, n_step_return};
 use maces::nn::{Mlp, Real, padded};
 use serde_json::Value;
 
@@ -81,8 +82,28 @@ fn run<T: Real>(key: &str, t: Tol) {
             let s: Vec<T> = feature_major(&bt["s"], stride).0;
             let s2: Vec<T> = feature_major(&bt["s2"], stride).0;
             let a = ints(&bt["a"]);
-            let r: Vec<T> = cast(&f64s(&bt["r"]));
-            let term: Vec<T> = cast(&f64s(&bt["terminated"]));
+            let mut r: Vec<T> = cast(&f64s(&bt["r"]));
+            let mut term: Vec<T> = cast(&f64s(&bt["terminated"]));
+            // n-step returns: our sums of the rewards each sample holds, and the γ^k
+            // bootstrap carried by the terminal column.
+            if let Some(ks) = bt.get("k").filter(|k| !k.is_null()) {
+                let (ks, gamma) = (ints(ks), f("gamma"));
+                let seqs = bt["rewards"].as_array().expect("rewards");
+                assert_eq!((ks.len(), seqs.len()), (n, n), "{}", what("k"));
+                let sums: Vec<f64> = seqs
+                    .iter()
+                    .map(|q| n_step_return(gamma, &f64s(q)))
+                    .collect();
+                assert!(seqs.iter().zip(&ks).all(|(q, k)| f64s(q).len() == *k));
+                close(&what("n-step r"), &sums, &f64s(&bt["r"]), 1e-13, 1e-12);
+                r = cast(&sums);
+                let shares: Vec<f64> = ks
+                    .iter()
+                    .zip(f64s(&bt["terminated"]))
+                    .map(|(&k, d)| bootstrap_share(gamma, k, d != 0.0))
+                    .collect();
+                term = cast(&shares);
+            }
             let w: Option<Vec<T>> = (!bt["w"].is_null()).then(|| cast(&f64s(&bt["w"])));
             // The learning rate of this step: the schedule's value at the fixture's step.
             let step_lr = match cfg["schedule"].as_object() {

@@ -32,7 +32,9 @@ mod traits;
 
 pub use aggregated::Aggregated;
 pub use ddpg::{DdpgAgent, DdpgBatch, DdpgConfig, DdpgLosses, DdpgNets, Noise};
-pub use dqn::{BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate, TdLoss};
+pub use dqn::{
+    BatchView, DqnAgent, DqnConfig, QLearner, TargetUpdate, TdLoss, bootstrap_share, n_step_return,
+};
 pub use linear::{LinearAgent, LinearConfig};
 pub use off_policy::TrackedReplay;
 pub use off_policy::box_learner::{BoxBatch, BoxLearner, BoxPolicy};

@@ -47,6 +47,19 @@ fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
          continuous action box as evenly spaced values, or use algorithm = \"ddpg\")",
     )?;
     let (dim, image) = grid_shape(&c, common.env.id, &agent)?;
+    // A shared experience is one step: an n-step buffer's rows are sums its peers would
+    // read as one reward.
+    c.ensure(
+        agent.n_step == 1
+            || raw
+                .sharing
+                .as_ref()
+                .is_none_or(|s| s.method == crate::sharing::ShareMethod::None),
+        "agent.n_step",
+        agent.n_step,
+        "1 with sharing: shared experiences are one-step transitions, and an n-step \
+         learner's buffer holds n-step returns",
+    )?;
     let sharing = match &raw.sharing {
         None => SharingConfig::none(),
         Some(sh) => resolve_sharing(&c, sh, dim, image, agent.per.is_some())?,
@@ -83,6 +96,13 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
             "an integer in 1..=1000",
         )?;
     }
+    let n_step = a.n_step.unwrap_or(1);
+    c.ensure(
+        (1..=100).contains(&n_step),
+        "agent.n_step",
+        n_step,
+        "an integer in 1..=100 (1: one-step targets)",
+    )?;
     let lr_schedule = a.lr_schedule.unwrap_or_default();
     let linear = lr_schedule == Schedule::Linear;
     let schedule_steps = kit::schedule_steps(c, a.schedule_steps, linear, "agent.lr_schedule")?;
@@ -113,6 +133,7 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
         dueling: a.dueling.unwrap_or(false),
         lr_schedule,
         schedule_steps,
+        n_step: n_step as usize,
     })
 }
 
@@ -334,6 +355,7 @@ struct RawAgent {
     dueling: Option<bool>,
     lr_schedule: Option<Schedule>,
     schedule_steps: Option<u64>,
+    n_step: Option<u64>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -429,6 +451,9 @@ fn agent_table(a: &DqnConfig, init_weights: InitWeights) -> Result<Table, toml::
     t.insert("lr_schedule".into(), val(&a.lr_schedule)?);
     if let Some(n) = a.schedule_steps {
         t.insert("schedule_steps".into(), int(n));
+    }
+    if a.n_step > 1 {
+        t.insert("n_step".into(), int(a.n_step));
     }
     t.insert("prioritized".into(), Value::Boolean(a.per.is_some()));
     if let Some(p) = &a.per {

@@ -7,9 +7,12 @@
 
 pub(crate) mod config;
 mod learner;
+mod n_step;
 
 pub use super::off_policy::TargetUpdate;
 pub use learner::{BatchView, QLearner, TdLoss};
+use n_step::NStep;
+pub use n_step::{bootstrap_share, n_step_return};
 
 use super::off_policy::{Cadence, OffPolicyCore, TargetMove, TrackedReplay};
 use super::schedule::Schedule;
@@ -71,6 +74,18 @@ pub struct DqnConfig {
     /// Env steps at which a linear learning-rate schedule reaches 0.
     #[serde(default)]
     pub schedule_steps: Option<u64>,
+    /// Steps of reward in each target: r_t + γ r_{t+1} + … + γ^(n−1) r_{t+n−1} +
+    /// γ^n max Q(s_{t+n}) (1: one-step DQN).
+    #[serde(default = "one_step", skip_serializing_if = "is_one_step")]
+    pub n_step: usize,
+}
+
+fn one_step() -> usize {
+    1
+}
+
+fn is_one_step(n: &usize) -> bool {
+    *n == 1
 }
 
 fn one() -> u64 {
@@ -101,6 +116,7 @@ impl DqnConfig {
             dueling: false,
             lr_schedule: Schedule::Constant,
             schedule_steps: None,
+            n_step: 1,
         }
     }
 
@@ -137,6 +153,8 @@ pub struct DqnAgent {
     episode_q: (f64, u64),
     /// Mean greedy max-Q of the last episode.
     last_q: Option<f64>,
+    /// The n-step window (`agent.n_step` > 1).
+    n_step: Option<NStep>,
 }
 
 impl DqnAgent {
@@ -211,6 +229,7 @@ impl DqnAgent {
             action: 0,
             episode_q: (0.0, 0),
             last_q: None,
+            n_step: (cfg.n_step > 1).then(|| NStep::new(cfg.n_step, cfg.gamma, cfg.buffer_size)),
             cfg,
         })
     }
@@ -275,7 +294,23 @@ impl DqnAgent {
     /// target network on.
     #[inline]
     fn observe_step(&mut self, obs: &[f32], step: &Step<'_>) {
-        let tick = self.core.record(obs, self.action as u8, step, step.obs);
+        let tick = match self.n_step.as_mut() {
+            None => self.core.record(obs, self.action as u8, step, step.obs),
+            Some(w) => {
+                let terminal = self.core.is_terminal(step);
+                w.push(obs, self.action as u8, step.reward, step.done());
+                for i in 0..w.ready.len() {
+                    let x = &w.ready[i];
+                    // A transition short of n steps before the end bootstraps unless terminal.
+                    let slot = self
+                        .core
+                        .store_own(&x.s, x.a, x.r as f32, terminal, step.obs);
+                    let k = x.k;
+                    w.stored(slot, k);
+                }
+                self.core.tick()
+            }
+        };
         if tick.learn {
             self.learn(tick.index);
         }
@@ -299,6 +334,10 @@ impl DqnAgent {
         }
         let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
         self.core.sample(self.cfg.batch_size, beta, feature_major);
+        if let Some(w) = &self.n_step {
+            let b = &mut self.core.batch;
+            w.discount_column(&b.idx, &mut b.terminal);
+        }
         let b = &self.core.batch;
         let view = BatchView {
             n: b.n,
@@ -366,7 +405,17 @@ impl Learner for DqnAgent {
             &self.core,
             &self.explore,
             self.action,
-        )))
+        ))
+        .into_iter()
+        // The n-step window after the rest, only where there is one (so the state of a
+        // one-step learner is what it was before n-step returns).
+        .chain(
+            self.n_step
+                .as_ref()
+                .map(crate::state::encode)
+                .unwrap_or_default(),
+        )
+        .collect())
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         type S = (
@@ -377,8 +426,11 @@ impl Learner for DqnAgent {
             Rng,
             usize,
         );
-        let (online, target, adam, core, explore, action): S =
-            crate::state::decode(bytes, "a DQN learner")?;
+        let ((online, target, adam, core, explore, action), rest): (S, &[u8]) =
+            crate::state::decode_prefix(bytes, "a DQN learner")?;
+        if let Some(w) = self.n_step.as_mut() {
+            *w = crate::state::decode(rest, "a DQN learner's n-step window")?;
+        }
         let n = self.learner.online.len();
         if online.len() != n || target.len() != n {
             return Err(StateError::Decode {
@@ -531,6 +583,48 @@ mod tests {
             exploration: 3,
             replay_sampling: 4,
         }
+    }
+
+    /// An n-step learner restored from its state learns on exactly as the original: the
+    /// window and every stored transition's reward count come back.
+    #[test]
+    fn an_n_step_learner_continues_bit_for_bit_from_its_state() {
+        let c = DqnConfig {
+            n_step: 3,
+            batch_size: 8,
+            eps_decay_frames: 50,
+            ..cfg()
+        };
+        let env = || EnvId::CartPoleV0.make(None, 5).expect("env");
+        let e = env();
+        let (obs, act) = (e.observation_space(), e.action_space());
+        let mut a = DqnAgent::new(c.clone(), &obs, &act, seeds()).expect("agent");
+        for ep in 0..4 {
+            play_episode(&mut env(), &mut a, Some(ep), None);
+        }
+        let mut b = DqnAgent::new(c, &obs, &act, seeds()).expect("agent");
+        b.load_state(&a.save_state().expect("saves"))
+            .expect("loads");
+        // Cut mid-episode: the window holds steps.
+        let (mut ea, mut eb) = (env(), env());
+        let (mut oa, mut ob) = (ea.reset(Some(9)).to_vec(), eb.reset(Some(9)).to_vec());
+        for _ in 0..2 {
+            let s = ea.step(a.act(&oa));
+            a.observe(&oa, &s);
+            oa.copy_from_slice(s.obs);
+            let s = eb.step(b.act(&ob));
+            b.observe(&ob, &s);
+            ob.copy_from_slice(s.obs);
+        }
+        let mut c2 = DqnAgent::new(b.cfg.clone(), &obs, &act, seeds()).expect("agent");
+        c2.load_state(&b.save_state().expect("saves"))
+            .expect("loads");
+        for ep in 10..13 {
+            play_episode(&mut env(), &mut a, Some(ep), None);
+            play_episode(&mut env(), &mut c2, Some(ep), None);
+        }
+        assert!(a.updates() > 0);
+        assert_eq!(a.learner.online, c2.learner.online);
     }
 
     #[test]

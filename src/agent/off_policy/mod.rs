@@ -136,17 +136,38 @@ impl OffPolicyCore {
     /// number and counts it; says whether an update is due.
     #[inline]
     pub fn record(&mut self, s: &[f32], a: u8, step: &Step<'_>, s2: &[f32]) -> Tick {
+        let terminal = self.is_terminal(step);
+        self.store_own(s, a, step.reward as f32, terminal, s2);
+        self.tick()
+    }
+
+    /// True when `step` is stored as terminal (a time limit only with `timeout_is_terminal`).
+    #[inline]
+    pub fn is_terminal(&self, step: &Step<'_>) -> bool {
+        step.terminated || (step.truncated && self.timeout_is_terminal)
+    }
+
+    /// Stores an own transition under the next sequence number; returns its slot.
+    #[inline]
+    pub fn store_own(&mut self, s: &[f32], a: u8, r: f32, terminal: bool, s2: &[f32]) -> usize {
+        let slot = self.replay.replay.ring.next_slot();
         let t = Transition {
             s,
             a,
-            r: step.reward as f32,
-            terminal: step.terminated || (step.truncated && self.timeout_is_terminal),
+            r,
+            terminal,
             s2,
             origin: self.id,
             seq: self.own_seq,
         };
         self.replay.store(&t, None);
         self.own_seq = self.own_seq.wrapping_add(1);
+        slot
+    }
+
+    /// Counts one own step; says whether an update is due after it.
+    #[inline]
+    pub fn tick(&mut self) -> Tick {
         let index = self.steps;
         self.steps += 1;
         Tick {
