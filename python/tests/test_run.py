@@ -177,6 +177,21 @@ def test_a_dict_config_runs_as_its_toml_file_does():
     assert sorted(map(untimed, from_dict), key=key) == sorted(map(untimed, from_toml), key=key)
 
 
+def test_a_heterogeneous_team_runs_from_a_dict():
+    """`agents` as a list of dicts: each member's own keys, its name on its result lines."""
+    d = json.loads(json.dumps(SMALL_DICT))
+    d["variants"] = [{"name": "team", "sharing": {"method": "naive", "kappa": 32},
+                      "agents": [{"name": "big", "agent": {"hidden": [32, 32]}},
+                                 {"name": "noisy", "obs_noise": {"index": 1, "std": 0.3}}]}]
+    results = maces.run(d, threads=2, quiet=True)
+    assert sorted((r["member"], r["agent"]) for r in results) == \
+        sorted([("big", 0), ("noisy", 1)] * 3)
+    assert all(r["experiences_received"] > 0 for r in results)
+    d["variants"][0]["agents"][1]["agent"] = {"lr": -1.0}
+    with pytest.raises(ValueError, match=r"agents\[1\] \(`noisy`\)\.agent\.lr"):
+        maces.run(d, quiet=True)
+
+
 def test_a_bad_dict_config_names_the_key_path():
     d = json.loads(json.dumps(SMALL_DICT))
     d["agent"]["lr"] = -1.0
