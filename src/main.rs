@@ -68,6 +68,9 @@ enum Command {
         /// Override the number of trials of every variant (as for `maces run`).
         #[arg(long)]
         trials: Option<u64>,
+        /// The sweep's limit (as for `maces run`).
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+        max_variants: Option<u64>,
         /// Override the experiment seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -152,6 +155,10 @@ enum Command {
     Check {
         /// Experiment file.
         file: PathBuf,
+        /// Let a `[sweep]` expand to at most N variants (default 10 000, or the file's
+        /// `sweep.max_variants`); a larger sweep is refused before anything is built.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+        max_variants: Option<u64>,
     },
     /// Measure speed and memory (env steps/s, µs per learning step, buffer size), with the
     /// PyTorch reference's figure when a Python with torch is found.
@@ -201,10 +208,11 @@ fn dispatch(command: Command) -> Result<()> {
             agent,
             trials,
             seed,
+            max_variants,
             out,
             flags,
         } => {
-            let exp = cli::load_with(&file, trials, seed)?;
+            let exp = cli::load_with(&file, trials, seed, max_variants)?;
             cli::board::agent(cli::board::AgentJob {
                 exp: &exp,
                 url: cli::board::board_url(board.as_deref())?,
@@ -228,7 +236,7 @@ fn dispatch(command: Command) -> Result<()> {
             variants,
             out,
         } => cli::report::report(dir, &peers, &variants, out),
-        Command::Check { file } => cli::check::check(file),
+        Command::Check { file, max_variants } => cli::check::check(file, max_variants),
         Command::Bench {
             only: Some(part),
             quick,

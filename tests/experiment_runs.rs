@@ -663,3 +663,41 @@ fn a_sweep_grid_runs_as_variants_and_is_ranked() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn max_variants_on_the_command_line_sets_the_sweeps_limit() {
+    let d = std::env::temp_dir().join(format!("maces-max-variants-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("dir");
+    let cfg = d.join("sweep.toml");
+    std::fs::write(
+        &cfg,
+        "name = \"mv\"\nseed = 1\ntrials = 1\nalgorithm = \"q_learning\"\nenv = { id = \"FrozenLake-v1\" }\n\
+         goal = { window = 10, bound = 0.5, max_episodes = 20 }\n\
+         agent = { alpha = 0.3, gamma = 0.99, eps_start = 1.0, eps_final = 0.02, eps_decay_frames = 100 }\n\
+         [sweep]\nmax_variants = 4\ngrid = { \"agent.alpha\" = [0.1, 0.2, 0.3], \"agent.gamma\" = [0.9, 0.99] }\n",
+    )
+    .expect("config");
+    let check = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_maces"))
+            .arg("check")
+            .arg(&cfg)
+            .args(extra)
+            .output()
+            .expect("maces check")
+    };
+    let refused = check(&[]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("max_variants = 4"), "{err}");
+    let raised = check(&["--max-variants", "6"]);
+    assert!(
+        raised.status.success(),
+        "{}",
+        String::from_utf8_lossy(&raised.stderr)
+    );
+    let text = String::from_utf8_lossy(&raised.stdout);
+    assert_eq!(text.matches("[[variants]]").count(), 6, "all six points");
+    let zero = check(&["--max-variants", "0"]);
+    assert!(!zero.status.success());
+    std::fs::remove_dir_all(&d).ok();
+}

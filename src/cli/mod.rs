@@ -27,8 +27,13 @@ pub(crate) fn thread_count(threads: usize) -> usize {
 }
 
 /// Loads an experiment file with the command line's `--trials` and `--seed`.
-pub(crate) fn load_with(file: &Path, trials: Option<u64>, seed: Option<u64>) -> Result<Experiment> {
-    let mut exp = load(file)?;
+pub(crate) fn load_with(
+    file: &Path,
+    trials: Option<u64>,
+    seed: Option<u64>,
+    max_variants: Option<u64>,
+) -> Result<Experiment> {
+    let mut exp = load_limited(file, max_variants)?;
     if let Some(t) = trials {
         exp.set_trials(t).context("--trials")?;
     }
@@ -38,9 +43,19 @@ pub(crate) fn load_with(file: &Path, trials: Option<u64>, seed: Option<u64>) -> 
     Ok(exp)
 }
 
-/// Loads an experiment file; an invalid one is named in the error.
-pub(crate) fn load(file: &Path) -> Result<Experiment> {
-    match Experiment::load(file) {
+/// Loads an experiment file, a sweep's limit (`sweep.max_variants`) set to `--max-variants`
+/// when given; an invalid file is named in the error.
+pub(crate) fn load_limited(file: &Path, max_variants: Option<u64>) -> Result<Experiment> {
+    let parsed = Experiment::load_table(file).and_then(|mut t| {
+        if let (Some(n), Some(toml::Value::Table(sweep))) = (max_variants, t.get_mut("sweep")) {
+            sweep.insert(
+                "max_variants".into(),
+                toml::Value::Integer(i64::try_from(n).unwrap_or(i64::MAX)),
+            );
+        }
+        Experiment::from_table(t)
+    });
+    match parsed {
         Ok(e) => Ok(e),
         // The read error names the file already.
         Err(e @ maces::experiment::ConfigError::Read { .. }) => Err(e.into()),

@@ -21,6 +21,10 @@ pub struct RunArgs {
     /// Override the experiment seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Let a `[sweep]` expand to at most N variants (default 10 000, or the file's
+    /// `sweep.max_variants`); a larger sweep is refused before anything is built.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_variants: Option<u64>,
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -105,7 +109,7 @@ pub(crate) fn parse_size(s: &str) -> std::result::Result<u64, String> {
 
 /// `maces run`: the file with the command line's overrides.
 pub(crate) fn run_command(args: RunArgs) -> Result<()> {
-    let exp = load_with(&args.file, args.trials, args.seed)?;
+    let exp = load_with(&args.file, args.trials, args.seed, args.max_variants)?;
     let board = match &args.board {
         None => None,
         Some(flag) => {
@@ -120,6 +124,9 @@ pub(crate) fn run_command(args: RunArgs) -> Result<()> {
             }
             if let Some(s) = args.seed {
                 overrides.push(format!("--seed={s}"));
+            }
+            if let Some(n) = args.max_variants {
+                overrides.push(format!("--max-variants={n}"));
             }
             let agents = super::board::LocalAgents::new(
                 args.file.clone(),

@@ -218,6 +218,12 @@ fn json_table(text: &str, path: std::path::PathBuf) -> Result<toml::Table, Confi
 impl Experiment {
     /// Reads and parses an experiment file; `.json` files are read as JSON, others as TOML.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::from_table(Self::load_table(path)?)
+    }
+
+    /// Reads an experiment file as its table of keys, unresolved (for a caller that sets
+    /// keys before [`Experiment::from_table`] resolves it).
+    pub fn load_table(path: &Path) -> Result<toml::Table, ConfigError> {
         let p = path.to_path_buf();
         let read_err = |source| ConfigError::Read {
             path: p.clone(),
@@ -242,16 +248,15 @@ impl Experiment {
         let is_json = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"));
-        let table: toml::Table = if is_json {
-            json_table(&text, p)?
+        if is_json {
+            json_table(&text, p)
         } else {
             toml::from_str(&text).map_err(|e| ConfigError::Syntax {
                 path: p,
                 format: "TOML",
                 source: Box::new(Shortened::of(&e)),
-            })?
-        };
-        Self::from_table(table)
+            })
+        }
     }
 
     /// Parses JSON text with the keys of an experiment file (what Python's `maces.run`
