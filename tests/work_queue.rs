@@ -448,9 +448,10 @@ fn queue_status_shows_queued_and_running_trials_and_the_workers() {
         Some(l.split_whitespace().skip(2).map(String::from).collect())
     };
     let deadline = Instant::now() + Duration::from_secs(30);
+    // The submitter names the experiment before it queues the trials: wait for all six.
     let first = loop {
         let s = status();
-        if row(&s).is_some() {
+        if row(&s).is_some_and(|r| r.get(3).is_some_and(|q| q == "6")) {
             break s;
         }
         assert!(
