@@ -7,12 +7,12 @@
 //! [`AggregatedStates`](crate::discretize::AggregatedStates) (the same cell of every
 //! observation); only the rows it shares are raw.
 
-use super::TrackedReplay;
+use super::own_rows::{OwnRows, forward_to_inner};
 use super::tensors::{TensorError, Tensors};
 use super::traits::{Counters, Learner, Scalars};
 use crate::discretize::{DiscretizeError, Discretizer};
 use crate::env::{Action, Step};
-use crate::replay::{Replay, Transition};
+use crate::replay::Replay;
 use crate::sharing::{OccupancyGrid, SharedBatch, Sharer};
 
 /// `inner`, a learner of `Discrete(cells)` observations, driven by raw observations.
@@ -20,14 +20,10 @@ pub struct Aggregated<L> {
     inner: L,
     disc: Discretizer,
     /// Raw rows of its own and received experiences, to teach from.
-    buffer: TrackedReplay,
-    /// The raw state and action of the step in flight, and its cell.
-    s: Vec<f32>,
-    a: u8,
+    rows: OwnRows,
+    /// The cell of the step in flight, and of its next state.
     cell: [f32; 1],
     next: [f32; 1],
-    id: u8,
-    seq: u32,
     /// A received batch in cells (reused).
     cells: SharedBatch,
 }
@@ -41,17 +37,12 @@ impl<L: Learner> Aggregated<L> {
         bins: &[usize],
         capacity: usize,
     ) -> Result<Self, DiscretizeError> {
-        let dim = bounds.len();
         Ok(Aggregated {
             inner,
             disc: Discretizer::new(bounds, bins, &[0.0])?,
-            buffer: TrackedReplay::new(Replay::new(capacity.max(1), dim, None)),
-            s: Vec::with_capacity(dim),
-            a: 0,
+            rows: OwnRows::new(capacity, bounds.len()),
             cell: [0.0],
             next: [0.0],
-            id: 0,
-            seq: 0,
             cells: SharedBatch::default(),
         })
     }
@@ -63,29 +54,13 @@ impl<L: Learner> Aggregated<L> {
 
 impl<L: Learner> Learner for Aggregated<L> {
     fn act(&mut self, obs: &[f32]) -> Action<'_> {
-        self.s.clear();
-        self.s.extend_from_slice(obs);
         self.cell = [self.cell_of(obs)];
         let action = self.inner.act(&self.cell);
-        if let Action::Discrete(a) = action {
-            self.a = u8::try_from(a).unwrap_or(u8::MAX);
-        }
+        self.rows.acted(obs, &action);
         action
     }
     fn observe(&mut self, _obs: &[f32], step: &Step<'_>) {
-        self.buffer.store(
-            &Transition {
-                s: &self.s,
-                a: self.a,
-                r: step.reward as f32,
-                terminal: step.terminated,
-                s2: step.obs,
-                origin: self.id,
-                seq: self.seq,
-            },
-            None,
-        );
-        self.seq = self.seq.wrapping_add(1);
+        self.rows.observed(step);
         self.next = [self.cell_of(step.obs)];
         let seen = Step {
             obs: &self.next,
@@ -95,27 +70,12 @@ impl<L: Learner> Learner for Aggregated<L> {
         };
         self.inner.observe(&self.cell, &seen);
     }
-    fn end_episode(&mut self) {
-        self.inner.end_episode()
-    }
-    fn counters(&self) -> Counters {
-        self.inner.counters()
-    }
-    fn scalars(&self) -> Scalars {
-        self.inner.scalars()
-    }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
         Some(self)
     }
     fn set_id(&mut self, id: u8) {
-        self.id = id;
+        self.rows.id = id;
         self.inner.set_id(id)
-    }
-    fn save(&self) -> Option<Tensors> {
-        self.inner.save()
-    }
-    fn load(&mut self, tensors: &Tensors) -> Result<(), TensorError> {
-        self.inner.load(tensors)
     }
     fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
         self.cell = [self.cell_of(obs)];
@@ -125,24 +85,33 @@ impl<L: Learner> Learner for Aggregated<L> {
         self.cell = [self.cell_of(obs)];
         self.inner.action_values(&self.cell)
     }
-    crate::state::wrapper_state!("an aggregated-state learner"; buffer, s, a, cell, next, seq);
+    forward_to_inner!(end_episode, counters, scalars, save, load);
+    crate::state::wrapper_state!("an aggregated-state learner"; rows, cell, next);
 }
 
 impl<L: Learner> Sharer for Aggregated<L> {
     fn grid(&self) -> Option<&OccupancyGrid> {
-        self.buffer.grid.as_ref()
+        self.rows.grid()
     }
     fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
-        (&mut self.buffer.replay, self.buffer.grid.as_ref())
+        self.rows.teacher_view()
     }
     /// Keeps the raw rows to teach from, and gives the inner learner their cells.
     fn receive(&mut self, batch: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
-        self.buffer
-            .receive(batch, self.id, teacher_priority, skip_known);
+        let own = self.rows.id;
+        self.rows
+            .buffer
+            .receive(batch, own, teacher_priority, skip_known);
         let d = batch.dim;
         let mut c = std::mem::take(&mut self.cells);
-        c.clone_from(batch);
-        c.dim = 1;
+        // Every column but the states as sent; the states as cells.
+        (c.from, c.to, c.round, c.dim) = (batch.from, batch.to, batch.round, 1);
+        c.a.clone_from(&batch.a);
+        c.r.clone_from(&batch.r);
+        c.terminal.clone_from(&batch.terminal);
+        c.origin.clone_from(&batch.origin);
+        c.seq.clone_from(&batch.seq);
+        c.priority.clone_from(&batch.priority);
         c.s.clear();
         c.s2.clear();
         for k in 0..batch.len() {
@@ -157,10 +126,10 @@ impl<L: Learner> Sharer for Aggregated<L> {
         taken
     }
     fn keep_grid(&mut self, grid: OccupancyGrid) {
-        self.buffer.grid = Some(grid);
+        self.rows.buffer.grid = Some(grid);
     }
     fn keep_provenance(&mut self) {
-        self.buffer.keep_provenance();
+        self.rows.buffer.keep_provenance();
         if let Some(s) = self.inner.sharer() {
             s.keep_provenance();
         }
@@ -204,7 +173,7 @@ mod tests {
         a.observe(&s, &step);
         // Row-major cells: 0.7 is bin 1 of 2, -0.6 bin 0 of 4 → 4; 0.2 → 0, 0.9 → 3.
         assert_eq!(a.inner.seen, vec![(4.0, 3.0)]);
-        let (replay, _) = a.teacher_view();
+        let (replay, _) = Sharer::teacher_view(&mut a);
         assert_eq!(replay.ring.dim(), 2, "raw rows");
         assert_eq!(replay.len(), 1);
     }

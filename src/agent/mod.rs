@@ -17,6 +17,7 @@ pub mod family;
 pub mod linear;
 pub mod off_policy;
 pub mod on_policy;
+mod own_rows;
 mod perturbed;
 pub mod pg;
 pub mod registry;

@@ -5,6 +5,7 @@
 //! the inner learner is shown changes, so what it stores and shares is what it saw. One
 //! noisy reading per observation: the next state it learns from is the state it acts on.
 
+use super::own_rows::forward_to_inner;
 use super::tensors::{TensorError, Tensors};
 use super::traits::{Counters, Learner, Scalars};
 use crate::env::{Action, Step};
@@ -76,30 +77,16 @@ impl<L: Learner> Learner for Perturbed<L> {
         self.raw_next.clear();
         self.inner.end_episode()
     }
-    fn counters(&self) -> Counters {
-        self.inner.counters()
-    }
-    fn scalars(&self) -> Scalars {
-        self.inner.scalars()
-    }
-    fn sharer(&mut self) -> Option<&mut dyn Sharer> {
-        self.inner.sharer()
-    }
-    fn set_id(&mut self, id: u8) {
-        self.inner.set_id(id)
-    }
-    fn save(&self) -> Option<Tensors> {
-        self.inner.save()
-    }
-    fn load(&mut self, tensors: &Tensors) -> Result<(), TensorError> {
-        self.inner.load(tensors)
-    }
-    fn greedy(&mut self, obs: &[f32]) -> Action<'_> {
-        self.inner.greedy(obs)
-    }
-    fn action_values(&mut self, obs: &[f32]) -> Option<Vec<f64>> {
-        self.inner.action_values(obs)
-    }
+    forward_to_inner!(
+        counters,
+        scalars,
+        sharer,
+        set_id,
+        save,
+        load,
+        greedy,
+        action_values
+    );
     crate::state::wrapper_state!("a perturbed learner"; rng, seen, raw_next, next);
 }
 

@@ -27,16 +27,13 @@ pub fn split_teams(exp: &Experiment) -> Experiment {
             variants.push(v.clone());
             continue;
         }
-        let mut i = 0;
-        while i < v.team.len() {
+        for (i, count) in v.member_groups() {
             let m = &v.team[i];
-            let count = v.team[i..].iter().take_while(|x| x.name == m.name).count();
             let mut own = v.for_agent(i).into_owned();
             own.name = group_name(&v.name, Some(&m.name));
             own.agents = count;
             own.baseline = m.baseline.clone().or_else(|| v.baseline.clone());
             variants.push(own);
-            i += count;
         }
     }
     Experiment {

@@ -306,8 +306,11 @@ pub(super) fn resolve(
     let tables: Vec<Table> = entries.iter().map(|e| member_table(&merged, e)).collect();
     // Members that aggregate states differently share raw rows on the grid of a member
     // that sees raw states: the grid keys are not theirs to resolve.
-    let bins = |t: &Table| t.get("env").and_then(|e| e.get("state_bins")).cloned();
-    let raw = tables.iter().any(|t| bins(t) != bins(&tables[0]));
+    // The same test as `Variant::shares_raw_states`, on the unresolved tables.
+    let env_key = |t: &Table, k: &str| t.get("env").and_then(|e| e.get(k)).cloned();
+    let bins = |t: &Table| env_key(t, "state_bins");
+    let view = |t: &Table| (bins(t), env_key(t, "state_bounds"));
+    let raw = tables.iter().any(|t| view(t) != view(&tables[0]));
     let mut parsed = Vec::new();
     let mut team = Vec::new();
     for ((k, e), mut table) in entries.iter().enumerate().zip(tables) {
@@ -360,7 +363,7 @@ pub(super) fn resolve(
     let Some(&&(k0, ref first, _)) = base else {
         unreachable!("some member takes experiences");
     };
-    check_views(vname, &first.variant, &team)?;
+    check_views(vname, raw, &first.variant, &team)?;
     // The grid of a member on aggregated states is the raw rows' (the base's).
     let grid_free = |s: &crate::sharing::SharingConfig| crate::sharing::SharingConfig {
         bins: Vec::new(),
@@ -395,16 +398,16 @@ pub(super) fn resolve(
 
 /// A sharing team's members see one observation and action space, or the error names two
 /// that do not.
-fn check_views(vname: &str, v: &Variant, team: &[TeamMember]) -> Result<(), ConfigError> {
+fn check_views(
+    vname: &str,
+    raw: bool,
+    v: &Variant,
+    team: &[TeamMember],
+) -> Result<(), ConfigError> {
     if v.sharing.method == ShareMethod::None {
         return Ok(());
     }
-    // Where the members aggregate states differently, they share raw rows.
-    let raw = {
-        let mut t = v.clone();
-        t.team = team.to_vec();
-        t.shares_raw_states()
-    };
+    // Where the members aggregate states differently (`raw`), they share raw rows.
     let view = |m: &TeamMember| {
         let env = if raw { m.env.raw() } else { m.env.clone() };
         (env.observation_space(), env.action_space())

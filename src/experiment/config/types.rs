@@ -417,6 +417,22 @@ impl Variant {
         !self.team.is_empty()
     }
 
+    /// The team's runs of agents with one name, as (first agent, count), in agent order:
+    /// one per entry of `agents = [...]`.
+    pub fn member_groups(&self) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while let Some(m) = self.team.get(i) {
+            let count = self.team[i..]
+                .iter()
+                .take_while(|x| x.name == m.name)
+                .count();
+            out.push((i, count));
+            i += count;
+        }
+        out
+    }
+
     /// The name of agent `i`'s team member (`None` for identical agents).
     pub fn member_name(&self, i: usize) -> Option<&str> {
         self.team.get(i).map(|m| m.name.as_str())

@@ -78,10 +78,8 @@ fn learner_keys(v: &Variant) -> Result<(Option<String>, Table), toml::ser::Error
 /// A team as `agents = [...]`: one entry per run of agents with the same name.
 fn team_array(v: &Variant) -> Result<Value, toml::ser::Error> {
     let mut entries = Vec::new();
-    let mut i = 0;
-    while i < v.team.len() {
+    for (i, count) in v.member_groups() {
         let m = &v.team[i];
-        let count = v.team[i..].iter().take_while(|x| x.name == m.name).count();
         let view = v.for_agent(i);
         let (algorithm, agent) = learner_keys(&view)?;
         let mut e = Table::new();
@@ -113,7 +111,6 @@ fn team_array(v: &Variant) -> Result<Value, toml::ser::Error> {
             e.insert("baseline".into(), Value::String(b.clone()));
         }
         entries.push(Value::Table(e));
-        i += count;
     }
     Ok(Value::Array(entries))
 }
