@@ -11,6 +11,7 @@ mod continuous;
 mod discrete_actions;
 mod draw;
 mod find_the_goal;
+pub mod game;
 mod mountaincar;
 mod np_random;
 mod options;
@@ -28,7 +29,7 @@ pub mod find_the_goal_consts {
     pub use super::find_the_goal::{ACTIONS, CEILING, FLOOR, GOAL, ROOM, SIDE};
 }
 pub use mountaincar::MountainCar;
-pub use np_random::{GymnasiumSeeding, NpRandom};
+pub use np_random::{GymnasiumSeeding, NpGenerator, NpRandom};
 pub use options::{EnvError, EnvOption, EnvOptions, Layout};
 pub use spec::{
     EnvId, EnvSpec, Framed, MakeFn, Unwrapped, classic, gymnasium_initial_state, limited,

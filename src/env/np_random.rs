@@ -101,6 +101,90 @@ impl NpRandom {
     }
 }
 
+/// NumPy's `Generator` over PCG64 with the bit generator's 32-bit buffer: the integer draws
+/// (`integers`, `permutation`) take 32-bit halves of one 64-bit output, low half first, and
+/// keep the high half for the next 32-bit draw, as `pcg64_next32` does.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct NpGenerator {
+    bits: NpRandom,
+    /// The high half of the last 64-bit output, when a 32-bit draw left it unused.
+    buffered: Option<u32>,
+}
+
+impl NpGenerator {
+    /// `np.random.default_rng(seed)` (Gymnasium's `np_random` after `reset(seed=…)`).
+    pub fn new(seed: u64) -> Self {
+        NpGenerator {
+            bits: NpRandom::new(seed),
+            buffered: None,
+        }
+    }
+
+    /// `next_uint32`: the buffered high half, else the low half of a fresh output.
+    pub fn next_u32(&mut self) -> u32 {
+        if let Some(b) = self.buffered.take() {
+            return b;
+        }
+        let x = self.bits.next_u64();
+        self.buffered = Some((x >> 32) as u32);
+        x as u32
+    }
+
+    /// `Generator.integers(low, high)` (int64, `high` excluded) for a range below 2^32:
+    /// Lemire's bounded draw on 32-bit values, as NumPy's `buffered_bounded_lemire_uint32`.
+    ///
+    /// Panics unless `low < high` and `high − low ≤ 2^32` (NumPy raises there too).
+    pub fn integers(&mut self, low: i64, high: i64) -> i64 {
+        let span = high - low;
+        assert!(
+            (1..=1 << 32).contains(&span),
+            "integers({low}, {high}): an empty or too wide range"
+        );
+        let rng = (span - 1) as u64;
+        if rng == 0 {
+            return low;
+        }
+        if rng == u64::from(u32::MAX) {
+            return low + i64::from(self.next_u32());
+        }
+        let excl = rng + 1;
+        let mut m = u64::from(self.next_u32()) * excl;
+        let mut leftover = m & 0xffff_ffff;
+        if leftover < excl {
+            let threshold = (u64::from(u32::MAX) - rng) % excl;
+            while leftover < threshold {
+                m = u64::from(self.next_u32()) * excl;
+                leftover = m & 0xffff_ffff;
+            }
+        }
+        low + (m >> 32) as i64
+    }
+
+    /// `random_interval(max)`: a value in `0..=max` by masked rejection (for `max < 2^32`).
+    fn interval(&mut self, max: u32) -> u32 {
+        if max == 0 {
+            return 0;
+        }
+        let mask = u32::MAX >> max.leading_zeros();
+        loop {
+            let v = self.next_u32() & mask;
+            if v <= max {
+                return v;
+            }
+        }
+    }
+
+    /// `Generator.permutation(n)`: `arange(n)` shuffled by Fisher–Yates from the end.
+    pub fn permutation(&mut self, n: usize) -> Vec<usize> {
+        let mut p: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            let j = self.interval(i as u32) as usize;
+            p.swap(i, j);
+        }
+        p
+    }
+}
+
 /// `lo[i] + (hi[i] − lo[i])·U` for each bound, drawn in order (`np_random.uniform(lo, hi)`).
 pub(crate) fn uniform_state(rng: &mut NpRandom, lo: &[f64], hi: &[f64]) -> Vec<f64> {
     lo.iter()

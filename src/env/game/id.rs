@@ -1,0 +1,185 @@
+//! The Markov games maces builds by id: Level-Based Foraging as the `lbforaging` package
+//! names it, `Foraging[-<k>s]-<n>x<n>-<p>p-<f>f[-coop][-pen]-v3`.
+//!
+//! Invariant: an id parses to one rule set, and `GameId::name` gives the id back.
+
+use super::{Foraging, ForagingConfig, Game};
+use serde::{Deserialize, Serialize};
+
+/// Why a game id does not name a game.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum GameError {
+    /// Not an id of a known game.
+    #[error(
+        "`{0}` is not a Markov game maces knows: Level-Based Foraging is \
+         \"Foraging[-<k>s]-<n>x<n>-<p>p-<f>f[-coop][-pen]-v3\" (n 5–19, p 2–9, f 1–4, sight k \
+         1–n)"
+    )]
+    Unknown(String),
+    /// A grid-observation id, which maces does not build.
+    #[error(
+        "`{0}`: grid observations are not built (lbforaging 2.0 itself cannot build them under \
+         Gymnasium 1.x, so there is nothing to check them against); use the vector id without \
+         `-grid`"
+    )]
+    Grid(String),
+}
+
+/// A Markov game by id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum GameId {
+    /// Level-Based Foraging with these rules.
+    Foraging(ForagingConfig),
+}
+
+impl GameId {
+    /// True when `id` looks like a game id (so that an error names the games' grammar).
+    pub fn claims(id: &str) -> bool {
+        id.starts_with("Foraging")
+    }
+
+    /// The game `id` names.
+    pub fn parse(id: &str) -> Result<GameId, GameError> {
+        let unknown = || GameError::Unknown(id.to_string());
+        let rest = id.strip_prefix("Foraging").ok_or_else(unknown)?;
+        if rest.starts_with("-grid") {
+            return Err(GameError::Grid(id.to_string()));
+        }
+        let rest = rest.strip_suffix("-v3").ok_or_else(unknown)?;
+        let mut parts: Vec<&str> = rest.split('-').collect();
+        if parts.first() != Some(&"") {
+            return Err(unknown());
+        }
+        parts.remove(0);
+        let mut sight = None;
+        if let Some(k) = parts.first().and_then(|p| p.strip_suffix('s'))
+            && let Ok(k) = k.parse::<usize>()
+        {
+            sight = Some(k);
+            parts.remove(0);
+        }
+        let num = |p: Option<&&str>, suffix: char| -> Option<usize> {
+            p.and_then(|s| s.strip_suffix(suffix))
+                .and_then(|s| s.parse().ok())
+        };
+        let size = parts.first().and_then(|s| {
+            let (a, b) = s.split_once('x')?;
+            let (a, b): (usize, usize) = (a.parse().ok()?, b.parse().ok()?);
+            (a == b).then_some(a)
+        });
+        let players = num(parts.get(1), 'p');
+        let foods = num(parts.get(2), 'f');
+        let (Some(size), Some(players), Some(foods)) = (size, players, foods) else {
+            return Err(unknown());
+        };
+        let flags = &parts[3..];
+        let coop = flags.contains(&"coop");
+        let pen = flags.contains(&"pen");
+        let known = flags.iter().all(|f| *f == "coop" || *f == "pen")
+            && flags.len() == usize::from(coop) + usize::from(pen)
+            && (!coop || flags[0] == "coop");
+        let sight = sight.unwrap_or(size);
+        if !known
+            || !(5..=19).contains(&size)
+            || !(2..=9).contains(&players)
+            || !(1..=4).contains(&foods)
+            || !(1..=size).contains(&sight)
+        {
+            return Err(unknown());
+        }
+        Ok(GameId::Foraging(ForagingConfig {
+            sight,
+            force_coop: coop,
+            penalty: if pen { 0.1 } else { 0.0 },
+            ..ForagingConfig::registered(size, players, foods)
+        }))
+    }
+
+    /// The id, as [`GameId::parse`] reads it.
+    pub fn name(&self) -> String {
+        match self {
+            GameId::Foraging(c) => {
+                let sight = if c.sight == c.field.0 {
+                    String::new()
+                } else {
+                    format!("-{}s", c.sight)
+                };
+                format!(
+                    "Foraging{sight}-{0}x{0}-{1}p-{2}f{3}{4}-v3",
+                    c.field.0,
+                    c.players,
+                    c.foods,
+                    if c.force_coop { "-coop" } else { "" },
+                    if c.penalty > 0.0 { "-pen" } else { "" },
+                )
+            }
+        }
+    }
+
+    /// How many agents play it.
+    pub fn agents(&self) -> usize {
+        match self {
+            GameId::Foraging(c) => c.players,
+        }
+    }
+
+    /// Its default episode length.
+    pub fn default_max_steps(&self) -> usize {
+        match self {
+            GameId::Foraging(c) => c.max_episode_steps,
+        }
+    }
+
+    /// The game, with episodes of `max_steps` (its default when `None`), seeded with `seed`.
+    pub fn make(&self, max_steps: Option<usize>, seed: u64) -> Box<dyn Game> {
+        match self {
+            GameId::Foraging(c) => {
+                let cfg = ForagingConfig {
+                    max_episode_steps: max_steps.unwrap_or(c.max_episode_steps),
+                    ..c.clone()
+                };
+                Box::new(Foraging::new(cfg, seed))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_parse_and_name_themselves() {
+        for id in [
+            "Foraging-8x8-2p-2f-v3",
+            "Foraging-2s-10x10-3p-3f-coop-v3",
+            "Foraging-6x6-2p-2f-coop-pen-v3",
+            "Foraging-19x19-9p-4f-v3",
+        ] {
+            assert_eq!(GameId::parse(id).unwrap().name(), id);
+        }
+        let GameId::Foraging(c) = GameId::parse("Foraging-2s-10x10-3p-3f-coop-v3").unwrap();
+        assert_eq!((c.sight, c.players, c.foods, c.force_coop), (2, 3, 3, true));
+    }
+
+    #[test]
+    fn bad_ids_are_refused_with_the_grammar() {
+        for id in [
+            "Foraging-8x8-2p-2f",
+            "Foraging-8x9-2p-2f-v3",
+            "Foraging-4x4-2p-2f-v3",
+            "Foraging-8x8-1p-2f-v3",
+            "Foraging-8x8-2p-5f-v3",
+            "Foraging-8x8-2p-2f-pen-coop-v3",
+            "Foraging-9s-8x8-2p-2f-v3",
+            "Foraging-8x8-2p-2f-ind-v3",
+        ] {
+            let e = GameId::parse(id).unwrap_err();
+            assert!(matches!(e, GameError::Unknown(_)), "{id}: {e}");
+        }
+        assert!(matches!(
+            GameId::parse("Foraging-grid-8x8-2p-2f-v3"),
+            Err(GameError::Grid(_))
+        ));
+    }
+}
