@@ -55,6 +55,7 @@ fn with_env(mut v: Variant, id: EnvId) -> Variant {
     }
     v.env.id = id;
     v.env.gymnasium = None;
+    v.env.game = None;
     v.env.max_episode_steps = id.default_max_steps();
     if !id.takes(EnvOption::IsSlippery) {
         v.env.is_slippery = None;
@@ -81,9 +82,13 @@ impl LoadedAgent {
             None => meta.variant.clone(),
         };
         if v.env.id == EnvId::Custom {
-            let what = match &v.env.gymnasium {
-                Some(g) => format!("gymnasium:{g}"),
-                None => "a custom environment".into(),
+            let what = match (&v.env.gymnasium, &v.env.game) {
+                (Some(g), _) => format!("gymnasium:{g}"),
+                (None, Some(g)) => format!(
+                    "the Markov game {}, where it plays beside partners that are not in the file",
+                    g.name()
+                ),
+                (None, None) => "a custom environment".into(),
             };
             return Err(unfit(format!(
                 "the agent was trained on {what}; name a maces environment with --env, or load it \

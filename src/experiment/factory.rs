@@ -45,6 +45,16 @@ pub type LearnerFactory =
 /// The built-in environments, by `env.id`, in their time limits.
 pub fn builtin_envs() -> EnvFactory {
     Arc::new(|v: &Variant, seed: u64| {
+        if let Some(g) = &v.env.game {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!(
+                    "the agents of {} play one game together: a learner cannot step a copy \
+                     of its own (set agent.n_envs = 1)",
+                    g.name()
+                ),
+            });
+        }
         if let Some(g) = &v.env.gymnasium {
             return Err(RunError::Unfit {
                 variant: v.name.clone(),

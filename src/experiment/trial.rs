@@ -16,7 +16,8 @@ use crate::agent::{
     AgentSeeds, Aggregated, Learner, Perturbed, StepTrace, TeachOnly, play_episode,
 };
 use crate::discretize::{Discretizer, default_bounds};
-use crate::env::{Env, Space};
+use crate::env::game::Game;
+use crate::env::{Action, Env, Space};
 use crate::rng::{Purpose, SEED_SCHEME, derive_seed};
 use crate::sharing::occupancy::{CellMap, Pairwise, SimHash};
 use crate::sharing::{
@@ -106,7 +107,8 @@ pub fn sharing_grid(
 struct Member {
     /// A team member's own variant ([`Variant::for_agent`]); `None` when agents are alike.
     own: Option<Box<Variant>>,
-    env: Box<dyn Env>,
+    /// Its own environment; `None` for a player of the trial's Markov game.
+    env: Option<Box<dyn Env>>,
     learner: Box<dyn Learner>,
     peer: PeerState,
     seeds: AgentSeeds,
@@ -145,16 +147,14 @@ impl Member {
         if self.peer.done {
             return;
         }
+        let Some(env) = self.env.as_mut() else {
+            return;
+        };
         if let Some(t) = self.trace.as_mut() {
             t.clear();
         }
         let trace = self.trace.as_mut();
-        let ep = play_episode(
-            &mut self.env,
-            &mut self.learner,
-            self.env_seed.take(),
-            trace,
-        );
+        let ep = play_episode(env, &mut self.learner, self.env_seed.take(), trace);
         self.rewards.push(ep.reward);
         self.steps += ep.steps;
         self.ends.push(self.total_steps());
@@ -225,27 +225,37 @@ impl TrialSetup<'_> {
         let v: &Variant = &view;
         let seeds = agent_seeds(self.exp_seed, v, trial, i);
         // In a team whose members aggregate states differently, one on aggregated states
-        // plays the raw environment and aggregates in its learner (shares raw rows).
+        // plays the raw environment and aggregates in its learner (shares raw rows); so
+        // does every player of a game on aggregated states (the game gives raw ones).
         let aggregate = match (&v.env.state_bins, &v.env.state_bounds) {
-            (Some(bins), Some(bounds)) if team.shares_raw_states() => Some((bins, bounds)),
+            (Some(bins), Some(bounds)) if team.shares_raw_states() || v.env.game.is_some() => {
+                Some((bins, bounds))
+            }
             _ => None,
         };
-        let env = match aggregate {
-            None => (self.envs)(v, seeds.environment)?,
-            Some(_) => {
-                let raw = Variant {
-                    env: v.env.raw(),
-                    ..v.clone()
+        // A player of a game sees the game's spaces (the games built here give every
+        // player the same ones).
+        let (env, (raw_observation, actions)) = match &v.env.game {
+            Some(g) => (None, g.spaces()),
+            None => {
+                let env = match aggregate {
+                    None => (self.envs)(v, seeds.environment)?,
+                    Some(_) => {
+                        let raw = Variant {
+                            env: v.env.raw(),
+                            ..v.clone()
+                        };
+                        (self.envs)(&raw, seeds.environment)?
+                    }
                 };
-                (self.envs)(&raw, seeds.environment)?
+                let spaces = (env.observation_space(), env.action_space());
+                (Some(env), spaces)
             }
         };
-        let raw_observation = env.observation_space();
         let observation = match aggregate {
             None => raw_observation.clone(),
             Some((bins, _)) => Space::Discrete(bins.iter().product()),
         };
-        let actions = env.action_space();
         let ctx = LearnerContext {
             variant: v,
             observation: &observation,
@@ -255,7 +265,7 @@ impl TrialSetup<'_> {
             envs: self.envs,
         };
         let mut learner = (self.learners)(&ctx)?;
-        if team.is_team() {
+        if team.is_team() || aggregate.is_some() {
             let at = (self.exp_seed, trial, i);
             learner = dress(
                 team,
@@ -276,7 +286,9 @@ impl TrialSetup<'_> {
                 message: format!("--checkpoint-every: {e}"),
             };
             learner.save_state().map_err(unfit)?;
-            env.save_state().map_err(unfit)?;
+            if let Some(env) = &env {
+                env.save_state().map_err(unfit)?;
+            }
         }
         let sh = &v.sharing;
         if sh.method != ShareMethod::None {
@@ -402,23 +414,29 @@ impl TrialSetup<'_> {
     }
 
     /// The trial's state after `round` rounds.
+    ///
+    /// A game's state is kept as the first member's environment (its players have none).
     fn capture(
         &self,
         v: &Variant,
         trial: usize,
-        members: &[Member],
+        (members, game): (&[Member], Option<&dyn Game>),
         (round, sharing_s): (u64, f64),
     ) -> Result<TrialState, RunError> {
         let at = |i: usize, e: crate::state::StateError| RunError::Unfit {
             variant: v.name.clone(),
             message: format!("trial {trial} agent {i}: {e}"),
         };
-        let members = members
+        let mut members = members
             .iter()
             .enumerate()
             .map(|(i, m)| {
+                let env = match &m.env {
+                    Some(e) => e.save_state().map_err(|e| at(i, e))?,
+                    None => Vec::new(),
+                };
                 Ok(MemberState {
-                    env: m.env.save_state().map_err(|e| at(i, e))?,
+                    env,
                     learner: m.learner.save_state().map_err(|e| at(i, e))?,
                     peer: m.peer.clone(),
                     env_seed: m.env_seed,
@@ -429,6 +447,9 @@ impl TrialSetup<'_> {
                 })
             })
             .collect::<Result<Vec<_>, RunError>>()?;
+        if let (Some(g), Some(first)) = (game, members.first_mut()) {
+            first.env = g.save_state().map_err(|e| at(0, e))?;
+        }
         Ok(TrialState {
             round,
             sharing_s,
@@ -442,7 +463,7 @@ impl TrialSetup<'_> {
         &self,
         v: &Variant,
         trial: usize,
-        members: &mut [Member],
+        (members, mut game): (&mut [Member], Option<&mut dyn Game>),
         state: TrialState,
     ) -> Result<(u64, f64), RunError> {
         let path = self
@@ -461,9 +482,12 @@ impl TrialSetup<'_> {
             )));
         }
         for (i, (m, s)) in members.iter_mut().zip(state.members).enumerate() {
-            m.env
-                .load_state(&s.env)
-                .and_then(|()| m.learner.load_state(&s.learner))
+            let env = match (&mut m.env, i, game.as_deref_mut()) {
+                (Some(e), _, _) => e.load_state(&s.env),
+                (None, 0, Some(g)) => g.load_state(&s.env),
+                (None, _, _) => Ok(()),
+            };
+            env.and_then(|()| m.learner.load_state(&s.learner))
                 .map_err(|e| bad(format!("agent {i}: {e}")))?;
             m.peer = s.peer;
             m.env_seed = s.env_seed;
@@ -480,12 +504,12 @@ impl TrialSetup<'_> {
         &self,
         v: &Variant,
         trial: usize,
-        members: &[Member],
+        players: (&[Member], Option<&dyn Game>),
         at: (u64, f64),
     ) -> Result<(), RunError> {
         match self.checkpoints {
             Some(plan) if plan.due(at.0) => {
-                plan.write(v, trial, self.capture(v, trial, members, at)?)
+                plan.write(v, trial, self.capture(v, trial, players, at)?)
             }
             _ => Ok(()),
         }
@@ -502,6 +526,20 @@ impl TrialSetup<'_> {
         let mut members = (0..v.agents)
             .map(|i| self.member(v, trial, i))
             .collect::<Result<Vec<_>, _>>()?;
+        // A Markov game all agents play, seeded with the first agent's environment seed.
+        let mut game = v
+            .env
+            .game
+            .as_ref()
+            .map(|g| g.make(v.env.max_episode_steps, members[0].seeds.environment));
+        if let Some(g) = &game
+            && self.checkpoints.is_some_and(|p| p.every.is_some())
+        {
+            g.save_state().map_err(|e| RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!("--checkpoint-every: {e}"),
+            })?;
+        }
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
         if sharing && v.is_team() {
             rows_fit(v, &mut members)?;
@@ -514,7 +552,8 @@ impl TrialSetup<'_> {
             .transpose()?
             .flatten()
         {
-            (round, sharing_s) = self.restore(v, trial, &mut members, state)?;
+            let g = game.as_deref_mut().map(|g| g as &mut dyn Game);
+            (round, sharing_s) = self.restore(v, trial, (&mut members, g), state)?;
             self.emit(&Event::Resumed {
                 variant: v,
                 trial,
@@ -526,20 +565,25 @@ impl TrialSetup<'_> {
             for m in members.iter_mut() {
                 m.peer.done |= m.finished(v);
             }
+            if game.is_some() {
+                // A game's players play on together until every one is finished.
+                let all = members.iter().all(|m| m.peer.done);
+                members.iter_mut().for_each(|m| m.peer.done = all);
+            }
             if members.iter().all(|m| m.peer.done) {
                 break;
             }
-            if members.len() == 1 {
-                members.iter_mut().for_each(Member::play);
-            } else {
-                members.par_iter_mut().for_each(Member::play);
+            match game.as_deref_mut() {
+                Some(g) => play_game(g, &mut members),
+                None if members.len() == 1 => members.iter_mut().for_each(Member::play),
+                None => members.par_iter_mut().for_each(Member::play),
             }
             self.episode_events(v, trial, &members)?;
             self.save_round(v, trial, &mut members, 0)?;
             if sharing {
                 for m in members.iter_mut() {
                     m.peer.finished = m.finished(v);
-                    if !v.sharing.completion_lag {
+                    if !v.sharing.completion_lag && game.is_none() {
                         m.peer.done |= m.peer.finished;
                     }
                 }
@@ -548,7 +592,8 @@ impl TrialSetup<'_> {
                 sharing_s += t.elapsed().as_secs_f64();
             }
             round += 1;
-            self.checkpoint(v, trial, &members, (round, sharing_s))?;
+            let g = game.as_deref().map(|g| g as &dyn Game);
+            self.checkpoint(v, trial, (&members, g), (round, sharing_s))?;
         }
         self.save_final(v, trial, &members, 0)?;
         let wall_s = start.elapsed().as_secs_f64();
@@ -580,13 +625,28 @@ impl TrialSetup<'_> {
         board: &mut B,
     ) -> Result<TrialResult, RunError> {
         let start = Instant::now();
+        if let Some(g) = &v.env.game {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: format!(
+                    "the agents of {} play one game together, so one of them cannot run in a \
+                     process of its own: run the trial whole (maces run, or a queue worker)",
+                    g.name()
+                ),
+            });
+        }
         let mut m = self.member(v, trial, agent)?;
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
         let board_err = |e: B::Error| RunError::Board(Box::new(e));
-        let actions = m.env.action_space().n().unwrap_or(1);
+        let actions = m.spaces.1.n().unwrap_or(1);
         if let Some(s) = m.learner.sharer() {
             // Image stacks `[k, h, w]` are made of frames of h·w values.
-            let frame = match *s.row_space(&m.env.observation_space()).shape().as_slice() {
+            let raw = m.env.as_ref().map(|e| e.observation_space());
+            let frame = match *s
+                .row_space(raw.as_ref().unwrap_or(&m.spaces.0))
+                .shape()
+                .as_slice()
+            {
                 [_, h, w] => Some(h * w),
                 _ => None,
             };
@@ -632,6 +692,76 @@ impl TrialSetup<'_> {
             lost_agents: board.lost().into_iter().map(usize::from).collect(),
             ..m.result(v, self.exp_seed, trial, agent)
         })
+    }
+}
+
+/// An action a learner chose, kept past the learner's borrow.
+enum Chosen {
+    Discrete(usize),
+    Continuous(Vec<f32>),
+}
+
+impl Chosen {
+    fn of(a: Action<'_>) -> Self {
+        match a {
+            Action::Discrete(k) => Chosen::Discrete(k),
+            Action::Continuous(v) => Chosen::Continuous(v.to_vec()),
+        }
+    }
+    fn action(&self) -> Action<'_> {
+        match self {
+            Chosen::Discrete(k) => Action::Discrete(*k),
+            Chosen::Continuous(v) => Action::Continuous(v),
+        }
+    }
+}
+
+/// One episode of the trial's game: every player acts on its own observation, the game
+/// steps once with all the actions, every player learns from its side of the step; the
+/// episode ends for all when the game ends it for any (the games built here end for all at
+/// once). The first episode resets with the first player's environment seed.
+fn play_game(game: &mut dyn Game, members: &mut [Member]) {
+    let seed = members
+        .iter_mut()
+        .fold(None, |s, m| s.or(m.env_seed.take()));
+    game.reset(seed);
+    let mut obs: Vec<Vec<f32>> = (0..members.len())
+        .map(|i| game.last(i).obs.to_vec())
+        .collect();
+    let mut reward = vec![0.0; members.len()];
+    let mut steps = 0u64;
+    loop {
+        let chosen: Vec<Chosen> = members
+            .par_iter_mut()
+            .zip(obs.par_iter())
+            .map(|(m, o)| Chosen::of(m.learner.act(o)))
+            .collect();
+        let actions: Vec<Action<'_>> = chosen.iter().map(Chosen::action).collect();
+        game.step(&actions);
+        let g = &*game;
+        let done = members
+            .par_iter_mut()
+            .zip(obs.par_iter_mut())
+            .zip(reward.par_iter_mut())
+            .enumerate()
+            .map(|(i, ((m, o), r))| {
+                let step = g.last(i);
+                m.learner.observe(o, &step);
+                *r += step.reward;
+                o.copy_from_slice(step.obs);
+                step.done()
+            })
+            .reduce(|| false, |a, b| a || b);
+        steps += 1;
+        if done {
+            break;
+        }
+    }
+    for (m, r) in members.iter_mut().zip(reward) {
+        m.learner.end_episode();
+        m.rewards.push(r);
+        m.steps += steps;
+        m.ends.push(m.total_steps());
     }
 }
 

@@ -63,7 +63,8 @@ impl RedisQueue {
         exp: &Experiment,
         opts: &RedisOptions,
     ) -> Result<Self, QueueError> {
-        if let Some(v) = exp.variants.iter().find(|v| v.env.id == EnvId::Custom) {
+        let custom = |v: &&Variant| v.env.id == EnvId::Custom && v.env.game.is_none();
+        if let Some(v) = exp.variants.iter().find(custom) {
             return Err(QueueError::Unfit(format!(
                 "variant `{}` has env.id = \"custom\": workers run only the built-in \
                  environments and learners, so it cannot go on a queue",

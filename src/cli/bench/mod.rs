@@ -8,6 +8,7 @@
 
 mod cnn;
 mod dqn;
+mod game;
 pub mod part;
 mod peers;
 pub mod queue;
@@ -19,6 +20,7 @@ mod tabular;
 
 pub use cnn::*;
 pub use dqn::*;
+pub use game::*;
 pub use peers::*;
 pub use render::*;
 pub use sharing::*;
@@ -57,6 +59,10 @@ pub struct BenchReport {
     pub tabular_steps_per_s: f64,
     /// The same loop in Python with Gymnasium, when it could be run.
     pub peer_tabular_steps_per_s: Option<f64>,
+    /// Level-Based Foraging (8×8, 2 players, 2 foods) env steps per second, one thread.
+    pub lbf_steps_per_s: f64,
+    /// The `lbforaging` package's steps per second on the same game, when it could be run.
+    pub peer_lbf_steps_per_s: Option<f64>,
     /// Find the Goal frames rendered per second, one thread.
     pub render_fps: f64,
     /// ms per Double-DQN update of the Nature CNN at batch 128, one thread.
@@ -209,6 +215,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     let peer_tabular_steps_per_s = peer
         .then(|| bench_peer_tabular(if quick { 20_000 } else { 200_000 }).ok())
         .flatten();
+    let lbf_steps_per_s = bench_lbf(if quick { 200_000 } else { 2_000_000 }, 5);
+    let peer_lbf_steps_per_s = peer
+        .then(|| bench_peer_lbf(if quick { 5_000 } else { 50_000 }).ok())
+        .flatten();
     let cnn_reps = if quick { 1 } else { 3 };
     let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = if peer {
         let (ours, theirs, ratios) = compare_cnn_update(true, if quick { 1 } else { 3 }, cnn_reps);
@@ -247,6 +257,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         render_fps,
         tabular_steps_per_s,
         peer_tabular_steps_per_s,
+        lbf_steps_per_s,
+        peer_lbf_steps_per_s,
         cnn_nature_ms,
         peer_cnn_nature_ms,
         cnn_nature_ratio_vs_pytorch,
@@ -480,6 +492,14 @@ impl BenchReport {
             format!("{:.1} M", self.tabular_steps_per_s / 1e6),
             &at_least(self.tabular_steps_per_s, 20e6, "goal ≥ 20 M"),
         );
+        row(
+            "Level-Based Foraging steps/s, 8×8 2p 2f",
+            format!("{:.2} M", self.lbf_steps_per_s / 1e6),
+            &match self.peer_lbf_steps_per_s {
+                Some(p) => at_least(self.lbf_steps_per_s / p, 100.0, "goal ≥ 100× lbforaging"),
+                None => "lbforaging peer not run".into(),
+            },
+        );
         s.push_str(&self.peer_rows());
         s.push_str(&self.ddpg_rows());
         let shared_over_unshared =
@@ -636,6 +656,13 @@ impl BenchReport {
         let mut row = |name: &str, value: String, goal: &str| {
             s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
         };
+        if let Some(p) = self.peer_lbf_steps_per_s {
+            row(
+                "  lbforaging 2.0 (Python), same game, steps/s",
+                format!("{:.0}", p),
+                &format!("ratio {:.0}×", self.lbf_steps_per_s / p),
+            );
+        }
         if let Some(p) = self.peer_tabular_steps_per_s {
             row(
                 "  Python + Gymnasium, same loop, steps/s",

@@ -18,6 +18,8 @@ pub enum BenchPart {
     Render,
     /// Tabular Q-learning agent steps per second on FrozenLake 8×8.
     Tabular,
+    /// Level-Based Foraging env steps per second, with the lbforaging package's.
+    Lbf,
     /// Small CNN update, with the PyTorch peer.
     CnnSmall,
     /// Nature CNN update, with the PyTorch peer.
@@ -67,6 +69,15 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                     ours / p
                 ),
                 (false, Err(e)) => println!("; Python peer not run: {e}"),
+            }
+        }
+        BenchPart::Lbf => {
+            let ours = bench::bench_lbf(200_000 * scale, 5);
+            print!("{ours:.0} env steps/s");
+            match (no_peer, bench::bench_peer_lbf(5_000 * scale)) {
+                (true, _) => println!(),
+                (false, Ok(p)) => println!("; lbforaging {p:.0} steps/s; ratio {:.0}×", ours / p),
+                (false, Err(e)) => println!("; lbforaging peer not run: {e}"),
             }
         }
         BenchPart::Render => println!(

@@ -123,6 +123,12 @@ impl GameId {
         }
     }
 
+    /// What every agent observes and may do (the agents of the games built here are alike).
+    pub fn spaces(&self) -> (crate::env::Space, crate::env::Space) {
+        let g = self.make(None, 0);
+        (g.observation_space(0), g.action_space(0))
+    }
+
     /// Its default episode length.
     pub fn default_max_steps(&self) -> usize {
         match self {

@@ -15,7 +15,7 @@ use super::{Action, Space, Step};
 use crate::state::StateError;
 
 /// A Markov game with a fixed set of agents (PettingZoo's `ParallelEnv`).
-pub trait Game: Send {
+pub trait Game: Send + Sync {
     /// How many agents act in every step.
     fn agents(&self) -> usize;
     /// What agent `agent` observes.

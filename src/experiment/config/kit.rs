@@ -385,15 +385,26 @@ pub(crate) struct Common {
 
 /// `trials`, `agents`, `thesis`, `[goal]` and `[env]`.
 pub(crate) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common, ConfigError> {
-    let (trials, agents) = resolve_counts(c, raw)?;
+    let (trials, mut agents) = resolve_counts(c, raw)?;
     if let Some(t) = &raw.thesis {
         check_thesis(c, t)?;
+    }
+    let env = resolve_env(c, &raw.env)?;
+    if let Some(g) = &env.game {
+        // Every player of a game is an agent of the trial.
+        agents = raw.agents.map_or(g.agents(), |a| a as usize);
+        c.ensure(
+            agents == g.agents(),
+            "agents",
+            agents,
+            &format!("{} (the players of {}), or absent", g.agents(), g.name()),
+        )?;
     }
     Ok(Common {
         trials,
         agents,
         goal: resolve_goal(c, &raw.goal)?,
-        env: resolve_env(c, &raw.env)?,
+        env,
     })
 }
 
@@ -501,18 +512,19 @@ pub(crate) fn resolve_goal(c: &Check, g: &RawGoal) -> Result<Goal, ConfigError> 
 
 /// The `[env]` section.
 pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigError> {
-    let (id, gymnasium) = env_id(c, raw)?;
+    let (id, gymnasium, game) = env_id(c, raw)?;
     let e = RawEnvResolved { id, raw };
-    let max_steps = e
-        .raw
-        .max_episode_steps
-        .or(e.id.default_max_steps().map(|m| m as u64));
+    let default_steps = match &game {
+        Some(g) => Some(g.default_max_steps()),
+        None => e.id.default_max_steps(),
+    };
+    let max_steps = e.raw.max_episode_steps.or(default_steps.map(|m| m as u64));
     if let Some(m) = max_steps {
         c.ensure(m >= 1, "env.max_episode_steps", m, "an integer ≥ 1")?;
     }
     check_env_options(c, &e)?;
     check_action_bins(c, &e)?;
-    let (state_bins, state_bounds) = state_aggregation(c, &e)?;
+    let (state_bins, state_bounds) = state_aggregation(c, &e, game.as_ref())?;
     let seeding = e.raw.seeding.unwrap_or_default();
     Ok(EnvConfig {
         id: e.id,
@@ -525,17 +537,29 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
         seeding,
         gymnasium,
         layout: e.raw.layout,
+        game,
     })
 }
 
-/// `env.id`: a registered environment, `custom`, or `gymnasium:<id>` (the id it runs as
-/// and the Gymnasium id).
-fn env_id(c: &Check, raw: &RawEnv) -> Result<(crate::env::EnvId, Option<String>), ConfigError> {
+/// `env.id`'s resolution: the id it runs as, a Gymnasium id, a Markov game.
+type ResolvedId = (
+    crate::env::EnvId,
+    Option<String>,
+    Option<crate::env::game::GameId>,
+);
+
+/// `env.id`: a registered environment, `custom`, `gymnasium:<id>` or a Markov game's id.
+fn env_id(c: &Check, raw: &RawEnv) -> Result<ResolvedId, ConfigError> {
+    use crate::env::game::GameId;
     Ok(match &raw.id {
-        RawEnvId::Known(id) => (*id, None),
+        RawEnvId::Known(id) => (*id, None, None),
+        RawEnvId::Named(s) if GameId::claims(s) => match GameId::parse(s) {
+            Ok(g) => (crate::env::EnvId::Custom, None, Some(g)),
+            Err(e) => return Err(refuse(c, "env.id", format!("\"{s}\""), &e.to_string())),
+        },
         RawEnvId::Named(s) => match s.strip_prefix("gymnasium:") {
             Some(g) if !g.is_empty() && g.len() <= 200 => {
-                (crate::env::EnvId::Custom, Some(g.to_string()))
+                (crate::env::EnvId::Custom, Some(g.to_string()), None)
             }
             _ => {
                 return Err(ConfigError::Range {
@@ -543,7 +567,8 @@ fn env_id(c: &Check, raw: &RawEnv) -> Result<(crate::env::EnvId, Option<String>)
                     key: "env.id".into(),
                     value: format!("\"{s}\""),
                     allowed: format!(
-                        "one of {}, or \"gymnasium:<id>\" (from Python)",
+                        "one of {}, a Markov game (\"Foraging-8x8-2p-2f-v3\"), or \
+                         \"gymnasium:<id>\" (from Python)",
                         crate::env::registry::names()
                     ),
                 });
@@ -609,6 +634,7 @@ fn check_env_options(c: &Check, e: &RawEnvResolved) -> Result<(), ConfigError> {
 fn state_aggregation(
     c: &Check,
     e: &RawEnvResolved,
+    game: Option<&crate::env::game::GameId>,
 ) -> Result<(Option<Vec<usize>>, Option<Vec<(f32, f32)>>), ConfigError> {
     let Some(spec) = &e.raw.state_bins else {
         if let Some(b) = &e.raw.state_bounds {
@@ -621,9 +647,13 @@ fn state_aggregation(
         }
         return Ok((None, None));
     };
-    let space =
-        e.id.observation_space_with(&crate::env::EnvOptions::default())
-            .filter(|s| s.n().is_none() && s.shape().len() == 1);
+    let space = match game {
+        Some(g) => Some(g.spaces().0),
+        None => {
+            e.id.observation_space_with(&crate::env::EnvOptions::default())
+        }
+    }
+    .filter(|s| s.n().is_none() && s.shape().len() == 1);
     let Some(space) = space else {
         return Err(refuse(
             c,

@@ -144,6 +144,10 @@ pub struct EnvConfig {
     /// Find the Goal: where the agent starts and the goal is (`None`: the random room).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layout: Option<crate::env::Layout>,
+    /// A Markov game every agent of a trial plays together (`env.id` names it, with `id` =
+    /// `custom`): agent `k` of the trial is the game's agent `k`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub game: Option<crate::env::game::GameId>,
 }
 
 /// Where a classic-control environment's initial states come from.
@@ -255,6 +259,9 @@ impl EnvConfig {
     /// The action space the learner sees: the id's, or `Discrete(bins^d)` with
     /// `action_bins` (`None` for `custom`).
     pub fn action_space(&self) -> Option<Space> {
+        if let Some(g) = &self.game {
+            return Some(g.spaces().1);
+        }
         let space = self.id.action_space()?;
         match (self.action_bins, &space) {
             (Some(k), Space::Box { shape, .. }) => {
@@ -268,7 +275,10 @@ impl EnvConfig {
     /// The observation space the learner sees: the id's, or `Discrete(cells)` with
     /// `state_bins` (`None` for `custom`).
     pub fn observation_space(&self) -> Option<Space> {
-        let space = self.id.observation_space_with(&self.options())?;
+        let space = match &self.game {
+            Some(g) => g.spaces().0,
+            None => self.id.observation_space_with(&self.options())?,
+        };
         match &self.state_bins {
             Some(b) => Some(Space::Discrete(b.iter().product())),
             None => Some(space),

@@ -121,9 +121,10 @@ const VIEW_KEYS: [&str; 3] = ["state_bins", "state_bounds", "action_bins"];
 /// An `[env]` table; without `view`, the keys a team's entries set are left out.
 fn env_table(e: &super::EnvConfig, view: bool) -> Result<Table, toml::ser::Error> {
     let mut env = Table::new();
-    match &e.gymnasium {
-        Some(g) => env.insert("id".into(), Value::String(format!("gymnasium:{g}"))),
-        None => env.insert("id".into(), val(&e.id)?),
+    match (&e.gymnasium, &e.game) {
+        (Some(g), _) => env.insert("id".into(), Value::String(format!("gymnasium:{g}"))),
+        (None, Some(g)) => env.insert("id".into(), Value::String(g.name())),
+        (None, None) => env.insert("id".into(), val(&e.id)?),
     };
     if e.seeding != super::Seeding::Maces {
         env.insert("seeding".into(), val(&e.seeding)?);

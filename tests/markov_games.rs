@@ -1,0 +1,141 @@
+//! Markov games: the agents of a trial play one Level-Based Foraging game together, each its
+//! own player, and share through the same board and methods as agents in their own
+//! environments.
+
+mod common;
+use maces::experiment::{Experiment, Runner, TrialResult};
+
+fn config(agents: &str, method: &str, id: &str) -> String {
+    format!(
+        r#"
+name = "game"
+seed = 5
+trials = 2
+goal = {{ window = 20, bound = 2.0, max_episodes = 40 }}
+[env]
+id = "{id}"
+[agent]
+hidden = [16]
+lr = 1e-3
+gamma = 0.99
+batch_size = 16
+buffer_size = 4000
+eps_start = 1.0
+eps_final = 0.1
+eps_decay_frames = 1000
+[[variants]]
+name = "v"
+{agents}
+sharing.method = "{method}"
+"#
+    )
+}
+
+fn parse(text: &str) -> Experiment {
+    match Experiment::parse(text) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn run(exp: &Experiment, threads: usize) -> Vec<TrialResult> {
+    let mut rs: Vec<TrialResult> = Runner::new(exp)
+        .threads(threads)
+        .run()
+        .expect("runs")
+        .iter()
+        .map(TrialResult::without_timing)
+        .collect();
+    rs.sort_by_key(|r| (r.trial, r.agent));
+    rs
+}
+
+#[test]
+fn a_games_players_are_the_trials_agents() {
+    let exp = parse(&config("", "none", "Foraging-8x8-3p-2f-v3"));
+    assert_eq!(
+        exp.variants[0].agents, 3,
+        "agents default to the game's players"
+    );
+    assert_eq!(exp.variants[0].env.max_episode_steps, Some(50));
+    let rs = run(&exp, 2);
+    assert_eq!(rs.len(), 2 * 3);
+    for t in 0..2 {
+        let trial: Vec<&TrialResult> = rs.iter().filter(|r| r.trial == t).collect();
+        // One game: every player plays the same episodes of the same length.
+        let ends = &trial[0].episode_steps;
+        assert_eq!(ends.len(), 40);
+        assert!(trial.iter().all(|r| &r.episode_steps == ends));
+        // but each is paid its own reward.
+        assert_ne!(trial[0].episode_rewards, trial[1].episode_rewards);
+        // A game with two foods of total normalised value 1 pays at most 1 an episode.
+        for ep in 0..40 {
+            let sum: f64 = trial.iter().map(|r| r.episode_rewards[ep]).sum();
+            assert!((0.0..=1.0 + 1e-12).contains(&sum), "episode {ep}: {sum}");
+        }
+    }
+    // The two trials' games differ (their seeds do).
+    assert_ne!(rs[0].episode_rewards, rs[3].episode_rewards);
+}
+
+#[test]
+fn the_agents_count_of_a_game_must_be_its_players() {
+    let e = Experiment::parse(&config("agents = 3", "none", "Foraging-8x8-2p-2f-v3"))
+        .expect_err("3 agents in a 2-player game");
+    let m = e.to_string();
+    assert!(
+        m.contains("agents") && m.contains("2 (the players of"),
+        "{m}"
+    );
+    let e = Experiment::parse(&config("", "none", "Foraging-grid-8x8-2p-2f-v3"))
+        .expect_err("grid observations");
+    assert!(e.to_string().contains("grid observations"), "{e}");
+    let e = Experiment::parse(&config("", "none", "Foraging-8x8-2p-9f-v3")).expect_err("9 foods");
+    assert!(e.to_string().contains("f 1–4"), "{e}");
+}
+
+#[test]
+fn a_game_gives_the_same_results_on_one_thread_or_two_and_shares() {
+    let exp = parse(&config("", "focused", "Foraging-6x6-2p-2f-coop-v3"));
+    let one = run(&exp, 1);
+    assert_eq!(one, run(&exp, 2));
+    assert!(
+        one.iter().all(|r| r.experiences_received > 0),
+        "players share"
+    );
+    // Sharing changes what the players learn, so what they do.
+    let alone = run(&parse(&config("", "none", "Foraging-6x6-2p-2f-coop-v3")), 2);
+    assert!(alone.iter().all(|r| r.experiences_received == 0));
+    assert_ne!(
+        one.iter().map(|r| &r.episode_rewards).collect::<Vec<_>>(),
+        alone.iter().map(|r| &r.episode_rewards).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn a_game_config_written_out_parses_back_the_same() {
+    let exp = parse(&config(
+        "",
+        "focused",
+        "Foraging-2s-10x10-3p-3f-coop-pen-v3",
+    ));
+    let text = exp.to_toml().expect("written");
+    assert!(
+        text.contains("Foraging-2s-10x10-3p-3f-coop-pen-v3"),
+        "{text}"
+    );
+    assert_eq!(parse(&text), exp);
+}
+
+#[test]
+fn a_team_plays_a_game_each_member_its_own_learner() {
+    let team = r#"agents = [
+  { name = "dqn" },
+  { name = "q", algorithm = "q_learning", agent = { alpha = 0.1, gamma = 0.99, eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 1000 }, env = { state_bins = [5, 5, 3, 5, 5, 3, 5, 5, 3] } },
+]"#;
+    let exp = parse(&config(team, "none", "Foraging-5x5-2p-1f-v3"));
+    let rs = run(&exp, 2);
+    assert_eq!(rs.len(), 4);
+    assert_eq!(rs[0].member.as_deref(), Some("dqn"));
+    assert_eq!(rs[1].member.as_deref(), Some("q"));
+}
