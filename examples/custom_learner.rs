@@ -215,6 +215,9 @@ impl Sharer for ReplayQAgent {
     fn keep_provenance(&mut self) {
         self.replay.keep_provenance();
     }
+    fn made(&self) -> u32 {
+        self.seq
+    }
 }
 
 const CONFIG: &str = r#"

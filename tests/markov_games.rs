@@ -139,3 +139,61 @@ fn a_team_plays_a_game_each_member_its_own_learner() {
     assert_eq!(rs[0].member.as_deref(), Some("dqn"));
     assert_eq!(rs[1].member.as_deref(), Some("q"));
 }
+
+#[test]
+fn ageing_by_the_makers_steps_and_age_decay_change_what_players_learn_and_reproduce() {
+    let base = config("", "focused", "Foraging-6x6-2p-2f-coop-v3");
+    let with = |extra: &str| parse(&base.replace("sharing.method = \"focused\"", extra));
+    let plain = run(&with("sharing.method = \"focused\""), 2);
+    let aged =
+        with("sharing.method = \"focused\"\nsharing.max_age = 40\nsharing.age_unit = \"steps\"");
+    let decayed = with("sharing.method = \"focused\"\nsharing.age_decay = 0.99");
+    let (a, d) = (run(&aged, 1), run(&decayed, 1));
+    assert_eq!(a, run(&aged, 2), "step ageing reproduces on two threads");
+    assert_eq!(d, run(&decayed, 2), "age decay reproduces on two threads");
+    let sent = |rs: &[TrialResult]| rs.iter().map(|r| r.experiences_sent).sum::<u64>();
+    // Only experiences made in the last 40 steps may go: fewer than without ageing.
+    assert!(sent(&a) < sent(&plain), "{} vs {}", sent(&a), sent(&plain));
+    assert!(sent(&a) > 0);
+    // Decay changes no draw, only the loss: the same experiences move, the learning differs.
+    let rewards = |rs: &[TrialResult]| {
+        rs.iter()
+            .map(|r| r.episode_rewards.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(rewards(&d), rewards(&plain));
+    // Written out, both settings come back.
+    for exp in [&aged, &decayed] {
+        assert_eq!(&parse(&exp.to_toml().expect("written")), exp);
+    }
+}
+
+#[test]
+fn age_settings_without_their_partners_are_refused() {
+    let base = config("", "focused", "Foraging-6x6-2p-2f-v3");
+    let e = Experiment::parse(&base.replace(
+        "sharing.method = \"focused\"",
+        "sharing.method = \"focused\"\nsharing.age_unit = \"steps\"",
+    ))
+    .expect_err("age_unit alone");
+    assert!(e.to_string().contains("only with sharing.max_age"), "{e}");
+    let e = Experiment::parse(&base.replace(
+        "sharing.method = \"focused\"",
+        "sharing.method = \"focused\"\nsharing.age_decay = 1.5",
+    ))
+    .expect_err("decay above 1");
+    assert!(e.to_string().contains("(0, 1]"), "{e}");
+    // A learner whose loss takes no weights says so when the trial is built.
+    let tab = r#"algorithm = "q_learning"
+agent = { alpha = 0.1, gamma = 0.99, eps_start = 1.0, eps_final = 0.1, eps_decay_frames = 1000, buffer_size = 1000 }
+env.state_bins = [5, 5, 3, 5, 5, 3, 5, 5, 3]"#;
+    let exp = parse(
+        &config(tab, "naive", "Foraging-5x5-2p-1f-v3")
+            .replace("sharing.method = \"naive\"", "sharing.method = \"naive\"\nsharing.age_decay = 0.9")
+            .replace("[agent]\nhidden = [16]\nlr = 1e-3\ngamma = 0.99\nbatch_size = 16\nbuffer_size = 4000\neps_start = 1.0\neps_final = 0.1\neps_decay_frames = 1000\n", ""),
+    );
+    let e = Runner::new(&exp)
+        .run()
+        .expect_err("no weights in a Q-table");
+    assert!(e.to_string().contains("age_decay"), "{e}");
+}

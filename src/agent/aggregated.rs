@@ -96,6 +96,9 @@ impl<L: Learner> Sharer for Aggregated<L> {
     fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
         self.rows.teacher_view()
     }
+    fn made(&self) -> u32 {
+        self.rows.made()
+    }
     /// Keeps the raw rows to teach from, and gives the inner learner their cells.
     fn receive(&mut self, batch: &SharedBatch, teacher_priority: bool, skip_known: bool) -> u64 {
         let own = self.rows.id;

@@ -62,6 +62,11 @@ impl OwnRows {
         self.seq = self.seq.wrapping_add(1);
     }
 
+    /// Rows made so far (the next sequence number).
+    pub fn made(&self) -> u32 {
+        self.seq
+    }
+
     /// The grid kept in step with the buffer.
     pub fn grid(&self) -> Option<&OccupancyGrid> {
         self.buffer.grid.as_ref()

@@ -67,6 +67,9 @@ impl<L: Learner> Sharer for TeachOnly<L> {
     fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
         self.rows.teacher_view()
     }
+    fn made(&self) -> u32 {
+        self.rows.made()
+    }
     /// Drops the batch: the inner learner cannot learn from others' experiences.
     fn receive(&mut self, _batch: &SharedBatch, _priority: bool, _skip_known: bool) -> u64 {
         0

@@ -311,6 +311,15 @@ impl TrialSetup<'_> {
             if sh.skip_known {
                 sharer.keep_provenance();
             }
+            if let Some(d) = sh.age_decay
+                && !sharer.decay_received(d)
+            {
+                return Err(unfit(
+                    "sharing.age_decay weighs received experiences in a DQN's loss; this \
+                     learner's loss takes no per-experience weights"
+                        .into(),
+                ));
+            }
         }
         let share_seed = derive_seed(
             self.exp_seed,

@@ -1,6 +1,7 @@
 //! rliable-style aggregates of the runs' final returns (Agarwal et al., NeurIPS 2021):
-//! the interquartile mean and the mean with 95 % bootstrap intervals, and performance
-//! profiles (the fraction of runs above each threshold) with 95 % bootstrap bands.
+//! the interquartile mean and the mean with 95 % bootstrap intervals, the two-sided K-S
+//! test of the final returns against the variant's baseline's, and performance profiles
+//! (the fraction of runs above each threshold) with 95 % bootstrap bands.
 //!
 //! Invariant: one results folder is one task, so rliable's stratified bootstrap (runs
 //! resampled within each task) is the plain bootstrap over a variant's runs; every
@@ -9,7 +10,10 @@
 use super::table::{Column, Table, TableRow};
 use super::{BOOTSTRAP, LoadedDir};
 use crate::rng::{Rng, splitmix64};
-use crate::stats::{bootstrap_band, bootstrap_ci, iqm, mean, performance_profile, quantile};
+use crate::stats::{
+    Alternative, Method, bootstrap_band, bootstrap_ci, iqm, ks_2samp, mean, performance_profile,
+    quantile,
+};
 
 /// Thresholds of a performance profile.
 pub const PROFILE_POINTS: usize = 101;
@@ -36,6 +40,13 @@ fn with_finals(loaded: &LoadedDir) -> Vec<(&str, &[f64])> {
         .collect()
 }
 
+/// The final returns of `name`'s baseline, where it names one with runs.
+fn baseline_finals<'a>(loaded: &'a LoadedDir, name: &str) -> Option<&'a [f64]> {
+    let v = loaded.experiment.variants.iter().find(|v| v.name == name)?;
+    let x = loaded.finals.get(v.baseline.as_deref()?)?;
+    (!x.is_empty()).then_some(x.as_slice())
+}
+
 const fn col(header: &'static str, short: &'static str) -> Column {
     Column {
         header,
@@ -45,13 +56,14 @@ const fn col(header: &'static str, short: &'static str) -> Column {
 }
 
 /// Columns of the aggregate table.
-const COLUMNS: [Column; 6] = [
+const COLUMNS: [Column; 7] = [
     col("variant", "variant"),
     col("runs", "runs"),
     col("IQM", "IQM"),
     col("95 % CI of IQM", "IQM CI"),
     col("mean", "mean"),
     col("95 % CI of mean", "mean CI"),
+    col("K-S p vs baseline", "K-S p"),
 ];
 
 /// The table of IQM and mean final returns with their intervals (`None` without runs).
@@ -60,8 +72,14 @@ pub fn aggregate_table(loaded: &LoadedDir) -> Option<Table> {
     if variants.is_empty() {
         return None;
     }
-    let f = |x: f64| format!("{x:.1}");
-    let ci = |(a, b): (f64, f64)| format!("[{a:.1}, {b:.1}]");
+    // Returns of order 1 (Level-Based Foraging's) need more places than CartPole's.
+    let big = variants
+        .iter()
+        .flat_map(|(_, x)| x.iter())
+        .any(|v| v.abs() >= 10.0);
+    let places = if big { 1 } else { 3 };
+    let f = |x: f64| format!("{x:.places$}");
+    let ci = |(a, b): (f64, f64)| format!("[{a:.places$}, {b:.places$}]");
     let rows = variants
         .iter()
         .map(|(name, x)| {
@@ -75,6 +93,9 @@ pub fn aggregate_table(loaded: &LoadedDir) -> Option<Table> {
                     ci(iqm_ci),
                     f(mean(x)),
                     ci(mean_ci),
+                    baseline_finals(loaded, name)
+                        .and_then(|y| ks_2samp(y, x, Alternative::TwoSided, Method::Auto).ok())
+                        .map_or_else(|| "–".to_string(), |r| format!("{:.2e}", r.pvalue)),
                 ],
                 thesis: false,
             }

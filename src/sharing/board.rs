@@ -20,6 +20,10 @@ pub struct Request {
     /// Focused requests: the requester's explored cells (count > ζ), sorted. The mask is
     /// every other cell. `None` for naive requests (anything will do).
     pub explored: Option<Vec<u64>>,
+    /// Experiences the requester has made so far (its sequence counter): what a teacher
+    /// ages the requester's experiences by.
+    #[serde(default)]
+    pub steps: u32,
 }
 
 /// A batch of experiences from one teacher to one requester, structure of arrays.
@@ -82,7 +86,7 @@ impl SharedBatch {
 /// use maces::sharing::{Board, InProcessBoard, Request, SharedBatch};
 /// let mut board = InProcessBoard::default();
 /// for agent in 0..2 {
-///     board.post(Request { agent, round: 0, open: true, last: false, explored: None }).unwrap();
+///     board.post(Request { agent, round: 0, open: true, last: false, explored: None, steps: 0 }).unwrap();
 /// }
 /// assert_eq!(board.requests(0, 2).unwrap().len(), 2);
 /// board.deliver(SharedBatch { from: 0, to: 1, round: 0, ..Default::default() }).unwrap();
@@ -264,6 +268,7 @@ mod tests {
             open: true,
             last: false,
             explored: Some(vec![4, 9]),
+            steps: 77,
         };
         let back: Request = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
         assert_eq!(back, r);

@@ -80,6 +80,31 @@ pub struct SharingConfig {
     /// their buffers (their own and those they received); `None`: from all of them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_age: Option<usize>,
+    /// What `max_age` counts: places in the teacher's buffer, or steps of the experience's
+    /// maker since it made it.
+    #[serde(default, skip_serializing_if = "AgeUnit::is_slots")]
+    pub age_unit: AgeUnit,
+    /// A received experience `a` steps old (the receiver's experiences made since, standing
+    /// for its maker's) weighs `age_decay^a` in the receiver's loss; `None`: weight 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub age_decay: Option<f64>,
+}
+
+/// What an experience's age counts (`sharing.age_unit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgeUnit {
+    /// Newer experiences pushed into the teacher's buffer after it.
+    #[default]
+    Slots,
+    /// Experiences its maker made after it (in a Markov game: the game's steps since).
+    Steps,
+}
+
+impl AgeUnit {
+    fn is_slots(&self) -> bool {
+        *self == AgeUnit::Slots
+    }
 }
 
 impl SharingConfig {
@@ -128,6 +153,8 @@ impl SharingConfig {
             finished_teach: true,
             skip_known: false,
             max_age: None,
+            age_unit: AgeUnit::Slots,
+            age_decay: None,
         }
     }
 }

@@ -47,7 +47,7 @@ impl ShareMethod {
 
 /// Teacher-side draw settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DrawRules {
+pub struct DrawRules<'a> {
     /// κ.
     pub kappa: usize,
     /// fasterRL draws: prioritized draws with replacement, and Prioritized Focused ES
@@ -58,14 +58,41 @@ pub struct DrawRules {
     /// Focused ES: spread κ over the unexplored cells (one experience per cell, cells in
     /// random order, pass after pass) instead of drawing uniformly over their experiences.
     pub per_cell: bool,
-    /// Draw only from the newest this-many experiences of the buffer (experience ageing).
+    /// Draw only from experiences younger than this (experience ageing).
     pub max_age: Option<usize>,
+    /// What the ages of `max_age` count.
+    pub ages: Ages<'a>,
+}
+
+/// How a teacher reads an experience's age for `max_age`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Ages<'a> {
+    /// Experiences pushed into its buffer after it (0: the newest).
+    #[default]
+    Slots,
+    /// Experiences its maker made after it: each maker's count now, by agent index
+    /// (`None`: unknown, and then the experience counts as new).
+    Steps(&'a [Option<u32>]),
 }
 
 /// How many pushes ago slot `s` of `replay` was written (0: the newest).
-fn age(replay: &Replay, s: usize) -> usize {
+fn slot_age(replay: &Replay, s: usize) -> usize {
     let cap = replay.ring.capacity();
     (replay.ring.next_slot() + cap - 1 - s) % cap
+}
+
+/// The age of slot `s` as `ages` counts it.
+fn age(replay: &Replay, s: usize, ages: Ages<'_>) -> usize {
+    match ages {
+        Ages::Slots => slot_age(replay, s),
+        Ages::Steps(now) => {
+            let m = replay.ring.meta(s);
+            match now.get(usize::from(m.origin)).copied().flatten() {
+                Some(n) => n.wrapping_sub(m.seq).wrapping_sub(1) as usize,
+                None => 0,
+            }
+        }
+    }
 }
 
 /// Slots of a broadcast batch (Naive or Prioritized ES).
@@ -78,10 +105,17 @@ pub fn select_broadcast(
     let len = replay.len();
     let mut out = Vec::new();
     if let Some(n) = rules.max_age {
-        // The newest min(n, len) slots, newest first.
-        let cap = replay.ring.capacity();
-        let newest = replay.ring.next_slot() + cap - 1;
-        let cand: Vec<usize> = (0..n.min(len)).map(|j| (newest - j) % cap).collect();
+        let cand: Vec<usize> = match rules.ages {
+            // The newest min(n, len) slots, newest first.
+            Ages::Slots => {
+                let cap = replay.ring.capacity();
+                let newest = replay.ring.next_slot() + cap - 1;
+                (0..n.min(len)).map(|j| (newest - j) % cap).collect()
+            }
+            Ages::Steps(_) => (0..len)
+                .filter(|&s| age(replay, s, rules.ages) < n)
+                .collect(),
+        };
         draw_from(method, rules, replay, &cand, rng, &mut out);
         return out;
     }
@@ -251,7 +285,7 @@ pub fn select_focused_into<'s>(
         cand.dedup();
     }
     if let Some(n) = rules.max_age {
-        cand.retain(|&s| age(replay, s) < n);
+        cand.retain(|&s| age(replay, s, rules.ages) < n);
     }
     draw_from(method, rules, replay, &cand, rng, out);
     out
@@ -432,13 +466,14 @@ mod tests {
         (r, g)
     }
 
-    fn rules(kappa: usize, fasterrl: bool) -> DrawRules {
+    fn rules(kappa: usize, fasterrl: bool) -> DrawRules<'static> {
         DrawRules {
             kappa,
             fasterrl_draws: fasterrl,
             dedup_tiles: false,
             per_cell: false,
             max_age: None,
+            ages: Ages::Slots,
         }
     }
 
@@ -529,6 +564,72 @@ mod tests {
             (50..150).collect::<Vec<_>>(),
             "without ageing, all"
         );
+    }
+
+    #[test]
+    fn step_ageing_counts_each_makers_steps_since_it_made_the_experience() {
+        // A teacher's buffer holding its own experiences (origin 0, seq 0..60) and a peer's
+        // (origin 1, seq 1000..1060), interleaved.
+        let mut r = Replay::new(200, 1, None);
+        let mut g = OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[10], &[0.0]).unwrap(), 1);
+        for k in 0..60u32 {
+            for (origin, seq) in [(0u8, k), (1u8, 1000 + k)] {
+                let x = [(k % 10) as f32 / 10.0 + 0.05];
+                let t = Transition {
+                    s: &x,
+                    a: 0,
+                    r: 0.0,
+                    terminal: false,
+                    s2: &x,
+                    origin,
+                    seq,
+                };
+                let slot = r.push(&t);
+                g.insert(slot as u32, &x, 0);
+            }
+        }
+        // The teacher has made 60 experiences, the peer 1100 (40 since its last one here).
+        let now = [Some(60u32), Some(1100)];
+        let aged = DrawRules {
+            max_age: Some(50),
+            ages: Ages::Steps(&now),
+            ..rules(1000, false)
+        };
+        let made = |slots: &[usize]| -> Vec<(u8, u32)> {
+            let mut v: Vec<(u8, u32)> = slots
+                .iter()
+                .map(|&s| (r.ring.meta(s).origin, r.ring.meta(s).seq))
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        let mut want: Vec<(u8, u32)> = (10..60).map(|k| (0, k)).collect();
+        // The peer's: age 1100 − seq − 1 < 50, so seq ≥ 1050.
+        want.extend((1050..1060).map(|k| (1, k)));
+        let mut rng = Rng::new(5);
+        let naive = select_broadcast(ShareMethod::Naive, &aged, &mut r.clone(), &mut rng);
+        assert_eq!(made(&naive), want, "the young of both makers, each once");
+        let explored: Vec<u64> = (0..8).collect();
+        let focused = select_focused(
+            ShareMethod::Focused,
+            &aged,
+            &r,
+            &g,
+            &explored,
+            None,
+            &mut rng,
+        );
+        let young_unexplored: Vec<(u8, u32)> =
+            want.iter().copied().filter(|(_, k)| k % 10 >= 8).collect();
+        assert_eq!(made(&focused), young_unexplored);
+        // A maker whose count is unknown: its experiences count as new.
+        let unknown = [Some(60u32), None];
+        let aged = DrawRules {
+            ages: Ages::Steps(&unknown),
+            ..aged
+        };
+        let naive = select_broadcast(ShareMethod::Naive, &aged, &mut r.clone(), &mut rng);
+        assert_eq!(made(&naive).iter().filter(|m| m.0 == 1).count(), 60);
     }
 
     #[test]

@@ -15,9 +15,11 @@ mod round;
 pub mod wire;
 
 pub use board::{Board, InProcessBoard, InProcessError, Request, SharedBatch};
-pub use config::{Occupancy, ReceivedPriority, SharingConfig};
+pub use config::{AgeUnit, Occupancy, ReceivedPriority, SharingConfig};
 pub use grid::{CellRef, OccupancyGrid, Snapshot};
-pub use methods::{DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused};
+pub use methods::{
+    Ages, DrawRules, ShareMethod, batch_from_slots, select_broadcast, select_focused,
+};
 pub use redis_board::{
     BoardAddress, RedisBoard, RedisBoardError, RedisOptions, RedisTarget, redis_target,
 };

@@ -7,10 +7,10 @@
 
 use super::SharedBatch;
 use super::board::{Board, Request};
-use super::config::{ReceivedPriority, SharingConfig};
+use super::config::{AgeUnit, ReceivedPriority, SharingConfig};
 use super::grid::OccupancyGrid;
 use super::methods::{
-    DrawRules, FocusScratch, FocusedRequest, batch_from_slots_into, select_broadcast,
+    Ages, DrawRules, FocusScratch, FocusedRequest, batch_from_slots_into, select_broadcast,
     select_focused_into,
 };
 use crate::env::Space;
@@ -32,6 +32,13 @@ pub trait Sharer: Send {
     fn keep_grid(&mut self, grid: OccupancyGrid);
     /// Tracks which (origin, sequence) experiences the buffer holds, for `skip_known`.
     fn keep_provenance(&mut self);
+    /// Experiences this learner has made so far (the next own sequence number).
+    fn made(&self) -> u32;
+    /// Weighs a received experience `a` steps old by `decay^a` in the loss from now on;
+    /// false where the learner's loss takes no per-experience weights.
+    fn decay_received(&mut self, _decay: f64) -> bool {
+        false
+    }
     /// The space of the state rows the buffer stores, given the env's observation
     /// space (the grid aggregates these rows): the observation itself unless the learner
     /// appends more (DDPG appends its action in [−1, 1]).
@@ -112,6 +119,7 @@ pub fn make_request(
         open: !me.done,
         last: me.done || me.finished,
         explored,
+        steps: learner.made(),
     }
 }
 
@@ -143,7 +151,7 @@ pub fn teach(
     if open.is_empty() {
         return Vec::new();
     }
-    let batches = teacher_batches(sh, me, learner, &open, round);
+    let batches = teacher_batches(sh, me, learner, (&open, requests), round);
     for b in &batches {
         me.sent += b.len() as u64;
         me.bytes_sent += b.payload_bytes();
@@ -172,16 +180,36 @@ fn teacher_batches(
     sh: &SharingConfig,
     me: &mut PeerState,
     learner: &mut dyn Sharer,
-    open: &[&Request],
+    (open, all): (&[&Request], &[Request]),
     round: u64,
 ) -> Vec<SharedBatch> {
     let method = sh.method;
+    // Each maker's count now: the round's requests say every agent's, the teacher knows
+    // its own.
+    let mut now: Vec<Option<u32>> = Vec::new();
+    if sh.age_unit == AgeUnit::Steps {
+        for r in all
+            .iter()
+            .map(|r| (r.agent, r.steps))
+            .chain([(me.id, learner.made())])
+        {
+            let i = usize::from(r.0);
+            if now.len() <= i {
+                now.resize(i + 1, None);
+            }
+            now[i] = Some(r.1);
+        }
+    }
     let rules = DrawRules {
         kappa: sh.kappa,
         fasterrl_draws: sh.fasterrl_draws,
         dedup_tiles: sh.dedup_tiles,
         per_cell: sh.per_cell,
         max_age: sh.max_age,
+        ages: match sh.age_unit {
+            AgeUnit::Slots => Ages::Slots,
+            AgeUnit::Steps => Ages::Steps(&now),
+        },
     };
     let with_priority = method.is_prioritized();
     let (replay, grid) = learner.teacher_view();

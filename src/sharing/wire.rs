@@ -201,6 +201,7 @@ pub(crate) fn encode_request(r: &Request) -> Vec<u8> {
         w.varint(c.wrapping_sub(prev));
         prev = c;
     }
+    w.u32(r.steps);
     w.finish()
 }
 
@@ -227,6 +228,7 @@ pub(crate) fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
         cells.push(c);
         prev = c;
     }
+    let steps = rd.u32("steps")?;
     rd.end()?;
     Ok(Request {
         agent,
@@ -234,6 +236,7 @@ pub(crate) fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
         open,
         last,
         explored: focused.then_some(cells),
+        steps,
     })
 }
 
@@ -470,6 +473,7 @@ mod tests {
                 open: true,
                 last: false,
                 explored,
+                steps: 123_456,
             };
             assert_eq!(decode_request(&encode_request(&r)).unwrap(), r);
         }
@@ -484,6 +488,7 @@ mod tests {
             open: true,
             last: true,
             explored: Some(vec![1, 2, 3]),
+            steps: 9,
         });
         // Every truncation and every single-byte flip is refused.
         for msg in [&b, &r] {

@@ -334,6 +334,7 @@ impl DqnAgent {
         }
         let feature_major = crate::nn::QNet::<f32>::feature_major_input(&self.learner.net);
         self.core.sample(self.cfg.batch_size, beta, feature_major);
+        self.core.decay_received_weights();
         if let Some(w) = &self.n_step {
             let b = &mut self.core.batch;
             w.discount_column(&b.idx, &mut b.terminal);
@@ -482,6 +483,13 @@ impl super::off_policy::HasTrackedReplay for DqnAgent {
     }
     fn own_id(&self) -> u8 {
         self.core.id()
+    }
+    fn made(&self) -> u32 {
+        self.core.made()
+    }
+    fn decay_received(&mut self, decay: f64) -> bool {
+        self.core.set_age_decay(decay);
+        true
     }
 }
 

@@ -328,6 +328,9 @@ impl<P: BoxPolicy> HasTrackedReplay for BoxLearner<P> {
     fn own_id(&self) -> u8 {
         self.core.id()
     }
+    fn made(&self) -> u32 {
+        self.core.made()
+    }
     /// `[s | a]`: the observation's bounds, then [−1, 1] per action variable.
     fn row_space(&self, observation: &Space) -> Space {
         let (mut low, mut high): (Vec<f32>, Vec<f32>) = observation.bounds().into_iter().unzip();

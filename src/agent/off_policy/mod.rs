@@ -107,6 +107,10 @@ pub struct OffPolicyCore {
     last_loss: f32,
     id: u8,
     own_seq: u32,
+    /// `sharing.age_decay`: received experiences weigh `decay^age` in the loss (set from
+    /// the config when the trial is built, so not part of the saved state).
+    #[serde(skip)]
+    age_decay: Option<f64>,
 }
 
 impl OffPolicyCore {
@@ -129,6 +133,7 @@ impl OffPolicyCore {
             last_loss: 0.0,
             id: 0,
             own_seq: 0,
+            age_decay: None,
         }
     }
 
@@ -212,6 +217,33 @@ impl OffPolicyCore {
     /// This agent's index in its trial.
     pub fn id(&self) -> u8 {
         self.id
+    }
+    /// Experiences this agent has made (the next own sequence number).
+    pub fn made(&self) -> u32 {
+        self.own_seq
+    }
+    /// Weighs received experiences `a` own steps old by `decay^a` in the loss from now on.
+    pub fn set_age_decay(&mut self, decay: f64) {
+        self.age_decay = Some(decay);
+    }
+    /// Multiplies the sampled batch's weights (all 1 without prioritized replay) by
+    /// `age_decay^age` for each received experience, its age read in this agent's own
+    /// experiences made since (its maker's in a Markov game, where all step together).
+    pub fn decay_received_weights(&mut self) {
+        let Some(d) = self.age_decay else {
+            return;
+        };
+        let b = &mut self.batch;
+        if b.w.is_empty() {
+            b.w.resize(b.n, 1.0);
+        }
+        for (w, &slot) in b.w.iter_mut().zip(&b.idx) {
+            let m = self.replay.replay.ring.meta(slot);
+            if m.origin != self.id {
+                let age = self.own_seq.wrapping_sub(m.seq).wrapping_sub(1);
+                *w *= d.powf(f64::from(age)) as f32;
+            }
+        }
     }
     /// Sets the agent's index (the origin stamped on its experiences).
     pub fn set_id(&mut self, id: u8) {

@@ -121,6 +121,12 @@ pub trait HasTrackedReplay {
     fn tracked_mut(&mut self) -> &mut TrackedReplay;
     /// This agent's index in its trial (the origin stamped on its experiences).
     fn own_id(&self) -> u8;
+    /// See [`Sharer::made`].
+    fn made(&self) -> u32;
+    /// See [`Sharer::decay_received`].
+    fn decay_received(&mut self, _decay: f64) -> bool {
+        false
+    }
     /// See [`Sharer::row_space`].
     fn row_space(&self, observation: &crate::env::Space) -> crate::env::Space {
         observation.clone()
@@ -145,6 +151,12 @@ impl<L: HasTrackedReplay + Send> Sharer for L {
     }
     fn keep_provenance(&mut self) {
         self.tracked_mut().keep_provenance();
+    }
+    fn made(&self) -> u32 {
+        HasTrackedReplay::made(self)
+    }
+    fn decay_received(&mut self, decay: f64) -> bool {
+        HasTrackedReplay::decay_received(self, decay)
     }
     fn row_space(&self, observation: &crate::env::Space) -> crate::env::Space {
         HasTrackedReplay::row_space(self, observation)

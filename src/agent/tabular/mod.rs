@@ -548,6 +548,9 @@ impl Sharer for TabularAgent {
     fn grid(&self) -> Option<&OccupancyGrid> {
         self.shared.as_ref().and_then(|s| s.grid.as_ref())
     }
+    fn made(&self) -> u32 {
+        self.shared.as_ref().map_or(0, |s| s.seq)
+    }
     fn teacher_view(&mut self) -> (&mut Replay, Option<&OccupancyGrid>) {
         // `sharer()` offers this face only with a buffer; without one an empty buffer
         // would teach nothing.

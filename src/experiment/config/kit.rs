@@ -827,6 +827,26 @@ pub(crate) fn resolve_sharing(
             "an integer in 1..=100000000 (the newest experiences of a teacher's buffer it draws from)",
         )?;
     }
+    c.ensure(
+        sh.age_unit.is_none() || sh.max_age.is_some(),
+        "sharing.age_unit",
+        "(given)",
+        "only with sharing.max_age (what its ages count)",
+    )?;
+    if let Some(d) = sh.age_decay {
+        c.ensure(
+            d > 0.0 && d <= 1.0,
+            "sharing.age_decay",
+            d,
+            "a number in (0, 1]: a received experience a steps old weighs age_decay^a",
+        )?;
+        c.ensure(
+            sh.method != crate::sharing::ShareMethod::None,
+            "sharing.age_decay",
+            d,
+            "only with a sharing method (it weighs received experiences)",
+        )?;
+    }
     let (occupancy, hash_bits, hash_tables) = occupancy(c, sh, image)?;
     let bins = sharing_bins(c, sh, dim, image)?;
     check_bounds(c, sh, dim)?;
@@ -858,6 +878,8 @@ pub(crate) fn resolve_sharing(
         finished_teach: sh.finished_teach.unwrap_or(true),
         skip_known: sh.skip_known.unwrap_or(false),
         max_age: sh.max_age.map(|a| a as usize),
+        age_unit: sh.age_unit.unwrap_or_default(),
+        age_decay: sh.age_decay,
     })
 }
 

@@ -47,6 +47,8 @@ pub(crate) struct RawSharing {
     pub(crate) finished_teach: Option<bool>,
     pub(crate) skip_known: Option<bool>,
     pub(crate) max_age: Option<u64>,
+    pub(crate) age_unit: Option<crate::sharing::AgeUnit>,
+    pub(crate) age_decay: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -204,6 +204,10 @@ fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
     t.insert("received_priority".into(), val(&s.received_priority)?);
     if let Some(a) = s.max_age {
         t.insert("max_age".into(), int(a));
+        t.insert("age_unit".into(), val(&s.age_unit)?);
+    }
+    if let Some(d) = s.age_decay {
+        t.insert("age_decay".into(), Value::Float(d));
     }
     Ok(t)
 }
