@@ -730,3 +730,49 @@ fn a_silent_workers_trial_is_found_behind_many_running_ones() {
     let _ = w.kill();
     let _ = w.wait();
 }
+
+#[test]
+fn a_markov_game_runs_on_a_worker_as_it_runs_here() {
+    if !have_redis() {
+        return;
+    }
+    // Two DQN players of one Level-Based Foraging game per trial, sharing by Focused ES.
+    let text = r#"
+name = "queued"
+seed = 5
+trials = 3
+goal = { window = 5, bound = 2.0, max_episodes = 20 }
+[env]
+id = "Foraging-6x6-2p-2f-v3"
+[agent]
+hidden = [16]
+lr = 1e-3
+gamma = 0.99
+batch_size = 16
+buffer_size = 2000
+eps_start = 1.0
+eps_final = 0.1
+eps_decay_frames = 500
+[[variants]]
+name = "focused2"
+sharing.method = "focused"
+sharing.max_age = 200
+sharing.age_unit = "steps"
+"#;
+    let (d, cfg) = setup("q-game", text);
+    let srv = Server::start(&d, None);
+    let url = srv.url();
+    let out = d.join("out");
+    let mut s = submitter(&cfg, &url, &out, false, &d.join("s.log"));
+    let mut w = worker(&url, "w", 3.0, &d.join("w.log"));
+    let status = wait_exit(&mut s, 60, "the submitter", &d.join("s.log"));
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(d.join("s.log")).unwrap_or_default()
+    );
+    let got = lines_in(&out.join("queued"));
+    assert_eq!(got.len(), 3 * 2, "one line per player per trial");
+    assert_eq!(got, local(text));
+    let _ = wait_exit(&mut w, 30, "the worker", &d.join("w.log"));
+}

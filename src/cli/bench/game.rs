@@ -2,9 +2,7 @@
 
 use maces::env::Action;
 use maces::env::game::GameId;
-use maces::stats::quantile;
 use std::hint::black_box;
-use std::time::Instant;
 
 /// Env steps per second (every player moves once a step) of Foraging-8x8-2p-2f-v3 with
 /// random actions from an LCG, reset when an episode ends, one thread (median of blocks).
@@ -15,7 +13,7 @@ pub fn bench_lbf(steps: u64, blocks: usize) -> f64 {
     let mut game = id.make(None, 1);
     game.reset(Some(1));
     let mut x = 7u64;
-    let mut run = |n: u64| {
+    let run = |n: u64| {
         for _ in 0..n {
             let mut acts = [Action::Discrete(0); 2];
             for a in &mut acts {
@@ -30,14 +28,7 @@ pub fn bench_lbf(steps: u64, blocks: usize) -> f64 {
             }
         }
     };
-    run(steps / 10);
-    let mut rates = Vec::new();
-    for _ in 0..blocks {
-        let t = Instant::now();
-        run(steps);
-        rates.push(steps as f64 / t.elapsed().as_secs_f64());
-    }
-    quantile(&rates, 0.5)
+    super::median_rate(run, steps, blocks)
 }
 
 /// Runs `scripts/peer_lbf_speed.py`: the package's steps per second on the same game.

@@ -402,6 +402,19 @@ pub(crate) fn at_most(value: f64, bound: f64, goal: &str) -> String {
 }
 
 /// `goal`, marked MISSED when `value` is below `bound`.
+/// Steps per second of `run(steps)`: the median of `blocks` blocks after a warm-up of a
+/// tenth of a block.
+fn median_rate(mut run: impl FnMut(u64), steps: u64, blocks: usize) -> f64 {
+    run(steps / 10);
+    let mut rates = Vec::new();
+    for _ in 0..blocks {
+        let t = std::time::Instant::now();
+        run(steps);
+        rates.push(steps as f64 / t.elapsed().as_secs_f64());
+    }
+    quantile(&rates, 0.5)
+}
+
 fn at_least(value: f64, bound: f64, goal: &str) -> String {
     if value >= bound {
         goal.to_string()

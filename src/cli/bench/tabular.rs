@@ -2,9 +2,7 @@
 
 use maces::agent::Learner;
 use maces::env::{Env, TimeLimit};
-use maces::stats::quantile;
 use std::hint::black_box;
-use std::time::Instant;
 
 /// Agent steps per second of tabular Q-learning on slippery FrozenLake 8×8 with its
 /// 200-step limit, one thread, learning every step (median of blocks after a warm-up).
@@ -36,7 +34,7 @@ pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
     };
     let mut obs = [0.0f32];
     obs.copy_from_slice(env.reset(Some(1)));
-    let mut run = |n: u64| {
+    let run = |n: u64| {
         for _ in 0..n {
             let s = env.step(agent.act(&obs));
             agent.observe(&obs, &s);
@@ -48,12 +46,5 @@ pub fn bench_tabular(steps: u64, blocks: usize) -> f64 {
             }
         }
     };
-    run(steps / 10);
-    let mut rates = Vec::new();
-    for _ in 0..blocks {
-        let t = Instant::now();
-        run(steps);
-        rates.push(steps as f64 / t.elapsed().as_secs_f64());
-    }
-    quantile(&rates, 0.5)
+    super::median_rate(run, steps, blocks)
 }
