@@ -41,7 +41,7 @@ fn level_based_foraging_replays_the_lbforaging_package() {
         let game = GameId::parse(id).expect("a game id");
         for run in case["runs"].as_array().expect("runs") {
             let seed = run["seed"].as_u64().expect("seed");
-            let mut g = game.make(None, seed);
+            let mut g = game.make(None, seed).expect("a native game");
             for (e, ep) in run["episodes"]
                 .as_array()
                 .expect("episodes")
@@ -101,7 +101,7 @@ fn level_based_foraging_replays_the_lbforaging_package() {
 #[test]
 fn a_game_resumes_from_its_saved_state_bit_for_bit() {
     let game = GameId::parse("Foraging-6x6-2p-2f-coop-pen-v3").expect("id");
-    let mut a = game.make(None, 5);
+    let mut a = game.make(None, 5).expect("a native game");
     let act = |g: &mut dyn Game, lcg: &mut u64| {
         let acts: Vec<Action<'_>> = (0..g.agents())
             .map(|_| {
@@ -119,7 +119,7 @@ fn a_game_resumes_from_its_saved_state_bit_for_bit() {
         act(&mut *a, &mut lcg);
     }
     let saved = a.save_state().expect("saved");
-    let mut b = game.make(None, 12345);
+    let mut b = game.make(None, 12345).expect("a native game");
     b.load_state(&saved).expect("loaded");
     let mut lcg2 = lcg;
     for _ in 0..200 {

@@ -17,7 +17,7 @@ from .agents import Agent, evaluate, load
 from .envs import MacesEnv, MacesVectorEnv, make_vec, register_envs
 
 __all__ = ["MacesEnv", "MacesVectorEnv", "make_vec", "run", "Results", "ks_2samp", "report", "env_ids",
-           "Agent", "load", "evaluate"]
+           "Agent", "load", "evaluate", "parallel_env"]
 
 register_envs()
 
@@ -101,7 +101,7 @@ def run(
         variants = [variants]  # one name, not its letters
     lines = _maces.run(_config_text(config), trials, list(variants) if variants else None, threads,
                        None if out is None else str(out), resume, quiet, _bridge_make, save,
-                       checkpoint_every)
+                       checkpoint_every, _pettingzoo_make)
     return Results([json.loads(s) for s in lines])
 
 
@@ -118,6 +118,31 @@ def _space_dict(space: gymnasium.spaces.Space) -> dict:
                 "high": np.asarray(space.high, dtype=np.float32).ravel().tolist(),
                 "shape": [int(d) for d in space.shape]}
     raise ValueError(f"maces runs Gymnasium environments with Discrete or Box spaces, not {space}")
+
+
+def parallel_env(game_id: str, seed: int = 0):
+    """One of maces's Markov games (``"Foraging-8x8-2p-2f-v3"``) as a PettingZoo
+    ``ParallelEnv`` (needs the ``pettingzoo`` package)."""
+    from .games import parallel_env as make
+
+    return make(game_id, seed)
+
+
+def _pettingzoo_make(module: str):
+    """The bridge's factory for ``env.id = "pettingzoo:<module>"``: ``<module>.parallel_env()``
+    (or maces's own game for ``maces/<id>``), its agents' names and their spaces."""
+    import importlib
+
+    if module.startswith("maces/"):
+        env = parallel_env(module[len("maces/"):])
+    else:
+        try:
+            env = importlib.import_module(module).parallel_env()
+        except ImportError as e:
+            raise ValueError(f"cannot import {module}: {e}") from None
+    names = list(env.possible_agents)
+    return (env, names, [_space_dict(env.observation_space(a)) for a in names],
+            [_space_dict(env.action_space(a)) for a in names])
 
 
 def _bridge_make(env_id: str):

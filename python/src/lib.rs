@@ -5,6 +5,7 @@
 //! input from Python can panic (actions are range-checked before they reach an env).
 
 mod agent;
+mod game;
 
 use maces::env::{Action, Env, EnvId, Space, StateEnv, Step, Unwrapped};
 use maces::experiment::{Event, Experiment, Observer, ObserverError, RunOptions, Runner};
@@ -558,7 +559,7 @@ impl Observer for Progress {
 /// lines as JSON strings.
 /// With `out`, results are written to `<out>/<name>/` as `maces run` does (resumable).
 #[pyfunction]
-#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None, checkpoint_every=None))]
+#[pyo3(signature = (config, trials=None, variants=None, threads=0, out=None, resume=false, quiet=false, gymnasium_make=None, save=None, checkpoint_every=None, pettingzoo_make=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -572,6 +573,7 @@ fn run(
     gymnasium_make: Option<Py<PyAny>>,
     save: Option<String>,
     checkpoint_every: Option<usize>,
+    pettingzoo_make: Option<Py<PyAny>>,
 ) -> PyResult<Vec<String>> {
     if checkpoint_every.is_some() && out.is_none() {
         return Err(value_err(
@@ -648,6 +650,10 @@ fn run(
         }
         None => Runner::new(&exp),
     };
+    let runner = match pettingzoo_make {
+        Some(make) => runner.game_factory(game::games(make, error.clone())),
+        None => runner,
+    };
     let results = py.detach(|| match &out {
         Some(dir) => {
             let opts = RunOptions {
@@ -674,7 +680,7 @@ fn run(
     })?;
     if let Some(e) = error.lock().unwrap_or_else(|p| p.into_inner()).take() {
         return Err(PyRuntimeError::new_err(format!(
-            "a Gymnasium environment failed: {e}"
+            "a Python environment failed: {e}"
         )));
     }
     results
@@ -740,6 +746,7 @@ fn env_limits() -> Vec<(String, Option<usize>)> {
 #[pymodule]
 fn _maces(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RawEnv>()?;
+    m.add_class::<game::RawGame>()?;
     m.add_class::<VecEnv>()?;
     m.add_class::<agent::Agent>()?;
     m.add_function(wrap_pyfunction!(agent::load_agent, m)?)?;

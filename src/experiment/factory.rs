@@ -9,8 +9,32 @@ use super::error::RunError;
 use crate::agent::settings::{BoxError, BuildContext, BuildError};
 use crate::agent::{AgentSeeds, Learner};
 use crate::discretize::AggregatedStates;
+use crate::env::game::Game;
 use crate::env::{DiscreteActions, Env, Space};
 use std::sync::Arc;
+
+/// Builds the Markov game of a variant's trial from its first agent's environment seed.
+pub type GameFactory = Arc<dyn Fn(&Variant, u64) -> Result<Box<dyn Game>, RunError> + Send + Sync>;
+
+/// The games maces builds itself; a PettingZoo one is built through Python.
+pub fn builtin_games() -> GameFactory {
+    Arc::new(|v: &Variant, seed: u64| {
+        let unfit = |message: String| RunError::Unfit {
+            variant: v.name.clone(),
+            message,
+        };
+        let Some(id) = &v.env.game else {
+            return Err(unfit("env.id names no Markov game".into()));
+        };
+        id.make(v.env.max_episode_steps, seed).ok_or_else(|| {
+            unfit(format!(
+                "env.id = \"{}\" is built through Python: run it with maces.run() from the \
+                 maces Python package",
+                id.name()
+            ))
+        })
+    })
+}
 
 /// Builds the environment of a variant's agent from its environment seed.
 pub type EnvFactory = Arc<dyn Fn(&Variant, u64) -> Result<Box<dyn Env>, RunError> + Send + Sync>;

@@ -28,7 +28,10 @@ pub use config::{
 };
 pub use distributed::{board_metadata, config_hash, connect_agent_board};
 pub use error::{RunError, error_chain};
-pub use factory::{EnvFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_learners};
+pub use factory::{
+    EnvFactory, GameFactory, LearnerContext, LearnerFactory, builtin_envs, builtin_games,
+    builtin_learners,
+};
 pub use observe::{
     EpisodeEvent, Event, JsonlSink, Observer, ObserverError, TensorboardObserver, WriteError,
 };

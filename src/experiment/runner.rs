@@ -9,7 +9,8 @@ use super::checkpoint::CheckpointPlan;
 use super::config::{Experiment, SaveSpec, Variant};
 use super::error::RunError;
 use super::factory::{
-    EnvFactory, LearnerFactory, builtin_envs, builtin_learners, with_action_bins,
+    EnvFactory, GameFactory, LearnerFactory, builtin_envs, builtin_games, builtin_learners,
+    with_action_bins,
 };
 use super::memory::{estimate, human_bytes, memory_bound};
 use super::observe::{Event, JsonlSink, Observer, TensorboardObserver};
@@ -48,6 +49,7 @@ pub struct Runner<'a> {
     variants: Vec<String>,
     completed: Vec<TrialResult>,
     envs: EnvFactory,
+    games: GameFactory,
     learners: LearnerFactory,
     observers: Vec<&'a dyn Observer>,
     max_memory: MemoryBound,
@@ -117,6 +119,7 @@ impl<'a> Runner<'a> {
             variants: Vec::new(),
             completed: Vec::new(),
             envs: builtin_envs(),
+            games: builtin_games(),
             learners: builtin_learners(),
             observers: Vec::new(),
             max_memory: MemoryBound::Available,
@@ -216,6 +219,12 @@ impl<'a> Runner<'a> {
                 },
             )
         });
+        self
+    }
+    /// Markov games for variants whose `env.id` names one maces does not build itself (a
+    /// PettingZoo game, from Python), built from the first agent's environment seed.
+    pub fn game_factory(mut self, make: GameFactory) -> Self {
+        self.games = make;
         self
     }
     /// Learners other than the built-in ones of the `agent` section.
@@ -487,6 +496,7 @@ impl<'a> Runner<'a> {
         TrialSetup {
             exp_seed: self.exp.seed,
             envs: &self.envs,
+            games: &self.games,
             learners: &self.learners,
             observers: &self.observers,
             save: self.save.as_ref(),

@@ -8,7 +8,7 @@
 use super::checkpoint::{CheckpointPlan, MemberState, TrialState};
 use super::config::{InitWeights, Variant};
 use super::error::RunError;
-use super::factory::{EnvFactory, LearnerContext, LearnerFactory};
+use super::factory::{EnvFactory, GameFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
 use super::saving::{SavePlan, Snapshot};
@@ -210,6 +210,7 @@ impl Member {
 pub(crate) struct TrialSetup<'a> {
     pub exp_seed: u64,
     pub envs: &'a EnvFactory,
+    pub games: &'a GameFactory,
     pub learners: &'a LearnerFactory,
     pub observers: &'a [&'a dyn Observer],
     /// Which trained agents to save, and where.
@@ -219,7 +220,14 @@ pub(crate) struct TrialSetup<'a> {
 }
 
 impl TrialSetup<'_> {
-    fn member(&self, team: &Variant, trial: usize, i: usize) -> Result<Member, RunError> {
+    /// Agent `i` of the trial; `seat`: the spaces of its player in the trial's game.
+    fn member(
+        &self,
+        team: &Variant,
+        trial: usize,
+        i: usize,
+        seat: Option<(Space, Space)>,
+    ) -> Result<Member, RunError> {
         // A team's agent is built as the agent of a variant of its kind.
         let view = team.for_agent(i);
         let v: &Variant = &view;
@@ -235,8 +243,8 @@ impl TrialSetup<'_> {
         };
         // A player of a game sees the game's spaces (the games built here give every
         // player the same ones).
-        let (env, (raw_observation, actions)) = match &v.env.game {
-            Some(g) => (None, g.spaces()),
+        let (env, (raw_observation, actions)) = match seat {
+            Some(spaces) => (None, spaces),
             None => {
                 let env = match aggregate {
                     None => (self.envs)(v, seeds.environment)?,
@@ -532,15 +540,34 @@ impl TrialSetup<'_> {
         board: &mut B,
     ) -> Result<Vec<TrialResult>, RunError> {
         let start = Instant::now();
-        let mut members = (0..v.agents)
-            .map(|i| self.member(v, trial, i))
-            .collect::<Result<Vec<_>, _>>()?;
         // A Markov game all agents play, seeded with the first agent's environment seed.
-        let mut game = v
-            .env
-            .game
-            .as_ref()
-            .map(|g| g.make(v.env.max_episode_steps, members[0].seeds.environment));
+        let mut game = match &v.env.game {
+            None => None,
+            Some(id) => {
+                let seed = agent_seeds(self.exp_seed, v, trial, 0).environment;
+                let g = (self.games)(v, seed)?;
+                if g.agents() != v.agents {
+                    return Err(RunError::Unfit {
+                        variant: v.name.clone(),
+                        message: format!(
+                            "{} has {} agents; the variant has agents = {}",
+                            id.name(),
+                            g.agents(),
+                            v.agents
+                        ),
+                    });
+                }
+                Some(g)
+            }
+        };
+        let mut members = (0..v.agents)
+            .map(|i| {
+                let seat = game
+                    .as_ref()
+                    .map(|g| (g.observation_space(i), g.action_space(i)));
+                self.member(v, trial, i, seat)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         if let Some(g) = &game
             && self.checkpoints.is_some_and(|p| p.every.is_some())
         {
@@ -644,7 +671,7 @@ impl TrialSetup<'_> {
                 ),
             });
         }
-        let mut m = self.member(v, trial, agent)?;
+        let mut m = self.member(v, trial, agent, None)?;
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
         let board_err = |e: B::Error| RunError::Board(Box::new(e));
         let actions = m.spaces.1.n().unwrap_or(1);
@@ -888,10 +915,12 @@ fn share<B: Board>(
 /// answers, and each requester adds its inbox to its buffer in teacher-index order.
 pub fn run_trial(exp_seed: u64, v: &Variant, trial: usize) -> Result<Vec<TrialResult>, RunError> {
     let envs = super::factory::builtin_envs();
+    let games = super::factory::builtin_games();
     let learners = super::factory::builtin_learners();
     TrialSetup {
         exp_seed,
         envs: &envs,
+        games: &games,
         learners: &learners,
         observers: &[],
         save: None,

@@ -10,7 +10,9 @@ pub fn bench_lbf(steps: u64, blocks: usize) -> f64 {
     let Ok(id) = GameId::parse("Foraging-8x8-2p-2f-v3") else {
         unreachable!("a registered Level-Based Foraging id");
     };
-    let mut game = id.make(None, 1);
+    let Some(mut game) = id.make(None, 1) else {
+        unreachable!("maces builds Level-Based Foraging itself");
+    };
     game.reset(Some(1));
     let mut x = 7u64;
     let run = |n: u64| {

@@ -1,5 +1,6 @@
 //! The Markov games maces builds by id: Level-Based Foraging as the `lbforaging` package
-//! names it, `Foraging[-<k>s]-<n>x<n>-<p>p-<f>f[-coop][-pen]-v3`.
+//! names it, `Foraging[-<k>s]-<n>x<n>-<p>p-<f>f[-coop][-pen]-v3`, and PettingZoo's parallel
+//! environments, `pettingzoo:<module>` (built through Python by the `maces` package).
 //!
 //! Invariant: an id parses to one rule set, and `GameId::name` gives the id back.
 
@@ -16,6 +17,12 @@ pub enum GameError {
          1–n)"
     )]
     Unknown(String),
+    /// A PettingZoo id whose module name is not one.
+    #[error(
+        "`{0}`: a PettingZoo game is \"pettingzoo:<module>\" (letters, digits and . _ - /, whose \
+         parallel_env() makes it) or \"pettingzoo:maces/<id>\""
+    )]
+    Module(String),
     /// A grid-observation id, which maces does not build.
     #[error(
         "`{0}`: grid observations are not built (lbforaging 2.0 itself cannot build them under \
@@ -30,16 +37,29 @@ pub enum GameError {
 pub enum GameId {
     /// Level-Based Foraging with these rules.
     Foraging(ForagingConfig),
+    /// A PettingZoo parallel environment: `<module>.parallel_env()`, or the `maces` package's
+    /// own game for `maces/<id>`; built through Python.
+    PettingZoo(String),
 }
 
 impl GameId {
     /// True when `id` looks like a game id (so that an error names the games' grammar).
     pub fn claims(id: &str) -> bool {
-        id.starts_with("Foraging")
+        id.starts_with("Foraging") || id.starts_with("pettingzoo:")
     }
 
     /// The game `id` names.
     pub fn parse(id: &str) -> Result<GameId, GameError> {
+        if let Some(m) = id.strip_prefix("pettingzoo:") {
+            let ok = !m.is_empty()
+                && m.len() <= 200
+                && m.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "._-/".contains(c));
+            return match ok {
+                true => Ok(GameId::PettingZoo(m.to_string())),
+                false => Err(GameError::Module(id.to_string())),
+            };
+        }
         let unknown = || GameError::Unknown(id.to_string());
         let rest = id.strip_prefix("Foraging").ok_or_else(unknown)?;
         if rest.starts_with("-grid") {
@@ -98,6 +118,7 @@ impl GameId {
     /// The id, as [`GameId::parse`] reads it.
     pub fn name(&self) -> String {
         match self {
+            GameId::PettingZoo(m) => format!("pettingzoo:{m}"),
             GameId::Foraging(c) => {
                 let sight = if c.sight == c.field.0 {
                     String::new()
@@ -116,36 +137,41 @@ impl GameId {
         }
     }
 
-    /// How many agents play it.
-    pub fn agents(&self) -> usize {
+    /// How many agents play it (`None` for a PettingZoo game, known once it is built).
+    pub fn agents(&self) -> Option<usize> {
         match self {
-            GameId::Foraging(c) => c.players,
+            GameId::Foraging(c) => Some(c.players),
+            GameId::PettingZoo(_) => None,
         }
     }
 
-    /// What every agent observes and may do (the agents of the games built here are alike).
-    pub fn spaces(&self) -> (crate::env::Space, crate::env::Space) {
-        let g = self.make(None, 0);
-        (g.observation_space(0), g.action_space(0))
+    /// What every agent observes and may do (the agents of the games built here are alike;
+    /// `None` for a PettingZoo game, known once it is built).
+    pub fn spaces(&self) -> Option<(crate::env::Space, crate::env::Space)> {
+        let g = self.make(None, 0)?;
+        Some((g.observation_space(0), g.action_space(0)))
     }
 
-    /// Its default episode length.
-    pub fn default_max_steps(&self) -> usize {
+    /// Its default episode length (`None`: the game ends its own episodes).
+    pub fn default_max_steps(&self) -> Option<usize> {
         match self {
-            GameId::Foraging(c) => c.max_episode_steps,
+            GameId::Foraging(c) => Some(c.max_episode_steps),
+            GameId::PettingZoo(_) => None,
         }
     }
 
-    /// The game, with episodes of `max_steps` (its default when `None`), seeded with `seed`.
-    pub fn make(&self, max_steps: Option<usize>, seed: u64) -> Box<dyn Game> {
+    /// The game, with episodes of `max_steps` (its default when `None`), seeded with `seed`;
+    /// `None` for a PettingZoo game, which only Python builds.
+    pub fn make(&self, max_steps: Option<usize>, seed: u64) -> Option<Box<dyn Game>> {
         match self {
             GameId::Foraging(c) => {
                 let cfg = ForagingConfig {
                     max_episode_steps: max_steps.unwrap_or(c.max_episode_steps),
                     ..c.clone()
                 };
-                Box::new(Foraging::new(cfg, seed))
+                Some(Box::new(Foraging::new(cfg, seed)))
             }
+            GameId::PettingZoo(_) => None,
         }
     }
 }
@@ -164,8 +190,20 @@ mod tests {
         ] {
             assert_eq!(GameId::parse(id).unwrap().name(), id);
         }
-        let GameId::Foraging(c) = GameId::parse("Foraging-2s-10x10-3p-3f-coop-v3").unwrap();
+        let Ok(GameId::Foraging(c)) = GameId::parse("Foraging-2s-10x10-3p-3f-coop-v3") else {
+            panic!("a Foraging id");
+        };
         assert_eq!((c.sight, c.players, c.foods, c.force_coop), (2, 3, 3, true));
+        for id in [
+            "pettingzoo:pettingzoo.classic.rps_v2",
+            "pettingzoo:maces/Foraging-8x8-2p-2f-v3",
+        ] {
+            assert_eq!(GameId::parse(id).unwrap().name(), id);
+        }
+        assert!(matches!(
+            GameId::parse("pettingzoo:os; rm"),
+            Err(GameError::Module(_))
+        ));
     }
 
     #[test]

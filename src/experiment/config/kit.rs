@@ -390,15 +390,27 @@ pub(crate) fn resolve_common<A>(c: &Check, raw: &RawVariant<A>) -> Result<Common
         check_thesis(c, t)?;
     }
     let env = resolve_env(c, &raw.env)?;
-    if let Some(g) = &env.game {
+    match env.game.as_ref().map(|g| (g, g.agents())) {
         // Every player of a game is an agent of the trial.
-        agents = raw.agents.map_or(g.agents(), |a| a as usize);
-        c.ensure(
-            agents == g.agents(),
+        Some((g, Some(players))) => {
+            agents = raw.agents.map_or(players, |a| a as usize);
+            c.ensure(
+                agents == players,
+                "agents",
+                agents,
+                &format!("{players} (the players of {}), or absent", g.name()),
+            )?;
+        }
+        Some((g, None)) => c.ensure(
+            raw.agents.is_some(),
             "agents",
-            agents,
-            &format!("{} (the players of {}), or absent", g.agents(), g.name()),
-        )?;
+            "(absent)",
+            &format!(
+                "the number of {}'s agents (checked when the game is built)",
+                g.name()
+            ),
+        )?,
+        None => {}
     }
     Ok(Common {
         trials,
@@ -515,7 +527,7 @@ pub(crate) fn resolve_env(c: &Check, raw: &RawEnv) -> Result<EnvConfig, ConfigEr
     let (id, gymnasium, game) = env_id(c, raw)?;
     let e = RawEnvResolved { id, raw };
     let default_steps = match &game {
-        Some(g) => Some(g.default_max_steps()),
+        Some(g) => g.default_max_steps(),
         None => e.id.default_max_steps(),
     };
     let max_steps = e.raw.max_episode_steps.or(default_steps.map(|m| m as u64));
@@ -648,7 +660,7 @@ fn state_aggregation(
         return Ok((None, None));
     };
     let space = match game {
-        Some(g) => Some(g.spaces().0),
+        Some(g) => g.spaces().map(|s| s.0),
         None => {
             e.id.observation_space_with(&crate::env::EnvOptions::default())
         }

@@ -260,7 +260,7 @@ impl EnvConfig {
     /// `action_bins` (`None` for `custom`).
     pub fn action_space(&self) -> Option<Space> {
         if let Some(g) = &self.game {
-            return Some(g.spaces().1);
+            return g.spaces().map(|s| s.1);
         }
         let space = self.id.action_space()?;
         match (self.action_bins, &space) {
@@ -276,7 +276,7 @@ impl EnvConfig {
     /// `state_bins` (`None` for `custom`).
     pub fn observation_space(&self) -> Option<Space> {
         let space = match &self.game {
-            Some(g) => g.spaces().0,
+            Some(g) => g.spaces()?.0,
             None => self.id.observation_space_with(&self.options())?,
         };
         match &self.state_bins {
