@@ -241,8 +241,7 @@ impl TrialSetup<'_> {
             }
             _ => None,
         };
-        // A player of a game sees the game's spaces (the games built here give every
-        // player the same ones).
+        // A player of a game sees its seat's spaces.
         let (env, (raw_observation, actions)) = match seat {
             Some(spaces) => (None, spaces),
             None => {
@@ -577,7 +576,8 @@ impl TrialSetup<'_> {
             })?;
         }
         let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
-        if sharing && v.is_team() {
+        // A team's members, or a game's seats, may keep rows of different forms.
+        if sharing && (v.is_team() || game.is_some()) {
             rows_fit(v, &mut members)?;
         }
         let mut round = 0u64;
@@ -868,7 +868,10 @@ fn rows_fit(v: &Variant, members: &mut [Member]) -> Result<(), RunError> {
         match first {
             None => first = Some((i, dim, actions)),
             Some((j, d, a)) if (d, a) != (dim, actions) => {
-                let who = |k: usize| v.member_name(k).unwrap_or_default().to_string();
+                let who = |k: usize| {
+                    v.member_name(k)
+                        .map_or_else(|| format!("agent {k}"), str::to_string)
+                };
                 return Err(RunError::Unfit {
                     variant: v.name.clone(),
                     message: format!(
