@@ -396,28 +396,23 @@ fn kill_9_of_the_cli_loses_nothing() {
 
 /// A Markov game (Level-Based Foraging): the game's generator and field come back with the
 /// players' learners: two DQNs sharing by Focused ES.
-const GAME: &str = r#"
+const GAME: &str = concat!(
+    r#"
 name = "game-ckpt"
 seed = 21
 trials = 1
 goal = { window = 10, bound = 2.0, max_episodes = 30 }
 [env]
 id = "Foraging-6x6-2p-2f-coop-pen-v3"
-[agent]
-hidden = [16]
-lr = 1e-3
-gamma = 0.99
-batch_size = 16
-buffer_size = 2000
-eps_start = 1.0
-eps_final = 0.1
-eps_decay_frames = 500
-[sharing]
+"#,
+    game_player_agent!(),
+    r#"[sharing]
 method = "focused"
 kappa = 32
 [[variants]]
 name = "lbf"
-"#;
+"#
+);
 
 #[test]
 fn a_markov_game_trial_resumes_bit_for_bit() {

@@ -737,28 +737,23 @@ fn a_markov_game_runs_on_a_worker_as_it_runs_here() {
         return;
     }
     // Two DQN players of one Level-Based Foraging game per trial, sharing by Focused ES.
-    let text = r#"
+    let text = concat!(
+        r#"
 name = "queued"
 seed = 5
 trials = 3
 goal = { window = 5, bound = 2.0, max_episodes = 20 }
 [env]
 id = "Foraging-6x6-2p-2f-v3"
-[agent]
-hidden = [16]
-lr = 1e-3
-gamma = 0.99
-batch_size = 16
-buffer_size = 2000
-eps_start = 1.0
-eps_final = 0.1
-eps_decay_frames = 500
-[[variants]]
+"#,
+        game_player_agent!(),
+        r#"[[variants]]
 name = "focused2"
 sharing.method = "focused"
 sharing.max_age = 200
 sharing.age_unit = "steps"
-"#;
+"#
+    );
     let (d, cfg) = setup("q-game", text);
     let srv = Server::start(&d, None);
     let url = srv.url();

@@ -437,6 +437,25 @@ mod tests {
     use crate::replay::{PerConfig, PriorityRule, Transition, WeightNorm};
     use std::collections::VecDeque;
 
+    /// Pushes an experience in cell `k % 10` made by `origin` as its `seq`-th, evicting the
+    /// oldest from the grid when the ring is full.
+    fn push_in_cell(r: &mut Replay, g: &mut OccupancyGrid, k: u32, (origin, seq): (u8, u32)) {
+        if r.ring.is_full() {
+            g.evict(r.ring.next_slot() as u32);
+        }
+        let x = [(k % 10) as f32 / 10.0 + 0.05];
+        let slot = r.push(&Transition {
+            s: &x,
+            a: 0,
+            r: 0.0,
+            terminal: false,
+            s2: &x,
+            origin,
+            seq,
+        });
+        g.insert(slot as u32, &x, 0);
+    }
+
     fn filled(n: usize, per: bool) -> (Replay, OccupancyGrid) {
         let cfg = PerConfig {
             alpha: 1.0,
@@ -449,19 +468,9 @@ mod tests {
         };
         let mut r = Replay::new(n, 1, per.then_some(cfg));
         let mut g = OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[10], &[0.0]).unwrap(), 1);
-        for k in 0..n {
+        for k in 0..n as u32 {
             // Cell k % 10 gets the experiences; cell 9 only one of every 10.
-            let x = [(k % 10) as f32 / 10.0 + 0.05];
-            let slot = r.push(&Transition {
-                s: &x,
-                a: 0,
-                r: 0.0,
-                terminal: false,
-                s2: &x,
-                origin: (k % 2) as u8,
-                seq: k as u32,
-            });
-            g.insert(slot as u32, &x, 0);
+            push_in_cell(&mut r, &mut g, k, ((k % 2) as u8, k));
         }
         (r, g)
     }
@@ -504,21 +513,7 @@ mod tests {
         let mut g = OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[10], &[0.0]).unwrap(), 1);
         // 150 pushes into 100 slots: the ring has wrapped; seq k is the k-th push.
         for k in 0..150u32 {
-            if r.ring.is_full() {
-                g.evict(r.ring.next_slot() as u32);
-            }
-            let x = [(k % 10) as f32 / 10.0 + 0.05];
-            let t = Transition {
-                s: &x,
-                a: 0,
-                r: 0.0,
-                terminal: false,
-                s2: &x,
-                origin: 0,
-                seq: k,
-            };
-            let slot = r.push(&t);
-            g.insert(slot as u32, &x, 0);
+            push_in_cell(&mut r, &mut g, k, (0, k));
         }
         let aged = DrawRules {
             max_age: Some(30),
@@ -573,19 +568,8 @@ mod tests {
         let mut r = Replay::new(200, 1, None);
         let mut g = OccupancyGrid::new(Discretizer::new(&[(0.0, 1.0)], &[10], &[0.0]).unwrap(), 1);
         for k in 0..60u32 {
-            for (origin, seq) in [(0u8, k), (1u8, 1000 + k)] {
-                let x = [(k % 10) as f32 / 10.0 + 0.05];
-                let t = Transition {
-                    s: &x,
-                    a: 0,
-                    r: 0.0,
-                    terminal: false,
-                    s2: &x,
-                    origin,
-                    seq,
-                };
-                let slot = r.push(&t);
-                g.insert(slot as u32, &x, 0);
+            for maker in [(0u8, k), (1u8, 1000 + k)] {
+                push_in_cell(&mut r, &mut g, k, maker);
             }
         }
         // The teacher has made 60 experiences, the peer 1100 (40 since its last one here).

@@ -22,6 +22,24 @@ eps_decay_frames = 2000
     };
 }
 
+/// The `[agent]` section of the small DQN player (one 16-unit layer, 2000-transition buffer,
+/// ε to 0.1 over 500 frames) the Markov-game tests share, as a literal for `concat!`.
+#[macro_export]
+macro_rules! game_player_agent {
+    () => {
+        r#"[agent]
+hidden = [16]
+lr = 1e-3
+gamma = 0.99
+batch_size = 16
+buffer_size = 2000
+eps_start = 1.0
+eps_final = 0.1
+eps_decay_frames = 500
+"#
+    };
+}
+
 use std::path::PathBuf;
 
 pub mod redis_server;
