@@ -5,6 +5,11 @@
       hyperparameters plus NormalActionNoise(0, 0.1) (SB3 adds no noise by default; its RL
       Zoo uses 0.1 for Pendulum), STEPS environment steps per seed. Records each episode's
       return, the mean of the last 10 and the wall time per environment step.
+  peer_sb3.py ddpg-etc SEEDS MAX_STEPS OUT.json   DDPG on Pendulum-v1 with the settings of
+      experiments/pendulum-ddpg.toml's `ddpg` variant (SB3's defaults but 64-64 networks,
+      batch 64, 1000 random warm-up steps, NormalActionNoise(0, 0.1)); stops when the mean
+      return of the last 10 episodes is >= -200 and records the episodes that took (its ETC,
+      MAX_STEPS / 200 episodes if never), for tests/policy_learning.rs.
   peer_sb3.py a2c SEEDS MAX_STEPS OUT.json   A2C on CartPole-v1 with SB3's defaults over 8
       environments (make_vec_env); stops when the mean return of the last 100 finished
       episodes of environment 0 is >= 475 (maces's goal: its trial's own environment) and
@@ -28,6 +33,9 @@
       lambda 0.95, lr 1e-3, clip 0.2, no entropy bonus) but without gSDE (maces has none),
       STEPS env steps of all 4; records environment 0's episode returns (maces's trial env)
       and the mean of its last 10.
+  peer_sb3.py ddpg-etc-fixture OUT.json IN.json...   merges `ddpg-etc` outputs (seeds run
+      in parallel processes) into the fixture tests/fixtures/ddpg_pendulum_peer.json: a
+      header with the settings the test compares with the shipped config, and the ETCs.
 SEEDS is a comma-separated list.
 """
 import json
@@ -77,6 +85,20 @@ def ddpg(seed, steps):
     wall = time.perf_counter() - t0
     return {"seed": seed, "returns": cb.returns, "final_mean10": float(np.mean(cb.returns[-10:])),
             "wall_s": wall, "us_per_step": wall / steps * 1e6}
+
+
+def ddpg_etc(seed, max_steps):
+    env = Monitor(gym.make("Pendulum-v1"))
+    noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
+    model = DDPG("MlpPolicy", env, action_noise=noise, batch_size=64, learning_starts=1000,
+                 policy_kwargs=dict(net_arch=[64, 64]), seed=seed, device="cpu", verbose=0)
+    cb = Returns(window=10, bound=-200.0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=max_steps, callback=cb)
+    wall = time.perf_counter() - t0
+    solved = cb.solved_at is not None
+    return {"seed": seed, "solved": solved, "etc": len(cb.returns) if solved else max_steps // 200,
+            "returns": cb.returns, "wall_s": wall}
 
 
 def zoo(algo, seed, steps):
@@ -168,7 +190,30 @@ def speed(steps, small, algo):
     print(json.dumps({"us_per_step": (time.perf_counter() - t0) / steps * 1e6}))
 
 
+def ddpg_etc_fixture(out, inputs):
+    import gymnasium
+    import stable_baselines3
+    runs = [r for path in inputs for r in json.load(open(path))["runs"]]
+    runs.sort(key=lambda r: r["seed"])
+    header = {
+        "description": "Stable-Baselines3's DDPG on Gymnasium's Pendulum-v1 with the settings of "
+        "experiments/pendulum-ddpg.toml's `ddpg` variant, one torch thread, seeds of its own; "
+        "ETC = episodes until the mean return of the last 10 is >= -200 (100 if never). Made by "
+        "scripts/peer_sb3.py ddpg-etc, merged by ddpg-etc-fixture.",
+        "hidden": [64, 64], "batch_size": 64, "buffer_size": 1_000_000, "warmup_steps": 1000,
+        "noise": "gaussian", "noise_std": 0.1, "actor_lr": 1e-3, "critic_lr": 1e-3, "gamma": 0.99,
+        "tau": 0.005, "window": 10, "bound": -200.0, "max_episodes": 100,
+        "gymnasium": gymnasium.__version__, "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+    }
+    with open(out, "w") as f:
+        json.dump({"header": header, "seeds": [r["seed"] for r in runs],
+                   "etc": [r["etc"] for r in runs], "solved": [r["solved"] for r in runs]}, f)
+
+
 def main():
+    if sys.argv[1] == "ddpg-etc-fixture":
+        return ddpg_etc_fixture(sys.argv[2], sys.argv[3:])
     if sys.argv[1] == "ppo-speed":
         return ppo_speed(int(sys.argv[2]))
     if sys.argv[1] == "speed":
@@ -180,6 +225,8 @@ def main():
     for s in seeds:
         if mode == "ddpg":
             r = ddpg(s, steps)
+        elif mode == "ddpg-etc":
+            r = ddpg_etc(s, steps)
         elif mode in ("sac", "td3"):
             r = zoo(mode, s, steps)
         elif mode == "ppo":

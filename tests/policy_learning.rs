@@ -228,10 +228,67 @@ const PENDULUM: &str = r#"
     agent = { hidden = [64, 64], batch_size = 64, buffer_size = 20000, warmup_steps = 1000 }
 "#;
 
+/// DDPG (experiments/pendulum-ddpg.toml's `ddpg`) swings Pendulum-v1 up in as many
+/// episodes as Stable-Baselines3's DDPG with the same settings (`ddpg_pendulum_peer.json`,
+/// made by `scripts/peer_sb3.py ddpg-etc`, seeds of its own): ETC, the episodes until the
+/// mean of the last 10 is ≥ −200, must not be told apart by a two-sided K-S test at the 1 %
+/// level (an unsolved trial counts `max_episodes` on both sides).
 #[test]
-fn ddpg_learns_to_swing_up_pendulum() {
-    let r = &run(PENDULUM, 1)[0];
-    assert!(r.solved, "returns {:?}", r.episode_rewards);
+fn ddpg_swings_up_pendulum_as_fast_as_stable_baselines3() {
+    let fx = common::load_fixture("ddpg_pendulum_peer.json");
+    let peer = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    let h = &fx["header"];
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/pendulum-ddpg.toml"
+    );
+    let mut exp = Experiment::load(std::path::Path::new(path)).expect("config");
+    exp.variants.retain(|v| v.name == "ddpg");
+    assert_eq!(exp.variants.len(), 1, "the ddpg variant");
+    let v = &mut exp.variants[0];
+    let a = v.agent.get::<maces::agent::DdpgConfig>().expect("ddpg");
+    let num = |k: &str| h[k].as_f64().unwrap_or_else(|| panic!("header.{k}"));
+    let hidden: Vec<usize> = common::f64s(&h["hidden"])
+        .iter()
+        .map(|x| *x as usize)
+        .collect();
+    assert_eq!(a.hidden, hidden, "the peer's networks");
+    assert_eq!(
+        (
+            a.batch_size as f64,
+            a.buffer_size as f64,
+            a.warmup_steps as f64
+        ),
+        (num("batch_size"), num("buffer_size"), num("warmup_steps")),
+        "the peer's batch, buffer and warm-up"
+    );
+    assert_eq!(
+        (a.actor_lr, a.critic_lr, a.gamma, a.tau, a.noise_std),
+        (
+            num("actor_lr"),
+            num("critic_lr"),
+            num("gamma"),
+            num("tau"),
+            num("noise_std")
+        ),
+        "the peer's rates, discount and noise"
+    );
+    assert_eq!(h["noise"].as_str(), Some("gaussian"));
+    assert!(matches!(a.noise, maces::agent::Noise::Gaussian));
+    assert_eq!(
+        (
+            v.goal.window as f64,
+            v.goal.bound,
+            v.goal.max_episodes as f64
+        ),
+        (num("window"), num("bound"), num("max_episodes")),
+        "the peer's goal"
+    );
+    v.trials = peer.len();
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    common::assert_not_told_apart("ddpg ETC", &ours, &peer);
 }
 
 #[test]
