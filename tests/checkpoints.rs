@@ -441,3 +441,30 @@ fn a_warehouse_trial_relaying_by_super_resumes_bit_for_bit() {
     // 2 robots × 8 episodes; the crash comes in round 4.
     crash_and_resume(&exp, 7, 3, "warehouse");
 }
+
+#[test]
+fn a_game_of_seac_players_resumes_bit_for_bit() {
+    // Each A2C player's half-filled rollout comes back with it, so the exchange after the
+    // resume sees the same steps.
+    let text = r#"
+name = "seac-ckpt"
+seed = 23
+trials = 1
+algorithm = "a2c"
+goal = { window = 10, bound = 2.0, max_episodes = 30 }
+[env]
+id = "Foraging-6x6-2p-2f-coop-pen-v3"
+[agent]
+hidden = [16]
+lr = 3e-4
+n_envs = 1
+n_steps = 7
+ent_coef = 0.01
+[[variants]]
+name = "seac"
+sharing.method = "seac"
+"#;
+    let exp = Experiment::parse(text).expect("config");
+    // 2 players × 30 episodes; the crash comes in round 13.
+    crash_and_resume(&exp, 27, 5, "seac");
+}

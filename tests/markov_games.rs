@@ -279,3 +279,108 @@ fn a_warehouse_is_a_game_its_robots_play_and_share_in() {
     );
     assert_eq!(&parse(&exp.to_toml().expect("written")), &exp);
 }
+
+/// A2C players of one game (`sharing` the extra `[[variants]]` lines).
+fn a2c_config(id: &str, sharing: &str) -> String {
+    format!(
+        r#"
+name = "seac"
+seed = 9
+trials = 2
+algorithm = "a2c"
+goal = {{ window = 20, bound = 2.0, max_episodes = 60 }}
+[env]
+id = "{id}"
+[agent]
+hidden = [16]
+lr = 3e-4
+adam_eps = 0.001
+n_envs = 1
+n_steps = 5
+ent_coef = 0.01
+max_grad_norm = 0.5
+[[variants]]
+name = "v"
+{sharing}
+"#
+    )
+}
+
+#[test]
+fn seac_players_learn_from_each_others_rollouts_and_reproduce() {
+    let id = "Foraging-6x6-2p-2f-coop-v3";
+    let seac = parse(&a2c_config(id, "sharing.method = \"seac\""));
+    assert_eq!(seac.variants[0].sharing.seac_coef, Some(1.0), "λ = 1");
+    let one = run(&seac, 1);
+    assert_eq!(one, run(&seac, 2), "one thread or two");
+    let alone = run(&parse(&a2c_config(id, "")), 2);
+    assert_eq!(one.len(), alone.len());
+    for (s, a) in one.iter().zip(&alone) {
+        // Same seeds, same first rollout: the players part once they learn from each other.
+        assert_ne!(
+            s.episode_rewards, a.episode_rewards,
+            "SEAC changes what they learn"
+        );
+        // One update per 5 joint steps either way: SEAC adds no update, only data to each.
+        assert_eq!(s.updates, s.steps / 5);
+        assert_eq!(a.updates, a.steps / 5);
+        assert_eq!((s.experiences_sent, s.experiences_received), (0, 0));
+    }
+    let half = parse(&a2c_config(
+        id,
+        "sharing.method = \"seac\"\nsharing.seac_coef = 0.5",
+    ));
+    assert_ne!(run(&half, 2), one, "λ weighs the peers' rollouts");
+    assert_eq!(&parse(&half.to_toml().expect("written")), &half);
+}
+
+#[test]
+fn seac_settings_are_checked() {
+    let id = "Foraging-6x6-2p-2f-v3";
+    let refused = |text: String, key: &str, says: &str| {
+        let e = Experiment::parse(&text).expect_err(key);
+        let m = e.to_string();
+        assert!(m.contains(key) && m.contains(says), "{key}: {m}");
+    };
+    let seac = "sharing.method = \"seac\"";
+    refused(
+        a2c_config(id, &format!("{seac}\nsharing.seac_coef = 0.0")),
+        "sharing.seac_coef",
+        "> 0",
+    );
+    refused(
+        a2c_config(id, &format!("{seac}\nsharing.kappa = 8")),
+        "sharing.kappa",
+        "only sharing.seac_coef",
+    );
+    refused(
+        a2c_config(id, &format!("{seac}\nagent.n_envs = 4")),
+        "agent.n_envs",
+        "1 with SEAC",
+    );
+    refused(
+        a2c_config("CartPole-v1", seac),
+        "sharing.method",
+        "in a game",
+    );
+    refused(
+        a2c_config(id, seac)
+            .replace("algorithm = \"a2c\"", "algorithm = \"ppo\"")
+            .replace("n_steps = 5", "n_steps = 5\nbatch_size = 5"),
+        "sharing.method",
+        "\"a2c\" or \"actor_critic\"",
+    );
+    refused(
+        config("", "seac", id),
+        "sharing.method",
+        "SEAC shares rollouts",
+    );
+    refused(
+        config("", "focused", id).replace(
+            "sharing.method = \"focused\"",
+            "sharing.method = \"focused\"\nsharing.seac_coef = 1.0",
+        ),
+        "sharing.seac_coef",
+        "only with sharing.method = \"seac\"",
+    );
+}

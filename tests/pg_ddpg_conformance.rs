@@ -106,6 +106,7 @@ fn a2c_update<T: Real>(
         n,
         actions: PgActions::Discrete(&actions),
         returns: &returns,
+        sample_weights: None,
     };
     let coefs = PgCoefs {
         ent_coef: num(h, "ent_coef"),

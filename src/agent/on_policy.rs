@@ -9,6 +9,43 @@
 
 use crate::env::Step;
 
+/// One agent's rollout as its peers learn from it under SEAC: the steps in update-batch
+/// form (feature-major, `stride` lanes), the sender's own returns, and the log-probability
+/// its policy gave each action it took.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SharedRollout {
+    /// Observations `[dim][stride]`.
+    pub obs: Vec<f32>,
+    /// Padded lane count.
+    pub stride: usize,
+    /// Steps.
+    pub n: usize,
+    /// Discrete actions, one per step (categorical policies).
+    pub discrete: Vec<usize>,
+    /// Continuous actions `[dim][stride]` (Gaussian policies).
+    pub continuous: Vec<f32>,
+    /// The sender's returns (n-step or GAE, from its own V).
+    pub returns: Vec<f32>,
+    /// log π_sender(a|s) of each step, under the policy that acted.
+    pub log_probs: Vec<f32>,
+}
+
+/// The face an on-policy learner shows the trial for SEAC (Christianos et al., 2020): it
+/// holds each full rollout, hands it out, and learns from its own and its peers' at once.
+pub trait RolloutSharer {
+    /// From now on a full rollout waits for [`RolloutSharer::learn_with_peers`] instead
+    /// of updating at once; false where the learner cannot (not actor-critic or A2C).
+    fn hold_updates(&mut self) -> bool;
+    /// A full rollout is waiting.
+    fn rollout_ready(&self) -> bool;
+    /// The waiting rollout, with returns and log-probabilities under the current networks.
+    fn shared_rollout(&mut self) -> SharedRollout;
+    /// One update on `own` (its [`RolloutSharer::shared_rollout`]) plus each peer's rollout
+    /// weighted by `coef`·π_self(a|s)/(π_peer(a|s) + 10⁻⁷) in the policy and value terms
+    /// (no entropy bonus on a peer's steps); then the rollout is dropped.
+    fn learn_with_peers(&mut self, own: &SharedRollout, peers: &[&SharedRollout], coef: f64);
+}
+
 /// The action a step took: an index (categorical policy) or its unclipped values
 /// (Gaussian policy).
 #[derive(Debug, Clone, Copy)]

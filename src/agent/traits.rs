@@ -3,6 +3,7 @@
 //! Invariant: the loop owns the environment and calls, per step, `act` → `env.step` →
 //! `observe`, so every learner sees steps in the same order whatever drives it.
 
+use super::on_policy::RolloutSharer;
 use super::tensors::{TensorError, Tensors};
 use crate::env::{Action, Env, Step};
 use crate::sharing::Sharer;
@@ -71,6 +72,10 @@ pub trait Learner: Send {
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
         None
     }
+    /// The SEAC face of an on-policy learner.
+    fn rollout_sharer(&mut self) -> Option<&mut dyn RolloutSharer> {
+        None
+    }
     /// Sets this agent's index within its trial (stamped on the experiences it makes).
     fn set_id(&mut self, _id: u8) {}
     /// The trained parameters as named tensors (PyTorch state_dict names and shapes);
@@ -123,6 +128,9 @@ impl<L: Learner + ?Sized> Learner for Box<L> {
     }
     fn sharer(&mut self) -> Option<&mut dyn Sharer> {
         (**self).sharer()
+    }
+    fn rollout_sharer(&mut self) -> Option<&mut dyn RolloutSharer> {
+        (**self).rollout_sharer()
     }
     fn set_id(&mut self, id: u8) {
         (**self).set_id(id)

@@ -12,6 +12,7 @@ use super::factory::{EnvFactory, GameFactory, LearnerContext, LearnerFactory};
 use super::observe::{EpisodeEvent, Event, Observer};
 use super::results::TrialResult;
 use super::saving::{SavePlan, Snapshot};
+use crate::agent::on_policy::SharedRollout;
 use crate::agent::{
     AgentSeeds, Aggregated, Learner, Perturbed, StepTrace, TeachOnly, play_episode,
 };
@@ -298,7 +299,17 @@ impl TrialSetup<'_> {
             }
         }
         let sh = &v.sharing;
-        if sh.method != ShareMethod::None {
+        if sh.method == ShareMethod::Seac
+            && !learner.rollout_sharer().is_some_and(|r| r.hold_updates())
+        {
+            return Err(RunError::Unfit {
+                variant: v.name.clone(),
+                message: "sharing.method = \"seac\" needs an actor-critic or A2C learner of its \
+                          own (not one under a team member's handicap or state bins)"
+                    .into(),
+            });
+        }
+        if sh.method.uses_board() {
             let unfit = |message: String| RunError::Unfit {
                 variant: v.name.clone(),
                 message,
@@ -582,7 +593,7 @@ impl TrialSetup<'_> {
                 message: format!("--checkpoint-every: {e}"),
             })?;
         }
-        let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+        let sharing = v.sharing.method.uses_board() && v.agents > 1;
         // A team's members, or a game's seats, may keep rows of different forms.
         if sharing && (v.is_team() || game.is_some()) {
             rows_fit(v, &mut members)?;
@@ -617,7 +628,7 @@ impl TrialSetup<'_> {
                 break;
             }
             match game.as_deref_mut() {
-                Some(g) => play_game(g, &mut members),
+                Some(g) => play_game(g, &mut members, v.sharing.seac_coef),
                 None if members.len() == 1 => members.iter_mut().for_each(Member::play),
                 None => members.par_iter_mut().for_each(Member::play),
             }
@@ -679,7 +690,7 @@ impl TrialSetup<'_> {
             });
         }
         let mut m = self.member(v, trial, agent, None)?;
-        let sharing = v.sharing.method != ShareMethod::None && v.agents > 1;
+        let sharing = v.sharing.method.uses_board() && v.agents > 1;
         let board_err = |e: B::Error| RunError::Board(Box::new(e));
         let actions = m.spaces.1.n().unwrap_or(1);
         if let Some(s) = m.learner.sharer() {
@@ -760,10 +771,11 @@ impl Chosen {
 }
 
 /// One episode of the trial's game: every player acts on its own observation, the game
-/// steps once with all the actions, every player learns from its side of the step; the
-/// episode ends for all when the game ends it for any (the games built here end for all at
-/// once). The first episode resets with the first player's environment seed.
-fn play_game(game: &mut dyn Game, members: &mut [Member]) {
+/// steps once with all the actions, every player learns from its side of the step (with
+/// `seac = Some(λ)`, the players' full rollouts are then exchanged: see [`seac_exchange`]);
+/// the episode ends for all when the game ends it for any (the games built here end for
+/// all at once). The first episode resets with the first player's environment seed.
+fn play_game(game: &mut dyn Game, members: &mut [Member], seac: Option<f64>) {
     let seed = members
         .iter_mut()
         .fold(None, |s, m| s.or(m.env_seed.take()));
@@ -795,6 +807,9 @@ fn play_game(game: &mut dyn Game, members: &mut [Member]) {
                 step.done()
             })
             .reduce(|| false, |a, b| a || b);
+        if let Some(coef) = seac {
+            seac_exchange(members, coef);
+        }
         steps += 1;
         if done {
             break;
@@ -806,6 +821,34 @@ fn play_game(game: &mut dyn Game, members: &mut [Member]) {
         m.steps += steps;
         m.ends.push(m.total_steps());
     }
+}
+
+/// SEAC's exchange, once every player's rollout is full (they fill in lock-step): each
+/// hands out its rollout under its current networks, then each learns from its own and
+/// every other one's, so no player learns from a peer that has already updated.
+fn seac_exchange(members: &mut [Member], coef: f64) {
+    let ready = members.iter_mut().all(|m| {
+        m.learner
+            .rollout_sharer()
+            .is_some_and(|r| r.rollout_ready())
+    });
+    if !ready {
+        return;
+    }
+    let shared: Vec<SharedRollout> = members
+        .par_iter_mut()
+        .filter_map(|m| m.learner.rollout_sharer().map(|r| r.shared_rollout()))
+        .collect();
+    members.par_iter_mut().enumerate().for_each(|(i, m)| {
+        let peers: Vec<&SharedRollout> = shared
+            .iter()
+            .enumerate()
+            .filter_map(|(k, r)| (k != i).then_some(r))
+            .collect();
+        if let Some(r) = m.learner.rollout_sharer() {
+            r.learn_with_peers(&shared[i], &peers, coef);
+        }
+    });
 }
 
 /// A member's state aggregation: bins and bounds per raw variable.

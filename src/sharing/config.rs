@@ -91,6 +91,9 @@ pub struct SharingConfig {
     /// SUPER's relay settings (`sharing.method = "super"` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub relay: Option<super::relay::RelayConfig>,
+    /// SEAC's λ, the weight of the peers' rollouts (`sharing.method = "seac"` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seac_coef: Option<f64>,
 }
 
 /// What an experience's age counts (`sharing.age_unit`).
@@ -159,6 +162,7 @@ impl SharingConfig {
             age_unit: AgeUnit::Slots,
             age_decay: None,
             relay: None,
+            seac_coef: None,
         }
     }
 }

@@ -28,9 +28,16 @@ pub enum ShareMethod {
     /// SUPER's relay: each round's new experiences with high TD errors, broadcast
     /// (`sharing.super_mode`, `sharing.bandwidth`; DQN only).
     Super,
+    /// SEAC: every actor-critic learns from its peers' rollouts too, importance-weighted
+    /// (`sharing.seac_coef`; actor-critic and A2C in a game only; no board).
+    Seac,
 }
 
 impl ShareMethod {
+    /// Sends experiences over the board each round (every method but none and SEAC).
+    pub fn uses_board(self) -> bool {
+        !matches!(self, ShareMethod::None | ShareMethod::Seac)
+    }
     /// Uses the occupancy grid.
     pub fn is_focused(self) -> bool {
         matches!(self, ShareMethod::Focused | ShareMethod::PrioritizedFocused)

@@ -165,20 +165,79 @@ fn parse(table: toml::Table, index: usize) -> Result<Parsed, ConfigError> {
         )?;
     }
     let cfg = pg_config(&c, a, algorithm)?;
-    refuse_sharing(
-        &c,
-        &raw,
-        "\"none\" for on-policy learners (sharing replays experiences; DDPG and DQN can)",
-    )?;
+    let sharing = match raw.sharing.as_ref() {
+        Some(sh) if sh.method == crate::sharing::ShareMethod::Seac => {
+            seac(&c, sh, algorithm, &cfg, &common)?
+        }
+        _ => {
+            refuse_sharing(
+                &c,
+                &raw,
+                "\"none\" or \"seac\" for on-policy learners (the others replay experiences; \
+                 DDPG and DQN can)",
+            )?;
+            SharingConfig::none()
+        }
+    };
     Ok(assemble(
         &raw,
         index,
         common,
-        SharingConfig::none(),
+        sharing,
         InitWeights::Independent,
         AgentConfig::new(cfg),
     )
     .into())
+}
+
+/// SEAC's `[sharing]`: `method = "seac"` and its λ `seac_coef` (default 1, the authors'),
+/// for actor-critic or A2C on one environment each, in a game of two or more players.
+fn seac(
+    c: &Check,
+    sh: &crate::experiment::config::raw::RawSharing,
+    algorithm: PgAlgorithm,
+    cfg: &PgConfig,
+    common: &kit::Common,
+) -> Result<SharingConfig, ConfigError> {
+    c.ensure(
+        matches!(algorithm, PgAlgorithm::A2c | PgAlgorithm::ActorCritic),
+        "sharing.method",
+        "seac",
+        "SEAC with algorithm = \"a2c\" or \"actor_critic\" (it learns from the peers' rollouts of \
+         the same step)",
+    )?;
+    c.ensure(
+        common.env.game.is_some(),
+        "sharing.method",
+        "seac",
+        "SEAC in a game (env.id a Markov game's id), where the players' rollouts are of the \
+         same steps",
+    )?;
+    c.ensure(
+        cfg.n_envs == 1,
+        "agent.n_envs",
+        cfg.n_envs,
+        "1 with SEAC (a game's players step one game together)",
+    )?;
+    if let Some(k) = sh.given().into_iter().find(|k| *k != "seac_coef") {
+        c.ensure(
+            false,
+            &format!("sharing.{k}"),
+            "(given)",
+            "absent: SEAC takes only sharing.seac_coef (it sends no experiences)",
+        )?;
+    }
+    let coef = sh.seac_coef.unwrap_or(1.0);
+    c.ensure(
+        coef > 0.0 && coef.is_finite(),
+        "sharing.seac_coef",
+        coef,
+        "a number > 0: the weight λ of the peers' rollouts",
+    )?;
+    let mut out = SharingConfig::none();
+    out.method = crate::sharing::ShareMethod::Seac;
+    out.seac_coef = Some(coef);
+    Ok(out)
 }
 
 /// The `[agent]` section of a policy learner.

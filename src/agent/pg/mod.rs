@@ -12,6 +12,7 @@
 
 pub(crate) mod config;
 pub mod ppo;
+mod seac;
 pub mod update;
 
 use super::on_policy::{Rollout, Taken};
@@ -256,6 +257,8 @@ pub struct PgAgent {
     last_loss: f32,
     /// Mean V(s) of the last update's bootstrap states (for logging).
     last_value: Option<f64>,
+    /// SEAC: a full rollout waits for the trial's exchange instead of updating at once.
+    hold: bool,
 }
 
 impl PgAgent {
@@ -337,6 +340,7 @@ impl PgAgent {
             updates: 0,
             last_loss: 0.0,
             last_value: None,
+            hold: false,
             cfg,
             nets,
             params,
@@ -346,6 +350,11 @@ impl PgAgent {
     /// The current parameters (policy, value, log σ).
     pub fn params(&self) -> &[f32] {
         &self.params
+    }
+
+    /// The gradient of the last update, after norm clipping.
+    pub fn gradient(&self) -> &[f32] {
+        &self.grad
     }
 
     /// Samples the action for `obs` (the trial's env) and, for A2C, the actions of every
@@ -493,6 +502,7 @@ impl PgAgent {
             n: sel.len(),
             actions,
             returns,
+            sample_weights: None,
         };
         let l = pg_gradient(
             &self.nets,
@@ -556,13 +566,21 @@ impl PgAgent {
         self.rolls[0].clear();
     }
 
-    /// Actor-critic and A2C: after `n_steps` in every environment, n-step returns
-    /// bootstrapped from V of the last observation (and of a truncated episode's last), or
-    /// GAE(λ) returns for λ < 1.
+    /// Actor-critic and A2C: after `n_steps` in every environment, one step on the
+    /// rollout's [`PgAgent::a2c_targets`].
     fn a2c_update(&mut self) {
         if self.rolls[0].len() < self.cfg.n_steps {
             return;
         }
+        let (sel, returns) = self.a2c_targets();
+        let coefs = self.coefs();
+        self.update(&sel, &returns, coefs);
+        self.rolls.iter_mut().for_each(Rollout::clear);
+    }
+
+    /// Every held step of every environment and its return: n-step, bootstrapped from V of
+    /// the last observation (and of a truncated episode's last), or GAE(λ) for λ < 1.
+    fn a2c_targets(&mut self) -> (Vec<(usize, usize)>, Vec<f32>) {
         let g = self.cfg.gamma as f32;
         let mut sel = Vec::new();
         let mut returns = Vec::new();
@@ -589,9 +607,7 @@ impl PgAgent {
             sel.extend((0..self.rolls[e].len()).map(|t| (e, t)));
         }
         self.last_value = (v_n > 0).then(|| v_sum / v_n as f64);
-        let coefs = self.coefs();
-        self.update(&sel, &returns, coefs);
-        self.rolls.iter_mut().for_each(Rollout::clear);
+        (sel, returns)
     }
 
     /// The learner's state with optimiser state `opt` (see `save_state`).
@@ -726,7 +742,9 @@ impl Learner for PgAgent {
             PgAlgorithm::Cem | PgAlgorithm::Reinforce => {}
             PgAlgorithm::ActorCritic | PgAlgorithm::A2c => {
                 self.step_aux();
-                self.a2c_update();
+                if !self.hold {
+                    self.a2c_update();
+                }
             }
             PgAlgorithm::Ppo => {
                 self.step_aux();
@@ -746,6 +764,9 @@ impl Learner for PgAgent {
             steps: self.steps,
             updates: self.updates,
         }
+    }
+    fn rollout_sharer(&mut self) -> Option<&mut dyn super::on_policy::RolloutSharer> {
+        Some(self)
     }
     fn scalars(&self) -> Scalars {
         Scalars {

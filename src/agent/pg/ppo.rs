@@ -152,7 +152,7 @@ pub fn ppo_gradient<T: Real>(
     };
     let clip_vf = c.clip_vf.map(|v| (b.old_values, cf(v)));
     let value = value_step(
-        nets, p, b.obs, n, &values, b.returns, c.vf_coef, clip_vf, ws, grad,
+        nets, p, b.obs, n, &values, b.returns, c.vf_coef, clip_vf, None, ws, grad,
     );
     ws.values = values;
     let inv_n = T::one() / cf(n.max(1) as f64);
@@ -266,7 +266,7 @@ impl PgAgent {
     }
 
     /// log π(a|s) of a gathered batch under the current parameters.
-    fn log_probs(
+    pub(super) fn log_probs(
         &mut self,
         obs: &[f32],
         stride: usize,

@@ -232,6 +232,9 @@ pub struct PgBatch<'a, T> {
     pub actions: PgActions<'a, T>,
     /// Returns: the value target, and the policy weight (less V(s) with a value net).
     pub returns: &'a [T],
+    /// Per-sample weights of the policy and value terms (SEAC's λ·π/π_behaviour of a
+    /// peer's steps); `None`: 1 each.
+    pub sample_weights: Option<&'a [T]>,
 }
 
 /// Coefficients of the combined loss.
@@ -317,11 +320,11 @@ pub(super) fn lane_log_prob<T: Real>(
     }
 }
 
-/// The value half of an update and both backward passes: `vf·mean((V̂ − R)²)` with
+/// The value half of an update and both backward passes: `vf·mean(w (V̂ − R)²)` with
 /// V̂ = V, or with `clip = (V_old, c)` V̂ = V_old + clamp(V − V_old, −c, c) (PPO's, as
-/// Stable-Baselines3's `clip_range_vf`); dL/dV into the value output, then the policy
-/// network's backward from `ws.dy_p` and the separate value network's. Returns the mean
-/// squared error.
+/// Stable-Baselines3's `clip_range_vf`), `w` the sample weights (1 when `None`); dL/dV
+/// into the value output, then the policy network's backward from `ws.dy_p` and the
+/// separate value network's. Returns the weighted mean squared error.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn value_step<T: Real>(
     nets: &PolicyNets,
@@ -332,6 +335,7 @@ pub(super) fn value_step<T: Real>(
     returns: &[T],
     vf_coef: f64,
     clip: Option<(&[T], T)>,
+    sample_weights: Option<&[T]>,
     ws: &mut PgWork<T>,
     grad: &mut [T],
 ) -> T {
@@ -353,8 +357,9 @@ pub(super) fn value_step<T: Real>(
                 }
             };
             let e = pred - returns[b];
-            value_loss = value_loss + e * e;
-            *dv = if flows { scale * e } else { T::zero() };
+            let w = sample_weights.map_or_else(T::one, |w| w[b]);
+            value_loss = value_loss + w * e * e;
+            *dv = if flows { scale * w * e } else { T::zero() };
         }
         value_loss = value_loss / cf(n.max(1) as f64);
     }
@@ -397,6 +402,12 @@ pub fn pg_gradient<T: Real>(
     if coefs.normalize {
         normalize(&mut ws.weights);
     }
+    if let Some(sw) = b.sample_weights {
+        ws.weights
+            .iter_mut()
+            .zip(sw)
+            .for_each(|(w, s)| *w = *w * *s);
+    }
     let k = nets.head.width();
     let width = nets.policy.output_dim();
     let out = nets
@@ -438,6 +449,7 @@ pub fn pg_gradient<T: Real>(
         b.returns,
         coefs.vf_coef,
         None,
+        b.sample_weights,
         ws,
         grad,
     );
@@ -496,6 +508,7 @@ mod tests {
                     n,
                     actions,
                     returns: &r,
+                    sample_weights: None,
                 };
                 let mut ws = PgWork::default();
                 let mut g = vec![0.0; nets.n_params()];

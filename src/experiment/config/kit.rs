@@ -859,6 +859,18 @@ pub(crate) fn resolve_sharing(
             "only with a sharing method (it weighs received experiences)",
         )?;
     }
+    c.ensure(
+        sh.method != crate::sharing::ShareMethod::Seac,
+        "sharing.method",
+        "seac",
+        "a method that sends experiences (SEAC shares rollouts: algorithm = \"a2c\" or \"actor_critic\" in a game)",
+    )?;
+    c.ensure(
+        sh.seac_coef.is_none(),
+        "sharing.seac_coef",
+        "(given)",
+        "only with sharing.method = \"seac\"",
+    )?;
     let relay = relay(c, sh)?;
     let (occupancy, hash_bits, hash_tables) = occupancy(c, sh, image)?;
     let bins = sharing_bins(c, sh, dim, image)?;
@@ -894,6 +906,7 @@ pub(crate) fn resolve_sharing(
         age_unit: sh.age_unit.unwrap_or_default(),
         age_decay: sh.age_decay,
         relay,
+        seac_coef: None,
     })
 }
 

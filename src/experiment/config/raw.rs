@@ -52,6 +52,42 @@ pub(crate) struct RawSharing {
     pub(crate) super_mode: Option<crate::sharing::relay::RelayMode>,
     pub(crate) bandwidth: Option<f64>,
     pub(crate) super_window: Option<u64>,
+    pub(crate) seac_coef: Option<f64>,
+}
+
+impl RawSharing {
+    /// The keys given besides `method`.
+    pub(crate) fn given(&self) -> Vec<&'static str> {
+        [
+            ("kappa", self.kappa.is_some()),
+            ("zeta", self.zeta.is_some()),
+            ("zeta_relative", self.zeta_relative.is_some()),
+            ("occupancy", self.occupancy.is_some()),
+            ("hash_bits", self.hash_bits.is_some()),
+            ("hash_tables", self.hash_tables.is_some()),
+            ("bins", self.bins.is_some()),
+            ("bounds", self.bounds.is_some()),
+            ("tilings", self.tilings.is_some()),
+            ("tile_offsets", self.tile_offsets.is_some()),
+            ("dedup_tiles", self.dedup_tiles.is_some()),
+            ("per_cell", self.per_cell.is_some()),
+            ("fasterrl_draws", self.fasterrl_draws.is_some()),
+            ("received_priority", self.received_priority.is_some()),
+            ("completion_lag", self.completion_lag.is_some()),
+            ("finished_teach", self.finished_teach.is_some()),
+            ("skip_known", self.skip_known.is_some()),
+            ("max_age", self.max_age.is_some()),
+            ("age_unit", self.age_unit.is_some()),
+            ("age_decay", self.age_decay.is_some()),
+            ("super_mode", self.super_mode.is_some()),
+            ("bandwidth", self.bandwidth.is_some()),
+            ("super_window", self.super_window.is_some()),
+            ("seac_coef", self.seac_coef.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, set)| set.then_some(k))
+        .collect()
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]

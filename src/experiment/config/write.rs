@@ -166,6 +166,11 @@ fn env_table(e: &super::EnvConfig, view: bool) -> Result<Table, toml::ser::Error
 fn sharing_table(s: &SharingConfig) -> Result<Table, toml::ser::Error> {
     let mut t = Table::new();
     t.insert("method".into(), val(&s.method)?);
+    if let Some(c) = s.seac_coef {
+        // SEAC takes no other key.
+        t.insert("seac_coef".into(), Value::Float(c));
+        return Ok(t);
+    }
     t.insert("kappa".into(), int(s.kappa));
     t.insert("zeta".into(), int(s.zeta));
     if let Some(r) = s.zeta_relative {
