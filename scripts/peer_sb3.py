@@ -33,9 +33,17 @@
       lambda 0.95, lr 1e-3, clip 0.2, no entropy bonus) but without gSDE (maces has none),
       STEPS env steps of all 4; records environment 0's episode returns (maces's trial env)
       and the mean of its last 10.
-  peer_sb3.py ddpg-etc-fixture OUT.json IN.json...   merges `ddpg-etc` outputs (seeds run
-      in parallel processes) into the fixture tests/fixtures/ddpg_pendulum_peer.json: a
-      header with the settings the test compares with the shipped config, and the ETCs.
+  peer_sb3.py sac-etc|td3-etc SEEDS MAX_STEPS OUT.json   SAC or TD3 on Pendulum-v1 with the
+      settings of tests/sac_td3_learning.rs (64-64 nets, batch 64, buffer 20000; SAC lr 1e-3;
+      TD3 1000 warm-up steps, gamma 0.98, NormalActionNoise(0, 0.1)); ETC = episodes until
+      the mean of the last 10 is >= -400, as ddpg-etc.
+  peer_sb3.py ppo-etc SEEDS MAX_STEPS OUT.json   PPO on CartPole-v0 with tests/ppo_learning.rs's
+      setting (the RL Zoo's CartPole-v1 one without its schedules: 8 envs x 32 steps, 20
+      epochs of 256, gamma 0.98, lambda 0.8, lr 1e-3, no entropy bonus); ETC = environment
+      0's episodes until the mean of its last 20 is >= 195 (MAX_STEPS / 8 / 200 if never).
+  peer_sb3.py etc-fixture ALGO OUT.json IN.json...   merges `<ALGO>-etc` outputs (seeds run
+      in parallel processes) into a fixture (tests/fixtures/<algo>_..._peer.json): a header
+      with the settings the test compares with its config, and the ETCs.
 SEEDS is a comma-separated list.
 """
 import json
@@ -99,6 +107,35 @@ def ddpg_etc(seed, max_steps):
     solved = cb.solved_at is not None
     return {"seed": seed, "solved": solved, "etc": len(cb.returns) if solved else max_steps // 200,
             "returns": cb.returns, "wall_s": wall}
+
+
+def box_etc(algo, seed, max_steps):
+    env = Monitor(gym.make("Pendulum-v1"))
+    kw = dict(batch_size=64, buffer_size=20_000, policy_kwargs=dict(net_arch=[64, 64]), seed=seed,
+              device="cpu", verbose=0)
+    if algo == "sac":
+        model = SAC("MlpPolicy", env, learning_rate=1e-3, **kw)
+    else:
+        noise = NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))
+        model = TD3("MlpPolicy", env, learning_starts=1000, gamma=0.98, action_noise=noise, **kw)
+    cb = Returns(window=10, bound=-400.0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=max_steps, callback=cb)
+    solved = cb.solved_at is not None
+    return {"seed": seed, "solved": solved, "etc": len(cb.returns) if solved else max_steps // 200,
+            "returns": cb.returns, "wall_s": time.perf_counter() - t0}
+
+
+def ppo_etc(seed, max_steps):
+    env = make_vec_env("CartPole-v0", n_envs=8, seed=seed)
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98, n_epochs=20,
+                ent_coef=0.0, learning_rate=1e-3, seed=seed, device="cpu", verbose=0)
+    cb = Returns(window=20, bound=195.0, first_env_only=True)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=max_steps, callback=cb)
+    solved = cb.solved_at is not None
+    return {"seed": seed, "solved": solved, "etc": len(cb.returns) if solved else max_steps // 8 // 200,
+            "returns": cb.returns, "wall_s": time.perf_counter() - t0}
 
 
 def zoo(algo, seed, steps):
@@ -190,30 +227,55 @@ def speed(steps, small, algo):
     print(json.dumps({"us_per_step": (time.perf_counter() - t0) / steps * 1e6}))
 
 
-def ddpg_etc_fixture(out, inputs):
+ETC_HEADERS = {
+    "ddpg": dict(
+        what="DDPG on Gymnasium's Pendulum-v1 with the settings of experiments/pendulum-ddpg.toml's "
+        "`ddpg` variant; ETC = episodes until the mean return of the last 10 is >= -200 (100 if never)",
+        hidden=[64, 64], batch_size=64, buffer_size=1_000_000, warmup_steps=1000, noise="gaussian",
+        noise_std=0.1, actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, tau=0.005, window=10, bound=-200.0,
+        max_episodes=100),
+    "sac": dict(
+        what="SAC on Gymnasium's Pendulum-v1 with tests/sac_td3_learning.rs's settings (SB3's "
+        "defaults, automatic entropy temperature from 1, but 64-64 nets, batch 64, buffer 20000, lr "
+        "1e-3); ETC = episodes until the mean of the last 10 is >= -400 (40 if never)",
+        hidden=[64, 64], batch_size=64, buffer_size=20_000, warmup_steps=100, lr=1e-3, gamma=0.99,
+        tau=0.005, window=10, bound=-400.0, max_episodes=40),
+    "td3": dict(
+        what="TD3 on Gymnasium's Pendulum-v1 with tests/sac_td3_learning.rs's settings (SB3's "
+        "defaults but 64-64 nets, batch 64, buffer 20000, 1000 warm-up steps, gamma 0.98, "
+        "NormalActionNoise(0, 0.1)); ETC = episodes until the mean of the last 10 is >= -400 (60 "
+        "if never)",
+        hidden=[64, 64], batch_size=64, buffer_size=20_000, warmup_steps=1000, lr=1e-3, gamma=0.98,
+        tau=0.005, noise="gaussian", noise_std=0.1, policy_delay=2, target_noise=0.2,
+        target_noise_clip=0.5, window=10, bound=-400.0, max_episodes=60),
+    "ppo": dict(
+        what="PPO on Gymnasium's CartPole-v0 with tests/ppo_learning.rs's setting (the RL Zoo's "
+        "CartPole-v1 setting without its schedules; SB3's other defaults); ETC = environment 0's "
+        "episodes until the mean of its last 20 is >= 195 (300 if never)",
+        n_envs=8, n_steps=32, batch_size=256, n_epochs=20, gamma=0.98, gae_lambda=0.8, lr=1e-3,
+        ent_coef=0.0, clip_range=0.2, window=20, bound=195.0, max_episodes=300),
+}
+
+
+def etc_fixture(algo, out, inputs):
     import gymnasium
     import stable_baselines3
     runs = [r for path in inputs for r in json.load(open(path))["runs"]]
     runs.sort(key=lambda r: r["seed"])
-    header = {
-        "description": "Stable-Baselines3's DDPG on Gymnasium's Pendulum-v1 with the settings of "
-        "experiments/pendulum-ddpg.toml's `ddpg` variant, one torch thread, seeds of its own; "
-        "ETC = episodes until the mean return of the last 10 is >= -200 (100 if never). Made by "
-        "scripts/peer_sb3.py ddpg-etc, merged by ddpg-etc-fixture.",
-        "hidden": [64, 64], "batch_size": 64, "buffer_size": 1_000_000, "warmup_steps": 1000,
-        "noise": "gaussian", "noise_std": 0.1, "actor_lr": 1e-3, "critic_lr": 1e-3, "gamma": 0.99,
-        "tau": 0.005, "window": 10, "bound": -200.0, "max_episodes": 100,
-        "gymnasium": gymnasium.__version__, "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-    }
+    header = dict(ETC_HEADERS[algo])
+    header["description"] = ("Stable-Baselines3's " + header.pop("what") + ". One torch thread, "
+                             f"seeds of its own. Made by scripts/peer_sb3.py {algo}-etc, merged by "
+                             "etc-fixture.")
+    header.update(gymnasium=gymnasium.__version__, stable_baselines3=stable_baselines3.__version__,
+                  torch=torch.__version__)
     with open(out, "w") as f:
         json.dump({"header": header, "seeds": [r["seed"] for r in runs],
                    "etc": [r["etc"] for r in runs], "solved": [r["solved"] for r in runs]}, f)
 
 
 def main():
-    if sys.argv[1] == "ddpg-etc-fixture":
-        return ddpg_etc_fixture(sys.argv[2], sys.argv[3:])
+    if sys.argv[1] == "etc-fixture":
+        return etc_fixture(sys.argv[2], sys.argv[3], sys.argv[4:])
     if sys.argv[1] == "ppo-speed":
         return ppo_speed(int(sys.argv[2]))
     if sys.argv[1] == "speed":
@@ -227,6 +289,10 @@ def main():
             r = ddpg(s, steps)
         elif mode == "ddpg-etc":
             r = ddpg_etc(s, steps)
+        elif mode in ("sac-etc", "td3-etc"):
+            r = box_etc(mode[:3], s, steps)
+        elif mode == "ppo-etc":
+            r = ppo_etc(s, steps)
         elif mode in ("sac", "td3"):
             r = zoo(mode, s, steps)
         elif mode == "ppo":

@@ -1,6 +1,7 @@
 //! PPO learns CartPole and Pendulum through the one runner and config, reproduces whatever
 //! the thread count, and refuses bad settings by key.
 
+mod common;
 use maces::experiment::{Experiment, Runner, TrialResult};
 
 fn run(toml: &str, threads: usize) -> Vec<TrialResult> {
@@ -29,13 +30,60 @@ fn ppo(env: &str, agent: &str, goal: (usize, f64, usize), trials: usize) -> Stri
 const ZOO_CARTPOLE: &str = "{ n_envs = 8, n_steps = 32, batch_size = 256, n_epochs = 20, \
                             gamma = 0.98, gae_lambda = 0.8, lr = 1e-3 }";
 
+/// PPO with that setting solves CartPole-v0 in as many of its own environment's episodes as
+/// Stable-Baselines3's PPO with the same setting (`ppo_cartpole_peer.json`, made by
+/// `scripts/peer_sb3.py ppo-etc`, seeds of its own): ETC (episodes of environment 0 until
+/// the mean of its last 20 is ≥ 195) must not be told apart by a two-sided K-S test at the
+/// 1 % level.
 #[test]
-fn ppo_solves_cartpole_v0() {
-    let results = run(&ppo("CartPole-v0", ZOO_CARTPOLE, (20, 195.0, 300), 2), 2);
-    for r in &results {
-        assert!(r.solved, "trial {}: {:?}", r.trial, r.episode_rewards);
-        assert!(r.etc <= 150, "trial {} took {} episodes", r.trial, r.etc);
-    }
+fn ppo_solves_cartpole_v0_as_fast_as_stable_baselines3() {
+    let fx = common::load_fixture("ppo_cartpole_peer.json");
+    let peer = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    let h = &fx["header"];
+    let num = |k: &str| h[k].as_f64().unwrap_or_else(|| panic!("header.{k}"));
+    let goal = (
+        num("window") as usize,
+        num("bound"),
+        num("max_episodes") as usize,
+    );
+    let exp =
+        Experiment::parse(&ppo("CartPole-v0", ZOO_CARTPOLE, goal, peer.len())).expect("config");
+    let a = exp.variants[0]
+        .agent
+        .get::<maces::agent::PgConfig>()
+        .expect("ppo");
+    assert_eq!(
+        (
+            a.n_envs as f64,
+            a.n_steps as f64,
+            a.batch_size as f64,
+            a.n_epochs as f64
+        ),
+        (
+            num("n_envs"),
+            num("n_steps"),
+            num("batch_size"),
+            num("n_epochs")
+        ),
+        "the peer's rollout and epochs"
+    );
+    assert_eq!(
+        (a.gamma, a.gae_lambda, a.lr, a.ent_coef, a.clip_range),
+        (
+            num("gamma"),
+            num("gae_lambda"),
+            num("lr"),
+            num("ent_coef"),
+            num("clip_range")
+        ),
+        "the peer's coefficients"
+    );
+    // The rest is Stable-Baselines3's PPO defaults, as the peer's.
+    assert!(a.normalize && a.ortho_init && a.max_grad_norm == Some(0.5) && a.vf_coef == 0.5);
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    common::assert_not_told_apart("ppo ETC", &ours, &peer);
 }
 
 #[test]

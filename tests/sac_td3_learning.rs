@@ -1,6 +1,7 @@
 //! TD3 and SAC learn Pendulum-v1, share through Focused ES with the same results on any
 //! thread count, and refuse bad settings by key.
 
+mod common;
 use maces::experiment::{Experiment, Runner, TrialResult};
 
 fn run(toml: &str, threads: usize) -> Vec<TrialResult> {
@@ -26,16 +27,114 @@ fn pendulum(algorithm: &str, agent: &str, max_episodes: usize) -> String {
 const SAC: &str = "{ hidden = [64, 64], batch_size = 64, buffer_size = 20000, lr = 1e-3 }";
 const TD3: &str = "{ hidden = [64, 64], batch_size = 64, buffer_size = 20000, warmup_steps = 1000, gamma = 0.98 }";
 
-#[test]
-fn sac_learns_to_swing_up_pendulum() {
-    let r = &run(&pendulum("sac", SAC, 40), 1)[0];
-    assert!(r.solved, "returns {:?}", r.episode_rewards);
+/// Runs `algorithm` with `agent` for as many trials as the Stable-Baselines3 sample
+/// `fixture` holds (made by `scripts/peer_sb3.py <algorithm>-etc`, seeds of its own), after
+/// `check` has compared the settings with the peer's header; ETC (episodes until the mean of
+/// the last 10 is ≥ −400, `max_episodes` if never) must not be told apart by a two-sided K-S
+/// test at the 1 % level.
+fn learns_as_fast_as_sb3(
+    algorithm: &str,
+    agent: &str,
+    fixture: &str,
+    check: impl Fn(&maces::experiment::Variant, &serde_json::Value),
+) {
+    let fx = common::load_fixture(fixture);
+    let peer = common::f64s(&fx["etc"]);
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    let h = &fx["header"];
+    let max = h["max_episodes"].as_u64().expect("max_episodes") as usize;
+    let mut exp = Experiment::parse(&pendulum(algorithm, agent, max)).expect("config");
+    let v = &mut exp.variants[0];
+    assert_eq!(
+        (v.goal.window as u64, v.goal.bound),
+        (
+            h["window"].as_u64().expect("window"),
+            h["bound"].as_f64().expect("bound")
+        ),
+        "the peer's goal"
+    );
+    check(v, h);
+    v.trials = peer.len();
+    let rs = Runner::new(&exp).threads(2).run().expect("run");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    common::assert_not_told_apart(&format!("{algorithm} ETC"), &ours, &peer);
+}
+
+fn num(h: &serde_json::Value, key: &str) -> f64 {
+    h[key].as_f64().unwrap_or_else(|| panic!("header.{key}"))
+}
+
+fn sizes(h: &serde_json::Value) -> Vec<usize> {
+    common::f64s(&h["hidden"])
+        .iter()
+        .map(|x| *x as usize)
+        .collect()
 }
 
 #[test]
-fn td3_learns_to_swing_up_pendulum() {
-    let r = &run(&pendulum("td3", TD3, 60), 1)[0];
-    assert!(r.solved, "returns {:?}", r.episode_rewards);
+fn sac_swings_up_pendulum_as_fast_as_stable_baselines3() {
+    learns_as_fast_as_sb3("sac", SAC, "sac_pendulum_peer.json", |v, h| {
+        let a = v.agent.get::<maces::agent::SacConfig>().expect("sac");
+        assert_eq!(a.hidden, sizes(h), "the peer's networks");
+        assert_eq!(
+            (
+                a.batch_size as f64,
+                a.buffer_size as f64,
+                a.warmup_steps as f64
+            ),
+            (
+                num(h, "batch_size"),
+                num(h, "buffer_size"),
+                num(h, "warmup_steps")
+            )
+        );
+        assert_eq!(
+            (a.lr, a.gamma, a.tau),
+            (num(h, "lr"), num(h, "gamma"), num(h, "tau"))
+        );
+        assert!(
+            a.ent_coef.is_none() && a.target_entropy.is_none(),
+            "tuned temperature"
+        );
+    });
+}
+
+#[test]
+fn td3_swings_up_pendulum_as_fast_as_stable_baselines3() {
+    learns_as_fast_as_sb3("td3", TD3, "td3_pendulum_peer.json", |v, h| {
+        let a = v.agent.get::<maces::agent::Td3Config>().expect("td3");
+        assert_eq!(a.hidden, sizes(h), "the peer's networks");
+        assert_eq!(
+            (
+                a.batch_size as f64,
+                a.buffer_size as f64,
+                a.warmup_steps as f64
+            ),
+            (
+                num(h, "batch_size"),
+                num(h, "buffer_size"),
+                num(h, "warmup_steps")
+            )
+        );
+        assert_eq!(
+            (a.lr, a.gamma, a.tau, a.noise_std),
+            (
+                num(h, "lr"),
+                num(h, "gamma"),
+                num(h, "tau"),
+                num(h, "noise_std")
+            )
+        );
+        assert!(matches!(a.noise, maces::agent::Noise::Gaussian));
+        assert_eq!(
+            (a.policy_delay as f64, a.target_noise, a.target_noise_clip),
+            (
+                num(h, "policy_delay"),
+                num(h, "target_noise"),
+                num(h, "target_noise_clip")
+            )
+        );
+    });
 }
 
 #[test]
