@@ -64,33 +64,41 @@ fn num(h: &serde_json::Value, key: &str) -> f64 {
     h[key].as_f64().unwrap_or_else(|| panic!("header.{key}"))
 }
 
-fn sizes(h: &serde_json::Value) -> Vec<usize> {
-    common::f64s(&h["hidden"])
+/// The settings SAC and TD3 share are the peer's: networks, batch, buffer, warm-up, lr, γ, τ.
+fn same_common(
+    (hidden, batch, buffer, warmup): (&[usize], usize, usize, u64),
+    (lr, gamma, tau): (f64, f64, f64),
+    h: &serde_json::Value,
+) {
+    let sizes: Vec<usize> = common::f64s(&h["hidden"])
         .iter()
         .map(|x| *x as usize)
-        .collect()
+        .collect();
+    assert_eq!(hidden, sizes, "the peer's networks");
+    assert_eq!(
+        (batch as f64, buffer as f64, warmup as f64),
+        (
+            num(h, "batch_size"),
+            num(h, "buffer_size"),
+            num(h, "warmup_steps")
+        ),
+        "the peer's batch, buffer and warm-up"
+    );
+    assert_eq!(
+        (lr, gamma, tau),
+        (num(h, "lr"), num(h, "gamma"), num(h, "tau")),
+        "the peer's rates"
+    );
 }
 
 #[test]
 fn sac_swings_up_pendulum_as_fast_as_stable_baselines3() {
     learns_as_fast_as_sb3("sac", SAC, "sac_pendulum_peer.json", |v, h| {
         let a = v.agent.get::<maces::agent::SacConfig>().expect("sac");
-        assert_eq!(a.hidden, sizes(h), "the peer's networks");
-        assert_eq!(
-            (
-                a.batch_size as f64,
-                a.buffer_size as f64,
-                a.warmup_steps as f64
-            ),
-            (
-                num(h, "batch_size"),
-                num(h, "buffer_size"),
-                num(h, "warmup_steps")
-            )
-        );
-        assert_eq!(
+        same_common(
+            (&a.hidden, a.batch_size, a.buffer_size, a.warmup_steps),
             (a.lr, a.gamma, a.tau),
-            (num(h, "lr"), num(h, "gamma"), num(h, "tau"))
+            h,
         );
         assert!(
             a.ent_coef.is_none() && a.target_entropy.is_none(),
@@ -103,28 +111,12 @@ fn sac_swings_up_pendulum_as_fast_as_stable_baselines3() {
 fn td3_swings_up_pendulum_as_fast_as_stable_baselines3() {
     learns_as_fast_as_sb3("td3", TD3, "td3_pendulum_peer.json", |v, h| {
         let a = v.agent.get::<maces::agent::Td3Config>().expect("td3");
-        assert_eq!(a.hidden, sizes(h), "the peer's networks");
-        assert_eq!(
-            (
-                a.batch_size as f64,
-                a.buffer_size as f64,
-                a.warmup_steps as f64
-            ),
-            (
-                num(h, "batch_size"),
-                num(h, "buffer_size"),
-                num(h, "warmup_steps")
-            )
+        same_common(
+            (&a.hidden, a.batch_size, a.buffer_size, a.warmup_steps),
+            (a.lr, a.gamma, a.tau),
+            h,
         );
-        assert_eq!(
-            (a.lr, a.gamma, a.tau, a.noise_std),
-            (
-                num(h, "lr"),
-                num(h, "gamma"),
-                num(h, "tau"),
-                num(h, "noise_std")
-            )
-        );
+        assert_eq!(a.noise_std, num(h, "noise_std"), "the peer's noise");
         assert!(matches!(a.noise, maces::agent::Noise::Gaussian));
         assert_eq!(
             (a.policy_delay as f64, a.target_noise, a.target_noise_clip),
