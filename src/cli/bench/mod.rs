@@ -144,6 +144,11 @@ pub struct BenchReport {
     /// µs per agent env step of the same 64 agents learning without sharing, one thread:
     /// the floor under the sharing figure.
     pub agents64_unshared_us_per_agent_step: f64,
+    /// The same Focused ES trial at 2, 10, 32 and 64 agents, one thread: sharing's cost.
+    pub sharing_scaling: Vec<ScalingRow>,
+    /// The largest growth of sharing's µs per agent step per agent from one size of
+    /// `sharing_scaling` to the next (≤ 1: at most linear growth).
+    pub sharing_scaling_growth: Option<f64>,
     /// Median µs of a two-agent Focused ES round over loopback Redis (None: no redis-server).
     pub redis_round_us: Option<f64>,
     /// Bytes on the wire per round over Redis divided by the in-process payload bytes.
@@ -206,6 +211,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         bench_agents64(1, episodes64, true);
     let (_, _, wall2) = bench_agents64(2, episodes64, true);
     let (agents64_unshared_us_per_agent_step, _, _) = bench_agents64(1, episodes64, false);
+    let sharing_scaling = sharing::sharing_scaling(episodes64);
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let rounds = focused_rounds(&focused_variant(), 30, false);
@@ -308,6 +314,8 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         agents64_sharing_share,
         agents64_two_thread_speedup: wall1 / wall2,
         agents64_unshared_us_per_agent_step,
+        sharing_scaling_growth: scaling_growth(&sharing_scaling),
+        sharing_scaling,
         redis_round_us: redis.as_ref().ok().map(|r| r.round_us),
         redis_wire_ratio: redis
             .as_ref()
@@ -552,6 +560,15 @@ impl BenchReport {
             self.agents64_two_thread_speedup,
             at_least(self.agents64_two_thread_speedup, 1.6, "goal ≥ 1.6")
         ));
+        if let Some(g) = self.sharing_scaling_growth {
+            s.push_str(&format!(
+                "{:<44} {:>16.2}   {}\n",
+                "  sharing per agent step per agent, growth",
+                g,
+                at_most(g, 1.0, "goal ≤ 1 (at most linear)")
+            ));
+        }
+        s.push_str(&scaling_lines(&self.sharing_scaling));
         s.push_str(&self.redis_rows());
         s.push_str(&queue::queue_rows(
             self.queue.as_ref(),

@@ -28,7 +28,8 @@ pub enum BenchPart {
     CnnNature,
     /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
     DqnWide,
-    /// A 64-agent Focused ES trial on one and two threads, and the same agents unshared.
+    /// A 64-agent Focused ES trial on one and two threads, the same agents unshared, and
+    /// sharing's cost at 2, 10, 32 and 64 agents.
     Agents64,
     /// DDPG µs per Pendulum step at SB3's defaults, with the Stable-Baselines3 peer.
     Ddpg,
@@ -106,6 +107,13 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 100.0 * share,
                 w1 / w2
             );
+            let rows = bench::sharing_scaling(episodes);
+            if let Some(g) = bench::scaling_growth(&rows) {
+                println!(
+                    "sharing per agent step per agent, largest growth between sizes: {g:.2} (goal ≤ 1)"
+                );
+            }
+            print!("{}", bench::scaling_lines(&rows));
         }
         BenchPart::DqnWide => part_dqn_wide(scale, quick, no_peer),
         BenchPart::Measures => {

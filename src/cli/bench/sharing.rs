@@ -186,11 +186,21 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
 /// without sharing: (µs of wall time per agent env step, share of the wall time spent
 /// sharing, wall seconds).
 pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> (f64, f64, f64) {
+    bench_agents(64, threads, episodes, share)
+}
+
+/// [`bench_agents64`] with `agents` agents.
+pub fn bench_agents(
+    agents: usize,
+    threads: usize,
+    episodes: usize,
+    share: bool,
+) -> (f64, f64, f64) {
     let mut v = focused_variant();
     if !share {
         v.sharing.method = maces::sharing::ShareMethod::None;
     }
-    v.agents = 64;
+    v.agents = agents;
     v.goal.max_episodes = episodes;
     v.goal.window = v.goal.window.min(episodes);
     let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(threads).build() else {
@@ -202,4 +212,89 @@ pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> (f64, f64
     let steps: u64 = rs.iter().map(|r| r.steps).sum();
     let wall = rs[0].wall_s;
     (wall * 1e6 / steps as f64, rs[0].sharing_wall_s / wall, wall)
+}
+
+/// The team sizes of [`sharing_scaling`].
+pub const SCALING_AGENTS: [usize; 4] = [2, 10, 32, 64];
+
+/// Sharing's cost as a team grows: one Focused ES trial of the bench config per size in
+/// [`SCALING_AGENTS`], one thread, `episodes` episodes per agent.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ScalingRow {
+    /// Agents in the trial.
+    pub agents: usize,
+    /// µs of wall time per agent env step.
+    pub us_per_agent_step: f64,
+    /// µs of that spent sharing (the trial's sharing wall time over its agent env steps).
+    pub sharing_us_per_agent_step: f64,
+}
+
+/// One [`ScalingRow`] per size of [`SCALING_AGENTS`].
+pub fn sharing_scaling(episodes: usize) -> Vec<ScalingRow> {
+    SCALING_AGENTS
+        .iter()
+        .map(|&agents| {
+            let (us, share, _) = bench_agents(agents, 1, episodes, true);
+            ScalingRow {
+                agents,
+                us_per_agent_step: us,
+                sharing_us_per_agent_step: us * share,
+            }
+        })
+        .collect()
+}
+
+/// The largest growth of sharing's cost per agent step per agent from one team size to
+/// the next: at most 1 when the cost grows at most linearly with the number of agents
+/// between every two sizes measured.
+pub fn scaling_growth(rows: &[ScalingRow]) -> Option<f64> {
+    let per_agent = |r: &ScalingRow| r.sharing_us_per_agent_step / r.agents as f64;
+    rows.windows(2)
+        .filter(|w| per_agent(&w[0]) > 0.0)
+        .map(|w| per_agent(&w[1]) / per_agent(&w[0]))
+        .reduce(f64::max)
+}
+
+/// The scaling rows as text, one line per size.
+pub fn scaling_lines(rows: &[ScalingRow]) -> String {
+    rows.iter()
+        .map(|r| {
+            format!(
+                "  {:>2} agents: {:.2} µs per agent step, {:.2} of them sharing ({:.3} per agent)\n",
+                r.agents,
+                r.us_per_agent_step,
+                r.sharing_us_per_agent_step,
+                r.sharing_us_per_agent_step / r.agents as f64
+            )
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(cost: impl Fn(f64) -> f64) -> Vec<ScalingRow> {
+        SCALING_AGENTS
+            .iter()
+            .map(|&agents| ScalingRow {
+                agents,
+                us_per_agent_step: 1.0 + cost(agents as f64),
+                sharing_us_per_agent_step: cost(agents as f64),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn growth_is_one_for_linear_cost_and_names_the_worst_step() {
+        let linear = scaling_growth(&rows(|n| 0.05 * n)).expect("rows");
+        assert!((linear - 1.0).abs() < 1e-12, "{linear}");
+        // Quadratic per agent step: per agent it grows as n, so 10 over 2 is the worst (5).
+        let quadratic = scaling_growth(&rows(|n| 0.01 * n * n)).expect("rows");
+        assert!((quadratic - 5.0).abs() < 1e-12, "{quadratic}");
+        // Linear up to 32, then doubling per agent: that step is the one reported.
+        let jump = scaling_growth(&rows(|n| if n > 32.0 { 0.1 * n } else { 0.05 * n }));
+        assert!((jump.expect("rows") - 2.0).abs() < 1e-12);
+        assert_eq!(scaling_growth(&rows(|_| 0.0)), None);
+    }
 }
