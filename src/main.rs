@@ -163,8 +163,9 @@ enum Command {
     /// Measure speed and memory (env steps/s, µs per learning step, buffer size), with the
     /// PyTorch reference's figure when a Python with torch is found.
     Bench {
-        /// Print one JSON object instead of a table.
-        #[arg(long)]
+        /// Print one JSON object instead of a table (the whole bench only: `--only` prints
+        /// its one figure as a line).
+        #[arg(long, conflicts_with = "only")]
         json: bool,
         /// Short runs (seconds), for smoke tests; figures are noisier.
         #[arg(long)]

@@ -225,6 +225,19 @@ fn command_line_values_follow_the_config_rules() {
             "{err}"
         );
     }
+    // `--json` with `--only` would print a line where JSON was asked for: refused.
+    let o = Command::new(bin())
+        .args(["bench", "--only", "cartpole", "--json"])
+        .output()
+        .expect("maces");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "--json with --only accepted");
+    assert!(err.contains("--json") && err.contains("--only"), "{err}");
+    assert!(
+        o.stdout.is_empty(),
+        "it ran: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 
