@@ -255,10 +255,8 @@ const PENDULUM: &str = r#"
 /// level (an unsolved trial counts `max_episodes` on both sides).
 #[test]
 fn ddpg_swings_up_pendulum_as_fast_as_stable_baselines3() {
-    let fx = common::load_fixture("ddpg_pendulum_peer.json");
-    let peer = common::f64s(&fx["etc"]);
-    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
-    let h = &fx["header"];
+    let (peer, header) = common::peer_sample("ddpg_pendulum_peer.json");
+    let h = &header;
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/experiments/pendulum-ddpg.toml"
@@ -268,12 +266,12 @@ fn ddpg_swings_up_pendulum_as_fast_as_stable_baselines3() {
     assert_eq!(exp.variants.len(), 1, "the ddpg variant");
     let v = &mut exp.variants[0];
     let a = v.agent.get::<maces::agent::DdpgConfig>().expect("ddpg");
-    let num = |k: &str| h[k].as_f64().unwrap_or_else(|| panic!("header.{k}"));
-    let hidden: Vec<usize> = common::f64s(&h["hidden"])
-        .iter()
-        .map(|x| *x as usize)
-        .collect();
-    assert_eq!(a.hidden, hidden, "the peer's networks");
+    let num = |k: &str| common::header_num(h, k);
+    assert_eq!(
+        a.hidden,
+        common::header_sizes(h, "hidden"),
+        "the peer's networks"
+    );
     assert_eq!(
         (
             a.batch_size as f64,
@@ -306,9 +304,7 @@ fn ddpg_swings_up_pendulum_as_fast_as_stable_baselines3() {
         "the peer's goal"
     );
     v.trials = peer.len();
-    let rs = Runner::new(&exp).threads(2).run().expect("run");
-    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    common::assert_not_told_apart("ddpg ETC", &ours, &peer);
+    common::assert_etc_like_peer("ddpg ETC", &exp, &peer);
 }
 
 #[test]
@@ -461,20 +457,15 @@ fn learns_as_fast_as_the_peer(
     fixture: &str,
     check: impl Fn(&maces::agent::PgConfig, &serde_json::Value),
 ) {
-    let fx = common::load_fixture(fixture);
-    let peer = common::f64s(&fx["etc"]);
-    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
-    let h = &fx["header"];
+    let (peer, header) = common::peer_sample(fixture);
+    let h = &header;
     let path = format!("{}/experiments/{config}.toml", env!("CARGO_MANIFEST_DIR"));
     let mut exp = Experiment::load(std::path::Path::new(&path)).expect("config");
     exp.variants.retain(|v| v.name == variant);
     assert_eq!(exp.variants.len(), 1, "the variant {variant}");
     let v = &mut exp.variants[0];
     check(v.agent.get::<maces::agent::PgConfig>().expect("pg"), h);
-    let hidden: Vec<usize> = common::f64s(&h["hidden"])
-        .iter()
-        .map(|x| *x as usize)
-        .collect();
+    let hidden = common::header_sizes(h, "hidden");
     let a = v.agent.get::<maces::agent::PgConfig>().expect("pg");
     assert_eq!((&a.hidden, a.lr), (&hidden, h["lr"].as_f64().expect("lr")));
     assert_eq!(v.goal.window as u64, h["window"].as_u64().expect("window"));
@@ -484,9 +475,7 @@ fn learns_as_fast_as_the_peer(
         h["max_episodes"].as_u64().expect("max")
     );
     v.trials = peer.len();
-    let rs = Runner::new(&exp).threads(2).run().expect("run");
-    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    common::assert_not_told_apart(&format!("{variant} ETC"), &ours, &peer);
+    common::assert_etc_like_peer(&format!("{variant} ETC"), &exp, &peer);
 }
 
 /// The peer's γ and batch of episodes are the REINFORCE variant's.

@@ -37,11 +37,8 @@ const ZOO_CARTPOLE: &str = "{ n_envs = 8, n_steps = 32, batch_size = 256, n_epoc
 /// 1 % level.
 #[test]
 fn ppo_solves_cartpole_v0_as_fast_as_stable_baselines3() {
-    let fx = common::load_fixture("ppo_cartpole_peer.json");
-    let peer = common::f64s(&fx["etc"]);
-    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
-    let h = &fx["header"];
-    let num = |k: &str| h[k].as_f64().unwrap_or_else(|| panic!("header.{k}"));
+    let (peer, h) = common::peer_sample("ppo_cartpole_peer.json");
+    let num = |k: &str| common::header_num(&h, k);
     let goal = (
         num("window") as usize,
         num("bound"),
@@ -81,9 +78,7 @@ fn ppo_solves_cartpole_v0_as_fast_as_stable_baselines3() {
     );
     // The rest is Stable-Baselines3's PPO defaults, as the peer's.
     assert!(a.normalize && a.ortho_init && a.max_grad_norm == Some(0.5) && a.vf_coef == 0.5);
-    let rs = Runner::new(&exp).threads(2).run().expect("run");
-    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    common::assert_not_told_apart("ppo ETC", &ours, &peer);
+    common::assert_etc_like_peer("ppo ETC", &exp, &peer);
 }
 
 #[test]

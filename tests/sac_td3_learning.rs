@@ -38,10 +38,8 @@ fn learns_as_fast_as_sb3(
     fixture: &str,
     check: impl Fn(&maces::experiment::Variant, &serde_json::Value),
 ) {
-    let fx = common::load_fixture(fixture);
-    let peer = common::f64s(&fx["etc"]);
-    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
-    let h = &fx["header"];
+    let (peer, header) = common::peer_sample(fixture);
+    let h = &header;
     let max = h["max_episodes"].as_u64().expect("max_episodes") as usize;
     let mut exp = Experiment::parse(&pendulum(algorithm, agent, max)).expect("config");
     let v = &mut exp.variants[0];
@@ -55,13 +53,7 @@ fn learns_as_fast_as_sb3(
     );
     check(v, h);
     v.trials = peer.len();
-    let rs = Runner::new(&exp).threads(2).run().expect("run");
-    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
-    common::assert_not_told_apart(&format!("{algorithm} ETC"), &ours, &peer);
-}
-
-fn num(h: &serde_json::Value, key: &str) -> f64 {
-    h[key].as_f64().unwrap_or_else(|| panic!("header.{key}"))
+    common::assert_etc_like_peer(&format!("{algorithm} ETC"), &exp, &peer);
 }
 
 /// The settings SAC and TD3 share are the peer's: networks, batch, buffer, warm-up, lr, γ, τ.
@@ -70,23 +62,27 @@ fn same_common(
     (lr, gamma, tau): (f64, f64, f64),
     h: &serde_json::Value,
 ) {
-    let sizes: Vec<usize> = common::f64s(&h["hidden"])
-        .iter()
-        .map(|x| *x as usize)
-        .collect();
-    assert_eq!(hidden, sizes, "the peer's networks");
+    assert_eq!(
+        hidden,
+        common::header_sizes(h, "hidden"),
+        "the peer's networks"
+    );
     assert_eq!(
         (batch as f64, buffer as f64, warmup as f64),
         (
-            num(h, "batch_size"),
-            num(h, "buffer_size"),
-            num(h, "warmup_steps")
+            common::header_num(h, "batch_size"),
+            common::header_num(h, "buffer_size"),
+            common::header_num(h, "warmup_steps")
         ),
         "the peer's batch, buffer and warm-up"
     );
     assert_eq!(
         (lr, gamma, tau),
-        (num(h, "lr"), num(h, "gamma"), num(h, "tau")),
+        (
+            common::header_num(h, "lr"),
+            common::header_num(h, "gamma"),
+            common::header_num(h, "tau")
+        ),
         "the peer's rates"
     );
 }
@@ -116,14 +112,18 @@ fn td3_swings_up_pendulum_as_fast_as_stable_baselines3() {
             (a.lr, a.gamma, a.tau),
             h,
         );
-        assert_eq!(a.noise_std, num(h, "noise_std"), "the peer's noise");
+        assert_eq!(
+            a.noise_std,
+            common::header_num(h, "noise_std"),
+            "the peer's noise"
+        );
         assert!(matches!(a.noise, maces::agent::Noise::Gaussian));
         assert_eq!(
             (a.policy_delay as f64, a.target_noise, a.target_noise_clip),
             (
-                num(h, "policy_delay"),
-                num(h, "target_noise"),
-                num(h, "target_noise_clip")
+                common::header_num(h, "policy_delay"),
+                common::header_num(h, "target_noise"),
+                common::header_num(h, "target_noise_clip")
             )
         );
     });

@@ -219,6 +219,35 @@ pub fn flat_state_dict(params: &serde_json::Value) -> Vec<f64> {
     out
 }
 
+/// A peer's ETC sample fixture (`etc` and `header`), at least 20 trials: (ETCs, header).
+pub fn peer_sample(fixture: &str) -> (Vec<f64>, serde_json::Value) {
+    let mut fx = load_fixture(fixture);
+    let peer = f64s(&fx["etc"]);
+    assert!(peer.len() >= 20, "a peer sample of at least 20 trials");
+    (peer, fx["header"].take())
+}
+
+/// The number `key` of a fixture header, with a message naming the key when it is missing.
+pub fn header_num(h: &serde_json::Value, key: &str) -> f64 {
+    h[key].as_f64().unwrap_or_else(|| panic!("header.{key}"))
+}
+
+/// The layer sizes `key` of a fixture header (e.g. `hidden`).
+pub fn header_sizes(h: &serde_json::Value, key: &str) -> Vec<usize> {
+    f64s(&h[key]).iter().map(|x| *x as usize).collect()
+}
+
+/// Runs `exp` on 2 threads and asserts its trials' ETCs are not told apart from `peer`
+/// (see [`assert_not_told_apart`]).
+pub fn assert_etc_like_peer(what: &str, exp: &maces::experiment::Experiment, peer: &[f64]) {
+    let rs = maces::experiment::Runner::new(exp)
+        .threads(2)
+        .run()
+        .expect("run");
+    let ours: Vec<f64> = rs.iter().map(|r| r.etc as f64).collect();
+    assert_not_told_apart(what, &ours, peer);
+}
+
 /// Asserts that a two-sided two-sample K-S test at the 1 % level does not tell `ours` from
 /// the peer's sample; the message gives both means and medians, D and p.
 pub fn assert_not_told_apart(what: &str, ours: &[f64], peer: &[f64]) {

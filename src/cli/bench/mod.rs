@@ -211,7 +211,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         bench_agents64(1, episodes64, true);
     let (_, _, wall2) = bench_agents64(2, episodes64, true);
     let (agents64_unshared_us_per_agent_step, _, _) = bench_agents64(1, episodes64, false);
-    let sharing_scaling = sharing::sharing_scaling(episodes64);
+    let sharing_scaling = sharing::sharing_scaling(
+        episodes64,
+        (agents64_us_per_agent_step, agents64_sharing_share),
+    );
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let rounds = focused_rounds(&focused_variant(), 30, false);

@@ -107,7 +107,7 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 100.0 * share,
                 w1 / w2
             );
-            let rows = bench::sharing_scaling(episodes);
+            let rows = bench::sharing_scaling(episodes, (us, share));
             if let Some(g) = bench::scaling_growth(&rows) {
                 println!(
                     "sharing per agent step per agent, largest growth between sizes: {g:.2} (goal ≤ 1)"

@@ -229,12 +229,20 @@ pub struct ScalingRow {
     pub sharing_us_per_agent_step: f64,
 }
 
-/// One [`ScalingRow`] per size of [`SCALING_AGENTS`].
-pub fn sharing_scaling(episodes: usize) -> Vec<ScalingRow> {
+/// One [`ScalingRow`] per size of [`SCALING_AGENTS`]; the 64-agent row is `at_64` (µs per
+/// agent step, sharing's share), the one-thread [`bench_agents64`] trial the caller has
+/// already measured, so it is not run twice.
+pub fn sharing_scaling(episodes: usize, at_64: (f64, f64)) -> Vec<ScalingRow> {
     SCALING_AGENTS
         .iter()
         .map(|&agents| {
-            let (us, share, _) = bench_agents(agents, 1, episodes, true);
+            let (us, share) = match agents {
+                64 => at_64,
+                _ => {
+                    let (us, share, _) = bench_agents(agents, 1, episodes, true);
+                    (us, share)
+                }
+            };
             ScalingRow {
                 agents,
                 us_per_agent_step: us,
