@@ -8,6 +8,7 @@
 //! layer at these sizes: 4.8–5.0 against 7.3–7.6 µs per 4-16-8-2 update at batch 32).
 
 mod adam;
+pub mod bf16;
 mod cnn;
 pub mod dist;
 pub mod fast_tanh;
@@ -19,6 +20,7 @@ mod small;
 mod state_dict;
 
 pub use adam::Adam;
+pub use bf16::Precision;
 pub use cnn::{Cnn, CnnWork, ConvSpec};
 pub use mlp::{Activation, Activations, GEMM_MIN_WEIGHTS, Mlp};
 pub use optim::{Optimizer, OptimizerKind, RmsProp};

@@ -15,7 +15,7 @@ use crate::experiment::config::kit::{
     self, Check, Parsed, RawVariant, assemble, int, resolve_common, resolve_sharing, spelled, val,
 };
 use crate::experiment::config::types::ConfigError;
-use crate::nn::{Cnn, Network};
+use crate::nn::{Cnn, Network, Precision};
 use crate::replay::{PerConfig, PriorityRule, Replay, WeightNorm};
 use crate::sharing::SharingConfig;
 use serde::Deserialize;
@@ -96,6 +96,14 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
             "an integer in 1..=1000",
         )?;
     }
+    let precision = a.precision.unwrap_or_default();
+    c.ensure(
+        precision == Precision::F32 || a.network != Network::Mlp,
+        "agent.precision",
+        spelled(&precision),
+        "\"f32\" for network = \"mlp\" (\"bf16\" applies to the CNNs' convolution and \
+         dense products: network = \"nature_cnn\" or \"small_cnn\")",
+    )?;
     let n_step = a.n_step.unwrap_or(1);
     c.ensure(
         (1..=100).contains(&n_step),
@@ -134,6 +142,7 @@ fn resolve_agent(c: &Check, a: &RawAgent) -> Result<DqnConfig, ConfigError> {
         lr_schedule,
         schedule_steps,
         n_step: n_step as usize,
+        precision,
     })
 }
 
@@ -356,6 +365,7 @@ struct RawAgent {
     lr_schedule: Option<Schedule>,
     schedule_steps: Option<u64>,
     n_step: Option<u64>,
+    precision: Option<Precision>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -413,6 +423,9 @@ impl LearnerSettings for DqnConfig {
 fn agent_table(a: &DqnConfig, init_weights: InitWeights) -> Result<Table, toml::ser::Error> {
     let mut t = Table::new();
     t.insert("network".into(), val(&a.network)?);
+    if a.network != Network::Mlp {
+        t.insert("precision".into(), val(&a.precision)?);
+    }
     if a.network == Network::Mlp {
         t.insert(
             "hidden".into(),

@@ -20,7 +20,7 @@ use super::tensors::{TensorError, Tensors, slot_names};
 use super::traits::{Counters, Learner, Scalars};
 use super::{AgentError, AgentSeeds, linear_epsilon};
 use crate::env::{Action, Space, Step};
-use crate::nn::{AnyNet, Cnn, Mlp, Network};
+use crate::nn::{AnyNet, Cnn, Mlp, Network, Precision};
 use crate::replay::{PerConfig, Replay, Transition};
 use crate::rng::Rng;
 use crate::sharing::{SharedBatch, Sharer};
@@ -78,6 +78,13 @@ pub struct DqnConfig {
     /// γ^n max Q(s_{t+n}) (1: one-step DQN).
     #[serde(default = "one_step", skip_serializing_if = "is_one_step")]
     pub n_step: usize,
+    /// The CNN's products in f32 or bf16 (see [`crate::nn::bf16`]).
+    #[serde(default, skip_serializing_if = "is_f32")]
+    pub precision: Precision,
+}
+
+fn is_f32(p: &Precision) -> bool {
+    *p == Precision::F32
 }
 
 fn one_step() -> usize {
@@ -117,6 +124,7 @@ impl DqnConfig {
             lr_schedule: Schedule::Constant,
             schedule_steps: None,
             n_step: 1,
+            precision: Precision::F32,
         }
     }
 
@@ -174,6 +182,9 @@ impl DqnAgent {
         // A dueling head has one output more: V(s) first, then A(s, ·).
         let outputs = na + usize::from(cfg.dueling);
         let built: Result<AnyNet, String> = match (cfg.network, shape.as_slice()) {
+            (Network::Mlp, _) if cfg.precision != Precision::F32 => {
+                Err("bf16 precision applies to the CNNs' products; an MLP runs in f32".into())
+            }
             (Network::Mlp, _) => {
                 let mut sizes = vec![dim];
                 sizes.extend(&cfg.hidden);
@@ -181,10 +192,10 @@ impl DqnAgent {
                 Mlp::new(&sizes).map(AnyNet::Mlp).map_err(|e| e.to_string())
             }
             (Network::NatureCnn, &[c, h, w]) => Cnn::nature((c, h, w), outputs)
-                .map(AnyNet::Cnn)
+                .map(|n| AnyNet::Cnn(n.with_precision(cfg.precision)))
                 .map_err(|e| e.to_string()),
             (Network::SmallCnn, &[c, h, w]) => Cnn::small((c, h, w), outputs)
-                .map(AnyNet::Cnn)
+                .map(|n| AnyNet::Cnn(n.with_precision(cfg.precision)))
                 .map_err(|e| e.to_string()),
             (_, _) => Err("a CNN needs (c, h, w) observations".into()),
         };

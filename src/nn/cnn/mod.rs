@@ -49,6 +49,7 @@
 
 mod layout;
 
+use super::bf16::{self, Precision};
 use super::matmul::{Mat, MatMut, matmul};
 use super::shifted::{Avx512, accumulate_taps, correlate, packed_index, scatter_bias_relu};
 use super::{NnError, Real};
@@ -229,6 +230,8 @@ pub struct Cnn {
     convs: Vec<Conv>,
     dense: Vec<Dense>,
     n_params: usize,
+    /// The products' precision (see [`super::bf16`]).
+    precision: Precision,
 }
 
 /// Workspace of a batched pass (reused between calls).
@@ -257,6 +260,8 @@ pub struct CnnWork<T> {
     outs: Vec<Vec<T>>,
     /// One sample's full-width conv output or its gradient, `[cout][hout·wb]`.
     y: Vec<T>,
+    /// In bf16, the pass's parameters rounded (the backward pass reads the forward's).
+    rounded: Vec<T>,
     dwk: Vec<T>,
     delta: Vec<T>,
     delta_prev: Vec<T>,
@@ -332,7 +337,31 @@ impl Cnn {
             convs: layers,
             dense,
             n_params: n,
+            precision: Precision::F32,
         })
+    }
+
+    /// The same network with its products in `precision`.
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+    /// The products' precision.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+    fn bf16(&self) -> bool {
+        self.precision == Precision::Bf16
+    }
+    /// In bf16, `params` rounded into `store` (returned); else `params` itself.
+    fn operands<'p, T: Real>(&self, params: &'p [T], store: &'p mut Vec<T>) -> &'p [T] {
+        if !self.bf16() {
+            return params;
+        }
+        store.clear();
+        store.extend_from_slice(params);
+        bf16::round_slice(store);
+        store
     }
 
     /// The Nature DQN network: conv 8×8/4 → 32, 4×4/2 → 64, 3×3/1 → 64, FC 512, out.
@@ -442,6 +471,8 @@ impl Cnn {
         ws: &'a mut CnnWork<T>,
         keep: bool,
     ) -> &'a [T] {
+        let mut store = std::mem::take(&mut ws.rounded);
+        let params = self.operands(params, &mut store);
         self.prepare(params, batch, ws, keep);
         if let Some(c0) = self.convs.first() {
             // Sample by sample through all conv layers, so that each layer reads the input
@@ -453,7 +484,9 @@ impl Cnn {
             }
             ws.s2d[0] = x0;
         }
-        self.dense_forward(params, x, batch, stride, ws)
+        self.dense_forward(params, x, batch, stride, ws);
+        ws.rounded = store;
+        &ws.out_fm
     }
 
     /// [`Cnn::forward_no_grad`] with two parameter vectors on the same input: the input's
@@ -467,6 +500,12 @@ impl Cnn {
         stride: usize,
         (ws_a, ws_b): (&'a mut CnnWork<T>, &'b mut CnnWork<T>),
     ) -> (&'a [T], &'b [T]) {
+        let (mut store_a, mut store_b) = (
+            std::mem::take(&mut ws_a.rounded),
+            std::mem::take(&mut ws_b.rounded),
+        );
+        let params_a = self.operands(params_a, &mut store_a);
+        let params_b = self.operands(params_b, &mut store_b);
         self.prepare(params_a, batch, ws_a, false);
         self.prepare(params_b, batch, ws_b, false);
         if let Some(c0) = self.convs.first() {
@@ -478,10 +517,10 @@ impl Cnn {
             }
             ws_a.s2d[0] = x0;
         }
-        (
-            self.dense_forward(params_a, x, batch, stride, ws_a),
-            self.dense_forward(params_b, x, batch, stride, ws_b),
-        )
+        self.dense_forward(params_a, x, batch, stride, ws_a);
+        self.dense_forward(params_b, x, batch, stride, ws_b);
+        (ws_a.rounded, ws_b.rounded) = (store_a, store_b);
+        (&ws_a.out_fm, &ws_b.out_fm)
     }
 
     /// Sizes the workspace for a pass and repacks the conv weights.
@@ -532,9 +571,13 @@ impl Cnn {
         let xs = &x[n * d..(n + 1) * d];
         if c0.s == 4 && h == c0.hb * 4 && w == c0.wb * 4 {
             // Both shipped nets (8×8/4 on 84 × 84): one pass per input row.
-            return deinterleave_rows::<T, 4>(xs, x0, (ci, h), c0.wb, c0.plane());
+            deinterleave_rows::<T, 4>(xs, x0, (ci, h), c0.wb, c0.plane());
+        } else {
+            self.input_pairs.scatter(xs, x0, |_, v| v);
         }
-        self.input_pairs.scatter(xs, x0, |_, v| v);
+        if self.bf16() {
+            bf16::round_slice(x0);
+        }
     }
 
     /// Sample `n` through every conv layer; the first reads `x0`, each writes the next
@@ -583,18 +626,22 @@ impl Cnn {
                 c.fwd_pairs
                     .scatter(&ws.y, dst, |ch, v| (v + bias[ch]).max(T::zero()));
             }
+            if self.bf16() {
+                bf16::round_slice(dst);
+            }
         }
     }
 
-    /// The dense layers on the flatten (or on `x` without convs); the output feature-major.
-    fn dense_forward<'a, T: Real>(
+    /// The dense layers on the flatten (or on `x` without convs); the output feature-major
+    /// into `ws.out_fm`.
+    fn dense_forward<T: Real>(
         &self,
         params: &[T],
         x: &[T],
         batch: usize,
         stride: usize,
-        ws: &'a mut CnnWork<T>,
-    ) -> &'a [T] {
+        ws: &mut CnnWork<T>,
+    ) {
         let (nc, nd) = (self.convs.len(), self.dense.len());
         for (j, d) in self.dense.iter().enumerate() {
             let (before, rest) = ws.outs.split_at_mut(j);
@@ -621,6 +668,10 @@ impl Cnn {
                     }
                 }
             }
+            // The last layer's sums stay f32 (see `bf16`).
+            if self.bf16() && j + 1 < nd {
+                bf16::round_slice(out);
+            }
         }
         let na = self.output_dim();
         let last = &ws.outs[nd - 1];
@@ -631,7 +682,6 @@ impl Cnn {
                 ws.out_fm[a * stride + n] = last[n * na + a];
             }
         }
-        &ws.out_fm
     }
 
     /// Backward pass: `dy` is dL/d(output) feature-major `[out][stride]`; writes the
@@ -649,6 +699,22 @@ impl Cnn {
             ws.kept,
             "Cnn::backward needs a forward pass that kept its inputs"
         );
+        // In bf16 the products take the forward pass's rounded parameters.
+        let store = std::mem::take(&mut ws.rounded);
+        let params = if self.bf16() { &store[..] } else { params };
+        self.backward_inner(params, x, ws, dy, stride, grad);
+        ws.rounded = store;
+    }
+
+    fn backward_inner<T: Real>(
+        &self,
+        params: &[T],
+        x: &[T],
+        ws: &mut CnnWork<T>,
+        dy: &[T],
+        stride: usize,
+        grad: &mut [T],
+    ) {
         let batch = ws.batch;
         let nc = self.convs.len();
         let na = self.output_dim();
@@ -663,6 +729,9 @@ impl Cnn {
         }
         for j in (0..self.dense.len()).rev() {
             let d = &self.dense[j];
+            if self.bf16() {
+                bf16::round_slice(&mut ws.delta);
+            }
             let input: &[T] = match j.checked_sub(1) {
                 Some(i) => &ws.outs[i],
                 None if nc > 0 => &ws.flat,
@@ -702,6 +771,9 @@ impl Cnn {
         // Now delta is dL/d(next layer's input) of the last conv, masked by its ReLU.
         for l in (0..nc).rev() {
             let c = &self.convs[l];
+            if self.bf16() {
+                bf16::round_slice(&mut ws.delta);
+            }
             let (p, next_len, nk) = (c.positions(), self.next_len(l), c.kb * c.kb);
             ws.dwk.clear();
             ws.dwk.resize(nk * c.cout * c.cb, T::zero());

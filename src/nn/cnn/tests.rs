@@ -1,5 +1,6 @@
 //! The CNN against finite differences, the f64 path and its own paths.
 use super::*;
+use crate::nn::bf16;
 
 #[test]
 fn nature_shapes() {
@@ -190,4 +191,206 @@ fn finite_difference_check(net: Cnn) {
         worst = worst.max((fd - g[k]).abs() / (1e-7 + fd.abs().max(g[k].abs())));
     }
     assert!(worst < 1e-4, "worst relative gradient error {worst}");
+}
+
+/// The software reference of a bf16 pass (see `bf16`): a direct NCHW loop over one sample
+/// at a time, every operand of a product rounded to bf16, every sum in f32 in loop order.
+/// Returns the feature-major output `[out][stride]` and the gradient of `Σ dy · output`.
+fn bf16_reference(
+    net: &Cnn,
+    p: &[f32],
+    x: &[f32],
+    (batch, stride): (usize, usize),
+    dy: &[f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let r = bf16::round;
+    let na = net.output_dim();
+    let mut q = vec![0.0f32; na * stride];
+    let mut grad = vec![0.0f32; net.n_params()];
+    let d = net.input_dim();
+    for n in 0..batch {
+        // Forward: each layer's (rounded) input and shape, then the output.
+        let mut acts: Vec<(Vec<f32>, (usize, usize, usize))> = Vec::new();
+        let mut a: Vec<f32> = x[n * d..(n + 1) * d].iter().map(|&v| r(v)).collect();
+        let (mut ch, mut h, mut w) = net.input;
+        for c in &net.convs {
+            let (ho, wo) = (c.hout, c.wout);
+            let mut out = vec![0.0f32; c.cout * ho * wo];
+            for co in 0..c.cout {
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let mut s = 0.0f32;
+                        for ci in 0..ch {
+                            for ky in 0..c.k {
+                                for kx in 0..c.k {
+                                    let wi = c.w + ((co * ch + ci) * c.k + ky) * c.k + kx;
+                                    let xi = (ci * h + oy * c.s + ky) * w + ox * c.s + kx;
+                                    s = r(p[wi]).mul_add(a[xi], s);
+                                }
+                            }
+                        }
+                        out[(co * ho + oy) * wo + ox] = r((s + r(p[c.b + co])).max(0.0));
+                    }
+                }
+            }
+            acts.push((std::mem::replace(&mut a, out), (ch, h, w)));
+            (ch, h, w) = (c.cout, ho, wo);
+        }
+        let nd = net.dense.len();
+        for (j, dl) in net.dense.iter().enumerate() {
+            let mut out = vec![0.0f32; dl.nout];
+            for (o, y) in out.iter_mut().enumerate() {
+                let mut s = 0.0f32;
+                for (i, v) in a.iter().enumerate() {
+                    s = r(p[dl.w + o * dl.nin + i]).mul_add(*v, s);
+                }
+                *y = s + r(p[dl.b + o]);
+                if j + 1 < nd {
+                    *y = r(y.max(0.0));
+                }
+            }
+            acts.push((std::mem::replace(&mut a, out), (dl.nin, 1, 1)));
+        }
+        for (k, v) in a.iter().enumerate() {
+            q[k * stride + n] = *v;
+        }
+        // Backward: the output gradient rounded at each layer, then masked by ReLU'.
+        let mut g: Vec<f32> = (0..na).map(|k| dy[k * stride + n]).collect();
+        for (j, dl) in net.dense.iter().enumerate().rev() {
+            let input = &acts[net.convs.len() + j].0;
+            let gr: Vec<f32> = g.iter().map(|&v| r(v)).collect();
+            let mut gin = vec![0.0f32; dl.nin];
+            for (o, go) in gr.iter().enumerate() {
+                for (i, v) in input.iter().enumerate() {
+                    grad[dl.w + o * dl.nin + i] = go.mul_add(*v, grad[dl.w + o * dl.nin + i]);
+                    gin[i] = go.mul_add(r(p[dl.w + o * dl.nin + i]), gin[i]);
+                }
+                grad[dl.b + o] += go;
+            }
+            for (gi, v) in gin.iter_mut().zip(input) {
+                if *v <= 0.0 {
+                    *gi = 0.0;
+                }
+            }
+            g = gin;
+        }
+        for (l, c) in net.convs.iter().enumerate().rev() {
+            let (input, (ch, h, w)) = &acts[l];
+            let (ch, h, w) = (*ch, *h, *w);
+            let gr: Vec<f32> = g.iter().map(|&v| r(v)).collect();
+            let mut gin = vec![0.0f32; ch * h * w];
+            for co in 0..c.cout {
+                for oy in 0..c.hout {
+                    for ox in 0..c.wout {
+                        let go = gr[(co * c.hout + oy) * c.wout + ox];
+                        grad[c.b + co] += go;
+                        for ci in 0..ch {
+                            for ky in 0..c.k {
+                                for kx in 0..c.k {
+                                    let wi = c.w + ((co * ch + ci) * c.k + ky) * c.k + kx;
+                                    let xi = (ci * h + oy * c.s + ky) * w + ox * c.s + kx;
+                                    grad[wi] = go.mul_add(input[xi], grad[wi]);
+                                    gin[xi] = go.mul_add(r(p[wi]), gin[xi]);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            for (gi, v) in gin.iter_mut().zip(input) {
+                if *v <= 0.0 {
+                    *gi = 0.0;
+                }
+            }
+            g = gin;
+        }
+    }
+    (q, grad)
+}
+
+/// ‖a − b‖ / ‖b‖.
+fn relative_distance(a: &[f32], b: &[f32]) -> f64 {
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for (u, v) in a.iter().zip(b) {
+        num += f64::from(u - v).powi(2);
+        den += f64::from(*v).powi(2);
+    }
+    (num / den.max(f64::MIN_POSITIVE)).sqrt()
+}
+
+#[test]
+fn bf16_passes_match_the_software_reference_on_every_path() {
+    let c = ConvSpec::new;
+    // The shipped small net on its own shape, odd shapes off the 8-row blocks and the
+    // 16-lane vectors, and a net wide enough (64 channels) for the channel-wide tiles.
+    let nets = [
+        Cnn::small((4, 36, 36), 4).unwrap(),
+        Cnn::new((3, 23, 23), &[c(11, 5, 2), c(9, 3, 1)], &[7], 3).unwrap(),
+        Cnn::new((2, 12, 12), &[c(64, 4, 2), c(64, 3, 1)], &[], 2).unwrap(),
+    ];
+    for (k, net) in nets.into_iter().enumerate() {
+        let mut rng = Rng::new(21 + k as u64);
+        let p: Vec<f32> = net.init(&mut rng);
+        let (batch, stride) = (3, 8);
+        let x: Vec<f32> = (0..batch * net.input_dim())
+            .map(|_| rng.below(256) as f32 / 255.0)
+            .collect();
+        let dy: Vec<f32> = (0..net.output_dim() * stride)
+            .map(|i| {
+                if i % stride < batch {
+                    rng.uniform_range(-1.0, 1.0) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let (q_ref, g_ref) = bf16_reference(&net, &p, &x, (batch, stride), &dy);
+        let pass = |net: &Cnn, gemm_only: bool| {
+            let mut ws = CnnWork {
+                gemm_only,
+                ..CnnWork::default()
+            };
+            let q = net.forward(&p, &x, batch, stride, &mut ws).to_vec();
+            let mut g = vec![0.0f32; net.n_params()];
+            net.backward(&p, &x, &mut ws, &dy, stride, &mut g);
+            (q, g)
+        };
+        let bf = net.clone().with_precision(Precision::Bf16);
+        // Both the AVX-512 kernels (where the CPU has them) and the gemm path.
+        for gemm_only in [false, true] {
+            let (q, g) = pass(&bf, gemm_only);
+            let (dq, dg) = (relative_distance(&q, &q_ref), relative_distance(&g, &g_ref));
+            assert!(
+                dq < 1e-6 && dg < 1e-6,
+                "net {k}, gemm_only {gemm_only}: bf16 output {dq:e}, gradient {dg:e} from the reference"
+            );
+        }
+        // And f32 is measurably not bf16: the reference tells them apart.
+        let (q, g) = pass(&net, false);
+        let (dq, dg) = (relative_distance(&q, &q_ref), relative_distance(&g, &g_ref));
+        assert!(
+            dq > 1e-4 && dg > 1e-3,
+            "net {k}: the f32 pass is as close to the bf16 reference as bf16 ({dq:e}, {dg:e})"
+        );
+        eprintln!("net {k}: f32 from the bf16 reference: output {dq:e}, gradient {dg:e}");
+    }
+}
+
+#[test]
+fn bf16_is_reproducible_and_its_paired_pass_equals_two_passes() {
+    let net = Cnn::small((4, 36, 36), 4)
+        .unwrap()
+        .with_precision(Precision::Bf16);
+    let mut rng = Rng::new(9);
+    let (pa, pb): (Vec<f32>, Vec<f32>) = (net.init(&mut rng), net.init(&mut rng));
+    let x: Vec<f32> = (0..3 * net.input_dim())
+        .map(|_| rng.below(256) as f32 / 255.0)
+        .collect();
+    let mut ws = CnnWork::default();
+    let qa = net.forward(&pa, &x, 3, 8, &mut ws).to_vec();
+    let qb = net.forward(&pb, &x, 3, 8, &mut ws).to_vec();
+    assert_eq!(net.forward(&pa, &x, 3, 8, &mut ws), &qa[..]);
+    let (mut wa, mut wb) = (CnnWork::default(), CnnWork::default());
+    let (ra, rb) = net.forward_no_grad_pair((&pa, &pb), &x, 3, 8, (&mut wa, &mut wb));
+    assert_eq!((ra, rb), (&qa[..], &qb[..]));
 }
