@@ -90,7 +90,7 @@ mod x86 {
             let mut bits = [0u16; 16];
             _mm256_storeu_si256(
                 bits.as_mut_ptr().cast(),
-                std::mem::transmute::<_, __m256i>(h),
+                std::mem::transmute::<__m256bh, __m256i>(h),
             );
             bits.map(|b| f32::from_bits(u32::from(b) << 16))
         }
