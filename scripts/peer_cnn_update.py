@@ -4,7 +4,12 @@ given batch, one thread, median milliseconds over repetitions. Prints one JSON l
 
 Networks: "nature" (conv 8x8/4 -> 32, 4x4/2 -> 64, 3x3/1 -> 64, FC 512, 4 actions) and
 "small" (conv 8x8/4 -> 8, 4x4/2 -> 16, FC 64, 4 actions), the same as maces's.
+
+--bf16 runs the forward passes and the loss under CPU autocast to bfloat16 (convolutions and
+linear layers with bf16 inputs, f32 accumulation; f32 master weights and Adam), the peer of
+maces's agent.precision = "bf16".
 """
+import contextlib
 import argparse, json, statistics, time
 import torch
 import torch.nn as nn
@@ -26,7 +31,9 @@ def main():
     ap.add_argument("--net", choices=["nature", "small"], default="nature")
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--bf16", action="store_true")
     a = ap.parse_args()
+    cast = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if a.bf16 else contextlib.nullcontext
     torch.manual_seed(0)
     net, tgt = make(a.net), make(a.net)
     tgt.load_state_dict(net.state_dict())
@@ -39,10 +46,11 @@ def main():
     times = []
     for _ in range(a.reps + 1):
         t = time.perf_counter()
-        with torch.no_grad():
+        with torch.no_grad(), cast():
             a2 = net(s2).argmax(1, keepdim=True)
-            y = r + 0.97 * (1 - d) * tgt(s2).gather(1, a2).squeeze(1)
-        q = net(s).gather(1, act.unsqueeze(1)).squeeze(1)
+            y = r + 0.97 * (1 - d) * tgt(s2).gather(1, a2).squeeze(1).float()
+        with cast():
+            q = net(s).gather(1, act.unsqueeze(1)).squeeze(1).float()
         loss = ((q - y) ** 2).mean()
         opt.zero_grad()
         loss.backward()
@@ -51,7 +59,7 @@ def main():
             for p, tp in zip(net.parameters(), tgt.parameters()):
                 tp.lerp_(p, 0.005)
         times.append((time.perf_counter() - t) * 1e3)
-    print(json.dumps({"net": a.net, "batch": a.batch, "ms_per_update": statistics.median(times[1:])}))
+    print(json.dumps({"net": a.net, "batch": a.batch, "bf16": a.bf16, "ms_per_update": statistics.median(times[1:])}))
 
 
 if __name__ == "__main__":

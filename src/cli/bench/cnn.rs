@@ -7,17 +7,22 @@ use std::hint::black_box;
 use std::time::Instant;
 
 /// Milliseconds of one Double-DQN update of a CNN on (4, 84, 84) inputs at `batch`, one
-/// thread: (median over `reps`). `nature` picks the Nature network, else the small one.
-pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
+/// thread: (median over `reps`). `nature` picks the Nature network, else the small one;
+/// `bf16` runs its products in bfloat16 (`agent.precision = "bf16"`).
+pub fn bench_cnn_update(nature: bool, bf16: bool, batch: usize, reps: usize) -> f64 {
     use maces::agent::{BatchView, QLearner};
-    use maces::nn::{Cnn, padded};
+    use maces::nn::{Cnn, Precision, padded};
     let net = if nature {
         Cnn::nature((4, 84, 84), 4)
     } else {
         Cnn::small((4, 84, 84), 4)
     };
     let net = match net {
-        Ok(n) => n,
+        Ok(n) => n.with_precision(if bf16 {
+            Precision::Bf16
+        } else {
+            Precision::F32
+        }),
         Err(e) => unreachable!("fixed bench network shapes are valid: {e}"),
     };
     let mut rng = maces::rng::Rng::new(3);
@@ -56,15 +61,17 @@ pub fn bench_cnn_update(nature: bool, batch: usize, reps: usize) -> f64 {
 
 /// maces vs PyTorch CPU on one CNN update, measured in `rounds` alternating rounds so that
 /// both see the same machine load (maces's figure per round the median of `reps` updates):
-/// the medians of (maces ms, peer ms) and each round's ratio.
+/// the medians of (maces ms, peer ms) and each round's ratio. With `bf16` maces runs
+/// `agent.precision = "bf16"` and PyTorch its bf16 autocast.
 pub fn compare_cnn_update(
     nature: bool,
+    bf16: bool,
     rounds: usize,
     reps: usize,
 ) -> (f64, Result<f64, String>, Vec<f64>) {
     alternate(
         rounds,
-        || bench_cnn_update(nature, 128, reps),
-        || bench_peer_cnn(nature),
+        || bench_cnn_update(nature, bf16, 128, reps),
+        || bench_peer_cnn(nature, bf16),
     )
 }

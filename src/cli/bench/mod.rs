@@ -240,11 +240,12 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         .flatten();
     let cnn_reps = if quick { 1 } else { 3 };
     let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = if peer {
-        let (ours, theirs, ratios) = compare_cnn_update(true, if quick { 1 } else { 3 }, cnn_reps);
+        let (ours, theirs, ratios) =
+            compare_cnn_update(true, false, if quick { 1 } else { 3 }, cnn_reps);
         let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
         (ours, theirs.ok(), ratio)
     } else {
-        (bench_cnn_update(true, 128, cnn_reps), None, None)
+        (bench_cnn_update(true, false, 128, cnn_reps), None, None)
     };
     use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
     let peak_gflops = super::peak::peak_gflops(20);

@@ -26,6 +26,8 @@ pub enum BenchPart {
     CnnSmall,
     /// Nature CNN update, with the PyTorch peer.
     CnnNature,
+    /// Nature CNN update with agent.precision = "bf16", with PyTorch's bf16 autocast peer.
+    CnnNatureBf16,
     /// µs per DQN env step with a 4-64-64-2 network at batch 64, with the PyTorch peer.
     DqnWide,
     /// A 64-agent Focused ES trial on one and two threads, the same agents unshared, and
@@ -166,7 +168,9 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
                 _ => println!("; Stable-Baselines3 peer not run (see MACES_PEER_PYTHON)"),
             }
         }
-        BenchPart::CnnSmall | BenchPart::CnnNature => part_cnn(part, quick, no_peer),
+        BenchPart::CnnSmall | BenchPart::CnnNature | BenchPart::CnnNatureBf16 => {
+            part_cnn(part, quick, no_peer)
+        }
         BenchPart::Save => {
             let (trials, rounds) = if quick { (5, 3) } else { (20, 5) };
             let c = super::save::bench_save(trials, rounds);
@@ -276,7 +280,8 @@ fn part_box(part: BenchPart, quick: bool, no_peer: bool) {
 
 /// A CNN update against PyTorch, with the Nature net's share of the peak.
 fn part_cnn(part: BenchPart, quick: bool, no_peer: bool) {
-    let nature = part == BenchPart::CnnNature;
+    let nature = part != BenchPart::CnnSmall;
+    let bf16 = part == BenchPart::CnnNatureBf16;
     // The peak is measured only for the Nature net, whose flops are counted.
     let of_peak = |ms: f64| {
         if !nature {
@@ -288,12 +293,12 @@ fn part_cnn(part: BenchPart, quick: bool, no_peer: bool) {
         format!(", {}", crate::cli::peak::describe(share, peak))
     };
     if no_peer {
-        let ms = bench::bench_cnn_update(nature, 128, 5);
+        let ms = bench::bench_cnn_update(nature, bf16, 128, 5);
         println!("{ms:.2} ms/update (batch 128){}", of_peak(ms));
         return;
     }
     let rounds = if quick { 1 } else { 5 };
-    let (ours, peer, ratios) = bench::compare_cnn_update(nature, rounds, 3);
+    let (ours, peer, ratios) = bench::compare_cnn_update(nature, bf16, rounds, 3);
     print!(
         "{ours:.2} ms/update (batch 128, {}){}",
         rounds_text(rounds),
@@ -302,8 +307,9 @@ fn part_cnn(part: BenchPart, quick: bool, no_peer: bool) {
     match peer {
         Ok(p) => {
             let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+            let peer = if bf16 { "PyTorch CPU, bf16 autocast," } else { "PyTorch CPU" };
             println!(
-                "; PyTorch CPU {p:.2} ms; ratio per round (maces / PyTorch): {}",
+                "; {peer} {p:.2} ms; ratio per round (maces / PyTorch): {}",
                 r.join(" ")
             );
         }

@@ -82,15 +82,15 @@ pub(crate) fn run_peer(script: &std::path::Path, args: &[&str], key: &str) -> Re
 }
 
 /// Runs `scripts/peer_cnn_update.py` (PyTorch CPU, one thread) on the Nature (`nature`) or
-/// the small network at batch 128, if possible.
-pub fn bench_peer_cnn(nature: bool) -> Result<f64, String> {
+/// the small network at batch 128 (under bf16 autocast with `bf16`), if possible.
+pub fn bench_peer_cnn(nature: bool, bf16: bool) -> Result<f64, String> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/peer_cnn_update.py");
     let net = if nature { "nature" } else { "small" };
-    run_peer(
-        &script,
-        &["--net", net, "--batch", "128", "--reps", "3"],
-        "ms_per_update",
-    )
+    let mut args = vec!["--net", net, "--batch", "128", "--reps", "3"];
+    if bf16 {
+        args.push("--bf16");
+    }
+    run_peer(&script, &args, "ms_per_update")
 }
 
 /// `rounds` rounds of `ours` then `theirs` (the peer left out after its first failure): the
