@@ -42,6 +42,23 @@ impl Avx512 {
     }
 }
 
+/// Proof that the CPU runs AVX-512F and AVX512-BF16; only [`Avx512Bf16::detect`] makes one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Avx512Bf16(());
+
+impl Avx512Bf16 {
+    /// The proof, when this CPU has AVX-512F and AVX512-BF16.
+    pub(super) fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bf16")
+        {
+            return Some(Avx512Bf16(()));
+        }
+        None
+    }
+}
+
 /// Rows per block of the packed weights (and per tile).
 const ROWS: usize = 8;
 
@@ -80,19 +97,7 @@ pub(super) fn correlate(
     if rows == 0 || n == 0 {
         return;
     }
-    assert!(
-        ys >= n,
-        "correlate: output rows of {n} overlap at stride {ys}"
-    );
-    assert!(
-        (rows - 1) * ys + n <= y.len(),
-        "correlate: {rows} rows of {n} leave an output of {}",
-        y.len()
-    );
-    assert!(w.len() >= rows * offs.len(), "correlate: weights too short");
-    if let Some(&max) = offs.iter().max() {
-        assert!(max + n <= x.len(), "correlate: a tap reads past the input");
-    }
+    check_correlate((w.len(), x.len(), y.len()), offs, (rows, n, ys));
     let _ = cpu;
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `cpu` proves AVX-512F, the only feature `run` enables. The asserts above keep
@@ -102,9 +107,61 @@ pub(super) fn correlate(
     // same way; `y` is borrowed mutably, so it aliases neither `w` nor `x`.
     unsafe {
         if is_wide(rows) {
-            x86::run_wide(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+            x86::run_wide_f32(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
         } else {
-            x86::run(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+            x86::run_f32(w.as_ptr(), x.as_ptr(), offs, y.as_mut_ptr(), (rows, n, ys))
+        }
+    }
+}
+
+/// The bounds [`correlate`] and [`correlate_bf16`] check: `ys ≥ n`, the output rows inside
+/// `y`, `rows × taps` weights, every tap's `n` inputs inside `x`.
+fn check_correlate(
+    (w, x, y): (usize, usize, usize),
+    offs: &[usize],
+    (rows, n, ys): (usize, usize, usize),
+) {
+    assert!(
+        ys >= n,
+        "correlate: output rows of {n} overlap at stride {ys}"
+    );
+    assert!(
+        (rows - 1) * ys + n <= y,
+        "correlate: {rows} rows of {n} leave an output of {y}"
+    );
+    assert!(w >= rows * offs.len(), "correlate: weights too short");
+    if let Some(&max) = offs.iter().max() {
+        assert!(max + n <= x, "correlate: a tap reads past the input");
+    }
+}
+
+/// [`correlate`] on bf16 pairs: each "tap" of `offs` is two taps, each element of `w` and `x`
+/// a pair of bf16 values (the first tap's in the low 16 bits), and a pair's two products
+/// are added by one `vdpbf16ps` in f32. `w` is packed as [`packed_index`] says with
+/// `offs.len()` pair taps.
+pub(super) fn correlate_bf16(
+    cpu: Avx512Bf16,
+    w: &[u32],
+    x: &[u32],
+    offs: &[usize],
+    y: &mut [f32],
+    (rows, n, ys): (usize, usize, usize),
+) {
+    if rows == 0 || n == 0 {
+        return;
+    }
+    check_correlate((w.len(), x.len(), y.len()), offs, (rows, n, ys));
+    let _ = cpu;
+    let (w, x) = (w.as_ptr().cast::<f32>(), x.as_ptr().cast::<f32>());
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F and AVX512-BF16, the features the `_bf16` runs enable;
+    // the bounds are those of `correlate` (checked above), in 32-bit elements: u32 and f32
+    // have the same size and the kernels only move the pairs' bits into vectors.
+    unsafe {
+        if is_wide(rows) {
+            x86::run_wide_bf16(w, x, offs, y.as_mut_ptr(), (rows, n, ys))
+        } else {
+            x86::run_bf16(w, x, offs, y.as_mut_ptr(), (rows, n, ys))
         }
     }
 }
@@ -190,6 +247,95 @@ mod x86 {
     use super::{ROWS, WIDE, WIDE_POS};
     use std::arch::x86_64::*;
 
+    /// One lane's multiply-add of the correlate kernels: `acc + a·b` per f32 lane, or per
+    /// pair of bf16 lanes `acc + a₀b₀ + a₁b₁`.
+    pub(super) trait Madd {
+        /// `acc + a · b` in this kernel's arithmetic.
+        ///
+        /// # Safety
+        /// The CPU must have the instructions (AVX-512F; for pairs AVX512-BF16 too).
+        unsafe fn madd(acc: __m512, a: __m512, b: __m512) -> __m512;
+    }
+
+    /// f32 lanes, one fused multiply-add.
+    pub(super) struct F32;
+    impl Madd for F32 {
+        #[inline(always)]
+        unsafe fn madd(acc: __m512, a: __m512, b: __m512) -> __m512 {
+            // SAFETY: the caller's promise of AVX-512F.
+            unsafe { _mm512_fmadd_ps(b, a, acc) }
+        }
+    }
+
+    /// bf16 pairs in 32-bit lanes, one `vdpbf16ps`.
+    pub(super) struct Bf16Pairs;
+    impl Madd for Bf16Pairs {
+        #[inline(always)]
+        unsafe fn madd(acc: __m512, a: __m512, b: __m512) -> __m512 {
+            // SAFETY: the caller's promise of AVX512-BF16; the transmutes only rename the
+            // 512 bits.
+            unsafe {
+                _mm512_dpbf16_ps(
+                    acc,
+                    std::mem::transmute::<__m512, __m512bh>(a),
+                    std::mem::transmute::<__m512, __m512bh>(b),
+                )
+            }
+        }
+    }
+
+    /// See [`super::correlate`]: f32.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run_f32(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        dims: (usize, usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `F32` needs.
+        unsafe { run::<F32>(w, x, offs, y, dims) }
+    }
+
+    /// See [`super::correlate`]: f32, channel-wide tiles.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run_wide_f32(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        dims: (usize, usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `F32` needs.
+        unsafe { run_wide::<F32>(w, x, offs, y, dims) }
+    }
+
+    /// See [`super::correlate_bf16`].
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub(super) unsafe fn run_bf16(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        dims: (usize, usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
+        unsafe { run::<Bf16Pairs>(w, x, offs, y, dims) }
+    }
+
+    /// See [`super::correlate_bf16`]: channel-wide tiles.
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub(super) unsafe fn run_wide_bf16(
+        w: *const f32,
+        x: *const f32,
+        offs: &[usize],
+        y: *mut f32,
+        dims: (usize, usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
+        unsafe { run_wide::<Bf16Pairs>(w, x, offs, y, dims) }
+    }
+
     /// The first `n` (at most 16) lanes.
     fn lane_mask(n: u32) -> u16 {
         if n >= 16 { u16::MAX } else { (1u16 << n) - 1 }
@@ -259,9 +405,10 @@ mod x86 {
         })
     }
 
-    /// See [`super::correlate`]; raw pointers whose bounds the caller checked.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run(
+    /// See [`super::correlate`]; raw pointers whose bounds the caller checked, inlined into
+    /// a `run_…` that enables `M`'s features.
+    #[inline(always)]
+    unsafe fn run<M: Madd>(
         w: *const f32,
         x: *const f32,
         offs: &[usize],
@@ -277,7 +424,7 @@ mod x86 {
                 // positions from 16·j, rows from r0).
                 unsafe {
                     let t = Tile::at((w, x, y), (taps, ys), (r0, 16 * j), mask);
-                    dispatch(t, offs, h, v);
+                    dispatch::<M>(t, offs, h, v);
                 }
                 r0 += h;
             }
@@ -287,9 +434,10 @@ mod x86 {
     /// See [`super::correlate`] for a multiple of [`WIDE`] rows: tiles of 64 rows (4
     /// vectors, their weights loaded per tap in 4 loads, aligned when `w` is) × 6 positions
     /// (6 broadcasts), so no tap's input is read by a vector load that straddles two cache
-    /// lines as the position tiles' loads do at every unaligned tap.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_wide(
+    /// lines as the position tiles' loads do at every unaligned tap. Inlined into a
+    /// `run_wide_…` that enables `M`'s features.
+    #[inline(always)]
+    unsafe fn run_wide<M: Madd>(
         w: *const f32,
         x: *const f32,
         offs: &[usize],
@@ -306,12 +454,12 @@ mod x86 {
                 unsafe {
                     let t = Tile::at((w, x, y), (taps, ys), (r0, j), 0);
                     match p {
-                        6 => wide_tile::<6>(t, offs),
-                        5 => wide_tile::<5>(t, offs),
-                        4 => wide_tile::<4>(t, offs),
-                        3 => wide_tile::<3>(t, offs),
-                        2 => wide_tile::<2>(t, offs),
-                        _ => wide_tile::<1>(t, offs),
+                        6 => wide_tile::<6, M>(t, offs),
+                        5 => wide_tile::<5, M>(t, offs),
+                        4 => wide_tile::<4, M>(t, offs),
+                        3 => wide_tile::<3, M>(t, offs),
+                        2 => wide_tile::<2, M>(t, offs),
+                        _ => wide_tile::<1, M>(t, offs),
                     }
                 }
                 j += p;
@@ -320,11 +468,11 @@ mod x86 {
     }
 
     /// 64 rows × `P` positions of outputs, accumulated in registers over every tap.
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn wide_tile<const P: usize>(t: Tile, offs: &[usize]) {
+    #[inline(always)]
+    unsafe fn wide_tile<const P: usize, M: Madd>(t: Tile, offs: &[usize]) {
         const V: usize = WIDE / 16;
-        let mut acc = [[_mm512_setzero_ps(); P]; V];
+        // SAFETY: inlined into a function that enables AVX-512F.
+        let mut acc = [[unsafe { _mm512_setzero_ps() }; P]; V];
         let mut w = t.w;
         for &off in offs {
             // SAFETY: tap `off` from the tile's first position plus p < P, and the tap's 64
@@ -335,7 +483,7 @@ mod x86 {
                 for p in 0..P {
                     let b = _mm512_set1_ps(*xp.add(p));
                     for (a, wv) in acc.iter_mut().zip(&wv) {
-                        a[p] = _mm512_fmadd_ps(b, *wv, a[p]);
+                        a[p] = M::madd(a[p], *wv, b);
                     }
                 }
                 w = w.add(WIDE);
@@ -507,9 +655,9 @@ mod x86 {
         ($t:expr, $offs:expr, $h:expr, $v:expr; $($hh:literal),*) => {
             match ($h, $v) {
                 $(
-                    ($hh, 1) => tile::<$hh, 1>($t, $offs),
-                    ($hh, 2) => tile::<$hh, 2>($t, $offs),
-                    ($hh, 3) => tile::<$hh, 3>($t, $offs),
+                    ($hh, 1) => tile::<$hh, 1, M>($t, $offs),
+                    ($hh, 2) => tile::<$hh, 2, M>($t, $offs),
+                    ($hh, 3) => tile::<$hh, 3, M>($t, $offs),
                 )*
                 _ => unreachable!("tile sizes are at most {ROWS} rows and 3 vectors"),
             }
@@ -517,17 +665,17 @@ mod x86 {
     }
 
     /// The tile of `h` rows and `v` vectors.
-    #[target_feature(enable = "avx512f")]
-    unsafe fn dispatch(t: Tile, offs: &[usize], h: usize, v: usize) {
+    #[inline(always)]
+    unsafe fn dispatch<M: Madd>(t: Tile, offs: &[usize], h: usize, v: usize) {
         // SAFETY: forwarded from `run`.
         unsafe { dispatch_tiles!(t, offs, h, v; 1, 2, 3, 4, 5, 6, 7, 8) }
     }
 
     /// `H` rows × `V` vectors of outputs, accumulated in registers over every tap.
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn tile<const H: usize, const V: usize>(t: Tile, offs: &[usize]) {
-        let mut acc = [[_mm512_setzero_ps(); V]; H];
+    #[inline(always)]
+    unsafe fn tile<const H: usize, const V: usize, M: Madd>(t: Tile, offs: &[usize]) {
+        // SAFETY: inlined into a function that enables AVX-512F.
+        let mut acc = [[unsafe { _mm512_setzero_ps() }; V]; H];
         let mut w = t.w;
         for &off in offs {
             // SAFETY: tap `off` from the tile's first position, as `run` guarantees; the last
@@ -545,7 +693,7 @@ mod x86 {
                 for (r, acc) in acc.iter_mut().enumerate() {
                     let b = _mm512_set1_ps(*w.add(r));
                     for (a, xv) in acc.iter_mut().zip(&xv) {
-                        *a = _mm512_fmadd_ps(b, *xv, *a);
+                        *a = M::madd(*a, *xv, b);
                     }
                 }
                 w = w.add(H);
@@ -680,6 +828,64 @@ mod tests {
                     "cols {cols} n {n}: wrote past the output"
                 );
                 same_bits(&got[..want.len()], &want, &format!("cols {cols} n {n}"));
+            }
+        }
+    }
+
+    #[test]
+    fn bf16_pair_tiles_equal_the_plain_sum_of_products() {
+        let Some(cpu) = Avx512Bf16::detect() else {
+            eprintln!("no AVX512-BF16 on this CPU: the bf16 pair kernels cannot run here");
+            return;
+        };
+        let bits = |v: f32| crate::nn::bf16::round(v).to_bits() >> 16;
+        let back = |b: u32| f32::from_bits(b << 16);
+        // Each element of `w` and `x` is two bf16 values; every tile shape as above.
+        for rows in [1, 3, 8, 11, 19, 64, 128] {
+            for (n, ys) in [(1, 1), (17, 20), (48, 50), (130, 131)] {
+                let taps = if rows >= 64 { 150 } else { 7 };
+                let offs: Vec<usize> = (0..taps).map(|k| (k * 37) % 23 + k).collect();
+                let xlen = offs.iter().max().map_or(0, |m| m + n);
+                let (xa, xb, wa, wb) = (
+                    inputs(xlen),
+                    inputs(xlen + 3)[3..].to_vec(),
+                    weights(rows * taps),
+                    weights(rows * taps + 5)[5..].to_vec(),
+                );
+                let pair = |a: &[f32], b: &[f32]| -> Vec<u32> {
+                    a.iter()
+                        .zip(b)
+                        .map(|(a, b)| bits(*a) | bits(*b) << 16)
+                        .collect()
+                };
+                let (x2, w2) = (pair(&xa, &xb), pair(&wa, &wb));
+                let mut y = vec![f32::NAN; (rows - 1) * ys + n];
+                correlate_bf16(cpu, &w2, &x2, &offs, &mut y, (rows, n, ys));
+                for r in 0..rows {
+                    for j in 0..n {
+                        let (mut s, mut scale) = (0.0f64, 0.0f64);
+                        for (k, &off) in offs.iter().enumerate() {
+                            let (w, x) = (w2[packed_index(r, k, rows, taps)], x2[off + j]);
+                            for h in [0, 16] {
+                                let p = f64::from(back(w >> h & 0xFFFF))
+                                    * f64::from(back(x >> h & 0xFFFF));
+                                s += p;
+                                scale += p.abs();
+                            }
+                        }
+                        let got = f64::from(y[r * ys + j]);
+                        assert!(
+                            (got - s).abs() <= 1e-6 * scale,
+                            "rows {rows} n {n}: ({r}, {j}) is {got}, the sum {s}"
+                        );
+                    }
+                }
+                for (i, v) in y.iter().enumerate() {
+                    assert!(
+                        i % ys < n || v.is_nan(),
+                        "rows {rows}: wrote into a gap at {i}"
+                    );
+                }
             }
         }
     }

@@ -307,7 +307,11 @@ fn part_cnn(part: BenchPart, quick: bool, no_peer: bool) {
     match peer {
         Ok(p) => {
             let r: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
-            let peer = if bf16 { "PyTorch CPU, bf16 autocast," } else { "PyTorch CPU" };
+            let peer = if bf16 {
+                "PyTorch CPU, bf16 autocast,"
+            } else {
+                "PyTorch CPU"
+            };
             println!(
                 "; {peer} {p:.2} ms; ratio per round (maces / PyTorch): {}",
                 r.join(" ")

@@ -2,7 +2,6 @@
 //! layer reads, as spans of up to 16 values or as single elements, and cache-line aligned
 //! buffers.
 
-use super::super::Real;
 use super::Conv;
 
 /// A run of elements of one activation channel that the next layer reads: `len` elements
@@ -175,9 +174,9 @@ pub(super) fn line_start<T>(v: &[T]) -> usize {
 
 /// Refills `v` with zeros, `len` of them from a cache line on (one line's worth more than
 /// `len` in all); returns where they start.
-pub(super) fn zeroed_on_line<T: Real>(v: &mut Vec<T>, len: usize) -> usize {
+pub(super) fn zeroed_on_line<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> usize {
     v.clear();
-    v.resize(len + LINE / std::mem::size_of::<T>(), T::zero());
+    v.resize(len + LINE / std::mem::size_of::<T>(), T::default());
     line_start(v)
 }
 

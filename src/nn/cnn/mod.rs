@@ -51,7 +51,9 @@ mod layout;
 
 use super::bf16::{self, Precision};
 use super::matmul::{Mat, MatMut, matmul};
-use super::shifted::{Avx512, accumulate_taps, correlate, packed_index, scatter_bias_relu};
+use super::shifted::{
+    Avx512, Avx512Bf16, accumulate_taps, correlate, correlate_bf16, packed_index, scatter_bias_relu,
+};
 use super::{NnError, Real};
 use crate::rng::Rng;
 use layout::{Pairs, Runs, Spans, deinterleave_rows, on_line, zeroed_on_line};
@@ -115,6 +117,10 @@ struct Conv {
     bmap: Vec<u32>,
     fwd_taps: Vec<usize>,
     back_taps: Vec<usize>,
+    /// The forward kernel on bf16 pairs (`cb` even; see [`pair_channels`]): each weight's
+    /// place (in 16-bit halves) in the packed pair weights, and the pair taps' offsets.
+    f2map: Vec<u32>,
+    fwd_taps2: Vec<usize>,
 }
 
 impl Conv {
@@ -154,7 +160,17 @@ impl Conv {
             bmap: Vec::new(),
             fwd_taps: Vec::new(),
             back_taps: Vec::new(),
+            f2map: Vec::new(),
+            fwd_taps2: Vec::new(),
         }
+    }
+    /// Whether the forward product can run on bf16 pairs of input channels.
+    fn pairs(&self) -> bool {
+        self.cb.is_multiple_of(2)
+    }
+    /// Length of one sample's input as channel pairs: the same grid and room as `s_len`.
+    fn s2_len(&self) -> usize {
+        self.s_len - self.cb / 2 * self.plane()
     }
     /// Output channels, rows and (valid) columns.
     fn out_shape(&self) -> (usize, usize, usize) {
@@ -197,6 +213,11 @@ impl Conv {
                         self.fmap.push(f as u32);
                         let b = packed_index(ch, o * cout + co, cb, nk * cout);
                         self.bmap.push(b as u32);
+                        if cb.is_multiple_of(2) {
+                            let t2 = (o * cb + ch) / 2;
+                            let f2 = packed_index(co, t2, cout, nk * cb / 2);
+                            self.f2map.push((2 * f2 + ch % 2) as u32);
+                        }
                     }
                 }
             }
@@ -206,6 +227,12 @@ impl Conv {
             .flat_map(|o| (0..cb).map(move |ch| (o, ch)))
             .map(|(o, ch)| self.shift(o) + ch * plane)
             .collect();
+        if self.pairs() {
+            self.fwd_taps2 = (0..nk)
+                .flat_map(|o| (0..cb / 2).map(move |cp| (o, cp)))
+                .map(|(o, cp)| self.shift(o) + cp * plane)
+                .collect();
+        }
         self.back_taps = (0..nk)
             .flat_map(|o| (0..cout).map(move |co| (o, co)))
             .map(|(o, co)| co * row + margin - self.shift(o))
@@ -262,6 +289,12 @@ pub struct CnnWork<T> {
     y: Vec<T>,
     /// In bf16, the pass's parameters rounded (the backward pass reads the forward's).
     rounded: Vec<T>,
+    /// The CPU proof when the bf16 pair kernels run this pass (bf16, f32, AVX512-BF16).
+    bf16_cpu: Option<Avx512Bf16>,
+    /// Per conv layer its forward weights as packed bf16 pairs (see [`pair_channels`]).
+    fk2: Vec<Vec<u32>>,
+    /// One sample's conv input as bf16 channel pairs.
+    x2: Vec<u32>,
     dwk: Vec<T>,
     delta: Vec<T>,
     delta_prev: Vec<T>,
@@ -538,6 +571,11 @@ impl Cnn {
             Some(_) if !ws.gemm_only => Avx512::detect(),
             _ => None,
         };
+        ws.bf16_cpu = match ws.cpu {
+            Some(_) if self.bf16() => Avx512Bf16::detect(),
+            _ => None,
+        };
+        ws.fk2.resize_with(nc, Vec::new);
         // The weights start on a cache line (read through [`on_line`]): the channel-wide
         // tiles load 64 weights per tap, which straddle lines when they do not.
         let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv| {
@@ -547,6 +585,16 @@ impl Cnn {
             }
         };
         for (l, c) in self.convs.iter().enumerate() {
+            if let (Some(_), Some(w)) = (ws.bf16_cpu, T::f32s(&params[c.w..c.b]))
+                && c.pairs()
+            {
+                // The rounded weights' upper halves are their bf16 bits.
+                let to = &mut ws.fk2[l];
+                let at = zeroed_on_line(to, c.kb * c.kb * c.cout * c.cb / 2);
+                for (v, &m) in w.iter().zip(&c.f2map) {
+                    to[at + m as usize / 2] |= (v.to_bits() >> 16) << (16 * (m % 2));
+                }
+            }
             if ws.cpu.is_some() {
                 repack(&mut ws.fk[l], &c.fmap, c);
                 if keep && l > 0 {
@@ -598,13 +646,16 @@ impl Cnn {
             };
             let p = c.positions();
             ws.y.resize(c.cout * p, T::zero());
-            let kernel = (
-                ws.cpu,
-                T::f32s(on_line(&ws.fk[l])),
-                T::f32s(xin),
-                T::f32s_mut(&mut ws.y),
-            );
-            if let (Some(cpu), Some(w), Some(x), Some(y)) = kernel {
+            let pairs = ws.bf16_cpu.filter(|_| c.pairs());
+            let paired = (pairs, T::f32s(xin), T::f32s_mut(&mut ws.y));
+            let kernel = (ws.cpu, T::f32s(on_line(&ws.fk[l])), T::f32s(xin));
+            if let (Some(cpu2), Some(x), Some(y)) = paired {
+                pair_channels(x, (c.cb / 2, c.plane()), c.s2_len(), &mut ws.x2);
+                let w = on_line(&ws.fk2[l]);
+                correlate_bf16(cpu2, w, &ws.x2, &c.fwd_taps2, y, (c.cout, p, p));
+            } else if let ((Some(cpu), Some(w), Some(x)), Some(y)) =
+                (kernel, T::f32s_mut(&mut ws.y))
+            {
                 correlate(cpu, w, x, &c.fwd_taps, y, (c.cout, p, p));
             } else {
                 for o in 0..c.kb * c.kb {
@@ -868,6 +919,22 @@ impl Cnn {
                 return;
             }
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
+        }
+    }
+}
+
+/// `x2[cp·plane + q]` = channels `2cp` and `2cp + 1` of `x` at place `q` as one pair of
+/// bf16 values (the even channel in the low half), for `pairs` pairs; `x2` gets `len`
+/// elements, the rest (the room past the last plane) zero. `x` must hold bf16 values
+/// already (rounded), so taking each one's upper 16 bits is exact.
+fn pair_channels(x: &[f32], (pairs, plane): (usize, usize), len: usize, x2: &mut Vec<u32>) {
+    x2.clear();
+    x2.resize(len, 0);
+    for (cp, out) in x2.chunks_exact_mut(plane).take(pairs).enumerate() {
+        let even = &x[2 * cp * plane..(2 * cp + 1) * plane];
+        let odd = &x[(2 * cp + 1) * plane..(2 * cp + 2) * plane];
+        for ((o, e), d) in out.iter_mut().zip(even).zip(odd) {
+            *o = (e.to_bits() >> 16) | (d.to_bits() & 0xFFFF_0000);
         }
     }
 }
