@@ -200,7 +200,51 @@ pub(super) fn accumulate_taps(
     // mask that touches no lane at or past `cols`, and whose first lane is in bounds), and
     // writes only those `out` elements; `out` is borrowed mutably, so it aliases nothing.
     unsafe {
-        x86::run_taps(x.as_ptr(), offs, g.as_ptr(), out.as_mut_ptr(), (n, cols))
+        x86::run_taps_f32(x.as_ptr(), offs, g.as_ptr(), out.as_mut_ptr(), (n, cols))
+    }
+}
+
+/// [`accumulate_taps`] on bf16 pairs of positions: `out[t·cols + c] += Σ_{i<n2}
+/// x[offs[t] + 2i]·g₀ + x[offs[t] + 2i + 1]·g₁` with `(g₀, g₁)` the pair `g[i·cols + c]`
+/// (the even position in the low 16 bits), `x` bf16 values; one `vdpbf16ps` per pair.
+pub(super) fn accumulate_taps_bf16(
+    cpu: Avx512Bf16,
+    x: &[u16],
+    offs: &[usize],
+    g: &[u32],
+    out: &mut [f32],
+    (n2, cols): (usize, usize),
+) {
+    if n2 == 0 || cols == 0 || offs.is_empty() {
+        return;
+    }
+    assert!(
+        out.len() >= offs.len() * cols,
+        "accumulate_taps_bf16: output too short"
+    );
+    assert!(
+        g.len() >= n2 * cols,
+        "accumulate_taps_bf16: gradient too short"
+    );
+    if let Some(&max) = offs.iter().max() {
+        assert!(
+            max + 2 * n2 <= x.len(),
+            "accumulate_taps_bf16: a tap reads past the input"
+        );
+    }
+    let _ = cpu;
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `cpu` proves AVX-512F and AVX512-BF16, the features `run_taps_bf16` enables.
+    // The asserts above keep every access in bounds as for `accumulate_taps`, a pair of
+    // positions being one 32-bit element of `g` and two u16 of `x` (read unaligned).
+    unsafe {
+        x86::run_taps_bf16(
+            x.as_ptr(),
+            offs,
+            g.as_ptr().cast::<f32>(),
+            out.as_mut_ptr(),
+            (n2, cols),
+        )
     }
 }
 
@@ -512,10 +556,67 @@ mod x86 {
     /// Multiply-add accumulators of a weight-gradient tile (taps × column vectors).
     const TAP_ACC: usize = 24;
 
-    /// See [`super::accumulate_taps`]; raw pointers whose bounds the caller checked.
+    /// The input side of a weight-gradient tile: one tap's input at a step, broadcast.
+    pub(super) trait TapInput: Madd {
+        /// The input's element type.
+        type X;
+        /// Input `j` of the row at `row` in every lane (for pairs: elements 2j and 2j + 1).
+        ///
+        /// # Safety
+        /// The element(s) must be readable, and the CPU must have the instructions.
+        unsafe fn broadcast(row: *const Self::X, j: usize) -> __m512;
+    }
+    impl TapInput for F32 {
+        type X = f32;
+        #[inline(always)]
+        unsafe fn broadcast(row: *const f32, j: usize) -> __m512 {
+            // SAFETY: the caller's promise.
+            unsafe { _mm512_set1_ps(*row.add(j)) }
+        }
+    }
+    impl TapInput for Bf16Pairs {
+        type X = u16;
+        #[inline(always)]
+        unsafe fn broadcast(row: *const u16, j: usize) -> __m512 {
+            // SAFETY: the caller's promise: two u16 from 2j on, read as one unaligned i32.
+            unsafe {
+                let pair = row.add(2 * j).cast::<i32>().read_unaligned();
+                _mm512_castsi512_ps(_mm512_set1_epi32(pair))
+            }
+        }
+    }
+
+    /// See [`super::accumulate_taps`]: f32.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_taps(
+    pub(super) unsafe fn run_taps_f32(
         x: *const f32,
+        offs: &[usize],
+        g: *const f32,
+        out: *mut f32,
+        dims: (usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `F32` needs.
+        unsafe { run_taps::<F32>(x, offs, g, out, dims) }
+    }
+
+    /// See [`super::accumulate_taps_bf16`].
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub(super) unsafe fn run_taps_bf16(
+        x: *const u16,
+        offs: &[usize],
+        g: *const f32,
+        out: *mut f32,
+        dims: (usize, usize),
+    ) {
+        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
+        unsafe { run_taps::<Bf16Pairs>(x, offs, g, out, dims) }
+    }
+
+    /// See [`super::accumulate_taps`]; raw pointers whose bounds the caller checked, inlined
+    /// into a `run_taps_…` that enables `M`'s features.
+    #[inline(always)]
+    unsafe fn run_taps<M: TapInput>(
+        x: *const M::X,
         offs: &[usize],
         g: *const f32,
         out: *mut f32,
@@ -538,10 +639,10 @@ mod x86 {
                         mask,
                     };
                     match v {
-                        1 => tap_tile::<24, 1>(t, taps),
-                        2 => tap_tile::<12, 2>(t, taps),
-                        3 => tap_tile::<8, 3>(t, taps),
-                        _ => tap_tile::<6, 4>(t, taps),
+                        1 => tap_tile::<24, 1, M>(t, taps),
+                        2 => tap_tile::<12, 2, M>(t, taps),
+                        3 => tap_tile::<8, 3, M>(t, taps),
+                        _ => tap_tile::<6, 4, M>(t, taps),
                     }
                 }
             }
@@ -551,8 +652,8 @@ mod x86 {
     /// One weight-gradient tile's pointers: the input, its first gradient column, its first
     /// output element; the row length of both, the positions, the lanes of its last vector.
     #[derive(Clone, Copy)]
-    struct TapTile {
-        x: *const f32,
+    struct TapTile<X> {
+        x: *const X,
         g: *const f32,
         out: *mut f32,
         cols: usize,
@@ -562,12 +663,15 @@ mod x86 {
 
     /// Up to `H` taps (`taps.len()`) × `V` column vectors, accumulated in registers over every
     /// position; missing taps repeat the last one and are not stored.
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn tap_tile<const H: usize, const V: usize>(t: TapTile, taps: &[usize]) {
+    #[inline(always)]
+    unsafe fn tap_tile<const H: usize, const V: usize, M: TapInput>(
+        t: TapTile<M::X>,
+        taps: &[usize],
+    ) {
         let hn = taps.len();
         let mut rows = [t.x; H];
-        let mut acc = [[_mm512_setzero_ps(); V]; H];
+        // SAFETY: inlined into a function that enables AVX-512F.
+        let mut acc = [[unsafe { _mm512_setzero_ps() }; V]; H];
         // SAFETY: the taps' rows and the tile's output rows, as `run_taps` guarantees; the
         // last vector of a row touches only `mask`'s lanes.
         unsafe {
@@ -595,9 +699,9 @@ mod x86 {
                     };
                 }
                 for (acc, row) in acc.iter_mut().zip(&rows) {
-                    let b = _mm512_set1_ps(*row.add(j));
+                    let b = M::broadcast(*row, j);
                     for (a, gv) in acc.iter_mut().zip(&gv) {
-                        *a = _mm512_fmadd_ps(b, *gv, *a);
+                        *a = M::madd(*a, *gv, b);
                     }
                 }
             }

@@ -52,7 +52,8 @@ mod layout;
 use super::bf16::{self, Precision};
 use super::matmul::{Mat, MatMut, matmul};
 use super::shifted::{
-    Avx512, Avx512Bf16, accumulate_taps, correlate, correlate_bf16, packed_index, scatter_bias_relu,
+    Avx512, Avx512Bf16, accumulate_taps, accumulate_taps_bf16, correlate, correlate_bf16,
+    packed_index, scatter_bias_relu,
 };
 use super::{NnError, Real};
 use crate::rng::Rng;
@@ -117,10 +118,13 @@ struct Conv {
     bmap: Vec<u32>,
     fwd_taps: Vec<usize>,
     back_taps: Vec<usize>,
-    /// The forward kernel on bf16 pairs (`cb` even; see [`pair_channels`]): each weight's
-    /// place (in 16-bit halves) in the packed pair weights, and the pair taps' offsets.
+    /// The forward and input-gradient kernels on bf16 pairs of channels (`cb`, resp.
+    /// `cout`, even; see [`pair_channels`]): each weight's place (in 16-bit halves) in the
+    /// packed pair weights, and the pair taps' offsets.
     f2map: Vec<u32>,
     fwd_taps2: Vec<usize>,
+    b2map: Vec<u32>,
+    back_taps2: Vec<usize>,
 }
 
 impl Conv {
@@ -162,11 +166,17 @@ impl Conv {
             back_taps: Vec::new(),
             f2map: Vec::new(),
             fwd_taps2: Vec::new(),
+            b2map: Vec::new(),
+            back_taps2: Vec::new(),
         }
     }
     /// Whether the forward product can run on bf16 pairs of input channels.
-    fn pairs(&self) -> bool {
+    fn bf16_fwd(&self) -> bool {
         self.cb.is_multiple_of(2)
+    }
+    /// Whether the input gradient can run on bf16 pairs of output channels.
+    fn bf16_back(&self) -> bool {
+        self.cout.is_multiple_of(2)
     }
     /// Length of one sample's input as channel pairs: the same grid and room as `s_len`.
     fn s2_len(&self) -> usize {
@@ -218,6 +228,11 @@ impl Conv {
                             let f2 = packed_index(co, t2, cout, nk * cb / 2);
                             self.f2map.push((2 * f2 + ch % 2) as u32);
                         }
+                        if cout.is_multiple_of(2) {
+                            let t2 = (o * cout + co) / 2;
+                            let b2 = packed_index(ch, t2, cb, nk * cout / 2);
+                            self.b2map.push((2 * b2 + co % 2) as u32);
+                        }
                     }
                 }
             }
@@ -227,10 +242,16 @@ impl Conv {
             .flat_map(|o| (0..cb).map(move |ch| (o, ch)))
             .map(|(o, ch)| self.shift(o) + ch * plane)
             .collect();
-        if self.pairs() {
+        if self.bf16_fwd() {
             self.fwd_taps2 = (0..nk)
                 .flat_map(|o| (0..cb / 2).map(move |cp| (o, cp)))
                 .map(|(o, cp)| self.shift(o) + cp * plane)
+                .collect();
+        }
+        if self.bf16_back() {
+            self.back_taps2 = (0..nk)
+                .flat_map(|o| (0..cout / 2).map(move |cp| (o, cp)))
+                .map(|(o, cp)| cp * row + margin - self.shift(o))
                 .collect();
         }
         self.back_taps = (0..nk)
@@ -291,10 +312,16 @@ pub struct CnnWork<T> {
     rounded: Vec<T>,
     /// The CPU proof when the bf16 pair kernels run this pass (bf16, f32, AVX512-BF16).
     bf16_cpu: Option<Avx512Bf16>,
-    /// Per conv layer its forward weights as packed bf16 pairs (see [`pair_channels`]).
+    /// Per conv layer its forward and input-gradient weights as packed bf16 pairs (see
+    /// [`pair_channels`]).
     fk2: Vec<Vec<u32>>,
-    /// One sample's conv input as bf16 channel pairs.
+    bk2: Vec<Vec<u32>>,
+    /// One sample's conv input, or output gradient, as bf16 channel pairs.
     x2: Vec<u32>,
+    /// The weight gradient's inputs in bf16: one sample's conv input, and its output
+    /// gradient as pairs of positions.
+    xh: Vec<u16>,
+    g2: Vec<u32>,
     dwk: Vec<T>,
     delta: Vec<T>,
     delta_prev: Vec<T>,
@@ -576,6 +603,14 @@ impl Cnn {
             _ => None,
         };
         ws.fk2.resize_with(nc, Vec::new);
+        ws.bk2.resize_with(nc, Vec::new);
+        // The rounded weights' upper halves are their bf16 bits.
+        let repack2 = |to: &mut Vec<u32>, map: &[u32], w: &[f32], c: &Conv| {
+            let at = zeroed_on_line(to, c.kb * c.kb * c.cout * c.cb / 2);
+            for (v, &m) in w.iter().zip(map) {
+                to[at + m as usize / 2] |= (v.to_bits() >> 16) << (16 * (m % 2));
+            }
+        };
         // The weights start on a cache line (read through [`on_line`]): the channel-wide
         // tiles load 64 weights per tap, which straddle lines when they do not.
         let repack = |to: &mut Vec<T>, map: &[u32], c: &Conv| {
@@ -585,14 +620,12 @@ impl Cnn {
             }
         };
         for (l, c) in self.convs.iter().enumerate() {
-            if let (Some(_), Some(w)) = (ws.bf16_cpu, T::f32s(&params[c.w..c.b]))
-                && c.pairs()
-            {
-                // The rounded weights' upper halves are their bf16 bits.
-                let to = &mut ws.fk2[l];
-                let at = zeroed_on_line(to, c.kb * c.kb * c.cout * c.cb / 2);
-                for (v, &m) in w.iter().zip(&c.f2map) {
-                    to[at + m as usize / 2] |= (v.to_bits() >> 16) << (16 * (m % 2));
+            if let (Some(_), Some(w)) = (ws.bf16_cpu, T::f32s(&params[c.w..c.b])) {
+                if c.bf16_fwd() {
+                    repack2(&mut ws.fk2[l], &c.f2map, w, c);
+                }
+                if keep && l > 0 && c.bf16_back() {
+                    repack2(&mut ws.bk2[l], &c.b2map, w, c);
                 }
             }
             if ws.cpu.is_some() {
@@ -646,7 +679,7 @@ impl Cnn {
             };
             let p = c.positions();
             ws.y.resize(c.cout * p, T::zero());
-            let pairs = ws.bf16_cpu.filter(|_| c.pairs());
+            let pairs = ws.bf16_cpu.filter(|_| c.bf16_fwd());
             let paired = (pairs, T::f32s(xin), T::f32s_mut(&mut ws.y));
             let kernel = (ws.cpu, T::f32s(on_line(&ws.fk[l])), T::f32s(xin));
             if let (Some(cpu2), Some(x), Some(y)) = paired {
@@ -861,18 +894,28 @@ impl Cnn {
                     T::f32s(&ws.y[at..at + dlen]),
                     T::f32s_mut(&mut ws.dwk),
                 );
-                if let (Some(cpu), Some(x), Some(dy), Some(dw)) = kernel {
-                    // dW'ᵀ[(o, ch)][co] += Σ_j X[ch][shift(o) + j] · dY[j][co].
-                    accumulate_taps(cpu, x, &c.fwd_taps, dy, dw, (p, c.cout));
-                } else {
-                    for o in 0..nk {
-                        // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
-                        matmul(
-                            MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
-                            true,
-                            Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
-                            Mat::rows(&ws.y[at..at + dlen], p, c.cout),
-                        );
+                match (ws.bf16_cpu, kernel) {
+                    (Some(cpu2), (_, Some(x), Some(dy), Some(dw))) => {
+                        // The same sums on bf16 pairs of positions.
+                        upper_halves(x, &mut ws.xh);
+                        pair_positions(dy, c.cout, &mut ws.g2);
+                        let dims = (p.div_ceil(2), c.cout);
+                        accumulate_taps_bf16(cpu2, &ws.xh, &c.fwd_taps, &ws.g2, dw, dims);
+                    }
+                    (None, (Some(cpu), Some(x), Some(dy), Some(dw))) => {
+                        // dW'ᵀ[(o, ch)][co] += Σ_j X[ch][shift(o) + j] · dY[j][co].
+                        accumulate_taps(cpu, x, &c.fwd_taps, dy, dw, (p, c.cout));
+                    }
+                    _ => {
+                        for o in 0..nk {
+                            // dW'[o]ᵀ += X_o · dY: [cb][p] × [p][cout].
+                            matmul(
+                                MatMut::new(&mut ws.dwk, o * c.cout * c.cb, c.cb, c.cout, c.cout),
+                                true,
+                                Mat::new(xin, c.shift(o), c.cb, p, c.plane(), 1),
+                                Mat::rows(&ws.y[at..at + dlen], p, c.cout),
+                            );
+                        }
                     }
                 }
                 if l > 0 {
@@ -884,24 +927,37 @@ impl Cnn {
                         ws.dyc.resize(c.cout * c.dy_row(), T::zero());
                         c.dyc_pairs.gather_back(dn, &mut ws.dyc[c.dy_margin()..]);
                     }
+                    let pairs = ws.bf16_cpu.filter(|_| c.bf16_back());
                     let kernel = (
                         ws.cpu,
                         T::f32s(on_line(&ws.bk[l])),
                         T::f32s(&ws.dyc),
                         T::f32s_mut(dx),
                     );
-                    if let (Some(cpu), Some(w), Some(dy), Some(dx)) = kernel {
-                        // dX[ch][i] = Σ_o Σ_co W'[o][co][ch] · dY[co][i − shift(o)].
-                        correlate(cpu, w, dy, &c.back_taps, dx, (c.cb, c.plane(), c.plane()));
-                    } else {
-                        for o in 0..nk {
-                            // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
-                            matmul(
-                                MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
-                                true,
-                                Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
-                                Mat::rows(&ws.y[at..at + dlen], p, c.cout).t(),
-                            );
+                    match (pairs, kernel) {
+                        (Some(cpu2), (_, _, Some(dy), Some(dx))) => {
+                            // The same sum on pairs of output channels.
+                            let row = c.dy_row();
+                            pair_channels(dy, (c.cout / 2, row), c.cout / 2 * row, &mut ws.x2);
+                            let w = on_line(&ws.bk2[l]);
+                            let dims = (c.cb, c.plane(), c.plane());
+                            correlate_bf16(cpu2, w, &ws.x2, &c.back_taps2, dx, dims);
+                        }
+                        (None, (Some(cpu), Some(w), Some(dy), Some(dx))) => {
+                            // dX[ch][i] = Σ_o Σ_co W'[o][co][ch] · dY[co][i − shift(o)].
+                            let dims = (c.cb, c.plane(), c.plane());
+                            correlate(cpu, w, dy, &c.back_taps, dx, dims);
+                        }
+                        _ => {
+                            for o in 0..nk {
+                                // dX_o += W'[o]ᵀ · dY: [cb][cout] × [cout][p].
+                                matmul(
+                                    MatMut::new(dx, c.shift(o), c.cb, p, c.plane()),
+                                    true,
+                                    Mat::new(wk, o * c.cout * c.cb, c.cout, c.cb, c.cb, 1).t(),
+                                    Mat::rows(&ws.y[at..at + dlen], p, c.cout).t(),
+                                );
+                            }
                         }
                     }
                     // ReLU' of this layer's input, while the sample is in cache.
@@ -935,6 +991,28 @@ fn pair_channels(x: &[f32], (pairs, plane): (usize, usize), len: usize, x2: &mut
         let odd = &x[(2 * cp + 1) * plane..(2 * cp + 2) * plane];
         for ((o, e), d) in out.iter_mut().zip(even).zip(odd) {
             *o = (e.to_bits() >> 16) | (d.to_bits() & 0xFFFF_0000);
+        }
+    }
+}
+
+/// The upper 16 bits of each of `x` (bf16 values already, so exact), and one 0 more: the
+/// pair kernels read a position past an odd count.
+fn upper_halves(x: &[f32], xh: &mut Vec<u16>) {
+    xh.clear();
+    xh.extend(x.iter().map(|v| (v.to_bits() >> 16) as u16));
+    xh.push(0);
+}
+
+/// A position-major `[p][cols]` gradient of bf16 values as pairs of positions:
+/// `g2[i·cols + c]` holds positions `2i` (low half) and `2i + 1` (0 past the end).
+fn pair_positions(g: &[f32], cols: usize, g2: &mut Vec<u32>) {
+    let p = g.len() / cols;
+    g2.clear();
+    g2.resize(p.div_ceil(2) * cols, 0);
+    for (j, row) in g.chunks_exact(cols).enumerate() {
+        let (out, shift) = (&mut g2[j / 2 * cols..(j / 2 + 1) * cols], 16 * (j % 2));
+        for (o, v) in out.iter_mut().zip(row) {
+            *o |= (v.to_bits() >> 16) << shift;
         }
     }
 }
