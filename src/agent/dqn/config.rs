@@ -512,5 +512,11 @@ fn memory_bytes(a: &DqnConfig, facts: &VariantFacts<'_>) -> u64 {
     // Batches of s and s' as f32, and activations of the same order as the input.
     let workspace = 4 * a.batch_size * input * 4;
     let grid = facts.sharing.grid_bytes(a.buffer_size, input);
-    (replay + 5 * 4 * params + workspace + grid) as u64
+    // bf16: each of the three workspaces keeps its pass's rounded parameters.
+    let rounded = if a.precision == Precision::Bf16 {
+        3 * 4 * params
+    } else {
+        0
+    };
+    (replay + 5 * 4 * params + workspace + grid + rounded) as u64
 }

@@ -77,6 +77,18 @@ pub struct BenchReport {
     pub peer_cnn_nature_ms: Option<f64>,
     /// Median over the alternating rounds of maces ms / PyTorch ms on that update.
     pub cnn_nature_ratio_vs_pytorch: Option<f64>,
+    /// ms per the same update with `agent.precision = "bf16"` (bf16 products, f32 sums).
+    #[serde(default)]
+    pub cnn_nature_bf16_ms: f64,
+    /// PyTorch CPU's ms for the same update under bf16 autocast, when it could be run.
+    #[serde(default)]
+    pub peer_cnn_nature_bf16_ms: Option<f64>,
+    /// Median over the alternating rounds of maces bf16 ms / PyTorch bf16-autocast ms.
+    #[serde(default)]
+    pub cnn_nature_bf16_ratio_vs_pytorch_bf16: Option<f64>,
+    /// Whether this CPU has AVX512-BF16 (else the bf16 update runs its software path).
+    #[serde(default)]
+    pub cpu_has_bf16: bool,
     /// One core's single-precision multiply-add peak, GFLOP/s (best of 20 runs).
     pub peak_gflops: f64,
     /// The Nature CNN update's matrix-product flops per second over the peak.
@@ -247,6 +259,15 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
     } else {
         (bench_cnn_update(true, false, 128, cnn_reps), None, None)
     };
+    let (cnn_nature_bf16_ms, peer_cnn_nature_bf16_ms, cnn_nature_bf16_ratio_vs_pytorch_bf16) =
+        if peer {
+            let (ours, theirs, ratios) =
+                compare_cnn_update(true, true, if quick { 1 } else { 3 }, cnn_reps);
+            let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
+            (ours, theirs.ok(), ratio)
+        } else {
+            (bench_cnn_update(true, true, 128, cnn_reps), None, None)
+        };
     use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
     let peak_gflops = super::peak::peak_gflops(20);
     let cnn_nature_share_of_peak =
@@ -284,6 +305,10 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         cnn_nature_ms,
         peer_cnn_nature_ms,
         cnn_nature_ratio_vs_pytorch,
+        cnn_nature_bf16_ms,
+        peer_cnn_nature_bf16_ms,
+        cnn_nature_bf16_ratio_vs_pytorch_bf16,
+        cpu_has_bf16: maces::nn::bf16::cpu_has_bf16(),
         peak_gflops,
         cnn_nature_share_of_peak,
         dqn_wide_share_of_peak,
@@ -754,6 +779,28 @@ impl BenchReport {
                         at_most(self.cnn_nature_ms / p, 1.0, "goal ≤ PyTorch")
                     ),
                 },
+            );
+        }
+        row(
+            "  the same update, agent.precision = \"bf16\", ms",
+            format!("{:.1}", self.cnn_nature_bf16_ms),
+            if self.cpu_has_bf16 {
+                "AVX512-BF16 kernels (vdpbf16ps)"
+            } else {
+                "no AVX512-BF16 here: the software path (rounded operands, f32 kernels)"
+            },
+        );
+        if let Some(p) = self.peer_cnn_nature_bf16_ms {
+            let r = self
+                .cnn_nature_bf16_ratio_vs_pytorch_bf16
+                .unwrap_or(self.cnn_nature_bf16_ms / p);
+            row(
+                "  PyTorch CPU, bf16 autocast, 1 thread, ms",
+                format!("{p:.1}"),
+                &format!(
+                    "median round ratio {r:.2} ({})",
+                    at_most(r, 1.0, "goal ≤ 1")
+                ),
             );
         }
         match (self.peer_pytorch_us_per_step, &self.peer_note) {
