@@ -125,13 +125,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512bf16")),
+        ignore = "needs a build for a CPU with AVX512-BF16 (target-cpu=native on one)"
+    )]
     fn rounding_matches_the_cpus_own_conversion() {
-        if !cpu_has_bf16() {
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
-                eprintln!("no AVX512-BF16 on this CPU: the hardware comparison cannot run");
-            }
-            return;
-        }
+        assert!(cpu_has_bf16(), "built for AVX512-BF16, so this CPU has it");
         // Normal numbers of every exponent and sign, ties, and just off the ties (the
         // instruction flushes denormal inputs to zero, so those are left out).
         let mut rng = crate::rng::Rng::new(7);

@@ -937,11 +937,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx512bf16")),
+        ignore = "needs a build for a CPU with AVX512-BF16 (target-cpu=native on one)"
+    )]
     fn bf16_pair_tiles_equal_the_plain_sum_of_products() {
-        let Some(cpu) = Avx512Bf16::detect() else {
-            eprintln!("no AVX512-BF16 on this CPU: the bf16 pair kernels cannot run here");
-            return;
-        };
+        let cpu = Avx512Bf16::detect().expect("built for AVX512-BF16, so this CPU has it");
         let bits = |v: f32| crate::nn::bf16::round(v).to_bits() >> 16;
         let back = |b: u32| f32::from_bits(b << 16);
         // Each element of `w` and `x` is two bf16 values; every tile shape as above.

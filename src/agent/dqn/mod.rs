@@ -532,6 +532,39 @@ mod tests {
         DqnConfig::thesis_cartpole(false)
     }
 
+    /// bf16 is kept in agent files and config JSON; f32 files stay as they were.
+    #[test]
+    fn precision_round_trips_through_json_and_defaults_to_f32() {
+        let c = DqnConfig {
+            precision: Precision::Bf16,
+            network: Network::SmallCnn,
+            hidden: vec![],
+            ..cfg()
+        };
+        let j = serde_json::to_string(&c).expect("json");
+        assert!(j.contains("\"precision\":\"bf16\""), "{j}");
+        assert_eq!(serde_json::from_str::<DqnConfig>(&j).expect("back"), c);
+        let plain = serde_json::to_string(&cfg()).expect("json");
+        assert!(!plain.contains("precision"), "{plain}");
+        let back: DqnConfig = serde_json::from_str(&plain).expect("back");
+        assert_eq!(back.precision, Precision::F32);
+    }
+
+    /// An MLP learner built by hand with bf16 is refused, as the config check refuses it.
+    #[test]
+    fn an_mlp_with_bf16_is_refused() {
+        let c = DqnConfig {
+            precision: Precision::Bf16,
+            ..cfg()
+        };
+        let env = EnvId::CartPoleV0.make(None, 1).expect("env");
+        let err = DqnAgent::new(c, &env.observation_space(), &env.action_space(), seeds())
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(err.contains("bf16"), "{err}");
+    }
+
     /// The logged value is the mean of max_a Q(s, a) over the episode's greedy steps.
     #[test]
     fn value_is_the_mean_greedy_max_q_of_the_episode() {
