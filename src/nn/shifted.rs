@@ -26,6 +26,17 @@
 //! `std::arch` behind runtime detection, for f32 only; without AVX-512F (or in f64) the CNN
 //! uses gemm. Every output is summed in tap order with one FMA per product, so results do
 //! not depend on the tile sizes; they differ from the gemm path in the last bits.
+//!
+//! bf16 (`agent.precision = "bf16"`, issue 34): where the CPU has AVX512-BF16 the same
+//! tiles run on 32-bit lanes that each hold a pair of bf16 values, one `vdpbf16ps` per
+//! pair of taps (pairs of input channels forward, of output channels for the input
+//! gradient, of positions for the weight gradient): the tile code is generic over its
+//! multiply-add ([`x86::Madd`]) and the weight-gradient input ([`x86::TapInput`]), so the
+//! f32 instantiation is the code it was (bit-identical, same speed: `--only cnn-nature
+//! --no-peer`, three alternating runs against the binary before, 80.0–81.6 vs 80.6–82.5
+//! ms). Measured on the Nature update, AMD EPYC with AVX512-BF16 (`--only cnn-nature-bf16
+//! --no-peer`): the software path (f32 kernels on rounded operands) 84–98 ms, forward pairs
+//! 70–72 ms, all three products 63–64 ms.
 
 /// Proof that the CPU runs AVX-512F; only [`Avx512::detect`] makes one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -44,6 +44,12 @@
 //! sample-major NCHW; the output is feature-major (`[action][stride]`) like the MLP's, so the
 //! same learner drives both.
 //!
+//! bf16 ([`Cnn::with_precision`], see `nn::bf16`): a pass rounds its parameters once (the
+//! backward pass reuses the forward's), each sample's first-layer input and every scattered
+//! activation, and each layer's output gradient; on an AVX512-BF16 CPU the three products
+//! of a layer with an even channel count take their operands as bf16 pairs
+//! ([`pair_channels`], [`pair_positions`]) into the `shifted` pair kernels.
+//!
 //! `Cnn::backward` (about 160 lines) is one numeric kernel kept whole: the layers' backward
 //! passes share their scratch and the order of the sums, which the golden tests hold.
 
