@@ -103,3 +103,41 @@ fn bf16_is_refused_for_an_mlp_by_key() {
         .to_string();
     assert!(err.contains("bf17") || err.contains("precision"), "{err}");
 }
+
+#[test]
+fn bf16_trials_reproduce_bit_for_bit_on_any_thread_count() {
+    // One short trial (learning from the first batch on) of one variant, once with f32 and
+    // once with bf16 under the same seeds, on one thread and on two: each precision
+    // reproduces, and bf16 differs from f32, or the option did nothing.
+    let head = FIND_THE_GOAL
+        .split("[[variants]]")
+        .next()
+        .expect("the shared keys")
+        .replace("trials = 20", "trials = 1")
+        .replace("max_episodes = 60", "max_episodes = 12")
+        .replace("max_episode_steps = 1000", "max_episode_steps = 120")
+        .replace("learn_every = 4", "learn_every = 1")
+        .replace("eps_decay_frames = 600", "eps_decay_frames = 50");
+    let run = |precision: &str, threads| -> Vec<_> {
+        let text = head.replace(
+            "double = true",
+            &format!("double = true\nprecision = \"{precision}\""),
+        );
+        let exp = Experiment::parse(&text).expect("config");
+        let rs = Runner::new(&exp).threads(threads).run().expect("run");
+        let mut v: Vec<_> = rs.iter().map(|r| r.without_timing()).collect();
+        v.sort_by_key(|r| r.trial);
+        v
+    };
+    let bf16 = run("bf16", 1);
+    assert!(
+        bf16 == run("bf16", 2),
+        "bf16 results depend on the thread count"
+    );
+    let f32s = run("f32", 2);
+    assert!(
+        f32s == run("f32", 1),
+        "f32 results depend on the thread count"
+    );
+    assert!(bf16 != f32s, "bf16 trials equal f32's under the same seeds");
+}
