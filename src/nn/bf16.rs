@@ -65,16 +65,13 @@ pub fn cpu_has_bf16() -> bool {
 /// The CPU's own rounding of 16 values (`vcvtneps2bf16`), widened back to f32; `None`
 /// where the CPU lacks AVX512-BF16. Used to check [`round`].
 pub fn cpu_round16(x: &[f32; 16]) -> Option<[f32; 16]> {
-    if !cpu_has_bf16() {
-        return None;
-    }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU has AVX512-BF16 (and so AVX-512F), checked just above; the loads and
-    // stores are of 16-float arrays and 16 u16s.
-    unsafe {
-        return Some(x86::round16(x));
+    if cpu_has_bf16() {
+        // SAFETY: the CPU has AVX512-BF16 (and so AVX-512F), checked just above; the loads
+        // and stores are of 16-float arrays and 16 u16s.
+        return Some(unsafe { x86::round16(x) });
     }
-    #[allow(unreachable_code)]
+    let _ = x;
     None
 }
 

@@ -60,13 +60,9 @@ pub(super) struct Avx512Bf16(());
 impl Avx512Bf16 {
     /// The proof, when this CPU has AVX-512F and AVX512-BF16.
     pub(super) fn detect() -> Option<Self> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bf16")
-        {
-            return Some(Avx512Bf16(()));
-        }
-        None
+        Avx512::detect()
+            .filter(|_| super::bf16::cpu_has_bf16())
+            .map(|_| Avx512Bf16(()))
     }
 }
 
@@ -339,56 +335,39 @@ mod x86 {
         }
     }
 
-    /// See [`super::correlate`]: f32.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_f32(
-        w: *const f32,
-        x: *const f32,
-        offs: &[usize],
-        y: *mut f32,
-        dims: (usize, usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `F32` needs.
-        unsafe { run::<F32>(w, x, offs, y, dims) }
+    /// Entry points that enable a kernel's features and run its generic body (inlined
+    /// there): `name(args) = body::<M>(args)` under `#[target_feature(enable = features)]`.
+    macro_rules! entry {
+        ($(#[doc = $doc:literal] $name:ident = $body:ident::<$m:ty>, $features:literal,
+           ($($arg:ident: $ty:ty),*);)*) => {$(
+            #[doc = $doc]
+            #[target_feature(enable = $features)]
+            pub(super) unsafe fn $name($($arg: $ty),*) {
+                // SAFETY: forwarded; this function enables the features `$m` needs.
+                unsafe { $body::<$m>($($arg),*) }
+            }
+        )*};
     }
 
-    /// See [`super::correlate`]: f32, channel-wide tiles.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_wide_f32(
-        w: *const f32,
-        x: *const f32,
-        offs: &[usize],
-        y: *mut f32,
-        dims: (usize, usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `F32` needs.
-        unsafe { run_wide::<F32>(w, x, offs, y, dims) }
-    }
-
-    /// See [`super::correlate_bf16`].
-    #[target_feature(enable = "avx512f,avx512bf16")]
-    pub(super) unsafe fn run_bf16(
-        w: *const f32,
-        x: *const f32,
-        offs: &[usize],
-        y: *mut f32,
-        dims: (usize, usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
-        unsafe { run::<Bf16Pairs>(w, x, offs, y, dims) }
-    }
-
-    /// See [`super::correlate_bf16`]: channel-wide tiles.
-    #[target_feature(enable = "avx512f,avx512bf16")]
-    pub(super) unsafe fn run_wide_bf16(
-        w: *const f32,
-        x: *const f32,
-        offs: &[usize],
-        y: *mut f32,
-        dims: (usize, usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
-        unsafe { run_wide::<Bf16Pairs>(w, x, offs, y, dims) }
+    entry! {
+        /// See [`super::correlate`]: f32.
+        run_f32 = run::<F32>, "avx512f",
+            (w: *const f32, x: *const f32, offs: &[usize], y: *mut f32, dims: (usize, usize, usize));
+        /// See [`super::correlate`]: f32, channel-wide tiles.
+        run_wide_f32 = run_wide::<F32>, "avx512f",
+            (w: *const f32, x: *const f32, offs: &[usize], y: *mut f32, dims: (usize, usize, usize));
+        /// See [`super::correlate_bf16`].
+        run_bf16 = run::<Bf16Pairs>, "avx512f,avx512bf16",
+            (w: *const f32, x: *const f32, offs: &[usize], y: *mut f32, dims: (usize, usize, usize));
+        /// See [`super::correlate_bf16`]: channel-wide tiles.
+        run_wide_bf16 = run_wide::<Bf16Pairs>, "avx512f,avx512bf16",
+            (w: *const f32, x: *const f32, offs: &[usize], y: *mut f32, dims: (usize, usize, usize));
+        /// See [`super::accumulate_taps`]: f32.
+        run_taps_f32 = run_taps::<F32>, "avx512f",
+            (x: *const f32, offs: &[usize], g: *const f32, out: *mut f32, dims: (usize, usize));
+        /// See [`super::accumulate_taps_bf16`].
+        run_taps_bf16 = run_taps::<Bf16Pairs>, "avx512f,avx512bf16",
+            (x: *const u16, offs: &[usize], g: *const f32, out: *mut f32, dims: (usize, usize));
     }
 
     /// The first `n` (at most 16) lanes.
@@ -595,32 +574,6 @@ mod x86 {
                 _mm512_castsi512_ps(_mm512_set1_epi32(pair))
             }
         }
-    }
-
-    /// See [`super::accumulate_taps`]: f32.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_taps_f32(
-        x: *const f32,
-        offs: &[usize],
-        g: *const f32,
-        out: *mut f32,
-        dims: (usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `F32` needs.
-        unsafe { run_taps::<F32>(x, offs, g, out, dims) }
-    }
-
-    /// See [`super::accumulate_taps_bf16`].
-    #[target_feature(enable = "avx512f,avx512bf16")]
-    pub(super) unsafe fn run_taps_bf16(
-        x: *const u16,
-        offs: &[usize],
-        g: *const f32,
-        out: *mut f32,
-        dims: (usize, usize),
-    ) {
-        // SAFETY: forwarded; this function enables the features `Bf16Pairs` needs.
-        unsafe { run_taps::<Bf16Pairs>(x, offs, g, out, dims) }
     }
 
     /// See [`super::accumulate_taps`]; raw pointers whose bounds the caller checked, inlined

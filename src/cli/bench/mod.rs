@@ -251,23 +251,20 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         .then(|| bench_peer_game(RWARE_ID, if quick { 2_000 } else { 20_000 }).ok())
         .flatten();
     let cnn_reps = if quick { 1 } else { 3 };
-    let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = if peer {
-        let (ours, theirs, ratios) =
-            compare_cnn_update(true, false, if quick { 1 } else { 3 }, cnn_reps);
-        let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
-        (ours, theirs.ok(), ratio)
-    } else {
-        (bench_cnn_update(true, false, 128, cnn_reps), None, None)
-    };
-    let (cnn_nature_bf16_ms, peer_cnn_nature_bf16_ms, cnn_nature_bf16_ratio_vs_pytorch_bf16) =
+    // The Nature update in f32 or bf16: maces ms, the peer's ms, the median round ratio.
+    let cnn_figures = |bf16: bool| {
         if peer {
             let (ours, theirs, ratios) =
-                compare_cnn_update(true, true, if quick { 1 } else { 3 }, cnn_reps);
+                compare_cnn_update(true, bf16, if quick { 1 } else { 3 }, cnn_reps);
             let ratio = theirs.is_ok().then(|| quantile(&ratios, 0.5));
             (ours, theirs.ok(), ratio)
         } else {
-            (bench_cnn_update(true, true, 128, cnn_reps), None, None)
-        };
+            (bench_cnn_update(true, bf16, 128, cnn_reps), None, None)
+        }
+    };
+    let (cnn_nature_ms, peer_cnn_nature_ms, cnn_nature_ratio_vs_pytorch) = cnn_figures(false);
+    let (cnn_nature_bf16_ms, peer_cnn_nature_bf16_ms, cnn_nature_bf16_ratio_vs_pytorch_bf16) =
+        cnn_figures(true);
     use super::peak::{nature_update_flops, share_of_peak, wide_dqn_step_flops};
     let peak_gflops = super::peak::peak_gflops(20);
     let cnn_nature_share_of_peak =

@@ -626,17 +626,26 @@ impl Cnn {
             }
         };
         for (l, c) in self.convs.iter().enumerate() {
-            if let (Some(_), Some(w)) = (ws.bf16_cpu, T::f32s(&params[c.w..c.b])) {
-                if c.bf16_fwd() {
+            // Each product's weights in the one form its kernel reads: bf16 pairs where the
+            // pair kernels run it, else f32.
+            let paired = (ws.bf16_cpu, T::f32s(&params[c.w..c.b]));
+            let (fwd2, back2) = match paired {
+                (Some(_), Some(_)) => (c.bf16_fwd(), c.bf16_back()),
+                _ => (false, false),
+            };
+            if let (Some(_), Some(w)) = paired {
+                if fwd2 {
                     repack2(&mut ws.fk2[l], &c.f2map, w, c);
                 }
-                if keep && l > 0 && c.bf16_back() {
+                if keep && l > 0 && back2 {
                     repack2(&mut ws.bk2[l], &c.b2map, w, c);
                 }
             }
             if ws.cpu.is_some() {
-                repack(&mut ws.fk[l], &c.fmap, c);
-                if keep && l > 0 {
+                if !fwd2 {
+                    repack(&mut ws.fk[l], &c.fmap, c);
+                }
+                if keep && l > 0 && !back2 {
                     repack(&mut ws.bk[l], &c.bmap, c);
                 }
             } else {

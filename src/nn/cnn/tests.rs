@@ -93,6 +93,44 @@ fn paired_no_grad_forward_equals_two_separate_passes() {
     assert_ne!(qa, qb);
 }
 
+/// A feature-major output gradient `[out][stride]`, U(−1, 1) in the `batch` used lanes.
+fn output_gradient(net: &Cnn, rng: &mut Rng, (batch, stride): (usize, usize)) -> Vec<f32> {
+    (0..net.output_dim() * stride)
+        .map(|i| {
+            if i % stride < batch {
+                rng.uniform_range(-1.0, 1.0) as f32
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// One f32 forward and backward pass of `net`, on the AVX-512 kernels where the CPU has
+/// them (else, and with `gemm_only`, on gemm): the output and the gradient.
+fn forward_backward(
+    net: &Cnn,
+    p: &[f32],
+    x: &[f32],
+    dy: &[f32],
+    (batch, stride): (usize, usize),
+    gemm_only: bool,
+) -> (Vec<f32>, Vec<f32>) {
+    let mut ws = CnnWork {
+        gemm_only,
+        ..CnnWork::default()
+    };
+    let q = net.forward(p, x, batch, stride, &mut ws).to_vec();
+    assert_eq!(
+        ws.cpu.is_some(),
+        !gemm_only && Avx512::detect().is_some(),
+        "the pass took the path asked for"
+    );
+    let mut g = vec![0.0f32; net.n_params()];
+    net.backward(p, x, &mut ws, dy, stride, &mut g);
+    (q, g)
+}
+
 /// One f32 forward and backward on the AVX-512 kernels and on gemm: outputs and
 /// gradients agree to f32 rounding (the sums run in different orders).
 fn kernels_agree_with_gemm(net: &Cnn) {
@@ -106,26 +144,8 @@ fn kernels_agree_with_gemm(net: &Cnn) {
     let x: Vec<f32> = (0..batch * net.input_dim())
         .map(|_| rng.uniform_range(0.0, 1.0) as f32)
         .collect();
-    let dy: Vec<f32> = (0..net.output_dim() * stride)
-        .map(|i| {
-            if i % stride < batch {
-                rng.uniform_range(-1.0, 1.0) as f32
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    let pass = |gemm_only: bool| {
-        let mut ws = CnnWork {
-            gemm_only,
-            ..CnnWork::default()
-        };
-        let q = net.forward(&p, &x, batch, stride, &mut ws).to_vec();
-        assert_eq!(ws.cpu.is_some(), !gemm_only);
-        let mut g = vec![0.0f32; net.n_params()];
-        net.backward(&p, &x, &mut ws, &dy, stride, &mut g);
-        (q, g)
-    };
+    let dy = output_gradient(net, &mut rng, (batch, stride));
+    let pass = |gemm_only| forward_backward(net, &p, &x, &dy, (batch, stride), gemm_only);
     let ((qk, gk), (qg, gg)) = (pass(false), pass(true));
     for (what, a, b) in [("output", &qk, &qg), ("gradient", &gk, &gg)] {
         let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
@@ -335,26 +355,10 @@ fn bf16_passes_match_the_software_reference_on_every_path() {
         let x: Vec<f32> = (0..batch * net.input_dim())
             .map(|_| rng.below(256) as f32 / 255.0)
             .collect();
-        let dy: Vec<f32> = (0..net.output_dim() * stride)
-            .map(|i| {
-                if i % stride < batch {
-                    rng.uniform_range(-1.0, 1.0) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let dy = output_gradient(&net, &mut rng, (batch, stride));
         let (q_ref, g_ref) = bf16_reference(&net, &p, &x, (batch, stride), &dy);
-        let pass = |net: &Cnn, gemm_only: bool| {
-            let mut ws = CnnWork {
-                gemm_only,
-                ..CnnWork::default()
-            };
-            let q = net.forward(&p, &x, batch, stride, &mut ws).to_vec();
-            let mut g = vec![0.0f32; net.n_params()];
-            net.backward(&p, &x, &mut ws, &dy, stride, &mut g);
-            (q, g)
-        };
+        let pass =
+            |net: &Cnn, gemm_only| forward_backward(net, &p, &x, &dy, (batch, stride), gemm_only);
         let bf = net.clone().with_precision(Precision::Bf16);
         // Both the AVX-512 kernels (where the CPU has them) and the gemm path.
         for gemm_only in [false, true] {
