@@ -46,14 +46,23 @@
       with the settings the test compares with its config, and the ETCs.
 SEEDS is a comma-separated list.
 """
+import atexit
 import json
+import os
+import shutil
 import sys
+import tempfile
 import time
 
 import numpy as np
 import torch
 
 torch.set_num_threads(1)
+# SB3 makes a log folder in the temp dir ("SB3-<date>") at every learn() even when it logs
+# nothing; one folder of our own, removed at exit, takes them all.
+_logdir = tempfile.mkdtemp(prefix="maces-sb3-")
+atexit.register(shutil.rmtree, _logdir, True)
+os.environ["SB3_LOGDIR"] = _logdir
 
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402

@@ -1,6 +1,9 @@
 """Stable-Baselines3 on a maces environment learns exactly what it learns on Gymnasium's own
 (skipped outside CI when SB3 is missing)."""
+import atexit
 import os
+import shutil
+import tempfile
 
 import gymnasium as gym
 import pytest
@@ -14,6 +17,12 @@ except ImportError:  # pragma: no cover
     if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
         raise
     DQN = None
+
+# SB3 makes a log folder in the temp dir ("SB3-<date>") at every learn() even when it logs
+# nothing; one folder of our own, removed at exit, takes them all.
+_logdir = tempfile.mkdtemp(prefix="maces-sb3-")
+atexit.register(shutil.rmtree, _logdir, True)
+os.environ["SB3_LOGDIR"] = _logdir
 
 
 def train_dqn(env_id):
