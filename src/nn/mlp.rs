@@ -1,10 +1,10 @@
 //! The multilayer perceptron: ReLU (or tanh) after every layer but the last, batched
 //! forward and backward over feature-major activations (register loops for the thesis
-//! sizes, gemm for layers of at least [`GEMM_MIN_WEIGHTS`] weights), PyTorch-default or
-//! orthogonal initialisation.
+//! sizes, register blocks without packing for 64 × 64, gemm above; see `Route`),
+//! PyTorch-default or orthogonal initialisation.
 
 use super::matmul::{Mat, MatMut, matmul};
-use super::small::{small_forward, small_input_grad, small_weight_grad};
+use super::small::{small_forward, small_input_grad, small_weight_grad, wide_weight_grad};
 use super::{LANES, NnError, Real};
 use crate::rng::Rng;
 
@@ -37,6 +37,8 @@ pub struct Activations<T> {
     /// Scratch for the gradient flowing backward.
     delta: Vec<T>,
     delta_next: Vec<T>,
+    /// A wide layer's input transposed to `[lane][unit]` for its weight gradient.
+    transposed: Vec<T>,
 }
 
 impl<T: Real> Activations<T> {
@@ -159,7 +161,7 @@ impl Mlp {
             let tanh = hidden && self.activation == Activation::Tanh;
             let w = &params[wo..wo + ni * no];
             let bias = &params[bo..bo + no];
-            if use_gemm(ni, no, stride) {
+            if route(ni, no, stride) == Route::Gemm {
                 for o in 0..no {
                     out[o * stride..(o + 1) * stride].fill(bias[o]);
                 }
@@ -271,21 +273,26 @@ impl Mlp {
             let (wo, bo, ni, no) = self.layer(l);
             let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
             let delta = &acts.delta;
-            let gemm = use_gemm(ni, no, stride);
+            let route = route(ni, no, stride);
+            let gemm = route == Route::Gemm;
             if let Some(grad) = grad.as_deref_mut() {
                 for o in 0..no {
                     grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
                 }
-                if !gemm {
-                    small_weight_grad(delta, input, &mut grad[wo..wo + no * ni], (ni, no, stride));
-                } else {
+                let g = &mut grad[wo..wo + no * ni];
+                match route {
+                    Route::Small => small_weight_grad(delta, input, g, (ni, no, stride)),
+                    Route::Wide => {
+                        let xt = &mut acts.transposed;
+                        wide_weight_grad(delta, input, xt, g, (ni, no, stride));
+                    }
                     // dW = δ · inputᵀ.
-                    matmul(
-                        MatMut::rows(&mut grad[wo..wo + no * ni], no, ni),
+                    Route::Gemm => matmul(
+                        MatMut::rows(g, no, ni),
                         false,
                         Mat::rows(delta, no, stride),
                         Mat::rows(input, ni, stride).t(),
-                    );
+                    ),
                 }
             }
             if l == 0 && dx.is_none() {
@@ -369,14 +376,39 @@ fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
     m
 }
 
-/// Layers at least this large (inputs × outputs) use the `gemm` kernels; smaller ones (every
-/// thesis network) keep the register loops, whose results the golden tests hold.
+/// Layers at least this large (inputs × outputs) leave the small register loops (every
+/// thesis network, whose results the golden tests hold) for the wide route or `gemm`.
 pub const GEMM_MIN_WEIGHTS: usize = 4_096;
 
-/// True when a layer of `ni` inputs and `no` outputs over `stride` lanes goes through gemm.
+/// Layers of [`GEMM_MIN_WEIGHTS`] up to this many weights take the wide route (SB3's 64-64
+/// networks: PPO 7–10 % and the 4-64-64-2 DQN 5–9 % faster than on gemm in alternating
+/// `maces bench --only ppo` / `dqn-wide` runs); larger ones, not measured, go through gemm.
+pub const WIDE_MAX_WEIGHTS: usize = 4_096;
+
+/// Which kernels run a layer's three products.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Route {
+    /// `nn::small`'s register loops.
+    Small,
+    /// `nn::small`'s register blocks for the forward and input-gradient products and for
+    /// the weight gradient over the transposed input: no packing, which costs gemm more than
+    /// it saves at 64 × 64.
+    Wide,
+    /// The `gemm` crate.
+    Gemm,
+}
+
+/// The route of a layer of `ni` inputs and `no` outputs over `stride` lanes.
 #[inline]
-pub(super) fn use_gemm(ni: usize, no: usize, stride: usize) -> bool {
-    ni * no >= GEMM_MIN_WEIGHTS && stride >= 4 * LANES
+pub(super) fn route(ni: usize, no: usize, stride: usize) -> Route {
+    let w = ni * no;
+    if w < GEMM_MIN_WEIGHTS || stride < 4 * LANES {
+        Route::Small
+    } else if w <= WIDE_MAX_WEIGHTS && ni % LANES == 0 {
+        Route::Wide
+    } else {
+        Route::Gemm
+    }
 }
 
 /// Sum of a lane-padded slice with [`LANES`] partial sums, combined in a fixed order.

@@ -552,7 +552,7 @@ pub fn soft_update<T: Real>(target: &mut [T], online: &[T], tau: T) {
 
 #[cfg(test)]
 mod tests {
-    use super::mlp::use_gemm;
+    use super::mlp::{Route, route};
     use super::*;
 
     fn loss_of(
@@ -718,8 +718,40 @@ mod tests {
     /// and parameter and input gradients match finite differences.
     #[test]
     fn gemm_layers_match_forward_one_and_finite_differences() {
-        let net = Mlp::new(&[3, 130, 130, 1]).unwrap();
-        assert!(use_gemm(130, 130, 32) && !use_gemm(3, 130, 32));
+        assert!(route(130, 130, 32) == Route::Gemm && route(3, 130, 32) == Route::Small);
+        batched_layers_match_forward_one_and_finite_differences(130);
+    }
+
+    /// The same for the wide route (64 × 64, SB3's networks), in f64 and in f32 (the
+    /// AVX-512 blocks where the CPU has them) against the f64 gradient.
+    #[test]
+    fn wide_layers_match_forward_one_and_finite_differences() {
+        assert!(route(64, 64, 32) == Route::Wide && route(64, 64, 16) == Route::Small);
+        assert!(route(64, 72, 64) == Route::Gemm && route(1, 4096, 64) == Route::Gemm);
+        let (net, p, x, g) = batched_layers_match_forward_one_and_finite_differences(64);
+        let cast = |v: &[f64]| v.iter().map(|&a| a as f32).collect::<Vec<f32>>();
+        let (p32, x32) = (cast(&p), cast(&x));
+        let mut acts = Activations::default();
+        let out = net.forward(&p32, &x32, 32, &mut acts).to_vec();
+        let mut dy = out.clone();
+        dy[30..].fill(0.0);
+        let mut g32 = vec![0.0f32; net.n_params()];
+        net.backward(&p32, &x32, &mut acts, &dy, &mut g32);
+        let scale = g.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        for (k, (a, b)) in g32.iter().zip(&g).enumerate() {
+            assert!(
+                (f64::from(*a) - b).abs() <= 1e-5 * scale,
+                "param {k}: {a} vs {b}"
+            );
+        }
+    }
+
+    /// A 3-w-w-1 network at 30 samples: the batched forward against `forward_one`, the
+    /// gradients against finite differences; returns the net, parameters, input and gradient.
+    fn batched_layers_match_forward_one_and_finite_differences(
+        w: usize,
+    ) -> (Mlp, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let net = Mlp::new(&[3, w, w, 1]).unwrap();
         let mut rng = Rng::new(8);
         let p: Vec<f64> = net.init(&mut rng);
         let (n, stride) = (30, padded(30));
@@ -764,6 +796,7 @@ mod tests {
             let fd = (loss(&p, &a) - loss(&p, &c)) / 2e-6;
             assert!((fd - dx[k]).abs() < 1e-5 * (1.0 + fd.abs()), "dx {k}");
         }
+        (net, p, x, g)
     }
 
     #[test]

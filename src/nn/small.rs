@@ -200,6 +200,71 @@ pub(super) fn small_weight_grad<T: Real>(
     portable_weight_grad(delta, x, grad, (ni, no, stride));
 }
 
+/// `grad[o][i] = Σ_b delta[o][b]·x[i][b]` for a wide layer (`ni` a multiple of
+/// [`LANES`]): the input transposed to `[b][i]` in `xt`, then [`blocked`] with δ as its
+/// weights, so each element is one chain from zero in the order b = 0, 1, … (the padding
+/// lanes add δ = 0 times a finite activation). The small layers' 8 partial sums and folds
+/// run at AVX2 width and cost more than the transposition at 64 × 64.
+pub(super) fn wide_weight_grad<T: Real>(
+    delta: &[T],
+    x: &[T],
+    xt: &mut Vec<T>,
+    grad: &mut [T],
+    (ni, no, stride): (usize, usize, usize),
+) {
+    debug_assert_eq!(ni % LANES, 0);
+    xt.clear();
+    xt.resize(stride * ni, T::zero());
+    transpose(x, xt, ni, stride);
+    let m = Weights {
+        w: delta,
+        row: stride,
+        col: 1,
+    };
+    blocked(m, None, xt, grad, (no, stride, ni), false);
+}
+
+/// `xt[b][i] = x[i][b]` for `x` of `rows` rows of `cols`: in f32 with AVX-512F by 16 × 16
+/// tiles of register shuffles (the element loop was a quarter of the weight gradient's
+/// time at 64 × 64), elsewhere, and on the edges, element by element.
+fn transpose<T: Real>(x: &[T], xt: &mut [T], rows: usize, cols: usize) {
+    assert!(
+        x.len() >= rows * cols && xt.len() >= rows * cols,
+        "transpose: too short"
+    );
+    let (mut r16, mut c16) = (0, 0);
+    if let (Some(cpu), Some(src)) = (Avx512::detect(), T::f32s(x))
+        && let Some(dst) = T::f32s_mut(xt)
+    {
+        let _ = cpu;
+        (r16, c16) = (rows / 16 * 16, cols / 16 * 16);
+        #[cfg(target_arch = "x86_64")]
+        for r in (0..r16).step_by(16) {
+            for c in (0..c16).step_by(16) {
+                // SAFETY: `cpu` proves AVX-512F, the feature `x86::transpose16` enables; it
+                // reads rows r..r+16 of x at columns c..c+16 (r + 16 ≤ rows, c + 16 ≤ cols) and
+                // writes rows c..c+16 of xt at columns r..r+16, within the lengths asserted.
+                unsafe {
+                    x86::transpose16(
+                        src.as_ptr().add(r * cols + c),
+                        cols,
+                        dst.as_mut_ptr().add(c * rows + r),
+                        rows,
+                    );
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        unreachable!("an Avx512 proof exists only on x86-64");
+    }
+    for r in 0..rows {
+        let from = if r < r16 { c16 } else { 0 };
+        for c in from..cols {
+            xt[c * rows + r] = x[r * cols + c];
+        }
+    }
+}
+
 /// [`small_weight_grad`] in plain Rust: any `Real`, any CPU.
 fn portable_weight_grad<T: Real>(
     delta: &[T],
@@ -374,6 +439,50 @@ mod x86 {
         k: usize,
         stride: usize,
         relu: bool,
+    }
+
+    /// A 16 × 16 f32 tile from `src` (rows `ss` apart) transposed into `dst` (rows `ds`
+    /// apart): pairs of rows interleaved by 32 bits, then by 64, then 128-bit blocks
+    /// gathered twice. The caller checks the feature and bounds.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn transpose16(src: *const f32, ss: usize, dst: *mut f32, ds: usize) {
+        // SAFETY (all loads and stores): the caller keeps the 16 rows of 16 in bounds.
+        let r: [__m512; 16] = std::array::from_fn(|i| unsafe { _mm512_loadu_ps(src.add(i * ss)) });
+        let t: [__m512; 16] = std::array::from_fn(|i| {
+            let (a, b) = (r[i / 2 * 2], r[i / 2 * 2 + 1]);
+            if i % 2 == 0 {
+                _mm512_unpacklo_ps(a, b)
+            } else {
+                _mm512_unpackhi_ps(a, b)
+            }
+        });
+        let u: [__m512; 16] = std::array::from_fn(|i| {
+            let base = i / 4 * 4 + (i % 4) / 2;
+            let (a, b) = (_mm512_castps_pd(t[base]), _mm512_castps_pd(t[base + 2]));
+            _mm512_castpd_ps(if i % 2 == 0 {
+                _mm512_unpacklo_pd(a, b)
+            } else {
+                _mm512_unpackhi_pd(a, b)
+            })
+        });
+        let v: [__m512; 16] = std::array::from_fn(|i| {
+            let (g, k) = (i / 8 * 8, i % 8);
+            let (a, b) = (u[g + k % 4], u[g + k % 4 + 4]);
+            if k < 4 {
+                _mm512_shuffle_f32x4::<0x88>(a, b)
+            } else {
+                _mm512_shuffle_f32x4::<0xdd>(a, b)
+            }
+        });
+        for i in 0..16 {
+            let (a, b) = (v[i % 8], v[i % 8 + 8]);
+            let w = if i < 8 {
+                _mm512_shuffle_f32x4::<0x88>(a, b)
+            } else {
+                _mm512_shuffle_f32x4::<0xdd>(a, b)
+            };
+            unsafe { _mm512_storeu_ps(dst.add(i * ds), w) };
+        }
     }
 
     /// See `blocked_f32`; the caller checks the feature and bounds.
@@ -635,6 +744,53 @@ mod tests {
                         blocked_f32(cpu, m, init, &x, &mut got, (rows, k, stride), relu);
                         assert_eq!(bits(&got), bits(&want), "rows {rows} k {k} stride {stride}");
                     }
+                }
+            }
+        }
+    }
+
+    /// The transposition puts every element where its definition says, on tiles and
+    /// edges (f32 through the AVX-512 tiles where the CPU has them, f64 element by element).
+    #[test]
+    fn transpose_moves_every_element_to_its_place() {
+        for rows in [1, 7, 16, 17, 32, 40, 64] {
+            for cols in [1, 8, 16, 24, 33, 64] {
+                let x: Vec<f32> = (0..rows * cols).map(|v| v as f32).collect();
+                let mut xt = vec![f32::NAN; rows * cols];
+                transpose(&x, &mut xt, rows, cols);
+                let x64: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+                let mut xt64 = vec![f64::NAN; rows * cols];
+                transpose(&x64, &mut xt64, rows, cols);
+                for r in 0..rows {
+                    for c in 0..cols {
+                        let want = x[r * cols + c];
+                        assert_eq!(xt[c * rows + r], want, "{rows}×{cols} at ({r}, {c})");
+                        assert_eq!(xt64[c * rows + r], f64::from(want));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The wide weight gradient is, element by element, one fused chain from zero over the
+    /// lanes in order (its documented sum), bit for bit.
+    #[test]
+    fn wide_weight_gradient_is_one_chain_per_element() {
+        let mut rng = Rng::new(5);
+        for (ni, no, stride) in [(64, 64, 64), (16, 72, 32), (128, 40, 96), (8, 3, 40)] {
+            let (d, x) = (values(&mut rng, no * stride), values(&mut rng, ni * stride));
+            let (mut g, mut xt) = (vec![f32::NAN; no * ni], Vec::new());
+            wide_weight_grad(&d, &x, &mut xt, &mut g, (ni, no, stride));
+            for o in 0..no {
+                for i in 0..ni {
+                    let want = (0..stride).fold(0.0f32, |acc, b| {
+                        d[o * stride + b].mul_add(x[i * stride + b], acc)
+                    });
+                    assert_eq!(
+                        g[o * ni + i].to_bits(),
+                        want.to_bits(),
+                        "({o}, {i}) of {ni}×{no}"
+                    );
                 }
             }
         }
