@@ -404,7 +404,7 @@ pub(super) fn route(ni: usize, no: usize, stride: usize) -> Route {
     let w = ni * no;
     if w < GEMM_MIN_WEIGHTS || stride < 4 * LANES {
         Route::Small
-    } else if w <= WIDE_MAX_WEIGHTS && ni % LANES == 0 {
+    } else if w <= WIDE_MAX_WEIGHTS && ni.is_multiple_of(LANES) {
         Route::Wide
     } else {
         Route::Gemm
