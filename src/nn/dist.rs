@@ -52,15 +52,18 @@ pub(crate) fn categorical_loss<T: Real>(
     let n = actions.len();
     let inv_n = T::one() / c::<T>(n.max(1) as f64);
     dlogits[..k * stride].fill(T::zero());
-    let mut logp = vec![T::zero(); k];
+    let (mut logp, mut probs) = (vec![T::zero(); k], vec![T::zero(); k]);
     let (mut loss, mut ent_sum) = (T::zero(), T::zero());
     for b in 0..n {
         log_softmax_lane(logits, stride, b, &mut logp);
-        let h = -logp.iter().map(|l| l.exp() * *l).sum::<T>();
+        for (p, l) in probs.iter_mut().zip(&logp) {
+            *p = l.exp();
+        }
+        let h = -probs.iter().zip(&logp).map(|(p, l)| *p * *l).sum::<T>();
         loss = loss - weights[b] * logp[actions[b]] - entropy_coef * h;
         ent_sum = ent_sum + h;
         for j in 0..k {
-            let p = logp[j].exp();
+            let p = probs[j];
             let one_hot = if j == actions[b] { T::one() } else { T::zero() };
             // d(−w log p_a)/dz_j = w (p_j − 1[j=a]); d(−β H)/dz_j = β p_j (log p_j + H).
             let g = weights[b] * (p - one_hot) + entropy_coef * p * (logp[j] + h);

@@ -303,7 +303,7 @@ impl Mlp {
                 (0, Some(d)) => &mut **d,
                 _ => &mut acts.delta_next,
             };
-            next.clear();
+            // Every element is written below (gemm without accumulation or the blocks).
             next.resize(ni * stride, T::zero());
             if gemm {
                 // δ_prev = Wᵀ · δ.

@@ -213,8 +213,7 @@ pub(super) fn wide_weight_grad<T: Real>(
     (ni, no, stride): (usize, usize, usize),
 ) {
     debug_assert_eq!(ni % LANES, 0);
-    xt.clear();
-    xt.resize(stride * ni, T::zero());
+    xt.resize(stride * ni, T::zero()); // every element is written by the transposition
     transpose(x, xt, ni, stride);
     let m = Weights {
         w: delta,

@@ -86,7 +86,7 @@ pub fn ppo_gradient<T: Real>(
 ) -> PpoLosses<T> {
     let cf = |x: f64| T::from(x).unwrap_or_else(T::zero);
     let (n, stride) = (b.n, b.stride);
-    grad[..nets.n].fill(T::zero());
+    nets.zero_summed_grad(grad);
     let mut values = std::mem::take(&mut ws.values);
     nets.values(p, b.obs, stride, n, ws, &mut values);
     ws.adv.clear();

@@ -147,6 +147,16 @@ impl PolicyNets {
         p
     }
 
+    /// Zeroes the part of a gradient that [`value_step`]'s backward passes do not
+    /// overwrite: the log-std (summed into) and a value net that is not backpropagated.
+    pub(super) fn zero_summed_grad<T: Real>(&self, grad: &mut [T]) {
+        let from = match (self.value_net, &self.value) {
+            (ValueNet::Separate, Some(_)) => self.log_std_off,
+            _ => self.value_off,
+        };
+        grad[from..self.n].fill(T::zero());
+    }
+
     /// The policy MLP's parameters.
     pub(crate) fn policy_params<'a, T>(&self, p: &'a [T]) -> &'a [T] {
         &p[..self.value_off]
@@ -391,7 +401,7 @@ pub fn pg_gradient<T: Real>(
     let cf = |x: f64| T::from(x).unwrap_or_else(T::zero);
     let (n, stride) = (b.n, b.stride);
     debug_assert_eq!(stride, padded(n).max(stride));
-    grad[..nets.n].fill(T::zero());
+    nets.zero_summed_grad(grad);
     let mut values = std::mem::take(&mut ws.values);
     nets.values(p, b.obs, stride, n, ws, &mut values);
     ws.weights.clear();
