@@ -49,13 +49,42 @@ pub(crate) fn categorical_loss<T: Real>(
     entropy_coef: T,
     dlogits: &mut [T],
 ) -> PolicyLoss<T> {
+    let fill = |b, logp: &mut [T]| log_softmax_lane(logits, stride, b, logp);
+    loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+}
+
+/// [`categorical_loss`] from each sample's log-probabilities as [`log_softmax_lane`] gave
+/// them (`log_probs[b·k + j]`), when the caller has them already.
+pub(crate) fn categorical_loss_given<T: Real>(
+    log_probs: &[T],
+    stride: usize,
+    k: usize,
+    actions: &[usize],
+    weights: &[T],
+    entropy_coef: T,
+    dlogits: &mut [T],
+) -> PolicyLoss<T> {
+    let fill = |b: usize, logp: &mut [T]| logp.copy_from_slice(&log_probs[b * k..(b + 1) * k]);
+    loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+}
+
+/// The categorical loss with sample `b`'s log-probabilities written by `fill(b, _)`.
+fn loss_of_log_probs<T: Real>(
+    mut fill: impl FnMut(usize, &mut [T]),
+    stride: usize,
+    k: usize,
+    actions: &[usize],
+    weights: &[T],
+    entropy_coef: T,
+    dlogits: &mut [T],
+) -> PolicyLoss<T> {
     let n = actions.len();
     let inv_n = T::one() / c::<T>(n.max(1) as f64);
     dlogits[..k * stride].fill(T::zero());
     let (mut logp, mut probs) = (vec![T::zero(); k], vec![T::zero(); k]);
     let (mut loss, mut ent_sum) = (T::zero(), T::zero());
     for b in 0..n {
-        log_softmax_lane(logits, stride, b, &mut logp);
+        fill(b, &mut logp);
         for (p, l) in probs.iter_mut().zip(&logp) {
             *p = l.exp();
         }

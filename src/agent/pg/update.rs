@@ -268,6 +268,8 @@ pub struct PgWork<T> {
     pub(super) weights: Vec<T>,
     pub(super) values: Vec<T>,
     pub(super) adv: Vec<T>,
+    /// A categorical head's log-probabilities per sample (`[n][k]`), PPO's ratio pass.
+    pub(super) log_probs: Vec<T>,
 }
 
 /// The parts of a policy-gradient loss.
