@@ -156,11 +156,20 @@ pub struct BenchReport {
     /// µs per agent env step of the same 64 agents learning without sharing, one thread:
     /// the floor under the sharing figure.
     pub agents64_unshared_us_per_agent_step: f64,
+    /// µs per agent env step of the shared trial outside its sharing stages (acting and
+    /// learning on buffers that sharing keeps full).
+    pub agents64_learning_us_per_agent_step: f64,
+    /// One thread's wall time over two threads' on the unshared trial.
+    pub agents64_unshared_two_thread_speedup: f64,
     /// The same Focused ES trial at 2, 10, 32 and 64 agents, one thread: sharing's cost.
     pub sharing_scaling: Vec<ScalingRow>,
     /// The largest growth of sharing's µs per agent step per agent from one size of
     /// `sharing_scaling` to the next (≤ 1: at most linear growth).
     pub sharing_scaling_growth: Option<f64>,
+    /// The largest growth of sharing's ns per experience sent from one size of
+    /// `sharing_scaling` to the next (≤ 1: moving an experience costs no more in a larger
+    /// team).
+    pub sharing_experience_cost_growth: Option<f64>,
     /// Median µs of a two-agent Focused ES round over loopback Redis (None: no redis-server).
     pub redis_round_us: Option<f64>,
     /// Bytes on the wire per round over Redis divided by the in-process payload bytes.
@@ -219,14 +228,11 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         (bench_dqn_wide(warm, block, blocks), None, None)
     };
     let episodes64 = if quick { 5 } else { 100 };
-    let (agents64_us_per_agent_step, agents64_sharing_share, wall1) =
-        bench_agents64(1, episodes64, true);
-    let (_, _, wall2) = bench_agents64(2, episodes64, true);
-    let (agents64_unshared_us_per_agent_step, _, _) = bench_agents64(1, episodes64, false);
-    let sharing_scaling = sharing::sharing_scaling(
-        episodes64,
-        (agents64_us_per_agent_step, agents64_sharing_share),
-    );
+    let shared64 = bench_agents64(1, episodes64, true);
+    let shared64_two = bench_agents64(2, episodes64, true);
+    let unshared64 = bench_agents64(1, episodes64, false);
+    let unshared64_two = bench_agents64(2, episodes64, false);
+    let sharing_scaling = sharing::sharing_scaling(episodes64, &shared64);
     let dqn_us_per_step = bench_dqn(false, warm, block, blocks);
     let dqn_per_us_per_step = bench_dqn(true, warm, block, blocks);
     let rounds = focused_rounds(&focused_variant(), 30, false);
@@ -336,11 +342,14 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         wide_speedup_vs_pytorch,
         dqn_wide_us_per_step,
         peer_pytorch_wide_us_per_step,
-        agents64_us_per_agent_step,
-        agents64_sharing_share,
-        agents64_two_thread_speedup: wall1 / wall2,
-        agents64_unshared_us_per_agent_step,
+        agents64_us_per_agent_step: shared64.us_per_agent_step,
+        agents64_sharing_share: shared64.sharing_share,
+        agents64_two_thread_speedup: shared64.wall_s / shared64_two.wall_s,
+        agents64_unshared_us_per_agent_step: unshared64.us_per_agent_step,
+        agents64_learning_us_per_agent_step: shared64.learning_us_per_agent_step(),
+        agents64_unshared_two_thread_speedup: unshared64.wall_s / unshared64_two.wall_s,
         sharing_scaling_growth: scaling_growth(&sharing_scaling),
+        sharing_experience_cost_growth: experience_cost_growth(&sharing_scaling),
         sharing_scaling,
         redis_round_us: redis.as_ref().ok().map(|r| r.round_us),
         redis_wire_ratio: redis
@@ -574,7 +583,8 @@ impl BenchReport {
         s.push_str(&format!(
             "{:<44} {:>16.1}   sharing {:.0} % of the time; unshared {:.1}\n\
              {:<44} {:>16.2}   {}\n\
-             {:<44} {:>16.2}   {}\n",
+             {:<44} {:>16.2}   the same agents unshared: {:.2}\n\
+             {:<44} {:>16.2}   {}; unshared: {:.2}\n",
             "64-agent Focused ES µs per agent step",
             self.agents64_us_per_agent_step,
             100.0 * self.agents64_sharing_share,
@@ -582,9 +592,13 @@ impl BenchReport {
             "  shared / the same agents unshared",
             shared_over_unshared,
             at_most(shared_over_unshared, 2.0, "goal ≤ 2"),
+            "  µs per agent step outside sharing",
+            self.agents64_learning_us_per_agent_step,
+            self.agents64_unshared_us_per_agent_step,
             "  2 threads' speed-up over 1",
             self.agents64_two_thread_speedup,
-            at_least(self.agents64_two_thread_speedup, 1.6, "goal ≥ 1.6")
+            at_least(self.agents64_two_thread_speedup, 1.6, "goal ≥ 1.6"),
+            self.agents64_unshared_two_thread_speedup
         ));
         if let Some(g) = self.sharing_scaling_growth {
             s.push_str(&format!(
@@ -592,6 +606,12 @@ impl BenchReport {
                 "  sharing per agent step per agent, growth",
                 g,
                 at_most(g, 1.0, "goal ≤ 1 (at most linear)")
+            ));
+        }
+        if let Some(g) = self.sharing_experience_cost_growth {
+            s.push_str(&format!(
+                "{:<44} {:>16.2}   ns per experience sent, largest growth between sizes\n",
+                "  cost of one shared experience, growth", g
             ));
         }
         s.push_str(&scaling_lines(&self.sharing_scaling));

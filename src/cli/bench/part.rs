@@ -99,21 +99,29 @@ pub fn bench_part(part: BenchPart, quick: bool, no_peer: bool) {
         ),
         BenchPart::Agents64 => {
             let episodes = if quick { 5 } else { 100 };
-            let (us, share, w1) = bench::bench_agents64(1, episodes, true);
-            let (_, _, w2) = bench::bench_agents64(2, episodes, true);
-            let (alone, _, _) = bench::bench_agents64(1, episodes, false);
+            let shared = bench::bench_agents64(1, episodes, true);
+            let shared_two = bench::bench_agents64(2, episodes, true);
+            let alone = bench::bench_agents64(1, episodes, false);
+            let alone_two = bench::bench_agents64(2, episodes, false);
             println!(
-                "64-agent Focused ES: {us:.1} µs per agent step, sharing {:.0} % of the time, \
-                 2 threads {:.2}× one; the same agents without sharing: {alone:.1} µs per \
-                 agent step",
-                100.0 * share,
-                w1 / w2
+                "64-agent Focused ES: {:.1} µs per agent step, sharing {:.0} % of the time \
+                 ({:.1} µs outside it), 2 threads {:.2}× one; the same agents without \
+                 sharing: {:.1} µs per agent step, 2 threads {:.2}× one",
+                shared.us_per_agent_step,
+                100.0 * shared.sharing_share,
+                shared.learning_us_per_agent_step(),
+                shared.wall_s / shared_two.wall_s,
+                alone.us_per_agent_step,
+                alone.wall_s / alone_two.wall_s
             );
-            let rows = bench::sharing_scaling(episodes, (us, share));
+            let rows = bench::sharing_scaling(episodes, &shared);
             if let Some(g) = bench::scaling_growth(&rows) {
                 println!(
                     "sharing per agent step per agent, largest growth between sizes: {g:.2} (goal ≤ 1)"
                 );
+            }
+            if let Some(g) = bench::experience_cost_growth(&rows) {
+                println!("ns per experience sent, largest growth between sizes: {g:.2}");
             }
             print!("{}", bench::scaling_lines(&rows));
         }

@@ -181,21 +181,37 @@ pub fn bench_sharing_share(trials: usize) -> f64 {
     share / wall
 }
 
+/// What one multi-agent trial of [`bench_agents`] measured.
+#[derive(Debug, Clone, Copy)]
+pub struct TeamRun {
+    /// µs of wall time per agent env step.
+    pub us_per_agent_step: f64,
+    /// Share of the wall time spent sharing.
+    pub sharing_share: f64,
+    /// Wall seconds of the trial.
+    pub wall_s: f64,
+    /// Experiences the agents sent one another (every teacher's total).
+    pub shared: u64,
+    /// Agent env steps (every agent's total).
+    pub steps: u64,
+}
+
+impl TeamRun {
+    /// µs per agent env step outside the sharing stages (acting and learning).
+    pub fn learning_us_per_agent_step(&self) -> f64 {
+        self.us_per_agent_step * (1.0 - self.sharing_share)
+    }
+}
+
 /// One 64-agent Focused ES trial of the bench config (CartPole-v0, `episodes` episodes per
 /// agent) in a pool of `threads` threads, or (`share` false) the same 64 agents learning
-/// without sharing: (µs of wall time per agent env step, share of the wall time spent
-/// sharing, wall seconds).
-pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> (f64, f64, f64) {
+/// without sharing.
+pub fn bench_agents64(threads: usize, episodes: usize, share: bool) -> TeamRun {
     bench_agents(64, threads, episodes, share)
 }
 
 /// [`bench_agents64`] with `agents` agents.
-pub fn bench_agents(
-    agents: usize,
-    threads: usize,
-    episodes: usize,
-    share: bool,
-) -> (f64, f64, f64) {
+pub fn bench_agents(agents: usize, threads: usize, episodes: usize, share: bool) -> TeamRun {
     let mut v = focused_variant();
     if !share {
         v.sharing.method = maces::sharing::ShareMethod::None;
@@ -211,7 +227,13 @@ pub fn bench_agents(
     };
     let steps: u64 = rs.iter().map(|r| r.steps).sum();
     let wall = rs[0].wall_s;
-    (wall * 1e6 / steps as f64, rs[0].sharing_wall_s / wall, wall)
+    TeamRun {
+        us_per_agent_step: wall * 1e6 / steps as f64,
+        sharing_share: rs[0].sharing_wall_s / wall,
+        wall_s: wall,
+        shared: rs.iter().map(|r| r.experiences_sent).sum(),
+        steps,
+    }
 }
 
 /// The team sizes of [`sharing_scaling`].
@@ -227,27 +249,37 @@ pub struct ScalingRow {
     pub us_per_agent_step: f64,
     /// µs of that spent sharing (the trial's sharing wall time over its agent env steps).
     pub sharing_us_per_agent_step: f64,
+    /// Experiences sent per agent env step: how much the team shared.
+    pub shared_per_agent_step: f64,
+    /// ns of sharing per experience sent: what moving one costs (requests, draws, copies,
+    /// stores), whatever how many are moved.
+    pub sharing_ns_per_experience: f64,
 }
 
-/// One [`ScalingRow`] per size of [`SCALING_AGENTS`]; the 64-agent row is `at_64` (µs per
-/// agent step, sharing's share), the one-thread [`bench_agents64`] trial the caller has
-/// already measured, so it is not run twice.
-pub fn sharing_scaling(episodes: usize, at_64: (f64, f64)) -> Vec<ScalingRow> {
+impl ScalingRow {
+    /// The row of one trial of `agents` agents.
+    fn of(agents: usize, run: &TeamRun) -> Self {
+        let sharing_us_per_agent_step = run.us_per_agent_step * run.sharing_share;
+        let shared_per_agent_step = run.shared as f64 / run.steps as f64;
+        ScalingRow {
+            agents,
+            us_per_agent_step: run.us_per_agent_step,
+            sharing_us_per_agent_step,
+            shared_per_agent_step,
+            sharing_ns_per_experience: 1e3 * sharing_us_per_agent_step / shared_per_agent_step,
+        }
+    }
+}
+
+/// One [`ScalingRow`] per size of [`SCALING_AGENTS`]; the 64-agent row is `at_64`, the
+/// one-thread [`bench_agents64`] trial the caller has already measured, so it is not run
+/// twice.
+pub fn sharing_scaling(episodes: usize, at_64: &TeamRun) -> Vec<ScalingRow> {
     SCALING_AGENTS
         .iter()
-        .map(|&agents| {
-            let (us, share) = match agents {
-                64 => at_64,
-                _ => {
-                    let (us, share, _) = bench_agents(agents, 1, episodes, true);
-                    (us, share)
-                }
-            };
-            ScalingRow {
-                agents,
-                us_per_agent_step: us,
-                sharing_us_per_agent_step: us * share,
-            }
+        .map(|&agents| match agents {
+            64 => ScalingRow::of(agents, at_64),
+            _ => ScalingRow::of(agents, &bench_agents(agents, 1, episodes, true)),
         })
         .collect()
 }
@@ -256,10 +288,22 @@ pub fn sharing_scaling(episodes: usize, at_64: (f64, f64)) -> Vec<ScalingRow> {
 /// the next: at most 1 when the cost grows at most linearly with the number of agents
 /// between every two sizes measured.
 pub fn scaling_growth(rows: &[ScalingRow]) -> Option<f64> {
-    let per_agent = |r: &ScalingRow| r.sharing_us_per_agent_step / r.agents as f64;
+    largest_growth(rows, |r| r.sharing_us_per_agent_step / r.agents as f64)
+}
+
+/// The largest growth of the cost of one shared experience from one team size to the
+/// next: at most 1 when moving an experience costs no more in a larger team, so that
+/// sharing's cost grows with the team only through how much it shares.
+pub fn experience_cost_growth(rows: &[ScalingRow]) -> Option<f64> {
+    largest_growth(rows, |r| r.sharing_ns_per_experience)
+}
+
+/// The largest ratio of `f` between one row and the next (a row where `f` is not positive
+/// and finite takes part in no ratio).
+fn largest_growth(rows: &[ScalingRow], f: impl Fn(&ScalingRow) -> f64) -> Option<f64> {
     rows.windows(2)
-        .filter(|w| per_agent(&w[0]) > 0.0)
-        .map(|w| per_agent(&w[1]) / per_agent(&w[0]))
+        .filter(|w| f(&w[0]) > 0.0 && w.iter().all(|r| f(r).is_finite()))
+        .map(|w| f(&w[1]) / f(&w[0]))
         .reduce(f64::max)
 }
 
@@ -268,11 +312,14 @@ pub fn scaling_lines(rows: &[ScalingRow]) -> String {
     rows.iter()
         .map(|r| {
             format!(
-                "  {:>2} agents: {:.2} µs per agent step, {:.2} of them sharing ({:.3} per agent)\n",
+                "  {:>2} agents: {:.2} µs per agent step, {:.2} of them sharing ({:.3} per \
+                 agent); {:.1} experiences sent per agent step, {:.0} ns of sharing each\n",
                 r.agents,
                 r.us_per_agent_step,
                 r.sharing_us_per_agent_step,
-                r.sharing_us_per_agent_step / r.agents as f64
+                r.sharing_us_per_agent_step / r.agents as f64,
+                r.shared_per_agent_step,
+                r.sharing_ns_per_experience
             )
         })
         .collect()
@@ -289,8 +336,49 @@ mod tests {
                 agents,
                 us_per_agent_step: 1.0 + cost(agents as f64),
                 sharing_us_per_agent_step: cost(agents as f64),
+                shared_per_agent_step: 1.0,
+                sharing_ns_per_experience: 1e3 * cost(agents as f64),
             })
             .collect()
+    }
+
+    #[test]
+    fn a_row_splits_sharing_into_how_much_and_what_each_costs() {
+        // 4 µs per agent step, a quarter of it sharing, 500 experiences over 1000 steps.
+        let run = TeamRun {
+            us_per_agent_step: 4.0,
+            sharing_share: 0.25,
+            wall_s: 0.004,
+            shared: 500,
+            steps: 1000,
+        };
+        let r = ScalingRow::of(8, &run);
+        assert_eq!(r.sharing_us_per_agent_step, 1.0);
+        assert_eq!(r.shared_per_agent_step, 0.5);
+        assert_eq!(r.sharing_ns_per_experience, 2000.0);
+        assert_eq!(run.learning_us_per_agent_step(), 3.0);
+    }
+
+    #[test]
+    fn experience_cost_growth_sees_the_cost_of_one_experience_only() {
+        // Sharing per agent step quadruples per doubling of the team because twice as much
+        // is shared per agent each time; each experience costs the same: growth 1.
+        let mut rs = rows(|n| 0.01 * n * n);
+        for r in &mut rs {
+            r.shared_per_agent_step = 0.1 * (r.agents * r.agents) as f64;
+            r.sharing_ns_per_experience =
+                1e3 * r.sharing_us_per_agent_step / r.shared_per_agent_step;
+        }
+        assert!(scaling_growth(&rs).expect("rows") > 1.0);
+        let g = experience_cost_growth(&rs).expect("rows");
+        assert!((g - 1.0).abs() < 1e-12, "{g}");
+        // An experience costing 1.5× from 32 agents to 64 is reported.
+        rs[3].sharing_ns_per_experience *= 1.5;
+        let g = experience_cost_growth(&rs).expect("rows");
+        assert!((g - 1.5).abs() < 1e-12, "{g}");
+        // A team that sent nothing (∞ ns per experience) takes part in no ratio.
+        rs[1].sharing_ns_per_experience = f64::INFINITY;
+        assert!((experience_cost_growth(&rs).expect("rows") - 1.5).abs() < 1e-12);
     }
 
     #[test]
