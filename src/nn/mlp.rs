@@ -1,9 +1,11 @@
 //! The multilayer perceptron: ReLU (or tanh) after every layer but the last, batched
 //! forward and backward over feature-major activations (register loops for the thesis
-//! sizes, register blocks without packing for 64 × 64, gemm above; see `Route`),
+//! sizes, register blocks without packing for 64 × 64 in f32 with AVX-512F, gemm above and
+//! elsewhere; see `Route`),
 //! PyTorch-default or orthogonal initialisation.
 
 use super::matmul::{Mat, MatMut, matmul};
+use super::shifted::Avx512;
 use super::small::{small_forward, small_input_grad, small_weight_grad, wide_weight_grad};
 use super::{LANES, NnError, Real};
 use crate::rng::Rng;
@@ -161,7 +163,7 @@ impl Mlp {
             let tanh = hidden && self.activation == Activation::Tanh;
             let w = &params[wo..wo + ni * no];
             let bias = &params[bo..bo + no];
-            if route(ni, no, stride) == Route::Gemm {
+            if route::<T>(ni, no, stride) == Route::Gemm {
                 for o in 0..no {
                     out[o * stride..(o + 1) * stride].fill(bias[o]);
                 }
@@ -273,7 +275,7 @@ impl Mlp {
             let (wo, bo, ni, no) = self.layer(l);
             let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
             let delta = &acts.delta;
-            let route = route(ni, no, stride);
+            let route = route::<T>(ni, no, stride);
             let gemm = route == Route::Gemm;
             if let Some(grad) = grad.as_deref_mut() {
                 for o in 0..no {
@@ -380,9 +382,12 @@ fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
 /// thesis network, whose results the golden tests hold) for the wide route or `gemm`.
 pub const GEMM_MIN_WEIGHTS: usize = 4_096;
 
-/// Layers of [`GEMM_MIN_WEIGHTS`] up to this many weights take the wide route (SB3's 64-64
-/// networks: PPO 7–10 % and the 4-64-64-2 DQN 5–9 % faster than on gemm in alternating
-/// `maces bench --only ppo` / `dqn-wide` runs); larger ones, not measured, go through gemm.
+/// Layers of [`GEMM_MIN_WEIGHTS`] up to this many weights take the wide route in f32 where
+/// the CPU has AVX-512F (SB3's 64-64 networks: PPO 7–10 % and the 4-64-64-2 DQN 5–9 %
+/// faster than on gemm in alternating `maces bench --only ppo` / `dqn-wide` runs); larger
+/// ones, not measured, go through gemm. Without AVX-512F the blocks are the portable loops,
+/// which ran the same DQN 2.4× and PPO 2.4–3.3× slower than gemm (a build for Zen 3's
+/// AVX2 + FMA with the AVX-512 kernels switched off), so those layers stay on gemm there.
 pub const WIDE_MAX_WEIGHTS: usize = 4_096;
 
 /// Which kernels run a layer's three products.
@@ -390,21 +395,23 @@ pub const WIDE_MAX_WEIGHTS: usize = 4_096;
 pub(super) enum Route {
     /// `nn::small`'s register loops.
     Small,
-    /// `nn::small`'s register blocks for the forward and input-gradient products and for
-    /// the weight gradient over the transposed input: no packing, which costs gemm more than
-    /// it saves at 64 × 64.
+    /// `nn::small`'s AVX-512 register blocks for the forward and input-gradient products
+    /// and for the weight gradient over the transposed input: no packing, which costs gemm
+    /// more than it saves at 64 × 64 (f32 on a CPU with AVX-512F only).
     Wide,
     /// The `gemm` crate.
     Gemm,
 }
 
-/// The route of a layer of `ni` inputs and `no` outputs over `stride` lanes.
+/// The route of a layer of `ni` inputs and `no` outputs over `stride` lanes, in `T` on
+/// this CPU (the wide route needs the f32 AVX-512 blocks).
 #[inline]
-pub(super) fn route(ni: usize, no: usize, stride: usize) -> Route {
+pub(super) fn route<T: Real>(ni: usize, no: usize, stride: usize) -> Route {
     let w = ni * no;
+    let wide_blocks = || T::f32s(&[]).is_some() && Avx512::detect().is_some();
     if w < GEMM_MIN_WEIGHTS || stride < 4 * LANES {
         Route::Small
-    } else if w <= WIDE_MAX_WEIGHTS && ni.is_multiple_of(LANES) {
+    } else if w <= WIDE_MAX_WEIGHTS && ni.is_multiple_of(LANES) && wide_blocks() {
         Route::Wide
     } else {
         Route::Gemm

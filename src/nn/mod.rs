@@ -718,16 +718,29 @@ mod tests {
     /// and parameter and input gradients match finite differences.
     #[test]
     fn gemm_layers_match_forward_one_and_finite_differences() {
-        assert!(route(130, 130, 32) == Route::Gemm && route(3, 130, 32) == Route::Small);
+        assert!(route::<f64>(130, 130, 32) == Route::Gemm);
+        assert!(route::<f32>(130, 130, 32) == Route::Gemm);
+        assert!(route::<f64>(3, 130, 32) == Route::Small);
         batched_layers_match_forward_one_and_finite_differences(130);
     }
 
-    /// The same for the wide route (64 × 64, SB3's networks), in f64 and in f32 (the
-    /// AVX-512 blocks where the CPU has them) against the f64 gradient.
+    /// The same for 64 × 64 layers (SB3's networks) in f64 (gemm), and in f32 (the wide
+    /// route's AVX-512 blocks where the CPU has them, gemm elsewhere) against the f64
+    /// gradient.
     #[test]
     fn wide_layers_match_forward_one_and_finite_differences() {
-        assert!(route(64, 64, 32) == Route::Wide && route(64, 64, 16) == Route::Small);
-        assert!(route(64, 72, 64) == Route::Gemm && route(1, 4096, 64) == Route::Gemm);
+        let wide = if super::shifted::Avx512::detect().is_some() {
+            Route::Wide
+        } else {
+            Route::Gemm
+        };
+        assert!(route::<f32>(64, 64, 32) == wide && route::<f32>(64, 64, 16) == Route::Small);
+        assert!(
+            route::<f64>(64, 64, 32) == Route::Gemm,
+            "no f64 wide blocks"
+        );
+        assert!(route::<f32>(64, 72, 64) == Route::Gemm);
+        assert!(route::<f32>(1, 4096, 64) == Route::Gemm);
         let (net, p, x, g) = batched_layers_match_forward_one_and_finite_differences(64);
         let cast = |v: &[f64]| v.iter().map(|&a| a as f32).collect::<Vec<f32>>();
         let (p32, x32) = (cast(&p), cast(&x));
