@@ -386,8 +386,9 @@ pub const GEMM_MIN_WEIGHTS: usize = 4_096;
 /// the CPU has AVX-512F (SB3's 64-64 networks: PPO 7–10 % and the 4-64-64-2 DQN 5–9 %
 /// faster than on gemm in alternating `maces bench --only ppo` / `dqn-wide` runs); larger
 /// ones, not measured, go through gemm. Without AVX-512F the blocks are the portable loops,
-/// which ran the same DQN 2.4× and PPO 2.4–3.3× slower than gemm (a build for Zen 3's
-/// AVX2 + FMA with the AVX-512 kernels switched off), so those layers stay on gemm there.
+/// which ran the same DQN 1.2–1.7× and PPO 1.2–1.8× slower than gemm's AVX2 + FMA kernels
+/// (a build for Zen 3's instruction set with every AVX-512 kernel off), so those layers stay
+/// on gemm there.
 pub const WIDE_MAX_WEIGHTS: usize = 4_096;
 
 /// Which kernels run a layer's three products.
