@@ -38,25 +38,21 @@ pub(crate) struct PolicyLoss<T> {
     pub entropy: T,
 }
 
-/// Categorical policy loss `−(1/n) Σ w_b log π(a_b|s_b) − β (1/n) Σ H_b` over logits
-/// `[k][stride]`; writes dL/dlogits into `dlogits` (zero in padding lanes).
-pub(crate) fn categorical_loss<T: Real>(
-    logits: &[T],
-    stride: usize,
-    k: usize,
-    actions: &[usize],
-    weights: &[T],
-    entropy_coef: T,
-    dlogits: &mut [T],
-) -> PolicyLoss<T> {
-    let fill = |b, logp: &mut [T]| log_softmax_lane(logits, stride, b, logp);
-    loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+/// Where a categorical loss reads each sample's log-probabilities.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum LogProbs<'a, T> {
+    /// Logits `[k][stride]`: their log-softmax, lane by lane.
+    Logits(&'a [T]),
+    /// Log-probabilities as [`log_softmax_lane`] gave them (`[b·k + j]`), when the caller
+    /// has them already.
+    Given(&'a [T]),
 }
 
-/// [`categorical_loss`] from each sample's log-probabilities as [`log_softmax_lane`] gave
-/// them (`log_probs[b·k + j]`), when the caller has them already.
-pub(crate) fn categorical_loss_given<T: Real>(
-    log_probs: &[T],
+/// Categorical policy loss `−(1/n) Σ w_b log π(a_b|s_b) − β (1/n) Σ H_b` over the
+/// log-probabilities of `src` (`k` actions, lanes `stride` apart); writes dL/dlogits into
+/// `dlogits` (zero in padding lanes).
+pub(crate) fn categorical_loss<T: Real>(
+    src: LogProbs<'_, T>,
     stride: usize,
     k: usize,
     actions: &[usize],
@@ -64,8 +60,16 @@ pub(crate) fn categorical_loss_given<T: Real>(
     entropy_coef: T,
     dlogits: &mut [T],
 ) -> PolicyLoss<T> {
-    let fill = |b: usize, logp: &mut [T]| logp.copy_from_slice(&log_probs[b * k..(b + 1) * k]);
-    loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+    match src {
+        LogProbs::Logits(logits) => {
+            let fill = |b, logp: &mut [T]| log_softmax_lane(logits, stride, b, logp);
+            loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+        }
+        LogProbs::Given(lp) => {
+            let fill = |b: usize, logp: &mut [T]| logp.copy_from_slice(&lp[b * k..(b + 1) * k]);
+            loss_of_log_probs(fill, stride, k, actions, weights, entropy_coef, dlogits)
+        }
+    }
 }
 
 /// The categorical loss with sample `b`'s log-probabilities written by `fill(b, _)`.
@@ -209,6 +213,35 @@ mod tests {
     }
 
     #[test]
+    fn given_log_probs_give_the_logits_loss_bit_for_bit() {
+        let (k, stride) = (3, 8);
+        let logits: Vec<f32> = (0..k * stride)
+            .map(|i| ((i * 7) % 11) as f32 * 0.3 - 1.0)
+            .collect();
+        let actions = [0, 2, 1, 1, 2];
+        let w = [0.5, -1.0, 2.0, 0.3, 1.1];
+        let mut lp = vec![0.0f32; actions.len() * k];
+        for (b, row) in lp.chunks_exact_mut(k).enumerate() {
+            log_softmax_lane(&logits, stride, b, row);
+        }
+        let (mut g1, mut g2) = (vec![1.0f32; k * stride], vec![2.0f32; k * stride]);
+        let a = categorical_loss(
+            LogProbs::Logits(&logits),
+            stride,
+            k,
+            &actions,
+            &w,
+            0.07,
+            &mut g1,
+        );
+        let b = categorical_loss(LogProbs::Given(&lp), stride, k, &actions, &w, 0.07, &mut g2);
+        assert_eq!(a.loss.to_bits(), b.loss.to_bits());
+        assert_eq!(a.entropy.to_bits(), b.entropy.to_bits());
+        let bits = |g: &[f32]| g.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&g1), bits(&g2));
+    }
+
+    #[test]
     fn categorical_gradient_matches_finite_differences() {
         let (k, stride) = (3, 8);
         let logits: Vec<f64> = (0..k * stride)
@@ -219,10 +252,18 @@ mod tests {
         let beta = 0.07;
         let f = |z: &[f64]| {
             let mut g = vec![0.0; k * stride];
-            categorical_loss(z, stride, k, &actions, &w, beta, &mut g).loss
+            categorical_loss(LogProbs::Logits(z), stride, k, &actions, &w, beta, &mut g).loss
         };
         let mut g = vec![0.0; k * stride];
-        categorical_loss(&logits, stride, k, &actions, &w, beta, &mut g);
+        categorical_loss(
+            LogProbs::Logits(&logits),
+            stride,
+            k,
+            &actions,
+            &w,
+            beta,
+            &mut g,
+        );
         for (i, gi) in g.iter().enumerate() {
             let want = fd(&f, &logits, i);
             assert!((gi - want).abs() < 1e-7, "logit {i}: {gi} vs {want}");

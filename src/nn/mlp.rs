@@ -276,7 +276,6 @@ impl Mlp {
             let input: &[T] = if l == 0 { x } else { &acts.outs[l - 1] };
             let delta = &acts.delta;
             let route = route::<T>(ni, no, stride);
-            let gemm = route == Route::Gemm;
             if let Some(grad) = grad.as_deref_mut() {
                 for o in 0..no {
                     grad[bo + o] = lane_sum(&delta[o * stride..(o + 1) * stride]);
@@ -307,7 +306,7 @@ impl Mlp {
             };
             // Every element is written below (gemm without accumulation or the blocks).
             next.resize(ni * stride, T::zero());
-            if gemm {
+            if route == Route::Gemm {
                 // δ_prev = Wᵀ · δ.
                 matmul(
                     MatMut::rows(next, ni, stride),
@@ -315,8 +314,7 @@ impl Mlp {
                     Mat::rows(&params[wo..wo + no * ni], no, ni).t(),
                     Mat::rows(delta, no, stride),
                 );
-            }
-            if !gemm {
+            } else {
                 small_input_grad(&params[wo..wo + no * ni], delta, next, (ni, no, stride));
             }
             if l == 0 {

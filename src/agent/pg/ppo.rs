@@ -10,7 +10,7 @@
 
 use super::update::{Head, PgActions, PgWork, PolicyNets, lane_log_prob, normalize, value_step};
 use super::{PgAgent, Rollout};
-use crate::nn::dist::{categorical_loss_given, gaussian_loss};
+use crate::nn::dist::{LogProbs, categorical_loss, gaussian_loss};
 use crate::nn::{Real, clip_grad_norm, padded};
 use crate::rng::Rng;
 
@@ -107,9 +107,10 @@ pub fn ppo_gradient<T: Real>(
     let (mut surrogate, mut clipped, mut kl) = (T::zero(), T::zero(), T::zero());
     ws.weights.clear();
     ws.log_probs.clear();
+    let discrete = matches!(b.actions, PgActions::Discrete(_));
     for s in 0..n {
         let logp = lane_log_prob(out, stride, s, &b.actions, log_std, &mut lane, &mut taken);
-        if let PgActions::Discrete(_) = b.actions {
+        if discrete {
             ws.log_probs.extend_from_slice(&lane); // the categorical loss's, computed once
         }
         let log_ratio = logp - b.old_log_prob[s];
@@ -127,8 +128,8 @@ pub fn ppo_gradient<T: Real>(
     ws.dy_p.resize(width * stride, T::zero());
     let entropy = match b.actions {
         PgActions::Discrete(a) => {
-            categorical_loss_given(
-                &ws.log_probs,
+            categorical_loss(
+                LogProbs::Given(&ws.log_probs),
                 stride,
                 k,
                 &a[..n],

@@ -10,7 +10,7 @@
 //! and value terms are summed in one fixed order per lane.
 
 use crate::nn::dist::{
-    PolicyLoss, categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane,
+    LogProbs, PolicyLoss, categorical_loss, gaussian_log_prob, gaussian_loss, log_softmax_lane,
 };
 use crate::nn::{Activation, Activations, Mlp, NnError, Real, TensorSlot, padded};
 use crate::rng::Rng;
@@ -429,7 +429,7 @@ pub fn pg_gradient<T: Real>(
     ws.dy_p.resize(width * stride, T::zero());
     let pl: PolicyLoss<T> = match b.actions {
         PgActions::Discrete(a) => categorical_loss(
-            out,
+            LogProbs::Logits(out),
             stride,
             k,
             &a[..n],
@@ -550,7 +550,16 @@ mod tests {
                     let mut d = vec![0.0; nets.policy.output_dim() * stride];
                     let pl = match actions {
                         PgActions::Discrete(a) => {
-                            categorical_loss(&out, stride, 3, a, &frozen, 0.03, &mut d).loss
+                            categorical_loss(
+                                LogProbs::Logits(&out),
+                                stride,
+                                3,
+                                a,
+                                &frozen,
+                                0.03,
+                                &mut d,
+                            )
+                            .loss
                         }
                         PgActions::Continuous(ac) => {
                             let mut dl = vec![0.0; 2];
