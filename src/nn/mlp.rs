@@ -5,7 +5,6 @@
 //! PyTorch-default or orthogonal initialisation.
 
 use super::matmul::{Mat, MatMut, matmul};
-use super::shifted::Avx512;
 use super::small::{small_forward, small_input_grad, small_weight_grad, wide_weight_grad};
 use super::{LANES, NnError, Real};
 use crate::rng::Rng;
@@ -381,12 +380,13 @@ fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
 pub const GEMM_MIN_WEIGHTS: usize = 4_096;
 
 /// Layers of [`GEMM_MIN_WEIGHTS`] up to this many weights take the wide route in f32 where
-/// the CPU has AVX-512F (SB3's 64-64 networks: PPO 7–10 % and the 4-64-64-2 DQN 5–9 %
-/// faster than on gemm in alternating `maces bench --only ppo` / `dqn-wide` runs); larger
-/// ones, not measured, go through gemm. Without AVX-512F the blocks are the portable loops,
-/// which ran the same DQN 1.2–1.7× and PPO 1.2–1.8× slower than gemm's AVX2 + FMA kernels
-/// (a build for Zen 3's instruction set with every AVX-512 kernel off), so those layers stay
-/// on gemm there.
+/// the CPU has AVX-512F or AVX2 and FMA (SB3's 64-64 networks). With AVX-512F: PPO 7–10 %
+/// and the 4-64-64-2 DQN 5–9 % faster than on gemm in alternating `maces bench --only ppo` /
+/// `dqn-wide` runs. With AVX2 (a Zen 3 EPYC, which lacks AVX-512), the 8-lane blocks and
+/// transpose ran that DQN at 46–52 µs per step against gemm's 55–67 (three alternating
+/// pairs), PPO within the noise. Each element is one chain in a fixed order on every
+/// kernel, so these layers give the same bits on AVX2 and AVX-512 machines. Larger layers,
+/// not measured, go through gemm.
 pub const WIDE_MAX_WEIGHTS: usize = 4_096;
 
 /// Which kernels run a layer's three products.
@@ -394,20 +394,20 @@ pub const WIDE_MAX_WEIGHTS: usize = 4_096;
 pub(super) enum Route {
     /// `nn::small`'s register loops.
     Small,
-    /// `nn::small`'s AVX-512 register blocks for the forward and input-gradient products
+    /// `nn::small`'s vector register blocks for the forward and input-gradient products
     /// and for the weight gradient over the transposed input: no packing, which costs gemm
-    /// more than it saves at 64 × 64 (f32 on a CPU with AVX-512F only).
+    /// more than it saves at 64 × 64 (f32 on a CPU with AVX-512F, or AVX2 and FMA).
     Wide,
     /// The `gemm` crate.
     Gemm,
 }
 
 /// The route of a layer of `ni` inputs and `no` outputs over `stride` lanes, in `T` on
-/// this CPU (the wide route needs the f32 AVX-512 blocks).
+/// this CPU (the wide route needs the f32 vector blocks).
 #[inline]
 pub(super) fn route<T: Real>(ni: usize, no: usize, stride: usize) -> Route {
     let w = ni * no;
-    let wide_blocks = || T::f32s(&[]).is_some() && Avx512::detect().is_some();
+    let wide_blocks = || T::f32s(&[]).is_some() && super::small::vector_blocks();
     if w < GEMM_MIN_WEIGHTS || stride < 4 * LANES {
         Route::Small
     } else if w <= WIDE_MAX_WEIGHTS && ni.is_multiple_of(LANES) && wide_blocks() {

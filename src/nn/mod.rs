@@ -725,15 +725,17 @@ mod tests {
     }
 
     /// The same for 64 × 64 layers (SB3's networks) in f64 (gemm), and in f32 (the wide
-    /// route's AVX-512 blocks where the CPU has them, gemm elsewhere) against the f64
+    /// route's AVX-512 or AVX2 blocks where the CPU has them, gemm elsewhere) against the f64
     /// gradient.
     #[test]
     fn wide_layers_match_forward_one_and_finite_differences() {
-        let wide = if super::shifted::Avx512::detect().is_some() {
-            Route::Wide
-        } else {
-            Route::Gemm
-        };
+        #[cfg(target_arch = "x86_64")]
+        let vector = super::shifted::Avx512::detect().is_some()
+            || (std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"));
+        #[cfg(not(target_arch = "x86_64"))]
+        let vector = false;
+        let wide = if vector { Route::Wide } else { Route::Gemm };
         assert!(route::<f32>(64, 64, 32) == wide && route::<f32>(64, 64, 16) == Route::Small);
         assert!(
             route::<f64>(64, 64, 32) == Route::Gemm,

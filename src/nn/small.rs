@@ -20,7 +20,10 @@
 //! golden tests pass unchanged). Thesis DQN step, alternating `maces bench --only dqn` runs:
 //! 17.0–18.8 → 11.8–13.7 µs with the weight gradient, then 9.3–13.2 → 6.4–10.6 µs with the
 //! blocks (a loaded machine). Portable code for both ran at the speeds above: LLVM neither
-//! keeps the folds in registers nor reuses a loaded input vector across rows.
+//! keeps the folds in registers nor reuses a loaded input vector across rows. CPUs without
+//! AVX-512F (a Zen 3 EPYC) run the blocks on AVX2 and FMA in 8-lane tiles instead of the
+//! portable loops: thesis DQN step 3.86–4.10 → 3.47–3.64 µs there (three alternating
+//! `--only dqn --no-peer` pairs), the same bits.
 
 use super::shifted::Avx512;
 use super::{LANES, Real};
@@ -81,7 +84,7 @@ fn blocked<T: Real>(
     (rows, k, stride): (usize, usize, usize),
     relu: bool,
 ) {
-    if let (Some(cpu), Some(w), Some(xs)) = (Avx512::detect(), T::f32s(m.w), T::f32s(x))
+    if let (Some(cpu), Some(w), Some(xs)) = (BlockCpu::detect(), T::f32s(m.w), T::f32s(x))
         && let Some(o) = T::f32s_mut(out)
     {
         let init = init.map(|i| T::f32s(i).unwrap_or(&[]));
@@ -93,6 +96,29 @@ fn blocked<T: Real>(
         return blocked_f32(cpu, m, init, xs, o, (rows, k, stride), relu);
     }
     portable_blocked(m, init, x, out, (rows, k, stride), relu);
+}
+
+/// Whether this CPU runs [`blocked`] on vector kernels (AVX-512F, or AVX2 and FMA).
+pub(super) fn vector_blocks() -> bool {
+    BlockCpu::detect().is_some()
+}
+
+/// The vector kernels [`blocked`] can run on this CPU: AVX-512F's, else AVX2 and FMA's.
+#[derive(Debug, Clone, Copy)]
+enum BlockCpu {
+    /// 16-lane tiles (`x86::blocked`).
+    Avx512(Avx512),
+    /// 8-lane tiles (`x86::blocked_avx2`).
+    Avx2(Avx2Fma),
+}
+
+impl BlockCpu {
+    /// The widest kernels this CPU runs, if any.
+    fn detect() -> Option<Self> {
+        Avx512::detect()
+            .map(BlockCpu::Avx512)
+            .or_else(|| Avx2Fma::detect().map(BlockCpu::Avx2))
+    }
 }
 
 /// [`blocked`] in plain Rust: any `Real`, any CPU.
@@ -223,41 +249,47 @@ pub(super) fn wide_weight_grad<T: Real>(
     blocked(m, None, xt, grad, (no, stride, ni), false);
 }
 
-/// `xt[b][i] = x[i][b]` for `x` of `rows` rows of `cols`: in f32 with AVX-512F by 16 × 16
-/// tiles of register shuffles (the element loop was a quarter of the weight gradient's
-/// time at 64 × 64), elsewhere, and on the edges, element by element.
+/// `xt[b][i] = x[i][b]` for `x` of `rows` rows of `cols`: in f32 by tiles of register
+/// shuffles, 16 × 16 with AVX-512F or 8 × 8 with AVX2 (the element loop was a quarter of the
+/// weight gradient's time at 64 × 64), elsewhere, and on the edges, element by element.
 fn transpose<T: Real>(x: &[T], xt: &mut [T], rows: usize, cols: usize) {
     assert!(
         x.len() >= rows * cols && xt.len() >= rows * cols,
         "transpose: too short"
     );
-    let (mut r16, mut c16) = (0, 0);
-    if let (Some(cpu), Some(src)) = (Avx512::detect(), T::f32s(x))
+    let (mut rt, mut ct) = (0, 0);
+    if let (Some(cpu), Some(src)) = (BlockCpu::detect(), T::f32s(x))
         && let Some(dst) = T::f32s_mut(xt)
     {
-        let _ = cpu;
-        (r16, c16) = (rows / 16 * 16, cols / 16 * 16);
+        let n = match cpu {
+            BlockCpu::Avx512(_) => 16,
+            BlockCpu::Avx2(_) => 8,
+        };
+        (rt, ct) = (rows / n * n, cols / n * n);
         #[cfg(target_arch = "x86_64")]
-        for r in (0..r16).step_by(16) {
-            for c in (0..c16).step_by(16) {
-                // SAFETY: `cpu` proves AVX-512F, the feature `x86::transpose16` enables; it
-                // reads rows r..r+16 of x at columns c..c+16 (r + 16 ≤ rows, c + 16 ≤ cols) and
-                // writes rows c..c+16 of xt at columns r..r+16, within the lengths asserted.
+        for r in (0..rt).step_by(n) {
+            for c in (0..ct).step_by(n) {
+                let (s, d) = (
+                    src[r * cols + c..].as_ptr(),
+                    dst[c * rows + r..].as_mut_ptr(),
+                );
+                // SAFETY: `cpu` proves the features the kernel it names enables (AVX-512F for
+                // `x86::transpose16`, AVX2 for `x86::transpose8`); each reads rows r..r+n of x
+                // at columns c..c+n (r + n ≤ rows, c + n ≤ cols) and writes rows c..c+n of xt
+                // at columns r..r+n, within the lengths asserted.
                 unsafe {
-                    x86::transpose16(
-                        src.as_ptr().add(r * cols + c),
-                        cols,
-                        dst.as_mut_ptr().add(c * rows + r),
-                        rows,
-                    );
+                    match cpu {
+                        BlockCpu::Avx512(_) => x86::transpose16(s, cols, d, rows),
+                        BlockCpu::Avx2(_) => x86::transpose8(s, cols, d, rows),
+                    }
                 }
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
-        unreachable!("an Avx512 proof exists only on x86-64");
+        unreachable!("vector kernels exist only on x86-64");
     }
     for r in 0..rows {
-        let from = if r < r16 { c16 } else { 0 };
+        let from = if r < rt { ct } else { 0 };
         for c in from..cols {
             xt[c * rows + r] = x[r * cols + c];
         }
@@ -368,13 +400,15 @@ fn weight_grad_f32(
     portable_weight_grad(delta, x, grad, (ni, no, stride));
 }
 
-/// [`blocked`] for f32 with AVX-512F, bit-identical to the portable blocks: tiles of up to
-/// 8 rows × 2 vectors of 16 lanes (16 accumulators; per input 2 loads and 8 broadcasts for
-/// 16 fused multiply-adds of 16 lanes), where the portable blocks, 4 rows × 4 vectors of 8
-/// lanes, reload each input vector for every row. Every element keeps its own chain, bias
-/// then input 0, 1, …, so the tiling does not change a bit.
+/// [`blocked`] for f32 on vector kernels, bit-identical to the portable blocks. AVX-512F:
+/// tiles of up to 8 rows × 2 vectors of 16 lanes (16 accumulators; per input 2 loads and 8
+/// broadcasts for 16 fused multiply-adds of 16 lanes). AVX2 and FMA: up to 6 rows × 2
+/// vectors of 8 lanes (12 of the 16 registers accumulate). The portable blocks, 4 rows × 4
+/// vectors of 8 lanes, reload each input vector for every row, and LLVM spills their
+/// accumulators. Every element keeps its own chain, bias then input 0, 1, …, so the tiling
+/// does not change a bit.
 fn blocked_f32(
-    cpu: Avx512,
+    cpu: BlockCpu,
     m: Weights<'_, f32>,
     init: Option<&[f32]>,
     x: &[f32],
@@ -402,21 +436,23 @@ fn blocked_f32(
     }
     let _ = cpu;
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: `cpu` proves AVX-512F, the only feature `x86::blocked` enables. The asserts keep
-    // every access in bounds: it reads `w[r·row + c·col]` for `r < rows`, `c < k`,
-    // `init[r]`, and `x[c·stride + j]` for `j < stride` (a vector that would pass `stride`
-    // goes through a mask that loads only its first 8 lanes, `stride` being a multiple of 8),
-    // and writes `out[r·stride + j]` the same way; `out` is borrowed mutably, so it aliases
-    // none of the inputs.
-    unsafe {
-        x86::blocked(
-            (m.w.as_ptr(), m.row, m.col),
-            init.map(<[f32]>::as_ptr),
-            x.as_ptr(),
-            out.as_mut_ptr(),
-            (rows, k, stride),
-            relu,
-        );
+    {
+        let w = (m.w.as_ptr(), m.row, m.col);
+        let (init, x, out) = (init.map(<[f32]>::as_ptr), x.as_ptr(), out.as_mut_ptr());
+        let p = x86::Pass::new(w, init, x, out, (k, stride), relu);
+        // SAFETY: `cpu` proves the features the kernel it names enables (AVX-512F for
+        // `x86::blocked`, AVX2 and FMA for `x86::blocked_avx2`). The asserts keep every
+        // access in bounds: each reads `w[r·row + c·col]` for `r < rows`, `c < k`, `init[r]`,
+        // and `x[c·stride + j]` for `j < stride` (`stride` being a multiple of 8, an AVX-512
+        // vector that would pass it goes through a mask that loads only its first 8 lanes,
+        // and AVX2's vectors are 8 lanes), and writes `out[r·stride + j]` the same way;
+        // `out` is borrowed mutably, so it aliases none of the inputs.
+        unsafe {
+            match cpu {
+                BlockCpu::Avx512(_) => x86::blocked(p, rows),
+                BlockCpu::Avx2(_) => x86::blocked_avx2(p, rows),
+            }
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
     unreachable!("an Avx512 proof exists only on x86-64");
@@ -426,9 +462,9 @@ fn blocked_f32(
 mod x86 {
     use std::arch::x86_64::*;
 
-    /// The inputs of one [`blocked`] pass (see `blocked_f32`).
+    /// The inputs of one [`blocked`] pass (see `blocked_f32`), but its row count.
     #[derive(Clone, Copy)]
-    struct Pass {
+    pub(super) struct Pass {
         w: *const f32,
         row: usize,
         col: usize,
@@ -438,6 +474,31 @@ mod x86 {
         k: usize,
         stride: usize,
         relu: bool,
+    }
+
+    impl Pass {
+        /// The pass of `blocked_f32`'s arguments: weights `(w, row, col)`, and `k` inputs
+        /// over `stride` lanes.
+        pub(super) fn new(
+            (w, row, col): (*const f32, usize, usize),
+            init: Option<*const f32>,
+            x: *const f32,
+            out: *mut f32,
+            (k, stride): (usize, usize),
+            relu: bool,
+        ) -> Self {
+            Pass {
+                w,
+                row,
+                col,
+                init,
+                x,
+                out,
+                k,
+                stride,
+                relu,
+            }
+        }
     }
 
     /// A 16 × 16 f32 tile from `src` (rows `ss` apart) transposed into `dst` (rows `ds`
@@ -484,27 +545,47 @@ mod x86 {
         }
     }
 
+    /// An 8 × 8 f32 tile from `src` (rows `ss` apart) transposed into `dst` (rows `ds`
+    /// apart): pairs of rows interleaved by 32 bits, then by 64, then 128-bit halves
+    /// gathered. The caller checks the feature and bounds.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn transpose8(src: *const f32, ss: usize, dst: *mut f32, ds: usize) {
+        // SAFETY (all loads and stores): the caller keeps the 8 rows of 8 in bounds.
+        let r: [__m256; 8] = std::array::from_fn(|i| unsafe { _mm256_loadu_ps(src.add(i * ss)) });
+        // t[2p] = rows 2p, 2p+1 interleaved low (columns 0, 1 | 4, 5), t[2p+1] high.
+        let t: [__m256; 8] = std::array::from_fn(|i| {
+            let (a, b) = (r[i / 2 * 2], r[i / 2 * 2 + 1]);
+            if i % 2 == 0 {
+                _mm256_unpacklo_ps(a, b)
+            } else {
+                _mm256_unpackhi_ps(a, b)
+            }
+        });
+        // u[4h + q] = column q | q + 4 of rows 4h..4h+4.
+        let u: [__m256; 8] = std::array::from_fn(|i| {
+            let (h, q) = (i / 4, i % 4);
+            let (a, b) = (t[4 * h + q / 2], t[4 * h + q / 2 + 2]);
+            if q % 2 == 0 {
+                _mm256_shuffle_ps::<0x44>(a, b)
+            } else {
+                _mm256_shuffle_ps::<0xEE>(a, b)
+            }
+        });
+        for i in 0..8 {
+            let (a, b) = (u[i % 4], u[i % 4 + 4]);
+            let w = if i < 4 {
+                _mm256_permute2f128_ps::<0x20>(a, b)
+            } else {
+                _mm256_permute2f128_ps::<0x31>(a, b)
+            };
+            unsafe { _mm256_storeu_ps(dst.add(i * ds), w) };
+        }
+    }
+
     /// See `blocked_f32`; the caller checks the feature and bounds.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn blocked(
-        (w, row, col): (*const f32, usize, usize),
-        init: Option<*const f32>,
-        x: *const f32,
-        out: *mut f32,
-        (rows, k, stride): (usize, usize, usize),
-        relu: bool,
-    ) {
-        let p = Pass {
-            w,
-            row,
-            col,
-            init,
-            x,
-            out,
-            k,
-            stride,
-            relu,
-        };
+    pub(super) unsafe fn blocked(p: Pass, rows: usize) {
+        let stride = p.stride;
         let mut lane0 = 0;
         while lane0 < stride {
             let left = stride - lane0;
@@ -583,6 +664,75 @@ mod x86 {
                 unsafe {
                     _mm512_mask_storeu_ps(p.out.add((r0 + j) * p.stride + lane0 + 16 * v), m(v), y);
                 }
+            }
+        }
+    }
+
+    /// See `blocked_f32`; the caller checks the features and bounds.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn blocked_avx2(p: Pass, rows: usize) {
+        let stride = p.stride;
+        let mut lane0 = 0;
+        while lane0 < stride {
+            let two = stride - lane0 >= 16;
+            let mut r0 = 0;
+            while r0 < rows {
+                let r = match rows - r0 {
+                    l if l >= 6 => 6,
+                    l if l >= 4 => 4,
+                    l if l >= 2 => 2,
+                    _ => 1,
+                };
+                // SAFETY: rows r0..r0 + r and the tile's lanes are inside the pass.
+                unsafe {
+                    match (two, r) {
+                        (true, 6) => tile8::<6, 2>(p, r0, lane0),
+                        (true, 4) => tile8::<4, 2>(p, r0, lane0),
+                        (true, 2) => tile8::<2, 2>(p, r0, lane0),
+                        (true, _) => tile8::<1, 2>(p, r0, lane0),
+                        (false, 6) => tile8::<6, 1>(p, r0, lane0),
+                        (false, 4) => tile8::<4, 1>(p, r0, lane0),
+                        (false, 2) => tile8::<2, 1>(p, r0, lane0),
+                        (false, _) => tile8::<1, 1>(p, r0, lane0),
+                    }
+                }
+                r0 += r;
+            }
+            lane0 += if two { 16 } else { 8 };
+        }
+    }
+
+    /// Rows r0..r0 + R × V vectors of 8 lanes from lane0.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn tile8<const R: usize, const V: usize>(p: Pass, r0: usize, lane0: usize) {
+        let mut acc = [[_mm256_setzero_ps(); V]; R];
+        if let Some(init) = p.init {
+            for (j, a) in acc.iter_mut().enumerate() {
+                // SAFETY: r0 + j < rows.
+                *a = [_mm256_set1_ps(unsafe { *init.add(r0 + j) }); V];
+            }
+        }
+        for c in 0..p.k {
+            // SAFETY: lanes lane0 + 8v..+8 ≤ stride.
+            let xv: [__m256; V] = std::array::from_fn(|v| unsafe {
+                _mm256_loadu_ps(p.x.add(c * p.stride + lane0 + 8 * v))
+            });
+            for (j, a) in acc.iter_mut().enumerate() {
+                // SAFETY: r0 + j < rows, c < k.
+                let wv = _mm256_set1_ps(unsafe { *p.w.add((r0 + j) * p.row + c * p.col) });
+                for v in 0..V {
+                    a[v] = _mm256_fmadd_ps(wv, xv[v], a[v]);
+                }
+            }
+        }
+        let zero = _mm256_setzero_ps();
+        for (j, a) in acc.iter().enumerate() {
+            for (v, &av) in a.iter().enumerate() {
+                // max(a, 0) gives +0 for ±0 and NaN, as `f32::max(a, 0.0)` does.
+                let y = if p.relu { _mm256_max_ps(av, zero) } else { av };
+                // SAFETY: row r0 + j < rows, lanes as for the loads.
+                unsafe { _mm256_storeu_ps(p.out.add((r0 + j) * p.stride + lane0 + 8 * v), y) };
             }
         }
     }
@@ -711,6 +861,28 @@ mod tests {
     )]
     fn avx512_blocks_are_bit_identical_to_the_portable_ones() {
         let cpu = Avx512::detect().expect("built for AVX-512F, so this CPU has it");
+        blocks_are_bit_identical_to_the_portable_ones(BlockCpu::Avx512(cpu));
+    }
+
+    /// The AVX2 blocks equal the portable ones bit for bit, on the same cases.
+    #[test]
+    #[cfg_attr(
+        not(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            target_feature = "fma"
+        )),
+        ignore = "needs a build for a CPU with AVX2 and FMA (target-cpu=native on one)"
+    )]
+    fn avx2_blocks_are_bit_identical_to_the_portable_ones() {
+        let cpu = Avx2Fma::detect().expect("built for AVX2 and FMA, so this CPU has it");
+        blocks_are_bit_identical_to_the_portable_ones(BlockCpu::Avx2(cpu));
+    }
+
+    /// `cpu`'s blocks against the portable ones: forward with bias and ReLU, including
+    /// exact zeros of both signs, and the transposed input-gradient read, on row counts
+    /// 1–19, inputs 0–9 and strides 8–56, leaving the lanes past `stride` alone.
+    fn blocks_are_bit_identical_to_the_portable_ones(cpu: BlockCpu) {
         let mut rng = Rng::new(11);
         for rows in 1..=19 {
             for k in 0..=9 {
@@ -741,7 +913,11 @@ mod tests {
                         let mut got = want.clone();
                         portable_blocked(m, init, &x, &mut want, (rows, k, stride), relu);
                         blocked_f32(cpu, m, init, &x, &mut got, (rows, k, stride), relu);
-                        assert_eq!(bits(&got), bits(&want), "rows {rows} k {k} stride {stride}");
+                        assert_eq!(
+                            bits(&got),
+                            bits(&want),
+                            "{cpu:?}: rows {rows} k {k} stride {stride}"
+                        );
                     }
                 }
             }

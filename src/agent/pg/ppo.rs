@@ -221,22 +221,21 @@ impl PgAgent {
             vf_coef: self.cfg.vf_coef,
             normalize: self.cfg.normalize,
         };
-        let full = Minibatch {
-            obs: &obs,
+        let full = Samples::new(
+            &obs,
             stride,
-            disc: &disc,
-            cont: &cont,
-            old_log_prob: &old_log_prob,
-            adv: &adv,
-            ret: &ret,
-            old_values: &old_values,
-        };
+            &disc,
+            &cont,
+            [&old_log_prob, &adv, &ret, &old_values],
+            self.obs_dim,
+            self.nets.head.width(),
+        );
         let mut order: Vec<usize> = (0..all).collect();
         let mut mb = MinibatchBuf::default();
         for _ in 0..self.cfg.n_epochs {
             shuffle(&mut order, &mut self.rng);
             for chunk in order.chunks(self.cfg.batch_size) {
-                mb.fill(&full, chunk, self.obs_dim, self.nets.head.width());
+                mb.fill(&full, chunk);
                 let actions = match self.nets.head {
                     Head::Categorical(_) => PgActions::Discrete(&mb.disc),
                     Head::Gaussian(_) => PgActions::Continuous(&mb.cont),
@@ -294,19 +293,62 @@ impl PgAgent {
     }
 }
 
-/// A whole PPO rollout, gathered: observations and actions feature-major over `stride`.
-struct Minibatch<'a> {
-    obs: &'a [f32],
-    stride: usize,
-    disc: &'a [usize],
-    cont: &'a [f32],
-    old_log_prob: &'a [f32],
-    adv: &'a [f32],
-    ret: &'a [f32],
-    old_values: &'a [f32],
+/// A whole PPO rollout, one row per sample: `[obs (d) | action | log π_old | Â | R | V_old]`,
+/// the action as `k` floats (Gaussian) or one index's bits (categorical). A mini-batch's
+/// random picks then each read one row instead of one scattered element per field (the
+/// feature-major gather was 8 % of a PPO step on CartPole).
+struct Samples {
+    rows: Vec<f32>,
+    width: usize,
+    d: usize,
+    k: usize,
+    discrete: bool,
 }
 
-/// One mini-batch copied out of a [`Minibatch`] (reused between mini-batches).
+impl Samples {
+    /// The table of `disc.len()` or `cont`'s samples: `obs` and `cont` feature-major over
+    /// `stride`, `per_sample` the four per-sample scalars in row order.
+    fn new(
+        obs: &[f32],
+        stride: usize,
+        disc: &[usize],
+        cont: &[f32],
+        per_sample: [&[f32]; 4],
+        d: usize,
+        k: usize,
+    ) -> Self {
+        let discrete = !disc.is_empty();
+        let n = per_sample[0].len();
+        let a = if discrete { 1 } else { k };
+        let width = d + a + 4;
+        let mut rows = vec![0.0; n * width];
+        for (i, row) in rows.chunks_exact_mut(width).enumerate() {
+            for (r, v) in row[..d].iter_mut().enumerate() {
+                *v = obs[r * stride + i];
+            }
+            if discrete {
+                // Action indices are far below 2³², so their bits travel whole.
+                row[d] = f32::from_bits(disc[i] as u32);
+            } else {
+                for (j, v) in row[d..d + k].iter_mut().enumerate() {
+                    *v = cont[j * stride + i];
+                }
+            }
+            for (f, src) in per_sample.iter().enumerate() {
+                row[d + a + f] = src[i];
+            }
+        }
+        Self {
+            rows,
+            width,
+            d,
+            k,
+            discrete,
+        }
+    }
+}
+
+/// One mini-batch copied out of [`Samples`] (reused between mini-batches).
 #[derive(Default)]
 struct MinibatchBuf {
     obs: Vec<f32>,
@@ -320,36 +362,44 @@ struct MinibatchBuf {
 }
 
 impl MinibatchBuf {
-    /// The samples `pick` of `full` (`d` observation and `k` action widths).
-    fn fill(&mut self, full: &Minibatch<'_>, pick: &[usize], d: usize, k: usize) {
+    /// The samples `pick` of `full`, feature-major.
+    fn fill(&mut self, full: &Samples, pick: &[usize]) {
+        let (d, k) = (full.d, full.k);
         let n = pick.len();
         self.stride = padded(n);
-        let (fs, s) = (full.stride, self.stride);
+        let s = self.stride;
         self.obs.clear();
         self.obs.resize(d * s, 0.0);
         self.cont.clear();
         self.cont.resize(k * s, 0.0);
         self.disc.clear();
-        for (b, &i) in pick.iter().enumerate() {
-            for r in 0..d {
-                self.obs[r * s + b] = full.obs[r * fs + i];
-            }
-            if full.disc.is_empty() {
-                for j in 0..k {
-                    self.cont[j * s + b] = full.cont[j * fs + i];
-                }
-            } else {
-                self.disc.push(full.disc[i]);
-            }
+        for v in [
+            &mut self.old_log_prob,
+            &mut self.adv,
+            &mut self.ret,
+            &mut self.old_values,
+        ] {
+            v.clear();
         }
-        let take = |src: &[f32], dst: &mut Vec<f32>| {
-            dst.clear();
-            dst.extend(pick.iter().map(|&i| src[i]));
-        };
-        take(full.old_log_prob, &mut self.old_log_prob);
-        take(full.adv, &mut self.adv);
-        take(full.ret, &mut self.ret);
-        take(full.old_values, &mut self.old_values);
+        let a = if full.discrete { 1 } else { k };
+        for (b, &i) in pick.iter().enumerate() {
+            let row = &full.rows[i * full.width..(i + 1) * full.width];
+            for (r, &v) in row[..d].iter().enumerate() {
+                self.obs[r * s + b] = v;
+            }
+            if full.discrete {
+                self.disc.push(row[d].to_bits() as usize);
+            } else {
+                for (j, &v) in row[d..d + k].iter().enumerate() {
+                    self.cont[j * s + b] = v;
+                }
+            }
+            let tail = &row[d + a..];
+            self.old_log_prob.push(tail[0]);
+            self.adv.push(tail[1]);
+            self.ret.push(tail[2]);
+            self.old_values.push(tail[3]);
+        }
     }
 }
 
