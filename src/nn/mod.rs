@@ -26,6 +26,12 @@ pub use mlp::{Activation, Activations, GEMM_MIN_WEIGHTS, Mlp};
 pub use optim::{Optimizer, OptimizerKind, RmsProp};
 pub use state_dict::TensorSlot;
 
+/// The MLP kernels this CPU runs (`"avx512f"`, `"avx2+fma"` or `"portable"`); results of
+/// 64-wide f32 layers are the same on the first two, and gemm's elsewhere.
+pub fn mlp_kernels() -> &'static str {
+    small::kernels_name()
+}
+
 use crate::rng::Rng;
 use std::fmt::Debug;
 
@@ -722,6 +728,23 @@ mod tests {
         assert!(route::<f32>(130, 130, 32) == Route::Gemm);
         assert!(route::<f64>(3, 130, 32) == Route::Small);
         batched_layers_match_forward_one_and_finite_differences(130);
+    }
+
+    /// The kernels `maces bench` reports are the ones 64-wide f32 layers take.
+    #[test]
+    fn the_reported_kernels_are_the_ones_that_run() {
+        let want = if mlp_kernels() == "portable" {
+            Route::Gemm
+        } else {
+            Route::Wide
+        };
+        assert!(["avx512f", "avx2+fma", "portable"].contains(&mlp_kernels()));
+        assert!(route::<f32>(64, 64, 32) == want, "{}", mlp_kernels());
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(
+            mlp_kernels() == "avx512f",
+            std::arch::is_x86_feature_detected!("avx512f")
+        );
     }
 
     /// The same for 64 × 64 layers (SB3's networks) in f64 (gemm), and in f32 (the wide

@@ -103,6 +103,15 @@ pub(super) fn vector_blocks() -> bool {
     BlockCpu::detect().is_some()
 }
 
+/// The MLP's register-block kernels on this CPU: `"avx512f"`, `"avx2+fma"` or `"portable"`.
+pub(super) fn kernels_name() -> &'static str {
+    match BlockCpu::detect() {
+        Some(BlockCpu::Avx512(_)) => "avx512f",
+        Some(BlockCpu::Avx2(_)) => "avx2+fma",
+        None => "portable",
+    }
+}
+
 /// The vector kernels [`blocked`] can run on this CPU: AVX-512F's, else AVX2 and FMA's.
 #[derive(Debug, Clone, Copy)]
 enum BlockCpu {

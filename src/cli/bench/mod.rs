@@ -89,6 +89,9 @@ pub struct BenchReport {
     /// Whether this CPU has AVX512-BF16 (else the bf16 update runs its software path).
     #[serde(default)]
     pub cpu_has_bf16: bool,
+    /// The MLP kernels this CPU ran (`maces::nn::mlp_kernels`), to read the figures by.
+    #[serde(default)]
+    pub mlp_kernels: String,
     /// One core's single-precision multiply-add peak, GFLOP/s (best of 20 runs).
     pub peak_gflops: f64,
     /// The Nature CNN update's matrix-product flops per second over the peak.
@@ -312,6 +315,7 @@ pub fn run(quick: bool, peer: bool) -> BenchReport {
         peer_cnn_nature_bf16_ms,
         cnn_nature_bf16_ratio_vs_pytorch_bf16,
         cpu_has_bf16: maces::nn::bf16::cpu_has_bf16(),
+        mlp_kernels: maces::nn::mlp_kernels().to_string(),
         peak_gflops,
         cnn_nature_share_of_peak,
         dqn_wide_share_of_peak,
@@ -481,7 +485,10 @@ fn at_least(value: f64, bound: f64, goal: &str) -> String {
 impl BenchReport {
     /// The report as a table for the terminal.
     pub fn table(&self) -> String {
-        let mut s = String::new();
+        let mut s = format!(
+            "CPU: MLP kernels {}, one core's FMA peak {:.0} GFLOP/s\n",
+            self.mlp_kernels, self.peak_gflops
+        );
         let mut row = |name: &str, value: String, goal: &str| {
             s.push_str(&format!("{name:<44} {value:>16}   {goal}\n"));
         };
