@@ -306,8 +306,9 @@ struct Samples {
 }
 
 impl Samples {
-    /// The table of `disc.len()` or `cont`'s samples: `obs` and `cont` feature-major over
-    /// `stride`, `per_sample` the four per-sample scalars in row order.
+    /// The table of the rollout's samples (as many as `per_sample[0]` holds): `obs` and
+    /// `cont` feature-major over `stride`, `disc` empty for a Gaussian head, `per_sample` the
+    /// four per-sample scalars in row order.
     fn new(
         obs: &[f32],
         stride: usize,
