@@ -1,7 +1,7 @@
 //! The multilayer perceptron: ReLU (or tanh) after every layer but the last, batched
 //! forward and backward over feature-major activations (register loops for the thesis
-//! sizes, register blocks without packing for 64 × 64 in f32 with AVX-512F, gemm above and
-//! elsewhere; see `Route`),
+//! sizes, register blocks without packing for 64 × 64 in f32 with AVX-512F or AVX2 and FMA,
+//! gemm above and elsewhere; see `Route`),
 //! PyTorch-default or orthogonal initialisation.
 
 use super::matmul::{Mat, MatMut, matmul};

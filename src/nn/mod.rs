@@ -730,15 +730,28 @@ mod tests {
         batched_layers_match_forward_one_and_finite_differences(130);
     }
 
-    /// The kernels `maces bench` reports are the ones 64-wide f32 layers take.
+    /// Whether the CPU has what the vector register blocks need (AVX-512F, or AVX2 and
+    /// FMA), read from the CPU here rather than from `nn::small`.
+    fn cpu_has_vector_blocks() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return std::arch::is_x86_feature_detected!("avx512f")
+            || (std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"));
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
+    /// The kernels `maces bench` reports are the ones the CPU has, and the ones 64-wide f32
+    /// layers take.
     #[test]
     fn the_reported_kernels_are_the_ones_that_run() {
-        let want = if mlp_kernels() == "portable" {
-            Route::Gemm
-        } else {
-            Route::Wide
-        };
         assert!(["avx512f", "avx2+fma", "portable"].contains(&mlp_kernels()));
+        assert_eq!(mlp_kernels() != "portable", cpu_has_vector_blocks());
+        let want = if cpu_has_vector_blocks() {
+            Route::Wide
+        } else {
+            Route::Gemm
+        };
         assert!(route::<f32>(64, 64, 32) == want, "{}", mlp_kernels());
         #[cfg(target_arch = "x86_64")]
         assert_eq!(
@@ -752,13 +765,11 @@ mod tests {
     /// gradient.
     #[test]
     fn wide_layers_match_forward_one_and_finite_differences() {
-        #[cfg(target_arch = "x86_64")]
-        let vector = super::shifted::Avx512::detect().is_some()
-            || (std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma"));
-        #[cfg(not(target_arch = "x86_64"))]
-        let vector = false;
-        let wide = if vector { Route::Wide } else { Route::Gemm };
+        let wide = if cpu_has_vector_blocks() {
+            Route::Wide
+        } else {
+            Route::Gemm
+        };
         assert!(route::<f32>(64, 64, 32) == wide && route::<f32>(64, 64, 16) == Route::Small);
         assert!(
             route::<f64>(64, 64, 32) == Route::Gemm,

@@ -464,7 +464,7 @@ fn blocked_f32(
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    unreachable!("an Avx512 proof exists only on x86-64");
+    unreachable!("vector kernels exist only on x86-64");
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -303,6 +303,8 @@ struct Samples {
     d: usize,
     k: usize,
     discrete: bool,
+    /// Floats the action takes in a row: `k`, or 1 for a categorical index.
+    action_width: usize,
 }
 
 impl Samples {
@@ -345,6 +347,7 @@ impl Samples {
             d,
             k,
             discrete,
+            action_width: a,
         }
     }
 }
@@ -382,7 +385,6 @@ impl MinibatchBuf {
         ] {
             v.clear();
         }
-        let a = if full.discrete { 1 } else { k };
         for (b, &i) in pick.iter().enumerate() {
             let row = &full.rows[i * full.width..(i + 1) * full.width];
             for (r, &v) in row[..d].iter().enumerate() {
@@ -395,7 +397,7 @@ impl MinibatchBuf {
                     self.cont[j * s + b] = v;
                 }
             }
-            let tail = &row[d + a..];
+            let tail = &row[d + full.action_width..];
             self.old_log_prob.push(tail[0]);
             self.adv.push(tail[1]);
             self.ret.push(tail[2]);
